@@ -1,0 +1,145 @@
+#include "binocle/cli.hpp"
+
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <ctime>
+#include <iostream>
+#include <mutex>
+
+#include <CLI/CLI.hpp>
+#include <opencv2/core.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include "binocle/error.hpp"
+
+namespace binocle {
+namespace {
+
+Provenance g_provenance;
+std::atomic<bool> g_interrupted{false};
+int g_verbosity = 0;
+
+void on_signal(int) { g_interrupted.store(true); }
+
+std::string now_utc() {
+  const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+}  // namespace
+
+json Provenance::to_json() const {
+  return json{{"tool", tool}, {"version", version}, {"argv", argv}, {"time", time_utc}};
+}
+
+std::string Provenance::to_line() const {
+  std::string cmd;
+  for (const auto& a : argv) cmd += (cmd.empty() ? "" : " ") + a;
+  return tool + " " + version + " at " + time_utc + ": " + cmd;
+}
+
+const Provenance& provenance() {
+  if (g_provenance.tool.empty()) {
+    g_provenance.tool = "binocle";
+    g_provenance.version = BINOCLE_VERSION;
+    g_provenance.time_utc = now_utc();
+  }
+  return g_provenance;
+}
+
+json meta_json(const std::vector<std::string>& inputs) {
+  json m = provenance().to_json();
+  if (!inputs.empty()) m["inputs"] = inputs;
+  return m;
+}
+
+bool interrupted() { return g_interrupted.load(); }
+void request_interrupt() { g_interrupted.store(true); }
+
+void add_common_flags(CLI::App& app) {
+  app.add_flag_function("-v,--verbose", [](int64_t n) { g_verbosity += int(n); }, "More log output on stderr");
+  app.add_flag_function("-q,--quiet", [](int64_t n) { g_verbosity -= int(n); }, "Only errors on stderr");
+}
+
+int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
+  const std::string tool = app.get_name();
+  g_provenance.tool = tool;
+  g_provenance.version = BINOCLE_VERSION;
+  g_provenance.time_utc = now_utc();
+  g_provenance.argv.assign(argv, argv + argc);
+
+  auto logger = spdlog::stderr_color_mt("binocle");
+  logger->set_pattern(tool + ": %^%l%$: %v");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(spdlog::level::info);
+  cv::setNumThreads(std::max(1, cv::getNumberOfCPUs()));
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << tool << ": error: " << e.what() << " (see " << tool << " --help)\n";
+    return int(ExitCode::usage);
+  }
+  if (g_verbosity > 0) spdlog::set_level(g_verbosity > 1 ? spdlog::level::trace : spdlog::level::debug);
+  if (g_verbosity < 0) spdlog::set_level(spdlog::level::err);
+
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  try {
+    const int rc = body();
+    if (interrupted() && rc == 0) return int(ExitCode::interrupted);
+    return rc;
+  } catch (const Error& e) {
+    spdlog::error("{}", e.what());
+    return int(e.code());
+  } catch (const CLI::ParseError& e) {
+    spdlog::error("{}", e.what());
+    return int(ExitCode::usage);
+  } catch (const cv::Exception& e) {
+    spdlog::error("internal error (OpenCV): {}", e.what());
+    return int(ExitCode::internal);
+  } catch (const std::exception& e) {
+    spdlog::error("internal error: {}", e.what());
+    return int(ExitCode::internal);
+  }
+}
+
+Progress::Progress(std::string label, size_t total)
+    : label_(std::move(label)), total_(total), tty_(::isatty(STDERR_FILENO) == 1) {
+  if (tty_) draw();
+}
+
+Progress::~Progress() {
+  if (tty_) std::fputc('\n', stderr);
+}
+
+void Progress::tick(size_t n) {
+  done_ += n;
+  if (tty_) draw();
+}
+
+void Progress::draw() {
+  static std::mutex mutex;
+  std::lock_guard lock(mutex);
+  const size_t width = 30, done = std::min(done_.load(), total_);
+  const size_t fill = total_ ? done * width / total_ : width;
+  std::string bar(fill, '#');
+  bar.resize(width, '.');
+  std::fprintf(stderr, "\r%s: [%s] %zu/%zu", label_.c_str(), bar.c_str(), done, total_);
+  std::fflush(stderr);
+}
+
+}  // namespace binocle

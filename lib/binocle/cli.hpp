@@ -1,0 +1,54 @@
+// The tool boundary: logging setup, provenance, the single try/catch that maps exceptions to
+// exit codes, and a TTY progress bar. Tools call tool_main() from main().
+#pragma once
+#include <atomic>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "binocle/io.hpp"
+
+namespace CLI { class App; }
+
+namespace binocle {
+
+// What every output records about the run that made it.
+struct Provenance {
+  std::string tool;
+  std::string version;
+  std::vector<std::string> argv;
+  std::string time_utc;  // ISO 8601
+  json to_json() const;
+  std::string to_line() const;  // one line, for YAML comments / meta strings
+};
+const Provenance& provenance();  // set by tool_main
+json meta_json(const std::vector<std::string>& inputs = {});
+
+// Parses argv with `app` (exit 2 on a usage error, 0 for --help), installs the stderr logger
+// ("<tool>: <level>: message") and SIGINT/SIGTERM handlers, runs `body` and maps exceptions:
+// binocle::Error -> its code, anything else -> 1. The message is one line on stderr.
+int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
+
+// Adds -v/--verbose and -q/--quiet to an app (tool_main reads them).
+void add_common_flags(CLI::App& app);
+
+// Set when SIGINT/SIGTERM arrived; long loops check it and stop cleanly.
+bool interrupted();
+void request_interrupt();
+
+// "prefix: [#####.....] 12/40" on stderr, redrawn only when stderr is a terminal.
+class Progress {
+ public:
+  Progress(std::string label, size_t total);
+  ~Progress();
+  void tick(size_t n = 1);
+
+ private:
+  void draw();
+  std::string label_;
+  size_t total_;
+  std::atomic<size_t> done_{0};
+  bool tty_;
+};
+
+}  // namespace binocle

@@ -1,0 +1,17 @@
+#include "binocle/error.hpp"
+
+namespace binocle {
+namespace {
+std::string join(const std::string& file, const std::string& problem) {
+  return file.empty() ? problem : file + ": " + problem;
+}
+}  // namespace
+
+void throw_bad_input(const std::string& file, const std::string& problem) {
+  throw Error(ExitCode::bad_input, join(file, problem));
+}
+void throw_job_failed(const std::string& problem) { throw Error(ExitCode::job_failed, problem); }
+void throw_device(const std::string& device, const std::string& problem) {
+  throw Error(ExitCode::device, join(device, problem));
+}
+}  // namespace binocle

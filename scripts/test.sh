@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Setup, build and run every test: the normal build, then the AddressSanitizer + UBSan build.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/setup.sh
+jobs=$(nproc)
+./scripts/build.sh build
+(cd build && ctest --output-on-failure -j "$jobs")
+if [ "${BINOCLE_SKIP_SANITIZE:-0}" != 1 ]; then
+  ./scripts/build.sh build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBINOCLE_SANITIZE=ON -DBINOCLE_BENCH=OFF
+  export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+  (cd build-asan && BINOCLE_SANITIZED=1 ctest --output-on-failure -j "$jobs")
+fi

@@ -1,0 +1,28 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Each tests/test_*.cpp is its own executable, discovered test by test.
+file(GLOB BINOCLE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_library(binocle_testing STATIC ${CMAKE_CURRENT_SOURCE_DIR}/support/testing.cpp)
+target_include_directories(binocle_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(binocle_testing PUBLIC binocle GTest::gtest GTest::gmock)
+target_compile_definitions(binocle_testing PUBLIC
+  BINOCLE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  BINOCLE_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+  BINOCLE_OPENCV_DATA="/usr/share/doc/opencv-doc/examples/data")
+
+foreach(src ${BINOCLE_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE binocle_testing GTest::gtest_main)
+  # Tools are run by the CLI tests, so build them first.
+  if(BINOCLE_TOOLS)
+    add_dependencies(${name} ${BINOCLE_TOOLS})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                       WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)
+endforeach()
+
+if(BINOCLE_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,8 @@
+find_package(benchmark REQUIRED)
+# Each tests/bench/bench_*.cpp is a Google Benchmark executable (build/bin/bench_*).
+file(GLOB BINOCLE_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${BINOCLE_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE binocle_testing benchmark::benchmark)
+endforeach()

@@ -1,0 +1,36 @@
+// Shared test helpers: paths, temp dirs, running the real binaries.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "binocle/io.hpp"
+
+namespace binocle::testing {
+
+fs::path source_dir();          // the repository
+fs::path bin_dir();             // build/bin
+fs::path opencv_data_dir();     // /usr/share/doc/opencv-doc/examples/data
+bool have_opencv_data();
+
+// A fresh empty directory, removed at destruction.
+class TempDir {
+ public:
+  TempDir();
+  ~TempDir();
+  const fs::path& path() const { return path_; }
+  fs::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  fs::path path_;
+};
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out, err;
+};
+// Runs build/bin/<tool> with arguments (no shell), capturing stdout and stderr; `stdin_text`
+// is fed on standard input.
+RunResult run_tool(const std::string& tool, const std::vector<std::string>& args,
+                   const std::string& stdin_text = "");
+
+}  // namespace binocle::testing
