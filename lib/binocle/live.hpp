@@ -1,0 +1,118 @@
+// The live robot loop of `binocle-avoid live`: camera sources, synchronised stereo capture
+// (newest pair wins, frames dropped, never queued), and a fail-safe loop that tells the robot
+// to STOP whenever its inputs or stages fail (docs/formats.md#binocle-avoid-live).
+#pragma once
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/io.hpp"
+
+namespace binocle {
+
+using Clock = std::chrono::steady_clock;
+
+struct StampedImage {
+  cv::Mat image;
+  Clock::time_point stamp;  // when the frame was grabbed
+  int64_t seq = 0;
+};
+
+// One camera. read() blocks until the next frame; nullopt = the source ended or failed.
+class CameraSource {
+ public:
+  virtual ~CameraSource() = default;
+  virtual std::optional<StampedImage> read() = 0;
+  virtual std::string name() const = 0;
+  // Live sources (devices, network streams) are read in their own threads; finite ones (files,
+  // sequences, the simulator) are read in lockstep so a replay is deterministic.
+  virtual bool is_live() const = 0;
+};
+
+// Source strings: "/dev/videoN" or "N" (V4L2), "gst:<pipeline>" (GStreamer), a video file,
+// an image-sequence pattern ("dir/left_%06d.png") or a directory of images.
+// Throws a device error (exit 5) for an unknown or unopenable source.
+std::unique_ptr<CameraSource> open_camera_source(const std::string& spec);
+
+struct StereoPair {
+  StampedImage left, right;
+  double skew_ms() const;
+};
+
+// Captures both eyes; live sources each in a thread keeping only the newest frame.
+class StereoCapture {
+ public:
+  StereoCapture(std::unique_ptr<CameraSource> left, std::unique_ptr<CameraSource> right, double max_skew_ms);
+  ~StereoCapture();
+  // The newest synchronised pair not yet returned, waiting at most `timeout`. nullopt on timeout,
+  // on an unsynchronised pair (counted in rejected()), or when a source has ended (ended()).
+  std::optional<StereoPair> next(std::chrono::milliseconds timeout);
+  bool ended() const { return ended_; }
+  int64_t rejected() const { return rejected_; }
+  int64_t dropped() const { return dropped_; }
+
+ private:
+  struct Slot {
+    std::mutex m;
+    std::optional<StampedImage> newest;
+    bool ended = false;
+  };
+  void run(CameraSource* src, Slot* slot);
+  std::unique_ptr<CameraSource> left_, right_;
+  double max_skew_ms_;
+  bool lockstep_;
+  Slot slots_[2];
+  std::condition_variable cv_;
+  std::mutex cv_m_;
+  std::atomic<bool> stop_{false};
+  std::thread threads_[2];
+  std::atomic<bool> finished_[2] = {false, false};
+  int64_t last_seq_[2] = {-1, -1};
+  bool ended_ = false;
+  std::atomic<int64_t> rejected_{0}, dropped_{0};
+};
+
+// What the loop drives. Implementations: serial motors/servos, a record for tests.
+class Actuators {
+ public:
+  virtual ~Actuators() = default;
+  virtual void stop() = 0;                                   // must not throw
+  virtual void drive(double speed, double turn_percent) = 0;  // may throw a device error
+  virtual void park_lasers() = 0;                            // must not throw
+};
+
+struct LiveOptions {
+  double max_skew_ms = 20.0;         // pairs further apart are rejected
+  double stale_timeout_ms = 80.0;    // no decision from a fresh pair within this -> STOP (watchdog)
+  int max_frames = -1;               // stop after this many processed pairs (-1 = unlimited)
+  double max_seconds = -1;           // stop after this long (-1 = unlimited)
+  bool validate(std::string* why) const;
+};
+
+struct LiveSummary {
+  int64_t frames = 0, stops = 0, stale = 0, stage_errors = 0, device_errors = 0, rejected = 0;
+  double mean_latency_ms = 0, max_latency_ms = 0, fps = 0;
+  json to_json() const;
+};
+
+// Per pair: the stage computes a decision record with at least `action`, `speed`,
+// `turn_percent`; exceptions are caught, logged, recorded and answered with STOP.
+using LiveStage = std::function<json(const StereoPair& pair, int64_t frame)>;
+// Receives every record (decisions and safety events) for stdout / recording.
+using LiveSink = std::function<void(const json& record)>;
+
+// Runs until the sources end, max_frames/max_seconds, or interrupted(); always ends with STOP
+// and parked lasers. Safety events: "stale" (no fresh pair in time), "stage_error", "device_error",
+// "interrupted", "ended".
+LiveSummary run_live_loop(StereoCapture& capture, const LiveStage& stage, Actuators& actuators,
+                          const LiveSink& sink, const LiveOptions& options);
+
+}  // namespace binocle
