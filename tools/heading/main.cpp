@@ -1,0 +1,111 @@
+// binocle-heading: corridor heading from the vanishing point, per image or per frame.
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <spdlog/spdlog.h>
+
+#include "binocle/cli.hpp"
+#include "binocle/dataset.hpp"
+#include "binocle/error.hpp"
+#include "binocle/heading.hpp"
+#include "binocle/rig.hpp"
+
+using namespace binocle;
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "Corridor heading from the dominant vanishing point of one image, the left images of a dataset,\n"
+      "or pipeline records on stdin (-). Prints one JSON record per image on stdout.\n\n"
+      "Example:\n"
+      "  binocle-synth data/scenes/corridor.yaml -o /tmp/c && binocle-heading /tmp/c --rig /tmp/c/rig.yaml",
+      "binocle-heading"};
+  add_common_flags(app);
+  std::string input, rig_path, overlay_dir;
+  double fov_deg = 60;
+  HeadingOptions opt;
+  bool dump = false;
+  app.add_option("input", input, "IMAGE, DATASET directory, or - for records on stdin")->required();
+  app.add_option("--rig", rig_path, "Rig YAML (left camera intrinsics, distortion, mount pitch)");
+  app.add_option("--fov", fov_deg, "Without a rig: horizontal field of view, deg")->check(CLI::Range(10.0, 170.0));
+  app.add_option("--overlay", overlay_dir, "Write <frame>_heading.png overlays into this directory");
+  app.add_option("--min-confidence", opt.min_confidence, "Below this the heading is not to be used (found=false)");
+  app.add_option("--inlier-angle", opt.inlier_angle_deg, "RANSAC inlier angle, deg");
+  app.add_option("--seed", opt.seed, "RANSAC seed");
+  app.add_flag("--dump-config", dump, "Print the effective options as JSON and exit");
+
+  return tool_main(app, argc, argv, [&]() -> int {
+    std::string why;
+    if (!opt.validate(&why)) throw Error(ExitCode::usage, why);
+    if (dump) {
+      write_json("-", {{"min_segment_px", opt.min_segment_px}, {"reject_vertical_deg", opt.reject_vertical_deg},
+                       {"reject_horizontal_deg", opt.reject_horizontal_deg}, {"inlier_angle_deg", opt.inlier_angle_deg},
+                       {"ransac_iterations", opt.ransac_iterations}, {"seed", opt.seed},
+                       {"min_confidence", opt.min_confidence}, {"fov_deg", fov_deg}});
+      return 0;
+    }
+    // (frame name, image path) items.
+    std::vector<std::pair<std::string, fs::path>> items;
+    std::optional<JsonLinesReader> reader;
+    if (input == "-") {
+      reader.emplace("-");
+    } else if (fs::is_directory(input)) {
+      const Dataset ds = open_dataset(input);
+      if (rig_path.empty() && ds.rig_path) rig_path = ds.rig_path->string();
+      for (const auto& f : ds.frames) items.emplace_back(f.name, f.left);
+    } else {
+      items.emplace_back(fs::path(input).stem().string(), input);
+    }
+    std::optional<Rig> rig;
+    if (!rig_path.empty()) rig = load_rig(rig_path);
+    std::unique_ptr<HeadingEstimator> est;
+    cv::Size size;
+    auto estimator_for = [&](const cv::Mat& img, const std::string& name) -> HeadingEstimator& {
+      if (!est) {
+        size = img.size();
+        Camera cam;
+        double pitch = 0;
+        if (rig) {
+          if (rig->image_size != size)
+            throw_bad_input(name, cv::format("is %dx%d but the rig says %dx%d", size.width, size.height,
+                                             rig->image_size.width, rig->image_size.height));
+          cam = rig->left;
+          pitch = rig->mount_pitch_deg.value_or(0);
+        } else {
+          const double f = size.width / 2.0 / std::tan(fov_deg * M_PI / 360);
+          cam.K = cv::Matx33d(f, 0, size.width / 2.0, 0, f, size.height / 2.0, 0, 0, 1);
+        }
+        est = std::make_unique<HeadingEstimator>(cam, rig ? rig->model : DistortionModel::plumb_bob, size, opt, pitch);
+      } else if (img.size() != size) {
+        throw_bad_input(name, cv::format("is %dx%d, other frames are %dx%d", img.cols, img.rows, size.width, size.height));
+      }
+      return *est;
+    };
+    auto process = [&](json record, const std::string& frame, const fs::path& path) {
+      const cv::Mat img = read_image(path, cv::IMREAD_GRAYSCALE);
+      HeadingEstimator& e = estimator_for(img, path.string());
+      const HeadingResult r = e.estimate(img);
+      record["format"] = "binocle.heading/1";
+      record["frame"] = frame;
+      record["heading"] = r.to_json();
+      if (!overlay_dir.empty()) {
+        const fs::path out = fs::path(overlay_dir) / (frame + "_heading.png");
+        write_image(out, draw_heading(e.undistort(img), r));
+        record["heading_overlay"] = out.string();
+      }
+      record["meta"] = meta_json({path.string()});
+      std::cout << record.dump() << "\n" << std::flush;
+    };
+    if (reader) {
+      while (auto rec = reader->next()) {
+        if (!rec->contains("left") || !(*rec)["left"].is_string())
+          throw_bad_input(reader->name(), "line " + std::to_string(reader->line_number()) + ": record has no 'left' image");
+        process(*rec, rec->value("frame", fs::path((*rec)["left"].get<std::string>()).stem().string()),
+                (*rec)["left"].get<std::string>());
+      }
+    } else {
+      for (const auto& [frame, path] : items) process(json::object(), frame, path);
+    }
+    return 0;
+  });
+}
