@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/heading.hpp"
+#include "schema.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -122,6 +123,9 @@ TEST(HeadingCli, RecordsAndBadInput) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json j = json::parse(r.out);
   EXPECT_EQ(j["format"], "binocle.heading/1");
+  const auto problems = binocle::testing::schema_problems(binocle::testing::load_schema("heading"), j);
+  EXPECT_TRUE(problems.empty()) << problems.front();
+  EXPECT_FALSE(binocle::testing::schema_problems(binocle::testing::load_schema("heading"), json{{"format", "x"}}).empty());
   EXPECT_TRUE(j["heading"]["found"].get<bool>());
   EXPECT_NEAR(j["heading"]["heading_deg"].get<double>(), 6.0, 0.3);
   EXPECT_TRUE(fs::exists(tmp / "c_heading.png"));
