@@ -8,6 +8,9 @@
 // All truth in JSON is in the left camera frame (x right, y down, z forward, mm) unless a key
 // says `_world`.
 #pragma once
+#include <cstdint>
+#include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -49,10 +52,20 @@ struct RenderedFrame {
   json record;                        // the frames.jsonl record
 };
 
+// Run-time options of the simulator (binocle-synth flags); the scene file holds the rest.
+struct SimOptions {
+  uint64_t seed = 0;        // noise seed: same seed -> identical images (any thread count)
+  int supersample = 0;      // samples per pixel side (K x K); 0 = the scene's render.supersample
+  bool noise_free = false;  // true: no shot or read noise (exact 8-bit rounding of the radiance)
+  bool validate(std::string* why) const;
+  json to_json() const;
+};
+
 class Simulator {
  public:
   // Throws bad_input naming the file and the offending key.
   static Simulator from_file(const fs::path& scene_yaml, uint64_t seed = 0);
+  static Simulator from_file(const fs::path& scene_yaml, const SimOptions& options);
   Simulator(Simulator&&) noexcept;
   Simulator& operator=(Simulator&&) noexcept;
   ~Simulator();
@@ -66,11 +79,24 @@ class Simulator {
   // Renders frames [0, frames) (frames < 0: the scene's count) into a dataset directory:
   // left/ right/ [left_off/ right_off/] rig.yaml frames.jsonl truth/. Atomic per file.
   void write_dataset(const fs::path& outdir, int frames = -1) const;
+  // As above; `on_frame(frame, record)` runs after each frame is on disk, with the frames.jsonl
+  // record whose paths are relative to outdir.
+  void write_dataset(const fs::path& outdir, int frames,
+                     const std::function<void(const RenderedFrame&, const json& record)>& on_frame) const;
+
+  const std::string& scene_name() const;
+  int supersample() const;
+  double fps() const;
+  // Projects left-camera-frame points (mm) into the raw image of a camera with the simulator's
+  // own distortion model (the one it renders with); camera 0 = left, 1 = right.
+  std::vector<cv::Point2d> project(int camera, const std::vector<cv::Point3d>& points_left) const;
 
  private:
+  struct Impl;
   explicit Simulator(std::unique_ptr<Scene> scene, uint64_t seed);
   std::unique_ptr<Scene> scene_;
   uint64_t seed_ = 0;
+  std::unique_ptr<Impl> impl_;  // ray tables and other precomputed state
 };
 
 }  // namespace binocle::synth

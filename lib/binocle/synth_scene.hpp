@@ -1,0 +1,163 @@
+// Private part of the simulator: the parsed scene description (docs/formats.md#simulator).
+// Not for use outside lib/binocle/synth*.cpp; the public interface is synth.hpp.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/rig.hpp"
+#include "binocle/synth.hpp"
+
+namespace binocle::synth {
+
+enum class MaterialType { texture, plain, stripes, dot, chessboard };
+
+struct Material {
+  std::string name;
+  MaterialType type = MaterialType::texture;
+  double albedo = 0.5;        // mean reflectance, 0..1
+  double contrast = 0.4;      // texture/stripe/dot amplitude, fraction of albedo range
+  double scale_mm = 40;       // texture: cell size of the coarsest octave, mm
+  int octaves = 4;            // texture: number of octaves (each half the size)
+  double period_mm = 20;      // stripes: period, mm
+  double orientation_deg = 0; // stripes: 0 = stripes vary along the surface's first axis
+  bool square = true;         // stripes: square wave (else sinusoidal)
+  double sigma_mm = 5;        // dot: Gaussian radius, mm
+  cv::Vec3d color{1, 1, 1};   // tint (R, G, B) multiplying the albedo
+  uint64_t seed = 0;          // texture seed (derived from the object when 0)
+  // chessboard (set by the chessboard object)
+  int cols = 0, rows = 0;     // inner corners
+  double square_mm = 0, border_mm = 0, black = 0.08, white = 0.9;
+};
+
+// Material class written into truth/<frame>_material.png.
+inline int material_class(MaterialType t) {
+  switch (t) {
+    case MaterialType::texture: return 1;
+    case MaterialType::chessboard: return 1;
+    case MaterialType::plain: return 2;
+    case MaterialType::dot: return 2;
+    case MaterialType::stripes: return 3;
+  }
+  return 0;
+}
+
+enum class ObjectKind { floor, wall, quad, box, door, step, hole, chessboard };
+std::string to_string(ObjectKind k);
+
+struct HoleSpec {
+  double x = 0, z = 0;        // centre on the floor (world X, Z), mm
+  double width = 0, length = 0;  // extent along X and Z, mm
+  double depth = 200;         // bottom at Y = -depth, mm
+};
+
+struct BoardPose {
+  bool random = false;
+  cv::Vec3d rvec{0, 0, 0};     // board -> left camera (radians)
+  cv::Vec3d tvec{0, 0, 500};   // mm
+  double dist_min = 400, dist_max = 1200, tilt_max_deg = 40, margin_px = 20, roll_max_deg = 20;
+};
+
+struct Object {
+  std::string name;
+  ObjectKind kind = ObjectKind::box;
+  int material = -1;                 // index into Scene::materials
+  int material2 = -1;                // door: wall/lintel material; hole: walls/bottom material
+  int material3 = -1;                // door: step material
+  bool camera_frame = false;         // geometry given in the left camera frame instead of the world
+  cv::Vec3d center{0, 0, 0};         // box/quad: centre (world or camera), mm
+  cv::Vec3d size{0, 0, 0};           // box: w h d; quad: w h; step: w, height, depth
+  cv::Vec3d ypr_deg{0, 0, 0};        // yaw, pitch, roll of the object (deg)
+  cv::Vec3d velocity{0, 0, 0};       // mm/s (world or camera frame), constant
+  bool has_path = false;             // path: centre moves linearly to path_to over the scene's frames
+  cv::Vec3d path_to{0, 0, 0};
+  // wall
+  cv::Vec2d from{0, 0}, to{0, 0};    // world X, Z
+  double height = 0, bottom = 0;
+  // floor
+  double floor_y = 0;
+  // door
+  // jamb_left/right: thickness along the door's axis (Z, the depth difference between the
+  // jamb's front and back edges that seed 000 measures); jamb_width: extent across (X).
+  double opening = 800, jamb_left = 20, jamb_right = 20, jamb_width = 40, door_height = 2000;
+  double lintel = 0, wall_width = 0, step_height = 0, step_depth = 60;
+  bool open = true;
+  // hole
+  HoleSpec hole;
+  // chessboard
+  int cols = 9, rows = 6;
+  double square_mm = 25, border_mm = 25;
+  BoardPose board;
+  uint64_t seed = 1;
+  bool moving() const { return has_path || cv::norm(velocity) > 0; }
+};
+
+struct LaserSpec {
+  std::string name;
+  cv::Vec3d origin{0, 0, 0};   // mm, left camera frame
+  double roll_deg = 0;         // fan orientation: 0 = horizontal line (spread along x), 90 = vertical
+  double pan_deg = 0, tilt_deg = 0;  // servo angles (tilt > 0 points down, pan > 0 right)
+  double half_angle_deg = 45;  // fan half angle
+  std::string color = "red";   // red | green | ir
+  cv::Vec3d rgb{1, 0.12, 0.08};
+  double sigma_mm = 1.0;       // Gaussian thickness of the sheet (1 sigma), mm
+  double power = 150;          // peak irradiance in DN on albedo 1 at ref_mm, before falloff
+  double ref_mm = 1000;        // falloff reference: irradiance ~ ref_mm / range
+  bool fixed = false;          // fixed lasers go into rig.yaml laser_planes
+  bool on = true;
+  // scripted sweep (servo lasers): pan/tilt move linearly a -> b -> a with the given period
+  bool sweep = false;
+  cv::Vec2d sweep_pan{0, 0}, sweep_tilt{0, 0};
+  int sweep_period = 8;
+};
+
+struct RigPose {
+  cv::Vec3d position{0, 300, 0};   // left camera in the world, mm
+  cv::Vec3d ypr_deg{0, 0, 0};      // yaw (right +), pitch (down +), roll
+  cv::Vec3d velocity{0, 0, 0};     // mm/s world
+  double yaw_rate_deg_s = 0;
+};
+
+struct SensorSpec {
+  double noise_sigma = 1.0;  // Gaussian read noise, DN
+  double shot_gain = 0.0;    // shot noise variance per DN of signal
+  double ambient = 0.6;      // ambient illumination, 0..1
+  double headlight = 0.3;    // light at the camera, Lambertian, 0..1
+  double exposure = 1.0;     // multiplies the radiance before noise
+};
+
+struct Scene {
+  std::string file;
+  std::string name;
+  int frames = 1;
+  double fps = 30;
+  int supersample = 3;
+  uint64_t scene_seed = 1;
+  Rig rig;
+  SensorSpec sensor;
+  RigPose pose;
+  std::vector<Material> materials;
+  std::vector<Object> objects;
+  std::vector<LaserSpec> lasers;
+};
+
+// Parses and validates a scene file; throws bad_input naming the file and the key.
+Scene parse_scene(const fs::path& path);
+
+// Laser plane n.X = d (left camera frame) of a laser at given servo angles; also returns the
+// central direction and the spread direction of the fan.
+struct LaserGeometry {
+  cv::Vec3d origin, normal, center_dir, spread_dir;
+  double d = 0;
+};
+LaserGeometry laser_geometry(const LaserSpec& l, double pan_deg, double tilt_deg);
+
+// world_from_camera linear part for yaw/pitch/roll (camera x right, y down, z forward; world X
+// right, Y up, Z forward).
+cv::Matx33d camera_axes_in_world(const cv::Vec3d& ypr_deg);
+// Rotation of an object given yaw/pitch/roll (deg) in its frame (world: yaw about Y).
+cv::Matx33d object_rotation(const cv::Vec3d& ypr_deg);
+
+}  // namespace binocle::synth

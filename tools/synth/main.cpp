@@ -1,0 +1,69 @@
+// binocle-synth: renders a scene file into a dataset directory with ground truth.
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "binocle/cli.hpp"
+#include "binocle/error.hpp"
+#include "binocle/synth.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "Render a simulator scene (stereo or mono, lasers on and off) into a dataset directory with\n"
+      "ground truth: rig.yaml, frames.jsonl, left/ right/ [left_off/ right_off/], truth/.\n"
+      "Prints one JSON record per frame on stdout. Scene format: docs/formats.md#simulator.\n\n"
+      "Example:\n"
+      "  $ binocle-synth data/scenes/corridor_door.yaml -o /tmp/door --frames 4 --seed 7\n"
+      "  {\"frame\":\"000000\",\"left\":\"/tmp/door/left/000000.png\",...,\"truth\":\"/tmp/door/truth/000000.json\"}\n",
+      "binocle-synth"};
+  std::string scene, outdir;
+  int frames = -1;
+  binocle::synth::SimOptions opt;
+  bool dump_config = false;
+  app.add_option("scene", scene, "Scene YAML file (data/scenes/*.yaml)")->required();
+  app.add_option("-o,--output", outdir, "Output dataset directory (created)")->required();
+  app.add_option("--frames", frames, "Number of frames (default: the scene's)")->check(CLI::PositiveNumber);
+  app.add_option("--seed", opt.seed, "Noise seed (same seed -> identical images)");
+  app.add_option("--supersample", opt.supersample, "Samples per pixel side, K x K (default: the scene's)")
+      ->check(CLI::Range(1, 16));
+  app.add_flag("--noise-free", opt.noise_free, "No sensor noise (exact rounding of the rendered radiance)");
+  app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
+  binocle::add_common_flags(app);
+
+  return binocle::tool_main(app, argc, argv, [&]() -> int {
+    std::string why;
+    if (!opt.validate(&why)) throw binocle::Error(binocle::ExitCode::usage, why);
+    if (dump_config) {
+      binocle::json j = opt.to_json();
+      j["scene"] = scene;
+      j["output"] = outdir;
+      j["frames"] = frames;
+      std::cout << j.dump(2) << std::endl;
+      return 0;
+    }
+    const auto sim = binocle::synth::Simulator::from_file(scene, opt);
+    const int n = frames > 0 ? frames : sim.frame_count();
+    spdlog::info("rendering {} frame(s) of scene '{}' ({}x{}, {}, supersample {}x{}) into {}", n, sim.scene_name(),
+                 sim.rig().image_size.width, sim.rig().image_size.height, sim.rig().is_stereo() ? "stereo" : "mono",
+                 sim.supersample(), sim.supersample(), outdir);
+    const binocle::fs::path root(outdir);
+    size_t stripe_points = 0;
+    sim.write_dataset(root, n, [&](const binocle::synth::RenderedFrame& f, const binocle::json& rec) {
+      binocle::json out;
+      out["frame"] = f.name;
+      out["t"] = rec["t"];
+      out["left"] = (root / rec["left"].get<std::string>()).string();
+      if (rec.contains("right")) out["right"] = (root / rec["right"].get<std::string>()).string();
+      if (rec.contains("left_off")) out["left_off"] = (root / rec["left_off"].get<std::string>()).string();
+      if (rec.contains("right_off")) out["right_off"] = (root / rec["right_off"].get<std::string>()).string();
+      out["rig"] = (root / "rig.yaml").string();
+      out["truth"] = (root / rec["truth"].get<std::string>()).string();
+      out["lasers"] = rec["lasers"];
+      std::cout << out.dump() << std::endl;
+      for (const auto& s : f.truth["stripes"]) stripe_points += s["points"].size();
+    });
+    spdlog::info("wrote {} frame(s), {} truth stripe point(s) to {}", n, stripe_points, outdir);
+    return 0;
+  });
+}
