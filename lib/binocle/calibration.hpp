@@ -1,0 +1,144 @@
+// Camera calibration (docs/formats.md#binocle-calibrate): board detection over image folders,
+// mono and stereo calibration with outlier-view rejection, rectification, and the report that
+// says how far the result can be trusted (reprojection, epipolar and transfer errors, corner
+// spacing, planarity, coverage, tilts, parameter and depth uncertainty).
+//
+// Units: board geometry is in the unit of Board::square (mm for a real rig; "square units" when
+// the size is unknown, as for the opencv-doc chessboards). T and all lengths follow that unit.
+#pragma once
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/io.hpp"
+#include "binocle/rig.hpp"
+
+namespace binocle {
+class Progress;
+}
+
+namespace binocle::calib {
+
+enum class Pattern { chessboard, charuco, circles };
+std::string to_string(Pattern p);
+Pattern pattern_from_string(const std::string& s);  // throws bad_input
+
+// The calibration target.
+struct Board {
+  Pattern pattern = Pattern::chessboard;
+  int cols = 9;   // chessboard: inner corners per row; circles: circles per row; charuco: squares per row
+  int rows = 6;   // same, per column
+  double square = 1.0;  // square side (chessboard, charuco) or circle spacing, in the rig's length unit (mm)
+  double marker = 0.0;  // charuco: marker side, same unit (0 = 0.7 * square)
+  std::string dict = "DICT_4X4_50";  // charuco: ArUco dictionary name
+
+  // Board-frame points (z = 0) of every detectable feature, indexed by feature id.
+  std::vector<cv::Point3f> object_points() const;
+  bool validate(std::string* why) const;
+  json to_json() const;
+};
+
+struct DetectOptions {
+  bool sector_based = false;  // chessboard: cv::findChessboardCornersSB (slower, ~0.4 s per VGA image)
+  // chessboard: sub-pixel window half-size = this fraction of the smallest adjacent corner
+  // distance in the image (px), clamped to [3, 11]. Keeps the window inside one square, where the
+  // two edges through the corner are straight even under lens distortion and blur.
+  double subpix_window_fraction = 0.35;
+  int threads = 0;  // detection threads; 0 = hardware concurrency
+  bool validate(std::string* why) const;
+  json to_json() const;
+};
+
+// The board found (or not) in one image.
+struct Detection {
+  fs::path file;
+  cv::Size image_size;  // 0x0 when unreadable
+  bool found = false;
+  std::string problem;  // why it is unusable: "unreadable: ...", "no board found"
+  std::vector<cv::Point2f> points;  // image points, px
+  std::vector<int> ids;             // feature id of each point (index into Board::object_points())
+};
+
+Detection detect_board(const cv::Mat& image, const Board& board, const DetectOptions& options);
+// Reads and detects every file in parallel; unreadable files become detections with a problem.
+std::vector<Detection> detect_all(const std::vector<fs::path>& files, const Board& board,
+                                  const DetectOptions& options, Progress* progress = nullptr);
+
+struct CalibrateOptions {
+  Board board;
+  DetectOptions detect;
+  DistortionModel model = DistortionModel::plumb_bob;  // plumb_bob: k1 k2 p1 p2 k3
+  // Outlier views: a view whose RMS reprojection error (px) exceeds
+  // max(median + outlier_k * 1.4826 * MAD, outlier_floor_ratio * median) is dropped and the
+  // calibration repeated, for at most outlier_rounds rounds. outlier_k <= 0 disables rejection.
+  double outlier_k = 3.0;
+  double outlier_floor_ratio = 1.5;
+  int outlier_rounds = 3;
+  int min_views = 3;          // fewer usable views -> job_failed
+  double alpha = 0.0;         // rectification: 0 = only valid pixels, 1 = all pixels
+  cv::Size coverage_grid{8, 6};  // cells over the image for the coverage fraction
+  double coverage_warn = 0.6;    // warn when fewer cells than this fraction hold corners
+  double tilt_warn_deg = 20.0;   // warn when the largest board tilt is below this
+  // Distances (length unit) for the depth-uncertainty table; empty = 10, 20, 50, 100 baselines.
+  std::vector<double> depth_distances;
+  // Pair names (left file stem with "left"/"L" removed, e.g. "03" for left03.jpg, or the stem
+  // itself) held out of the calibration and evaluated afterwards.
+  std::vector<std::string> hold_out;
+  bool validate(std::string* why) const;
+  json to_json() const;
+};
+
+// A view ready for calibration: board points and the image points of one or both cameras.
+struct View {
+  std::string name;
+  std::vector<cv::Point3f> object;
+  std::vector<cv::Point2f> left, right;  // right empty for mono
+};
+
+// The pair name used in reports and hold-out lists.
+std::string pair_name(const fs::path& left_file);
+
+// Builds stereo views from paired detections (common feature ids; right ordering made
+// consistent with the left). Pairs missing the board on either side are skipped.
+std::vector<View> stereo_views(const std::vector<std::pair<Detection, Detection>>& pairs, const Board& board);
+std::vector<View> mono_views(const std::vector<Detection>& detections, const Board& board);
+
+struct Result {
+  Rig rig;
+  json report;       // "binocle.calibration/1" (without meta; the tool adds it)
+  cv::Mat coverage;  // BGR picture of the corner coverage (left | right)
+  std::vector<std::string> warnings;
+};
+
+// Calibrates from views. Throws job_failed when fewer than min_views remain or OpenCV fails.
+Result calibrate_mono(const std::vector<View>& views, cv::Size image_size, const CalibrateOptions& options);
+Result calibrate_stereo(const std::vector<View>& views, cv::Size image_size, const CalibrateOptions& options);
+
+// Accuracy of a rectified stereo rig on views (held-out or calibration views).
+struct StereoEvaluation {
+  int views = 0, points = 0;
+  double epipolar_rms_px = 0, epipolar_mean_px = 0, epipolar_max_px = 0;  // |dy| after rectification
+  double transfer_rms_px = 0;  // left-image board pose -> R,T -> right image, vs detected right points
+  double spacing_mean = 0;     // mean triangulated adjacent-corner distance (length unit)
+  double spacing_error_pct = 0;  // (spacing_mean / square - 1) * 100
+  double spacing_rms_pct = 0;    // RMS of the per-edge relative errors, %
+  double planarity_rms = 0;      // RMS distance of triangulated corners to their best plane (length unit)
+  json to_json() const;
+};
+StereoEvaluation evaluate_stereo(const Rig& rig, const std::vector<View>& views, const Board& board);
+
+// The whole job of `binocle-calibrate stereo|mono` on image lists: detection, pairing checks,
+// hold-out split, calibration, evaluation. Throws bad_input for empty/unpaired/mixed-size inputs
+// or when no board is found anywhere; job_failed when calibration cannot succeed.
+Result run_stereo(const std::vector<fs::path>& left, const std::vector<fs::path>& right,
+                  const CalibrateOptions& options, Progress* progress = nullptr);
+Result run_mono(const std::vector<fs::path>& images, const CalibrateOptions& options,
+                Progress* progress = nullptr);
+
+// ROS camera_info YAML of one camera of a rig (right = false: left). Lengths in P are divided
+// by 1000 (mm -> m), as ROS expects metres.
+std::string ros_camera_info(const Rig& rig, bool right, const std::string& camera_name);
+
+}  // namespace binocle::calib

@@ -1,0 +1,145 @@
+// binocle-calibrate: mono and stereo calibration from folders of board images.
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "binocle/calibration.hpp"
+#include "binocle/cli.hpp"
+#include "binocle/dataset.hpp"
+#include "binocle/error.hpp"
+
+using namespace binocle;
+
+namespace {
+
+struct Args {
+  std::string left, right, images, output, report = "-", coverage, export_ros;
+  std::string pattern = "chessboard", model = "plumb_bob", hold_out;
+  bool dump_config = false;
+};
+
+void add_board_flags(CLI::App* sub, Args& a, calib::CalibrateOptions& o) {
+  sub->add_option("--pattern", a.pattern, "Board: chessboard, charuco or circles (symmetric grid)")
+      ->check(CLI::IsMember({"chessboard", "charuco", "circles"}));
+  sub->add_option("--cols", o.board.cols, "Inner corners per row (charuco: squares per row)")->required();
+  sub->add_option("--rows", o.board.rows, "Inner corners per column (charuco: squares per column)")->required();
+  sub->add_option("--square", o.board.square, "Square side (or circle spacing), mm; 1 = square units")->required();
+  sub->add_option("--marker", o.board.marker, "ChArUco marker side, mm (default 0.7 * square)");
+  sub->add_option("--dict", o.board.dict, "ChArUco ArUco dictionary, e.g. DICT_4X4_50");
+  sub->add_option("--model", a.model, "Distortion model: plumb_bob (5 coefficients), rational, fisheye")
+      ->check(CLI::IsMember({"plumb_bob", "rational", "fisheye"}));
+  sub->add_flag("--sector-based", o.detect.sector_based, "Chessboard: use the sector-based detector (slower)");
+  sub->add_option("--threads", o.detect.threads, "Detection threads (0 = all cores)");
+  sub->add_option("--outlier-k", o.outlier_k, "Reject views with RMS > median + k*1.4826*MAD (0 = keep all)");
+  sub->add_option("--min-views", o.min_views, "Fewest usable views (exit 4 below)");
+  sub->add_option("--hold-out", a.hold_out, "Comma-separated pair names held out and evaluated (e.g. 03,08,13)");
+  sub->add_option("-o,--output", a.output, "Output rig YAML")->required();
+  sub->add_option("--report", a.report, "Report JSON file ('-' = stdout, the default)");
+  sub->add_option("--coverage", a.coverage, "Coverage picture (PNG) of the corners over the image");
+  sub->add_flag("--dump-config", a.dump_config, "Print the effective options as JSON and exit");
+}
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  std::string cur;
+  for (char c : s + ",") {
+    if (c == ',') {
+      if (!cur.empty()) out.push_back(cur);
+      cur.clear();
+    } else if (c != ' ') {
+      cur += c;
+    }
+  }
+  return out;
+}
+
+void log_summary(const json& r) {
+  spdlog::info("RMS reprojection error {:.3f} px over {} views ({} rejected)", r.value("rms_px", 0.0),
+               r["per_view"].size(), r["rejected_views"].size());
+  if (r.contains("calibration_views")) {
+    const json& c = r["calibration_views"];
+    spdlog::info("calibration views: epipolar {:.3f} px RMS, transfer {:.3f} px RMS, corner spacing {:+.3f} %",
+                 c["epipolar_rms_px"].get<double>(), c["transfer_rms_px"].get<double>(),
+                 c["spacing_error_pct"].get<double>());
+  }
+  if (r.contains("held_out")) {
+    const json& h = r["held_out"];
+    spdlog::info("held-out views ({}): epipolar {:.3f} px RMS ({:.3f} mean), transfer {:.3f} px RMS, corner "
+                 "spacing {:+.3f} %",
+                 h["views"].get<int>(), h["epipolar_rms_px"].get<double>(), h["epipolar_mean_px"].get<double>(),
+                 h["transfer_rms_px"].get<double>(), h["spacing_error_pct"].get<double>());
+  }
+  if (r.contains("uncertainty") && r["uncertainty"].contains("depth"))
+    for (const auto& d : r["uncertainty"]["depth"])
+      spdlog::info("depth uncertainty from calibration at {:.4g}: {:.3g} ({:.3f} %)", d["distance"].get<double>(),
+                   d["sigma"].get<double>(), d["sigma_pct"].get<double>());
+  for (const auto& w : r["warnings"]) spdlog::warn("{}", w.get<std::string>());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "Calibrates one camera or a stereo pair from images of a board and writes a rig YAML with\n"
+      "the rectification, plus a JSON report (docs/formats.md#binocle-calibrate).\n\n"
+      "Example (the opencv-doc chessboards, 9x6 inner corners, square size unknown):\n"
+      "  D=/usr/share/doc/opencv-doc/examples/data\n"
+      "  binocle-calibrate stereo --left \"$D/left??.jpg\" --right \"$D/right??.jpg\" \\\n"
+      "      --cols 9 --rows 6 --square 1 --hold-out 03,08,13 -o rig.yaml --report report.json\n"
+      "  binocle-calibrate mono --images \"$D/left??.jpg\" --cols 9 --rows 6 --square 1 -o cam.yaml",
+      "binocle-calibrate"};
+  add_common_flags(app);
+  app.require_subcommand(1);
+  Args a;
+  calib::CalibrateOptions o;
+  CLI::App* stereo = app.add_subcommand("stereo", "Calibrate a stereo pair (left/right images paired by name)");
+  stereo->add_option("--left", a.left, "Left images: a directory or a glob")->required();
+  stereo->add_option("--right", a.right, "Right images: a directory or a glob")->required();
+  stereo->add_option("--alpha", o.alpha, "Rectification: 0 = only valid pixels, 1 = all pixels");
+  stereo->add_option("--export-ros", a.export_ros, "Also write left.yaml/right.yaml (ROS camera_info) here");
+  add_board_flags(stereo, a, o);
+  CLI::App* mono = app.add_subcommand("mono", "Calibrate one camera");
+  mono->add_option("--images", a.images, "Images: a directory or a glob")->required();
+  add_board_flags(mono, a, o);
+
+  return tool_main(app, argc, argv, [&] {
+    o.board.pattern = calib::pattern_from_string(a.pattern);
+    o.model = distortion_model_from_string(a.model);
+    o.hold_out = split(a.hold_out);
+    std::string why;
+    if (!o.validate(&why)) throw Error(ExitCode::usage, "invalid option: " + why);
+    if (a.dump_config) {
+      std::cout << o.to_json().dump(2) << "\n";
+      return 0;
+    }
+    const bool is_stereo = stereo->parsed();
+    calib::Result res;
+    std::vector<std::string> inputs;
+    if (is_stereo) {
+      const auto left = list_images(a.left), right = list_images(a.right);
+      for (const auto& p : left) inputs.push_back(p.string());
+      for (const auto& p : right) inputs.push_back(p.string());
+      Progress progress("detecting", left.size() + right.size());
+      res = calib::run_stereo(left, right, o, &progress);
+    } else {
+      const auto images = list_images(a.images);
+      for (const auto& p : images) inputs.push_back(p.string());
+      Progress progress("detecting", images.size());
+      res = calib::run_mono(images, o, &progress);
+    }
+    res.report["meta"] = meta_json(inputs);
+    res.report["rig"] = a.output;
+    log_summary(res.report);
+    save_rig(a.output, res.rig, provenance().to_line());
+    if (!a.coverage.empty()) write_image(a.coverage, res.coverage);
+    if (!a.export_ros.empty()) {
+      fs::create_directories(a.export_ros);
+      write_text_atomically(fs::path(a.export_ros) / "left.yaml", calib::ros_camera_info(res.rig, false, "left"));
+      write_text_atomically(fs::path(a.export_ros) / "right.yaml", calib::ros_camera_info(res.rig, true, "right"));
+    }
+    write_json(a.report, res.report);
+    spdlog::info("wrote {}", a.output);
+    return 0;
+  });
+}
