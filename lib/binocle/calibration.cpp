@@ -140,6 +140,14 @@ MonoFit fit_mono(const std::vector<View>& views, bool right, cv::Size size, Dist
       f.rms = cv::calibrateCamera(obj, img, size, K, D, f.rvecs, f.tvecs, f.std_intrinsics, std_ext, pve,
                                   calib_flags(model), cv::TermCriteria(3, 100, DBL_EPSILON));
       for (int i = 0; i < pve.rows; ++i) f.per_view.push_back(pve.at<double>(i));
+      // OpenCV 4.6 estimates the residual variance as sum|e|^2 / (points - parameters), counting
+      // each point once although it gives two residuals: the deviations come out ~sqrt(2) too
+      // large (checked against the seed-to-seed spread of synthetic calibrations). Correct it.
+      size_t points = 0;
+      for (const auto& v : img) points += v.size();
+      const double params = double(cv::countNonZero(f.std_intrinsics)) + 6.0 * double(img.size());
+      const double n = double(points);
+      if (2 * n > params && n > params) f.std_intrinsics *= std::sqrt((n - params) / (2 * n - params));
     }
   } catch (const cv::Exception& e) {
     throw_job_failed(std::string("calibration of the ") + (right ? "right" : "left") +
@@ -317,11 +325,11 @@ json tilt_json(const std::vector<double>& t) {
 }
 
 // Intrinsic standard deviations as a JSON object (plumb_bob/rational order).
-json intrinsics_std_json(const cv::Mat& s) {
+json intrinsics_std_json(const cv::Mat& s, int n_dist) {
   if (s.empty()) return nullptr;
   const double* d = s.ptr<double>();
   json dist = json::array();
-  for (int i = 4; i < int(s.total()) && i < 18; ++i) dist.push_back(d[i]);
+  for (int i = 4; i < int(s.total()) && i < 4 + n_dist; ++i) dist.push_back(d[i]);
   return {{"fx_px", d[0]}, {"fy_px", d[1]}, {"cx_px", d[2]}, {"cy_px", d[3]}, {"distortion", dist}};
 }
 
@@ -541,7 +549,7 @@ Detection detect_board(const cv::Mat& image, const Board& board, const DetectOpt
     if (o.sector_based) {
       ok = cv::findChessboardCornersSB(gray, ps, c, cv::CALIB_CB_ACCURACY | cv::CALIB_CB_NORMALIZE_IMAGE);
     } else {
-      ok = cv::findChessboardCorners(gray, ps, c, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
+      ok = cv::findChessboardCorners(gray, ps, c, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK);
       if (ok) {
         const int w = std::clamp(int(min_adjacent_px(c, board.cols, board.rows) * o.subpix_window_fraction), 3, 11);
         cv::cornerSubPix(gray, c, cv::Size(w, w), cv::Size(-1, -1),
@@ -782,7 +790,7 @@ Result calibrate_mono(const std::vector<View>& views_in, cv::Size size, const Ca
   const auto tilts = tilts_deg(f.rvecs);
   rep["coverage"] = {{"grid", {o.coverage_grid.width, o.coverage_grid.height}}, {"fraction", cov.fraction}};
   rep["tilt"] = tilt_json(tilts);
-  rep["uncertainty"] = {{"camera", intrinsics_std_json(f.std_intrinsics)}};
+  rep["uncertainty"] = {{"camera", intrinsics_std_json(f.std_intrinsics, int(f.cam.D.total()))}};
   if (cov.fraction < o.coverage_warn)
     res.warnings.push_back("corners cover only " + std::to_string(int(cov.fraction * 100)) +
                            "% of the image grid: show the board near the edges and corners");
@@ -845,9 +853,10 @@ Result calibrate_stereo(const std::vector<View>& views_in, cv::Size size, const 
 
   // Uncertainty: intrinsics from the mono fits' Jacobians, extrinsics from the stereo residuals.
   const ExtrinsicStd es = extrinsic_std(rig, views);
-  json unc = {{"left", intrinsics_std_json(f.left.std_intrinsics)},
-              {"right", intrinsics_std_json(f.right.std_intrinsics)},
-              {"note", "1-sigma; intrinsics from each camera's calibration, extrinsics conditional on them"}};
+  json unc = {{"left", intrinsics_std_json(f.left.std_intrinsics, int(rig.left.D.total()))},
+              {"right", intrinsics_std_json(f.right.std_intrinsics, int(rig.right->D.total()))},
+              {"note", "1-sigma; intrinsics from each camera's calibration, extrinsics conditional on them; depth sigma "
+                        "treats f, baseline, cx1, cx2 and the rotation about y as independent (an upper bound)"}};
   if (es.ok) {
     unc["extrinsics"] = {{"rvec_deg", {es.rot_rad[0] * kDeg, es.rot_rad[1] * kDeg, es.rot_rad[2] * kDeg}},
                          {"T", {es.t[0], es.t[1], es.t[2]}}};
@@ -926,8 +935,6 @@ Result run_stereo(const std::vector<fs::path>& left, const std::vector<fs::path>
   }
   const auto det = detect_all(files, o.board, o.detect, progress);
   const cv::Size size = common_size(det);
-  json skipped = json::array();
-  warn_skipped(det, skipped);
   int readable = 0, found = 0;
   for (const auto& d : det) {
     readable += d.image_size.area() > 0;
@@ -938,6 +945,8 @@ Result run_stereo(const std::vector<fs::path>& left, const std::vector<fs::path>
     throw_bad_input(left.front().parent_path().string(),
                     "no " + to_string(o.board.pattern) + " of " + std::to_string(o.board.cols) + "x" +
                         std::to_string(o.board.rows) + " found in any image (check --cols/--rows: inner corners)");
+  json skipped = json::array();
+  warn_skipped(det, skipped);
   std::vector<std::pair<Detection, Detection>> cal, hold;
   int pairs_without_board = 0;
   for (size_t i = 0; i < pairs.size(); ++i) {
@@ -976,8 +985,6 @@ Result run_mono(const std::vector<fs::path>& images, const CalibrateOptions& o, 
   if (!o.validate(&why)) throw Error(ExitCode::usage, "invalid options: " + why);
   const auto det = detect_all(images, o.board, o.detect, progress);
   const cv::Size size = common_size(det);
-  json skipped = json::array();
-  warn_skipped(det, skipped);
   int readable = 0, found = 0;
   for (const auto& d : det) {
     readable += d.image_size.area() > 0;
@@ -988,6 +995,8 @@ Result run_mono(const std::vector<fs::path>& images, const CalibrateOptions& o, 
     throw_bad_input(images.front().parent_path().string(),
                     "no " + to_string(o.board.pattern) + " of " + std::to_string(o.board.cols) + "x" +
                         std::to_string(o.board.rows) + " found in any image (check --cols/--rows: inner corners)");
+  json skipped = json::array();
+  warn_skipped(det, skipped);
   std::vector<Detection> cal;
   for (const auto& d : det)
     if (d.found && !held_out(pair_name(d.file), d.file.stem().string(), o.hold_out)) cal.push_back(d);
