@@ -1,0 +1,471 @@
+#include "binocle/disparity.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ximgproc.hpp>
+
+#include "binocle/error.hpp"
+
+namespace binocle {
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+cv::Mat to_grey(const cv::Mat& image) {
+  if (image.channels() == 1) return image;
+  cv::Mat g;
+  cv::cvtColor(image, g, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  return g;
+}
+
+// OpenCV's ×16 fixed point (CV_16S, < 0 = invalid) -> px with +inf invalid.
+cv::Mat from_fixed16(const cv::Mat& fixed) {
+  cv::Mat out(fixed.size(), CV_32F);
+  for (int y = 0; y < fixed.rows; ++y) {
+    const int16_t* s = fixed.ptr<int16_t>(y);
+    float* d = out.ptr<float>(y);
+    for (int x = 0; x < fixed.cols; ++x) d[x] = s[x] < 0 ? kInf : float(s[x]) / 16.0f;
+  }
+  return out;
+}
+
+cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& o) {
+  const int pad = o.left_margin ? o.max_disp : 0;
+  cv::Mat l = left, r = right;
+  if (pad > 0) {
+    cv::copyMakeBorder(left, l, 0, 0, pad, 0, cv::BORDER_REPLICATE);
+    cv::copyMakeBorder(right, r, 0, 0, pad, 0, cv::BORDER_REPLICATE);
+  }
+  cv::Mat fixed;
+  if (o.method == DisparityMethod::bm) {
+    auto bm = cv::StereoBM::create(o.max_disp, o.block_size);
+    bm->setPreFilterCap(31);
+    bm->setTextureThreshold(10);
+    bm->setUniquenessRatio(o.uniqueness);
+    bm->setSpeckleWindowSize(o.speckle_window);
+    bm->setSpeckleRange(int(std::lround(o.speckle_range * 16)));
+    bm->setDisp12MaxDiff(o.lr_check ? o.lr_max_diff : -1);
+    bm->compute(l, r, fixed);
+  } else {
+    auto sgbm = cv::StereoSGBM::create(0, o.max_disp, o.block_size, o.p1, o.p2, o.lr_check ? o.lr_max_diff : -1,
+                                       63, o.uniqueness, o.speckle_window, int(std::lround(o.speckle_range)),
+                                       cv::StereoSGBM::MODE_SGBM_3WAY);
+    sgbm->compute(l, r, fixed);
+  }
+  return from_fixed16(fixed(cv::Rect(pad, 0, left.cols, left.rows)));
+}
+
+// Invalidates connected regions (4-neighbours within speckle_range px) smaller than window px.
+void remove_speckles(cv::Mat& disp, int window, double range) {
+  if (window <= 0) return;
+  cv::Mat fixed(disp.size(), CV_16S);
+  for (int y = 0; y < disp.rows; ++y) {
+    const float* d = disp.ptr<float>(y);
+    int16_t* f = fixed.ptr<int16_t>(y);
+    for (int x = 0; x < disp.cols; ++x) f[x] = std::isfinite(d[x]) ? int16_t(std::lround(d[x] * 16)) : int16_t(-16);
+  }
+  cv::filterSpeckles(fixed, -16, window, int(std::lround(range * 16)));
+  for (int y = 0; y < disp.rows; ++y) {
+    float* d = disp.ptr<float>(y);
+    const int16_t* f = fixed.ptr<int16_t>(y);
+    for (int x = 0; x < disp.cols; ++x)
+      if (f[x] == -16) d[x] = kInf;
+  }
+}
+
+// 3×3 median over the valid neighbours of each valid pixel (invalid stays invalid).
+cv::Mat median_valid(const cv::Mat& disp) {
+  cv::Mat out = disp.clone();
+  cv::parallel_for_(cv::Range(1, std::max(1, disp.rows - 1)), [&](const cv::Range& r) {
+    float v[9];
+    for (int y = r.start; y < r.end; ++y) {
+      const float* rows[3] = {disp.ptr<float>(y - 1), disp.ptr<float>(y), disp.ptr<float>(y + 1)};
+      float* o = out.ptr<float>(y);
+      for (int x = 1; x + 1 < disp.cols; ++x) {
+        if (!std::isfinite(rows[1][x])) continue;
+        int n = 0;
+        for (const float* row : rows)
+          for (int dx = -1; dx <= 1; ++dx)
+            if (std::isfinite(row[x + dx])) v[n++] = row[x + dx];
+        std::nth_element(v, v + n / 2, v + n);
+        o[x] = v[n / 2];
+      }
+    }
+  });
+  return out;
+}
+
+// Edge-aware post-filter: weighted median guided by the left image, on valid pixels only.
+cv::Mat edge_filter(const cv::Mat& disp, const cv::Mat& guide_grey) {
+  cv::Mat finite = disp.clone();
+  cv::Mat mask = (disp == disp) & (disp < kInf);  // finite
+  finite.setTo(0, ~mask);
+  cv::Mat filtered;
+  cv::ximgproc::weightedMedianFilter(guide_grey, finite, filtered, 3, 25.5f, cv::ximgproc::WMF_EXP, mask);
+  filtered.setTo(kInf, ~mask);
+  return filtered;
+}
+
+DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& o) {
+  DisparityResult r;
+  const cv::Mat lg = to_grey(left), rg = to_grey(right);
+  if (o.method == DisparityMethod::census_sgm) {
+    detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
+    if (o.median) r.disparity = median_valid(r.disparity);
+    remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
+  } else {
+    r.disparity = opencv_match(lg, rg, o);
+    r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
+  }
+  if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
+  return r;
+}
+
+const char* method_names[] = {"bm", "sgbm", "census-sgm"};
+const char* subpixel_names[] = {"none", "parabola", "equiangular"};
+
+}  // namespace
+
+std::string to_string(DisparityMethod m) { return method_names[int(m)]; }
+DisparityMethod disparity_method_from_string(const std::string& s) {
+  for (int i = 0; i < 3; ++i)
+    if (s == method_names[i]) return DisparityMethod(i);
+  throw_bad_input("", "unknown disparity method '" + s + "' (bm, sgbm, census-sgm)");
+}
+std::string to_string(Subpixel s) { return subpixel_names[int(s)]; }
+Subpixel subpixel_from_string(const std::string& s) {
+  for (int i = 0; i < 3; ++i)
+    if (s == subpixel_names[i]) return Subpixel(i);
+  throw_bad_input("", "unknown sub-pixel method '" + s + "' (none, parabola, equiangular)");
+}
+
+DisparityOptions DisparityOptions::resolved() const {
+  DisparityOptions o = *this;
+  switch (method) {
+    case DisparityMethod::bm:
+      if (o.block_size == 0) o.block_size = 15;
+      if (o.uniqueness == 0) o.uniqueness = 15;
+      break;
+    case DisparityMethod::sgbm:
+      if (o.block_size == 0) o.block_size = 5;
+      if (o.p1 == 0) o.p1 = 8 * o.block_size * o.block_size;
+      if (o.p2 == 0) o.p2 = 32 * o.block_size * o.block_size;
+      if (o.uniqueness == 0) o.uniqueness = 5;
+      break;
+    case DisparityMethod::census_sgm:
+      if (o.p1 == 0) o.p1 = 10;
+      if (o.p2 == 0) o.p2 = 120;
+      if (o.uniqueness == 0) o.uniqueness = 5;
+      break;
+  }
+  return o;
+}
+
+bool DisparityOptions::validate(std::string* why) const {
+  auto fail = [&](const std::string& s) {
+    if (why) *why = s;
+    return false;
+  };
+  const DisparityOptions o = resolved();
+  const std::string m = to_string(method);
+  if (max_disp <= 0 || max_disp % 16 != 0)
+    return fail("max_disp " + std::to_string(max_disp) + " is not a positive multiple of 16 (method " + m + ")");
+  if (downscale < 0 || downscale > 3) return fail("downscale must be 0..3 (pyrDown levels)");
+  if ((max_disp >> downscale) % 16 != 0 || (max_disp >> downscale) == 0)
+    return fail("max_disp " + std::to_string(max_disp) + " / 2^downscale is not a multiple of 16 (use a multiple of " +
+                std::to_string(16 << downscale) + ")");
+  if (method == DisparityMethod::bm) {
+    if (o.block_size < 5 || o.block_size > 255 || o.block_size % 2 == 0)
+      return fail("block_size must be odd in 5..255 for bm");
+  } else if (method == DisparityMethod::sgbm) {
+    if (o.block_size < 1 || o.block_size > 31 || o.block_size % 2 == 0)
+      return fail("block_size must be odd in 1..31 for sgbm");
+    if (o.p2 <= o.p1) return fail("p2 must be larger than p1 for sgbm");
+  } else {
+    if (max_disp > 512) return fail("max_disp must be at most 512 for census-sgm");
+    if (o.p1 < 0 || o.p2 < o.p1 || o.p2 > 8000) return fail("census-sgm needs 0 <= p1 <= p2 <= 8000");
+    if (paths != 4 && paths != 8) return fail("paths must be 4 or 8");
+  }
+  if (o.uniqueness < 0 || o.uniqueness > 100) return fail("uniqueness must be a percentage 0..100");
+  if (lr_max_diff < 0) return fail("lr_max_diff must be >= 0");
+  if (speckle_window < 0 || speckle_range < 0) return fail("speckle_window and speckle_range must be >= 0");
+  if (min_confidence < 0 || min_confidence > 1) return fail("min_confidence must be in 0..1");
+  if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
+  if (threads < 0) return fail("threads must be >= 0");
+  if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0) return fail("roi must be x,y,width,height >= 0");
+  return true;
+}
+
+json DisparityOptions::to_json() const {
+  return json{{"method", to_string(method)},
+              {"max_disp", max_disp},
+              {"block_size", block_size},
+              {"p1", p1},
+              {"p2", p2},
+              {"p2_gradient", p2_gradient},
+              {"paths", paths},
+              {"uniqueness", uniqueness},
+              {"lr_check", lr_check},
+              {"lr_max_diff", lr_max_diff},
+              {"subpixel", to_string(subpixel)},
+              {"speckle_window", speckle_window},
+              {"speckle_range", speckle_range},
+              {"median", median},
+              {"edge_filter", edge_filter},
+              {"min_confidence", min_confidence},
+              {"downscale", downscale},
+              {"roi", {roi.x, roi.y, roi.width, roi.height}},
+              {"left_margin", left_margin},
+              {"threads", threads}};
+}
+
+DisparityOptions DisparityOptions::from_json(const json& j, const std::string& name) {
+  DisparityOptions o;
+  if (!j.is_object()) throw_bad_input(name, "disparity options must be a JSON object");
+  try {
+    for (const auto& [key, v] : j.items()) {
+      if (key == "method") o.method = disparity_method_from_string(v.get<std::string>());
+      else if (key == "max_disp") o.max_disp = v.get<int>();
+      else if (key == "block_size") o.block_size = v.get<int>();
+      else if (key == "p1") o.p1 = v.get<int>();
+      else if (key == "p2") o.p2 = v.get<int>();
+      else if (key == "p2_gradient") o.p2_gradient = v.get<int>();
+      else if (key == "paths") o.paths = v.get<int>();
+      else if (key == "uniqueness") o.uniqueness = v.get<int>();
+      else if (key == "lr_check") o.lr_check = v.get<bool>();
+      else if (key == "lr_max_diff") o.lr_max_diff = v.get<int>();
+      else if (key == "subpixel") o.subpixel = subpixel_from_string(v.get<std::string>());
+      else if (key == "speckle_window") o.speckle_window = v.get<int>();
+      else if (key == "speckle_range") o.speckle_range = v.get<double>();
+      else if (key == "median") o.median = v.get<bool>();
+      else if (key == "edge_filter") o.edge_filter = v.get<bool>();
+      else if (key == "min_confidence") o.min_confidence = v.get<double>();
+      else if (key == "downscale") o.downscale = v.get<int>();
+      else if (key == "roi") {
+        const auto a = v.get<std::vector<int>>();
+        if (a.size() != 4) throw_bad_input(name, "roi must be [x, y, width, height]");
+        o.roi = cv::Rect(a[0], a[1], a[2], a[3]);
+      } else if (key == "left_margin") o.left_margin = v.get<bool>();
+      else if (key == "threads") o.threads = v.get<int>();
+      else throw_bad_input(name, "unknown disparity option '" + key + "'");
+    }
+  } catch (const json::exception& e) {
+    throw_bad_input(name, std::string("bad disparity option value: ") + e.what());
+  }
+  return o;
+}
+
+DisparityOptions realtime_preset() {
+  DisparityOptions o;
+  o.method = DisparityMethod::census_sgm;
+  o.paths = 4;
+  o.downscale = 1;
+  o.median = false;
+  return o;
+}
+
+DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options) {
+  std::string why;
+  if (!options.validate(&why)) throw_bad_input("", why);
+  if (left.empty() || right.empty()) throw_bad_input("", "empty image");
+  if (left.size() != right.size())
+    throw_bad_input("", "left is " + std::to_string(left.cols) + "x" + std::to_string(left.rows) + " but right is " +
+                            std::to_string(right.cols) + "x" + std::to_string(right.rows));
+  if (left.depth() != CV_8U || right.depth() != CV_8U) throw_bad_input("", "images must be 8-bit");
+  const DisparityOptions o = options.resolved();
+  const auto t0 = std::chrono::steady_clock::now();
+
+  // ROI: the left rectangle plus max_disp columns of the right image to its left.
+  cv::Rect roi = o.roi.area() > 0 ? o.roi : cv::Rect(0, 0, left.cols, left.rows);
+  roi &= cv::Rect(0, 0, left.cols, left.rows);
+  if (roi.area() == 0) throw_bad_input("", "roi is outside the image");
+  const int x0 = std::max(0, roi.x - o.max_disp);
+  const cv::Rect work(x0, roi.y, roi.x + roi.width - x0, roi.height);
+  cv::Mat l = left(work), r = right(work);
+
+  DisparityOptions so = o;
+  const int f = 1 << o.downscale;
+  for (int i = 0; i < o.downscale; ++i) {
+    cv::pyrDown(l, l);
+    cv::pyrDown(r, r);
+  }
+  so.max_disp = o.max_disp / f;
+  so.speckle_window = o.speckle_window / (f * f);
+  so.speckle_range = o.speckle_range / f;
+  if (l.cols < 8 || l.rows < 8) throw_bad_input("", "image (or roi) too small for matching");
+  DisparityResult small = match_full(l, r, so);
+  if (f > 1) {
+    small.disparity *= float(f);  // inf stays inf
+    cv::resize(small.disparity, small.disparity, work.size(), 0, 0, cv::INTER_NEAREST);
+    cv::resize(small.confidence, small.confidence, work.size(), 0, 0, cv::INTER_NEAREST);
+  }
+  if (o.min_confidence > 0) small.disparity.setTo(kInf, small.confidence < o.min_confidence);
+
+  DisparityResult res;
+  res.disparity = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
+  res.confidence = cv::Mat(left.size(), CV_32F, cv::Scalar(0));
+  const cv::Rect inner(roi.x - x0, 0, roi.width, roi.height);
+  small.disparity(inner).copyTo(res.disparity(roi));
+  small.confidence(inner).copyTo(res.confidence(roi));
+  long long valid = 0;
+  for (int y = 0; y < res.disparity.rows; ++y) {
+    float* d = res.disparity.ptr<float>(y);
+    float* c = res.confidence.ptr<float>(y);
+    for (int x = 0; x < res.disparity.cols; ++x) {
+      if (std::isfinite(d[x])) ++valid;
+      else c[x] = 0;
+    }
+  }
+  res.valid_fraction = double(valid) / double(left.total());
+  res.time_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+cv::Mat depth_from_disparity(const cv::Mat& disparity, const Rig& rig) {
+  if (!rig.has_rectification()) throw_bad_input("", "rig has no rectification (P1, P2, Q)");
+  const double f = rig.Q.at<double>(2, 3), a = rig.Q.at<double>(3, 2), b = rig.Q.at<double>(3, 3);
+  cv::Mat depth(disparity.size(), CV_32F);
+  for (int y = 0; y < disparity.rows; ++y) {
+    const float* d = disparity.ptr<float>(y);
+    float* z = depth.ptr<float>(y);
+    for (int x = 0; x < disparity.cols; ++x) {
+      const double w = a * d[x] + b;
+      z[x] = (std::isfinite(d[x]) && w > 0) ? float(f / w) : kInf;
+    }
+  }
+  return depth;
+}
+
+PointCloud point_cloud_from_disparity(const cv::Mat& disparity, const cv::Mat& left_bgr, const Rig& rig,
+                                      double max_depth_mm) {
+  if (!rig.has_rectification()) throw_bad_input("", "rig has no rectification (P1, P2, Q)");
+  cv::Matx44d Q;
+  rig.Q.convertTo(cv::Mat(4, 4, CV_64F, Q.val), CV_64F);
+  cv::Mat colour = left_bgr;
+  if (!colour.empty() && colour.channels() == 1) cv::cvtColor(left_bgr, colour, cv::COLOR_GRAY2BGR);
+  PointCloud cloud;
+  for (int y = 0; y < disparity.rows; ++y) {
+    const float* d = disparity.ptr<float>(y);
+    for (int x = 0; x < disparity.cols; ++x) {
+      if (!std::isfinite(d[x])) continue;
+      const cv::Vec4d h = Q * cv::Vec4d(x, y, d[x], 1.0);
+      if (h[3] <= 0) continue;
+      const cv::Point3f p(float(h[0] / h[3]), float(h[1] / h[3]), float(h[2] / h[3]));
+      if (!(p.z > 0) || p.z > max_depth_mm) continue;
+      cloud.points.push_back(p);
+      if (!colour.empty()) cloud.colors_bgr.push_back(colour.at<cv::Vec3b>(y, x));
+    }
+  }
+  return cloud;
+}
+
+cv::Mat colorize_disparity(const cv::Mat& disparity, double max_disp) {
+  CV_Assert(disparity.type() == CV_32FC1);
+  if (max_disp <= 0) {
+    max_disp = 1;
+    for (int y = 0; y < disparity.rows; ++y)
+      for (int x = 0; x < disparity.cols; ++x) {
+        const float v = disparity.at<float>(y, x);
+        if (std::isfinite(v)) max_disp = std::max(max_disp, double(v));
+      }
+  }
+  cv::Mat scaled(disparity.size(), CV_8U), valid(disparity.size(), CV_8U);
+  for (int y = 0; y < disparity.rows; ++y)
+    for (int x = 0; x < disparity.cols; ++x) {
+      const float v = disparity.at<float>(y, x);
+      valid.at<uint8_t>(y, x) = std::isfinite(v) ? 255 : 0;
+      scaled.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(std::isfinite(v) ? v * 255.0 / max_disp : 0);
+    }
+  cv::Mat colour;
+  cv::applyColorMap(scaled, colour, cv::COLORMAP_TURBO);
+  colour.setTo(cv::Scalar::all(0), ~valid);
+  // Scale bar: a gradient strip and tick labels in px.
+  const int bar_h = 14, label_h = 20, margin = 6;
+  const int W = disparity.cols;
+  cv::Mat canvas(disparity.rows + bar_h + label_h + 2 * margin, W, CV_8UC3, cv::Scalar::all(255));
+  colour.copyTo(canvas(cv::Rect(0, 0, W, disparity.rows)));
+  cv::Mat ramp(1, W, CV_8U);
+  for (int x = 0; x < W; ++x) ramp.at<uint8_t>(0, x) = uint8_t(x * 255 / std::max(1, W - 1));
+  cv::Mat ramp_c;
+  cv::applyColorMap(ramp, ramp_c, cv::COLORMAP_TURBO);
+  cv::resize(ramp_c, ramp_c, cv::Size(W, bar_h), 0, 0, cv::INTER_NEAREST);
+  const int bar_y = disparity.rows + margin;
+  ramp_c.copyTo(canvas(cv::Rect(0, bar_y, W, bar_h)));
+  const double scale = std::clamp(W / 900.0, 0.3, 0.6);
+  const int ticks = 4;
+  for (int i = 0; i <= ticks; ++i) {
+    const int x = (W - 1) * i / ticks;
+    const std::string label = std::to_string(int(std::lround(max_disp * i / ticks))) + (i == ticks ? " px" : "");
+    int base = 0;
+    const cv::Size ts = cv::getTextSize(label, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &base);
+    const int tx = std::clamp(x - ts.width / 2, 0, std::max(0, W - ts.width));
+    cv::line(canvas, {x, bar_y}, {x, bar_y + bar_h + 3}, cv::Scalar::all(0), 1);
+    cv::putText(canvas, label, {tx, bar_y + bar_h + 4 + ts.height}, cv::FONT_HERSHEY_SIMPLEX, scale,
+                cv::Scalar::all(0), 1, cv::LINE_AA);
+  }
+  return canvas;
+}
+
+cv::Mat fill_invalid_rowwise(const cv::Mat& disparity) {
+  CV_Assert(disparity.type() == CV_32FC1);
+  cv::Mat out = disparity.clone();
+  for (int y = 0; y < out.rows; ++y) {
+    float* d = out.ptr<float>(y);
+    const int W = out.cols;
+    int x = 0;
+    while (x < W) {
+      if (std::isfinite(d[x])) {
+        ++x;
+        continue;
+      }
+      const int start = x;
+      while (x < W && !std::isfinite(d[x])) ++x;
+      const float left = start > 0 ? d[start - 1] : kInf, right = x < W ? d[x] : kInf;
+      const float v = std::min(left, right);
+      if (std::isfinite(v))
+        for (int k = start; k < x; ++k) d[k] = v;
+    }
+  }
+  return out;
+}
+
+json DisparityErrors::to_json() const {
+  return json{{"bad", bad}, {"bad_filled", bad_filled}, {"bad_valid", bad_valid}, {"density", density}, {"count", count}};
+}
+
+DisparityErrors evaluate_disparity(const cv::Mat& est, const cv::Mat& truth, double thr, const cv::Mat& mask) {
+  CV_Assert(est.size() == truth.size() && est.type() == CV_32FC1 && truth.type() == CV_32FC1);
+  const cv::Mat filled = fill_invalid_rowwise(est);
+  long long n = 0, bad = 0, bad_f = 0, answered = 0, bad_v = 0;
+  for (int y = 0; y < est.rows; ++y)
+    for (int x = 0; x < est.cols; ++x) {
+      const float g = truth.at<float>(y, x);
+      if (!std::isfinite(g) || g <= 0) continue;
+      if (!mask.empty() && mask.at<uint8_t>(y, x) == 0) continue;
+      ++n;
+      const float e = est.at<float>(y, x), ef = filled.at<float>(y, x);
+      const bool ok = std::isfinite(e) && std::abs(e - g) <= thr;
+      bad += !ok;
+      bad_f += !(std::isfinite(ef) && std::abs(ef - g) <= thr);
+      if (std::isfinite(e)) {
+        ++answered;
+        bad_v += !ok;
+      }
+    }
+  DisparityErrors r;
+  r.count = n;
+  if (n > 0) {
+    r.bad = double(bad) / n;
+    r.bad_filled = double(bad_f) / n;
+    r.density = double(answered) / n;
+  }
+  if (answered > 0) r.bad_valid = double(bad_v) / answered;
+  return r;
+}
+
+}  // namespace binocle

@@ -1,0 +1,123 @@
+// Dense stereo matching on rectified pairs (docs/formats.md#binocle-disparity).
+//
+// Conventions: the input pair is rectified (rows are epipolar lines); disparity d = x_left -
+// x_right in pixels of the full-resolution left image, >= 0; invalid = +inf (never guessed).
+// OpenCV's ×16 fixed point never leaves this module.
+//
+// Methods:
+//  - bm:         OpenCV StereoBM (SAD block matching, seed 002)
+//  - sgbm:       OpenCV StereoSGBM, MODE_SGBM_3WAY with the tuned settings of issue 4 (seed 001)
+//  - census-sgm: ours — 9×7 census (64-bit) + Hamming cost, semi-global aggregation over 8
+//                paths in uint16 with AVX2, two threads (forward/backward passes meet in the
+//                middle), left-right check, sub-pixel, speckle removal, uniqueness confidence.
+#pragma once
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/io.hpp"
+#include "binocle/rig.hpp"
+
+namespace binocle {
+
+enum class DisparityMethod { bm, sgbm, census_sgm };
+std::string to_string(DisparityMethod m);
+DisparityMethod disparity_method_from_string(const std::string& s);  // throws bad_input
+
+enum class Subpixel { none, parabola, equiangular };
+std::string to_string(Subpixel s);
+Subpixel subpixel_from_string(const std::string& s);  // throws bad_input
+
+struct DisparityOptions {
+  DisparityMethod method = DisparityMethod::census_sgm;
+  // Disparities searched: [0, max_disp), px of the full-resolution image. A multiple of 16
+  // (OpenCV's constraint and our SIMD width); with downscale f, max_disp / f must be too.
+  int max_disp = 128;
+  // Matching window, px (odd). 0 = method default: bm 15, sgbm 5. census-sgm uses a fixed
+  // 9×7 census window and ignores it.
+  int block_size = 0;
+  // Smoothness penalties for a ±1 px change / a larger jump. 0 = method default:
+  // sgbm 8·25 and 32·25 (block 5, grayscale); census-sgm 10 and 120 (Hamming units, 0..63).
+  int p1 = 0, p2 = 0;
+  // census-sgm: P2 is divided by (1 + |ΔI| / p2_gradient) along a path, so depth edges at
+  // intensity edges are cheap (0 = constant P2). Grey levels.
+  int p2_gradient = 0;
+  int paths = 8;                 // census-sgm: 4 (horizontal + vertical) or 8 (plus diagonals)
+  // Uniqueness margin, percent: the best cost must beat every other (non-adjacent) disparity
+  // by this margin, else the pixel is invalid. 0 = method default (sgbm 5, census-sgm 5, bm 15).
+  int uniqueness = 0;
+  bool lr_check = true;          // left-right consistency (census-sgm, sgbm disp12MaxDiff)
+  int lr_max_diff = 1;           // px
+  Subpixel subpixel = Subpixel::equiangular;  // census-sgm; OpenCV methods do their own
+  int speckle_window = 100;      // px: connected regions smaller than this are invalidated (0 = off)
+  double speckle_range = 2.0;    // px: neighbours within this disparity step are connected
+  bool median = true;            // census-sgm: 3×3 median of valid disparities before speckle removal
+  bool edge_filter = false;      // edge-aware post-filter: weighted median guided by the left image
+  // Pixels whose confidence (0..1, see DisparityResult) is below this are invalidated.
+  double min_confidence = 0.0;
+  // Speed: compute on images pyrDown'ed this many times (factor 2^downscale), report the result
+  // in full-resolution px on the full-resolution grid (nearest upsampling).
+  int downscale = 0;
+  // Region of interest in the left image, px; empty = whole image. Outside it: invalid.
+  cv::Rect roi;
+  // sgbm/census-sgm: give the left margin (x < d) disparities by letting matches leave the right
+  // image (sgbm: images padded on the left by max_disp; ours: constant cost there).
+  bool left_margin = true;
+  int threads = 0;               // 0 = all cores (census-sgm uses at most 2, one per pass)
+
+  bool validate(std::string* why) const;
+  json to_json() const;
+  // Fills fields present in j (same keys as to_json); throws bad_input naming the key.
+  static DisparityOptions from_json(const json& j, const std::string& name_for_errors);
+  // Method-dependent defaults resolved (block_size, p1, p2, uniqueness).
+  DisparityOptions resolved() const;
+};
+
+// A preset for >= 30 fps on 640×480: census-sgm, 4 paths, downscale 1, no median.
+DisparityOptions realtime_preset();
+
+struct DisparityResult {
+  cv::Mat disparity;   // CV_32F, full-resolution left grid, px; +inf = invalid
+  cv::Mat confidence;  // CV_32F 0..1 (1 - best/second-best cost; bm/sgbm: 1 where valid); 0 = invalid
+  double valid_fraction = 0;  // share of finite disparities
+  double time_ms = 0;         // matching time (no io)
+};
+
+// Computes the disparity of a rectified pair (8-bit grey or BGR, same size). Throws bad_input
+// on different sizes or options a method does not allow.
+DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options);
+
+// Depth (mm, +inf = invalid) of each pixel through the rig's Q.
+cv::Mat depth_from_disparity(const cv::Mat& disparity, const Rig& rig);
+// Point cloud (mm, left rectified camera frame) of the valid pixels with their colours.
+PointCloud point_cloud_from_disparity(const cv::Mat& disparity, const cv::Mat& left_bgr, const Rig& rig,
+                                      double max_depth_mm = 1e9);
+
+// A colour visualisation (turbo-like colormap, black = invalid) with a scale bar labelled in px
+// below the image. max_disp <= 0: the largest finite value.
+cv::Mat colorize_disparity(const cv::Mat& disparity, double max_disp = 0);
+
+// KITTI-style row-wise filling: each invalid pixel takes the smaller (background) of the nearest
+// valid disparities to its left and right on the row.
+cv::Mat fill_invalid_rowwise(const cv::Mat& disparity);
+
+// Errors against ground truth (CV_32F, +inf / <= 0 = unknown), threshold in px.
+struct DisparityErrors {
+  double bad = 0;          // share of GT-valid pixels that are invalid or off by > threshold
+  double bad_filled = 0;   // the same after fill_invalid_rowwise
+  double bad_valid = 0;    // among GT-valid pixels we answered
+  double density = 0;      // share of GT-valid pixels we answered
+  long long count = 0;     // GT-valid pixels (inside mask)
+  json to_json() const;
+};
+DisparityErrors evaluate_disparity(const cv::Mat& estimate, const cv::Mat& truth, double threshold_px,
+                                   const cv::Mat& mask = cv::Mat());
+
+namespace detail {
+// Our matcher on 8-bit grey images of equal size; writes disparity (CV_32F, +inf invalid) and
+// confidence (CV_32F). Options must be resolved and valid.
+void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o,
+                cv::Mat& disparity, cv::Mat& confidence);
+}  // namespace detail
+
+}  // namespace binocle

@@ -1,0 +1,440 @@
+// Our matcher: 9×7 census + Hamming cost, semi-global aggregation (Hirschmüller 2008) over 4 or 8
+// paths on uint16 costs with AVX2, and a winner-take-all with uniqueness, left-right check and
+// sub-pixel refinement done row by row.
+//
+// Memory/threads: the aggregated cost S(x, y, d) of the forward paths (→, ↘, ↓, ↙) and of the
+// backward paths (←, ↖, ↑, ↗) are computed by two threads walking the rows in opposite
+// directions. Whichever thread reaches a row first stores its row sum in the one W×H×D volume;
+// the second adds its own and finalizes the row (disparity, confidence). So the volume is
+// written once and read once, both cores are busy, and the result does not depend on timing.
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <limits>
+#include <memory>
+#include <thread>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sys/mman.h>
+
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
+#include "binocle/disparity.hpp"
+
+namespace binocle::detail {
+namespace {
+
+constexpr int kPad = 16;             // uint16 padding on each side of a path's D values
+constexpr uint16_t kPadValue = 0x3FFF;
+constexpr int kCensusW = 9, kCensusH = 7;
+constexpr uint8_t kOutsideCost = 24;  // cost of a match that leaves the right image (left margin)
+
+// 64-byte aligned, not zero-initialised storage (the volume is large; page faults are paid once
+// per size because the workspace is reused by the next call on the same thread).
+struct AlignedBuffer {
+  void* p = nullptr;
+  size_t bytes = 0;
+  void reserve(size_t n) {
+    if (n <= bytes) return;
+    std::free(p);
+    bytes = (n + 4095) / 4096 * 4096;
+    p = std::aligned_alloc(4096, bytes);
+    if (!p) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+    madvise(p, bytes, MADV_HUGEPAGE);
+#endif
+  }
+  ~AlignedBuffer() { std::free(p); }
+  template <class T>
+  T* as() const { return static_cast<T*>(p); }
+};
+
+// 9×7 census of an 8-bit image: bit k set when neighbour k is darker than the centre. Borders
+// replicate.
+cv::Mat census_9x7(const cv::Mat& grey) {
+  cv::Mat padded;
+  cv::copyMakeBorder(grey, padded, kCensusH / 2, kCensusH / 2, kCensusW / 2, kCensusW / 2, cv::BORDER_REPLICATE);
+  cv::Mat out(grey.size(), CV_64FC1);  // used as uint64 storage
+  cv::parallel_for_(cv::Range(0, grey.rows), [&](const cv::Range& r) {
+    for (int y = r.start; y < r.end; ++y) {
+      uint64_t* o = reinterpret_cast<uint64_t*>(out.ptr(y));
+      const uint8_t* c = padded.ptr<uint8_t>(y + kCensusH / 2) + kCensusW / 2;
+      std::fill(o, o + grey.cols, uint64_t(0));
+      int bit = 0;
+      for (int dy = -kCensusH / 2; dy <= kCensusH / 2; ++dy) {
+        const uint8_t* n = padded.ptr<uint8_t>(y + kCensusH / 2 + dy) + kCensusW / 2;
+        for (int dx = -kCensusW / 2; dx <= kCensusW / 2; ++dx) {
+          if (dx == 0 && dy == 0) continue;
+          const uint8_t* nn = n + dx;
+          for (int x = 0; x < grey.cols; ++x) o[x] |= uint64_t(nn[x] < c[x]) << bit;
+          ++bit;
+        }
+      }
+    }
+  });
+  return out;
+}
+
+// One SGM step for one pixel of one path, in place when out == pred:
+//   L(d) = C(d) + min(P(d), P(d±1) + P1, minP + P2) - minP
+// pred == nullptr starts the path (L = C). Adds L into sum (or stores it when store_sum).
+// Returns min_d L(d). pred/out point at D values with kPad padding of kPadValue on each side.
+inline uint16_t path_step(const uint8_t* cost, const uint16_t* pred, uint16_t pred_min, uint16_t* out,
+                          uint16_t* sum, int D, int P1, int P2, bool store_sum) {
+#if defined(__AVX2__)
+  const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
+  const __m256i vMin = _mm256_set1_epi16(int16_t(pred_min));
+  const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pred_min) + P2, 0x7FFF)));
+  __m256i run_min = _mm256_set1_epi16(-1);
+  if (!pred) {
+    for (int d = 0; d < D; d += 16) {
+      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + d), c);
+      run_min = _mm256_min_epu16(run_min, c);
+      __m256i* s = reinterpret_cast<__m256i*>(sum + d);
+      _mm256_storeu_si256(s, store_sum ? c : _mm256_add_epi16(_mm256_loadu_si256(s), c));
+    }
+  } else {
+    // Stores are delayed by one block so that out may alias pred (pred[d+16] is read before
+    // out[d..d+15] is written, pred[d-1] before out[d-16..d-1]).
+    __m256i pending = _mm256_setzero_si256();
+    int pending_d = -1;
+    for (int d = 0; d < D; d += 16) {
+      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
+      const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d));
+      const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d - 1));
+      const __m256i e = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d + 1));
+      __m256i t = _mm256_min_epu16(a, _mm256_adds_epu16(_mm256_min_epu16(b, e), vP1));
+      t = _mm256_min_epu16(t, vMinP2);
+      const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin);
+      if (pending_d >= 0) _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + pending_d), pending);
+      pending = l;
+      pending_d = d;
+      run_min = _mm256_min_epu16(run_min, l);
+      __m256i* s = reinterpret_cast<__m256i*>(sum + d);
+      _mm256_storeu_si256(s, store_sum ? l : _mm256_add_epi16(_mm256_loadu_si256(s), l));
+    }
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + pending_d), pending);
+  }
+  const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min), _mm256_extracti128_si256(run_min, 1));
+  return uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+#else
+  uint16_t run_min = 0xFFFF;
+  uint16_t prev_out = 0;  // out[d-1] before it was overwritten (in-place safe)
+  uint16_t prev_pred = pred ? pred[-1] : 0;
+  for (int d = 0; d < D; ++d) {
+    uint16_t l;
+    if (!pred) {
+      l = cost[d];
+    } else {
+      const int a = pred[d], b = prev_pred, e = pred[d + 1];
+      const int t = std::min({a, std::min(b, e) + P1, int(pred_min) + P2});
+      l = uint16_t(cost[d] + t - pred_min);
+      prev_pred = uint16_t(a);
+    }
+    if (d > 0 && pred) out[d - 1] = prev_out;
+    prev_out = l;
+    if (!pred) out[d] = l;
+    run_min = std::min(run_min, l);
+    sum[d] = store_sum ? l : uint16_t(sum[d] + l);
+  }
+  if (pred) out[D - 1] = prev_out;
+  return run_min;
+#endif
+}
+
+inline int adaptive_p2(int P1, int P2, int gradient, int i0, int i1) {
+  if (gradient <= 0) return P2;
+  const int p = P2 * gradient / (gradient + std::abs(i0 - i1));
+  return std::max(p, P1 + 1);
+}
+
+struct Ctx {
+  int W = 0, H = 0, D = 0, P1 = 0, P2 = 0, p2_gradient = 0;
+  bool diagonals = true;
+  const uint64_t* census_l = nullptr;  // row stride W
+  const uint64_t* census_r = nullptr;
+  const cv::Mat* grey = nullptr;       // left image for adaptive P2
+};
+
+// Per-thread state of one pass: the previous row's L of the vertical and diagonal paths.
+struct PassState {
+  int Dp = 0;
+  std::vector<uint16_t> vert, diag_done, diag_todo;  // W * Dp each
+  std::vector<uint16_t> min_vert, min_done, min_todo;
+  std::vector<uint16_t> h0, h1, saved0, saved1;  // Dp each
+  std::vector<uint8_t> cost;                     // D (+16 slack)
+  void init(const Ctx& c) {
+    Dp = c.D + 2 * kPad;
+    const size_t n = size_t(c.W) * Dp;
+    vert.assign(n, kPadValue);
+    if (c.diagonals) {
+      diag_done.assign(n, kPadValue);
+      diag_todo.assign(n, kPadValue);
+    }
+    min_vert.assign(c.W, 0);
+    min_done.assign(c.W, 0);
+    min_todo.assign(c.W, 0);
+    for (auto* v : {&h0, &h1, &saved0, &saved1}) v->assign(Dp, kPadValue);
+    cost.assign(c.D + 32, 0);
+  }
+};
+
+inline void row_costs(const Ctx& c, int y, int x, uint8_t* cost) {
+  const uint64_t cl = c.census_l[size_t(y) * c.W + x];
+  const uint64_t* cr = c.census_r + size_t(y) * c.W;
+  const int dmax = std::min(c.D - 1, x);
+  for (int d = 0; d <= dmax; ++d) cost[d] = uint8_t(__builtin_popcountll(cl ^ cr[x - d]));
+  for (int d = dmax + 1; d < c.D; ++d) cost[d] = kOutsideCost;
+}
+
+// Aggregates the paths of one pass for row y into sum_row (W×D, stored, not added).
+// Dir = +1: forward pass (rows downwards, x rightwards); -1: backward pass.
+template <int Dir>
+void aggregate_row(const Ctx& c, PassState& st, int y, bool first_row, uint16_t* sum_row) {
+  const int W = c.W, D = c.D, Dp = st.Dp;
+  const int x_begin = Dir > 0 ? 0 : W - 1, x_end = Dir > 0 ? W : -1;
+  const uint8_t* img = c.grey->ptr<uint8_t>(y);
+  const uint8_t* img_prev = first_row ? img : c.grey->ptr<uint8_t>(y - Dir);
+  uint16_t* hprev = st.h0.data() + kPad;
+  uint16_t* hcur = st.h1.data() + kPad;
+  uint16_t hprev_min = 0;
+  uint16_t* saved_cur = st.saved0.data() + kPad;   // old diag_done of x - Dir (its predecessor)
+  uint16_t* saved_next = st.saved1.data() + kPad;
+  uint16_t saved_cur_min = 0;
+  uint8_t* cost = st.cost.data();
+  for (int x = x_begin; x != x_end; x += Dir) {
+    row_costs(c, y, x, cost);
+    uint16_t* sum = sum_row + size_t(x) * D;
+    const bool first_x = x == x_begin;
+    const int i0 = img[x];
+    // Horizontal path (same row, predecessor x - Dir).
+    {
+      const int p2 = first_x ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img[x - Dir]);
+      const uint16_t m = path_step(cost, first_x ? nullptr : hprev, hprev_min, hcur, sum, D, c.P1, p2, true);
+      std::swap(hprev, hcur);
+      hprev_min = m;
+    }
+    // Vertical path (predecessor x in the previous row), in place.
+    {
+      uint16_t* L = st.vert.data() + size_t(x) * Dp + kPad;
+      const int p2 = first_row ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[x]);
+      st.min_vert[x] = path_step(cost, first_row ? nullptr : L, st.min_vert[x], L, sum, D, c.P1, p2, false);
+    }
+    if (!c.diagonals) continue;
+    // Diagonal whose predecessor (x + Dir, previous row) is not yet overwritten in this row.
+    {
+      uint16_t* L = st.diag_todo.data() + size_t(x) * Dp + kPad;
+      const int xp = x + Dir;
+      const bool start = first_row || xp < 0 || xp >= W;
+      const uint16_t* pred = start ? nullptr : st.diag_todo.data() + size_t(xp) * Dp + kPad;
+      const int p2 = start ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[xp]);
+      st.min_todo[x] = path_step(cost, pred, start ? 0 : st.min_todo[xp], L, sum, D, c.P1, p2, false);
+    }
+    // Diagonal whose predecessor (x - Dir, previous row) was overwritten at the last x: use the
+    // saved copy, and save this x's old values for the next one.
+    {
+      uint16_t* L = st.diag_done.data() + size_t(x) * Dp + kPad;
+      const bool start = first_row || first_x;
+      std::memcpy(saved_next, L, sizeof(uint16_t) * D);
+      const uint16_t saved_next_min = st.min_done[x];
+      const int p2 = start ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[x - Dir]);
+      st.min_done[x] = path_step(cost, start ? nullptr : saved_cur, saved_cur_min, L, sum, D, c.P1, p2, false);
+      std::swap(saved_cur, saved_next);
+      saved_cur_min = saved_next_min;
+    }
+  }
+}
+
+struct Finalizer {
+  const Ctx* c = nullptr;
+  const DisparityOptions* o = nullptr;
+  cv::Mat* disparity = nullptr;
+  cv::Mat* confidence = nullptr;
+};
+
+// total: W×D summed costs of row y (modified temporarily). Writes the row's disparity and confidence.
+void finalize_row(const Finalizer& f, int y, uint16_t* total, std::vector<uint16_t>& rmin) {
+  const Ctx& c = *f.c;
+  const int W = c.W, D = c.D;
+  const DisparityOptions& o = *f.o;
+  float* disp = f.disparity->ptr<float>(y);
+  float* conf = f.confidence->ptr<float>(y);
+  const float inf = std::numeric_limits<float>::infinity();
+  // Right-image minimum along each right pixel's diagonal: rmin[W-1-xr] = min_d total(xr+d, d).
+  if (o.lr_check) {
+    rmin.assign(size_t(W + D + 16), 0xFFFF);
+    for (int x = 0; x < W; ++x) {
+      const uint16_t* t = total + size_t(x) * D;
+      uint16_t* r = rmin.data() + (W - 1 - x);
+#if defined(__AVX2__)
+      for (int d = 0; d < D; d += 16) {
+        __m256i* rp = reinterpret_cast<__m256i*>(r + d);
+        _mm256_storeu_si256(rp, _mm256_min_epu16(_mm256_loadu_si256(rp),
+                                                 _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d))));
+      }
+#else
+      for (int d = 0; d < D; ++d) r[d] = std::min(r[d], t[d]);
+#endif
+    }
+  }
+  const double uniq = o.uniqueness / 100.0;
+  for (int x = 0; x < W; ++x) {
+    uint16_t* t = total + size_t(x) * D;
+    // Winner.
+    int best = 0;
+    uint16_t bmin = 0xFFFF;
+#if defined(__AVX2__)
+    {
+      __m256i m = _mm256_set1_epi16(-1);
+      for (int d = 0; d < D; d += 16)
+        m = _mm256_min_epu16(m, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)));
+      const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(m), _mm256_extracti128_si256(m, 1));
+      bmin = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+      const __m256i target = _mm256_set1_epi16(int16_t(bmin));
+      for (int d = 0; d < D; d += 16) {
+        const __m256i eq = _mm256_cmpeq_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)), target);
+        const unsigned mask = unsigned(_mm256_movemask_epi8(eq));
+        if (mask) {
+          best = d + __builtin_ctz(mask) / 2;
+          break;
+        }
+      }
+    }
+#else
+    for (int d = 0; d < D; ++d)
+      if (t[d] < bmin) bmin = t[d], best = d;
+#endif
+    // Second best outside best ± 1.
+    const uint16_t keep_lo = best > 0 ? t[best - 1] : 0, keep_mid = t[best], keep_hi = best + 1 < D ? t[best + 1] : 0;
+    if (best > 0) t[best - 1] = 0xFFFF;
+    t[best] = 0xFFFF;
+    if (best + 1 < D) t[best + 1] = 0xFFFF;
+    uint16_t second = 0xFFFF;
+    for (int d = 0; d < D; ++d) second = std::min(second, t[d]);
+    if (best > 0) t[best - 1] = keep_lo;
+    t[best] = keep_mid;
+    if (best + 1 < D) t[best + 1] = keep_hi;
+
+    const float confidence = second > 0 ? float(1.0 - double(bmin) / double(second)) : 0.f;
+    bool valid = confidence >= uniq;
+    const bool outside = best > x;  // the match leaves the right image
+    if (outside && !o.left_margin) valid = false;
+    if (valid && o.lr_check && !outside) {
+      const int xr = x - best;
+      uint16_t m = 0xFFFF;
+      for (int d = std::max(0, best - o.lr_max_diff); d <= std::min(D - 1, best + o.lr_max_diff); ++d)
+        if (xr + d < W) m = std::min(m, total[size_t(xr + d) * D + d]);
+      if (m > rmin[size_t(W - 1 - xr)]) valid = false;
+    }
+    if (!valid) {
+      disp[x] = inf;
+      conf[x] = 0;
+      continue;
+    }
+    float d = float(best);
+    if (o.subpixel != Subpixel::none && best > 0 && best < D - 1) {
+      const float c0 = t[best - 1], c1 = t[best], c2 = t[best + 1];
+      float off = 0;
+      if (o.subpixel == Subpixel::parabola) {
+        const float den = c0 - 2 * c1 + c2;
+        if (den > 0) off = (c0 - c2) / (2 * den);
+      } else {
+        const float den = std::max(c0 - c1, c2 - c1);
+        if (den > 0) off = (c0 - c2) / (2 * den);
+      }
+      d += std::clamp(off, -0.5f, 0.5f);
+    }
+    disp[x] = d;
+    conf[x] = confidence;
+  }
+}
+
+struct Workspace {
+  AlignedBuffer volume;
+  PassState fwd, bwd;
+  std::vector<uint16_t> local_fwd, local_bwd, rmin_fwd, rmin_bwd;
+};
+
+template <int Dir>
+void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume, std::vector<uint16_t>& local,
+              std::vector<uint16_t>& rmin, std::vector<std::atomic<int>>& claims,
+              std::vector<std::atomic<int>>& ready) {
+  const size_t row = size_t(c.W) * c.D;
+  local.resize(row);
+  for (int i = 0; i < c.H; ++i) {
+    const int y = Dir > 0 ? i : c.H - 1 - i;
+    const bool first = claims[y].fetch_add(1) == 0;
+    uint16_t* dst = first ? volume + row * y : local.data();
+    aggregate_row<Dir>(c, st, y, i == 0, dst);
+    if (first) {
+      ready[y].store(1, std::memory_order_release);
+      ready[y].notify_all();
+    } else {
+      ready[y].wait(0, std::memory_order_acquire);
+      const uint16_t* other = volume + row * y;
+      uint16_t* t = local.data();
+#if defined(__AVX2__)
+      for (size_t k = 0; k < row; k += 16)
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(t + k),
+                            _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + k)),
+                                             _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + k))));
+#else
+      for (size_t k = 0; k < row; ++k) t[k] = uint16_t(t[k] + other[k]);
+#endif
+      finalize_row(f, y, t, rmin);
+    }
+  }
+}
+
+}  // namespace
+
+void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o, cv::Mat& disparity,
+                cv::Mat& confidence) {
+  CV_Assert(left_grey.type() == CV_8UC1 && right_grey.type() == CV_8UC1 && left_grey.size() == right_grey.size());
+  CV_Assert(o.max_disp % 16 == 0 && o.max_disp > 0);
+  const cv::Mat cl = census_9x7(left_grey), cr = census_9x7(right_grey);
+  Ctx c;
+  c.W = left_grey.cols;
+  c.H = left_grey.rows;
+  c.D = o.max_disp;
+  c.P1 = o.p1;
+  c.P2 = o.p2;
+  c.p2_gradient = o.p2_gradient;
+  c.diagonals = o.paths == 8;
+  c.census_l = reinterpret_cast<const uint64_t*>(cl.data);
+  c.census_r = reinterpret_cast<const uint64_t*>(cr.data);
+  c.grey = &left_grey;
+  disparity.create(left_grey.size(), CV_32F);
+  confidence.create(left_grey.size(), CV_32F);
+  Finalizer f{&c, &o, &disparity, &confidence};
+
+  thread_local std::unique_ptr<Workspace> ws_holder;
+  if (!ws_holder) ws_holder = std::make_unique<Workspace>();
+  Workspace& ws = *ws_holder;
+  const size_t row = size_t(c.W) * c.D;
+  ws.volume.reserve(row * c.H * sizeof(uint16_t));
+  ws.fwd.init(c);
+  ws.bwd.init(c);
+  uint16_t* volume = ws.volume.as<uint16_t>();
+  std::vector<std::atomic<int>> claims(c.H), ready(c.H);
+  for (int y = 0; y < c.H; ++y) claims[y].store(0), ready[y].store(0);
+
+  const int threads = o.threads > 0 ? o.threads : cv::getNumberOfCPUs();
+  if (threads >= 2 && c.H >= 2) {
+    std::thread back([&] { run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready); });
+    run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
+    back.join();
+  } else {
+    run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
+    run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready);
+  }
+}
+
+}  // namespace binocle::detail
