@@ -6,9 +6,11 @@
 #include <limits>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/ximgproc.hpp>
 
+#include "binocle/cli.hpp"
 #include "binocle/error.hpp"
 
 namespace binocle {
@@ -123,6 +125,21 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
   }
   if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
+  if (o.method == DisparityMethod::census_sgm && o.min_texture > 0) {
+    cv::Mat f, mean, sq;
+    lg.convertTo(f, CV_32F);
+    cv::boxFilter(f, mean, CV_32F, {9, 7});
+    cv::boxFilter(f.mul(f), sq, CV_32F, {9, 7});
+    const cv::Mat var = sq - mean.mul(mean);
+    const float t2 = float(o.min_texture * o.min_texture);
+    // Only the inside of a flat region: pixels within texture_radius of texture keep their value
+    // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
+    cv::Mat flat = var < t2;
+    if (o.texture_radius > 0)
+      cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
+    r.disparity.setTo(kInf, flat);
+    r.confidence.setTo(0, flat);
+  }
   return r;
 }
 
@@ -195,6 +212,8 @@ bool DisparityOptions::validate(std::string* why) const {
   if (lr_max_diff < 0) return fail("lr_max_diff must be >= 0");
   if (speckle_window < 0 || speckle_range < 0) return fail("speckle_window and speckle_range must be >= 0");
   if (min_confidence < 0 || min_confidence > 1) return fail("min_confidence must be in 0..1");
+  if (min_texture < 0) return fail("min_texture must be >= 0");
+  if (texture_radius < 0 || texture_radius > 100) return fail("texture_radius must be 0..100");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
   if (threads < 0) return fail("threads must be >= 0");
   if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0) return fail("roi must be x,y,width,height >= 0");
@@ -218,6 +237,8 @@ json DisparityOptions::to_json() const {
               {"median", median},
               {"edge_filter", edge_filter},
               {"min_confidence", min_confidence},
+              {"min_texture", min_texture},
+              {"texture_radius", texture_radius},
               {"downscale", downscale},
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
               {"left_margin", left_margin},
@@ -245,6 +266,8 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "median") o.median = v.get<bool>();
       else if (key == "edge_filter") o.edge_filter = v.get<bool>();
       else if (key == "min_confidence") o.min_confidence = v.get<double>();
+      else if (key == "min_texture") o.min_texture = v.get<double>();
+      else if (key == "texture_radius") o.texture_radius = v.get<int>();
       else if (key == "downscale") o.downscale = v.get<int>();
       else if (key == "roi") {
         const auto a = v.get<std::vector<int>>();
@@ -466,6 +489,73 @@ DisparityErrors evaluate_disparity(const cv::Mat& est, const cv::Mat& truth, dou
   }
   if (answered > 0) r.bad_valid = double(bad_v) / answered;
   return r;
+}
+
+}  // namespace binocle
+
+namespace binocle {
+
+json process_pair(const PairInput& in, const DisparityOptions& options, const DisparityOutputs& out) {
+  std::string why;
+  if (!options.validate(&why)) throw_bad_input("", why);
+  if ((!out.depth.empty() || !out.ply.empty()) && !in.rig)
+    throw_bad_input("", "--depth and --ply need a rig (--rig rig.yaml)");
+  cv::Mat left = read_image(in.left, cv::IMREAD_COLOR), right = read_image(in.right, cv::IMREAD_COLOR);
+  auto size_str = [](cv::Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); };
+  if (left.size() != right.size())
+    throw_bad_input(in.left.string(), "is " + size_str(left.size()) + " but " + in.right.string() + " is " +
+                                          size_str(right.size()) + " (a stereo pair must have one size)");
+  if (in.rig) {
+    if (!in.rig->is_stereo()) throw_bad_input(in.rig_name, "is not a stereo rig");
+    if (in.rig->image_size != left.size())
+      throw_bad_input(in.left.string(), "is " + size_str(left.size()) + " but " + in.rig_name + " says " +
+                                            size_str(in.rig->image_size) +
+                                            (in.rectify ? " (use the rig of this camera)" : " (rectify with this rig first)"));
+    if ((in.rectify || !out.depth.empty() || !out.ply.empty()) && !in.rig->has_rectification())
+      throw_bad_input(in.rig_name, "has no rectification (P1, P2, Q); run binocle-rectify first");
+  } else if (in.rectify) {
+    throw_bad_input("", "--rectify needs a rig");
+  }
+  if (in.rectify) {
+    const RectifyMaps maps = make_rectify_maps(*in.rig);
+    cv::Mat lr, rr;
+    rectify_pair(maps, left, right, lr, rr);
+    left = lr;
+    right = rr;
+  }
+  const DisparityResult r = compute_disparity(left, right, options);
+  // Everything computed: now write.
+  json rec;
+  write_pfm(out.disparity, r.disparity);
+  rec["disparity"] = out.disparity.string();
+  if (!out.png16.empty()) {
+    write_disparity_png16(out.png16, r.disparity);
+    rec["png16"] = out.png16.string();
+  }
+  if (!out.color.empty()) {
+    write_image(out.color, colorize_disparity(r.disparity, options.max_disp));
+    rec["color"] = out.color.string();
+  }
+  if (!out.confidence.empty()) {
+    write_pfm(out.confidence, r.confidence);
+    rec["confidence"] = out.confidence.string();
+  }
+  if (!out.depth.empty()) {
+    write_pfm(out.depth, depth_from_disparity(r.disparity, *in.rig));
+    rec["depth"] = out.depth.string();
+  }
+  if (!out.ply.empty()) {
+    const PointCloud cloud = point_cloud_from_disparity(r.disparity, left, *in.rig);
+    write_ply(out.ply, cloud, provenance().to_line());
+    rec["ply"] = out.ply.string();
+    rec["points"] = cloud.points.size();
+  }
+  rec["valid_fraction"] = r.valid_fraction;
+  rec["time_ms"] = r.time_ms;
+  rec["width"] = left.cols;
+  rec["height"] = left.rows;
+  rec["method"] = to_string(options.method);
+  return rec;
 }
 
 }  // namespace binocle

@@ -53,6 +53,10 @@ struct DisparityOptions {
   double speckle_range = 2.0;    // px: neighbours within this disparity step are connected
   bool median = true;            // census-sgm: 3×3 median of valid disparities before speckle removal
   bool edge_filter = false;      // edge-aware post-filter: weighted median guided by the left image
+  // census-sgm: textureless pixels are invalid: the grey-level standard deviation in the 9×7 window around
+  // the pixel must reach this (grey levels; 0 = off). Sensor noise alone gives ~1-2.
+  double min_texture = 3.0;
+  int texture_radius = 7;  // px: only pixels farther than this from any textured pixel are invalidated
   // Pixels whose confidence (0..1, see DisparityResult) is below this are invalidated.
   double min_confidence = 0.0;
   // Speed: compute on images pyrDown'ed this many times (factor 2^downscale), report the result
@@ -119,5 +123,29 @@ namespace detail {
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o,
                 cv::Mat& disparity, cv::Mat& confidence);
 }  // namespace detail
+
+}  // namespace binocle
+
+namespace binocle {
+
+// One pair from files to files (the body of binocle-disparity, callable from tests).
+struct DisparityOutputs {
+  fs::path disparity;   // PFM (required)
+  fs::path png16;       // KITTI 16-bit PNG
+  fs::path color;       // colour visualisation with a scale bar
+  fs::path confidence;  // PFM of the confidence (0..1)
+  fs::path depth;       // depth PFM, mm (needs a rig)
+  fs::path ply;         // coloured point cloud, mm (needs a rig)
+};
+struct PairInput {
+  fs::path left, right;
+  std::optional<Rig> rig;  // rectification; with `rectify` the images are raw and rectified first
+  std::string rig_name;    // for messages
+  bool rectify = false;
+};
+// Reads, checks sizes (left vs right, rig vs images), matches, writes every requested output
+// atomically (nothing is written when any check fails) and returns the output record fields:
+// disparity, [png16, color, confidence, depth, ply], valid_fraction, time_ms, width, height.
+json process_pair(const PairInput& in, const DisparityOptions& options, const DisparityOutputs& out);
 
 }  // namespace binocle

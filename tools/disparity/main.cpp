@@ -1,0 +1,213 @@
+// binocle-disparity: dense disparity (and depth, point clouds) of rectified stereo pairs.
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "binocle/cli.hpp"
+#include "binocle/dataset.hpp"
+#include "binocle/disparity.hpp"
+#include "binocle/error.hpp"
+
+using namespace binocle;
+
+namespace {
+
+const char* kHelp = R"(Dense disparity of a rectified stereo pair: our census + semi-global matcher (default),
+OpenCV's SGBM (tuned) or block matching. Disparity is in px of the full-resolution left image,
+invalid = +inf (PFM) / 0 (PNG16). With a rig (rig.yaml with P1, P2, Q) also depth (mm) and a
+coloured PLY point cloud.
+
+Examples:
+  # a Middlebury-style rectified pair, no rig
+  binocle-disparity aloeL.jpg aloeR.jpg -o disp.pfm --max-disp 224 --color viz.png --png16 disp.png
+  # raw images of a calibrated rig: rectify, then depth and a point cloud
+  binocle-disparity left.png right.png --rig rig.yaml --rectify -o d.pfm --depth z.pfm --ply cloud.ply
+  # a dataset directory (left/ right/ rig.yaml): one record per frame on stdout
+  binocle-disparity run01/ --rectify -o out/ --color out/
+  # records {"left": ..., "right": ..., "rig": ...} on stdin
+  cat frames.jsonl | binocle-disparity - -o out/ > disparity.jsonl
+  # the effective options, to save and replay with --config
+  binocle-disparity --preset realtime --dump-config > rt.json
+
+Input: LEFT RIGHT (a pair), a dataset directory, or '-' (JSON Lines records with left, right,
+optionally rig and frame). With a directory or '-', -o and the other output options name
+directories; files are <frame>_disp.pfm, <frame>_disp.png, <frame>_color.png,
+<frame>_conf.pfm, <frame>_depth.pfm, <frame>.ply.
+stdout: one JSON record per pair (format binocle.disparity/1, docs/formats.md).
+Exit codes: 0 ok, 2 usage, 3 bad input (unreadable image, size mismatch, option a method
+does not allow), 1 internal.)";
+
+std::string frame_name(const json& rec, const fs::path& left, int index) {
+  if (rec.contains("frame") && rec["frame"].is_string()) return rec["frame"].get<std::string>();
+  if (!left.empty()) return left.stem().string();
+  return std::to_string(index);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{kHelp, "binocle-disparity"};
+  app.formatter(std::make_shared<CLI::Formatter>());
+  add_common_flags(app);
+  std::vector<std::string> inputs;
+  std::string out_path, png16, color, conf, depth, ply, rig_path, config_path, preset, method, subpixel, roi;
+  bool rectify = false, dump_config = false, no_lr = false, no_median = false, edge = false, no_margin = false;
+  DisparityOptions cli;
+  app.add_option("inputs", inputs, "LEFT RIGHT | DATASET_DIR | - (JSON Lines on stdin)")->expected(0, 2);
+  app.add_option("-o,--output", out_path, "disparity PFM (a directory for datasets / stdin)");
+  app.add_option("--png16", png16, "also write a KITTI 16-bit PNG (d*256, 0 = invalid)");
+  app.add_option("--color", color, "also write a colour visualisation with a scale bar");
+  app.add_option("--confidence", conf, "also write the confidence map (PFM, 0..1)");
+  app.add_option("--depth", depth, "also write depth (PFM, mm; needs --rig)");
+  app.add_option("--ply", ply, "also write a coloured point cloud (PLY, mm; needs --rig)");
+  app.add_option("--rig", rig_path, "rig.yaml with rectification (P1, P2, Q)");
+  app.add_flag("--rectify", rectify, "the images are raw: rectify them with the rig first");
+  app.add_option("--config", config_path, "options JSON (as --dump-config prints); flags override it");
+  app.add_option("--preset", preset, "default | realtime (census-sgm, 4 paths, half resolution)")
+      ->check(CLI::IsMember({"default", "realtime"}));
+  app.add_flag("--dump-config", dump_config, "print the effective options as JSON and exit");
+  auto* o_method = app.add_option("-m,--method", method, "census-sgm (default) | sgbm | bm");
+  auto* o_max = app.add_option("-d,--max-disp", cli.max_disp, "disparities searched [0, N), px, multiple of 16 (128)");
+  auto* o_block = app.add_option("--block", cli.block_size, "window size, px, odd (bm 15, sgbm 5)");
+  auto* o_p1 = app.add_option("--p1", cli.p1, "penalty for a 1 px disparity change (0 = method default)");
+  auto* o_p2 = app.add_option("--p2", cli.p2, "penalty for a larger jump (0 = method default)");
+  auto* o_p2g = app.add_option("--p2-gradient", cli.p2_gradient, "census-sgm: P2 / (1 + |dI| / g), grey levels (0 = off)");
+  auto* o_paths = app.add_option("--paths", cli.paths, "census-sgm aggregation paths: 4 or 8");
+  auto* o_uniq = app.add_option("--uniqueness", cli.uniqueness, "uniqueness margin, percent (0 = method default)");
+  app.add_flag("--no-lr-check", no_lr, "skip the left-right consistency check");
+  auto* o_lrd = app.add_option("--lr-max-diff", cli.lr_max_diff, "left-right check tolerance, px (1)");
+  auto* o_sub = app.add_option("--subpixel", subpixel, "none | parabola | equiangular (default)");
+  auto* o_sw = app.add_option("--speckle-window", cli.speckle_window, "remove regions smaller than this, px (100; 0 off)");
+  auto* o_sr = app.add_option("--speckle-range", cli.speckle_range, "disparity step within a region, px (2)");
+  app.add_flag("--no-median", no_median, "census-sgm: skip the 3x3 median");
+  app.add_flag("--edge-filter", edge, "edge-aware weighted median guided by the left image");
+  app.add_flag("--no-left-margin", no_margin, "leave the left margin (x < d) invalid");
+  auto* o_conf = app.add_option("--min-confidence", cli.min_confidence, "invalidate pixels below this confidence (0..1)");
+  auto* o_tex = app.add_option("--min-texture", cli.min_texture, "invalidate pixels whose 9x7 grey std dev is below this (3)");
+  auto* o_down = app.add_option("--downscale", cli.downscale, "pyrDown levels before matching (0..3); result in full px");
+  app.add_option("--roi", roi, "x,y,width,height in the left image, px");
+  auto* o_threads = app.add_option("--threads", cli.threads, "worker threads (0 = all cores)");
+
+  return tool_main(app, argc, argv, [&]() -> int {
+    DisparityOptions o = preset == "realtime" ? realtime_preset() : DisparityOptions{};
+    if (!config_path.empty()) o = DisparityOptions::from_json(read_json(config_path), config_path);
+    if (*o_method) o.method = disparity_method_from_string(method);
+    if (*o_max) o.max_disp = cli.max_disp;
+    if (*o_block) o.block_size = cli.block_size;
+    if (*o_p1) o.p1 = cli.p1;
+    if (*o_p2) o.p2 = cli.p2;
+    if (*o_p2g) o.p2_gradient = cli.p2_gradient;
+    if (*o_paths) o.paths = cli.paths;
+    if (*o_uniq) o.uniqueness = cli.uniqueness;
+    if (no_lr) o.lr_check = false;
+    if (*o_lrd) o.lr_max_diff = cli.lr_max_diff;
+    if (*o_sub) o.subpixel = subpixel_from_string(subpixel);
+    if (*o_sw) o.speckle_window = cli.speckle_window;
+    if (*o_sr) o.speckle_range = cli.speckle_range;
+    if (no_median) o.median = false;
+    if (edge) o.edge_filter = true;
+    if (no_margin) o.left_margin = false;
+    if (*o_conf) o.min_confidence = cli.min_confidence;
+    if (*o_tex) o.min_texture = cli.min_texture;
+    if (*o_down) o.downscale = cli.downscale;
+    if (*o_threads) o.threads = cli.threads;
+    if (!roi.empty()) {
+      int x, y, w, h;
+      char c1, c2, c3;
+      std::istringstream s(roi);
+      if (!(s >> x >> c1 >> y >> c2 >> w >> c3 >> h) || c1 != ',' || c2 != ',' || c3 != ',')
+        throw Error(ExitCode::usage, "--roi must be x,y,width,height");
+      o.roi = cv::Rect(x, y, w, h);
+    }
+    if (dump_config) {
+      std::cout << o.to_json().dump(2) << "\n";
+      return 0;
+    }
+    std::string why;
+    if (!o.validate(&why)) throw_bad_input(config_path, why);
+    if (inputs.empty()) throw Error(ExitCode::usage, "no input (LEFT RIGHT, a dataset directory or -); see --help");
+    if (out_path.empty()) throw Error(ExitCode::usage, "-o/--output is required");
+
+    std::map<std::string, Rig> rigs;
+    auto get_rig = [&](const std::string& path) -> const Rig& {
+      auto it = rigs.find(path);
+      if (it == rigs.end()) it = rigs.emplace(path, load_rig(path)).first;
+      return it->second;
+    };
+    auto emit = [&](json rec, const std::vector<std::string>& in_files) {
+      rec["format"] = "binocle.disparity/1";
+      rec["meta"] = meta_json(in_files);
+      std::cout << rec.dump() << std::endl;
+    };
+
+    // One pair.
+    if (inputs.size() == 2) {
+      PairInput in{inputs[0], inputs[1], std::nullopt, rig_path, rectify};
+      if (!rig_path.empty()) in.rig = get_rig(rig_path);
+      json rec = process_pair(in, o, {out_path, png16, color, conf, depth, ply});
+      rec["left"] = inputs[0];
+      rec["right"] = inputs[1];
+      if (!rig_path.empty()) rec["rig"] = rig_path;
+      rec["frame"] = fs::path(inputs[0]).stem().string();
+      std::vector<std::string> files = {inputs[0], inputs[1]};
+      if (!rig_path.empty()) files.push_back(rig_path);
+      emit(rec, files);
+      return 0;
+    }
+
+    // A sequence: a dataset directory or records on stdin.
+    auto out_in = [&](const std::string& dir, const std::string& name, const std::string& suffix) -> fs::path {
+      if (dir.empty()) return {};
+      fs::create_directories(dir);
+      return fs::path(dir) / (name + suffix);
+    };
+    auto run_one = [&](json rec, const fs::path& left, const fs::path& right, const std::string& rig_file, int index) {
+      if (interrupted()) return;
+      const std::string name = frame_name(rec, left, index);
+      PairInput in{left, right, std::nullopt, rig_file, rectify};
+      if (!rig_file.empty()) in.rig = get_rig(rig_file);
+      const DisparityOutputs out{out_in(out_path, name, "_disp.pfm"), out_in(png16, name, "_disp.png"),
+                                 out_in(color, name, "_color.png"),   out_in(conf, name, "_conf.pfm"),
+                                 out_in(depth, name, "_depth.pfm"),   out_in(ply, name, ".ply")};
+      const json r = process_pair(in, o, out);
+      for (const auto& [k, v] : r.items()) rec[k] = v;
+      rec["frame"] = name;
+      rec["left"] = left.string();
+      rec["right"] = right.string();
+      if (!rig_file.empty()) rec["rig"] = rig_file;
+      std::vector<std::string> files = {left.string(), right.string()};
+      if (!rig_file.empty()) files.push_back(rig_file);
+      emit(rec, files);
+      spdlog::debug("{}: valid {:.1f} % in {:.0f} ms", name, 100 * r["valid_fraction"].get<double>(),
+                    r["time_ms"].get<double>());
+    };
+    if (inputs[0] == "-") {
+      JsonLinesReader reader("-");
+      int index = 0;
+      while (auto rec = reader.next()) {
+        const PipelineRecord pr{*rec};
+        if (!pr.has("left") || !pr.has("right"))
+          throw_bad_input(reader.name() + ":" + std::to_string(reader.line_number()), "record needs left and right");
+        const std::string rig_file = pr.has("rig") ? pr.str("rig") : rig_path;
+        run_one(*rec, pr.str("left"), pr.str("right"), rig_file, index++);
+        if (interrupted()) break;
+      }
+      return 0;
+    }
+    const Dataset ds = open_dataset(inputs[0]);
+    if (!ds.stereo) throw_bad_input(inputs[0], "dataset has no right/ images");
+    const std::string rig_file = !rig_path.empty() ? rig_path : (ds.rig_path ? ds.rig_path->string() : "");
+    Progress progress("disparity", ds.frames.size());
+    for (const Frame& f : ds.frames) {
+      json rec = f.record;
+      rec["frame"] = f.name;
+      run_one(rec, f.left, f.right, rig_file, f.index);
+      progress.tick();
+      if (interrupted()) break;
+    }
+    return 0;
+  });
+}
