@@ -1,0 +1,800 @@
+#include "binocle/stripes.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <numeric>
+
+#include <opencv2/imgproc.hpp>
+
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
+#include "binocle/error.hpp"
+
+namespace binocle {
+namespace {
+
+constexpr double kFwhmPerSigma = 2.3548200450309493;  // 2 sqrt(2 ln 2)
+
+// One candidate centre on a scan line: s = line index (column u or row v), t = centre across.
+struct Candidate {
+  int s;
+  double t, width, peak;
+};
+
+struct Chain {
+  std::vector<Candidate> pts;
+  int last_s() const { return pts.back().s; }
+  double last_t() const { return pts.back().t; }
+};
+
+cv::Mat pick_channel(const cv::Mat& image, const std::string& channel) {
+  if (image.channels() == 1) return image;
+  CV_Assert(image.channels() == 3);
+  if (channel == "gray") {
+    cv::Mat g;
+    cv::cvtColor(image, g, cv::COLOR_BGR2GRAY);
+    return g;
+  }
+  std::vector<cv::Mat> ch;
+  cv::split(image, ch);
+  if (channel == "blue") return ch[0];
+  if (channel == "green") return ch[1];
+  if (channel == "red") return ch[2];
+  cv::Mat m;
+  cv::max(ch[0], ch[1], m);
+  cv::max(m, ch[2], m);
+  return m;
+}
+
+bool valid_range(const std::vector<int>& v) { return v.size() == 3; }
+
+// Automatic threshold from a sparse sample: background median plus half the way to the bright
+// tail (99.9th percentile), at least min_contrast above the background.
+int auto_threshold(const cv::Mat& r, int min_contrast) {
+  int hist[256] = {0};
+  int n = 0;
+  const int sy = r.rows >= 256 ? 4 : 1, sx = r.cols >= 256 ? 2 : 1;
+  for (int y = 0; y < r.rows; y += sy) {
+    const uint8_t* row = r.ptr<uint8_t>(y);
+    for (int x = 0; x < r.cols; x += sx) ++hist[row[x]], ++n;
+  }
+  if (n == 0) return 255;
+  int acc = 0, median = 0, p999 = 255;
+  for (int i = 0; i < 256; ++i) {
+    acc += hist[i];
+    if (acc * 2 >= n) {
+      median = i;
+      break;
+    }
+  }
+  acc = 0;
+  for (int i = 255; i >= 0; --i) {
+    acc += hist[i];
+    if (acc * 1000 >= n) {
+      p999 = i;
+      break;
+    }
+  }
+  const int thr = median + std::max(min_contrast, (p999 - median) / 2);
+  return std::clamp(thr, 1, 255);
+}
+
+// Row-major positions (y << 16 | x) of the pixels >= thr.
+void find_hits(const cv::Mat& r, int thr, std::vector<uint32_t>& hits) {
+  hits.clear();
+  const int w = r.cols;
+  for (int y = 0; y < r.rows; ++y) {
+    const uint8_t* row = r.ptr<uint8_t>(y);
+    const uint32_t yy = uint32_t(y) << 16;
+    int x = 0;
+#if defined(__AVX2__)
+    const __m256i t = _mm256_set1_epi8(char(thr));
+    for (; x + 32 <= w; x += 32) {
+      const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row + x));
+      uint32_t mask = uint32_t(_mm256_movemask_epi8(_mm256_cmpeq_epi8(_mm256_max_epu8(v, t), v)));
+      while (mask) {
+        const int b = __builtin_ctz(mask);
+        hits.push_back(yy | uint32_t(x + b));
+        mask &= mask - 1;
+      }
+    }
+#endif
+    for (; x < w; ++x)
+      if (row[x] >= thr) hits.push_back(yy | uint32_t(x));
+  }
+}
+
+// Runs [a, b] of consecutive positions in a sorted list (gaps of one pixel are bridged).
+template <typename F>
+void for_each_run(const int* pos, int n, F&& f) {
+  int i = 0;
+  while (i < n) {
+    int j = i;
+    while (j + 1 < n && pos[j + 1] - pos[j] <= 2) ++j;
+    f(pos[i], pos[j]);
+    i = j + 1;
+  }
+}
+
+// Measures all runs on one scan line. get(i) reads the response at position i along the line,
+// sat(i) the saturation source. Appends candidates.
+template <typename Get, typename Sat>
+void measure_line(int s, const int* pos, int n, int line_len, const StripeOptions& o, Get&& get, Sat&& sat,
+                  bool have_sat, std::vector<Candidate>& out, std::vector<float>& buf,
+                  std::vector<unsigned char>& sbuf) {
+  // Collect runs first, so windows can be clipped at neighbouring runs.
+  int runs[2 * 64];
+  int nr = 0;
+  for_each_run(pos, n, [&](int a, int b) {
+    if (nr < 64) {
+      runs[2 * nr] = a;
+      runs[2 * nr + 1] = b;
+      ++nr;
+    }
+  });
+  for (int k = 0; k < nr; ++k) {
+    const int a = runs[2 * k], b = runs[2 * k + 1];
+    const int len = b - a + 1;
+    if (len > o.max_width_px) continue;
+    const int margin = std::clamp(len, 2, o.max_width_px);
+    const int prev_end = k > 0 ? runs[2 * k - 1] : -1;
+    const int next_start = k + 1 < nr ? runs[2 * k + 2] : line_len;
+    const int lo = std::max({0, prev_end + 1, a - margin - 2});
+    const int hi = std::min({line_len - 1, next_start - 1, b + margin + 2});
+    const int m = hi - lo + 1;
+    buf.resize(size_t(m));
+    sbuf.resize(size_t(m));
+    for (int i = 0; i < m; ++i) {
+      buf[size_t(i)] = float(get(lo + i));
+      sbuf[size_t(i)] = have_sat ? (sat(lo + i) >= o.saturation_level ? 1 : 0) : 0;
+    }
+    double c, w, pk;
+    if (profile_centre(buf.data(), have_sat ? sbuf.data() : nullptr, m, a - lo, b - lo, margin, o, &c, &w, &pk))
+      out.push_back({s, c + lo, w, pk});
+  }
+}
+
+// Least-squares line t = a + b s over candidates with |s - s0| <= half.
+bool fit_line(const std::vector<StripePoint>& pts, bool horizontal, double s0, double half, double* a,
+              double* b) {
+  double n = 0, ss = 0, st = 0, sss = 0, sst = 0;
+  for (const auto& p : pts) {
+    const double s = horizontal ? p.u : p.v, t = horizontal ? p.v : p.u;
+    if (std::abs(s - s0) > half) continue;
+    const double ds = s - s0;
+    n += 1;
+    ss += ds;
+    st += t;
+    sss += ds * ds;
+    sst += ds * t;
+  }
+  if (n < 4) return false;
+  const double det = n * sss - ss * ss;
+  if (std::abs(det) < 1e-9) return false;
+  *b = (n * sst - ss * st) / det;
+  *a = (st - *b * ss) / n - *b * s0;  // t = a + b s in absolute s
+  return true;
+}
+
+// Links candidates (sorted by s, then t) into chains by continuity.
+std::vector<Chain> link(const std::vector<Candidate>& cands, const StripeOptions& o) {
+  std::vector<Chain> done, active;
+  size_t i = 0;
+  std::vector<int> used;
+  while (i < cands.size()) {
+    const int s = cands[i].s;
+    size_t j = i;
+    while (j < cands.size() && cands[j].s == s) ++j;
+    // Retire chains that ended too long ago.
+    for (size_t c = 0; c < active.size();) {
+      if (s - active[c].last_s() > o.max_gap_px + 1) {
+        done.push_back(std::move(active[c]));
+        active.erase(active.begin() + long(c));
+      } else {
+        ++c;
+      }
+    }
+    // Greedy assignment by distance: each chain and each candidate at most once per line.
+    struct Link {
+      double d;
+      size_t cand, chain;
+    };
+    std::vector<Link> links;
+    for (size_t k = i; k < j; ++k)
+      for (size_t c = 0; c < active.size(); ++c) {
+        const int ds = s - active[c].last_s();
+        const double d = std::abs(cands[k].t - active[c].last_t());
+        if (d <= o.max_jump_px * ds + 0.5) links.push_back({d, k, c});
+      }
+    std::sort(links.begin(), links.end(), [](const Link& x, const Link& y) { return x.d < y.d; });
+    std::vector<char> cand_used(j - i, 0), chain_used(active.size(), 0);
+    for (const auto& l : links) {
+      if (cand_used[l.cand - i] || chain_used[l.chain]) continue;
+      cand_used[l.cand - i] = chain_used[l.chain] = 1;
+      active[l.chain].pts.push_back(cands[l.cand]);
+    }
+    for (size_t k = i; k < j; ++k)
+      if (!cand_used[k - i]) active.push_back(Chain{{cands[k]}});
+    i = j;
+  }
+  for (auto& c : active) done.push_back(std::move(c));
+  return done;
+}
+
+double chain_slope(const Chain& c) {
+  double n = 0, ss = 0, st = 0, sss = 0, sst = 0;
+  for (const auto& p : c.pts) {
+    n += 1;
+    ss += p.s;
+    st += p.t;
+    sss += double(p.s) * p.s;
+    sst += p.s * p.t;
+  }
+  const double det = n * sss - ss * ss;
+  return det > 0 ? (n * sst - ss * st) / det : 0.0;
+}
+
+// Joins chains interrupted by a crossing stripe or a short occlusion: the end of one lines up
+// with the start of the next.
+void merge_collinear(std::vector<Chain>& chains, const StripeOptions& o) {
+  std::sort(chains.begin(), chains.end(),
+            [](const Chain& a, const Chain& b) { return a.pts.front().s < b.pts.front().s; });
+  const int max_bridge = 2 * o.max_width_px + o.max_gap_px;
+  bool merged = true;
+  while (merged) {
+    merged = false;
+    for (size_t i = 0; i < chains.size() && !merged; ++i) {
+      const Chain& a = chains[i];
+      if (a.pts.size() < 4) continue;
+      // End slope from the last points.
+      const size_t n = std::min<size_t>(a.pts.size(), 15);
+      const Candidate& e = a.pts.back();
+      const Candidate& e0 = a.pts[a.pts.size() - n];
+      const double slope = e.s != e0.s ? (e.t - e0.t) / double(e.s - e0.s) : 0.0;
+      for (size_t j = 0; j < chains.size(); ++j) {
+        if (j == i) continue;
+        const Chain& b = chains[j];
+        const int gap = b.pts.front().s - e.s;
+        if (gap <= 0 || gap > max_bridge || b.pts.size() < 4) continue;
+        const double pred = e.t + slope * gap;
+        if (std::abs(pred - b.pts.front().t) > 2.0 + 0.05 * gap) continue;
+        chains[i].pts.insert(chains[i].pts.end(), b.pts.begin(), b.pts.end());
+        chains.erase(chains.begin() + long(j));
+        merged = true;
+        break;
+      }
+    }
+  }
+}
+
+// Runs the full-resolution extraction on a response image.
+std::vector<Stripe> extract_at(const cv::Mat& r, const cv::Mat& sat_src, int thr, const StripeOptions& o) {
+  std::vector<uint32_t> hits;
+  find_hits(r, thr, hits);
+  const bool have_sat = !sat_src.empty();
+  std::vector<Candidate> hcands, vcands;
+  std::vector<float> buf;
+  std::vector<unsigned char> sbuf;
+  std::vector<int> pos;
+  const bool want_h = o.orientation != StripeOrientation::vertical;
+  const bool want_v = o.orientation != StripeOrientation::horizontal;
+
+  if (want_v) {  // row scan: runs along x in each row
+    size_t i = 0;
+    while (i < hits.size()) {
+      const int y = int(hits[i] >> 16);
+      pos.clear();
+      while (i < hits.size() && int(hits[i] >> 16) == y) pos.push_back(int(hits[i++] & 0xffff));
+      const uint8_t* row = r.ptr<uint8_t>(y);
+      const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
+      measure_line(
+          y, pos.data(), int(pos.size()), r.cols, o, [&](int x) { return row[x]; },
+          [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf);
+    }
+  }
+  if (want_h) {  // column scan: counting sort of the hits by x keeps rows in order
+    std::vector<int> start(size_t(r.cols) + 1, 0);
+    for (uint32_t h : hits) ++start[(h & 0xffff) + 1];
+    for (int x = 0; x < r.cols; ++x) start[size_t(x) + 1] += start[size_t(x)];
+    std::vector<int> ys(hits.size());
+    std::vector<int> fill(start.begin(), start.end() - 1);
+    for (uint32_t h : hits) ys[size_t(fill[h & 0xffff]++)] = int(h >> 16);
+    const size_t step = r.step[0];
+    const uint8_t* base = r.data;
+    const uint8_t* sbase = have_sat ? sat_src.data : nullptr;
+    const size_t sstep = have_sat ? sat_src.step[0] : 0;
+    for (int x = 0; x < r.cols; ++x) {
+      const int n = start[size_t(x) + 1] - start[size_t(x)];
+      if (n == 0) continue;
+      measure_line(
+          x, ys.data() + start[size_t(x)], n, r.rows, o, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
+          [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf);
+    }
+  }
+
+  std::vector<Stripe> out;
+  auto finish = [&](std::vector<Candidate>& cands, bool horizontal) {
+    std::sort(cands.begin(), cands.end(),
+              [](const Candidate& a, const Candidate& b) { return a.s != b.s ? a.s < b.s : a.t < b.t; });
+    auto chains = link(cands, o);
+    chains.erase(std::remove_if(chains.begin(), chains.end(), [](const Chain& c) { return c.pts.size() < 4; }),
+                 chains.end());
+    merge_collinear(chains, o);
+    std::vector<Stripe> group;
+    for (auto& c : chains) {
+      if (int(c.pts.size()) < o.min_points) continue;
+      if (o.orientation == StripeOrientation::both && std::abs(chain_slope(c)) > 1.0) continue;
+      Stripe st;
+      st.horizontal = horizontal;
+      for (const auto& p : c.pts)
+        st.points.push_back(horizontal ? StripePoint{double(p.s), p.t, p.width, p.peak}
+                                       : StripePoint{p.t, double(p.s), p.width, p.peak});
+      group.push_back(std::move(st));
+    }
+    // Order: horizontal stripes top to bottom, vertical ones left to right (by mean position).
+    auto mean_t = [&](const Stripe& st) {
+      double m = 0;
+      for (const auto& p : st.points) m += horizontal ? p.v : p.u;
+      return m / double(st.points.size());
+    };
+    std::sort(group.begin(), group.end(), [&](const Stripe& a, const Stripe& b) { return mean_t(a) < mean_t(b); });
+    for (auto& st : group) out.push_back(std::move(st));
+  };
+  finish(hcands, true);
+  finish(vcands, false);
+  for (size_t i = 0; i < out.size(); ++i) out[i].id = int(i);
+  return out;
+}
+
+std::vector<StripeCrossing> find_crossings(const std::vector<Stripe>& stripes) {
+  std::vector<StripeCrossing> out;
+  constexpr double half = 25;
+  for (const auto& h : stripes) {
+    if (!h.horizontal) continue;
+    for (const auto& v : stripes) {
+      if (v.horizontal) continue;
+      const double umin = h.points.front().u, umax = h.points.back().u;
+      const double vmin = v.points.front().v, vmax = v.points.back().v;
+      // Start in the middle of the vertical stripe's columns, then alternate.
+      std::vector<double> us;
+      for (const auto& p : v.points) us.push_back(p.u);
+      std::nth_element(us.begin(), us.begin() + long(us.size() / 2), us.end());
+      double u0 = us[us.size() / 2], v0 = 0;
+      bool ok = false;
+      for (int it = 0; it < 4; ++it) {
+        double a1, b1, a2, b2;
+        if (!fit_line(h.points, true, u0, half, &a1, &b1)) break;  // v = a1 + b1 u
+        v0 = a1 + b1 * u0;
+        if (!fit_line(v.points, false, v0, half, &a2, &b2)) break;  // u = a2 + b2 v
+        const double den = 1 - b1 * b2;
+        if (std::abs(den) < 1e-6) break;
+        u0 = (a2 + b2 * a1) / den;
+        v0 = a1 + b1 * u0;
+        ok = true;
+      }
+      if (!ok || u0 < umin - 2 || u0 > umax + 2 || v0 < vmin - 2 || v0 > vmax + 2) continue;
+      out.push_back({h.id, v.id, {u0, v0}});
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string to_string(CentreMethod m) {
+  switch (m) {
+    case CentreMethod::centroid: return "centroid";
+    case CentreMethod::gaussian: return "gaussian";
+    case CentreMethod::steger: return "steger";
+  }
+  return "gaussian";
+}
+
+CentreMethod centre_method_from_string(const std::string& s) {
+  if (s == "centroid") return CentreMethod::centroid;
+  if (s == "gaussian") return CentreMethod::gaussian;
+  if (s == "steger") return CentreMethod::steger;
+  throw_bad_input("", "unknown centre method '" + s + "' (centroid, gaussian, steger)");
+}
+
+std::string to_string(Segmentation s) {
+  switch (s) {
+    case Segmentation::brightness: return "brightness";
+    case Segmentation::red: return "red";
+    case Segmentation::green: return "green";
+    case Segmentation::difference: return "difference";
+  }
+  return "brightness";
+}
+
+Segmentation segmentation_from_string(const std::string& s) {
+  if (s == "brightness") return Segmentation::brightness;
+  if (s == "red") return Segmentation::red;
+  if (s == "green") return Segmentation::green;
+  if (s == "difference") return Segmentation::difference;
+  throw_bad_input("", "unknown segmentation '" + s + "' (brightness, red, green, difference)");
+}
+
+std::string to_string(StripeOrientation o) {
+  switch (o) {
+    case StripeOrientation::horizontal: return "horizontal";
+    case StripeOrientation::vertical: return "vertical";
+    case StripeOrientation::both: return "both";
+  }
+  return "both";
+}
+
+StripeOrientation stripe_orientation_from_string(const std::string& s) {
+  if (s == "horizontal") return StripeOrientation::horizontal;
+  if (s == "vertical") return StripeOrientation::vertical;
+  if (s == "both") return StripeOrientation::both;
+  throw_bad_input("", "unknown orientation '" + s + "' (horizontal, vertical, both)");
+}
+
+bool StripeOptions::validate(std::string* why) const {
+  auto fail = [&](const std::string& w) {
+    if (why) *why = w;
+    return false;
+  };
+  if (channel != "max" && channel != "gray" && channel != "red" && channel != "green" && channel != "blue")
+    return fail("channel must be max, gray, red, green or blue");
+  if (!valid_range(hsv_lo1) || !valid_range(hsv_hi1)) return fail("hsv_lo1/hsv_hi1 must have 3 values");
+  if (!(hsv_lo2.empty() && hsv_hi2.empty()) && (!valid_range(hsv_lo2) || !valid_range(hsv_hi2)))
+    return fail("hsv_lo2/hsv_hi2 must have 3 values or be empty");
+  if (median_ksize != 0 && median_ksize != 3 && median_ksize != 5) return fail("median_ksize must be 0, 3 or 5");
+  if (tophat_px < 0 || tophat_px > 255) return fail("tophat_px must be in [0, 255]");
+  if (threshold < 0 || threshold > 255) return fail("threshold must be in [0, 255] (0 = automatic)");
+  if (min_contrast < 0 || min_contrast > 255) return fail("min_contrast must be in [0, 255]");
+  if (saturation_level < 1 || saturation_level > 256) return fail("saturation_level must be in [1, 256]");
+  if (!(steger_sigma_px >= 0.5 && steger_sigma_px <= 10)) return fail("steger_sigma_px must be in [0.5, 10]");
+  if (max_width_px < 1 || max_width_px > 60) return fail("max_width_px must be in [1, 60]");
+  if (max_gap_px < 0) return fail("max_gap_px must be >= 0");
+  if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
+  if (min_points < 2) return fail("min_points must be >= 2");
+  if (grid_k < 1 || grid_k > 64) return fail("grid_k must be in [1, 64]");
+  return true;
+}
+
+json to_json(const StripeOptions& o) {
+  return json{{"segmentation", to_string(o.segmentation)},
+              {"channel", o.channel},
+              {"hsv_lo1", o.hsv_lo1},
+              {"hsv_hi1", o.hsv_hi1},
+              {"hsv_lo2", o.hsv_lo2},
+              {"hsv_hi2", o.hsv_hi2},
+              {"median_ksize", o.median_ksize},
+              {"clahe", o.clahe},
+              {"tophat_px", o.tophat_px},
+              {"threshold", o.threshold},
+              {"min_contrast", o.min_contrast},
+              {"saturation_level", o.saturation_level},
+              {"method", to_string(o.method)},
+              {"steger_sigma_px", o.steger_sigma_px},
+              {"orientation", to_string(o.orientation)},
+              {"max_width_px", o.max_width_px},
+              {"max_gap_px", o.max_gap_px},
+              {"max_jump_px", o.max_jump_px},
+              {"min_points", o.min_points},
+              {"grid_k", o.grid_k}};
+}
+
+void from_json(const json& j, StripeOptions& o, const std::string& name) {
+  if (!j.is_object()) throw_bad_input(name, "stripe options must be a JSON object");
+  auto get = [&](const char* key, auto& field) {
+    if (!j.contains(key)) return;
+    try {
+      j.at(key).get_to(field);
+    } catch (const json::exception&) {
+      throw_bad_input(name, std::string("bad value for '") + key + "'");
+    }
+  };
+  std::string s;
+  if (j.contains("segmentation")) {
+    get("segmentation", s);
+    o.segmentation = segmentation_from_string(s);
+  }
+  if (j.contains("method")) {
+    get("method", s);
+    o.method = centre_method_from_string(s);
+  }
+  if (j.contains("orientation")) {
+    get("orientation", s);
+    o.orientation = stripe_orientation_from_string(s);
+  }
+  get("channel", o.channel);
+  get("hsv_lo1", o.hsv_lo1);
+  get("hsv_hi1", o.hsv_hi1);
+  get("hsv_lo2", o.hsv_lo2);
+  get("hsv_hi2", o.hsv_hi2);
+  get("median_ksize", o.median_ksize);
+  get("clahe", o.clahe);
+  get("tophat_px", o.tophat_px);
+  get("threshold", o.threshold);
+  get("min_contrast", o.min_contrast);
+  get("saturation_level", o.saturation_level);
+  get("steger_sigma_px", o.steger_sigma_px);
+  get("max_width_px", o.max_width_px);
+  get("max_gap_px", o.max_gap_px);
+  get("max_jump_px", o.max_jump_px);
+  get("min_points", o.min_points);
+  get("grid_k", o.grid_k);
+}
+
+bool Stripe::across_at(double s, double* t, double max_gap) const {
+  if (points.empty()) return false;
+  auto key = [&](const StripePoint& p) { return horizontal ? p.u : p.v; };
+  auto val = [&](const StripePoint& p) { return horizontal ? p.v : p.u; };
+  auto it = std::lower_bound(points.begin(), points.end(), s,
+                             [&](const StripePoint& p, double x) { return key(p) < x; });
+  if (it != points.end() && std::abs(key(*it) - s) < 1e-9) {
+    *t = val(*it);
+    return true;
+  }
+  if (it == points.begin() || it == points.end()) return false;
+  const StripePoint& b = *it;
+  const StripePoint& a = *(it - 1);
+  const double ds = key(b) - key(a);
+  if (ds <= 0 || ds > max_gap) return false;
+  const double f = (s - key(a)) / ds;
+  *t = val(a) + f * (val(b) - val(a));
+  return true;
+}
+
+bool profile_centre(const float* p, const unsigned char* sat, int n, int a, int b, int margin,
+                    const StripeOptions& o, double* centre, double* width, double* peak) {
+  const int lo = std::max(0, a - margin), hi = std::min(n - 1, b + margin);
+  if (hi - lo < 2) return false;
+  // Local linear background from the two outermost pixels at each end of the window.
+  const int nl = std::min(2, a - lo), nh = std::min(2, hi - b);
+  double bl = p[lo], xl = lo, bh = p[hi], xh = hi;
+  if (nl >= 1) {
+    bl = xl = 0;
+    for (int i = 0; i < nl; ++i) bl += p[lo + i], xl += lo + i;
+    bl /= nl, xl /= nl;
+  }
+  if (nh >= 1) {
+    bh = xh = 0;
+    for (int i = 0; i < nh; ++i) bh += p[hi - i], xh += hi - i;
+    bh /= nh, xh /= nh;
+  }
+  const double slope = xh > xl ? (bh - bl) / (xh - xl) : 0.0;
+  double w[128];
+  const int m = hi - lo + 1;
+  if (m > 128) return false;
+  int ipk = a;
+  double wpk = -1e9;
+  for (int i = lo; i <= hi; ++i) {
+    w[i - lo] = p[i] - (bl + slope * (i - xl));
+    if (i >= a && i <= b && w[i - lo] > wpk) wpk = w[i - lo], ipk = i;
+  }
+  if (wpk < o.min_contrast) return false;
+  double pkpos = ipk;
+  if (sat && sat[ipk]) {  // saturated plateau: its middle
+    int s0 = ipk, s1 = ipk;
+    while (s0 > lo && sat[s0 - 1]) --s0;
+    while (s1 < hi && sat[s1 + 1]) ++s1;
+    pkpos = 0.5 * (s0 + s1);
+  }
+  // Centroid and second moment of the positive part.
+  double s0 = 0, s1 = 0, s2 = 0;
+  for (int i = lo; i <= hi; ++i) {
+    const double wi = std::max(0.0, w[i - lo]);
+    s0 += wi;
+    s1 += wi * i;
+  }
+  if (s0 <= 0) return false;
+  const double cen = s1 / s0;
+  for (int i = lo; i <= hi; ++i) {
+    const double wi = std::max(0.0, w[i - lo]), d = i - cen;
+    s2 += wi * d * d;
+  }
+  double c = cen, sigma = std::sqrt(s2 / s0);
+
+  if (o.method == CentreMethod::gaussian) {
+    // Weighted least squares of ln(w) = c0 + c1 x + c2 x^2, weights w^2 (var(ln w) ~ 1/w^2).
+    double A[3][3] = {{0}}, B[3] = {0};
+    int left = 0, right = 0, cnt = 0;
+    const double floor_w = 0.15 * wpk;
+    for (int i = lo; i <= hi; ++i) {
+      const double wi = w[i - lo];
+      if (wi < floor_w || (sat && sat[i])) continue;
+      const double x = i - pkpos, l = std::log(wi), ww = wi * wi;
+      const double xs[3] = {1, x, x * x};
+      for (int r = 0; r < 3; ++r) {
+        for (int q = 0; q < 3; ++q) A[r][q] += ww * xs[r] * xs[q];
+        B[r] += ww * xs[r] * l;
+      }
+      left += x < 0, right += x > 0, ++cnt;
+    }
+    if (cnt >= 3 && left >= 1 && right >= 1) {
+      cv::Matx33d M(A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]);
+      cv::Vec3d rhs(B[0], B[1], B[2]), sol;
+      if (cv::solve(M, rhs, sol, cv::DECOMP_CHOLESKY) && sol[2] < 0) {
+        const double g = pkpos - sol[1] / (2 * sol[2]);
+        if (g >= lo && g <= hi) {
+          c = g;
+          sigma = std::sqrt(-1.0 / (2 * sol[2]));
+        }
+      }
+    }
+  } else if (o.method == CentreMethod::steger) {
+    // Newton iterations on the first derivative of the continuously Gaussian-smoothed profile.
+    const double s = o.steger_sigma_px, is2 = 1.0 / (s * s);
+    double y = pkpos;
+    bool ok = true;
+    for (int it = 0; it < 6; ++it) {
+      double g1 = 0, g2 = 0;
+      for (int i = lo; i <= hi; ++i) {
+        const double t = y - i, g = std::exp(-0.5 * t * t * is2);
+        g1 += w[i - lo] * (-t * is2) * g;
+        g2 += w[i - lo] * (t * t * is2 - 1.0) * is2 * g;
+      }
+      if (!(g2 < 0)) {
+        ok = false;
+        break;
+      }
+      const double step = std::clamp(-g1 / g2, -1.0, 1.0);
+      y += step;
+      if (std::abs(step) < 1e-4) break;
+    }
+    if (ok && y >= lo && y <= hi) c = y;
+  }
+  *centre = c;
+  *width = kFwhmPerSigma * sigma;
+  *peak = wpk;
+  return true;
+}
+
+cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o) {
+  CV_Assert(image.depth() == CV_8U && (image.channels() == 1 || image.channels() == 3));
+  cv::Mat r;
+  switch (o.segmentation) {
+    case Segmentation::brightness: r = pick_channel(image, o.channel); break;
+    case Segmentation::difference: {
+      if (off.empty()) throw_bad_input("", "difference segmentation needs the laser-off frame");
+      if (off.size() != image.size() || off.type() != image.type())
+        throw_bad_input("", "the laser-off frame is " + std::to_string(off.cols) + "x" + std::to_string(off.rows) +
+                                " but the image is " + std::to_string(image.cols) + "x" +
+                                std::to_string(image.rows) + " (or of another type)");
+      cv::subtract(pick_channel(image, o.channel), pick_channel(off, o.channel), r);
+      break;
+    }
+    case Segmentation::red:
+    case Segmentation::green: {
+      if (image.channels() != 3) throw_bad_input("", "colour segmentation needs a colour (BGR) image");
+      cv::Mat hsv, mask, mask2;
+      cv::cvtColor(image, hsv, cv::COLOR_BGR2HSV);
+      const bool red = o.segmentation == Segmentation::red;
+      const std::vector<int> lo1 = red ? o.hsv_lo1 : std::vector<int>{40, 50, 50};
+      const std::vector<int> hi1 = red ? o.hsv_hi1 : std::vector<int>{80, 255, 255};
+      cv::inRange(hsv, cv::Scalar(lo1[0], lo1[1], lo1[2]), cv::Scalar(hi1[0], hi1[1], hi1[2]), mask);
+      if (red && !o.hsv_lo2.empty()) {
+        cv::inRange(hsv, cv::Scalar(o.hsv_lo2[0], o.hsv_lo2[1], o.hsv_lo2[2]),
+                    cv::Scalar(o.hsv_hi2[0], o.hsv_hi2[1], o.hsv_hi2[2]), mask2);
+        cv::bitwise_or(mask, mask2, mask);
+      }
+      std::vector<cv::Mat> ch;
+      cv::split(hsv, ch);
+      r = cv::Mat::zeros(image.size(), CV_8U);
+      ch[2].copyTo(r, mask);
+      break;
+    }
+  }
+  if (o.median_ksize > 0) {
+    cv::Mat t;
+    cv::medianBlur(r, t, o.median_ksize);
+    r = t;
+  }
+  if (o.tophat_px > 0) {
+    cv::Mat t;
+    cv::morphologyEx(r, t, cv::MORPH_TOPHAT,
+                     cv::getStructuringElement(cv::MORPH_RECT, {o.tophat_px, o.tophat_px}));
+    r = t;
+  }
+  if (o.clahe) {
+    cv::Mat t;
+    cv::createCLAHE(2.0, {8, 8})->apply(r, t);
+    r = t;
+  }
+  return r;
+}
+
+StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o) {
+  std::string why;
+  if (!o.validate(&why)) throw_bad_input("", "stripe options: " + why);
+  if (image.empty()) throw_bad_input("", "empty image");
+  if (image.cols > 65535 || image.rows > 65535) throw_bad_input("", "image larger than 65535 px");
+  const cv::Mat r = stripe_response(image, off, o);
+  // Saturation is judged on the laser-on input itself (a clipped top is clipped in any response).
+  const cv::Mat sat = o.segmentation == Segmentation::red || o.segmentation == Segmentation::green
+                          ? cv::Mat()
+                          : pick_channel(image, o.channel);
+  StripeSet set;
+  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(r, o.min_contrast);
+  if (o.grid_k == 1) {
+    set.stripes = extract_at(r, sat, set.threshold_used, o);
+  } else {
+    // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
+    const int k = o.grid_k;
+    const int gw = r.cols / k, gh = r.rows / k;
+    if (gw < 3 || gh < 3) throw_bad_input("", "grid_k " + std::to_string(k) + " is too coarse for the image");
+    cv::Mat small;
+    cv::resize(r(cv::Rect(0, 0, gw * k, gh * k)), small, {gw, gh}, 0, 0, cv::INTER_AREA);
+    StripeOptions g = o;
+    g.max_width_px = std::max(3, o.max_width_px / k);
+    g.max_gap_px = std::max(1, o.max_gap_px / k);
+    g.min_points = std::max(3, o.min_points / k);
+    g.min_contrast = std::max(1, int(std::lround(o.min_contrast * std::min(1.0, 3.0 / k))));
+    g.steger_sigma_px = std::max(0.5, o.steger_sigma_px / k);
+    // A stripe a few pixels wide is diluted in a block mean: threshold the block image itself.
+    const int thr = o.threshold > 0 ? std::max(1, int(std::lround(o.threshold * std::min(1.0, 3.0 / k))))
+                                    : auto_threshold(small, g.min_contrast);
+    set.threshold_used = thr;
+    set.stripes = extract_at(small, cv::Mat(), thr, g);
+    for (auto& st : set.stripes)
+      for (auto& p : st.points) {
+        p.u = (p.u + 0.5) * k - 0.5;
+        p.v = (p.v + 0.5) * k - 0.5;
+        p.width *= k;
+      }
+  }
+  set.crossings = find_crossings(set.stripes);
+  return set;
+}
+
+cv::Mat draw_stripes(const cv::Mat& image, const StripeSet& set) {
+  cv::Mat out;
+  if (image.channels() == 1)
+    cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
+  else
+    out = image.clone();
+  static const cv::Scalar colours[] = {{0, 255, 0}, {255, 255, 0}, {255, 0, 255}, {0, 255, 255},
+                                       {255, 128, 0}, {128, 0, 255}};
+  constexpr int shift = 4;
+  constexpr double scale = 1 << shift;
+  for (const auto& st : set.stripes) {
+    const cv::Scalar c = colours[size_t(st.id) % 6];
+    std::vector<cv::Point> line;
+    auto flush = [&] {
+      if (line.size() >= 2) cv::polylines(out, line, false, c, 1, cv::LINE_AA, shift);
+      line.clear();
+    };
+    double prev = -1e9;
+    for (const auto& p : st.points) {
+      const double s = st.horizontal ? p.u : p.v;
+      if (s - prev > 1.5) flush();
+      line.emplace_back(int(std::lround(p.u * scale)), int(std::lround(p.v * scale)));
+      prev = s;
+    }
+    flush();
+    if (!st.points.empty()) {
+      const auto& p = st.points.front();
+      cv::putText(out, std::to_string(st.id), {int(p.u) + 3, int(p.v) - 3}, cv::FONT_HERSHEY_SIMPLEX, 0.4, c, 1);
+    }
+  }
+  for (const auto& x : set.crossings) {
+    cv::drawMarker(out, {int(std::lround(x.uv.x)), int(std::lround(x.uv.y))}, {0, 0, 255}, cv::MARKER_CROSS, 15, 1);
+  }
+  return out;
+}
+
+json to_json(const StripeSet& set, const std::string& camera) {
+  json stripes = json::array();
+  for (const auto& st : set.stripes) {
+    json pts = json::array();
+    for (const auto& p : st.points) pts.push_back({p.u, p.v, p.width, p.peak});
+    stripes.push_back({{"id", st.id},
+                       {"camera", camera},
+                       {"orientation", st.horizontal ? "horizontal" : "vertical"},
+                       {"points", std::move(pts)}});
+  }
+  json crossings = json::array();
+  for (const auto& x : set.crossings)
+    crossings.push_back({{"camera", camera}, {"stripes", {x.horizontal_id, x.vertical_id}}, {"uv", {x.uv.x, x.uv.y}}});
+  return json{{"stripes", std::move(stripes)}, {"crossings", std::move(crossings)}};
+}
+
+}  // namespace binocle

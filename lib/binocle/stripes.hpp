@@ -1,0 +1,123 @@
+// Laser stripes: segmentation, sub-pixel centre lines, labelling and the crossing point of two
+// lasers (seeds 000 and 004; docs/formats.md#binocle-stripes).
+//
+// A stripe is a bright line a few pixels wide. A near-horizontal stripe is measured once per
+// image column (its centre v at integer u), a near-vertical one once per image row (centre u at
+// integer v). One pass over the image finds the pixels above the threshold; each run of such
+// pixels across a column (or row) no wider than `max_width_px` is a candidate, whose centre is
+// found to a fraction of a pixel by one of three methods:
+//   centroid  seed 000: sum(I*y)/sum(I) over the run plus a margin, local background removed
+//   gaussian  weighted least-squares fit of a parabola to ln(I) (a Gaussian profile)
+//   steger    zero of the first derivative of the Gaussian-smoothed profile (Steger 1998),
+//             refined by Newton steps on the continuous smoothed profile
+// Saturated pixels (>= saturation_level in the input) are left out of the Gaussian fit; the
+// centroid and Steger estimates of a clipped, symmetric top stay unbiased.
+// Candidates are linked into stripes by continuity (neighbouring columns, small jumps).
+#pragma once
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/io.hpp"
+
+namespace binocle {
+
+enum class CentreMethod { centroid, gaussian, steger };
+std::string to_string(CentreMethod m);
+CentreMethod centre_method_from_string(const std::string& s);  // throws bad_input
+
+// How the stripe response (the 8-bit image whose bright ridges are the stripes) is formed.
+enum class Segmentation {
+  brightness,  // the chosen channel of the image
+  red,         // HSV ranges (seed 004: [0,50,50]-[10,255,255] and [170,50,50]-[180,255,255]); V inside
+  green,       // HSV range [40,50,50]-[80,255,255]; V inside
+  difference   // laser-on minus laser-off (needs the off frame), of the chosen channel
+};
+std::string to_string(Segmentation s);
+Segmentation segmentation_from_string(const std::string& s);  // throws bad_input
+
+// Which stripes to look for.
+enum class StripeOrientation {
+  horizontal,  // near-horizontal stripes, one centre per column
+  vertical,    // near-vertical stripes, one centre per row
+  both         // both; a stripe steeper than 45 deg is kept from the row scan, else from the column scan
+};
+std::string to_string(StripeOrientation o);
+StripeOrientation stripe_orientation_from_string(const std::string& s);  // throws bad_input
+
+struct StripeOptions {
+  Segmentation segmentation = Segmentation::brightness;
+  std::string channel = "max";  // brightness/difference channel of a colour image: max, gray, red, green, blue
+  // HSV ranges for `red` / `green` (OpenCV H in 0..180). A second range is used when hsv_lo2/hi2 are set.
+  std::vector<int> hsv_lo1{0, 50, 50}, hsv_hi1{10, 255, 255}, hsv_lo2{170, 50, 50}, hsv_hi2{180, 255, 255};
+  int median_ksize = 0;         // median filter aperture (0 = off, 3 or 5)
+  bool clahe = false;           // contrast-limited adaptive histogram equalisation of the response
+  int tophat_px = 0;            // background subtraction: white top-hat with a square of this size (0 = off)
+  int threshold = 0;            // grey level of the response a stripe pixel reaches (0 = automatic)
+  int min_contrast = 20;        // a centre's peak must exceed its local background by this (grey levels)
+  int saturation_level = 250;   // input pixels at or above this are saturated (excluded from fits)
+  CentreMethod method = CentreMethod::gaussian;
+  double steger_sigma_px = 1.5; // Steger: smoothing scale, px
+  StripeOrientation orientation = StripeOrientation::both;
+  int max_width_px = 15;        // runs above threshold wider than this are not a stripe (px)
+  int max_gap_px = 4;           // continuity: columns (rows) a stripe may skip
+  double max_jump_px = 2.0;     // continuity: centre change per column (row) step, px
+  int min_points = 12;          // shorter chains are dropped
+  int grid_k = 1;               // seed 004's k x k grid: 1 = full resolution, k > 1 = k x k block means
+
+  bool validate(std::string* why) const;
+};
+json to_json(const StripeOptions& o);
+// Reads the fields present in `j` over `o`; throws bad_input naming the key.
+void from_json(const json& j, StripeOptions& o, const std::string& name_for_errors = "options");
+
+struct StripePoint {
+  double u = 0, v = 0;    // centre, px, in the input image
+  double width = 0;       // full width at half maximum across the stripe, px
+  double peak = 0;        // peak response above the local background, grey levels
+};
+
+struct Stripe {
+  int id = 0;
+  bool horizontal = true;  // true: one point per column (points sorted by u); false: per row (by v)
+  std::vector<StripePoint> points;
+  // Position of the stripe across its direction at `s` (u for horizontal, v for vertical),
+  // linearly interpolated between points no farther apart than `max_gap`; false outside.
+  bool across_at(double s, double* t, double max_gap = 1.5) const;
+};
+
+// Crossing of a horizontal and a vertical stripe (seed 000's correspondence anchor), located
+// by intersecting lines fitted to each stripe near the crossing.
+struct StripeCrossing {
+  int horizontal_id = 0, vertical_id = 0;
+  cv::Point2d uv;
+};
+
+struct StripeSet {
+  std::vector<Stripe> stripes;
+  std::vector<StripeCrossing> crossings;
+  int threshold_used = 0;
+};
+
+// The stripe response of an image (CV_8U), after segmentation, median, CLAHE and top-hat.
+// `off` may be empty unless segmentation is `difference` (then it must have the image's size).
+cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o);
+
+// Finds, measures and labels the stripes. `image` is CV_8UC1 or CV_8UC3 (BGR); `off` as above.
+// Ids are 0, 1, ... in order (horizontal stripes top to bottom, then vertical left to right).
+// Throws bad_input when `off` is needed and missing or of another size.
+StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o);
+
+// Sub-pixel centre of one profile p[0..n) whose stripe pixels are at [a, b] (inclusive), with
+// margin pixels either side for the background and tails. `sat[i]` marks saturated pixels (may
+// be null). Returns false when no centre could be measured. Exposed for tests and benchmarks.
+bool profile_centre(const float* p, const unsigned char* sat, int n, int a, int b, int margin,
+                    const StripeOptions& o, double* centre, double* width, double* peak);
+
+// Draws the centre lines (and crossings) over an image, for people.
+cv::Mat draw_stripes(const cv::Mat& image, const StripeSet& set);
+
+json to_json(const StripeSet& set, const std::string& camera);
+
+}  // namespace binocle

@@ -1,0 +1,389 @@
+// Centre lines against analytic truth: stripes rendered here with a pixel-integrated Gaussian
+// profile (sigma 1.5 px) at known sub-pixel centres along known curves.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <functional>
+
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "binocle/error.hpp"
+#include "binocle/stripes.hpp"
+#include "testing.hpp"
+
+using namespace binocle;
+
+namespace {
+
+double phi(double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }
+
+struct Scene {
+  cv::Size size{640, 480};
+  double sigma = 1.5;       // stripe profile, px
+  double amplitude = 180;   // peak grey levels above the background
+  double ambient = 10;      // constant background
+  double texture = 0;       // amplitude of a smooth random texture (grey levels, +-)
+  double noise = 0;         // Gaussian noise sigma (grey levels)
+  double clip = 255;        // sensor saturation
+  uint64_t seed = 1;
+};
+
+// One stripe: a curve t = f(s); horizontal: v = f(u) (one truth per column), else u = f(v).
+struct Curve {
+  std::function<double(double)> f;
+  bool horizontal = true;
+  double s0 = 0, s1 = 1e9;  // extent along the stripe
+};
+
+struct Rendered {
+  cv::Mat image;      // CV_8U
+  cv::Mat off;        // the same scene without the stripes (own noise)
+  std::vector<std::vector<double>> truth;  // per curve, per s (NaN outside)
+};
+
+cv::Mat background(const Scene& sc, cv::RNG& rng) {
+  cv::Mat bg(sc.size, CV_64F, cv::Scalar(sc.ambient));
+  if (sc.texture > 0) {
+    cv::Mat t(sc.size, CV_64F);
+    rng.fill(t, cv::RNG::NORMAL, 0, 1);
+    cv::GaussianBlur(t, t, {0, 0}, 3.0);
+    double mn, mx;
+    cv::minMaxLoc(t, &mn, &mx);
+    t = (t - mn) / (mx - mn) * (2 * sc.texture) - sc.texture;
+    bg += t;
+  }
+  return bg;
+}
+
+cv::Mat finish(const Scene& sc, cv::Mat img, cv::RNG& rng) {
+  if (sc.noise > 0) {
+    cv::Mat n(sc.size, CV_64F);
+    rng.fill(n, cv::RNG::NORMAL, 0, sc.noise);
+    img += n;
+  }
+  cv::min(img, sc.clip, img);
+  cv::Mat out;
+  img.convertTo(out, CV_8U);  // rounds and saturates
+  return out;
+}
+
+Rendered render(const Scene& sc, const std::vector<Curve>& curves) {
+  cv::RNG rng(sc.seed);
+  const cv::Mat bg = background(sc, rng);
+  cv::Mat img = bg.clone();
+  Rendered r;
+  const double norm = sc.sigma * std::sqrt(2 * CV_PI);
+  for (const auto& c : curves) {
+    const int ns = c.horizontal ? sc.size.width : sc.size.height;
+    const int nt = c.horizontal ? sc.size.height : sc.size.width;
+    std::vector<double> truth(size_t(ns), std::nan(""));
+    for (int s = 0; s < ns; ++s) {
+      if (s < c.s0 || s > c.s1) continue;
+      double mean_c = 0;
+      for (int k = 0; k < 4; ++k) {  // integrate over the pixel along the stripe
+        const double ck = c.f(s - 0.375 + 0.25 * k);
+        mean_c += ck / 4;
+        for (int t = std::max(0, int(ck - 8 * sc.sigma)); t <= std::min(nt - 1, int(ck + 8 * sc.sigma)); ++t) {
+          const double v = sc.amplitude * norm *
+                           (phi((t + 0.5 - ck) / sc.sigma) - phi((t - 0.5 - ck) / sc.sigma)) / 4;
+          (c.horizontal ? img.at<double>(t, s) : img.at<double>(s, t)) += v;
+        }
+      }
+      truth[size_t(s)] = mean_c;
+    }
+    r.truth.push_back(std::move(truth));
+  }
+  r.image = finish(sc, img, rng);
+  r.off = finish(sc, bg.clone(), rng);
+  return r;
+}
+
+// The default test curve: a gentle slope and a wave, v in about [200, 290].
+Curve wavy_horizontal(double v0 = 240.3) {
+  return {[v0](double u) { return v0 + 0.08 * (u - 320) + 9.0 * std::sin(u / 47.0); }, true, 0, 1e9};
+}
+
+struct Score {
+  double rms = 0;
+  int matched = 0, expected = 0;
+};
+
+// RMS of the stripe's centres against the truth of one curve (only where both exist).
+Score score(const Stripe& st, const std::vector<double>& truth) {
+  Score s;
+  double acc = 0;
+  for (double t : truth) s.expected += std::isfinite(t);
+  for (const auto& p : st.points) {
+    const double key = st.horizontal ? p.u : p.v, val = st.horizontal ? p.v : p.u;
+    const int i = int(std::lround(key));
+    if (std::abs(key - i) > 1e-9 || i < 0 || i >= int(truth.size()) || !std::isfinite(truth[size_t(i)])) continue;
+    acc += (val - truth[size_t(i)]) * (val - truth[size_t(i)]);
+    ++s.matched;
+  }
+  s.rms = s.matched ? std::sqrt(acc / s.matched) : 1e9;
+  return s;
+}
+
+// RMS against a truth curve for grid results (points at block centres, not integer columns).
+Score score_curve(const Stripe& st, const Curve& c) {
+  Score s;
+  double acc = 0;
+  for (const auto& p : st.points) {
+    const double key = st.horizontal ? p.u : p.v, val = st.horizontal ? p.v : p.u;
+    const double e = val - c.f(key);
+    acc += e * e;
+    ++s.matched;
+  }
+  s.rms = s.matched ? std::sqrt(acc / s.matched) : 1e9;
+  return s;
+}
+
+StripeOptions with(CentreMethod m, int k = 1) {
+  StripeOptions o;
+  o.method = m;
+  o.grid_k = k;
+  return o;
+}
+
+const CentreMethod kMethods[] = {CentreMethod::centroid, CentreMethod::gaussian, CentreMethod::steger};
+
+class Stripes : public ::testing::Test {
+ protected:
+  void SetUp() override { cv::setNumThreads(1); }
+};
+
+}  // namespace
+
+TEST_F(Stripes, CleanCentreLineWithinFiveHundredthsOfAPixel) {
+  Scene sc;  // amplitude 180, no noise besides 8-bit quantisation
+  const Curve c = wavy_horizontal();
+  const Rendered r = render(sc, {c});
+  std::printf("clean, sigma 1.5 px, amplitude 180, 8-bit:\n");
+  for (CentreMethod m : kMethods) {
+    const StripeSet set = extract_stripes(r.image, {}, with(m));
+    ASSERT_EQ(set.stripes.size(), 1u) << to_string(m);
+    const Score s = score(set.stripes[0], r.truth[0]);
+    std::printf("  %-9s full res  RMS %.4f px  (%d/%d columns)\n", to_string(m).c_str(), s.rms, s.matched,
+                s.expected);
+    EXPECT_LE(s.rms, 0.05) << to_string(m);
+    EXPECT_GE(s.matched, s.expected - 2) << to_string(m);
+  }
+}
+
+TEST_F(Stripes, NoisyTexturedCentreLineWithinFifteenHundredths) {
+  Scene sc;
+  sc.amplitude = 120;
+  sc.noise = 6;      // SNR 20
+  sc.ambient = 50;   // ambient light
+  sc.texture = 25;   // smooth textured background, +-25
+  sc.seed = 7;
+  const Curve c = wavy_horizontal();
+  const Rendered r = render(sc, {c});
+  std::printf("noisy: amplitude 120, noise 6 (SNR 20), ambient 50, texture +-25:\n");
+  for (CentreMethod m : kMethods) {
+    const StripeSet set = extract_stripes(r.image, {}, with(m));
+    ASSERT_EQ(set.stripes.size(), 1u) << to_string(m);
+    const Score s = score(set.stripes[0], r.truth[0]);
+    std::printf("  %-9s brightness  RMS %.4f px  (%d/%d columns)\n", to_string(m).c_str(), s.rms, s.matched,
+                s.expected);
+    EXPECT_LE(s.rms, 0.15) << to_string(m);
+    EXPECT_GE(s.matched, s.expected * 98 / 100) << to_string(m);
+    StripeOptions d = with(m);
+    d.segmentation = Segmentation::difference;
+    const StripeSet sd = extract_stripes(r.image, r.off, d);
+    ASSERT_EQ(sd.stripes.size(), 1u) << to_string(m);
+    const Score s2 = score(sd.stripes[0], r.truth[0]);
+    std::printf("  %-9s difference  RMS %.4f px  (%d/%d columns)\n", to_string(m).c_str(), s2.rms, s2.matched,
+                s2.expected);
+    EXPECT_LE(s2.rms, 0.15) << to_string(m);
+  }
+}
+
+TEST_F(Stripes, SaturatedFlatTopsDoNotBiasTheCentre) {
+  Scene sc;
+  sc.amplitude = 600;  // clipped at 255 over ~3-4 px
+  const Curve c = wavy_horizontal();
+  const Rendered r = render(sc, {c});
+  for (CentreMethod m : kMethods) {
+    const StripeSet set = extract_stripes(r.image, {}, with(m));
+    ASSERT_EQ(set.stripes.size(), 1u);
+    const Score s = score(set.stripes[0], r.truth[0]);
+    double bias = 0;
+    for (const auto& p : set.stripes[0].points) bias += p.v - r.truth[0][size_t(p.u)];
+    bias /= double(set.stripes[0].points.size());
+    std::printf("  saturated %-9s RMS %.4f px, mean bias %+.4f px\n", to_string(m).c_str(), s.rms, bias);
+    EXPECT_LE(s.rms, 0.05) << to_string(m);
+    EXPECT_LE(std::abs(bias), 0.01) << to_string(m);
+  }
+}
+
+TEST_F(Stripes, GridSegmentationAccuracyTable) {
+  Scene sc;
+  const Curve c = wavy_horizontal();
+  const Rendered clean = render(sc, {c});
+  Scene sn = sc;
+  sn.amplitude = 120, sn.noise = 6, sn.ambient = 50, sn.texture = 25, sn.seed = 7;
+  const Rendered noisy = render(sn, {c});
+  std::printf("k x k grid (seed 004), RMS px against the truth curve:\n  k   method     clean    noisy\n");
+  for (int k : {1, 4, 8, 9, 16}) {
+    for (CentreMethod m : kMethods) {
+      const StripeSet a = extract_stripes(clean.image, {}, with(m, k));
+      const StripeSet b = extract_stripes(noisy.image, {}, with(m, k));
+      ASSERT_EQ(a.stripes.size(), 1u) << k;
+      ASSERT_EQ(b.stripes.size(), 1u) << k;
+      const Score sa = score_curve(a.stripes[0], c), sb = score_curve(b.stripes[0], c);
+      std::printf("  %-3d %-9s %7.4f  %7.4f\n", k, to_string(m).c_str(), sa.rms, sb.rms);
+      // A stripe narrower than a block is quantised to the block: the seed's k x k cells give an
+      // RMS of k/sqrt(12) (uniform over a cell); the block-mean centre must be no worse.
+      EXPECT_LE(sa.rms, k / std::sqrt(12.0) + 0.05) << k;
+      EXPECT_LE(sb.rms, k / std::sqrt(12.0) + 0.15) << k;
+      EXPECT_GE(sa.matched, 640 / k - 3) << k;
+    }
+  }
+}
+
+TEST_F(Stripes, CrossingLasersAreSeparatedLabelledAndIntersected) {
+  Scene sc;
+  sc.noise = 2;
+  // Seed 000: a near-horizontal and a near-vertical laser line crossing near the image centre.
+  const Curve h{[](double u) { return 250.4 + 0.12 * (u - 320); }, true, 20, 620};
+  const Curve v{[](double y) { return 300.7 - 0.2 * (y - 240); }, false, 30, 450};
+  const Rendered r = render(sc, {h, v});
+  const StripeSet set = extract_stripes(r.image, {}, StripeOptions{});
+  ASSERT_EQ(set.stripes.size(), 2u);
+  EXPECT_TRUE(set.stripes[0].horizontal);
+  EXPECT_FALSE(set.stripes[1].horizontal);
+  EXPECT_EQ(set.stripes[0].id, 0);
+  EXPECT_EQ(set.stripes[1].id, 1);
+  EXPECT_LE(score(set.stripes[0], r.truth[0]).rms, 0.05);
+  EXPECT_LE(score(set.stripes[1], r.truth[1]).rms, 0.05);
+  // The crossing splits neither stripe: each covers its extent but the crossing's few pixels.
+  EXPECT_GE(set.stripes[0].points.size(), 590u);
+  EXPECT_GE(set.stripes[1].points.size(), 405u);
+  // True intersection: v = 250.4 + 0.12 (u - 320), u = 300.7 - 0.2 (v - 240).
+  const double u = (300.7 - 0.2 * (250.4 - 0.12 * 320 - 240)) / (1 + 0.2 * 0.12);
+  const double vv = 250.4 + 0.12 * (u - 320);
+  ASSERT_EQ(set.crossings.size(), 1u);
+  EXPECT_NEAR(set.crossings[0].uv.x, u, 0.05);
+  EXPECT_NEAR(set.crossings[0].uv.y, vv, 0.05);
+  EXPECT_EQ(set.crossings[0].horizontal_id, 0);
+  EXPECT_EQ(set.crossings[0].vertical_id, 1);
+}
+
+TEST_F(Stripes, SeveralStripesAreLabelledTopToBottom) {
+  Scene sc;
+  sc.noise = 3;
+  const Curve a = wavy_horizontal(120.2), b = wavy_horizontal(240.6), c{[](double u) { return 380.1 - 0.05 * u; }, true, 100, 500};
+  const Rendered r = render(sc, {c, a, b});  // given out of order
+  const StripeSet set = extract_stripes(r.image, {}, StripeOptions{});
+  ASSERT_EQ(set.stripes.size(), 3u);
+  EXPECT_LE(score(set.stripes[0], r.truth[1]).rms, 0.05);
+  EXPECT_LE(score(set.stripes[1], r.truth[2]).rms, 0.05);
+  EXPECT_LE(score(set.stripes[2], r.truth[0]).rms, 0.05);
+  EXPECT_NEAR(set.stripes[2].points.front().u, 100, 1.0);
+  EXPECT_NEAR(set.stripes[2].points.back().u, 500, 1.0);
+  EXPECT_TRUE(set.crossings.empty());
+}
+
+TEST_F(Stripes, RedLaserIsSegmentedInHsvOnAColourfulScene) {
+  Scene sc;
+  sc.noise = 2;
+  const Curve c = wavy_horizontal();
+  const Rendered r = render(sc, {c});
+  // Build a BGR scene: a green/blue textured background, the stripe red only.
+  cv::RNG rng(3);
+  cv::Mat tex(sc.size, CV_8U);
+  rng.fill(tex, cv::RNG::UNIFORM, 40, 120);
+  cv::GaussianBlur(tex, tex, {0, 0}, 2.0);
+  std::vector<cv::Mat> ch{tex, tex * 0.8, cv::Mat::zeros(sc.size, CV_8U)};
+  cv::max(ch[2], r.image, ch[2]);
+  // A bright white object (no laser) must not be taken for the red stripe.
+  cv::rectangle(ch[0], {50, 50, 4, 100}, 255, -1);
+  cv::rectangle(ch[1], {50, 50, 4, 100}, 255, -1);
+  cv::rectangle(ch[2], {50, 50, 4, 100}, 255, -1);
+  cv::Mat bgr;
+  cv::merge(ch, bgr);
+  StripeOptions o;
+  o.segmentation = Segmentation::red;
+  const StripeSet set = extract_stripes(bgr, {}, o);
+  ASSERT_EQ(set.stripes.size(), 1u);
+  EXPECT_TRUE(set.stripes[0].horizontal);
+  EXPECT_GE(set.stripes[0].points.size(), 600u);
+  // The HSV mask cuts the stripe's dim tails (S or V below 50), so the centre is a little less exact.
+  EXPECT_LE(score(set.stripes[0], r.truth[0]).rms, 0.15);
+}
+
+TEST_F(Stripes, NoStripeIsAnEmptyResult) {
+  Scene sc;
+  sc.noise = 3;
+  sc.ambient = 60;
+  sc.texture = 30;
+  const Rendered r = render(sc, {});
+  EXPECT_TRUE(extract_stripes(r.image, {}, StripeOptions{}).stripes.empty());
+  StripeOptions d;
+  d.segmentation = Segmentation::difference;
+  EXPECT_TRUE(extract_stripes(r.image, r.off, d).stripes.empty());
+  if (binocle::testing::have_opencv_data()) {
+    // A real photograph (a chessboard held in an office) with its "laser-off" twin differing only
+    // by sensor noise: the difference has no stripe. (Brightness alone would rightly report the
+    // board's thin white margin: any narrow bright line looks like a stripe.)
+    const cv::Mat img = cv::imread((binocle::testing::opencv_data_dir() / "left01.jpg").string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(img.empty());
+    cv::Mat noise(img.size(), CV_16S), off;
+    cv::RNG rng(5);
+    rng.fill(noise, cv::RNG::NORMAL, 0, 3);
+    cv::Mat img16;
+    img.convertTo(img16, CV_16S);
+    cv::Mat(img16 + noise).convertTo(off, CV_8U);
+    const StripeSet set = extract_stripes(img, off, d);
+    EXPECT_TRUE(set.stripes.empty()) << set.stripes.size() << " false stripes, threshold " << set.threshold_used;
+  }
+}
+
+TEST_F(Stripes, MissingOrMismatchedOffFrameIsBadInput) {
+  Scene sc;
+  const Rendered r = render(sc, {wavy_horizontal()});
+  StripeOptions d;
+  d.segmentation = Segmentation::difference;
+  try {
+    extract_stripes(r.image, {}, d);
+    FAIL() << "no throw";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::bad_input);
+  }
+  try {
+    extract_stripes(r.image, cv::Mat(10, 10, CV_8U), d);
+    FAIL() << "no throw";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::bad_input);
+    EXPECT_NE(std::string(e.what()).find("10x10"), std::string::npos) << e.what();
+  }
+}
+
+TEST(StripeOptionsTest, ValidateNamesTheFieldAndJsonRoundTrips) {
+  StripeOptions o;
+  std::string why;
+  EXPECT_TRUE(o.validate(&why));
+  o.median_ksize = 4;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("median_ksize"), std::string::npos);
+  o = StripeOptions{};
+  o.grid_k = 0;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("grid_k"), std::string::npos);
+
+  StripeOptions a;
+  a.method = CentreMethod::steger;
+  a.segmentation = Segmentation::green;
+  a.orientation = StripeOrientation::vertical;
+  a.threshold = 77;
+  a.grid_k = 9;
+  StripeOptions b;
+  from_json(to_json(a), b);
+  EXPECT_EQ(to_json(a), to_json(b));
+  EXPECT_THROW(from_json(json{{"method", "magic"}}, b), Error);
+  EXPECT_THROW(from_json(json{{"threshold", "high"}}, b), Error);
+}
