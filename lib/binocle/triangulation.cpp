@@ -1,0 +1,230 @@
+#include "binocle/triangulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include <opencv2/calib3d.hpp>
+
+#include "binocle/error.hpp"
+
+namespace binocle {
+namespace {
+
+// All positions u on stripe R (horizontal: v = f(u)) where f(u) = v0 with |slope| >= min_slope.
+void row_crossings(const Stripe& r, double v0, double min_slope, std::vector<double>& out) {
+  out.clear();
+  for (size_t i = 0; i + 1 < r.points.size(); ++i) {
+    const auto& a = r.points[i];
+    const auto& b = r.points[i + 1];
+    const double du = b.u - a.u;
+    if (du <= 0 || du > 2.5) continue;
+    const double da = a.v - v0, db = b.v - v0;
+    if (da * db > 0 || (da == 0 && db == 0)) continue;
+    if (db == 0 && i + 2 < r.points.size()) continue;  // counted with the next segment
+    const double slope = (b.v - a.v) / du;
+    if (std::abs(slope) < min_slope) continue;
+    out.push_back(a.u + du * da / (da - db));
+  }
+}
+
+std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::optional<double> hint,
+                                   const StereoMatchOptions& o) {
+  std::vector<StripePair> out;
+  std::vector<double> cands;
+  std::optional<double> prev = hint;
+  for (const auto& p : l.points) {
+    cands.clear();
+    if (l.horizontal) {
+      row_crossings(r, p.v, o.min_row_slope, cands);
+    } else {
+      double ur;
+      if (r.across_at(p.v, &ur, 2.5)) cands.push_back(ur);
+    }
+    double best = 0, bestd = 1e18;
+    int n = 0;
+    for (double ur : cands) {
+      const double d = p.u - ur;
+      if (d < o.min_disparity_px || d > o.max_disparity_px) continue;
+      ++n;
+      const double score = prev ? std::abs(d - *prev) : 0.0;
+      if (score < bestd) bestd = score, best = ur;
+    }
+    if (n == 0 || (n > 1 && !prev)) continue;  // ambiguous without a reference disparity
+    out.push_back({l.id, r.id, {p.u, p.v}, {best, p.v}});
+    prev = p.u - best;
+  }
+  // Outliers: disparity far from the running median of its neighbours along the stripe.
+  if (out.size() >= 5) {
+    std::vector<char> keep(out.size(), 1);
+    std::vector<double> win;
+    for (size_t i = 0; i < out.size(); ++i) {
+      win.clear();
+      for (size_t j = i >= 7 ? i - 7 : 0; j < std::min(out.size(), i + 8); ++j)
+        win.push_back(out[j].left.x - out[j].right.x);
+      std::nth_element(win.begin(), win.begin() + long(win.size() / 2), win.end());
+      const double med = win[win.size() / 2];
+      if (std::abs(out[i].left.x - out[i].right.x - med) > o.max_jump_px) keep[i] = 0;
+    }
+    std::vector<StripePair> kept;
+    for (size_t i = 0; i < out.size(); ++i)
+      if (keep[i]) kept.push_back(out[i]);
+    out.swap(kept);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<cv::Point2d> rectify_points(const Rig& rig, bool right, const std::vector<cv::Point2d>& raw) {
+  if (!rig.has_rectification()) throw_bad_input("", "the rig has no rectification (R1, R2, P1, P2, Q)");
+  if (right && !rig.is_stereo()) throw_bad_input("", "the rig has no right camera");
+  std::vector<cv::Point2d> out;
+  if (raw.empty()) return out;
+  const Camera& cam = right ? *rig.right : rig.left;
+  const cv::Mat& Rr = right ? rig.R2 : rig.R1;
+  const cv::Mat& P = right ? rig.P2 : rig.P1;
+  if (rig.model == DistortionModel::fisheye) {
+    cv::fisheye::undistortPoints(raw, out, cv::Mat(cam.K), cam.D, Rr, P);
+  } else {
+    cv::undistortPoints(raw, out, cv::Mat(cam.K), cam.D, Rr, P,
+                        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-12));
+  }
+  return out;
+}
+
+StripeSet rectify_stripes(const Rig& rig, bool right, const StripeSet& raw) {
+  StripeSet out = raw;
+  std::vector<cv::Point2d> pts;
+  for (const auto& st : raw.stripes)
+    for (const auto& p : st.points) pts.emplace_back(p.u, p.v);
+  for (const auto& x : raw.crossings) pts.push_back(x.uv);
+  const auto rect = rectify_points(rig, right, pts);
+  size_t k = 0;
+  for (auto& st : out.stripes) {
+    for (auto& p : st.points) p.u = rect[k].x, p.v = rect[k].y, ++k;
+    // Keep the points sorted along the stripe (rectification may swap near neighbours).
+    std::stable_sort(st.points.begin(), st.points.end(), [&](const StripePoint& a, const StripePoint& b) {
+      return st.horizontal ? a.u < b.u : a.v < b.v;
+    });
+  }
+  for (auto& x : out.crossings) x.uv = rect[k++];
+  return out;
+}
+
+cv::Point3d triangulate_rectified(const cv::Mat& Q, double u, double v, double d) {
+  const cv::Matx44d q(Q);
+  const cv::Vec4d X = q * cv::Vec4d(u, v, d, 1.0);
+  return {X[0] / X[3], X[1] / X[3], X[2] / X[3]};
+}
+
+std::optional<cv::Point3d> intersect_ray_plane(const cv::Point2d& xn, const cv::Vec4d& plane) {
+  const cv::Vec3d r(xn.x, xn.y, 1.0), n(plane[0], plane[1], plane[2]);
+  const double den = n.dot(r);
+  if (std::abs(den) < 1e-12 * cv::norm(n)) return std::nullopt;
+  const double t = plane[3] / den;
+  if (!(t > 0)) return std::nullopt;
+  return cv::Point3d(r[0] * t, r[1] * t, r[2] * t);
+}
+
+bool StereoMatchOptions::validate(std::string* why) const {
+  auto fail = [&](const std::string& w) {
+    if (why) *why = w;
+    return false;
+  };
+  if (!(min_disparity_px >= 0)) return fail("min_disparity_px must be >= 0");
+  if (!(max_disparity_px > min_disparity_px)) return fail("max_disparity_px must exceed min_disparity_px");
+  if (!(min_row_slope >= 0)) return fail("min_row_slope must be >= 0");
+  if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
+  return true;
+}
+
+bool MonoOptions::validate(std::string* why) const {
+  if (!(min_range_mm >= 0 && max_range_mm > min_range_mm)) {
+    if (why) *why = "min_range_mm/max_range_mm must satisfy 0 <= min < max";
+    return false;
+  }
+  return true;
+}
+
+StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat& Q, const StereoMatchOptions& o) {
+  std::string why;
+  if (!o.validate(&why)) throw_bad_input("", "stereo match options: " + why);
+  // Anchors: a crossing seen on the same rectified row in both images ties its two stripes.
+  std::map<std::pair<int, int>, double> anchor;  // (left id, right id) -> disparity
+  for (const auto& cl : l.crossings)
+    for (const auto& cr : r.crossings) {
+      const double d = cl.uv.x - cr.uv.x;
+      if (std::abs(cl.uv.y - cr.uv.y) > 2.0 || d < o.min_disparity_px || d > o.max_disparity_px) continue;
+      anchor[{cl.horizontal_id, cr.horizontal_id}] = d;
+      anchor[{cl.vertical_id, cr.vertical_id}] = d;
+    }
+  struct Cand {
+    double score;
+    size_t li, ri;
+    std::vector<StripePair> pairs;
+  };
+  std::vector<Cand> cands;
+  for (size_t i = 0; i < l.stripes.size(); ++i)
+    for (size_t j = 0; j < r.stripes.size(); ++j) {
+      if (l.stripes[i].horizontal != r.stripes[j].horizontal) continue;
+      std::optional<double> hint;
+      const auto it = anchor.find({l.stripes[i].id, r.stripes[j].id});
+      if (it != anchor.end()) hint = it->second;
+      auto pairs = match_pair(l.stripes[i], r.stripes[j], hint, o);
+      if (pairs.empty()) continue;
+      cands.push_back({double(pairs.size()) + (hint ? 1e6 : 0.0), i, j, std::move(pairs)});
+    }
+  std::sort(cands.begin(), cands.end(), [](const Cand& a, const Cand& b) { return a.score > b.score; });
+  std::vector<char> lused(l.stripes.size(), 0), rused(r.stripes.size(), 0);
+  StereoResult res;
+  for (auto& c : cands) {
+    if (lused[c.li] || rused[c.ri]) continue;
+    lused[c.li] = rused[c.ri] = 1;
+    for (const auto& p : c.pairs) {
+      const cv::Point3d X = triangulate_rectified(Q, p.left.x, p.left.y, p.left.x - p.right.x);
+      res.points3d.emplace_back(X.x, X.y, X.z, double(p.left_id));
+      res.pairs.push_back(p);
+    }
+  }
+  return res;
+}
+
+MonoResult triangulate_mono(const Camera& cam, DistortionModel model, const StripeSet& raw,
+                            const std::vector<cv::Vec4d>& planes, const MonoOptions& o) {
+  std::string why;
+  if (!o.validate(&why)) throw_bad_input("", "mono options: " + why);
+  if (planes.empty()) throw_bad_input("", "mono triangulation needs a laser plane (laser_planes in the rig)");
+  MonoResult res;
+  for (const auto& st : raw.stripes) {
+    std::vector<cv::Point2d> px;
+    for (const auto& p : st.points) px.emplace_back(p.u, p.v);
+    const auto xn = undistort_to_normalized(cam, model, px);
+    int best = -1, best_n = 0;
+    std::vector<cv::Point3d> best_pts;
+    for (size_t k = 0; k < planes.size(); ++k) {
+      std::vector<cv::Point3d> pts;
+      for (const auto& x : xn) {
+        const auto X = intersect_ray_plane(x, planes[k]);
+        if (X && X->z >= o.min_range_mm && X->z <= o.max_range_mm) pts.push_back(*X);
+      }
+      if (int(pts.size()) > best_n) best = int(k), best_n = int(pts.size()), best_pts = std::move(pts);
+    }
+    res.plane_of_stripe.push_back(best);
+    for (const auto& X : best_pts) res.points3d.emplace_back(X.x, X.y, X.z, double(st.id));
+  }
+  return res;
+}
+
+std::vector<cv::Vec4d> planes_from_mat(const cv::Mat& m) {
+  std::vector<cv::Vec4d> out;
+  if (m.empty()) return out;
+  cv::Mat d;
+  m.convertTo(d, CV_64F);
+  if (d.cols != 4) throw_bad_input("", "laser_planes must be N x 4 ([nx ny nz d] rows)");
+  for (int i = 0; i < d.rows; ++i)
+    out.emplace_back(d.at<double>(i, 0), d.at<double>(i, 1), d.at<double>(i, 2), d.at<double>(i, 3));
+  return out;
+}
+
+}  // namespace binocle

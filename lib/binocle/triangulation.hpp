@@ -1,0 +1,75 @@
+// Triangulation of laser stripes (docs/formats.md#binocle-stripes):
+//  - stereo: centre-line points of the left and right images matched on the same rectified row
+//    (epipolar constraint), ambiguities resolved by stripe label and the crossing anchor, and
+//    triangulated through Q (X, Y, Z in the left rectified camera frame, mm);
+//  - mono: each centre-line pixel's ray intersected with its calibrated laser plane n.X = d
+//    (X, Y, Z in the camera frame, mm) -- the rigorous form of seed 004's distance and width
+//    formulas, which assume a pinhole at a fixed calibration distance.
+#pragma once
+#include <optional>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/rig.hpp"
+#include "binocle/stripes.hpp"
+
+namespace binocle {
+
+// Raw (distorted) pixels of the left (right = false) or right camera -> rectified pixels,
+// through R1/P1 or R2/P2. Requires rectification (throws bad_input otherwise).
+std::vector<cv::Point2d> rectify_points(const Rig& rig, bool right, const std::vector<cv::Point2d>& raw);
+
+// The same stripes with every point moved into the rectified image (orientation and ids kept;
+// a stripe's points stay sorted along it).
+StripeSet rectify_stripes(const Rig& rig, bool right, const StripeSet& raw);
+
+// Rectified left pixel (u, v) with disparity d = u_left - u_right -> left rectified camera (mm).
+cv::Point3d triangulate_rectified(const cv::Mat& Q, double u, double v, double disparity_px);
+
+// Intersection of the ray through normalized image point (x, y) with plane n.X = d (camera
+// frame). nullopt when the ray is (nearly) parallel or the point is behind the camera.
+std::optional<cv::Point3d> intersect_ray_plane(const cv::Point2d& normalized, const cv::Vec4d& plane);
+
+struct StereoMatchOptions {
+  double min_disparity_px = 1.0;     // nearer than this disparity (far away) is rejected, px
+  double max_disparity_px = 1000.0;  // larger disparity (too near) is rejected, px
+  double min_row_slope = 0.05;       // a horizontal stripe flatter than this |dv/du| cannot be matched on a row
+  double max_jump_px = 3.0;          // disparity change between neighbouring matches of a stripe, px
+  bool validate(std::string* why) const;
+};
+
+struct StripePair {
+  int left_id = 0, right_id = 0;
+  cv::Point2d left, right;  // rectified pixels, same row (left.y == right.y)
+};
+
+struct StereoResult {
+  std::vector<StripePair> pairs;
+  std::vector<cv::Vec4d> points3d;  // X, Y, Z (mm, left rectified camera), left stripe id
+};
+
+// Matches rectified left and right stripes and triangulates the pairs.
+StereoResult match_stereo(const StripeSet& left_rect, const StripeSet& right_rect, const cv::Mat& Q,
+                          const StereoMatchOptions& o = {});
+
+struct MonoOptions {
+  double min_range_mm = 10.0;     // a plane is assigned to a stripe when its points fall in this
+  double max_range_mm = 10000.0;  // depth (Z) range, mm
+  bool validate(std::string* why) const;
+};
+
+struct MonoResult {
+  std::vector<cv::Vec4d> points3d;  // X, Y, Z (mm, camera frame), stripe id
+  std::vector<int> plane_of_stripe; // per stripe (index into the planes), -1 = none
+};
+
+// Triangulates raw-pixel stripes of one camera with laser planes (Nx4 rows [nx ny nz d]).
+// Each stripe is given the plane that puts most of its points in the depth range.
+MonoResult triangulate_mono(const Camera& cam, DistortionModel model, const StripeSet& raw,
+                            const std::vector<cv::Vec4d>& planes, const MonoOptions& o = {});
+
+// Rows of an Nx4 laser_planes matrix.
+std::vector<cv::Vec4d> planes_from_mat(const cv::Mat& laser_planes);
+
+}  // namespace binocle
