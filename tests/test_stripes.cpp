@@ -11,6 +11,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/rig.hpp"
+#include "binocle/triangulation.hpp"
 #include "binocle/stripes.hpp"
 #include "testing.hpp"
 
@@ -386,4 +388,139 @@ TEST(StripeOptionsTest, ValidateNamesTheFieldAndJsonRoundTrips) {
   EXPECT_EQ(to_json(a), to_json(b));
   EXPECT_THROW(from_json(json{{"method", "magic"}}, b), Error);
   EXPECT_THROW(from_json(json{{"threshold", "high"}}, b), Error);
+}
+
+namespace {
+
+Rig rectified_test_rig() {
+  Rig rig;
+  rig.image_size = {640, 480};
+  rig.left.K = cv::Matx33d(600, 0, 320, 0, 600, 240, 0, 0, 1);
+  Camera r = rig.left;
+  rig.right = r;
+  rig.T = cv::Vec3d(-60, 0, 0);
+  rig.update_essential();
+  rig.compute_rectification(0);
+  return rig;
+}
+
+}  // namespace
+
+// End to end: a rectified dual-line stereo pair on a wall 0.5 m away, through the real binary.
+TEST_F(Stripes, CliStereoDualLineOnAWallAtHalfAMetre) {
+  using binocle::testing::run_tool;
+  binocle::testing::TempDir tmp;
+  const Rig rig = rectified_test_rig();
+  save_rig(tmp / "rig.yaml", rig);
+  const double Z = 500, d = rig.disparity_from_depth(Z);
+  Scene sc;
+  sc.noise = 2;
+  sc.amplitude = 150;
+  const Curve hl{[](double u) { return 250.3 + 0.3 * (u - 320); }, true, 120, 600};
+  const Curve vl{[](double v) { return 300.6 + 0.1 * (v - 240); }, false, 20, 460};
+  const Curve hr{[d](double u) { return 250.3 + 0.3 * (u + d - 320); }, true, 120 - d, 600 - d};
+  const Curve vr{[d](double v) { return 300.6 - d + 0.1 * (v - 240); }, false, 20, 460};
+  const Rendered L = render(sc, {hl, vl});
+  sc.seed = 2;
+  const Rendered R = render(sc, {hr, vr});
+  cv::imwrite((tmp / "l.png").string(), L.image);
+  cv::imwrite((tmp / "r.png").string(), R.image);
+  const auto res = run_tool("binocle-stripes", {"--rig", (tmp / "rig.yaml").string(), "--rectified",
+                                                (tmp / "l.png").string(), (tmp / "r.png").string(), "--ply",
+                                                (tmp / "p.ply").string(), "--overlay", (tmp / "o.png").string()});
+  ASSERT_EQ(res.exit_code, 0) << res.err;
+  const json j = json::parse(res.out);
+  EXPECT_EQ(j["format"], "binocle.stripes/1");
+  EXPECT_EQ(j["mode"], "stereo");
+  EXPECT_TRUE(j.contains("meta"));
+  EXPECT_EQ(j["stripes"].size(), 4u);
+  ASSERT_GT(j["points3d"].size(), 700u);
+  double acc = 0, acc_id[2] = {0, 0};
+  int outliers = 0, n_id[2] = {0, 0};
+  for (const auto& p : j["points3d"]) {
+    const int id = p[3].get<int>();
+    if (id < 2) acc_id[id] += std::pow(p[2].get<double>() - Z, 2), ++n_id[id];
+    // Truth: the left rectified ray through the pair's pixel meets the wall Z = 500 mm.
+    const double e = p[2].get<double>() - Z;
+    acc += e * e;
+    outliers += std::abs(e) > 5.0;
+  }
+  const double rms = std::sqrt(acc / double(j["points3d"].size()));
+  std::printf("  stereo dual-line at 0.5 m: %zu points, depth RMS %.3f mm (horizontal %d pts %.3f, vertical %d pts %.3f), %d beyond 5 mm\n",
+              j["points3d"].size(), rms, n_id[0], std::sqrt(acc_id[0] / std::max(1, n_id[0])), n_id[1],
+              std::sqrt(acc_id[1] / std::max(1, n_id[1])), outliers);
+  EXPECT_LE(rms, 0.3);
+  EXPECT_EQ(outliers, 0);
+  // Pairs lie on one rectified row.
+  for (const auto& p : j["pairs"]) EXPECT_DOUBLE_EQ(p[1].get<double>(), p[3].get<double>());
+  EXPECT_EQ(read_ply(tmp / "p.ply").points.size(), j["points3d"].size());
+  EXPECT_EQ(cv::imread((tmp / "o.png").string()).cols, 1280);
+}
+
+TEST_F(Stripes, CliBadInputExitsThreeWithOneLineAndNoOutput) {
+  using binocle::testing::run_tool;
+  binocle::testing::TempDir tmp;
+  Rig rig = rectified_test_rig();
+  save_rig(tmp / "rect.yaml", rig);
+  Rig raw = rig;
+  raw.R1.release(), raw.R2.release(), raw.P1.release(), raw.P2.release(), raw.Q.release();
+  save_rig(tmp / "raw.yaml", raw);
+  const Rendered r = render(Scene{}, {wavy_horizontal()});
+  cv::imwrite((tmp / "l.png").string(), r.image);
+  cv::imwrite((tmp / "small.png").string(), r.image(cv::Rect(0, 0, 320, 240)));
+  cv::imwrite((tmp / "blank.png").string(), cv::Mat(480, 640, CV_8U, cv::Scalar(30)));
+  const std::string ply = (tmp / "p.ply").string();
+  auto check3 = [&](const std::vector<std::string>& args, const std::string& needle) {
+    const auto res = run_tool("binocle-stripes", args);
+    EXPECT_EQ(res.exit_code, 3) << res.err;
+    EXPECT_NE(res.err.find("binocle-stripes: error: "), std::string::npos) << res.err;
+    EXPECT_NE(res.err.find(needle), std::string::npos) << res.err;
+    EXPECT_EQ(std::count(res.err.begin(), res.err.end(), '\n'), 1) << res.err;
+    EXPECT_TRUE(res.out.empty());
+    EXPECT_FALSE(fs::exists(ply));
+  };
+  check3({"--rig", (tmp / "rect.yaml").string(), (tmp / "l.png").string(), (tmp / "small.png").string(), "--ply", ply},
+         "320x240");
+  check3({"--rig", (tmp / "raw.yaml").string(), (tmp / "l.png").string(), (tmp / "l.png").string(), "--ply", ply},
+         "rectification");
+  check3({"--rig", (tmp / "rect.yaml").string(), (tmp / "l.png").string(), "--ply", ply}, "laser plane");
+  check3({"--rig", (tmp / "rect.yaml").string(), (tmp / "missing.png").string(), "--ply", ply}, "missing.png");
+  // No stripe: a valid, empty result.
+  const auto ok = run_tool("binocle-stripes", {"--rig", (tmp / "rect.yaml").string(), (tmp / "blank.png").string(),
+                                               (tmp / "blank.png").string()});
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  const json j = json::parse(ok.out);
+  EXPECT_TRUE(j["stripes"].empty());
+  EXPECT_TRUE(j["points3d"].empty());
+  EXPECT_EQ(run_tool("binocle-stripes", {"--method", "magic", (tmp / "l.png").string()}).exit_code, 3);
+  EXPECT_EQ(run_tool("binocle-stripes", {"--grid", "0", (tmp / "l.png").string()}).exit_code, 2);
+}
+
+TEST_F(Stripes, CliMonoLaserPlaneFromRecordsOnStdin) {
+  using binocle::testing::run_tool;
+  binocle::testing::TempDir tmp;
+  // Mono camera looking at a wall Z = 120 mm; a floor laser plane y = 30 mm draws v = cy + f 30/120.
+  Rig rig;
+  rig.image_size = {640, 480};
+  rig.left.K = cv::Matx33d(600, 0, 320, 0, 600, 240, 0, 0, 1);
+  rig.laser_planes = (cv::Mat_<double>(1, 4) << 0, 1, 0, 30);
+  save_rig(tmp / "mono.yaml", rig);
+  const Curve c{[](double) { return 240 + 600 * 30.0 / 118.7; }, true, 50, 590};
+  const Rendered r = render(Scene{}, {c});
+  cv::imwrite((tmp / "m.png").string(), r.image);
+  const json rec{{"frame", "f0"}, {"left", (tmp / "m.png").string()}, {"rig", (tmp / "mono.yaml").string()}, {"t", 1.5}};
+  const auto res = run_tool("binocle-stripes", {"-"}, rec.dump() + "\n");
+  ASSERT_EQ(res.exit_code, 0) << res.err;
+  const json j = json::parse(res.out);
+  EXPECT_EQ(j["frame"], "f0");
+  EXPECT_EQ(j["t"], 1.5);  // passed through
+  EXPECT_EQ(j["mode"], "mono");
+  ASSERT_EQ(j["stripes"].size(), 1u);
+  EXPECT_EQ(j["stripes"][0]["laser"], 0);
+  ASSERT_GT(j["points3d"].size(), 500u);
+  double acc = 0;
+  for (const auto& p : j["points3d"]) acc += std::pow(p[2].get<double>() - 118.7, 2);
+  const double rms = std::sqrt(acc / double(j["points3d"].size()));
+  std::printf("  mono floor laser at 120 mm: depth RMS %.4f mm\n", rms);
+  EXPECT_LE(rms, 0.3);
 }

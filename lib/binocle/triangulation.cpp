@@ -28,6 +28,25 @@ void row_crossings(const Stripe& r, double v0, double min_slope, std::vector<dou
   }
 }
 
+// A near-horizontal stripe meets a rectified row at a shallow angle, so noise across the stripe
+// becomes noise along the row amplified by 1/slope. A local line fit over +-half points along the
+// stripe (within the same continuous run) averages it down before matching.
+Stripe smooth_along(const Stripe& st, int half) {
+  Stripe out = st;
+  const auto& p = st.points;
+  for (size_t i = 0; i < p.size(); ++i) {
+    double n = 0, su = 0, sv = 0, suu = 0, suv = 0;
+    for (size_t j = i >= size_t(half) ? i - size_t(half) : 0; j < std::min(p.size(), i + size_t(half) + 1); ++j) {
+      if (std::abs(p[j].u - p[i].u) > half + 1.5) continue;
+      const double du = p[j].u - p[i].u;
+      n += 1, su += du, sv += p[j].v, suu += du * du, suv += du * p[j].v;
+    }
+    const double det = n * suu - su * su;
+    if (n >= 3 && det > 1e-9) out.points[i].v = (sv * suu - su * suv) / det;  // intercept at du = 0
+  }
+  return out;
+}
+
 std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::optional<double> hint,
                                    const StereoMatchOptions& o) {
   std::vector<StripePair> out;
@@ -136,6 +155,7 @@ bool StereoMatchOptions::validate(std::string* why) const {
   if (!(max_disparity_px > min_disparity_px)) return fail("max_disparity_px must exceed min_disparity_px");
   if (!(min_row_slope >= 0)) return fail("min_row_slope must be >= 0");
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
+  if (smooth_half_px < 0 || smooth_half_px > 50) return fail("smooth_half_px must be in [0, 50]");
   return true;
 }
 
@@ -171,7 +191,10 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
       std::optional<double> hint;
       const auto it = anchor.find({l.stripes[i].id, r.stripes[j].id});
       if (it != anchor.end()) hint = it->second;
-      auto pairs = match_pair(l.stripes[i], r.stripes[j], hint, o);
+      auto pairs = l.stripes[i].horizontal && o.smooth_half_px > 0
+                       ? match_pair(smooth_along(l.stripes[i], o.smooth_half_px),
+                                    smooth_along(r.stripes[j], o.smooth_half_px), hint, o)
+                       : match_pair(l.stripes[i], r.stripes[j], hint, o);
       if (pairs.empty()) continue;
       cands.push_back({double(pairs.size()) + (hint ? 1e6 : 0.0), i, j, std::move(pairs)});
     }

@@ -36,6 +36,8 @@ struct StereoMatchOptions {
   double max_disparity_px = 1000.0;  // larger disparity (too near) is rejected, px
   double min_row_slope = 0.05;       // a horizontal stripe flatter than this |dv/du| cannot be matched on a row
   double max_jump_px = 3.0;          // disparity change between neighbouring matches of a stripe, px
+  int smooth_half_px = 5;            // horizontal stripes: local line fit over +-this many columns before
+                                     // row matching (0 = off); trades detail along the stripe for precision
   bool validate(std::string* why) const;
 };
 

@@ -1,0 +1,161 @@
+#include "binocle/stripes_job.hpp"
+
+#include <opencv2/imgproc.hpp>
+
+#include "binocle/error.hpp"
+
+namespace binocle {
+namespace {
+
+std::string size_str(const cv::Mat& m) { return std::to_string(m.cols) + "x" + std::to_string(m.rows); }
+
+cv::Mat side_by_side(const cv::Mat& a, const cv::Mat& b) {
+  if (b.empty()) return a;
+  cv::Mat out;
+  cv::hconcat(a, b, out);
+  return out;
+}
+
+StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o, const std::string& name,
+                  const std::string& off_name) {
+  if (!off.empty() && (off.size() != img.size() || off.type() != img.type()))
+    throw_bad_input(off_name, "is " + size_str(off) + " but " + name + " is " + size_str(img) +
+                                  " (a laser-off frame must match its image)");
+  StripeOptions eff = o;
+  if (!off.empty() && o.segmentation == Segmentation::brightness) eff.segmentation = Segmentation::difference;
+  if (off.empty() && o.segmentation == Segmentation::difference)
+    throw_bad_input(name, "difference segmentation needs its laser-off frame");
+  try {
+    return extract_stripes(img, off, eff);
+  } catch (const Error& e) {
+    throw_bad_input(name, e.what());
+  }
+}
+
+}  // namespace
+
+bool StripesJobOptions::validate(std::string* why) const {
+  return stripes.validate(why) && stereo.validate(why) && mono.validate(why);
+}
+
+json to_json(const StripesJobOptions& o) {
+  return json{{"stripes", to_json(o.stripes)},
+              {"stereo",
+               {{"min_disparity_px", o.stereo.min_disparity_px},
+                {"max_disparity_px", o.stereo.max_disparity_px},
+                {"min_row_slope", o.stereo.min_row_slope},
+                {"max_jump_px", o.stereo.max_jump_px},
+                {"smooth_half_px", o.stereo.smooth_half_px}}},
+              {"mono", {{"min_range_mm", o.mono.min_range_mm}, {"max_range_mm", o.mono.max_range_mm}}},
+              {"rectified", o.rectified}};
+}
+
+void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
+  if (!j.is_object()) throw_bad_input(name, "options must be a JSON object");
+  auto get = [&](const json& obj, const char* key, auto& field) {
+    if (!obj.contains(key)) return;
+    try {
+      obj.at(key).get_to(field);
+    } catch (const json::exception&) {
+      throw_bad_input(name, std::string("bad value for '") + key + "'");
+    }
+  };
+  if (j.contains("stripes")) from_json(j["stripes"], o.stripes, name);
+  if (j.contains("stereo")) {
+    const json& s = j["stereo"];
+    get(s, "min_disparity_px", o.stereo.min_disparity_px);
+    get(s, "max_disparity_px", o.stereo.max_disparity_px);
+    get(s, "min_row_slope", o.stereo.min_row_slope);
+    get(s, "max_jump_px", o.stereo.max_jump_px);
+    get(s, "smooth_half_px", o.stereo.smooth_half_px);
+  }
+  if (j.contains("mono")) {
+    get(j["mono"], "min_range_mm", o.mono.min_range_mm);
+    get(j["mono"], "max_range_mm", o.mono.max_range_mm);
+  }
+  get(j, "rectified", o.rectified);
+}
+
+std::vector<cv::Vec4d> planes_from_record(const json& record) {
+  std::vector<cv::Vec4d> out;
+  if (!record.is_object() || !record.contains("lasers") || !record["lasers"].is_array()) return out;
+  for (const auto& l : record["lasers"]) {
+    if (!l.is_object() || (l.contains("on") && l["on"].is_boolean() && !l["on"].get<bool>())) continue;
+    if (!l.contains("plane") || !l["plane"].is_array() || l["plane"].size() != 4) continue;
+    out.emplace_back(l["plane"][0].get<double>(), l["plane"][1].get<double>(), l["plane"][2].get<double>(),
+                     l["plane"][3].get<double>());
+  }
+  return out;
+}
+
+StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, const StripesJobOptions& o) {
+  std::string why;
+  if (!o.validate(&why)) throw_bad_input("", "options: " + why);
+  if (f.left.empty()) throw_bad_input(f.left_path, "empty image");
+  StripesFrameResult res;
+  res.is_stereo = !f.right.empty();
+  json rec = json::object();
+  rec["format"] = "binocle.stripes/1";
+  if (!f.name.empty()) rec["frame"] = f.name;
+
+  if (res.is_stereo) {
+    if (f.right.size() != f.left.size())
+      throw_bad_input(f.right_path, "is " + size_str(f.right) + " but " + f.left_path + " is " + size_str(f.left) +
+                                        " (a stereo pair must have one size)");
+    if (!rig) throw_bad_input(f.left_path, "a stereo pair needs a rig (--rig rig.yaml)");
+    if (!rig->has_rectification())
+      throw_bad_input(f.left_path, std::string(o.rectified ? "rectified" : "raw") +
+                                       " stereo images need a rig with rectification (R1, R2, P1, P2, Q); "
+                                       "run binocle-calibrate stereo or binocle-rectify first");
+    if (rig->image_size != f.left.size())
+      throw_bad_input(f.left_path, "is " + size_str(f.left) + " but the rig says " +
+                                       std::to_string(rig->image_size.width) + "x" +
+                                       std::to_string(rig->image_size.height));
+  } else {
+    if (!rig) throw_bad_input(f.left_path, "mono triangulation needs a rig with laser_planes (--rig rig.yaml)");
+    if (f.planes.empty() && rig->laser_planes.empty())
+      throw_bad_input(f.left_path, "no laser plane: the rig has no laser_planes (run binocle-calibrate laser)");
+  }
+
+  res.left = extract(f.left, f.left_off, o.stripes, f.left_path, "left laser-off frame");
+  json stripes = to_json(res.left, "left");
+  if (res.is_stereo) {
+    res.right = extract(f.right, f.right_off, o.stripes, f.right_path, "right laser-off frame");
+    const json r = to_json(res.right, "right");
+    for (const auto& s : r["stripes"]) stripes["stripes"].push_back(s);
+    for (const auto& s : r["crossings"]) stripes["crossings"].push_back(s);
+    const StripeSet lr = o.rectified ? res.left : rectify_stripes(*rig, false, res.left);
+    const StripeSet rr = o.rectified ? res.right : rectify_stripes(*rig, true, res.right);
+    res.stereo = match_stereo(lr, rr, rig->Q, o.stereo);
+    json pairs = json::array();
+    for (const auto& p : res.stereo.pairs)
+      pairs.push_back({p.left.x, p.left.y, p.right.x, p.right.y, p.left_id, p.right_id});
+    rec["mode"] = "stereo";
+    rec["points3d_frame"] = "left_rectified";
+    rec["stripes"] = std::move(stripes["stripes"]);
+    rec["crossings"] = std::move(stripes["crossings"]);
+    rec["pairs"] = std::move(pairs);
+  } else {
+    const auto planes = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
+    res.mono = triangulate_mono(rig->left, rig->model, res.left, planes, o.mono);
+    rec["mode"] = "mono";
+    rec["points3d_frame"] = "left_camera";
+    rec["stripes"] = std::move(stripes["stripes"]);
+    rec["crossings"] = std::move(stripes["crossings"]);
+    for (size_t i = 0; i < res.mono.plane_of_stripe.size(); ++i)
+      rec["stripes"][i]["laser"] = res.mono.plane_of_stripe[i] >= 0 ? json(res.mono.plane_of_stripe[i]) : json();
+  }
+  const auto& pts = res.is_stereo ? res.stereo.points3d : res.mono.points3d;
+  json p3 = json::array();
+  for (const auto& p : pts) {
+    p3.push_back({p[0], p[1], p[2], int(p[3])});
+    res.cloud.points.emplace_back(float(p[0]), float(p[1]), float(p[2]));
+  }
+  rec["points3d"] = std::move(p3);
+  rec["threshold"] = res.left.threshold_used;
+  res.record = std::move(rec);
+  res.overlay = side_by_side(draw_stripes(f.left, res.left), res.is_stereo ? draw_stripes(f.right, res.right) : cv::Mat());
+  return res;
+}
+
+}  // namespace binocle

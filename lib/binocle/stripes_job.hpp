@@ -1,0 +1,51 @@
+// One frame of binocle-stripes: segmentation and centre lines in one or both images, then
+// stereo matching and triangulation, or mono ray-plane triangulation; the JSON record
+// (format "binocle.stripes/1", docs/formats.md#binocle-stripes), the point cloud and the overlay.
+#pragma once
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "binocle/io.hpp"
+#include "binocle/rig.hpp"
+#include "binocle/stripes.hpp"
+#include "binocle/triangulation.hpp"
+
+namespace binocle {
+
+struct StripesJobOptions {
+  StripeOptions stripes;
+  StereoMatchOptions stereo;
+  MonoOptions mono;
+  bool rectified = false;  // stereo input images are already rectified with the rig
+  bool validate(std::string* why) const;
+};
+json to_json(const StripesJobOptions& o);
+void from_json(const json& j, StripesJobOptions& o, const std::string& name_for_errors);
+
+struct StripesFrame {
+  std::string name;
+  cv::Mat left, right;           // right empty: mono
+  cv::Mat left_off, right_off;   // optional laser-off frames
+  std::vector<cv::Vec4d> planes; // laser planes of this frame (empty: the rig's laser_planes)
+  std::string left_path = "left", right_path = "right";  // for error messages
+};
+
+struct StripesFrameResult {
+  StripeSet left, right;  // in the input images' pixel frames
+  StereoResult stereo;
+  MonoResult mono;
+  bool is_stereo = false;
+  json record;            // the per-frame JSON object (without meta)
+  PointCloud cloud;
+  cv::Mat overlay;        // left (and right, side by side) with the centre lines drawn
+};
+
+// Throws bad_input for a stereo pair of different sizes, a raw stereo pair and a rig without
+// rectification, a mono frame without a laser plane, or a missing rig.
+StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& frame, const StripesJobOptions& o);
+
+// Laser planes of the lasers that are on in a frames.jsonl record ({"lasers": [{"on", "plane"}]}).
+std::vector<cv::Vec4d> planes_from_record(const json& record);
+
+}  // namespace binocle

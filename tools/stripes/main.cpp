@@ -1,0 +1,211 @@
+// binocle-stripes: sub-pixel laser centre lines, stereo matching and laser triangulation.
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "binocle/cli.hpp"
+#include "binocle/dataset.hpp"
+#include "binocle/error.hpp"
+#include "binocle/stripes_job.hpp"
+
+using namespace binocle;
+
+namespace {
+
+const char* kDescription = R"(Finds laser stripes to a fraction of a pixel and turns them into 3D points.
+
+Input: a mono image (rig with laser_planes), a stereo pair (raw + rig with rectification, or
+--rectified), optionally the same frame with lasers off; a dataset directory (left/ right/
+left_off/ right_off/ rig.yaml frames.jsonl); or '-' for JSON Lines records on stdin
+({"frame", "left", "right", "left_off", "right_off", "rig", "lasers"}).
+Output: one JSON line per frame on stdout (or -o), format binocle.stripes/1 with stripes,
+crossings, pairs (stereo) and points3d in mm; --ply and --overlay write the points and a picture
+(files for one frame, directories for sequences). No stripe is a valid, empty result.
+
+Examples:
+  binocle-stripes --rig rig.yaml left.png right.png --ply pts.ply --overlay lines.png
+  binocle-stripes --rig mono.yaml --segmentation red --grid 9 scan.jpg
+  binocle-stripes data/corridor_door --ply out/ply --overlay out/png -o stripes.jsonl
+  binocle-synth corridor_door - | binocle-stripes - | binocle-obstacles -
+Exit codes: 0 ok, 2 usage, 3 bad input (unreadable image, size mismatch, rig without
+rectification for raw stereo, mono without a laser plane).)";
+
+struct Job {
+  std::string name;
+  fs::path left, right, left_off, right_off, rig;
+  json record = json::object();
+};
+
+fs::path beside(const fs::path& img, const std::string& dir) {
+  // dataset/left/x.png -> dataset/<dir>/x.png when it exists
+  const fs::path p = img.parent_path().parent_path() / dir / img.filename();
+  return fs::exists(p) ? p : fs::path();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{kDescription, "binocle-stripes"};
+  add_common_flags(app);
+  std::vector<std::string> inputs;
+  std::string rig_path, left_off, right_off, output = "-", ply, overlay, config, method, segmentation, orientation,
+                                                          channel;
+  bool dump_config = false;
+  StripesJobOptions o;
+  app.add_option("inputs", inputs, "LEFT [RIGHT] images, a dataset directory, or - (records on stdin)");
+  app.add_option("--rig", rig_path, "Rig YAML (rectification for stereo, laser_planes for mono)");
+  app.add_option("--left-off", left_off, "Left (or mono) image with the lasers off (difference segmentation)");
+  app.add_option("--right-off", right_off, "Right image with the lasers off");
+  app.add_flag("--rectified", o.rectified, "The stereo images are already rectified with the rig");
+  app.add_option("-o,--output", output, "JSON Lines output file (- = stdout)")->capture_default_str();
+  app.add_option("--ply", ply, "PLY of the 3D points (a directory for sequences)");
+  app.add_option("--overlay", overlay, "PNG with the centre lines drawn (a directory for sequences)");
+  app.add_option("--config", config, "JSON options file (as printed by --dump-config)");
+  app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
+  app.add_option("--method", method, "Centre line: centroid, gaussian (default) or steger");
+  app.add_option("--segmentation", segmentation, "brightness (default), red, green (HSV) or difference");
+  app.add_option("--orientation", orientation, "horizontal, vertical or both (default)");
+  app.add_option("--channel", channel, "Channel of a colour image: max (default), gray, red, green, blue");
+  app.add_option("--threshold", o.stripes.threshold, "Stripe threshold, grey levels (0 = automatic)");
+  app.add_option("--grid", o.stripes.grid_k, "Seed 004's k x k grid segmentation (1 = full resolution)");
+  app.add_option("--median", o.stripes.median_ksize, "Median filter aperture (0, 3, 5)");
+  app.add_flag("--clahe", o.stripes.clahe, "CLAHE on the response");
+  app.add_option("--tophat", o.stripes.tophat_px, "Background subtraction: top-hat size, px (0 = off)");
+  app.add_option("--max-width", o.stripes.max_width_px, "Widest stripe, px");
+  app.add_option("--min-disparity", o.stereo.min_disparity_px, "Smallest disparity, px");
+  app.add_option("--max-disparity", o.stereo.max_disparity_px, "Largest disparity, px");
+  app.add_option("--min-range", o.mono.min_range_mm, "Mono: nearest depth, mm");
+  app.add_option("--max-range", o.mono.max_range_mm, "Mono: farthest depth, mm");
+
+  return tool_main(app, argc, argv, [&]() -> int {
+    if (!config.empty()) {
+      const StripesJobOptions cli = o;
+      from_json(read_json(config), o, config);
+      // Explicit command-line values win over the file.
+      for (const char* k : {"--threshold", "--grid", "--median", "--tophat", "--max-width"})
+        if (app.count(k)) {
+          if (std::string(k) == "--threshold") o.stripes.threshold = cli.stripes.threshold;
+          if (std::string(k) == "--grid") o.stripes.grid_k = cli.stripes.grid_k;
+          if (std::string(k) == "--median") o.stripes.median_ksize = cli.stripes.median_ksize;
+          if (std::string(k) == "--tophat") o.stripes.tophat_px = cli.stripes.tophat_px;
+          if (std::string(k) == "--max-width") o.stripes.max_width_px = cli.stripes.max_width_px;
+        }
+      if (app.count("--rectified")) o.rectified = true;
+    }
+    if (!method.empty()) o.stripes.method = centre_method_from_string(method);
+    if (!segmentation.empty()) o.stripes.segmentation = segmentation_from_string(segmentation);
+    if (!orientation.empty()) o.stripes.orientation = stripe_orientation_from_string(orientation);
+    if (!channel.empty()) o.stripes.channel = channel;
+    std::string why;
+    if (!o.validate(&why)) throw Error(ExitCode::usage, "bad option: " + why);
+    if (dump_config) {
+      std::cout << to_json(o).dump(2) << "\n";
+      return 0;
+    }
+    if (inputs.empty()) throw Error(ExitCode::usage, "no input (an image, a pair, a dataset directory or -)");
+    if (inputs.size() > 2) throw Error(ExitCode::usage, "at most two images (LEFT RIGHT)");
+
+    // The jobs.
+    std::vector<Job> jobs;
+    bool stdin_records = false;
+    std::unique_ptr<JsonLinesReader> reader;
+    if (inputs[0] == "-") {
+      stdin_records = true;
+      reader = std::make_unique<JsonLinesReader>("-");
+    } else if (inputs.size() == 1 && fs::is_directory(inputs[0])) {
+      const Dataset ds = open_dataset(inputs[0]);
+      for (const auto& f : ds.frames) {
+        Job j{f.name, f.left, f.right, beside(f.left, "left_off"), f.right.empty() ? fs::path() : beside(f.right, "right_off"),
+              rig_path.empty() ? ds.rig_path.value_or(fs::path()) : fs::path(rig_path), f.record};
+        jobs.push_back(std::move(j));
+      }
+    } else {
+      Job j;
+      j.left = inputs[0];
+      j.name = j.left.stem().string();
+      if (inputs.size() == 2) j.right = inputs[1];
+      j.left_off = left_off;
+      j.right_off = right_off;
+      j.rig = rig_path;
+      jobs.push_back(std::move(j));
+    }
+    const bool sequence = stdin_records || jobs.size() != 1;
+    if (sequence) {
+      if (!ply.empty()) fs::create_directories(ply);
+      if (!overlay.empty()) fs::create_directories(overlay);
+    }
+
+    std::map<std::string, Rig> rigs;
+    auto get_rig = [&](const fs::path& p) -> const Rig* {
+      if (p.empty()) return nullptr;
+      auto it = rigs.find(p.string());
+      if (it == rigs.end()) it = rigs.emplace(p.string(), load_rig(p)).first;
+      return &it->second;
+    };
+
+    JsonLinesWriter out(output);
+    size_t done = 0;
+    auto process = [&](Job& j) {
+      StripesFrame f;
+      f.name = j.name;
+      f.left_path = j.left.string();
+      f.right_path = j.right.string();
+      f.left = read_image(j.left, 1 /* colour */);
+      if (!j.right.empty()) f.right = read_image(j.right, 1);
+      if (!j.left_off.empty()) f.left_off = read_image(j.left_off, 1);
+      if (!j.right_off.empty()) f.right_off = read_image(j.right_off, 1);
+      f.planes = planes_from_record(j.record);
+      StripesFrameResult r = run_stripes_frame(get_rig(j.rig), f, o);
+      json rec = j.record.is_object() ? j.record : json::object();
+      for (auto& [k, v] : r.record.items()) rec[k] = v;
+      rec["left"] = j.left.string();
+      if (!j.right.empty()) rec["right"] = j.right.string();
+      if (!j.rig.empty()) rec["rig"] = j.rig.string();
+      std::vector<std::string> ins{j.left.string()};
+      if (!j.right.empty()) ins.push_back(j.right.string());
+      if (!j.rig.empty()) ins.push_back(j.rig.string());
+      if (!ply.empty()) {
+        const fs::path p = sequence ? fs::path(ply) / (j.name + ".ply") : fs::path(ply);
+        write_ply(p, r.cloud, provenance().to_line());
+        rec["ply"] = p.string();
+      }
+      if (!overlay.empty()) {
+        const fs::path p = sequence ? fs::path(overlay) / (j.name + ".png") : fs::path(overlay);
+        write_image(p, r.overlay);
+        rec["overlay"] = p.string();
+      }
+      rec["meta"] = meta_json(ins);
+      spdlog::debug("{}: {} stripes, {} points", j.name, rec["stripes"].size(), rec["points3d"].size());
+      out.write(rec);
+      ++done;
+    };
+    if (stdin_records) {
+      while (auto rec = reader->next()) {
+        if (interrupted()) break;
+        Job j;
+        j.record = *rec;
+        const PipelineRecord pr{*rec};
+        if (pr.str("left").empty())
+          throw_bad_input("-", "line " + std::to_string(reader->line_number()) + ": record has no \"left\" image");
+        j.left = pr.str("left");
+        j.right = pr.str("right");
+        j.left_off = pr.str("left_off");
+        j.right_off = pr.str("right_off");
+        j.rig = rig_path.empty() ? fs::path(pr.str("rig")) : fs::path(rig_path);
+        j.name = pr.str("frame").empty() ? j.left.stem().string() : pr.str("frame");
+        process(j);
+      }
+    } else {
+      Progress progress("stripes", jobs.size());
+      for (auto& j : jobs) {
+        if (interrupted()) break;
+        process(j);
+        progress.tick();
+      }
+    }
+    out.close();
+    spdlog::debug("{} frame(s)", done);
+    return 0;
+  });
+}
