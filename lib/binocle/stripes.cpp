@@ -610,13 +610,20 @@ bool profile_centre(const float* p, const unsigned char* sat, int n, int a, int 
       left += x < 0, right += x > 0, ++cnt;
     }
     if (cnt >= 3 && left >= 1 && right >= 1) {
-      cv::Matx33d M(A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]);
-      cv::Vec3d rhs(B[0], B[1], B[2]), sol;
-      if (cv::solve(M, rhs, sol, cv::DECOMP_CHOLESKY) && sol[2] < 0) {
-        const double g = pkpos - sol[1] / (2 * sol[2]);
-        if (g >= lo && g <= hi) {
-          c = g;
-          sigma = std::sqrt(-1.0 / (2 * sol[2]));
+      // Closed-form 3x3 solve (Cramer): cv::solve's overhead dominated the per-centre cost.
+      auto det3 = [](double a, double b, double c, double d, double e, double f, double g, double h, double i) {
+        return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
+      };
+      const double D = det3(A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]);
+      if (std::abs(D) > 1e-12) {
+        const double c1 = det3(A[0][0], B[0], A[0][2], A[1][0], B[1], A[1][2], A[2][0], B[2], A[2][2]) / D;
+        const double c2 = det3(A[0][0], A[0][1], B[0], A[1][0], A[1][1], B[1], A[2][0], A[2][1], B[2]) / D;
+        if (c2 < 0) {
+          const double g = pkpos - c1 / (2 * c2);
+          if (g >= lo && g <= hi) {
+            c = g;
+            sigma = std::sqrt(-1.0 / (2 * c2));
+          }
         }
       }
     }
