@@ -16,6 +16,7 @@
 #include "binocle/depth_model.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
+#include "binocle/synth.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -424,6 +425,53 @@ TEST(DepthCollect, SweepOfARenderedPlaneRecoversFB) {
               inv.scores.mae_mm, 100 * inv.scores.mae_mm / mean, mean);
   EXPECT_LE(inv.scores.mae_mm, 0.01 * mean);
   EXPECT_NEAR(inv.model.coefficients[0], fb, 0.01 * fb);
+}
+
+// Issue #7 acceptance on the simulator's depth_sweep scene (a textured plane from 260 to 2800 mm,
+// rendered through the true distorted cameras): every fourth of its 25 frames, collect mode with
+// SGBM on the rectified pair + the inverse model -> MAE <= 1 % of the mean distance and k = f·B of
+// the true rig within 1 %.
+TEST(DepthCollect, SimulatedDepthSweepRecoversFB) {
+  cv::setNumThreads(1);
+  TempDir tmp;
+  synth::SimOptions so;
+  so.seed = 3;
+  const auto sim = synth::Simulator::from_file(binocle::testing::source_dir() / "data/scenes/depth_sweep.yaml", so);
+  const Rig& rig = sim.rig();
+  save_rig(tmp / "rig.yaml", rig);
+  for (const char* d : {"left", "right", "truth"}) fs::create_directories(tmp / d);
+  std::vector<double> distances;
+  for (int i = 0; i < sim.frame_count(); i += 4) {
+    const synth::RenderedFrame f = sim.render(sim.default_state(i));
+    cv::imwrite((tmp / "left" / (f.name + ".png")).string(), f.left);
+    cv::imwrite((tmp / "right" / (f.name + ".png")).string(), f.right);
+    write_json(tmp / "truth" / (f.name + ".json"), f.truth);
+    distances.push_back(f.truth["objects"][0]["distance_mm"].get<double>());
+  }
+  ASSERT_GE(distances.size(), 7u);
+  EXPECT_NEAR(distances.front(), 260, 1e-6);
+  EXPECT_NEAR(distances.back(), 2800, 1e-6);
+  const double fb = rig.rectified_focal_px() * rig.baseline_mm();
+
+  DepthCollectOptions co;
+  co.num_disparities = 336;  // f·B / 260 mm = 323 px
+  const DepthCollectResult c = collect_depth_samples(open_dataset(tmp.path()), co);
+  ASSERT_EQ(c.samples.size(), distances.size()) << (c.skipped.empty() ? "" : c.skipped[0]);
+  DepthFitOptions fo;
+  const DepthFitReport rep = fit_depth_models(c.samples, fo);
+  const auto& inv = by_name(rep, "inverse");
+  const auto& cubic = by_name(rep, "poly3");
+  double mean = 0;
+  for (double z : distances) mean += z;
+  mean /= double(distances.size());
+  std::printf("depth_sweep: k=%.1f (true f*B %.1f, %+.3f%%), d0=%.4f px, MAE %.2f mm = %.3f%% of mean %.0f mm, "
+              "LOO MAE %.2f mm; cubic MAE %.2f mm, LOO MAE %.2f mm\n",
+              inv.model.coefficients[0], fb, 100 * (inv.model.coefficients[0] / fb - 1), inv.model.coefficients[1],
+              inv.scores.mae_mm, 100 * inv.scores.mae_mm / mean, mean, *inv.scores.cv_mae_mm, cubic.scores.mae_mm,
+              *cubic.scores.cv_mae_mm);
+  EXPECT_LE(inv.scores.mae_mm, 0.01 * mean);
+  EXPECT_NEAR(inv.model.coefficients[0], fb, 0.01 * fb);
+  EXPECT_TRUE(inv.best);
 }
 
 TEST(DepthCollect, PrecomputedMapsAndRecordDisparities) {
