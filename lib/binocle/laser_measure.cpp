@@ -1,0 +1,436 @@
+#include "binocle/laser_measure.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <numeric>
+
+#include "binocle/error.hpp"
+
+namespace binocle::laser {
+namespace {
+
+constexpr double kDeg = 180.0 / M_PI;
+
+double median(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const size_t k = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + long(k), v.end());
+  return v[k];
+}
+
+// Floor-aligned coordinates of a point: lateral (right), forward, height above the floor.
+struct Frame {
+  std::optional<obstacles::Plane> floor;
+  cv::Vec3d up{0, -1, 0}, fwd{0, 0, 1}, right{1, 0, 0};
+  explicit Frame(const std::optional<obstacles::Plane>& f) : floor(f) {
+    if (!f) return;
+    up = -f->n;
+    const cv::Vec3d ez(0, 0, 1);
+    fwd = ez - up * ez.dot(up);
+    fwd *= 1.0 / std::max(1e-9, cv::norm(fwd));
+    right = fwd.cross(up);
+  }
+  double lat(const cv::Vec3d& x) const { return x.dot(right); }
+  double fw(const cv::Vec3d& x) const { return floor ? x.dot(fwd) : x[2]; }
+  double height(const cv::Vec3d& x) const { return floor ? floor->height_above(x) : -x[1]; }
+};
+
+std::optional<obstacles::Plane> fit_floor(const std::vector<LaserPoint>& pts, const Options& o,
+                                          const std::optional<obstacles::Plane>& prior, int* inliers) {
+  *inliers = 0;
+  if (pts.size() < 3) return std::nullopt;
+  const cv::Vec3d pn = prior ? prior->n : cv::Vec3d(0, 1, 0);
+  const double cos_tilt = std::cos(o.floor_max_tilt_deg / kDeg);
+  cv::RNG rng(o.seed ? o.seed : 0x51ed270b27a3ULL);
+  auto count = [&](const obstacles::Plane& p) {
+    int c = 0;
+    for (const auto& q : pts) c += std::abs(p.height_above(q.X)) <= o.floor_tolerance_mm;
+    return c;
+  };
+  std::optional<obstacles::Plane> best;
+  int best_n = -1;
+  if (prior) {
+    best = prior;
+    best_n = count(*prior);
+  }
+  const int n = int(pts.size());
+  for (int it = 0; it < o.ransac_iterations; ++it) {
+    const auto& a = pts[size_t(rng.uniform(0, n))].X;
+    const auto& b = pts[size_t(rng.uniform(0, n))].X;
+    const auto& c = pts[size_t(rng.uniform(0, n))].X;
+    cv::Vec3d nn = (b - a).cross(c - a);
+    const double len = cv::norm(nn);
+    if (len < 1e-9) continue;
+    nn *= 1.0 / len;
+    if (nn.dot(pn) < 0) nn = -nn;
+    if (nn.dot(pn) < cos_tilt) continue;
+    const obstacles::Plane p{nn, nn.dot(a)};
+    if (p.d <= 0) continue;
+    const int s = count(p);
+    if (s > best_n) {
+      best_n = s;
+      best = p;
+    }
+  }
+  if (!best) return std::nullopt;
+  // Least squares on the inliers.
+  for (int round = 0; round < 2; ++round) {
+    std::vector<cv::Vec3d> in;
+    for (const auto& q : pts)
+      if (std::abs(best->height_above(q.X)) <= o.floor_tolerance_mm) in.push_back(q.X);
+    if (in.size() < 3) break;
+    cv::Vec3d c(0, 0, 0);
+    for (const auto& x : in) c += x;
+    c *= 1.0 / double(in.size());
+    cv::Matx33d cov = cv::Matx33d::zeros();
+    for (const auto& x : in) cov += (x - c) * (x - c).t();
+    cv::Mat evals, evecs;
+    cv::eigen(cv::Mat(cov), evals, evecs);
+    cv::Vec3d nn(evecs.at<double>(2, 0), evecs.at<double>(2, 1), evecs.at<double>(2, 2));
+    if (nn.dot(pn) < 0) nn = -nn;
+    // A line of points (one stripe) leaves the plane undetermined about its axis: keep the prior.
+    if (evals.at<double>(1) < 1e-6 * std::max(1.0, evals.at<double>(0)) || nn.dot(pn) < cos_tilt) {
+      best->d = best->n.dot(c);
+      break;
+    }
+    best = obstacles::Plane{nn, nn.dot(c)};
+    best_n = int(in.size());
+  }
+  *inliers = best_n;
+  return best;
+}
+
+struct Run {
+  std::vector<size_t> idx;  // into the band's sorted list
+  double s0 = 0, s1 = 0, fmin = 0, f_first = 0, f_last = 0;
+};
+
+}  // namespace
+
+std::vector<LaserPoint> points_from_json(const json& record, const std::string& name) {
+  if (!record.is_object() || !record.contains("points3d"))
+    throw_bad_input(name, "no `points3d` list (expected [[X, Y, Z, stripe_id], ...] in mm)");
+  const json& arr = record["points3d"];
+  if (!arr.is_array()) throw_bad_input(name, "`points3d` must be a list");
+  std::vector<LaserPoint> pts;
+  pts.reserve(arr.size());
+  for (size_t k = 0; k < arr.size(); ++k) {
+    const json& p = arr[k];
+    if (!p.is_array() || p.size() < 3 || p.size() > 4)
+      throw_bad_input(name, "points3d[" + std::to_string(k) + "] must be [X, Y, Z] or [X, Y, Z, stripe_id]");
+    LaserPoint lp;
+    for (int c = 0; c < int(p.size()); ++c)
+      if (!p[size_t(c)].is_number())
+        throw_bad_input(name, "points3d[" + std::to_string(k) + "] has a non-number");
+    lp.X = {p[0].get<double>(), p[1].get<double>(), p[2].get<double>()};
+    if (!std::isfinite(lp.X[0]) || !std::isfinite(lp.X[1]) || !std::isfinite(lp.X[2]))
+      throw_bad_input(name, "points3d[" + std::to_string(k) + "] is not finite");
+    if (p.size() == 4) lp.stripe = int(p[3].get<double>());
+    pts.push_back(lp);
+  }
+  if (pts.empty()) throw_bad_input(name, "empty point set (`points3d` has no points)");
+  return pts;
+}
+
+double jamb_thickness_mm(const cv::Vec3d& front, const cv::Vec3d& back) { return std::abs(front[2] - back[2]); }
+
+bool Options::validate(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (!(jump_mm > 0)) return fail("jump_mm must be > 0");
+  if (!(gap_mm > 0)) return fail("gap_mm must be > 0");
+  if (!(floor_tolerance_mm > 0)) return fail("floor_tolerance_mm must be > 0");
+  if (!(floor_max_tilt_deg > 0 && floor_max_tilt_deg < 90)) return fail("floor_max_tilt_deg must be in (0, 90)");
+  if (!(min_floor_fraction >= 0 && min_floor_fraction <= 1)) return fail("min_floor_fraction must be in [0, 1]");
+  if (ransac_iterations < 1) return fail("ransac_iterations must be >= 1");
+  if (!(cluster_radius_mm > 0)) return fail("cluster_radius_mm must be > 0");
+  if (min_cluster_points < 1) return fail("min_cluster_points must be >= 1");
+  if (!(band_mm > 0)) return fail("band_mm must be > 0");
+  if (!(jamb_max_width_mm > 0)) return fail("jamb_max_width_mm must be > 0");
+  if (!(door_min_width_mm > 0 && door_max_width_mm > door_min_width_mm))
+    return fail("door_max_width_mm must exceed door_min_width_mm > 0");
+  if (!(clear_mm > 0)) return fail("clear_mm must be > 0");
+  if (min_door_bands < 1) return fail("min_door_bands must be >= 1");
+  if (!(min_step_mm > 0 && max_step_height_mm >= 0)) return fail("min_step_mm > 0 and max_step_height_mm >= 0");
+  if (min_plateau_points < 1) return fail("min_plateau_points must be >= 1");
+  return true;
+}
+
+json Options::to_json() const {
+  return json{{"jump_mm", jump_mm}, {"gap_mm", gap_mm}, {"floor_tolerance_mm", floor_tolerance_mm},
+              {"floor_max_tilt_deg", floor_max_tilt_deg}, {"min_floor_fraction", min_floor_fraction},
+              {"ransac_iterations", ransac_iterations}, {"seed", seed},
+              {"min_obstacle_height_mm", min_obstacle_height_mm}, {"cluster_radius_mm", cluster_radius_mm},
+              {"min_cluster_points", min_cluster_points}, {"band_mm", band_mm},
+              {"jamb_max_width_mm", jamb_max_width_mm}, {"door_min_width_mm", door_min_width_mm},
+              {"door_max_width_mm", door_max_width_mm}, {"clear_mm", clear_mm},
+              {"min_door_bands", min_door_bands}, {"min_step_mm", min_step_mm},
+              {"max_step_height_mm", max_step_height_mm}, {"min_plateau_points", min_plateau_points}};
+}
+
+json Door::to_json() const {
+  return json{{"jamb_thickness_mm", {jamb_thickness_mm[0], jamb_thickness_mm[1]}},
+              {"gap_mm", gap_mm}, {"open", open}, {"distance_mm", distance_mm}, {"bands", bands}};
+}
+
+json Step::to_json() const {
+  return json{{"height_mm", height_mm}, {"distance_mm", distance_mm}, {"up", up},
+              {"traversable", traversable}, {"stripe", stripe}};
+}
+
+json Result::to_json() const {
+  json j;
+  json fl = nullptr;
+  if (floor) {
+    fl = floor->to_json();
+    fl["source"] = floor_source;
+  }
+  j["floor"] = fl;
+  json d = json::array();
+  for (const auto& x : discontinuities)
+    d.push_back({{"stripe", x.stripe},
+                 {"before_mm", {x.before[0], x.before[1], x.before[2]}},
+                 {"after_mm", {x.after[0], x.after[1], x.after[2]}},
+                 {"jump_mm", x.jump_mm}});
+  j["discontinuities"] = d;
+  json obs = json::array();
+  for (const auto& o : obstacles) {
+    json oj = o.to_json();
+    oj.erase("bbox");
+    obs.push_back(oj);
+  }
+  j["obstacles"] = obs;
+  j["door"] = door ? door->to_json() : json(nullptr);
+  j["step"] = step ? step->to_json() : json(nullptr);
+  return j;
+}
+
+Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
+               const std::optional<obstacles::Plane>& prior) {
+  std::string why;
+  if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
+  if (pts.empty()) throw_bad_input("", "empty point set");
+  Result res;
+  int inliers = 0;
+  auto fl = fit_floor(pts, o, prior, &inliers);
+  if (fl && inliers >= std::max(3.0, o.min_floor_fraction * double(pts.size()))) {
+    res.floor = fl;
+    res.floor_source = "ransac";
+  } else if (prior) {
+    res.floor = prior;
+    res.floor_source = "mount";
+  }
+  const Frame fr(res.floor);
+  auto on_floor = [&](const cv::Vec3d& x) { return res.floor && std::abs(fr.height(x)) <= o.floor_tolerance_mm; };
+
+  // --- per stripe: order along the stripe, discontinuities, steps ---
+  std::map<int, std::vector<size_t>> stripes;
+  for (size_t i = 0; i < pts.size(); ++i) stripes[pts[i].stripe].push_back(i);
+  for (auto& [id, idx] : stripes) {
+    if (idx.size() < 2) continue;
+    // Principal direction of the stripe.
+    cv::Vec3d c(0, 0, 0);
+    for (size_t i : idx) c += pts[i].X;
+    c *= 1.0 / double(idx.size());
+    cv::Matx33d cov = cv::Matx33d::zeros();
+    for (size_t i : idx) cov += (pts[i].X - c) * (pts[i].X - c).t();
+    cv::Mat evals, evecs;
+    cv::eigen(cv::Mat(cov), evals, evecs);
+    const cv::Vec3d axis(evecs.at<double>(0, 0), evecs.at<double>(0, 1), evecs.at<double>(0, 2));
+    std::sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return pts[a].X.dot(axis) < pts[b].X.dot(axis); });
+    for (size_t k = 1; k < idx.size(); ++k) {
+      const auto &a = pts[idx[k - 1]].X, &b = pts[idx[k]].X;
+      if (std::abs(a[2] - b[2]) > o.jump_mm && res.discontinuities.size() < 10000)
+        res.discontinuities.push_back({id, a, b, std::abs(a[2] - b[2])});
+    }
+    // Step: a stripe that starts on the floor (nearest end) and rises (or drops) to a plateau.
+    if (!res.floor) continue;
+    std::vector<size_t> ord = idx;
+    std::sort(ord.begin(), ord.end(), [&](size_t a, size_t b) { return fr.fw(pts[a].X) < fr.fw(pts[b].X); });
+    size_t k = 0;
+    while (k < ord.size() && on_floor(pts[ord[k]].X)) ++k;
+    if (k < 3 || k >= ord.size()) continue;
+    std::vector<double> floor_h, after_h;
+    for (size_t j = 0; j < k; ++j) floor_h.push_back(fr.height(pts[ord[j]].X));
+    for (size_t j = k; j < ord.size(); ++j) after_h.push_back(fr.height(pts[ord[j]].X));
+    // The plateau: points after the riser whose height agrees with the far half's median.
+    const double level = median(std::vector<double>(after_h.begin() + long(after_h.size() / 2), after_h.end()));
+    std::vector<double> plateau;
+    double plateau_f0 = 1e18, plateau_f1 = -1e18;
+    for (size_t j = k; j < ord.size(); ++j) {
+      const double h = fr.height(pts[ord[j]].X);
+      if (std::abs(h - level) <= std::max(2.0, 0.5 * o.floor_tolerance_mm)) {
+        plateau.push_back(h);
+        plateau_f0 = std::min(plateau_f0, fr.fw(pts[ord[j]].X));
+        plateau_f1 = std::max(plateau_f1, fr.fw(pts[ord[j]].X));
+      }
+    }
+    if (int(plateau.size()) < o.min_plateau_points || plateau_f1 - plateau_f0 < 30) continue;
+    const double h = median(plateau) - median(floor_h);
+    if (std::abs(h) < o.min_step_mm || std::abs(h) > 600) continue;
+    Step st;
+    st.height_mm = std::abs(h);
+    st.up = h > 0;
+    st.distance_mm = pts[ord[k]].X[2];
+    st.traversable = st.height_mm <= o.max_step_height_mm;
+    st.stripe = id;
+    if (!res.step || st.distance_mm < res.step->distance_mm) res.step = st;
+  }
+
+  // --- obstacle clusters above the floor (seed 000's hypothesis, seed 004's measurements) ---
+  std::vector<size_t> obst;
+  for (size_t i = 0; i < pts.size(); ++i)
+    if (!res.floor || fr.height(pts[i].X) > o.min_obstacle_height_mm) obst.push_back(i);
+  {
+    std::sort(obst.begin(), obst.end(), [&](size_t a, size_t b) { return pts[a].X[0] < pts[b].X[0]; });
+    std::vector<int> parent(obst.size());
+    std::iota(parent.begin(), parent.end(), 0);
+    auto find = [&](int x) {
+      while (parent[size_t(x)] != x) x = parent[size_t(x)] = parent[size_t(parent[size_t(x)])];
+      return x;
+    };
+    const double r2 = o.cluster_radius_mm * o.cluster_radius_mm;
+    for (size_t a = 0; a < obst.size(); ++a)
+      for (size_t b = a + 1; b < obst.size() && pts[obst[b]].X[0] - pts[obst[a]].X[0] <= o.cluster_radius_mm; ++b) {
+        const cv::Vec3d dlt = pts[obst[a]].X - pts[obst[b]].X;
+        if (dlt.dot(dlt) <= r2) {
+          const int ra = find(int(a)), rb = find(int(b));
+          if (ra != rb) parent[size_t(std::max(ra, rb))] = std::min(ra, rb);
+        }
+      }
+    std::map<int, std::vector<size_t>> groups;
+    for (size_t a = 0; a < obst.size(); ++a) groups[find(int(a))].push_back(obst[a]);
+    for (const auto& [root, g] : groups) {
+      if (int(g.size()) < o.min_cluster_points) continue;
+      obstacles::Obstacle ob;
+      cv::Vec3d sum(0, 0, 0);
+      double zmin = 1e18, smin = 1e18, smax = -1e18, hmax = -1e18, hmin = 1e18;
+      cv::Vec3d nearest;
+      for (size_t i : g) {
+        const cv::Vec3d& x = pts[i].X;
+        sum += x;
+        if (x[2] < zmin) {
+          zmin = x[2];
+          nearest = x;
+        }
+        smin = std::min(smin, fr.lat(x));
+        smax = std::max(smax, fr.lat(x));
+        hmax = std::max(hmax, fr.height(x));
+        hmin = std::min(hmin, fr.height(x));
+      }
+      ob.centroid_mm = sum * (1.0 / double(g.size()));
+      ob.distance_mm = zmin;
+      ob.range_mm = std::hypot(fr.lat(nearest), fr.fw(nearest));
+      ob.bearing_deg = std::atan2(fr.lat(ob.centroid_mm), fr.fw(ob.centroid_mm)) * kDeg;
+      ob.width_mm = smax - smin;
+      ob.height_mm = res.floor ? hmax : hmax - hmin;
+      ob.points = int(g.size());
+      ob.confidence = std::min(1.0, double(g.size()) / (4.0 * o.min_cluster_points));
+      res.obstacles.push_back(ob);
+    }
+    std::sort(res.obstacles.begin(), res.obstacles.end(),
+              [](const auto& a, const auto& b) { return a.distance_mm < b.distance_mm; });
+    for (size_t k = 0; k < res.obstacles.size(); ++k) res.obstacles[k].id = int(k) + 1;
+  }
+
+  // --- door frame: per height band, two jamb runs around a clear (or recessed) opening ---
+  std::map<long, std::vector<size_t>> bands;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    if (on_floor(pts[i].X)) continue;
+    bands[long(std::floor(fr.height(pts[i].X) / o.band_mm))].push_back(i);
+  }
+  struct BandDoor {
+    double center, gap, tl, tr, front;
+    bool open;
+  };
+  std::vector<BandDoor> found;
+  for (auto& [b, idx] : bands) {
+    if (idx.size() < 6) continue;
+    std::sort(idx.begin(), idx.end(), [&](size_t a, size_t c) { return fr.lat(pts[a].X) < fr.lat(pts[c].X); });
+    std::vector<Run> runs;
+    for (size_t k = 0; k < idx.size(); ++k) {
+      const cv::Vec3d& x = pts[idx[k]].X;
+      const double s = fr.lat(x), f = fr.fw(x);
+      const bool brk = k == 0 || std::abs(f - runs.back().f_last) > o.jump_mm || s - runs.back().s1 > o.gap_mm;
+      if (brk) {
+        runs.push_back({});
+        runs.back().s0 = s;
+        runs.back().fmin = f;
+        runs.back().f_first = f;
+      }
+      Run& r = runs.back();
+      r.idx.push_back(k);
+      r.s1 = s;
+      r.fmin = std::min(r.fmin, f);
+      r.f_last = f;
+    }
+    double best_w = -1;
+    BandDoor bd{};
+    for (size_t l = 0; l < runs.size(); ++l)
+      for (size_t r = l + 1; r < runs.size(); ++r) {
+        const double w = runs[r].s0 - runs[l].s1;
+        if (w < o.door_min_width_mm || w > o.door_max_width_mm || w <= best_w) continue;
+        if (std::abs(runs[l].fmin - runs[r].fmin) > o.clear_mm) continue;
+        const double edge = std::max(runs[l].f_last, runs[r].f_first);
+        bool recessed = true, open = true;
+        for (size_t m = l + 1; m < r && recessed; ++m) {
+          recessed = runs[m].fmin > edge + o.jump_mm;
+          open = open && runs[m].fmin > std::min(runs[l].fmin, runs[r].fmin) + o.clear_mm;
+        }
+        if (!recessed) continue;
+        // Thickness of each jamb: front face (nearest) to back edge (beside the opening).
+        auto thickness = [&](const Run& run, bool left) {
+          double fmin = 1e18, fmax = -1e18;
+          const double edge_s = left ? run.s1 : run.s0;
+          for (size_t k : run.idx) {
+            const cv::Vec3d& x = pts[idx[k]].X;
+            if (std::abs(fr.lat(x) - edge_s) > o.jamb_max_width_mm) continue;
+            fmin = std::min(fmin, fr.fw(x));
+            fmax = std::max(fmax, fr.fw(x));
+          }
+          return fmax - fmin;
+        };
+        best_w = w;
+        bd = {0.5 * (runs[l].s1 + runs[r].s0), w, thickness(runs[l], true), thickness(runs[r], false),
+              0.5 * (runs[l].fmin + runs[r].fmin), open};
+      }
+    if (best_w > 0) found.push_back(bd);
+  }
+  if (!found.empty()) {
+    // The largest group of bands agreeing on the opening's centre.
+    size_t best_i = 0, best_n = 0;
+    for (size_t i = 0; i < found.size(); ++i) {
+      size_t c = 0;
+      for (const auto& f : found) c += std::abs(f.center - found[i].center) < 50;
+      if (c > best_n) {
+        best_n = c;
+        best_i = i;
+      }
+    }
+    if (int(best_n) >= o.min_door_bands) {
+      std::vector<double> tl, tr, gap, front;
+      int open_n = 0;
+      for (const auto& f : found) {
+        if (std::abs(f.center - found[best_i].center) >= 50) continue;
+        tl.push_back(f.tl);
+        tr.push_back(f.tr);
+        gap.push_back(f.gap);
+        front.push_back(f.front);
+        open_n += f.open;
+      }
+      Door d;
+      d.jamb_thickness_mm = {median(tl), median(tr)};
+      d.gap_mm = median(gap);
+      d.distance_mm = median(front);
+      d.open = 2 * open_n > int(tl.size());
+      d.bands = int(tl.size());
+      res.door = d;
+    }
+  }
+  return res;
+}
+
+}  // namespace binocle::laser

@@ -1,0 +1,93 @@
+// Obstacles and dimensions from laser 3D points (seeds 000, 004): depth discontinuities along
+// each stripe, obstacle clusters above the floor, door frames (jamb thickness |Z_front - Z_back|,
+// gap, open/closed) and doorsteps (height |Y_floor - Y_step|, distance, traversable).
+// Points are in the left rectified camera frame (x right, y down, z forward), mm.
+#pragma once
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/io.hpp"
+#include "binocle/obstacles.hpp"
+
+namespace binocle::laser {
+
+struct LaserPoint {
+  cv::Vec3d X{0, 0, 0};
+  int stripe = 0;
+};
+
+// Reads `points3d`: [[X, Y, Z, stripe_id], ...] (stripe_id optional, default 0) from a record.
+// Throws bad_input naming `name` when the key is missing, malformed or the set is empty.
+std::vector<LaserPoint> points_from_json(const json& record, const std::string& name);
+
+// Seed 000 Table 3: the thickness of a jamb from a point on its front and one on its back edge.
+double jamb_thickness_mm(const cv::Vec3d& front, const cv::Vec3d& back);
+
+struct Options {
+  double jump_mm = 8;               // a depth step larger than this between neighbours is a discontinuity
+  double gap_mm = 25;               // lateral spacing larger than this between neighbours is a gap
+  double floor_tolerance_mm = 6;    // floor inlier band
+  double floor_max_tilt_deg = 25;   // floor normal within this of the prior (mount, else camera y)
+  double min_floor_fraction = 0.15; // of all points, for a floor to be accepted
+  int ransac_iterations = 200;
+  uint64_t seed = 0;
+  double min_obstacle_height_mm = 20;  // points higher above the floor are obstacle points
+  double cluster_radius_mm = 30;       // Euclidean clustering radius
+  int min_cluster_points = 5;
+  // Doors.
+  double band_mm = 20;              // height bands in which jambs are measured
+  double jamb_max_width_mm = 150;   // lateral window of a jamb beside the opening
+  double door_min_width_mm = 500, door_max_width_mm = 1600;
+  double clear_mm = 200;            // the opening is clear when nothing is nearer than front + clear_mm
+  int min_door_bands = 3;           // bands that must agree on the opening
+  // Steps.
+  double min_step_mm = 5;           // smaller height changes along a floor stripe are not a step
+  double max_step_height_mm = 40;   // traversable up to this height (the gait decision)
+  int min_plateau_points = 5;
+
+  bool validate(std::string* why) const;
+  json to_json() const;
+};
+
+struct Discontinuity {
+  int stripe = 0;
+  cv::Vec3d before{0, 0, 0}, after{0, 0, 0};
+  double jump_mm = 0;  // |dZ|
+};
+
+struct Door {
+  std::array<double, 2> jamb_thickness_mm{0, 0};  // left, right
+  double gap_mm = 0;                               // clear width between the jambs
+  bool open = false;
+  double distance_mm = 0;                          // Z of the jambs' front faces
+  int bands = 0;                                   // height bands that measured it
+  json to_json() const;
+};
+
+struct Step {
+  double height_mm = 0;    // |Y_floor - Y_step| (above/below the floor plane)
+  double distance_mm = 0;  // Z of the riser
+  bool up = true;          // up-step (true) or down-step
+  bool traversable = true; // height <= max_step_height_mm
+  int stripe = 0;
+  json to_json() const;
+};
+
+struct Result {
+  std::optional<obstacles::Plane> floor;
+  std::string floor_source = "none";
+  std::vector<Discontinuity> discontinuities;
+  std::vector<obstacles::Obstacle> obstacles;  // bbox is empty (no image); distance = nearest Z
+  std::optional<Door> door;
+  std::optional<Step> step;
+  json to_json() const;
+};
+
+Result analyze(const std::vector<LaserPoint>& points, const Options& options,
+               const std::optional<obstacles::Plane>& floor_prior = std::nullopt);
+
+}  // namespace binocle::laser

@@ -1,0 +1,717 @@
+#include "binocle/obstacles.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+#include <opencv2/imgproc.hpp>
+
+#include "binocle/error.hpp"
+
+namespace binocle::obstacles {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kDeg = 180.0 / M_PI;
+
+enum Cls : uint8_t { kInvalid = 0, kFloor = 1, kObstacle = 2, kNegative = 3, kMissing = 4, kOther = 5 };
+
+json num_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const size_t k = std::min(v.size() - 1, size_t(std::max(0.0, p) * double(v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + long(k), v.end());
+  return v[k];
+}
+
+struct UnionFind {
+  std::vector<int> parent;
+  explicit UnionFind(size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  int find(int x) {
+    while (parent[size_t(x)] != x) {
+      parent[size_t(x)] = parent[size_t(parent[size_t(x)])];
+      x = parent[size_t(x)];
+    }
+    return x;
+  }
+  void unite(int a, int b) {
+    a = find(a);
+    b = find(b);
+    if (a != b) parent[size_t(std::max(a, b))] = std::min(a, b);
+  }
+};
+
+// Least-squares plane through points (PCA), oriented like `toward`.
+std::optional<Plane> fit_plane(const std::vector<cv::Vec3d>& pts, const cv::Vec3d& toward) {
+  if (pts.size() < 3) return std::nullopt;
+  cv::Vec3d c(0, 0, 0);
+  for (const auto& p : pts) c += p;
+  c *= 1.0 / double(pts.size());
+  cv::Matx33d cov = cv::Matx33d::zeros();
+  for (const auto& p : pts) {
+    const cv::Vec3d q = p - c;
+    cov += q * q.t();
+  }
+  cv::Mat evals, evecs;
+  cv::eigen(cv::Mat(cov), evals, evecs);  // descending
+  cv::Vec3d n(evecs.at<double>(2, 0), evecs.at<double>(2, 1), evecs.at<double>(2, 2));
+  if (n.dot(toward) < 0) n = -n;
+  return Plane{n, n.dot(c)};
+}
+
+// Everything per processed cell of the (possibly subsampled) grid.
+struct Grid {
+  int cols = 0, rows = 0, step = 1;
+  double f = 1, cx = 0, cy = 0, q32 = 0;  // rectified intrinsics; q32 = 1/B
+  std::vector<cv::Vec3f> X;
+  std::vector<float> disp;
+  std::vector<uint8_t> cls;
+  int u(int i) const { return (i % cols) * step; }
+  int v(int i) const { return (i / cols) * step; }
+  cv::Vec3d ray(int i) const { return {(u(i) - cx) / f, (v(i) - cy) / f, 1.0}; }
+  // 1-sigma depth noise at depth Z for a disparity noise of sd px.
+  double sigma_z(double z, double sd) const { return z * z * std::abs(q32) / f * sd; }
+};
+
+struct FloorFrame {
+  cv::Vec3d up, fwd, right;
+  explicit FloorFrame(const cv::Vec3d& n) {
+    up = -n;
+    const cv::Vec3d ez(0, 0, 1);
+    fwd = ez - up * ez.dot(up);
+    const double len = cv::norm(fwd);
+    fwd = len > 1e-9 ? fwd * (1.0 / len) : cv::Vec3d(0, 0, 1);
+    right = fwd.cross(up);
+  }
+};
+
+struct Context {
+  const Options& o;
+  const Grid& g;
+  const DepthFunction& depth;
+  std::optional<Plane> floor;
+  double to_depth(double d) const {
+    if (depth) return depth(d);
+    const double w = g.q32 * d;  // Q33 folded into disp offset by the caller
+    return w > 0 ? g.f / w : kInf;
+  }
+};
+
+Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
+  const Grid& g = c.g;
+  const Options& o = c.o;
+  Obstacle ob;
+  ob.points = int(cells.size());
+  int u0 = INT32_MAX, v0 = INT32_MAX, u1 = -1, v1 = -1;
+  cv::Vec3d sum(0, 0, 0);
+  std::vector<double> zs;
+  zs.reserve(cells.size());
+  for (int i : cells) {
+    u0 = std::min(u0, g.u(i));
+    u1 = std::max(u1, g.u(i));
+    v0 = std::min(v0, g.v(i));
+    v1 = std::max(v1, g.v(i));
+    sum += cv::Vec3d(g.X[size_t(i)]);
+    zs.push_back(g.X[size_t(i)][2]);
+  }
+  ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
+  ob.centroid_mm = sum * (1.0 / double(cells.size()));
+  // The nearest part: a slab around the near end of the depth distribution, refined twice
+  // with the mean disparity of the slab (disparity noise is symmetric, depth noise is not).
+  double z = percentile(zs, 0.10);
+  cv::Vec3d near_sum(0, 0, 0);
+  for (int it = 0; it < 3; ++it) {
+    const double s = std::max(5.0, g.sigma_z(z, o.disparity_noise_px));
+    const double lo = it == 0 ? z - 2 * s : z - 3 * s, hi = z + 3 * s;
+    double dsum = 0;
+    int n = 0;
+    near_sum = {0, 0, 0};
+    for (int i : cells) {
+      const double zi = g.X[size_t(i)][2];
+      if (zi < lo || zi > hi) continue;
+      dsum += g.disp[size_t(i)];
+      near_sum += cv::Vec3d(g.X[size_t(i)]);
+      ++n;
+    }
+    if (n == 0) break;
+    near_sum *= 1.0 / n;
+    const double zn = c.to_depth(dsum / n);
+    if (!std::isfinite(zn)) break;
+    z = zn;
+  }
+  ob.distance_mm = z;
+  // Width: the lateral extent (floor frame) of the per-column medians of the points, which is
+  // robust to depth noise, widened by half a cell footprint on each side (pixel edges, not centres).
+  {
+    const FloorFrame ff(c.floor ? c.floor->n : cv::Vec3d(0, 1, 0));
+    std::vector<std::vector<double>> cols(size_t((u1 - u0) / g.step + 1));
+    for (int i : cells) cols[size_t((g.u(i) - u0) / g.step)].push_back(cv::Vec3d(g.X[size_t(i)]).dot(ff.right));
+    // Columns with little support (stray pixels beside the object) do not define its edge.
+    std::vector<double> counts;
+    for (const auto& col : cols) counts.push_back(double(col.size()));
+    const double min_support = std::max(3.0, 0.2 * percentile(counts, 0.5));
+    double smin = kInf, smax = -kInf, zl = z, zr = z;
+    for (size_t k = 0; k < cols.size(); ++k) {
+      if (double(cols[k].size()) < min_support) continue;
+      const double m = percentile(cols[k], 0.5);
+      if (m < smin) smin = m;
+      if (m > smax) smax = m;
+    }
+    ob.width_mm = smax - smin + 0.5 * g.step * (zl + zr) / g.f;
+  }
+  if (c.floor) {
+    const FloorFrame ff(c.floor->n);
+    std::vector<double> hs;
+    hs.reserve(cells.size());
+    for (int i : cells) hs.push_back(c.floor->height_above(cv::Vec3d(g.X[size_t(i)])));
+    ob.height_mm = percentile(hs, 0.99);
+    const cv::Vec3d near = near_sum * (z / std::max(1e-9, near_sum[2]));
+    ob.range_mm = std::hypot(near.dot(ff.fwd), near.dot(ff.right));
+    ob.bearing_deg = std::atan2(ob.centroid_mm.dot(ff.right), ob.centroid_mm.dot(ff.fwd)) * kDeg;
+  } else {
+    ob.height_mm = double(v1 - v0 + g.step) * z / g.f;
+    ob.range_mm = std::hypot(near_sum[0] * z / std::max(1e-9, near_sum[2]), z);
+    ob.bearing_deg = std::atan2(ob.centroid_mm[0], ob.centroid_mm[2]) * kDeg;
+  }
+  const double cells_in_box = double(ob.bbox.area()) / double(g.step * g.step);
+  ob.confidence = std::clamp(double(cells.size()) / std::max(1.0, cells_in_box), 0.0, 1.0);
+  ob.points = int(cells.size()) * g.step * g.step;
+  return ob;
+}
+
+// Where the ray of cell i meets the floor (or nullopt when it looks above the horizon).
+std::optional<cv::Vec3d> floor_hit(const Grid& g, const Plane& p, int i) {
+  const cv::Vec3d r = g.ray(i);
+  const double nr = p.n.dot(r);
+  if (nr <= 1e-9) return std::nullopt;
+  return r * (p.d / nr);
+}
+
+Obstacle negative_stats(const Context& c, const std::vector<int>& cells) {
+  const Grid& g = c.g;
+  const Plane& p = *c.floor;
+  const FloorFrame ff(p.n);
+  Obstacle ob;
+  ob.kind = "negative";
+  int u0 = INT32_MAX, v0 = INT32_MAX, u1 = -1, v1 = -1, missing = 0;
+  cv::Vec3d sum(0, 0, 0);
+  std::vector<double> zs, fw, lat, rng, depth;
+  for (int i : cells) {
+    u0 = std::min(u0, g.u(i));
+    u1 = std::max(u1, g.u(i));
+    v0 = std::min(v0, g.v(i));
+    v1 = std::max(v1, g.v(i));
+    const auto hit = floor_hit(g, p, i);
+    if (!hit) continue;
+    sum += *hit;
+    zs.push_back((*hit)[2]);
+    fw.push_back(hit->dot(ff.fwd));
+    lat.push_back(hit->dot(ff.right));
+    rng.push_back(std::hypot(fw.back(), lat.back()));
+    if (g.cls[size_t(i)] == kMissing) {
+      ++missing;
+    } else {
+      depth.push_back(-p.height_above(cv::Vec3d(g.X[size_t(i)])));
+    }
+  }
+  ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
+  if (zs.empty()) return ob;
+  ob.centroid_mm = sum * (1.0 / double(zs.size()));
+  ob.distance_mm = percentile(zs, 0.01);
+  ob.range_mm = percentile(rng, 0.01);
+  ob.width_mm = percentile(lat, 0.995) - percentile(lat, 0.005);
+  ob.height_mm = depth.empty() ? 0.0 : percentile(depth, 0.95);
+  ob.bearing_deg = std::atan2(ob.centroid_mm.dot(ff.right), ob.centroid_mm.dot(ff.fwd)) * kDeg;
+  const double cells_in_box = double(ob.bbox.area()) / double(g.step * g.step);
+  ob.confidence = std::clamp(double(cells.size()) / std::max(1.0, cells_in_box), 0.0, 1.0) *
+                  (1.0 - 0.5 * double(missing) / double(cells.size()));
+  ob.points = int(cells.size()) * g.step * g.step;
+  return ob;
+}
+
+}  // namespace
+
+json Plane::to_json() const { return json{{"normal", {n[0], n[1], n[2]}}, {"d_mm", d}}; }
+
+json Obstacle::to_json() const {
+  return json{{"id", id},
+              {"kind", kind},
+              {"bbox", {bbox.x, bbox.y, bbox.width, bbox.height}},
+              {"centroid_mm", {centroid_mm[0], centroid_mm[1], centroid_mm[2]}},
+              {"distance_mm", distance_mm},
+              {"range_mm", range_mm},
+              {"bearing_deg", bearing_deg},
+              {"width_mm", width_mm},
+              {"height_mm", height_mm},
+              {"points", points},
+              {"confidence", confidence}};
+}
+
+json RangeProfile::to_json() const {
+  json r = json::array();
+  for (double v : range_mm) r.push_back(num_or_null(v));
+  return json{{"start_deg", start_deg}, {"bin_deg", bin_deg}, {"range_mm", r}};
+}
+
+bool Options::validate(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (method != "clusters" && method != "layers") return fail("method must be clusters or layers");
+  if (step_px < 1 || step_px > 16) return fail("step_px must be in 1..16");
+  if (!(min_disparity_px >= 0)) return fail("min_disparity_px must be >= 0");
+  if (!(min_range_mm >= 0 && max_range_mm > min_range_mm)) return fail("max_range_mm must exceed min_range_mm >= 0");
+  if (!(disparity_noise_px >= 0)) return fail("disparity_noise_px must be >= 0");
+  if (!(floor_tolerance_mm > 0)) return fail("floor_tolerance_mm must be > 0");
+  if (!(floor_max_tilt_deg > 0 && floor_max_tilt_deg < 90)) return fail("floor_max_tilt_deg must be in (0, 90)");
+  if (ransac_iterations < 1 || ransac_samples < 3) return fail("ransac_iterations >= 1 and ransac_samples >= 3");
+  if (!(min_floor_fraction >= 0 && min_floor_fraction <= 1)) return fail("min_floor_fraction must be in [0, 1]");
+  if (!(min_obstacle_height_mm >= 0 && max_obstacle_height_mm > min_obstacle_height_mm))
+    return fail("max_obstacle_height_mm must exceed min_obstacle_height_mm >= 0");
+  if (!(cluster_step_mm >= 0 && cluster_step_sigmas >= 0)) return fail("cluster_step_mm and cluster_step_sigmas must be >= 0");
+  if (min_points < 1) return fail("min_points must be >= 1");
+  if (!(layer_width_px > 0)) return fail("layer_width_px must be > 0");
+  if (erode_px < 0) return fail("erode_px must be >= 0");
+  if (!(min_area_px >= 0 && max_area_px > min_area_px)) return fail("max_area_px must exceed min_area_px >= 0");
+  if (!(negative_depth_mm > 0)) return fail("negative_depth_mm must be > 0");
+  if (!(profile_bin_deg > 0 && profile_bin_deg <= 45)) return fail("profile_bin_deg must be in (0, 45]");
+  if (!(grid_cell_mm > 0 && grid_width_mm >= grid_cell_mm && grid_depth_mm >= grid_cell_mm))
+    return fail("grid_cell_mm must be > 0 and not exceed grid_width_mm, grid_depth_mm");
+  if (grid_width_mm / grid_cell_mm * grid_depth_mm / grid_cell_mm > 4e7) return fail("grid_cell_mm too small: grid over 40M cells");
+  return true;
+}
+
+json Options::to_json() const {
+  return json{{"method", method},
+              {"step_px", step_px},
+              {"min_disparity_px", min_disparity_px},
+              {"min_range_mm", min_range_mm},
+              {"max_range_mm", max_range_mm},
+              {"disparity_noise_px", disparity_noise_px},
+              {"remove_floor", remove_floor},
+              {"floor_tolerance_mm", floor_tolerance_mm},
+              {"floor_max_tilt_deg", floor_max_tilt_deg},
+              {"ransac_iterations", ransac_iterations},
+              {"ransac_samples", ransac_samples},
+              {"min_floor_fraction", min_floor_fraction},
+              {"seed", seed},
+              {"min_obstacle_height_mm", min_obstacle_height_mm},
+              {"max_obstacle_height_mm", max_obstacle_height_mm},
+              {"cluster_step_mm", cluster_step_mm},
+              {"cluster_step_sigmas", cluster_step_sigmas},
+              {"min_points", min_points},
+              {"min_height_mm", min_height_mm},
+              {"layer_width_px", layer_width_px},
+              {"erode_px", erode_px},
+              {"min_area_px", min_area_px},
+              {"max_area_px", max_area_px},
+              {"detect_negative", detect_negative},
+              {"negative_depth_mm", negative_depth_mm},
+              {"missing_floor_is_negative", missing_floor_is_negative},
+              {"profile_bin_deg", profile_bin_deg},
+              {"grid_cell_mm", grid_cell_mm},
+              {"grid_width_mm", grid_width_mm},
+              {"grid_depth_mm", grid_depth_mm}};
+}
+
+json Result::to_json() const {
+  json obs = json::array();
+  for (const auto& o : obstacles) obs.push_back(o.to_json());
+  json fl = nullptr;
+  if (floor) {
+    fl = floor->to_json();
+    fl["source"] = floor_source;
+    fl["points"] = floor_points;
+  }
+  return json{{"floor", fl},
+              {"valid_points", valid_points},
+              {"obstacles", obs},
+              {"profile", profile.to_json()}};
+}
+
+DepthFunction load_depth_function(const fs::path& path) {
+  cv::FileStorage fs_in;
+  try {
+    fs_in.open(path.string(), cv::FileStorage::READ);
+  } catch (const cv::Exception&) {
+    throw_bad_input(path.string(), "cannot parse depth model (YAML or JSON expected)");
+  }
+  if (!fs_in.isOpened()) throw_bad_input(path.string(), "cannot open depth model");
+  const cv::FileNode cn = fs_in["coefficients"];
+  if (cn.empty() || !cn.isSeq() || cn.size() == 0)
+    throw_bad_input(path.string(), "depth model has no `coefficients` list (Z_mm = sum c_i d^i)");
+  std::vector<double> c;
+  for (const auto& n : cn) {
+    if (!n.isReal() && !n.isInt()) throw_bad_input(path.string(), "`coefficients` must be numbers");
+    c.push_back(double(n));
+  }
+  double lo = 0, hi = kInf;
+  if (!fs_in["min_disparity_px"].empty()) lo = double(fs_in["min_disparity_px"]);
+  if (!fs_in["max_disparity_px"].empty()) hi = double(fs_in["max_disparity_px"]);
+  return [c, lo, hi](double d) {
+    if (!(d >= lo && d <= hi)) return kInf;
+    double z = 0;
+    for (size_t i = c.size(); i-- > 0;) z = z * d + c[i];
+    return z;
+  };
+}
+
+std::optional<Plane> floor_from_mount(const Rig& rig) {
+  if (!rig.mount_height_mm || *rig.mount_height_mm <= 0) return std::nullopt;
+  const double p = rig.mount_pitch_deg.value_or(0.0) / kDeg;
+  cv::Vec3d n(0, std::cos(p), std::sin(p));  // world down in the raw left camera frame
+  if (!rig.R1.empty()) {
+    cv::Mat r1;
+    rig.R1.convertTo(r1, CV_64F);
+    n = cv::Matx33d(r1.ptr<double>()) * n;
+  }
+  return Plane{n * (1.0 / cv::norm(n)), *rig.mount_height_mm};
+}
+
+void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& disparity_name,
+                  const std::string& rig_name) {
+  if (rig.Q.empty() || rig.Q.rows != 4 || rig.Q.cols != 4)
+    throw_bad_input(rig_name, "rig has no rectification Q (run binocle-calib to rectify the rig first)");
+  if (disparity.empty()) throw_bad_input(disparity_name, "empty disparity map");
+  if (disparity.channels() != 1) throw_bad_input(disparity_name, "disparity must have one channel");
+  if (disparity.size() != rig.image_size)
+    throw_bad_input(disparity_name, "disparity is " + std::to_string(disparity.cols) + "x" +
+                                        std::to_string(disparity.rows) + " but " + rig_name + " says " +
+                                        std::to_string(rig.image_size.width) + "x" +
+                                        std::to_string(rig.image_size.height) +
+                                        " (compute disparity on images rectified with this rig)");
+}
+
+Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, const DepthFunction& depth) {
+  std::string why;
+  if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
+  check_inputs(disparity_in, rig, "", "");
+  cv::Mat disparity;
+  disparity_in.convertTo(disparity, CV_32F);
+  cv::Mat q;
+  rig.Q.convertTo(q, CV_64F);
+
+  Grid g;
+  g.step = o.step_px;
+  g.cols = (disparity.cols + g.step - 1) / g.step;
+  g.rows = (disparity.rows + g.step - 1) / g.step;
+  g.f = q.at<double>(2, 3);
+  g.cx = -q.at<double>(0, 3);
+  g.cy = -q.at<double>(1, 3);
+  g.q32 = q.at<double>(3, 2);
+  // Q33 = (cx1 - cx2)/Tx: fold it into the disparity, so Z = f / (q32 * d').
+  const double doff = std::abs(g.q32) > 0 ? q.at<double>(3, 3) / g.q32 : 0.0;
+  if (g.q32 < 0) g.q32 = -g.q32;  // B > 0 whichever way T points (disparity is x_l - x_r >= 0)
+  const size_t n = size_t(g.cols) * size_t(g.rows);
+  g.X.assign(n, cv::Vec3f(0, 0, 0));
+  g.disp.assign(n, 0.f);
+  g.cls.assign(n, kInvalid);
+
+  Context ctx{o, g, depth, std::nullopt};
+  Result res;
+  std::vector<int> valid;
+  valid.reserve(n);
+  for (int r = 0; r < g.rows; ++r) {
+    const float* row = disparity.ptr<float>(r * g.step);
+    for (int cidx = 0; cidx < g.cols; ++cidx) {
+      const int i = r * g.cols + cidx;
+      const float d = row[cidx * g.step];
+      if (!std::isfinite(d) || d <= 0 || d < o.min_disparity_px) continue;
+      const double dd = double(d) + doff;
+      const double z = ctx.to_depth(dd);
+      if (!std::isfinite(z) || z < o.min_range_mm || z > o.max_range_mm) continue;
+      g.disp[size_t(i)] = float(dd);
+      g.X[size_t(i)] = cv::Vec3f(float((cidx * g.step - g.cx) * z / g.f), float((r * g.step - g.cy) * z / g.f), float(z));
+      g.cls[size_t(i)] = kOther;
+      valid.push_back(i);
+    }
+  }
+  res.valid_points = int(valid.size()) * g.step * g.step;
+
+  // --- floor ---
+  const std::optional<Plane> prior = floor_from_mount(rig);
+  const cv::Vec3d prior_n = prior ? prior->n : cv::Vec3d(0, 1, 0);
+  const double cos_tilt = std::cos(o.floor_max_tilt_deg / kDeg);
+  auto band = [&](const Plane& p, const cv::Vec3d& x) {
+    const double z = x[2];
+    const double sh = g.sigma_z(z, o.disparity_noise_px) / std::max(1.0, z) * std::abs(p.n.dot(x));
+    return o.floor_tolerance_mm + 3.0 * sh;
+  };
+  if (o.remove_floor && valid.size() >= 3) {
+    cv::RNG rng(o.seed ? o.seed : 0x9e3779b97f4a7c15ULL);
+    std::vector<cv::Vec3d> sample;
+    const size_t ns = std::min(valid.size(), size_t(o.ransac_samples));
+    sample.reserve(ns);
+    for (size_t k = 0; k < ns; ++k) {
+      const size_t idx = ns == valid.size() ? k : size_t(rng.uniform(0, int(valid.size())));
+      sample.emplace_back(g.X[size_t(valid[idx])]);
+    }
+    auto score = [&](const Plane& p) {
+      int c = 0;
+      for (const auto& x : sample) c += std::abs(p.height_above(x)) <= band(p, x);
+      return c;
+    };
+    std::optional<Plane> best;
+    int best_score = -1;
+    if (prior) {
+      best = prior;
+      best_score = score(*prior);
+    }
+    for (int it = 0; it < o.ransac_iterations; ++it) {
+      const auto& a = sample[size_t(rng.uniform(0, int(ns)))];
+      const auto& b = sample[size_t(rng.uniform(0, int(ns)))];
+      const auto& cc = sample[size_t(rng.uniform(0, int(ns)))];
+      cv::Vec3d nn = (b - a).cross(cc - a);
+      const double len = cv::norm(nn);
+      if (len < 1e-9) continue;
+      nn *= 1.0 / len;
+      if (nn.dot(prior_n) < 0) nn = -nn;
+      if (nn.dot(prior_n) < cos_tilt) continue;
+      const Plane p{nn, nn.dot(a)};
+      if (p.d <= 0) continue;  // the camera must be above the floor
+      const int s = score(p);
+      if (s > best_score) {
+        best_score = s;
+        best = p;
+      }
+    }
+    if (best) {
+      for (int round = 0; round < 3; ++round) {
+        std::vector<cv::Vec3d> in;
+        for (const auto& x : sample)
+          if (std::abs(best->height_above(x)) <= band(*best, x)) in.push_back(x);
+        auto refined = fit_plane(in, prior_n);
+        if (!refined || refined->d <= 0 || refined->n.dot(prior_n) < cos_tilt) break;
+        best = refined;
+        best_score = int(in.size());
+      }
+    }
+    if (best && best_score >= std::max(3.0, o.min_floor_fraction * double(ns))) {
+      ctx.floor = best;
+      res.floor_source = "ransac";
+    } else if (prior) {
+      ctx.floor = prior;
+      res.floor_source = "mount";
+    }
+  } else if (o.remove_floor && prior) {
+    ctx.floor = prior;
+    res.floor_source = "mount";
+  }
+  res.floor = ctx.floor;
+
+  // --- classify ---
+  int floor_count = 0;
+  for (int i : valid) {
+    const cv::Vec3d x(g.X[size_t(i)]);
+    if (!ctx.floor) {
+      g.cls[size_t(i)] = kObstacle;
+      continue;
+    }
+    const double h = ctx.floor->height_above(x), b = band(*ctx.floor, x);
+    if (std::abs(h) <= b) {
+      g.cls[size_t(i)] = kFloor;
+      ++floor_count;
+    } else if (h > std::max(b, o.min_obstacle_height_mm) && h < o.max_obstacle_height_mm) {
+      g.cls[size_t(i)] = kObstacle;
+    } else if (o.detect_negative && h < -std::max(b, o.negative_depth_mm)) {
+      g.cls[size_t(i)] = kNegative;
+    }
+  }
+  res.floor_points = floor_count * g.step * g.step;
+  if (ctx.floor && o.detect_negative && o.missing_floor_is_negative) {
+    for (size_t i = 0; i < n; ++i) {
+      if (g.cls[i] != kInvalid) continue;
+      const auto hit = floor_hit(g, *ctx.floor, int(i));
+      if (hit && (*hit)[2] >= o.min_range_mm && (*hit)[2] <= o.max_range_mm) g.cls[i] = kMissing;
+    }
+  }
+
+  // --- clusters ---
+  const int min_cells = std::max(1, o.min_points / (g.step * g.step));
+  std::vector<std::vector<int>> pos_clusters, neg_clusters;
+  auto is_neg = [&](size_t i) { return g.cls[i] == kNegative || g.cls[i] == kMissing; };
+  if (o.method == "clusters") {
+    UnionFind uf(n);
+    auto joins = [&](size_t a, size_t b) {
+      const double za = g.X[a][2], zb = g.X[b][2];
+      return std::abs(za - zb) <= o.cluster_step_mm + o.cluster_step_sigmas * g.sigma_z(std::min(za, zb), o.disparity_noise_px);
+    };
+    for (int r = 0; r < g.rows; ++r) {
+      for (int cidx = 0; cidx < g.cols; ++cidx) {
+        const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
+        if (g.cls[i] == kObstacle) {
+          if (cidx + 1 < g.cols && g.cls[i + 1] == kObstacle && joins(i, i + 1)) uf.unite(int(i), int(i + 1));
+          if (r + 1 < g.rows) {
+            const size_t j = i + size_t(g.cols);
+            if (g.cls[j] == kObstacle && joins(i, j)) uf.unite(int(i), int(j));
+          }
+        } else if (is_neg(i)) {
+          if (cidx + 1 < g.cols && is_neg(i + 1)) uf.unite(int(i), int(i + 1));
+          if (r + 1 < g.rows && is_neg(i + size_t(g.cols))) uf.unite(int(i), int(i + size_t(g.cols)));
+        }
+      }
+    }
+    std::vector<int> slot(n, -1);
+    for (size_t i = 0; i < n; ++i) {
+      const bool pos = g.cls[i] == kObstacle;
+      if (!pos && !is_neg(i)) continue;
+      const int root = uf.find(int(i));
+      auto& list = pos ? pos_clusters : neg_clusters;
+      if (slot[size_t(root)] < 0) {
+        slot[size_t(root)] = int(list.size());
+        list.emplace_back();
+      }
+      list[size_t(slot[size_t(root)])].push_back(int(i));
+    }
+  } else {
+    // Seed 001: disparity depth layers, erosion, external contours, area limits.
+    cv::Mat obst(g.rows, g.cols, CV_32F, cv::Scalar(0));
+    float dmax = 0;
+    for (int i : valid)
+      if (g.cls[size_t(i)] == kObstacle) {
+        obst.at<float>(i / g.cols, i % g.cols) = g.disp[size_t(i)];
+        dmax = std::max(dmax, g.disp[size_t(i)]);
+      }
+    const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * o.erode_px + 1, 2 * o.erode_px + 1});
+    const double area_scale = double(g.step * g.step);
+    for (double hi = dmax + 1e-3; hi > o.min_disparity_px; hi -= o.layer_width_px) {
+      const double lo = std::max(hi - o.layer_width_px, std::max(1e-6, o.min_disparity_px));
+      cv::Mat mask = (obst >= lo) & (obst < hi);
+      if (o.erode_px > 0) cv::erode(mask, mask, kernel);
+      std::vector<std::vector<cv::Point>> contours;
+      cv::findContours(mask, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+      for (const auto& ct : contours) {
+        const double area = cv::contourArea(ct) * area_scale;
+        if (area < o.min_area_px || area > o.max_area_px) continue;
+        cv::Mat fill(g.rows, g.cols, CV_8U, cv::Scalar(0));
+        cv::drawContours(fill, std::vector<std::vector<cv::Point>>{ct}, 0, cv::Scalar(255), cv::FILLED);
+        const cv::Rect br = cv::boundingRect(ct);
+        std::vector<int> cells;
+        for (int r = br.y; r < br.y + br.height; ++r)
+          for (int cidx = br.x; cidx < br.x + br.width; ++cidx) {
+            const float dv = obst.at<float>(r, cidx);
+            if (fill.at<uint8_t>(r, cidx) && dv >= lo && dv < hi) cells.push_back(r * g.cols + cidx);
+          }
+        if (!cells.empty()) pos_clusters.push_back(std::move(cells));
+      }
+    }
+    UnionFind uf(n);
+    for (int r = 0; r < g.rows; ++r)
+      for (int cidx = 0; cidx < g.cols; ++cidx) {
+        const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
+        if (!is_neg(i)) continue;
+        if (cidx + 1 < g.cols && is_neg(i + 1)) uf.unite(int(i), int(i + 1));
+        if (r + 1 < g.rows && is_neg(i + size_t(g.cols))) uf.unite(int(i), int(i + size_t(g.cols)));
+      }
+    std::vector<int> slot(n, -1);
+    for (size_t i = 0; i < n; ++i) {
+      if (!is_neg(i)) continue;
+      const int root = uf.find(int(i));
+      if (slot[size_t(root)] < 0) {
+        slot[size_t(root)] = int(neg_clusters.size());
+        neg_clusters.emplace_back();
+      }
+      neg_clusters[size_t(slot[size_t(root)])].push_back(int(i));
+    }
+  }
+
+  std::vector<const std::vector<int>*> kept_pos, kept_neg;
+  for (const auto& cl : pos_clusters) {
+    if (int(cl.size()) < (o.method == "clusters" ? min_cells : 1)) continue;
+    Obstacle ob = positive_stats(ctx, cl);
+    if (ctx.floor && ob.height_mm < o.min_height_mm) continue;
+    res.obstacles.push_back(ob);
+    kept_pos.push_back(&cl);
+  }
+  if (ctx.floor) {
+    for (const auto& cl : neg_clusters) {
+      if (int(cl.size()) < min_cells) continue;
+      Obstacle ob = negative_stats(ctx, cl);
+      if (ob.distance_mm <= 0) continue;
+      res.obstacles.push_back(ob);
+      kept_neg.push_back(&cl);
+    }
+  }
+  std::stable_sort(res.obstacles.begin(), res.obstacles.end(),
+                   [](const Obstacle& a, const Obstacle& b) { return a.distance_mm < b.distance_mm; });
+  for (size_t k = 0; k < res.obstacles.size(); ++k) res.obstacles[k].id = int(k) + 1;
+
+  // --- polar profile and occupancy grid ---
+  const double half_fov = std::atan2(0.5 * disparity.cols, g.f) * kDeg;
+  res.profile.bin_deg = o.profile_bin_deg;
+  res.profile.start_deg = -std::ceil(half_fov / o.profile_bin_deg) * o.profile_bin_deg;
+  const int bins = int(std::lround(-2 * res.profile.start_deg / o.profile_bin_deg));
+  res.profile.range_mm.assign(size_t(std::max(1, bins)), kInf);
+  const FloorFrame ff(ctx.floor ? ctx.floor->n : cv::Vec3d(0, 1, 0));
+  const int gcols = int(std::ceil(o.grid_width_mm / o.grid_cell_mm));
+  const int grows = int(std::ceil(o.grid_depth_mm / o.grid_cell_mm));
+  res.grid = cv::Mat(grows, gcols, CV_8U, cv::Scalar(128));
+  auto grid_cell = [&](const cv::Vec3d& x, uint8_t value, bool overwrite) {
+    const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
+    const int c = int(std::floor((lat + 0.5 * o.grid_width_mm) / o.grid_cell_mm));
+    const int r = grows - 1 - int(std::floor(fw / o.grid_cell_mm));
+    if (c < 0 || c >= gcols || r < 0 || r >= grows || fw < 0) return;
+    uint8_t& v = res.grid.at<uint8_t>(r, c);
+    if (overwrite || v == 128) v = value;
+  };
+  auto profile_point = [&](const cv::Vec3d& x) {
+    const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
+    if (fw <= 0) return;
+    const double b = std::atan2(lat, fw) * kDeg;
+    const int k = int(std::floor((b - res.profile.start_deg) / o.profile_bin_deg));
+    if (k < 0 || k >= int(res.profile.range_mm.size())) return;
+    double& v = res.profile.range_mm[size_t(k)];
+    v = std::min(v, std::hypot(lat, fw));
+  };
+  for (int i : valid)
+    if (g.cls[size_t(i)] == kFloor) grid_cell(cv::Vec3d(g.X[size_t(i)]), 255, false);
+  for (const auto* cl : kept_pos)
+    for (int i : *cl) {
+      const cv::Vec3d x(g.X[size_t(i)]);
+      grid_cell(x, 0, true);
+      profile_point(x);
+    }
+  for (const auto* cl : kept_neg)
+    for (int i : *cl) {
+      const auto hit = floor_hit(g, *ctx.floor, i);
+      if (!hit) continue;
+      grid_cell(*hit, 0, true);
+      profile_point(*hit);
+    }
+  return res;
+}
+
+cv::Mat draw_overlay(const cv::Mat& image, const cv::Mat& disparity, const Result& result) {
+  cv::Mat out;
+  if (!image.empty() && image.size() == disparity.size()) {
+    cv::Mat img8;
+    if (image.depth() != CV_8U) image.convertTo(img8, CV_8U, image.depth() == CV_16U ? 1.0 / 256 : 1.0);
+    else img8 = image;
+    if (img8.channels() == 1) cv::cvtColor(img8, out, cv::COLOR_GRAY2BGR);
+    else if (img8.channels() == 4) cv::cvtColor(img8, out, cv::COLOR_BGRA2BGR);
+    else out = img8.clone();
+  } else {
+    cv::Mat d = disparity.clone();
+    cv::Mat bad = (d != d) | (d <= 0) | (d == std::numeric_limits<float>::infinity());
+    d.setTo(0, bad);
+    double mx = 0;
+    cv::minMaxLoc(d, nullptr, &mx);
+    cv::Mat d8;
+    d.convertTo(d8, CV_8U, mx > 0 ? 255.0 / mx : 1.0);
+    cv::applyColorMap(d8, out, cv::COLORMAP_JET);
+    out.setTo(cv::Scalar(0, 0, 0), bad);
+  }
+  for (const auto& o : result.obstacles) {
+    const cv::Scalar colour = o.kind == "negative" ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 255, 0);
+    cv::rectangle(out, o.bbox, colour, 2);
+    const std::string label = "#" + std::to_string(o.id) + " " + std::to_string(int(std::lround(o.distance_mm))) + " mm";
+    cv::putText(out, label, {o.bbox.x + 2, std::max(12, o.bbox.y - 4)}, cv::FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
+                cv::LINE_AA);
+  }
+  return out;
+}
+
+}  // namespace binocle::obstacles

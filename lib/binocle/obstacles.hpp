@@ -1,0 +1,132 @@
+// Obstacles from a rectified disparity map (seeds 001, 002): floor plane, positive obstacles as
+// 3D clusters standing above the floor (or seed 001's depth layers), negative obstacles (holes,
+// down-steps), a polar range profile and a top-down occupancy grid (docs/formats.md#binocle-measure).
+//
+// Frames and units: the left *rectified* camera frame (x right, y down, z forward), mm, px, deg.
+// The floor frame used for widths, heights, ranges and bearings: up = -n (n the floor normal,
+// pointing from the camera down to the floor), forward = the optical axis projected onto the
+// floor, right = forward x up. Bearing > 0 is to the right.
+#pragma once
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/io.hpp"
+#include "binocle/rig.hpp"
+
+namespace binocle::obstacles {
+
+// Disparity (px) -> depth Z (mm); a non-finite or non-positive result marks the pixel invalid.
+// This is the plug-in point for binocle-fitdepth's model (--depth-model); empty = the rig's Q.
+using DepthFunction = std::function<double(double disparity_px)>;
+
+// Loads a depth model file (YAML or JSON, read with cv::FileStorage): key `coefficients`
+// [c0, c1, ...] of Z_mm = sum c_i * d^i (seed 002's cubic fit), optional `min_disparity_px`,
+// `max_disparity_px` (outside: invalid). Throws bad_input naming the file and the key.
+DepthFunction load_depth_function(const fs::path& path);
+
+// A plane n . X = d (mm), |n| = 1, oriented so that d > 0 (the camera is on the -n side):
+// for the floor, d is the camera height and height_above(X) = d - n . X.
+struct Plane {
+  cv::Vec3d n{0, 1, 0};
+  double d = 0;
+  double height_above(const cv::Vec3d& x) const { return d - n.dot(x); }
+  json to_json() const;
+};
+
+// The floor prior from the rig's mount_height_mm / mount_pitch_deg, in the rectified frame
+// (rotated by R1 when the rig has one). nullopt when the rig has no mount height.
+std::optional<Plane> floor_from_mount(const Rig& rig);
+
+struct Obstacle {
+  int id = 0;
+  std::string kind = "positive";   // positive | negative
+  cv::Rect bbox;                   // px, rectified left image
+  cv::Vec3d centroid_mm{0, 0, 0};  // mean of the points, camera frame
+  double distance_mm = 0;          // Z of the nearest part (negative: of the near edge on the floor)
+  double range_mm = 0;             // horizontal floor-plane distance to the nearest part
+  double bearing_deg = 0;          // of the centroid, > 0 right
+  double width_mm = 0;             // lateral extent (floor frame)
+  double height_mm = 0;            // top above the floor (negative: depth below the floor)
+  int points = 0;                  // pixels in the cluster
+  double confidence = 0;           // 0..1: valid fill of the bbox x support
+  json to_json() const;
+};
+
+// Nearest obstacle range per bearing bin (like a laser scan); +inf = nothing seen.
+struct RangeProfile {
+  double start_deg = 0, bin_deg = 1;
+  std::vector<double> range_mm;
+  json to_json() const;
+};
+
+struct Options {
+  std::string method = "clusters";  // "clusters" (3D connected components) | "layers" (seed 001)
+  int step_px = 1;                  // process every step_px-th pixel in x and y (1 = all)
+  double min_disparity_px = 0.5;    // smaller disparities are invalid (too far)
+  double min_range_mm = 150;        // points nearer than this (Z) are ignored
+  double max_range_mm = 6000;       // points farther than this (Z) are ignored
+  double disparity_noise_px = 0.3;  // expected disparity noise (1 sigma), sets depth tolerances
+
+  // Floor (seed 001's floor filter, RANSAC on 3D points seeded by the rig mount when given).
+  bool remove_floor = true;
+  double floor_tolerance_mm = 25;   // inlier band around the plane: tol_mm + 3 sigma_Z * tan(grazing)
+  double floor_max_tilt_deg = 25;   // floor normal within this of the prior (mount, else camera y)
+  int ransac_iterations = 150;
+  int ransac_samples = 3000;        // points sampled for RANSAC
+  double min_floor_fraction = 0.05; // of valid points, for the floor to be accepted
+  uint64_t seed = 0;                // RANSAC seed
+
+  // Positive obstacles.
+  double min_obstacle_height_mm = 40;   // points this far above the floor (and tolerance) are obstacles
+  double max_obstacle_height_mm = 2500; // higher points (ceiling) are ignored
+  double cluster_step_mm = 25;          // neighbours join if |dZ| <= step_mm + cluster_step_sigmas*sigma_Z
+  double cluster_step_sigmas = 4;
+  int min_points = 80;                  // smaller clusters are noise (pixels at step 1)
+  double min_height_mm = 50;            // obstacles lower than this are dropped
+  // Seed 001's depth layers (method "layers").
+  double layer_width_px = 10;           // disparity interval width
+  int erode_px = 2;                     // erosion kernel radius
+  double min_area_px = 200, max_area_px = 1e9;
+
+  // Negative obstacles.
+  bool detect_negative = true;
+  double negative_depth_mm = 50;            // points this far below the floor are a hole
+  bool missing_floor_is_negative = false;   // invalid pixels where floor should be seen count too
+
+  // Polar profile and occupancy grid.
+  double profile_bin_deg = 1.0;
+  double grid_cell_mm = 20;
+  double grid_width_mm = 4000;   // lateral extent, centred on the camera
+  double grid_depth_mm = 5000;   // forward extent from the camera
+
+  bool validate(std::string* why) const;
+  json to_json() const;
+};
+
+struct Result {
+  std::optional<Plane> floor;
+  std::string floor_source = "none";  // ransac | mount | none
+  int floor_points = 0;
+  int valid_points = 0;
+  std::vector<Obstacle> obstacles;
+  RangeProfile profile;
+  cv::Mat grid;  // CV_8U top-down: 0 occupied, 255 free, 128 unknown; row 0 = far, col 0 = left
+  json to_json() const;  // {floor, obstacles, profile, grid:{cell_mm,width_mm,depth_mm}}
+};
+
+// Checks a disparity map against the rig; throws bad_input naming the file and the problem.
+void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& disparity_name,
+                  const std::string& rig_name);
+
+// The stage. `disparity`: CV_32F rectified left disparity (px), invalid = non-finite or <= 0.
+Result detect(const cv::Mat& disparity, const Rig& rig, const Options& options,
+              const DepthFunction& depth = {});
+
+// Boxes and distances on `image` (BGR or gray; empty = a colour-mapped disparity).
+cv::Mat draw_overlay(const cv::Mat& image, const cv::Mat& disparity, const Result& result);
+
+}  // namespace binocle::obstacles

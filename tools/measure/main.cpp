@@ -1,0 +1,156 @@
+// binocle-measure: obstacles from a disparity map (seeds 001, 002) or laser points (seeds 000, 004).
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "binocle/cli.hpp"
+#include "binocle/dataset.hpp"
+#include "binocle/error.hpp"
+#include "binocle/laser_measure.hpp"
+#include "binocle/obstacles.hpp"
+#include "binocle/rig.hpp"
+
+using namespace binocle;
+
+namespace {
+
+struct Args {
+  std::string input;        // DISP.pfm | DISP.png | "-"
+  std::string points;       // laser mode
+  std::string rig, left, depth_model, output = "-", overlay, grid;
+  bool dump_config = false;
+  obstacles::Options opt;
+  laser::Options lopt;
+};
+
+json run_disparity(const Args& a, const std::string& disp_path, const std::string& rig_path,
+                   const std::string& left_path, const std::string& overlay, const std::string& grid) {
+  if (rig_path.empty()) throw Error(ExitCode::usage, "a disparity map needs --rig (or a `rig` field in the record)");
+  const Rig rig = load_rig(rig_path);
+  const cv::Mat disp = read_disparity(disp_path);
+  obstacles::check_inputs(disp, rig, disp_path, rig_path);
+  obstacles::DepthFunction depth;
+  if (!a.depth_model.empty()) depth = obstacles::load_depth_function(a.depth_model);
+  const obstacles::Result res = obstacles::detect(disp, rig, a.opt, depth);
+  spdlog::info("{}: {} obstacles, floor {}", disp_path, res.obstacles.size(), res.floor_source);
+  json out = res.to_json();
+  out["depth_source"] = a.depth_model.empty() ? "rig_q" : "depth_model";
+  out["grid"] = {{"cell_mm", a.opt.grid_cell_mm}, {"width_mm", a.opt.grid_width_mm}, {"depth_mm", a.opt.grid_depth_mm}};
+  if (!grid.empty()) {
+    write_image(grid, res.grid);
+    out["grid"]["path"] = grid;
+  }
+  if (!overlay.empty()) {
+    const cv::Mat left = left_path.empty() ? cv::Mat() : read_image(left_path);
+    write_image(overlay, obstacles::draw_overlay(left, disp, res));
+    out["overlay"] = overlay;
+  }
+  return out;
+}
+
+json run_points(const Args& a, const json& record, const std::string& name, const std::string& rig_path) {
+  std::optional<obstacles::Plane> prior;
+  if (!rig_path.empty()) prior = obstacles::floor_from_mount(load_rig(rig_path));
+  const auto pts = laser::points_from_json(record, name);
+  return laser::analyze(pts, a.lopt, prior).to_json();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "Detects, locates and measures obstacles from a rectified disparity map (floor plane, 3D\n"
+      "clusters, holes, polar range profile, occupancy grid) or from laser 3D points (stripe\n"
+      "discontinuities, obstacle clusters, door jambs, doorsteps). stdout: one JSON record\n"
+      "(format binocle.obstacles/1 or binocle.laser_obstacles/1), or JSON Lines with `-`.\n\n"
+      "Examples:\n"
+      "  binocle-measure disp.pfm --rig rig.yaml --left left.png -o obstacles.json \\\n"
+      "      --overlay overlay.png --grid grid.png\n"
+      "  binocle-measure --points stripes.json --rig rig.yaml --max-step 40 -o door.json\n"
+      "  binocle-disparity data/ | binocle-measure - > records.jsonl\n",
+      "binocle-measure"};
+  Args a;
+  app.add_option("input", a.input, "Disparity map (.pfm, KITTI .png) or - for JSON Lines records on stdin");
+  app.add_option("--points", a.points, "Laser points JSON ({\"points3d\": [[X,Y,Z,stripe],...]}, mm)");
+  app.add_option("--rig", a.rig, "Rig YAML (needs Q for disparity; mount_* seed the floor)");
+  app.add_option("--left", a.left, "Rectified left image for the overlay");
+  app.add_option("--depth-model", a.depth_model,
+                 "Depth model (binocle-fitdepth; YAML/JSON `coefficients`: Z = sum c_i d^i) instead of Q");
+  app.add_option("-o,--output", a.output, "Output JSON (- = stdout)");
+  app.add_option("--overlay", a.overlay, "Overlay PNG: boxes and distances on --left");
+  app.add_option("--grid", a.grid, "Top-down occupancy grid PNG (0 occupied, 255 free, 128 unknown)");
+  app.add_option("--method", a.opt.method, "clusters (3D) | layers (seed 001 depth layers)")->capture_default_str();
+  app.add_option("--step", a.opt.step_px, "Process every n-th pixel")->capture_default_str();
+  app.add_option("--max-range", a.opt.max_range_mm, "Ignore points farther than this, mm")->capture_default_str();
+  app.add_option("--min-height", a.opt.min_height_mm, "Drop obstacles lower than this, mm")->capture_default_str();
+  app.add_option("--noise", a.opt.disparity_noise_px, "Disparity noise, px (1 sigma)")->capture_default_str();
+  app.add_option("--cell", a.opt.grid_cell_mm, "Occupancy grid cell, mm")->capture_default_str();
+  app.add_flag("--missing-floor-negative", a.opt.missing_floor_is_negative,
+               "Invalid pixels where the floor should be seen are negative obstacles");
+  app.add_option("--seed", a.opt.seed, "RANSAC seed")->capture_default_str();
+  app.add_option("--max-step", a.lopt.max_step_height_mm, "Largest traversable step, mm")->capture_default_str();
+  app.add_option("--jump", a.lopt.jump_mm, "Laser depth discontinuity, mm")->capture_default_str();
+  app.add_flag("--dump-config", a.dump_config, "Print the effective options as JSON and exit");
+  add_common_flags(app);
+
+  return tool_main(app, argc, argv, [&]() -> int {
+    a.lopt.seed = a.opt.seed;
+    std::string why;
+    if (!a.opt.validate(&why) || !a.lopt.validate(&why)) throw Error(ExitCode::usage, "bad option: " + why);
+    if (a.dump_config) {
+      std::cout << json{{"obstacles", a.opt.to_json()}, {"laser", a.lopt.to_json()}}.dump(2) << "\n";
+      return 0;
+    }
+    if (a.input.empty() == a.points.empty())
+      throw Error(ExitCode::usage, "give exactly one of DISPARITY (or -) and --points (see --help)");
+
+    if (a.input == "-") {
+      // Pipeline mode: records in, the same records with our fields added out.
+      JsonLinesReader in("-");
+      JsonLinesWriter out(a.output);
+      while (auto rec = in.next()) {
+        if (interrupted()) break;
+        PipelineRecord r{*rec};
+        const std::string rig = r.has("rig") ? r.str("rig") : a.rig;
+        json res;
+        if (r.has("points3d")) {
+          res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig);
+          res["format"] = "binocle.laser_obstacles/1";
+        } else if (r.has("disparity")) {
+          res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left, "", "");
+          res["format"] = "binocle.obstacles/1";
+        } else {
+          throw_bad_input("stdin line " + std::to_string(in.line_number()), "record has no `disparity` or `points3d`");
+        }
+        for (auto& [k, v] : res.items())
+          if (k != "format") r.j[k] = v;
+        r.j["measure_meta"] = meta_json();
+        out.write(r.j);
+      }
+      out.close();
+      return 0;
+    }
+
+    json res;
+    std::vector<std::string> inputs;
+    if (!a.points.empty()) {
+      const json rec = read_json(a.points);
+      json head{{"format", "binocle.laser_obstacles/1"}, {"points", a.points}};
+      head.update(run_points(a, rec, a.points, a.rig));
+      res = head;
+      inputs = {a.points};
+    } else {
+      res = run_disparity(a, a.input, a.rig, a.left, a.overlay, a.grid);
+      json head{{"format", "binocle.obstacles/1"}, {"disparity", a.input}};
+      head.update(res);
+      res = head;
+      inputs = {a.input};
+    }
+    if (!a.rig.empty()) inputs.push_back(a.rig);
+    if (!a.depth_model.empty()) inputs.push_back(a.depth_model);
+    res["meta"] = meta_json(inputs);
+    write_json(a.output, res);
+    return 0;
+  });
+}
