@@ -253,23 +253,31 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     size_t k = 0;
     while (k < ord.size() && on_floor(pts[ord[k]].X)) ++k;
     if (k < 3 || k >= ord.size()) continue;
-    std::vector<double> floor_h, after_h;
+    std::vector<double> floor_h;
     for (size_t j = 0; j < k; ++j) floor_h.push_back(fr.height(pts[ord[j]].X));
-    for (size_t j = k; j < ord.size(); ++j) after_h.push_back(fr.height(pts[ord[j]].X));
-    // The plateau: points after the riser whose height agrees with the far half's median.
-    const double level = median(std::vector<double>(after_h.begin() + long(after_h.size() / 2), after_h.end()));
-    std::vector<double> plateau;
-    double plateau_f0 = 1e18, plateau_f1 = -1e18;
-    for (size_t j = k; j < ord.size(); ++j) {
-      const double h = fr.height(pts[ord[j]].X);
-      if (std::abs(h - level) <= std::max(2.0, 0.5 * o.floor_tolerance_mm)) {
-        plateau.push_back(h);
-        plateau_f0 = std::min(plateau_f0, fr.fw(pts[ord[j]].X));
-        plateau_f1 = std::max(plateau_f1, fr.fw(pts[ord[j]].X));
+    // The plateau: the first run after the riser of at least min_plateau_points neighbours whose
+    // heights agree (a horizontal surface), at least min_step_mm off the floor.
+    std::vector<double> plateau, run;
+    double plateau_f0 = 0, plateau_f1 = 0, run_f0 = 0;
+    const double base = median(floor_h);
+    for (size_t j = k; j <= ord.size() && plateau.empty(); ++j) {
+      const bool end = j == ord.size();
+      const double h = end ? 0 : fr.height(pts[ord[j]].X);
+      const bool cont = !end && !run.empty() && std::abs(h - run.back()) <= std::max(1.0, 0.25 * o.floor_tolerance_mm);
+      if (!cont) {
+        if (int(run.size()) >= o.min_plateau_points && std::abs(median(run) - base) >= o.min_step_mm) {
+          plateau = run;
+          plateau_f0 = run_f0;
+          plateau_f1 = fr.fw(pts[ord[j - 1]].X);
+          break;
+        }
+        run.clear();
+        if (!end) run_f0 = fr.fw(pts[ord[j]].X);
       }
+      if (!end) run.push_back(h);
     }
     if (int(plateau.size()) < o.min_plateau_points || plateau_f1 - plateau_f0 < 30) continue;
-    const double h = median(plateau) - median(floor_h);
+    const double h = median(plateau) - base;
     if (std::abs(h) < o.min_step_mm || std::abs(h) > 600) continue;
     Step st;
     st.height_mm = std::abs(h);
@@ -349,21 +357,27 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
   std::vector<BandDoor> found;
   for (auto& [b, idx] : bands) {
     if (idx.size() < 6) continue;
-    std::sort(idx.begin(), idx.end(), [&](size_t a, size_t c) { return fr.lat(pts[a].X) < fr.lat(pts[c].X); });
+    // In viewing-angle order (image column order): surfaces along the line of sight, like a
+    // jamb's inner face, stay in sequence, unlike in lateral order.
+    auto angle = [&](size_t i) { return fr.lat(pts[i].X) / std::max(1e-6, fr.fw(pts[i].X)); };
+    std::sort(idx.begin(), idx.end(), [&](size_t a, size_t c) { return angle(a) < angle(c); });
     std::vector<Run> runs;
+    double s_last = 0;
     for (size_t k = 0; k < idx.size(); ++k) {
       const cv::Vec3d& x = pts[idx[k]].X;
       const double s = fr.lat(x), f = fr.fw(x);
-      const bool brk = k == 0 || std::abs(f - runs.back().f_last) > o.jump_mm || s - runs.back().s1 > o.gap_mm;
+      const bool brk = k == 0 || std::abs(f - runs.back().f_last) > o.jump_mm || std::abs(s - s_last) > o.gap_mm;
+      s_last = s;
       if (brk) {
         runs.push_back({});
-        runs.back().s0 = s;
+        runs.back().s0 = runs.back().s1 = s;
         runs.back().fmin = f;
         runs.back().f_first = f;
       }
       Run& r = runs.back();
       r.idx.push_back(k);
-      r.s1 = s;
+      r.s0 = std::min(r.s0, s);
+      r.s1 = std::max(r.s1, s);
       r.fmin = std::min(r.fmin, f);
       r.f_last = f;
     }

@@ -1,0 +1,162 @@
+// binocle::laser against seed 000's Table 3 and analytic door-frame / doorstep point sets.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "binocle/error.hpp"
+#include "binocle/laser_measure.hpp"
+#include "testing.hpp"
+
+using namespace binocle;
+using binocle::testing::run_tool;
+using binocle::testing::TempDir;
+
+namespace {
+
+// A door frame in a corridor wall, seen by a level camera at the origin (camera frame, mm):
+// wall at Z = 1500, jambs 60 mm wide with their front faces 20 mm proud (Z 1480..1500), the
+// opening |X| < 450. Horizontal laser stripes at several heights sample, densely as in seed 000's
+// focused raster scan (0.25 mm along the jambs' inner faces), the wall, the jamb fronts, the inner
+// faces and, through the opening, a far room (open) or a door panel at Z = 1520 (closed).
+std::vector<laser::LaserPoint> door_points(bool open, double noise_mm, uint64_t seed) {
+  cv::RNG rng(seed);
+  std::vector<laser::LaserPoint> pts;
+  int stripe = 0;
+  for (double y = -400; y <= 400; y += 50, ++stripe) {
+    auto add = [&](double x, double z) {
+      pts.push_back({cv::Vec3d(x + rng.gaussian(noise_mm), y + rng.gaussian(noise_mm), z + rng.gaussian(noise_mm)),
+                     stripe});
+    };
+    for (double x = -1000; x < -510; x += 5) add(x, 1500);
+    for (double x = -510; x <= -450; x += 2) add(x, 1480);
+    for (double z = 1480; z <= 1500; z += 0.25) add(-450, z);
+    if (open) {
+      for (double x = -1100; x <= 1100; x += 10) add(x, 4000);
+    } else {
+      for (double x = -440; x <= 440; x += 5) add(x, 1520);
+    }
+    for (double z = 1500; z >= 1480; z -= 0.25) add(450, z);
+    for (double x = 450; x <= 510; x += 2) add(x, 1480);
+    for (double x = 512; x < 1000; x += 5) add(x, 1500);
+  }
+  return pts;
+}
+
+// Two vertical laser stripes (X = +-100) running forward over the floor (camera 400 mm above it,
+// level) and over a threshold `step` mm high between Z = 1000 and 1150.
+std::vector<laser::LaserPoint> step_points(double step, double noise_mm, uint64_t seed) {
+  cv::RNG rng(seed);
+  std::vector<laser::LaserPoint> pts;
+  for (int s = 0; s < 2; ++s) {
+    const double x = s == 0 ? -100 : 100;
+    auto add = [&](double y, double z) {
+      pts.push_back({cv::Vec3d(x + rng.gaussian(noise_mm), y + rng.gaussian(noise_mm), z + rng.gaussian(noise_mm)), s});
+    };
+    for (double z = 500; z < 1000; z += 4) add(400, z);
+    for (double y = 400; y > 400 - step; y -= 2) add(y, 1000);
+    for (double z = 1000; z <= 1150; z += 4) add(400 - step, z);
+    for (double z = 1150 + 30; z < 2000; z += 4) add(400, z);  // beyond: floor again (riser shadowed)
+  }
+  return pts;
+}
+
+}  // namespace
+
+TEST(LaserMeasure, SeedTable3ThicknessesAre2035And1927) {
+  // Seed 000, Table 3: left and right jamb, front and back edge points (mm).
+  EXPECT_NEAR(laser::jamb_thickness_mm({48.71, 1.19, 457.41}, {46.65, 0.73, 437.06}), 20.35, 1e-9);
+  EXPECT_NEAR(laser::jamb_thickness_mm({12.76, 21.95, 530.09}, {13.77, 20.05, 510.82}), 19.27, 1e-9);
+}
+
+TEST(LaserMeasure, OpenDoorJambsGapAndState) {
+  const auto r = laser::analyze(door_points(true, 0.05, 3), {});
+  ASSERT_TRUE(r.door.has_value()) << r.to_json().dump();
+  EXPECT_NEAR(r.door->jamb_thickness_mm[0], 20.0, 0.3);
+  EXPECT_NEAR(r.door->jamb_thickness_mm[1], 20.0, 0.3);
+  EXPECT_NEAR(r.door->gap_mm, 900, 5);
+  EXPECT_TRUE(r.door->open);
+  EXPECT_NEAR(r.door->distance_mm, 1480, 2);
+  EXPECT_FALSE(r.discontinuities.empty());
+}
+
+TEST(LaserMeasure, ClosedDoorIsNotOpen) {
+  const auto r = laser::analyze(door_points(false, 0.05, 4), {});
+  ASSERT_TRUE(r.door.has_value()) << r.to_json().dump();
+  EXPECT_FALSE(r.door->open);
+  EXPECT_NEAR(r.door->jamb_thickness_mm[0], 20.0, 0.3);
+  EXPECT_NEAR(r.door->jamb_thickness_mm[1], 20.0, 0.3);
+}
+
+TEST(LaserMeasure, DoorstepHeightDistanceAndGait) {
+  for (double h : {15.0, 60.0}) {
+    const auto r = laser::analyze(step_points(h, 0.3, 5), {});
+    ASSERT_TRUE(r.floor.has_value());
+    EXPECT_NEAR(r.floor->d, 400, 1);
+    ASSERT_TRUE(r.step.has_value()) << r.to_json().dump();
+    EXPECT_NEAR(r.step->height_mm, h, 1.0);
+    EXPECT_NEAR(r.step->distance_mm, 1000, 5);
+    EXPECT_TRUE(r.step->up);
+    EXPECT_EQ(r.step->traversable, h <= laser::Options{}.max_step_height_mm);
+  }
+}
+
+TEST(LaserMeasure, FlatFloorHasNoStepAndNoObstacle) {
+  std::vector<laser::LaserPoint> pts;
+  cv::RNG rng(9);
+  for (double z = 500; z < 2000; z += 5) pts.push_back({cv::Vec3d(rng.gaussian(0.3), 400 + rng.gaussian(0.3), z), 0});
+  for (double z = 500; z < 2000; z += 5) pts.push_back({cv::Vec3d(80, 400 + rng.gaussian(0.3), z), 1});
+  const auto r = laser::analyze(pts, {});
+  EXPECT_FALSE(r.step.has_value());
+  EXPECT_TRUE(r.obstacles.empty());
+  EXPECT_FALSE(r.door.has_value());
+}
+
+TEST(LaserMeasure, MonoScannerBoxDistanceWidthHeight) {
+  // Seed 004: lasers cross a 50 mm wide, 80 mm tall box whose front face is at Z = 130 mm
+  // (camera 100 mm over the floor): a horizontal stripe over its front face and a vertical one.
+  std::vector<laser::LaserPoint> pts;
+  for (double x = -60; x <= 60; x += 0.5) pts.push_back({cv::Vec3d(x, 100, 200 + x), 0});  // floor, oblique line
+  for (double z = 100; z <= 300; z += 0.5) pts.push_back({cv::Vec3d(-80, 100, z), 1});      // floor beside
+  for (double x = -25; x <= 25; x += 0.5) pts.push_back({cv::Vec3d(x, 60, 130), 2});         // front face
+  for (double y = 20; y <= 100; y += 0.5) pts.push_back({cv::Vec3d(0, y, 130), 3});          // front face, vertical
+  const auto r = laser::analyze(pts, {});
+  ASSERT_EQ(r.obstacles.size(), 1u) << r.to_json().dump();
+  const auto& o = r.obstacles[0];
+  EXPECT_NEAR(o.distance_mm, 130, 1.33);
+  EXPECT_NEAR(o.width_mm, 50, 0.28);
+  EXPECT_NEAR(o.height_mm, 80, 1);
+}
+
+TEST(LaserMeasure, BadPointSetsAreBadInput) {
+  EXPECT_THROW(laser::points_from_json(json{{"points3d", json::array()}}, "s.json"), Error);
+  EXPECT_THROW(laser::points_from_json(json{{"other", 1}}, "s.json"), Error);
+  EXPECT_THROW(laser::points_from_json(json{{"points3d", {{1, 2}}}}, "s.json"), Error);
+  const auto p = laser::points_from_json(json{{"points3d", {{1, 2, 3, 7}, {4, 5, 6}}}}, "s.json");
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_EQ(p[0].stripe, 7);
+  EXPECT_EQ(p[1].X, cv::Vec3d(4, 5, 6));
+}
+
+TEST(MeasureCli, LaserPointsModeAndEmptySet) {
+  TempDir tmp;
+  json pts = json::array();
+  for (const auto& p : door_points(true, 0.05, 3)) pts.push_back({p.X[0], p.X[1], p.X[2], p.stripe});
+  write_json(tmp / "stripes.json", json{{"points3d", pts}});
+  auto r = run_tool("binocle-measure", {"--points", (tmp / "stripes.json").string(), "-o", (tmp / "o.json").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = read_json(tmp / "o.json");
+  EXPECT_EQ(j["format"], "binocle.laser_obstacles/1");
+  ASSERT_TRUE(j["door"].is_object());
+  EXPECT_EQ(j["door"]["open"], true);
+  EXPECT_EQ(j["door"]["jamb_thickness_mm"].size(), 2u);
+  EXPECT_TRUE(j.contains("step"));
+  EXPECT_TRUE(j["meta"].contains("argv"));
+
+  write_json(tmp / "empty.json", json{{"points3d", json::array()}});
+  r = run_tool("binocle-measure", {"--points", (tmp / "empty.json").string(), "-o", (tmp / "e.json").string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("empty.json"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("empty point set"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(tmp / "e.json"));
+}
