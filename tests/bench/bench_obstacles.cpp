@@ -1,0 +1,73 @@
+// binocle::obstacles::detect on a 640x480 disparity (floor + boxes, 0.3 px noise), one thread,
+// beside the peer: OpenCV's cv::reprojectImageTo3D of the same map (the 3D step alone).
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include "binocle/obstacles.hpp"
+
+namespace {
+constexpr double kF = 500, kCx = 320, kCy = 240, kB = 120, kH = 400;
+
+binocle::Rig rig() {
+  binocle::Rig r;
+  r.image_size = {640, 480};
+  r.left.K = cv::Matx33d(kF, 0, kCx, 0, kF, kCy, 0, 0, 1);
+  r.right = r.left;
+  r.T = cv::Vec3d(-kB, 0, 0);
+  r.P1 = (cv::Mat_<double>(3, 4) << kF, 0, kCx, 0, 0, kF, kCy, 0, 0, 0, 1, 0);
+  r.P2 = (cv::Mat_<double>(3, 4) << kF, 0, kCx, -kF * kB, 0, kF, kCy, 0, 0, 0, 1, 0);
+  r.Q = (cv::Mat_<double>(4, 4) << 1, 0, 0, -kCx, 0, 1, 0, -kCy, 0, 0, 0, kF, 0, 0, 1.0 / kB, 0);
+  r.mount_height_mm = kH;
+  r.mount_pitch_deg = 0;
+  return r;
+}
+
+// Level camera: floor rows below the horizon at Z = f*h/(v-cy); three boxes as fronto-parallel patches.
+cv::Mat disparity() {
+  cv::Mat d(480, 640, CV_32F, cv::Scalar(INFINITY));
+  cv::RNG rng(1);
+  for (int v = 0; v < 480; ++v)
+    for (int u = 0; u < 640; ++u) {
+      double z = v > kCy + 1 ? kF * kH / (v - kCy) : INFINITY;
+      const struct { double x0, x1, top, z; } boxes[] = {{-600, -300, 200, 1500}, {200, 600, 300, 2500}, {-100, 100, 100, 1000}};
+      for (const auto& b : boxes) {
+        const double x = (u - kCx) * b.z / kF, y = (v - kCy) * b.z / kF;  // y down from the camera
+        if (x >= b.x0 && x <= b.x1 && y <= kH && y >= kH - b.top && b.z < z) z = b.z;
+      }
+      if (std::isfinite(z)) d.at<float>(v, u) = float(kF * kB / z + rng.gaussian(0.3));
+    }
+  return d;
+}
+
+void BM_BinocleObstacles(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto r = rig();
+  const cv::Mat d = disparity();
+  size_t n = 0;
+  for (auto _ : state) {
+    auto res = binocle::obstacles::detect(d, r, {});
+    n = res.obstacles.size();
+    benchmark::DoNotOptimize(res);
+  }
+  state.counters["obstacles"] = double(n);
+}
+BENCHMARK(BM_BinocleObstacles)->Unit(benchmark::kMillisecond);
+
+void BM_OpenCvReprojectImageTo3D(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto r = rig();
+  const cv::Mat d = disparity();
+  cv::Mat xyz;
+  for (auto _ : state) {
+    cv::reprojectImageTo3D(d, xyz, r.Q, true);
+    benchmark::DoNotOptimize(xyz.data);
+  }
+}
+BENCHMARK(BM_OpenCvReprojectImageTo3D)->Unit(benchmark::kMillisecond);
+}  // namespace
+
+BENCHMARK_MAIN();
