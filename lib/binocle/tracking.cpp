@@ -1,0 +1,641 @@
+#include "binocle/tracking.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+#include <spdlog/spdlog.h>
+
+#include "binocle/error.hpp"
+
+namespace binocle::tracking {
+namespace {
+
+constexpr double kMadToSigma = 1.4826;
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  const size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + long(mid), v.end());
+  double m = v[mid];
+  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), v.begin() + long(mid)));
+  return m;
+}
+
+double mad(const std::vector<double>& v, double m) {
+  std::vector<double> d(v.size());
+  for (size_t i = 0; i < v.size(); ++i) d[i] = std::abs(v[i] - m);
+  return median(std::move(d));
+}
+
+cv::Mat to_grey(const cv::Mat& image) {
+  if (image.channels() == 1) return image;
+  cv::Mat g;
+  cv::cvtColor(image, g, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  return g;
+}
+
+json opt_num(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
+json opt_vec(const std::optional<cv::Vec3d>& v) {
+  return v ? json::array({(*v)[0], (*v)[1], (*v)[2]}) : json(nullptr);
+}
+
+cv::Rect2f shrink(const cv::Rect2f& r, double margin) {
+  const float dx = float(r.width * margin), dy = float(r.height * margin);
+  return {r.x + dx, r.y + dy, r.width - 2 * dx, r.height - 2 * dy};
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+bool TrackOptions::validate(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (max_points < 1) return fail("max_points must be >= 1");
+  if (window_px < 5 || window_px % 2 == 0) return fail("window_px must be odd and >= 5");
+  if (pyramid_levels < 0 || pyramid_levels > 8) return fail("pyramid_levels must be in 0..8");
+  if (stereo_pyramid_levels < 0 || stereo_pyramid_levels > 8) return fail("stereo_pyramid_levels must be in 0..8");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(epsilon > 0)) return fail("epsilon must be > 0");
+  if (!(fb_max_px > 0)) return fail("fb_max_px must be > 0");
+  if (!(motion_gate_px > 0)) return fail("motion_gate_px must be > 0");
+  if (!(quality_level > 0 && quality_level < 1)) return fail("quality_level must be in (0, 1)");
+  if (!(min_distance_px >= 1)) return fail("min_distance_px must be >= 1");
+  if (reacquire_every < 0) return fail("reacquire_every must be >= 0");
+  if (!(reacquire_below >= 0 && reacquire_below <= 1)) return fail("reacquire_below must be in [0, 1]");
+  if (!(roi_margin >= 0 && roi_margin < 0.5)) return fail("roi_margin must be in [0, 0.5)");
+  if (!(stereo_fb_max_px > 0)) return fail("stereo_fb_max_px must be > 0");
+  if (!(stereo_row_max_px > 0)) return fail("stereo_row_max_px must be > 0");
+  if (!(min_disparity_px > 0)) return fail("min_disparity_px must be > 0");
+  if (!(depth_gate > 0)) return fail("depth_gate must be > 0");
+  if (!(process_accel_mm_s2 > 0)) return fail("process_accel_mm_s2 must be > 0");
+  if (!(process_accel_px_s2 > 0)) return fail("process_accel_px_s2 must be > 0");
+  if (!(measurement_floor_mm > 0)) return fail("measurement_floor_mm must be > 0");
+  if (!(initial_speed_sigma_mm_s > 0)) return fail("initial_speed_sigma_mm_s must be > 0");
+  if (!(gap_factor > 1)) return fail("gap_factor must be > 1");
+  if (!(fps > 0)) return fail("fps must be > 0");
+  if (!(collision_range_mm >= 0)) return fail("collision_range_mm must be >= 0");
+  return true;
+}
+
+json TrackOptions::to_json() const {
+  return json{{"max_points", max_points},
+              {"window_px", window_px},
+              {"pyramid_levels", pyramid_levels},
+              {"max_iterations", max_iterations},
+              {"epsilon", epsilon},
+              {"fb_max_px", fb_max_px},
+              {"motion_gate_px", motion_gate_px},
+              {"quality_level", quality_level},
+              {"min_distance_px", min_distance_px},
+              {"reacquire_every", reacquire_every},
+              {"reacquire_below", reacquire_below},
+              {"roi_margin", roi_margin},
+              {"stereo_pyramid_levels", stereo_pyramid_levels},
+              {"stereo_fb_max_px", stereo_fb_max_px},
+              {"stereo_row_max_px", stereo_row_max_px},
+              {"min_disparity_px", min_disparity_px},
+              {"depth_gate", depth_gate},
+              {"process_accel_mm_s2", process_accel_mm_s2},
+              {"process_accel_px_s2", process_accel_px_s2},
+              {"measurement_floor_mm", measurement_floor_mm},
+              {"initial_speed_sigma_mm_s", initial_speed_sigma_mm_s},
+              {"gap_factor", gap_factor},
+              {"fps", fps},
+              {"collision_range_mm", collision_range_mm}};
+}
+
+// ---------------------------------------------------------------------------------------------
+ConstantVelocityKalman::ConstantVelocityKalman(int dims, double accel_sigma, double initial_speed_sigma)
+    : n_(dims), q_(accel_sigma * accel_sigma), v0_(initial_speed_sigma) {}
+
+void ConstantVelocityKalman::init(const std::vector<double>& z, const std::vector<double>& sigma) {
+  x_ = cv::Mat::zeros(2 * n_, 1, CV_64F);
+  P_ = cv::Mat::zeros(2 * n_, 2 * n_, CV_64F);
+  for (int i = 0; i < n_; ++i) {
+    x_.at<double>(i) = z[size_t(i)];
+    P_.at<double>(i, i) = sigma[size_t(i)] * sigma[size_t(i)];
+    P_.at<double>(n_ + i, n_ + i) = v0_ * v0_;
+  }
+  initialized_ = true;
+}
+
+void ConstantVelocityKalman::predict(double dt) {
+  if (!initialized_) return;
+  cv::Mat F = cv::Mat::eye(2 * n_, 2 * n_, CV_64F), Q = cv::Mat::zeros(2 * n_, 2 * n_, CV_64F);
+  for (int i = 0; i < n_; ++i) {
+    F.at<double>(i, n_ + i) = dt;
+    Q.at<double>(i, i) = q_ * dt * dt * dt / 3;
+    Q.at<double>(i, n_ + i) = Q.at<double>(n_ + i, i) = q_ * dt * dt / 2;
+    Q.at<double>(n_ + i, n_ + i) = q_ * dt;
+  }
+  x_ = F * x_;
+  P_ = F * P_ * F.t() + Q;
+}
+
+void ConstantVelocityKalman::update(const std::vector<double>& z, const std::vector<double>& sigma) {
+  if (!initialized_) {
+    init(z, sigma);
+    return;
+  }
+  cv::Mat H = cv::Mat::zeros(n_, 2 * n_, CV_64F), R = cv::Mat::zeros(n_, n_, CV_64F), zz(n_, 1, CV_64F);
+  for (int i = 0; i < n_; ++i) {
+    H.at<double>(i, i) = 1;
+    R.at<double>(i, i) = sigma[size_t(i)] * sigma[size_t(i)];
+    zz.at<double>(i) = z[size_t(i)];
+  }
+  const cv::Mat S = H * P_ * H.t() + R;
+  const cv::Mat K = P_ * H.t() * S.inv(cv::DECOMP_CHOLESKY);
+  x_ = x_ + K * (zz - H * x_);
+  const cv::Mat I = cv::Mat::eye(2 * n_, 2 * n_, CV_64F);
+  const cv::Mat A = I - K * H;
+  P_ = A * P_ * A.t() + K * R * K.t();  // Joseph form: stays symmetric positive definite
+}
+
+void ConstantVelocityKalman::reset_velocity() {
+  if (!initialized_) return;
+  for (int i = 0; i < n_; ++i) {
+    x_.at<double>(n_ + i) = 0;
+    for (int j = 0; j < 2 * n_; ++j) P_.at<double>(n_ + i, j) = P_.at<double>(j, n_ + i) = 0;
+    P_.at<double>(n_ + i, n_ + i) = v0_ * v0_;
+  }
+}
+
+std::vector<double> ConstantVelocityKalman::position() const {
+  std::vector<double> p(size_t(n_), 0.0);
+  if (initialized_)
+    for (int i = 0; i < n_; ++i) p[size_t(i)] = x_.at<double>(i);
+  return p;
+}
+
+std::vector<double> ConstantVelocityKalman::velocity() const {
+  std::vector<double> v(size_t(n_), 0.0);
+  if (initialized_)
+    for (int i = 0; i < n_; ++i) v[size_t(i)] = x_.at<double>(n_ + i);
+  return v;
+}
+
+std::vector<double> ConstantVelocityKalman::velocity_sigma() const {
+  std::vector<double> s(size_t(n_), v0_);
+  if (initialized_)
+    for (int i = 0; i < n_; ++i) s[size_t(i)] = std::sqrt(P_.at<double>(n_ + i, n_ + i));
+  return s;
+}
+
+// ---------------------------------------------------------------------------------------------
+StereoGeometry StereoGeometry::from_rig(const Rig& rig) {
+  if (!rig.is_stereo() || !rig.has_rectification())
+    throw_bad_input("rig", "stereo tracking needs a stereo rig with rectification (R1, R2, P1, P2, Q)");
+  StereoGeometry g;
+  cv::Mat P1, P2, R1;
+  rig.P1.convertTo(P1, CV_64F);
+  rig.P2.convertTo(P2, CV_64F);
+  rig.R1.convertTo(R1, CV_64F);
+  g.f_px = P1.at<double>(0, 0);
+  g.cx = P1.at<double>(0, 2);
+  g.cy = P1.at<double>(1, 2);
+  g.doffs_px = P1.at<double>(0, 2) - P2.at<double>(0, 2);
+  g.baseline_mm = std::abs(P2.at<double>(0, 3) / P2.at<double>(0, 0));
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) g.R1(r, c) = R1.at<double>(r, c);
+  return g;
+}
+
+cv::Point3d StereoGeometry::point(cv::Point2f xy, double d) const {
+  const double Z = f_px * baseline_mm / (d - doffs_px);
+  return {(xy.x - cx) * Z / f_px, (xy.y - cy) * Z / f_px, Z};
+}
+
+cv::Point3d StereoGeometry::to_left(const cv::Point3d& p) const {
+  const cv::Vec3d v = R1.t() * cv::Vec3d(p.x, p.y, p.z);
+  return {v[0], v[1], v[2]};
+}
+
+// ---------------------------------------------------------------------------------------------
+cv::Rect2f parse_roi(const std::string& text) {
+  float v[4];
+  char extra = 0;
+  if (std::sscanf(text.c_str(), "%f,%f,%f,%f%c", &v[0], &v[1], &v[2], &v[3], &extra) != 4)
+    throw Error(ExitCode::usage, "--roi " + text + ": expected x,y,w,h in pixels, e.g. --roi 200,120,160,200");
+  if (!(v[2] > 0 && v[3] > 0)) throw Error(ExitCode::usage, "--roi " + text + ": width and height must be > 0");
+  return {v[0], v[1], v[2], v[3]};
+}
+
+TargetTracker::TargetTracker(const TrackOptions& options, std::optional<StereoGeometry> geometry,
+                             std::optional<cv::Rect2f> roi)
+    : opt_(options), geo_(geometry), roi0_(roi) {
+  std::string why;
+  if (!opt_.validate(&why)) throw Error(ExitCode::usage, "tracking options: " + why);
+  kf3_ = ConstantVelocityKalman(3, opt_.process_accel_mm_s2, opt_.initial_speed_sigma_mm_s);
+}
+
+void TargetTracker::acquire(const cv::Mat& grey) {
+  const int want = opt_.max_points - int(features_.size());
+  if (want <= 0) return;
+  const cv::Rect2f inner = scene_ ? roi_ : shrink(roi_, opt_.roi_margin);
+  const cv::Rect box = cv::Rect(cv::Point(int(std::ceil(inner.x)), int(std::ceil(inner.y))),
+                                cv::Point(int(std::floor(inner.x + inner.width)),
+                                          int(std::floor(inner.y + inner.height)))) &
+                       cv::Rect(0, 0, grey.cols, grey.rows);
+  if (box.width < 3 || box.height < 3) return;
+  cv::Mat mask = cv::Mat::zeros(grey.size(), CV_8U);
+  mask(box).setTo(255);
+  for (const auto& f : features_)
+    cv::circle(mask, cv::Point(cvRound(f.xy.x), cvRound(f.xy.y)), int(std::ceil(opt_.min_distance_px)), 0, -1);
+  std::vector<cv::Point2f> corners;
+  cv::goodFeaturesToTrack(grey, corners, want, opt_.quality_level, opt_.min_distance_px, mask, 3);
+  if (!corners.empty()) {
+    cv::cornerSubPix(grey, corners, cv::Size(3, 3), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 10, 0.01));
+  }
+  for (const auto& c : corners) {
+    Feature f;
+    f.id = next_id_++;
+    f.xy = c;
+    f.disparity = float(target_disparity_);
+    features_.push_back(f);
+  }
+  since_acquire_ = 0;
+}
+
+void TargetTracker::stereo_depth(const FrameInput& frame) {
+  for (auto& f : features_) f.point.reset();
+  if (features_.empty()) return;
+  const double bad = std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> disp(features_.size(), bad);
+  if (!frame.disparity.empty()) {
+    for (size_t i = 0; i < features_.size(); ++i) {
+      const int x = cvRound(features_[i].xy.x), y = cvRound(features_[i].xy.y);
+      if (x < 0 || y < 0 || x >= frame.disparity.cols || y >= frame.disparity.rows) continue;
+      const float d = frame.disparity.at<float>(y, x);
+      if (std::isfinite(d) && d >= opt_.min_disparity_px) disp[i] = d;
+    }
+  } else {
+    const cv::Mat right = to_grey(frame.right);
+    if (right.size() != size_)
+      throw_bad_input(frame.name, "right image is " + std::to_string(right.cols) + "x" + std::to_string(right.rows) +
+                                      " but the left one is " + std::to_string(size_.width) + "x" +
+                                      std::to_string(size_.height));
+    const cv::Size win(opt_.window_px, opt_.window_px);
+    // A first disparity guess for the target: its central patch slid along the same rows.
+    if (target_disparity_ <= 0 && !scene_) {
+      const cv::Rect2f c = shrink(roi_, 0.25);
+      const cv::Rect tpl = cv::Rect(int(c.x), int(c.y), int(c.width), int(c.height)) & cv::Rect({}, size_);
+      const int x0 = std::max(0, tpl.x - size_.width / 2);
+      if (tpl.width >= 8 && tpl.height >= 8 && tpl.x + tpl.width - x0 > tpl.width) {
+        const cv::Mat strip = right(cv::Rect(x0, tpl.y, tpl.x + tpl.width - x0, tpl.height));
+        const cv::Mat left = to_grey(frame.left);
+        cv::Mat score;
+        cv::matchTemplate(strip, left(tpl), score, cv::TM_CCOEFF_NORMED);
+        cv::Point best;
+        cv::minMaxLoc(score, nullptr, nullptr, nullptr, &best);
+        target_disparity_ = double(tpl.x - (x0 + best.x));
+        for (auto& f : features_)
+          if (f.disparity <= 0) f.disparity = float(target_disparity_);
+      }
+    }
+    std::vector<cv::Mat> pyr_right;
+    cv::buildOpticalFlowPyramid(right, pyr_right, win, opt_.stereo_pyramid_levels);
+    std::vector<cv::Point2f> pl(features_.size()), pr(features_.size()), back;
+    for (size_t i = 0; i < features_.size(); ++i) {
+      pl[i] = features_[i].xy;
+      pr[i] = pl[i] - cv::Point2f(std::max(0.f, features_[i].disparity), 0.f);
+    }
+    std::vector<uchar> st1, st2;
+    std::vector<float> err;
+    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, opt_.max_iterations, opt_.epsilon);
+    cv::calcOpticalFlowPyrLK(pyr_prev_, pyr_right, pl, pr, st1, err, win, opt_.stereo_pyramid_levels, term,
+                             cv::OPTFLOW_USE_INITIAL_FLOW);
+    back = pl;
+    cv::calcOpticalFlowPyrLK(pyr_right, pyr_prev_, pr, back, st2, err, win, opt_.stereo_pyramid_levels, term,
+                             cv::OPTFLOW_USE_INITIAL_FLOW);
+    for (size_t i = 0; i < features_.size(); ++i) {
+      if (!st1[i] || !st2[i]) continue;
+      if (cv::norm(back[i] - pl[i]) > opt_.stereo_fb_max_px) continue;
+      if (std::abs(pr[i].y - pl[i].y) > opt_.stereo_row_max_px) continue;
+      const double d = double(pl[i].x - pr[i].x);
+      if (d >= opt_.min_disparity_px) disp[i] = d;
+    }
+  }
+  for (size_t i = 0; i < features_.size(); ++i) {
+    if (!std::isfinite(disp[i]) || disp[i] - geo_->doffs_px <= 0) continue;
+    features_[i].disparity = float(disp[i]);
+    features_[i].point = geo_->point(features_[i].xy, disp[i]);
+  }
+}
+
+void TargetTracker::measure_3d(TargetState& st) {
+  // Depth gate: features far from the target's depth are background or mismatches.
+  std::vector<double> z;
+  for (const auto& f : features_)
+    if (f.point) z.push_back(f.point->z);
+  if (z.empty()) return;
+  const double zm = median(z), zmad = mad(z, zm);
+  const double zgate = opt_.depth_gate * zm + 3 * kMadToSigma * zmad;
+  std::erase_if(features_, [&](const Feature& f) { return f.point && std::abs(f.point->z - zm) > zgate; });
+  std::vector<double> disp;
+  for (const auto& f : features_)
+    if (f.point) disp.push_back(f.disparity);
+  target_disparity_ = median(disp);
+
+  if (!reference_) {
+    // The reference: the ROI centre at the target's depth.
+    const cv::Point2f c(roi_.x + roi_.width / 2, roi_.y + roi_.height / 2);
+    reference_ = cv::Point3d((c.x - geo_->cx) * zm / geo_->f_px, (c.y - geo_->cy) * zm / geo_->f_px, zm);
+    for (auto& f : features_)
+      if (f.point) f.offset = *f.point - *reference_;
+  }
+  std::vector<double> ex, ey, ez;
+  for (const auto& f : features_)
+    if (f.point && f.offset) {
+      const cv::Point3d e = *f.point - *f.offset;
+      ex.push_back(e.x);
+      ey.push_back(e.y);
+      ez.push_back(e.z);
+    }
+  if (ex.empty()) {
+    // Every anchored feature is gone: re-anchor on the ROI centre (a jump is possible).
+    spdlog::debug("{}: target {} re-anchored", "track", st.id);
+    reference_.reset();
+    measure_3d(st);
+    return;
+  }
+  const double mx = median(ex), my = median(ey), mz = median(ez);
+  const double fl = opt_.measurement_floor_mm;
+  const double gx = 3 * kMadToSigma * mad(ex, mx) + fl, gy = 3 * kMadToSigma * mad(ey, my) + fl,
+               gz = 3 * kMadToSigma * mad(ez, mz) + fl;
+  cv::Point3d sum(0, 0, 0), sq(0, 0, 0);
+  int n = 0;
+  for (size_t i = 0; i < ex.size(); ++i) {
+    if (std::abs(ex[i] - mx) > gx || std::abs(ey[i] - my) > gy || std::abs(ez[i] - mz) > gz) continue;
+    sum += cv::Point3d(ex[i], ey[i], ez[i]);
+    sq += cv::Point3d(ex[i] * ex[i], ey[i] * ey[i], ez[i] * ez[i]);
+    ++n;
+  }
+  const cv::Point3d ref = sum / n;
+  reference_ = ref;
+  for (auto& f : features_)
+    if (f.point && !f.offset) f.offset = *f.point - ref;
+  st.points_3d = n;
+  // Standard error of the mean per axis (rectified frame, rotated as a diagonal: R1 is near identity).
+  auto sem = [&](double s, double s2) {
+    const double var = std::max(0.0, s2 / n - (s / n) * (s / n));
+    return std::max(fl, std::sqrt(var / n));
+  };
+  const std::vector<double> sigma{sem(sum.x, sq.x), sem(sum.y, sq.y), sem(sum.z, sq.z)};
+  const cv::Point3d left = geo_->to_left(ref);
+  st.measured_mm = cv::Vec3d(left.x, left.y, left.z);
+  kf3_.update({left.x, left.y, left.z}, sigma);
+}
+
+FrameResult TargetTracker::process(const FrameInput& frame) {
+  if (frame.left.empty()) throw_bad_input(frame.name, "empty image");
+  const cv::Mat grey = to_grey(frame.left);
+  if (grey.depth() != CV_8U) throw_bad_input(frame.name, "expected an 8-bit image");
+  FrameResult r;
+  r.name = frame.name;
+  r.index = index_;
+  if (index_ == 0) {
+    size_ = grey.size();
+    const cv::Rect2f image(0, 0, float(size_.width), float(size_.height));
+    if (roi0_) {
+      const cv::Rect2f& q = *roi0_;
+      if (q.x < 0 || q.y < 0 || q.x + q.width > image.width || q.y + q.height > image.height || q.width < 8 ||
+          q.height < 8)
+        throw Error(ExitCode::usage, frame.name + ": --roi " + std::to_string(int(q.x)) + "," +
+                                         std::to_string(int(q.y)) + "," + std::to_string(int(q.width)) + "," +
+                                         std::to_string(int(q.height)) + " is not inside the " +
+                                         std::to_string(size_.width) + "x" + std::to_string(size_.height) +
+                                         " image (or smaller than 8x8 px)");
+      roi_ = q;
+    } else {
+      scene_ = true;
+      roi_ = image;
+    }
+    kf2_ = ConstantVelocityKalman(2, opt_.process_accel_px_s2, opt_.initial_speed_sigma_mm_s);
+    kfs_ = ConstantVelocityKalman(1, 0.1 /* 1/s^2 */, 1.0 /* 1/s */);
+  } else if (grey.size() != size_) {
+    throw_bad_input(frame.name, "is " + std::to_string(grey.cols) + "x" + std::to_string(grey.rows) +
+                                    " but earlier frames are " + std::to_string(size_.width) + "x" +
+                                    std::to_string(size_.height) + " (frames of one sequence must not change size)");
+  }
+  if (geo_ && frame.right.empty() && frame.disparity.empty())
+    throw_bad_input(frame.name, "stereo tracking needs a right image or a disparity map");
+
+  // Time and gaps.
+  const double t = frame.t_s >= 0 ? frame.t_s : index_ / opt_.fps;
+  r.t_s = t;
+  double dt = 0;
+  if (index_ > 0) {
+    dt = t - t_prev_;
+    if (!(dt > 0))
+      throw_bad_input(frame.name, "time stamp " + std::to_string(t) + " s does not follow the previous one (" +
+                                      std::to_string(t_prev_) + " s)");
+    if (dt_nominal_ <= 0) dt_nominal_ = frame.t_s >= 0 ? dt : 1 / opt_.fps;
+    r.gap = frame.gap || dt > opt_.gap_factor * dt_nominal_;
+    if (!r.gap) dt_nominal_ = std::min(dt_nominal_, dt);
+  }
+  t_prev_ = t;
+
+  const cv::Size win(opt_.window_px, opt_.window_px);
+  std::vector<cv::Mat> pyr;
+  cv::buildOpticalFlowPyramid(grey, pyr, win, std::max(opt_.pyramid_levels, geo_ ? opt_.stereo_pyramid_levels : 0));
+
+  TargetState st;
+  // --- temporal KLT with the forward-backward check ---
+  if (index_ > 0 && !features_.empty()) {
+    std::vector<cv::Point2f> p0(features_.size()), p1, back;
+    for (size_t i = 0; i < features_.size(); ++i) p0[i] = features_[i].xy;
+    std::vector<uchar> s1, s2;
+    std::vector<float> err;
+    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, opt_.max_iterations, opt_.epsilon);
+    cv::calcOpticalFlowPyrLK(pyr_prev_, pyr, p0, p1, s1, err, win, opt_.pyramid_levels, term);
+    back = p0;
+    cv::calcOpticalFlowPyrLK(pyr, pyr_prev_, p1, back, s2, err, win, opt_.pyramid_levels, term,
+                             cv::OPTFLOW_USE_INITIAL_FLOW);
+    std::vector<size_t> keep;
+    for (size_t i = 0; i < p0.size(); ++i) {
+      if (!s1[i] || !s2[i] || cv::norm(back[i] - p0[i]) > opt_.fb_max_px) continue;
+      if (p1[i].x < 0 || p1[i].y < 0 || p1[i].x > size_.width - 1 || p1[i].y > size_.height - 1) continue;
+      keep.push_back(i);
+    }
+    if (!scene_ && keep.size() >= 2) {
+      // Similarity motion of the target (scale about the ROI centre + translation), robustly.
+      const cv::Point2f c(roi_.x + roi_.width / 2, roi_.y + roi_.height / 2);
+      std::vector<double> ratios;
+      const size_t n = keep.size();
+      for (size_t a = 0; a < n; ++a)
+        for (size_t m : {size_t(1), n / 3, n / 2}) {
+          const size_t b = (a + m) % n;
+          if (m == 0 || b == a) continue;
+          const double d0 = cv::norm(p0[keep[a]] - p0[keep[b]]);
+          if (d0 > 5) ratios.push_back(cv::norm(p1[keep[a]] - p1[keep[b]]) / d0);
+        }
+      const double s = ratios.empty() ? 1.0 : median(ratios);
+      std::vector<double> tx(n), ty(n);
+      for (size_t k = 0; k < n; ++k) {
+        const cv::Point2f q = p1[keep[k]] - c - float(s) * (p0[keep[k]] - c);
+        tx[k] = q.x;
+        ty[k] = q.y;
+      }
+      const double mtx = median(tx), mty = median(ty);
+      std::vector<double> res(n);
+      for (size_t k = 0; k < n; ++k) res[k] = std::hypot(tx[k] - mtx, ty[k] - mty);
+      const double gate = std::max(opt_.motion_gate_px, 3 * kMadToSigma * median(res));
+      std::vector<size_t> inl;
+      for (size_t k = 0; k < n; ++k)
+        if (res[k] <= gate) inl.push_back(keep[k]);
+      keep.swap(inl);
+      scale_ *= s;
+      const cv::Point2f c1(c.x + float(mtx), c.y + float(mty));
+      roi_ = cv::Rect2f(c1.x - float(roi_.width * s) / 2, c1.y - float(roi_.height * s) / 2, float(roi_.width * s),
+                        float(roi_.height * s));
+    }
+    std::vector<Feature> next;
+    next.reserve(keep.size());
+    for (size_t i : keep) {
+      Feature f = features_[i];
+      f.xy = p1[i];
+      ++f.age;
+      next.push_back(f);
+    }
+    features_.swap(next);
+    // Features that the ROI left behind are not on the target any more.
+    if (!scene_) {
+      const cv::Rect2f grow(roi_.x - roi_.width * 0.1f, roi_.y - roi_.height * 0.1f, roi_.width * 1.2f,
+                            roi_.height * 1.2f);
+      std::erase_if(features_, [&](const Feature& f) { return !grow.contains(f.xy); });
+    }
+  }
+  ++since_acquire_;
+  const bool periodic = opt_.reacquire_every > 0 && since_acquire_ >= opt_.reacquire_every;
+  if (index_ == 0 || periodic || double(features_.size()) < opt_.reacquire_below * opt_.max_points) acquire(grey);
+  pyr_prev_ = pyr;
+
+  // --- fusion ---
+  const double dt_pred = index_ > 0 ? dt : 0;
+  if (index_ > 0) {
+    kf3_.predict(dt_pred);
+    kf2_.predict(dt_pred);
+    kfs_.predict(dt_pred);
+    if (r.gap) {
+      spdlog::warn("{}: gap of {:.3f} s before this frame (nominal {:.3f} s): velocity reset", frame.name, dt,
+                   dt_nominal_);
+      kf3_.reset_velocity();
+      kf2_.reset_velocity();
+      kfs_.reset_velocity();
+    }
+  }
+  st.lost = features_.empty();
+  st.points = int(features_.size());
+  if (geo_) {
+    stereo_depth(frame);
+    if (!scene_) measure_3d(st);
+    st.points = int(features_.size());
+  }
+  if (!scene_ && !st.lost) {
+    const cv::Point2f c(roi_.x + roi_.width / 2, roi_.y + roi_.height / 2);
+    kf2_.update({c.x, c.y}, {0.1, 0.1});
+    kfs_.update({std::log(scale_)}, {1e-3});
+  }
+  st.roi = roi_;
+  st.scale = scale_;
+  st.scene = scene_;
+  if (kf2_.initialized()) {
+    const auto p = kf2_.position(), v = kf2_.velocity();
+    st.position_px = {p[0], p[1]};
+    st.velocity_px_s = {v[0], v[1]};
+    const double rate = kfs_.velocity()[0];  // d ln(scale) / dt, 1/s
+    if (rate > 1e-6) st.ttc_scale_s = 1 / rate;
+  } else {
+    st.position_px = {roi_.x + roi_.width / 2, roi_.y + roi_.height / 2};
+  }
+  if (kf3_.initialized()) {
+    const auto p = kf3_.position(), v = kf3_.velocity();
+    const cv::Vec3d P(p[0], p[1], p[2]), V(v[0], v[1], v[2]);
+    st.position_mm = P;
+    st.velocity_mm_s = V;
+    st.speed_mm_s = cv::norm(V);
+    st.heading_deg = std::atan2(V[0], V[2]) * 180 / CV_PI;
+    const double range = cv::norm(P);
+    st.range_mm = range;
+    const double closing = range > 0 ? -P.dot(V) / range : 0;
+    if (range <= opt_.collision_range_mm) {
+      st.ttc_s = 0;
+    } else if (closing > 0) {
+      st.ttc_s = (range - opt_.collision_range_mm) / closing;
+    }
+  }
+  r.targets.push_back(st);
+  ++index_;
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------------
+json TargetState::to_json(bool with_points, const std::vector<Feature>& features) const {
+  json j{{"id", id},
+         {"roi_px", {roi.x, roi.y, roi.width, roi.height}},
+         {"points", points},
+         {"points_3d", points_3d},
+         {"position_mm", opt_vec(position_mm)},
+         {"velocity_mm_s", opt_vec(velocity_mm_s)},
+         {"measured_mm", opt_vec(measured_mm)},
+         {"speed_mm_s", opt_num(speed_mm_s)},
+         {"heading_deg", opt_num(heading_deg)},
+         {"range_mm", opt_num(range_mm)},
+         {"ttc_s", opt_num(ttc_s)},
+         {"position_px", {position_px.x, position_px.y}},
+         {"velocity_px_s", {velocity_px_s.x, velocity_px_s.y}},
+         {"scale", scale},
+         {"ttc_scale_s", opt_num(ttc_scale_s)},
+         {"lost", lost},
+         {"scene", scene}};
+  if (with_points) {
+    json pts = json::array();
+    for (const auto& f : features)
+      pts.push_back({f.id, f.xy.x, f.xy.y, f.point ? json(f.point->z) : json(nullptr)});
+    j["tracks"] = pts;
+  }
+  return j;
+}
+
+json frame_record(const FrameResult& r, const TargetTracker& tracker, bool with_points, const json& meta) {
+  json targets = json::array();
+  for (const auto& t : r.targets) targets.push_back(t.to_json(with_points, tracker.features()));
+  json j{{"format", "binocle.tracks/1"}, {"frame", r.name}, {"index", r.index}, {"t", r.t_s},
+         {"gap", r.gap},                 {"targets", targets}};
+  if (!meta.is_null()) j["meta"] = meta;
+  return j;
+}
+
+cv::Mat draw_overlay(const cv::Mat& image, const FrameResult& r, const std::vector<Feature>& features,
+                     const std::vector<Feature>& previous) {
+  cv::Mat out;
+  if (image.channels() == 1)
+    cv::cvtColor(image, out, cv::COLOR_GRAY2BGR);
+  else
+    out = image.clone();
+  std::unordered_map<int, cv::Point2f> prev;
+  for (const auto& f : previous) prev[f.id] = f.xy;
+  for (const auto& f : features) {
+    const cv::Scalar colour = f.point ? cv::Scalar(0, 220, 0) : cv::Scalar(0, 220, 220);
+    if (auto it = prev.find(f.id); it != prev.end()) cv::line(out, it->second, f.xy, cv::Scalar(255, 128, 0), 1);
+    cv::circle(out, f.xy, 2, colour, -1, cv::LINE_AA);
+  }
+  for (const auto& t : r.targets) {
+    cv::rectangle(out, t.roi, cv::Scalar(0, 0, 255), 2);
+    std::string label = "#" + std::to_string(t.id) + " " + std::to_string(t.points) + " pts";
+    if (t.position_mm) label += cv::format(" Z %.0f mm", (*t.position_mm)[2]);
+    if (t.speed_mm_s) label += cv::format(" %.0f mm/s", *t.speed_mm_s);
+    if (t.ttc_s) label += cv::format(" ttc %.1f s", *t.ttc_s);
+    cv::putText(out, label, cv::Point(int(t.roi.x), std::max(12, int(t.roi.y) - 4)), cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+  }
+  return out;
+}
+
+}  // namespace binocle::tracking
