@@ -432,3 +432,178 @@ TEST(RealVideo, VtestTracksPersistOverTheWholeFile) {
               life.size(), moving);
   EXPECT_GE(moving, 50);
 }
+
+// ---------------------------------------------------------------------------------------------
+// The CLI, end to end.
+namespace {
+
+Rig ideal_rig() {
+  Rig rig;
+  rig.image_size = kSize;
+  rig.left.K = cv::Matx33d(kF, 0, kCx, 0, kF, kCy, 0, 0, 1);
+  rig.right = rig.left;
+  rig.T = cv::Vec3d(-kBaseline, 0, 0);
+  rig.update_essential();
+  rig.compute_rectification(0.0);
+  return rig;
+}
+
+// Writes frames [0, n) of the scene as a raw stereo dataset (skipping `skip`).
+void write_dataset(const fs::path& dir, StereoScene& scene, int n, int skip = -1) {
+  fs::create_directories(dir / "left");
+  fs::create_directories(dir / "right");
+  save_rig(dir / "rig.yaml", ideal_rig());
+  std::ofstream frames(dir / "frames.jsonl");
+  for (int k = 0; k < n; ++k) {
+    const FrameInput in = scene.frame(k);
+    if (k == skip) continue;
+    cv::imwrite((dir / "left" / (in.name + ".png")).string(), in.left);
+    cv::imwrite((dir / "right" / (in.name + ".png")).string(), in.right);
+    frames << json{{"frame", in.name}, {"t", in.t_s}}.dump() << "\n";
+  }
+}
+
+std::vector<json> read_lines(const std::string& text) {
+  std::vector<json> out;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line))
+    if (!line.empty()) out.push_back(json::parse(line));
+  return out;
+}
+
+std::string roi_arg(const cv::Rect2f& r) {
+  return cv::format("%d,%d,%d,%d", int(r.x), int(r.y), int(r.width), int(r.height));
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+TEST(TrackCli, StereoDatasetEndToEnd) {
+  TempDir tmp;
+  StereoScene scene({50, 30, 1500}, {0, 0, -170});
+  write_dataset(tmp / "ds", scene, 24);
+  const auto r = run_tool("binocle-track", {(tmp / "ds").string(), "--roi", roi_arg(scene.roi()), "-o",
+                                            (tmp / "t.jsonl").string(), "--overlay", (tmp / "ov").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(r.out.empty());
+  const auto lines = read_lines(slurp(tmp / "t.jsonl"));
+  ASSERT_EQ(lines.size(), 24u);
+  for (const auto& j : lines) {
+    EXPECT_EQ(j["format"], "binocle.tracks/1");
+    EXPECT_EQ(j["meta"]["tool"], "binocle-track");
+    EXPECT_FALSE(j["gap"].get<bool>());
+    const json& t = j["targets"].at(0);
+    for (const char* k : {"id", "position_mm", "velocity_mm_s", "ttc_s", "points", "roi_px"})
+      EXPECT_TRUE(t.contains(k)) << k;
+  }
+  const json& last = lines.back()["targets"][0];
+  const cv::Vec3d truth = scene.truth(23);
+  const cv::Vec3d p(last["position_mm"][0], last["position_mm"][1], last["position_mm"][2]);
+  // Through the rig's rectification (resampled images): still within 1 % of range.
+  EXPECT_LT(cv::norm(p - truth), 0.01 * cv::norm(truth));
+  EXPECT_NEAR(last["velocity_mm_s"][2].get<double>(), -170, 0.05 * 170 * 3);  // 0.8 s of data
+  EXPECT_GT(last["ttc_s"].get<double>(), 0);
+  int overlays = 0;
+  for (const auto& e : fs::directory_iterator(tmp / "ov")) overlays += e.path().extension() == ".png";
+  EXPECT_EQ(overlays, 24);
+}
+
+TEST(TrackCli, MissingFrameIsALoggedGap) {
+  TempDir tmp;
+  StereoScene scene({0, 0, 1500}, {0, 0, -170});
+  write_dataset(tmp / "ds", scene, 16, 10);
+  const auto r = run_tool("binocle-track", {(tmp / "ds").string(), "--roi", roi_arg(scene.roi())});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("000011: 1 frame(s) missing before this one"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("velocity reset"), std::string::npos) << r.err;
+  const auto lines = read_lines(r.out);
+  ASSERT_EQ(lines.size(), 15u);
+  for (const auto& j : lines) EXPECT_EQ(j["gap"].get<bool>(), j["frame"] == "000011") << j["frame"];
+}
+
+TEST(TrackCli, RoiOutsideTheImageIsAUsageError) {
+  TempDir tmp;
+  StereoScene scene({0, 0, 1500}, {0, 0, 0});
+  write_dataset(tmp / "ds", scene, 2);
+  const auto r = run_tool("binocle-track", {(tmp / "ds").string(), "--roi", "600,400,100,100", "-o",
+                                            (tmp / "t.jsonl").string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_NE(r.err.find("binocle-track: error: 000000: --roi 600,400,100,100 is not inside the 640x480 image"),
+            std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(tmp / "t.jsonl"));
+  const auto bad = run_tool("binocle-track", {(tmp / "ds").string(), "--roi", "1,2,3"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("expected x,y,w,h"), std::string::npos) << bad.err;
+}
+
+TEST(TrackCli, FramesOfChangingSizeAreBadInput) {
+  TempDir tmp;
+  fs::create_directories(tmp / "ds" / "left");
+  cv::imwrite((tmp / "ds" / "left" / "000000.png").string(), make_texture(kSize, 1));
+  cv::imwrite((tmp / "ds" / "left" / "000001.png").string(), make_texture(kSize, 2));
+  cv::imwrite((tmp / "ds" / "left" / "000002.png").string(), make_texture({320, 240}, 3));
+  const auto r = run_tool("binocle-track", {(tmp / "ds").string(), "-o", (tmp / "t.jsonl").string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("000002.png: 320x240 but earlier frames are 640x480"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(tmp / "t.jsonl"));  // no partial output
+}
+
+TEST(TrackCli, StereoDatasetWithoutRigIsBadInput) {
+  TempDir tmp;
+  StereoScene scene({0, 0, 1500}, {0, 0, 0});
+  write_dataset(tmp / "ds", scene, 2);
+  fs::remove(tmp / "ds" / "rig.yaml");
+  const auto r = run_tool("binocle-track", {(tmp / "ds").string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("without rig.yaml: give --rig"), std::string::npos) << r.err;
+}
+
+TEST(TrackCli, RecordsOnStdinPassThrough) {
+  TempDir tmp;
+  StereoScene scene({0, 0, 1500}, {0, 0, -170});
+  write_dataset(tmp / "ds", scene, 6);
+  std::string records;
+  for (int k = 0; k < 6; ++k) {
+    const std::string n = cv::format("%06d", k);
+    records += json{{"frame", n},
+                    {"t", k / kFps},
+                    {"left", (tmp / "ds" / "left" / (n + ".png")).string()},
+                    {"right", (tmp / "ds" / "right" / (n + ".png")).string()},
+                    {"rig", (tmp / "ds" / "rig.yaml").string()},
+                    {"obstacles", "keep-me"}}
+                   .dump() +
+               "\n";
+  }
+  const auto r = run_tool("binocle-track", {"-", "--roi", roi_arg(scene.roi())}, records);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto lines = read_lines(r.out);
+  ASSERT_EQ(lines.size(), 6u);
+  EXPECT_EQ(lines[5]["obstacles"], "keep-me");
+  EXPECT_EQ(lines[5]["frame"], "000005");
+  EXPECT_NEAR(lines[5]["targets"][0]["position_mm"][2].get<double>(), scene.truth(5)[2], 0.01 * 1500);
+  const auto bad = run_tool("binocle-track", {"-"}, "{\"frame\": \"x\"}\n");
+  EXPECT_EQ(bad.exit_code, 3);
+  EXPECT_NE(bad.err.find("stdin line 1: record has no \"left\" image path"), std::string::npos) << bad.err;
+}
+
+TEST(TrackCli, HelpDumpConfigAndUsage) {
+  const auto help = run_tool("binocle-track", {"--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.out.find("$ binocle-track --video"), std::string::npos);
+  const auto cfg = run_tool("binocle-track", {"--dump-config", "--fb-max", "2.5"});
+  ASSERT_EQ(cfg.exit_code, 0) << cfg.err;
+  EXPECT_EQ(json::parse(cfg.out)["fb_max_px"], 2.5);
+  EXPECT_EQ(json::parse(cfg.out)["max_points"], 300);
+  EXPECT_EQ(run_tool("binocle-track", {}).exit_code, 2);
+  EXPECT_EQ(run_tool("binocle-track", {"--video", "/nonexistent.avi"}).exit_code, 3);
+  EXPECT_EQ(run_tool("binocle-track", {"--dump-config", "--fb-max", "-1"}).exit_code, 2);
+}
