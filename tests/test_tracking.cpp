@@ -14,6 +14,7 @@
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/tracking.hpp"
+#include "schema.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -401,8 +402,13 @@ TEST(RealVideo, VtestTracksPersistOverTheWholeFile) {
     cv::Point2f a, b;
   };
   std::map<int, Life> life;
+  const json schema = binocle::testing::load_schema("tracks");
   while (std::getline(in, line)) {
     const json j = json::parse(line);
+    if (frames % 100 == 0) {
+      const auto problems = binocle::testing::schema_problems(schema, j);
+      ASSERT_TRUE(problems.empty()) << problems.front();
+    }
     ASSERT_EQ(j["format"], "binocle.tracks/1");
     ASSERT_EQ(j["index"], frames);
     const json& t = j["targets"].at(0);
@@ -495,7 +501,10 @@ TEST(TrackCli, StereoDatasetEndToEnd) {
   EXPECT_TRUE(r.out.empty());
   const auto lines = read_lines(slurp(tmp / "t.jsonl"));
   ASSERT_EQ(lines.size(), 24u);
+  const json schema = binocle::testing::load_schema("tracks");
   for (const auto& j : lines) {
+    const auto problems = binocle::testing::schema_problems(schema, j);
+    EXPECT_TRUE(problems.empty()) << problems.front();
     EXPECT_EQ(j["format"], "binocle.tracks/1");
     EXPECT_EQ(j["meta"]["tool"], "binocle-track");
     EXPECT_FALSE(j["gap"].get<bool>());

@@ -292,10 +292,13 @@ void TargetTracker::stereo_depth(const FrameInput& frame) {
         cv::Mat score;
         cv::matchTemplate(strip, left(tpl), score, cv::TM_CCOEFF_NORMED);
         cv::Point best;
-        cv::minMaxLoc(score, nullptr, nullptr, nullptr, &best);
-        target_disparity_ = double(tpl.x - (x0 + best.x));
-        for (auto& f : features_)
-          if (f.disparity <= 0) f.disparity = float(target_disparity_);
+        double best_score = 0;
+        cv::minMaxLoc(score, nullptr, &best_score, nullptr, &best);
+        if (best_score >= 0.5) {  // else: no reliable guess; the pyramid has to find it
+          target_disparity_ = double(tpl.x - (x0 + best.x));
+          for (auto& f : features_)
+            if (f.disparity <= 0) f.disparity = float(target_disparity_);
+        }
       }
     }
     std::vector<cv::Mat> pyr_right;
