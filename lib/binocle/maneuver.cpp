@@ -96,9 +96,28 @@ ObstacleFrame parse_obstacle_frame(const json& rec, const std::string& where) {
     const Fields g{rec["profile"], where, "profile."};
     if (!rec["profile"].is_object()) f.fail("profile", "expected an object {bearing_deg, range_mm}");
     RangeProfile p;
-    auto b = g.numbers("bearing_deg", 0), r = g.numbers("range_mm", 0);
-    if (!b) g.fail("bearing_deg", "missing");
+    // range_mm entries may be null (no return in that bin, as binocle-measure writes them).
+    std::optional<std::vector<double>> r;
+    if (g.has("range_mm")) {
+      const json& a = rec["profile"]["range_mm"];
+      if (!a.is_array()) g.fail("range_mm", "expected an array of numbers");
+      r.emplace();
+      for (const auto& x : a) {
+        if (x.is_null()) r->push_back(std::numeric_limits<double>::infinity());
+        else if (x.is_number()) r->push_back(x.get<double>());
+        else g.fail("range_mm", "expected numbers or null only");
+      }
+    }
+    auto b = g.numbers("bearing_deg", 0);
     if (!r) g.fail("range_mm", "missing");
+    if (!b) {
+      // binocle-measure's compact form: bin centres from start_deg and bin_deg.
+      const auto start = g.number("start_deg"), bin = g.number("bin_deg");
+      if (!start || !bin) g.fail("bearing_deg", "missing (and no start_deg/bin_deg)");
+      if (!(*bin > 0)) g.fail("bin_deg", "must be > 0");
+      b.emplace();
+      for (size_t i = 0; i < r->size(); ++i) b->push_back(*start + (double(i) + 0.5) * *bin);
+    }
     if (b->size() != r->size())
       g.fail("range_mm", std::to_string(r->size()) + " values but bearing_deg has " + std::to_string(b->size()));
     p.bearing_deg = *b;
