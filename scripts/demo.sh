@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# The main job on bundled, generated data: install, build, render scenes with the simulator and run
+# every tool on them, chained as shell pipelines; ends with a short summary. Outputs in out/demo/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/setup.sh
+./scripts/build.sh build >/dev/null
+bin=$PWD/build/bin
+out=${BINOCLE_DEMO_OUT:-$PWD/out/demo}
+rm -rf "$out"
+mkdir -p "$out"
+log() { printf '\n== %s\n' "$*" >&2; }
+json() { python3 -c "import json,sys; r=[json.loads(l) for l in open(sys.argv[1]) if l.strip()]; $2" "$1"; }
+
+log "1. Calibration: render 20 chessboard views, calibrate, report"
+"$bin/binocle-synth" data/scenes/chessboard_stereo.yaml -o "$out/chessboard" >/dev/null
+"$bin/binocle-calibrate" stereo --left "$out/chessboard/left" --right "$out/chessboard/right" \
+  --pattern chessboard --cols 9 --rows 6 --square 25 -o "$out/calibrated_rig.yaml" \
+  --report "$out/calibration_report.json" --coverage "$out/coverage.png" 2>"$out/calibrate.log"
+
+log "2. Passive stereo: boxes scene -> rectify -> disparity -> measure -> avoid decide"
+"$bin/binocle-synth" data/scenes/boxes.yaml -o "$out/boxes" --frames 1 >/dev/null
+"$bin/binocle-rectify" --rig "$out/boxes/rig.yaml" "$out/boxes" -o "$out/boxes_rect" \
+  | "$bin/binocle-disparity" - -o "$out/boxes_disp" --max-disp 256 --color "$out/boxes_disp" \
+  | "$bin/binocle-measure" - --overlay "$out/boxes_overlay" --grid "$out/boxes_grid" \
+  | tee "$out/boxes_obstacles.jsonl" \
+  | "$bin/binocle-avoid" decide - > "$out/boxes_decisions.jsonl"
+
+log "3. Active dual-line stereo: corridor with a door, lasers -> stripes -> jambs and step"
+"$bin/binocle-synth" data/scenes/corridor_door.yaml -o "$out/corridor" --frames 2 >/dev/null
+"$bin/binocle-stripes" "$out/corridor" --ply "$out/corridor_stripes" --overlay "$out/corridor_stripes" \
+  > "$out/corridor_stripes.jsonl"
+"$bin/binocle-measure" - --rig "$out/corridor/rig.yaml" < "$out/corridor_stripes.jsonl" > "$out/corridor_door.jsonl"
+
+log "4. Depth model: seed 002's Table 3 pairs, cubic vs inverse model"
+"$bin/binocle-fitdepth" data/seed002_table3.csv -o "$out/depth_model.yaml" --plot "$out/depth_fit.png" \
+  > "$out/depth_fit.json"
+
+log "5. Corridor heading from the vanishing point"
+"$bin/binocle-heading" "$out/corridor" --overlay "$out/heading" > "$out/heading.jsonl"
+
+log "6. Moving target: KLT tracks fused with stereo depth"
+"$bin/binocle-synth" data/scenes/moving_target.yaml -o "$out/moving" --frames 20 >/dev/null
+"$bin/binocle-track" "$out/moving" -o "$out/tracks.jsonl" >/dev/null
+
+log "Summary (outputs in $out)"
+json "$out/calibration_report.json" "
+import math
+r=r[0] if isinstance(r,list) else r
+print(f\"calibration: {r.get('views_used', '?')} views, RMS {r.get('rms_px', float('nan')):.3f} px\")" 2>/dev/null \
+  || python3 -c "import json;r=json.load(open('$out/calibration_report.json'));print('calibration:', {k:r[k] for k in list(r)[:6] if not isinstance(r[k],(list,dict))})"
+json "$out/boxes_obstacles.jsonl" "
+o=r[0]['obstacles']; print(f'boxes: {len(o)} obstacles, nearest', ', '.join(f\"{x['distance_mm']:.0f} mm\" for x in sorted(o,key=lambda x:x['distance_mm'])[:4]))"
+json "$out/boxes_decisions.jsonl" "print('maneuver:', r[0]['action'], f\"{r[0]['turn_percent']:.0f} %\", '-', r[0]['reason'])"
+json "$out/corridor_stripes.jsonl" "print('laser stripes:', ', '.join(f\"frame {x['frame']}: {len(x.get('points3d',[]))} 3D points\" for x in r))"
+json "$out/corridor_door.jsonl" "
+for x in r:
+  d=x.get('door'); s=x.get('step')
+  print(f\"frame {x.get('frame')}: door\", d if d else 'not seen', '| step', s if s else 'not seen')"
+json "$out/depth_fit.json" "
+j=r[0]
+for m in j.get('models',[]): print(f\"depth model {m.get('name')}: R2 {m.get('r2',float('nan')):.4f}, MAE {m.get('mae_mm',float('nan')):.1f} mm, LOO MAE {m.get('cv_mae_mm',float('nan')):.1f} mm\")"
+json "$out/heading.jsonl" "print('heading:', ', '.join(f\"{x['frame']}: {x['heading']['heading_deg']:.2f} deg (conf {x['heading']['confidence']:.2f})\" for x in r))"
+json "$out/tracks.jsonl" "
+t=[x for x in r if x.get('targets')]
+print(f'tracking: {len(r)} frames, {len(t)} with a target' + (f\", last at {t[-1]['targets'][0]['position_mm']} mm\" if t else ''))"
