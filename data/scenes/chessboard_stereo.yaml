@@ -7,6 +7,8 @@ name: chessboard_stereo
 frames: 20
 fps: 1
 seed: 11
+# 4 x 4 samples per pixel: OpenCV's corners then match the truth to < 0.1 px RMS in every frame.
+render: { supersample: 4 }
 rig:
   image_width: 640
   image_height: 480

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numeric>
 #include <array>
 #include <random>
 
@@ -324,6 +325,39 @@ cv::Matx33d rodrigues(const cv::Vec3d& r) {
   return R;
 }
 
+// Sub-sample pattern of a pixel: a rank-1 lattice of N = S*S points {((i+.5)/N, frac(i*k/N))},
+// with k chosen to maximise the shortest dual-lattice vector. Unlike a regular S x S grid it has N
+// distinct x and N distinct y positions (edges get N+1 coverage levels, not S+1), and unlike
+// random or N-rooks patterns it tiles the image plane as a true lattice, so the centroids of small
+// features stay unbiased. For odd S the middle sample (sy = sx = S/2) is the pixel centre.
+struct SamplePattern {
+  std::vector<cv::Vec2d> offset;  // index sy*S + sx -> (dx, dy) from the pixel centre, px
+  explicit SamplePattern(int S) {
+    const int N = S * S;
+    int best_k = 1;
+    double best = -1;
+    for (int k = 1; k < std::max(2, N); ++k) {
+      if (std::gcd(k, N) != 1) continue;
+      double shortest = 1e9;
+      for (int n = -N; n <= N; ++n)
+        for (int m = -N; m <= N; ++m)
+          if ((m != 0 || n != 0) && ((m + k * n) % N + N) % N == 0) shortest = std::min(shortest, std::hypot(m, n));
+      if (shortest > best + 1e-9) {
+        best = shortest;
+        best_k = k;
+      }
+    }
+    const int ic = (N - 1) / 2;
+    for (int i = 0; i < N; ++i) {
+      const double x = (i + 0.5) / N - 0.5;
+      double y = double((i - ic) * best_k) / N + 0.5;
+      y = (N % 2 == 1) ? y - std::floor(y) - 0.5 : (i + 0.5) / N - 0.5;
+      if (N % 2 == 0) y = std::fmod(double(i * best_k) / N + 0.5 / N, 1.0) - 0.5;
+      offset.emplace_back(x, y);
+    }
+  }
+};
+
 std::string frame_name(int i) {
   char buf[16];
   std::snprintf(buf, sizeof buf, "%06d", i);
@@ -340,6 +374,7 @@ struct Simulator::Impl {
   std::vector<CamModel> cams;                  // 0 left, 1 right
   std::vector<std::vector<cv::Vec2f>> rays;    // per camera, (H*S) x (W*S) normalized coordinates
   int S = 3;
+  std::vector<cv::Vec2d> pattern;              // sub-sample offsets, index sy*S + sx
   // right camera in the left frame
   cv::Matx33d R_lr = cv::Matx33d::eye();       // left_from_right rotation (R^T)
   cv::Vec3d C_r{0, 0, 0};                      // right centre in the left frame
@@ -402,6 +437,7 @@ Simulator::Simulator(std::unique_ptr<Scene> scene, uint64_t seed)
   Impl& im = *impl_;
   im.scene = scene_.get();
   im.S = scene_->supersample;
+  im.pattern = SamplePattern(im.S).offset;
   const Rig& rig = scene_->rig;
   im.cams.emplace_back(rig.left);
   if (rig.is_stereo()) {
@@ -417,9 +453,9 @@ Simulator::Simulator(std::unique_ptr<Scene> scene, uint64_t seed)
     const CamModel& cam = im.cams[c];
     cv::parallel_for_(cv::Range(0, H), [&](const cv::Range& r) {
       for (int y = r.start; y < r.end; ++y) {
-        const double v = (y + 0.5) / S - 0.5;
         for (int x = 0; x < W; ++x) {
-          const double u = (x + 0.5) / S - 0.5;
+          const cv::Vec2d o = im.pattern[size_t((y % S) * S + x % S)];
+          const double u = x / S + o[0], v = y / S + o[1];
           double nx, ny;
           if (cam.undistort(u, v, nx, ny)) table[size_t(y) * W + x] = cv::Vec2f(float(nx), float(ny));
         }
@@ -448,6 +484,24 @@ std::vector<cv::Point2d> Simulator::project(int camera, const std::vector<cv::Po
     out.emplace_back(u, v);
   }
   return out;
+}
+
+double Simulator::ray_table_error_px() const {
+  const Impl& im = *impl_;
+  const int S = im.S, W = scene_->rig.image_size.width * S, H = scene_->rig.image_size.height * S;
+  double worst = 0;
+  for (size_t c = 0; c < im.cams.size(); ++c)
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const cv::Vec2f n = im.rays[c][size_t(y) * W + x];
+        if (std::isnan(n[0])) continue;
+        double u, v;
+        im.cams[c].project({n[0], n[1], 1.0}, u, v);
+        const cv::Vec2d o = im.pattern[size_t((y % S) * S + x % S)];
+        const double u0 = x / S + o[0], v0 = y / S + o[1];
+        worst = std::max(worst, std::hypot(u - u0, v - v0));
+      }
+  return worst;
 }
 
 FrameState Simulator::default_state(int index) const {

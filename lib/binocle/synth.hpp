@@ -90,6 +90,9 @@ class Simulator {
   // Projects left-camera-frame points (mm) into the raw image of a camera with the simulator's
   // own distortion model (the one it renders with); camera 0 = left, 1 = right.
   std::vector<cv::Point2d> project(int camera, const std::vector<cv::Point3d>& points_left) const;
+  // Largest reprojection error (px) of the precomputed per-sample ray tables: every stored ray is
+  // projected back and compared with its sample position (a self-check; should be < 1e-4 px).
+  double ray_table_error_px() const;
 
  private:
   struct Impl;

@@ -1,0 +1,559 @@
+// The simulator against analytic truth and OpenCV: projection of known points, plane depth and
+// disparity, laser stripe centre lines, chessboard corners and stereo calibration, bad scenes,
+// determinism and the CLI's dataset layout.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "binocle/dataset.hpp"
+#include "binocle/error.hpp"
+#include "binocle/rig.hpp"
+#include "binocle/synth.hpp"
+#include "binocle/synth_scene.hpp"
+#include "testing.hpp"
+
+using namespace binocle;
+using binocle::testing::TempDir;
+using binocle::testing::run_tool;
+using synth::Simulator;
+
+namespace {
+
+fs::path scene_path(const std::string& name) { return binocle::testing::source_dir() / "data" / "scenes" / (name + ".yaml"); }
+
+void write_file(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
+
+// A small stereo rig with real distortion, shared by the hand-made test scenes.
+const char* kRig = R"(
+rig:
+  image_width: 320
+  image_height: 240
+  left: { fx: 350.0, fy: 351.0, cx: 161.0, cy: 119.0, dist: [ -0.2, 0.05, 0.001, -0.0005, 0.0 ] }
+  right: { fx: 352.0, fy: 352.5, cx: 158.5, cy: 121.0, dist: [ -0.18, 0.04, -0.0008, 0.0006, 0.0 ] }
+  baseline_mm: 120.0
+  right_rotation_deg: [ 0.5, -1.0, 0.3 ]
+  sensor: { noise_sigma: 0.0, shot_gain: 0.0, ambient: 1.0, headlight: 0.0 }
+)";
+
+}  // namespace
+
+TEST(Synth, RayTablesReprojectToTheirSamples) {
+  TempDir tmp;
+  write_file(tmp / "s.yaml", std::string("%YAML:1.0\n---\n") + kRig +
+                                 "materials:\n  - { name: m, type: plain }\nobjects:\n"
+                                 "  - { kind: quad, name: q, material: m, frame: camera, center_mm: [ 0.0, 0.0, 1000.0 ], "
+                                 "size_mm: [ 100.0, 100.0 ] }\n");
+  const Simulator sim = Simulator::from_file(tmp / "s.yaml");
+  EXPECT_LT(sim.ray_table_error_px(), 1e-4);
+}
+
+// Small bright Gaussian dots at known 3D points: their rendered intensity centroids must match the
+// projection of the points through the rig (OpenCV's model) to < 0.05 px, in both cameras.
+TEST(Synth, ProjectionOfKnownPointsMatchesRenderedDots) {
+  cv::setNumThreads(2);
+  TempDir tmp;
+  std::ostringstream scene;
+  scene << "%YAML:1.0\n---\n" << kRig << "render: { supersample: 3 }\nmaterials:\n"
+        << "  - { name: dot, type: dot, albedo: 0.1, contrast: 0.8, sigma_mm: 2.0 }\n"
+        << "  - { name: back, type: plain, albedo: 0.1 }\nobjects:\n"
+        << "  - { kind: quad, name: back, material: back, frame: camera, center_mm: [ 0.0, 0.0, 3000.0 ], size_mm: [ 8000.0, 8000.0 ] }\n";
+  std::vector<cv::Point3d> points;
+  int k = 0;
+  for (double x : {-220.0, 0.0, 200.0})
+    for (double y : {-150.0, 10.0, 140.0}) {
+      const cv::Point3d p(x, y, 800 + 40 * k);
+      points.push_back(p);
+      scene << "  - { kind: quad, name: dot" << k++ << ", material: dot, frame: camera, center_mm: [ " << p.x << ", "
+            << p.y << ", " << p.z << " ], size_mm: [ 80.0, 80.0 ] }\n";
+    }
+  write_file(tmp / "dots.yaml", scene.str());
+  const Simulator sim = Simulator::from_file(tmp / "dots.yaml");
+  const synth::RenderedFrame f = sim.render(sim.default_state(0));
+  const Rig& rig = sim.rig();
+  std::vector<cv::Point3d> points_right;
+  for (const auto& p : points) {
+    const cv::Vec3d q = rig.R * cv::Vec3d(p.x, p.y, p.z) + rig.T;
+    points_right.emplace_back(q[0], q[1], q[2]);
+  }
+  const auto proj_left = project_points(rig.left, rig.model, points);
+  const auto proj_right = project_points(*rig.right, rig.model, points_right);
+  double worst = 0;
+  for (int cam = 0; cam < 2; ++cam) {
+    cv::Mat gray;
+    cv::cvtColor(cam == 0 ? f.left : f.right, gray, cv::COLOR_BGR2GRAY);
+    gray.convertTo(gray, CV_64F);
+    const auto& proj = cam == 0 ? proj_left : proj_right;
+    for (size_t i = 0; i < proj.size(); ++i) {
+      // A small dot (sigma ~0.9 px): the centroid of a larger one is biased by the distortion's
+      // curvature across it, which is the measurement's error, not the renderer's.
+      const int u0 = int(std::lround(proj[i].x)), v0 = int(std::lround(proj[i].y)), r = 6;
+      ASSERT_TRUE(u0 - r >= 0 && v0 - r >= 0 && u0 + r < gray.cols && v0 + r < gray.rows);
+      std::vector<double> border;
+      for (int k = -r; k <= r; ++k)
+        for (const cv::Point e : {cv::Point(u0 + k, v0 - r), cv::Point(u0 + k, v0 + r), cv::Point(u0 - r, v0 + k),
+                                  cv::Point(u0 + r, v0 + k)})
+          border.push_back(gray.at<double>(e));
+      std::nth_element(border.begin(), border.begin() + long(border.size() / 2), border.end());
+      const double bg = border[border.size() / 2];  // the rendered (rounded) background level
+      double sw = 0, su = 0, sv = 0;
+      for (int v = v0 - r; v <= v0 + r; ++v)
+        for (int u = u0 - r; u <= u0 + r; ++u) {
+          const double w = gray.at<double>(v, u) - bg;
+          sw += w;
+          su += w * u;
+          sv += w * v;
+        }
+      ASSERT_GT(sw, 200.0) << "dot " << i << " not rendered in camera " << cam;
+      const double err = std::hypot(su / sw - proj[i].x, sv / sw - proj[i].y);
+      EXPECT_LT(err, 0.05) << "camera " << cam << " dot " << i;
+      worst = std::max(worst, err);
+    }
+  }
+  std::cout << "[ measured ] dot centroid vs projection: worst " << worst << " px\n";
+}
+
+// A fronto-parallel plane and a tilted floor: truth depth equals the analytic depth of each pixel's
+// ray, and the rectified disparity equals f*B/Z of the rectified ray.
+TEST(Synth, PlaneDepthAndDisparityAreAnalytic) {
+  cv::setNumThreads(2);
+  TempDir tmp;
+  write_file(tmp / "plane.yaml", std::string("%YAML:1.0\n---\n") + kRig +
+                                     "render: { supersample: 1 }\nrig_pose: { position_mm: [ 0.0, 400.0, 0.0 ], pitch_deg: 20.0 }\n"
+                                     "materials:\n  - { name: m, type: texture }\nobjects:\n"
+                                     "  - { kind: floor, name: floor, material: m }\n"
+                                     "  - { kind: quad, name: wall, material: m, frame: camera, center_mm: [ 0.0, -1000.0, 1500.0 ], "
+                                     "size_mm: [ 6000.0, 2000.0 ] }\n");
+  const Simulator sim = Simulator::from_file(tmp / "plane.yaml");
+  const synth::RenderedFrame f = sim.render(sim.default_state(0));
+  const Rig& rig = sim.rig();
+  // Floor plane in the camera frame: camera 400 mm up, pitched 20 deg down.
+  const double p = 20 * CV_PI / 180;
+  const cv::Vec3d n_floor(0, std::cos(p), std::sin(p));  // the world's down direction in the camera frame
+  const double d_floor = 400;
+  std::vector<cv::Point2d> px;
+  for (int v = 0; v < f.depth_left.rows; v += 3)
+    for (int u = 0; u < f.depth_left.cols; u += 3) px.emplace_back(u, v);
+  const auto rays = undistort_to_normalized(rig.left, rig.model, px);
+  double worst = 0;
+  int n_wall = 0, n_floor_px = 0;
+  for (size_t i = 0; i < px.size(); ++i) {
+    const cv::Vec3d d(rays[i].x, rays[i].y, 1);
+    double z = 1500;  // the wall, where its quad is hit
+    const double y_wall = d[1] * 1500;
+    const bool on_wall = y_wall > -2000 && y_wall < 0 && std::abs(d[0] * 1500) < 3000;
+    const double t_floor = n_floor.dot(d) > 0 ? d_floor / n_floor.dot(d) : INFINITY;
+    if (!on_wall || t_floor < 1500) z = t_floor;
+    const float got = f.depth_left.at<float>(int(px[i].y), int(px[i].x));
+    if (!std::isfinite(z)) {
+      EXPECT_FALSE(std::isfinite(got));
+      continue;
+    }
+    (z == 1500 ? n_wall : n_floor_px)++;
+    const double err = std::abs(got - z) / z;
+    // Pixels whose ray grazes the wall/floor crease can legitimately pick either surface.
+    if (std::abs(t_floor - 1500) < 5) continue;
+    EXPECT_LT(err, 2e-6) << "pixel " << px[i] << " depth " << got << " vs " << z;
+    worst = std::max(worst, err);
+  }
+  EXPECT_GT(n_wall, 100);
+  EXPECT_GT(n_floor_px, 100);
+  std::cout << "[ measured ] depth vs analytic: worst relative error " << worst << "\n";
+
+  // Disparity on the rectified grid: Z_rect of each rectified ray on the wall, d = -P2(0,3) / Z_rect.
+  const cv::Matx33d R1(rig.R1);
+  const cv::Matx34d P1(rig.P1), P2(rig.P2);
+  double worst_d = 0;
+  for (int y = 0; y < f.disparity_rect.rows; y += 4)
+    for (int x = 0; x < f.disparity_rect.cols; x += 4) {
+      const cv::Vec3d r_rect((x - P1(0, 2)) / P1(0, 0), (y - P1(1, 2)) / P1(1, 1), 1);
+      const cv::Vec3d r_left = R1.t() * r_rect;
+      const double t = 1500 / r_left[2];
+      const cv::Vec3d X = t * r_left;
+      if (!(X[1] > -1950 && X[1] < -50 && std::abs(X[0]) < 2900)) continue;
+      if (n_floor.dot(r_left) > 0 && d_floor / n_floor.dot(r_left) < t + 5) continue;
+      const double expect = -P2(0, 3) / (R1 * X)[2];
+      const double got = f.disparity_rect.at<float>(y, x);
+      EXPECT_NEAR(got, expect, 1e-3) << x << "," << y;
+      worst_d = std::max(worst_d, std::abs(got - expect));
+      EXPECT_NEAR(rig.depth_from_disparity(got), (R1 * X)[2], 0.05);
+    }
+  std::cout << "[ measured ] disparity vs analytic: worst " << worst_d << " px\n";
+}
+
+// Every truth stripe point lies on the rendered intensity peak (laser-on minus laser-off, noise
+// free) within 0.05 px, along its scan column (row), where the surface is locally planar.
+TEST(Synth, TruthStripePointsLieOnTheRenderedPeak) {
+  cv::setNumThreads(2);
+  synth::SimOptions opt;
+  opt.noise_free = true;
+  const Simulator sim = Simulator::from_file(scene_path("textureless"), opt);
+  ASSERT_TRUE(sim.has_lasers());
+  int checked = 0, skipped = 0;
+  double worst = 0;
+  for (int laser = 0; laser < 2; ++laser) {
+    synth::FrameState st = sim.default_state(0);
+    st.lasers[size_t(1 - laser)].on = false;  // one laser at a time: no crossing in the profile
+    const synth::RenderedFrame f = sim.render(st);
+    for (const auto& stripe : f.truth["stripes"]) {
+      const bool left = stripe["camera"] == "left";
+      ASSERT_EQ(stripe["laser"].get<int>(), laser);
+      cv::Mat on, off, diff;
+      (left ? f.left : f.right).convertTo(on, CV_64FC3);
+      (left ? f.left_off : f.right_off).convertTo(off, CV_64FC3);
+      diff = on - off;
+      std::vector<cv::Mat> ch;
+      cv::split(diff, ch);
+      const cv::Mat& red = ch[2];
+      const bool columns = stripe["scan"] == "columns";
+      ASSERT_GT(stripe["points"].size(), 100u);
+      for (const auto& p : stripe["points"]) {
+        const double u = p[0], v = p[1];
+        const double q = columns ? v : u;     // the coordinate along the scan line
+        const int line = int(std::lround(columns ? u : v));
+        // The window grows from +-3 px until the profile's tails are < 3 % of the peak (a stripe on
+        // the floor, seen at a grazing angle, is several pixels wide); narrower adds rounding noise.
+        const int c = int(std::lround(q)), len = columns ? red.rows : red.cols;
+        auto at = [&](int k) {
+          k = std::clamp(k, 0, len - 1);
+          return columns ? red.at<double>(k, line) : red.at<double>(line, k);
+        };
+        double peak = 0;
+        for (int k = c - 1; k <= c + 1; ++k) peak = std::max(peak, at(k));
+        int r = 3;
+        while (r < 12 && (at(c - r) > 0.03 * peak || at(c + r) > 0.03 * peak)) ++r;
+        if (c - r < 0 || c + r >= len) {
+          ++skipped;
+          continue;
+        }
+        double sw = 0, sq = 0;
+        for (int k = c - r; k <= c + r; ++k) {
+          sw += at(k);
+          sq += at(k) * k;
+        }
+        // locally planar surface along the scan line (not at the floor/wall crease)
+        if (left) {
+          auto z = [&](int k) {
+            return double(columns ? f.depth_left.at<float>(std::clamp(k, 0, len - 1), line)
+                                  : f.depth_left.at<float>(line, std::clamp(k, 0, len - 1)));
+          };
+          const double curv = std::abs(z(c - r) - 2 * z(c) + z(c + r));
+          if (!(curv < 1e-3 * z(c))) {
+            ++skipped;
+            continue;
+          }
+        } else if (std::abs(at(c - r)) > 0.02 * peak || std::abs(at(c + r)) > 0.02 * peak) {
+          ++skipped;
+          continue;
+        }
+        if (peak < 60) {  // grazing, dim stripe (on the far floor): 8-bit rounding limits its centroid
+          ++skipped;
+          continue;
+        }
+        const double err = std::abs(sq / sw - q);
+        EXPECT_LT(err, 0.05) << (left ? "left" : "right") << " laser " << laser << " at " << u << "," << v << " centroid "
+                             << sq / sw << " window +-" << r << " peak " << peak;
+        worst = std::max(worst, err);
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 1500);
+  EXPECT_LT(skipped, checked / 3);  // the crease, dim grazing floor stripes and the image border
+  std::cout << "[ measured ] stripe truth vs rendered peak: " << checked << " points, worst " << worst
+            << " px (" << skipped << " at the crease or the image border skipped)\n";
+}
+
+namespace {
+
+struct Detected {
+  std::vector<cv::Point2f> left, right;
+  std::vector<cv::Point2f> truth_left, truth_right;
+  bool ok = false;
+};
+
+std::vector<cv::Point2f> truth_points(const json& a) {
+  std::vector<cv::Point2f> out;
+  for (const auto& p : a) out.emplace_back(float(p[0].get<double>()), float(p[1].get<double>()));
+  return out;
+}
+
+// OpenCV may return the grid starting from either end; put it in the truth's order.
+void align(std::vector<cv::Point2f>& found, const std::vector<cv::Point2f>& truth) {
+  if (cv::norm(found.front() - truth.front()) > cv::norm(found.back() - truth.front()))
+    std::reverse(found.begin(), found.end());
+}
+
+Detected detect(const synth::RenderedFrame& f, cv::Size pattern) {
+  Detected d;
+  d.truth_left = truth_points(f.truth["chessboard"]["left"]);
+  d.truth_right = truth_points(f.truth["chessboard"]["right"]);
+  for (int cam = 0; cam < 2; ++cam) {
+    cv::Mat gray;
+    cv::cvtColor(cam == 0 ? f.left : f.right, gray, cv::COLOR_BGR2GRAY);
+    std::vector<cv::Point2f> c;
+    if (!cv::findChessboardCorners(gray, pattern, c, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE))
+      return d;
+    cv::cornerSubPix(gray, c, {5, 5}, {-1, -1},
+                     cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 100, 1e-4));
+    align(c, cam == 0 ? d.truth_left : d.truth_right);
+    (cam == 0 ? d.left : d.right) = c;
+  }
+  d.ok = true;
+  return d;
+}
+
+double rms(const std::vector<cv::Point2f>& a, const std::vector<cv::Point2f>& b) {
+  double s = 0;
+  for (size_t i = 0; i < a.size(); ++i) s += std::pow(cv::norm(a[i] - b[i]), 2);
+  return std::sqrt(s / double(a.size()));
+}
+
+}  // namespace
+
+// Corners found by OpenCV (findChessboardCorners + cornerSubPix) on rendered views of
+// chessboard_stereo (its own 4 x 4 supersampling, sensor noise on) match the truth to < 0.1 px RMS.
+TEST(Synth, ChessboardCornersMatchTruth) {
+  cv::setNumThreads(2);
+  const Simulator sim = Simulator::from_file(scene_path("chessboard_stereo"), 3);
+  double worst_rms = 0;
+  for (int i = 0; i < 6; ++i) {
+    const synth::RenderedFrame f = sim.render(sim.default_state(i));
+    ASSERT_TRUE(f.truth["chessboard"]["visible"].get<bool>());
+    const Detected d = detect(f, {9, 6});
+    ASSERT_TRUE(d.ok) << "frame " << i << ": board not found";
+    const double e = std::max(rms(d.left, d.truth_left), rms(d.right, d.truth_right));
+    EXPECT_LT(e, 0.1) << "frame " << i;
+    worst_rms = std::max(worst_rms, e);
+  }
+  std::cout << "[ measured ] corner RMS vs truth: worst of 6 frames " << worst_rms << " px\n";
+}
+
+// cv::stereoCalibrate on the whole rendered chessboard_stereo set (20 poses; 3 x 3 samples to keep
+// the test short) recovers fx, fy of both cameras and the baseline within 0.2 %.
+TEST(Synth, StereoCalibrateOnRenderedSetRecoversTheRig) {
+  cv::setNumThreads(2);
+  synth::SimOptions opt;
+  opt.seed = 4;
+  opt.supersample = 3;
+  const Simulator sim = Simulator::from_file(scene_path("chessboard_stereo"), opt);
+  const Rig& rig = sim.rig();
+  const cv::Size pattern(9, 6);
+  std::vector<std::vector<cv::Point3f>> object;
+  std::vector<std::vector<cv::Point2f>> img_l, img_r;
+  std::vector<cv::Point3f> board;
+  for (int r = 0; r < pattern.height; ++r)
+    for (int c = 0; c < pattern.width; ++c) board.emplace_back(float(c * 25.0), float(r * 25.0), 0.f);
+  for (int i = 0; i < sim.frame_count(); ++i) {
+    const synth::RenderedFrame f = sim.render(sim.default_state(i));
+    const Detected d = detect(f, pattern);
+    EXPECT_TRUE(d.ok) << "frame " << i << ": board not found";
+    if (!d.ok) continue;
+    object.push_back(board);
+    img_l.push_back(d.left);
+    img_r.push_back(d.right);
+  }
+  ASSERT_GE(object.size(), 18u);
+  cv::Mat K1, D1, K2, D2, R, T, E, F;
+  std::vector<cv::Mat> rv, tv;
+  const int flags = cv::CALIB_FIX_K3;
+  cv::calibrateCamera(object, img_l, rig.image_size, K1, D1, rv, tv, flags);
+  cv::calibrateCamera(object, img_r, rig.image_size, K2, D2, rv, tv, flags);
+  const double rms_stereo = cv::stereoCalibrate(
+      object, img_l, img_r, K1, D1, K2, D2, rig.image_size, R, T, E, F, flags | cv::CALIB_USE_INTRINSIC_GUESS,
+      cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 200, 1e-10));
+  auto rel = [](double got, double want) { return std::abs(got - want) / want; };
+  const double e_fx1 = rel(K1.at<double>(0, 0), rig.left.fx()), e_fy1 = rel(K1.at<double>(1, 1), rig.left.fy());
+  const double e_fx2 = rel(K2.at<double>(0, 0), rig.right->fx()), e_fy2 = rel(K2.at<double>(1, 1), rig.right->fy());
+  const double e_b = rel(cv::norm(T), rig.baseline_mm());
+  EXPECT_LT(e_fx1, 0.002);
+  EXPECT_LT(e_fy1, 0.002);
+  EXPECT_LT(e_fx2, 0.002);
+  EXPECT_LT(e_fy2, 0.002);
+  EXPECT_LT(e_b, 0.002);
+  std::cout << "[ measured ] stereoCalibrate rms " << rms_stereo << " px; relative errors fx1 " << e_fx1 << " fy1 "
+            << e_fy1 << " fx2 " << e_fx2 << " fy2 " << e_fy2 << " baseline " << e_b << "\n";
+}
+
+TEST(Synth, SameSeedSameImagesDifferentSeedDifferentNoise) {
+  TempDir tmp;
+  write_file(tmp / "s.yaml", std::string("%YAML:1.0\n---\n") + kRig +
+                                 "render: { supersample: 1 }\nmaterials:\n  - { name: m, type: texture }\nobjects:\n"
+                                 "  - { kind: quad, name: q, material: m, frame: camera, center_mm: [ 0.0, 0.0, 1000.0 ], "
+                                 "size_mm: [ 3000.0, 3000.0 ] }\n");
+  // the test rig is noise free; add noise for this test
+  std::string text;
+  {
+    std::ifstream in(tmp / "s.yaml");
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  text.replace(text.find("noise_sigma: 0.0"), 16, "noise_sigma: 2.0");
+  write_file(tmp / "s.yaml", text);
+  cv::setNumThreads(2);
+  const synth::RenderedFrame a = Simulator::from_file(tmp / "s.yaml", 7).render({});
+  cv::setNumThreads(1);
+  const synth::RenderedFrame b = Simulator::from_file(tmp / "s.yaml", 7).render({});
+  cv::setNumThreads(2);
+  const synth::RenderedFrame c = Simulator::from_file(tmp / "s.yaml", 8).render({});
+  EXPECT_EQ(cv::norm(a.left, b.left, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.right, b.right, cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm(a.left, c.left, cv::NORM_L1), 0.5 * double(a.left.total()));
+  // the noise has the configured sigma: differences of two seeds have variance 2 sigma^2
+  cv::Mat d;
+  cv::subtract(a.left, c.left, d, cv::noArray(), CV_32F);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(d.reshape(1), mean, sd);
+  EXPECT_NEAR(sd[0], 2.0 * std::sqrt(2.0), 0.15);
+}
+
+TEST(Synth, BundledScenesParse) {
+  for (const char* name : {"corridor_door", "boxes", "hole", "textureless", "chessboard_stereo", "laser_board",
+                           "moving_target", "moving_target_diagonal", "mono_laser", "depth_sweep"}) {
+    SCOPED_TRACE(name);
+    const synth::Scene s = synth::parse_scene(scene_path(name));
+    EXPECT_GE(s.frames, 1);
+    EXPECT_FALSE(s.objects.empty());
+  }
+  const synth::Scene mono = synth::parse_scene(scene_path("mono_laser"));
+  EXPECT_FALSE(mono.rig.is_stereo());
+  ASSERT_EQ(mono.rig.laser_planes.rows, 4);
+  // the top laser meets the floor (86.5 mm below the camera) 130 mm ahead, as in seed 004
+  const cv::Mat pl = mono.rig.laser_planes.row(0);
+  const double z = (pl.at<double>(3) - pl.at<double>(1) * 86.5) / pl.at<double>(2);
+  EXPECT_NEAR(z, 130.0, 0.5);
+}
+
+TEST(Synth, TruthObjectsOfTheHoleAndTheDoor) {
+  const synth::Scene hole = synth::parse_scene(scene_path("hole"));
+  synth::SimOptions opt;
+  opt.supersample = 1;
+  const Simulator sim = Simulator::from_file(scene_path("hole"), opt);
+  const synth::RenderedFrame f = sim.render(sim.default_state(0));
+  const json* h = nullptr;
+  for (const auto& o : f.truth["objects"])
+    if (o["kind"] == "hole") h = &o;
+  ASSERT_NE(h, nullptr);
+  // camera 300 mm up, pitched 12 deg: the near edge (world Z 1500) has camera Z = 1500 cos + 300 sin
+  const double p = 12 * CV_PI / 180;
+  EXPECT_NEAR((*h)["near_edge_mm"].get<double>(), 1500 * std::cos(p) + 300 * std::sin(p), 1e-6);
+  EXPECT_EQ((*h)["extent_mm"][0].get<double>(), 800.0);
+  EXPECT_EQ((*h)["extent_mm"][1].get<double>(), 600.0);
+  // truth depth inside the hole is deeper than the floor would be
+  const cv::Vec3d n(0, std::cos(p), std::sin(p));
+  std::vector<cv::Point2d> px{{319.5 + 700 * 0.02, 0}};
+  (void)hole;
+  bool deeper = false;
+  for (int v = 0; v < f.depth_left.rows; ++v) {
+    const auto r = undistort_to_normalized(sim.rig().left, sim.rig().model, {{300.0, double(v)}});
+    const cv::Vec3d d(r[0].x, r[0].y, 1);
+    if (n.dot(d) <= 0) continue;
+    if (f.depth_left.at<float>(v, 300) > 300 / n.dot(d) + 50) deeper = true;
+  }
+  EXPECT_TRUE(deeper);
+}
+
+TEST(SynthCli, WritesTheDocumentedLayout) {
+  TempDir tmp;
+  const auto out = tmp / "ds";
+  const auto r = run_tool("binocle-synth", {scene_path("textureless").string(), "-o", out.string(), "--frames", "2",
+                                            "--supersample", "1", "--seed", "3"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::istringstream lines(r.out);
+  std::string line;
+  int n = 0;
+  while (std::getline(lines, line)) {
+    const json j = json::parse(line);
+    for (const char* k : {"frame", "left", "right", "left_off", "right_off", "rig", "truth"}) EXPECT_TRUE(j.contains(k)) << k;
+    EXPECT_TRUE(fs::exists(j["left"].get<std::string>()));
+    EXPECT_TRUE(fs::exists(j["truth"].get<std::string>()));
+    ++n;
+  }
+  EXPECT_EQ(n, 2);
+  for (const char* f : {"rig.yaml", "frames.jsonl", "left/000000.png", "right/000001.png", "left_off/000000.png",
+                        "right_off/000001.png", "truth/000000.json", "truth/000000_depth.pfm", "truth/000000_disp.pfm",
+                        "truth/000000_visible.png", "truth/000000_material.png", "truth/000001.json"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  const Rig rig = load_rig(out / "rig.yaml");
+  EXPECT_TRUE(rig.is_stereo());
+  EXPECT_TRUE(rig.has_rectification());
+  EXPECT_EQ(rig.laser_planes.rows, 2);
+  EXPECT_NEAR(rig.baseline_mm(), 120.0, 1e-9);
+  ASSERT_TRUE(rig.mount_height_mm.has_value());
+  const json truth = read_json(out / "truth" / "000001.json");
+  EXPECT_EQ(truth["format"], "binocle.truth/1");
+  EXPECT_EQ(truth["frame"], "000001");
+  EXPECT_TRUE(truth.contains("meta"));
+  EXPECT_EQ(truth["stripes"].size(), 4u);  // 2 lasers x 2 cameras
+  JsonLinesReader frames((out / "frames.jsonl").string());
+  const auto rec = frames.next();
+  ASSERT_TRUE(rec.has_value());
+  EXPECT_EQ((*rec)["lasers"].size(), 2u);
+  EXPECT_EQ((*rec)["rig_pose_world"].size(), 4u);
+  const Dataset ds = open_dataset(out);
+  EXPECT_EQ(ds.frames.size(), 2u);
+  EXPECT_TRUE(ds.stereo);
+  const cv::Mat disp = read_pfm(out / "truth" / "000000_disp.pfm");
+  EXPECT_EQ(disp.size(), rig.image_size);
+}
+
+TEST(SynthCli, BadScenesExit3NamingFileAndKeyAndWriteNothing) {
+  TempDir tmp;
+  std::string good;
+  {
+    std::ifstream in(scene_path("textureless"));
+    good.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  auto replaced = [&](const std::string& from, const std::string& to) {
+    std::string s = good;
+    const auto pos = s.find(from);
+    EXPECT_NE(pos, std::string::npos) << from;
+    return s.replace(pos, from.size(), to);
+  };
+  struct Case {
+    std::string name, text, key;
+  };
+  const std::vector<Case> cases = {
+      {"garbage", "%YAML:1.0\n---\nrig: [ 1, 2\n  ]]] {{\n", "YAML"},
+      {"missing_fx", replaced("fx: 700.0, ", ""), "rig.left.fx"},
+      {"typo", replaced("baseline_mm", "baselin_mm"), "rig.baselin_mm"},
+      {"wrong_type", replaced("height_mm: 2500.0", "height_mm: tall"), "objects[1].height_mm"},
+      {"bad_material", replaced("material: blank_wall", "material: nothing"), "objects[1].material"},
+      {"bad_color", replaced("color: red", "color: blue"), "lasers[0].color"},
+      {"short_vector", replaced("origin_mm: [ 60.0, -30.0, 0.0 ]", "origin_mm: [ 60.0, -30.0 ]"), "lasers[0].origin_mm"},
+      {"no_rig", "%YAML:1.0\n---\nmaterials: []\nobjects: []\n", "rig"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    const auto file = tmp / (c.name + ".yaml");
+    write_file(file, c.text);
+    const auto out = tmp / ("out_" + c.name);
+    const auto r = run_tool("binocle-synth", {file.string(), "-o", out.string()});
+    EXPECT_EQ(r.exit_code, 3) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find("binocle-synth: error: "), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(file.string()), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(c.key), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << "output written for a bad scene";
+    EXPECT_TRUE(r.out.empty());
+  }
+  const auto r = run_tool("binocle-synth", {(tmp / "missing.yaml").string(), "-o", (tmp / "o").string()});
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("missing.yaml"), std::string::npos);
+  EXPECT_EQ(run_tool("binocle-synth", {"--frames", "x"}).exit_code, 2);
+  EXPECT_EQ(run_tool("binocle-synth", {scene_path("boxes").string()}).exit_code, 2);  // no -o
+}
+
+TEST(SynthCli, DumpConfigAndHelp) {
+  const auto r = run_tool("binocle-synth", {scene_path("boxes").string(), "-o", "x", "--seed", "5", "--dump-config"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_EQ(j["seed"], 5);
+  const auto h = run_tool("binocle-synth", {"--help"});
+  EXPECT_EQ(h.exit_code, 0);
+  EXPECT_NE(h.out.find("binocle-synth data/scenes/"), std::string::npos);
+}
