@@ -442,3 +442,141 @@ TEST_F(CalibrateBadInput, UsageErrorForBadPattern) {
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_FALSE(fs::exists(tmp / "rig.yaml"));
 }
+
+// --- Laser planes: a rendered board (exact homography, pinhole) with a Gaussian laser stripe ---
+
+namespace {
+
+struct LaserScene {
+  Rig rig;
+  cv::Vec4d plane;  // truth, n.X = d
+  std::vector<cv::Mat> images;
+};
+
+LaserScene laser_scene(size_t max_poses = 5) {
+  LaserScene sc;
+  sc.rig.image_size = {640, 480};
+  sc.rig.left.K = cv::Matx33d(600, 0, 320, 0, 600, 240, 0, 0, 1);
+  // A laser 100 mm left of the camera, its fan tilted towards the optical axis.
+  cv::Vec3d n(1, 0.05, -0.35);
+  n *= 1.0 / cv::norm(n);
+  double d = n.dot(cv::Vec3d(-100, 0, 0));
+  if (d < 0) {
+    n = -n;
+    d = -d;
+  }
+  sc.plane = {n[0], n[1], n[2], d};
+  const double s = 4.0, x0 = -40, y0 = -40;  // texture: 4 px per mm, board frame origin offset
+  const cv::Size tex_size(int((225 + 15 - x0) * s), int((150 + 15 - y0) * s));
+  const std::vector<std::pair<cv::Vec3d, double>> poses = {
+      {{0.30, 0.00, 0.00}, 430}, {{-0.30, 0.20, 0.00}, 470}, {{0.00, 0.40, 0.10}, 500},
+      {{0.20, -0.30, 0.00}, 540}, {{-0.20, -0.25, 0.05}, 560}};
+  for (const auto& [rvec, z] : poses) {
+    if (sc.images.size() >= max_poses) break;
+    cv::Matx33d Rb;
+    cv::Rodrigues(rvec, Rb);
+    const cv::Vec3d tb = cv::Vec3d(30, 0, z) - Rb * cv::Vec3d(100, 62.5, 0);
+    cv::Mat tex(tex_size, CV_8UC3);
+    for (int v = 0; v < tex.rows; ++v)
+      for (int u = 0; u < tex.cols; ++u) {
+        const double X = u / s + x0, Y = v / s + y0;
+        const bool on_squares = X >= -25 && X < 225 && Y >= -25 && Y < 150;
+        const int parity = (int(std::floor(X / 25)) + int(std::floor(Y / 25))) & 1;
+        const double grey = on_squares && parity == 0 ? 60 : 180;
+        const cv::Vec3d P = Rb * cv::Vec3d(X, Y, 0) + tb;
+        const double dist = n.dot(P) - d;
+        const double add = 70 * std::exp(-dist * dist / (2 * 0.6 * 0.6));
+        tex.at<cv::Vec3b>(v, u) = cv::Vec3b(cv::saturate_cast<uchar>(grey), cv::saturate_cast<uchar>(grey),
+                                            cv::saturate_cast<uchar>(grey + add));
+      }
+    cv::GaussianBlur(tex, tex, {0, 0}, 1.5);
+    const cv::Matx33d M(Rb(0, 0), Rb(0, 1), tb[0], Rb(1, 0), Rb(1, 1), tb[1], Rb(2, 0), Rb(2, 1), tb[2]);
+    const cv::Matx33d A(1 / s, 0, x0, 0, 1 / s, y0, 0, 0, 1);
+    cv::Mat img;
+    cv::warpPerspective(tex, img, cv::Mat(sc.rig.left.K * M * A), sc.rig.image_size, cv::INTER_LINEAR,
+                        cv::BORDER_CONSTANT, cv::Scalar(100, 100, 100));
+    sc.images.push_back(img);
+  }
+  return sc;
+}
+
+double normal_angle_deg(const cv::Vec4d& a, const cv::Vec4d& b) {
+  const cv::Vec3d na(a[0], a[1], a[2]), nb(b[0], b[1], b[2]);
+  return std::acos(std::min(1.0, std::abs(na.dot(nb)) / (cv::norm(na) * cv::norm(nb)))) * kDeg;
+}
+
+}  // namespace
+
+TEST(CalibrateLaser, RecoversRenderedPlaneWithinIssueTargets) {
+  const LaserScene sc = laser_scene();
+  TempDir tmp;
+  std::vector<fs::path> files;
+  for (size_t i = 0; i < sc.images.size(); ++i) {
+    char name[32];
+    std::snprintf(name, sizeof name, "laser%zu.png", i);
+    files.push_back(tmp / name);
+    cv::imwrite(files.back().string(), sc.images[i]);
+  }
+  calib::LaserOptions o;
+  o.board.square = 25;
+  const auto res = calib::calibrate_laser(files, sc.rig, o);
+  EXPECT_EQ(res.report["poses"], 5);
+  EXPECT_LT(normal_angle_deg(res.fit.plane, sc.plane), 0.1);  // issue #3: normal within 0.1 deg
+  EXPECT_NEAR(res.fit.plane[3], sc.plane[3], 0.2);             // offset within 0.2 mm
+  EXPECT_GT(res.fit.inliers, int(0.9 * res.fit.points));
+  std::cout << "laser plane: normal error " << normal_angle_deg(res.fit.plane, sc.plane) << " deg, offset error "
+            << res.fit.plane[3] - sc.plane[3] << " mm, rms " << res.fit.rms << " mm\n";
+}
+
+TEST(CalibrateLaser, RobustPlaneFitIgnoresOutliers) {
+  cv::RNG rng(9);
+  const cv::Vec3d n = cv::normalize(cv::Vec3d(0.2, -0.9, 0.3));
+  const double d = 250;
+  std::vector<cv::Point3d> pts;
+  for (int i = 0; i < 400; ++i) {
+    const cv::Vec3d u = cv::normalize(n.cross(cv::Vec3d(0, 0, 1))), v = n.cross(u);
+    const cv::Vec3d p = n * d + u * rng.uniform(-200.0, 200.0) + v * rng.uniform(-200.0, 200.0) + n * rng.gaussian(0.05);
+    pts.emplace_back(p);
+  }
+  for (int i = 0; i < 100; ++i) pts.emplace_back(rng.uniform(-300.0, 300.0), rng.uniform(-300.0, 300.0), rng.uniform(0.0, 600.0));
+  const auto f = calib::fit_plane_robust(pts, 0.5, 500, 1);
+  EXPECT_LT(normal_angle_deg(f.plane, {n[0], n[1], n[2], d}), 0.01);
+  EXPECT_NEAR(f.plane[3], d, 0.02);
+  EXPECT_GE(f.inliers, 400);
+  EXPECT_LT(f.inliers, 410);
+}
+
+TEST(CalibrateLaser, CliWritesPlaneIntoRigAndFailsWithoutLine) {
+  TempDir tmp;
+  const LaserScene sc = laser_scene(3);
+  fs::create_directories(tmp / "on");
+  fs::create_directories(tmp / "off");
+  for (size_t i = 0; i < sc.images.size(); ++i) {
+    char name[32];
+    std::snprintf(name, sizeof name, "p%zu.png", i);
+    cv::imwrite((tmp / "on" / name).string(), sc.images[i]);
+    cv::Mat grey;  // the same views without the laser colour
+    cv::cvtColor(sc.images[i], grey, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(grey, grey, cv::COLOR_GRAY2BGR);
+    cv::imwrite((tmp / "off" / name).string(), grey);
+  }
+  save_rig(tmp / "rig.yaml", sc.rig);
+  auto r = run_tool("binocle-calibrate", {"laser", "--rig", (tmp / "rig.yaml").string(), "--images",
+                                          (tmp / "on").string(), "--cols", "9", "--rows", "6", "--square", "25",
+                                          "-o", (tmp / "out.yaml").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json rep = json::parse(r.out);
+  EXPECT_EQ(rep["format"], "binocle.laser_calibration/1");
+  const Rig out = load_rig(tmp / "out.yaml");
+  ASSERT_EQ(out.laser_planes.rows, 1);
+  const cv::Vec4d pl(out.laser_planes.at<double>(0, 0), out.laser_planes.at<double>(0, 1),
+                     out.laser_planes.at<double>(0, 2), out.laser_planes.at<double>(0, 3));
+  EXPECT_LT(normal_angle_deg(pl, sc.plane), 0.1);
+  r = run_tool("binocle-calibrate", {"-q", "laser", "--rig", (tmp / "rig.yaml").string(), "--images",
+                                     (tmp / "off").string(), "--cols", "9", "--rows", "6", "--square", "25", "-o",
+                                     (tmp / "bad.yaml").string()});
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_EQ(r.exit_code, 4) << r.err;
+  EXPECT_NE(r.err.find("the laser line was found on 0 board poses"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(tmp / "bad.yaml"));
+}

@@ -141,4 +141,46 @@ Result run_mono(const std::vector<fs::path>& images, const CalibrateOptions& opt
 // by 1000 (mm -> m), as ROS expects metres.
 std::string ros_camera_info(const Rig& rig, bool right, const std::string& camera_name);
 
+// --- Laser planes (seed 004's mono scanner, stereo cross-checks) -------------------------------
+// Images of one laser line falling on the board at several poses: the board pose comes from its
+// corners (solvePnP with the calibrated left camera), the laser pixels (sub-pixel centre across
+// the line) are intersected with the board plane, and a plane is fitted to all poses' points
+// robustly (RANSAC, then least squares on the inliers).
+struct LaserOptions {
+  Board board;
+  double min_redness = 30;   // laser pixel: R - max(G, B) (8-bit) at least this
+  double inlier_tol = 0.5;   // RANSAC inlier distance to the plane (length unit, mm)
+  int ransac_iterations = 500;
+  uint64_t seed = 0;         // RANSAC sampling
+  int min_poses = 2;         // the line must be seen on at least this many board poses
+  bool validate(std::string* why) const;
+  json to_json() const;
+};
+
+struct LaserView {
+  std::string name;
+  bool board_found = false;
+  std::vector<cv::Point2d> pixels;  // laser centre pixels on the board
+  std::vector<cv::Point3d> points;  // the same on the board plane, left camera frame
+};
+
+// Extracts the laser points of one image (BGR); `rig` supplies the left camera.
+LaserView laser_view(const cv::Mat& image, const Rig& rig, const LaserOptions& o);
+
+struct PlaneFit {
+  cv::Vec4d plane{0, 0, 0, 0};  // [nx ny nz d], |n| = 1, n.X = d, d >= 0
+  int points = 0, inliers = 0;
+  double rms = 0;               // inlier RMS distance (length unit)
+};
+PlaneFit fit_plane_robust(const std::vector<cv::Point3d>& points, double inlier_tol, int iterations,
+                          uint64_t seed);
+
+struct LaserResult {
+  PlaneFit fit;
+  json report;  // "binocle.laser_calibration/1"
+};
+// Throws bad_input when no board is found anywhere, job_failed with fewer than min_poses views.
+LaserResult calibrate_laser(const std::vector<fs::path>& images, const Rig& rig, const LaserOptions& o,
+                            Progress* progress = nullptr);
+
 }  // namespace binocle::calib

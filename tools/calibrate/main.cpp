@@ -87,7 +87,8 @@ int main(int argc, char** argv) {
       "  D=/usr/share/doc/opencv-doc/examples/data\n"
       "  binocle-calibrate stereo --left \"$D/left??.jpg\" --right \"$D/right??.jpg\" \\\n"
       "      --cols 9 --rows 6 --square 1 --hold-out 03,08,13 -o rig.yaml --report report.json\n"
-      "  binocle-calibrate mono --images \"$D/left??.jpg\" --cols 9 --rows 6 --square 1 -o cam.yaml",
+      "  binocle-calibrate mono --images \"$D/left??.jpg\" --cols 9 --rows 6 --square 1 -o cam.yaml\n"
+      "  binocle-calibrate laser --rig rig.yaml --images laser/ --cols 9 --rows 6 --square 25 -o rig.yaml",
       "binocle-calibrate"};
   add_common_flags(app);
   app.require_subcommand(1);
@@ -103,7 +104,50 @@ int main(int argc, char** argv) {
   mono->add_option("--images", a.images, "Images: a directory or a glob")->required();
   add_board_flags(mono, a, o);
 
+  calib::LaserOptions lo;
+  std::string rig_in;
+  bool append = false;
+  CLI::App* laser = app.add_subcommand("laser", "Fit a laser plane from images of the laser line on the board");
+  laser->add_option("--rig", rig_in, "Calibrated rig YAML (the left camera is used)")->required();
+  laser->add_option("--images", a.images, "Images of the line on the board: a directory or a glob")->required();
+  laser->add_option("--cols", lo.board.cols, "Inner corners per row")->required();
+  laser->add_option("--rows", lo.board.rows, "Inner corners per column")->required();
+  laser->add_option("--square", lo.board.square, "Square side, mm (the rig's unit)")->required();
+  laser->add_option("--min-redness", lo.min_redness, "Laser pixel: R - max(G, B) at least this (8-bit)");
+  laser->add_option("--inlier-tol", lo.inlier_tol, "RANSAC inlier distance to the plane, mm");
+  laser->add_option("--seed", lo.seed, "RANSAC seed");
+  laser->add_flag("--append", append, "Add the plane to the rig's laser_planes instead of replacing them");
+  laser->add_option("-o,--output", a.output, "Output rig YAML (may be the input)")->required();
+  laser->add_option("--report", a.report, "Report JSON file ('-' = stdout, the default)");
+  laser->add_flag("--dump-config", a.dump_config, "Print the effective options as JSON and exit");
+
   return tool_main(app, argc, argv, [&] {
+    if (laser->parsed()) {
+      std::string why;
+      if (!lo.validate(&why)) throw Error(ExitCode::usage, "invalid option: " + why);
+      if (a.dump_config) {
+        std::cout << lo.to_json().dump(2) << "\n";
+        return 0;
+      }
+      Rig rig = load_rig(rig_in);
+      const auto images = list_images(a.images);
+      std::vector<std::string> inputs{rig_in};
+      for (const auto& p : images) inputs.push_back(p.string());
+      Progress progress("laser", images.size());
+      auto res = calib::calibrate_laser(images, rig, lo, &progress);
+      const cv::Vec4d& pl = res.fit.plane;
+      cv::Mat row = (cv::Mat_<double>(1, 4) << pl[0], pl[1], pl[2], pl[3]);
+      if (append && !rig.laser_planes.empty()) cv::vconcat(rig.laser_planes, row, rig.laser_planes);
+      else rig.laser_planes = row;
+      res.report["meta"] = meta_json(inputs);
+      res.report["rig"] = a.output;
+      spdlog::info("laser plane n = ({:.5f}, {:.5f}, {:.5f}), d = {:.3f}: {} of {} points within {} (RMS {:.3f}) "
+                   "over {} poses", pl[0], pl[1], pl[2], pl[3], res.fit.inliers, res.fit.points, lo.inlier_tol,
+                   res.fit.rms, res.report["poses"].get<int>());
+      save_rig(a.output, rig, provenance().to_line());
+      write_json(a.report, res.report);
+      return 0;
+    }
     o.board.pattern = calib::pattern_from_string(a.pattern);
     o.model = distortion_model_from_string(a.model);
     o.hold_out = split(a.hold_out);
