@@ -87,7 +87,7 @@ void set_error_counters(benchmark::State& state, const cv::Mat& est) {
 void Aloe_TunedSGBM(benchmark::State& state) {
   cv::setNumThreads(int(state.range(0)));
   const Pair& a = aloe();
-  cv::Mat d;
+  cv::Mat d = tuned_sgbm(a.left, a.right, kAloeDisp);  // warm-up (allocations), as for ours
   for (auto _ : state) d = tuned_sgbm(a.left, a.right, kAloeDisp);
   set_error_counters(state, d);
   cv::setNumThreads(-1);
@@ -99,7 +99,7 @@ void Aloe_Ours(benchmark::State& state) {
   o.max_disp = kAloeDisp;
   o.threads = int(state.range(0));
   cv::setNumThreads(int(state.range(0)));
-  DisparityResult r;
+  DisparityResult r = compute_disparity(a.left, a.right, o);  // warm-up: the cost volume is reused
   for (auto _ : state) r = compute_disparity(a.left, a.right, o);
   set_error_counters(state, r.disparity);
   cv::setNumThreads(-1);
@@ -111,6 +111,7 @@ void Fps(benchmark::State& state, const std::string& method, int w, int h) {
   if (method == "realtime") o = realtime_preset();
   else if (method != "tuned-sgbm") o.method = disparity_method_from_string(method);
   o.max_disp = 128;
+  compute_disparity(p.left, p.right, o);  // warm-up
   for (auto _ : state) {
     if (method == "tuned-sgbm") benchmark::DoNotOptimize(tuned_sgbm(p.left, p.right, 128));
     else benchmark::DoNotOptimize(compute_disparity(p.left, p.right, o));
