@@ -24,8 +24,6 @@ namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
-bool sanitized() { return std::getenv("BINOCLE_SANITIZED") != nullptr; }
-
 // A rectified pair of a textured slanted background plane d = a + b·x and a fronto-parallel box
 // (disparity box_d) in front of it; the texture lives on the surfaces, so both views agree.
 // truth: disparity on the left grid; occluded: background pixels hidden in the right view;
@@ -369,12 +367,8 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
   Aloe a = load_aloe();
   ASSERT_FALSE(a.left.empty());
   ASSERT_EQ(a.left.size(), a.truth.size());
-  if (sanitized()) {  // ~3x slower: a 300-row band at full resolution
-    const cv::Rect band(0, 400, a.left.cols, 300);
-    a.left = a.left(band).clone();
-    a.right = a.right(band).clone();
-    a.truth = a.truth(band).clone();
-  }
+  // Full size in every build (a band of rows is not representative: rows 400-700 give 4.2 %);
+  // one run is ~1 s of CPU in Release, well under a minute under ASan.
   DisparityOptions o;
   o.max_disp = 224;
   const DisparityResult r = compute_disparity(a.left, a.right, o);
