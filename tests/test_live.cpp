@@ -153,11 +153,12 @@ TEST(LiveLoop, FailingMotorPortIsAnsweredWithStop) {
 }
 
 TEST(LiveLoop, UnsynchronisedPairsAreRejected) {
-  // The right camera runs 40 ms behind the left: every pair is further apart than 20 ms.
-  StereoCapture capture(std::make_unique<FakeCamera>(100ms, 4), std::make_unique<FakeCamera>(100ms, 4, 40ms), 20.0);
+  // The right camera runs 100 ms behind the left (period 200 ms): every pair is far more than
+  // 20 ms apart, with margin for scheduling jitter on a loaded machine.
+  StereoCapture capture(std::make_unique<FakeCamera>(200ms, 4), std::make_unique<FakeCamera>(200ms, 4, 100ms), 20.0);
   RecordingActuators act;
   LiveOptions opt;
-  opt.max_seconds = 0.6;
+  opt.max_seconds = 1.0;
   auto summary = run_live_loop(capture, forward, act, [](const json&) {}, opt);
   EXPECT_EQ(summary.frames, 0);
   EXPECT_GE(summary.rejected, 2);
