@@ -9,6 +9,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
+#include "binocle/depth_model.hpp"
 #include "binocle/obstacles.hpp"
 #include "binocle/rig.hpp"
 #include "testing.hpp"
@@ -278,27 +279,41 @@ TEST(Obstacles, ProfileAndGridSeeTheObstacles) {
   EXPECT_EQ(r.grid.at<uint8_t>(rows - 1 - int(1000 / o.grid_cell_mm), col), 255);
 }
 
-TEST(Obstacles, DepthFunctionPlugsInForQ) {
+TEST(Obstacles, FittedDepthModelPlugsInForQ) {
   const Scene s = boxes_scene();
   const cv::Mat d = render(s, 0.2);
   const Rig rig = make_rig(s.h, s.pitch_deg);
   TempDir tmp;
-  // Z = fB / d is not a polynomial; a cubic fitted model is. Use Z = fB/d's cubic Taylor
-  // expansion around d = 30 px only to test plumbing: compare to the same function in C++.
-  {
-    std::ofstream(tmp / "model.yaml") << "%YAML:1.0\ncoefficients: [ 1.0, 2.0, 0.5, 0.25 ]\nmin_disparity_px: 1\n";
-  }
+  // binocle-fitdepth's library fits Z = k / (d - d0) to exact pairs of this rig and writes its
+  // model.yaml; loaded through --depth-model's loader it must reproduce the rig's Q.
+  std::vector<DepthSample> samples;
+  for (double z = 300; z <= 6000; z += 150) samples.push_back({kF * kB / z, z, std::to_string(int(z))});
+  const FittedDepthModel fit = fit_depth_model(samples, DepthModelKind::inverse, 0, false, DepthFitOptions{});
+  ASSERT_TRUE(fit.converged);
+  save_depth_model(tmp / "model.yaml", fit.model, json::object(), "test");
   const auto fn = obstacles::load_depth_function(tmp / "model.yaml");
-  EXPECT_DOUBLE_EQ(fn(2.0), 1 + 4 + 2 + 2);
-  EXPECT_FALSE(std::isfinite(fn(0.5)));
-  // The exact model through the interface gives the same obstacles as Q.
+  EXPECT_NEAR(fn(30.0), kF * kB / 30.0, 1e-3 * kF * kB / 30.0);
   const auto a = obstacles::detect(d, rig, {});
-  const auto b = obstacles::detect(d, rig, {}, [](double disp) { return kF * kB / disp; });
+  const auto b = obstacles::detect(d, rig, {}, fn);
   ASSERT_EQ(a.obstacles.size(), b.obstacles.size());
   for (size_t k = 0; k < a.obstacles.size(); ++k)
-    EXPECT_NEAR(a.obstacles[k].distance_mm, b.obstacles[k].distance_mm, 1e-6 * a.obstacles[k].distance_mm);
+    EXPECT_NEAR(a.obstacles[k].distance_mm, b.obstacles[k].distance_mm, 1e-3 * a.obstacles[k].distance_mm);
+  // The CLI takes the same file.
+  write_pfm(tmp / "d.pfm", d);
+  save_rig(tmp / "rig.yaml", rig);
+  const auto r = run_tool("binocle-measure", {(tmp / "d.pfm").string(), "--rig", (tmp / "rig.yaml").string(),
+                                              "--depth-model", (tmp / "model.yaml").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json out = json::parse(r.out);
+  EXPECT_EQ(out["depth_source"], "depth_model");
+  ASSERT_EQ(out["obstacles"].size(), b.obstacles.size());
+  // A file without the model's keys is bad input naming it.
   { std::ofstream(tmp / "bad.yaml") << "%YAML:1.0\nfoo: 1\n"; }
   EXPECT_THROW(obstacles::load_depth_function(tmp / "bad.yaml"), Error);
+  const auto bad = run_tool("binocle-measure", {(tmp / "d.pfm").string(), "--rig", (tmp / "rig.yaml").string(),
+                                                "--depth-model", (tmp / "bad.yaml").string()});
+  EXPECT_EQ(bad.exit_code, 3);
+  EXPECT_NE(bad.err.find("bad.yaml"), std::string::npos) << bad.err;
 }
 
 TEST(Obstacles, BadInputsAreBadInput) {

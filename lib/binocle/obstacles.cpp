@@ -7,6 +7,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "binocle/depth_model.hpp"
 #include "binocle/error.hpp"
 
 namespace binocle::obstacles {
@@ -65,6 +66,7 @@ std::optional<Plane> fit_plane(const std::vector<cv::Vec3d>& pts, const cv::Vec3
 struct Grid {
   int cols = 0, rows = 0, step = 1;
   double f = 1, cx = 0, cy = 0, q32 = 0;  // rectified intrinsics; q32 = 1/B
+  double doff = 0;                         // Q33/Q32 = cx1 - cx2: Z = f / (q32 * (d + doff))
   std::vector<cv::Vec3f> X;
   std::vector<float> disp;
   std::vector<uint8_t> cls;
@@ -92,9 +94,10 @@ struct Context {
   const Grid& g;
   const DepthFunction& depth;
   std::optional<Plane> floor;
+  // d: the raw disparity (px), as binocle-fitdepth's models take it.
   double to_depth(double d) const {
     if (depth) return depth(d);
-    const double w = g.q32 * d;  // Q33 folded into disp offset by the caller
+    const double w = g.q32 * (d + g.doff);
     return w > 0 ? g.f / w : kInf;
   }
 };
@@ -333,30 +336,8 @@ json Result::to_json() const {
 }
 
 DepthFunction load_depth_function(const fs::path& path) {
-  cv::FileStorage fs_in;
-  try {
-    fs_in.open(path.string(), cv::FileStorage::READ);
-  } catch (const cv::Exception&) {
-    throw_bad_input(path.string(), "cannot parse depth model (YAML or JSON expected)");
-  }
-  if (!fs_in.isOpened()) throw_bad_input(path.string(), "cannot open depth model");
-  const cv::FileNode cn = fs_in["coefficients"];
-  if (cn.empty() || !cn.isSeq() || cn.size() == 0)
-    throw_bad_input(path.string(), "depth model has no `coefficients` list (Z_mm = sum c_i d^i)");
-  std::vector<double> c;
-  for (const auto& n : cn) {
-    if (!n.isReal() && !n.isInt()) throw_bad_input(path.string(), "`coefficients` must be numbers");
-    c.push_back(double(n));
-  }
-  double lo = 0, hi = kInf;
-  if (!fs_in["min_disparity_px"].empty()) lo = double(fs_in["min_disparity_px"]);
-  if (!fs_in["max_disparity_px"].empty()) hi = double(fs_in["max_disparity_px"]);
-  return [c, lo, hi](double d) {
-    if (!(d >= lo && d <= hi)) return kInf;
-    double z = 0;
-    for (size_t i = c.size(); i-- > 0;) z = z * d + c[i];
-    return z;
-  };
+  const DepthModel model = load_depth_model(path);  // throws bad_input naming the file and key
+  return [model](double d) { return model.distance_mm(d); };
 }
 
 std::optional<Plane> floor_from_mount(const Rig& rig) {
@@ -389,8 +370,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
   check_inputs(disparity_in, rig, "", "");
-  cv::Mat disparity;
-  disparity_in.convertTo(disparity, CV_32F);
+  cv::Mat disparity = disparity_in;
+  if (disparity.type() != CV_32F) disparity_in.convertTo(disparity, CV_32F);
   cv::Mat q;
   rig.Q.convertTo(q, CV_64F);
 
@@ -403,7 +384,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.cy = -q.at<double>(1, 3);
   g.q32 = q.at<double>(3, 2);
   // Q33 = (cx1 - cx2)/Tx: fold it into the disparity, so Z = f / (q32 * d').
-  const double doff = std::abs(g.q32) > 0 ? q.at<double>(3, 3) / g.q32 : 0.0;
+  g.doff = std::abs(g.q32) > 0 ? q.at<double>(3, 3) / g.q32 : 0.0;
   if (g.q32 < 0) g.q32 = -g.q32;  // B > 0 whichever way T points (disparity is x_l - x_r >= 0)
   const size_t n = size_t(g.cols) * size_t(g.rows);
   g.X.assign(n, cv::Vec3f(0, 0, 0));
@@ -411,20 +392,30 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.cls.assign(n, kInvalid);
 
   Context ctx{o, g, depth, std::nullopt};
+  const double inv_f = 1.0 / g.f;
   Result res;
   std::vector<int> valid;
   valid.reserve(n);
   for (int r = 0; r < g.rows; ++r) {
     const float* row = disparity.ptr<float>(r * g.step);
+    const double yrow = r * g.step - g.cy;
     for (int cidx = 0; cidx < g.cols; ++cidx) {
       const int i = r * g.cols + cidx;
       const float d = row[cidx * g.step];
       if (!std::isfinite(d) || d <= 0 || d < o.min_disparity_px) continue;
-      const double dd = double(d) + doff;
-      const double z = ctx.to_depth(dd);
-      if (!std::isfinite(z) || z < o.min_range_mm || z > o.max_range_mm) continue;
+      const double dd = double(d);
+      // The rig's Q inline; a depth model is one call per pixel.
+      double z;
+      if (depth) {
+        z = depth(dd);
+      } else {
+        const double w = g.q32 * (dd + g.doff);
+        z = w > 0 ? g.f / w : kInf;
+      }
+      if (!(z >= o.min_range_mm && z <= o.max_range_mm)) continue;  // also drops NaN
       g.disp[size_t(i)] = float(dd);
-      g.X[size_t(i)] = cv::Vec3f(float((cidx * g.step - g.cx) * z / g.f), float((r * g.step - g.cy) * z / g.f), float(z));
+      const double zf = z * inv_f;
+      g.X[size_t(i)] = cv::Vec3f(float((cidx * g.step - g.cx) * zf), float(yrow * zf), float(z));
       g.cls[size_t(i)] = kOther;
       valid.push_back(i);
     }
@@ -435,10 +426,10 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   const std::optional<Plane> prior = floor_from_mount(rig);
   const cv::Vec3d prior_n = prior ? prior->n : cv::Vec3d(0, 1, 0);
   const double cos_tilt = std::cos(o.floor_max_tilt_deg / kDeg);
+  // Inlier band: tol + 3 sigma_Z * tan(grazing) = tol + kb * Z * |n . X| (sigma_Z / Z = Z q32 sd / f).
+  const double kb = 3.0 * g.q32 * o.disparity_noise_px / g.f;
   auto band = [&](const Plane& p, const cv::Vec3d& x) {
-    const double z = x[2];
-    const double sh = g.sigma_z(z, o.disparity_noise_px) / std::max(1.0, z) * std::abs(p.n.dot(x));
-    return o.floor_tolerance_mm + 3.0 * sh;
+    return o.floor_tolerance_mm + kb * std::max(1.0, x[2]) * std::abs(p.n.dot(x));
   };
   if (o.remove_floor && valid.size() >= 3) {
     cv::RNG rng(o.seed ? o.seed : 0x9e3779b97f4a7c15ULL);
@@ -449,9 +440,21 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       const size_t idx = ns == valid.size() ? k : size_t(rng.uniform(0, int(valid.size())));
       sample.emplace_back(g.X[size_t(valid[idx])]);
     }
+    // Scoring runs ransac_iterations x ransac_samples times: flat float arrays, no branches.
+    std::vector<float> sx(ns), sy(ns), sz(ns);
+    for (size_t k = 0; k < ns; ++k) {
+      sx[k] = float(sample[k][0]);
+      sy[k] = float(sample[k][1]);
+      sz[k] = float(std::max(1.0, sample[k][2]));
+    }
+    const float tol = float(o.floor_tolerance_mm), kbf = float(kb);
     auto score = [&](const Plane& p) {
+      const float nx = float(p.n[0]), ny = float(p.n[1]), nz = float(p.n[2]), d = float(p.d);
       int c = 0;
-      for (const auto& x : sample) c += std::abs(p.height_above(x)) <= band(p, x);
+      for (size_t k = 0; k < ns; ++k) {
+        const float nd = nx * sx[k] + ny * sy[k] + nz * sz[k];
+        c += std::fabs(d - nd) <= tol + kbf * sz[k] * std::fabs(nd) ? 1 : 0;
+      }
       return c;
     };
     std::optional<Plane> best;

@@ -23,9 +23,9 @@ namespace binocle::obstacles {
 // This is the plug-in point for binocle-fitdepth's model (--depth-model); empty = the rig's Q.
 using DepthFunction = std::function<double(double disparity_px)>;
 
-// Loads a depth model file (YAML or JSON, read with cv::FileStorage): key `coefficients`
-// [c0, c1, ...] of Z_mm = sum c_i * d^i (seed 002's cubic fit), optional `min_disparity_px`,
-// `max_disparity_px` (outside: invalid). Throws bad_input naming the file and the key.
+// Loads binocle-fitdepth's model.yaml (binocle::load_depth_model, format "binocle.depth_model/1":
+// polynomial or inverse Z(d)) as a DepthFunction of the raw disparity (px). Throws bad_input
+// naming the file and the missing/malformed key.
 DepthFunction load_depth_function(const fs::path& path);
 
 // A plane n . X = d (mm), |n| = 1, oriented so that d > 0 (the camera is on the -n side):

@@ -76,7 +76,7 @@ int main(int argc, char** argv) {
   app.add_option("--rig", a.rig, "Rig YAML (needs Q for disparity; mount_* seed the floor)");
   app.add_option("--left", a.left, "Rectified left image for the overlay");
   app.add_option("--depth-model", a.depth_model,
-                 "Depth model (binocle-fitdepth; YAML/JSON `coefficients`: Z = sum c_i d^i) instead of Q");
+                 "Depth model Z(d) instead of the rig's Q (binocle-fitdepth's model.yaml, binocle.depth_model/1)");
   app.add_option("-o,--output", a.output, "Output JSON (- = stdout)");
   app.add_option("--overlay", a.overlay, "Overlay PNG: boxes and distances on --left");
   app.add_option("--grid", a.grid, "Top-down occupancy grid PNG (0 occupied, 255 free, 128 unknown)");
