@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <unordered_map>
+
+#include <opencv2/calib3d.hpp>
 
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -47,6 +50,25 @@ cv::Rect2f shrink(const cv::Rect2f& r, double margin) {
   return {r.x + dx, r.y + dy, r.width - 2 * dx, r.height - 2 * dy};
 }
 
+// Position, velocity, speed, heading, range and ttc of a target from its 3D filter.
+void fill_3d(TargetState& st, const ConstantVelocityKalman& kf, double collision_range_mm) {
+  if (!kf.initialized()) return;
+  const auto p = kf.position(), v = kf.velocity();
+  const cv::Vec3d P(p[0], p[1], p[2]), V(v[0], v[1], v[2]);
+  st.position_mm = P;
+  st.velocity_mm_s = V;
+  st.speed_mm_s = cv::norm(V);
+  st.heading_deg = std::atan2(V[0], V[2]) * 180 / CV_PI;
+  const double range = cv::norm(P);
+  st.range_mm = range;
+  const double closing = range > 0 ? -P.dot(V) / range : 0;
+  if (range <= collision_range_mm) {
+    st.ttc_s = 0;
+  } else if (closing > 0) {
+    st.ttc_s = (range - collision_range_mm) / closing;
+  }
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -79,6 +101,12 @@ bool TrackOptions::validate(std::string* why) const {
   if (!(gap_factor > 1)) return fail("gap_factor must be > 1");
   if (!(fps > 0)) return fail("fps must be > 0");
   if (!(collision_range_mm >= 0)) return fail("collision_range_mm must be >= 0");
+  if (!(moving_px > 0)) return fail("moving_px must be > 0");
+  if (!(moving_memory >= 0 && moving_memory < 1)) return fail("moving_memory must be in [0, 1)");
+  if (!(cluster_px > 0)) return fail("cluster_px must be > 0");
+  if (!(cluster_depth > 0)) return fail("cluster_depth must be > 0");
+  if (min_cluster_points < 1) return fail("min_cluster_points must be >= 1");
+  if (forget_after < 0) return fail("forget_after must be >= 0");
   return true;
 }
 
@@ -106,7 +134,13 @@ json TrackOptions::to_json() const {
               {"initial_speed_sigma_mm_s", initial_speed_sigma_mm_s},
               {"gap_factor", gap_factor},
               {"fps", fps},
-              {"collision_range_mm", collision_range_mm}};
+              {"collision_range_mm", collision_range_mm},
+              {"moving_px", moving_px},
+              {"moving_memory", moving_memory},
+              {"cluster_px", cluster_px},
+              {"cluster_depth", cluster_depth},
+              {"min_cluster_points", min_cluster_points},
+              {"forget_after", forget_after}};
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -557,24 +591,206 @@ FrameResult TargetTracker::process(const FrameInput& frame) {
   } else {
     st.position_px = {roi_.x + roi_.width / 2, roi_.y + roi_.height / 2};
   }
-  if (kf3_.initialized()) {
-    const auto p = kf3_.position(), v = kf3_.velocity();
-    const cv::Vec3d P(p[0], p[1], p[2]), V(v[0], v[1], v[2]);
-    st.position_mm = P;
-    st.velocity_mm_s = V;
-    st.speed_mm_s = cv::norm(V);
-    st.heading_deg = std::atan2(V[0], V[2]) * 180 / CV_PI;
-    const double range = cv::norm(P);
-    st.range_mm = range;
-    const double closing = range > 0 ? -P.dot(V) / range : 0;
-    if (range <= opt_.collision_range_mm) {
-      st.ttc_s = 0;
-    } else if (closing > 0) {
-      st.ttc_s = (range - opt_.collision_range_mm) / closing;
-    }
-  }
+  fill_3d(st, kf3_, opt_.collision_range_mm);
   r.targets.push_back(st);
   ++index_;
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------------
+MovingObjectTracker::MovingObjectTracker(const TrackOptions& options, std::optional<StereoGeometry> geometry)
+    : opt_(options), geo_(geometry), scene_(options, geometry, std::nullopt) {}
+
+FrameResult MovingObjectTracker::process(const FrameInput& frame) {
+  std::unordered_map<int, cv::Point2f> before;
+  for (const auto& f : scene_.features()) before[f.id] = f.xy;
+  FrameResult r = scene_.process(frame);
+  r.targets.clear();
+  const double dt = first_ ? 0 : r.t_s - t_prev_;
+  t_prev_ = r.t_s;
+  first_ = false;
+  const auto& feats = scene_.features();
+
+  // Motion against the scene: residual to the homography of all tracks (static camera: ~identity).
+  std::vector<cv::Point2f> p, q;
+  std::vector<int> ids;
+  for (const auto& f : feats)
+    if (auto it = before.find(f.id); it != before.end()) {
+      p.push_back(it->second);
+      q.push_back(f.xy);
+      ids.push_back(f.id);
+    }
+  // (A similarity, RANSAC: findHomography's refinement was seen to bend towards a moving patch.)
+  cv::Matx23d A(1, 0, 0, 0, 1, 0);
+  if (p.size() >= 8) {
+    const cv::Mat a = cv::estimateAffinePartial2D(p, q, cv::noArray(), cv::RANSAC, 1.0, 2000, 0.99, 10);
+    if (!a.empty()) A = cv::Matx23d(a);
+  }
+  std::unordered_map<int, cv::Point2f> residual, step;
+  const float memory = float(opt_.moving_memory);
+  for (size_t i = 0; i < p.size(); ++i) {
+    const cv::Point2f pred(float(A(0, 0) * p[i].x + A(0, 1) * p[i].y + A(0, 2)),
+                           float(A(1, 0) * p[i].x + A(1, 1) * p[i].y + A(1, 2)));
+    residual[ids[i]] = memory * residual_[ids[i]] + (q[i] - pred);
+    step[ids[i]] = q[i] - pred;
+  }
+  residual_.swap(residual);  // features that were lost are forgotten
+
+  // Moving features, clustered by image distance (and depth) with union-find.
+  std::vector<const Feature*> moving;
+  for (const auto& f : feats)
+    if (auto it = residual_.find(f.id); it != residual_.end() && cv::norm(it->second) >= opt_.moving_px) {
+      // ... and still moving now: this frame's step is at least half the average one (a feature
+      // that stopped, e.g. background dragged by an edge, leaves at once).
+      const double average = cv::norm(it->second) * (1 - opt_.moving_memory);
+      if (cv::norm(step[f.id]) >= 0.5 * average) moving.push_back(&f);
+    }
+  std::vector<int> parent(moving.size());
+  for (size_t i = 0; i < parent.size(); ++i) parent[i] = int(i);
+  auto find = [&](int i) {
+    while (parent[size_t(i)] != i) i = parent[size_t(i)] = parent[size_t(parent[size_t(i)])];
+    return i;
+  };
+  const double link2 = opt_.cluster_px * opt_.cluster_px;
+  for (size_t i = 0; i < moving.size(); ++i)
+    for (size_t j = i + 1; j < moving.size(); ++j) {
+      const cv::Point2f d = moving[i]->xy - moving[j]->xy;
+      if (double(d.dot(d)) > link2) continue;
+      if (moving[i]->point && moving[j]->point &&
+          std::abs(moving[i]->point->z - moving[j]->point->z) >
+              opt_.cluster_depth * std::min(moving[i]->point->z, moving[j]->point->z))
+        continue;
+      parent[size_t(find(int(i)))] = find(int(j));
+    }
+  std::map<int, std::vector<const Feature*>> clusters;
+  for (size_t i = 0; i < moving.size(); ++i) clusters[find(int(i))].push_back(moving[i]);
+  std::vector<std::vector<const Feature*>> found;
+  for (auto& [root, members] : clusters)
+    if (int(members.size()) >= opt_.min_cluster_points) found.push_back(std::move(members));
+  std::sort(found.begin(), found.end(), [](const auto& a, const auto& b) { return a.size() > b.size(); });
+
+  // Association: the target sharing the most features; otherwise a new target.
+  for (auto& t : targets_) {
+    t.kf2.predict(dt);
+    t.kf3.predict(dt);
+    if (r.gap) {
+      t.kf2.reset_velocity();
+      t.kf3.reset_velocity();
+    }
+  }
+  std::vector<bool> used(targets_.size(), false);
+  for (const auto& members : found) {
+    std::vector<int> mine;
+    for (const Feature* f : members) mine.push_back(f->id);
+    std::sort(mine.begin(), mine.end());
+    int best = -1;
+    size_t best_shared = 0;
+    for (size_t k = 0; k < targets_.size(); ++k) {
+      if (used[k]) continue;
+      size_t shared = 0;
+      for (int id : targets_[k].ids) shared += std::binary_search(mine.begin(), mine.end(), id);
+      if (shared > best_shared) {
+        best_shared = shared;
+        best = int(k);
+      }
+    }
+    std::vector<cv::Point2f> xy;
+    for (const Feature* f : members) xy.push_back(f->xy);
+    const cv::Rect2f box = cv::Rect2f(cv::boundingRect(xy));
+    if (best < 0) {
+      Target t;
+      t.id = next_target_++;
+      t.size0 = std::sqrt(std::max(1.0f, box.area()));
+      t.kf2 = ConstantVelocityKalman(2, opt_.process_accel_px_s2, opt_.initial_speed_sigma_mm_s);
+      t.kf3 = ConstantVelocityKalman(3, opt_.process_accel_mm_s2, opt_.initial_speed_sigma_mm_s);
+      targets_.push_back(std::move(t));
+      used.push_back(false);
+      best = int(targets_.size()) - 1;
+    }
+    used[size_t(best)] = true;
+    Target& t = targets_[size_t(best)];
+    t.ids = mine;
+    t.missed = 0;
+    // Anchored 2D and 3D positions: median of (feature - offset); new members get their offset.
+    std::vector<double> xs, ys, X, Y, Z;
+    for (const Feature* f : members)
+      if (auto it = t.offset_px.find(f->id); it != t.offset_px.end()) {
+        xs.push_back(f->xy.x - it->second.x);
+        ys.push_back(f->xy.y - it->second.y);
+      }
+    cv::Point2d ref2;
+    if (xs.empty()) {
+      for (const Feature* f : members) {
+        xs.push_back(f->xy.x);
+        ys.push_back(f->xy.y);
+      }
+    }
+    ref2 = {median(xs), median(ys)};
+    const double n = double(xs.size());
+    const double sx = std::max(0.1, kMadToSigma * mad(xs, ref2.x) / std::sqrt(n));
+    const double sy = std::max(0.1, kMadToSigma * mad(ys, ref2.y) / std::sqrt(n));
+    std::unordered_map<int, cv::Point2d> off2;
+    for (const Feature* f : members) {
+      auto it = t.offset_px.find(f->id);
+      off2[f->id] = it != t.offset_px.end() ? it->second : cv::Point2d(f->xy.x, f->xy.y) - ref2;
+    }
+    t.offset_px.swap(off2);
+    t.kf2.update({ref2.x, ref2.y}, {sx, sy});
+    if (geo_) {
+      std::vector<std::pair<const Feature*, cv::Vec3d>> pts;
+      for (const Feature* f : members)
+        if (f->point) {
+          const cv::Point3d l = geo_->to_left(*f->point);
+          pts.emplace_back(f, cv::Vec3d(l.x, l.y, l.z));
+        }
+      for (const auto& [f, P] : pts)
+        if (auto it = t.offset_mm.find(f->id); it != t.offset_mm.end()) {
+          X.push_back(P[0] - it->second[0]);
+          Y.push_back(P[1] - it->second[1]);
+          Z.push_back(P[2] - it->second[2]);
+        }
+      if (Z.empty())
+        for (const auto& [f, P] : pts) {
+          X.push_back(P[0]);
+          Y.push_back(P[1]);
+          Z.push_back(P[2]);
+        }
+      if (!Z.empty()) {
+        const cv::Vec3d ref3(median(X), median(Y), median(Z));
+        std::unordered_map<int, cv::Vec3d> off3;
+        for (const auto& [f, P] : pts) {
+          auto it = t.offset_mm.find(f->id);
+          off3[f->id] = it != t.offset_mm.end() ? it->second : P - ref3;
+        }
+        t.offset_mm.swap(off3);
+      }
+    }
+    TargetState st;
+    st.id = t.id;
+    st.roi = box;
+    st.points = int(members.size());
+    st.feature_ids = mine;
+    st.scale = std::sqrt(std::max(1.0f, box.area())) / t.size0;
+    if (!Z.empty()) {
+      const double m = double(Z.size()), fl = opt_.measurement_floor_mm;
+      const cv::Vec3d med(median(X), median(Y), median(Z));
+      st.points_3d = int(Z.size());
+      st.measured_mm = med;
+      t.kf3.update({med[0], med[1], med[2]},
+                   {std::max(fl, kMadToSigma * mad(X, med[0]) / std::sqrt(m)),
+                    std::max(fl, kMadToSigma * mad(Y, med[1]) / std::sqrt(m)),
+                    std::max(fl, kMadToSigma * mad(Z, med[2]) / std::sqrt(m))});
+    }
+    const auto pp = t.kf2.position(), vv = t.kf2.velocity();
+    st.position_px = {pp[0], pp[1]};
+    st.velocity_px_s = {vv[0], vv[1]};
+    fill_3d(st, t.kf3, opt_.collision_range_mm);
+    r.targets.push_back(st);
+  }
+  for (size_t k = 0; k < targets_.size(); ++k)
+    if (!used[k]) ++targets_[k].missed;
+  std::erase_if(targets_, [&](const Target& t) { return t.missed > opt_.forget_after; });
+  std::sort(r.targets.begin(), r.targets.end(), [](const auto& a, const auto& b) { return a.id < b.id; });
   return r;
 }
 
@@ -599,16 +815,19 @@ json TargetState::to_json(bool with_points, const std::vector<Feature>& features
          {"scene", scene}};
   if (with_points) {
     json pts = json::array();
+    std::vector<int> mine = feature_ids;
+    std::sort(mine.begin(), mine.end());
     for (const auto& f : features)
-      pts.push_back({f.id, f.xy.x, f.xy.y, f.point ? json(f.point->z) : json(nullptr)});
+      if (mine.empty() || std::binary_search(mine.begin(), mine.end(), f.id))
+        pts.push_back({f.id, f.xy.x, f.xy.y, f.point ? json(f.point->z) : json(nullptr)});
     j["tracks"] = pts;
   }
   return j;
 }
 
-json frame_record(const FrameResult& r, const TargetTracker& tracker, bool with_points, const json& meta) {
+json frame_record(const FrameResult& r, const std::vector<Feature>& features, bool with_points, const json& meta) {
   json targets = json::array();
-  for (const auto& t : r.targets) targets.push_back(t.to_json(with_points, tracker.features()));
+  for (const auto& t : r.targets) targets.push_back(t.to_json(with_points, features));
   json j{{"format", "binocle.tracks/1"}, {"frame", r.name}, {"index", r.index}, {"t", r.t_s},
          {"gap", r.gap},                 {"targets", targets}};
   if (!meta.is_null()) j["meta"] = meta;

@@ -16,6 +16,7 @@
 #pragma once
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -59,6 +60,16 @@ struct TrackOptions {
                                     // (velocity is reset)
   double fps = 30;                  // frame rate used when frames carry no time stamp, Hz
   double collision_range_mm = 0;    // ttc = time until the range falls to this (robot radius), mm
+
+  // --- automatic targets (MovingObjectTracker: no ROI, obstacles that move against the scene) ---
+  double moving_px = 6.0;           // motion against the scene (frame-to-frame similarity of all
+                                    // tracks), leaky-accumulated, that makes a feature "moving", px
+  double moving_memory = 0.95;      // leak per frame: steady state 1/(1-m) = 20 x the speed, so the
+                                    // threshold is 0.3 px/frame and a stopped feature fades out
+  double cluster_px = 40.0;         // moving features closer than this link into one target, px
+  double cluster_depth = 0.15;      // ... and (stereo) whose depths differ by less than this fraction
+  int min_cluster_points = 5;       // smaller clusters are not targets
+  int forget_after = 10;            // frames a target is kept without a cluster before it is dropped
 
   bool validate(std::string* why) const;
   json to_json() const;
@@ -132,6 +143,7 @@ struct TargetState {
   std::optional<double> ttc_scale_s; // time to contact from the expansion rate (mono estimate)
   bool lost = false;                 // no features left
   bool scene = false;                // whole-image point tracking (no ROI given)
+  std::vector<int> feature_ids;      // the target's features (empty: all features of the tracker)
   json to_json(bool with_points, const std::vector<Feature>& features) const;
 };
 
@@ -143,17 +155,25 @@ struct FrameResult {
   std::vector<TargetState> targets;
 };
 
+// The common interface of the trackers, for tools.
+class Tracker {
+ public:
+  virtual ~Tracker() = default;
+  virtual FrameResult process(const FrameInput& frame) = 0;
+  virtual const std::vector<Feature>& features() const = 0;
+};
+
 // Tracks one target given by an initial ROI (or, with an empty ROI, the whole image as a
 // "scene" target: point tracks only, no similarity gating, ROI fixed).
-class TargetTracker {
+class TargetTracker : public Tracker {
  public:
   // geometry: stereo geometry, or nullopt for mono.
   TargetTracker(const TrackOptions& options, std::optional<StereoGeometry> geometry,
                 std::optional<cv::Rect2f> roi);
   // Processes the next frame. Throws bad_input on frames of changing size, usage on an ROI
   // outside the first image.
-  FrameResult process(const FrameInput& frame);
-  const std::vector<Feature>& features() const { return features_; }
+  FrameResult process(const FrameInput& frame) override;
+  const std::vector<Feature>& features() const override { return features_; }
   const TrackOptions& options() const { return opt_; }
 
  private:
@@ -178,12 +198,44 @@ class TargetTracker {
   bool lost_ = false;
 };
 
+// Finds and follows the obstacles that move against the static (or homography-moving) scene:
+// whole-image KLT tracks, each feature's motion relative to the frame-to-frame homography of all
+// tracks (RANSAC) accumulated over its life, moving features clustered by image distance (and
+// depth), clusters associated with targets by shared features. Each target has its own Kalman
+// filters; its position is the median of (feature - its offset at joining), as TargetTracker's.
+class MovingObjectTracker : public Tracker {
+ public:
+  MovingObjectTracker(const TrackOptions& options, std::optional<StereoGeometry> geometry);
+  FrameResult process(const FrameInput& frame) override;
+  const std::vector<Feature>& features() const override { return scene_.features(); }
+
+ private:
+  struct Target {
+    int id = 0, missed = 0;
+    std::vector<int> ids;
+    double size0 = 0;
+    // Each member's offset from the target's reference point when it joined (px; mm, left frame),
+    // so features coming and going do not move the target.
+    std::unordered_map<int, cv::Point2d> offset_px;
+    std::unordered_map<int, cv::Vec3d> offset_mm;
+    ConstantVelocityKalman kf2, kf3;
+  };
+  TrackOptions opt_;
+  std::optional<StereoGeometry> geo_;
+  TargetTracker scene_;
+  std::unordered_map<int, cv::Point2f> residual_;  // accumulated motion against the scene, px
+  std::vector<Target> targets_;
+  int next_target_ = 1;
+  double t_prev_ = 0;
+  bool first_ = true;
+};
+
 // Parses "x,y,w,h" (px); throws usage on a malformed value.
 cv::Rect2f parse_roi(const std::string& text);
 
 // The record of one frame: {"format": "binocle.tracks/1", "frame", "index", "t", "gap",
 // "targets": [...], "meta"}.
-json frame_record(const FrameResult& r, const TargetTracker& tracker, bool with_points,
+json frame_record(const FrameResult& r, const std::vector<Feature>& features, bool with_points,
                   const json& meta);
 
 // Draws the ROI, features (green: with depth, yellow: 2D only) and their recent motion.

@@ -30,8 +30,10 @@ Examples:
   $ binocle-track run/moving_target --roi 270,190,100,100 -o tracks.jsonl --overlay run/overlay
   $ binocle-track --video /usr/share/doc/opencv-doc/examples/data/vtest.avi --max-points 200 -o vtest.jsonl
   $ binocle-track --video clip.avi --roi 300,200,60,120 | jq -c '.targets[0].position_px'
+  $ binocle-track --video /usr/share/doc/opencv-doc/examples/data/vtest.avi --auto --max-points 600 | jq -c '[.targets[].id]'
 
-Without --roi the whole image is tracked as a scene (point tracks, no target motion).
+Without --roi the whole image is tracked as a scene (point tracks, no target motion); with --auto
+the targets are the clusters of features that move against the scene (several, with ids).
 Exit codes: 0 ok, 2 usage (also an ROI outside the image), 3 bad input (unreadable image, frames
 of changing size, stereo without a rig), 130 interrupted.)";
 
@@ -66,7 +68,7 @@ int main(int argc, char** argv) {
   add_common_flags(app);
   TrackOptions opt;
   std::string input, video, rig_path, roi_text, output = "-", overlay_dir, disparity_dir;
-  bool with_points = false, dump_config = false;
+  bool with_points = false, dump_config = false, auto_targets = false;
   app.add_option("input", input, "Dataset directory, or - for pipeline records on stdin");
   app.add_option("--video", video, "Mono video file (2D tracks only)");
   app.add_option("--rig", rig_path, "Stereo rig YAML (default: DATASET/rig.yaml)");
@@ -75,6 +77,7 @@ int main(int argc, char** argv) {
   app.add_option("--overlay", overlay_dir, "Write <frame>.png images with the tracks drawn here");
   app.add_option("--disparity", disparity_dir, "Use <frame>.pfm/.png disparity maps from this directory "
                                                "instead of a left-right KLT match");
+  app.add_flag("--auto", auto_targets, "Find the targets: obstacles that move against the scene (no --roi)");
   app.add_flag("--points", with_points, "Add each target's feature tracks [[id, x, y, Z|null], ...]");
   app.add_option("--max-points", opt.max_points, "Features per target")->capture_default_str();
   app.add_option("--fb-max", opt.fb_max_px, "Forward-backward error limit, px")->capture_default_str();
@@ -98,6 +101,7 @@ int main(int argc, char** argv) {
       throw Error(ExitCode::usage, "give exactly one input: a DATASET directory, - (records on stdin) or --video FILE");
     std::optional<cv::Rect2f> roi;
     if (!roi_text.empty()) roi = parse_roi(roi_text);
+    if (roi && auto_targets) throw Error(ExitCode::usage, "--roi and --auto exclude each other");
 
     std::vector<std::string> inputs{video.empty() ? input : video};
     if (!rig_path.empty()) inputs.push_back(rig_path);
@@ -105,11 +109,15 @@ int main(int argc, char** argv) {
     JsonLinesWriter out(output);
     if (!overlay_dir.empty()) fs::create_directories(overlay_dir);
 
-    std::optional<TargetTracker> tracker;
+    std::unique_ptr<Tracker> tracker;
+    auto make_tracker = [&](std::optional<StereoGeometry> g) -> std::unique_ptr<Tracker> {
+      if (auto_targets) return std::make_unique<MovingObjectTracker>(opt, g);
+      return std::make_unique<TargetTracker>(opt, g, roi);
+    };
     std::vector<Feature> previous;
     auto emit = [&](const FrameInput& in, json base) {
       const FrameResult r = tracker->process(in);
-      json rec = frame_record(r, *tracker, with_points, meta);
+      json rec = frame_record(r, tracker->features(), with_points, meta);
       for (auto& [k, v] : rec.items()) base[k] = v;
       out.write(base);
       if (!overlay_dir.empty())
@@ -131,7 +139,7 @@ int main(int argc, char** argv) {
       double fps = cap.get(cv::CAP_PROP_FPS);
       if (app.count("--fps") || !(fps > 0)) fps = opt.fps;
       opt.fps = fps;
-      tracker.emplace(opt, std::nullopt, roi);
+      tracker = make_tracker(std::nullopt);
       const int count = int(cap.get(cv::CAP_PROP_FRAME_COUNT));
       Progress progress("track", size_t(std::max(count, 0)));
       cv::Mat frame;
@@ -162,17 +170,19 @@ int main(int argc, char** argv) {
         in.name = pr.has("frame") ? pr.str("frame") : cv::format("%06d", index);
         if (pr.has("t") && pr.j["t"].is_number()) in.t_s = pr.j["t"].get<double>();
         const cv::Mat left = read_image(pr.str("left"), 1);
-        if (!rp.empty() && !pr.str("right").empty()) {
+        const bool have_right = !pr.str("right").empty();
+        if (!rp.empty() && (have_right || !pr.str("disparity").empty())) {
           if (rp != rig_loaded) {
             rig = load_stereo_rig(rp);
             rig_loaded = rp;
             rectify.maps.reset();
           }
-          if (!tracker) tracker.emplace(opt, StereoGeometry::from_rig(*rig), roi);
-          rectify(*rig, left, read_image(pr.str("right"), 1), in.name, in.left, in.right);
+          if (!tracker) tracker = make_tracker(StereoGeometry::from_rig(*rig));
+          rectify(*rig, left, have_right ? read_image(pr.str("right"), 1) : left, in.name, in.left, in.right);
+          if (!have_right) in.right.release();
           if (!pr.str("disparity").empty()) in.disparity = read_disparity(pr.str("disparity"));
         } else {
-          if (!tracker) tracker.emplace(opt, std::nullopt, roi);
+          if (!tracker) tracker = make_tracker(std::nullopt);
           in.left = left;
         }
         emit(in, *rec);
@@ -188,7 +198,7 @@ int main(int argc, char** argv) {
         rig = load_stereo_rig(rp);
         if (inputs.size() == 1) inputs.push_back(rp.string());
       }
-      tracker.emplace(opt, rig ? std::optional(StereoGeometry::from_rig(*rig)) : std::nullopt, roi);
+      tracker = make_tracker(rig ? std::optional(StereoGeometry::from_rig(*rig)) : std::nullopt);
       Rectifier rectify;
       Progress progress("track", ds.frames.size());
       long last_number = -1;
