@@ -97,9 +97,8 @@ Ssc32Servos::Ssc32Servos(std::shared_ptr<ByteStream> port, ServoCalibration cal,
 
 std::string Ssc32Servos::command(int channel, double pulse_us, int move_time_ms) {
   if (channel < 0 || channel > 31) throw_device("ssc32", "channel " + std::to_string(channel) + " out of range 0..31");
-  std::string s = fmt::format("#{}P{}", channel, std::lround(pulse_us));
-  if (move_time_ms > 0) s += fmt::format("T{}", move_time_ms);
-  return s + "\r";
+  if (move_time_ms > 0) return fmt::format("#{}P{}T{}\r", channel, std::lround(pulse_us), move_time_ms);
+  return fmt::format("#{}P{}\r", channel, std::lround(pulse_us));
 }
 
 void Ssc32Servos::set_angle(int channel, double angle_deg) {

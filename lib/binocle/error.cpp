@@ -3,7 +3,11 @@
 namespace binocle {
 namespace {
 std::string join(const std::string& file, const std::string& problem) {
-  return file.empty() ? problem : file + ": " + problem;
+  if (file.empty()) return problem;
+  std::string out;
+  out.reserve(file.size() + 2 + problem.size());
+  out.append(file).append(": ").append(problem);
+  return out;
 }
 }  // namespace
 

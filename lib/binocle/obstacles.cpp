@@ -314,6 +314,7 @@ json Options::to_json() const {
               {"detect_negative", detect_negative},
               {"negative_depth_mm", negative_depth_mm},
               {"missing_floor_is_negative", missing_floor_is_negative},
+              {"skip_unmatchable_margin", skip_unmatchable_margin},
               {"profile_bin_deg", profile_bin_deg},
               {"grid_cell_mm", grid_cell_mm},
               {"grid_width_mm", grid_width_mm},
@@ -396,6 +397,18 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   Result res;
   std::vector<int> valid;
   valid.reserve(n);
+  // Left margin that no matcher can see: below the horizon, every surface on a pixel's ray lies at or
+  // in front of the floor, so its disparity is at least the floor's; where that exceeds the column x,
+  // the match lies outside the right image and any disparity found there is a guess.
+  const std::optional<Plane> margin_prior = o.skip_unmatchable_margin ? floor_from_mount(rig) : std::nullopt;
+  auto unmatchable = [&](double x, double yrow) {
+    if (!margin_prior) return false;
+    const double nr = margin_prior->n[0] * (x - g.cx) * inv_f + margin_prior->n[1] * yrow * inv_f + margin_prior->n[2];
+    if (nr <= 1e-9 || margin_prior->d <= 0) return false;  // at or above the horizon
+    const double z_floor = margin_prior->d / nr;
+    const double d_floor = g.f / (g.q32 * z_floor) - g.doff;
+    return x < d_floor;
+  };
   for (int r = 0; r < g.rows; ++r) {
     const float* row = disparity.ptr<float>(r * g.step);
     const double yrow = r * g.step - g.cy;
@@ -403,6 +416,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       const int i = r * g.cols + cidx;
       const float d = row[cidx * g.step];
       if (!std::isfinite(d) || d <= 0 || d < o.min_disparity_px) continue;
+      if (margin_prior && unmatchable(double(cidx * g.step), yrow)) continue;
       const double dd = double(d);
       // The rig's Q inline; a depth model is one call per pixel.
       double z;

@@ -96,6 +96,9 @@ struct Options {
   bool detect_negative = true;
   double negative_depth_mm = 50;            // points this far below the floor are a hole
   bool missing_floor_is_negative = false;   // invalid pixels where floor should be seen count too
+  // Ignore the left margin where, by the mount's floor prior, no true match can lie inside the right
+  // image (column x < floor disparity at that pixel); needs mount_height_mm in the rig.
+  bool skip_unmatchable_margin = true;
 
   // Polar profile and occupancy grid.
   double profile_bin_deg = 1.0;

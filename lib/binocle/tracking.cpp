@@ -850,7 +850,7 @@ cv::Mat draw_overlay(const cv::Mat& image, const FrameResult& r, const std::vect
   }
   for (const auto& t : r.targets) {
     cv::rectangle(out, t.roi, cv::Scalar(0, 0, 255), 2);
-    std::string label = "#" + std::to_string(t.id) + " " + std::to_string(t.points) + " pts";
+    std::string label = cv::format("#%d %d pts", int(t.id), int(t.points));
     if (t.position_mm) label += cv::format(" Z %.0f mm", (*t.position_mm)[2]);
     if (t.speed_mm_s) label += cv::format(" %.0f mm/s", *t.speed_mm_s);
     if (t.ttc_s) label += cv::format(" ttc %.1f s", *t.ttc_s);

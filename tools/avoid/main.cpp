@@ -1,5 +1,5 @@
 // binocle-avoid: maneuver decisions from obstacle records. `decide` works offline on records;
-// `live` (camera -> motors) is not implemented yet.
+// `live` drives cameras, servos and motors (live_command.cpp).
 #include <iostream>
 #include <map>
 
@@ -10,6 +10,7 @@
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/maneuver.hpp"
+#include "live_command.hpp"
 
 using namespace binocle;
 
@@ -52,11 +53,12 @@ int main(int argc, char** argv) {
   decide->add_flag("--no-profile", no_profile, "Ignore range profiles (seed 002's rule only)");
   decide->add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
 
-  CLI::App* live = app.add_subcommand("live", "Camera -> obstacles -> motors (not implemented yet)");
-  live->allow_extras();
+  CLI::App* live = app.add_subcommand("live", "Cameras -> rectify -> disparity -> obstacles -> decision -> motors");
+  LiveCommand lc;
+  add_live_options(*live, lc);
 
   return tool_main(app, argc, argv, [&]() -> int {
-    if (live->parsed()) throw Error(ExitCode::usage, "live: not yet implemented (use binocle-avoid decide)");
+    if (live->parsed()) return run_live_command(lc, o);
     o.use_profile = !no_profile;
     std::string why;
     if (!o.validate(&why)) throw Error(ExitCode::usage, why);

@@ -1,0 +1,118 @@
+// binocle-avoid live end to end: bad sources and ports (exit 5), SIGTERM -> STOP on the motor port.
+#include <gtest/gtest.h>
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include "testing.hpp"
+
+using binocle::testing::run_tool;
+namespace fs = std::filesystem;
+
+namespace {
+const std::string kScene = (binocle::testing::source_dir() / "data/scenes/avoid_stop.yaml").string();
+
+struct Pty {
+  int master = -1;
+  std::string path;
+  Pty() {
+    master = ::posix_openpt(O_RDWR | O_NOCTTY);
+    ::grantpt(master);
+    ::unlockpt(master);
+    path = ::ptsname(master);
+    const int s = ::open(path.c_str(), O_RDWR | O_NOCTTY);
+    termios tio{};
+    ::tcgetattr(s, &tio);
+    ::cfmakeraw(&tio);
+    ::tcsetattr(s, TCSANOW, &tio);
+    ::close(s);
+  }
+  ~Pty() { ::close(master); }
+  std::string drain(int timeout_ms) {
+    std::string out;
+    for (;;) {
+      pollfd p{master, POLLIN, 0};
+      if (::poll(&p, 1, timeout_ms) <= 0) break;
+      char buf[512];
+      const ssize_t n = ::read(master, buf, sizeof buf);
+      if (n <= 0) break;
+      out.append(buf, size_t(n));
+      timeout_ms = 50;
+    }
+    return out;
+  }
+};
+}  // namespace
+
+TEST(AvoidLiveCli, UnknownSourceMissingDeviceAndNonTtyPortExit5) {
+  binocle::testing::TempDir tmp;
+  auto r = run_tool("binocle-avoid", {"live", "--left", "bogus:xyz", "--right", "bogus:abc", "--rig", "x.yaml"});
+  EXPECT_EQ(r.exit_code, 5) << r.err;
+  r = run_tool("binocle-avoid", {"live", "--left", "sim:" + (tmp / "none.yaml").string()});
+  EXPECT_EQ(r.exit_code, 5) << r.err;
+  { std::ofstream(tmp / "plain") << ""; }
+  r = run_tool("binocle-avoid", {"live", "--left", "sim:" + kScene, "--motor", (tmp / "plain").string(), "--max-frames", "1"});
+  EXPECT_EQ(r.exit_code, 5) << r.err;
+  EXPECT_NE(r.err.find("not a tty"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;  // one line
+  EXPECT_TRUE(r.out.empty());
+}
+
+TEST(AvoidLiveCli, SimulatedRunDrivesOnlyStopForACloseObstacleAndEndsWithStop) {
+  Pty motor;
+  auto r = run_tool("binocle-avoid", {"live", "--left", "sim:" + kScene, "--motor", motor.path, "--max-frames", "2",
+                                      "--max-disp", "256"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string bytes = motor.drain(500);
+  EXPECT_EQ(bytes.find("DRIVE"), std::string::npos) << bytes;  // obstacle at 350 mm: never drive
+  ASSERT_GE(bytes.size(), 5u);
+  EXPECT_EQ(bytes.substr(bytes.size() - 5), "STOP\n");
+  EXPECT_NE(r.out.find("\"format\":\"binocle.live_summary/1\""), std::string::npos);
+}
+
+TEST(AvoidLiveCli, SigtermSendsStopBeforeExit) {
+  Pty motor;
+  const std::string exe = (binocle::testing::bin_dir() / "binocle-avoid").string();
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int devnull = ::open("/dev/null", O_WRONLY);
+    ::dup2(devnull, 1);
+    ::dup2(devnull, 2);
+    ::execl(exe.c_str(), exe.c_str(), "live", "--left", ("sim:" + kScene).c_str(), "--motor", motor.path.c_str(),
+            "--max-seconds", "120", static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  // Wait for the first command on the port (the initial STOP), then a little more, then SIGTERM.
+  std::string seen;
+  const auto first_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (seen.empty() && std::chrono::steady_clock::now() < first_deadline) {
+    seen = motor.drain(100);  // POLLHUP until the child opens the port: poll again
+    if (seen.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_FALSE(seen.empty()) << "no motor command within 30 s";
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ::kill(pid, SIGTERM);
+  int status = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  pid_t done = 0;
+  while ((done = ::waitpid(pid, &status, WNOHANG)) == 0 && std::chrono::steady_clock::now() < deadline) {
+    seen += motor.drain(50);
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  if (done == 0) ::kill(pid, SIGKILL), ::waitpid(pid, &status, 0);
+  ASSERT_NE(done, 0) << "did not exit after SIGTERM";
+  seen += motor.drain(200);
+  EXPECT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 130);
+  ASSERT_GE(seen.size(), 5u);
+  EXPECT_EQ(seen.substr(seen.size() - 5), "STOP\n") << seen;
+}

@@ -1,0 +1,107 @@
+#include "live_command.hpp"
+
+#include <iostream>
+
+#include <spdlog/spdlog.h>
+
+#include "binocle/cli.hpp"
+#include "binocle/error.hpp"
+#include "binocle/live.hpp"
+#include "binocle/live_pipeline.hpp"
+
+using namespace binocle;
+
+void add_live_options(CLI::App& live, LiveCommand& c) {
+  live.footer(
+      "Sources: /dev/videoN or N (V4L2), gst:PIPELINE, a video file, an image pattern (%06d), a directory,\n"
+      "or sim:SCENE.yaml for both eyes (the simulator in closed loop with the commanded motion).\n"
+      "Safety: STOP and parked lasers when no fresh synchronised pair is processed within --stale-ms,\n"
+      "when a stage throws, when a serial write fails, and on SIGINT/SIGTERM.\n\n"
+      "Examples:\n"
+      "  binocle-avoid live --left sim:data/scenes/avoid_right_obstacle.yaml --max-frames 10 --dry-run\n"
+      "  binocle-avoid live --left /dev/video0 --right /dev/video1 --rig rig.yaml \\\n"
+      "      --motor /dev/ttyUSB0 --servos maestro:/dev/ttyACM0 > decisions.jsonl");
+  live.add_option("--left", c.left, "Left camera source (or sim:SCENE.yaml for both)")->required();
+  live.add_option("--right", c.right, "Right camera source (not with sim:)");
+  live.add_option("--rig", c.rig, "Rig YAML with rectification (not with sim:)");
+  live.add_option("--motor", c.motor, "Motor driver serial port (line protocol, docs/formats.md#devices)");
+  live.add_option("--servos", c.servos, "Laser servo controller: maestro:PORT[@baud] | ssc32:PORT[@baud]");
+  live.add_option("--laser-channels", c.laser_channels, "Servo channels of the lasers (parked on STOP)");
+  live.add_option("--max-skew-ms", c.max_skew_ms, "Reject pairs further apart than this, ms")->capture_default_str();
+  live.add_option("--stale-ms", c.stale_ms, "STOP when no fresh pair is processed within this, ms")
+      ->capture_default_str();
+  live.add_option("--max-frames", c.max_frames, "Stop after this many pairs (-1 = run until interrupted)");
+  live.add_option("--max-seconds", c.max_seconds, "Stop after this long, s");
+  live.add_option("--max-disp", c.max_disp, "Disparity search range, px (multiple of 16)")->capture_default_str();
+  live.add_option("-o,--output", c.output, "Decision and safety records, JSON Lines ('-' = stdout)");
+  live.add_flag("--dry-run", c.dry_run, "Drive nothing (decisions are still printed)");
+  live.add_option("--seed", c.seed, "Simulator noise seed");
+}
+
+int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
+  std::unique_ptr<SimulatedRobot> robot;
+  std::unique_ptr<StereoCapture> capture;
+  Rig rig;
+  const bool sim = c.left.rfind("sim:", 0) == 0;
+  if (sim) {
+    if (!c.right.empty()) throw Error(ExitCode::usage, "--right is not used with a sim: source");
+    try {
+      robot = std::make_unique<SimulatedRobot>(c.left.substr(4), c.seed);
+    } catch (const Error& e) {
+      throw_device(c.left, e.what());
+    }
+    rig = robot->rig();
+    capture = std::make_unique<StereoCapture>(robot->left_source(), robot->right_source(), c.max_skew_ms);
+  } else {
+    if (c.right.empty()) throw Error(ExitCode::usage, "--right is required for a camera source");
+    if (c.rig.empty()) throw Error(ExitCode::usage, "--rig is required for a camera source");
+    auto left = open_camera_source(c.left);
+    auto right = open_camera_source(c.right);
+    rig = load_rig(c.rig);
+    capture = std::make_unique<StereoCapture>(std::move(left), std::move(right), c.max_skew_ms);
+  }
+  // Actuators: serial devices are opened before anything runs, so a missing port fails early (exit 5).
+  std::unique_ptr<Actuators> serial;
+  if (!c.dry_run && (!c.motor.empty() || !c.servos.empty())) {
+    std::unique_ptr<MotorDriver> motors;
+    std::unique_ptr<ServoController> servos;
+    if (!c.motor.empty()) motors = std::make_unique<MotorDriver>(std::make_shared<SerialPort>(c.motor, 115200));
+    if (!c.servos.empty()) servos = open_servo_controller(c.servos);
+    serial = std::make_unique<SerialActuators>(std::move(motors), std::move(servos), c.laser_channels);
+    serial->stop();  // a known state before the first frame
+  }
+  DryRunActuators dry;
+  Actuators& act = serial ? *serial : (robot && !c.dry_run ? robot->actuators() : static_cast<Actuators&>(dry));
+
+  LivePipelineOptions popt;
+  popt.disparity.max_disp = c.max_disp;
+  popt.maneuver = maneuver;
+  LivePipeline pipeline(rig, popt);
+  LiveOptions lopt;
+  lopt.max_skew_ms = c.max_skew_ms;
+  lopt.stale_timeout_ms = sim ? std::max(c.stale_ms, 60000.0) : c.stale_ms;  // the renderer is no camera
+  lopt.max_frames = c.max_frames;
+  lopt.max_seconds = c.max_seconds;
+  std::string why;
+  if (!lopt.validate(&why)) throw Error(ExitCode::usage, why);
+
+  JsonLinesWriter out(c.output);
+  bool first = true;
+  const LiveSummary summary = run_live_loop(
+      *capture, [&](const StereoPair& p, int64_t f) { return pipeline.process(p, f); }, act,
+      [&](const json& r) {
+        json rec = r;
+        if (first) rec["meta"] = meta_json({c.left, c.right, c.rig});
+        first = false;
+        out.write(rec);
+      },
+      lopt);
+  json s = summary.to_json();
+  s["format"] = "binocle.live_summary/1";
+  if (robot) s["render_ms_total"] = robot->render_ms_total();
+  out.write(s);
+  out.close();
+  spdlog::info("{} frames, {:.1f} fps, latency mean {:.1f} ms, {} stops", summary.frames, summary.fps,
+               summary.mean_latency_ms, summary.stops);
+  return interrupted() ? int(ExitCode::interrupted) : 0;
+}

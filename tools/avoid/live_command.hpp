@@ -1,0 +1,20 @@
+// binocle-avoid live: option parsing and the run, kept apart from main.cpp's `decide`.
+#pragma once
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "binocle/maneuver.hpp"
+
+struct LiveCommand {
+  std::string left, right, rig, motor, servos, record, output = "-";
+  std::vector<int> laser_channels{0, 1};
+  double max_skew_ms = 20, stale_ms = 80, max_seconds = -1;
+  int max_frames = -1, max_disp = 128;
+  bool dry_run = false;
+  uint64_t seed = 0;
+};
+
+void add_live_options(CLI::App& live, LiveCommand& c);
+int run_live_command(const LiveCommand& c, const binocle::ManeuverOptions& maneuver);
