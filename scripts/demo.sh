@@ -26,20 +26,22 @@ log "2. Passive stereo: boxes scene -> rectify -> disparity -> measure -> avoid 
   | tee "$out/boxes_obstacles.jsonl" \
   | "$bin/binocle-avoid" decide - > "$out/boxes_decisions.jsonl"
 
-log "3. Active dual-line stereo: corridor with a door, lasers -> stripes -> jambs and step"
-"$bin/binocle-synth" data/scenes/corridor_door.yaml -o "$out/corridor" --frames 2 >/dev/null
-"$bin/binocle-stripes" "$out/corridor" --ply "$out/corridor_stripes" --overlay "$out/corridor_stripes" \
-  > "$out/corridor_stripes.jsonl"
-"$bin/binocle-measure" - --rig "$out/corridor/rig.yaml" < "$out/corridor_stripes.jsonl" > "$out/corridor_door.jsonl"
+log "3. Laser scanner (seed 004): one camera, four lasers -> stripes -> distances and widths"
+"$bin/binocle-synth" data/scenes/mono_laser.yaml -o "$out/mono_laser" --frames 1 >/dev/null
+"$bin/binocle-stripes" "$out/mono_laser" --ply "$out/mono_laser_stripes" --overlay "$out/mono_laser_stripes" \
+  | "$bin/binocle-measure" - --rig "$out/mono_laser/rig.yaml" > "$out/mono_laser_obstacles.jsonl"
 
 log "4. Depth model: seed 002's Table 3 pairs, cubic vs inverse model"
 "$bin/binocle-fitdepth" data/seed002_table3.csv -o "$out/depth_model.yaml" --plot "$out/depth_fit.png" \
   > "$out/depth_fit.json"
 
 log "5. Corridor heading from the vanishing point"
-"$bin/binocle-heading" "$out/corridor" --overlay "$out/heading" > "$out/heading.jsonl"
+"$bin/binocle-heading" "$out/boxes" --overlay "$out/heading" > "$out/heading.jsonl"
 
-log "6. Moving target: KLT tracks fused with stereo depth"
+log "6. Live loop in closed loop with the simulator (seed 002 scenario: obstacle slightly right)"
+"$bin/binocle-avoid" live --left sim:data/scenes/avoid_right_obstacle.yaml --max-frames 3 --dry-run > "$out/live.jsonl"
+
+log "7. Moving target: KLT tracks fused with stereo depth"
 "$bin/binocle-synth" data/scenes/moving_target.yaml -o "$out/moving" --frames 20 >/dev/null
 "$bin/binocle-track" "$out/moving" -o "$out/tracks.jsonl" >/dev/null
 
@@ -52,15 +54,13 @@ print(f\"calibration: {r.get('views_used', '?')} views, RMS {r.get('rms_px', flo
 json "$out/boxes_obstacles.jsonl" "
 o=r[0]['obstacles']; print(f'boxes: {len(o)} obstacles, nearest', ', '.join(f\"{x['distance_mm']:.0f} mm\" for x in sorted(o,key=lambda x:x['distance_mm'])[:4]))"
 json "$out/boxes_decisions.jsonl" "print('maneuver:', r[0]['action'], f\"{r[0]['turn_percent']:.0f} %\", '-', r[0]['reason'])"
-json "$out/corridor_stripes.jsonl" "print('laser stripes:', ', '.join(f\"frame {x['frame']}: {len(x.get('points3d',[]))} 3D points\" for x in r))"
-json "$out/corridor_door.jsonl" "
-for x in r:
-  d=x.get('door'); s=x.get('step')
-  print(f\"frame {x.get('frame')}: door\", d if d else 'not seen', '| step', s if s else 'not seen')"
+json "$out/mono_laser_obstacles.jsonl" "
+x=r[0]; print(f\"laser scanner: {len(x.get('points3d',[]))} 3D points,\", ', '.join(f\"obstacle at {o.get('distance_mm',0):.1f} mm, {o.get('width_mm',0):.1f} mm wide\" for o in x.get('obstacles',[])))"
 json "$out/depth_fit.json" "
 j=r[0]
 for m in j.get('models',[]): print(f\"depth model {m.get('name')}: R2 {m.get('r2',float('nan')):.4f}, MAE {m.get('mae_mm',float('nan')):.1f} mm, LOO MAE {m.get('cv_mae_mm',float('nan')):.1f} mm\")"
 json "$out/heading.jsonl" "print('heading:', ', '.join(f\"{x['frame']}: {x['heading']['heading_deg']:.2f} deg (conf {x['heading']['confidence']:.2f})\" for x in r))"
+json "$out/live.jsonl" "print('live:', ', '.join(f\"{x['action']} {x.get('turn_percent',0):.0f} %\" for x in r if 'action' in x and 'event' not in x))"
 json "$out/tracks.jsonl" "
 t=[x for x in r if x.get('targets')]
 print(f'tracking: {len(r)} frames, {len(t)} with a target' + (f\", last at {t[-1]['targets'][0]['position_mm']} mm\" if t else ''))"
