@@ -10,7 +10,15 @@ out=${BINOCLE_DEMO_OUT:-$PWD/out/demo}
 rm -rf "$out"
 mkdir -p "$out"
 log() { printf '\n== %s\n' "$*" >&2; }
-json() { python3 -c "import json,sys; r=[json.loads(l) for l in open(sys.argv[1]) if l.strip()]; $2" "$1"; }
+# json FILE CODE: runs CODE with r = the list of records of a JSON Lines file (or [the object] of a JSON file).
+json() {
+  python3 -c "
+import json,sys
+text=open(sys.argv[1]).read()
+try: r=[json.loads(text)]
+except ValueError: r=[json.loads(l) for l in text.splitlines() if l.strip()]
+$2" "$1"
+}
 
 log "1. Calibration: render 20 chessboard views, calibrate, report"
 "$bin/binocle-synth" data/scenes/chessboard_stereo.yaml -o "$out/chessboard" >/dev/null
@@ -28,7 +36,7 @@ log "2. Passive stereo: boxes scene -> rectify -> disparity -> measure -> avoid 
 
 log "3. Laser scanner (seed 004): one camera, four lasers -> stripes -> distances and widths"
 "$bin/binocle-synth" data/scenes/mono_laser.yaml -o "$out/mono_laser" --frames 1 >/dev/null
-"$bin/binocle-stripes" "$out/mono_laser" --ply "$out/mono_laser_stripes" --overlay "$out/mono_laser_stripes" \
+"$bin/binocle-stripes" "$out/mono_laser" \
   | "$bin/binocle-measure" - --rig "$out/mono_laser/rig.yaml" > "$out/mono_laser_obstacles.jsonl"
 
 log "4. Depth model: seed 002's Table 3 pairs, cubic vs inverse model"
@@ -43,14 +51,12 @@ log "6. Live loop in closed loop with the simulator (seed 002 scenario: obstacle
 
 log "7. Moving target: KLT tracks fused with stereo depth"
 "$bin/binocle-synth" data/scenes/moving_target.yaml -o "$out/moving" --frames 20 >/dev/null
-"$bin/binocle-track" "$out/moving" -o "$out/tracks.jsonl" >/dev/null
+"$bin/binocle-track" "$out/moving" --roi 270,190,100,100 -o "$out/tracks.jsonl" >/dev/null
 
 log "Summary (outputs in $out)"
 json "$out/calibration_report.json" "
-import math
-r=r[0] if isinstance(r,list) else r
-print(f\"calibration: {r.get('views_used', '?')} views, RMS {r.get('rms_px', float('nan')):.3f} px\")" 2>/dev/null \
-  || python3 -c "import json;r=json.load(open('$out/calibration_report.json'));print('calibration:', {k:r[k] for k in list(r)[:6] if not isinstance(r[k],(list,dict))})"
+c=r[0]; v=c['calibration_views']
+print(f\"calibration: RMS {c['rms_px']:.3f} px, rectified epipolar {v['epipolar_rms_px']:.3f} px RMS, corner spacing {v['spacing_error_pct']:+.3f} % (true square 25 mm)\")"
 json "$out/boxes_obstacles.jsonl" "
 o=r[0]['obstacles']; print(f'boxes: {len(o)} obstacles, nearest', ', '.join(f\"{x['distance_mm']:.0f} mm\" for x in sorted(o,key=lambda x:x['distance_mm'])[:4]))"
 json "$out/boxes_decisions.jsonl" "print('maneuver:', r[0]['action'], f\"{r[0]['turn_percent']:.0f} %\", '-', r[0]['reason'])"
@@ -58,7 +64,7 @@ json "$out/mono_laser_obstacles.jsonl" "
 x=r[0]; print(f\"laser scanner: {len(x.get('points3d',[]))} 3D points,\", ', '.join(f\"obstacle at {o.get('distance_mm',0):.1f} mm, {o.get('width_mm',0):.1f} mm wide\" for o in x.get('obstacles',[])))"
 json "$out/depth_fit.json" "
 j=r[0]
-for m in j.get('models',[]): print(f\"depth model {m.get('name')}: R2 {m.get('r2',float('nan')):.4f}, MAE {m.get('mae_mm',float('nan')):.1f} mm, LOO MAE {m.get('cv_mae_mm',float('nan')):.1f} mm\")"
+for m in j.get('models',[]): print(f\"depth model {m.get('name')}: R2 {m.get('r2',float('nan')):.4f}, MAE {m.get('mae_mm',float('nan')):.1f} mm, LOO MAE {m['cv']['mae_mm']:.1f} mm\")"
 json "$out/heading.jsonl" "print('heading:', ', '.join(f\"{x['frame']}: {x['heading']['heading_deg']:.2f} deg (conf {x['heading']['confidence']:.2f})\" for x in r))"
 json "$out/live.jsonl" "print('live:', ', '.join(f\"{x['action']} {x.get('turn_percent',0):.0f} %\" for x in r if 'action' in x and 'event' not in x))"
 json "$out/tracks.jsonl" "
