@@ -311,10 +311,10 @@ TEST(AvoidCli, MalformedLineIsExit3WithItsLineNumberAndNoOutputFile) {
   EXPECT_NE(b.err.find("line 2: obstacles[0].distance_mm"), std::string::npos) << b.err;
 }
 
-TEST(AvoidCli, LiveIsNotYetImplementedAndUsageErrors) {
-  const auto l = run_tool("binocle-avoid", {"live"});
+TEST(AvoidCli, UsageErrors) {
+  const auto l = run_tool("binocle-avoid", {"live"});  // live needs --left
   EXPECT_EQ(l.exit_code, 2);
-  EXPECT_NE(l.err.find("not yet implemented"), std::string::npos) << l.err;
+  EXPECT_NE(l.err.find("--left"), std::string::npos) << l.err;
   EXPECT_EQ(run_tool("binocle-avoid", {}).exit_code, 2);
   EXPECT_EQ(run_tool("binocle-avoid", {"decide", "--near", "900", "--far", "500"}).exit_code, 2);
   const auto d = run_tool("binocle-avoid", {"decide", "--dump-config", "--near", "350"});
