@@ -134,6 +134,7 @@ int main(int argc, char** argv) {
     };
 
     if (!video.empty()) {
+      if (!fs::is_regular_file(video)) throw_bad_input(video, "no such video file");
       cv::VideoCapture cap(video);
       if (!cap.isOpened()) throw_bad_input(video, "cannot open the video");
       double fps = cap.get(cv::CAP_PROP_FPS);
