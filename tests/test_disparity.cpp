@@ -490,10 +490,7 @@ TEST(DisparityCli, JsonLinesOnStdinAndDatasetDirectory) {
                               "\n" + json{{"left", f.left.string()}, {"right", f.right.string()}}.dump() + "\n";
   const auto r = run_tool("binocle-disparity", {"-", "-d", "64", "-o", (f.tmp / "out").string()}, records);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  std::istringstream lines(r.out);
-  std::string line;
-  std::vector<json> recs;
-  while (std::getline(lines, line)) recs.push_back(json::parse(line));
+  const std::vector<json> recs = binocle::testing::parse_records(r.out);
   ASSERT_EQ(recs.size(), 2u);
   EXPECT_EQ(recs[0]["x"], 1);  // passed through
   EXPECT_EQ(recs[0]["frame"], "a");

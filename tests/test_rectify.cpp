@@ -169,10 +169,7 @@ TEST_F(RectifyReal, CliReadsRecordsFromStdin) {
   const auto r = run_tool("binocle-rectify", {"--rig", (tmp / "rig.yaml").string(), "-", "-o", (tmp / "o").string()},
                           in);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  std::istringstream lines(r.out);
-  std::string line;
-  std::vector<json> recs;
-  while (std::getline(lines, line)) recs.push_back(json::parse(line));
+  const std::vector<json> recs = binocle::testing::parse_records(r.out);
   ASSERT_EQ(recs.size(), 2u);
   EXPECT_EQ(recs[0]["frame"], "a");
   EXPECT_EQ(recs[0]["t"], 1.5);  // other fields pass through

@@ -35,6 +35,15 @@ std::string slurp(const fs::path& p) {
 }
 }  // namespace
 
+std::vector<json> parse_records(const std::string& out) {
+  std::vector<json> recs;
+  std::istringstream lines(out);
+  std::string line;
+  while (std::getline(lines, line))
+    if (line.find_first_not_of(" \t\r") != std::string::npos) recs.push_back(json::parse(line));
+  return recs;
+}
+
 RunResult run_tool(const std::string& tool, const std::vector<std::string>& args, const std::string& stdin_text) {
   TempDir io;
   const fs::path in_path = io / "stdin", out_path = io / "stdout", err_path = io / "stderr";

@@ -30,6 +30,9 @@ struct RunResult {
 };
 // Runs build/bin/<tool> with arguments (no shell), capturing stdout and stderr; `stdin_text`
 // is fed on standard input.
+// Parses a tool's stdout as JSON Lines (blank lines skipped).
+std::vector<json> parse_records(const std::string& out);
+
 RunResult run_tool(const std::string& tool, const std::vector<std::string>& args,
                    const std::string& stdin_text = "");
 
