@@ -6,6 +6,12 @@
 // the robust depth of the face's features, carried along by the features. So the truth is the
 // centre of the box's front face (the face towards the cameras, normal world -Z), derived from the
 // truth box centre, its size and the rig pose (rig_pose_world); both in the left camera frame.
+//
+// Cost: 20 frames per segment at 1x1 supersampling (the 2x2 default-ish renders gave the same
+// figures within 0.1 % / 0.1 deg on 30-frame segments, at three times the render time).
+// Error vs the angle between motion and optical axis (seed 11, 20 frames, velocity from frame 8):
+// the heading error grows with the angle (RMS 0.07 deg at 3 deg, 0.2 at 21, 0.6 at 45, 0.8 at 70),
+// the speed error does not (1-2 % at 2.5 m, 0.2 % at 1 m); see the rows each test prints.
 #include <gtest/gtest.h>
 
 #include <array>
@@ -76,11 +82,11 @@ struct SegmentErrors {
 
 // Tracks frames [first, first + count) of a scene from the front face's ROI in frame `first`.
 // Velocity errors count from frame `warmup` of the segment (the filter starts at rest).
-SegmentErrors track_segment(const std::string& scene, int first, int count, int warmup = 10) {
+SegmentErrors track_segment(const std::string& scene, int first, int count, int warmup = 8) {
   cv::setNumThreads(2);
   synth::SimOptions so;
   so.seed = 11;
-  so.supersample = 2;
+  so.supersample = 1;
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes" / (scene + ".yaml"), so);
   const Rig& rig = sim.rig();
   const auto geo = tracking::StereoGeometry::from_rig(rig);
@@ -153,39 +159,40 @@ void expect_acceptance(const SegmentErrors& e) {
 
 }  // namespace
 
-// Straight toward the cameras: far (2.5 m) and near (~1 m) ends of the 0.8-2.5 m run.
+// Straight toward the cameras (3 deg from the optical axis: the mount pitch): far (2.5 m) and near
+// (0.9 m) ends of the 0.8-2.5 m run.
 TEST(TrackSim, StraightFar) {
-  const auto e = track_segment("moving_target", 0, 30);
+  const auto e = track_segment("moving_target", 0, 20);
   print_row(e);
   expect_acceptance(e);
 }
 
 TEST(TrackSim, StraightNear) {
-  const auto e = track_segment("moving_target", 260, 30);
+  const auto e = track_segment("moving_target", 275, 20);
   print_row(e);
   expect_acceptance(e);
 }
 
 TEST(TrackSim, DiagonalFar) {
-  const auto e = track_segment("moving_target_diagonal", 0, 30);
+  const auto e = track_segment("moving_target_diagonal", 0, 20);
   print_row(e);
   expect_acceptance(e);
 }
 
 TEST(TrackSim, DiagonalNear) {
-  const auto e = track_segment("moving_target_diagonal", 260, 30);
+  const auto e = track_segment("moving_target_diagonal", 275, 20);
   print_row(e);
   expect_acceptance(e);
 }
 
 TEST(TrackSim, Angle45) {
-  const auto e = track_segment("moving_target_45", 0, 30);
+  const auto e = track_segment("moving_target_45", 0, 20);
   print_row(e);
   expect_acceptance(e);
 }
 
 TEST(TrackSim, Angle70) {
-  const auto e = track_segment("moving_target_70", 0, 30);
+  const auto e = track_segment("moving_target_70", 0, 20);
   print_row(e);
   expect_acceptance(e);
 }
