@@ -7,7 +7,7 @@
 // centre of the box's front face (the face towards the cameras, normal world -Z), derived from the
 // truth box centre, its size and the rig pose (rig_pose_world); both in the left camera frame.
 //
-// Cost: 20 frames per segment at 1x1 supersampling (the 2x2 default-ish renders gave the same
+// Cost: 20-24 frames per segment (the --auto runs reuse the ROI runs' frames) at 1x1 supersampling (the 2x2 default-ish renders gave the same
 // figures within 0.1 % / 0.1 deg on 30-frame segments, at three times the render time).
 // Error vs the angle between motion and optical axis (seed 11, 20 frames, velocity from frame 8):
 // the heading error grows with the angle (RMS 0.07 deg at 3 deg, 0.2 at 21, 0.6 at 45, 0.8 at 70),
@@ -17,6 +17,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -77,27 +78,51 @@ struct SegmentErrors {
   double speed_rms = 0;          // RMS over frames after warm-up of |speed error| / speed
   double heading_rms_deg = 0;    // RMS over frames after warm-up of the angle between velocities
   double heading_max_deg = 0, speed_max = 0;
-  int frames = 0;
+  int frames = 0, velocity_frames = 0;  // frames with a position, with a velocity error counted
+  int first_seen = -1;                  // auto: frame where the target first appeared
 };
 
-// Tracks frames [first, first + count) of a scene from the front face's ROI in frame `first`.
-// Velocity errors count from frame `warmup` of the segment (the filter starts at rest).
-SegmentErrors track_segment(const std::string& scene, int first, int count, int warmup = 8) {
+// Frames [first, first + count) of a scene (1x1 supersampling, noise seed 11), rectified with the
+// scene's rig, kept for the tests that share them (ROI and --auto runs of one scene).
+struct Sequence {
+  Rig rig;
+  std::vector<synth::RenderedFrame> frames;  // left/right: the rectified pair; truth, record
+};
+const Sequence& rendered(const std::string& scene, int first, int count) {
+  static std::map<std::string, Sequence> cache;
+  const std::string key = scene + "/" + std::to_string(first) + "/" + std::to_string(count);
+  if (auto it = cache.find(key); it != cache.end()) return it->second;
   cv::setNumThreads(2);
   synth::SimOptions so;
   so.seed = 11;
   so.supersample = 1;
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes" / (scene + ".yaml"), so);
-  const Rig& rig = sim.rig();
-  const auto geo = tracking::StereoGeometry::from_rig(rig);
-  const RectifyMaps maps = make_rectify_maps(rig);
+  Sequence seq{sim.rig(), {}};
+  const RectifyMaps maps = make_rectify_maps(seq.rig);
+  for (int i = 0; i < count; ++i) {
+    const auto fr = sim.render(sim.default_state(first + i));
+    synth::RenderedFrame kept;
+    kept.name = fr.name;
+    kept.truth = fr.truth;
+    kept.record = fr.record;
+    rectify_pair(maps, fr.left, fr.right, kept.left, kept.right);
+    seq.frames.push_back(std::move(kept));
+  }
+  return cache.emplace(key, std::move(seq)).first->second;
+}
+
+// Tracks frames [first, first + count) of a scene from the front face's ROI in frame `first`.
+// Velocity errors count from frame `warmup` of the segment (the filter starts at rest).
+SegmentErrors track_segment(const std::string& scene, int first, int count, int warmup = 8) {
+  const Sequence& seq = rendered(scene, first, count);
+  const auto geo = tracking::StereoGeometry::from_rig(seq.rig);
   std::optional<tracking::TargetTracker> tracker;
   SegmentErrors e;
   e.scene = scene;
   double sp = 0, ss = 0, sh = 0;
   int nv = 0;
   for (int i = 0; i < count; ++i) {
-    const auto fr = sim.render(sim.default_state(first + i));
+    const auto& fr = seq.frames[size_t(i)];
     const FaceTruth t = front_face(fr, "target");
     if (!tracker) {
       cv::Rect2f roi;
@@ -112,7 +137,8 @@ SegmentErrors track_segment(const std::string& scene, int first, int count, int 
     tracking::FrameInput in;
     in.name = fr.name;
     in.t_s = fr.record.at("t").get<double>();
-    rectify_pair(maps, fr.left, fr.right, in.left, in.right);
+    in.left = fr.left;
+    in.right = fr.right;
     const auto r = tracker->process(in);
     EXPECT_EQ(r.targets.size(), 1u) << fr.name;
     if (r.targets.empty() || !r.targets[0].position_mm) {
@@ -137,6 +163,69 @@ SegmentErrors track_segment(const std::string& scene, int first, int count, int 
     }
   }
   e.position_rms = std::sqrt(sp / std::max(1, e.frames));
+  e.velocity_frames = nv;
+  e.speed_rms = std::sqrt(ss / std::max(1, nv));
+  e.heading_rms_deg = std::sqrt(sh / std::max(1, nv));
+  return e;
+}
+
+// As track_segment, with no ROI: MovingObjectTracker finds the target as features moving against
+// the static scene. Errors count from `warmup` frames after the target first appears. Its
+// reference point is the median of its first members' 3D points, some body-fixed point of the box
+// that the truth does not name; so the position error here is the drift of that point against the
+// box's motion: |(p(t) - p(t0)) - (c(t) - c(t0))| / range, c the front face centre, t0 the first
+// frame the target is seen.
+SegmentErrors track_segment_auto(const std::string& scene, int first, int count, int warmup = 8) {
+  const Sequence& seq = rendered(scene, first, count);
+  const auto geo = tracking::StereoGeometry::from_rig(seq.rig);
+  tracking::MovingObjectTracker tracker(tracking::TrackOptions{}, geo);
+  SegmentErrors e;
+  e.scene = scene + " (auto)";
+  double sp = 0, ss = 0, sh = 0;
+  int nv = 0, seen = 0, id = -1;
+  cv::Vec3d p0, c0;
+  for (int i = 0; i < count; ++i) {
+    const auto& fr = seq.frames[size_t(i)];
+    const FaceTruth t = front_face(fr, "target");
+    if (i == 0) {
+      e.angle_deg = std::acos(std::min(1.0, -t.velocity[2] / cv::norm(t.velocity))) * kDeg;
+      e.range_from = cv::norm(t.center);
+    }
+    tracking::FrameInput in;
+    in.name = fr.name;
+    in.t_s = fr.record.at("t").get<double>();
+    in.left = fr.left;
+    in.right = fr.right;
+    const auto r = tracker.process(in);
+    const tracking::TargetState* st = nullptr;
+    for (const auto& c : r.targets)
+      if ((id < 0 && c.position_mm && (!st || c.points > st->points)) || c.id == id) st = &c;
+    if (!st || !st->position_mm) continue;
+    if (id < 0) {
+      e.first_seen = first + i;
+      p0 = *st->position_mm;
+      c0 = t.center;
+    }
+    id = st->id;
+    ++seen;
+    const double range = cv::norm(t.center);
+    e.range_to = range;
+    const double pe = cv::norm((*st->position_mm - p0) - (t.center - c0)) / range;
+    sp += pe * pe;
+    ++e.frames;
+    if (seen > warmup) {
+      const cv::Vec3d v = *st->velocity_mm_s;
+      const double se = std::abs(cv::norm(v) - cv::norm(t.velocity)) / cv::norm(t.velocity);
+      const double he = std::acos(std::clamp(v.dot(t.velocity) / (cv::norm(v) * cv::norm(t.velocity)), -1.0, 1.0)) * kDeg;
+      ss += se * se;
+      sh += he * he;
+      e.speed_max = std::max(e.speed_max, se);
+      e.heading_max_deg = std::max(e.heading_max_deg, he);
+      ++nv;
+    }
+  }
+  e.position_rms = std::sqrt(sp / std::max(1, e.frames));
+  e.velocity_frames = nv;
   e.speed_rms = std::sqrt(ss / std::max(1, nv));
   e.heading_rms_deg = std::sqrt(sh / std::max(1, nv));
   return e;
@@ -147,11 +236,13 @@ void print_row(const SegmentErrors& e) {
               "heading RMS %5.2f deg (max %5.2f)\n",
               e.scene.c_str(), e.angle_deg, e.range_from, e.range_to, 100 * e.position_rms, 100 * e.speed_rms,
               100 * e.speed_max, e.heading_rms_deg, e.heading_max_deg);
+  if (e.first_seen >= 0) std::printf("%-24s target first found in frame %d\n", "", e.first_seen);
   std::fflush(stdout);
 }
 
 // The acceptance figures.
 void expect_acceptance(const SegmentErrors& e) {
+  EXPECT_GT(e.velocity_frames, 0) << e.scene << ": no frames to score";
   EXPECT_LE(e.position_rms, 0.01) << e.scene;
   EXPECT_LE(e.speed_rms, 0.05) << e.scene;
   EXPECT_LE(e.heading_rms_deg, 5.0) << e.scene;
@@ -186,13 +277,50 @@ TEST(TrackSim, DiagonalNear) {
 }
 
 TEST(TrackSim, Angle45) {
-  const auto e = track_segment("moving_target_45", 0, 20);
+  const auto e = track_segment("moving_target_45", 0, 24);
   print_row(e);
   expect_acceptance(e);
 }
 
 TEST(TrackSim, Angle70) {
-  const auto e = track_segment("moving_target_70", 0, 20);
+  const auto e = track_segment("moving_target_70", 0, 24);
+  print_row(e);
+  expect_acceptance(e);
+}
+
+// --auto (no ROI): a crossing target is found within a few frames and meets the figures.
+TEST(TrackSim, Auto45) {
+  const auto e = track_segment_auto("moving_target_45", 0, 24);
+  print_row(e);
+  expect_acceptance(e);
+}
+
+TEST(TrackSim, Auto70) {
+  const auto e = track_segment_auto("moving_target_70", 0, 24);
+  print_row(e);
+  expect_acceptance(e);
+}
+
+// DISABLED: out of reach for --auto. Measured (seed 11, 60 frames): the target is first found in
+// frame 36; over the 16 frames scored after the warm-up, position drift 0.49 % RMS, heading 1.7 deg
+// RMS, but speed 10.7 % RMS (28.6 % max): the filter has not converged yet. Physical reason: the
+// box's approach pushes its image outward against its leftward crossing, so its image moves only
+// 0.26 px/frame at 2.5 m (f 700 px: (vX Z - X vZ) f / Z^2), below the 0.3 px/frame "moving"
+// threshold (moving_px 6 over the 20-frame memory); only the features on its far side pass.
+// Using the disparity change in the motion test (3D motion against the static scene) would find it.
+TEST(TrackSim, DISABLED_AutoDiagonalFar) {
+  const auto e = track_segment_auto("moving_target_diagonal", 0, 60);
+  print_row(e);
+  expect_acceptance(e);
+}
+
+// DISABLED: out of reach for --auto. Measured (seed 11, frames 260-299): a target appears in frame
+// 273 but splits into clusters that come and go (2-6 "targets" a frame), so no single id lasts
+// long enough to score a velocity. Physical reason: a target coming straight at the camera expands
+// about its own centre, so features near the centre hardly move in the image (only their disparity
+// changes, ~0.5 px/frame at 1 m) and the moving features sit in separate bands along its edges.
+TEST(TrackSim, DISABLED_AutoStraightNear) {
+  const auto e = track_segment_auto("moving_target", 260, 40);
   print_row(e);
   expect_acceptance(e);
 }

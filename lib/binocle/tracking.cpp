@@ -103,6 +103,7 @@ bool TrackOptions::validate(std::string* why) const {
   if (!(collision_range_mm >= 0)) return fail("collision_range_mm must be >= 0");
   if (!(moving_px > 0)) return fail("moving_px must be > 0");
   if (!(moving_memory >= 0 && moving_memory < 1)) return fail("moving_memory must be in [0, 1)");
+  if (!(scene_inlier_px > 0)) return fail("scene_inlier_px must be > 0");
   if (!(cluster_px > 0)) return fail("cluster_px must be > 0");
   if (!(cluster_depth > 0)) return fail("cluster_depth must be > 0");
   if (min_cluster_points < 1) return fail("min_cluster_points must be >= 1");
@@ -137,6 +138,7 @@ json TrackOptions::to_json() const {
               {"collision_range_mm", collision_range_mm},
               {"moving_px", moving_px},
               {"moving_memory", moving_memory},
+              {"scene_inlier_px", scene_inlier_px},
               {"cluster_px", cluster_px},
               {"cluster_depth", cluster_depth},
               {"min_cluster_points", min_cluster_points},
@@ -620,10 +622,11 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
       q.push_back(f.xy);
       ids.push_back(f.id);
     }
-  // (A similarity, RANSAC: findHomography's refinement was seen to bend towards a moving patch.)
+  // (A similarity, RANSAC: findHomography's refinement was seen to bend towards a moving patch; the
+  // inlier threshold is below a target's per-frame motion so its features cannot join the model.)
   cv::Matx23d A(1, 0, 0, 0, 1, 0);
   if (p.size() >= 8) {
-    const cv::Mat a = cv::estimateAffinePartial2D(p, q, cv::noArray(), cv::RANSAC, 1.0, 2000, 0.99, 10);
+    const cv::Mat a = cv::estimateAffinePartial2D(p, q, cv::noArray(), cv::RANSAC, opt_.scene_inlier_px, 2000, 0.99, 10);
     if (!a.empty()) A = cv::Matx23d(a);
   }
   std::unordered_map<int, cv::Point2f> residual, step;

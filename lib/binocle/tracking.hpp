@@ -66,6 +66,9 @@ struct TrackOptions {
                                     // tracks), leaky-accumulated, that makes a feature "moving", px
   double moving_memory = 0.95;      // leak per frame: steady state 1/(1-m) = 20 x the speed, so the
                                     // threshold is 0.3 px/frame and a stopped feature fades out
+  double scene_inlier_px = 0.2;     // RANSAC inlier threshold of the frame-to-frame scene motion, px:
+                                    // below the per-frame motion of a target to be found, so its
+                                    // features do not drag the scene model (KLT noise ~0.05 px)
   double cluster_px = 40.0;         // moving features closer than this link into one target, px
   double cluster_depth = 0.15;      // ... and (stereo) whose depths differ by less than this fraction
   int min_cluster_points = 5;       // smaller clusters are not targets
