@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -37,13 +38,13 @@ struct FrameHeading {
   bool found = false;
 };
 
-// Renders every frame of `scene` (2x2 supersampling, fixed noise seed) and estimates the heading;
+// Renders every frame of `scene` (1x1 supersampling, fixed noise seed) and estimates the heading;
 // `ignore_distortion` gives the estimator a distortion-free copy of the camera (the wrong way).
 std::vector<FrameHeading> run_scene(const std::string& scene, bool ignore_distortion = false) {
   cv::setNumThreads(2);
   synth::SimOptions so;
   so.seed = 5;
-  so.supersample = 2;
+  so.supersample = 1;
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes" / (scene + ".yaml"), so);
   const Rig& rig = sim.rig();
   Camera cam = rig.left;
@@ -106,7 +107,8 @@ TEST(HeadingSim, ClutteredCorridorWithin1Degree) {
 // (c) Strong barrel distortion handled: segments found on the undistorted image meet the clean
 // figure, and beat fitting them as straight in the distorted image (distortion ignored). Radial
 // distortion keeps lines through the principal point straight, so ignoring it biases a vanishing
-// point near the centre only mildly: measured 0.17 deg worst (at 10 deg of yaw) against 0.06 deg.
+// point near the centre only mildly: measured (1x1 supersampling, seed 5) 0.38 deg worst without
+// undistortion (at -15 deg) against 0.07 deg with it (0.17 against 0.06 at 2x2 supersampling).
 TEST(HeadingSim, DistortedLensUndistortedWithin0p3Degrees) {
   const auto v = run_scene("corridor_distorted");
   expect_full_sweep(v);
@@ -116,4 +118,31 @@ TEST(HeadingSim, DistortedLensUndistortedWithin0p3Degrees) {
   }
   const auto wrong = run_scene("corridor_distorted", true);
   EXPECT_LT(max_error(v), max_error(wrong));
+}
+
+// End to end: binocle-synth renders the distorted corridor, binocle-heading reads its rig.yaml
+// (intrinsics, distortion, mount pitch) and every record meets the clean figure against the
+// truth from frames.jsonl.
+TEST(HeadingSimCli, DistortedCorridorDatasetThroughTheTools) {
+  using binocle::testing::parse_records;
+  using binocle::testing::run_tool;
+  binocle::testing::TempDir tmp;
+  const std::string dir = (tmp / "corridor").string();
+  auto r = run_tool("binocle-synth", {(source_dir() / "data/scenes/corridor_distorted.yaml").string(), "-o", dir,
+                                      "--supersample", "1", "--seed", "5"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto frames = parse_records(r.out);
+  r = run_tool("binocle-heading", {dir});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto records = parse_records(r.out);
+  ASSERT_EQ(records.size(), frames.size());
+  ASSERT_EQ(records.size(), 9u);
+  std::ifstream in(fs::path(dir) / "frames.jsonl");
+  std::string line;
+  for (const auto& rec : records) {
+    ASSERT_TRUE(std::getline(in, line));
+    const double truth = truth_heading_deg(json::parse(line));
+    EXPECT_TRUE(rec["heading"]["found"].get<bool>()) << rec["frame"];
+    EXPECT_LE(std::abs(rec["heading"]["heading_deg"].get<double>() - truth), 0.3) << rec["frame"];
+  }
 }
