@@ -7,8 +7,9 @@
 // centre of the box's front face (the face towards the cameras, normal world -Z), derived from the
 // truth box centre, its size and the rig pose (rig_pose_world); both in the left camera frame.
 //
-// Cost: 20-24 frames per segment (the --auto runs reuse the ROI runs' frames) at 1x1 supersampling (the 2x2 default-ish renders gave the same
-// figures within 0.1 % / 0.1 deg on 30-frame segments, at three times the render time).
+// Cost: 20-24 frames per segment (the --auto runs reuse the ROI runs' frames) at 1x1 supersampling;
+// 2x2 gave the same figures within 0.3 % (speed) and 0.15 deg (heading) on 30-frame segments, at
+// about three times the render time.
 // Error vs the angle between motion and optical axis (seed 11, 20 frames, velocity from frame 8):
 // the heading error grows with the angle (RMS 0.07 deg at 3 deg, 0.2 at 21, 0.6 at 45, 0.8 at 70),
 // the speed error does not (1-2 % at 2.5 m, 0.2 % at 1 m); see the rows each test prints.
