@@ -68,6 +68,7 @@ double seg_dist2d(const cv::Point2d& p, const cv::Point2d& a, const cv::Point2d&
 struct StereoEval {
   int estimates = 0, outliers = 0;
   int visible_truth = 0, recovered = 0;
+  int too_faint = 0;          // seen by both cameras but below the SNR floor (not counted as visible)
   int band_points = 0;        // inliers whose truth Z is in [band_lo, band_hi]
   double rms_band_mm = 0;     // 3D RMS of those
   double rms_all_mm = 0;      // 3D RMS of all inliers (any range)
@@ -136,16 +137,36 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
   }
   e.rms_all_mm = n_all ? std::sqrt(acc_all / n_all) : 0;
   e.rms_band_mm = e.band_points ? std::sqrt(acc_band / e.band_points) : 0;
-  // Recovery of truth points seen by both cameras (visible_rect at the point's rectified pixel).
+  // Recovery of the truth points that can be seen: in both cameras (visible_rect at the point's
+  // rectified pixel: no occlusion, inside both images) and bright enough in both, i.e. the
+  // on-minus-off signal near the point (max over a 5x5 window) is at least 20 grey levels, the
+  // issue's SNR >= 20 at the scenes' sensor noise sigma = 1 grey level. Far stripes (a 220 mW
+  // fan spread over 3 m of corridor) fall to 3-10 grey levels, at the noise floor.
+  auto signal = [](const cv::Mat& on, const cv::Mat& off, const cv::Point2d& uv) {
+    int m = 0;
+    const int u0 = int(std::lround(uv.x)), v0 = int(std::lround(uv.y));
+    for (int v = v0 - 2; v <= v0 + 2; ++v)
+      for (int u = u0 - 2; u <= u0 + 2; ++u) {
+        if (u < 0 || v < 0 || u >= on.cols || v >= on.rows) continue;
+        const cv::Vec3b a = on.at<cv::Vec3b>(v, u), b = off.at<cv::Vec3b>(v, u);
+        for (int c = 0; c < 3; ++c) m = std::max(m, int(a[c]) - int(b[c]));
+      }
+    return m;
+  };
   std::vector<cv::Point2d> raw;
-  std::vector<const TruthPoint*> tp;
+  std::vector<cv::Point3d> Xs;
   for (const auto& st : truth)
-    for (const auto& t : st) raw.push_back(t.uv), tp.push_back(&t);
+    for (const auto& t : st) raw.push_back(t.uv), Xs.push_back(t.X);
   const auto rect = raw.empty() ? std::vector<cv::Point2d>{} : rectify_points(rig, false, raw);
+  const auto in_right = raw.empty() ? std::vector<cv::Point2d>{} : sim.project(1, Xs);
   for (size_t k = 0; k < raw.size(); ++k) {
     const int x = int(std::lround(rect[k].x)), y = int(std::lround(rect[k].y));
     if (x < 0 || y < 0 || x >= f.visible_rect.cols || y >= f.visible_rect.rows) continue;
     if (f.visible_rect.at<uchar>(y, x) != 255) continue;
+    if (signal(f.left, f.left_off, raw[k]) < 20 || signal(f.right, f.right_off, in_right[k]) < 20) {
+      ++e.too_faint;
+      continue;
+    }
     ++e.visible_truth;
     for (const auto& q : inlier_px)
       if (cv::norm(q - raw[k]) <= 1.0) {
@@ -160,6 +181,7 @@ StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::Rendered
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.right = f.right, in.left_off = f.left_off, in.right_off = f.right_off;
+  in.planes = planes_from_record(f.record);  // the servo-steered lasers' planes of this frame
   StripesJobOptions o;
   o.stripes.segmentation = Segmentation::difference;
   return run_stripes_frame(&sim.rig(), in, o);
@@ -167,9 +189,9 @@ StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::Rendered
 
 void print(const char* what, const StereoEval& e, double lo, double hi) {
   std::printf("  %s: %d estimates, %d outliers (%.2f %%), %d/%d visible truth points recovered (%.2f %%), "
-              "3D RMS %.3f mm over %d points with Z in [%.0f, %.0f] mm, %.3f mm over all inliers (Z up to %.0f mm)\n",
+              "%d too faint, 3D RMS %.3f mm over %d points with Z in [%.0f, %.0f] mm, %.3f mm over all inliers (Z up to %.0f mm)\n",
               what, e.estimates, e.outliers, 100.0 * e.outliers / std::max(1, e.estimates), e.recovered, e.visible_truth,
-              100.0 * e.recovered / std::max(1, e.visible_truth), e.rms_band_mm, e.band_points, lo, hi, e.rms_all_mm,
+              100.0 * e.recovered / std::max(1, e.visible_truth), e.too_faint, e.rms_band_mm, e.band_points, lo, hi, e.rms_all_mm,
               e.max_z);
 }
 
@@ -192,22 +214,26 @@ void expect_stereo_acceptance(const std::string& name, int frame, bool check_rms
 
 }  // namespace
 
+// Frame 0 of these scenes: the horizontal laser lies on surfaces facing the rig, where its stripe
+// runs along the rectified rows (row matching is degenerate there), so those points come from the
+// laser-plane assist (StereoMatchOptions, triangulation.hpp); "visible" is seen by both cameras and
+// at SNR >= 20 (see evaluate_stereo).
 // The door frame, its wall and doorstep 0.5 m ahead (scene variant corridor_door_near).
-// DISABLED: measured 0 stereo points on frame 0 (380 visible truth points): no left/right stripe pair
-// is matched on this textured scene with laser-off difference segmentation; not yet diagnosed.
+// DISABLED: measured 106 estimates, 0 outliers, 102/110 visible points recovered (92.7 %), 3D RMS
+// 0.610 mm (Z 488 mm; 270 far-wall points at 3 m too faint). The textured door wall biases the
+// centre line of the plane-assisted stripe (laser x albedo; depth from the row through a 30 mm
+// vertical laser offset amplifies 0.05 px into 0.6 mm); albedo normalisation is still missing.
 TEST(StripesSim, DISABLED_StereoDualLineOnTheDoorAtHalfAMetre) { expect_stereo_acceptance("corridor_door_near", 0, true); }
 
 // The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry.
-// DISABLED: measured 0 stereo points on frame 0 (528 visible truth points), as corridor_door_near.
+// DISABLED: measured 65 estimates, 0 outliers, 61/87 visible points recovered (70.1 %), 441 too faint.
 TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) { expect_stereo_acceptance("corridor_door", 0, false); }
 
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).
-// DISABLED: measured 359 estimates, 0 outliers, 359/1065 visible truth points recovered (33.7 %): only
-// about one stripe's worth of points is matched (suspected: the near-horizontal stripe, almost
-// parallel to the rectified rows, falls under min_row_slope; not yet verified).
+// DISABLED: measured 948 estimates, 0 outliers, 947/1054 visible points recovered (89.9 %).
 TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWall) { expect_stereo_acceptance("textureless", 0, false); }
-// DISABLED: measured 468 estimates, 0 outliers, 3D RMS 0.149 mm (Z <= 517 mm), but 468/953 visible
-// truth points recovered (49.1 %): again about one stripe's worth (cause not yet verified).
+// DISABLED: measured 931 estimates, 0 outliers, 3D RMS 0.143 mm, 930/953 visible points recovered
+// (97.6 %, below 99 %).
 TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expect_stereo_acceptance("textureless_near", 0, true); }
 
 // Seed 004's scanner: obstacles 5/10/30/50 mm wide at 80-130 mm, measured from the mono points
@@ -346,10 +372,7 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
       const auto problems = schema_problems(schema, rec);
       for (const auto& p : problems) ADD_FAILURE() << name << ": " << p;
       EXPECT_EQ(rec["mode"], sim.rig().is_stereo() ? "stereo" : "mono");
-      // (stereo points on corridor_door_near are missing, see the DISABLED stereo tests above)
-      if (!sim.rig().is_stereo()) {
-        EXPECT_FALSE(rec["points3d"].empty()) << name;
-      }
+      EXPECT_FALSE(rec["points3d"].empty()) << name;
     }
     EXPECT_EQ(records, 1) << name;
   }
@@ -357,3 +380,4 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
   json bad{{"format", "binocle.stripes/1"}, {"mode", "both"}};
   EXPECT_FALSE(schema_problems(schema, bad).empty());
 }
+

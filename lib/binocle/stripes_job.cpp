@@ -45,7 +45,8 @@ json to_json(const StripesJobOptions& o) {
                 {"max_disparity_px", o.stereo.max_disparity_px},
                 {"min_row_slope", o.stereo.min_row_slope},
                 {"max_jump_px", o.stereo.max_jump_px},
-                {"smooth_half_px", o.stereo.smooth_half_px}}},
+                {"smooth_half_px", o.stereo.smooth_half_px},
+                {"plane_check_px", o.stereo.plane_check_px}}},
               {"mono", {{"min_range_mm", o.mono.min_range_mm}, {"max_range_mm", o.mono.max_range_mm}}},
               {"rectified", o.rectified}};
 }
@@ -68,6 +69,7 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
     get(s, "min_row_slope", o.stereo.min_row_slope);
     get(s, "max_jump_px", o.stereo.max_jump_px);
     get(s, "smooth_half_px", o.stereo.smooth_half_px);
+    get(s, "plane_check_px", o.stereo.plane_check_px);
   }
   if (j.contains("mono")) {
     get(j["mono"], "min_range_mm", o.mono.min_range_mm);
@@ -126,7 +128,9 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     for (const auto& s : r["crossings"]) stripes["crossings"].push_back(s);
     const StripeSet lr = o.rectified ? res.left : rectify_stripes(*rig, false, res.left);
     const StripeSet rr = o.rectified ? res.right : rectify_stripes(*rig, true, res.right);
-    res.stereo = match_stereo(lr, rr, rig->Q, o.stereo);
+    // Laser planes (the frame's, else the rig's) resolve stripes that run along the rectified rows.
+    const auto planes_cam = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
+    res.stereo = match_stereo(lr, rr, rig->Q, o.stereo, planes_to_rectified(*rig, planes_cam));
     json pairs = json::array();
     for (const auto& p : res.stereo.pairs)
       pairs.push_back({p.left.x, p.left.y, p.right.x, p.right.y, p.left_id, p.right_id});
@@ -135,6 +139,7 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     rec["stripes"] = std::move(stripes["stripes"]);
     rec["crossings"] = std::move(stripes["crossings"]);
     rec["pairs"] = std::move(pairs);
+    rec["flat_unmatched"] = res.stereo.flat_unmatched;
   } else {
     const auto planes = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
     res.mono = triangulate_mono(rig->left, rig->model, res.left, planes, o.mono);

@@ -93,7 +93,82 @@ std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::option
   return out;
 }
 
+// Rectified geometry read from Q: u_r = u - d, Z = f B / d.
+struct RectGeom {
+  double cx, cy, f, q32, q33;
+  explicit RectGeom(const cv::Mat& Q) {
+    const cv::Matx44d q(Q);
+    cx = -q(0, 3), cy = -q(1, 3), f = q(2, 3), q32 = q(3, 2), q33 = q(3, 3);
+  }
+  // Disparity of the left pixel (u, v) whose ray meets plane n.X = d; false when it does not (in front).
+  bool plane_disparity(double u, double v, const cv::Vec4d& pl, double* disp) const {
+    const auto X = intersect_ray_plane({(u - cx) / f, (v - cy) / f}, pl);
+    if (!X || std::abs(q32) < 1e-15) return false;
+    *disp = (f / X->z - q33) / q32;  // from W = q32 d + q33, Z = f / W
+    return std::isfinite(*disp);
+  }
+};
+
+// Points of a left horizontal stripe that the row match left out, resolved with a laser plane.
+void plane_assist(const Stripe& l, const std::vector<double>& matched_u, const StripeSet& r, const RectGeom& g,
+                  const std::vector<cv::Vec4d>& planes, const StereoMatchOptions& o, StereoResult& res) {
+  auto on_right = [&](double ur, double v, int* rid) {
+    for (const auto& rs : r.stripes) {
+      double vr;
+      if (!rs.horizontal || !rs.across_at(ur, &vr, 2.5) || std::abs(vr - v) > o.plane_check_px) continue;
+      *rid = rs.id;
+      return true;
+    }
+    return false;
+  };
+  auto is_matched = [&](double u) {
+    const auto it = std::lower_bound(matched_u.begin(), matched_u.end(), u - 0.25);
+    return it != matched_u.end() && *it <= u + 0.25;
+  };
+  // The stripe's plane: the one whose predictions land on a right stripe most often.
+  int best = -1;
+  size_t best_hits = 0;
+  for (size_t k = 0; k < planes.size(); ++k) {
+    size_t hits = 0;
+    for (const auto& p : l.points) {
+      double d;
+      int rid;
+      if (g.plane_disparity(p.u, p.v, planes[k], &d) && d >= o.min_disparity_px && d <= o.max_disparity_px &&
+          on_right(p.u - d, p.v, &rid))
+        ++hits;
+    }
+    if (hits > best_hits) best = int(k), best_hits = hits;
+  }
+  if (best < 0 || best_hits < l.points.size() / 2) {
+    for (const auto& p : l.points) res.flat_unmatched += is_matched(p.u) ? 0 : 1;
+    return;
+  }
+  for (const auto& p : l.points) {
+    if (is_matched(p.u)) continue;
+    double d;
+    int rid;
+    if (!g.plane_disparity(p.u, p.v, planes[size_t(best)], &d) || d < o.min_disparity_px || d > o.max_disparity_px ||
+        !on_right(p.u - d, p.v, &rid)) {
+      ++res.flat_unmatched;
+      continue;
+    }
+    res.pairs.push_back({l.id, rid, {p.u, p.v}, {p.u - d, p.v}});
+    res.from_plane.push_back(1);
+  }
+}
+
 }  // namespace
+
+std::vector<cv::Vec4d> planes_to_rectified(const Rig& rig, const std::vector<cv::Vec4d>& planes_cam) {
+  if (!rig.has_rectification()) throw_bad_input("", "the rig has no rectification (R1, R2, P1, P2, Q)");
+  const cv::Matx33d R1(rig.R1);
+  std::vector<cv::Vec4d> out;
+  for (const auto& p : planes_cam) {
+    const cv::Vec3d n = R1 * cv::Vec3d(p[0], p[1], p[2]);
+    out.emplace_back(n[0], n[1], n[2], p[3]);
+  }
+  return out;
+}
 
 std::vector<cv::Point2d> rectify_points(const Rig& rig, bool right, const std::vector<cv::Point2d>& raw) {
   if (!rig.has_rectification()) throw_bad_input("", "the rig has no rectification (R1, R2, P1, P2, Q)");
@@ -156,6 +231,7 @@ bool StereoMatchOptions::validate(std::string* why) const {
   if (!(min_row_slope >= 0)) return fail("min_row_slope must be >= 0");
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
   if (smooth_half_px < 0 || smooth_half_px > 50) return fail("smooth_half_px must be in [0, 50]");
+  if (!(plane_check_px > 0)) return fail("plane_check_px must be > 0");
   return true;
 }
 
@@ -167,9 +243,11 @@ bool MonoOptions::validate(std::string* why) const {
   return true;
 }
 
-StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat& Q, const StereoMatchOptions& o) {
+StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat& Q, const StereoMatchOptions& o,
+                          const std::vector<cv::Vec4d>& planes) {
   std::string why;
   if (!o.validate(&why)) throw_bad_input("", "stereo match options: " + why);
+  const RectGeom geom(Q);
   // Anchors: a crossing seen on the same rectified row in both images ties its two stripes.
   std::map<std::pair<int, int>, double> anchor;  // (left id, right id) -> disparity
   for (const auto& cl : l.crossings)
@@ -204,11 +282,27 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   for (auto& c : cands) {
     if (lused[c.li] || rused[c.ri]) continue;
     lused[c.li] = rused[c.ri] = 1;
-    for (const auto& p : c.pairs) {
-      const cv::Point3d X = triangulate_rectified(Q, p.left.x, p.left.y, p.left.x - p.right.x);
-      res.points3d.emplace_back(X.x, X.y, X.z, double(p.left_id));
-      res.pairs.push_back(p);
+    for (const auto& p : c.pairs) res.pairs.push_back(p), res.from_plane.push_back(0);
+  }
+  // Horizontal stripes: the points the row match could not resolve.
+  for (const auto& st : l.stripes) {
+    if (!st.horizontal) continue;
+    std::vector<double> matched_u;
+    for (const auto& p : res.pairs)
+      if (p.left_id == st.id) matched_u.push_back(p.left.x);
+    std::sort(matched_u.begin(), matched_u.end());
+    if (planes.empty()) {
+      for (const auto& p : st.points) {
+        const auto it = std::lower_bound(matched_u.begin(), matched_u.end(), p.u - 0.25);
+        res.flat_unmatched += it != matched_u.end() && *it <= p.u + 0.25 ? 0 : 1;
+      }
+      continue;
     }
+    plane_assist(o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, matched_u, r, geom, planes, o, res);
+  }
+  for (const auto& p : res.pairs) {
+    const cv::Point3d X = triangulate_rectified(Q, p.left.x, p.left.y, p.left.x - p.right.x);
+    res.points3d.emplace_back(X.x, X.y, X.z, double(p.left_id));
   }
   return res;
 }

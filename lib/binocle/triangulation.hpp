@@ -38,6 +38,8 @@ struct StereoMatchOptions {
   double max_jump_px = 3.0;          // disparity change between neighbouring matches of a stripe, px
   int smooth_half_px = 5;            // horizontal stripes: local line fit over +-this many columns before
                                      // row matching (0 = off); trades detail along the stripe for precision
+  double plane_check_px = 1.0;       // laser-plane assist: the predicted right point must lie this close
+                                     // (across the stripe) to a right stripe, px
   bool validate(std::string* why) const;
 };
 
@@ -49,11 +51,27 @@ struct StripePair {
 struct StereoResult {
   std::vector<StripePair> pairs;
   std::vector<cv::Vec4d> points3d;  // X, Y, Z (mm, left rectified camera), left stripe id
+  std::vector<char> from_plane;     // per pair: 1 = depth from the laser plane (row match degenerate)
+  int flat_unmatched = 0;           // left points of horizontal stripes left unmatched (flatter than
+                                    // min_row_slope along the row and no laser plane to resolve them)
 };
 
 // Matches rectified left and right stripes and triangulates the pairs.
+//
+// A stripe running along a rectified row (a horizontal laser on a surface facing the rig: the
+// laser fan then nearly contains the baseline) meets every row along its whole length, so the
+// row says nothing about where along the stripe the match is: such points are geometrically
+// unmatchable from the images alone. When the frame's laser planes are known (`planes_rect`,
+// n.X = d in the left rectified frame; the servo-steered lasers' calibrated planes), those points
+// are triangulated on the stripe's laser plane (the plane that the stripe's points, projected
+// into the right image, put on a right stripe most often) and kept only when the predicted
+// right point lies on that right stripe within plane_check_px. The other points stay unmatched
+// and are counted in flat_unmatched.
 StereoResult match_stereo(const StripeSet& left_rect, const StripeSet& right_rect, const cv::Mat& Q,
-                          const StereoMatchOptions& o = {});
+                          const StereoMatchOptions& o = {}, const std::vector<cv::Vec4d>& planes_rect = {});
+
+// Laser planes of the left camera frame (n.X = d) expressed in the left rectified frame (X_rect = R1 X).
+std::vector<cv::Vec4d> planes_to_rectified(const Rig& rig, const std::vector<cv::Vec4d>& planes_cam);
 
 struct MonoOptions {
   double min_range_mm = 10.0;     // a plane is assigned to a stripe when its points fall in this
