@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 
 #include <opencv2/core/utility.hpp>
 
@@ -239,13 +240,11 @@ TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expe
 // Seed 004's scanner: obstacles 5/10/30/50 mm wide at 80-130 mm, measured from the mono points
 // (ray-plane triangulation with the frame's laser planes). An obstacle's points are those inside its
 // truth box (+-2 mm); its distance is the median Z of those on the front face (within 2 mm of the
-// nearest), its width the X extent of that front-face stripe plus one column's spacing (the
-// stripe's ends are sampled on integer columns, so the true edges lie half a spacing beyond each end
-// on average).
-static void mono_obstacles(bool check_distance, bool check_width) {
+// nearest); its width is measured between the front-face stripe's edges (see `edge` below).
+static void mono_obstacles(int frame, bool check_distance, bool check_width) {
   cv::setNumThreads(1);
   const auto sim = synth::Simulator::from_file(scene("mono_laser"), 7);
-  const auto f = sim.render(sim.default_state(0));
+  const auto f = sim.render(sim.default_state(frame));
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.left_off = f.left_off;
@@ -261,28 +260,56 @@ static void mono_obstacles(bool check_distance, bool check_width) {
     const cv::Vec3d c(obj["center_mm"][0].get<double>(), obj["center_mm"][1].get<double>(),
                       obj["center_mm"][2].get<double>());
     const cv::Vec3d s(obj["size_mm"][0].get<double>(), obj["size_mm"][1].get<double>(), obj["size_mm"][2].get<double>());
-    std::vector<cv::Vec3d> in_box;
+    std::vector<cv::Vec4d> in_box;
     double zmin = 1e18;
     for (const auto& p : r.mono.points3d) {
       bool inside = true;
       for (int k = 0; k < 3; ++k) inside = inside && std::abs(p[k] - c[k]) <= s[k] / 2 + 2.0;
       if (!inside) continue;
-      in_box.emplace_back(p[0], p[1], p[2]);
+      in_box.push_back(p);
       zmin = std::min(zmin, p[2]);
     }
-    std::vector<double> zs, xs;
+    std::vector<double> zs;
+    std::map<int, int> votes;
     for (const auto& p : in_box)
-      if (p[2] <= zmin + 2.0) zs.push_back(p[2]), xs.push_back(p[0]);
-    ASSERT_GE(xs.size(), 3u) << name;
+      if (p[2] <= zmin + 2.0) zs.push_back(p[2]), ++votes[int(p[3])];
+    ASSERT_GE(zs.size(), 3u) << name;
     std::sort(zs.begin(), zs.end());
-    std::sort(xs.begin(), xs.end());
     const double dist = zs[zs.size() / 2];
-    const double spacing = (xs.back() - xs.front()) / double(xs.size() - 1);
-    const double width = xs.back() - xs.front() + spacing;
+    // Width: the front-face stripe (the one with most front points), between its edges. Where the
+    // stripe ends at the face's edge, the edge is the stripe's sub-pixel end on its plane
+    // (MonoResult::stripe_ends); where it turns a corner onto a side face, the side face's points
+    // (a line X(Z) through the next few) meet the front face's depth there.
+    int sid = -1;
+    for (const auto& [id, n] : votes)
+      if (sid < 0 || n > votes[sid]) sid = id;
+    std::vector<cv::Vec4d> st;  // that stripe's points, in order along it
+    for (const auto& p : r.mono.points3d)
+      if (int(p[3]) == sid) st.push_back(p);
+    std::vector<size_t> front;
+    for (size_t i = 0; i < st.size(); ++i)
+      if (st[i][2] <= zmin + 2.0 && std::abs(st[i][0] - c[0]) <= s[0] / 2 + 2.0) front.push_back(i);
+    ASSERT_GE(front.size(), 3u) << name;
+    auto edge = [&](bool lo) {
+      const size_t i = lo ? front.front() : front.back();
+      if (lo ? i == 0 : i + 1 == st.size()) return r.mono.stripe_ends[size_t(sid)][lo ? 0 : 1].x;
+      double n = 0, sz = 0, sx = 0, szz = 0, szx = 0;
+      for (size_t k = 1; k <= 10; ++k) {
+        if (lo ? i < k : i + k >= st.size()) break;
+        const auto& q = st[lo ? i - k : i + k];
+        n += 1, sz += q[2], sx += q[0], szz += q[2] * q[2], szx += q[2] * q[0];
+      }
+      const double det = n * szz - sz * sz;
+      if (n < 3 || std::abs(det) < 1e-9) return st[i][0];
+      const double b = (n * szx - sz * sx) / det, a = (sx - b * sz) / n;
+      return a + b * dist;
+    };
+    const double width = edge(false) - edge(true);
+    const size_t front_n = front.size();
     const double td = obj["distance_mm"].get<double>(), tw = obj["width_mm"].get<double>();
-    std::printf("  mono_laser %s: %zu front points, distance %.3f mm (truth %.3f, error %+.3f), width %.3f mm "
+    std::printf("  mono_laser frame %d %s: %zu front points on stripe %d, distance %.3f mm (truth %.3f, error %+.3f), width %.3f mm "
                 "(truth %.3f, error %+.3f)\n",
-                name.c_str(), xs.size(), dist, td, dist - td, width, tw, width - tw);
+                frame, name.c_str(), front_n, sid, dist, td, dist - td, width, tw, width - tw);
     if (check_distance) {
       EXPECT_LE(std::abs(dist - td), 0.3) << name;
     }
@@ -294,13 +321,23 @@ static void mono_obstacles(bool check_distance, bool check_width) {
   EXPECT_EQ(measured, 4);
 }
 
-TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistance) { mono_obstacles(true, false); }
+TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistance) { mono_obstacles(0, true, false); }
 
-// DISABLED: measured width errors +0.139, +0.210, -0.174, -0.293 mm (5/10/30/50 mm obstacles,
-// frame 0): the stripe's ends are sampled on integer columns (about 0.5 mm per column at 80-130 mm
-// with f = 200 px), so the end-point width is quantised to about +-0.5 px per end; sub-pixel edge
-// location is still missing.
-TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidth) { mono_obstacles(false, true); }
+// Widths from the sub-pixel stripe ends (Stripe::end_lo/hi, MonoResult::stripe_ends) and, at a
+// corner, the side face's line. Measured on frame 0: errors -0.102, +0.029, -0.112, +0.018 mm.
+TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleWidth) { mono_obstacles(0, false, true); }
+
+// The same as the robot advances 5 mm per frame.
+// DISABLED: measured width errors, frame 1: +0.130 +0.067 +0.015 +0.491 mm; frame 2: +0.874 -0.016
+// -0.151 -0.110; frame 3: +1.314 -0.038 +0.084 -0.195; frame 5: +1.419 +0.266 -0.252 +0.229 (5, 10,
+// 30, 50 mm). The 5 mm box's left edge at frames >= 2 is off by about 0.9 mm: the floor stripe
+// behind it lies within 1.3 px of the box's stripe and is linked into the same chain (link() and
+// merge_collinear accept 2 px steps), so the chain's end is the floor's, not the box's; single
+// edges elsewhere are within about 0.3 mm (the dim stripe's centre noise near its end). Needs the
+// chain split at steps across the stripe that its local slope does not explain.
+TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances) {
+  for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, false, true);
+}
 
 // Centre lines in the raw left image against the simulator's truth stripe points, on a clean
 // (noise-free) render: RMS per method. The truth point of a column (row) scan is compared with the
@@ -380,4 +417,5 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
   json bad{{"format", "binocle.stripes/1"}, {"mode", "both"}};
   EXPECT_FALSE(schema_problems(schema, bad).empty());
 }
+
 

@@ -1,6 +1,7 @@
 #include "binocle/stripes.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <numeric>
@@ -270,6 +271,69 @@ void merge_collinear(std::vector<Chain>& chains, const StripeOptions& o) {
   }
 }
 
+// Integrated cross-section of the response at scan position s (column of a horizontal stripe, row
+// of a vertical one) over [t - h, t + h], minus the background from the pixels just outside.
+double cross_section(const cv::Mat& r, bool horizontal, int s, double t, int h) {
+  const int len = horizontal ? r.rows : r.cols, lim = horizontal ? r.cols : r.rows;
+  if (s < 0 || s >= lim) return 0;
+  auto at = [&](int i) { return double(horizontal ? r.at<uint8_t>(i, s) : r.at<uint8_t>(s, i)); };
+  const int c = int(std::lround(t));
+  if (c - h - 2 < 0 || c + h + 2 >= len) return 0;
+  // The darker side: light of another surface's stripe next to this one must not raise it.
+  const double bg = std::min(at(c - h - 1) + at(c - h - 2), at(c + h + 1) + at(c + h + 2)) / 2;
+  double sum = 0;
+  for (int i = c - h; i <= c + h; ++i) sum += at(i) - bg;
+  return sum;
+}
+
+// Sub-pixel ends of a stripe from the response (see Stripe::end_lo).
+void locate_ends(const cv::Mat& r, Stripe& st) {
+  const auto& P = st.points;
+  if (P.size() < 8) return;
+  auto key = [&](const StripePoint& p) { return st.horizontal ? p.u : p.v; };
+  auto val = [&](const StripePoint& p) { return st.horizontal ? p.v : p.u; };
+  double w = 0;
+  for (const auto& p : P) w += p.width;
+  const int h = std::max(2, int(std::ceil(w / double(P.size()))));
+  for (const int dir : {-1, 1}) {
+    // Inner points (from the third to the seventh from the end): plateau and centre-line line fit.
+    std::vector<double> I;
+    double n = 0, ss = 0, st2 = 0, sss = 0, sst = 0;
+    for (int k = 2; k < 7; ++k) {
+      const auto& p = dir < 0 ? P[size_t(k)] : P[P.size() - 1 - size_t(k)];
+      I.push_back(cross_section(r, st.horizontal, int(std::lround(key(p))), val(p), h));
+      n += 1, ss += key(p), st2 += val(p), sss += key(p) * key(p), sst += key(p) * val(p);
+    }
+    std::nth_element(I.begin(), I.begin() + 2, I.end());
+    const double plateau = I[2];
+    const double det = n * sss - ss * ss;
+    if (!(plateau > 0) || std::abs(det) < 1e-9) continue;
+    const double b = (n * sst - ss * st2) / det, a = (st2 - b * ss) / n;
+    const auto& inner = dir < 0 ? P[2] : P[P.size() - 3];
+    const int s0 = int(std::lround(key(inner)));
+    // Light beyond s0 in plateau units. Past the edge the window may still catch light of the
+    // surface behind (a nearly collinear stripe there): its level `behind` (median a few columns
+    // out) is removed as a mixture, q = f + (1 - f) behind, and the sum stops at the first column
+    // below the midpoint.
+    std::array<double, 8> q{};
+    for (int k = 1; k <= 7; ++k) {
+      const int s = s0 + dir * k;
+      q[size_t(k)] = std::max(0.0, cross_section(r, st.horizontal, s, a + b * s, h) / plateau);
+    }
+    std::array<double, 3> far{q[5], q[6], q[7]};
+    std::sort(far.begin(), far.end());
+    const double behind = far[1];
+    if (behind > 0.6) continue;  // no clear end: the light goes on
+    double light = 0;
+    for (int k = 1; k <= 7; ++k) {
+      light += std::clamp((q[size_t(k)] - behind) / (1 - behind), 0.0, 1.0);
+      if (q[size_t(k)] < (1 + behind) / 2) break;
+    }
+    const double e = s0 + dir * (0.5 + light);
+    (dir < 0 ? st.end_lo : st.end_hi) = e;
+  }
+}
+
 // Runs the full-resolution extraction on a response image.
 std::vector<Stripe> extract_at(const cv::Mat& r, const cv::Mat& sat_src, int thr, const StripeOptions& o) {
   std::vector<uint32_t> hits;
@@ -332,6 +396,7 @@ std::vector<Stripe> extract_at(const cv::Mat& r, const cv::Mat& sat_src, int thr
       for (const auto& p : c.pts)
         st.points.push_back(horizontal ? StripePoint{double(p.s), p.t, p.width, p.peak}
                                        : StripePoint{p.t, double(p.s), p.width, p.peak});
+      locate_ends(r, st);
       group.push_back(std::move(st));
     }
     // Order: horizontal stripes top to bottom, vertical ones left to right (by mean position).
@@ -747,6 +812,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
         p.v = (p.v + 0.5) * k - 0.5;
         p.width *= k;
       }
+    for (auto& st : set.stripes) st.end_lo = (st.end_lo + 0.5) * k - 0.5, st.end_hi = (st.end_hi + 0.5) * k - 0.5;
   }
   set.crossings = find_crossings(set.stripes);
   return set;

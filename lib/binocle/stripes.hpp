@@ -14,6 +14,7 @@
 // centroid and Steger estimates of a clipped, symmetric top stay unbiased.
 // Candidates are linked into stripes by continuity (neighbouring columns, small jumps).
 #pragma once
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -82,6 +83,11 @@ struct Stripe {
   int id = 0;
   bool horizontal = true;  // true: one point per column (points sorted by u); false: per row (by v)
   std::vector<StripePoint> points;
+  // Sub-pixel ends along the stripe (u for horizontal, v for vertical; NaN for stripes shorter than
+  // 8 points): where the stripe's integrated cross-section (background removed) falls to
+  // nothing, located as the last full point + 1/2 + the remaining integrated light in units of
+  // the plateau's (exact for a pixel-area cut at an edge and for any symmetric blur of it).
+  double end_lo = std::numeric_limits<double>::quiet_NaN(), end_hi = std::numeric_limits<double>::quiet_NaN();
   // Position of the stripe across its direction at `s` (u for horizontal, v for vertical),
   // linearly interpolated between points no farther apart than `max_gap`; false outside.
   bool across_at(double s, double* t, double max_gap = 1.5) const;

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
 
 #include "binocle/error.hpp"
 
@@ -91,6 +93,31 @@ std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::option
     out.swap(kept);
   }
   return out;
+}
+
+// Pixel at a stripe's end position `s` along it: a line through its end points, extrapolated. The
+// fit starts with the five nearest points and takes the next ones (up to 15) while they stay on it,
+// so it stops at a corner.
+cv::Point2d stripe_end_pixel(const Stripe& st, bool lo, double s) {
+  const auto& P = st.points;
+  auto at = [&](size_t k) {
+    const auto& p = lo ? P[k] : P[P.size() - 1 - k];
+    return st.horizontal ? cv::Point2d(p.u, p.v) : cv::Point2d(p.v, p.u);  // (along, across)
+  };
+  double n = 0, a = 0, b = 0, ss = 0, st2 = 0, sss = 0, sst = 0;
+  auto fit = [&] {
+    const double det = n * sss - ss * ss;
+    b = std::abs(det) > 1e-9 ? (n * sst - ss * st2) / det : 0.0;
+    a = (st2 - b * ss) / n;
+  };
+  for (size_t k = 0; k < std::min<size_t>(15, P.size()); ++k) {
+    const cv::Point2d q = at(k);
+    if (k >= 5 && std::abs(q.y - (a + b * q.x)) > 0.35) break;
+    n += 1, ss += q.x, st2 += q.y, sss += q.x * q.x, sst += q.x * q.y;
+    fit();
+  }
+  const double t = a + b * s;
+  return st.horizontal ? cv::Point2d(s, t) : cv::Point2d(t, s);
 }
 
 // Rectified geometry read from Q: u_r = u - d, Z = f B / d.
@@ -329,6 +356,41 @@ MonoResult triangulate_mono(const Camera& cam, DistortionModel model, const Stri
     }
     res.plane_of_stripe.push_back(best);
     for (const auto& X : best_pts) res.points3d.emplace_back(X.x, X.y, X.z, double(st.id));
+    // Ends: the ray through the sub-pixel end pixel meets the line fitted (in 3D) to the stripe's
+    // last points, i.e. the surface the stripe ends on. Where the laser plane meets that surface at
+    // a grazing angle the plane alone would turn the end pixel's noise across the stripe into
+    // millimetres along it; the line averages that over the points.
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::array<cv::Point3d, 2> ends{cv::Point3d(nan, nan, nan), cv::Point3d(nan, nan, nan)};
+    for (int e = 0; e < 2 && best >= 0 && !st.points.empty(); ++e) {
+      const double s = e == 0 ? st.end_lo : st.end_hi;
+      if (!std::isfinite(s)) continue;
+      const auto xe = undistort_to_normalized(cam, model, {stripe_end_pixel(st, e == 0, s)});
+      const cv::Vec3d ray(xe[0].x, xe[0].y, 1.0);
+      std::vector<cv::Vec3d> near;
+      for (size_t k = 0; k < xn.size() && near.size() < 8; ++k) {
+        const auto X = intersect_ray_plane(xn[e == 0 ? k : xn.size() - 1 - k], planes[size_t(best)]);
+        if (X && X->z >= o.min_range_mm && X->z <= o.max_range_mm) near.emplace_back(X->x, X->y, X->z);
+      }
+      std::optional<cv::Point3d> at;
+      if (near.size() >= 4) {
+        cv::Mat data(int(near.size()), 3, CV_64F);
+        for (int k = 0; k < data.rows; ++k)
+          for (int c = 0; c < 3; ++c) data.at<double>(k, c) = near[size_t(k)][c];
+        const cv::PCA pca(data, cv::Mat(), cv::PCA::DATA_AS_ROW, 1);
+        const cv::Vec3d m(pca.mean), d(pca.eigenvectors.row(0));
+        // Closest point on the ray t*ray to the line m + u*d.
+        const double a = ray.dot(ray), b = ray.dot(d), c = d.dot(d), dd = -ray.dot(m), ee = -d.dot(m);
+        const double den = a * c - b * b;
+        if (std::abs(den) > 1e-12 * a * c) {
+          const double t = (b * ee - c * dd) / den;
+          if (t > 0) at = cv::Point3d(ray[0] * t, ray[1] * t, ray[2] * t);
+        }
+      }
+      if (!at) at = intersect_ray_plane(xe[0], planes[size_t(best)]);
+      if (at) ends[size_t(e)] = *at;
+    }
+    res.stripe_ends.push_back(ends);
   }
   return res;
 }

@@ -6,6 +6,7 @@
 //    (X, Y, Z in the camera frame, mm) -- the rigorous form of seed 004's distance and width
 //    formulas, which assume a pinhole at a fixed calibration distance.
 #pragma once
+#include <array>
 #include <optional>
 #include <vector>
 
@@ -82,6 +83,8 @@ struct MonoOptions {
 struct MonoResult {
   std::vector<cv::Vec4d> points3d;  // X, Y, Z (mm, camera frame), stripe id
   std::vector<int> plane_of_stripe; // per stripe (index into the planes), -1 = none
+  // Per stripe: its sub-pixel ends (Stripe::end_lo, end_hi) on its plane, mm; NaN where unmeasured.
+  std::vector<std::array<cv::Point3d, 2>> stripe_ends;
 };
 
 // Triangulates raw-pixel stripes of one camera with laser planes (Nx4 rows [nx ny nz d]).
