@@ -174,6 +174,7 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
         ++e.recovered;
         break;
       }
+
   }
   return e;
 }
@@ -233,9 +234,8 @@ TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) { expe
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).
 // DISABLED: measured 948 estimates, 0 outliers, 947/1054 visible points recovered (89.9 %).
 TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWall) { expect_stereo_acceptance("textureless", 0, false); }
-// DISABLED: measured 931 estimates, 0 outliers, 3D RMS 0.143 mm, 930/953 visible points recovered
-// (97.6 %, below 99 %).
-TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expect_stereo_acceptance("textureless_near", 0, true); }
+// Measured: 954 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.143 mm.
+TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expect_stereo_acceptance("textureless_near", 0, true); }
 
 // Seed 004's scanner: obstacles 5/10/30/50 mm wide at 80-130 mm, measured from the mono points
 // (ray-plane triangulation with the frame's laser planes). An obstacle's points are those inside its

@@ -447,6 +447,53 @@ std::vector<StripeCrossing> find_crossings(const std::vector<Stripe>& stripes) {
   return out;
 }
 
+// Inside a crossing each stripe's profiles hold the other stripe's light too, so its centres there
+// are missing or pulled towards the other stripe. They are replaced by the line through the
+// stripe's own points on both sides of the crossing (the crossing itself is located the same way).
+void fill_crossings(std::vector<Stripe>& stripes, const std::vector<StripeCrossing>& crossings) {
+  auto mean_width = [](const Stripe& st) {
+    double w = 0;
+    for (const auto& p : st.points) w += p.width;
+    return st.points.empty() ? 0.0 : w / double(st.points.size());
+  };
+  for (const auto& x : crossings) {
+    for (const int which : {0, 1}) {
+      Stripe* st = nullptr;
+      const Stripe* other = nullptr;
+      for (auto& c : stripes) {
+        if (c.id == (which == 0 ? x.horizontal_id : x.vertical_id)) st = &c;
+        if (c.id == (which == 0 ? x.vertical_id : x.horizontal_id)) other = &c;
+      }
+      if (!st || !other) continue;
+      const bool h = st->horizontal;
+      const double s0 = h ? x.uv.x : x.uv.y;
+      const int R = int(std::ceil(1.5 * mean_width(*other))) + 2;
+      // Line fit on the stripe's points just outside the zone, both sides.
+      std::vector<StripePoint> ring, rest;
+      for (const auto& p : st->points) {
+        const double d = std::abs((h ? p.u : p.v) - s0);
+        if (d > R) rest.push_back(p);
+        if (d > R && d <= R + 25) ring.push_back(p);
+      }
+      int lo = 0, hi = 0;
+      for (const auto& p : ring) ((h ? p.u : p.v) < s0 ? lo : hi)++;
+      if (lo < 4 || hi < 4) continue;
+      double a, b;
+      if (!fit_line(ring, h, s0, R + 25, &a, &b)) continue;
+      double w = 0, pk = 0;
+      for (const auto& p : ring) w += p.width, pk += p.peak;
+      w /= double(ring.size()), pk /= double(ring.size());
+      for (int s = int(std::ceil(s0 - R)); s <= int(std::floor(s0 + R)); ++s) {
+        const double t = a + b * s;
+        rest.push_back(h ? StripePoint{double(s), t, w, pk} : StripePoint{t, double(s), w, pk});
+      }
+      std::sort(rest.begin(), rest.end(),
+                [&](const StripePoint& p, const StripePoint& q) { return h ? p.u < q.u : p.v < q.v; });
+      st->points = std::move(rest);
+    }
+  }
+}
+
 }  // namespace
 
 std::string to_string(CentreMethod m) {
@@ -815,6 +862,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     for (auto& st : set.stripes) st.end_lo = (st.end_lo + 0.5) * k - 0.5, st.end_hi = (st.end_hi + 0.5) * k - 0.5;
   }
   set.crossings = find_crossings(set.stripes);
+  fill_crossings(set.stripes, set.crossings);
   return set;
 }
 

@@ -94,7 +94,9 @@ struct Stripe {
 };
 
 // Crossing of a horizontal and a vertical stripe (seed 000's correspondence anchor), located
-// by intersecting lines fitted to each stripe near the crossing.
+// by intersecting lines fitted to each stripe near the crossing. Within 1.5 FWHM (+2 px) of the
+// other stripe, a stripe's centres are taken from that same line fit (its own profiles there
+// hold both stripes' light).
 struct StripeCrossing {
   int horizontal_id = 0, vertical_id = 0;
   cv::Point2d uv;
