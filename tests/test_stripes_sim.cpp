@@ -232,7 +232,11 @@ TEST(StripesSim, DISABLED_StereoDualLineOnTheDoorAtHalfAMetre) { expect_stereo_a
 TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) { expect_stereo_acceptance("corridor_door", 0, false); }
 
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).
-// DISABLED: measured 948 estimates, 0 outliers, 947/1054 visible points recovered (89.9 %).
+// DISABLED: measured 956 estimates, 0 outliers, 955/1054 visible points recovered (90.6 %). The
+// misses are the vertical stripe on the floor 0.85-1.4 m ahead (left rows ~316-420): at grazing
+// incidence it is several times dimmer than on the wall and falls under the automatic threshold
+// (background + half the brightest tail). A noise-referenced threshold for difference responses
+// recovered 94.7 % here but broke corridor_door_near's matching (88 % outliers), so it is not in.
 TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWall) { expect_stereo_acceptance("textureless", 0, false); }
 // Measured: 954 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.143 mm.
 TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expect_stereo_acceptance("textureless_near", 0, true); }
@@ -417,5 +421,6 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
   json bad{{"format", "binocle.stripes/1"}, {"mode", "both"}};
   EXPECT_FALSE(schema_problems(schema, bad).empty());
 }
+
 
 
