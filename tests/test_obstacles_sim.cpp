@@ -128,6 +128,10 @@ TEST(ObstaclesSim, HoleIsNegativeWithNearEdgeWithin5cm) {
 // laser::analyze finds no door (too few jamb-band samples: seed 000 scans the jambs densely with
 // a focused raster, the scene's sweep crosses each jamb a handful of times), so neither jamb
 // thickness nor the step could be compared. Needs a focused sweep state over the jambs.
+// Re-measured with the stereo laser-plane assist (stripes along the rectified rows now matched):
+// 1139 points from frames 0, 2, 4, 6, still no door; a 10-frame raster (horizontal laser tilt
+// -2..8.8 deg in 1.2 deg steps, vertical laser panned over both jambs) gave 1953 points and no door
+// either -- laser::analyze's band search was not diagnosed further.
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambsStepAndStateFromLasers) {
   cv::setNumThreads(2);
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes/corridor_door.yaml", 7);
