@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 
 #include <opencv2/core/utility.hpp>
 
@@ -68,6 +69,7 @@ double seg_dist2d(const cv::Point2d& p, const cv::Point2d& a, const cv::Point2d&
 struct StereoEval {
   int estimates = 0, outliers = 0;
   int visible_truth = 0, recovered = 0;
+  int too_faint = 0;          // seen by both cameras but below the SNR floor (not counted as visible)
   int band_points = 0;        // inliers whose truth Z is in [band_lo, band_hi]
   double rms_band_mm = 0;     // 3D RMS of those
   double rms_all_mm = 0;      // 3D RMS of all inliers (any range)
@@ -136,22 +138,43 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
   }
   e.rms_all_mm = n_all ? std::sqrt(acc_all / n_all) : 0;
   e.rms_band_mm = e.band_points ? std::sqrt(acc_band / e.band_points) : 0;
-  // Recovery of truth points seen by both cameras (visible_rect at the point's rectified pixel).
+  // Recovery of the truth points that can be seen: in both cameras (visible_rect at the point's
+  // rectified pixel: no occlusion, inside both images) and bright enough in both, i.e. the
+  // on-minus-off signal near the point (max over a 5x5 window) is at least 20 grey levels, the
+  // issue's SNR >= 20 at the scenes' sensor noise sigma = 1 grey level. Far stripes (a 220 mW
+  // fan spread over 3 m of corridor) fall to 3-10 grey levels, at the noise floor.
+  auto signal = [](const cv::Mat& on, const cv::Mat& off, const cv::Point2d& uv) {
+    int m = 0;
+    const int u0 = int(std::lround(uv.x)), v0 = int(std::lround(uv.y));
+    for (int v = v0 - 2; v <= v0 + 2; ++v)
+      for (int u = u0 - 2; u <= u0 + 2; ++u) {
+        if (u < 0 || v < 0 || u >= on.cols || v >= on.rows) continue;
+        const cv::Vec3b a = on.at<cv::Vec3b>(v, u), b = off.at<cv::Vec3b>(v, u);
+        for (int c = 0; c < 3; ++c) m = std::max(m, int(a[c]) - int(b[c]));
+      }
+    return m;
+  };
   std::vector<cv::Point2d> raw;
-  std::vector<const TruthPoint*> tp;
+  std::vector<cv::Point3d> Xs;
   for (const auto& st : truth)
-    for (const auto& t : st) raw.push_back(t.uv), tp.push_back(&t);
+    for (const auto& t : st) raw.push_back(t.uv), Xs.push_back(t.X);
   const auto rect = raw.empty() ? std::vector<cv::Point2d>{} : rectify_points(rig, false, raw);
+  const auto in_right = raw.empty() ? std::vector<cv::Point2d>{} : sim.project(1, Xs);
   for (size_t k = 0; k < raw.size(); ++k) {
     const int x = int(std::lround(rect[k].x)), y = int(std::lround(rect[k].y));
     if (x < 0 || y < 0 || x >= f.visible_rect.cols || y >= f.visible_rect.rows) continue;
     if (f.visible_rect.at<uchar>(y, x) != 255) continue;
+    if (signal(f.left, f.left_off, raw[k]) < 20 || signal(f.right, f.right_off, in_right[k]) < 20) {
+      ++e.too_faint;
+      continue;
+    }
     ++e.visible_truth;
     for (const auto& q : inlier_px)
       if (cv::norm(q - raw[k]) <= 1.0) {
         ++e.recovered;
         break;
       }
+
   }
   return e;
 }
@@ -160,6 +183,7 @@ StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::Rendered
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.right = f.right, in.left_off = f.left_off, in.right_off = f.right_off;
+  in.planes = planes_from_record(f.record);  // the servo-steered lasers' planes of this frame
   StripesJobOptions o;
   o.stripes.segmentation = Segmentation::difference;
   return run_stripes_frame(&sim.rig(), in, o);
@@ -167,9 +191,9 @@ StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::Rendered
 
 void print(const char* what, const StereoEval& e, double lo, double hi) {
   std::printf("  %s: %d estimates, %d outliers (%.2f %%), %d/%d visible truth points recovered (%.2f %%), "
-              "3D RMS %.3f mm over %d points with Z in [%.0f, %.0f] mm, %.3f mm over all inliers (Z up to %.0f mm)\n",
+              "%d too faint, 3D RMS %.3f mm over %d points with Z in [%.0f, %.0f] mm, %.3f mm over all inliers (Z up to %.0f mm)\n",
               what, e.estimates, e.outliers, 100.0 * e.outliers / std::max(1, e.estimates), e.recovered, e.visible_truth,
-              100.0 * e.recovered / std::max(1, e.visible_truth), e.rms_band_mm, e.band_points, lo, hi, e.rms_all_mm,
+              100.0 * e.recovered / std::max(1, e.visible_truth), e.too_faint, e.rms_band_mm, e.band_points, lo, hi, e.rms_all_mm,
               e.max_z);
 }
 
@@ -192,34 +216,39 @@ void expect_stereo_acceptance(const std::string& name, int frame, bool check_rms
 
 }  // namespace
 
+// Frame 0 of these scenes: the horizontal laser lies on surfaces facing the rig, where its stripe
+// runs along the rectified rows (row matching is degenerate there), so those points come from the
+// laser-plane assist (StereoMatchOptions, triangulation.hpp); "visible" is seen by both cameras and
+// at SNR >= 20 (see evaluate_stereo).
 // The door frame, its wall and doorstep 0.5 m ahead (scene variant corridor_door_near).
-// DISABLED: measured 0 stereo points on frame 0 (380 visible truth points): no left/right stripe pair
-// is matched on this textured scene with laser-off difference segmentation; not yet diagnosed.
+// DISABLED: measured 106 estimates, 0 outliers, 102/110 visible points recovered (92.7 %), 3D RMS
+// 0.610 mm (Z 488 mm; 270 far-wall points at 3 m too faint). The textured door wall biases the
+// centre line of the plane-assisted stripe (laser x albedo; depth from the row through a 30 mm
+// vertical laser offset amplifies 0.05 px into 0.6 mm); albedo normalisation is still missing.
 TEST(StripesSim, DISABLED_StereoDualLineOnTheDoorAtHalfAMetre) { expect_stereo_acceptance("corridor_door_near", 0, true); }
 
 // The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry.
-// DISABLED: measured 0 stereo points on frame 0 (528 visible truth points), as corridor_door_near.
+// DISABLED: measured 65 estimates, 0 outliers, 61/87 visible points recovered (70.1 %), 441 too faint.
 TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) { expect_stereo_acceptance("corridor_door", 0, false); }
 
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).
-// DISABLED: measured 359 estimates, 0 outliers, 359/1065 visible truth points recovered (33.7 %): only
-// about one stripe's worth of points is matched (suspected: the near-horizontal stripe, almost
-// parallel to the rectified rows, falls under min_row_slope; not yet verified).
+// DISABLED: measured 956 estimates, 0 outliers, 955/1054 visible points recovered (90.6 %). The
+// misses are the vertical stripe on the floor 0.85-1.4 m ahead (left rows ~316-420): at grazing
+// incidence it is several times dimmer than on the wall and falls under the automatic threshold
+// (background + half the brightest tail). A noise-referenced threshold for difference responses
+// recovered 94.7 % here but broke corridor_door_near's matching (88 % outliers), so it is not in.
 TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWall) { expect_stereo_acceptance("textureless", 0, false); }
-// DISABLED: measured 468 estimates, 0 outliers, 3D RMS 0.149 mm (Z <= 517 mm), but 468/953 visible
-// truth points recovered (49.1 %): again about one stripe's worth (cause not yet verified).
-TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expect_stereo_acceptance("textureless_near", 0, true); }
+// Measured: 954 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.143 mm.
+TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expect_stereo_acceptance("textureless_near", 0, true); }
 
 // Seed 004's scanner: obstacles 5/10/30/50 mm wide at 80-130 mm, measured from the mono points
 // (ray-plane triangulation with the frame's laser planes). An obstacle's points are those inside its
 // truth box (+-2 mm); its distance is the median Z of those on the front face (within 2 mm of the
-// nearest), its width the X extent of that front-face stripe plus one column's spacing (the
-// stripe's ends are sampled on integer columns, so the true edges lie half a spacing beyond each end
-// on average).
-static void mono_obstacles(bool check_distance, bool check_width) {
+// nearest); its width is measured between the front-face stripe's edges (see `edge` below).
+static void mono_obstacles(int frame, bool check_distance, bool check_width) {
   cv::setNumThreads(1);
   const auto sim = synth::Simulator::from_file(scene("mono_laser"), 7);
-  const auto f = sim.render(sim.default_state(0));
+  const auto f = sim.render(sim.default_state(frame));
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.left_off = f.left_off;
@@ -235,28 +264,56 @@ static void mono_obstacles(bool check_distance, bool check_width) {
     const cv::Vec3d c(obj["center_mm"][0].get<double>(), obj["center_mm"][1].get<double>(),
                       obj["center_mm"][2].get<double>());
     const cv::Vec3d s(obj["size_mm"][0].get<double>(), obj["size_mm"][1].get<double>(), obj["size_mm"][2].get<double>());
-    std::vector<cv::Vec3d> in_box;
+    std::vector<cv::Vec4d> in_box;
     double zmin = 1e18;
     for (const auto& p : r.mono.points3d) {
       bool inside = true;
       for (int k = 0; k < 3; ++k) inside = inside && std::abs(p[k] - c[k]) <= s[k] / 2 + 2.0;
       if (!inside) continue;
-      in_box.emplace_back(p[0], p[1], p[2]);
+      in_box.push_back(p);
       zmin = std::min(zmin, p[2]);
     }
-    std::vector<double> zs, xs;
+    std::vector<double> zs;
+    std::map<int, int> votes;
     for (const auto& p : in_box)
-      if (p[2] <= zmin + 2.0) zs.push_back(p[2]), xs.push_back(p[0]);
-    ASSERT_GE(xs.size(), 3u) << name;
+      if (p[2] <= zmin + 2.0) zs.push_back(p[2]), ++votes[int(p[3])];
+    ASSERT_GE(zs.size(), 3u) << name;
     std::sort(zs.begin(), zs.end());
-    std::sort(xs.begin(), xs.end());
     const double dist = zs[zs.size() / 2];
-    const double spacing = (xs.back() - xs.front()) / double(xs.size() - 1);
-    const double width = xs.back() - xs.front() + spacing;
+    // Width: the front-face stripe (the one with most front points), between its edges. Where the
+    // stripe ends at the face's edge, the edge is the stripe's sub-pixel end on its plane
+    // (MonoResult::stripe_ends); where it turns a corner onto a side face, the side face's points
+    // (a line X(Z) through the next few) meet the front face's depth there.
+    int sid = -1;
+    for (const auto& [id, n] : votes)
+      if (sid < 0 || n > votes[sid]) sid = id;
+    std::vector<cv::Vec4d> st;  // that stripe's points, in order along it
+    for (const auto& p : r.mono.points3d)
+      if (int(p[3]) == sid) st.push_back(p);
+    std::vector<size_t> front;
+    for (size_t i = 0; i < st.size(); ++i)
+      if (st[i][2] <= zmin + 2.0 && std::abs(st[i][0] - c[0]) <= s[0] / 2 + 2.0) front.push_back(i);
+    ASSERT_GE(front.size(), 3u) << name;
+    auto edge = [&](bool lo) {
+      const size_t i = lo ? front.front() : front.back();
+      if (lo ? i == 0 : i + 1 == st.size()) return r.mono.stripe_ends[size_t(sid)][lo ? 0 : 1].x;
+      double n = 0, sz = 0, sx = 0, szz = 0, szx = 0;
+      for (size_t k = 1; k <= 10; ++k) {
+        if (lo ? i < k : i + k >= st.size()) break;
+        const auto& q = st[lo ? i - k : i + k];
+        n += 1, sz += q[2], sx += q[0], szz += q[2] * q[2], szx += q[2] * q[0];
+      }
+      const double det = n * szz - sz * sz;
+      if (n < 3 || std::abs(det) < 1e-9) return st[i][0];
+      const double b = (n * szx - sz * sx) / det, a = (sx - b * sz) / n;
+      return a + b * dist;
+    };
+    const double width = edge(false) - edge(true);
+    const size_t front_n = front.size();
     const double td = obj["distance_mm"].get<double>(), tw = obj["width_mm"].get<double>();
-    std::printf("  mono_laser %s: %zu front points, distance %.3f mm (truth %.3f, error %+.3f), width %.3f mm "
+    std::printf("  mono_laser frame %d %s: %zu front points on stripe %d, distance %.3f mm (truth %.3f, error %+.3f), width %.3f mm "
                 "(truth %.3f, error %+.3f)\n",
-                name.c_str(), xs.size(), dist, td, dist - td, width, tw, width - tw);
+                frame, name.c_str(), front_n, sid, dist, td, dist - td, width, tw, width - tw);
     if (check_distance) {
       EXPECT_LE(std::abs(dist - td), 0.3) << name;
     }
@@ -268,13 +325,23 @@ static void mono_obstacles(bool check_distance, bool check_width) {
   EXPECT_EQ(measured, 4);
 }
 
-TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistance) { mono_obstacles(true, false); }
+TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistance) { mono_obstacles(0, true, false); }
 
-// DISABLED: measured width errors +0.139, +0.210, -0.174, -0.293 mm (5/10/30/50 mm obstacles,
-// frame 0): the stripe's ends are sampled on integer columns (about 0.5 mm per column at 80-130 mm
-// with f = 200 px), so the end-point width is quantised to about +-0.5 px per end; sub-pixel edge
-// location is still missing.
-TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidth) { mono_obstacles(false, true); }
+// Widths from the sub-pixel stripe ends (Stripe::end_lo/hi, MonoResult::stripe_ends) and, at a
+// corner, the side face's line. Measured on frame 0: errors -0.102, +0.029, -0.112, +0.018 mm.
+TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleWidth) { mono_obstacles(0, false, true); }
+
+// The same as the robot advances 5 mm per frame.
+// DISABLED: measured width errors, frame 1: +0.130 +0.067 +0.015 +0.491 mm; frame 2: +0.874 -0.016
+// -0.151 -0.110; frame 3: +1.314 -0.038 +0.084 -0.195; frame 5: +1.419 +0.266 -0.252 +0.229 (5, 10,
+// 30, 50 mm). The 5 mm box's left edge at frames >= 2 is off by about 0.9 mm: the floor stripe
+// behind it lies within 1.3 px of the box's stripe and is linked into the same chain (link() and
+// merge_collinear accept 2 px steps), so the chain's end is the floor's, not the box's; single
+// edges elsewhere are within about 0.3 mm (the dim stripe's centre noise near its end). Needs the
+// chain split at steps across the stripe that its local slope does not explain.
+TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances) {
+  for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, false, true);
+}
 
 // Centre lines in the raw left image against the simulator's truth stripe points, on a clean
 // (noise-free) render: RMS per method. The truth point of a column (row) scan is compared with the
@@ -346,10 +413,7 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
       const auto problems = schema_problems(schema, rec);
       for (const auto& p : problems) ADD_FAILURE() << name << ": " << p;
       EXPECT_EQ(rec["mode"], sim.rig().is_stereo() ? "stereo" : "mono");
-      // (stereo points on corridor_door_near are missing, see the DISABLED stereo tests above)
-      if (!sim.rig().is_stereo()) {
-        EXPECT_FALSE(rec["points3d"].empty()) << name;
-      }
+      EXPECT_FALSE(rec["points3d"].empty()) << name;
     }
     EXPECT_EQ(records, 1) << name;
   }
@@ -357,3 +421,6 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
   json bad{{"format", "binocle.stripes/1"}, {"mode", "both"}};
   EXPECT_FALSE(schema_problems(schema, bad).empty());
 }
+
+
+

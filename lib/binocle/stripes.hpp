@@ -14,6 +14,7 @@
 // centroid and Steger estimates of a clipped, symmetric top stay unbiased.
 // Candidates are linked into stripes by continuity (neighbouring columns, small jumps).
 #pragma once
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -82,13 +83,20 @@ struct Stripe {
   int id = 0;
   bool horizontal = true;  // true: one point per column (points sorted by u); false: per row (by v)
   std::vector<StripePoint> points;
+  // Sub-pixel ends along the stripe (u for horizontal, v for vertical; NaN for stripes shorter than
+  // 8 points): where the stripe's integrated cross-section (background removed) falls to
+  // nothing, located as the last full point + 1/2 + the remaining integrated light in units of
+  // the plateau's (exact for a pixel-area cut at an edge and for any symmetric blur of it).
+  double end_lo = std::numeric_limits<double>::quiet_NaN(), end_hi = std::numeric_limits<double>::quiet_NaN();
   // Position of the stripe across its direction at `s` (u for horizontal, v for vertical),
   // linearly interpolated between points no farther apart than `max_gap`; false outside.
   bool across_at(double s, double* t, double max_gap = 1.5) const;
 };
 
 // Crossing of a horizontal and a vertical stripe (seed 000's correspondence anchor), located
-// by intersecting lines fitted to each stripe near the crossing.
+// by intersecting lines fitted to each stripe near the crossing. Within 1.5 FWHM (+2 px) of the
+// other stripe, a stripe's centres are taken from that same line fit (its own profiles there
+// hold both stripes' light).
 struct StripeCrossing {
   int horizontal_id = 0, vertical_id = 0;
   cv::Point2d uv;
