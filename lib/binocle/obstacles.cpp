@@ -28,8 +28,11 @@ double percentile(std::vector<double> v, double p) {
 }
 
 struct UnionFind {
-  std::vector<int> parent;
-  explicit UnionFind(size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  std::vector<int>& parent;
+  UnionFind(std::vector<int>& storage, size_t n) : parent(storage) {
+    parent.resize(n);
+    std::iota(parent.begin(), parent.end(), 0);
+  }
   int find(int x) {
     while (parent[size_t(x)] != x) {
       parent[size_t(x)] = parent[size_t(parent[size_t(x)])];
@@ -76,6 +79,17 @@ struct Grid {
   // 1-sigma depth noise at depth Z for a disparity noise of sd px.
   double sigma_z(double z, double sd) const { return z * z * std::abs(q32) / f * sd; }
 };
+
+// Per-thread buffers reused from call to call: a fresh multi-megabyte buffer costs a page fault
+// per 4 KiB on every call (measured: about 20 of the 35 ms of a 640x480 call on this VM).
+struct Workspace {
+  Grid g;
+  std::vector<int> valid, parent, slot;
+};
+Workspace& workspace() {
+  static thread_local Workspace w;
+  return w;
+}
 
 struct FloorFrame {
   cv::Vec3d up, fwd, right;
@@ -376,7 +390,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   cv::Mat q;
   rig.Q.convertTo(q, CV_64F);
 
-  Grid g;
+  Workspace& ws = workspace();
+  Grid& g = ws.g;
   g.step = o.step_px;
   g.cols = (disparity.cols + g.step - 1) / g.step;
   g.rows = (disparity.rows + g.step - 1) / g.step;
@@ -395,7 +410,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   Context ctx{o, g, depth, std::nullopt};
   const double inv_f = 1.0 / g.f;
   Result res;
-  std::vector<int> valid;
+  std::vector<int>& valid = ws.valid;
+  valid.clear();
   valid.reserve(n);
   // Left margin that no matcher can see: below the horizon, every surface on a pixel's ray lies at or
   // in front of the floor, so its disparity is at least the floor's; where that exceeds the column x,
@@ -551,7 +567,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   std::vector<std::vector<int>> pos_clusters, neg_clusters;
   auto is_neg = [&](size_t i) { return g.cls[i] == kNegative || g.cls[i] == kMissing; };
   if (o.method == "clusters") {
-    UnionFind uf(n);
+    UnionFind uf(ws.parent, n);
     auto joins = [&](size_t a, size_t b) {
       const double za = g.X[a][2], zb = g.X[b][2];
       return std::abs(za - zb) <= o.cluster_step_mm + o.cluster_step_sigmas * g.sigma_z(std::min(za, zb), o.disparity_noise_px);
@@ -571,7 +587,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         }
       }
     }
-    std::vector<int> slot(n, -1);
+    std::vector<int>& slot = ws.slot;
+    slot.assign(n, -1);
     for (size_t i = 0; i < n; ++i) {
       const bool pos = g.cls[i] == kObstacle;
       if (!pos && !is_neg(i)) continue;
@@ -615,7 +632,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         if (!cells.empty()) pos_clusters.push_back(std::move(cells));
       }
     }
-    UnionFind uf(n);
+    UnionFind uf(ws.parent, n);
     for (int r = 0; r < g.rows; ++r)
       for (int cidx = 0; cidx < g.cols; ++cidx) {
         const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
@@ -623,7 +640,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         if (cidx + 1 < g.cols && is_neg(i + 1)) uf.unite(int(i), int(i + 1));
         if (r + 1 < g.rows && is_neg(i + size_t(g.cols))) uf.unite(int(i), int(i + size_t(g.cols)));
       }
-    std::vector<int> slot(n, -1);
+    std::vector<int>& slot = ws.slot;
+    slot.assign(n, -1);
     for (size_t i = 0; i < n; ++i) {
       if (!is_neg(i)) continue;
       const int root = uf.find(int(i));
@@ -724,7 +742,7 @@ cv::Mat draw_overlay(const cv::Mat& image, const cv::Mat& disparity, const Resul
   for (const auto& o : result.obstacles) {
     const cv::Scalar colour = o.kind == "negative" ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 255, 0);
     cv::rectangle(out, o.bbox, colour, 2);
-    const std::string label = "#" + std::to_string(o.id) + " " + std::to_string(int(std::lround(o.distance_mm))) + " mm";
+    const std::string label = cv::format("#%d %ld mm", o.id, std::lround(o.distance_mm));
     cv::putText(out, label, {o.bbox.x + 2, std::max(12, o.bbox.y - 4)}, cv::FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
                 cv::LINE_AA);
   }
