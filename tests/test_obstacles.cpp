@@ -411,7 +411,7 @@ TEST(MeasureCli, SizeMismatchAndMissingQAreBadInputWithoutOutput) {
 TEST(MeasureCli, StdinRecordsGetObstaclesAdded) {
   CliScene c;
   const json rec{{"frame", "000001"}, {"disparity", (c.tmp / "disp.pfm").string()},
-                 {"rig", (c.tmp / "rig.yaml").string()}, {"keep", 42}};
+                 {"rig", (c.tmp / "rig.yaml").string()}, {"keep", 42}, {"format", "binocle.disparity/1"}};
   const auto r = run_tool("binocle-measure", {"-"}, rec.dump() + "\n" + rec.dump() + "\n");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::istringstream lines(r.out);
@@ -421,6 +421,7 @@ TEST(MeasureCli, StdinRecordsGetObstaclesAdded) {
     const json j = json::parse(line);
     EXPECT_EQ(j["keep"], 42);
     EXPECT_EQ(j["frame"], "000001");
+    EXPECT_EQ(j["format"], "binocle.obstacles/1");  // ours, not the producer's
     EXPECT_EQ(j["obstacles"].size(), boxes_scene().boxes.size());
     ++n;
   }

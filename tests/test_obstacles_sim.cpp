@@ -43,15 +43,65 @@ SimFrame disparity_of(const std::string& scene, int max_disp) {
   return s;
 }
 
-const obstacles::Obstacle* nearest_by_bearing(const obstacles::Result& res, const json& truth, std::string kind) {
+// What a stereo rig can measure of a box: its surface points (rectified left grid) that the right
+// camera also sees, from the simulator's true disparity and visibility maps. Membership: inside the
+// box's world-aligned extents (floor frame) and at least 5 mm above the floor.
+struct VisibleTruth {
+  int pixels = 0;
+  double near_z = 0;     // min Z of those points, rectified frame (mm)
+  double width_mm = 0;   // lateral extent (floor frame) of the points, plus one pixel footprint
+  cv::Rect bbox;         // px, rectified left image
+};
+
+VisibleTruth visible_truth(const SimFrame& s, const json& box, const obstacles::Plane& floor_rect) {
+  cv::Mat q;
+  s.rig.Q.convertTo(q, CV_64F);
+  cv::Mat r1;
+  s.rig.R1.convertTo(r1, CV_64F);
+  const cv::Matx33d R1(r1.ptr<double>());
+  const cv::Vec3d up = -floor_rect.n;
+  cv::Vec3d fwd = cv::Vec3d(0, 0, 1) - up * up[2];
+  fwd *= 1.0 / cv::norm(fwd);
+  const cv::Vec3d right = fwd.cross(up);
+  const cv::Vec3d c = R1 * cv::Vec3d(box["center_mm"][0].get<double>(), box["center_mm"][1].get<double>(),
+                                     box["center_mm"][2].get<double>());
+  const double W = box["width_mm"], H = box["height_mm"], D = box["depth_mm"];
+  const double f = q.at<double>(2, 3);
+  VisibleTruth t;
+  t.near_z = 1e18;
+  double lo = 1e18, hi = -1e18, z_at_edges = 0;
+  int u0 = 1 << 30, v0 = 1 << 30, u1 = -1, v1 = -1;
+  for (int v = 0; v < s.frame.disparity_rect.rows; ++v)
+    for (int u = 0; u < s.frame.disparity_rect.cols; ++u) {
+      const float d = s.frame.disparity_rect.at<float>(v, u);
+      if (!std::isfinite(d) || d <= 0 || s.frame.visible_rect.at<uint8_t>(v, u) == 0) continue;
+      const cv::Vec4d h = cv::Matx44d(q.ptr<double>()) * cv::Vec4d(u, v, d, 1);
+      const cv::Vec3d p(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
+      const double ht = floor_rect.height_above(p);
+      if (ht < 5 || ht > H + 3) continue;
+      if (std::abs((p - c).dot(right)) > W / 2 + 3 || std::abs((p - c).dot(fwd)) > D / 2 + 3) continue;
+      ++t.pixels;
+      t.near_z = std::min(t.near_z, p[2]);
+      const double lat = p.dot(right);
+      if (lat < lo) lo = lat, z_at_edges = p[2];
+      hi = std::max(hi, lat);
+      u0 = std::min(u0, u), v0 = std::min(v0, v), u1 = std::max(u1, u), v1 = std::max(v1, v);
+    }
+  if (t.pixels == 0) return t;
+  t.width_mm = hi - lo + z_at_edges / f;
+  t.bbox = cv::Rect(u0, v0, u1 - u0 + 1, v1 - v0 + 1);
+  return t;
+}
+
+// The detected positive obstacle whose bbox overlaps the truth's visible bbox most (IoU).
+const obstacles::Obstacle* best_overlap(const obstacles::Result& res, const cv::Rect& truth) {
   const obstacles::Obstacle* best = nullptr;
+  double best_iou = 0.1;
   for (const auto& ob : res.obstacles) {
-    if (ob.kind != kind) continue;
-    const double dz = std::abs(ob.distance_mm - truth["distance_mm"].get<double>()) / truth["distance_mm"].get<double>();
-    if (dz > 0.2) continue;
-    if (!best || std::abs(ob.bearing_deg - truth["bearing_deg"].get<double>()) <
-                     std::abs(best->bearing_deg - truth["bearing_deg"].get<double>()))
-      best = &ob;
+    if (ob.kind != "positive") continue;
+    const double inter = (ob.bbox & truth).area();
+    const double iou = inter / double(ob.bbox.area() + truth.area() - inter);
+    if (iou > best_iou) best_iou = iou, best = &ob;
   }
   return best;
 }
@@ -60,32 +110,41 @@ const obstacles::Obstacle* nearest_by_bearing(const obstacles::Result& res, cons
 
 // Issue #6: every box >= 10 cm tall between 0.3 and 3 m found; distance within 1.5 % of range,
 // width within 3 %; no false obstacle from the floor; the pair at equal distance stays two.
-// DISABLED: out of reach so far. Measured (seed 7, census-SGM max_disp 256, default options):
-// near_box Z 409.9 vs 397.9 (+3.0 %), W 111 vs 147 (-24.5 %: the yawed box's world-aligned width
-// includes its receding side face); pair_left Z +1.39 %, W +3.6 %; far_box Z +3.1 %, W -9.5 %;
-// pair_right matched a 14 mm fragment (truth bearing is of the nearest point, ours of the
-// centroid: the matcher here must compare like with like); low_box (100 mm tall) not found
-// (min_obstacle_height 40 mm + the floor band at 0.7 m). Depth of the nearest part is biased far
-// by the 10th-percentile slab on yawed faces; needs the nearest-edge estimate reworked.
-TEST(ObstaclesSim, DISABLED_BoxesFoundMeasuredAndSeparate) {
+// The truth is what the stereo pair can see of each box (visible_truth above): a camera cannot
+// measure a hidden corner, nor the part of a box left of the stereo overlap (left columns whose
+// match would fall outside the right image). The simulator's world-aligned extents are printed too.
+static void boxes(bool check_width) {
   const SimFrame s = disparity_of("boxes", 256);
   const auto res = obstacles::detect(s.disparity, s.rig, {});
   ASSERT_EQ(res.floor_source, "ransac") << res.to_json().dump();
+  obstacles::Plane floor_rect;
+  for (const auto& t : s.frame.truth["objects"])
+    if (t["kind"] == "floor") {
+      cv::Mat r1;
+      s.rig.R1.convertTo(r1, CV_64F);
+      const cv::Vec3d n = cv::Matx33d(r1.ptr<double>()) *
+                          cv::Vec3d(t["plane"][0].get<double>(), t["plane"][1].get<double>(), t["plane"][2].get<double>());
+      floor_rect = obstacles::Plane{n, t["plane"][3].get<double>()};
+      if (floor_rect.d < 0) floor_rect = obstacles::Plane{-n, -floor_rect.d};
+    }
   std::vector<const obstacles::Obstacle*> matched;
   int boxes = 0;
   for (const auto& t : s.frame.truth["objects"]) {
-    if (t["kind"] != "box") continue;
-    const double z = t["distance_mm"], h = t["height_mm"];
-    if (h < 100 || z < 300 || z > 3000) continue;
+    if (t["kind"] != "box" || t["height_mm"].get<double>() < 100) continue;
+    const VisibleTruth vt = visible_truth(s, t, floor_rect);
+    if (vt.pixels < 200 || vt.near_z < 300 || vt.near_z > 3000) continue;
     ++boxes;
-    const auto* ob = nearest_by_bearing(res, t, "positive");
+    const auto* ob = best_overlap(res, vt.bbox);
     ASSERT_NE(ob, nullptr) << t.dump() << "\n" << res.to_json().dump();
-    std::printf("%-10s truth Z %.1f W %.1f bearing %.2f | ours Z %.1f W %.1f bearing %.2f (dZ %.2f %%, dW %.2f %%)\n",
-                t["name"].get<std::string>().c_str(), z, t["width_mm"].get<double>(), t["bearing_deg"].get<double>(),
-                ob->distance_mm, ob->width_mm, ob->bearing_deg, 100 * (ob->distance_mm - z) / z,
-                100 * (ob->width_mm - t["width_mm"].get<double>()) / t["width_mm"].get<double>());
-    EXPECT_NEAR(ob->distance_mm, z, 0.015 * z) << t["name"];
-    EXPECT_NEAR(ob->width_mm, t["width_mm"].get<double>(), 0.03 * t["width_mm"].get<double>()) << t["name"];
+    std::printf("%-10s visible: Z %.1f W %.1f (%d px) [world extents: Z %.1f W %.1f] | ours Z %.1f W %.1f "
+                "(dZ %+.2f %%, dW %+.2f %%)\n",
+                t["name"].get<std::string>().c_str(), vt.near_z, vt.width_mm, vt.pixels, t["distance_mm"].get<double>(),
+                t["width_mm"].get<double>(), ob->distance_mm, ob->width_mm, 100 * (ob->distance_mm - vt.near_z) / vt.near_z,
+                100 * (ob->width_mm - vt.width_mm) / vt.width_mm);
+    EXPECT_NEAR(ob->distance_mm, vt.near_z, 0.015 * vt.near_z) << t["name"];
+    if (check_width) {
+      EXPECT_NEAR(ob->width_mm, vt.width_mm, 0.03 * vt.width_mm) << t["name"];
+    }
     for (const auto* m : matched) EXPECT_NE(m, ob) << t["name"] << " merged with another box";
     matched.push_back(ob);
   }
@@ -98,6 +157,16 @@ TEST(ObstaclesSim, DISABLED_BoxesFoundMeasuredAndSeparate) {
     EXPECT_TRUE(is_box) << "false obstacle " << ob.to_json().dump();
   }
 }
+
+TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes(false); }
+
+// DISABLED: widths out of reach so far. Measured (seed 7, census-SGM max_disp 256, default options):
+// near_box -9.0 % (114.6 vs 125.9 mm: the left end of its top face, seen just inside the stereo
+// overlap, is missing from the cluster), pair_left +4.7 % (stray matches in the columns next to the
+// left image margin, where the right match falls within a census window of the right border),
+// pair_right +1.1 %, far_box -11.7 % (456 vs 517 mm: its receding side face at 2.6-3 m, 19 px wide
+// at a grazing angle, gets fronto-parallel disparities from the aggregation), low_box -0.2 %.
+TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) { boxes(true); }
 
 // Issue #6: the hole is a negative obstacle with its near edge within 5 cm.
 TEST(ObstaclesSim, HoleIsNegativeWithNearEdgeWithin5cm) {

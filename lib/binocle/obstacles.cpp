@@ -84,7 +84,7 @@ struct Grid {
 // per 4 KiB on every call (measured: about 20 of the 35 ms of a 640x480 call on this VM).
 struct Workspace {
   Grid g;
-  std::vector<int> valid, parent, slot;
+  std::vector<int> valid, parent, slot, label;
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -108,6 +108,7 @@ struct Context {
   const Grid& g;
   const DepthFunction& depth;
   std::optional<Plane> floor;
+  const std::vector<int>* label = nullptr;  // cell -> positive cluster index (after merging)
   // d: the raw disparity (px), as binocle-fitdepth's models take it.
   double to_depth(double d) const {
     if (depth) return depth(d);
@@ -135,28 +136,45 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   }
   ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
   ob.centroid_mm = sum * (1.0 / double(cells.size()));
-  // The nearest part: a slab around the near end of the depth distribution, refined twice
-  // with the mean disparity of the slab (disparity noise is symmetric, depth noise is not).
-  double z = percentile(zs, 0.10);
+  // The nearest part. Disparity noise is symmetric (depth noise is not) but an extreme of noisy
+  // values is biased near, so: candidates = the cells in the top 2 % of the cluster's disparity;
+  // each gets the median disparity of its 5x5 neighbourhood inside the cluster (noise / 4); the
+  // nearest part is the 90 % quantile of those medians. On a fronto-parallel face that is its
+  // nearest row, on a yawed box its nearest corner, within ~2 px; stray matches cannot pull it.
+  std::vector<double> ds;
+  ds.reserve(cells.size());
+  for (int i : cells) ds.push_back(g.disp[size_t(i)]);
+  const double cand = percentile(ds, 0.98);
+  std::vector<double> meds, nb;
+  const int label = c.label ? (*c.label)[size_t(cells.front())] : -1;
+  for (int i : cells) {
+    if (g.disp[size_t(i)] < cand) continue;
+    nb.clear();
+    const int cu = i % g.cols, cv_ = i / g.cols;
+    for (int dv = -2; dv <= 2; ++dv)
+      for (int du = -2; du <= 2; ++du) {
+        const int uu = cu + du, vv = cv_ + dv;
+        if (uu < 0 || vv < 0 || uu >= g.cols || vv >= g.rows) continue;
+        const size_t j = size_t(vv) * size_t(g.cols) + size_t(uu);
+        if (c.label ? (*c.label)[j] != label : g.cls[j] != kObstacle) continue;
+        nb.push_back(g.disp[j]);
+      }
+    if (nb.size() >= 5) meds.push_back(percentile(nb, 0.5));
+  }
+  double z = c.to_depth(meds.empty() ? percentile(ds, 0.9) : percentile(meds, o.near_quantile));
+  if (!std::isfinite(z)) z = percentile(zs, 0.1);
   cv::Vec3d near_sum(0, 0, 0);
-  for (int it = 0; it < 3; ++it) {
+  {
     const double s = std::max(5.0, g.sigma_z(z, o.disparity_noise_px));
-    const double lo = it == 0 ? z - 2 * s : z - 3 * s, hi = z + 3 * s;
-    double dsum = 0;
     int n = 0;
-    near_sum = {0, 0, 0};
     for (int i : cells) {
       const double zi = g.X[size_t(i)][2];
-      if (zi < lo || zi > hi) continue;
-      dsum += g.disp[size_t(i)];
+      if (zi < z - 3 * s || zi > z + 3 * s) continue;
       near_sum += cv::Vec3d(g.X[size_t(i)]);
       ++n;
     }
-    if (n == 0) break;
-    near_sum *= 1.0 / n;
-    const double zn = c.to_depth(dsum / n);
-    if (!std::isfinite(zn)) break;
-    z = zn;
+    if (n > 0) near_sum *= 1.0 / n;
+    else near_sum = ob.centroid_mm;
   }
   ob.distance_mm = z;
   // Width: the lateral extent (floor frame) of the per-column medians of the points, which is
@@ -168,7 +186,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
     // Columns with little support (stray pixels beside the object) do not define its edge.
     std::vector<double> counts;
     for (const auto& col : cols) counts.push_back(double(col.size()));
-    const double min_support = std::max(3.0, 0.2 * percentile(counts, 0.5));
+    const double min_support = std::max(3.0, o.width_column_support * percentile(counts, 0.5));
     double smin = kInf, smax = -kInf, zl = z, zr = z;
     for (size_t k = 0; k < cols.size(); ++k) {
       if (double(cols[k].size()) < min_support) continue;
@@ -290,6 +308,9 @@ bool Options::validate(std::string* why) const {
     return fail("max_obstacle_height_mm must exceed min_obstacle_height_mm >= 0");
   if (!(cluster_step_mm >= 0 && cluster_step_sigmas >= 0)) return fail("cluster_step_mm and cluster_step_sigmas must be >= 0");
   if (min_points < 1) return fail("min_points must be >= 1");
+  if (!(merge_gap_mm >= 0)) return fail("merge_gap_mm must be >= 0");
+  if (!(near_quantile >= 0.5 && near_quantile <= 1)) return fail("near_quantile must be in [0.5, 1]");
+  if (!(width_column_support >= 0 && width_column_support <= 1)) return fail("width_column_support must be in [0, 1]");
   if (!(layer_width_px > 0)) return fail("layer_width_px must be > 0");
   if (erode_px < 0) return fail("erode_px must be >= 0");
   if (!(min_area_px >= 0 && max_area_px > min_area_px)) return fail("max_area_px must exceed min_area_px >= 0");
@@ -321,6 +342,9 @@ json Options::to_json() const {
               {"cluster_step_sigmas", cluster_step_sigmas},
               {"min_points", min_points},
               {"min_height_mm", min_height_mm},
+              {"near_quantile", near_quantile},
+              {"merge_gap_mm", merge_gap_mm},
+              {"width_column_support", width_column_support},
               {"layer_width_px", layer_width_px},
               {"erode_px", erode_px},
               {"min_area_px", min_area_px},
@@ -652,6 +676,55 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       neg_clusters[size_t(slot[size_t(root)])].push_back(int(i));
     }
   }
+
+  // A face seen at a grazing angle (a box's receding side) breaks from its neighbours on depth
+  // steps alone: clusters whose image boxes touch and whose floor footprints meet are one object.
+  if (o.method == "clusters" && o.merge_gap_mm > 0 && pos_clusters.size() > 1) {
+    const FloorFrame ff(ctx.floor ? ctx.floor->n : cv::Vec3d(0, 1, 0));
+    struct Extent {
+      int u0 = INT32_MAX, v0 = INT32_MAX, u1 = -1, v1 = -1;
+      double l0 = kInf, l1 = -kInf, f0 = kInf, f1 = -kInf;
+    };
+    const int min_merge = std::max(3, min_cells / 8);
+    std::vector<size_t> idx;
+    std::vector<Extent> ext;
+    for (size_t k = 0; k < pos_clusters.size(); ++k) {
+      if (int(pos_clusters[k].size()) < min_merge) continue;
+      Extent e;
+      for (int i : pos_clusters[k]) {
+        e.u0 = std::min(e.u0, i % g.cols), e.u1 = std::max(e.u1, i % g.cols);
+        e.v0 = std::min(e.v0, i / g.cols), e.v1 = std::max(e.v1, i / g.cols);
+        const cv::Vec3d x(g.X[size_t(i)]);
+        const double l = x.dot(ff.right), fw = x.dot(ff.fwd);
+        e.l0 = std::min(e.l0, l), e.l1 = std::max(e.l1, l), e.f0 = std::min(e.f0, fw), e.f1 = std::max(e.f1, fw);
+      }
+      idx.push_back(k);
+      ext.push_back(e);
+    }
+    std::vector<int> roots(idx.size());
+    UnionFind uf(roots, idx.size());
+    for (size_t a = 0; a < idx.size(); ++a)
+      for (size_t b = a + 1; b < idx.size(); ++b) {
+        const Extent &p = ext[a], &q = ext[b];
+        const bool touch = p.u0 <= q.u1 + 1 && q.u0 <= p.u1 + 1 && p.v0 <= q.v1 + 1 && q.v0 <= p.v1 + 1;
+        const bool meet = p.l0 <= q.l1 + o.merge_gap_mm && q.l0 <= p.l1 + o.merge_gap_mm &&
+                          p.f0 <= q.f1 + o.merge_gap_mm && q.f0 <= p.f1 + o.merge_gap_mm;
+        if (touch && meet) uf.unite(int(a), int(b));
+      }
+    for (size_t a = 0; a < idx.size(); ++a) {
+      const size_t r = size_t(uf.find(int(a)));
+      if (r == a) continue;
+      auto& into = pos_clusters[idx[r]];
+      auto& from = pos_clusters[idx[a]];
+      into.insert(into.end(), from.begin(), from.end());
+      from.clear();
+    }
+  }
+
+  ws.label.assign(n, -1);
+  for (size_t k = 0; k < pos_clusters.size(); ++k)
+    for (int i : pos_clusters[k]) ws.label[size_t(i)] = int(k);
+  ctx.label = &ws.label;
 
   std::vector<const std::vector<int>*> kept_pos, kept_neg;
   for (const auto& cl : pos_clusters) {

@@ -87,6 +87,11 @@ struct Options {
   double cluster_step_sigmas = 4;
   int min_points = 80;                  // smaller clusters are noise (pixels at step 1)
   double min_height_mm = 50;            // obstacles lower than this are dropped
+  double merge_gap_mm = 30;             // clusters touching in the image and this close on the floor merge
+  double near_quantile = 0.9;           // distance_mm: quantile of the local disparity medians of the
+                                        // nearest 2 % of the cluster (obstacles.cpp, positive_stats)
+  double width_column_support = 0.2;    // width: image columns with fewer points than this x the
+                                        // median column are stray pixels, not the object's edge
   // Seed 001's depth layers (method "layers").
   double layer_width_px = 10;           // disparity interval width
   int erode_px = 2;                     // erosion kernel radius

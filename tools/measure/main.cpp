@@ -123,8 +123,8 @@ int main(int argc, char** argv) {
         } else {
           throw_bad_input("stdin line " + std::to_string(in.line_number()), "record has no `disparity` or `points3d`");
         }
-        for (auto& [k, v] : res.items())
-          if (k != "format") r.j[k] = v;
+        // Our fields (and our format) replace the producer's; the rest passes through.
+        for (auto& [k, v] : res.items()) r.j[k] = v;
         r.j["measure_meta"] = meta_json();
         out.write(r.j);
       }
