@@ -116,3 +116,51 @@ TEST(AvoidLiveCli, SigtermSendsStopBeforeExit) {
   ASSERT_GE(seen.size(), 5u);
   EXPECT_EQ(seen.substr(seen.size() - 5), "STOP\n") << seen;
 }
+
+// --record saves a dataset directory; --replay of it gives the same decisions, frame by frame.
+TEST(AvoidLiveCli, RecordedRunReplaysToTheSameDecisions) {
+  binocle::testing::TempDir tmp;
+  const std::string scene =
+      "sim:" + (binocle::testing::source_dir() / "data/scenes/avoid_right_obstacle.yaml").string();
+  const fs::path rec = tmp / "run1";
+  auto live = run_tool("binocle-avoid", {"live", "--left", scene, "--max-frames", "4", "--max-disp", "256",
+                                         "--record", rec.string()});
+  ASSERT_EQ(live.exit_code, 0) << live.err;
+  ASSERT_TRUE(fs::exists(rec / "rig.yaml"));
+  EXPECT_FALSE(fs::exists(tmp / "run1.partial"));
+  for (const char* sub : {"left", "right"})
+    for (const char* f : {"000000.png", "000003.png"}) EXPECT_TRUE(fs::exists(rec / sub / f)) << sub << "/" << f;
+  const auto frames = binocle::testing::parse_records(binocle::testing::read_text(rec / "frames.jsonl"));
+  ASSERT_EQ(frames.size(), 4u);
+  EXPECT_EQ(frames[0]["frame"], "000000");
+  EXPECT_TRUE(frames[3]["t"].get<double>() > 0);
+  const auto events = binocle::testing::parse_records(binocle::testing::read_text(rec / "events.jsonl"));
+  ASSERT_FALSE(events.empty());
+  EXPECT_EQ(events.back()["event"], "ended");
+
+  auto replay = run_tool("binocle-avoid", {"live", "--replay", rec.string(), "--max-disp", "256"});
+  ASSERT_EQ(replay.exit_code, 0) << replay.err;
+  std::vector<nlohmann::json> a, b;
+  for (const auto& r : binocle::testing::parse_records(live.out))
+    if (r.contains("frame_index")) a.push_back(r);
+  for (const auto& r : binocle::testing::parse_records(replay.out))
+    if (r.contains("frame_index")) b.push_back(r);
+  ASSERT_EQ(a.size(), 4u);
+  ASSERT_EQ(b.size(), a.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    for (const char* k : {"action", "turn_percent", "speed", "reason", "obstacles", "valid_fraction"})
+      EXPECT_EQ(a[i][k], b[i][k]) << "frame " << i << " field " << k;
+    EXPECT_EQ(a[i]["action"], frames[i]["decision"]["action"]);
+  }
+  // The robot moved (closed loop): a replay is of the recorded images, not of the scene.
+  EXPECT_EQ(a[0]["action"], "left");
+
+  // Never over an existing recording; --replay excludes --left.
+  auto again = run_tool("binocle-avoid", {"live", "--left", scene, "--max-frames", "1", "--record", rec.string()});
+  EXPECT_EQ(again.exit_code, 3) << again.err;
+  EXPECT_NE(again.err.find("run1"), std::string::npos) << again.err;
+  auto both = run_tool("binocle-avoid", {"live", "--left", scene, "--replay", rec.string()});
+  EXPECT_EQ(both.exit_code, 2) << both.err;
+  auto missing = run_tool("binocle-avoid", {"live", "--replay", (tmp / "nope").string()});
+  EXPECT_EQ(missing.exit_code, 3) << missing.err;
+}

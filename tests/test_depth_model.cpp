@@ -42,13 +42,6 @@ const FittedDepthModel& by_name(const DepthFitReport& r, const std::string& name
   throw std::runtime_error("no model " + name);
 }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 }  // namespace
 
 // --- Acceptance: seed 002's Table 3 -----------------------------------------------------------
@@ -527,7 +520,7 @@ TEST(FitDepthCli, Table3WritesModelMetricsAndPlot) {
   EXPECT_EQ(model.name(), m["written"].get<std::string>());
   EXPECT_EQ(model.name(), m["best"].get<std::string>());
   EXPECT_NEAR(model.distance_mm(65.0), 600, 15);
-  EXPECT_NE(slurp(tmp / "model.yaml").find("binocle-fitdepth"), std::string::npos);  // provenance
+  EXPECT_NE(binocle::testing::read_text(tmp / "model.yaml").find("binocle-fitdepth"), std::string::npos);  // provenance
   const cv::Mat plot = cv::imread((tmp / "fit.png").string());
   EXPECT_EQ(plot.cols, 960);
   EXPECT_EQ(plot.rows, 720);

@@ -44,6 +44,13 @@ std::vector<json> parse_records(const std::string& out) {
   return recs;
 }
 
+std::string read_text(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
 RunResult run_tool(const std::string& tool, const std::vector<std::string>& args, const std::string& stdin_text) {
   TempDir io;
   const fs::path in_path = io / "stdin", out_path = io / "stdout", err_path = io / "stderr";

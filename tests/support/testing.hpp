@@ -28,10 +28,13 @@ struct RunResult {
   int exit_code = -1;
   std::string out, err;
 };
+// Parses a tool's stdout (or a .jsonl file's text) as JSON Lines (blank lines skipped).
+std::vector<json> parse_records(const std::string& out);
+// A whole file as text ("" when it cannot be read).
+std::string read_text(const fs::path& path);
+
 // Runs build/bin/<tool> with arguments (no shell), capturing stdout and stderr; `stdin_text`
 // is fed on standard input.
-// Parses a tool's stdout as JSON Lines (blank lines skipped).
-std::vector<json> parse_records(const std::string& out);
 
 RunResult run_tool(const std::string& tool, const std::vector<std::string>& args,
                    const std::string& stdin_text = "");

@@ -8,6 +8,7 @@
 #include "binocle/error.hpp"
 #include "binocle/live.hpp"
 #include "binocle/live_pipeline.hpp"
+#include "binocle/live_record.hpp"
 
 using namespace binocle;
 
@@ -20,8 +21,11 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
       "Examples:\n"
       "  binocle-avoid live --left sim:data/scenes/avoid_right_obstacle.yaml --max-frames 10 --dry-run\n"
       "  binocle-avoid live --left /dev/video0 --right /dev/video1 --rig rig.yaml \\\n"
-      "      --motor /dev/ttyUSB0 --servos maestro:/dev/ttyACM0 > decisions.jsonl");
-  live.add_option("--left", c.left, "Left camera source (or sim:SCENE.yaml for both)")->required();
+      "      --motor /dev/ttyUSB0 --servos maestro:/dev/ttyACM0 --record run1 > decisions.jsonl\n"
+      "  binocle-avoid live --replay run1 > replayed.jsonl");
+  live.add_option("--left", c.left, "Left camera source (or sim:SCENE.yaml for both)");
+  live.add_option("--replay", c.replay, "Replay a --record directory (lockstep, drives nothing)");
+  live.add_option("--record", c.record, "Save the run as a dataset directory (must not exist or be empty)");
   live.add_option("--right", c.right, "Right camera source (not with sim:)");
   live.add_option("--rig", c.rig, "Rig YAML with rectification (not with sim:)");
   live.add_option("--motor", c.motor, "Motor driver serial port (line protocol, docs/formats.md#devices)");
@@ -43,7 +47,14 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   std::unique_ptr<StereoCapture> capture;
   Rig rig;
   const bool sim = c.left.rfind("sim:", 0) == 0;
-  if (sim) {
+  const bool replay = !c.replay.empty();
+  if (replay == !c.left.empty()) throw Error(ExitCode::usage, "give either --left (with --right) or --replay");
+  if (replay) {
+    if (!c.right.empty() || !c.rig.empty()) throw Error(ExitCode::usage, "--right and --rig are not used with --replay");
+    Replay r = open_replay(c.replay);
+    rig = r.rig;
+    capture = std::make_unique<StereoCapture>(std::move(r.left), std::move(r.right), c.max_skew_ms);
+  } else if (sim) {
     if (!c.right.empty()) throw Error(ExitCode::usage, "--right is not used with a sim: source");
     try {
       robot = std::make_unique<SimulatedRobot>(c.left.substr(4), c.seed);
@@ -62,7 +73,7 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   }
   // Actuators: serial devices are opened before anything runs, so a missing port fails early (exit 5).
   std::unique_ptr<Actuators> serial;
-  if (!c.dry_run && (!c.motor.empty() || !c.servos.empty())) {
+  if (!c.dry_run && !replay && (!c.motor.empty() || !c.servos.empty())) {
     std::unique_ptr<MotorDriver> motors;
     std::unique_ptr<ServoController> servos;
     if (!c.motor.empty()) motors = std::make_unique<MotorDriver>(std::make_shared<SerialPort>(c.motor, 115200));
@@ -79,26 +90,47 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   LivePipeline pipeline(rig, popt);
   LiveOptions lopt;
   lopt.max_skew_ms = c.max_skew_ms;
-  lopt.stale_timeout_ms = sim ? std::max(c.stale_ms, 60000.0) : c.stale_ms;  // the renderer is no camera
+  // The renderer and the disk are no cameras: their pace is not a fault.
+  lopt.stale_timeout_ms = sim || replay ? std::max(c.stale_ms, 60000.0) : c.stale_ms;
   lopt.max_frames = c.max_frames;
   lopt.max_seconds = c.max_seconds;
   std::string why;
   if (!lopt.validate(&why)) throw Error(ExitCode::usage, why);
 
+  const json meta = meta_json({replay ? c.replay : c.left, c.right, c.rig});
+  std::unique_ptr<LiveRecorder> recorder;
+  if (!c.record.empty()) recorder = std::make_unique<LiveRecorder>(c.record, rig);
   JsonLinesWriter out(c.output);
   bool first = true;
   const LiveSummary summary = run_live_loop(
-      *capture, [&](const StereoPair& p, int64_t f) { return pipeline.process(p, f); }, act,
+      *capture,
+      [&](const StereoPair& p, int64_t f) {
+        json d;
+        try {
+          d = pipeline.process(p, f);
+        } catch (const std::exception& e) {
+          if (recorder) recorder->add_frame(f, p, json{{"error", e.what()}});
+          throw;
+        }
+        if (recorder) recorder->add_frame(f, p, d);
+        return d;
+      },
+      act,
       [&](const json& r) {
         json rec = r;
-        if (first) rec["meta"] = meta_json({c.left, c.right, c.rig});
+        if (first) rec["meta"] = meta;
         first = false;
+        if (recorder && rec.contains("event")) recorder->add_event(rec);
         out.write(rec);
       },
       lopt);
   json s = summary.to_json();
   s["format"] = "binocle.live_summary/1";
   if (robot) s["render_ms_total"] = robot->render_ms_total();
+  if (recorder) {
+    s["recorded_frames"] = recorder->close();
+    s["record_dropped"] = recorder->dropped();
+  }
   out.write(s);
   out.close();
   spdlog::info("{} frames, {:.1f} fps, latency mean {:.1f} ms, {} stops", summary.frames, summary.fps,

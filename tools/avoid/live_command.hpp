@@ -8,7 +8,7 @@
 #include "binocle/maneuver.hpp"
 
 struct LiveCommand {
-  std::string left, right, rig, motor, servos, record, output = "-";
+  std::string left, right, rig, motor, servos, record, replay, output = "-";
   std::vector<int> laser_channels{0, 1};
   double max_skew_ms = 20, stale_ms = 80, max_seconds = -1;
   int max_frames = -1, max_disp = 128;
