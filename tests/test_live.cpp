@@ -165,6 +165,29 @@ TEST(LiveLoop, UnsynchronisedPairsAreRejected) {
   for (const auto& e : act.events()) EXPECT_NE(e.what, "drive");
 }
 
+// Newest pair wins: a loop slower than the cameras drops frames (counted), a fast one drops none.
+TEST(StereoCaptureTest, FramesNeverProcessedAreCountedAsDropped) {
+  for (const bool slow : {false, true}) {
+    const auto period = slow ? 10ms : 25ms;
+    StereoCapture capture(std::make_unique<FakeCamera>(period, 30), std::make_unique<FakeCamera>(period, 30), 20.0);
+    RecordingActuators act;
+    LiveOptions opt;
+    opt.stale_timeout_ms = 5000;
+    opt.max_frames = slow ? 6 : 25;
+    auto stage = [&](const StereoPair& p, int64_t f) {
+      if (slow) std::this_thread::sleep_for(45ms);
+      return forward(p, f);
+    };
+    auto summary = run_live_loop(capture, stage, act, [](const json&) {}, opt);
+    if (slow) {
+      EXPECT_GE(capture.dropped(), 2 * 6) << "each eye skips about 3 frames per 45 ms stage";
+    } else {
+      // Scheduling jitter only (counting every overwritten slot would give about 2 x 25).
+      EXPECT_LT(capture.dropped(), 10) << summary.to_json().dump();
+    }
+  }
+}
+
 TEST(CameraSources, UnknownOrMissingSourceIsADeviceError) {
   for (const std::string spec : {"", "/dev/video99", "no-such-file.avi", "bogus:thing"}) {
     try {

@@ -145,7 +145,7 @@ void StereoCapture::run(CameraSource* src, Slot* slot) {
       if (!frame) {
         slot->ended = true;
       } else {
-        if (slot->newest) ++dropped_;
+        if (slot->newest && slot->newest->seq != slot->taken_seq) ++dropped_;  // never processed
         slot->newest = std::move(frame);
       }
     }
@@ -183,6 +183,10 @@ std::optional<StereoPair> StereoCapture::next(std::chrono::milliseconds timeout)
     if (have[0] && have[1]) {
       last_seq_[0] = pair.left.seq;
       last_seq_[1] = pair.right.seq;
+      for (int i = 0; i < 2; ++i) {
+        std::lock_guard g(slots_[i].m);
+        slots_[i].taken_seq = last_seq_[i];
+      }
       if (pair.skew_ms() > max_skew_ms_) {
         ++rejected_;
         return std::nullopt;

@@ -63,6 +63,7 @@ class StereoCapture {
   struct Slot {
     std::mutex m;
     std::optional<StampedImage> newest;
+    int64_t taken_seq = -1;  // seq of the newest frame once next() has used it
     bool ended = false;
   };
   void run(CameraSource* src, Slot* slot);
