@@ -157,6 +157,7 @@ inline int adaptive_p2(int P1, int P2, int gradient, int i0, int i1) {
 
 struct Ctx {
   int W = 0, H = 0, D = 0, P1 = 0, P2 = 0, p2_gradient = 0;
+  int cost_window = 1;                 // 1 or 3: box of census costs summed per pixel
   bool diagonals = true;
   const uint64_t* census_l = nullptr;  // row stride W
   const uint64_t* census_r = nullptr;
@@ -169,7 +170,10 @@ struct PassState {
   std::vector<uint16_t> vert, diag_done, diag_todo;  // W * Dp each
   std::vector<uint16_t> min_vert, min_done, min_todo;
   std::vector<uint16_t> h0, h1, saved0, saved1;  // Dp each
-  std::vector<uint8_t> cost;                     // D (+16 slack)
+  std::vector<uint8_t> cost;                     // W×D matching costs of the current row (+32 slack)
+  std::vector<uint8_t> ham;                      // W×D Hamming costs of one row (cost window > 1)
+  std::vector<uint16_t> hsum[3];                 // ring of horizontally summed Hamming rows
+  int hsum_row[3] = {-1, -1, -1};                // image row held by each ring slot
   void init(const Ctx& c) {
     Dp = c.D + 2 * kPad;
     const size_t n = size_t(c.W) * Dp;
@@ -182,16 +186,69 @@ struct PassState {
     min_done.assign(c.W, 0);
     min_todo.assign(c.W, 0);
     for (auto* v : {&h0, &h1, &saved0, &saved1}) v->assign(Dp, kPadValue);
-    cost.assign(c.D + 32, 0);
+    cost.assign(n + 32, 0);
+    if (c.cost_window > 1) {
+      ham.assign(size_t(c.W) * c.D, 0);
+      for (auto& h : hsum) h.assign(size_t(c.W) * c.D, 0);
+      for (int& r : hsum_row) r = -1;
+    }
   }
 };
 
-inline void row_costs(const Ctx& c, int y, int x, uint8_t* cost) {
-  const uint64_t cl = c.census_l[size_t(y) * c.W + x];
+// Hamming costs of row y: out[x*D + d] = popcount(census_l(x) ^ census_r(x - d)), the right
+// column clamped at 0 (the left margin gets its constant cost later).
+void hamming_row(const Ctx& c, int y, uint8_t* out) {
+  const uint64_t* cl = c.census_l + size_t(y) * c.W;
   const uint64_t* cr = c.census_r + size_t(y) * c.W;
-  const int dmax = std::min(c.D - 1, x);
-  for (int d = 0; d <= dmax; ++d) cost[d] = uint8_t(__builtin_popcountll(cl ^ cr[x - d]));
-  for (int d = dmax + 1; d < c.D; ++d) cost[d] = kOutsideCost;
+  for (int x = 0; x < c.W; ++x) {
+    uint8_t* o = out + size_t(x) * c.D;
+    const uint64_t l = cl[x];
+    const int dmax = std::min(c.D - 1, x);
+    for (int d = 0; d <= dmax; ++d) o[d] = uint8_t(__builtin_popcountll(l ^ cr[x - d]));
+    const uint8_t edge = uint8_t(__builtin_popcountll(l ^ cr[0]));
+    for (int d = dmax + 1; d < c.D; ++d) o[d] = edge;
+  }
+}
+
+// Sum over x-1..x+1 (clamped) of a Hamming row, uint16.
+void horizontal_sum(const Ctx& c, const uint8_t* ham, uint16_t* out) {
+  const int D = c.D;
+  for (int x = 0; x < c.W; ++x) {
+    const uint8_t* a = ham + size_t(std::max(0, x - 1)) * D;
+    const uint8_t* b = ham + size_t(x) * D;
+    const uint8_t* e = ham + size_t(std::min(c.W - 1, x + 1)) * D;
+    uint16_t* o = out + size_t(x) * D;
+    for (int d = 0; d < D; ++d) o[d] = uint16_t(a[d] + b[d] + e[d]);
+  }
+}
+
+// Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance, or
+// with cost_window 3 its mean over the 3×3 neighbourhood. Matches leaving the right image
+// (x - d < 0) cost kOutsideCost.
+void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
+  const int W = c.W, D = c.D;
+  if (c.cost_window <= 1) {
+    hamming_row(c, y, cost);
+  } else {
+    const int rows[3] = {std::max(0, y - 1), y, std::min(c.H - 1, y + 1)};
+    const uint16_t* h[3];
+    for (int k = 0; k < 3; ++k) {
+      const int r = rows[k], slot = r % 3;
+      if (st.hsum_row[slot] != r) {
+        hamming_row(c, r, st.ham.data());
+        horizontal_sum(c, st.ham.data(), st.hsum[slot].data());
+        st.hsum_row[slot] = r;
+      }
+      h[k] = st.hsum[slot].data();
+    }
+    const size_t n = size_t(W) * D;
+    for (size_t i = 0; i < n; ++i) {
+      const unsigned s = unsigned(h[0][i]) + h[1][i] + h[2][i];  // <= 9·63
+      cost[i] = uint8_t((s * 455u + 2048u) >> 12);               // ≈ s / 9
+    }
+  }
+  for (int x = 0; x < std::min(W, D); ++x)
+    for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
 }
 
 // Aggregates the paths of one pass for row y into sum_row (W×D, stored, not added).
@@ -208,9 +265,9 @@ void aggregate_row(const Ctx& c, PassState& st, int y, bool first_row, uint16_t*
   uint16_t* saved_cur = st.saved0.data() + kPad;   // old diag_done of x - Dir (its predecessor)
   uint16_t* saved_next = st.saved1.data() + kPad;
   uint16_t saved_cur_min = 0;
-  uint8_t* cost = st.cost.data();
+  row_costs(c, st, y, st.cost.data());
   for (int x = x_begin; x != x_end; x += Dir) {
-    row_costs(c, y, x, cost);
+    const uint8_t* cost = st.cost.data() + size_t(x) * D;
     uint16_t* sum = sum_row + size_t(x) * D;
     const bool first_x = x == x_begin;
     const int i0 = img[x];
@@ -408,6 +465,7 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   c.P2 = o.p2;
   c.p2_gradient = o.p2_gradient;
   c.diagonals = o.paths == 8;
+  c.cost_window = o.cost_window;
   c.census_l = reinterpret_cast<const uint64_t*>(cl.data);
   c.census_r = reinterpret_cast<const uint64_t*>(cr.data);
   c.grey = &left_grey;
