@@ -81,71 +81,57 @@ cv::Mat census_9x7(const cv::Mat& grey) {
   return out;
 }
 
-// One SGM step for one pixel of one path, in place when out == pred:
-//   L(d) = C(d) + min(P(d), P(d±1) + P1, minP + P2) - minP
-// pred == nullptr starts the path (L = C). Adds L into sum (or stores it when store_sum).
-// Returns min_d L(d). pred/out point at D values with kPad padding of kPadValue on each side.
-inline uint16_t path_step(const uint8_t* cost, const uint16_t* pred, uint16_t pred_min, uint16_t* out,
-                          uint16_t* sum, int D, int P1, int P2, bool store_sum) {
+// One SGM step of N paths for one pixel:
+//   L_k(d) = C(d) + min(P_k(d), P_k(d±1) + P1, minP_k + P2_k) - minP_k
+// pred[k] points at the D values of path k's predecessor, with kPad values of kPadValue on each
+// side; a zero predecessor with minimum 0 starts a path (L = C). out[k] must not alias pred[k].
+// sum = Σ_k L_k (+ other, the opposite pass's sum, when given). Returns each path's min_d L in omin.
+template <int N>
+inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
+                       uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other) {
 #if defined(__AVX2__)
   const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
-  const __m256i vMin = _mm256_set1_epi16(int16_t(pred_min));
-  const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pred_min) + P2, 0x7FFF)));
-  __m256i run_min = _mm256_set1_epi16(-1);
-  if (!pred) {
-    for (int d = 0; d < D; d += 16) {
-      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + d), c);
-      run_min = _mm256_min_epu16(run_min, c);
-      __m256i* s = reinterpret_cast<__m256i*>(sum + d);
-      _mm256_storeu_si256(s, store_sum ? c : _mm256_add_epi16(_mm256_loadu_si256(s), c));
-    }
-  } else {
-    // Stores are delayed by one block so that out may alias pred (pred[d+16] is read before
-    // out[d..d+15] is written, pred[d-1] before out[d-16..d-1]).
-    __m256i pending = _mm256_setzero_si256();
-    int pending_d = -1;
-    for (int d = 0; d < D; d += 16) {
-      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
-      const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d));
-      const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d - 1));
-      const __m256i e = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d + 1));
+  __m256i vMin[N], vMinP2[N], run_min[N];
+  for (int k = 0; k < N; ++k) {
+    vMin[k] = _mm256_set1_epi16(int16_t(pmin[k]));
+    vMinP2[k] = _mm256_set1_epi16(int16_t(std::min(int(pmin[k]) + p2[k], 0x7FFF)));
+    run_min[k] = _mm256_set1_epi16(-1);
+  }
+  for (int d = 0; d < D; d += 16) {
+    const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
+    __m256i acc = other ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + d)) : _mm256_setzero_si256();
+    for (int k = 0; k < N; ++k) {
+      const uint16_t* q = pred[k] + d;
+      const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
+      const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q - 1));
+      const __m256i e = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + 1));
       __m256i t = _mm256_min_epu16(a, _mm256_adds_epu16(_mm256_min_epu16(b, e), vP1));
-      t = _mm256_min_epu16(t, vMinP2);
-      const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin);
-      if (pending_d >= 0) _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + pending_d), pending);
-      pending = l;
-      pending_d = d;
-      run_min = _mm256_min_epu16(run_min, l);
-      __m256i* s = reinterpret_cast<__m256i*>(sum + d);
-      _mm256_storeu_si256(s, store_sum ? l : _mm256_add_epi16(_mm256_loadu_si256(s), l));
+      t = _mm256_min_epu16(t, vMinP2[k]);
+      const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin[k]);
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out[k] + d), l);
+      run_min[k] = _mm256_min_epu16(run_min[k], l);
+      acc = _mm256_add_epi16(acc, l);
     }
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + pending_d), pending);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), acc);
   }
-  const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min), _mm256_extracti128_si256(run_min, 1));
-  return uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+  for (int k = 0; k < N; ++k) {
+    const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min[k]), _mm256_extracti128_si256(run_min[k], 1));
+    omin[k] = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+  }
 #else
-  uint16_t run_min = 0xFFFF;
-  uint16_t prev_out = 0;  // out[d-1] before it was overwritten (in-place safe)
-  uint16_t prev_pred = pred ? pred[-1] : 0;
+  for (int k = 0; k < N; ++k) omin[k] = 0xFFFF;
   for (int d = 0; d < D; ++d) {
-    uint16_t l;
-    if (!pred) {
-      l = cost[d];
-    } else {
-      const int a = pred[d], b = prev_pred, e = pred[d + 1];
-      const int t = std::min({a, std::min(b, e) + P1, int(pred_min) + P2});
-      l = uint16_t(cost[d] + t - pred_min);
-      prev_pred = uint16_t(a);
+    uint16_t acc = other ? other[d] : 0;
+    for (int k = 0; k < N; ++k) {
+      const uint16_t* q = pred[k] + d;
+      const int t = std::min({int(q[0]), std::min(int(q[-1]), int(q[1])) + P1, int(pmin[k]) + p2[k]});
+      const uint16_t l = uint16_t(cost[d] + t - pmin[k]);
+      out[k][d] = l;
+      omin[k] = std::min(omin[k], l);
+      acc = uint16_t(acc + l);
     }
-    if (d > 0 && pred) out[d - 1] = prev_out;
-    prev_out = l;
-    if (!pred) out[d] = l;
-    run_min = std::min(run_min, l);
-    sum[d] = store_sum ? l : uint16_t(sum[d] + l);
+    sum[d] = acc;
   }
-  if (pred) out[D - 1] = prev_out;
-  return run_min;
 #endif
 }
 
@@ -164,29 +150,32 @@ struct Ctx {
   const cv::Mat* grey = nullptr;       // left image for adaptive P2
 };
 
-// Per-thread state of one pass: the previous row's L of the vertical and diagonal paths.
+// Per-thread state of one pass: L of the vertical and both diagonal paths for the previous and
+// the current row (swapped after each row), the horizontal path's last two pixels, a zero
+// predecessor that starts paths, and the row's matching costs.
 struct PassState {
   int Dp = 0;
-  std::vector<uint16_t> vert, diag_done, diag_todo;  // W * Dp each
-  std::vector<uint16_t> min_vert, min_done, min_todo;
-  std::vector<uint16_t> h0, h1, saved0, saved1;  // Dp each
+  std::vector<uint16_t> prev[3], cur[3];           // W×Dp each: vertical, diagonal x-Dir, diagonal x+Dir
+  std::vector<uint16_t> prev_min[3], cur_min[3];   // W each
+  std::vector<uint16_t> h0, h1, zero;              // Dp each
   std::vector<uint8_t> cost;                     // W×D matching costs of the current row (+32 slack)
   std::vector<uint8_t> ham;                      // W×D Hamming costs of one row (cost window > 1)
+  std::vector<uint64_t> rrev;                    // reversed right census row (see hamming_row)
   std::vector<uint16_t> hsum[3];                 // ring of horizontally summed Hamming rows
   int hsum_row[3] = {-1, -1, -1};                // image row held by each ring slot
   void init(const Ctx& c) {
     Dp = c.D + 2 * kPad;
     const size_t n = size_t(c.W) * Dp;
-    vert.assign(n, kPadValue);
-    if (c.diagonals) {
-      diag_done.assign(n, kPadValue);
-      diag_todo.assign(n, kPadValue);
+    for (int k = 0; k < 3; ++k) {
+      prev[k].assign(n, kPadValue);
+      cur[k].assign(n, kPadValue);
+      prev_min[k].assign(c.W, 0);
+      cur_min[k].assign(c.W, 0);
     }
-    min_vert.assign(c.W, 0);
-    min_done.assign(c.W, 0);
-    min_todo.assign(c.W, 0);
-    for (auto* v : {&h0, &h1, &saved0, &saved1}) v->assign(Dp, kPadValue);
-    cost.assign(n + 32, 0);
+    for (auto* v : {&h0, &h1, &zero}) v->assign(Dp, kPadValue);
+    std::fill(zero.begin() + kPad, zero.begin() + kPad + c.D, uint16_t(0));
+    cost.assign(size_t(c.W) * c.D + 32, 0);
+    rrev.assign(size_t(c.W) + c.D + 16, 0);
     if (c.cost_window > 1) {
       ham.assign(size_t(c.W) * c.D, 0);
       for (auto& h : hsum) h.assign(size_t(c.W) * c.D, 0);
@@ -196,18 +185,46 @@ struct PassState {
 };
 
 // Hamming costs of row y: out[x*D + d] = popcount(census_l(x) ^ census_r(x - d)), the right
-// column clamped at 0 (the left margin gets its constant cost later).
-void hamming_row(const Ctx& c, int y, uint8_t* out) {
-  const uint64_t* cl = c.census_l + size_t(y) * c.W;
-  const uint64_t* cr = c.census_r + size_t(y) * c.W;
-  for (int x = 0; x < c.W; ++x) {
-    uint8_t* o = out + size_t(x) * c.D;
-    const uint64_t l = cl[x];
-    const int dmax = std::min(c.D - 1, x);
-    for (int d = 0; d <= dmax; ++d) o[d] = uint8_t(__builtin_popcountll(l ^ cr[x - d]));
-    const uint8_t edge = uint8_t(__builtin_popcountll(l ^ cr[0]));
-    for (int d = dmax + 1; d < c.D; ++d) o[d] = edge;
+// column clamped at 0 (the left margin gets its constant cost later). rrev is the right census
+// row reversed and padded: rrev[i] = census_r(W-1-i), = census_r(0) for i >= W, so that the D
+// right pixels of one left pixel are contiguous and increasing in d.
+void hamming_row(const Ctx& c, int y, uint64_t* rrev, uint8_t* out) {
+  const int W = c.W, D = c.D;
+  const uint64_t* cl = c.census_l + size_t(y) * W;
+  const uint64_t* cr = c.census_r + size_t(y) * W;
+  for (int i = 0; i < W; ++i) rrev[i] = cr[W - 1 - i];
+  for (int i = W; i < W + D; ++i) rrev[i] = cr[0];
+#if defined(__AVX2__)
+  const __m256i lut = _mm256_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4, 0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2,
+                                       3, 2, 3, 3, 4);
+  const __m256i nib = _mm256_set1_epi8(0x0F);
+  const __m256i zero = _mm256_setzero_si256();
+  // After the packs below the 16 counts are in the order d = 0,1,4,5,8,9,12,13,2,3,6,7,...
+  const __m128i order = _mm_setr_epi8(0, 1, 8, 9, 2, 3, 10, 11, 4, 5, 12, 13, 6, 7, 14, 15);
+  for (int x = 0; x < W; ++x) {
+    const __m256i l = _mm256_set1_epi64x(int64_t(cl[x]));
+    const uint64_t* r = rrev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    for (int d = 0; d < D; d += 16) {
+      __m256i cnt[4];
+      for (int j = 0; j < 4; ++j) {
+        const __m256i v = _mm256_xor_si256(l, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(r + d + 4 * j)));
+        const __m256i lo = _mm256_shuffle_epi8(lut, _mm256_and_si256(v, nib));
+        const __m256i hi = _mm256_shuffle_epi8(lut, _mm256_and_si256(_mm256_srli_epi16(v, 4), nib));
+        cnt[j] = _mm256_sad_epu8(_mm256_add_epi8(lo, hi), zero);  // 4 × 64-bit counts
+      }
+      const __m256i p = _mm256_packus_epi32(_mm256_packus_epi32(cnt[0], cnt[1]), _mm256_packus_epi32(cnt[2], cnt[3]));
+      const __m256i b = _mm256_permute4x64_epi64(_mm256_packus_epi16(p, p), 0x08);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(o + d), _mm_shuffle_epi8(_mm256_castsi256_si128(b), order));
+    }
   }
+#else
+  for (int x = 0; x < W; ++x) {
+    const uint64_t* r = rrev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    for (int d = 0; d < D; ++d) o[d] = uint8_t(__builtin_popcountll(cl[x] ^ r[d]));
+  }
+#endif
 }
 
 // Sum over x-1..x+1 (clamped) of a Hamming row, uint16.
@@ -223,89 +240,99 @@ void horizontal_sum(const Ctx& c, const uint8_t* ham, uint16_t* out) {
 }
 
 // Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance, or
-// with cost_window 3 its mean over the 3×3 neighbourhood. Matches leaving the right image
-// (x - d < 0) cost kOutsideCost.
+// with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches leaving the right
+// image (x - d < 0) cost kOutsideCost.
 void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
   const int W = c.W, D = c.D;
   if (c.cost_window <= 1) {
-    hamming_row(c, y, cost);
+    hamming_row(c, y, st.rrev.data(), cost);
   } else {
     const int rows[3] = {std::max(0, y - 1), y, std::min(c.H - 1, y + 1)};
     const uint16_t* h[3];
     for (int k = 0; k < 3; ++k) {
       const int r = rows[k], slot = r % 3;
       if (st.hsum_row[slot] != r) {
-        hamming_row(c, r, st.ham.data());
+        hamming_row(c, r, st.rrev.data(), st.ham.data());
         horizontal_sum(c, st.ham.data(), st.hsum[slot].data());
         st.hsum_row[slot] = r;
       }
       h[k] = st.hsum[slot].data();
     }
     const size_t n = size_t(W) * D;
-    for (size_t i = 0; i < n; ++i) {
-      const unsigned s = unsigned(h[0][i]) + h[1][i] + h[2][i];  // <= 9·63
-      cost[i] = uint8_t((s * 455u + 2048u) >> 12);               // ≈ s / 9
+#if defined(__AVX2__)
+    const __m256i ninth = _mm256_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
+    for (size_t i = 0; i < n; i += 32) {
+      __m256i q[2];
+      for (int j = 0; j < 2; ++j) {
+        const size_t k = i + 16 * size_t(j);
+        const __m256i s = _mm256_add_epi16(
+            _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[0] + k)),
+                             _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[1] + k))),
+            _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[2] + k)));
+        q[j] = _mm256_mulhrs_epi16(s, ninth);
+      }
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(cost + i),
+                          _mm256_permute4x64_epi64(_mm256_packus_epi16(q[0], q[1]), 0xD8));
     }
+#else
+    for (size_t i = 0; i < n; ++i) {
+      const int s = h[0][i] + h[1][i] + h[2][i];  // <= 9·63
+      cost[i] = uint8_t((s * 3641 + 16384) >> 15);
+    }
+#endif
   }
   for (int x = 0; x < std::min(W, D); ++x)
     for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
 }
 
-// Aggregates the paths of one pass for row y into sum_row (W×D, stored, not added).
-// Dir = +1: forward pass (rows downwards, x rightwards); -1: backward pass.
+// Aggregates the paths of one pass for row y into sum_row (W×D): stored, or added to other_row
+// (the opposite pass's sum of this row) when that is given.
+// Dir = +1: forward pass (rows downwards, x rightwards; paths →, ↓, ↘, ↙); -1: backward pass.
 template <int Dir>
-void aggregate_row(const Ctx& c, PassState& st, int y, bool first_row, uint16_t* sum_row) {
+void aggregate_row(const Ctx& c, PassState& st, int y, bool first_row, uint16_t* sum_row, const uint16_t* other_row) {
   const int W = c.W, D = c.D, Dp = st.Dp;
   const int x_begin = Dir > 0 ? 0 : W - 1, x_end = Dir > 0 ? W : -1;
   const uint8_t* img = c.grey->ptr<uint8_t>(y);
   const uint8_t* img_prev = first_row ? img : c.grey->ptr<uint8_t>(y - Dir);
+  const uint16_t* zero = st.zero.data() + kPad;
   uint16_t* hprev = st.h0.data() + kPad;
   uint16_t* hcur = st.h1.data() + kPad;
   uint16_t hprev_min = 0;
-  uint16_t* saved_cur = st.saved0.data() + kPad;   // old diag_done of x - Dir (its predecessor)
-  uint16_t* saved_next = st.saved1.data() + kPad;
-  uint16_t saved_cur_min = 0;
   row_costs(c, st, y, st.cost.data());
+  auto lrow = [&](std::vector<uint16_t>& v, int x) { return v.data() + size_t(x) * Dp + kPad; };
+  const int P2 = c.P2;
   for (int x = x_begin; x != x_end; x += Dir) {
     const uint8_t* cost = st.cost.data() + size_t(x) * D;
     uint16_t* sum = sum_row + size_t(x) * D;
+    const uint16_t* other = other_row ? other_row + size_t(x) * D : nullptr;
     const bool first_x = x == x_begin;
+    const int xa = x - Dir, xb = x + Dir;  // predecessors of the diagonals in the previous row
+    const bool start_a = first_row || first_x, start_b = first_row || xb < 0 || xb >= W;
     const int i0 = img[x];
-    // Horizontal path (same row, predecessor x - Dir).
-    {
-      const int p2 = first_x ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img[x - Dir]);
-      const uint16_t m = path_step(cost, first_x ? nullptr : hprev, hprev_min, hcur, sum, D, c.P1, p2, true);
-      std::swap(hprev, hcur);
-      hprev_min = m;
+    const uint16_t* pred[4] = {first_x ? zero : hprev, first_row ? zero : lrow(st.prev[0], x),
+                               start_a ? zero : lrow(st.prev[1], xa), start_b ? zero : lrow(st.prev[2], xb)};
+    const uint16_t pmin[4] = {first_x ? uint16_t(0) : hprev_min, first_row ? uint16_t(0) : st.prev_min[0][x],
+                              start_a ? uint16_t(0) : st.prev_min[1][xa], start_b ? uint16_t(0) : st.prev_min[2][xb]};
+    const int p2[4] = {first_x ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img[xa]),
+                       adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[x]),
+                       start_a ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[xa]),
+                       start_b ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[xb])};
+    uint16_t* out[4] = {hcur, lrow(st.cur[0], x), lrow(st.cur[1], x), lrow(st.cur[2], x)};
+    uint16_t omin[4];
+    if (c.diagonals) {
+      paths_step<4>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other);
+      st.cur_min[1][x] = omin[2];
+      st.cur_min[2][x] = omin[3];
+    } else {
+      paths_step<2>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other);
     }
-    // Vertical path (predecessor x in the previous row), in place.
-    {
-      uint16_t* L = st.vert.data() + size_t(x) * Dp + kPad;
-      const int p2 = first_row ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[x]);
-      st.min_vert[x] = path_step(cost, first_row ? nullptr : L, st.min_vert[x], L, sum, D, c.P1, p2, false);
-    }
-    if (!c.diagonals) continue;
-    // Diagonal whose predecessor (x + Dir, previous row) is not yet overwritten in this row.
-    {
-      uint16_t* L = st.diag_todo.data() + size_t(x) * Dp + kPad;
-      const int xp = x + Dir;
-      const bool start = first_row || xp < 0 || xp >= W;
-      const uint16_t* pred = start ? nullptr : st.diag_todo.data() + size_t(xp) * Dp + kPad;
-      const int p2 = start ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[xp]);
-      st.min_todo[x] = path_step(cost, pred, start ? 0 : st.min_todo[xp], L, sum, D, c.P1, p2, false);
-    }
-    // Diagonal whose predecessor (x - Dir, previous row) was overwritten at the last x: use the
-    // saved copy, and save this x's old values for the next one.
-    {
-      uint16_t* L = st.diag_done.data() + size_t(x) * Dp + kPad;
-      const bool start = first_row || first_x;
-      std::memcpy(saved_next, L, sizeof(uint16_t) * D);
-      const uint16_t saved_next_min = st.min_done[x];
-      const int p2 = start ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[x - Dir]);
-      st.min_done[x] = path_step(cost, start ? nullptr : saved_cur, saved_cur_min, L, sum, D, c.P1, p2, false);
-      std::swap(saved_cur, saved_next);
-      saved_cur_min = saved_next_min;
-    }
+    st.cur_min[0][x] = omin[1];
+    std::swap(hprev, hcur);
+    hprev_min = omin[0];
+  }
+  for (int k = 0; k < 3; ++k) {
+    std::swap(st.prev[k], st.cur[k]);
+    std::swap(st.prev_min[k], st.cur_min[k]);
   }
 }
 
@@ -427,25 +454,15 @@ void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume,
   local.resize(row);
   for (int i = 0; i < c.H; ++i) {
     const int y = Dir > 0 ? i : c.H - 1 - i;
-    const bool first = claims[y].fetch_add(1) == 0;
-    uint16_t* dst = first ? volume + row * y : local.data();
-    aggregate_row<Dir>(c, st, y, i == 0, dst);
-    if (first) {
+    if (claims[y].fetch_add(1) == 0) {
+      aggregate_row<Dir>(c, st, y, i == 0, volume + row * y, nullptr);
       ready[y].store(1, std::memory_order_release);
       ready[y].notify_all();
     } else {
+      // The other pass claimed this row first (it is done, or finishing it at the meeting row).
       ready[y].wait(0, std::memory_order_acquire);
-      const uint16_t* other = volume + row * y;
-      uint16_t* t = local.data();
-#if defined(__AVX2__)
-      for (size_t k = 0; k < row; k += 16)
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(t + k),
-                            _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + k)),
-                                             _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + k))));
-#else
-      for (size_t k = 0; k < row; ++k) t[k] = uint16_t(t[k] + other[k]);
-#endif
-      finalize_row(f, y, t, rmin);
+      aggregate_row<Dir>(c, st, y, i == 0, local.data(), volume + row * y);
+      finalize_row(f, y, local.data(), rmin);
     }
   }
 }
