@@ -80,22 +80,34 @@ void remove_speckles(cv::Mat& disp, int window, double range) {
   }
 }
 
-// 3×3 median over the valid neighbours of each valid pixel (invalid stays invalid).
+// 3×3 median over the valid neighbours of each valid pixel (invalid stays invalid). The nine
+// values are sorted by a branch-free network (invalid = +inf sorts last), so with n valid
+// neighbours the median is element n / 2; the x loop vectorises.
 cv::Mat median_valid(const cv::Mat& disp) {
   cv::Mat out = disp.clone();
   cv::parallel_for_(cv::Range(1, std::max(1, disp.rows - 1)), [&](const cv::Range& r) {
-    float v[9];
     for (int y = r.start; y < r.end; ++y) {
       const float* rows[3] = {disp.ptr<float>(y - 1), disp.ptr<float>(y), disp.ptr<float>(y + 1)};
       float* o = out.ptr<float>(y);
       for (int x = 1; x + 1 < disp.cols; ++x) {
-        if (!std::isfinite(rows[1][x])) continue;
+        float v[9];
         int n = 0;
-        for (const float* row : rows)
-          for (int dx = -1; dx <= 1; ++dx)
-            if (std::isfinite(row[x + dx])) v[n++] = row[x + dx];
-        std::nth_element(v, v + n / 2, v + n);
-        o[x] = v[n / 2];
+        for (int k = 0; k < 9; ++k) {
+          v[k] = rows[k / 3][x + k % 3 - 1];
+          n += v[k] < kInf;
+        }
+        auto cx = [&v](int i, int j) {
+          const float a = std::min(v[i], v[j]), b = std::max(v[i], v[j]);
+          v[i] = a;
+          v[j] = b;
+        };
+        // Optimal 25-exchange sorting network for 9 values.
+        cx(0, 3), cx(1, 7), cx(2, 5), cx(4, 8), cx(0, 7), cx(2, 4), cx(3, 8), cx(5, 6), cx(0, 2), cx(1, 3), cx(4, 5),
+            cx(7, 8), cx(1, 4), cx(3, 6), cx(5, 7), cx(0, 1), cx(2, 4), cx(3, 5), cx(6, 8), cx(2, 3), cx(4, 5), cx(6, 7),
+            cx(1, 2), cx(3, 4), cx(5, 6);
+        float m = v[0];
+        for (int k = 1; k < 9; ++k) m = k == n / 2 ? v[k] : m;
+        o[x] = rows[1][x] < kInf ? m : rows[1][x];
       }
     }
   });

@@ -30,8 +30,7 @@
 namespace binocle::detail {
 namespace {
 
-constexpr int kPad = 16;             // uint16 padding on each side of a path's D values
-constexpr uint16_t kPadValue = 0x3FFF;
+constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L <= 63 + 8000)
 constexpr int kCensusW = 9, kCensusH = 7;
 constexpr uint8_t kOutsideCost = 24;  // cost of a match that leaves the right image (left margin)
 
@@ -83,55 +82,65 @@ cv::Mat census_9x7(const cv::Mat& grey) {
 
 // One SGM step of N paths for one pixel:
 //   L_k(d) = C(d) + min(P_k(d), P_k(d±1) + P1, minP_k + P2_k) - minP_k
-// pred[k] points at the D values of path k's predecessor, with kPad values of kPadValue on each
-// side; a zero predecessor with minimum 0 starts a path (L = C). out[k] must not alias pred[k].
-// sum = Σ_k L_k (+ other, the opposite pass's sum, when given). Returns each path's min_d L in omin.
+// pred[k]: the D values of path k's predecessor; out[k] may be the same buffer (in-place update:
+// P(d±1) come from registers, and each block is loaded before the previous one is stored). A zero
+// predecessor with minimum 0 starts a path (L = C). sum = Σ_k L_k (+ other, the opposite pass's
+// sum, when given). Each path's min_d L goes to omin.
 template <int N>
 inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
-                       uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other) {
+                       uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other,
+                       uint16_t* acc) {
 #if defined(__AVX2__)
   const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
-  __m256i vMin[N], vMinP2[N], run_min[N];
+  const __m256i pad = _mm256_set1_epi16(int16_t(kPadValue));
   for (int k = 0; k < N; ++k) {
-    vMin[k] = _mm256_set1_epi16(int16_t(pmin[k]));
-    vMinP2[k] = _mm256_set1_epi16(int16_t(std::min(int(pmin[k]) + p2[k], 0x7FFF)));
-    run_min[k] = _mm256_set1_epi16(-1);
-  }
-  for (int d = 0; d < D; d += 16) {
-    const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
-    __m256i acc = other ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + d)) : _mm256_setzero_si256();
-    for (int k = 0; k < N; ++k) {
-      const uint16_t* q = pred[k] + d;
-      const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
-      const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q - 1));
-      const __m256i e = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + 1));
-      __m256i t = _mm256_min_epu16(a, _mm256_adds_epu16(_mm256_min_epu16(b, e), vP1));
-      t = _mm256_min_epu16(t, vMinP2[k]);
-      const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin[k]);
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out[k] + d), l);
-      run_min[k] = _mm256_min_epu16(run_min[k], l);
-      acc = _mm256_add_epi16(acc, l);
+    const __m256i vMin = _mm256_set1_epi16(int16_t(pmin[k]));
+    const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pmin[k]) + p2[k], 0x7FFF)));
+    __m256i run_min = _mm256_set1_epi16(-1);
+    const uint16_t* q = pred[k];
+    uint16_t* o = out[k];
+    __m256i prev = pad, cur = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
+    for (int d = 0; d < D; d += 16) {
+      const __m256i next = d + 16 < D ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + d + 16)) : pad;
+      // P(d-1) and P(d+1): cur shifted by one element, filled from prev / next.
+      const __m256i lo = _mm256_alignr_epi8(cur, _mm256_permute2x128_si256(prev, cur, 0x21), 14);
+      const __m256i hi = _mm256_alignr_epi8(_mm256_permute2x128_si256(cur, next, 0x21), cur, 2);
+      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
+      __m256i t = _mm256_min_epu16(cur, _mm256_adds_epu16(_mm256_min_epu16(lo, hi), vP1));
+      t = _mm256_min_epu16(t, vMinP2);
+      const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin);
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), l);
+      run_min = _mm256_min_epu16(run_min, l);
+      __m256i* a = reinterpret_cast<__m256i*>(acc + d);
+      _mm256_storeu_si256(a, k == 0 ? l : _mm256_add_epi16(_mm256_loadu_si256(a), l));
+      prev = cur;
+      cur = next;
     }
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), acc);
-  }
-  for (int k = 0; k < N; ++k) {
-    const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min[k]), _mm256_extracti128_si256(run_min[k], 1));
+    const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min), _mm256_extracti128_si256(run_min, 1));
     omin[k] = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
   }
-#else
-  for (int k = 0; k < N; ++k) omin[k] = 0xFFFF;
-  for (int d = 0; d < D; ++d) {
-    uint16_t acc = other ? other[d] : 0;
-    for (int k = 0; k < N; ++k) {
-      const uint16_t* q = pred[k] + d;
-      const int t = std::min({int(q[0]), std::min(int(q[-1]), int(q[1])) + P1, int(pmin[k]) + p2[k]});
-      const uint16_t l = uint16_t(cost[d] + t - pmin[k]);
-      out[k][d] = l;
-      omin[k] = std::min(omin[k], l);
-      acc = uint16_t(acc + l);
-    }
-    sum[d] = acc;
+  for (int d = 0; d < D; d += 16) {
+    __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(acc + d));
+    if (other) v = _mm256_add_epi16(v, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + d)));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), v);
   }
+#else
+  for (int k = 0; k < N; ++k) {
+    const uint16_t* q = pred[k];
+    uint16_t* o = out[k];
+    omin[k] = 0xFFFF;
+    int before = kPadValue;  // q[d-1] before it was overwritten
+    for (int d = 0; d < D; ++d) {
+      const int a = q[d], e = d + 1 < D ? q[d + 1] : kPadValue;
+      const int t = std::min({a, std::min(before, e) + P1, int(pmin[k]) + p2[k]});
+      const uint16_t l = uint16_t(cost[d] + t - pmin[k]);
+      before = a;
+      o[d] = l;
+      omin[k] = std::min(omin[k], l);
+      acc[d] = k == 0 ? l : uint16_t(acc[d] + l);
+    }
+  }
+  for (int d = 0; d < D; ++d) sum[d] = other ? uint16_t(acc[d] + other[d]) : acc[d];
 #endif
 }
 
@@ -150,30 +159,26 @@ struct Ctx {
   const cv::Mat* grey = nullptr;       // left image for adaptive P2
 };
 
-// Per-thread state of one pass: L of the vertical and both diagonal paths for the previous and
-// the current row (swapped after each row), the horizontal path's last two pixels, a zero
-// predecessor that starts paths, and the row's matching costs.
+// Per-thread state of one pass. The vertical and both diagonal paths keep one W×D buffer each,
+// updated in place: the vertical path's pixel x uses slot x; a diagonal whose predecessor is
+// (x - s, y - Dir) uses slot (x - s·i) mod W in the pass's i-th row, so that it reads its
+// predecessor from, and writes its own values to, the same slot (no copies; 3·W·D·2 bytes stay
+// in L2 for VGA). The horizontal path keeps one D buffer.
 struct PassState {
-  int Dp = 0;
-  std::vector<uint16_t> prev[3], cur[3];           // W×Dp each: vertical, diagonal x-Dir, diagonal x+Dir
-  std::vector<uint16_t> prev_min[3], cur_min[3];   // W each
-  std::vector<uint16_t> h0, h1, zero;              // Dp each
+  std::vector<uint16_t> buf[3];   // W×D each: vertical, diagonal from x-Dir, diagonal from x+Dir
+  std::vector<uint16_t> mins[3];  // W each, indexed like buf
+  std::vector<uint16_t> h, zero, acc;  // D each
   std::vector<uint8_t> cost;                     // W×D matching costs of the current row (+32 slack)
   std::vector<uint8_t> ham;                      // W×D Hamming costs of one row (cost window > 1)
   std::vector<uint64_t> rrev;                    // reversed right census row (see hamming_row)
   std::vector<uint16_t> hsum[3];                 // ring of horizontally summed Hamming rows
   int hsum_row[3] = {-1, -1, -1};                // image row held by each ring slot
   void init(const Ctx& c) {
-    Dp = c.D + 2 * kPad;
-    const size_t n = size_t(c.W) * Dp;
     for (int k = 0; k < 3; ++k) {
-      prev[k].assign(n, kPadValue);
-      cur[k].assign(n, kPadValue);
-      prev_min[k].assign(c.W, 0);
-      cur_min[k].assign(c.W, 0);
+      buf[k].assign(size_t(c.W) * c.D, 0);
+      mins[k].assign(c.W, 0);
     }
-    for (auto* v : {&h0, &h1, &zero}) v->assign(Dp, kPadValue);
-    std::fill(zero.begin() + kPad, zero.begin() + kPad + c.D, uint16_t(0));
+    for (auto* v : {&h, &zero, &acc}) v->assign(c.D, 0);
     cost.assign(size_t(c.W) * c.D + 32, 0);
     rrev.assign(size_t(c.W) + c.D + 16, 0);
     if (c.cost_window > 1) {
@@ -235,7 +240,16 @@ void horizontal_sum(const Ctx& c, const uint8_t* ham, uint16_t* out) {
     const uint8_t* b = ham + size_t(x) * D;
     const uint8_t* e = ham + size_t(std::min(c.W - 1, x + 1)) * D;
     uint16_t* o = out + size_t(x) * D;
+#if defined(__AVX2__)
+    for (int d = 0; d < D; d += 16) {
+      auto load = [d](const uint8_t* p) {
+        return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + d)));
+      };
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), _mm256_add_epi16(_mm256_add_epi16(load(a), load(b)), load(e)));
+    }
+#else
     for (int d = 0; d < D; ++d) o[d] = uint16_t(a[d] + b[d] + e[d]);
+#endif
   }
 }
 
@@ -289,17 +303,17 @@ void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
 // (the opposite pass's sum of this row) when that is given.
 // Dir = +1: forward pass (rows downwards, x rightwards; paths →, ↓, ↘, ↙); -1: backward pass.
 template <int Dir>
-void aggregate_row(const Ctx& c, PassState& st, int y, bool first_row, uint16_t* sum_row, const uint16_t* other_row) {
-  const int W = c.W, D = c.D, Dp = st.Dp;
+void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row, const uint16_t* other_row) {
+  const int W = c.W, D = c.D;
+  const bool first_row = i == 0;
   const int x_begin = Dir > 0 ? 0 : W - 1, x_end = Dir > 0 ? W : -1;
   const uint8_t* img = c.grey->ptr<uint8_t>(y);
   const uint8_t* img_prev = first_row ? img : c.grey->ptr<uint8_t>(y - Dir);
-  const uint16_t* zero = st.zero.data() + kPad;
-  uint16_t* hprev = st.h0.data() + kPad;
-  uint16_t* hcur = st.h1.data() + kPad;
-  uint16_t hprev_min = 0;
+  const uint16_t* zero = st.zero.data();
+  uint16_t* h = st.h.data();
+  uint16_t hmin = 0;
   row_costs(c, st, y, st.cost.data());
-  auto lrow = [&](std::vector<uint16_t>& v, int x) { return v.data() + size_t(x) * Dp + kPad; };
+  const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
   const int P2 = c.P2;
   for (int x = x_begin; x != x_end; x += Dir) {
     const uint8_t* cost = st.cost.data() + size_t(x) * D;
@@ -308,31 +322,30 @@ void aggregate_row(const Ctx& c, PassState& st, int y, bool first_row, uint16_t*
     const bool first_x = x == x_begin;
     const int xa = x - Dir, xb = x + Dir;  // predecessors of the diagonals in the previous row
     const bool start_a = first_row || first_x, start_b = first_row || xb < 0 || xb >= W;
+    int sa = x - shift, sb = x + shift;
+    sa += sa < 0 ? W : sa >= W ? -W : 0;
+    sb += sb < 0 ? W : sb >= W ? -W : 0;
+    uint16_t* L[3] = {st.buf[0].data() + size_t(x) * D, st.buf[1].data() + size_t(sa) * D,
+                      st.buf[2].data() + size_t(sb) * D};
     const int i0 = img[x];
-    const uint16_t* pred[4] = {first_x ? zero : hprev, first_row ? zero : lrow(st.prev[0], x),
-                               start_a ? zero : lrow(st.prev[1], xa), start_b ? zero : lrow(st.prev[2], xb)};
-    const uint16_t pmin[4] = {first_x ? uint16_t(0) : hprev_min, first_row ? uint16_t(0) : st.prev_min[0][x],
-                              start_a ? uint16_t(0) : st.prev_min[1][xa], start_b ? uint16_t(0) : st.prev_min[2][xb]};
+    const uint16_t* pred[4] = {first_x ? zero : h, first_row ? zero : L[0], start_a ? zero : L[1], start_b ? zero : L[2]};
+    const uint16_t pmin[4] = {first_x ? uint16_t(0) : hmin, first_row ? uint16_t(0) : st.mins[0][x],
+                              start_a ? uint16_t(0) : st.mins[1][sa], start_b ? uint16_t(0) : st.mins[2][sb]};
     const int p2[4] = {first_x ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img[xa]),
                        adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[x]),
                        start_a ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[xa]),
                        start_b ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[xb])};
-    uint16_t* out[4] = {hcur, lrow(st.cur[0], x), lrow(st.cur[1], x), lrow(st.cur[2], x)};
+    uint16_t* out[4] = {h, L[0], L[1], L[2]};
     uint16_t omin[4];
     if (c.diagonals) {
-      paths_step<4>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other);
-      st.cur_min[1][x] = omin[2];
-      st.cur_min[2][x] = omin[3];
+      paths_step<4>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data());
+      st.mins[1][sa] = omin[2];
+      st.mins[2][sb] = omin[3];
     } else {
-      paths_step<2>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other);
+      paths_step<2>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data());
     }
-    st.cur_min[0][x] = omin[1];
-    std::swap(hprev, hcur);
-    hprev_min = omin[0];
-  }
-  for (int k = 0; k < 3; ++k) {
-    std::swap(st.prev[k], st.cur[k]);
-    std::swap(st.prev_min[k], st.cur_min[k]);
+    st.mins[0][x] = omin[1];
+    hmin = omin[0];
   }
 }
 
@@ -401,7 +414,17 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, std::vector<uint16
     t[best] = 0xFFFF;
     if (best + 1 < D) t[best + 1] = 0xFFFF;
     uint16_t second = 0xFFFF;
+#if defined(__AVX2__)
+    {
+      __m256i m = _mm256_set1_epi16(-1);
+      for (int d = 0; d < D; d += 16)
+        m = _mm256_min_epu16(m, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)));
+      const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(m), _mm256_extracti128_si256(m, 1));
+      second = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+    }
+#else
     for (int d = 0; d < D; ++d) second = std::min(second, t[d]);
+#endif
     if (best > 0) t[best - 1] = keep_lo;
     t[best] = keep_mid;
     if (best + 1 < D) t[best + 1] = keep_hi;
@@ -455,13 +478,13 @@ void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume,
   for (int i = 0; i < c.H; ++i) {
     const int y = Dir > 0 ? i : c.H - 1 - i;
     if (claims[y].fetch_add(1) == 0) {
-      aggregate_row<Dir>(c, st, y, i == 0, volume + row * y, nullptr);
+      aggregate_row<Dir>(c, st, i, y, volume + row * y, nullptr);
       ready[y].store(1, std::memory_order_release);
       ready[y].notify_all();
     } else {
       // The other pass claimed this row first (it is done, or finishing it at the meeting row).
       ready[y].wait(0, std::memory_order_acquire);
-      aggregate_row<Dir>(c, st, y, i == 0, local.data(), volume + row * y);
+      aggregate_row<Dir>(c, st, i, y, local.data(), volume + row * y);
       finalize_row(f, y, local.data(), rmin);
     }
   }
