@@ -65,13 +65,14 @@ cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityO
 // Invalidates connected regions (4-neighbours within speckle_range px) smaller than window px.
 void remove_speckles(cv::Mat& disp, int window, double range) {
   if (window <= 0) return;
-  cv::Mat fixed(disp.size(), CV_16S);
+  thread_local cv::Mat fixed, buf;  // reused between calls (page faults of fresh buffers are costly)
+  fixed.create(disp.size(), CV_16S);
   for (int y = 0; y < disp.rows; ++y) {
     const float* d = disp.ptr<float>(y);
     int16_t* f = fixed.ptr<int16_t>(y);
     for (int x = 0; x < disp.cols; ++x) f[x] = std::isfinite(d[x]) ? int16_t(std::lround(d[x] * 16)) : int16_t(-16);
   }
-  cv::filterSpeckles(fixed, -16, window, int(std::lround(range * 16)));
+  cv::filterSpeckles(fixed, -16, window, int(std::lround(range * 16)), buf);
   for (int y = 0; y < disp.rows; ++y) {
     float* d = disp.ptr<float>(y);
     const int16_t* f = fixed.ptr<int16_t>(y);
@@ -83,8 +84,11 @@ void remove_speckles(cv::Mat& disp, int window, double range) {
 // 3×3 median over the valid neighbours of each valid pixel (invalid stays invalid). The nine
 // values are sorted by a branch-free network (invalid = +inf sorts last), so with n valid
 // neighbours the median is element n / 2; the x loop vectorises.
-cv::Mat median_valid(const cv::Mat& disp) {
-  cv::Mat out = disp.clone();
+void median_valid(cv::Mat& disp_io) {
+  thread_local cv::Mat copy;  // the input copy, reused between calls
+  disp_io.copyTo(copy);
+  const cv::Mat& disp = copy;  // a reference: the lambda below runs on other threads
+  cv::Mat& out = disp_io;
   cv::parallel_for_(cv::Range(1, std::max(1, disp.rows - 1)), [&](const cv::Range& r) {
     for (int y = r.start; y < r.end; ++y) {
       const float* rows[3] = {disp.ptr<float>(y - 1), disp.ptr<float>(y), disp.ptr<float>(y + 1)};
@@ -111,7 +115,6 @@ cv::Mat median_valid(const cv::Mat& disp) {
       }
     }
   });
-  return out;
 }
 
 // Edge-aware post-filter: weighted median guided by the left image, on valid pixels only.
@@ -130,7 +133,7 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   const cv::Mat lg = to_grey(left), rg = to_grey(right);
   if (o.method == DisparityMethod::census_sgm) {
     detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
-    if (o.median) r.disparity = median_valid(r.disparity);
+    if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
   } else {
     r.disparity = opencv_match(lg, rg, o);
@@ -138,15 +141,17 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   }
   if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
   if (o.method == DisparityMethod::census_sgm && o.min_texture > 0) {
-    cv::Mat f, mean, sq;
+    thread_local cv::Mat f, f2, mean, sq, var, flat;  // reused between calls
     lg.convertTo(f, CV_32F);
+    cv::multiply(f, f, f2);
     cv::boxFilter(f, mean, CV_32F, {9, 7});
-    cv::boxFilter(f.mul(f), sq, CV_32F, {9, 7});
-    const cv::Mat var = sq - mean.mul(mean);
+    cv::boxFilter(f2, sq, CV_32F, {9, 7});
+    cv::multiply(mean, mean, mean);
+    cv::subtract(sq, mean, var);
     const float t2 = float(o.min_texture * o.min_texture);
     // Only the inside of a flat region: pixels within texture_radius of texture keep their value
     // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
-    cv::Mat flat = var < t2;
+    cv::compare(var, t2, flat, cv::CMP_LT);
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
     r.disparity.setTo(kInf, flat);

@@ -8,6 +8,7 @@
 // the second adds its own and finalizes the row (disparity, confidence). So the volume is
 // written once and read once, both cores are busy, and the result does not depend on timing.
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <cstdlib>
@@ -56,10 +57,9 @@ struct AlignedBuffer {
 
 // 9×7 census of an 8-bit image: bit k set when neighbour k is darker than the centre. Borders
 // replicate.
-cv::Mat census_9x7(const cv::Mat& grey) {
-  cv::Mat padded;
+void census_9x7(const cv::Mat& grey, cv::Mat& padded, cv::Mat& out) {
   cv::copyMakeBorder(grey, padded, kCensusH / 2, kCensusH / 2, kCensusW / 2, kCensusW / 2, cv::BORDER_REPLICATE);
-  cv::Mat out(grey.size(), CV_64FC1);  // used as uint64 storage
+  out.create(grey.size(), CV_64FC1);  // used as uint64 storage
   cv::parallel_for_(cv::Range(0, grey.rows), [&](const cv::Range& r) {
     for (int y = r.start; y < r.end; ++y) {
       uint64_t* o = reinterpret_cast<uint64_t*>(out.ptr(y));
@@ -77,7 +77,6 @@ cv::Mat census_9x7(const cv::Mat& grey) {
       }
     }
   });
-  return out;
 }
 
 // One SGM step of N paths for one pixel:
@@ -86,44 +85,54 @@ cv::Mat census_9x7(const cv::Mat& grey) {
 // P(d±1) come from registers, and each block is loaded before the previous one is stored). A zero
 // predecessor with minimum 0 starts a path (L = C). sum = Σ_k L_k (+ other, the opposite pass's
 // sum, when given). Each path's min_d L goes to omin.
+#if defined(__AVX2__)
+// One path of paths_step. Mode 0: acc = other + L; 1: acc += L; 2: sum = acc + L.
+template <int Mode>
+inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, uint16_t pmin, uint16_t* o, int p2, __m256i vP1,
+                          int D, uint16_t* acc, uint16_t* sum, const uint16_t* other) {
+  const __m256i pad = _mm256_set1_epi16(int16_t(kPadValue));
+  const __m256i vMin = _mm256_set1_epi16(int16_t(pmin));
+  const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pmin) + p2, 0x7FFF)));
+  __m256i run_min = _mm256_set1_epi16(-1);
+  __m256i prev = pad, cur = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
+  for (int d = 0; d < D; d += 16) {
+    const __m256i next = d + 16 < D ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + d + 16)) : pad;
+    // P(d-1) and P(d+1): cur shifted by one element, filled from prev / next.
+    const __m256i lo = _mm256_alignr_epi8(cur, _mm256_permute2x128_si256(prev, cur, 0x21), 14);
+    const __m256i hi = _mm256_alignr_epi8(_mm256_permute2x128_si256(cur, next, 0x21), cur, 2);
+    const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
+    __m256i t = _mm256_min_epu16(cur, _mm256_adds_epu16(_mm256_min_epu16(lo, hi), vP1));
+    t = _mm256_min_epu16(t, vMinP2);
+    const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), l);
+    run_min = _mm256_min_epu16(run_min, l);
+    __m256i* a = reinterpret_cast<__m256i*>(acc + d);
+    if constexpr (Mode == 0)
+      _mm256_storeu_si256(a, _mm256_add_epi16(l, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + d))));
+    else if constexpr (Mode == 1)
+      _mm256_storeu_si256(a, _mm256_add_epi16(_mm256_loadu_si256(a), l));
+    else
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), _mm256_add_epi16(_mm256_loadu_si256(a), l));
+    prev = cur;
+    cur = next;
+  }
+  const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min), _mm256_extracti128_si256(run_min, 1));
+  return uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+}
+#endif
+
+// other: the opposite pass's sum, or zeros.
 template <int N>
 inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
                        uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other,
                        uint16_t* acc) {
+  static_assert(N >= 2);
 #if defined(__AVX2__)
   const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
-  const __m256i pad = _mm256_set1_epi16(int16_t(kPadValue));
-  for (int k = 0; k < N; ++k) {
-    const __m256i vMin = _mm256_set1_epi16(int16_t(pmin[k]));
-    const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pmin[k]) + p2[k], 0x7FFF)));
-    __m256i run_min = _mm256_set1_epi16(-1);
-    const uint16_t* q = pred[k];
-    uint16_t* o = out[k];
-    __m256i prev = pad, cur = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
-    for (int d = 0; d < D; d += 16) {
-      const __m256i next = d + 16 < D ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + d + 16)) : pad;
-      // P(d-1) and P(d+1): cur shifted by one element, filled from prev / next.
-      const __m256i lo = _mm256_alignr_epi8(cur, _mm256_permute2x128_si256(prev, cur, 0x21), 14);
-      const __m256i hi = _mm256_alignr_epi8(_mm256_permute2x128_si256(cur, next, 0x21), cur, 2);
-      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
-      __m256i t = _mm256_min_epu16(cur, _mm256_adds_epu16(_mm256_min_epu16(lo, hi), vP1));
-      t = _mm256_min_epu16(t, vMinP2);
-      const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin);
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), l);
-      run_min = _mm256_min_epu16(run_min, l);
-      __m256i* a = reinterpret_cast<__m256i*>(acc + d);
-      _mm256_storeu_si256(a, k == 0 ? l : _mm256_add_epi16(_mm256_loadu_si256(a), l));
-      prev = cur;
-      cur = next;
-    }
-    const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min), _mm256_extracti128_si256(run_min, 1));
-    omin[k] = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
-  }
-  for (int d = 0; d < D; d += 16) {
-    __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(acc + d));
-    if (other) v = _mm256_add_epi16(v, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + d)));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), v);
-  }
+  omin[0] = path_avx2<0>(cost, pred[0], pmin[0], out[0], p2[0], vP1, D, acc, sum, other);
+  for (int k = 1; k < N - 1; ++k)
+    omin[k] = path_avx2<1>(cost, pred[k], pmin[k], out[k], p2[k], vP1, D, acc, sum, other);
+  omin[N - 1] = path_avx2<2>(cost, pred[N - 1], pmin[N - 1], out[N - 1], p2[N - 1], vP1, D, acc, sum, other);
 #else
   for (int k = 0; k < N; ++k) {
     const uint16_t* q = pred[k];
@@ -140,7 +149,7 @@ inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const u
       acc[d] = k == 0 ? l : uint16_t(acc[d] + l);
     }
   }
-  for (int d = 0; d < D; ++d) sum[d] = other ? uint16_t(acc[d] + other[d]) : acc[d];
+  for (int d = 0; d < D; ++d) sum[d] = uint16_t(acc[d] + other[d]);
 #endif
 }
 
@@ -157,6 +166,8 @@ struct Ctx {
   const uint64_t* census_l = nullptr;  // row stride W
   const uint64_t* census_r = nullptr;
   const cv::Mat* grey = nullptr;       // left image for adaptive P2
+  std::array<int, 256> p2_lut{};       // adaptive P2 by |ΔI|
+  const uint8_t* costs = nullptr;      // W×H×D matching costs (row_costs), computed before the passes
 };
 
 // Per-thread state of one pass. The vertical and both diagonal paths keep one W×D buffer each,
@@ -168,7 +179,6 @@ struct PassState {
   std::vector<uint16_t> buf[3];   // W×D each: vertical, diagonal from x-Dir, diagonal from x+Dir
   std::vector<uint16_t> mins[3];  // W each, indexed like buf
   std::vector<uint16_t> h, zero, acc;  // D each
-  std::vector<uint8_t> cost;                     // W×D matching costs of the current row (+32 slack)
   std::vector<uint8_t> ham;                      // W×D Hamming costs of one row (cost window > 1)
   std::vector<uint64_t> rrev;                    // reversed right census row (see hamming_row)
   std::vector<uint16_t> hsum[3];                 // ring of horizontally summed Hamming rows
@@ -179,7 +189,6 @@ struct PassState {
       mins[k].assign(c.W, 0);
     }
     for (auto* v : {&h, &zero, &acc}) v->assign(c.D, 0);
-    cost.assign(size_t(c.W) * c.D + 32, 0);
     rrev.assign(size_t(c.W) + c.D + 16, 0);
     if (c.cost_window > 1) {
       ham.assign(size_t(c.W) * c.D, 0);
@@ -312,13 +321,14 @@ void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row,
   const uint16_t* zero = st.zero.data();
   uint16_t* h = st.h.data();
   uint16_t hmin = 0;
-  row_costs(c, st, y, st.cost.data());
+  const uint8_t* costs = c.costs + size_t(y) * W * D;
   const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
   const int P2 = c.P2;
+  const int* p2_of = c.p2_lut.data();  // P2 by |ΔI|
   for (int x = x_begin; x != x_end; x += Dir) {
-    const uint8_t* cost = st.cost.data() + size_t(x) * D;
+    const uint8_t* cost = costs + size_t(x) * D;
     uint16_t* sum = sum_row + size_t(x) * D;
-    const uint16_t* other = other_row ? other_row + size_t(x) * D : nullptr;
+    const uint16_t* other = other_row ? other_row + size_t(x) * D : zero;
     const bool first_x = x == x_begin;
     const int xa = x - Dir, xb = x + Dir;  // predecessors of the diagonals in the previous row
     const bool start_a = first_row || first_x, start_b = first_row || xb < 0 || xb >= W;
@@ -331,10 +341,9 @@ void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row,
     const uint16_t* pred[4] = {first_x ? zero : h, first_row ? zero : L[0], start_a ? zero : L[1], start_b ? zero : L[2]};
     const uint16_t pmin[4] = {first_x ? uint16_t(0) : hmin, first_row ? uint16_t(0) : st.mins[0][x],
                               start_a ? uint16_t(0) : st.mins[1][sa], start_b ? uint16_t(0) : st.mins[2][sb]};
-    const int p2[4] = {first_x ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img[xa]),
-                       adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[x]),
-                       start_a ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[xa]),
-                       start_b ? P2 : adaptive_p2(c.P1, P2, c.p2_gradient, i0, img_prev[xb])};
+    const int p2[4] = {first_x ? P2 : p2_of[std::abs(i0 - img[xa])], p2_of[std::abs(i0 - img_prev[x])],
+                       start_a ? P2 : p2_of[std::abs(i0 - img_prev[xa])],
+                       start_b ? P2 : p2_of[std::abs(i0 - img_prev[xb])]};
     uint16_t* out[4] = {h, L[0], L[1], L[2]};
     uint16_t omin[4];
     if (c.diagonals) {
@@ -464,7 +473,8 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, std::vector<uint16
 }
 
 struct Workspace {
-  AlignedBuffer volume;
+  AlignedBuffer volume, costs;
+  cv::Mat padded, census_l, census_r;  // reused: fresh pages cost page faults on every call
   PassState fwd, bwd;
   std::vector<uint16_t> local_fwd, local_bwd, rmin_fwd, rmin_bwd;
 };
@@ -496,7 +506,12 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
                 cv::Mat& confidence) {
   CV_Assert(left_grey.type() == CV_8UC1 && right_grey.type() == CV_8UC1 && left_grey.size() == right_grey.size());
   CV_Assert(o.max_disp % 16 == 0 && o.max_disp > 0);
-  const cv::Mat cl = census_9x7(left_grey), cr = census_9x7(right_grey);
+  thread_local std::unique_ptr<Workspace> ws_holder;
+  if (!ws_holder) ws_holder = std::make_unique<Workspace>();
+  Workspace& ws = *ws_holder;
+  census_9x7(left_grey, ws.padded, ws.census_l);
+  census_9x7(right_grey, ws.padded, ws.census_r);
+  const cv::Mat &cl = ws.census_l, &cr = ws.census_r;
   Ctx c;
   c.W = left_grey.cols;
   c.H = left_grey.rows;
@@ -504,6 +519,7 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   c.P1 = o.p1;
   c.P2 = o.p2;
   c.p2_gradient = o.p2_gradient;
+  for (int i = 0; i < 256; ++i) c.p2_lut[size_t(i)] = adaptive_p2(c.P1, c.P2, c.p2_gradient, i, 0);
   c.diagonals = o.paths == 8;
   c.cost_window = o.cost_window;
   c.census_l = reinterpret_cast<const uint64_t*>(cl.data);
@@ -513,9 +529,6 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   confidence.create(left_grey.size(), CV_32F);
   Finalizer f{&c, &o, &disparity, &confidence};
 
-  thread_local std::unique_ptr<Workspace> ws_holder;
-  if (!ws_holder) ws_holder = std::make_unique<Workspace>();
-  Workspace& ws = *ws_holder;
   const size_t row = size_t(c.W) * c.D;
   ws.volume.reserve(row * c.H * sizeof(uint16_t));
   ws.fwd.init(c);
@@ -524,12 +537,25 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   std::vector<std::atomic<int>> claims(c.H), ready(c.H);
   for (int y = 0; y < c.H; ++y) claims[y].store(0), ready[y].store(0);
 
+  ws.costs.reserve(row * c.H + 64);
+  uint8_t* costs = ws.costs.as<uint8_t>();
+  c.costs = costs;
+  auto cost_rows = [&](PassState& st, int y0, int y1) {
+    for (int y = y0; y < y1; ++y) row_costs(c, st, y, costs + row * y);
+  };
+
   const int threads = o.threads > 0 ? o.threads : cv::getNumberOfCPUs();
   if (threads >= 2 && c.H >= 2) {
+    {
+      std::thread half([&] { cost_rows(ws.bwd, c.H / 2, c.H); });
+      cost_rows(ws.fwd, 0, c.H / 2);
+      half.join();
+    }
     std::thread back([&] { run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready); });
     run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
     back.join();
   } else {
+    cost_rows(ws.fwd, 0, c.H);
     run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
     run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready);
   }
