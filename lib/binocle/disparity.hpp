@@ -41,9 +41,9 @@ struct DisparityOptions {
   int p1 = 0, p2 = 0;
   // census-sgm: P2 is divided by (1 + |ΔI| / p2_gradient) along a path, so depth edges at
   // intensity edges are cheap (0 = constant P2). Grey levels.
-  int p2_gradient = 0;
+  int p2_gradient = 30;
   // census-sgm: matching cost = mean census Hamming distance over a cost_window² box (1 or 3).
-  int cost_window = 1;
+  int cost_window = 3;
   int paths = 8;                 // census-sgm: 4 (horizontal + vertical) or 8 (plus diagonals)
   // Uniqueness margin, percent: the best cost must beat every other (non-adjacent) disparity
   // by this margin, else the pixel is invalid. 0 = method default (sgbm 5, census-sgm 5, bm 15).
