@@ -7,9 +7,10 @@
 // Methods:
 //  - bm:         OpenCV StereoBM (SAD block matching, seed 002)
 //  - sgbm:       OpenCV StereoSGBM, MODE_SGBM_3WAY with the tuned settings of issue 4 (seed 001)
-//  - census-sgm: ours — 9×7 census (64-bit) + Hamming cost, semi-global aggregation over 8
-//                paths in uint16 with AVX2, two threads (forward/backward passes meet in the
-//                middle), left-right check, sub-pixel, speckle removal, uniqueness confidence.
+//  - census-sgm: ours — 9×7 census (64-bit), Hamming cost averaged over a 3×3 box, semi-global
+//                aggregation over 8 paths in uint16 with AVX2 (P2 adaptive to intensity edges),
+//                two threads (forward/backward passes meet in the middle), left-right check,
+//                sub-pixel, median, speckle removal, uniqueness confidence.
 #pragma once
 #include <string>
 
