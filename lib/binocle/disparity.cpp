@@ -65,13 +65,14 @@ cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityO
 // Invalidates connected regions (4-neighbours within speckle_range px) smaller than window px.
 void remove_speckles(cv::Mat& disp, int window, double range) {
   if (window <= 0) return;
-  cv::Mat fixed(disp.size(), CV_16S);
+  thread_local cv::Mat fixed, buf;  // reused between calls (page faults of fresh buffers are costly)
+  fixed.create(disp.size(), CV_16S);
   for (int y = 0; y < disp.rows; ++y) {
     const float* d = disp.ptr<float>(y);
     int16_t* f = fixed.ptr<int16_t>(y);
     for (int x = 0; x < disp.cols; ++x) f[x] = std::isfinite(d[x]) ? int16_t(std::lround(d[x] * 16)) : int16_t(-16);
   }
-  cv::filterSpeckles(fixed, -16, window, int(std::lround(range * 16)));
+  cv::filterSpeckles(fixed, -16, window, int(std::lround(range * 16)), buf);
   for (int y = 0; y < disp.rows; ++y) {
     float* d = disp.ptr<float>(y);
     const int16_t* f = fixed.ptr<int16_t>(y);
@@ -80,26 +81,40 @@ void remove_speckles(cv::Mat& disp, int window, double range) {
   }
 }
 
-// 3×3 median over the valid neighbours of each valid pixel (invalid stays invalid).
-cv::Mat median_valid(const cv::Mat& disp) {
-  cv::Mat out = disp.clone();
+// 3×3 median over the valid neighbours of each valid pixel (invalid stays invalid). The nine
+// values are sorted by a branch-free network (invalid = +inf sorts last), so with n valid
+// neighbours the median is element n / 2; the x loop vectorises.
+void median_valid(cv::Mat& disp_io) {
+  thread_local cv::Mat copy;  // the input copy, reused between calls
+  disp_io.copyTo(copy);
+  const cv::Mat& disp = copy;  // a reference: the lambda below runs on other threads
+  cv::Mat& out = disp_io;
   cv::parallel_for_(cv::Range(1, std::max(1, disp.rows - 1)), [&](const cv::Range& r) {
-    float v[9];
     for (int y = r.start; y < r.end; ++y) {
       const float* rows[3] = {disp.ptr<float>(y - 1), disp.ptr<float>(y), disp.ptr<float>(y + 1)};
       float* o = out.ptr<float>(y);
       for (int x = 1; x + 1 < disp.cols; ++x) {
-        if (!std::isfinite(rows[1][x])) continue;
+        float v[9];
         int n = 0;
-        for (const float* row : rows)
-          for (int dx = -1; dx <= 1; ++dx)
-            if (std::isfinite(row[x + dx])) v[n++] = row[x + dx];
-        std::nth_element(v, v + n / 2, v + n);
-        o[x] = v[n / 2];
+        for (int k = 0; k < 9; ++k) {
+          v[k] = rows[k / 3][x + k % 3 - 1];
+          n += v[k] < kInf;
+        }
+        auto cx = [&v](int i, int j) {
+          const float a = std::min(v[i], v[j]), b = std::max(v[i], v[j]);
+          v[i] = a;
+          v[j] = b;
+        };
+        // Optimal 25-exchange sorting network for 9 values.
+        cx(0, 3), cx(1, 7), cx(2, 5), cx(4, 8), cx(0, 7), cx(2, 4), cx(3, 8), cx(5, 6), cx(0, 2), cx(1, 3), cx(4, 5),
+            cx(7, 8), cx(1, 4), cx(3, 6), cx(5, 7), cx(0, 1), cx(2, 4), cx(3, 5), cx(6, 8), cx(2, 3), cx(4, 5), cx(6, 7),
+            cx(1, 2), cx(3, 4), cx(5, 6);
+        float m = v[0];
+        for (int k = 1; k < 9; ++k) m = k == n / 2 ? v[k] : m;
+        o[x] = rows[1][x] < kInf ? m : rows[1][x];
       }
     }
   });
-  return out;
 }
 
 // Edge-aware post-filter: weighted median guided by the left image, on valid pixels only.
@@ -118,7 +133,7 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   const cv::Mat lg = to_grey(left), rg = to_grey(right);
   if (o.method == DisparityMethod::census_sgm) {
     detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
-    if (o.median) r.disparity = median_valid(r.disparity);
+    if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
   } else {
     r.disparity = opencv_match(lg, rg, o);
@@ -126,15 +141,17 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   }
   if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
   if (o.method == DisparityMethod::census_sgm && o.min_texture > 0) {
-    cv::Mat f, mean, sq;
+    thread_local cv::Mat f, f2, mean, sq, var, flat;  // reused between calls
     lg.convertTo(f, CV_32F);
+    cv::multiply(f, f, f2);
     cv::boxFilter(f, mean, CV_32F, {9, 7});
-    cv::boxFilter(f.mul(f), sq, CV_32F, {9, 7});
-    const cv::Mat var = sq - mean.mul(mean);
+    cv::boxFilter(f2, sq, CV_32F, {9, 7});
+    cv::multiply(mean, mean, mean);
+    cv::subtract(sq, mean, var);
     const float t2 = float(o.min_texture * o.min_texture);
     // Only the inside of a flat region: pixels within texture_radius of texture keep their value
     // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
-    cv::Mat flat = var < t2;
+    cv::compare(var, t2, flat, cv::CMP_LT);
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
     r.disparity.setTo(kInf, flat);
@@ -207,6 +224,7 @@ bool DisparityOptions::validate(std::string* why) const {
     if (max_disp > 512) return fail("max_disp must be at most 512 for census-sgm");
     if (o.p1 < 0 || o.p2 < o.p1 || o.p2 > 8000) return fail("census-sgm needs 0 <= p1 <= p2 <= 8000");
     if (paths != 4 && paths != 8) return fail("paths must be 4 or 8");
+    if (cost_window != 1 && cost_window != 3) return fail("cost_window must be 1 or 3");
   }
   if (o.uniqueness < 0 || o.uniqueness > 100) return fail("uniqueness must be a percentage 0..100");
   if (lr_max_diff < 0) return fail("lr_max_diff must be >= 0");
@@ -228,6 +246,7 @@ json DisparityOptions::to_json() const {
               {"p2", p2},
               {"p2_gradient", p2_gradient},
               {"paths", paths},
+              {"cost_window", cost_window},
               {"uniqueness", uniqueness},
               {"lr_check", lr_check},
               {"lr_max_diff", lr_max_diff},
@@ -257,6 +276,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "p2") o.p2 = v.get<int>();
       else if (key == "p2_gradient") o.p2_gradient = v.get<int>();
       else if (key == "paths") o.paths = v.get<int>();
+      else if (key == "cost_window") o.cost_window = v.get<int>();
       else if (key == "uniqueness") o.uniqueness = v.get<int>();
       else if (key == "lr_check") o.lr_check = v.get<bool>();
       else if (key == "lr_max_diff") o.lr_max_diff = v.get<int>();

@@ -1,13 +1,16 @@
-// Our matcher: 9×7 census + Hamming cost, semi-global aggregation (Hirschmüller 2008) over 4 or 8
-// paths on uint16 costs with AVX2, and a winner-take-all with uniqueness, left-right check and
-// sub-pixel refinement done row by row.
+// Our matcher: 9×7 census + Hamming cost (optionally averaged over a 3×3 box), semi-global
+// aggregation (Hirschmüller 2008) over 4 or 8 paths on uint16 costs with AVX2, and a
+// winner-take-all with uniqueness, left-right check and sub-pixel refinement done row by row.
 //
-// Memory/threads: the aggregated cost S(x, y, d) of the forward paths (→, ↘, ↓, ↙) and of the
-// backward paths (←, ↖, ↑, ↗) are computed by two threads walking the rows in opposite
-// directions. Whichever thread reaches a row first stores its row sum in the one W×H×D volume;
-// the second adds its own and finalizes the row (disparity, confidence). So the volume is
-// written once and read once, both cores are busy, and the result does not depend on timing.
+// Memory/threads: the matching costs C(x, y, d) are computed first into a W×H×D byte volume
+// (two threads, half the rows each) that both passes read. The aggregated cost S(x, y, d) of the
+// forward paths (→, ↘, ↓, ↙) and of the backward paths (←, ↖, ↑, ↗) are computed by two threads
+// walking the rows in opposite directions. Whichever thread reaches a row first stores its row
+// sum in the one W×H×D uint16 volume; the second adds its own and finalizes the row (disparity,
+// confidence). So the volume is written once and read once, both cores are busy, and the result
+// does not depend on timing.
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <cstdlib>
@@ -30,8 +33,7 @@
 namespace binocle::detail {
 namespace {
 
-constexpr int kPad = 16;             // uint16 padding on each side of a path's D values
-constexpr uint16_t kPadValue = 0x3FFF;
+constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L <= 63 + 8000)
 constexpr int kCensusW = 9, kCensusH = 7;
 constexpr uint8_t kOutsideCost = 24;  // cost of a match that leaves the right image (left margin)
 
@@ -57,10 +59,9 @@ struct AlignedBuffer {
 
 // 9×7 census of an 8-bit image: bit k set when neighbour k is darker than the centre. Borders
 // replicate.
-cv::Mat census_9x7(const cv::Mat& grey) {
-  cv::Mat padded;
+void census_9x7(const cv::Mat& grey, cv::Mat& padded, cv::Mat& out) {
   cv::copyMakeBorder(grey, padded, kCensusH / 2, kCensusH / 2, kCensusW / 2, kCensusW / 2, cv::BORDER_REPLICATE);
-  cv::Mat out(grey.size(), CV_64FC1);  // used as uint64 storage
+  out.create(grey.size(), CV_64FC1);  // used as uint64 storage
   cv::parallel_for_(cv::Range(0, grey.rows), [&](const cv::Range& r) {
     for (int y = r.start; y < r.end; ++y) {
       uint64_t* o = reinterpret_cast<uint64_t*>(out.ptr(y));
@@ -78,74 +79,79 @@ cv::Mat census_9x7(const cv::Mat& grey) {
       }
     }
   });
-  return out;
 }
 
-// One SGM step for one pixel of one path, in place when out == pred:
-//   L(d) = C(d) + min(P(d), P(d±1) + P1, minP + P2) - minP
-// pred == nullptr starts the path (L = C). Adds L into sum (or stores it when store_sum).
-// Returns min_d L(d). pred/out point at D values with kPad padding of kPadValue on each side.
-inline uint16_t path_step(const uint8_t* cost, const uint16_t* pred, uint16_t pred_min, uint16_t* out,
-                          uint16_t* sum, int D, int P1, int P2, bool store_sum) {
+// One SGM step of N paths for one pixel:
+//   L_k(d) = C(d) + min(P_k(d), P_k(d±1) + P1, minP_k + P2_k) - minP_k
+// pred[k]: the D values of path k's predecessor; out[k] may be the same buffer (in-place update:
+// P(d±1) come from registers, and each block is loaded before the previous one is stored). A zero
+// predecessor with minimum 0 starts a path (L = C). sum = Σ_k L_k (+ other, the opposite pass's
+// sum, when given). Each path's min_d L goes to omin.
 #if defined(__AVX2__)
-  const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
-  const __m256i vMin = _mm256_set1_epi16(int16_t(pred_min));
-  const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pred_min) + P2, 0x7FFF)));
+// One path of paths_step. Mode 0: acc = other + L; 1: acc += L; 2: sum = acc + L.
+template <int Mode>
+inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, uint16_t pmin, uint16_t* o, int p2, __m256i vP1,
+                          int D, uint16_t* acc, uint16_t* sum, const uint16_t* other) {
+  const __m256i pad = _mm256_set1_epi16(int16_t(kPadValue));
+  const __m256i vMin = _mm256_set1_epi16(int16_t(pmin));
+  const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pmin) + p2, 0x7FFF)));
   __m256i run_min = _mm256_set1_epi16(-1);
-  if (!pred) {
-    for (int d = 0; d < D; d += 16) {
-      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + d), c);
-      run_min = _mm256_min_epu16(run_min, c);
-      __m256i* s = reinterpret_cast<__m256i*>(sum + d);
-      _mm256_storeu_si256(s, store_sum ? c : _mm256_add_epi16(_mm256_loadu_si256(s), c));
-    }
-  } else {
-    // Stores are delayed by one block so that out may alias pred (pred[d+16] is read before
-    // out[d..d+15] is written, pred[d-1] before out[d-16..d-1]).
-    __m256i pending = _mm256_setzero_si256();
-    int pending_d = -1;
-    for (int d = 0; d < D; d += 16) {
-      const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
-      const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d));
-      const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d - 1));
-      const __m256i e = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pred + d + 1));
-      __m256i t = _mm256_min_epu16(a, _mm256_adds_epu16(_mm256_min_epu16(b, e), vP1));
-      t = _mm256_min_epu16(t, vMinP2);
-      const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin);
-      if (pending_d >= 0) _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + pending_d), pending);
-      pending = l;
-      pending_d = d;
-      run_min = _mm256_min_epu16(run_min, l);
-      __m256i* s = reinterpret_cast<__m256i*>(sum + d);
-      _mm256_storeu_si256(s, store_sum ? l : _mm256_add_epi16(_mm256_loadu_si256(s), l));
-    }
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + pending_d), pending);
+  __m256i prev = pad, cur = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
+  for (int d = 0; d < D; d += 16) {
+    const __m256i next = d + 16 < D ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + d + 16)) : pad;
+    // P(d-1) and P(d+1): cur shifted by one element, filled from prev / next.
+    const __m256i lo = _mm256_alignr_epi8(cur, _mm256_permute2x128_si256(prev, cur, 0x21), 14);
+    const __m256i hi = _mm256_alignr_epi8(_mm256_permute2x128_si256(cur, next, 0x21), cur, 2);
+    const __m256i c = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(cost + d)));
+    __m256i t = _mm256_min_epu16(cur, _mm256_adds_epu16(_mm256_min_epu16(lo, hi), vP1));
+    t = _mm256_min_epu16(t, vMinP2);
+    const __m256i l = _mm256_sub_epi16(_mm256_add_epi16(c, t), vMin);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), l);
+    run_min = _mm256_min_epu16(run_min, l);
+    __m256i* a = reinterpret_cast<__m256i*>(acc + d);
+    if constexpr (Mode == 0)
+      _mm256_storeu_si256(a, _mm256_add_epi16(l, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + d))));
+    else if constexpr (Mode == 1)
+      _mm256_storeu_si256(a, _mm256_add_epi16(_mm256_loadu_si256(a), l));
+    else
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), _mm256_add_epi16(_mm256_loadu_si256(a), l));
+    prev = cur;
+    cur = next;
   }
   const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min), _mm256_extracti128_si256(run_min, 1));
   return uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+}
+#endif
+
+// other: the opposite pass's sum, or zeros.
+template <int N>
+inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
+                       uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other,
+                       uint16_t* acc) {
+  static_assert(N >= 2);
+#if defined(__AVX2__)
+  const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
+  omin[0] = path_avx2<0>(cost, pred[0], pmin[0], out[0], p2[0], vP1, D, acc, sum, other);
+  for (int k = 1; k < N - 1; ++k)
+    omin[k] = path_avx2<1>(cost, pred[k], pmin[k], out[k], p2[k], vP1, D, acc, sum, other);
+  omin[N - 1] = path_avx2<2>(cost, pred[N - 1], pmin[N - 1], out[N - 1], p2[N - 1], vP1, D, acc, sum, other);
 #else
-  uint16_t run_min = 0xFFFF;
-  uint16_t prev_out = 0;  // out[d-1] before it was overwritten (in-place safe)
-  uint16_t prev_pred = pred ? pred[-1] : 0;
-  for (int d = 0; d < D; ++d) {
-    uint16_t l;
-    if (!pred) {
-      l = cost[d];
-    } else {
-      const int a = pred[d], b = prev_pred, e = pred[d + 1];
-      const int t = std::min({a, std::min(b, e) + P1, int(pred_min) + P2});
-      l = uint16_t(cost[d] + t - pred_min);
-      prev_pred = uint16_t(a);
+  for (int k = 0; k < N; ++k) {
+    const uint16_t* q = pred[k];
+    uint16_t* o = out[k];
+    omin[k] = 0xFFFF;
+    int before = kPadValue;  // q[d-1] before it was overwritten
+    for (int d = 0; d < D; ++d) {
+      const int a = q[d], e = d + 1 < D ? q[d + 1] : kPadValue;
+      const int t = std::min({a, std::min(before, e) + P1, int(pmin[k]) + p2[k]});
+      const uint16_t l = uint16_t(cost[d] + t - pmin[k]);
+      before = a;
+      o[d] = l;
+      omin[k] = std::min(omin[k], l);
+      acc[d] = k == 0 ? l : uint16_t(acc[d] + l);
     }
-    if (d > 0 && pred) out[d - 1] = prev_out;
-    prev_out = l;
-    if (!pred) out[d] = l;
-    run_min = std::min(run_min, l);
-    sum[d] = store_sum ? l : uint16_t(sum[d] + l);
   }
-  if (pred) out[D - 1] = prev_out;
-  return run_min;
+  for (int d = 0; d < D; ++d) sum[d] = uint16_t(acc[d] + other[d]);
 #endif
 }
 
@@ -157,98 +163,200 @@ inline int adaptive_p2(int P1, int P2, int gradient, int i0, int i1) {
 
 struct Ctx {
   int W = 0, H = 0, D = 0, P1 = 0, P2 = 0, p2_gradient = 0;
+  int cost_window = 1;                 // 1 or 3: box of census costs summed per pixel
   bool diagonals = true;
   const uint64_t* census_l = nullptr;  // row stride W
   const uint64_t* census_r = nullptr;
   const cv::Mat* grey = nullptr;       // left image for adaptive P2
+  std::array<int, 256> p2_lut{};       // adaptive P2 by |ΔI|
+  const uint8_t* costs = nullptr;      // W×H×D matching costs (row_costs), computed before the passes
 };
 
-// Per-thread state of one pass: the previous row's L of the vertical and diagonal paths.
+// Per-thread state of one pass. The vertical and both diagonal paths keep one W×D buffer each,
+// updated in place: the vertical path's pixel x uses slot x; a diagonal whose predecessor is
+// (x - s, y - Dir) uses slot (x - s·i) mod W in the pass's i-th row, so that it reads its
+// predecessor from, and writes its own values to, the same slot (no copies; 3·W·D·2 bytes stay
+// in L2 for VGA). The horizontal path keeps one D buffer.
 struct PassState {
-  int Dp = 0;
-  std::vector<uint16_t> vert, diag_done, diag_todo;  // W * Dp each
-  std::vector<uint16_t> min_vert, min_done, min_todo;
-  std::vector<uint16_t> h0, h1, saved0, saved1;  // Dp each
-  std::vector<uint8_t> cost;                     // D (+16 slack)
+  std::vector<uint16_t> buf[3];   // W×D each: vertical, diagonal from x-Dir, diagonal from x+Dir
+  std::vector<uint16_t> mins[3];  // W each, indexed like buf
+  std::vector<uint16_t> h, zero, acc;  // D each
+  std::vector<uint8_t> ham;                      // W×D Hamming costs of one row (cost window > 1)
+  std::vector<uint64_t> rrev;                    // reversed right census row (see hamming_row)
+  std::vector<uint16_t> hsum[3];                 // ring of horizontally summed Hamming rows
+  int hsum_row[3] = {-1, -1, -1};                // image row held by each ring slot
   void init(const Ctx& c) {
-    Dp = c.D + 2 * kPad;
-    const size_t n = size_t(c.W) * Dp;
-    vert.assign(n, kPadValue);
-    if (c.diagonals) {
-      diag_done.assign(n, kPadValue);
-      diag_todo.assign(n, kPadValue);
+    for (int k = 0; k < 3; ++k) {
+      buf[k].assign(size_t(c.W) * c.D, 0);
+      mins[k].assign(c.W, 0);
     }
-    min_vert.assign(c.W, 0);
-    min_done.assign(c.W, 0);
-    min_todo.assign(c.W, 0);
-    for (auto* v : {&h0, &h1, &saved0, &saved1}) v->assign(Dp, kPadValue);
-    cost.assign(c.D + 32, 0);
+    for (auto* v : {&h, &zero, &acc}) v->assign(c.D, 0);
+    rrev.assign(size_t(c.W) + c.D + 16, 0);
+    if (c.cost_window > 1) {
+      ham.assign(size_t(c.W) * c.D, 0);
+      for (auto& h : hsum) h.assign(size_t(c.W) * c.D, 0);
+      for (int& r : hsum_row) r = -1;
+    }
   }
 };
 
-inline void row_costs(const Ctx& c, int y, int x, uint8_t* cost) {
-  const uint64_t cl = c.census_l[size_t(y) * c.W + x];
-  const uint64_t* cr = c.census_r + size_t(y) * c.W;
-  const int dmax = std::min(c.D - 1, x);
-  for (int d = 0; d <= dmax; ++d) cost[d] = uint8_t(__builtin_popcountll(cl ^ cr[x - d]));
-  for (int d = dmax + 1; d < c.D; ++d) cost[d] = kOutsideCost;
+// Hamming costs of row y: out[x*D + d] = popcount(census_l(x) ^ census_r(x - d)), the right
+// column clamped at 0 (the left margin gets its constant cost later). rrev is the right census
+// row reversed and padded: rrev[i] = census_r(W-1-i), = census_r(0) for i >= W, so that the D
+// right pixels of one left pixel are contiguous and increasing in d.
+void hamming_row(const Ctx& c, int y, uint64_t* rrev, uint8_t* out) {
+  const int W = c.W, D = c.D;
+  const uint64_t* cl = c.census_l + size_t(y) * W;
+  const uint64_t* cr = c.census_r + size_t(y) * W;
+  for (int i = 0; i < W; ++i) rrev[i] = cr[W - 1 - i];
+  for (int i = W; i < W + D; ++i) rrev[i] = cr[0];
+#if defined(__AVX2__)
+  const __m256i lut = _mm256_setr_epi8(0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4, 0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2,
+                                       3, 2, 3, 3, 4);
+  const __m256i nib = _mm256_set1_epi8(0x0F);
+  const __m256i zero = _mm256_setzero_si256();
+  // After the packs below the 16 counts are in the order d = 0,1,4,5,8,9,12,13,2,3,6,7,...
+  const __m128i order = _mm_setr_epi8(0, 1, 8, 9, 2, 3, 10, 11, 4, 5, 12, 13, 6, 7, 14, 15);
+  for (int x = 0; x < W; ++x) {
+    const __m256i l = _mm256_set1_epi64x(int64_t(cl[x]));
+    const uint64_t* r = rrev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    for (int d = 0; d < D; d += 16) {
+      __m256i cnt[4];
+      for (int j = 0; j < 4; ++j) {
+        const __m256i v = _mm256_xor_si256(l, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(r + d + 4 * j)));
+        const __m256i lo = _mm256_shuffle_epi8(lut, _mm256_and_si256(v, nib));
+        const __m256i hi = _mm256_shuffle_epi8(lut, _mm256_and_si256(_mm256_srli_epi16(v, 4), nib));
+        cnt[j] = _mm256_sad_epu8(_mm256_add_epi8(lo, hi), zero);  // 4 × 64-bit counts
+      }
+      const __m256i p = _mm256_packus_epi32(_mm256_packus_epi32(cnt[0], cnt[1]), _mm256_packus_epi32(cnt[2], cnt[3]));
+      const __m256i b = _mm256_permute4x64_epi64(_mm256_packus_epi16(p, p), 0x08);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(o + d), _mm_shuffle_epi8(_mm256_castsi256_si128(b), order));
+    }
+  }
+#else
+  for (int x = 0; x < W; ++x) {
+    const uint64_t* r = rrev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    for (int d = 0; d < D; ++d) o[d] = uint8_t(__builtin_popcountll(cl[x] ^ r[d]));
+  }
+#endif
 }
 
-// Aggregates the paths of one pass for row y into sum_row (W×D, stored, not added).
-// Dir = +1: forward pass (rows downwards, x rightwards); -1: backward pass.
+// Sum over x-1..x+1 (clamped) of a Hamming row, uint16.
+void horizontal_sum(const Ctx& c, const uint8_t* ham, uint16_t* out) {
+  const int D = c.D;
+  for (int x = 0; x < c.W; ++x) {
+    const uint8_t* a = ham + size_t(std::max(0, x - 1)) * D;
+    const uint8_t* b = ham + size_t(x) * D;
+    const uint8_t* e = ham + size_t(std::min(c.W - 1, x + 1)) * D;
+    uint16_t* o = out + size_t(x) * D;
+#if defined(__AVX2__)
+    for (int d = 0; d < D; d += 16) {
+      auto load = [d](const uint8_t* p) {
+        return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + d)));
+      };
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), _mm256_add_epi16(_mm256_add_epi16(load(a), load(b)), load(e)));
+    }
+#else
+    for (int d = 0; d < D; ++d) o[d] = uint16_t(a[d] + b[d] + e[d]);
+#endif
+  }
+}
+
+// Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance, or
+// with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches leaving the right
+// image (x - d < 0) cost kOutsideCost.
+void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
+  const int W = c.W, D = c.D;
+  if (c.cost_window <= 1) {
+    hamming_row(c, y, st.rrev.data(), cost);
+  } else {
+    const int rows[3] = {std::max(0, y - 1), y, std::min(c.H - 1, y + 1)};
+    const uint16_t* h[3];
+    for (int k = 0; k < 3; ++k) {
+      const int r = rows[k], slot = r % 3;
+      if (st.hsum_row[slot] != r) {
+        hamming_row(c, r, st.rrev.data(), st.ham.data());
+        horizontal_sum(c, st.ham.data(), st.hsum[slot].data());
+        st.hsum_row[slot] = r;
+      }
+      h[k] = st.hsum[slot].data();
+    }
+    const size_t n = size_t(W) * D;
+#if defined(__AVX2__)
+    const __m256i ninth = _mm256_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
+    for (size_t i = 0; i < n; i += 32) {
+      __m256i q[2];
+      for (int j = 0; j < 2; ++j) {
+        const size_t k = i + 16 * size_t(j);
+        const __m256i s = _mm256_add_epi16(
+            _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[0] + k)),
+                             _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[1] + k))),
+            _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[2] + k)));
+        q[j] = _mm256_mulhrs_epi16(s, ninth);
+      }
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(cost + i),
+                          _mm256_permute4x64_epi64(_mm256_packus_epi16(q[0], q[1]), 0xD8));
+    }
+#else
+    for (size_t i = 0; i < n; ++i) {
+      const int s = h[0][i] + h[1][i] + h[2][i];  // <= 9·63
+      cost[i] = uint8_t((s * 3641 + 16384) >> 15);
+    }
+#endif
+  }
+  for (int x = 0; x < std::min(W, D); ++x)
+    for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
+}
+
+// Aggregates the paths of one pass for row y into sum_row (W×D): stored, or added to other_row
+// (the opposite pass's sum of this row) when that is given.
+// Dir = +1: forward pass (rows downwards, x rightwards; paths →, ↓, ↘, ↙); -1: backward pass.
 template <int Dir>
-void aggregate_row(const Ctx& c, PassState& st, int y, bool first_row, uint16_t* sum_row) {
-  const int W = c.W, D = c.D, Dp = st.Dp;
+void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row, const uint16_t* other_row) {
+  const int W = c.W, D = c.D;
+  const bool first_row = i == 0;
   const int x_begin = Dir > 0 ? 0 : W - 1, x_end = Dir > 0 ? W : -1;
   const uint8_t* img = c.grey->ptr<uint8_t>(y);
   const uint8_t* img_prev = first_row ? img : c.grey->ptr<uint8_t>(y - Dir);
-  uint16_t* hprev = st.h0.data() + kPad;
-  uint16_t* hcur = st.h1.data() + kPad;
-  uint16_t hprev_min = 0;
-  uint16_t* saved_cur = st.saved0.data() + kPad;   // old diag_done of x - Dir (its predecessor)
-  uint16_t* saved_next = st.saved1.data() + kPad;
-  uint16_t saved_cur_min = 0;
-  uint8_t* cost = st.cost.data();
+  const uint16_t* zero = st.zero.data();
+  uint16_t* h = st.h.data();
+  uint16_t hmin = 0;
+  const uint8_t* costs = c.costs + size_t(y) * W * D;
+  const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
+  const int P2 = c.P2;
+  const int* p2_of = c.p2_lut.data();  // P2 by |ΔI|
   for (int x = x_begin; x != x_end; x += Dir) {
-    row_costs(c, y, x, cost);
+    const uint8_t* cost = costs + size_t(x) * D;
     uint16_t* sum = sum_row + size_t(x) * D;
+    const uint16_t* other = other_row ? other_row + size_t(x) * D : zero;
     const bool first_x = x == x_begin;
+    const int xa = x - Dir, xb = x + Dir;  // predecessors of the diagonals in the previous row
+    const bool start_a = first_row || first_x, start_b = first_row || xb < 0 || xb >= W;
+    int sa = x - shift, sb = x + shift;
+    sa += sa < 0 ? W : sa >= W ? -W : 0;
+    sb += sb < 0 ? W : sb >= W ? -W : 0;
+    uint16_t* L[3] = {st.buf[0].data() + size_t(x) * D, st.buf[1].data() + size_t(sa) * D,
+                      st.buf[2].data() + size_t(sb) * D};
     const int i0 = img[x];
-    // Horizontal path (same row, predecessor x - Dir).
-    {
-      const int p2 = first_x ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img[x - Dir]);
-      const uint16_t m = path_step(cost, first_x ? nullptr : hprev, hprev_min, hcur, sum, D, c.P1, p2, true);
-      std::swap(hprev, hcur);
-      hprev_min = m;
+    const uint16_t* pred[4] = {first_x ? zero : h, first_row ? zero : L[0], start_a ? zero : L[1], start_b ? zero : L[2]};
+    const uint16_t pmin[4] = {first_x ? uint16_t(0) : hmin, first_row ? uint16_t(0) : st.mins[0][x],
+                              start_a ? uint16_t(0) : st.mins[1][sa], start_b ? uint16_t(0) : st.mins[2][sb]};
+    const int p2[4] = {first_x ? P2 : p2_of[std::abs(i0 - img[xa])], p2_of[std::abs(i0 - img_prev[x])],
+                       start_a ? P2 : p2_of[std::abs(i0 - img_prev[xa])],
+                       start_b ? P2 : p2_of[std::abs(i0 - img_prev[xb])]};
+    uint16_t* out[4] = {h, L[0], L[1], L[2]};
+    uint16_t omin[4];
+    if (c.diagonals) {
+      paths_step<4>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data());
+      st.mins[1][sa] = omin[2];
+      st.mins[2][sb] = omin[3];
+    } else {
+      paths_step<2>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data());
     }
-    // Vertical path (predecessor x in the previous row), in place.
-    {
-      uint16_t* L = st.vert.data() + size_t(x) * Dp + kPad;
-      const int p2 = first_row ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[x]);
-      st.min_vert[x] = path_step(cost, first_row ? nullptr : L, st.min_vert[x], L, sum, D, c.P1, p2, false);
-    }
-    if (!c.diagonals) continue;
-    // Diagonal whose predecessor (x + Dir, previous row) is not yet overwritten in this row.
-    {
-      uint16_t* L = st.diag_todo.data() + size_t(x) * Dp + kPad;
-      const int xp = x + Dir;
-      const bool start = first_row || xp < 0 || xp >= W;
-      const uint16_t* pred = start ? nullptr : st.diag_todo.data() + size_t(xp) * Dp + kPad;
-      const int p2 = start ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[xp]);
-      st.min_todo[x] = path_step(cost, pred, start ? 0 : st.min_todo[xp], L, sum, D, c.P1, p2, false);
-    }
-    // Diagonal whose predecessor (x - Dir, previous row) was overwritten at the last x: use the
-    // saved copy, and save this x's old values for the next one.
-    {
-      uint16_t* L = st.diag_done.data() + size_t(x) * Dp + kPad;
-      const bool start = first_row || first_x;
-      std::memcpy(saved_next, L, sizeof(uint16_t) * D);
-      const uint16_t saved_next_min = st.min_done[x];
-      const int p2 = start ? c.P2 : adaptive_p2(c.P1, c.P2, c.p2_gradient, i0, img_prev[x - Dir]);
-      st.min_done[x] = path_step(cost, start ? nullptr : saved_cur, saved_cur_min, L, sum, D, c.P1, p2, false);
-      std::swap(saved_cur, saved_next);
-      saved_cur_min = saved_next_min;
-    }
+    st.mins[0][x] = omin[1];
+    hmin = omin[0];
   }
 }
 
@@ -317,7 +425,17 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, std::vector<uint16
     t[best] = 0xFFFF;
     if (best + 1 < D) t[best + 1] = 0xFFFF;
     uint16_t second = 0xFFFF;
+#if defined(__AVX2__)
+    {
+      __m256i m = _mm256_set1_epi16(-1);
+      for (int d = 0; d < D; d += 16)
+        m = _mm256_min_epu16(m, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)));
+      const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(m), _mm256_extracti128_si256(m, 1));
+      second = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
+    }
+#else
     for (int d = 0; d < D; ++d) second = std::min(second, t[d]);
+#endif
     if (best > 0) t[best - 1] = keep_lo;
     t[best] = keep_mid;
     if (best + 1 < D) t[best + 1] = keep_hi;
@@ -357,7 +475,8 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, std::vector<uint16
 }
 
 struct Workspace {
-  AlignedBuffer volume;
+  AlignedBuffer volume, costs;
+  cv::Mat padded, census_l, census_r;  // reused: fresh pages cost page faults on every call
   PassState fwd, bwd;
   std::vector<uint16_t> local_fwd, local_bwd, rmin_fwd, rmin_bwd;
 };
@@ -370,25 +489,15 @@ void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume,
   local.resize(row);
   for (int i = 0; i < c.H; ++i) {
     const int y = Dir > 0 ? i : c.H - 1 - i;
-    const bool first = claims[y].fetch_add(1) == 0;
-    uint16_t* dst = first ? volume + row * y : local.data();
-    aggregate_row<Dir>(c, st, y, i == 0, dst);
-    if (first) {
+    if (claims[y].fetch_add(1) == 0) {
+      aggregate_row<Dir>(c, st, i, y, volume + row * y, nullptr);
       ready[y].store(1, std::memory_order_release);
       ready[y].notify_all();
     } else {
+      // The other pass claimed this row first (it is done, or finishing it at the meeting row).
       ready[y].wait(0, std::memory_order_acquire);
-      const uint16_t* other = volume + row * y;
-      uint16_t* t = local.data();
-#if defined(__AVX2__)
-      for (size_t k = 0; k < row; k += 16)
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(t + k),
-                            _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + k)),
-                                             _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + k))));
-#else
-      for (size_t k = 0; k < row; ++k) t[k] = uint16_t(t[k] + other[k]);
-#endif
-      finalize_row(f, y, t, rmin);
+      aggregate_row<Dir>(c, st, i, y, local.data(), volume + row * y);
+      finalize_row(f, y, local.data(), rmin);
     }
   }
 }
@@ -399,7 +508,12 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
                 cv::Mat& confidence) {
   CV_Assert(left_grey.type() == CV_8UC1 && right_grey.type() == CV_8UC1 && left_grey.size() == right_grey.size());
   CV_Assert(o.max_disp % 16 == 0 && o.max_disp > 0);
-  const cv::Mat cl = census_9x7(left_grey), cr = census_9x7(right_grey);
+  thread_local std::unique_ptr<Workspace> ws_holder;
+  if (!ws_holder) ws_holder = std::make_unique<Workspace>();
+  Workspace& ws = *ws_holder;
+  census_9x7(left_grey, ws.padded, ws.census_l);
+  census_9x7(right_grey, ws.padded, ws.census_r);
+  const cv::Mat &cl = ws.census_l, &cr = ws.census_r;
   Ctx c;
   c.W = left_grey.cols;
   c.H = left_grey.rows;
@@ -407,7 +521,9 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   c.P1 = o.p1;
   c.P2 = o.p2;
   c.p2_gradient = o.p2_gradient;
+  for (int i = 0; i < 256; ++i) c.p2_lut[size_t(i)] = adaptive_p2(c.P1, c.P2, c.p2_gradient, i, 0);
   c.diagonals = o.paths == 8;
+  c.cost_window = o.cost_window;
   c.census_l = reinterpret_cast<const uint64_t*>(cl.data);
   c.census_r = reinterpret_cast<const uint64_t*>(cr.data);
   c.grey = &left_grey;
@@ -415,9 +531,6 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   confidence.create(left_grey.size(), CV_32F);
   Finalizer f{&c, &o, &disparity, &confidence};
 
-  thread_local std::unique_ptr<Workspace> ws_holder;
-  if (!ws_holder) ws_holder = std::make_unique<Workspace>();
-  Workspace& ws = *ws_holder;
   const size_t row = size_t(c.W) * c.D;
   ws.volume.reserve(row * c.H * sizeof(uint16_t));
   ws.fwd.init(c);
@@ -426,12 +539,25 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   std::vector<std::atomic<int>> claims(c.H), ready(c.H);
   for (int y = 0; y < c.H; ++y) claims[y].store(0), ready[y].store(0);
 
+  ws.costs.reserve(row * c.H + 64);
+  uint8_t* costs = ws.costs.as<uint8_t>();
+  c.costs = costs;
+  auto cost_rows = [&](PassState& st, int y0, int y1) {
+    for (int y = y0; y < y1; ++y) row_costs(c, st, y, costs + row * y);
+  };
+
   const int threads = o.threads > 0 ? o.threads : cv::getNumberOfCPUs();
   if (threads >= 2 && c.H >= 2) {
+    {
+      std::thread half([&] { cost_rows(ws.bwd, c.H / 2, c.H); });
+      cost_rows(ws.fwd, 0, c.H / 2);
+      half.join();
+    }
     std::thread back([&] { run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready); });
     run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
     back.join();
   } else {
+    cost_rows(ws.fwd, 0, c.H);
     run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
     run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready);
   }
