@@ -160,12 +160,14 @@ static void boxes(bool check_width) {
 
 TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes(false); }
 
-// DISABLED: widths out of reach so far. Measured (seed 7, census-SGM max_disp 256, default options):
-// near_box -9.0 % (114.6 vs 125.9 mm: the left end of its top face, seen just inside the stereo
-// overlap, is missing from the cluster), pair_left +4.7 % (stray matches in the columns next to the
-// left image margin, where the right match falls within a census window of the right border),
-// pair_right +1.1 %, far_box -11.7 % (456 vs 517 mm: its receding side face at 2.6-3 m, 19 px wide
-// at a grazing angle, gets fronto-parallel disparities from the aggregation), low_box -0.2 %.
+// DISABLED: widths out of reach so far. Measured (seed 7, census-SGM defaults, max_disp 256):
+// near_box -8.9 % (114.7 vs 125.9 mm: the left end of its top face, just inside the stereo overlap,
+// is missing from the cluster), pair_left +4.5 % (stray matches in the columns next to the left
+// image margin, where the right match falls within a census window of the right border),
+// pair_right +1.9 %, far_box -15.2 % (438 vs 517 mm: its receding side face at 2.6-3 m, 19 px wide
+// at a grazing angle, gets fronto-parallel disparities from the aggregation), low_box -17.6 %
+// (150 vs 182 mm: the lower part of a 100 mm box falls in the floor band). Distances: +0.70,
+// +0.17, +0.10, +0.55, +0.23 %.
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) { boxes(true); }
 
 // Issue #6: the hole is a negative obstacle with its near edge within 5 cm.

@@ -28,4 +28,4 @@ objects:
   - { kind: box, name: pair_left, material: box_b, center_mm: [ -350.0, 150.0, 1500.0 ], size_mm: [ 250.0, 300.0, 250.0 ] }
   - { kind: box, name: pair_right, material: box_c, center_mm: [ 350.0, 150.0, 1500.0 ], size_mm: [ 250.0, 300.0, 250.0 ] }
   - { kind: box, name: far_box, material: box_a, center_mm: [ -700.0, 250.0, 2900.0 ], size_mm: [ 400.0, 500.0, 400.0 ], yaw_deg: -20.0 }
-  - { kind: box, name: low_box, material: box_b, center_mm: [ 280.0, 50.0, 800.0 ], size_mm: [ 150.0, 100.0, 200.0 ], yaw_deg: 30.0 }
+  - { kind: box, name: low_box, material: box_b, center_mm: [ 250.0, 50.0, 800.0 ], size_mm: [ 150.0, 100.0, 200.0 ], yaw_deg: 10.0 }
