@@ -446,6 +446,11 @@ std::string to_string(Pattern p) {
   return "chessboard";
 }
 
+int aruco_dictionary_id(const std::string& name) {
+  const auto it = dictionaries().find(name);
+  return it == dictionaries().end() ? -1 : it->second;
+}
+
 Pattern pattern_from_string(const std::string& s) {
   if (s == "chessboard") return Pattern::chessboard;
   if (s == "charuco") return Pattern::charuco;

@@ -24,6 +24,8 @@ namespace binocle::calib {
 enum class Pattern { chessboard, charuco, circles };
 std::string to_string(Pattern p);
 Pattern pattern_from_string(const std::string& s);  // throws bad_input
+// cv::aruco::PREDEFINED_DICTIONARY_NAME of a name such as DICT_4X4_50; -1 when unknown.
+int aruco_dictionary_id(const std::string& name);
 
 // The calibration target.
 struct Board {

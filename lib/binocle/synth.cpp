@@ -143,8 +143,74 @@ double albedo_at(const Material& m, double s0, double s1) {
       const int i = int(std::floor(bx / m.square_mm)), j = int(std::floor(by / m.square_mm));
       return ((i + j) % 2 == 0) ? m.black : m.white;
     }
+    case MaterialType::charuco: {
+      const double x = s0 + m.origin[0], y = s1 + m.origin[1];
+      if (x < 0 || y < 0 || x >= m.cols * m.square_mm || y >= m.rows * m.square_mm) return m.white;
+      const int i = int(x / m.square_mm), j = int(y / m.square_mm);
+      const int k = m.square_marker[size_t(j * m.cols + i)];
+      if (k < 0) return m.black;
+      // inside a white square: the marker's cells, read along the marker's own axes
+      const cv::Vec2d q = cv::Vec2d(x, y) - m.marker_origin[size_t(k)];
+      const double a = q.dot(m.marker_u[size_t(k)]), b = q.dot(m.marker_v[size_t(k)]);
+      if (a < 0 || b < 0 || a >= m.marker_mm || b >= m.marker_mm) return m.white;
+      const double cell = m.marker_mm / m.cells;
+      const int c = std::min(m.cells - 1, int(a / cell)), r = std::min(m.cells - 1, int(b / cell));
+      return m.marker_cells[size_t(k) * size_t(m.cells * m.cells) + size_t(r * m.cells + c)] ? m.white : m.black;
+    }
+    case MaterialType::circles: {
+      const double x = s0 + m.origin[0], y = s1 + m.origin[1];
+      const double r2 = m.radius_mm * m.radius_mm;
+      const int i0 = int(std::floor(y / m.square_mm));
+      for (int i = std::max(0, i0); i <= std::min(m.rows - 1, i0 + 1); ++i) {
+        const double cy = i * m.square_mm;
+        const int j0 = int(std::floor((x / m.square_mm - i % 2) / 2));
+        for (int j = std::max(0, j0); j <= std::min(m.cols - 1, j0 + 1); ++j) {
+          const double cx = (2 * j + i % 2) * m.square_mm;
+          if ((x - cx) * (x - cx) + (y - cy) * (y - cy) < r2) return m.black;
+        }
+      }
+      return m.white;
+    }
   }
   return m.albedo;
+}
+
+// Board-frame geometry of a calibration target (z = 0): its features in truth order (chessboard
+// and charuco inner corners, charuco id = index; circle centres) and its outer rectangle.
+struct BoardLayout {
+  std::vector<cv::Vec3d> features;
+  double x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  cv::Vec3d center() const { return {(x0 + x1) / 2, (y0 + y1) / 2, 0}; }
+};
+
+BoardLayout board_layout(const Object& o) {
+  BoardLayout b;
+  const double sq = o.square_mm, e = o.border_mm;
+  switch (o.kind) {
+    case ObjectKind::charuco:  // OpenCV's frame: origin at a board corner, corner k at ((k % (X-1)) + 1, (k / (X-1)) + 1)
+      for (int r = 0; r + 1 < o.rows; ++r)
+        for (int c = 0; c + 1 < o.cols; ++c) b.features.emplace_back((c + 1) * sq, (r + 1) * sq, 0);
+      b.x0 = b.y0 = -e;
+      b.x1 = o.cols * sq + e;
+      b.y1 = o.rows * sq + e;
+      break;
+    case ObjectKind::circles: {  // OpenCV's asymmetric grid: (row i, col j) at ((2j + i % 2) sq, i sq)
+      for (int i = 0; i < o.rows; ++i)
+        for (int j = 0; j < o.cols; ++j) b.features.emplace_back((2 * j + i % 2) * sq, i * sq, 0);
+      const double m = o.diameter_mm / 2 + e;
+      b.x0 = b.y0 = -m;
+      b.x1 = (2 * (o.cols - 1) + 1) * sq + m;
+      b.y1 = (o.rows - 1) * sq + m;
+      break;
+    }
+    default:  // chessboard: origin at the first inner corner
+      for (int r = 0; r < o.rows; ++r)
+        for (int c = 0; c < o.cols; ++c) b.features.emplace_back(c * sq, r * sq, 0);
+      b.x0 = b.y0 = -sq - e;
+      b.x1 = o.cols * sq + e;
+      b.y1 = o.rows * sq + e;
+  }
+  return b;
 }
 
 // ---------------------------------------------------------------- primitives
@@ -646,21 +712,22 @@ Geometry Simulator::Impl::build(const FrameState& st) const {
         add_quad(oi, o.material, {h.x + h.width / 2, y / 2, h.z}, {0, 0, 1}, {0, 1, 0}, h.length / 2, h.depth / 2, false);
         break;
       }
-      case ObjectKind::chessboard: {
+      case ObjectKind::chessboard:
+      case ObjectKind::charuco:
+      case ObjectKind::circles: {
         cv::Vec3d rvec = o.board.rvec, tvec = o.board.tvec;
-        const double sq = o.square_mm;
-        std::vector<cv::Vec3d> corners_b;
-        for (int r = 0; r < o.rows; ++r)
-          for (int c = 0; c < o.cols; ++c) corners_b.emplace_back(c * sq, r * sq, 0);
-        // the outer rectangle of the board (squares + border) in the board frame
-        const double bx0 = -sq - o.border_mm, by0 = -sq - o.border_mm;
-        const double bx1 = o.cols * sq + o.border_mm, by1 = o.rows * sq + o.border_mm;
+        const BoardLayout lay = board_layout(o);
+        const cv::Vec3d cb = lay.center();
         if (o.board.random) {
           std::mt19937_64 rng(mix_seed(s.scene_seed, o.seed, uint64_t(st.index), 17, 0));
           auto uni = [&](double a, double b) { return a + (b - a) * (double(rng() >> 11) * (1.0 / 9007199254740992.0)); };
           const cv::Size sz = s.rig.image_size;
+          const int pe = o.board.partial_every;
+          const bool partial = pe > 0 && st.index % pe == pe - 1;
+          // a partial view puts the board's centre anywhere near the image, a whole one near the middle
+          const double lo = partial ? -0.1 : 0.3, hi = partial ? 1.1 : 0.7;
           bool ok = false;
-          for (int attempt = 0; attempt < 500 && !ok; ++attempt) {
+          for (int attempt = 0; attempt < (partial ? 5000 : 500) && !ok; ++attempt) {
             const double z = uni(o.board.dist_min, o.board.dist_max);
             const double tilt = o.board.tilt_max_deg * kDeg * std::sqrt(uni(0, 1));
             const double az = uni(0, 2 * CV_PI);
@@ -670,39 +737,50 @@ Geometry Simulator::Impl::build(const FrameState& st) const {
             const cv::Matx33d R = Rt * Rr;
             // centre of the board at a random pixel of the left image
             double x, y;
-            if (!cams[0].undistort(uni(0.3, 0.7) * sz.width, uni(0.3, 0.7) * sz.height, x, y)) continue;
-            const cv::Vec3d cb((o.cols - 1) * sq / 2, (o.rows - 1) * sq / 2, 0);
+            if (!cams[0].undistort(uni(lo, hi) * sz.width, uni(lo, hi) * sz.height, x, y)) continue;
             const cv::Vec3d tv = cv::Vec3d(x * z, y * z, z) - R * cb;
             ok = true;
             const cv::Vec3d n = R * cv::Vec3d(0, 0, 1);
+            auto inside = [&](int cam, const cv::Vec3d& pb) {
+              double u, v;
+              return project(cam, R * pb + tv, u, v) && u >= o.board.margin_px && v >= o.board.margin_px &&
+                     u <= sz.width - 1 - o.board.margin_px && v <= sz.height - 1 - o.board.margin_px;
+            };
             for (int cam = 0; cam < int(cams.size()) && ok; ++cam) {
               const cv::Vec3d ctr = cam == 0 ? cv::Vec3d(0, 0, 0) : C_r;
               if (n.dot(R * cb + tv - ctr) <= 0) ok = false;  // must face the camera
-              std::vector<cv::Vec3d> test = corners_b;
-              for (double bx : {bx0, bx1})
-                for (double by : {by0, by1}) test.emplace_back(bx, by, 0);
-              for (const auto& pb : test) {
-                double u, v;
-                if (!project(cam, R * pb + tv, u, v) || u < o.board.margin_px || v < o.board.margin_px ||
-                    u > sz.width - 1 - o.board.margin_px || v > sz.height - 1 - o.board.margin_px) {
+              if (partial) {
+                size_t in = 0;
+                for (const auto& pb : lay.features) in += inside(cam, pb);
+                const double f = double(in) / double(lay.features.size());
+                if (f < o.board.partial_min || f > o.board.partial_max) ok = false;
+                continue;
+              }
+              std::vector<cv::Vec3d> test = lay.features;
+              for (double bx : {lay.x0, lay.x1})
+                for (double by : {lay.y0, lay.y1}) test.emplace_back(bx, by, 0);
+              for (const auto& pb : test)
+                if (!inside(cam, pb)) {
                   ok = false;
                   break;
                 }
-              }
             }
             if (ok) {
               cv::Rodrigues(R, rvec);
               tvec = tv;
             }
           }
-          if (!ok) throw_bad_input(s.file, "object '" + o.name + "': no random pose keeps the whole board in view");
+          if (!ok)
+            throw_bad_input(s.file, "object '" + o.name + "': no random pose keeps " +
+                                        (partial ? std::string("the requested part of") : std::string("the whole")) +
+                                        " board in view");
         }
         g.board_pose[i] = {rvec, tvec};
         const cv::Matx33d R = rodrigues(rvec);
-        const cv::Vec3d c = R * cv::Vec3d((o.cols - 1) * sq / 2, (o.rows - 1) * sq / 2, 0) + tvec;
+        const cv::Vec3d c = R * cb + tvec;
         g.object_center[i] = c;
-        add_quad(oi, o.material, c, R * cv::Vec3d(1, 0, 0), R * cv::Vec3d(0, 1, 0), (bx1 - bx0) / 2, (by1 - by0) / 2,
-                 true);
+        add_quad(oi, o.material, c, R * cv::Vec3d(1, 0, 0), R * cv::Vec3d(0, 1, 0), (lay.x1 - lay.x0) / 2,
+                 (lay.y1 - lay.y0) / 2, true);
         break;
       }
     }
@@ -1087,8 +1165,12 @@ json Simulator::Impl::objects(const Geometry& g, double t) const {
         break;
       }
       case ObjectKind::chessboard:
-        j["size_mm"] = {(o.cols + 1) * o.square_mm + 2 * o.border_mm, (o.rows + 1) * o.square_mm + 2 * o.border_mm, 0};
+      case ObjectKind::charuco:
+      case ObjectKind::circles: {
+        const BoardLayout lay = board_layout(o);
+        j["size_mm"] = {lay.x1 - lay.x0, lay.y1 - lay.y0, 0};
         break;
+      }
     }
     list.push_back(j);
   }
@@ -1121,33 +1203,53 @@ RenderedFrame Simulator::render(const FrameState& st) const {
   truth["moving"] = moving;
   for (size_t i = 0; i < s.objects.size(); ++i) {
     const Object& o = s.objects[i];
-    if (o.kind != ObjectKind::chessboard) continue;
+    if (!is_board(o.kind)) continue;
     const auto [rvec, tvec] = g.board_pose[i];
     const cv::Matx33d R = rodrigues(rvec);
+    const BoardLayout lay = board_layout(o);
+    const std::string key = to_string(o.kind);
     json cb;
     cb["name"] = o.name;
-    cb["cols"] = o.cols;
-    cb["rows"] = o.rows;
+    if (o.kind == ObjectKind::charuco) {
+      cb["squares_x"] = o.cols;
+      cb["squares_y"] = o.rows;
+      cb["marker_mm"] = o.marker_mm;
+      cb["dict"] = o.dict;
+      cb["order"] = "[id, u, v] of the inner corners inside the image; corner id at ((id % (squares_x-1)) + 1, "
+                    "(id / (squares_x-1)) + 1) * square_mm, as OpenCV's CharucoBoard";
+    } else {
+      cb["cols"] = o.cols;
+      cb["rows"] = o.rows;
+      if (o.kind == ObjectKind::circles) {
+        cb["diameter_mm"] = o.diameter_mm;
+        cb["order"] = "row-major, circle (row i, col j) centre at ((2j + i%2) * square_mm, i * square_mm, 0) "
+                      "(OpenCV's asymmetric grid); pixels are projections of the 3D centres";
+      } else {
+        cb["order"] = "row-major from the board's first inner corner: point (col*square_mm, row*square_mm, 0)";
+      }
+    }
     cb["square_mm"] = o.square_mm;
-    cb["order"] = "row-major from the board's first inner corner: point (col*square_mm, row*square_mm, 0)";
     bool visible = true;
     for (int cam = 0; cam < int(im.cams.size()); ++cam) {
       json pts = json::array();
-      for (int r = 0; r < o.rows; ++r)
-        for (int c = 0; c < o.cols; ++c) {
-          const cv::Vec3d X = R * cv::Vec3d(c * o.square_mm, r * o.square_mm, 0) + tvec;
-          double u = NAN, v = NAN;
-          if (!im.project(cam, X, u, v) || u < 0 || v < 0 || u > s.rig.image_size.width - 1 ||
-              v > s.rig.image_size.height - 1)
-            visible = false;
+      for (size_t k = 0; k < lay.features.size(); ++k) {
+        const cv::Vec3d X = R * lay.features[k] + tvec;
+        double u = NAN, v = NAN;
+        const bool in = im.project(cam, X, u, v) && u >= 0 && v >= 0 && u <= s.rig.image_size.width - 1 &&
+                        v <= s.rig.image_size.height - 1;
+        if (!in) visible = false;
+        if (o.kind == ObjectKind::charuco) {
+          if (in) pts.push_back({int(k), u, v});
+        } else {
           pts.push_back({u, v});
         }
+      }
       cb[cam == 0 ? "left" : "right"] = pts;
     }
     cb["rvec"] = vec_json(rvec);
     cb["tvec"] = vec_json(tvec);
     cb["visible"] = visible;
-    if (!truth.contains("chessboard")) truth["chessboard"] = cb;  // the first board
+    if (!truth.contains(key)) truth[key] = cb;  // the first board of each kind
   }
   out.truth = truth;
 

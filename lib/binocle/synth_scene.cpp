@@ -6,8 +6,10 @@
 #include <optional>
 #include <set>
 
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 
+#include "binocle/calibration.hpp"
 #include "binocle/error.hpp"
 #include "binocle/synth_scene.hpp"
 
@@ -23,6 +25,8 @@ std::string to_string(ObjectKind k) {
     case ObjectKind::step: return "step";
     case ObjectKind::hole: return "hole";
     case ObjectKind::chessboard: return "chessboard";
+    case ObjectKind::charuco: return "charuco";
+    case ObjectKind::circles: return "circles";
   }
   return "?";
 }
@@ -428,14 +432,69 @@ Scene parse_scene(const fs::path& path) {
       const cv::Vec2d sz = m.vec2("size_mm");
       if (!(sz[0] > 0 && sz[1] > 0)) m.fail_key("size_mm", "must be positive");
       o.hole = {c[0], c[1], sz[0], sz[1], m.positive("depth_mm", 200)};
-    } else if (kind == "chessboard") {
-      o.kind = ObjectKind::chessboard;
+    } else if (kind == "chessboard" || kind == "charuco" || kind == "circles") {
       o.camera_frame = true;
-      o.cols = m.integer("cols");
-      o.rows = m.integer("rows");
-      if (o.cols < 2 || o.rows < 2) m.fail_key("cols", "and rows (inner corners) must be >= 2");
-      o.square_mm = m.positive("square_mm");
-      o.border_mm = m.nonneg("border_mm", o.square_mm);
+      Material board;
+      board.name = kind + ":" + o.name;
+      if (kind == "chessboard") {
+        o.kind = ObjectKind::chessboard;
+        board.type = MaterialType::chessboard;
+        o.cols = m.integer("cols");
+        o.rows = m.integer("rows");
+        if (o.cols < 2 || o.rows < 2) m.fail_key("cols", "and rows (inner corners) must be >= 2");
+        o.square_mm = m.positive("square_mm");
+      } else if (kind == "charuco") {
+        o.kind = ObjectKind::charuco;
+        board.type = MaterialType::charuco;
+        o.cols = m.integer("squares_x");
+        o.rows = m.integer("squares_y");
+        if (o.cols < 3 || o.rows < 3) m.fail_key("squares_x", "and squares_y must be >= 3");
+        o.square_mm = m.positive("square_mm");
+        o.marker_mm = m.positive("marker_mm");
+        if (o.marker_mm >= o.square_mm) m.fail_key("marker_mm", "must be smaller than square_mm");
+        o.dict = m.str("dict", "DICT_4X4_50");
+        const int id = calib::aruco_dictionary_id(o.dict);
+        if (id < 0) m.fail_key("dict", "is '" + o.dict + "', not a known ArUco dictionary (e.g. DICT_4X4_50)");
+        const auto cb = cv::aruco::CharucoBoard::create(o.cols, o.rows, float(o.square_mm), float(o.marker_mm),
+                                                        cv::aruco::getPredefinedDictionary(id));
+        if (int(cb->ids.size()) > cb->dictionary->bytesList.rows)
+          m.fail_key("dict", "has " + std::to_string(cb->dictionary->bytesList.rows) + " markers, the board needs " +
+                                 std::to_string(cb->ids.size()));
+        // Marker geometry from OpenCV's own board, so ids and corners agree with its detector.
+        const int n = cb->dictionary->markerSize;
+        board.cells = n + 2;
+        board.marker_mm = o.marker_mm;
+        board.square_marker.assign(size_t(o.cols * o.rows), -1);
+        for (size_t k = 0; k < cb->ids.size(); ++k) {
+          const auto& c = cb->objPoints[k];
+          const cv::Vec2d c0(c[0].x, c[0].y), c1(c[1].x, c[1].y), c3(c[3].x, c[3].y);
+          board.marker_origin.push_back(c0);
+          board.marker_u.push_back((c1 - c0) / cv::norm(c1 - c0));
+          board.marker_v.push_back((c3 - c0) / cv::norm(c3 - c0));
+          const cv::Vec2d mid = 0.5 * (c0 + cv::Vec2d(c[2].x, c[2].y));
+          const int sx = int(std::floor(mid[0] / o.square_mm)), sy = int(std::floor(mid[1] / o.square_mm));
+          board.square_marker[size_t(sy * o.cols + sx)] = int(k);
+          cv::Mat bits = cv::aruco::Dictionary::getBitsFromByteList(
+              cb->dictionary->bytesList.rowRange(cb->ids[k], cb->ids[k] + 1), n);
+          for (int r = 0; r < board.cells; ++r)
+            for (int q = 0; q < board.cells; ++q) {
+              const bool inner = r > 0 && q > 0 && r <= n && q <= n;
+              board.marker_cells.push_back(inner && bits.at<uint8_t>(r - 1, q - 1) ? 1 : 0);
+            }
+        }
+      } else {
+        o.kind = ObjectKind::circles;
+        board.type = MaterialType::circles;
+        o.cols = m.integer("cols");
+        o.rows = m.integer("rows");
+        if (o.cols < 2 || o.rows < 3) m.fail_key("cols", "(circles per row) must be >= 2 and rows >= 3");
+        o.square_mm = m.positive("square_mm");
+        o.diameter_mm = m.positive("diameter_mm");
+        if (o.diameter_mm >= std::sqrt(2.0) * o.square_mm)
+          m.fail_key("diameter_mm", "must be smaller than the diagonal spacing sqrt(2) * square_mm");
+        board.radius_mm = o.diameter_mm / 2;
+      }
+      o.border_mm = m.nonneg("border_mm", kind == "charuco" ? 0.5 * o.square_mm : o.square_mm);
       if (m.has("random")) {
         Map rnd = m.child("random");
         o.board.random = true;
@@ -446,6 +505,14 @@ Scene parse_scene(const fs::path& path) {
         o.board.tilt_max_deg = rnd.nonneg("tilt_max_deg", 40);
         o.board.roll_max_deg = rnd.nonneg("roll_max_deg", 20);
         o.board.margin_px = rnd.nonneg("margin_px", 20);
+        if (o.kind == ObjectKind::charuco) {
+          o.board.partial_every = rnd.integer("partial_every", 0);
+          if (o.board.partial_every < 0) rnd.fail_key("partial_every", "must be >= 0");
+          const cv::Vec2d pf = rnd.vec2("partial_fraction", cv::Vec2d(0.3, 0.85));
+          if (!(pf[0] > 0 && pf[1] >= pf[0] && pf[1] < 1)) rnd.fail_key("partial_fraction", "must be 0 < min <= max < 1");
+          o.board.partial_min = pf[0];
+          o.board.partial_max = pf[1];
+        }
         rnd.finish();
         m.get("rotation_deg", false);
         m.get("tvec_mm", false);
@@ -453,19 +520,19 @@ Scene parse_scene(const fs::path& path) {
         o.board.rvec = m.vec3("rotation_deg", cv::Vec3d(0, 0, 0)) * kDeg;
         o.board.tvec = m.vec3("tvec_mm");
       }
-      Material board;
-      board.name = "chessboard:" + o.name;
-      board.type = MaterialType::chessboard;
       board.cols = o.cols;
       board.rows = o.rows;
       board.square_mm = o.square_mm;
       board.border_mm = o.border_mm;
+      // board-frame centre of the quad (see BoardLayout in synth.cpp)
+      if (o.kind == ObjectKind::charuco) board.origin = {o.cols * o.square_mm / 2, o.rows * o.square_mm / 2};
+      if (o.kind == ObjectKind::circles) board.origin = {(2 * o.cols - 1) * o.square_mm / 2, (o.rows - 1) * o.square_mm / 2};
       board.black = m.num("black", 0.08);
       board.white = m.num("white", 0.9);
       o.material = int(s.materials.size());
       s.materials.push_back(board);
     } else {
-      m.fail_key("kind", "is '" + kind + "', expected floor|wall|quad|box|door|step|hole|chessboard");
+      m.fail_key("kind", "is '" + kind + "', expected floor|wall|quad|box|door|step|hole|chessboard|charuco|circles");
     }
     m.finish();
     s.objects.push_back(o);

@@ -12,7 +12,7 @@
 
 namespace binocle::synth {
 
-enum class MaterialType { texture, plain, stripes, dot, chessboard };
+enum class MaterialType { texture, plain, stripes, dot, chessboard, charuco, circles };
 
 struct Material {
   std::string name;
@@ -30,6 +30,20 @@ struct Material {
   // chessboard (set by the chessboard object)
   int cols = 0, rows = 0;     // inner corners
   double square_mm = 0, border_mm = 0, black = 0.08, white = 0.9;
+  // charuco and circles: board-frame coordinates (mm) of the quad's centre, so that a hit at
+  // surface coordinates (s0, s1) is board point (s0, s1) + origin.
+  cv::Vec2d origin{0, 0};
+  // charuco (cols x rows squares): per square (row-major) the marker index or -1 (black square);
+  // per marker its first corner and unit axes in the board frame and its cells (marker bits with
+  // the one-cell black border, cells x cells, 1 = white).
+  std::vector<int> square_marker;
+  std::vector<cv::Vec2d> marker_origin, marker_u, marker_v;
+  std::vector<uint8_t> marker_cells;
+  int cells = 0;
+  double marker_mm = 0;
+  // circles: asymmetric grid of cols x rows dark discs, centre (row i, col j) at
+  // ((2 j + i % 2) square_mm, i square_mm); disc radius.
+  double radius_mm = 0;
 };
 
 // Material class written into truth/<frame>_material.png.
@@ -37,6 +51,8 @@ inline int material_class(MaterialType t) {
   switch (t) {
     case MaterialType::texture: return 1;
     case MaterialType::chessboard: return 1;
+    case MaterialType::charuco: return 1;
+    case MaterialType::circles: return 1;
     case MaterialType::plain: return 2;
     case MaterialType::dot: return 2;
     case MaterialType::stripes: return 3;
@@ -44,7 +60,11 @@ inline int material_class(MaterialType t) {
   return 0;
 }
 
-enum class ObjectKind { floor, wall, quad, box, door, step, hole, chessboard };
+enum class ObjectKind { floor, wall, quad, box, door, step, hole, chessboard, charuco, circles };
+// Calibration targets: posed in the left camera frame, truth features per camera.
+inline bool is_board(ObjectKind k) {
+  return k == ObjectKind::chessboard || k == ObjectKind::charuco || k == ObjectKind::circles;
+}
 std::string to_string(ObjectKind k);
 
 struct HoleSpec {
@@ -58,6 +78,10 @@ struct BoardPose {
   cv::Vec3d rvec{0, 0, 0};     // board -> left camera (radians)
   cv::Vec3d tvec{0, 0, 500};   // mm
   double dist_min = 400, dist_max = 1200, tilt_max_deg = 40, margin_px = 20, roll_max_deg = 20;
+  // charuco: every partial_every-th frame (index % partial_every == partial_every - 1) the board
+  // is only partly in view: between partial_min and partial_max of its corners in both images.
+  int partial_every = 0;
+  double partial_min = 0.3, partial_max = 0.85;
 };
 
 struct Object {
@@ -86,9 +110,12 @@ struct Object {
   bool open = true;
   // hole
   HoleSpec hole;
-  // chessboard
+  // chessboard (cols x rows inner corners), charuco (cols x rows squares), circles (cols per row,
+  // rows rows, asymmetric)
   int cols = 9, rows = 6;
   double square_mm = 25, border_mm = 25;
+  double marker_mm = 0, diameter_mm = 0;  // charuco marker side; circle diameter
+  std::string dict;                       // charuco ArUco dictionary name
   BoardPose board;
   uint64_t seed = 1;
   bool moving() const { return has_path || cv::norm(velocity) > 0; }

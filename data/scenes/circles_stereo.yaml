@@ -1,0 +1,32 @@
+%YAML:1.0
+---
+# Stereo calibration set with an asymmetric circle grid (OpenCV's 4 x 11 layout: 4 circles per
+# row, 11 rows, 20 mm row pitch, 12 mm discs) at 20 random poses (0.35-0.9 m, tilts up to 35 deg,
+# whole grid in both views). Same rig as chessboard_stereo.
+name: circles_stereo
+frames: 20
+fps: 1
+seed: 13
+render: { supersample: 4 }
+rig:
+  image_width: 640
+  image_height: 480
+  distortion_model: plumb_bob
+  left: { fx: 700.0, fy: 702.0, cx: 322.0, cy: 241.0, dist: [ -0.2, 0.05, 0.001, -0.0005, 0.0 ] }
+  right: { fx: 705.0, fy: 706.0, cx: 317.0, cy: 236.5, dist: [ -0.19, 0.045, -0.0008, 0.0006, 0.0 ] }
+  baseline_mm: 120.0
+  right_rotation_deg: [ 0.5, -1.0, 0.3 ]
+  sensor: { noise_sigma: 1.0, shot_gain: 0.02, ambient: 0.6, headlight: 0.3 }
+rig_pose: { position_mm: [ 0.0, 1000.0, 0.0 ] }
+materials:
+  - { name: backdrop, type: texture, albedo: 0.45, contrast: 0.3, scale_mm: 200.0, octaves: 3 }
+objects:
+  - { kind: wall, name: backdrop, material: backdrop, from_mm: [ -4000.0, 3000.0 ], to_mm: [ 4000.0, 3000.0 ], bottom_mm: -2000.0, height_mm: 5000.0 }
+  - kind: circles
+    name: board
+    cols: 4
+    rows: 11
+    square_mm: 20.0
+    diameter_mm: 12.0
+    border_mm: 15.0
+    random: { distance_mm: [ 350.0, 900.0 ], tilt_max_deg: 35.0, roll_max_deg: 20.0, margin_px: 15.0 }
