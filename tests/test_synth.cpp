@@ -5,12 +5,15 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <sstream>
 
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "binocle/calibration.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
@@ -332,6 +335,98 @@ TEST(Synth, ChessboardCornersMatchTruth) {
     worst_rms = std::max(worst_rms, e);
   }
   std::cout << "[ measured ] corner RMS vs truth: worst of 6 frames " << worst_rms << " px\n";
+}
+
+namespace {
+
+// ChArUco corners {id: pixel} in one image: OpenCV's own detector alone (detectMarkers +
+// interpolateCornersCharuco, default parameters) or binocle's (the same, then re-refined).
+std::map<int, cv::Point2f> charuco_corners(const cv::Mat& bgr, const calib::Board& b, bool opencv_only) {
+  std::map<int, cv::Point2f> out;
+  if (!opencv_only) {
+    const calib::Detection d = calib::detect_board(bgr, b, {});
+    for (size_t k = 0; k < d.ids.size(); ++k) out[d.ids[k]] = d.points[k];
+    return out;
+  }
+  const auto board = cv::aruco::CharucoBoard::create(b.cols, b.rows, float(b.square), float(b.marker),
+                                                     cv::aruco::getPredefinedDictionary(calib::aruco_dictionary_id(b.dict)));
+  cv::Mat gray;
+  cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
+  std::vector<std::vector<cv::Point2f>> mc;
+  std::vector<int> mid;
+  cv::aruco::detectMarkers(gray, board->dictionary, mc, mid);
+  if (mid.empty()) return out;
+  std::vector<cv::Point2f> cc;
+  std::vector<int> cid;
+  cv::aruco::interpolateCornersCharuco(mc, mid, gray, board, cc, cid);
+  for (size_t k = 0; k < cid.size(); ++k) out[cid[k]] = cc[k];
+  return out;
+}
+
+struct CornerErrors {
+  int found = 0, truth = 0, without_truth = 0;
+  double rms = 0, worst = 0;
+  cv::Point2d mean;
+};
+
+CornerErrors compare_charuco(const std::map<int, cv::Point2f>& found, const json& truth) {
+  CornerErrors c;
+  double s = 0;
+  for (const auto& p : truth) {
+    ++c.truth;
+    const auto it = found.find(p[0].get<int>());
+    if (it == found.end()) continue;
+    const cv::Point2d e = cv::Point2d(it->second) - cv::Point2d(p[1].get<double>(), p[2].get<double>());
+    s += e.dot(e);
+    c.mean += e;
+    c.worst = std::max(c.worst, cv::norm(e));
+    ++c.found;
+  }
+  c.without_truth = int(found.size()) - c.found;
+  if (c.found) {
+    c.rms = std::sqrt(s / c.found);
+    c.mean *= 1.0 / c.found;
+  }
+  return c;
+}
+
+}  // namespace
+
+// ChArUco corners found by OpenCV's ArUco detector on rendered views of charuco_stereo (4 x 4
+// samples, sensor noise on; frame 3 is one of its partial views) match the truth by id to
+// < 0.1 px RMS. OpenCV 4.6's interpolateCornersCharuco alone is biased by about (+0.5, +0.5) px
+// (printed below); calib::detect_board re-refines its corners, and that is what is asserted.
+TEST(Synth, CharucoCornersMatchTruth) {
+  cv::setNumThreads(2);
+  const Simulator sim = Simulator::from_file(scene_path("charuco_stereo"), 3);
+  calib::Board b;
+  b.pattern = calib::Pattern::charuco;
+  b.cols = 8;
+  b.rows = 6;
+  b.square = 30;
+  b.marker = 18;
+  b.dict = "DICT_4X4_50";
+  double worst_rms = 0;
+  bool saw_partial = false;
+  for (int i : {0, 1, 3}) {
+    const synth::RenderedFrame f = sim.render(sim.default_state(i));
+    const json& t = f.truth["charuco"];
+    saw_partial = saw_partial || !t["visible"].get<bool>();
+    for (const char* cam : {"left", "right"}) {
+      const cv::Mat& img = std::string(cam) == "left" ? f.left : f.right;
+      const CornerErrors raw = compare_charuco(charuco_corners(img, b, true), t[cam]);
+      const CornerErrors c = compare_charuco(charuco_corners(img, b, false), t[cam]);
+      EXPECT_EQ(c.without_truth, 0) << "frame " << i << " " << cam << ": a corner outside the image";
+      ASSERT_GE(c.found, c.truth / 2) << "frame " << i << " " << cam << ": too few corners found";
+      EXPECT_LT(c.rms, 0.1) << "frame " << i << " " << cam << " (worst corner " << c.worst << " px)";
+      worst_rms = std::max(worst_rms, c.rms);
+      std::cout << "[ measured ] frame " << i << " " << cam << ": " << c.found << " of " << c.truth
+                << " corners, RMS " << c.rms << " px (worst " << c.worst << "); OpenCV alone RMS " << raw.rms
+                << " px, mean offset " << raw.mean << "\n";
+    }
+  }
+  EXPECT_TRUE(saw_partial) << "frame 3 of charuco_stereo should be a partial view";
+  std::cout << "[ measured ] ChArUco corner RMS vs truth: worst " << worst_rms << " px\n";
 }
 
 // cv::stereoCalibrate on the whole rendered chessboard_stereo set (20 poses; 3 x 3 samples to keep

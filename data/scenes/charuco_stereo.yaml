@@ -1,7 +1,7 @@
 %YAML:1.0
 ---
-# Stereo calibration set with a ChArUco target: 8 x 6 squares (30 mm, 4x4 markers of 22.5 mm,
-# DICT_4X4_50) at 20 random poses (0.4-1.0 m, tilts up to 40 deg). Every 4th frame (3, 7, ...)
+# Stereo calibration set with a ChArUco target: 8 x 6 squares (30 mm, 4x4 markers of 18 mm,
+# DICT_4X4_50) at 20 random poses (0.4-0.9 m, tilts up to 40 deg). Every 4th frame (3, 7, ...)
 # shows only part of the board (30-85 % of its 35 inner corners in each view), which is what
 # ChArUco is for. Same rig as chessboard_stereo.
 name: charuco_stereo
@@ -28,7 +28,7 @@ objects:
     squares_x: 8
     squares_y: 6
     square_mm: 30.0
-    marker_mm: 22.5
+    marker_mm: 18.0
     dict: DICT_4X4_50
     border_mm: 15.0
-    random: { distance_mm: [ 400.0, 1000.0 ], tilt_max_deg: 40.0, roll_max_deg: 20.0, margin_px: 15.0, partial_every: 4, partial_fraction: [ 0.3, 0.85 ] }
+    random: { distance_mm: [ 400.0, 900.0 ], tilt_max_deg: 40.0, roll_max_deg: 20.0, margin_px: 15.0, partial_every: 4, partial_fraction: [ 0.3, 0.85 ] }

@@ -464,8 +464,10 @@ std::vector<cv::Point3f> Board::object_points() const {
   const int r = pattern == Pattern::charuco ? rows - 1 : rows;
   // ChArUco corner k sits at ((k % (cols-1)) + 1, (k / (cols-1)) + 1) squares, as in OpenCV.
   const double off = pattern == Pattern::charuco ? square : 0.0;
+  const bool acircles = pattern == Pattern::circles && asymmetric;
   for (int y = 0; y < r; ++y)
-    for (int x = 0; x < c; ++x) p.emplace_back(float(off + x * square), float(off + y * square), 0.f);
+    for (int x = 0; x < c; ++x)
+      p.emplace_back(float(off + (acircles ? 2 * x + y % 2 : x) * square), float(off + y * square), 0.f);
   return p;
 }
 
@@ -492,12 +494,17 @@ json Board::to_json() const {
     j["marker"] = marker > 0 ? marker : 0.7 * square;
     j["dict"] = dict;
   }
+  if (pattern == Pattern::circles) j["asymmetric"] = asymmetric;
   return j;
 }
 
 bool DetectOptions::validate(std::string* why) const {
   if (!(subpix_window_fraction > 0 && subpix_window_fraction <= 1)) {
     if (why) *why = "subpix_window_fraction must be in (0, 1]";
+    return false;
+  }
+  if (!(charuco_window_fraction > 0 && charuco_window_fraction <= 2)) {
+    if (why) *why = "charuco_window_fraction must be in (0, 2]";
     return false;
   }
   if (threads < 0) {
@@ -508,7 +515,10 @@ bool DetectOptions::validate(std::string* why) const {
 }
 
 json DetectOptions::to_json() const {
-  return {{"sector_based", sector_based}, {"subpix_window_fraction", subpix_window_fraction}, {"threads", threads}};
+  return {{"sector_based", sector_based},
+          {"subpix_window_fraction", subpix_window_fraction},
+          {"charuco_window_fraction", charuco_window_fraction},
+          {"threads", threads}};
 }
 
 bool CalibrateOptions::validate(std::string* why) const {
@@ -569,7 +579,8 @@ Detection detect_board(const cv::Mat& image, const Board& board, const DetectOpt
     }
   } else if (board.pattern == Pattern::circles) {
     std::vector<cv::Point2f> c;
-    if (cv::findCirclesGrid(gray, cv::Size(board.cols, board.rows), c, cv::CALIB_CB_SYMMETRIC_GRID) &&
+    const int flags = board.asymmetric ? cv::CALIB_CB_ASYMMETRIC_GRID : cv::CALIB_CB_SYMMETRIC_GRID;
+    if (cv::findCirclesGrid(gray, cv::Size(board.cols, board.rows), c, flags) &&
         int(c.size()) == board.cols * board.rows) {
       d.found = true;
       d.points = c;
@@ -585,6 +596,19 @@ Detection detect_board(const cv::Mat& image, const Board& board, const DetectOpt
       std::vector<cv::Point2f> cc;
       std::vector<int> cid;
       cv::aruco::interpolateCornersCharuco(mc, mid, gray, cb, cc, cid);
+      // OpenCV 4.6 returns these corners about +0.5 px off in x and y (measured against rendered
+      // truth, tests/test_synth.cpp): refine them again, with a window kept inside the white gap
+      // between the corner and the nearest marker so that marker edges do not pull on it.
+      if (!cc.empty()) {
+        double side = 1e9;
+        for (const auto& q : mc)
+          for (int k = 0; k < 4; ++k) side = std::min(side, double(cv::norm(q[size_t(k)] - q[size_t((k + 1) % 4)])));
+        const double marker = board.marker > 0 ? board.marker : 0.7 * board.square;
+        const double gap_px = side * (board.square - marker) / (2 * marker);
+        const int w = std::clamp(int(gap_px * o.charuco_window_fraction), 2, 11);
+        cv::cornerSubPix(gray, cc, cv::Size(w, w), cv::Size(-1, -1),
+                         cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.001));
+      }
       if (cc.size() >= 6) {
         d.found = true;
         d.points = cc;
@@ -700,7 +724,7 @@ json StereoEvaluation::to_json() const {
 StereoEvaluation evaluate_stereo(const Rig& rig, const std::vector<View>& views, const Board& board) {
   if (!rig.is_stereo() || !rig.has_rectification()) throw_bad_input("", "evaluation needs a rectified stereo rig");
   StereoEvaluation ev;
-  double se = 0, sa = 0, st = 0, sp = 0, sp2 = 0, pl = 0;
+  double se = 0, sa = 0, st = 0, sp = 0, sr = 0, sp2 = 0, pl = 0;
   int nt = 0, ns = 0;
   const auto obj_all = board.object_points();
   const auto adj = adjacent_pairs(board);
@@ -747,9 +771,12 @@ StereoEvaluation evaluate_stereo(const Rig& rig, const std::vector<View>& views,
       const auto ia = by_obj.find({obj_all[size_t(a)].x, obj_all[size_t(a)].y});
       const auto ib = by_obj.find({obj_all[size_t(b)].x, obj_all[size_t(b)].y});
       if (ia == by_obj.end() || ib == by_obj.end()) continue;
+      // against the true distance of the pair (board.square except on asymmetric circle grids)
       const double d = cv::norm(ia->second - ib->second);
+      const double truth = cv::norm(obj_all[size_t(a)] - obj_all[size_t(b)]);
       sp += d;
-      sp2 += std::pow(d / board.square - 1.0, 2);
+      sr += d / truth;
+      sp2 += std::pow(d / truth - 1.0, 2);
       ns++;
     }
     ev.views++;
@@ -761,7 +788,7 @@ StereoEvaluation evaluate_stereo(const Rig& rig, const std::vector<View>& views,
   if (nt) ev.transfer_rms_px = std::sqrt(st / nt);
   if (ns) {
     ev.spacing_mean = sp / ns;
-    ev.spacing_error_pct = (ev.spacing_mean / board.square - 1.0) * 100.0;
+    ev.spacing_error_pct = (sr / ns - 1.0) * 100.0;
     ev.spacing_rms_pct = std::sqrt(sp2 / ns) * 100.0;
   }
   if (ev.views) ev.planarity_rms = std::sqrt(pl / ev.views);

@@ -32,9 +32,12 @@ struct Board {
   Pattern pattern = Pattern::chessboard;
   int cols = 9;   // chessboard: inner corners per row; circles: circles per row; charuco: squares per row
   int rows = 6;   // same, per column
-  double square = 1.0;  // square side (chessboard, charuco) or circle spacing, in the rig's length unit (mm)
+  double square = 1.0;  // square side (chessboard, charuco) or circle spacing (asymmetric: row pitch), rig's unit (mm)
   double marker = 0.0;  // charuco: marker side, same unit (0 = 0.7 * square)
   std::string dict = "DICT_4X4_50";  // charuco: ArUco dictionary name
+  // circles: asymmetric grid (OpenCV's acircles pattern; cols circles per row, circle (row i, col j)
+  // at ((2j + i % 2) square, i square)), else a symmetric grid at (j square, i square).
+  bool asymmetric = true;
 
   // Board-frame points (z = 0) of every detectable feature, indexed by feature id.
   std::vector<cv::Point3f> object_points() const;
@@ -48,6 +51,9 @@ struct DetectOptions {
   // distance in the image (px), clamped to [3, 11]. Keeps the window inside one square, where the
   // two edges through the corner are straight even under lens distortion and blur.
   double subpix_window_fraction = 0.35;
+  // charuco: sub-pixel window half-size = this fraction of the white gap between a corner and the
+  // nearest marker (px, from the smallest marker side in the image), clamped to [2, 11].
+  double charuco_window_fraction = 1.0;
   int threads = 0;  // detection threads; 0 = hardware concurrency
   bool validate(std::string* why) const;
   json to_json() const;
@@ -124,7 +130,7 @@ struct StereoEvaluation {
   double epipolar_rms_px = 0, epipolar_mean_px = 0, epipolar_max_px = 0;  // |dy| after rectification
   double transfer_rms_px = 0;  // left-image board pose -> R,T -> right image, vs detected right points
   double spacing_mean = 0;     // mean triangulated adjacent-corner distance (length unit)
-  double spacing_error_pct = 0;  // (spacing_mean / square - 1) * 100
+  double spacing_error_pct = 0;  // mean of (distance / true distance - 1) * 100 over adjacent pairs
   double spacing_rms_pct = 0;    // RMS of the per-edge relative errors, %
   double planarity_rms = 0;      // RMS distance of triangulated corners to their best plane (length unit)
   json to_json() const;

@@ -17,14 +17,19 @@ struct Args {
   std::string left, right, images, output, report = "-", coverage, export_ros;
   std::string pattern = "chessboard", model = "plumb_bob", hold_out;
   bool dump_config = false;
+  bool symmetric = false;
 };
 
 void add_board_flags(CLI::App* sub, Args& a, calib::CalibrateOptions& o) {
-  sub->add_option("--pattern", a.pattern, "Board: chessboard, charuco or circles (symmetric grid)")
+  sub->add_option("--pattern", a.pattern, "Board: chessboard, charuco or circles (asymmetric grid unless --symmetric)")
       ->check(CLI::IsMember({"chessboard", "charuco", "circles"}));
-  sub->add_option("--cols", o.board.cols, "Inner corners per row (charuco: squares per row)")->required();
+  sub->add_option("--cols", o.board.cols, "Inner corners per row (charuco: squares per row; circles: per row)")->required();
   sub->add_option("--rows", o.board.rows, "Inner corners per column (charuco: squares per column)")->required();
-  sub->add_option("--square", o.board.square, "Square side (or circle spacing), mm; 1 = square units")->required();
+  sub->add_option("--square", o.board.square,
+                  "Square side (circles: row pitch, half the spacing within a row of an asymmetric grid), mm; "
+                  "1 = square units")
+      ->required();
+  sub->add_flag("--symmetric", a.symmetric, "Circles: a symmetric grid (default asymmetric)");
   sub->add_option("--marker", o.board.marker, "ChArUco marker side, mm (default 0.7 * square)");
   sub->add_option("--dict", o.board.dict, "ChArUco ArUco dictionary, e.g. DICT_4X4_50");
   sub->add_option("--model", a.model, "Distortion model: plumb_bob (5 coefficients), rational, fisheye")
@@ -149,6 +154,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     o.board.pattern = calib::pattern_from_string(a.pattern);
+    o.board.asymmetric = !a.symmetric;
     o.model = distortion_model_from_string(a.model);
     o.hold_out = split(a.hold_out);
     std::string why;
