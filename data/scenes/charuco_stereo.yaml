@@ -31,4 +31,4 @@ objects:
     marker_mm: 18.0
     dict: DICT_4X4_50
     border_mm: 15.0
-    random: { distance_mm: [ 400.0, 900.0 ], tilt_max_deg: 40.0, roll_max_deg: 20.0, margin_px: 15.0, partial_every: 4, partial_fraction: [ 0.3, 0.85 ] }
+    random: { distance_mm: [ 400.0, 900.0 ], tilt_max_deg: 40.0, roll_max_deg: 20.0, margin_px: 15.0, center_range: [ 0.1, 0.9 ], partial_every: 4, partial_fraction: [ 0.3, 0.85 ] }

@@ -29,4 +29,4 @@ objects:
     rows: 6
     square_mm: 25.0
     border_mm: 20.0
-    random: { distance_mm: [ 400.0, 1200.0 ], tilt_max_deg: 40.0, roll_max_deg: 20.0, margin_px: 15.0 }
+    random: { distance_mm: [ 400.0, 1200.0 ], tilt_max_deg: 40.0, roll_max_deg: 20.0, margin_px: 15.0, center_range: [ 0.1, 0.9 ] }

@@ -29,4 +29,4 @@ objects:
     square_mm: 20.0
     diameter_mm: 12.0
     border_mm: 15.0
-    random: { distance_mm: [ 350.0, 900.0 ], tilt_max_deg: 35.0, roll_max_deg: 20.0, margin_px: 15.0 }
+    random: { distance_mm: [ 350.0, 900.0 ], tilt_max_deg: 35.0, roll_max_deg: 20.0, margin_px: 15.0, center_range: [ 0.1, 0.9 ] }

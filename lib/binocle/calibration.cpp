@@ -1148,9 +1148,16 @@ LaserView laser_view(const cv::Mat& image, const Rig& rig, const LaserOptions& o
         best = b;
       }
     if (best < 0) continue;
+    // The whole lit run around the peak, not a fixed window: where the red channel clips (bright
+    // line on white squares) the redness R - max(G, B) dips at the line's core, and a window
+    // centred on one of the two flank peaks would pull the centre toward it.
+    const float thr = 0.5f * float(o.min_redness);
+    int lo = best, hi = best;
+    while (lo > 0 && best - lo < 20 && at(lo - 1) >= thr) --lo;
+    while (hi + 1 < len && hi - best < 20 && at(hi + 1) >= thr) ++hi;
     double sw = 0, sb = 0;
     bool inside = true;
-    for (int b = best - 3; b <= best + 3; ++b) {
+    for (int b = lo - 1; b <= hi + 1; ++b) {
       if (b < 0 || b >= len) continue;
       const uchar m = flat ? mask.at<uchar>(b, a) : mask.at<uchar>(a, b);
       if (!m) inside = false;

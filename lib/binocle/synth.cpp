@@ -725,7 +725,7 @@ Geometry Simulator::Impl::build(const FrameState& st) const {
           const int pe = o.board.partial_every;
           const bool partial = pe > 0 && st.index % pe == pe - 1;
           // a partial view puts the board's centre anywhere near the image, a whole one near the middle
-          const double lo = partial ? -0.1 : 0.3, hi = partial ? 1.1 : 0.7;
+          const double lo = partial ? -0.1 : o.board.center_range[0], hi = partial ? 1.1 : o.board.center_range[1];
           bool ok = false;
           for (int attempt = 0; attempt < (partial ? 5000 : 500) && !ok; ++attempt) {
             const double z = uni(o.board.dist_min, o.board.dist_max);

@@ -505,6 +505,10 @@ Scene parse_scene(const fs::path& path) {
         o.board.tilt_max_deg = rnd.nonneg("tilt_max_deg", 40);
         o.board.roll_max_deg = rnd.nonneg("roll_max_deg", 20);
         o.board.margin_px = rnd.nonneg("margin_px", 20);
+        o.board.center_range = rnd.vec2("center_range", cv::Vec2d(0.3, 0.7));
+        if (!(o.board.center_range[0] >= 0 && o.board.center_range[1] >= o.board.center_range[0] &&
+              o.board.center_range[1] <= 1))
+          rnd.fail_key("center_range", "must be 0 <= min <= max <= 1");
         if (o.kind == ObjectKind::charuco) {
           o.board.partial_every = rnd.integer("partial_every", 0);
           if (o.board.partial_every < 0) rnd.fail_key("partial_every", "must be >= 0");

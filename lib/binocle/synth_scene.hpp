@@ -78,6 +78,7 @@ struct BoardPose {
   cv::Vec3d rvec{0, 0, 0};     // board -> left camera (radians)
   cv::Vec3d tvec{0, 0, 500};   // mm
   double dist_min = 400, dist_max = 1200, tilt_max_deg = 40, margin_px = 20, roll_max_deg = 20;
+  cv::Vec2d center_range{0.3, 0.7};  // board centre at this fraction range of the left image (x and y)
   // charuco: every partial_every-th frame (index % partial_every == partial_every - 1) the board
   // is only partly in view: between partial_min and partial_max of its corners in both images.
   int partial_every = 0;
