@@ -429,6 +429,45 @@ TEST(Synth, CharucoCornersMatchTruth) {
   std::cout << "[ measured ] ChArUco corner RMS vs truth: worst " << worst_rms << " px\n";
 }
 
+// Circle-grid truth is the projection of the 3D circle centres (rvec, tvec through the rig), and
+// OpenCV's findCirclesGrid (blob centroids) on rendered views of circles_stereo lands within
+// 0.1 px RMS of it: the ellipse-centre offset of 12 mm discs at these distances is far smaller.
+TEST(Synth, CircleCentresMatchTruth) {
+  cv::setNumThreads(2);
+  const Simulator sim = Simulator::from_file(scene_path("circles_stereo"), 3);
+  double worst = 0;
+  for (int i = 0; i < 2; ++i) {
+    const synth::RenderedFrame f = sim.render(sim.default_state(i));
+    const json& t = f.truth["circles"];
+    ASSERT_TRUE(t["visible"].get<bool>());
+    cv::Vec3d rvec, tvec;
+    for (int k = 0; k < 3; ++k) {
+      rvec[k] = t["rvec"][k].get<double>();
+      tvec[k] = t["tvec"][k].get<double>();
+    }
+    cv::Matx33d R;
+    cv::Rodrigues(rvec, R);
+    std::vector<cv::Point3d> X;
+    for (int r = 0; r < 11; ++r)
+      for (int c = 0; c < 4; ++c) X.emplace_back(R * cv::Vec3d((2 * c + r % 2) * 20.0, r * 20.0, 0) + tvec);
+    for (int cam = 0; cam < 2; ++cam) {
+      const auto truth = truth_points(t[cam == 0 ? "left" : "right"]);
+      const auto proj = sim.project(cam, X);
+      ASSERT_EQ(truth.size(), proj.size());
+      for (size_t k = 0; k < proj.size(); ++k) EXPECT_LT(cv::norm(cv::Point2d(truth[k]) - proj[k]), 1e-3);
+      cv::Mat gray;
+      cv::cvtColor(cam == 0 ? f.left : f.right, gray, cv::COLOR_BGR2GRAY);
+      std::vector<cv::Point2f> c;
+      ASSERT_TRUE(cv::findCirclesGrid(gray, {4, 11}, c, cv::CALIB_CB_ASYMMETRIC_GRID)) << "frame " << i;
+      align(c, truth);
+      const double e = rms(c, truth);
+      EXPECT_LT(e, 0.1) << "frame " << i << " camera " << cam;
+      worst = std::max(worst, e);
+    }
+  }
+  std::cout << "[ measured ] circle centres (findCirclesGrid) vs truth: worst RMS " << worst << " px\n";
+}
+
 // cv::stereoCalibrate on the whole rendered chessboard_stereo set (20 poses; 3 x 3 samples to keep
 // the test short) recovers fx, fy of both cameras and the baseline within 0.2 %.
 TEST(Synth, StereoCalibrateOnRenderedSetRecoversTheRig) {
@@ -507,8 +546,8 @@ TEST(Synth, SameSeedSameImagesDifferentSeedDifferentNoise) {
 }
 
 TEST(Synth, BundledScenesParse) {
-  for (const char* name : {"corridor_door", "boxes", "hole", "textureless", "chessboard_stereo", "laser_board",
-                           "moving_target", "moving_target_diagonal", "mono_laser", "depth_sweep"}) {
+  for (const char* name : {"corridor_door", "boxes", "hole", "textureless", "chessboard_stereo", "charuco_stereo",
+                           "circles_stereo", "laser_board", "moving_target", "moving_target_diagonal", "mono_laser", "depth_sweep"}) {
     SCOPED_TRACE(name);
     const synth::Scene s = synth::parse_scene(scene_path(name));
     EXPECT_GE(s.frames, 1);
