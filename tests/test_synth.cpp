@@ -682,6 +682,42 @@ TEST(SynthCli, BadScenesExit3NamingFileAndKeyAndWriteNothing) {
   EXPECT_EQ(run_tool("binocle-synth", {scene_path("boxes").string()}).exit_code, 2);  // no -o
 }
 
+// Calibration-target keys are checked like every other key (exit 3, one line naming it).
+TEST(SynthCli, BadBoardKeysExit3NamingTheKey) {
+  TempDir tmp;
+  auto read = [](const std::string& scene) {
+    std::ifstream in(scene_path(scene));
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  struct Case {
+    std::string scene, from, to, key;
+  };
+  const std::vector<Case> cases = {
+      {"charuco_stereo", "dict: DICT_4X4_50", "dict: DICT_9X9_1", "objects[1].dict"},
+      {"charuco_stereo", "marker_mm: 18.0", "marker_mm: 30.0", "objects[1].marker_mm"},
+      {"charuco_stereo", "partial_fraction: [ 0.3, 0.85 ]", "partial_fraction: [ 0.5, 1.5 ]",
+       "objects[1].random.partial_fraction"},
+      {"circles_stereo", "diameter_mm: 12.0", "diameter_mm: 30.0", "objects[1].diameter_mm"},
+      {"chessboard_stereo", "center_range: [ 0.1, 0.9 ]", "center_range: [ 0.1, 1.9 ]",
+       "objects[1].random.center_range"},
+  };
+  int n = 0;
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.key);
+    std::string text = read(c.scene);
+    const auto pos = text.find(c.from);
+    ASSERT_NE(pos, std::string::npos) << c.from;
+    text.replace(pos, c.from.size(), c.to);
+    const auto file = tmp / ("bad" + std::to_string(n++) + ".yaml");
+    write_file(file, text);
+    const auto r = run_tool("binocle-synth", {file.string(), "-o", (tmp / "out").string()});
+    EXPECT_EQ(r.exit_code, 3) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find(c.key), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(tmp / "out"));
+  }
+}
+
 TEST(SynthCli, DumpConfigAndHelp) {
   const auto r = run_tool("binocle-synth", {scene_path("boxes").string(), "-o", "x", "--seed", "5", "--dump-config"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
