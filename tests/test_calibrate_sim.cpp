@@ -127,9 +127,9 @@ TEST(CalibrateRendered, CharucoStereoMeetsFocalBaselineAndSpacingTargets) {
   }
 }
 
-// The principal point and rotation figures are not reached with charuco_stereo: measured cx
-// -2.11 / -1.84 px (left / right), cy 0.27 / -0.31 px, rotation 0.050 deg (noise seed 1; the CLI
-// default seed 0 gave cx -2.0 / -1.75 px, rotation 0.056 deg; without the five partial views
+// The principal point figure is not reached with charuco_stereo, and the rotation only just:
+// measured cx -2.11 / -1.84 px (left / right), cy 0.27 / -0.31 px, rotation 0.0497 deg (noise
+// seed 1, as here; seed 0 gave cx -2.0 / -1.75 px, rotation 0.056 deg; without the five partial views
 // cx -1.47 / -1.89 px). The report's own 1-sigma of cx is 1.45 px (35 corners per view against
 // chessboard_stereo's 54, and ChArUco corners refined in the small white gap next to the markers),
 // but two noise seeds agreeing means the error comes with this pose set, not the noise alone: a
