@@ -5,12 +5,15 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <sstream>
 
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "binocle/calibration.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
@@ -334,6 +337,137 @@ TEST(Synth, ChessboardCornersMatchTruth) {
   std::cout << "[ measured ] corner RMS vs truth: worst of 6 frames " << worst_rms << " px\n";
 }
 
+namespace {
+
+// ChArUco corners {id: pixel} in one image: OpenCV's own detector alone (detectMarkers +
+// interpolateCornersCharuco, default parameters) or binocle's (the same, then re-refined).
+std::map<int, cv::Point2f> charuco_corners(const cv::Mat& bgr, const calib::Board& b, bool opencv_only) {
+  std::map<int, cv::Point2f> out;
+  if (!opencv_only) {
+    const calib::Detection d = calib::detect_board(bgr, b, {});
+    for (size_t k = 0; k < d.ids.size(); ++k) out[d.ids[k]] = d.points[k];
+    return out;
+  }
+  const auto board = cv::aruco::CharucoBoard::create(b.cols, b.rows, float(b.square), float(b.marker),
+                                                     cv::aruco::getPredefinedDictionary(calib::aruco_dictionary_id(b.dict)));
+  cv::Mat gray;
+  cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
+  std::vector<std::vector<cv::Point2f>> mc;
+  std::vector<int> mid;
+  cv::aruco::detectMarkers(gray, board->dictionary, mc, mid);
+  if (mid.empty()) return out;
+  std::vector<cv::Point2f> cc;
+  std::vector<int> cid;
+  cv::aruco::interpolateCornersCharuco(mc, mid, gray, board, cc, cid);
+  for (size_t k = 0; k < cid.size(); ++k) out[cid[k]] = cc[k];
+  return out;
+}
+
+struct CornerErrors {
+  int found = 0, truth = 0, without_truth = 0;
+  double rms = 0, worst = 0;
+  cv::Point2d mean;
+};
+
+CornerErrors compare_charuco(const std::map<int, cv::Point2f>& found, const json& truth) {
+  CornerErrors c;
+  double s = 0;
+  for (const auto& p : truth) {
+    ++c.truth;
+    const auto it = found.find(p[0].get<int>());
+    if (it == found.end()) continue;
+    const cv::Point2d e = cv::Point2d(it->second) - cv::Point2d(p[1].get<double>(), p[2].get<double>());
+    s += e.dot(e);
+    c.mean += e;
+    c.worst = std::max(c.worst, cv::norm(e));
+    ++c.found;
+  }
+  c.without_truth = int(found.size()) - c.found;
+  if (c.found) {
+    c.rms = std::sqrt(s / c.found);
+    c.mean *= 1.0 / c.found;
+  }
+  return c;
+}
+
+}  // namespace
+
+// ChArUco corners found by OpenCV's ArUco detector on rendered views of charuco_stereo (4 x 4
+// samples, sensor noise on; frame 3 is one of its partial views) match the truth by id to
+// < 0.1 px RMS. OpenCV 4.6's interpolateCornersCharuco alone is biased by about (+0.5, +0.5) px
+// (printed below); calib::detect_board re-refines its corners, and that is what is asserted.
+TEST(Synth, CharucoCornersMatchTruth) {
+  cv::setNumThreads(2);
+  const Simulator sim = Simulator::from_file(scene_path("charuco_stereo"), 3);
+  calib::Board b;
+  b.pattern = calib::Pattern::charuco;
+  b.cols = 8;
+  b.rows = 6;
+  b.square = 30;
+  b.marker = 18;
+  b.dict = "DICT_4X4_50";
+  double worst_rms = 0;
+  bool saw_partial = false;
+  for (int i : {0, 1, 3}) {
+    const synth::RenderedFrame f = sim.render(sim.default_state(i));
+    const json& t = f.truth["charuco"];
+    saw_partial = saw_partial || !t["visible"].get<bool>();
+    for (const char* cam : {"left", "right"}) {
+      const cv::Mat& img = std::string(cam) == "left" ? f.left : f.right;
+      const CornerErrors raw = compare_charuco(charuco_corners(img, b, true), t[cam]);
+      const CornerErrors c = compare_charuco(charuco_corners(img, b, false), t[cam]);
+      EXPECT_EQ(c.without_truth, 0) << "frame " << i << " " << cam << ": a corner outside the image";
+      ASSERT_GE(c.found, c.truth / 2) << "frame " << i << " " << cam << ": too few corners found";
+      EXPECT_LT(c.rms, 0.1) << "frame " << i << " " << cam << " (worst corner " << c.worst << " px)";
+      worst_rms = std::max(worst_rms, c.rms);
+      std::cout << "[ measured ] frame " << i << " " << cam << ": " << c.found << " of " << c.truth
+                << " corners, RMS " << c.rms << " px (worst " << c.worst << "); OpenCV alone RMS " << raw.rms
+                << " px, mean offset " << raw.mean << "\n";
+    }
+  }
+  EXPECT_TRUE(saw_partial) << "frame 3 of charuco_stereo should be a partial view";
+  std::cout << "[ measured ] ChArUco corner RMS vs truth: worst " << worst_rms << " px\n";
+}
+
+// Circle-grid truth is the projection of the 3D circle centres (rvec, tvec through the rig), and
+// OpenCV's findCirclesGrid (blob centroids) on rendered views of circles_stereo lands within
+// 0.1 px RMS of it: the ellipse-centre offset of 12 mm discs at these distances is far smaller.
+TEST(Synth, CircleCentresMatchTruth) {
+  cv::setNumThreads(2);
+  const Simulator sim = Simulator::from_file(scene_path("circles_stereo"), 3);
+  double worst = 0;
+  for (int i = 0; i < 2; ++i) {
+    const synth::RenderedFrame f = sim.render(sim.default_state(i));
+    const json& t = f.truth["circles"];
+    ASSERT_TRUE(t["visible"].get<bool>());
+    cv::Vec3d rvec, tvec;
+    for (int k = 0; k < 3; ++k) {
+      rvec[k] = t["rvec"][k].get<double>();
+      tvec[k] = t["tvec"][k].get<double>();
+    }
+    cv::Matx33d R;
+    cv::Rodrigues(rvec, R);
+    std::vector<cv::Point3d> X;
+    for (int r = 0; r < 11; ++r)
+      for (int c = 0; c < 4; ++c) X.emplace_back(R * cv::Vec3d((2 * c + r % 2) * 20.0, r * 20.0, 0) + tvec);
+    for (int cam = 0; cam < 2; ++cam) {
+      const auto truth = truth_points(t[cam == 0 ? "left" : "right"]);
+      const auto proj = sim.project(cam, X);
+      ASSERT_EQ(truth.size(), proj.size());
+      for (size_t k = 0; k < proj.size(); ++k) EXPECT_LT(cv::norm(cv::Point2d(truth[k]) - proj[k]), 1e-3);
+      cv::Mat gray;
+      cv::cvtColor(cam == 0 ? f.left : f.right, gray, cv::COLOR_BGR2GRAY);
+      std::vector<cv::Point2f> c;
+      ASSERT_TRUE(cv::findCirclesGrid(gray, {4, 11}, c, cv::CALIB_CB_ASYMMETRIC_GRID)) << "frame " << i;
+      align(c, truth);
+      const double e = rms(c, truth);
+      EXPECT_LT(e, 0.1) << "frame " << i << " camera " << cam;
+      worst = std::max(worst, e);
+    }
+  }
+  std::cout << "[ measured ] circle centres (findCirclesGrid) vs truth: worst RMS " << worst << " px\n";
+}
+
 // cv::stereoCalibrate on the whole rendered chessboard_stereo set (20 poses; 3 x 3 samples to keep
 // the test short) recovers fx, fy of both cameras and the baseline within 0.2 %.
 TEST(Synth, StereoCalibrateOnRenderedSetRecoversTheRig) {
@@ -412,8 +546,8 @@ TEST(Synth, SameSeedSameImagesDifferentSeedDifferentNoise) {
 }
 
 TEST(Synth, BundledScenesParse) {
-  for (const char* name : {"corridor_door", "boxes", "hole", "textureless", "chessboard_stereo", "laser_board",
-                           "moving_target", "moving_target_diagonal", "mono_laser", "depth_sweep"}) {
+  for (const char* name : {"corridor_door", "boxes", "hole", "textureless", "chessboard_stereo", "charuco_stereo",
+                           "circles_stereo", "laser_board", "moving_target", "moving_target_diagonal", "mono_laser", "depth_sweep"}) {
     SCOPED_TRACE(name);
     const synth::Scene s = synth::parse_scene(scene_path(name));
     EXPECT_GE(s.frames, 1);
@@ -546,6 +680,42 @@ TEST(SynthCli, BadScenesExit3NamingFileAndKeyAndWriteNothing) {
   EXPECT_NE(r.err.find("missing.yaml"), std::string::npos);
   EXPECT_EQ(run_tool("binocle-synth", {"--frames", "x"}).exit_code, 2);
   EXPECT_EQ(run_tool("binocle-synth", {scene_path("boxes").string()}).exit_code, 2);  // no -o
+}
+
+// Calibration-target keys are checked like every other key (exit 3, one line naming it).
+TEST(SynthCli, BadBoardKeysExit3NamingTheKey) {
+  TempDir tmp;
+  auto read = [](const std::string& scene) {
+    std::ifstream in(scene_path(scene));
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  struct Case {
+    std::string scene, from, to, key;
+  };
+  const std::vector<Case> cases = {
+      {"charuco_stereo", "dict: DICT_4X4_50", "dict: DICT_9X9_1", "objects[1].dict"},
+      {"charuco_stereo", "marker_mm: 18.0", "marker_mm: 30.0", "objects[1].marker_mm"},
+      {"charuco_stereo", "partial_fraction: [ 0.3, 0.85 ]", "partial_fraction: [ 0.5, 1.5 ]",
+       "objects[1].random.partial_fraction"},
+      {"circles_stereo", "diameter_mm: 12.0", "diameter_mm: 30.0", "objects[1].diameter_mm"},
+      {"chessboard_stereo", "center_range: [ 0.1, 0.9 ]", "center_range: [ 0.1, 1.9 ]",
+       "objects[1].random.center_range"},
+  };
+  int n = 0;
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.key);
+    std::string text = read(c.scene);
+    const auto pos = text.find(c.from);
+    ASSERT_NE(pos, std::string::npos) << c.from;
+    text.replace(pos, c.from.size(), c.to);
+    const auto file = tmp / ("bad" + std::to_string(n++) + ".yaml");
+    write_file(file, text);
+    const auto r = run_tool("binocle-synth", {file.string(), "-o", (tmp / "out").string()});
+    EXPECT_EQ(r.exit_code, 3) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find(c.key), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(tmp / "out"));
+  }
 }
 
 TEST(SynthCli, DumpConfigAndHelp) {
