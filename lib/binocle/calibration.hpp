@@ -50,7 +50,7 @@ struct DetectOptions {
   // chessboard: sub-pixel window half-size = this fraction of the smallest adjacent corner
   // distance in the image (px), clamped to [3, 11]. Keeps the window inside one square, where the
   // two edges through the corner are straight even under lens distortion and blur.
-  double subpix_window_fraction = 0.45;
+  double subpix_window_fraction = 0.35;
   // charuco: sub-pixel window half-size = this fraction of the white gap between a corner and the
   // nearest marker (px, from the smallest marker side in the image), clamped to [2, 11].
   double charuco_window_fraction = 1.0;
