@@ -452,11 +452,22 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   for (int r = 0; r < g.rows; ++r) {
     const float* row = disparity.ptr<float>(r * g.step);
     const double yrow = r * g.step - g.cy;
-    for (int cidx = 0; cidx < g.cols; ++cidx) {
+    // The floor's disparity falls faster along a row than x grows, so the unmatchable columns are a
+    // prefix of the row: find its end once per row (binary search) instead of testing every pixel.
+    int first_matchable = 0;
+    if (margin_prior) {
+      int lo = 0, hi = g.cols;
+      while (lo < hi) {
+        const int mid = (lo + hi) / 2;
+        if (unmatchable(double(mid * g.step), yrow)) lo = mid + 1;
+        else hi = mid;
+      }
+      first_matchable = lo;
+    }
+    for (int cidx = first_matchable; cidx < g.cols; ++cidx) {
       const int i = r * g.cols + cidx;
       const float d = row[cidx * g.step];
       if (!std::isfinite(d) || d <= 0 || d < o.min_disparity_px) continue;
-      if (margin_prior && unmatchable(double(cidx * g.step), yrow)) continue;
       const double dd = double(d);
       // The rig's Q inline; a depth model is one call per pixel.
       double z;
@@ -757,10 +768,11 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   const int gcols = int(std::ceil(o.grid_width_mm / o.grid_cell_mm));
   const int grows = int(std::ceil(o.grid_depth_mm / o.grid_cell_mm));
   res.grid = cv::Mat(grows, gcols, CV_8U, cv::Scalar(128));
+  const double inv_cell = 1.0 / o.grid_cell_mm;
   auto grid_cell = [&](const cv::Vec3d& x, uint8_t value, bool overwrite) {
     const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
-    const int c = int(std::floor((lat + 0.5 * o.grid_width_mm) / o.grid_cell_mm));
-    const int r = grows - 1 - int(std::floor(fw / o.grid_cell_mm));
+    const int c = int(std::floor((lat + 0.5 * o.grid_width_mm) * inv_cell));
+    const int r = grows - 1 - int(std::floor(fw * inv_cell));
     if (c < 0 || c >= gcols || r < 0 || r >= grows || fw < 0) return;
     uint8_t& v = res.grid.at<uint8_t>(r, c);
     if (overwrite || v == 128) v = value;
@@ -774,8 +786,12 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     double& v = res.profile.range_mm[size_t(k)];
     v = std::min(v, std::hypot(lat, fw));
   };
+  // Free floor: every other cell in each direction is enough (a pixel's floor footprint is a few mm
+  // against 20 mm grid cells); obstacles below mark every cell.
+  const int free_stride = g.step == 1 ? 2 : 1;
   for (int i : valid)
-    if (g.cls[size_t(i)] == kFloor) grid_cell(cv::Vec3d(g.X[size_t(i)]), 255, false);
+    if (g.cls[size_t(i)] == kFloor && (i % g.cols) % free_stride == 0 && (i / g.cols) % free_stride == 0)
+      grid_cell(cv::Vec3d(g.X[size_t(i)]), 255, false);
   for (const auto* cl : kept_pos)
     for (int i : *cl) {
       const cv::Vec3d x(g.X[size_t(i)]);
