@@ -83,6 +83,32 @@ struct SegmentErrors {
   int first_seen = -1;                  // auto: frame where the target first appeared
 };
 
+// Sums of squared errors, folded into a SegmentErrors at the end.
+struct ErrorSums {
+  double position = 0, speed = 0, heading = 0;
+  int velocities = 0;
+  void add_position(SegmentErrors& e, double relative_error, double range) {
+    position += relative_error * relative_error;
+    e.range_to = range;
+    ++e.frames;
+  }
+  void add_velocity(SegmentErrors& e, const cv::Vec3d& v, const cv::Vec3d& truth) {
+    const double se = std::abs(cv::norm(v) - cv::norm(truth)) / cv::norm(truth);
+    const double he = std::acos(std::clamp(v.dot(truth) / (cv::norm(v) * cv::norm(truth)), -1.0, 1.0)) * kDeg;
+    speed += se * se;
+    heading += he * he;
+    e.speed_max = std::max(e.speed_max, se);
+    e.heading_max_deg = std::max(e.heading_max_deg, he);
+    ++velocities;
+  }
+  void finish(SegmentErrors& e) const {
+    e.position_rms = std::sqrt(position / std::max(1, e.frames));
+    e.velocity_frames = velocities;
+    e.speed_rms = std::sqrt(speed / std::max(1, velocities));
+    e.heading_rms_deg = std::sqrt(heading / std::max(1, velocities));
+  }
+};
+
 // Frames [first, first + count) of a scene (1x1 supersampling, noise seed 11), rectified with the
 // scene's rig, kept for the tests that share them (ROI and --auto runs of one scene).
 struct Sequence {
@@ -120,8 +146,7 @@ SegmentErrors track_segment(const std::string& scene, int first, int count, int 
   std::optional<tracking::TargetTracker> tracker;
   SegmentErrors e;
   e.scene = scene;
-  double sp = 0, ss = 0, sh = 0;
-  int nv = 0;
+  ErrorSums sums;
   for (int i = 0; i < count; ++i) {
     const auto& fr = seq.frames[size_t(i)];
     const FaceTruth t = front_face(fr, "target");
@@ -148,25 +173,10 @@ SegmentErrors track_segment(const std::string& scene, int first, int count, int 
     }
     const auto& st = r.targets[0];
     const double range = cv::norm(t.center);
-    e.range_to = range;
-    const double pe = cv::norm(*st.position_mm - t.center) / range;
-    sp += pe * pe;
-    ++e.frames;
-    if (i >= warmup) {
-      const cv::Vec3d v = *st.velocity_mm_s;
-      const double se = std::abs(cv::norm(v) - cv::norm(t.velocity)) / cv::norm(t.velocity);
-      const double he = std::acos(std::clamp(v.dot(t.velocity) / (cv::norm(v) * cv::norm(t.velocity)), -1.0, 1.0)) * kDeg;
-      ss += se * se;
-      sh += he * he;
-      e.speed_max = std::max(e.speed_max, se);
-      e.heading_max_deg = std::max(e.heading_max_deg, he);
-      ++nv;
-    }
+    sums.add_position(e, cv::norm(*st.position_mm - t.center) / range, range);
+    if (i >= warmup) sums.add_velocity(e, *st.velocity_mm_s, t.velocity);
   }
-  e.position_rms = std::sqrt(sp / std::max(1, e.frames));
-  e.velocity_frames = nv;
-  e.speed_rms = std::sqrt(ss / std::max(1, nv));
-  e.heading_rms_deg = std::sqrt(sh / std::max(1, nv));
+  sums.finish(e);
   return e;
 }
 
@@ -182,8 +192,8 @@ SegmentErrors track_segment_auto(const std::string& scene, int first, int count,
   tracking::MovingObjectTracker tracker(tracking::TrackOptions{}, geo);
   SegmentErrors e;
   e.scene = scene + " (auto)";
-  double sp = 0, ss = 0, sh = 0;
-  int nv = 0, seen = 0, id = -1;
+  ErrorSums sums;
+  int seen = 0, id = -1;
   cv::Vec3d p0, c0;
   for (int i = 0; i < count; ++i) {
     const auto& fr = seq.frames[size_t(i)];
@@ -210,25 +220,10 @@ SegmentErrors track_segment_auto(const std::string& scene, int first, int count,
     id = st->id;
     ++seen;
     const double range = cv::norm(t.center);
-    e.range_to = range;
-    const double pe = cv::norm((*st->position_mm - p0) - (t.center - c0)) / range;
-    sp += pe * pe;
-    ++e.frames;
-    if (seen > warmup) {
-      const cv::Vec3d v = *st->velocity_mm_s;
-      const double se = std::abs(cv::norm(v) - cv::norm(t.velocity)) / cv::norm(t.velocity);
-      const double he = std::acos(std::clamp(v.dot(t.velocity) / (cv::norm(v) * cv::norm(t.velocity)), -1.0, 1.0)) * kDeg;
-      ss += se * se;
-      sh += he * he;
-      e.speed_max = std::max(e.speed_max, se);
-      e.heading_max_deg = std::max(e.heading_max_deg, he);
-      ++nv;
-    }
+    sums.add_position(e, cv::norm((*st->position_mm - p0) - (t.center - c0)) / range, range);
+    if (seen > warmup) sums.add_velocity(e, *st->velocity_mm_s, t.velocity);
   }
-  e.position_rms = std::sqrt(sp / std::max(1, e.frames));
-  e.velocity_frames = nv;
-  e.speed_rms = std::sqrt(ss / std::max(1, nv));
-  e.heading_rms_deg = std::sqrt(sh / std::max(1, nv));
+  sums.finish(e);
   return e;
 }
 
