@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -193,25 +194,39 @@ TEST(ObstaclesSim, HoleIsNegativeWithNearEdgeWithin5cm) {
   }
 }
 
-// Issue #6 with lasers: jamb thickness within 0.3 mm, step height within 1 mm, door state, from
-// binocle-stripes' points on a few laser frames of corridor_door.
-// DISABLED: measured 582 stereo laser points from frames 0, 2, 4, 6 (default StripesJobOptions):
-// laser::analyze finds no door (too few jamb-band samples: seed 000 scans the jambs densely with
-// a focused raster, the scene's sweep crosses each jamb a handful of times), so neither jamb
-// thickness nor the step could be compared. Needs a focused sweep state over the jambs.
-// Re-measured with the stereo laser-plane assist (stripes along the rectified rows now matched):
-// 1139 points from frames 0, 2, 4, 6, still no door; a 10-frame raster (horizontal laser tilt
-// -2..8.8 deg in 1.2 deg steps, vertical laser panned over both jambs) gave 1953 points and no door
-// either -- laser::analyze's band search was not diagnosed further.
-TEST(ObstaclesSim, DISABLED_CorridorDoorJambsStepAndStateFromLasers) {
+namespace {
+
+struct DoorRaster {
+  std::vector<laser::LaserPoint> pts;
+  json door;  // the door's truth object
+  laser::Result res;
+};
+
+DoorRaster door_raster() {
   cv::setNumThreads(2);
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes/corridor_door.yaml", 7);
   const Rig& rig = sim.rig();
-  std::vector<laser::LaserPoint> pts;
-  json door;
+  DoorRaster out;
+  auto& pts = out.pts;
+  json& door = out.door;
   int stripe_base = 0;
-  for (int i : {0, 2, 4, 6}) {
-    const auto f = sim.render(sim.default_state(i));
+  // A focused raster: the rig 400 mm further back and centred on the opening (at 1.1 m the left
+  // jamb is outside the right camera's view: the stereo overlap there is x in [-382, 622] mm), the
+  // horizontal laser tilted over the jambs' lower 200 mm, the vertical laser across the step.
+  const json P = sim.render(sim.default_state(0)).record["rig_pose_world"];
+  cv::Matx44d M;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) M(r, c) = P[size_t(r)][size_t(c)].get<double>();
+  cv::Affine3d pose(M);
+  pose.translation(pose.translation() + cv::Vec3d(-0.5 * rig.baseline_mm(), 0, -400));
+  for (int i = 0; i < 8; ++i) {
+    synth::FrameState st = sim.default_state(i);
+    st.rig_pose_world = pose;
+    st.lasers[0].pan_deg = 0;
+    st.lasers[0].tilt_deg = -2.0 + 0.8 * i;
+    st.lasers[1].pan_deg = -4.0 + 1.0 * i;
+    st.lasers[1].tilt_deg = 1.5;
+    const auto f = sim.render(st);
     for (const auto& t : f.truth["objects"])
       if (t["kind"] == "door") door = t;
     StripesFrame sf;
@@ -221,7 +236,9 @@ TEST(ObstaclesSim, DISABLED_CorridorDoorJambsStepAndStateFromLasers) {
     sf.left_off = f.left_off;
     sf.right_off = f.right_off;
     sf.planes = planes_from_record(f.record);
-    const auto r = run_stripes_frame(&rig, sf, StripesJobOptions{});
+    StripesJobOptions so;
+    so.stripes.min_contrast = 8;
+    const auto r = run_stripes_frame(&rig, sf, so);
     int top = 0;
     for (const auto& p : r.stereo.points3d) {
       pts.push_back({cv::Vec3d(p[0], p[1], p[2]), stripe_base + int(p[3])});
@@ -229,11 +246,47 @@ TEST(ObstaclesSim, DISABLED_CorridorDoorJambsStepAndStateFromLasers) {
     }
     stripe_base += top;
   }
-  ASSERT_FALSE(pts.empty());
+  laser::Options lo;
+  lo.floor_max_tilt_deg = 1.5;  // the mount is known; the floor stripes alone leave the roll loose
+  if (!pts.empty()) out.res = laser::analyze(pts, lo, obstacles::floor_from_mount(rig));
+  std::printf("%zu laser points; %s\n", pts.size(), out.res.to_json().dump().substr(0, 600).c_str());
+  return out;
+}
+
+}  // namespace
+
+// The door and its state (open) from the raster below; the gap is not an acceptance figure.
+TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
+  const DoorRaster d = door_raster();
+  ASSERT_FALSE(d.pts.empty());
+  ASSERT_TRUE(d.door.is_object());
+  ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
+  EXPECT_EQ(d.res.door->open, d.door["open"].get<int>() != 0);
+  EXPECT_GE(d.res.door->bands, 3);
+}
+
+// Issue #6 with lasers: jamb thickness within 0.3 mm, step height within 1 mm, door state, from
+// binocle-stripes' stereo points on a focused raster of corridor_door.
+// Why the scene's own frames found no door: at the scene's 1.1 m the left jamb (x = -400 mm) lies
+// outside the right camera's view (stereo overlap x in [-382, 622] mm at that depth), so only the
+// right jamb had stereo points; and the floor RANSAC, fed one floor stripe plus the lowest jamb
+// stripe, rolled the plane by 2.2 deg, putting the two jambs' points of one laser line 35 mm apart
+// in height (different bands). Hence the rig 400 mm back and centred, and a tight floor tilt.
+// DISABLED: measured (8 frames, 2695 points): door found in 8 bands, open (correct), gap 805.3 mm
+// (truth 800), jamb thickness 12.87 / 12.40 mm (truth 20 / 20): the jamb's inner face spans only
+// ~2-3 px across the image at 1.5 m (20 mm along the line of sight), so the stereo points (one per
+// column, smoothed over +-5 columns along horizontal stripes) stop short of its back edge; 0.3 mm
+// needs the back edge from the stripe's sub-pixel end (Stripe::end_hi, as the mono path does),
+// which the stereo points do not carry. No step: the vertical stripe reaches the 15 mm riser (its
+// top point 14.4 mm above the floor) but the 60 mm tread, lit at ~12 deg grazing, gives no points.
+TEST(ObstaclesSim, DISABLED_CorridorDoorJambsStepAndStateFromLasers) {
+  const DoorRaster d = door_raster();
+  const auto& res = d.res;
+  const json& door = d.door;
+  ASSERT_FALSE(d.pts.empty());
   ASSERT_TRUE(door.is_object());
-  const auto res = laser::analyze(pts, {}, obstacles::floor_from_mount(rig));
-  std::printf("%zu laser points; %s\n", pts.size(), res.to_json().dump().substr(0, 600).c_str());
   ASSERT_TRUE(res.door.has_value()) << res.to_json().dump().substr(0, 2000);
+  std::printf("door %s step %s\n", res.door->to_json().dump().c_str(), res.step ? res.step->to_json().dump().c_str() : "none");
   EXPECT_NEAR(res.door->jamb_thickness_mm[0], door["jamb_thickness_mm"][0].get<double>(), 0.3);
   EXPECT_NEAR(res.door->jamb_thickness_mm[1], door["jamb_thickness_mm"][1].get<double>(), 0.3);
   EXPECT_EQ(res.door->open, door["open"].get<int>() != 0);

@@ -89,8 +89,11 @@ std::optional<obstacles::Plane> fit_floor(const std::vector<LaserPoint>& pts, co
     cv::eigen(cv::Mat(cov), evals, evecs);
     cv::Vec3d nn(evecs.at<double>(2, 0), evecs.at<double>(2, 1), evecs.at<double>(2, 2));
     if (nn.dot(pn) < 0) nn = -nn;
-    // A line of points (one stripe) leaves the plane undetermined about its axis: keep the prior.
-    if (evals.at<double>(1) < 1e-6 * std::max(1.0, evals.at<double>(0)) || nn.dot(pn) < cos_tilt) {
+    // A line of points (one stripe, or a few stripes side by side) leaves the plane poorly
+    // determined about its axis: keep the prior's normal (or the RANSAC one) and refit d only.
+    const double spread = std::sqrt(std::max(0.0, evals.at<double>(1)));
+    if (spread < o.floor_min_spread_mm || nn.dot(pn) < cos_tilt) {
+      if (prior) best->n = prior->n;
       best->d = best->n.dot(c);
       break;
     }
@@ -146,6 +149,7 @@ bool Options::validate(std::string* why) const {
   if (!(floor_max_tilt_deg > 0 && floor_max_tilt_deg < 90)) return fail("floor_max_tilt_deg must be in (0, 90)");
   if (!(min_floor_fraction >= 0 && min_floor_fraction <= 1)) return fail("min_floor_fraction must be in [0, 1]");
   if (ransac_iterations < 1) return fail("ransac_iterations must be >= 1");
+  if (!(floor_min_spread_mm >= 0)) return fail("floor_min_spread_mm must be >= 0");
   if (!(cluster_radius_mm > 0)) return fail("cluster_radius_mm must be > 0");
   if (min_cluster_points < 1) return fail("min_cluster_points must be >= 1");
   if (!(band_mm > 0)) return fail("band_mm must be > 0");
@@ -163,6 +167,7 @@ json Options::to_json() const {
   return json{{"jump_mm", jump_mm}, {"gap_mm", gap_mm}, {"floor_tolerance_mm", floor_tolerance_mm},
               {"floor_max_tilt_deg", floor_max_tilt_deg}, {"min_floor_fraction", min_floor_fraction},
               {"ransac_iterations", ransac_iterations}, {"seed", seed},
+              {"floor_min_spread_mm", floor_min_spread_mm},
               {"min_obstacle_height_mm", min_obstacle_height_mm}, {"cluster_radius_mm", cluster_radius_mm},
               {"min_cluster_points", min_cluster_points}, {"band_mm", band_mm},
               {"jamb_max_width_mm", jamb_max_width_mm}, {"door_min_width_mm", door_min_width_mm},
