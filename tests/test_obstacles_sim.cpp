@@ -273,12 +273,15 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
 // stripe, rolled the plane by 2.2 deg, putting the two jambs' points of one laser line 35 mm apart
 // in height (different bands). Hence the rig 400 mm back and centred, and a tight floor tilt.
 // DISABLED: measured (8 frames, 2695 points): door found in 8 bands, open (correct), gap 805.3 mm
-// (truth 800), jamb thickness 12.87 / 12.40 mm (truth 20 / 20): the jamb's inner face spans only
-// ~2-3 px across the image at 1.5 m (20 mm along the line of sight), so the stereo points (one per
-// column, smoothed over +-5 columns along horizontal stripes) stop short of its back edge; 0.3 mm
-// needs the back edge from the stripe's sub-pixel end (Stripe::end_hi, as the mono path does),
-// which the stereo points do not carry. No step: the vertical stripe reaches the 15 mm riser (its
-// top point 14.4 mm above the floor) but the 60 mm tread, lit at ~12 deg grazing, gives no points.
+// (truth 800), jamb thickness 12.87 / 12.40 mm (truth 20 / 20), no step. Why out of reach: the
+// horizontal stripe runs along the rectified rows, so its depth comes from the laser plane, whose
+// origin is only 30 mm off the camera centre: sigma_Z ~ sigma_v Z^2 / (f 30 mm), i.e. 4.5-9 mm per
+// point at 1.5 m unsmoothed (1-3 mm with the default +-5 column smoothing, which smears the jamb
+// corner over ~7 mm); and the back edge, seen along a 20 mm inner face only 2-3 px wide, moves
+// Z^2 / (f X) ~ 9.6 mm per pixel of stripe end, so 0.3 mm needs the end to 0.03 px. The front
+// faces' means agree with the truth to ~1-2 mm (e.g. 1493.3 vs 1493.6 mm). No step: the vertical
+// stripe reaches the 15 mm riser (top point 14.4 mm above the floor) but the 60 mm tread, lit at
+// ~12 deg grazing, gives no points.
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambsStepAndStateFromLasers) {
   const DoorRaster d = door_raster();
   const auto& res = d.res;
