@@ -202,7 +202,9 @@ struct DoorRaster {
   laser::Result res;
 };
 
-DoorRaster door_raster() {
+// back_mm: the rig moved this far back from the scene's pose (and centred on the opening).
+// step_frames > 0: only the vertical laser, panned over the step in that many frames.
+DoorRaster door_raster(double back_mm = 400, int step_frames = 0) {
   cv::setNumThreads(2);
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes/corridor_door.yaml", 7);
   const Rig& rig = sim.rig();
@@ -210,21 +212,24 @@ DoorRaster door_raster() {
   auto& pts = out.pts;
   json& door = out.door;
   int stripe_base = 0;
-  // A focused raster: the rig 400 mm further back and centred on the opening (at 1.1 m the left
-  // jamb is outside the right camera's view: the stereo overlap there is x in [-382, 622] mm), the
-  // horizontal laser tilted over the jambs' lower 200 mm, the vertical laser across the step.
+  // A focused raster: the rig centred on the opening and, for the jambs, 400 mm further back (at
+  // 1.1 m the left jamb is outside the right camera's view: the stereo overlap there is x in
+  // [-382, 622] mm); the horizontal laser tilted over the jambs' lower 200 mm (from 1.5 m), the
+  // vertical laser panned over the middle of the opening, across the floor and the step.
   const json P = sim.render(sim.default_state(0)).record["rig_pose_world"];
   cv::Matx44d M;
   for (int r = 0; r < 4; ++r)
     for (int c = 0; c < 4; ++c) M(r, c) = P[size_t(r)][size_t(c)].get<double>();
   cv::Affine3d pose(M);
-  pose.translation(pose.translation() + cv::Vec3d(-0.5 * rig.baseline_mm(), 0, -400));
-  for (int i = 0; i < 8; ++i) {
+  pose.translation(pose.translation() + cv::Vec3d(-0.5 * rig.baseline_mm(), 0, -back_mm));
+  const bool step_only = step_frames > 0;
+  for (int i = 0; i < (step_only ? step_frames : 8); ++i) {
     synth::FrameState st = sim.default_state(i);
     st.rig_pose_world = pose;
+    st.lasers[0].on = !step_only;
     st.lasers[0].pan_deg = 0;
     st.lasers[0].tilt_deg = -2.0 + 0.8 * i;
-    st.lasers[1].pan_deg = -4.0 + 1.0 * i;
+    st.lasers[1].pan_deg = step_only ? -4.0 + 2.0 * i : -4.0 + 1.0 * i;
     st.lasers[1].tilt_deg = 1.5;
     const auto f = sim.render(st);
     for (const auto& t : f.truth["objects"])
@@ -255,6 +260,19 @@ DoorRaster door_raster() {
 
 }  // namespace
 
+// Issue #6: the doorstep's height within 1 mm (truth 15 mm), from a vertical-laser raster with the
+// rig 400 mm nearer the door than the scene's pose (riser ~0.7 m ahead): from 1.5 m the 60 mm tread
+// is lit at ~12 deg grazing and gives no stripe points.
+TEST(ObstaclesSim, CorridorDoorStepHeightFromLasers) {
+  const DoorRaster d = door_raster(-400, 4);
+  ASSERT_TRUE(d.door.is_object());
+  ASSERT_TRUE(d.res.step.has_value()) << d.res.to_json().dump().substr(0, 2000);
+  std::printf("step %s\n", d.res.step->to_json().dump().c_str());
+  EXPECT_NEAR(d.res.step->height_mm, d.door["step_height_mm"].get<double>(), 1.0);
+  EXPECT_TRUE(d.res.step->up);
+  EXPECT_TRUE(d.res.step->traversable);  // 15 mm <= max_step_height_mm (40)
+}
+
 // The door and its state (open) from the raster below; the gap is not an acceptance figure.
 TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
   const DoorRaster d = door_raster();
@@ -265,7 +283,7 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
   EXPECT_GE(d.res.door->bands, 3);
 }
 
-// Issue #6 with lasers: jamb thickness within 0.3 mm, step height within 1 mm, door state, from
+// Issue #6 with lasers: jamb thickness within 0.3 mm (truth 20 mm each) and the door state, from
 // binocle-stripes' stereo points on a focused raster of corridor_door.
 // Why the scene's own frames found no door: at the scene's 1.1 m the left jamb (x = -400 mm) lies
 // outside the right camera's view (stereo overlap x in [-382, 622] mm at that depth), so only the
@@ -273,28 +291,25 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
 // stripe, rolled the plane by 2.2 deg, putting the two jambs' points of one laser line 35 mm apart
 // in height (different bands). Hence the rig 400 mm back and centred, and a tight floor tilt.
 // DISABLED: measured (8 frames, 2695 points): door found in 8 bands, open (correct), gap 805.3 mm
-// (truth 800), jamb thickness 12.87 / 12.40 mm (truth 20 / 20), no step. Why out of reach: the
+// (truth 800), jamb thickness 12.87 / 12.40 mm (truth 20 / 20). Why out of reach: the
 // horizontal stripe runs along the rectified rows, so its depth comes from the laser plane, whose
 // origin is only 30 mm off the camera centre: sigma_Z ~ sigma_v Z^2 / (f 30 mm), i.e. 4.5-9 mm per
 // point at 1.5 m unsmoothed (1-3 mm with the default +-5 column smoothing, which smears the jamb
 // corner over ~7 mm); and the back edge, seen along a 20 mm inner face only 2-3 px wide, moves
 // Z^2 / (f X) ~ 9.6 mm per pixel of stripe end, so 0.3 mm needs the end to 0.03 px. The front
-// faces' means agree with the truth to ~1-2 mm (e.g. 1493.3 vs 1493.6 mm). No step: the vertical
-// stripe reaches the 15 mm riser (top point 14.4 mm above the floor) but the 60 mm tread, lit at
-// ~12 deg grazing, gives no points.
-TEST(ObstaclesSim, DISABLED_CorridorDoorJambsStepAndStateFromLasers) {
+// faces' means agree with the truth to ~1-2 mm (e.g. 1493.3 vs 1493.6 mm). The step is measured
+// from a nearer pose (CorridorDoorStepHeightFromLasers).
+TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   const DoorRaster d = door_raster();
   const auto& res = d.res;
   const json& door = d.door;
   ASSERT_FALSE(d.pts.empty());
   ASSERT_TRUE(door.is_object());
   ASSERT_TRUE(res.door.has_value()) << res.to_json().dump().substr(0, 2000);
-  std::printf("door %s step %s\n", res.door->to_json().dump().c_str(), res.step ? res.step->to_json().dump().c_str() : "none");
+  std::printf("door %s\n", res.door->to_json().dump().c_str());
   EXPECT_NEAR(res.door->jamb_thickness_mm[0], door["jamb_thickness_mm"][0].get<double>(), 0.3);
   EXPECT_NEAR(res.door->jamb_thickness_mm[1], door["jamb_thickness_mm"][1].get<double>(), 0.3);
   EXPECT_EQ(res.door->open, door["open"].get<int>() != 0);
-  ASSERT_TRUE(res.step.has_value());
-  EXPECT_NEAR(res.step->height_mm, door["step_height_mm"].get<double>(), 1.0);
 }
 
 // The CLI record validates against data/schemas/obstacles.json.
