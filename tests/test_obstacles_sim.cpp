@@ -204,9 +204,13 @@ struct DoorRaster {
 
 // back_mm: the rig moved this far back from the scene's pose (and centred on the opening).
 // step_frames > 0: only the vertical laser, panned over the step in that many frames.
-DoorRaster door_raster(double back_mm = 400, int step_frames = 0) {
+// supersample: the simulator's samples per pixel side (0 = the scene's 3 x 3).
+DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
   cv::setNumThreads(2);
-  const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes/corridor_door.yaml", 7);
+  synth::SimOptions so_sim;
+  so_sim.seed = 7;
+  so_sim.supersample = supersample;
+  const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes/corridor_door.yaml", so_sim);
   const Rig& rig = sim.rig();
   DoorRaster out;
   auto& pts = out.pts;
@@ -264,7 +268,7 @@ DoorRaster door_raster(double back_mm = 400, int step_frames = 0) {
 // rig 400 mm nearer the door than the scene's pose (riser ~0.7 m ahead): from 1.5 m the 60 mm tread
 // is lit at ~12 deg grazing and gives no stripe points.
 TEST(ObstaclesSim, CorridorDoorStepHeightFromLasers) {
-  const DoorRaster d = door_raster(-400, 4);
+  const DoorRaster d = door_raster(-400, 4, 1);  // 15.07 mm at 1 x 1, 15.03 mm at 3 x 3
   ASSERT_TRUE(d.door.is_object());
   ASSERT_TRUE(d.res.step.has_value()) << d.res.to_json().dump().substr(0, 2000);
   std::printf("step %s\n", d.res.step->to_json().dump().c_str());
@@ -275,7 +279,7 @@ TEST(ObstaclesSim, CorridorDoorStepHeightFromLasers) {
 
 // The door and its state (open) from the raster below; the gap is not an acceptance figure.
 TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
-  const DoorRaster d = door_raster();
+  const DoorRaster d = door_raster(400, 0, 1);
   ASSERT_FALSE(d.pts.empty());
   ASSERT_TRUE(d.door.is_object());
   ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
@@ -300,7 +304,7 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
 // faces' means agree with the truth to ~1-2 mm (e.g. 1493.3 vs 1493.6 mm). The step is measured
 // from a nearer pose (CorridorDoorStepHeightFromLasers).
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
-  const DoorRaster d = door_raster();
+  const DoorRaster d = door_raster(400, 0, 0);  // 3 x 3 (1 x 1 measured 14.18 / 7.62 mm)
   const auto& res = d.res;
   const json& door = d.door;
   ASSERT_FALSE(d.pts.empty());
