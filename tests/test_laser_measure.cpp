@@ -112,6 +112,33 @@ TEST(LaserMeasure, FlatFloorHasNoStepAndNoObstacle) {
   EXPECT_FALSE(r.door.has_value());
 }
 
+// Floor stripes close together (here 30 mm apart) do not determine the floor's roll about their
+// axis: the mount prior's normal is kept and only d refitted. Stripes far apart (600 mm) do: a
+// floor rolled 2 deg from the prior is then recovered.
+TEST(LaserMeasure, FloorKeepsPriorNormalWhenStripesHaveNoSpread) {
+  const double roll = 2.0 * M_PI / 180;
+  const cv::Vec3d n_true(-std::sin(roll), std::cos(roll), 0);  // true floor n.X = 400
+  auto floor_pts = [&](double x0, double x1) {
+    std::vector<laser::LaserPoint> pts;
+    cv::RNG rng(5);
+    for (double x : {x0, x1})
+      for (double z = 500; z < 2000; z += 5) {
+        const double y = (400 + n_true[0] * -x) / n_true[1];  // on the true floor
+        pts.push_back({cv::Vec3d(x, y + rng.gaussian(0.3), z), int(x == x1)});
+      }
+    return pts;
+  };
+  const obstacles::Plane prior{cv::Vec3d(0, 1, 0), 400};
+  const auto narrow = laser::analyze(floor_pts(0, 30), {}, prior);
+  ASSERT_TRUE(narrow.floor.has_value());
+  EXPECT_NEAR(cv::norm(narrow.floor->n - prior.n), 0, 1e-9);
+  EXPECT_NEAR(narrow.floor->d, 400 - n_true[0] * 15, 1.0);  // d through the stripes' centre
+  const auto wide = laser::analyze(floor_pts(-300, 300), {}, prior);
+  ASSERT_TRUE(wide.floor.has_value());
+  EXPECT_GT(wide.floor->n.dot(n_true), std::cos(0.1 * M_PI / 180));  // within 0.1 deg
+  EXPECT_NEAR(wide.floor->d, 400, 1.0);
+}
+
 TEST(LaserMeasure, MonoScannerBoxDistanceWidthHeight) {
   // Seed 004: lasers cross a 50 mm wide, 80 mm tall box whose front face is at Z = 130 mm
   // (camera 100 mm over the floor): a horizontal stripe over its front face and a vertical one.

@@ -255,9 +255,7 @@ DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
     }
     stripe_base += top;
   }
-  laser::Options lo;
-  lo.floor_max_tilt_deg = 1.5;  // the mount is known; the floor stripes alone leave the roll loose
-  if (!pts.empty()) out.res = laser::analyze(pts, lo, obstacles::floor_from_mount(rig));
+  if (!pts.empty()) out.res = laser::analyze(pts, {}, obstacles::floor_from_mount(rig));
   std::printf("%zu laser points; %s\n", pts.size(), out.res.to_json().dump().substr(0, 600).c_str());
   return out;
 }
@@ -293,7 +291,9 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
 // outside the right camera's view (stereo overlap x in [-382, 622] mm at that depth), so only the
 // right jamb had stereo points; and the floor RANSAC, fed one floor stripe plus the lowest jamb
 // stripe, rolled the plane by 2.2 deg, putting the two jambs' points of one laser line 35 mm apart
-// in height (different bands). Hence the rig 400 mm back and centred, and a tight floor tilt.
+// in height (different bands). Hence the rig 400 mm back and centred, and laser::analyze now keeps
+// the mount prior's floor normal when the floor inliers have no lateral spread (floor_min_spread_mm;
+// the old check compared unnormalised scatter sums and never fired).
 // DISABLED: measured (8 frames, 2695 points): door found in 8 bands, open (correct), gap 805.3 mm
 // (truth 800), jamb thickness 12.87 / 12.40 mm (truth 20 / 20). Why out of reach: the
 // horizontal stripe runs along the rectified rows, so its depth comes from the laser plane, whose

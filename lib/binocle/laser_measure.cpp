@@ -90,10 +90,15 @@ std::optional<obstacles::Plane> fit_floor(const std::vector<LaserPoint>& pts, co
     cv::Vec3d nn(evecs.at<double>(2, 0), evecs.at<double>(2, 1), evecs.at<double>(2, 2));
     if (nn.dot(pn) < 0) nn = -nn;
     // A line of points (one stripe, or a few stripes side by side) leaves the plane poorly
-    // determined about its axis: keep the prior's normal (or the RANSAC one) and refit d only.
-    const double spread = std::sqrt(std::max(0.0, evals.at<double>(1)));
-    if (spread < o.floor_min_spread_mm || nn.dot(pn) < cos_tilt) {
-      if (prior) best->n = prior->n;
+    // determined about its axis: keep the prior's normal and refit d only.
+    const double spread = std::sqrt(std::max(0.0, evals.at<double>(1)) / double(in.size()));  // sd, mm
+    if (prior && spread < o.floor_min_spread_mm) {
+      best->n = prior->n;
+      best->d = best->n.dot(c);
+      break;
+    }
+    // A degenerate line without a prior, or a fit tilted past the limit: keep the RANSAC plane.
+    if (evals.at<double>(1) < 1e-6 * std::max(1.0, evals.at<double>(0)) || nn.dot(pn) < cos_tilt) {
       best->d = best->n.dot(c);
       break;
     }

@@ -34,8 +34,8 @@ struct Options {
   double floor_max_tilt_deg = 25;   // floor normal within this of the prior (mount, else camera y)
   double min_floor_fraction = 0.15; // of all points, for a floor to be accepted
   int ransac_iterations = 200;
-  double floor_min_spread_mm = 100; // floor inliers spread less than this across their main axis
-                                    // (a stripe along the floor): keep the prior's normal, refit d
+  double floor_min_spread_mm = 100; // floor inliers whose sd across their main axis is below this
+                                    // (stripes along the floor): keep the prior's normal, refit d
   uint64_t seed = 0;
   double min_obstacle_height_mm = 20;  // points higher above the floor are obstacle points
   double cluster_radius_mm = 30;       // Euclidean clustering radius
