@@ -266,7 +266,7 @@ DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
 // rig 400 mm nearer the door than the scene's pose (riser ~0.7 m ahead): from 1.5 m the 60 mm tread
 // is lit at ~12 deg grazing and gives no stripe points.
 TEST(ObstaclesSim, CorridorDoorStepHeightFromLasers) {
-  const DoorRaster d = door_raster(-400, 4, 1);  // 15.07 mm at 1 x 1, 15.03 mm at 3 x 3
+  const DoorRaster d = door_raster(-400, 4, 1);  // 1 x 1: 15.01 mm
   ASSERT_TRUE(d.door.is_object());
   ASSERT_TRUE(d.res.step.has_value()) << d.res.to_json().dump().substr(0, 2000);
   std::printf("step %s\n", d.res.step->to_json().dump().c_str());
@@ -293,9 +293,9 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
 // stripe, rolled the plane by 2.2 deg, putting the two jambs' points of one laser line 35 mm apart
 // in height (different bands). Hence the rig 400 mm back and centred, and laser::analyze now keeps
 // the mount prior's floor normal when the floor inliers have no lateral spread (floor_min_spread_mm;
-// the old check compared unnormalised scatter sums and never fired).
+// before, only exactly collinear inliers kept it).
 // DISABLED: measured (8 frames, 2695 points): door found in 8 bands, open (correct), gap 805.3 mm
-// (truth 800), jamb thickness 12.87 / 12.40 mm (truth 20 / 20). Why out of reach: the
+// (truth 800), jamb thickness 12.88 / 12.40 mm (truth 20 / 20). Why out of reach: the
 // horizontal stripe runs along the rectified rows, so its depth comes from the laser plane, whose
 // origin is only 30 mm off the camera centre: sigma_Z ~ sigma_v Z^2 / (f 30 mm), i.e. 4.5-9 mm per
 // point at 1.5 m unsmoothed (1-3 mm with the default +-5 column smoothing, which smears the jamb
@@ -304,7 +304,7 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
 // faces' means agree with the truth to ~1-2 mm (e.g. 1493.3 vs 1493.6 mm). The step is measured
 // from a nearer pose (CorridorDoorStepHeightFromLasers).
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
-  const DoorRaster d = door_raster(400, 0, 0);  // 3 x 3 (1 x 1 measured 14.18 / 7.62 mm)
+  const DoorRaster d = door_raster(400, 0, 0);  // the scene's 3 x 3 supersampling
   const auto& res = d.res;
   const json& door = d.door;
   ASSERT_FALSE(d.pts.empty());
