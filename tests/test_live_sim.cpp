@@ -45,3 +45,96 @@ TEST(LiveSim, ObstacleCloserThanNearStops) {
   ASSERT_EQ(r.summary.frames, 2);
   EXPECT_EQ(r.records[0]["action"], "stop") << r.records[0].dump();
 }
+
+namespace {
+// The corridor door in closed loop with the laser path: the scanner's aims steer the simulated
+// servos; stripes are segmented by colour (no laser-off frames live). Supersample 1 keeps it quick.
+struct LaserRun {
+  std::vector<json> records;
+  LiveSummary summary;
+};
+LaserRun run_corridor_door(int frames) {
+  SimulatedRobot robot(binocle::testing::source_dir() / "data/scenes/corridor_door_approach.yaml", 1, 300, 45, 1);
+  LivePipelineOptions opt;
+  opt.disparity.max_disp = 256;
+  opt.lasers = true;
+  opt.laser_mounts = robot.laser_mounts();
+  opt.scan.focused_step_deg = 1.0;  // 13 raster lines instead of 25
+  opt.scan.max_range_mm = 1400;     // react to depth jumps within 1.4 m: the door (1.5 m) comes into range
+                                    // after a few frames of driving
+  LivePipeline pipeline(robot.rig(), opt);
+  pipeline.set_laser_planes_source([&] { return robot.laser_planes(); });
+  robot.actuators().aim_lasers(pipeline.aims());
+  StereoCapture capture(robot.left_source(), robot.right_source(), 20.0);
+  LiveOptions lo;
+  lo.max_frames = frames;
+  lo.stale_timeout_ms = 60000;
+  LaserRun run;
+  run.summary = run_live_loop(
+      capture,
+      [&](const StereoPair& p, int64_t f) {
+        json d = pipeline.process(p, f);
+        // What the simulator actually rendered this frame with (the previous command).
+        json applied = json::array();
+        const json rendered = robot.last_record();
+        for (const auto& L : rendered.at("lasers")) applied.push_back({L.at("pan_deg"), L.at("tilt_deg")});
+        d["rendered_servo_deg"] = applied;
+        return d;
+      },
+      robot.actuators(), [&](const json& r) { run.records.push_back(r); }, lo);
+  return run;
+}
+}  // namespace
+
+TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
+  const LaserRun r = run_corridor_door(24);
+  std::vector<std::string> modes;
+  for (const auto& rec : r.records)
+    if (rec.contains("scan")) modes.push_back(rec["scan"]["mode"]);
+  std::string seq;
+  for (const auto& rec : r.records)
+    if (rec.contains("scan")) seq.append(rec["scan"]["mode"].get<std::string>()).append("/").append(rec["action"].get<std::string>()).append(" ");
+  ASSERT_FALSE(modes.empty());
+  EXPECT_EQ(modes.front(), "patrol") << seq;
+  const auto halt = std::find(modes.begin(), modes.end(), "halt");
+  const auto focused = std::find(modes.begin(), modes.end(), "focused");
+  const auto measured = std::find(modes.begin(), modes.end(), "measured");
+  ASSERT_NE(halt, modes.end()) << seq;
+  ASSERT_NE(focused, modes.end()) << seq;
+  ASSERT_NE(measured, modes.end()) << seq;
+  EXPECT_LT(halt, focused);
+  EXPECT_LT(focused, measured);
+  for (size_t i = 0; i < r.records.size(); ++i) {
+    const json& rec = r.records[i];
+    if (!rec.contains("scan")) continue;
+    const std::string m = rec["scan"]["mode"];
+    // The robot stands while the scanner halts and rasters.
+    if (m == "halt" || m == "focused") {
+      EXPECT_EQ(rec["action"], "stop") << rec.dump();
+      EXPECT_EQ(rec["reason"], "scan: " + m);
+    }
+    // Closed loop through the servos: what frame i+1 was rendered with is what frame i commanded.
+    if (i + 1 < r.records.size() && r.records[i + 1].contains("rendered_servo_deg")) {
+      const json& cmd = rec["servo_deg"];
+      const json& got = r.records[i + 1]["rendered_servo_deg"];
+      ASSERT_EQ(cmd.size(), got.size());
+      for (size_t k = 0; k < cmd.size(); ++k) {
+        EXPECT_NEAR(cmd[k][0].get<double>(), got[k][0].get<double>(), 1e-9);
+        EXPECT_NEAR(cmd[k][1].get<double>(), got[k][1].get<double>(), 1e-9);
+      }
+    }
+  }
+  // The focused raster moves the pan across the region of interest.
+  std::vector<double> pans;  // the first raster
+  for (size_t i = size_t(focused - modes.begin()); i < r.records.size() && modes[i] == "focused"; ++i)
+    pans.push_back(r.records[i]["scan"]["pan_deg"]);
+  ASSERT_GE(pans.size(), 3u);
+  EXPECT_GT(pans.back() - pans.front(), 10.0);
+  // The measurement ran on the raster's points.
+  const json& m = r.records[size_t(measured - modes.begin())];
+  EXPECT_GT(m["measured_points"].get<int>(), 100) << m.dump();
+  EXPECT_TRUE(m.contains("door") && m.contains("step"));
+  std::cerr << "scan sequence: " << seq << "\nroi " << r.records[size_t(halt - modes.begin())]["scan"].dump()
+            << "\nmeasured: door " << m["door"].dump() << " step " << m["step"].dump()
+            << "\n";
+}

@@ -215,6 +215,16 @@ json LiveSummary::to_json() const {
               {"fps", fps}};
 }
 
+std::vector<LaserAim> aims_from_json(const json& d) {
+  std::vector<LaserAim> out;
+  if (!d.is_object() || !d.contains("servo_deg") || !d["servo_deg"].is_array()) return out;
+  for (const auto& a : d["servo_deg"]) {
+    if (!a.is_array() || a.size() != 2 || !a[0].is_number() || !a[1].is_number()) return {};
+    out.push_back({a[0].get<double>(), a[1].get<double>()});
+  }
+  return out;
+}
+
 LiveSummary run_live_loop(StereoCapture& capture, const LiveStage& stage, Actuators& actuators,
                           const LiveSink& sink, const LiveOptions& options) {
   LiveSummary summary;
@@ -284,6 +294,7 @@ LiveSummary run_live_loop(StereoCapture& capture, const LiveStage& stage, Actuat
         const double sign = action == "left" ? -1.0 : 1.0;
         actuators.drive(decision.value("speed", 0.0), sign * std::abs(decision.value("turn_percent", 0.0)));
       }
+      if (const auto aims = aims_from_json(decision); !aims.empty()) actuators.aim_lasers(aims);
       held_stop = false;
       last_ok = Clock::now();
     } catch (const std::exception& e) {

@@ -11,6 +11,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -81,6 +82,12 @@ class StereoCapture {
   std::atomic<int64_t> rejected_{0}, dropped_{0};
 };
 
+// Servo angles of one steerable laser, deg (pan > 0 turns the fan right, tilt > 0 down; the
+// simulator's convention, docs/formats.md#binocle-avoid-live).
+struct LaserAim {
+  double pan_deg = 0, tilt_deg = 0;
+};
+
 // What the loop drives. Implementations: serial motors/servos, a record for tests.
 class Actuators {
  public:
@@ -88,7 +95,12 @@ class Actuators {
   virtual void stop() = 0;                                   // must not throw
   virtual void drive(double speed, double turn_percent) = 0;  // may throw a device error
   virtual void park_lasers() = 0;                            // must not throw
+  // One aim per laser, in laser order; may throw a device error. Default: no laser servos.
+  virtual void aim_lasers(const std::vector<LaserAim>& aims) { (void)aims; }
 };
+
+// The `servo_deg` key of a decision record ([[pan, tilt], ...]); empty when absent or malformed.
+std::vector<LaserAim> aims_from_json(const json& decision);
 
 struct LiveOptions {
   double max_skew_ms = 20.0;         // pairs further apart are rejected
@@ -105,7 +117,7 @@ struct LiveSummary {
 };
 
 // Per pair: the stage computes a decision record with at least `action`, `speed`,
-// `turn_percent`; exceptions are caught, logged, recorded and answered with STOP.
+// `turn_percent` (and `servo_deg` when it steers lasers: passed to Actuators::aim_lasers); exceptions are caught, logged, recorded and answered with STOP.
 using LiveStage = std::function<json(const StereoPair& pair, int64_t frame)>;
 // Receives every record (decisions and safety events) for stdout / recording.
 using LiveSink = std::function<void(const json& record)>;

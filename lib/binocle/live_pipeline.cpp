@@ -1,5 +1,7 @@
 #include "binocle/live_pipeline.hpp"
 
+#include <algorithm>
+
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/error.hpp"
@@ -22,7 +24,58 @@ bool LivePipelineOptions::validate(std::string* why) const {
     if (why) *why = "maneuver: " + w;
     return false;
   }
+  if (lasers) {
+    auto fail = [&](const char* stage) {
+      if (why) *why = std::string(stage).append(": ").append(w);
+      return false;
+    };
+    if (!stripes.validate(&w)) return fail("stripes");
+    if (!scan.validate(&w)) return fail("scan");
+    if (!laser.validate(&w)) return fail("laser");
+    if (laser_mounts.empty()) {
+      if (why) *why = "laser_mounts: the laser path needs at least one steerable laser";
+      return false;
+    }
+  }
   return true;
+}
+
+std::vector<cv::Vec4d> laser_planes_for(const std::vector<LaserMount>& mounts, const std::vector<LaserAim>& aims) {
+  std::vector<cv::Vec4d> out;
+  for (size_t k = 0; k < mounts.size(); ++k) {
+    synth::LaserSpec spec;
+    spec.origin = mounts[k].origin_mm;
+    spec.roll_deg = mounts[k].roll_deg;
+    const LaserAim a = k < aims.size() ? aims[k] : LaserAim{};
+    const synth::LaserGeometry g = synth::laser_geometry(spec, a.pan_deg, a.tilt_deg);
+    out.emplace_back(g.normal[0], g.normal[1], g.normal[2], g.d);
+  }
+  return out;
+}
+
+std::vector<cv::Vec4f> order_along_lasers(const std::vector<cv::Vec3d>& points, const std::vector<cv::Vec4d>& planes,
+                                          double max_mm) {
+  std::vector<std::vector<std::pair<double, cv::Vec3d>>> per(planes.size());
+  for (const auto& X : points) {
+    int best = -1;
+    double best_d = max_mm;
+    for (size_t k = 0; k < planes.size(); ++k) {
+      const cv::Vec4d& P = planes[k];
+      const double d = std::abs(P[0] * X[0] + P[1] * X[1] + P[2] * X[2] - P[3]);
+      if (d <= best_d) best = int(k), best_d = d;
+    }
+    if (best < 0 || X[2] <= 0) continue;
+    // A fan closer to horizontal (normal mostly along y) runs along x in the image.
+    const cv::Vec4d& P = planes[size_t(best)];
+    const double key = std::abs(P[1]) >= std::abs(P[0]) ? X[0] / X[2] : X[1] / X[2];
+    per[size_t(best)].push_back({key, X});
+  }
+  std::vector<cv::Vec4f> out;
+  for (size_t k = 0; k < per.size(); ++k) {
+    std::sort(per[k].begin(), per[k].end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (const auto& [key, X] : per[k]) out.emplace_back(float(X[0]), float(X[1]), float(X[2]), float(k));
+  }
+  return out;
 }
 
 LivePipeline::LivePipeline(const Rig& rig, LivePipelineOptions options)
@@ -32,6 +85,65 @@ LivePipeline::LivePipeline(const Rig& rig, LivePipelineOptions options)
   if (!rig_.is_stereo() || !rig_.has_rectification())
     throw_bad_input("", "live needs a stereo rig with rectification (R1, R2, P1, P2, Q)");
   if (options_.rectify) maps_ = make_rectify_maps(rig_);
+  if (options_.lasers) {
+    options_.stripes.rectified = !options_.rectify;
+    if (cv::norm(options_.scan.origin_mm) == 0) options_.scan.origin_mm = options_.laser_mounts.front().origin_mm;
+    scanner_.emplace(options_.scan);
+    // Where the scanner starts; callers aim the lasers there before the first frame.
+    aims_.assign(options_.laser_mounts.size(), LaserAim{options_.scan.patrol_pan_min_deg, 0.0});
+  }
+}
+
+// Stripes -> 3D (left camera frame) -> scanner; fills `scan`, `servo_deg` and, once MEASURED,
+// `door` and `step` into the decision, and overrides the action while the robot must stand.
+json LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out) {
+  StripesFrame sf;
+  sf.name = std::to_string(frame);
+  sf.left = pair.left.image;
+  sf.right = pair.right.image;
+  sf.planes = planes_source_ ? planes_source_() : laser_planes_for(options_.laser_mounts, aims_);
+  const StripesFrameResult sr = run_stripes_frame(&rig_, sf, options_.stripes);
+  // Stereo points are in the left rectified frame: back to the left camera frame (X = R1^T X_rect).
+  cv::Matx33d R1;
+  rig_.R1.convertTo(cv::Mat(3, 3, CV_64F, R1.val), CV_64F);
+  std::vector<cv::Vec3d> pts;
+  pts.reserve(sr.stereo.points3d.size());
+  for (const auto& p : sr.stereo.points3d) pts.push_back(R1.t() * cv::Vec3d(p[0], p[1], p[2]));
+  const std::vector<cv::Vec4f> ordered = order_along_lasers(pts, sf.planes);
+  const ScanCommand cmd = scanner_->update(ordered);
+  aims_.assign(options_.laser_mounts.size(), LaserAim{cmd.pan_deg, cmd.tilt_deg});
+  out["scan"] = {{"mode", to_string(cmd.mode)}, {"pan_deg", cmd.pan_deg}, {"tilt_deg", cmd.tilt_deg}};
+  if (cmd.mode != ScanMode::patrol) {
+    const cv::Point3d roi = scanner_->region_of_interest();
+    out["scan"]["roi_mm"] = {roi.x, roi.y, roi.z};
+  }
+  json servo = json::array();
+  for (const auto& a : aims_) servo.push_back({a.pan_deg, a.tilt_deg});
+  out["servo_deg"] = servo;
+  out["laser_points"] = ordered.size();
+  if (!cmd.robot_may_move) {
+    out["action"] = "stop";
+    out["speed"] = 0.0;
+    out["turn_percent"] = 0.0;
+    out["reason"] = "scan: " + to_string(cmd.mode);
+  }
+  if (cmd.measurement_ready) {
+    std::vector<laser::LaserPoint> lp;
+    lp.reserve(scanner_->collected().size());
+    for (const auto& p : scanner_->collected()) lp.push_back({cv::Vec3d(p[0], p[1], p[2]), int(p[3])});
+    const laser::Result m = laser::analyze(lp, options_.laser);
+    out["measured_points"] = lp.size();
+    out["door"] = m.door ? m.door->to_json() : json();
+    out["step"] = m.step ? m.step->to_json() : json();
+    if (m.step && !m.step->traversable) {
+      out["action"] = "stop";
+      out["speed"] = 0.0;
+      out["turn_percent"] = 0.0;
+      out["reason"] = cv::format("step: %.1f mm is not traversable (max %.1f mm)", m.step->height_mm,
+                                 options_.laser.max_step_height_mm);
+    }
+  }
+  return out;
 }
 
 json LivePipeline::process(const StereoPair& pair, int64_t frame) {
@@ -58,6 +170,7 @@ json LivePipeline::process(const StereoPair& pair, int64_t frame) {
   json out = d.to_json(std::to_string(frame));
   out["obstacles"] = rec["obstacles"].size();
   out["valid_fraction"] = disp.valid_fraction;
+  if (scanner_) laser_stage(pair, frame, out);
   out["process_ms"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   return out;
 }
@@ -81,12 +194,26 @@ void SerialActuators::drive(double speed, double turn_percent) {
 
 void SerialActuators::park_lasers() {
   if (!servos_) return;
-  for (int c : channels_) {
+  std::vector<int> chans = channels_;
+  if (chans.empty())
+    for (int c = 0; c < 2 * aimed_lasers_; ++c) chans.push_back(c);
+  for (int c : chans) {
     try {
       servos_->set_angle(c, 0.0);
     } catch (const std::exception&) {
     }
   }
+}
+
+void SerialActuators::aim_lasers(const std::vector<LaserAim>& aims) {
+  if (!servos_) return;
+  for (size_t k = 0; k < aims.size(); ++k) {
+    const size_t pan = 2 * k, tilt = 2 * k + 1;
+    if (!channels_.empty() && tilt >= channels_.size()) break;  // lasers without channels are not driven
+    servos_->set_angle(channels_.empty() ? int(pan) : channels_[pan], aims[k].pan_deg);
+    servos_->set_angle(channels_.empty() ? int(tilt) : channels_[tilt], aims[k].tilt_deg);
+  }
+  if (channels_.empty()) aimed_lasers_ = std::max(aimed_lasers_, int(aims.size()));
 }
 
 // ---------- the simulator as cameras and robot ----------
@@ -99,13 +226,27 @@ struct SimulatedRobot::Impl : public Actuators {
   int64_t index = 0;
   double speed = 0, turn = 0;
   std::optional<synth::RenderedFrame> pending;  // right image of the last render
+  json last_record;
   double render_ms = 0;
+  std::vector<synth::LaserSpec> lasers;
+  std::optional<std::vector<LaserAim>> aims;  // nullopt: the scene's script
 
-  Impl(const fs::path& scene, uint64_t seed, double ms, double mt)
-      : sim(synth::Simulator::from_file(scene, seed)), max_speed(ms), max_turn(mt) {
+  static synth::SimOptions sim_options(uint64_t seed, int supersample) {
+    synth::SimOptions o;
+    o.seed = seed;
+    o.supersample = supersample;
+    return o;
+  }
+  Impl(const fs::path& scene, uint64_t seed, double ms, double mt, int supersample)
+      : sim(synth::Simulator::from_file(scene, sim_options(seed, supersample))), max_speed(ms), max_turn(mt) {
     // The scene's start pose; from then on the commanded motion moves the rig.
     const synth::Scene s = synth::parse_scene(scene);
     pose = cv::Affine3d(synth::camera_axes_in_world(s.pose.ypr_deg), s.pose.position);
+    lasers = s.lasers;
+  }
+  void aim_lasers(const std::vector<LaserAim>& a) override {
+    std::lock_guard l(m);
+    aims = a;
   }
   void stop() override {
     std::lock_guard l(m);
@@ -115,11 +256,24 @@ struct SimulatedRobot::Impl : public Actuators {
     std::lock_guard l(m);
     speed = s, turn = t;
   }
-  void park_lasers() override {}
+  void park_lasers() override {
+    std::lock_guard l(m);
+    aims = std::vector<LaserAim>(lasers.size());
+  }
 
   StampedImage render_left() {
     std::lock_guard l(m);
     synth::FrameState st = sim.default_state(int(index % std::max(1, sim.frame_count())));
+    // Closed loop through the servos: the commanded angles steer the scene's servo lasers
+    // (aims are given per steerable laser, in scene order; fixed lasers ignore them).
+    if (aims) {
+      size_t k = 0;
+      for (size_t i = 0; i < st.lasers.size() && i < lasers.size(); ++i) {
+        if (lasers[i].fixed) continue;
+        if (k < aims->size()) st.lasers[i].pan_deg = (*aims)[k].pan_deg, st.lasers[i].tilt_deg = (*aims)[k].tilt_deg;
+        ++k;
+      }
+    }
     // Closed loop: integrate the commanded motion over one frame interval (unicycle on the floor).
     const double dt = 1.0 / std::max(1.0, sim.fps());
     const double yaw = turn / 100.0 * max_turn * M_PI / 180 * dt;
@@ -133,6 +287,7 @@ struct SimulatedRobot::Impl : public Actuators {
     st.t_s = double(index) * dt;
     const auto t0 = Clock::now();
     pending = sim.render(st);
+    last_record = pending->record;
     render_ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
     StampedImage s{pending->left, Clock::now(), index++};
     return s;
@@ -163,8 +318,9 @@ class SimEye : public CameraSource {
 };
 }  // namespace
 
-SimulatedRobot::SimulatedRobot(const fs::path& scene, uint64_t seed, double max_speed_mm_s, double max_turn_deg_s)
-    : impl_(std::make_shared<Impl>(scene, seed, max_speed_mm_s, max_turn_deg_s)) {
+SimulatedRobot::SimulatedRobot(const fs::path& scene, uint64_t seed, double max_speed_mm_s, double max_turn_deg_s,
+                               int supersample)
+    : impl_(std::make_shared<Impl>(scene, seed, max_speed_mm_s, max_turn_deg_s, supersample)) {
   if (!impl_->sim.rig().is_stereo()) throw_bad_input(scene.string(), "live needs a stereo scene");
 }
 SimulatedRobot::~SimulatedRobot() = default;
@@ -177,5 +333,27 @@ cv::Affine3d SimulatedRobot::pose() const {
   return impl_->pose;
 }
 double SimulatedRobot::render_ms_total() const { return impl_->render_ms; }
+std::vector<LaserMount> SimulatedRobot::laser_mounts() const {
+  std::vector<LaserMount> out;
+  for (const auto& l : impl_->lasers)
+    if (!l.fixed) out.push_back({l.origin, l.roll_deg});
+  return out;
+}
+std::vector<cv::Vec4d> SimulatedRobot::laser_planes() const {
+  std::lock_guard l(impl_->m);
+  // Steerable lasers only, in the order of laser_mounts() (the aims' order).
+  std::vector<cv::Vec4d> out;
+  if (!impl_->last_record.contains("lasers")) return out;
+  for (const auto& L : impl_->last_record["lasers"]) {
+    if (L.value("fixed", false)) continue;
+    const auto& p = L["plane"];
+    out.emplace_back(p[0].get<double>(), p[1].get<double>(), p[2].get<double>(), p[3].get<double>());
+  }
+  return out;
+}
+json SimulatedRobot::last_record() const {
+  std::lock_guard l(impl_->m);
+  return impl_->last_record;
+}
 
 }  // namespace binocle

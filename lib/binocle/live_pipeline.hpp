@@ -8,41 +8,82 @@
 
 #include <opencv2/core/affine.hpp>
 
+#include <functional>
+#include <vector>
+
 #include "binocle/devices.hpp"
 #include "binocle/disparity.hpp"
+#include "binocle/laser_measure.hpp"
 #include "binocle/live.hpp"
 #include "binocle/maneuver.hpp"
 #include "binocle/obstacles.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/scanning.hpp"
+#include "binocle/stripes_job.hpp"
 
 namespace binocle {
 
 namespace synth { class Simulator; }
+
+// A servo-steered line laser on the robot: where it sits and how its fan is turned.
+struct LaserMount {
+  cv::Vec3d origin_mm{0, 0, 0};  // left camera frame
+  double roll_deg = 0;           // 0 = horizontal line, 90 = vertical
+};
 
 struct LivePipelineOptions {
   DisparityOptions disparity = realtime_preset();
   obstacles::Options obstacles;   // step_px 2 by default in live
   ManeuverOptions maneuver;
   bool rectify = true;            // false when the sources deliver rectified images
-  LivePipelineOptions() { obstacles.step_px = 2; }
+  // The laser path: stripes -> 3D -> ActiveScanner -> servo aims; door/step when MEASURED.
+  bool lasers = false;
+  std::vector<LaserMount> laser_mounts;  // one per steerable laser (all get the scanner's aim)
+  StripesJobOptions stripes;      // segmentation `red` by default (no laser-off frames live)
+  ScanOptions scan;               // origin_mm: the first mount's origin unless set otherwise
+  laser::Options laser;
+  LivePipelineOptions() {
+    obstacles.step_px = 2;
+    stripes.stripes.segmentation = Segmentation::red;
+  }
   bool validate(std::string* why) const;
 };
+
+// Laser planes n.X = d (left camera frame) of the mounts at the given aims.
+std::vector<cv::Vec4d> laser_planes_for(const std::vector<LaserMount>& mounts, const std::vector<LaserAim>& aims);
+
+// Laser 3D points grouped per laser (the id becomes the index of the nearest plane, points further
+// than `max_mm` from every plane are dropped) and ordered along each line (by x/z for a fan closer
+// to horizontal, by y/z otherwise), as ActiveScanner and laser::analyze expect.
+std::vector<cv::Vec4f> order_along_lasers(const std::vector<cv::Vec3d>& points, const std::vector<cv::Vec4d>& planes,
+                                          double max_mm = 15);
 
 // The per-pair stage. Thread-compatible (one loop thread).
 class LivePipeline {
  public:
   LivePipeline(const Rig& rig, LivePipelineOptions options);
   json process(const StereoPair& pair, int64_t frame);
+  // The laser planes of the frame being processed. Default: laser_planes_for(mounts, the aims
+  // commanded with the previous frame); the simulator can supply its true planes instead.
+  void set_laser_planes_source(std::function<std::vector<cv::Vec4d>()> source) { planes_source_ = std::move(source); }
+  // The aims the next frame should be taken with (before the first frame: the patrol start).
+  const std::vector<LaserAim>& aims() const { return aims_; }
+  const ActiveScanner* scanner() const { return scanner_ ? &*scanner_ : nullptr; }
 
  private:
+  json laser_stage(const StereoPair& pair, int64_t frame, json& decision);
   Rig rig_;
   LivePipelineOptions options_;
   std::optional<RectifyMaps> maps_;
   ManeuverPlanner planner_;
+  std::optional<ActiveScanner> scanner_;
+  std::vector<LaserAim> aims_;  // commanded with the previous frame (what the current one shows)
+  std::function<std::vector<cv::Vec4d>()> planes_source_;
 };
 
 // Actuators over serial ports: motors (line protocol) and optional laser servos (parked at 0 deg).
+// Channel map: laser k's pan servo is laser_channels[2k], its tilt servo laser_channels[2k+1];
+// with no channels given, pan = 2k and tilt = 2k+1.
 class SerialActuators : public Actuators {
  public:
   SerialActuators(std::unique_ptr<MotorDriver> motors, std::unique_ptr<ServoController> servos,
@@ -50,11 +91,13 @@ class SerialActuators : public Actuators {
   void stop() override;
   void drive(double speed, double turn_percent) override;
   void park_lasers() override;
+  void aim_lasers(const std::vector<LaserAim>& aims) override;  // pan then tilt per laser
 
  private:
   std::unique_ptr<MotorDriver> motors_;
   std::unique_ptr<ServoController> servos_;
   std::vector<int> channels_;
+  int aimed_lasers_ = 0;  // with default channels: how many lasers to park
 };
 
 // Drives nothing; remembers the last command (for --dry-run and records).
@@ -62,19 +105,27 @@ class DryRunActuators : public Actuators {
  public:
   void stop() override { speed_ = 0, turn_ = 0; }
   void drive(double speed, double turn_percent) override { speed_ = speed, turn_ = turn_percent; }
-  void park_lasers() override {}
+  void park_lasers() override {
+    for (auto& a : aims_) a = LaserAim{};
+  }
+  void aim_lasers(const std::vector<LaserAim>& aims) override { aims_ = aims; }
   double speed() const { return speed_; }
   double turn_percent() const { return turn_; }
+  const std::vector<LaserAim>& aims() const { return aims_; }
 
  private:
   double speed_ = 0, turn_ = 0;
+  std::vector<LaserAim> aims_;
 };
 
 // The simulator as both cameras and the robot: each pair is rendered at the current rig pose;
-// drive() integrates the pose (unicycle model) over the frame interval.
+// drive() integrates the pose (unicycle model) over the frame interval; aim_lasers() sets the
+// servo-steered lasers of the next rendered frame (parked: 0 deg; before any aim: the scene's script).
 class SimulatedRobot {
  public:
-  SimulatedRobot(const fs::path& scene, uint64_t seed, double max_speed_mm_s = 300, double max_turn_deg_s = 45);
+  // supersample 0 = the scene's render.supersample.
+  SimulatedRobot(const fs::path& scene, uint64_t seed, double max_speed_mm_s = 300, double max_turn_deg_s = 45,
+                 int supersample = 0);
   ~SimulatedRobot();
   const Rig& rig() const;
   std::unique_ptr<CameraSource> left_source();
@@ -82,6 +133,10 @@ class SimulatedRobot {
   Actuators& actuators();
   cv::Affine3d pose() const;  // world_from_left_camera
   double render_ms_total() const;
+  std::vector<LaserMount> laser_mounts() const;  // the scene's servo-steered lasers
+  // True laser planes (left camera frame) of the last rendered frame, lasers that are on.
+  std::vector<cv::Vec4d> laser_planes() const;
+  json last_record() const;  // frames.jsonl record of the last rendered frame
 
   struct Impl;
 

@@ -63,7 +63,7 @@ ActiveScanner::ActiveScanner(ScanOptions options) : opt_(options) {
 cv::Vec2d ActiveScanner::angles_toward(const cv::Point3d& p) const {
   const cv::Point3d d = p - cv::Point3d(opt_.origin_mm);
   const double pan = std::atan2(d.x, d.z);
-  const double tilt = std::atan2(-d.y, std::hypot(d.x, d.z));
+  const double tilt = std::atan2(d.y, std::hypot(d.x, d.z));  // > 0 down, as the servos
   return {pan * 180 / M_PI, tilt * 180 / M_PI};
 }
 

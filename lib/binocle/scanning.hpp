@@ -3,7 +3,8 @@
 // region of interest) -> MEASURED (points collected for jamb / step measurement) -> PATROL.
 //
 // Laser servo geometry: a laser at `origin_mm` (left camera frame); pan turns its fan plane about
-// the camera's y axis, tilt about the x axis. angles_toward(P) gives the pan/tilt that put the
+// the camera's y axis (> 0 right), tilt about the x axis (> 0 down; the simulator's servo
+// convention, synth::laser_geometry). angles_toward(P) gives the pan/tilt that put the
 // centre of the fan on point P.
 #pragma once
 #include <string>
