@@ -60,8 +60,6 @@ LaserRun run_corridor_door(int frames) {
   opt.lasers = true;
   opt.laser_mounts = robot.laser_mounts();
   opt.scan.focused_step_deg = 1.0;  // 13 raster lines instead of 25
-  opt.scan.max_range_mm = 1400;     // react to depth jumps within 1.4 m: the door (1.5 m) comes into range
-                                    // after a few frames of driving
   LivePipeline pipeline(robot.rig(), opt);
   pipeline.set_laser_planes_source([&] { return robot.laser_planes(); });
   robot.actuators().aim_lasers(pipeline.aims());
@@ -87,6 +85,7 @@ LaserRun run_corridor_door(int frames) {
 }  // namespace
 
 TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
+  // Patrol while driving (4 frames), halt 2, a 13-line raster, measured: 20 frames; 24 for margin.
   const LaserRun r = run_corridor_door(24);
   std::vector<std::string> modes;
   for (const auto& rec : r.records)
@@ -134,7 +133,34 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
   const json& m = r.records[size_t(measured - modes.begin())];
   EXPECT_GT(m["measured_points"].get<int>(), 100) << m.dump();
   EXPECT_TRUE(m.contains("door") && m.contains("step"));
+  // The robot drove while patrolling and stood from HALT to MEASURED.
+  EXPECT_EQ(r.records.front()["action"], "forward") << seq;
+  EXPECT_EQ(m["action"], "forward") << m.dump();  // measured: the robot may move again
   std::cerr << "scan sequence: " << seq << "\nroi " << r.records[size_t(halt - modes.begin())]["scan"].dump()
-            << "\nmeasured: door " << m["door"].dump() << " step " << m["step"].dump()
-            << "\n";
+            << "\nmeasured: door " << m["door"].dump() << " step " << m["step"].dump() << "\n";
+}
+
+// The figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
+// opening and a 15 mm doorstep. Measured on this closed-loop run (24 frames, supersample 1, red
+// segmentation, 13-line raster at 1 deg): the door is found (10 bands, gap 793.8 mm) but its jamb
+// thicknesses come out 0.61 / 0.59 mm and its distance 4218 mm, and no step is found. The jamb and
+// distance figures point at laser::analyze's door finding (jambs' front/back faces), which is being
+// fixed in parallel on branch laserdoor; why no step is found was not investigated here (the 15 mm,
+// 60 mm deep riser is crossed only by the vertical stripe during the raster). Enable once analyze
+// measures them.
+TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
+  const LaserRun r = run_corridor_door(24);
+  const json* m = nullptr;
+  for (const auto& rec : r.records)
+    if (rec.contains("scan") && rec["scan"]["mode"] == "measured") {
+      m = &rec;
+      break;
+    }
+  ASSERT_NE(m, nullptr);
+  ASSERT_TRUE((*m)["door"].is_object()) << m->dump();
+  EXPECT_NEAR((*m)["door"]["jamb_thickness_mm"][0].get<double>(), 20.0, 0.3);
+  EXPECT_NEAR((*m)["door"]["jamb_thickness_mm"][1].get<double>(), 20.0, 0.3);
+  ASSERT_TRUE((*m)["step"].is_object()) << m->dump();
+  EXPECT_NEAR((*m)["step"]["height_mm"].get<double>(), 15.0, 1.0);
+  EXPECT_TRUE((*m)["step"]["traversable"].get<bool>());
 }

@@ -54,7 +54,7 @@ std::vector<cv::Vec4d> laser_planes_for(const std::vector<LaserMount>& mounts, c
 }
 
 std::vector<cv::Vec4f> order_along_lasers(const std::vector<cv::Vec3d>& points, const std::vector<cv::Vec4d>& planes,
-                                          double max_mm) {
+                                          double max_mm, double max_gap_deg) {
   std::vector<std::vector<std::pair<double, cv::Vec3d>>> per(planes.size());
   for (const auto& X : points) {
     int best = -1;
@@ -67,13 +67,20 @@ std::vector<cv::Vec4f> order_along_lasers(const std::vector<cv::Vec3d>& points, 
     if (best < 0 || X[2] <= 0) continue;
     // A fan closer to horizontal (normal mostly along y) runs along x in the image.
     const cv::Vec4d& P = planes[size_t(best)];
-    const double key = std::abs(P[1]) >= std::abs(P[0]) ? X[0] / X[2] : X[1] / X[2];
+    const double key = std::abs(P[1]) >= std::abs(P[0]) ? std::atan2(X[0], X[2]) : std::atan2(X[1], X[2]);
     per[size_t(best)].push_back({key, X});
   }
   std::vector<cv::Vec4f> out;
-  for (size_t k = 0; k < per.size(); ++k) {
-    std::sort(per[k].begin(), per[k].end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-    for (const auto& [key, X] : per[k]) out.emplace_back(float(X[0]), float(X[1]), float(X[2]), float(k));
+  const double max_gap = max_gap_deg * M_PI / 180;
+  int run = -1;
+  for (auto& line : per) {
+    std::sort(line.begin(), line.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (size_t i = 0; i < line.size(); ++i) {
+      // Unlit or unmatched samples are no depth edge: a gap along the line starts a new run.
+      if (i == 0 || line[i].first - line[i - 1].first > max_gap) ++run;
+      const cv::Vec3d& X = line[i].second;
+      out.emplace_back(float(X[0]), float(X[1]), float(X[2]), float(run));
+    }
   }
   return out;
 }
@@ -109,7 +116,8 @@ json LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   std::vector<cv::Vec3d> pts;
   pts.reserve(sr.stereo.points3d.size());
   for (const auto& p : sr.stereo.points3d) pts.push_back(R1.t() * cv::Vec3d(p[0], p[1], p[2]));
-  const std::vector<cv::Vec4f> ordered = order_along_lasers(pts, sf.planes);
+  const std::vector<cv::Vec4f> ordered =
+      order_along_lasers(pts, sf.planes, options_.laser_plane_mm, options_.laser_max_gap_deg);
   const ScanCommand cmd = scanner_->update(ordered);
   aims_.assign(options_.laser_mounts.size(), LaserAim{cmd.pan_deg, cmd.tilt_deg});
   out["scan"] = {{"mode", to_string(cmd.mode)}, {"pan_deg", cmd.pan_deg}, {"tilt_deg", cmd.tilt_deg}};

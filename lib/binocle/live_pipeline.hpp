@@ -39,6 +39,8 @@ struct LivePipelineOptions {
   // The laser path: stripes -> 3D -> ActiveScanner -> servo aims; door/step when MEASURED.
   bool lasers = false;
   std::vector<LaserMount> laser_mounts;  // one per steerable laser (all get the scanner's aim)
+  double laser_plane_mm = 15;     // a 3D point further than this from every laser plane is dropped
+  double laser_max_gap_deg = 0.5; // a gap along a line wider than this (~6 px at f 700) splits it
   StripesJobOptions stripes;      // segmentation `red` by default (no laser-off frames live)
   ScanOptions scan;               // origin_mm: the first mount's origin unless set otherwise
   laser::Options laser;
@@ -52,11 +54,13 @@ struct LivePipelineOptions {
 // Laser planes n.X = d (left camera frame) of the mounts at the given aims.
 std::vector<cv::Vec4d> laser_planes_for(const std::vector<LaserMount>& mounts, const std::vector<LaserAim>& aims);
 
-// Laser 3D points grouped per laser (the id becomes the index of the nearest plane, points further
-// than `max_mm` from every plane are dropped) and ordered along each line (by x/z for a fan closer
-// to horizontal, by y/z otherwise), as ActiveScanner and laser::analyze expect.
+// Laser 3D points grouped per laser (the nearest plane; points further than `max_mm` from every
+// plane are dropped), ordered along each line (by the ray's angle atan(x/z) for a fan closer to
+// horizontal, atan(y/z) otherwise) and cut into runs where neighbours are more than `max_gap_deg`
+// apart along the line (missing samples are no depth edge). The id is the run number, as
+// ActiveScanner and laser::analyze expect (one id = one continuous stripe).
 std::vector<cv::Vec4f> order_along_lasers(const std::vector<cv::Vec3d>& points, const std::vector<cv::Vec4d>& planes,
-                                          double max_mm = 15);
+                                          double max_mm = 15, double max_gap_deg = 0.5);
 
 // The per-pair stage. Thread-compatible (one loop thread).
 class LivePipeline {

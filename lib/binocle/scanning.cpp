@@ -27,6 +27,7 @@ bool ScanOptions::validate(std::string* why) const {
   if (!(discontinuity_mm > 0)) return fail("discontinuity_mm must be > 0");
   if (!(focused_step_deg > 0 && focused_half_width_deg > 0)) return fail("focused raster must have positive size and step");
   if (halt_frames < 0) return fail("halt_frames must be >= 0");
+  if (!(min_jump_ratio >= 0)) return fail("min_jump_ratio must be >= 0");
   return true;
 }
 
@@ -42,14 +43,21 @@ Discontinuity find_discontinuity(const std::vector<cv::Vec4f>& pts, const ScanOp
     const double z0 = pts[i - 1][2], z1 = pts[i][2];
     if (std::min(z0, z1) < opt.min_range_mm || std::max(z0, z1) > opt.max_range_mm) continue;
     const double jump = std::abs(z1 - z0);
-    if (jump >= opt.discontinuity_mm && jump > best.jump_mm) {
-      best.found = true;
-      best.jump_mm = jump;
-      const auto& a = z0 < z1 ? pts[i - 1] : pts[i];
-      const auto& b = z0 < z1 ? pts[i] : pts[i - 1];
-      best.near_point = {a[0], a[1], a[2]};
-      best.far_point = {b[0], b[1], b[2]};
+    if (jump < opt.discontinuity_mm || jump <= best.jump_mm) continue;
+    if (opt.min_jump_ratio > 0) {
+      // The steps beside this one on the same stripe; a lone pair says nothing about an edge.
+      double local = -1;
+      if (i >= 2 && pts[i - 2][3] == pts[i][3]) local = std::max(local, double(std::abs(pts[i - 1][2] - pts[i - 2][2])));
+      if (i + 1 < pts.size() && pts[i + 1][3] == pts[i][3])
+        local = std::max(local, double(std::abs(pts[i + 1][2] - pts[i][2])));
+      if (local < 0 || jump < opt.min_jump_ratio * local) continue;
     }
+    best.found = true;
+    best.jump_mm = jump;
+    const auto& a = z0 < z1 ? pts[i - 1] : pts[i];
+    const auto& b = z0 < z1 ? pts[i] : pts[i - 1];
+    best.near_point = {a[0], a[1], a[2]};
+    best.far_point = {b[0], b[1], b[2]};
   }
   return best;
 }

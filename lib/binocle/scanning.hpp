@@ -24,6 +24,9 @@ struct ScanOptions {
   double patrol_step_deg = 5;          // pan change per frame while patrolling (low frequency)
   double discontinuity_mm = 15;        // Z jump between neighbouring stripe points that starts a HALT
   double min_range_mm = 150, max_range_mm = 3000;  // jumps outside this range are ignored
+  // An edge, not a slanted surface: the jump must be this many times the Z steps next to it along
+  // the stripe (a wall or floor seen at a grazing angle has large but even steps). 0 = off.
+  double min_jump_ratio = 4;
   int halt_frames = 2;                 // frames to wait stopped before the focused scan starts
   double focused_half_width_deg = 6;   // raster half-width around the region of interest
   double focused_step_deg = 0.5;       // raster step (dense)
