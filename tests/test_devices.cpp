@@ -10,6 +10,7 @@
 
 #include "binocle/devices.hpp"
 #include "binocle/error.hpp"
+#include "binocle/live_pipeline.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -133,4 +134,28 @@ TEST(SerialPortErrors, NotATtyMissingAndVanished) {
     }
   }
   EXPECT_TRUE(failed);
+}
+
+TEST(SerialActuators, AimsReachAMaestroOnAPtyWithTheChannelMap) {
+  // Default map: laser k pans on channel 2k and tilts on 2k+1.
+  {
+    Pty pty;
+    SerialActuators act(nullptr, open_servo_controller("maestro:" + pty.path()), {});
+    act.aim_lasers({{10.0, -20.0}, {0.0, 4.5}});
+    // 10 deg = 1600 us = 6400 q-us (0x1900); -20 deg = 1300 us = 5200 (0x1450); 0 = 6000 (0x1770);
+    // 4.5 deg = 1545 us = 6180 (0x1824).
+    EXPECT_EQ(pty.read_available(), (std::vector<uint8_t>{0x84, 0x00, 0x00, 0x32, 0x84, 0x01, 0x50, 0x28,  //
+                                                           0x84, 0x02, 0x70, 0x2E, 0x84, 0x03, 0x24, 0x30}));
+    act.park_lasers();  // every channel aimed so far back to 0 deg
+    EXPECT_EQ(pty.read_available(), (std::vector<uint8_t>{0x84, 0x00, 0x70, 0x2E, 0x84, 0x01, 0x70, 0x2E,  //
+                                                           0x84, 0x02, 0x70, 0x2E, 0x84, 0x03, 0x70, 0x2E}));
+  }
+  // Given channels: pairs (pan, tilt) per laser; a laser without a pair is not driven.
+  {
+    Pty pty;
+    SerialActuators act(nullptr, open_servo_controller("maestro:" + pty.path()), {5, 9});
+    act.aim_lasers({{-10.0, 10.0}, {30.0, 30.0}});
+    // -10 deg = 1400 us = 5600 (0x15E0); 10 deg = 0x1900.
+    EXPECT_EQ(pty.read_available(), (std::vector<uint8_t>{0x84, 0x05, 0x60, 0x2B, 0x84, 0x09, 0x00, 0x32}));
+  }
 }

@@ -1,5 +1,6 @@
 #include "live_command.hpp"
 
+#include <cstdio>
 #include <iostream>
 
 #include <spdlog/spdlog.h>
@@ -18,8 +19,11 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
       "or sim:SCENE.yaml for both eyes (the simulator in closed loop with the commanded motion).\n"
       "Safety: STOP and parked lasers when no fresh synchronised pair is processed within --stale-ms,\n"
       "when a stage throws, when a serial write fails, and on SIGINT/SIGTERM.\n\n"
+      "Lasers (--lasers): stripes -> 3D -> the PATROL/HALT/FOCUSED scanner steers the servos; the robot\n"
+      "stands while it halts and rasters; door and step go into the records when MEASURED.\n\n"
       "Examples:\n"
       "  binocle-avoid live --left sim:data/scenes/avoid_right_obstacle.yaml --max-frames 10 --dry-run\n"
+      "  binocle-avoid live --left sim:data/scenes/corridor_door_approach.yaml --lasers --max-frames 24\n"
       "  binocle-avoid live --left /dev/video0 --right /dev/video1 --rig rig.yaml \\\n"
       "      --motor /dev/ttyUSB0 --servos maestro:/dev/ttyACM0 --record run1 > decisions.jsonl\n"
       "  binocle-avoid live --replay run1 > replayed.jsonl");
@@ -30,7 +34,13 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
   live.add_option("--rig", c.rig, "Rig YAML with rectification (not with sim:)");
   live.add_option("--motor", c.motor, "Motor driver serial port (line protocol, docs/formats.md#devices)");
   live.add_option("--servos", c.servos, "Laser servo controller: maestro:PORT[@baud] | ssc32:PORT[@baud]");
-  live.add_option("--laser-channels", c.laser_channels, "Servo channels of the lasers (parked on STOP)");
+  live.add_option("--laser-channels", c.laser_channels,
+                  "Servo channels: pan, tilt of laser 0, then of laser 1, ... (parked at 0 deg on STOP)")
+      ->capture_default_str();
+  live.add_flag("--lasers", c.lasers, "Run the laser path: stripes, active scanning, door/step (off by default)");
+  live.add_option("--laser-mount", c.laser_mounts,
+                  "A steerable laser 'x,y,z,roll' (mm in the left camera frame, deg; repeat per laser; "
+                  "sim: the scene's)");
   live.add_option("--max-skew-ms", c.max_skew_ms, "Reject pairs further apart than this, ms")->capture_default_str();
   live.add_option("--stale-ms", c.stale_ms, "STOP when no fresh pair is processed within this, ms")
       ->capture_default_str();
@@ -41,6 +51,19 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
   live.add_flag("--dry-run", c.dry_run, "Drive nothing (decisions are still printed)");
   live.add_option("--seed", c.seed, "Simulator noise seed");
 }
+
+namespace {
+LaserMount parse_mount(const std::string& s) {
+  LaserMount m;
+  double v[4];
+  char tail = 0;
+  if (std::sscanf(s.c_str(), "%lf,%lf,%lf,%lf%c", &v[0], &v[1], &v[2], &v[3], &tail) != 4)
+    throw Error(ExitCode::usage, std::string("--laser-mount '").append(s).append("': expected x,y,z,roll (mm, deg)"));
+  m.origin_mm = {v[0], v[1], v[2]};
+  m.roll_deg = v[3];
+  return m;
+}
+}  // namespace
 
 int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   std::unique_ptr<SimulatedRobot> robot;
@@ -87,7 +110,15 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   LivePipelineOptions popt;
   popt.disparity.max_disp = c.max_disp;
   popt.maneuver = maneuver;
+  popt.lasers = c.lasers;
+  for (const auto& m : c.laser_mounts) popt.laser_mounts.push_back(parse_mount(m));
+  if (c.lasers && popt.laser_mounts.empty() && robot) popt.laser_mounts = robot->laser_mounts();
+  if (c.lasers && popt.laser_mounts.empty())
+    throw Error(ExitCode::usage, robot ? "--lasers: the scene has no steerable laser"
+                                       : "--lasers needs --laser-mount x,y,z,roll for each steerable laser");
   LivePipeline pipeline(rig, popt);
+  // The first frame is taken with the lasers where the scanner starts its patrol.
+  if (c.lasers && !replay) act.aim_lasers(pipeline.aims());
   LiveOptions lopt;
   lopt.max_skew_ms = c.max_skew_ms;
   // The renderer and the disk are no cameras: their pace is not a fault.

@@ -9,7 +9,9 @@
 
 struct LiveCommand {
   std::string left, right, rig, motor, servos, record, replay, output = "-";
-  std::vector<int> laser_channels{0, 1};
+  std::vector<int> laser_channels{0, 1, 2, 3};  // pan, tilt of laser 0, then of laser 1, ...
+  std::vector<std::string> laser_mounts;         // "x,y,z,roll" (mm, deg) per steerable laser
+  bool lasers = false;
   double max_skew_ms = 20, stale_ms = 80, max_seconds = -1;
   int max_frames = -1, max_disp = 128;
   bool dry_run = false;
