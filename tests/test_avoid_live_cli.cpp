@@ -164,3 +164,52 @@ TEST(AvoidLiveCli, RecordedRunReplaysToTheSameDecisions) {
   auto missing = run_tool("binocle-avoid", {"live", "--replay", (tmp / "nope").string()});
   EXPECT_EQ(missing.exit_code, 3) << missing.err;
 }
+
+// --lasers on the corridor approach: the scanner halts the robot (with this seed on the left jamb's
+// edge, 1.5 m ahead, in the first frame) and rasters; its angles are in every decision and in the
+// recording.
+TEST(AvoidLiveCli, LasersPatrolThenHaltAndRecordServoAngles) {
+  binocle::testing::TempDir tmp;
+  const std::string scene =
+      "sim:" + (binocle::testing::source_dir() / "data/scenes/corridor_door_approach.yaml").string();
+  const fs::path rec = tmp / "scan";
+  auto live = run_tool("binocle-avoid", {"live", "--left", scene, "--lasers", "--supersample", "1", "--max-frames",
+                                         "6", "--max-disp", "256", "--record", rec.string()});
+  ASSERT_EQ(live.exit_code, 0) << live.err;
+  std::vector<nlohmann::json> d;
+  for (const auto& r : binocle::testing::parse_records(live.out))
+    if (r.contains("frame_index")) d.push_back(r);
+  ASSERT_EQ(d.size(), 6u);
+  // Patrol (driving) until a depth edge, then halt (standing) and the focused raster.
+  std::string seq;
+  for (const auto& r : d) seq.append(r["scan"]["mode"].get<std::string>()).append(" ");
+  size_t i = 0;
+  for (; i < d.size() && d[i]["scan"]["mode"] == "patrol"; ++i) EXPECT_EQ(d[i]["action"], "forward") << seq;
+  ASSERT_LT(i + 3, d.size()) << seq;
+  for (int k = 0; k < 2; ++k, ++i) {
+    EXPECT_EQ(d[i]["scan"]["mode"], "halt") << seq;
+    EXPECT_EQ(d[i]["action"], "stop");
+    EXPECT_EQ(d[i]["reason"], "scan: halt");
+    EXPECT_TRUE(d[i]["scan"].contains("roi_mm"));
+  }
+  for (; i < d.size(); ++i) {
+    EXPECT_EQ(d[i]["scan"]["mode"], "focused") << seq;
+    EXPECT_EQ(d[i]["action"], "stop");
+    if (d[i - 1]["scan"]["mode"] == "focused") {  // the raster steps by --scan-step-deg (0.5)
+      EXPECT_NEAR(d[i]["scan"]["pan_deg"].get<double>() - d[i - 1]["scan"]["pan_deg"].get<double>(), 0.5, 1e-9);
+    }
+  }
+  for (const auto& r : d) {
+    ASSERT_EQ(r["servo_deg"].size(), 2u) << r.dump();  // the scene's two servo lasers
+    EXPECT_EQ(r["servo_deg"][0][0], r["scan"]["pan_deg"]);
+    EXPECT_EQ(r["servo_deg"][1][1], r["scan"]["tilt_deg"]);
+  }
+  const auto frames = binocle::testing::parse_records(binocle::testing::read_text(rec / "frames.jsonl"));
+  ASSERT_EQ(frames.size(), 6u);
+  EXPECT_EQ(frames[0]["servo_deg"], d[0]["servo_deg"]);
+
+  // Without a scene, the lasers' mounts must be given.
+  auto replay = run_tool("binocle-avoid", {"live", "--replay", rec.string(), "--lasers"});
+  EXPECT_EQ(replay.exit_code, 2) << replay.err;
+  EXPECT_NE(replay.err.find("--laser-mount"), std::string::npos) << replay.err;
+}

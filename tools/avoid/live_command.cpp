@@ -38,6 +38,9 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
                   "Servo channels: pan, tilt of laser 0, then of laser 1, ... (parked at 0 deg on STOP)")
       ->capture_default_str();
   live.add_flag("--lasers", c.lasers, "Run the laser path: stripes, active scanning, door/step (off by default)");
+  live.add_option("--scan-range-mm", c.scan_range_mm, "--lasers: depth jumps nearer than this start a HALT, mm")
+      ->capture_default_str();
+  live.add_option("--scan-step-deg", c.scan_step_deg, "--lasers: focused raster step, deg")->capture_default_str();
   live.add_option("--laser-mount", c.laser_mounts,
                   "A steerable laser 'x,y,z,roll' (mm in the left camera frame, deg; repeat per laser; "
                   "sim: the scene's)");
@@ -50,6 +53,7 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
   live.add_option("-o,--output", c.output, "Decision and safety records, JSON Lines ('-' = stdout)");
   live.add_flag("--dry-run", c.dry_run, "Drive nothing (decisions are still printed)");
   live.add_option("--seed", c.seed, "Simulator noise seed");
+  live.add_option("--supersample", c.supersample, "Simulator samples per pixel side (0 = the scene's)");
 }
 
 namespace {
@@ -80,7 +84,7 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   } else if (sim) {
     if (!c.right.empty()) throw Error(ExitCode::usage, "--right is not used with a sim: source");
     try {
-      robot = std::make_unique<SimulatedRobot>(c.left.substr(4), c.seed);
+      robot = std::make_unique<SimulatedRobot>(c.left.substr(4), c.seed, 300, 45, c.supersample);
     } catch (const Error& e) {
       throw_device(c.left, e.what());
     }
@@ -111,6 +115,8 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   popt.disparity.max_disp = c.max_disp;
   popt.maneuver = maneuver;
   popt.lasers = c.lasers;
+  popt.scan.max_range_mm = c.scan_range_mm;
+  popt.scan.focused_step_deg = c.scan_step_deg;
   for (const auto& m : c.laser_mounts) popt.laser_mounts.push_back(parse_mount(m));
   if (c.lasers && popt.laser_mounts.empty() && robot) popt.laser_mounts = robot->laser_mounts();
   if (c.lasers && popt.laser_mounts.empty())

@@ -13,7 +13,8 @@ struct LiveCommand {
   std::vector<std::string> laser_mounts;         // "x,y,z,roll" (mm, deg) per steerable laser
   bool lasers = false;
   double max_skew_ms = 20, stale_ms = 80, max_seconds = -1;
-  int max_frames = -1, max_disp = 128;
+  double scan_range_mm = 3000, scan_step_deg = 0.5;  // --lasers: discontinuities nearer than this halt; raster step
+  int max_frames = -1, max_disp = 128, supersample = 0;
   bool dry_run = false;
   uint64_t seed = 0;
 };
