@@ -53,13 +53,13 @@ struct LaserRun {
   std::vector<json> records;
   LiveSummary summary;
 };
-LaserRun run_corridor_door(int frames) {
+LaserRun run_corridor_door(int frames, double raster_step_deg) {
   SimulatedRobot robot(binocle::testing::source_dir() / "data/scenes/corridor_door_approach.yaml", 1, 300, 45, 1);
   LivePipelineOptions opt;
   opt.disparity.max_disp = 256;
   opt.lasers = true;
   opt.laser_mounts = robot.laser_mounts();
-  opt.scan.focused_step_deg = 1.0;  // 13 raster lines instead of 25
+  opt.scan.focused_step_deg = raster_step_deg;  // the default 0.5 deg gives 25 raster lines
   LivePipeline pipeline(robot.rig(), opt);
   pipeline.set_laser_planes_source([&] { return robot.laser_planes(); });
   robot.actuators().aim_lasers(pipeline.aims());
@@ -77,6 +77,13 @@ LaserRun run_corridor_door(int frames) {
         const json rendered = robot.last_record();
         for (const auto& L : rendered.at("lasers")) applied.push_back({L.at("pan_deg"), L.at("tilt_deg")});
         d["rendered_servo_deg"] = applied;
+        // The pipeline's own plane model (mounts + angles) against the simulator's true planes.
+        std::vector<LaserAim> aims;
+        for (const auto& a : applied) aims.push_back({a[0].get<double>(), a[1].get<double>()});
+        const auto model = laser_planes_for(opt.laser_mounts, aims), truth = robot.laser_planes();
+        double err = model.size() == truth.size() ? 0.0 : 1e9;
+        for (size_t k = 0; k < model.size() && k < truth.size(); ++k) err = std::max(err, cv::norm(model[k] - truth[k]));
+        d["plane_model_error"] = err;
         return d;
       },
       robot.actuators(), [&](const json& r) { run.records.push_back(r); }, lo);
@@ -85,8 +92,9 @@ LaserRun run_corridor_door(int frames) {
 }  // namespace
 
 TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
-  // Patrol while driving (4 frames), halt 2, a 13-line raster, measured: 20 frames; 24 for margin.
-  const LaserRun r = run_corridor_door(24);
+  // Patrol while driving (4 frames), halt 2, a 9-line raster (1.5 deg), measured: 16 frames; 18 for
+  // margin. (With this coarse raster laser::analyze finds neither door nor step; see below.)
+  const LaserRun r = run_corridor_door(18, 1.5);
   std::vector<std::string> modes;
   for (const auto& rec : r.records)
     if (rec.contains("scan")) modes.push_back(rec["scan"]["mode"]);
@@ -123,6 +131,10 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
       }
     }
   }
+  for (const auto& rec : r.records)
+    if (rec.contains("plane_model_error")) {
+      EXPECT_LT(rec["plane_model_error"].get<double>(), 1e-6);
+    }
   // The focused raster moves the pan across the region of interest.
   std::vector<double> pans;  // the first raster
   for (size_t i = size_t(focused - modes.begin()); i < r.records.size() && modes[i] == "focused"; ++i)
@@ -149,7 +161,7 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
 // 60 mm deep riser is crossed only by the vertical stripe during the raster). Enable once analyze
 // measures them.
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
-  const LaserRun r = run_corridor_door(24);
+  const LaserRun r = run_corridor_door(24, 1.0);
   const json* m = nullptr;
   for (const auto& rec : r.records)
     if (rec.contains("scan") && rec["scan"]["mode"] == "measured") {
