@@ -103,7 +103,7 @@ LivePipeline::LivePipeline(const Rig& rig, LivePipelineOptions options)
 
 // Stripes -> 3D (left camera frame) -> scanner; fills `scan`, `servo_deg` and, once MEASURED,
 // `door` and `step` into the decision, and overrides the action while the robot must stand.
-json LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out) {
+void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out) {
   StripesFrame sf;
   sf.name = std::to_string(frame);
   sf.left = pair.left.image;
@@ -151,7 +151,6 @@ json LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
                                  options_.laser.max_step_height_mm);
     }
   }
-  return out;
 }
 
 json LivePipeline::process(const StereoPair& pair, int64_t frame) {

@@ -75,7 +75,7 @@ class LivePipeline {
   const ActiveScanner* scanner() const { return scanner_ ? &*scanner_ : nullptr; }
 
  private:
-  json laser_stage(const StereoPair& pair, int64_t frame, json& decision);
+  void laser_stage(const StereoPair& pair, int64_t frame, json& decision);
   Rig rig_;
   LivePipelineOptions options_;
   std::optional<RectifyMaps> maps_;
