@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <iostream>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -246,6 +247,9 @@ TEST_F(OpenCvPairs, HeldOutMeetsIssueTargets) {
   EXPECT_EQ(h["points"], 3 * 54);
   // Issue #3: epipolar <= 0.22 px RMS, transfer <= 0.45 px RMS, |corner spacing| <= 0.25 %
   // (OpenCV's stereo_calib sample: 0.349 / 0.888 / -0.48 %; mrcal: 0.238 / 0.475 / -0.24 %).
+  std::cout << "[ measured ] held out: epipolar " << h["epipolar_rms_px"] << " px RMS, transfer "
+            << h["transfer_rms_px"] << " px RMS, spacing " << h["spacing_error_pct"] << " %, rejected views "
+            << result_->report["rejected_views"].size() << "\n";
   EXPECT_LE(h["epipolar_rms_px"].get<double>(), 0.22);
   EXPECT_LE(h["transfer_rms_px"].get<double>(), 0.45);
   EXPECT_LE(std::abs(h["spacing_error_pct"].get<double>()), 0.25);
