@@ -22,14 +22,6 @@ using binocle::testing::TempDir;
 
 namespace {
 
-constexpr double kDeg = 180.0 / 3.14159265358979323846;
-
-double rotation_angle_deg(const cv::Matx33d& a, const cv::Matx33d& b) {
-  cv::Vec3d r;
-  cv::Rodrigues(a * b.t(), r);
-  return cv::norm(r) * kDeg;
-}
-
 struct TrueRig {
   Camera left, right;
   cv::Matx33d R;
@@ -43,7 +35,7 @@ TrueRig true_rig() {
   t.left.D = (cv::Mat_<double>(1, 5) << -0.28, 0.10, 0.001, -0.0005, -0.02);
   t.right.K = cv::Matx33d(545, 0, 318, 0, 544, 245, 0, 0, 1);
   t.right.D = (cv::Mat_<double>(1, 5) << -0.27, 0.09, -0.0008, 0.0004, -0.01);
-  cv::Rodrigues(cv::Vec3d(0.5, -1.0, 0.3) / kDeg, t.R);
+  cv::Rodrigues(cv::Vec3d(0.5, -1.0, 0.3) / binocle::testing::kDeg, t.R);
   t.T = cv::Vec3d(-60.0, 0.5, 1.0);
   return t;
 }
@@ -157,7 +149,7 @@ TEST(CalibrateSynthetic, StereoRecoversRigWithinIssueTargets) {
     EXPECT_NEAR(est.cy(), truth.cy(), 0.5);
   }
   EXPECT_NEAR(r.baseline_mm() / cv::norm(t.T) - 1, 0, 0.002);
-  EXPECT_LT(rotation_angle_deg(r.R, t.R), 0.05);
+  EXPECT_LT(binocle::testing::rotation_angle_deg(r.R, t.R), 0.05);
   // Corner-distance validation on the calibration views: <= 0.3 % (seed 000 had 4.54 %).
   EXPECT_LT(std::abs(res.report["calibration_views"]["spacing_error_pct"].get<double>()), 0.3);
   EXPECT_LT(res.report["calibration_views"]["epipolar_rms_px"].get<double>(), 0.2);
@@ -181,7 +173,7 @@ TEST(CalibrateSynthetic, OutlierViewIsRejectedWithReason) {
   EXPECT_GT(rej[0]["rms_px"].get<double>(), rej[0]["threshold_px"].get<double>());
   EXPECT_FALSE(rej[0]["reason"].get<std::string>().empty());
   EXPECT_EQ(res.report["per_view"].size(), 19u);
-  EXPECT_LT(rotation_angle_deg(res.rig.R, t.R), 0.05);
+  EXPECT_LT(binocle::testing::rotation_angle_deg(res.rig.R, t.R), 0.05);
 }
 
 TEST(CalibrateSynthetic, TooFewViewsIsJobFailed) {
@@ -506,7 +498,7 @@ LaserScene laser_scene(size_t max_poses = 5) {
 
 double normal_angle_deg(const cv::Vec4d& a, const cv::Vec4d& b) {
   const cv::Vec3d na(a[0], a[1], a[2]), nb(b[0], b[1], b[2]);
-  return std::acos(std::min(1.0, std::abs(na.dot(nb)) / (cv::norm(na) * cv::norm(nb)))) * kDeg;
+  return std::acos(std::min(1.0, std::abs(na.dot(nb)) / (cv::norm(na) * cv::norm(nb)))) * binocle::testing::kDeg;
 }
 
 }  // namespace

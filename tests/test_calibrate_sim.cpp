@@ -22,8 +22,6 @@ using binocle::testing::TempDir;
 
 namespace {
 
-constexpr double kDeg = 180.0 / 3.14159265358979323846;
-
 // A rendered scene, kept for the whole test program (rendered on first use).
 const fs::path& rendered(const std::string& scene, int frames = -1) {
   static std::map<std::string, std::unique_ptr<TempDir>> sets;
@@ -66,12 +64,6 @@ StereoRun calibrate_stereo(const std::string& scene, const std::vector<std::stri
   return s;
 }
 
-double rotation_error_deg(const cv::Matx33d& a, const cv::Matx33d& b) {
-  cv::Vec3d r;
-  cv::Rodrigues(a * b.t(), r);
-  return cv::norm(r) * kDeg;
-}
-
 // The issue's figures: fx, fy within 0.2 %, cx, cy within 0.5 px, baseline within 0.2 %,
 // rotation within 0.05 deg, corner-distance validation within 0.3 %.
 // `all` = false checks only focal lengths, baseline and corner spacing (see the ChArUco tests).
@@ -93,7 +85,7 @@ void expect_issue_targets(const StereoRun& s, const std::string& what, bool all 
               << " px, cy " << ecy << " px\n";
   }
   const double eb = (s.got.baseline_mm() / s.truth.baseline_mm() - 1) * 100;
-  const double er = rotation_error_deg(s.got.R, s.truth.R);
+  const double er = binocle::testing::rotation_angle_deg(s.got.R, s.truth.R);
   const json& cv = s.report["calibration_views"];
   const double sp = cv["spacing_error_pct"].get<double>();
   EXPECT_LT(std::abs(eb), 0.2) << what << " baseline";
@@ -114,7 +106,7 @@ TEST(CalibrateRendered, ChessboardStereoMeetsFocalBaselineRotationAndSpacingTarg
   const StereoRun s = calibrate_stereo("chessboard_stereo", kChessboardArgs);
   expect_issue_targets(s, "chessboard", false);
   if (s.exit_code == 0) {
-    EXPECT_LT(rotation_error_deg(s.got.R, s.truth.R), 0.05);
+    EXPECT_LT(binocle::testing::rotation_angle_deg(s.got.R, s.truth.R), 0.05);
     EXPECT_EQ(s.report["images"]["pairs_used"], 20);
   }
 }
@@ -176,7 +168,7 @@ TEST(CalibrateRendered, LaserBoardPlaneMeetsIssueTargets) {
   const Rig got = load_rig(d / "laser_rig.yaml");
   ASSERT_EQ(got.laser_planes.rows, 1);
   const cv::Vec3d nt(truth.laser_planes.ptr<double>(0)), ng(got.laser_planes.ptr<double>(0));
-  const double angle = std::acos(std::min(1.0, std::abs(nt.dot(ng)) / (cv::norm(nt) * cv::norm(ng)))) * kDeg;
+  const double angle = std::acos(std::min(1.0, std::abs(nt.dot(ng)) / (cv::norm(nt) * cv::norm(ng)))) * binocle::testing::kDeg;
   const double offset = got.laser_planes.at<double>(0, 3) - truth.laser_planes.at<double>(0, 3);
   EXPECT_LT(angle, 0.1);
   EXPECT_LT(std::abs(offset), 0.2);

@@ -21,8 +21,6 @@ using binocle::testing::TempDir;
 
 namespace {
 
-constexpr double kDeg = 180.0 / 3.14159265358979323846;
-
 std::string data(const std::string& name) { return (opencv_data_dir() / name).string(); }
 
 // The image the camera would have taken after rotating by `rot` about its centre
@@ -86,7 +84,7 @@ Rig* RectifyReal::rig_ = nullptr;
 
 cv::Matx33d rotation(cv::Vec3d axis, double deg) {
   cv::Matx33d R;
-  cv::Rodrigues(axis * (deg / kDeg / cv::norm(axis)), R);
+  cv::Rodrigues(axis * (deg / binocle::testing::kDeg / cv::norm(axis)), R);
   return R;
 }
 
@@ -109,7 +107,7 @@ TEST_F(RectifyReal, CheckFlagsRightCameraRotatedByPointTwoDegrees) {
     const auto c = check(id, rotation({1, 0, 0}, 0.2));
     EXPECT_TRUE(c.conclusive) << id;
     EXPECT_TRUE(c.drifted) << id << " median |dy| " << c.median_abs_dy_px;
-    EXPECT_NEAR(std::abs(c.median_dy_px), rig_->rectified_focal_px() * 0.2 / kDeg, 0.5) << id;
+    EXPECT_NEAR(std::abs(c.median_dy_px), rig_->rectified_focal_px() * 0.2 / binocle::testing::kDeg, 0.5) << id;
     std::cout << "pair " << id << " tilted 0.2 deg: median |dy| " << c.median_abs_dy_px << " px\n";
   }
   // An oblique 0.2 deg rotation (equal parts about x, y and z) is flagged too.

@@ -9,7 +9,15 @@
 #include <random>
 #include <sstream>
 
+#include <opencv2/calib3d.hpp>
+
 namespace binocle::testing {
+
+double rotation_angle_deg(const cv::Matx33d& a, const cv::Matx33d& b) {
+  cv::Vec3d r;
+  cv::Rodrigues(a * b.t(), r);
+  return cv::norm(r) * kDeg;
+}
 
 fs::path source_dir() { return BINOCLE_SOURCE_DIR; }
 fs::path bin_dir() { return BINOCLE_BIN_DIR; }

@@ -3,6 +3,8 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/core.hpp>
+
 #include "binocle/io.hpp"
 
 namespace binocle::testing {
@@ -11,6 +13,11 @@ fs::path source_dir();          // the repository
 fs::path bin_dir();             // build/bin
 fs::path opencv_data_dir();     // /usr/share/doc/opencv-doc/examples/data
 bool have_opencv_data();
+
+constexpr double kDeg = 180.0 / 3.14159265358979323846;  // degrees per radian
+
+// The angle of the rotation a * b^T (deg): how far apart two rotation matrices are.
+double rotation_angle_deg(const cv::Matx33d& a, const cv::Matx33d& b);
 
 // A fresh empty directory, removed at destruction.
 class TempDir {
