@@ -197,10 +197,11 @@ TEST(Disparity, CensusSgmRecoversSlantedPlaneAndBox) {
 
 // Issue target (simulated scenes): <= 1 % of textureless pixels get a confident wrong value.
 // Measured on this analytic pair (an 80×60 flat patch on a slanted plane, noise 1.5 grey levels):
-// 10.7 % with the defaults (8.6 % before the 3×3 cost box) — the interior is invalidated (next
+// 7.6 % with the defaults (10.7 % before flat_min_confidence, whose noise-flat test catches only
+// about half of this patch's pixels at noise 1.5) — the interior is invalidated (next
 // test), but SGM carries the neighbours' disparity up to texture_radius = 7 px into the patch,
 // and across a slanted plane that is off by > 1 px. Smaller radii cost Aloe bad-2 (see
-// DisparitySim.DISABLED_TexturelessPixelsAreNotConfidentlyWrong).
+// DisparitySim.TexturelessPixelsAreNotConfidentlyWrong).
 TEST(Disparity, DISABLED_TexturelessPatchIsNotConfidentlyWrong) {
   cv::setNumThreads(1);
   const SynthPair p = make_pair({320, 240}, 2, true);
@@ -385,7 +386,8 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
 
 // Issue 4 acceptance on Aloe: bad-2 <= 13 %, filled <= 5.5 %. Measured here (full size, 224
 // disparities, default options: 3×3 census cost box, P2 adaptive to intensity edges): bad-2
-// 16.4 %, filled 7.0 %, valid-only 2.8 %, density 86.0 % (before them: 20.0 / 7.1 / 2.3 / 81.9;
+// 16.8 %, filled 7.0 %, valid-only 2.8 %, density 85.6 % (16.4 / 7.0 / 2.8 / 86.0 before flat_min_confidence;
+// before the cost box and adaptive P2: 20.0 / 7.1 / 2.3 / 81.9;
 // tuned SGBM: 16.3 / 6.8 / 2.8 / 86.1).
 // The gap is occlusion: 9.4 % of the GT-valid pixels are occluded in the right view (GT-derived:
 // some pixel to the right lands at or left of the same right-image column) and 4.4 % lie in the
@@ -449,8 +451,8 @@ DisparityOptions sim_options() {
 }
 }  // namespace
 
-// Issue target: bad-1 <= 5 % on textured surfaces. Measured (seed 7): boxes 4.95 % (1 frame),
-// corridor_door 2.3 % (2 frames); the real-time preset: 7.3 % and 4.1 % (before low_box moved).
+// Issue target: bad-1 <= 5 % on textured surfaces. Measured (seed 7): boxes 4.97 % (1 frame),
+// corridor_door 2.4 % (2 frames); the real-time preset: 7.3 % and 4.1 % (before low_box moved).
 // The figure depends on the scene's slanted faces: with the 100 mm low_box outside the view (as the
 // scene first was) boxes gave 4.4 %, with it in view at yaw 30 deg 5.4 %, at yaw 10 deg (now) 4.95 %.
 TEST(DisparitySim, TexturedSurfacesBad1OnBoxesAndCorridorDoor) {
@@ -466,12 +468,12 @@ TEST(DisparitySim, TexturedSurfacesBad1OnBoxesAndCorridorDoor) {
 }
 
 // Issue target: <= 1 % of textureless pixels get a confident wrong value. Only `boxes` has a
-// textureless surface (the blank patch on the back wall, 22 606 px). Measured with the defaults:
-// 2.65 % (13 % of the patch answered): the interior is invalid, but SGM carries the wall's
-// disparity up to texture_radius = 7 px into the patch, and there, with nothing to match, part
-// of it is off by > 1 px. texture_radius 2 gives 0.88 % but costs Aloe 2.7 points of
-// bad-2 (16.4 -> 19.1 %), so the default keeps 7. Real-time preset: 8.9 %.
-TEST(DisparitySim, DISABLED_TexturelessPixelsAreNotConfidentlyWrong) {
+// textureless surface (the blank patch on the back wall, 22 606 px). The interior is invalid
+// (texture_radius); within texture_radius of the edge SGM carries the wall's disparity in, and
+// where the pixel is noise-flat (std < 1.5 grey levels) it stays only when its confidence is
+// >= 0.3 (flat_min_confidence). Measured: 0.74 % (was 2.65 % without the confidence rule; the rule
+// costs Aloe 0.35 points of bad-2, 16.43 -> 16.78 %). Real-time preset: 5.15 % (not asserted).
+TEST(DisparitySim, TexturelessPixelsAreNotConfidentlyWrong) {
   cv::setNumThreads(2);
   const SimScore boxes = score_scene("boxes", 1, sim_options());
   ASSERT_GT(boxes.textureless, 10000);

@@ -152,6 +152,17 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     // Only the inside of a flat region: pixels within texture_radius of texture keep their value
     // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
     cv::compare(var, t2, flat, cv::CMP_LT);
+    // Near texture, a very flat pixel (sensor noise only) keeps SGM's value only when it is confident:
+    // there the cost curve is flat and what SGM carried in from the edge can be off by pixels.
+    if (o.flat_min_confidence > 0) {
+      thread_local cv::Mat unsure, veryflat;
+      const float s2 = float(o.flat_confidence_texture * o.flat_confidence_texture);
+      cv::compare(var, s2, veryflat, cv::CMP_LT);
+      cv::compare(r.confidence, float(o.flat_min_confidence), unsure, cv::CMP_LT);
+      cv::bitwise_and(unsure, veryflat, unsure);
+      r.disparity.setTo(kInf, unsure);
+      r.confidence.setTo(0, unsure);
+    }
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
     r.disparity.setTo(kInf, flat);
@@ -232,6 +243,8 @@ bool DisparityOptions::validate(std::string* why) const {
   if (min_confidence < 0 || min_confidence > 1) return fail("min_confidence must be in 0..1");
   if (min_texture < 0) return fail("min_texture must be >= 0");
   if (texture_radius < 0 || texture_radius > 100) return fail("texture_radius must be 0..100");
+  if (flat_confidence_texture < 0) return fail("flat_confidence_texture must be >= 0");
+  if (flat_min_confidence < 0 || flat_min_confidence > 1) return fail("flat_min_confidence must be 0..1");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
   if (threads < 0) return fail("threads must be >= 0");
   if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0) return fail("roi must be x,y,width,height >= 0");
@@ -258,6 +271,8 @@ json DisparityOptions::to_json() const {
               {"min_confidence", min_confidence},
               {"min_texture", min_texture},
               {"texture_radius", texture_radius},
+              {"flat_confidence_texture", flat_confidence_texture},
+              {"flat_min_confidence", flat_min_confidence},
               {"downscale", downscale},
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
               {"left_margin", left_margin},
@@ -288,6 +303,8 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "min_confidence") o.min_confidence = v.get<double>();
       else if (key == "min_texture") o.min_texture = v.get<double>();
       else if (key == "texture_radius") o.texture_radius = v.get<int>();
+      else if (key == "flat_confidence_texture") o.flat_confidence_texture = v.get<double>();
+      else if (key == "flat_min_confidence") o.flat_min_confidence = v.get<double>();
       else if (key == "downscale") o.downscale = v.get<int>();
       else if (key == "roi") {
         const auto a = v.get<std::vector<int>>();

@@ -60,6 +60,11 @@ struct DisparityOptions {
   // the pixel must reach this (grey levels; 0 = off). Sensor noise alone gives ~1-2.
   double min_texture = 3.0;
   int texture_radius = 7;  // px: only pixels farther than this from any textured pixel are invalidated
+  // census-sgm: a pixel within texture_radius of texture whose 9×7 standard deviation is below
+  // flat_confidence_texture (grey levels: noise only) is invalid unless its confidence reaches
+  // flat_min_confidence (0 = off).
+  double flat_confidence_texture = 1.5;
+  double flat_min_confidence = 0.3;
   // Pixels whose confidence (0..1, see DisparityResult) is below this are invalidated.
   double min_confidence = 0.0;
   // Speed: compute on images pyrDown'ed this many times (factor 2^downscale), report the result
