@@ -1,5 +1,7 @@
 #include "binocle/stripes_job.hpp"
 
+#include <cmath>
+
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/error.hpp"
@@ -145,10 +147,18 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     res.mono = triangulate_mono(rig->left, rig->model, res.left, planes, o.mono);
     rec["mode"] = "mono";
     rec["points3d_frame"] = "left_camera";
+    json lp = json::array();  // the planes the stripes' `laser` indices refer to
+    for (const auto& p : planes) lp.push_back({p[0], p[1], p[2], p[3]});
+    rec["laser_planes"] = std::move(lp);
     rec["stripes"] = std::move(stripes["stripes"]);
     rec["crossings"] = std::move(stripes["crossings"]);
-    for (size_t i = 0; i < res.mono.plane_of_stripe.size(); ++i)
+    for (size_t i = 0; i < res.mono.plane_of_stripe.size(); ++i) {
       rec["stripes"][i]["laser"] = res.mono.plane_of_stripe[i] >= 0 ? json(res.mono.plane_of_stripe[i]) : json();
+      json ends = json::array();
+      for (const auto& e : res.mono.stripe_ends[i])
+        ends.push_back(std::isfinite(e.x) ? json{e.x, e.y, e.z} : json());
+      rec["stripes"][i]["ends3d"] = std::move(ends);
+    }
   }
   const auto& pts = res.is_stereo ? res.stereo.points3d : res.mono.points3d;
   json p3 = json::array();

@@ -344,16 +344,30 @@ MonoResult triangulate_mono(const Camera& cam, DistortionModel model, const Stri
     std::vector<cv::Point2d> px;
     for (const auto& p : st.points) px.emplace_back(p.u, p.v);
     const auto xn = undistort_to_normalized(cam, model, px);
-    int best = -1, best_n = 0;
-    std::vector<cv::Point3d> best_pts;
+    // Every ray meets every plane not parallel to it, so several planes can put a stripe in the
+    // depth range. Candidates are the planes that place at least 80 % as many of its points there as
+    // the best one; of these the one with the farthest median depth wins: lasers mounted beside the
+    // camera cross its view close in front of it (seed 004's crossed lasers: 11-31 mm for a scene at
+    // 70-130 mm), so a wrong plane's intersections lie nearer than the surface the right one lights.
+    std::vector<std::vector<cv::Point3d>> cand(planes.size());
+    size_t most = 0;
     for (size_t k = 0; k < planes.size(); ++k) {
-      std::vector<cv::Point3d> pts;
       for (const auto& x : xn) {
         const auto X = intersect_ray_plane(x, planes[k]);
-        if (X && X->z >= o.min_range_mm && X->z <= o.max_range_mm) pts.push_back(*X);
+        if (X && X->z >= o.min_range_mm && X->z <= o.max_range_mm) cand[k].push_back(*X);
       }
-      if (int(pts.size()) > best_n) best = int(k), best_n = int(pts.size()), best_pts = std::move(pts);
+      most = std::max(most, cand[k].size());
     }
+    int best = -1;
+    double best_z = -1;
+    for (size_t k = 0; k < planes.size() && most > 0; ++k) {
+      if (cand[k].size() < 0.8 * double(most)) continue;
+      std::vector<double> z;
+      for (const auto& X : cand[k]) z.push_back(X.z);
+      std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
+      if (z[z.size() / 2] > best_z) best_z = z[z.size() / 2], best = int(k);
+    }
+    std::vector<cv::Point3d> best_pts = best >= 0 ? std::move(cand[size_t(best)]) : std::vector<cv::Point3d>{};
     res.plane_of_stripe.push_back(best);
     for (const auto& X : best_pts) res.points3d.emplace_back(X.x, X.y, X.z, double(st.id));
     // Ends: the ray through the sub-pixel end pixel meets the line fitted (in 3D) to the stripe's

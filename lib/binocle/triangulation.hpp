@@ -88,7 +88,8 @@ struct MonoResult {
 };
 
 // Triangulates raw-pixel stripes of one camera with laser planes (Nx4 rows [nx ny nz d]).
-// Each stripe is given the plane that puts most of its points in the depth range.
+// Each stripe is given, of the planes that put (nearly) most of its points in the depth range, the
+// one with the farthest median depth (see triangulation.cpp).
 MonoResult triangulate_mono(const Camera& cam, DistortionModel model, const StripeSet& raw,
                             const std::vector<cv::Vec4d>& planes, const MonoOptions& o = {});
 

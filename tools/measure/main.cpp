@@ -8,6 +8,7 @@
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/laser_measure.hpp"
+#include "binocle/laser_scanner.hpp"
 #include "binocle/obstacles.hpp"
 #include "binocle/rig.hpp"
 
@@ -22,6 +23,8 @@ struct Args {
   bool dump_config = false;
   obstacles::Options opt;
   laser::Options lopt;
+  laser::ScannerOptions sopt;
+  bool no_scanner = false;
 };
 
 json run_disparity(const Args& a, const std::string& disp_path, const std::string& rig_path,
@@ -50,10 +53,25 @@ json run_disparity(const Args& a, const std::string& disp_path, const std::strin
 }
 
 json run_points(const Args& a, const json& record, const std::string& name, const std::string& rig_path) {
+  // A mono binocle-stripes record (seed 004's fixed lasers): obstacles are displacements of each
+  // laser line from its face.
+  if (record.is_object() && record.value("mode", "") == "mono" && !a.no_scanner) {
+    std::optional<obstacles::Plane> floor;
+    if (!rig_path.empty()) floor = obstacles::floor_from_mount(load_rig(rig_path));
+    const laser::ScanResult s =
+        laser::analyze_scanner(laser::scan_stripes_from_json(record, name), laser::planes_from_json(record, name), floor, a.sopt);
+    spdlog::info("{}: mono scanner, {} faces, {} obstacles", name, s.faces.size(), s.obstacles.size());
+    json out = s.to_json();
+    json scanner{{"faces", std::move(out["faces"])}, {"options", a.sopt.to_json()}};
+    return {{"analysis", "scanner"}, {"scanner", std::move(scanner)}, {"obstacles", std::move(out["obstacles"])},
+            {"door", nullptr}, {"step", nullptr}};
+  }
   std::optional<obstacles::Plane> prior;
   if (!rig_path.empty()) prior = obstacles::floor_from_mount(load_rig(rig_path));
   const auto pts = laser::points_from_json(record, name);
-  return laser::analyze(pts, a.lopt, prior).to_json();
+  json out = laser::analyze(pts, a.lopt, prior).to_json();
+  out["analysis"] = "stripes";
+  return out;
 }
 
 }  // namespace
@@ -91,15 +109,21 @@ int main(int argc, char** argv) {
   app.add_option("--seed", a.opt.seed, "RANSAC seed")->capture_default_str();
   app.add_option("--max-step", a.lopt.max_step_height_mm, "Largest traversable step, mm")->capture_default_str();
   app.add_option("--jump", a.lopt.jump_mm, "Laser depth discontinuity, mm")->capture_default_str();
+  app.add_option("--protrusion", a.sopt.min_protrusion_mm,
+                 "Mono scanner: a laser line displaced from its face by more than this is an obstacle, mm")
+      ->capture_default_str();
+  app.add_flag("--no-scanner", a.no_scanner,
+               "Treat mono records like stereo ones (floor, clusters, door, step) instead of seed 004's scanner");
   app.add_flag("--dump-config", a.dump_config, "Print the effective options as JSON and exit");
   add_common_flags(app);
 
   return tool_main(app, argc, argv, [&]() -> int {
     a.lopt.seed = a.opt.seed;
     std::string why;
-    if (!a.opt.validate(&why) || !a.lopt.validate(&why)) throw Error(ExitCode::usage, "bad option: " + why);
+    if (!a.opt.validate(&why) || !a.lopt.validate(&why) || !a.sopt.validate(&why)) throw Error(ExitCode::usage, "bad option: " + why);
     if (a.dump_config) {
-      std::cout << json{{"obstacles", a.opt.to_json()}, {"laser", a.lopt.to_json()}}.dump(2) << "\n";
+      std::cout << json{{"obstacles", a.opt.to_json()}, {"laser", a.lopt.to_json()}, {"scanner", a.sopt.to_json()}}.dump(2)
+                << "\n";
       return 0;
     }
     if (a.input.empty() == a.points.empty())
