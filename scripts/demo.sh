@@ -43,8 +43,9 @@ log "4. Depth model: seed 002's Table 3 pairs, cubic vs inverse model"
 "$bin/binocle-fitdepth" data/seed002_table3.csv -o "$out/depth_model.yaml" --plot "$out/depth_fit.png" \
   > "$out/depth_fit.json"
 
-log "5. Corridor heading from the vanishing point"
-"$bin/binocle-heading" "$out/boxes" --overlay "$out/heading" > "$out/heading.jsonl"
+log "5. Corridor heading from the vanishing point: a corridor rendered at yaw -20, 0, +20 deg"
+"$bin/binocle-synth" data/scenes/corridor.yaml -o "$out/corridor" --frames 9 >/dev/null
+"$bin/binocle-heading" "$out/corridor" --overlay "$out/heading" > "$out/heading.jsonl"
 
 log "6. Live loop in closed loop with the simulator (seed 002 scenario: obstacle slightly right)"
 "$bin/binocle-avoid" live --left sim:data/scenes/avoid_right_obstacle.yaml --max-frames 3 --dry-run > "$out/live.jsonl"
@@ -65,7 +66,12 @@ x=r[0]; print(f\"laser scanner: {len(x.get('points3d',[]))} 3D points,\", ', '.j
 json "$out/depth_fit.json" "
 j=r[0]
 for m in j.get('models',[]): print(f\"depth model {m.get('name')}: R2 {m.get('r2',float('nan')):.4f}, MAE {m.get('mae_mm',float('nan')):.1f} mm, LOO MAE {m['cv']['mae_mm']:.1f} mm\")"
-json "$out/heading.jsonl" "print('heading:', ', '.join(f\"{x['frame']}: {x['heading']['heading_deg']:.2f} deg (conf {x['heading']['confidence']:.2f})\" for x in r))"
+json "$out/heading.jsonl" "
+import math
+truth={}
+for l in open('$out/corridor/frames.jsonl'):
+  f=json.loads(l); M=f['rig_pose_world']; truth[f['frame']]=math.degrees(math.atan2(-M[0][2], M[2][2]))
+print('heading (estimate / truth):', ', '.join(f\"{x['heading']['heading_deg']:+.2f} / {truth.get(x['frame'],float('nan')):+.2f} deg\" for x in r[::4]))"
 json "$out/live.jsonl" "print('live:', ', '.join(f\"{x['action']} {x.get('turn_percent',0):.0f} %\" for x in r if 'action' in x and 'event' not in x))"
 json "$out/tracks.jsonl" "
 t=[x for x in r if x.get('targets')]
