@@ -3,6 +3,7 @@
 // laser points from binocle-stripes' library on the scene's laser frames.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -46,7 +47,14 @@ SimFrame disparity_of(const std::string& scene, int max_disp) {
 
 // What a stereo rig can measure of a box: its surface points (rectified left grid) that the right
 // camera also sees, from the simulator's true disparity and visibility maps. Membership: inside the
-// box's world-aligned extents (floor frame) and at least 5 mm above the floor.
+// box's world-aligned extents (floor frame) and at least 5 mm above the floor. Width: the extent
+// along the floor frame's right axis (horizontal, perpendicular to the optical axis projected on the
+// floor), the same definition as obstacles::Obstacle::width_mm and the truth JSON's world-aligned
+// width_mm (the rig is not yawed), so for a yawed box it is its extent across the view, not its side.
+// A right-image match closer than this to the right image's left border has no full census window
+// there (census-SGM's 9x7 window, half its width, px): not measurable by our matcher.
+constexpr double kCensusHalfWidth = 4;
+
 struct VisibleTruth {
   int pixels = 0;
   double near_z = 0;     // min Z of those points, rectified frame (mm)
@@ -76,6 +84,7 @@ VisibleTruth visible_truth(const SimFrame& s, const json& box, const obstacles::
     for (int u = 0; u < s.frame.disparity_rect.cols; ++u) {
       const float d = s.frame.disparity_rect.at<float>(v, u);
       if (!std::isfinite(d) || d <= 0 || s.frame.visible_rect.at<uint8_t>(v, u) == 0) continue;
+      if (u - d < kCensusHalfWidth) continue;
       const cv::Vec4d h = cv::Matx44d(q.ptr<double>()) * cv::Vec4d(u, v, d, 1);
       const cv::Vec3d p(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
       const double ht = floor_rect.height_above(p);
@@ -114,7 +123,8 @@ const obstacles::Obstacle* best_overlap(const obstacles::Result& res, const cv::
 // The truth is what the stereo pair can see of each box (visible_truth above): a camera cannot
 // measure a hidden corner, nor the part of a box left of the stereo overlap (left columns whose
 // match would fall outside the right image). The simulator's world-aligned extents are printed too.
-static void boxes(bool check_width) {
+// check_width: the boxes whose width is checked (by truth name).
+static void boxes(const std::vector<std::string>& check_width) {
   const SimFrame s = disparity_of("boxes", 256);
   const auto res = obstacles::detect(s.disparity, s.rig, {});
   ASSERT_EQ(res.floor_source, "ransac") << res.to_json().dump();
@@ -143,7 +153,7 @@ static void boxes(bool check_width) {
                 t["width_mm"].get<double>(), ob->distance_mm, ob->width_mm, 100 * (ob->distance_mm - vt.near_z) / vt.near_z,
                 100 * (ob->width_mm - vt.width_mm) / vt.width_mm);
     EXPECT_NEAR(ob->distance_mm, vt.near_z, 0.015 * vt.near_z) << t["name"];
-    if (check_width) {
+    if (std::find(check_width.begin(), check_width.end(), t["name"].get<std::string>()) != check_width.end()) {
       EXPECT_NEAR(ob->width_mm, vt.width_mm, 0.03 * vt.width_mm) << t["name"];
     }
     for (const auto* m : matched) EXPECT_NE(m, ob) << t["name"] << " merged with another box";
@@ -159,17 +169,30 @@ static void boxes(bool check_width) {
   }
 }
 
-TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes(false); }
+TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes({}); }
 
-// DISABLED: widths out of reach so far. Measured (seed 7, census-SGM defaults, max_disp 256):
-// near_box -8.9 % (114.7 vs 125.9 mm: the left end of its top face, just inside the stereo overlap,
-// is missing from the cluster), pair_left +4.5 % (stray matches in the columns next to the left
-// image margin, where the right match falls within a census window of the right border),
-// pair_right +1.9 %, far_box -15.2 % (438 vs 517 mm: its receding side face at 2.6-3 m, 19 px wide
-// at a grazing angle, gets fronto-parallel disparities from the aggregation), low_box -17.6 %
-// (150 vs 182 mm: the lower part of a 100 mm box falls in the floor band). Distances: +0.70,
-// +0.17, +0.10, +0.55, +0.23 %.
-TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) { boxes(true); }
+// The width from the silhouette edges where they are matched well: low_box, a 100 mm box whose
+// extreme corners are its top face's (seen in a few rows at their own depth), was -17.6 % with
+// per-column medians. Measured (seed 7): -2.18 %.
+TEST(ObstaclesSim, LowBoxWidthWithin3Percent) { boxes({"low_box"}); }
+
+// DISABLED: the other widths are out of reach with our matcher's disparities at depth edges.
+// Measured (seed 7, census-SGM defaults, max_disp 256, silhouette widths): near_box -3.01 %
+// (120.6 vs 124.3 mm), pair_left +9.19 %, pair_right +7.99 %, far_box -13.54 %, low_box -2.18 %;
+// distances +0.70, +0.17, +0.10, +0.55, +0.23 %. Why, per box, from per-row edges against the
+// truth's: near_box's top face loses ~8 px at the stereo overlap's edge (matches 4-12 px from the
+// right image's left border are invalid; 1 px = 0.6 mm there). pair_left: at its left (occluding)
+// edge the front face's disparity is fattened 1-5 px onto the occluded background (2-20 mm per
+// row, runs of 5-30 rows, so no running median removes it); at its right edge the receding side
+// face's last 1-3 px are flattened or missing. pair_right: its left side face (16 px in the left
+// image) is foreshortened to 7.5 px in the right image, so the 9x7 census matches it as a flat
+// patch ~3 px nearer at its far corner (5-15 mm per row). far_box: its left side face is 5 px wide
+// in the left image and < 1 px in the right (seen edge-on by the right camera): its far corner
+// (2.9 m) gets the front face's depth (2.6 m), -80 mm. None of these is in obstacles:: (the edges
+// sit where the disparity is); they need a matcher that handles slanted and occluding surfaces.
+TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
+  boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"});
+}
 
 // Issue #6: the hole is a negative obstacle with its near edge within 5 cm.
 TEST(ObstaclesSim, HoleIsNegativeWithNearEdgeWithin5cm) {
@@ -334,3 +357,4 @@ TEST(ObstaclesSim, CliOutputMatchesSchema) {
   broken["obstacles"][0].erase("distance_mm");
   EXPECT_FALSE(binocle::testing::schema_problems(schema, broken).empty());
 }
+

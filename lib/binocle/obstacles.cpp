@@ -117,6 +117,79 @@ struct Context {
   }
 };
 
+// Width: the lateral extent (floor frame) between the cluster's silhouette edges. Each row's
+// leftmost and rightmost cells are its edges. An edge's disparity comes from a plane d(u, v) fitted
+// to the edge cells and the next `kInward` cells inward of the rows within +-kRows (so a receding
+// face's slope is extrapolated to its far corner and the noise averages over ~30 cells); the edge
+// point is the edge cell's centre at that depth, widened by half a cell footprint outward. A box's
+// extreme corner thus counts at its own depth, not at a column's median depth. The extremes over
+// rows are taken after a running median over `width_edge_rows` rows, so a few rows with a stray
+// edge pixel do not set the width but a top face's corner (seen in several rows) does.
+double silhouette_width(const Context& c, const std::vector<int>& cells, int label, int v0, int v1) {
+  constexpr int kInward = 4, kRows = 3;
+  const Grid& g = c.g;
+  const FloorFrame ff(c.floor ? c.floor->n : cv::Vec3d(0, 1, 0));
+  const int r0 = v0 / g.step, nrows = (v1 - v0) / g.step + 1;
+  std::vector<int> lo(size_t(nrows), INT32_MAX), hi(size_t(nrows), -1);
+  for (int i : cells) {
+    const size_t r = size_t(i / g.cols - r0);
+    const int col = i % g.cols;
+    lo[r] = std::min(lo[r], col);
+    hi[r] = std::max(hi[r], col);
+  }
+  auto member = [&](int row, int col) {
+    if (col < 0 || col >= g.cols) return false;
+    const size_t j = size_t(row) * size_t(g.cols) + size_t(col);
+    return c.label ? (*c.label)[j] == label : g.cls[j] == kObstacle;
+  };
+  // Lateral position of row r's edge (r relative to r0); dir = +1 (left edge: inward is +u) or -1.
+  auto edge = [&](int r, int dir) {
+    const int col = dir > 0 ? lo[size_t(r)] : hi[size_t(r)];
+    // Least squares d = a + b du + e dv on the cells around the edge (du, dv relative to it).
+    cv::Matx33d A = cv::Matx33d::zeros();
+    cv::Vec3d rhs(0, 0, 0);
+    int n = 0;
+    for (int dr = -kRows; dr <= kRows; ++dr) {
+      const int rr = r + dr;
+      if (rr < 0 || rr >= nrows || hi[size_t(rr)] < 0) continue;
+      const int ec = dir > 0 ? lo[size_t(rr)] : hi[size_t(rr)];
+      for (int k = 0; k <= kInward; ++k) {
+        const int cc = ec + dir * k;
+        if (!member(r0 + rr, cc)) continue;
+        const cv::Vec3d x(1.0, double(cc - col), double(dr));
+        A += x * x.t();
+        rhs += x * double(g.disp[size_t(r0 + rr) * size_t(g.cols) + size_t(cc)]);
+        ++n;
+      }
+    }
+    if (n < 8) return std::numeric_limits<double>::quiet_NaN();
+    cv::Vec3d sol;
+    if (!cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) return std::numeric_limits<double>::quiet_NaN();
+    const double z = c.to_depth(sol[0]);
+    if (!std::isfinite(z) || z <= 0) return std::numeric_limits<double>::quiet_NaN();
+    const cv::Vec3d x((col * g.step - g.cx) / g.f * z, ((r0 + r) * g.step - g.cy) / g.f * z, z);
+    return x.dot(ff.right) - dir * 0.5 * g.step * z / g.f;
+  };
+  std::vector<double> L, R;
+  for (int r = 0; r < nrows; ++r) {
+    if (hi[size_t(r)] < 0) continue;
+    const double l = edge(r, +1), rr = edge(r, -1);
+    if (std::isfinite(l) && std::isfinite(rr)) L.push_back(l), R.push_back(rr);
+  }
+  if (L.empty()) return 0.0;
+  const size_t half = size_t(std::max(0, c.o.width_edge_rows / 2));
+  double lmin = kInf, rmax = -kInf;
+  std::vector<double> w;
+  for (size_t k = 0; k < L.size(); ++k) {
+    const size_t a = k >= half ? k - half : 0, b = std::min(L.size(), k + half + 1);
+    w.assign(L.begin() + long(a), L.begin() + long(b));
+    lmin = std::min(lmin, percentile(w, 0.5));
+    w.assign(R.begin() + long(a), R.begin() + long(b));
+    rmax = std::max(rmax, percentile(w, 0.5));
+  }
+  return std::max(0.0, rmax - lmin);
+}
+
 Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   const Grid& g = c.g;
   const Options& o = c.o;
@@ -177,25 +250,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
     else near_sum = ob.centroid_mm;
   }
   ob.distance_mm = z;
-  // Width: the lateral extent (floor frame) of the per-column medians of the points, which is
-  // robust to depth noise, widened by half a cell footprint on each side (pixel edges, not centres).
-  {
-    const FloorFrame ff(c.floor ? c.floor->n : cv::Vec3d(0, 1, 0));
-    std::vector<std::vector<double>> cols(size_t((u1 - u0) / g.step + 1));
-    for (int i : cells) cols[size_t((g.u(i) - u0) / g.step)].push_back(cv::Vec3d(g.X[size_t(i)]).dot(ff.right));
-    // Columns with little support (stray pixels beside the object) do not define its edge.
-    std::vector<double> counts;
-    for (const auto& col : cols) counts.push_back(double(col.size()));
-    const double min_support = std::max(3.0, o.width_column_support * percentile(counts, 0.5));
-    double smin = kInf, smax = -kInf, zl = z, zr = z;
-    for (size_t k = 0; k < cols.size(); ++k) {
-      if (double(cols[k].size()) < min_support) continue;
-      const double m = percentile(cols[k], 0.5);
-      if (m < smin) smin = m;
-      if (m > smax) smax = m;
-    }
-    ob.width_mm = smax - smin + 0.5 * g.step * (zl + zr) / g.f;
-  }
+  ob.width_mm = silhouette_width(c, cells, label, v0, v1);
   if (c.floor) {
     const FloorFrame ff(c.floor->n);
     std::vector<double> hs;
@@ -310,7 +365,7 @@ bool Options::validate(std::string* why) const {
   if (min_points < 1) return fail("min_points must be >= 1");
   if (!(merge_gap_mm >= 0)) return fail("merge_gap_mm must be >= 0");
   if (!(near_quantile >= 0.5 && near_quantile <= 1)) return fail("near_quantile must be in [0.5, 1]");
-  if (!(width_column_support >= 0 && width_column_support <= 1)) return fail("width_column_support must be in [0, 1]");
+  if (width_edge_rows < 1 || width_edge_rows > 101) return fail("width_edge_rows must be in 1..101");
   if (!(layer_width_px > 0)) return fail("layer_width_px must be > 0");
   if (erode_px < 0) return fail("erode_px must be >= 0");
   if (!(min_area_px >= 0 && max_area_px > min_area_px)) return fail("max_area_px must exceed min_area_px >= 0");
@@ -344,7 +399,7 @@ json Options::to_json() const {
               {"min_height_mm", min_height_mm},
               {"near_quantile", near_quantile},
               {"merge_gap_mm", merge_gap_mm},
-              {"width_column_support", width_column_support},
+              {"width_edge_rows", width_edge_rows},
               {"layer_width_px", layer_width_px},
               {"erode_px", erode_px},
               {"min_area_px", min_area_px},

@@ -49,7 +49,7 @@ struct Obstacle {
   double distance_mm = 0;          // Z of the nearest part (negative: of the near edge on the floor)
   double range_mm = 0;             // horizontal floor-plane distance to the nearest part
   double bearing_deg = 0;          // of the centroid, > 0 right
-  double width_mm = 0;             // lateral extent (floor frame)
+  double width_mm = 0;             // extent across the view (floor frame right axis), silhouette edges
   double height_mm = 0;            // top above the floor (negative: depth below the floor)
   int points = 0;                  // pixels in the cluster
   double confidence = 0;           // 0..1: valid fill of the bbox x support
@@ -90,8 +90,8 @@ struct Options {
   double merge_gap_mm = 30;             // clusters touching in the image and this close on the floor merge
   double near_quantile = 0.9;           // distance_mm: quantile of the local disparity medians of the
                                         // nearest 2 % of the cluster (obstacles.cpp, positive_stats)
-  double width_column_support = 0.2;    // width: image columns with fewer points than this x the
-                                        // median column are stray pixels, not the object's edge
+  int width_edge_rows = 5;              // width: running median over this many rows of the
+                                        // silhouette edges' lateral positions (obstacles.cpp)
   // Seed 001's depth layers (method "layers").
   double layer_width_px = 10;           // disparity interval width
   int erode_px = 2;                     // erosion kernel radius
