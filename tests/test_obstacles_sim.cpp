@@ -188,8 +188,9 @@ TEST(ObstaclesSim, LowBoxWidthWithin3Percent) { boxes({"low_box"}); }
 // image) is foreshortened to 7.5 px in the right image, so the 9x7 census matches it as a flat
 // patch ~3 px nearer at its far corner (5-15 mm per row). far_box: its left side face is 5 px wide
 // in the left image and < 1 px in the right (seen edge-on by the right camera): its far corner
-// (2.9 m) gets the front face's depth (2.6 m), -80 mm. None of these is in obstacles:: (the edges
-// sit where the disparity is); they need a matcher that handles slanted and occluding surfaces.
+// (2.9 m) gets the front face's depth (2.6 m): 446.7 vs 516.6 mm. None of these is in obstacles::
+// (the edges sit where the disparity puts them); they need a matcher that handles slanted and
+// occluding surfaces.
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
   boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"});
 }
