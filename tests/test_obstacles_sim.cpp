@@ -51,9 +51,6 @@ SimFrame disparity_of(const std::string& scene, int max_disp) {
 // along the floor frame's right axis (horizontal, perpendicular to the optical axis projected on the
 // floor), the same definition as obstacles::Obstacle::width_mm and the truth JSON's world-aligned
 // width_mm (the rig is not yawed), so for a yawed box it is its extent across the view, not its side.
-// A right-image match closer than this to the right image's left border has no full census window
-// there (census-SGM's 9x7 window, half its width, px): not measurable by our matcher.
-constexpr double kCensusHalfWidth = 4;
 
 struct VisibleTruth {
   int pixels = 0;
@@ -84,7 +81,6 @@ VisibleTruth visible_truth(const SimFrame& s, const json& box, const obstacles::
     for (int u = 0; u < s.frame.disparity_rect.cols; ++u) {
       const float d = s.frame.disparity_rect.at<float>(v, u);
       if (!std::isfinite(d) || d <= 0 || s.frame.visible_rect.at<uint8_t>(v, u) == 0) continue;
-      if (u - d < kCensusHalfWidth) continue;
       const cv::Vec4d h = cv::Matx44d(q.ptr<double>()) * cv::Vec4d(u, v, d, 1);
       const cv::Vec3d p(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
       const double ht = floor_rect.height_above(p);
@@ -173,12 +169,12 @@ TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes({}); }
 
 // The width from the silhouette edges where they are matched well: low_box, a 100 mm box whose
 // extreme corners are its top face's (seen in a few rows at their own depth), was -17.6 % with
-// per-column medians. Measured (seed 7): -2.18 %.
+// per-column medians. Measured (seed 7): -2.14 %.
 TEST(ObstaclesSim, LowBoxWidthWithin3Percent) { boxes({"low_box"}); }
 
 // DISABLED: the other widths are out of reach with our matcher's disparities at depth edges.
-// Measured (seed 7, census-SGM defaults, max_disp 256, silhouette widths): near_box -3.01 %
-// (120.6 vs 124.3 mm), pair_left +9.19 %, pair_right +7.99 %, far_box -13.54 %, low_box -2.18 %;
+// Measured (seed 7, census-SGM defaults, max_disp 256, silhouette widths): near_box -4.26 %
+// (120.5 vs 125.9 mm), pair_left +9.22 %, pair_right +7.90 %, far_box -13.60 %, low_box -2.14 %;
 // distances +0.70, +0.17, +0.10, +0.55, +0.23 %. Why, per box, from per-row edges against the
 // truth's: near_box's top face loses ~8 px at the stereo overlap's edge (matches 4-12 px from the
 // right image's left border are invalid; 1 px = 0.6 mm there). pair_left: at its left (occluding)
@@ -188,7 +184,7 @@ TEST(ObstaclesSim, LowBoxWidthWithin3Percent) { boxes({"low_box"}); }
 // image) is foreshortened to 7.5 px in the right image, so the 9x7 census matches it as a flat
 // patch ~3 px nearer at its far corner (5-15 mm per row). far_box: its left side face is 5 px wide
 // in the left image and < 1 px in the right (seen edge-on by the right camera): its far corner
-// (2.9 m) gets the front face's depth (2.6 m): 446.7 vs 516.6 mm. None of these is in obstacles::
+// (2.9 m) gets the front face's depth (2.6 m): 446.4 vs 516.6 mm. None of these is in obstacles::
 // (the edges sit where the disparity puts them); they need a matcher that handles slanted and
 // occluding surfaces.
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
