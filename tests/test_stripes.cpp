@@ -524,3 +524,47 @@ TEST_F(Stripes, CliMonoLaserPlaneFromRecordsOnStdin) {
   std::printf("  mono floor laser at 120 mm: depth RMS %.4f mm\n", rms);
   EXPECT_LE(rms, 0.3);
 }
+
+// A stripe reflected by a textured surface is laser x albedo (as is the ambient light): on =
+// a (A + L), off = a A. The difference a L is pulled towards the brighter side of an albedo
+// gradient; the ratio (on - off) / off = L / A is albedo-free. Noise-free 8-bit renders, albedo
+// 0.4-1.0 varying over a few pixels.
+TEST_F(Stripes, RatioSegmentationRemovesTheAlbedoBias) {
+  const cv::Size size(640, 480);
+  cv::RNG rng(11);
+  cv::Mat alb(size, CV_64F);
+  rng.fill(alb, cv::RNG::NORMAL, 0, 1);
+  cv::GaussianBlur(alb, alb, {0, 0}, 4.0);
+  cv::normalize(alb, alb, 0.4, 1.0, cv::NORM_MINMAX);
+  const Curve c = wavy_horizontal();
+  const double sigma = 1.5, amp = 160, ambient = 90, norm = sigma * std::sqrt(2 * CV_PI);
+  cv::Mat L(size, CV_64F, cv::Scalar(0));
+  std::vector<double> truth(size_t(size.width));
+  for (int u = 0; u < size.width; ++u) {
+    double mean_c = 0;
+    for (int k = 0; k < 4; ++k) {
+      const double ck = c.f(u - 0.375 + 0.25 * k);
+      mean_c += ck / 4;
+      for (int v = int(ck - 8 * sigma); v <= int(ck + 8 * sigma); ++v)
+        L.at<double>(v, u) += amp * norm * (phi((v + 0.5 - ck) / sigma) - phi((v - 0.5 - ck) / sigma)) / 4;
+    }
+    truth[size_t(u)] = mean_c;
+  }
+  cv::Mat on, off;
+  cv::Mat(alb.mul(L + ambient)).convertTo(on, CV_8U);
+  cv::Mat(alb * ambient).convertTo(off, CV_8U);
+  double rms[2];
+  for (int i = 0; i < 2; ++i) {
+    StripeOptions o;
+    o.segmentation = i == 0 ? Segmentation::difference : Segmentation::ratio;
+    const StripeSet set = extract_stripes(on, off, o);
+    ASSERT_EQ(set.stripes.size(), 1u) << to_string(o.segmentation);
+    const Score s = score(set.stripes[0], truth);
+    EXPECT_GE(s.matched, s.expected - 2) << to_string(o.segmentation);
+    rms[i] = s.rms;
+    std::printf("  albedo-textured stripe, %-10s RMS %.4f px (%d/%d columns)\n", to_string(o.segmentation).c_str(),
+                s.rms, s.matched, s.expected);
+  }
+  EXPECT_LE(rms[1], 0.05);
+  EXPECT_LT(rms[1], 0.5 * rms[0]);
+}

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <map>
 
@@ -169,23 +170,27 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
       continue;
     }
     ++e.visible_truth;
+    bool got = false;
     for (const auto& q : inlier_px)
       if (cv::norm(q - raw[k]) <= 1.0) {
         ++e.recovered;
+        got = true;
         break;
       }
+    if (!got && getenv("BINOCLE_TEST_DUMP"))
+      std::printf("    missed truth point: raw (%.1f, %.1f), Z %.0f mm\n", raw[k].x, raw[k].y, Xs[k].z);
 
   }
   return e;
 }
 
-StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::RenderedFrame& f) {
+StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::RenderedFrame& f, Segmentation seg) {
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.right = f.right, in.left_off = f.left_off, in.right_off = f.right_off;
   in.planes = planes_from_record(f.record);  // the servo-steered lasers' planes of this frame
   StripesJobOptions o;
-  o.stripes.segmentation = Segmentation::difference;
+  o.stripes.segmentation = seg;
   return run_stripes_frame(&sim.rig(), in, o);
 }
 
@@ -197,19 +202,23 @@ void print(const char* what, const StereoEval& e, double lo, double hi) {
               e.max_z);
 }
 
-void expect_stereo_acceptance(const std::string& name, int frame, bool check_rms) {
+// min_points: the least number of visible truth points (and of band points) the scene must show
+// for the figures to mean anything; the door scenes' frame 0 has about 100 (the far corridor's
+// stripes are under the SNR floor), the wall scenes about 1000.
+void expect_stereo_acceptance(const std::string& name, int frame, bool check_rms,
+                              Segmentation seg = Segmentation::difference, int min_points = 300) {
   cv::setNumThreads(1);
   const auto sim = synth::Simulator::from_file(scene(name), 7);
   const auto f = sim.render(sim.default_state(frame));
-  const auto r = run_stereo(sim, f);
+  const auto r = run_stereo(sim, f, seg);
   const double lo = 400, hi = 600;  // "at 0.5 m"
   const StereoEval e = evaluate_stereo(sim, f, r, lo, hi);
   print((name + " frame " + std::to_string(frame)).c_str(), e, lo, hi);
-  ASSERT_GT(e.visible_truth, 300);
+  ASSERT_GT(e.visible_truth, min_points);
   EXPECT_GE(e.recovered, 0.99 * e.visible_truth);
   EXPECT_LE(e.outliers, 0.005 * e.estimates);
   if (check_rms) {
-    ASSERT_GT(e.band_points, 300);
+    ASSERT_GT(e.band_points, min_points);
     EXPECT_LE(e.rms_band_mm, 0.3);
   }
 }
@@ -221,15 +230,23 @@ void expect_stereo_acceptance(const std::string& name, int frame, bool check_rms
 // laser-plane assist (StereoMatchOptions, triangulation.hpp); "visible" is seen by both cameras and
 // at SNR >= 20 (see evaluate_stereo).
 // The door frame, its wall and doorstep 0.5 m ahead (scene variant corridor_door_near).
-// DISABLED: measured 106 estimates, 0 outliers, 102/110 visible points recovered (92.7 %), 3D RMS
-// 0.610 mm (Z 488 mm; 270 far-wall points at 3 m too faint). The textured door wall biases the
-// centre line of the plane-assisted stripe (laser x albedo; depth from the row through a 30 mm
-// vertical laser offset amplifies 0.05 px into 0.6 mm); albedo normalisation is still missing.
-TEST(StripesSim, DISABLED_StereoDualLineOnTheDoorAtHalfAMetre) { expect_stereo_acceptance("corridor_door_near", 0, true); }
+// The door wall is textured, so the stripe there is laser x albedo: ratio segmentation (on - off
+// over off) measures the centres albedo-free. Depth of the plane-assisted stripe comes from its
+// row through the 30 mm vertical laser offset: 1 px across the stripe is 12 mm at 0.5 m.
+// DISABLED: measured with ratio 106 estimates, 0 outliers, 102/110 visible points recovered
+// (92.7 %), 3D RMS 0.331 mm (difference segmentation: 0.610 mm; left centre line against truth
+// on the wall: mean -0.030 -> -0.004 px, RMS after an 11-column mean 0.040 -> 0.016 px). Missed:
+// the 8 points at u 526-533 on the jamb's side face (Z 506 -> 489 mm over 8 columns), where the
+// left stripe starts only at u 531 and the plane assist finds no right stripe within 1 px.
+TEST(StripesSim, DISABLED_StereoDualLineOnTheDoorAtHalfAMetre) {
+  expect_stereo_acceptance("corridor_door_near", 0, true, Segmentation::ratio, 50);
+}
 
 // The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry.
 // DISABLED: measured 65 estimates, 0 outliers, 61/87 visible points recovered (70.1 %), 441 too faint.
-TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) { expect_stereo_acceptance("corridor_door", 0, false); }
+TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
+  expect_stereo_acceptance("corridor_door", 0, false, Segmentation::difference, 50);
+}
 
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).
 // DISABLED: measured 956 estimates, 0 outliers, 955/1054 visible points recovered (90.6 %). The
@@ -421,6 +438,3 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
   json bad{{"format", "binocle.stripes/1"}, {"mode", "both"}};
   EXPECT_FALSE(schema_problems(schema, bad).empty());
 }
-
-
-

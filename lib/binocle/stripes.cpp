@@ -83,6 +83,36 @@ int auto_threshold(const cv::Mat& r, int min_contrast) {
   return std::clamp(thr, 1, 255);
 }
 
+// (on - off) * ref / max(off', floor): on = albedo (ambient + laser) and off = albedo ambient, so
+// the albedo cancels and the stripe keeps its shape on texture. off' is the off frame lightly
+// smoothed (sigma 0.8 px) against its noise; ref, one constant for the image (the off frame's
+// median), keeps the response in grey levels.
+cv::Mat ratio_response(const cv::Mat& on, const cv::Mat& off, int floor) {
+  int hist[256] = {0};
+  for (int y = 0; y < off.rows; y += 2) {
+    const uint8_t* row = off.ptr<uint8_t>(y);
+    for (int x = 0; x < off.cols; x += 2) ++hist[row[x]];
+  }
+  const int n = std::accumulate(hist, hist + 256, 0);
+  int acc = 0, ref = 0;
+  while (ref < 255 && (acc += hist[ref]) * 2 < n) ++ref;
+  const float fref = float(std::max(ref, floor)), fl = float(floor);
+  cv::Mat div;
+  cv::GaussianBlur(off, div, {0, 0}, 0.8);
+  cv::Mat r(on.size(), CV_8U);
+  for (int y = 0; y < on.rows; ++y) {
+    const uint8_t* a = on.ptr<uint8_t>(y);
+    const uint8_t* b = off.ptr<uint8_t>(y);
+    const uint8_t* dv = div.ptr<uint8_t>(y);
+    uint8_t* o = r.ptr<uint8_t>(y);
+    for (int x = 0; x < on.cols; ++x) {
+      const int d = int(a[x]) - int(b[x]);
+      o[x] = d <= 0 ? 0 : cv::saturate_cast<uint8_t>(float(d) * fref / std::max(float(dv[x]), fl));
+    }
+  }
+  return r;
+}
+
 // Row-major positions (y << 16 | x) of the pixels >= thr.
 void find_hits(const cv::Mat& r, int thr, std::vector<uint32_t>& hits) {
   hits.clear();
@@ -335,9 +365,11 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
 }
 
 // Runs the full-resolution extraction on a response image.
-std::vector<Stripe> extract_at(const cv::Mat& r, const cv::Mat& sat_src, int thr, const StripeOptions& o) {
+// `det` is thresholded for the stripe pixels, `r` measured (the same image but for ratio segmentation).
+std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr,
+                               const StripeOptions& o) {
   std::vector<uint32_t> hits;
-  find_hits(r, thr, hits);
+  find_hits(det, thr, hits);
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
   std::vector<float> buf;
@@ -518,6 +550,7 @@ std::string to_string(Segmentation s) {
     case Segmentation::red: return "red";
     case Segmentation::green: return "green";
     case Segmentation::difference: return "difference";
+    case Segmentation::ratio: return "ratio";
   }
   return "brightness";
 }
@@ -527,7 +560,8 @@ Segmentation segmentation_from_string(const std::string& s) {
   if (s == "red") return Segmentation::red;
   if (s == "green") return Segmentation::green;
   if (s == "difference") return Segmentation::difference;
-  throw_bad_input("", "unknown segmentation '" + s + "' (brightness, red, green, difference)");
+  if (s == "ratio") return Segmentation::ratio;
+  throw_bad_input("", "unknown segmentation '" + s + "' (brightness, red, green, difference, ratio)");
 }
 
 std::string to_string(StripeOrientation o) {
@@ -556,6 +590,7 @@ bool StripeOptions::validate(std::string* why) const {
   if (!valid_range(hsv_lo1) || !valid_range(hsv_hi1)) return fail("hsv_lo1/hsv_hi1 must have 3 values");
   if (!(hsv_lo2.empty() && hsv_hi2.empty()) && (!valid_range(hsv_lo2) || !valid_range(hsv_hi2)))
     return fail("hsv_lo2/hsv_hi2 must have 3 values or be empty");
+  if (ratio_floor < 1 || ratio_floor > 255) return fail("ratio_floor must be in [1, 255]");
   if (median_ksize != 0 && median_ksize != 3 && median_ksize != 5) return fail("median_ksize must be 0, 3 or 5");
   if (tophat_px < 0 || tophat_px > 255) return fail("tophat_px must be in [0, 255]");
   if (threshold < 0 || threshold > 255) return fail("threshold must be in [0, 255] (0 = automatic)");
@@ -577,6 +612,7 @@ json to_json(const StripeOptions& o) {
               {"hsv_hi1", o.hsv_hi1},
               {"hsv_lo2", o.hsv_lo2},
               {"hsv_hi2", o.hsv_hi2},
+              {"ratio_floor", o.ratio_floor},
               {"median_ksize", o.median_ksize},
               {"clahe", o.clahe},
               {"tophat_px", o.tophat_px},
@@ -621,6 +657,7 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("hsv_hi1", o.hsv_hi1);
   get("hsv_lo2", o.hsv_lo2);
   get("hsv_hi2", o.hsv_hi2);
+  get("ratio_floor", o.ratio_floor);
   get("median_ksize", o.median_ksize);
   get("clahe", o.clahe);
   get("tophat_px", o.tophat_px);
@@ -772,13 +809,22 @@ cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOp
   cv::Mat r;
   switch (o.segmentation) {
     case Segmentation::brightness: r = pick_channel(image, o.channel); break;
-    case Segmentation::difference: {
-      if (off.empty()) throw_bad_input("", "difference segmentation needs the laser-off frame");
-      if (off.size() != image.size() || off.type() != image.type())
-        throw_bad_input("", "the laser-off frame is " + std::to_string(off.cols) + "x" + std::to_string(off.rows) +
-                                " but the image is " + std::to_string(image.cols) + "x" +
-                                std::to_string(image.rows) + " (or of another type)");
-      cv::subtract(pick_channel(image, o.channel), pick_channel(off, o.channel), r);
+    case Segmentation::difference:
+    case Segmentation::ratio: {
+      if (off.empty()) throw_bad_input("", to_string(o.segmentation) + " segmentation needs the laser-off frame");
+      if (off.size() != image.size() || off.type() != image.type()) {
+        std::string msg = "the laser-off frame is ";
+        msg.append(std::to_string(off.cols)).append("x").append(std::to_string(off.rows));
+        msg.append(" but the image is ").append(std::to_string(image.cols)).append("x");
+        msg.append(std::to_string(image.rows)).append(" (or of another type)");
+        throw_bad_input("", msg);
+      }
+      const cv::Mat on1 = pick_channel(image, o.channel), off1 = pick_channel(off, o.channel);
+      if (o.segmentation == Segmentation::difference) {
+        cv::subtract(on1, off1, r);
+      } else {
+        r = ratio_response(on1, off1, o.ratio_floor);
+      }
       break;
     }
     case Segmentation::red:
@@ -827,14 +873,22 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   if (image.empty()) throw_bad_input("", "empty image");
   if (image.cols > 65535 || image.rows > 65535) throw_bad_input("", "image larger than 65535 px");
   const cv::Mat r = stripe_response(image, off, o);
+  // Ratio: the stripe pixels are found on the difference (the ratio lifts dark surfaces' noise),
+  // the centres measured on the ratio.
+  cv::Mat det = r;
+  if (o.segmentation == Segmentation::ratio) {
+    StripeOptions d = o;
+    d.segmentation = Segmentation::difference;
+    det = stripe_response(image, off, d);
+  }
   // Saturation is judged on the laser-on input itself (a clipped top is clipped in any response).
   const cv::Mat sat = o.segmentation == Segmentation::red || o.segmentation == Segmentation::green
                           ? cv::Mat()
                           : pick_channel(image, o.channel);
   StripeSet set;
-  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(r, o.min_contrast);
+  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast);
   if (o.grid_k == 1) {
-    set.stripes = extract_at(r, sat, set.threshold_used, o);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, o);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
@@ -852,7 +906,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     const int thr = o.threshold > 0 ? std::max(1, int(std::lround(o.threshold * std::min(1.0, 3.0 / k))))
                                     : auto_threshold(small, g.min_contrast);
     set.threshold_used = thr;
-    set.stripes = extract_at(small, cv::Mat(), thr, g);
+    set.stripes = extract_at(small, small, cv::Mat(), thr, g);
     for (auto& st : set.stripes)
       for (auto& p : st.points) {
         p.u = (p.u + 0.5) * k - 0.5;

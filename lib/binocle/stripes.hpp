@@ -33,7 +33,10 @@ enum class Segmentation {
   brightness,  // the chosen channel of the image
   red,         // HSV ranges (seed 004: [0,50,50]-[10,255,255] and [170,50,50]-[180,255,255]); V inside
   green,       // HSV range [40,50,50]-[80,255,255]; V inside
-  difference   // laser-on minus laser-off (needs the off frame), of the chosen channel
+  difference,  // laser-on minus laser-off (needs the off frame), of the chosen channel
+  ratio        // (on - off) / off, scaled by the off frame's median: the laser light relative to the
+               // ambient light, free of the surface's albedo (a textured surface does not bias the
+               // centre); off is floored at ratio_floor against noise in dark areas
 };
 std::string to_string(Segmentation s);
 Segmentation segmentation_from_string(const std::string& s);  // throws bad_input
@@ -52,6 +55,7 @@ struct StripeOptions {
   std::string channel = "max";  // brightness/difference channel of a colour image: max, gray, red, green, blue
   // HSV ranges for `red` / `green` (OpenCV H in 0..180). A second range is used when hsv_lo2/hi2 are set.
   std::vector<int> hsv_lo1{0, 50, 50}, hsv_hi1{10, 255, 255}, hsv_lo2{170, 50, 50}, hsv_hi2{180, 255, 255};
+  int ratio_floor = 16;         // ratio: smallest laser-off grey level divided by (darker pixels use this)
   int median_ksize = 0;         // median filter aperture (0 = off, 3 or 5)
   bool clahe = false;           // contrast-limited adaptive histogram equalisation of the response
   int tophat_px = 0;            // background subtraction: white top-hat with a square of this size (0 = off)

@@ -23,8 +23,8 @@ StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o
                                   " (a laser-off frame must match its image)");
   StripeOptions eff = o;
   if (!off.empty() && o.segmentation == Segmentation::brightness) eff.segmentation = Segmentation::difference;
-  if (off.empty() && o.segmentation == Segmentation::difference)
-    throw_bad_input(name, "difference segmentation needs its laser-off frame");
+  if (off.empty() && (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio))
+    throw_bad_input(name, to_string(o.segmentation) + " segmentation needs its laser-off frame");
   try {
     return extract_stripes(img, off, eff);
   } catch (const Error& e) {
