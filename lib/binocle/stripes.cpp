@@ -23,6 +23,7 @@ constexpr double kFwhmPerSigma = 2.3548200450309493;  // 2 sqrt(2 ln 2)
 struct Candidate {
   int s;
   double t, width, peak;
+  bool strong = true;  // from a run above the threshold (else above the low threshold only)
 };
 
 struct Chain {
@@ -54,7 +55,7 @@ bool valid_range(const std::vector<int>& v) { return v.size() == 3; }
 
 // Automatic threshold from a sparse sample: background median plus half the way to the bright
 // tail (99.9th percentile), at least min_contrast above the background.
-int auto_threshold(const cv::Mat& r, int min_contrast) {
+int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr) {
   int hist[256] = {0};
   int n = 0;
   const int sy = r.rows >= 256 ? 4 : 1, sx = r.cols >= 256 ? 2 : 1;
@@ -79,6 +80,7 @@ int auto_threshold(const cv::Mat& r, int min_contrast) {
       break;
     }
   }
+  if (background) *background = median;
   const int thr = median + std::max(min_contrast, (p999 - median) / 2);
   return std::clamp(thr, 1, 255);
 }
@@ -152,10 +154,12 @@ void for_each_run(const int* pos, int n, F&& f) {
 
 // Measures all runs on one scan line. get(i) reads the response at position i along the line,
 // sat(i) the saturation source. Appends candidates.
+// With strong_thr > 0 the runs are the low-threshold pass's: those reaching strong_thr (measured
+// in the strong pass) are skipped, the others give weak candidates.
 template <typename Get, typename Sat>
 void measure_line(int s, const int* pos, int n, int line_len, const StripeOptions& o, Get&& get, Sat&& sat,
                   bool have_sat, std::vector<Candidate>& out, std::vector<float>& buf,
-                  std::vector<unsigned char>& sbuf) {
+                  std::vector<unsigned char>& sbuf, int strong_thr, const uint8_t* det, size_t det_step) {
   // Collect runs first, so windows can be clipped at neighbouring runs.
   int runs[2 * 64];
   int nr = 0;
@@ -170,6 +174,11 @@ void measure_line(int s, const int* pos, int n, int line_len, const StripeOption
     const int a = runs[2 * k], b = runs[2 * k + 1];
     const int len = b - a + 1;
     if (len > o.max_width_px) continue;
+    if (strong_thr > 0) {
+      bool reaches = false;
+      for (int i = a; i <= b && !reaches; ++i) reaches = det[size_t(i) * det_step] >= strong_thr;
+      if (reaches) continue;
+    }
     const int margin = std::clamp(len, 2, o.max_width_px);
     const int prev_end = k > 0 ? runs[2 * k - 1] : -1;
     const int next_start = k + 1 < nr ? runs[2 * k + 2] : line_len;
@@ -184,7 +193,7 @@ void measure_line(int s, const int* pos, int n, int line_len, const StripeOption
     }
     double c, w, pk;
     if (profile_centre(buf.data(), have_sat ? sbuf.data() : nullptr, m, a - lo, b - lo, margin, o, &c, &w, &pk))
-      out.push_back({s, c + lo, w, pk});
+      out.push_back({s, c + lo, w, pk, strong_thr <= 0});
   }
 }
 
@@ -366,10 +375,11 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
 
 // Runs the full-resolution extraction on a response image.
 // `det` is thresholded for the stripe pixels, `r` measured (the same image but for ratio segmentation).
-std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr,
+// thr_low > 0: hysteresis, a second pass at thr_low adds the weaker runs (not reaching thr) of a
+// stripe; chains with fewer than 3 strong candidates are dropped.
+std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr, int thr_low,
                                const StripeOptions& o) {
   std::vector<uint32_t> hits;
-  find_hits(det, thr, hits);
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
   std::vector<float> buf;
@@ -377,37 +387,43 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
   std::vector<int> pos;
   const bool want_h = o.orientation != StripeOrientation::vertical;
   const bool want_v = o.orientation != StripeOrientation::horizontal;
+  const bool hysteresis = thr_low > 0 && thr_low < thr;
 
-  if (want_v) {  // row scan: runs along x in each row
-    size_t i = 0;
-    while (i < hits.size()) {
-      const int y = int(hits[i] >> 16);
-      pos.clear();
-      while (i < hits.size() && int(hits[i] >> 16) == y) pos.push_back(int(hits[i++] & 0xffff));
-      const uint8_t* row = r.ptr<uint8_t>(y);
-      const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
-      measure_line(
-          y, pos.data(), int(pos.size()), r.cols, o, [&](int x) { return row[x]; },
-          [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf);
+  for (int pass = 0; pass < (hysteresis ? 2 : 1); ++pass) {
+    find_hits(det, pass == 0 ? thr : thr_low, hits);
+    const int strong_thr = pass == 0 ? 0 : thr;
+    if (want_v) {  // row scan: runs along x in each row
+      size_t i = 0;
+      while (i < hits.size()) {
+        const int y = int(hits[i] >> 16);
+        pos.clear();
+        while (i < hits.size() && int(hits[i] >> 16) == y) pos.push_back(int(hits[i++] & 0xffff));
+        const uint8_t* row = r.ptr<uint8_t>(y);
+        const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
+        measure_line(
+            y, pos.data(), int(pos.size()), r.cols, o, [&](int x) { return row[x]; },
+            [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf, strong_thr, det.ptr<uint8_t>(y), 1);
+      }
     }
-  }
-  if (want_h) {  // column scan: counting sort of the hits by x keeps rows in order
-    std::vector<int> start(size_t(r.cols) + 1, 0);
-    for (uint32_t h : hits) ++start[(h & 0xffff) + 1];
-    for (int x = 0; x < r.cols; ++x) start[size_t(x) + 1] += start[size_t(x)];
-    std::vector<int> ys(hits.size());
-    std::vector<int> fill(start.begin(), start.end() - 1);
-    for (uint32_t h : hits) ys[size_t(fill[h & 0xffff]++)] = int(h >> 16);
-    const size_t step = r.step[0];
-    const uint8_t* base = r.data;
-    const uint8_t* sbase = have_sat ? sat_src.data : nullptr;
-    const size_t sstep = have_sat ? sat_src.step[0] : 0;
-    for (int x = 0; x < r.cols; ++x) {
-      const int n = start[size_t(x) + 1] - start[size_t(x)];
-      if (n == 0) continue;
-      measure_line(
-          x, ys.data() + start[size_t(x)], n, r.rows, o, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
-          [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf);
+    if (want_h) {  // column scan: counting sort of the hits by x keeps rows in order
+      std::vector<int> start(size_t(r.cols) + 1, 0);
+      for (uint32_t h : hits) ++start[(h & 0xffff) + 1];
+      for (int x = 0; x < r.cols; ++x) start[size_t(x) + 1] += start[size_t(x)];
+      std::vector<int> ys(hits.size());
+      std::vector<int> fill(start.begin(), start.end() - 1);
+      for (uint32_t h : hits) ys[size_t(fill[h & 0xffff]++)] = int(h >> 16);
+      const size_t step = r.step[0];
+      const uint8_t* base = r.data;
+      const uint8_t* sbase = have_sat ? sat_src.data : nullptr;
+      const size_t sstep = have_sat ? sat_src.step[0] : 0;
+      for (int x = 0; x < r.cols; ++x) {
+        const int n = start[size_t(x) + 1] - start[size_t(x)];
+        if (n == 0) continue;
+        measure_line(
+            x, ys.data() + start[size_t(x)], n, r.rows, o, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
+            [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf, strong_thr,
+            det.data + size_t(x), det.step[0]);
+      }
     }
   }
 
@@ -419,6 +435,13 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
     chains.erase(std::remove_if(chains.begin(), chains.end(), [](const Chain& c) { return c.pts.size() < 4; }),
                  chains.end());
     merge_collinear(chains, o);
+    if (hysteresis)
+      chains.erase(std::remove_if(chains.begin(), chains.end(),
+                                  [](const Chain& c) {
+                                    return std::count_if(c.pts.begin(), c.pts.end(),
+                                                         [](const Candidate& p) { return p.strong; }) < 3;
+                                  }),
+                   chains.end());
     std::vector<Stripe> group;
     for (auto& c : chains) {
       if (int(c.pts.size()) < o.min_points) continue;
@@ -618,6 +641,7 @@ json to_json(const StripeOptions& o) {
               {"tophat_px", o.tophat_px},
               {"threshold", o.threshold},
               {"min_contrast", o.min_contrast},
+              {"hysteresis", o.hysteresis},
               {"saturation_level", o.saturation_level},
               {"method", to_string(o.method)},
               {"steger_sigma_px", o.steger_sigma_px},
@@ -663,6 +687,7 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("tophat_px", o.tophat_px);
   get("threshold", o.threshold);
   get("min_contrast", o.min_contrast);
+  get("hysteresis", o.hysteresis);
   get("saturation_level", o.saturation_level);
   get("steger_sigma_px", o.steger_sigma_px);
   get("max_width_px", o.max_width_px);
@@ -886,9 +911,13 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
                           ? cv::Mat()
                           : pick_channel(image, o.channel);
   StripeSet set;
-  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast);
+  int background = 0;
+  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background);
+  // Hysteresis (automatic threshold only): runs down to min_contrast over the background join a
+  // stripe that reaches the threshold elsewhere (dim parts: grazing incidence, far surfaces).
+  const int low = o.hysteresis && o.threshold == 0 ? std::clamp(background + std::max(1, o.min_contrast), 1, 255) : 0;
   if (o.grid_k == 1) {
-    set.stripes = extract_at(det, r, sat, set.threshold_used, o);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
@@ -906,7 +935,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     const int thr = o.threshold > 0 ? std::max(1, int(std::lround(o.threshold * std::min(1.0, 3.0 / k))))
                                     : auto_threshold(small, g.min_contrast);
     set.threshold_used = thr;
-    set.stripes = extract_at(small, small, cv::Mat(), thr, g);
+    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g);
     for (auto& st : set.stripes)
       for (auto& p : st.points) {
         p.u = (p.u + 0.5) * k - 0.5;

@@ -32,19 +32,42 @@ void row_crossings(const Stripe& r, double v0, double min_slope, std::vector<dou
 
 // A near-horizontal stripe meets a rectified row at a shallow angle, so noise across the stripe
 // becomes noise along the row amplified by 1/slope. A local line fit over +-half points along the
-// stripe (within the same continuous run) averages it down before matching.
+// stripe (within the same continuous run) averages it down before matching. Where the window
+// spans a kink (the stripe turning from one surface onto another) the centred line does not
+// fit; the one-sided window (the point and the half on one side) that fits best is used there.
 Stripe smooth_along(const Stripe& st, int half) {
   Stripe out = st;
   const auto& p = st.points;
-  for (size_t i = 0; i < p.size(); ++i) {
+  // Line fit over p[j0..j1] (same run as p[i]); intercept at p[i].u and residual RMS.
+  auto fit = [&](size_t i, size_t j0, size_t j1, double* v, double* rms) {
     double n = 0, su = 0, sv = 0, suu = 0, suv = 0;
-    for (size_t j = i >= size_t(half) ? i - size_t(half) : 0; j < std::min(p.size(), i + size_t(half) + 1); ++j) {
+    for (size_t j = j0; j <= j1; ++j) {
       if (std::abs(p[j].u - p[i].u) > half + 1.5) continue;
       const double du = p[j].u - p[i].u;
       n += 1, su += du, sv += p[j].v, suu += du * du, suv += du * p[j].v;
     }
     const double det = n * suu - su * su;
-    if (n >= 3 && det > 1e-9) out.points[i].v = (sv * suu - su * suv) / det;  // intercept at du = 0
+    if (n < 3 || det <= 1e-9) return false;
+    const double a = (sv * suu - su * suv) / det, b = (n * suv - su * sv) / det;
+    double r2 = 0;
+    for (size_t j = j0; j <= j1; ++j) {
+      if (std::abs(p[j].u - p[i].u) > half + 1.5) continue;
+      const double e = p[j].v - (a + b * (p[j].u - p[i].u));
+      r2 += e * e;
+    }
+    *v = a;
+    *rms = std::sqrt(r2 / std::max(1.0, n - 2));
+    return true;
+  };
+  for (size_t i = 0; i < p.size(); ++i) {
+    const size_t j0 = i >= size_t(half) ? i - size_t(half) : 0, j1 = std::min(p.size() - 1, i + size_t(half));
+    double v, rms;
+    if (!fit(i, j0, j1, &v, &rms)) continue;
+    double vl = 0, rl = 0, vr = 0, rr = 0;
+    const bool okl = fit(i, j0, i, &vl, &rl), okr = fit(i, i, j1, &vr, &rr);
+    const double best_side = std::min(okl ? rl : 1e9, okr ? rr : 1e9);
+    if (rms > std::max(0.1, 2.0 * best_side)) v = okl && (!okr || rl <= rr) ? vl : vr;
+    out.points[i].v = v;
   }
   return out;
 }
@@ -54,9 +77,21 @@ std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::option
   std::vector<StripePair> out;
   std::vector<double> cands;
   std::optional<double> prev = hint;
-  for (const auto& p : l.points) {
+  // Slope of the left stripe at point i (neighbours up to 2 points away, 3 px along).
+  auto left_slope = [&](size_t i) {
+    size_t a = i, b = i;
+    while (a > 0 && i - a < 2 && l.points[i].u - l.points[a - 1].u <= 3.0) --a;
+    while (b + 1 < l.points.size() && b - i < 2 && l.points[b + 1].u - l.points[i].u <= 3.0) ++b;
+    const double du = l.points[b].u - l.points[a].u;
+    return du > 0 ? (l.points[b].v - l.points[a].v) / du : 0.0;
+  };
+  for (size_t i = 0; i < l.points.size(); ++i) {
+    const auto& p = l.points[i];
     cands.clear();
     if (l.horizontal) {
+      // A left stripe flat along the row is flat in the right image too (the same 3D curve on
+      // the same rows): a sloped right stripe crossing its row is another surface's.
+      if (std::abs(left_slope(i)) < o.min_row_slope) continue;
       row_crossings(r, p.v, o.min_row_slope, cands);
     } else {
       double ur;
