@@ -133,6 +133,8 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
       continue;
     }
     inlier_px.push_back(proj[i]);
+    if (getenv("BINOCLE_TEST_DUMP"))
+      std::printf("    inlier raw (%.1f, %.1f) Z %.1f mm, error %.3f mm\n", proj[i].x, proj[i].y, on.z, d3);
     acc_all += d3 * d3, ++n_all;
     e.max_z = std::max(e.max_z, on.z);
     if (on.z >= band_lo && on.z <= band_hi) acc_band += d3 * d3, ++e.band_points;
@@ -184,13 +186,15 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
   return e;
 }
 
-StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::RenderedFrame& f, Segmentation seg) {
+StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::RenderedFrame& f, Segmentation seg,
+                              bool hysteresis = false) {
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.right = f.right, in.left_off = f.left_off, in.right_off = f.right_off;
   in.planes = planes_from_record(f.record);  // the servo-steered lasers' planes of this frame
   StripesJobOptions o;
   o.stripes.segmentation = seg;
+  o.stripes.hysteresis = hysteresis;
   return run_stripes_frame(&sim.rig(), in, o);
 }
 
@@ -202,23 +206,31 @@ void print(const char* what, const StereoEval& e, double lo, double hi) {
               e.max_z);
 }
 
-// min_points: the least number of visible truth points (and of band points) the scene must show
-// for the figures to mean anything; the door scenes' frame 0 has about 100 (the far corridor's
-// stripes are under the SNR floor), the wall scenes about 1000.
-void expect_stereo_acceptance(const std::string& name, int frame, bool check_rms,
-                              Segmentation seg = Segmentation::difference, int min_points = 300) {
+struct StereoCase {
+  Segmentation seg = Segmentation::difference;
+  bool hysteresis = false;
+  bool check_recovery = true, check_rms = false;  // recovery >= 99 %; 3D RMS <= 0.3 mm in the band
+  // The least number of visible truth points (and of band points) the scene must show for the
+  // figures to mean anything: the door scenes' frame 0 has about 100 (the far corridor's stripes
+  // are under the SNR floor), the wall scenes about 1000.
+  int min_points = 300;
+};
+
+void expect_stereo_acceptance(const std::string& name, int frame, const StereoCase& c) {
   cv::setNumThreads(1);
   const auto sim = synth::Simulator::from_file(scene(name), 7);
   const auto f = sim.render(sim.default_state(frame));
-  const auto r = run_stereo(sim, f, seg);
+  const auto r = run_stereo(sim, f, c.seg, c.hysteresis);
   const double lo = 400, hi = 600;  // "at 0.5 m"
   const StereoEval e = evaluate_stereo(sim, f, r, lo, hi);
   print((name + " frame " + std::to_string(frame)).c_str(), e, lo, hi);
-  ASSERT_GT(e.visible_truth, min_points);
-  EXPECT_GE(e.recovered, 0.99 * e.visible_truth);
+  ASSERT_GT(e.visible_truth, c.min_points);
+  if (c.check_recovery) {
+    EXPECT_GE(e.recovered, 0.99 * e.visible_truth);
+  }
   EXPECT_LE(e.outliers, 0.005 * e.estimates);
-  if (check_rms) {
-    ASSERT_GT(e.band_points, min_points);
+  if (c.check_rms) {
+    ASSERT_GT(e.band_points, c.min_points);
     EXPECT_LE(e.rms_band_mm, 0.3);
   }
 }
@@ -233,30 +245,46 @@ void expect_stereo_acceptance(const std::string& name, int frame, bool check_rms
 // The door wall is textured, so the stripe there is laser x albedo: ratio segmentation (on - off
 // over off) measures the centres albedo-free. Depth of the plane-assisted stripe comes from its
 // row through the 30 mm vertical laser offset: 1 px across the stripe is 12 mm at 0.5 m.
-// DISABLED: measured with ratio 106 estimates, 0 outliers, 102/110 visible points recovered
-// (92.7 %), 3D RMS 0.331 mm (difference segmentation: 0.610 mm; left centre line against truth
-// on the wall: mean -0.030 -> -0.004 px, RMS after an 11-column mean 0.040 -> 0.016 px). Missed:
-// the 8 points at u 526-533 on the jamb's side face (Z 506 -> 489 mm over 8 columns), where the
-// left stripe starts only at u 531 and the plane assist finds no right stripe within 1 px.
+// Measured: 106 estimates, 0 outliers, 3D RMS 0.237 mm (difference segmentation before the
+// one-sided smoothing at kinks: 0.610 mm; the left centre line against truth on the wall: mean
+// -0.030 -> -0.004 px, RMS after an 11-column mean 0.040 -> 0.016 px).
+TEST(StripesSim, StereoDualLineOnTheDoorAtHalfAMetreAccuracy) {
+  expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::ratio, false, false, true, 50});
+}
+// DISABLED (recovery): 102/110 visible points recovered (92.7 %); with hysteresis 104/110 (94.5 %,
+// 0.239 mm). The misses are u 526-533 on the right jamb's side face (Z 506 -> 489 mm over 8
+// columns, raw v 174.1 -> 172.7): there the stripe is dim and wide (peak about 55 over a 53
+// threshold, FWHM about 6 px); hysteresis adds it to the left stripe, but the right camera sees
+// the face more obliquely and has no stripe there within plane_check_px, so no pair is made.
 TEST(StripesSim, DISABLED_StereoDualLineOnTheDoorAtHalfAMetre) {
-  expect_stereo_acceptance("corridor_door_near", 0, true, Segmentation::ratio, 50);
+  expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::ratio, true, true, true, 50});
 }
 
 // The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry.
-// DISABLED: measured 65 estimates, 0 outliers, 61/87 visible points recovered (70.1 %), 441 too faint.
+// DISABLED: measured 65 estimates, 0 outliers, 61/87 visible points recovered (70.1 %), 441 too
+// faint; ratio and hysteresis change nothing here (BINOCLE_TEST_DUMP=1 lists the misses): raw u
+// 70-73 and 83-94 at v 204 (Z 1.95-2.16 m, beyond the door: no left stripe there; the left
+// stripe on the door wall ends at u 68, v 195.7), u 570-574 at v 196.7 (Z 1.1 m, the jamb's
+// edge; the left stripe starts at u 575) and u 62, v 6-10 (the vertical stripe within 10 px of
+// the top edge, rectified v -0.3 to 3.8).
 TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
-  expect_stereo_acceptance("corridor_door", 0, false, Segmentation::difference, 50);
+  expect_stereo_acceptance("corridor_door", 0, {Segmentation::difference, false, true, false, 50});
 }
 
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).
-// DISABLED: measured 956 estimates, 0 outliers, 955/1054 visible points recovered (90.6 %). The
-// misses are the vertical stripe on the floor 0.85-1.4 m ahead (left rows ~316-420): at grazing
-// incidence it is several times dimmer than on the wall and falls under the automatic threshold
-// (background + half the brightest tail). A noise-referenced threshold for difference responses
-// recovered 94.7 % here but broke corridor_door_near's matching (88 % outliers), so it is not in.
-TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWall) { expect_stereo_acceptance("textureless", 0, false); }
+// DISABLED: measured with ratio segmentation and hysteresis (runs down to background +
+// min_contrast joining a stripe) 1022 estimates, 0 outliers, 1021/1054 visible points recovered
+// (96.9 %); difference alone 955/1054 (90.6 %), difference + hysteresis 968 (91.8 %), ratio alone
+// 969 (91.9 %). The misses are the vertical stripe on the floor 0.85-1.4 m ahead (left rows
+// ~316-420): at grazing incidence it is several times dimmer than on the wall and falls under
+// the automatic threshold (background + half the brightest tail); the rest is under min_contrast.
+TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWall) {
+  expect_stereo_acceptance("textureless", 0, {Segmentation::ratio, true, true, false, 300});
+}
 // Measured: 954 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.143 mm.
-TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) { expect_stereo_acceptance("textureless_near", 0, true); }
+TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) {
+  expect_stereo_acceptance("textureless_near", 0, {Segmentation::difference, false, true, true, 300});
+}
 
 // Seed 004's scanner: obstacles 5/10/30/50 mm wide at 80-130 mm, measured from the mono points
 // (ray-plane triangulation with the frame's laser planes). An obstacle's points are those inside its

@@ -61,8 +61,10 @@ struct StripeOptions {
   int tophat_px = 0;            // background subtraction: white top-hat with a square of this size (0 = off)
   int threshold = 0;            // grey level of the response a stripe pixel reaches (0 = automatic)
   int min_contrast = 20;        // a centre's peak must exceed its local background by this (grey levels)
-  bool hysteresis = true;       // automatic threshold: runs down to background + min_contrast extend a
-                                // stripe that reaches the threshold (>= 3 such points) elsewhere
+  bool hysteresis = false;      // automatic threshold: runs down to background + min_contrast extend a
+                                // stripe that reaches the threshold (>= 3 such points) elsewhere. Off by
+                                // default: it also carries a stripe across a depth edge onto the surface
+                                // behind (mono_laser's obstacle widths)
   int saturation_level = 250;   // input pixels at or above this are saturated (excluded from fits)
   CentreMethod method = CentreMethod::gaussian;
   double steger_sigma_px = 1.5; // Steger: smoothing scale, px
