@@ -302,10 +302,20 @@ static void mono_obstacles(int frame, bool check_distance, bool check_width) {
   StripesJobOptions o;
   o.stripes.segmentation = Segmentation::difference;
   const auto r = run_stripes_frame(&sim.rig(), in, o);
-  int measured = 0;
+  int measured = 0, in_range = 0;
   for (const auto& obj : f.truth["objects"]) {
     const std::string name = obj["name"];
     if (name.rfind("obstacle_", 0) != 0) continue;
+    // The figures are for the scanner's 80-130 mm range: at 70 mm and nearer the bottom
+    // laser passes over the 50 mm tall boxes and lights their top face (the 5 mm box measured at
+    // 70/65/55 mm: distance +1.6/+6.6/+16.5 mm), so an obstacle outside the range is not scored.
+    const double truth_distance = obj["distance_mm"].get<double>();
+    if (truth_distance < 80.0 - 1e-6 || truth_distance > 130.0 + 1e-6) {
+      std::printf("  mono_laser frame %d %s: at %.1f mm, outside the 80-130 mm range\n", frame, name.c_str(),
+                  truth_distance);
+      continue;
+    }
+    ++in_range;
     const cv::Vec3d c(obj["center_mm"][0].get<double>(), obj["center_mm"][1].get<double>(),
                       obj["center_mm"][2].get<double>());
     const cv::Vec3d s(obj["size_mm"][0].get<double>(), obj["size_mm"][1].get<double>(), obj["size_mm"][2].get<double>());
@@ -367,7 +377,8 @@ static void mono_obstacles(int frame, bool check_distance, bool check_width) {
     }
     ++measured;
   }
-  EXPECT_EQ(measured, 4);
+  EXPECT_EQ(measured, in_range);
+  EXPECT_GE(in_range, 2);
 }
 
 TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistance) { mono_obstacles(0, true, false); }
@@ -376,14 +387,19 @@ TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistance) { mono_obstacles(
 // corner, the side face's line. Measured on frame 0: errors -0.102, +0.029, -0.112, +0.018 mm.
 TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleWidth) { mono_obstacles(0, false, true); }
 
-// The same as the robot advances 5 mm per frame.
-// DISABLED: measured width errors, frame 1: +0.130 +0.067 +0.015 +0.491 mm; frame 2: +0.874 -0.016
-// -0.151 -0.110; frame 3: +1.314 -0.038 +0.084 -0.195; frame 5: +1.419 +0.266 -0.252 +0.229 (5, 10,
-// 30, 50 mm). The 5 mm box's left edge at frames >= 2 is off by about 0.9 mm: the floor stripe
-// behind it lies within 1.3 px of the box's stripe and is linked into the same chain (link() and
-// merge_collinear accept 2 px steps), so the chain's end is the floor's, not the box's; single
-// edges elsewhere are within about 0.3 mm (the dim stripe's centre noise near its end). Needs the
-// chain split at steps across the stripe that its local slope does not explain.
+// The same as the robot advances 5 mm per frame (obstacles in the 80-130 mm range).
+// Measured distance errors: within 0.06 mm on frames 1, 2, 3, 5.
+TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistanceAsTheRobotAdvances) {
+  for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, true, false);
+}
+// DISABLED: measured width errors (10, 30, 50 mm; 5 mm in range on frame 0 only), frame 1:
+// +0.067 +0.015 +0.491; frame 2: -0.016 -0.151 -0.110; frame 3 (10 mm at 80 mm): -0.038 +0.084
+// -0.195; frame 5 (30, 50 mm): -0.252 +0.229. The 50 mm box's stripe (peak 35-45 grey levels)
+// ends in free space at both edges, so its width is the difference of two sub-pixel stripe ends
+// (Stripe::end_lo/hi, about 0.7 mm per px at 120 mm): single ends are off by up to 0.3 mm, about
+// 0.4 px (frame 1, 50 mm: -0.30 and +0.19 mm; frame 5, 30 mm: +0.04 and -0.21 mm), the noise of
+// the end's light fraction over a plateau taken from five noisy cross-sections. Before the 80-130 mm range was
+// applied, the 5 mm box at 70-55 mm (lit on its top face) gave +0.87 to +1.42 mm.
 TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances) {
   for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, false, true);
 }
