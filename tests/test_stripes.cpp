@@ -376,10 +376,16 @@ TEST(StripeOptionsTest, ValidateNamesTheFieldAndJsonRoundTrips) {
   o.grid_k = 0;
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("grid_k"), std::string::npos);
+  o = StripeOptions{};
+  o.ratio_floor = 0;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("ratio_floor"), std::string::npos);
 
   StripeOptions a;
   a.method = CentreMethod::steger;
-  a.segmentation = Segmentation::green;
+  a.segmentation = Segmentation::ratio;
+  a.ratio_floor = 9;
+  a.hysteresis = true;
   a.orientation = StripeOrientation::vertical;
   a.threshold = 77;
   a.grid_k = 9;
@@ -567,4 +573,29 @@ TEST_F(Stripes, RatioSegmentationRemovesTheAlbedoBias) {
   }
   EXPECT_LE(rms[1], 0.05);
   EXPECT_LT(rms[1], 0.5 * rms[0]);
+}
+
+// A stripe that dims along its length (grazing incidence): the automatic threshold (background +
+// half the brightest tail) loses its dim part; hysteresis keeps it, linked to the bright part.
+TEST_F(Stripes, HysteresisKeepsTheDimPartOfAStripe) {
+  Scene sc;
+  sc.ambient = 0;
+  sc.noise = 1.5;
+  const Curve c = wavy_horizontal();
+  Rendered r = render(sc, {c});
+  cv::Mat dim = r.image.colRange(420, sc.size.width);
+  dim.convertTo(dim, CV_8U, 0.3);  // peak about 54 over a threshold of about 90
+  Score s[2];
+  for (int h = 0; h < 2; ++h) {
+    StripeOptions o;
+    o.hysteresis = h == 1;
+    const StripeSet set = extract_stripes(r.image, {}, o);
+    ASSERT_EQ(set.stripes.size(), 1u) << "hysteresis " << h;
+    s[h] = score(set.stripes[0], r.truth[0]);
+    std::printf("  dimming stripe, hysteresis %s: %d/%d columns, RMS %.4f px\n", h ? "on " : "off", s[h].matched,
+                s[h].expected, s[h].rms);
+  }
+  EXPECT_LE(s[0].matched, 430);
+  EXPECT_GE(s[1].matched, s[1].expected - 2);
+  EXPECT_LE(s[1].rms, 0.15);
 }
