@@ -187,7 +187,7 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
 }
 
 StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::RenderedFrame& f, Segmentation seg,
-                              bool hysteresis = false) {
+                              bool hysteresis = false, int min_contrast = StripeOptions{}.min_contrast) {
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.right = f.right, in.left_off = f.left_off, in.right_off = f.right_off;
@@ -195,6 +195,7 @@ StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::Rendered
   StripesJobOptions o;
   o.stripes.segmentation = seg;
   o.stripes.hysteresis = hysteresis;
+  o.stripes.min_contrast = min_contrast;
   return run_stripes_frame(&sim.rig(), in, o);
 }
 
@@ -214,13 +215,14 @@ struct StereoCase {
   // figures to mean anything: the door scenes' frame 0 has about 100 (the far corridor's stripes
   // are under the SNR floor), the wall scenes about 1000.
   int min_points = 300;
+  int min_contrast = StripeOptions{}.min_contrast;
 };
 
 void expect_stereo_acceptance(const std::string& name, int frame, const StereoCase& c) {
   cv::setNumThreads(1);
   const auto sim = synth::Simulator::from_file(scene(name), 7);
   const auto f = sim.render(sim.default_state(frame));
-  const auto r = run_stereo(sim, f, c.seg, c.hysteresis);
+  const auto r = run_stereo(sim, f, c.seg, c.hysteresis, c.min_contrast);
   const double lo = 400, hi = 600;  // "at 0.5 m"
   const StereoEval e = evaluate_stereo(sim, f, r, lo, hi);
   print((name + " frame " + std::to_string(frame)).c_str(), e, lo, hi);
@@ -252,7 +254,8 @@ TEST(StripesSim, StereoDualLineOnTheDoorAtHalfAMetreAccuracy) {
   expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::ratio, false, false, true, 50});
 }
 // DISABLED (recovery): 102/110 visible points recovered (92.7 %); with hysteresis 104/110 (94.5 %,
-// 0.239 mm). The misses are u 526-533 on the right jamb's side face (Z 506 -> 489 mm over 8
+// 0.239 mm); with hysteresis and min_contrast 14 104/110 and 1 outlier (0.9 %), min_contrast 10
+// 107/110 (97.3 %, 0 outliers, 0.234 mm). The misses are u 526-533 on the right jamb's side face (Z 506 -> 489 mm over 8
 // columns, raw v 174.1 -> 172.7): there the stripe is dim and wide (peak about 55 over a 53
 // threshold, FWHM about 6 px); hysteresis adds it to the left stripe, but the right camera sees
 // the face more obliquely and has no stripe there within plane_check_px, so no pair is made.
@@ -272,14 +275,16 @@ TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
 }
 
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).
-// DISABLED: measured with ratio segmentation and hysteresis (runs down to background +
-// min_contrast joining a stripe) 1022 estimates, 0 outliers, 1021/1054 visible points recovered
-// (96.9 %); difference alone 955/1054 (90.6 %), difference + hysteresis 968 (91.8 %), ratio alone
-// 969 (91.9 %). The misses are the vertical stripe on the floor 0.85-1.4 m ahead (left rows
-// ~316-420): at grazing incidence it is several times dimmer than on the wall and falls under
-// the automatic threshold (background + half the brightest tail); the rest is under min_contrast.
-TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWall) {
-  expect_stereo_acceptance("textureless", 0, {Segmentation::ratio, true, true, false, 300});
+// The misses with default options are the vertical stripe on the floor 0.85-1.5 m ahead (left
+// rows ~318-420): at grazing incidence it is several times dimmer than on the wall (peaks 15-30
+// grey levels) and falls under the automatic threshold (background + half the brightest tail)
+// and under min_contrast 20. Ratio segmentation, hysteresis (runs down to background +
+// min_contrast join a stripe with >= 3 points above the threshold) and min_contrast 14 (about 7
+// sigma of the difference's noise at this scene's sensor noise) recover it.
+// Measured: 1054 estimates, 0 outliers, 1047/1054 visible points recovered (99.3 %); with default
+// min_contrast 1021 (96.9 %); difference alone 955 (90.6 %), + hysteresis 968 (91.8 %).
+TEST(StripesSim, StereoDualLineOnTheTexturelessWall) {
+  expect_stereo_acceptance("textureless", 0, {Segmentation::ratio, true, true, false, 300, 14});
 }
 // Measured: 954 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.143 mm.
 TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) {
