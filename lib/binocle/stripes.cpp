@@ -23,6 +23,7 @@ constexpr double kFwhmPerSigma = 2.3548200450309493;  // 2 sqrt(2 ln 2)
 struct Candidate {
   int s;
   double t, width, peak;
+  bool strong = true;  // from a run above the threshold (else above the low threshold only)
 };
 
 struct Chain {
@@ -54,7 +55,7 @@ bool valid_range(const std::vector<int>& v) { return v.size() == 3; }
 
 // Automatic threshold from a sparse sample: background median plus half the way to the bright
 // tail (99.9th percentile), at least min_contrast above the background.
-int auto_threshold(const cv::Mat& r, int min_contrast) {
+int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr) {
   int hist[256] = {0};
   int n = 0;
   const int sy = r.rows >= 256 ? 4 : 1, sx = r.cols >= 256 ? 2 : 1;
@@ -79,8 +80,39 @@ int auto_threshold(const cv::Mat& r, int min_contrast) {
       break;
     }
   }
+  if (background) *background = median;
   const int thr = median + std::max(min_contrast, (p999 - median) / 2);
   return std::clamp(thr, 1, 255);
+}
+
+// (on - off) * ref / max(off', floor): on = albedo (ambient + laser) and off = albedo ambient, so
+// the albedo cancels and the stripe keeps its shape on texture. off' is the off frame lightly
+// smoothed (sigma 0.8 px) against its noise; ref, one constant for the image (the off frame's
+// median), keeps the response in grey levels.
+cv::Mat ratio_response(const cv::Mat& on, const cv::Mat& off, int floor) {
+  int hist[256] = {0};
+  for (int y = 0; y < off.rows; y += 2) {
+    const uint8_t* row = off.ptr<uint8_t>(y);
+    for (int x = 0; x < off.cols; x += 2) ++hist[row[x]];
+  }
+  const int n = std::accumulate(hist, hist + 256, 0);
+  int acc = 0, ref = 0;
+  while (ref < 255 && (acc += hist[ref]) * 2 < n) ++ref;
+  const float fref = float(std::max(ref, floor)), fl = float(floor);
+  cv::Mat div;
+  cv::GaussianBlur(off, div, {0, 0}, 0.8);
+  cv::Mat r(on.size(), CV_8U);
+  for (int y = 0; y < on.rows; ++y) {
+    const uint8_t* a = on.ptr<uint8_t>(y);
+    const uint8_t* b = off.ptr<uint8_t>(y);
+    const uint8_t* dv = div.ptr<uint8_t>(y);
+    uint8_t* o = r.ptr<uint8_t>(y);
+    for (int x = 0; x < on.cols; ++x) {
+      const int d = int(a[x]) - int(b[x]);
+      o[x] = d <= 0 ? 0 : cv::saturate_cast<uint8_t>(float(d) * fref / std::max(float(dv[x]), fl));
+    }
+  }
+  return r;
 }
 
 // Row-major positions (y << 16 | x) of the pixels >= thr.
@@ -122,10 +154,12 @@ void for_each_run(const int* pos, int n, F&& f) {
 
 // Measures all runs on one scan line. get(i) reads the response at position i along the line,
 // sat(i) the saturation source. Appends candidates.
+// With strong_thr > 0 the runs are the low-threshold pass's: those reaching strong_thr (measured
+// in the strong pass) are skipped, the others give weak candidates.
 template <typename Get, typename Sat>
 void measure_line(int s, const int* pos, int n, int line_len, const StripeOptions& o, Get&& get, Sat&& sat,
                   bool have_sat, std::vector<Candidate>& out, std::vector<float>& buf,
-                  std::vector<unsigned char>& sbuf) {
+                  std::vector<unsigned char>& sbuf, int strong_thr, const uint8_t* det, size_t det_step) {
   // Collect runs first, so windows can be clipped at neighbouring runs.
   int runs[2 * 64];
   int nr = 0;
@@ -140,6 +174,11 @@ void measure_line(int s, const int* pos, int n, int line_len, const StripeOption
     const int a = runs[2 * k], b = runs[2 * k + 1];
     const int len = b - a + 1;
     if (len > o.max_width_px) continue;
+    if (strong_thr > 0) {
+      bool reaches = false;
+      for (int i = a; i <= b && !reaches; ++i) reaches = det[size_t(i) * det_step] >= strong_thr;
+      if (reaches) continue;
+    }
     const int margin = std::clamp(len, 2, o.max_width_px);
     const int prev_end = k > 0 ? runs[2 * k - 1] : -1;
     const int next_start = k + 1 < nr ? runs[2 * k + 2] : line_len;
@@ -154,7 +193,7 @@ void measure_line(int s, const int* pos, int n, int line_len, const StripeOption
     }
     double c, w, pk;
     if (profile_centre(buf.data(), have_sat ? sbuf.data() : nullptr, m, a - lo, b - lo, margin, o, &c, &w, &pk))
-      out.push_back({s, c + lo, w, pk});
+      out.push_back({s, c + lo, w, pk, strong_thr <= 0});
   }
 }
 
@@ -335,9 +374,12 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
 }
 
 // Runs the full-resolution extraction on a response image.
-std::vector<Stripe> extract_at(const cv::Mat& r, const cv::Mat& sat_src, int thr, const StripeOptions& o) {
+// `det` is thresholded for the stripe pixels, `r` measured (the same image but for ratio segmentation).
+// thr_low > 0: hysteresis, a second pass at thr_low adds the weaker runs (not reaching thr) of a
+// stripe; chains with fewer than 3 strong candidates are dropped.
+std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr, int thr_low,
+                               const StripeOptions& o) {
   std::vector<uint32_t> hits;
-  find_hits(r, thr, hits);
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
   std::vector<float> buf;
@@ -345,37 +387,43 @@ std::vector<Stripe> extract_at(const cv::Mat& r, const cv::Mat& sat_src, int thr
   std::vector<int> pos;
   const bool want_h = o.orientation != StripeOrientation::vertical;
   const bool want_v = o.orientation != StripeOrientation::horizontal;
+  const bool hysteresis = thr_low > 0 && thr_low < thr;
 
-  if (want_v) {  // row scan: runs along x in each row
-    size_t i = 0;
-    while (i < hits.size()) {
-      const int y = int(hits[i] >> 16);
-      pos.clear();
-      while (i < hits.size() && int(hits[i] >> 16) == y) pos.push_back(int(hits[i++] & 0xffff));
-      const uint8_t* row = r.ptr<uint8_t>(y);
-      const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
-      measure_line(
-          y, pos.data(), int(pos.size()), r.cols, o, [&](int x) { return row[x]; },
-          [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf);
+  for (int pass = 0; pass < (hysteresis ? 2 : 1); ++pass) {
+    find_hits(det, pass == 0 ? thr : thr_low, hits);
+    const int strong_thr = pass == 0 ? 0 : thr;
+    if (want_v) {  // row scan: runs along x in each row
+      size_t i = 0;
+      while (i < hits.size()) {
+        const int y = int(hits[i] >> 16);
+        pos.clear();
+        while (i < hits.size() && int(hits[i] >> 16) == y) pos.push_back(int(hits[i++] & 0xffff));
+        const uint8_t* row = r.ptr<uint8_t>(y);
+        const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
+        measure_line(
+            y, pos.data(), int(pos.size()), r.cols, o, [&](int x) { return row[x]; },
+            [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf, strong_thr, det.ptr<uint8_t>(y), 1);
+      }
     }
-  }
-  if (want_h) {  // column scan: counting sort of the hits by x keeps rows in order
-    std::vector<int> start(size_t(r.cols) + 1, 0);
-    for (uint32_t h : hits) ++start[(h & 0xffff) + 1];
-    for (int x = 0; x < r.cols; ++x) start[size_t(x) + 1] += start[size_t(x)];
-    std::vector<int> ys(hits.size());
-    std::vector<int> fill(start.begin(), start.end() - 1);
-    for (uint32_t h : hits) ys[size_t(fill[h & 0xffff]++)] = int(h >> 16);
-    const size_t step = r.step[0];
-    const uint8_t* base = r.data;
-    const uint8_t* sbase = have_sat ? sat_src.data : nullptr;
-    const size_t sstep = have_sat ? sat_src.step[0] : 0;
-    for (int x = 0; x < r.cols; ++x) {
-      const int n = start[size_t(x) + 1] - start[size_t(x)];
-      if (n == 0) continue;
-      measure_line(
-          x, ys.data() + start[size_t(x)], n, r.rows, o, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
-          [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf);
+    if (want_h) {  // column scan: counting sort of the hits by x keeps rows in order
+      std::vector<int> start(size_t(r.cols) + 1, 0);
+      for (uint32_t h : hits) ++start[(h & 0xffff) + 1];
+      for (int x = 0; x < r.cols; ++x) start[size_t(x) + 1] += start[size_t(x)];
+      std::vector<int> ys(hits.size());
+      std::vector<int> fill(start.begin(), start.end() - 1);
+      for (uint32_t h : hits) ys[size_t(fill[h & 0xffff]++)] = int(h >> 16);
+      const size_t step = r.step[0];
+      const uint8_t* base = r.data;
+      const uint8_t* sbase = have_sat ? sat_src.data : nullptr;
+      const size_t sstep = have_sat ? sat_src.step[0] : 0;
+      for (int x = 0; x < r.cols; ++x) {
+        const int n = start[size_t(x) + 1] - start[size_t(x)];
+        if (n == 0) continue;
+        measure_line(
+            x, ys.data() + start[size_t(x)], n, r.rows, o, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
+            [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf, strong_thr,
+            det.data + size_t(x), det.step[0]);
+      }
     }
   }
 
@@ -387,6 +435,13 @@ std::vector<Stripe> extract_at(const cv::Mat& r, const cv::Mat& sat_src, int thr
     chains.erase(std::remove_if(chains.begin(), chains.end(), [](const Chain& c) { return c.pts.size() < 4; }),
                  chains.end());
     merge_collinear(chains, o);
+    if (hysteresis)
+      chains.erase(std::remove_if(chains.begin(), chains.end(),
+                                  [](const Chain& c) {
+                                    return std::count_if(c.pts.begin(), c.pts.end(),
+                                                         [](const Candidate& p) { return p.strong; }) < 3;
+                                  }),
+                   chains.end());
     std::vector<Stripe> group;
     for (auto& c : chains) {
       if (int(c.pts.size()) < o.min_points) continue;
@@ -518,6 +573,7 @@ std::string to_string(Segmentation s) {
     case Segmentation::red: return "red";
     case Segmentation::green: return "green";
     case Segmentation::difference: return "difference";
+    case Segmentation::ratio: return "ratio";
   }
   return "brightness";
 }
@@ -527,7 +583,8 @@ Segmentation segmentation_from_string(const std::string& s) {
   if (s == "red") return Segmentation::red;
   if (s == "green") return Segmentation::green;
   if (s == "difference") return Segmentation::difference;
-  throw_bad_input("", "unknown segmentation '" + s + "' (brightness, red, green, difference)");
+  if (s == "ratio") return Segmentation::ratio;
+  throw_bad_input("", "unknown segmentation '" + s + "' (brightness, red, green, difference, ratio)");
 }
 
 std::string to_string(StripeOrientation o) {
@@ -556,6 +613,7 @@ bool StripeOptions::validate(std::string* why) const {
   if (!valid_range(hsv_lo1) || !valid_range(hsv_hi1)) return fail("hsv_lo1/hsv_hi1 must have 3 values");
   if (!(hsv_lo2.empty() && hsv_hi2.empty()) && (!valid_range(hsv_lo2) || !valid_range(hsv_hi2)))
     return fail("hsv_lo2/hsv_hi2 must have 3 values or be empty");
+  if (ratio_floor < 1 || ratio_floor > 255) return fail("ratio_floor must be in [1, 255]");
   if (median_ksize != 0 && median_ksize != 3 && median_ksize != 5) return fail("median_ksize must be 0, 3 or 5");
   if (tophat_px < 0 || tophat_px > 255) return fail("tophat_px must be in [0, 255]");
   if (threshold < 0 || threshold > 255) return fail("threshold must be in [0, 255] (0 = automatic)");
@@ -577,11 +635,13 @@ json to_json(const StripeOptions& o) {
               {"hsv_hi1", o.hsv_hi1},
               {"hsv_lo2", o.hsv_lo2},
               {"hsv_hi2", o.hsv_hi2},
+              {"ratio_floor", o.ratio_floor},
               {"median_ksize", o.median_ksize},
               {"clahe", o.clahe},
               {"tophat_px", o.tophat_px},
               {"threshold", o.threshold},
               {"min_contrast", o.min_contrast},
+              {"hysteresis", o.hysteresis},
               {"saturation_level", o.saturation_level},
               {"method", to_string(o.method)},
               {"steger_sigma_px", o.steger_sigma_px},
@@ -621,11 +681,13 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("hsv_hi1", o.hsv_hi1);
   get("hsv_lo2", o.hsv_lo2);
   get("hsv_hi2", o.hsv_hi2);
+  get("ratio_floor", o.ratio_floor);
   get("median_ksize", o.median_ksize);
   get("clahe", o.clahe);
   get("tophat_px", o.tophat_px);
   get("threshold", o.threshold);
   get("min_contrast", o.min_contrast);
+  get("hysteresis", o.hysteresis);
   get("saturation_level", o.saturation_level);
   get("steger_sigma_px", o.steger_sigma_px);
   get("max_width_px", o.max_width_px);
@@ -772,13 +834,22 @@ cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOp
   cv::Mat r;
   switch (o.segmentation) {
     case Segmentation::brightness: r = pick_channel(image, o.channel); break;
-    case Segmentation::difference: {
-      if (off.empty()) throw_bad_input("", "difference segmentation needs the laser-off frame");
-      if (off.size() != image.size() || off.type() != image.type())
-        throw_bad_input("", "the laser-off frame is " + std::to_string(off.cols) + "x" + std::to_string(off.rows) +
-                                " but the image is " + std::to_string(image.cols) + "x" +
-                                std::to_string(image.rows) + " (or of another type)");
-      cv::subtract(pick_channel(image, o.channel), pick_channel(off, o.channel), r);
+    case Segmentation::difference:
+    case Segmentation::ratio: {
+      if (off.empty()) throw_bad_input("", to_string(o.segmentation) + " segmentation needs the laser-off frame");
+      if (off.size() != image.size() || off.type() != image.type()) {
+        std::string msg = "the laser-off frame is ";
+        msg.append(std::to_string(off.cols)).append("x").append(std::to_string(off.rows));
+        msg.append(" but the image is ").append(std::to_string(image.cols)).append("x");
+        msg.append(std::to_string(image.rows)).append(" (or of another type)");
+        throw_bad_input("", msg);
+      }
+      const cv::Mat on1 = pick_channel(image, o.channel), off1 = pick_channel(off, o.channel);
+      if (o.segmentation == Segmentation::difference) {
+        cv::subtract(on1, off1, r);
+      } else {
+        r = ratio_response(on1, off1, o.ratio_floor);
+      }
       break;
     }
     case Segmentation::red:
@@ -827,14 +898,26 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   if (image.empty()) throw_bad_input("", "empty image");
   if (image.cols > 65535 || image.rows > 65535) throw_bad_input("", "image larger than 65535 px");
   const cv::Mat r = stripe_response(image, off, o);
+  // Ratio: the stripe pixels are found on the difference (the ratio lifts dark surfaces' noise),
+  // the centres measured on the ratio.
+  cv::Mat det = r;
+  if (o.segmentation == Segmentation::ratio) {
+    StripeOptions d = o;
+    d.segmentation = Segmentation::difference;
+    det = stripe_response(image, off, d);
+  }
   // Saturation is judged on the laser-on input itself (a clipped top is clipped in any response).
   const cv::Mat sat = o.segmentation == Segmentation::red || o.segmentation == Segmentation::green
                           ? cv::Mat()
                           : pick_channel(image, o.channel);
   StripeSet set;
-  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(r, o.min_contrast);
+  int background = 0;
+  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background);
+  // Hysteresis (automatic threshold only): runs down to min_contrast over the background join a
+  // stripe that reaches the threshold elsewhere (dim parts: grazing incidence, far surfaces).
+  const int low = o.hysteresis && o.threshold == 0 ? std::clamp(background + std::max(1, o.min_contrast), 1, 255) : 0;
   if (o.grid_k == 1) {
-    set.stripes = extract_at(r, sat, set.threshold_used, o);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
@@ -852,7 +935,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     const int thr = o.threshold > 0 ? std::max(1, int(std::lround(o.threshold * std::min(1.0, 3.0 / k))))
                                     : auto_threshold(small, g.min_contrast);
     set.threshold_used = thr;
-    set.stripes = extract_at(small, cv::Mat(), thr, g);
+    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g);
     for (auto& st : set.stripes)
       for (auto& p : st.points) {
         p.u = (p.u + 0.5) * k - 0.5;
