@@ -1,6 +1,10 @@
 // The whole live pipeline in closed loop with the simulator: seed 002's scenarios.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
+#include <functional>
+
 #include "binocle/live_pipeline.hpp"
 #include "testing.hpp"
 
@@ -53,13 +57,15 @@ struct LaserRun {
   std::vector<json> records;
   LiveSummary summary;
 };
-LaserRun run_corridor_door(int frames, double raster_step_deg) {
-  SimulatedRobot robot(binocle::testing::source_dir() / "data/scenes/corridor_door_approach.yaml", 1, 300, 45, 1);
+LaserRun run_corridor_door(int frames, double raster_step_deg, const std::string& scene = "corridor_door_approach",
+                           const std::function<void(LivePipelineOptions&)>& tweak = {}) {
+  SimulatedRobot robot(binocle::testing::source_dir() / "data/scenes" / (scene + ".yaml"), 1, 300, 45, 1);
   LivePipelineOptions opt;
   opt.disparity.max_disp = 256;
   opt.lasers = true;
   opt.laser_mounts = robot.laser_mounts();
   opt.scan.focused_step_deg = raster_step_deg;  // the default 0.5 deg gives 25 raster lines
+  if (tweak) tweak(opt);
   LivePipeline pipeline(robot.rig(), opt);
   pipeline.set_laser_planes_source([&] { return robot.laser_planes(); });
   robot.actuators().aim_lasers(pipeline.aims());
@@ -84,6 +90,9 @@ LaserRun run_corridor_door(int frames, double raster_step_deg) {
         double err = model.size() == truth.size() ? 0.0 : 1e9;
         for (size_t k = 0; k < model.size() && k < truth.size(); ++k) err = std::max(err, cv::norm(model[k] - truth[k]));
         d["plane_model_error"] = err;
+        // Where the simulated robot (left camera) stood for this frame, world mm.
+        const cv::Vec3d t = robot.pose().translation();
+        d["pose_mm"] = {t[0], t[1], t[2]};
         return d;
       },
       robot.actuators(), [&](const json& r) { run.records.push_back(r); }, lo);
@@ -150,6 +159,73 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
   EXPECT_EQ(m["action"], "forward") << m.dump();  // measured: the robot may move again
   std::cerr << "scan sequence: " << seq << "\nroi " << r.records[size_t(halt - modes.begin())]["scan"].dump()
             << "\nmeasured: door " << m["door"].dump() << " step " << m["step"].dump() << "\n";
+}
+
+// Issue #8's door scenario in closed loop, from corridor_door_centred (door 1.3 m ahead, the rig
+// centred on the opening so both jambs stay in the stereo overlap): PATROL while driving halts on
+// the jambs (an obstacle-like jump, its near side above the floor) once within 1.12 m; the raster
+// (vertical fan panned across both jambs and the floor / riser, horizontal fan tilted over the
+// jambs' lower 250 mm) measures the door and the step; door open and step traversable -> the robot
+// drives toward the middle of the opening. Figures: gap within 5 % of 800 mm, step within 1 mm
+// of 15 mm (the jamb thickness figure is in DISABLED_CorridorDoorJambAndStepFigures).
+TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) {
+  const LaserRun r = run_corridor_door(36, 2.5, "corridor_door_centred", [](LivePipelineOptions& o) {
+    o.scan.max_range_mm = 1120;          // halt where the step's tread is resolved (~1.1 m)
+    o.scan.focused_half_width_deg = 3;   // the vertical fan pans over the region (jamb edge to heading) ±3 deg
+    o.maneuver.far_mm = 1000;            // drive straight on while patrolling toward the door
+    o.laser_plane_mm = 5;
+  });
+  std::string seq;
+  std::vector<std::string> modes;
+  for (const auto& rec : r.records) {
+    modes.push_back(rec.contains("scan") ? rec["scan"]["mode"].get<std::string>() : "");
+    seq.append(modes.back()).append("/").append(rec["action"].get<std::string>()).append(" ");
+  }
+  const auto halt = std::find(modes.begin(), modes.end(), "halt");
+  const auto focused = std::find(halt, modes.end(), "focused");
+  const auto measured = std::find(focused, modes.end(), "measured");
+  ASSERT_EQ(modes.front(), "patrol") << seq;
+  ASSERT_NE(halt, modes.end()) << seq;
+  ASSERT_NE(focused, modes.end()) << seq;
+  ASSERT_NE(measured, modes.end()) << seq;
+  const size_t hi = size_t(halt - modes.begin()), mi = size_t(measured - modes.begin());
+  EXPECT_EQ(r.records.front()["action"], "forward") << seq;
+  // The halt is on the door frame above the floor, not on a floor point: the region's near side
+  // at the jambs' depth (the door's front faces, 1090 mm in world z; the rig started at -200).
+  const json& h = r.records[hi];
+  const double door_z = 1090 - h["pose_mm"][2].get<double>();
+  EXPECT_NEAR(h["scan"]["roi_mm"][2].get<double>(), door_z, 120) << h.dump();
+  EXPECT_LT(h["scan"]["roi_mm"][1].get<double>(), 300 - 30) << h.dump();  // > 30 mm above the floor
+  // Measured: the door (open, gap within 5 % of 800 mm) and the step (15 mm within 1 mm, traversable).
+  const json& m = r.records[mi];
+  std::cerr << "scan sequence: " << seq << "\nmeasured: door " << m["door"].dump() << " step " << m["step"].dump()
+            << "\n";
+  ASSERT_TRUE(m["door"].is_object()) << m.dump();
+  EXPECT_TRUE(m["door"]["open"].get<bool>()) << m.dump();
+  EXPECT_NEAR(m["door"]["gap_mm"].get<double>(), 800.0, 0.05 * 800.0) << m.dump();
+  ASSERT_TRUE(m["step"].is_object()) << m.dump();
+  EXPECT_NEAR(m["step"]["height_mm"].get<double>(), 15.0, 1.0) << m.dump();
+  EXPECT_TRUE(m["step"]["traversable"].get<bool>());
+  // Then the robot drives toward the middle of the opening (world x 0, z 1100).
+  ASSERT_NE(m["action"], "stop") << m.dump();
+  EXPECT_NE(m["reason"].get<std::string>().find("door: open"), std::string::npos) << m.dump();
+  auto to_door = [&](const json& rec) {
+    return std::hypot(rec["pose_mm"][0].get<double>() - 0.0, rec["pose_mm"][2].get<double>() - 1100.0);
+  };
+  ASSERT_GE(r.records.size(), mi + 5) << seq;
+  double last = to_door(m);
+  for (size_t i = mi + 1; i < r.records.size(); ++i) {
+    const json& rec = r.records[i];
+    EXPECT_TRUE(rec.contains("approach")) << rec.dump();
+    EXPECT_NE(rec["action"], "stop") << rec.dump();
+    const double d = to_door(rec);
+    EXPECT_LT(d, last) << "frame " << i << " " << rec.dump();
+    last = d;
+  }
+  // Each approach frame moves the robot by its speed (300 mm/s at 10 fps): about 30 mm a frame.
+  EXPECT_LT(last, to_door(m) - 20.0 * double(r.records.size() - mi - 2)) << seq;
+  std::printf("door gap %.1f mm, step %.2f mm; %.0f -> %.0f mm from the door centre\n",
+              m["door"]["gap_mm"].get<double>(), m["step"]["height_mm"].get<double>(), to_door(m), last);
 }
 
 // The issue's figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm

@@ -65,16 +65,21 @@ TEST(Scanning, PatrolHaltFocusedMeasuredPatrol) {
   EXPECT_FALSE(c.robot_may_move);
   const cv::Vec2d aim = scanner.angles_toward(scanner.region_of_interest());
   EXPECT_NEAR(aim[0], std::atan2(scanner.region_of_interest().x, 900) * 180 / M_PI, 1e-9);
+  // The region spans both edges of the jamb face (x = 100 and 150 mm at Z = 900).
+  const cv::Vec2d region = scanner.region_pan_deg();
+  EXPECT_NEAR(region[0], std::atan2(100, 900) * 180 / M_PI, 0.5);
+  EXPECT_NEAR(region[1], std::atan2(150, 900) * 180 / M_PI, 0.5);
   int frames = 0;
   while ((c = scanner.update(stripe_on_scene(c.pan_deg, true))).mode != ScanMode::measured) {
     EXPECT_FALSE(c.robot_may_move);
     if (c.mode == ScanMode::focused) {
-      EXPECT_LE(std::abs(c.pan_deg - aim[0]), opt.focused_half_width_deg + 1e-9);
+      EXPECT_GE(c.pan_deg, region[0] - opt.focused_half_width_deg - 1e-9);
+      EXPECT_LE(c.pan_deg, region[1] + opt.focused_half_width_deg + 1e-9);
     }
     ASSERT_LT(++frames, 100);
   }
-  // The raster is dense: 2 * half-width / step + 1 lines.
-  const int lines = int(std::round(2 * opt.focused_half_width_deg / opt.focused_step_deg)) + 1;
+  // The raster is dense: (region + 2 * half-width) / step + 1 lines.
+  const int lines = int(std::floor((region[1] - region[0] + 2 * opt.focused_half_width_deg) / opt.focused_step_deg + 1e-9)) + 1;
   EXPECT_EQ(frames, opt.halt_frames - 1 + lines);
   EXPECT_TRUE(c.measurement_ready);
   EXPECT_EQ(scanner.collected().size(), size_t(lines) * stripe_on_scene(0, true).size());
@@ -83,6 +88,44 @@ TEST(Scanning, PatrolHaltFocusedMeasuredPatrol) {
                           [](const cv::Vec4f& p) { return std::abs(p[2] - 900) < 1e-3; }));
   c = scanner.update({});
   EXPECT_EQ(c.mode, ScanMode::patrol);
+}
+
+// Seed 000's obstacle-like discontinuity: with a floor plane, a jump whose near side lies on the
+// floor (e.g. a far floor point after a near one) does not halt; one standing above it does.
+TEST(Scanning, OnlyJumpsStandingAboveTheFloorCount) {
+  ScanOptions opt;
+  opt.floor_normal = {0, 1, 0};
+  opt.floor_d_mm = 300;  // floor at Y = 300 mm
+  std::vector<cv::Vec4f> on_floor, above;
+  for (double x = -200; x <= 200; x += 5) {
+    on_floor.push_back(cv::Vec4f(float(x), 295.f, float(x < 0 ? 1000 : 1100), 0));  // 5 mm high
+    above.push_back(cv::Vec4f(float(x), 200.f, float(x < 0 ? 1000 : 1100), 0));     // 100 mm high
+  }
+  EXPECT_FALSE(find_discontinuity(on_floor, opt).found);
+  const Discontinuity d = find_discontinuity(above, opt);
+  ASSERT_TRUE(d.found);
+  EXPECT_NEAR(d.near_point.z, 1000, 1e-3);
+  // The near side decides the range: a far side beyond max_range_mm (a doorway) still counts.
+  opt.max_range_mm = 1050;
+  EXPECT_TRUE(find_discontinuity(above, opt).found);
+  opt.max_range_mm = 950;
+  EXPECT_FALSE(find_discontinuity(above, opt).found);
+  // FOCUSED with a floor: vertical fans pan, horizontal fans tilt over the height range.
+  opt.max_range_mm = 3000;
+  ActiveScanner sc(opt);
+  ScanCommand c = sc.update(above);
+  ASSERT_EQ(c.mode, ScanMode::halt);
+  std::vector<double> tilts;
+  while ((c = sc.update(above)).mode != ScanMode::measured) {
+    ASSERT_LT(tilts.size(), 200u);
+    if (c.mode != ScanMode::focused) continue;
+    EXPECT_EQ(c.aim_for_roll(90)[0], c.pan_deg);
+    tilts.push_back(c.aim_for_roll(0)[1]);
+  }
+  ASSERT_GE(tilts.size(), 3u);
+  // From 250 mm above the floor (1000 mm ahead, the origin 300 mm above it) down to 30 mm.
+  EXPECT_NEAR(tilts.front(), std::atan2(50, 1000) * 180 / M_PI, 0.2);
+  EXPECT_NEAR(tilts.back(), std::atan2(270, 1000) * 180 / M_PI, 0.2);
 }
 
 TEST(Scanning, InvalidOptionsAreRejected) {

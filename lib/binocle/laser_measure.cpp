@@ -183,7 +183,8 @@ json Options::to_json() const {
 
 json Door::to_json() const {
   return json{{"jamb_thickness_mm", {jamb_thickness_mm[0], jamb_thickness_mm[1]}},
-              {"gap_mm", gap_mm}, {"open", open}, {"distance_mm", distance_mm}, {"bands", bands}};
+              {"gap_mm", gap_mm}, {"open", open}, {"distance_mm", distance_mm},
+              {"lateral_mm", lateral_mm}, {"bands", bands}};
 }
 
 json Step::to_json() const {
@@ -435,7 +436,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       }
     }
     if (int(best_n) >= o.min_door_bands) {
-      std::vector<double> tl, tr, gap, front;
+      std::vector<double> tl, tr, gap, front, center;
       int open_n = 0;
       for (const auto& f : found) {
         if (std::abs(f.center - found[best_i].center) >= 50) continue;
@@ -443,12 +444,14 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
         tr.push_back(f.tr);
         gap.push_back(f.gap);
         front.push_back(f.front);
+        center.push_back(f.center);
         open_n += f.open;
       }
       Door d;
       d.jamb_thickness_mm = {median(tl), median(tr)};
       d.gap_mm = median(gap);
       d.distance_mm = median(front);
+      d.lateral_mm = median(center);
       d.open = 2 * open_n > int(tl.size());
       d.bands = int(tl.size());
       res.door = d;

@@ -66,6 +66,7 @@ struct Door {
   double gap_mm = 0;                               // clear width between the jambs
   bool open = false;
   double distance_mm = 0;                          // Z of the jambs' front faces
+  double lateral_mm = 0;                           // middle of the opening, across (+ right)
   int bands = 0;                                   // height bands that measured it
   json to_json() const;
 };

@@ -54,30 +54,46 @@ std::vector<cv::Vec4d> laser_planes_for(const std::vector<LaserMount>& mounts, c
 }
 
 std::vector<cv::Vec4f> order_along_lasers(const std::vector<cv::Vec3d>& points, const std::vector<cv::Vec4d>& planes,
-                                          double max_mm, double max_gap_deg) {
+                                          double max_mm, double max_gap_deg, std::vector<int>* run_laser) {
   std::vector<std::vector<std::pair<double, cv::Vec3d>>> per(planes.size());
   for (const auto& X : points) {
-    int best = -1;
+    int best = -1, near = 0;
     double best_d = max_mm;
     for (size_t k = 0; k < planes.size(); ++k) {
       const cv::Vec4d& P = planes[k];
       const double d = std::abs(P[0] * X[0] + P[1] * X[1] + P[2] * X[2] - P[3]);
+      near += d <= max_mm;
       if (d <= best_d) best = int(k), best_d = d;
     }
-    if (best < 0 || X[2] <= 0) continue;
-    // A fan closer to horizontal (normal mostly along y) runs along x in the image.
+    // Near where two fans cross a point cannot be told apart: interleaved in the wrong line it
+    // would look like a depth edge.
+    if (best < 0 || near > 1 || X[2] <= 0) continue;
+    // A fan closer to horizontal (normal mostly along y) runs along x in the image, i.e. along the
+    // rectified rows, where stereo depth is ambiguous: a wrong match lands on the same ray, still
+    // near the plane (which nearly contains the rays). Its depth is the ray's meeting with the plane.
     const cv::Vec4d& P = planes[size_t(best)];
-    const double key = std::abs(P[1]) >= std::abs(P[0]) ? std::atan2(X[0], X[2]) : std::atan2(X[1], X[2]);
-    per[size_t(best)].push_back({key, X});
+    const bool horizontal = std::abs(P[1]) >= std::abs(P[0]);
+    cv::Vec3d Y = X;
+    if (horizontal) {
+      const double nx = P[0] * X[0] + P[1] * X[1] + P[2] * X[2];
+      if (std::abs(nx) > 1e-9 && P[3] / nx > 0) Y = X * (P[3] / nx);
+    }
+    const double key = horizontal ? std::atan2(Y[0], Y[2]) : std::atan2(Y[1], Y[2]);
+    per[size_t(best)].push_back({key, Y});
   }
   std::vector<cv::Vec4f> out;
   const double max_gap = max_gap_deg * M_PI / 180;
   int run = -1;
-  for (auto& line : per) {
+  if (run_laser) run_laser->clear();
+  for (size_t k = 0; k < per.size(); ++k) {
+    auto& line = per[k];
     std::sort(line.begin(), line.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
     for (size_t i = 0; i < line.size(); ++i) {
       // Unlit or unmatched samples are no depth edge: a gap along the line starts a new run.
-      if (i == 0 || line[i].first - line[i - 1].first > max_gap) ++run;
+      if (i == 0 || line[i].first - line[i - 1].first > max_gap) {
+        ++run;
+        if (run_laser) run_laser->push_back(int(k));
+      }
       const cv::Vec3d& X = line[i].second;
       out.emplace_back(float(X[0]), float(X[1]), float(X[2]), float(run));
     }
@@ -95,9 +111,25 @@ LivePipeline::LivePipeline(const Rig& rig, LivePipelineOptions options)
   if (options_.lasers) {
     options_.stripes.rectified = !options_.rectify;
     if (cv::norm(options_.scan.origin_mm) == 0) options_.scan.origin_mm = options_.laser_mounts.front().origin_mm;
+    if (rig_.mount_height_mm && *rig_.mount_height_mm > 0) {
+      // World down in the raw left camera frame (the mount's pitch), as obstacles::floor_from_mount.
+      const double p = rig_.mount_pitch_deg.value_or(0.0) * M_PI / 180;
+      floor_cam_ = obstacles::Plane{cv::Vec3d(0, std::cos(p), std::sin(p)), *rig_.mount_height_mm};
+      if (options_.scan.floor_d_mm == 0) {
+        options_.scan.floor_normal = floor_cam_->n;
+        options_.scan.floor_d_mm = floor_cam_->d;
+      }
+    }
     scanner_.emplace(options_.scan);
     // Where the scanner starts; callers aim the lasers there before the first frame.
-    aims_.assign(options_.laser_mounts.size(), LaserAim{options_.scan.patrol_pan_min_deg, 0.0});
+    ScanCommand start;
+    start.pan_deg = options_.scan.patrol_pan_min_deg;
+    start.horizontal_pan_deg = 0.5 * (options_.scan.patrol_pan_min_deg + options_.scan.patrol_pan_max_deg);
+    start.horizontal_tilt_deg = scanner_->level_tilt_deg();
+    for (const auto& m : options_.laser_mounts) {
+      const cv::Vec2d a = start.aim_for_roll(m.roll_deg);
+      aims_.push_back(LaserAim{a[0], a[1]});
+    }
   }
 }
 
@@ -116,11 +148,31 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   std::vector<cv::Vec3d> pts;
   pts.reserve(sr.stereo.points3d.size());
   for (const auto& p : sr.stereo.points3d) pts.push_back(R1.t() * cv::Vec3d(p[0], p[1], p[2]));
-  const std::vector<cv::Vec4f> ordered =
-      order_along_lasers(pts, sf.planes, options_.laser_plane_mm, options_.laser_max_gap_deg);
+  std::vector<int> run_laser;
+  std::vector<cv::Vec4f> ordered =
+      order_along_lasers(pts, sf.planes, options_.laser_plane_mm, options_.laser_max_gap_deg, &run_laser);
+  // Run ids unique across frames, so a raster's lines stay apart in laser::analyze.
+  const bool patrol = scanner_->mode() == ScanMode::patrol;
+  if (patrol) {
+    // PATROL looks for edges across gaps too: an occluding edge (a jamb before a far wall) often
+    // leaves a gap (shadow, dim far stripe) beside the jump. One id per laser, in angle order.
+    run_laser_.clear();
+    for (auto& p : ordered) p[3] = float(run_laser[size_t(p[3])]);
+    run_laser.assign(options_.laser_mounts.size(), 0);
+    for (size_t k = 0; k < run_laser.size(); ++k) run_laser[k] = int(k);
+  }
+  for (auto& p : ordered) p[3] += float(run_base_);
+  for (size_t r = 0; r < run_laser.size(); ++r) run_laser_[run_base_ + int(r)] = run_laser[r];
+  run_base_ += int(run_laser.size());
+  if (run_base_ > (1 << 22)) run_base_ = 0;  // ids stay exact as floats
   const ScanCommand cmd = scanner_->update(ordered);
-  aims_.assign(options_.laser_mounts.size(), LaserAim{cmd.pan_deg, cmd.tilt_deg});
-  out["scan"] = {{"mode", to_string(cmd.mode)}, {"pan_deg", cmd.pan_deg}, {"tilt_deg", cmd.tilt_deg}};
+  aims_.clear();
+  for (const auto& m : options_.laser_mounts) {
+    const cv::Vec2d a = cmd.aim_for_roll(m.roll_deg);
+    aims_.push_back(LaserAim{a[0], a[1]});
+  }
+  out["scan"] = {{"mode", to_string(cmd.mode)}, {"pan_deg", cmd.pan_deg}, {"tilt_deg", cmd.tilt_deg},
+                 {"horizontal_pan_deg", cmd.horizontal_pan_deg}, {"horizontal_tilt_deg", cmd.horizontal_tilt_deg}};
   if (cmd.mode != ScanMode::patrol) {
     const cv::Point3d roi = scanner_->region_of_interest();
     out["scan"]["roi_mm"] = {roi.x, roi.y, roi.z};
@@ -135,21 +187,78 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
     out["turn_percent"] = 0.0;
     out["reason"] = "scan: " + to_string(cmd.mode);
   }
-  if (cmd.measurement_ready) {
-    std::vector<laser::LaserPoint> lp;
-    lp.reserve(scanner_->collected().size());
-    for (const auto& p : scanner_->collected()) lp.push_back({cv::Vec3d(p[0], p[1], p[2]), int(p[3])});
-    const laser::Result m = laser::analyze(lp, options_.laser);
-    out["measured_points"] = lp.size();
-    out["door"] = m.door ? m.door->to_json() : json();
-    out["step"] = m.step ? m.step->to_json() : json();
-    if (m.step && !m.step->traversable) {
-      out["action"] = "stop";
-      out["speed"] = 0.0;
-      out["turn_percent"] = 0.0;
-      out["reason"] = cv::format("step: %.1f mm is not traversable (max %.1f mm)", m.step->height_mm,
-                                 options_.laser.max_step_height_mm);
+  if (cmd.measurement_ready) measure(out);
+  else if (approach_) approach_decision(out);
+}
+
+// MEASURED: door (all points up to the region's depth + measure_depth_mm) and step (fans closer
+// to vertical) by laser::analyze with the mount's floor prior; then the decision.
+void LivePipeline::measure(json& out) {
+  const double zmax = scanner_->region_of_interest().z + options_.measure_depth_mm;
+  std::vector<laser::LaserPoint> door_pts, step_pts, all;
+  for (const auto& p : scanner_->collected()) {
+    const laser::LaserPoint lp{cv::Vec3d(p[0], p[1], p[2]), int(p[3])};
+    all.push_back(lp);
+    if (p[2] <= zmax) door_pts.push_back(lp);
+    const auto it = run_laser_.find(int(p[3]));
+    if (it != run_laser_.end() && size_t(it->second) < options_.laser_mounts.size()) {
+      const double r = options_.laser_mounts[size_t(it->second)].roll_deg * M_PI / 180;
+      if (std::abs(std::sin(r)) > std::abs(std::cos(r))) step_pts.push_back(lp);
     }
+  }
+  if (step_pts.empty()) step_pts = all;
+  out["measured_points"] = all.size();
+  std::optional<laser::Door> door;
+  std::optional<laser::Step> step;
+  if (!door_pts.empty()) door = laser::analyze(door_pts, options_.laser, floor_cam_).door;
+  if (!step_pts.empty()) step = laser::analyze(step_pts, options_.laser, floor_cam_).step;
+  out["door"] = door ? door->to_json() : json();
+  out["step"] = step ? step->to_json() : json();
+  auto stop = [&](const std::string& why) {
+    out["action"] = "stop";
+    out["speed"] = 0.0;
+    out["turn_percent"] = 0.0;
+    out["reason"] = why;
+  };
+  if (step && !step->traversable) {
+    stop(cv::format("step: %.1f mm is not traversable (max %.1f mm)", step->height_mm,
+                    options_.laser.max_step_height_mm));
+  } else if (door && !door->open) {
+    stop(cv::format("door: closed (%.0f mm ahead)", door->distance_mm));
+  } else if (door) {
+    Approach a;
+    a.bearing_deg = std::atan2(door->lateral_mm, door->distance_mm) * 180 / M_PI;
+    a.half_angle_deg = std::atan2(0.5 * door->gap_mm, door->distance_mm) * 180 / M_PI;
+    a.distance_mm = door->distance_mm;
+    a.gap_mm = door->gap_mm;
+    a.frames_left = options_.approach_frames;
+    approach_ = a;
+    scanner_->suppress_halts(true);
+    approach_decision(out);
+  }
+}
+
+// Toward the middle of a measured open door: forward, turning by its bearing (as the profile
+// mode's turn_percent = |heading| / half_fov_deg). A stereo stop for an obstacle inside the
+// opening's bearings still stops.
+void LivePipeline::approach_decision(json& out) {
+  Approach& a = *approach_;
+  const bool in_opening = out.contains("nearest") && out["nearest"].is_object() &&
+                          out["nearest"].contains("bearing_deg") && out["nearest"]["bearing_deg"].is_number() &&
+                          std::abs(out["nearest"]["bearing_deg"].get<double>() - a.bearing_deg) < a.half_angle_deg;
+  if (!(out.value("action", "") == "stop" && in_opening)) {
+    const double turn = std::min(100.0, std::abs(a.bearing_deg) / options_.maneuver.half_fov_deg * 100.0);
+    out["action"] = turn < 1.0 ? "forward" : (a.bearing_deg < 0 ? "left" : "right");
+    out["turn_percent"] = turn < 1.0 ? 0.0 : turn;
+    out["speed"] = options_.maneuver.forward_speed;
+    out["reason"] = cv::format("door: open, gap %.0f mm, %.0f mm ahead at %.1f deg: approaching", a.gap_mm,
+                               a.distance_mm, a.bearing_deg);
+  }
+  out["approach"] = {{"bearing_deg", a.bearing_deg}, {"distance_mm", a.distance_mm}, {"gap_mm", a.gap_mm},
+                     {"frames_left", a.frames_left}};
+  if (--a.frames_left <= 0) {
+    approach_.reset();
+    scanner_->suppress_halts(false);
   }
 }
 

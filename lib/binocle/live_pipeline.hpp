@@ -9,6 +9,7 @@
 #include <opencv2/core/affine.hpp>
 
 #include <functional>
+#include <map>
 #include <vector>
 
 #include "binocle/devices.hpp"
@@ -42,11 +43,20 @@ struct LivePipelineOptions {
   double laser_plane_mm = 15;     // a 3D point further than this from every laser plane is dropped
   double laser_max_gap_deg = 0.5; // a gap along a line wider than this (~6 px at f 700) splits it
   StripesJobOptions stripes;      // segmentation `red` by default (no laser-off frames live)
-  ScanOptions scan;               // origin_mm: the first mount's origin unless set otherwise
+  ScanOptions scan;               // origin_mm: the first mount's origin unless set otherwise;
+                                  // floor: the rig's mount (height, pitch) unless set
   laser::Options laser;
+  // MEASURED: the door is measured on the raster's points no further than the region of interest
+  // plus this (what lies beyond is seen through the opening); the step on the points of fans closer
+  // to vertical (all points when there are none).
+  double measure_depth_mm = 600;
+  // An open door with no untraversable step is approached for this many frames (halts suppressed,
+  // heading from the door's bearing; a stereo stop for something inside the opening still stops).
+  int approach_frames = 30;
   LivePipelineOptions() {
     obstacles.step_px = 2;
     stripes.stripes.segmentation = Segmentation::red;
+    scan.region_includes_heading = true;
   }
   bool validate(std::string* why) const;
 };
@@ -58,9 +68,13 @@ std::vector<cv::Vec4d> laser_planes_for(const std::vector<LaserMount>& mounts, c
 // plane are dropped), ordered along each line (by the ray's angle atan(x/z) for a fan closer to
 // horizontal, atan(y/z) otherwise) and cut into runs where neighbours are more than `max_gap_deg`
 // apart along the line (missing samples are no depth edge). The id is the run number, as
-// ActiveScanner and laser::analyze expect (one id = one continuous stripe).
+// ActiveScanner and laser::analyze expect (one id = one continuous stripe). Points near more than
+// one plane (where fans cross) are dropped; points of a fan closer to horizontal are moved along
+// their ray onto its plane (stereo is ambiguous along the rectified rows).
+// run_laser (optional): the plane index of each run id.
 std::vector<cv::Vec4f> order_along_lasers(const std::vector<cv::Vec3d>& points, const std::vector<cv::Vec4d>& planes,
-                                          double max_mm = 15, double max_gap_deg = 0.5);
+                                          double max_mm = 15, double max_gap_deg = 0.5,
+                                          std::vector<int>* run_laser = nullptr);
 
 // The per-pair stage. Thread-compatible (one loop thread).
 class LivePipeline {
@@ -76,6 +90,12 @@ class LivePipeline {
 
  private:
   void laser_stage(const StereoPair& pair, int64_t frame, json& decision);
+  void measure(json& decision);
+  struct Approach {
+    double bearing_deg = 0, half_angle_deg = 0, distance_mm = 0, gap_mm = 0;
+    int frames_left = 0;
+  };
+  void approach_decision(json& decision);
   Rig rig_;
   LivePipelineOptions options_;
   std::optional<RectifyMaps> maps_;
@@ -83,6 +103,10 @@ class LivePipeline {
   std::optional<ActiveScanner> scanner_;
   std::vector<LaserAim> aims_;  // commanded with the previous frame (what the current one shows)
   std::function<std::vector<cv::Vec4d>()> planes_source_;
+  std::optional<obstacles::Plane> floor_cam_;  // floor in the left camera frame (mount prior)
+  int run_base_ = 0;                           // run ids unique across frames
+  std::map<int, int> run_laser_;               // run id -> mount index (this raster)
+  std::optional<Approach> approach_;
 };
 
 // Actuators over serial ports: motors (line protocol) and optional laser servos (parked at 0 deg).
