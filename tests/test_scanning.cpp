@@ -123,9 +123,9 @@ TEST(Scanning, OnlyJumpsStandingAboveTheFloorCount) {
     tilts.push_back(c.aim_for_roll(0)[1]);
   }
   ASSERT_GE(tilts.size(), 3u);
-  // From 250 mm above the floor (1000 mm ahead, the origin 300 mm above it) down to 30 mm.
+  // From 250 mm above the floor (1000 mm ahead, the origin 300 mm above it) down to 60 mm.
   EXPECT_NEAR(tilts.front(), std::atan2(50, 1000) * 180 / M_PI, 0.2);
-  EXPECT_NEAR(tilts.back(), std::atan2(270, 1000) * 180 / M_PI, 0.2);
+  EXPECT_NEAR(tilts.back(), std::atan2(240, 1000) * 180 / M_PI, 0.2);
 }
 
 TEST(Scanning, InvalidOptionsAreRejected) {

@@ -188,7 +188,7 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
     out["reason"] = "scan: " + to_string(cmd.mode);
   }
   if (cmd.measurement_ready) measure(out);
-  else if (approach_) approach_decision(out);
+  else if (approach_ && cmd.mode == ScanMode::patrol) approach_decision(out);
 }
 
 // MEASURED: door (all points up to the region's depth + measure_depth_mm) and step (fans closer
@@ -225,6 +225,13 @@ void LivePipeline::measure(json& out) {
                     options_.laser.max_step_height_mm));
   } else if (door && !door->open) {
     stop(cv::format("door: closed (%.0f mm ahead)", door->distance_mm));
+  } else if (approach_ && step_check_) {
+    // The step check on the way through (the jambs may be out of view by now): carry on.
+    step_check_ = false;
+    approach_->step_mm = step ? std::optional<double>(step->height_mm) : std::nullopt;
+    approach_->frames_left = options_.approach_frames;
+    scanner_->suppress_halts(true);
+    approach_decision(out);
   } else if (door) {
     Approach a;
     a.bearing_deg = std::atan2(door->lateral_mm, door->distance_mm) * 180 / M_PI;
@@ -232,6 +239,7 @@ void LivePipeline::measure(json& out) {
     a.distance_mm = door->distance_mm;
     a.gap_mm = door->gap_mm;
     a.frames_left = options_.approach_frames;
+    if (step) a.step_mm = step->height_mm;
     approach_ = a;
     scanner_->suppress_halts(true);
     approach_decision(out);
@@ -255,11 +263,22 @@ void LivePipeline::approach_decision(json& out) {
                                a.distance_mm, a.bearing_deg);
   }
   out["approach"] = {{"bearing_deg", a.bearing_deg}, {"distance_mm", a.distance_mm}, {"gap_mm", a.gap_mm},
-                     {"frames_left", a.frames_left}};
-  if (--a.frames_left <= 0) {
-    approach_.reset();
-    scanner_->suppress_halts(false);
+                     {"frames_left", a.frames_left}, {"step_mm", a.step_mm ? json(*a.step_mm) : json()}};
+  if (--a.frames_left > 0) return;
+  if (!a.step_mm && !a.step_checked) {
+    // No step measured from where the door was: nearer now, a focused raster over the floor
+    // toward the opening (a doorstep's tread is resolved from ~1 m).
+    a.step_checked = true;
+    step_check_ = true;
+    const double b = a.bearing_deg * M_PI / 180;
+    const double h = floor_cam_ ? floor_cam_->d : 300.0;
+    // The vertical fans pan over the middle half of the opening (its bearings from the door).
+    scanner_->rescan(cv::Point3d(a.distance_mm * std::sin(b), h, a.distance_mm * std::cos(b)),
+                     a.bearing_deg - 0.5 * a.half_angle_deg, a.bearing_deg + 0.5 * a.half_angle_deg);
+    return;
   }
+  approach_.reset();
+  scanner_->suppress_halts(false);
 }
 
 json LivePipeline::process(const StereoPair& pair, int64_t frame) {

@@ -52,6 +52,9 @@ struct LivePipelineOptions {
   double measure_depth_mm = 600;
   // An open door with no untraversable step is approached for this many frames (halts suppressed,
   // heading from the door's bearing; a stereo stop for something inside the opening still stops).
+  // When no step was measured from where the door was, a focused raster over the floor toward the
+  // opening follows (HALT, FOCUSED, MEASURED), and the approach goes on unless it finds a step
+  // that is not traversable.
   int approach_frames = 30;
   LivePipelineOptions() {
     obstacles.step_px = 2;
@@ -94,7 +97,10 @@ class LivePipeline {
   struct Approach {
     double bearing_deg = 0, half_angle_deg = 0, distance_mm = 0, gap_mm = 0;
     int frames_left = 0;
+    std::optional<double> step_mm;  // the doorstep's height once measured
+    bool step_checked = false;      // the step raster on the way has run
   };
+  bool step_check_ = false;         // the running raster is the step check of an approach
   void approach_decision(json& decision);
   Rig rig_;
   LivePipelineOptions options_;

@@ -125,6 +125,42 @@ void ActiveScanner::aim_focused() {
   }
 }
 
+void ActiveScanner::start_halt(const cv::Point3d& roi, const std::vector<cv::Point3d>& edges) {
+  mode_ = ScanMode::halt;
+  roi_ = roi;
+  halt_count_ = 0;
+  collected_.clear();
+  const cv::Vec2d a = angles_toward(roi_);
+  raster_center_pan_ = a[0];
+  tilt_ = a[1];
+  // The region: every jump edge at about the depth of the nearest (both jambs of a door).
+  roi_pan_min_ = roi_pan_max_ = a[0];
+  for (const auto& e : edges) {
+    const double p = angles_toward(e)[0];
+    roi_pan_min_ = std::min(roi_pan_min_, p), roi_pan_max_ = std::max(roi_pan_max_, p);
+  }
+  if (opt_.region_includes_heading) {
+    const double h = 0.5 * (opt_.patrol_pan_min_deg + opt_.patrol_pan_max_deg);
+    roi_pan_min_ = std::min(roi_pan_min_, h), roi_pan_max_ = std::max(roi_pan_max_, h);
+  }
+  if (opt_.floor_d_mm > 0) {
+    // The point of the region at a given height above the floor.
+    const cv::Vec3d n = opt_.floor_normal, X(roi_);
+    const double h = opt_.floor_d_mm - n.dot(X);
+    auto at = [&](double height) { return cv::Point3d(X + n * (h - height)); };
+    h_tilt_lo_ = angles_toward(at(opt_.focused_max_height_mm))[1];
+    h_tilt_hi_ = angles_toward(at(opt_.focused_min_height_mm))[1];
+  }
+  pan_ = raster_center_pan_;
+  h_pan_ = pan_, h_tilt_ = tilt_;
+}
+
+void ActiveScanner::rescan(const cv::Point3d& p, double pan_min_deg, double pan_max_deg) {
+  start_halt(p, {});
+  roi_pan_min_ = std::min(roi_pan_min_, pan_min_deg);
+  roi_pan_max_ = std::max(roi_pan_max_, pan_max_deg);
+}
+
 ScanCommand ActiveScanner::update(const std::vector<cv::Vec4f>& points) {
   ScanCommand cmd;
   bool focused_aim = false;
@@ -139,34 +175,10 @@ ScanCommand ActiveScanner::update(const std::vector<cv::Vec4f>& points) {
           if (d.jump_mm > best->jump_mm) best = &d;
           zmin = std::min(zmin, d.near_point.z);
         }
-        mode_ = ScanMode::halt;
-        roi_ = best->near_point;
-        halt_count_ = 0;
-        collected_.clear();
-        const cv::Vec2d a = angles_toward(roi_);
-        raster_center_pan_ = a[0];
-        tilt_ = a[1];
-        // The region: every jump edge at about the depth of the nearest (both jambs of a door).
-        roi_pan_min_ = roi_pan_max_ = a[0];
-        for (const auto& d : all) {
-          if (d.near_point.z > zmin + opt_.roi_depth_mm) continue;
-          const double p = angles_toward(d.near_point)[0];
-          roi_pan_min_ = std::min(roi_pan_min_, p), roi_pan_max_ = std::max(roi_pan_max_, p);
-        }
-        if (opt_.region_includes_heading) {
-          const double h = 0.5 * (opt_.patrol_pan_min_deg + opt_.patrol_pan_max_deg);
-          roi_pan_min_ = std::min(roi_pan_min_, h), roi_pan_max_ = std::max(roi_pan_max_, h);
-        }
-        if (opt_.floor_d_mm > 0) {
-          // The point of the region at a given height above the floor.
-          const cv::Vec3d n = opt_.floor_normal, X(roi_);
-          const double h = opt_.floor_d_mm - n.dot(X);
-          auto at = [&](double height) { return cv::Point3d(X + n * (h - height)); };
-          h_tilt_lo_ = angles_toward(at(opt_.focused_max_height_mm))[1];
-          h_tilt_hi_ = angles_toward(at(opt_.focused_min_height_mm))[1];
-        }
-        pan_ = raster_center_pan_;
-        h_pan_ = pan_, h_tilt_ = tilt_;
+        std::vector<cv::Point3d> edges;
+        for (const auto& d : all)
+          if (d.near_point.z <= zmin + opt_.roi_depth_mm) edges.push_back(d.near_point);
+        start_halt(best->near_point, edges);
         break;
       }
       pan_ += direction_ * opt_.patrol_step_deg;

@@ -39,8 +39,10 @@ struct ScanOptions {
   double focused_half_width_deg = 6;
   double focused_step_deg = 0.5;       // raster step (dense)
   // Fans closer to horizontal tilt over these heights above the floor at the region's distance
-  // while the others pan (with no floor: they follow the pan raster too).
-  double focused_min_height_mm = 30, focused_max_height_mm = 250;
+  // while the others pan (with no floor: they follow the pan raster too). Not lower: a fan aimed
+  // near the floor runs within a few mm of it over the floor and a doorstep, where the other
+  // fans' points could not be told from its own.
+  double focused_min_height_mm = 60, focused_max_height_mm = 250;
   double roi_depth_mm = 300;           // jump edges this much further than the nearest join the region
   // The region also spans the robot's heading (the patrol range's centre): the floor it would
   // drive over (e.g. a doorstep between the jambs when only one jamb's edge was seen).
@@ -86,6 +88,10 @@ class ActiveScanner {
   // The tilt (deg) that makes a fan closer to horizontal level with the floor (0 without one):
   // PATROL's tilt for such fans.
   double level_tilt_deg() const;
+  // Starts a HALT -> FOCUSED -> MEASURED raster around point p (left camera frame, mm), whatever
+  // the mode: the region is p, the pans [pan_min_deg, pan_max_deg] (and the heading, with
+  // region_includes_heading).
+  void rescan(const cv::Point3d& p, double pan_min_deg, double pan_max_deg);
   // While suppressed, PATROL keeps sweeping but no jump starts a HALT (e.g. approaching a
   // measured door, whose jambs would halt it again).
   void suppress_halts(bool on) { suppress_ = on; }
@@ -102,6 +108,7 @@ class ActiveScanner {
   double h_pan_ = 0, h_tilt_ = 0, h_tilt_lo_ = 0, h_tilt_hi_ = 0;
   bool suppress_ = false;
   void aim_focused();
+  void start_halt(const cv::Point3d& roi, const std::vector<cv::Point3d>& edges);
   std::vector<cv::Vec4f> collected_;
 };
 
