@@ -101,9 +101,9 @@ LaserRun run_corridor_door(int frames, double raster_step_deg, const std::string
 }  // namespace
 
 TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
-  // Patrol while driving (4 frames), halt 2, a 9-line raster (1.5 deg), measured: 16 frames; 18 for
-  // margin. (With this coarse raster laser::analyze finds neither door nor step; see below.)
-  const LaserRun r = run_corridor_door(18, 1.5);
+  // Patrol while driving (a few frames), halt 2, a raster over the region (jamb edge to heading,
+  // ±6 deg) in 3 deg steps, measured: 20 frames leave margin.
+  const LaserRun r = run_corridor_door(20, 3.0);
   std::vector<std::string> modes;
   for (const auto& rec : r.records)
     if (rec.contains("scan")) modes.push_back(rec["scan"]["mode"]);
