@@ -258,15 +258,14 @@ TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) { corridor_door_closed_l
 TEST(LiveSimLasers, DISABLED_CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(52, true); }
 
 // The figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
-// opening and a 15 mm doorstep. Measured on this closed-loop run (24 frames, supersample 1, red
-// segmentation, 13-line raster at 1 deg): the door is found (10 bands, gap 793.8 mm) but its jamb
-// thicknesses come out 0.61 / 0.59 mm and its distance 4218 mm, and no step is found. The jamb and
-// distance figures point at laser::analyze's door finding (jambs' front/back faces), which is being
-// fixed in parallel on branch laserdoor; why no step is found was not investigated here (the 15 mm,
-// 60 mm deep riser is crossed only by the vertical stripe during the raster). Enable once analyze
-// measures them.
+// opening and a 15 mm doorstep. Measured on this closed-loop run (corridor_door_approach, 20 frames,
+// supersample 1, red segmentation, raster in 3 deg steps over the region from the right jamb's edge
+// to the heading): the door is found (10 bands, open, gap 803.7 mm, 1437.8 mm ahead), jamb
+// thicknesses 20.02 / 9.58 mm, and no step (from ~1.45 m the 60 mm tread gives too few stripe
+// points; see DISABLED_CorridorDoorStepInClosedLoop). Jamb thickness accuracy is laser::analyze's
+// (worked on separately); the door itself is asserted in CorridorDoorMeasuredThenApproached.
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
-  const LaserRun r = run_corridor_door(24, 1.0);
+  const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;
   for (const auto& rec : r.records)
     if (rec.contains("scan") && rec["scan"]["mode"] == "measured") {
