@@ -201,7 +201,10 @@ TEST(AvoidLiveCli, LasersPatrolThenHaltAndRecordServoAngles) {
   }
   for (const auto& r : d) {
     ASSERT_EQ(r["servo_deg"].size(), 2u) << r.dump();  // the scene's two servo lasers
-    EXPECT_EQ(r["servo_deg"][0][0], r["scan"]["pan_deg"]);
+    // Per fan: the horizontal one (roll 0) and the vertical one (roll 90).
+    EXPECT_EQ(r["servo_deg"][0][0], r["scan"]["horizontal_pan_deg"]);
+    EXPECT_EQ(r["servo_deg"][0][1], r["scan"]["horizontal_tilt_deg"]);
+    EXPECT_EQ(r["servo_deg"][1][0], r["scan"]["pan_deg"]);
     EXPECT_EQ(r["servo_deg"][1][1], r["scan"]["tilt_deg"]);
   }
   const auto frames = binocle::testing::parse_records(binocle::testing::read_text(rec / "frames.jsonl"));
