@@ -175,7 +175,7 @@ void corridor_door_closed_loop(int frames, bool check_step) {
     o.scan.max_range_mm = 1120;          // halt where both jambs are still in the stereo overlap
     o.scan.focused_half_width_deg = 3;   // the vertical fan pans over the region (jamb edge to heading) ±3 deg
     o.maneuver.far_mm = 1000;            // drive straight on while patrolling toward the door
-    o.laser_plane_mm = 5;
+    o.laser_plane_mm = 5;                // set while chasing stereo ghosts; not re-checked at the default 15
     o.approach_frames = 8;               // then the step check, ~240 mm nearer
   });
   std::string seq;
