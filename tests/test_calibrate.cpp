@@ -199,6 +199,10 @@ TEST(CalibrateSynthetic, OptionsValidateNamesTheField) {
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("min_views"), std::string::npos);
   o = {};
+  o.detect.subpix_blur_sigma = -1;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("subpix_blur_sigma"), std::string::npos);
+  o = {};
   EXPECT_TRUE(o.validate(&why));
 }
 

@@ -12,6 +12,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/utility.hpp>
 
+#include "binocle/calibration.hpp"
+#include "binocle/dataset.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/synth.hpp"
 #include "testing.hpp"
@@ -101,6 +103,61 @@ void expect_issue_targets(const StereoRun& s, const std::string& what, bool all 
 
 const std::vector<std::string> kChessboardArgs{"--cols", "9", "--rows", "6", "--square", "25"};
 
+// Corner error against the truth pixels over a rendered chessboard set (both cameras).
+struct CornerError {
+  double rms = 0;      // px
+  double locking = 0;  // mean x error at sub-pixel phase 1/8..3/8 minus that at 5/8..7/8, px
+};
+CornerError chessboard_corner_error(const fs::path& dir, const calib::DetectOptions& o) {
+  const calib::Board board{calib::Pattern::chessboard, 9, 6, 25.0};
+  double se = 0, lo = 0, hi = 0;
+  int n = 0, nlo = 0, nhi = 0;
+  for (const auto& left_file : list_images((dir / "left").string())) {
+    const fs::path truth_file = dir / "truth" / (left_file.stem().string() + ".json");
+    const json t = read_json(truth_file);
+    for (const char* cam : {"left", "right"}) {
+      const cv::Mat img = read_image(dir / cam / (truth_file.stem().string() + ".png"), 1);
+      calib::Detection d = calib::detect_board(img, board, o);
+      const json& tc = t["chessboard"][cam];
+      EXPECT_TRUE(d.found) << truth_file << " " << cam;
+      if (!d.found) continue;
+      std::vector<cv::Point2d> truth;
+      for (const auto& p : tc) truth.emplace_back(p[0].get<double>(), p[1].get<double>());
+      // OpenCV may return the corners in reverse order.
+      if (cv::norm(cv::Point2d(d.points.front()) - truth.front()) > cv::norm(cv::Point2d(d.points.back()) - truth.front()))
+        std::reverse(d.points.begin(), d.points.end());
+      for (size_t k = 0; k < truth.size(); ++k) {
+        const cv::Point2d e = cv::Point2d(d.points[k]) - truth[k];
+        se += e.dot(e);
+        ++n;
+        const double phase = truth[k].x - std::floor(truth[k].x);
+        if (phase >= 0.125 && phase < 0.375) lo += e.x, ++nlo;
+        if (phase >= 0.625 && phase < 0.875) hi += e.x, ++nhi;
+      }
+    }
+  }
+  CornerError c;
+  if (n) c.rms = std::sqrt(se / n);
+  if (nlo && nhi) c.locking = lo / nlo - hi / nhi;
+  return c;
+}
+
+// The default detector (cornerSubPix on a 1.5 px Gaussian-blurred image) against cornerSubPix on
+// the raw image, on chessboard_stereo's 40 rendered images: the raw refinement is pixel-locked
+// (corners pulled towards pixel boundaries; measured 0.067 px RMS, the same without sensor noise,
+// so not noise), the blurred one is not (measured 0.036 px RMS).
+TEST(CalibrateRendered, ChessboardCornersBlurredRefinementBeatsRawCornerSubPix) {
+  const fs::path& d = rendered("chessboard_stereo");
+  calib::DetectOptions raw;
+  raw.subpix_blur_sigma = 0;
+  const CornerError before = chessboard_corner_error(d, raw), after = chessboard_corner_error(d, {});
+  std::cout << "[ measured ] chessboard corners vs truth: raw cornerSubPix " << before.rms << " px RMS (locking "
+            << before.locking << " px), blurred " << after.rms << " px RMS (locking " << after.locking << " px)\n";
+  EXPECT_LT(after.rms, 0.045);
+  EXPECT_LT(after.rms, 0.7 * before.rms);
+  EXPECT_LT(std::abs(after.locking), 0.5 * std::abs(before.locking));
+}
+
 // Focal lengths, baseline, rotation and corner spacing from chessboard_stereo (20 views).
 TEST(CalibrateRendered, ChessboardStereoMeetsFocalBaselineRotationAndSpacingTargets) {
   const StereoRun s = calibrate_stereo("chessboard_stereo", kChessboardArgs);
@@ -111,13 +168,14 @@ TEST(CalibrateRendered, ChessboardStereoMeetsFocalBaselineRotationAndSpacingTarg
   }
 }
 
-// DISABLED: the principal point misses 0.5 px. Measured with the default sub-pixel window (0.35 x
-// the corner spacing): left cx +0.54 px, right cy +0.62 px over 20 views; over 30 views right cx
-// -0.56, cy +0.57 px (so not a matter of view count: a corner-location bias on these renders).
-// A 0.45 window meets every figure here (cx, cy <= 0.48 px) but raises the real held-out stereo
-// transfer error on opencv-doc's pairs to 0.478 px (target 0.45, OpenCvPairs.HeldOutMeetsIssueTargets),
-// so the default stays at 0.35. Kept at the issue's figures.
-TEST(CalibrateRendered, DISABLED_ChessboardStereoMeetsAllIssueTargets) {
+// Every figure, principal point included. With cornerSubPix on the raw image (before the 1.5 px
+// pre-blur) cx, cy missed 0.5 px (left cx +0.54, right cy +0.62 px): not a perspective or tilt
+// bias but pixel locking, whose error is fixed to the corner's sub-pixel phase and spatially
+// structured (identical with sensor noise off). Measured now: cx +0.12 / +0.04 px, cy +0.17 /
+// +0.32 px (left / right). The spread at this corner accuracy (25 calibrations from the truth
+// corners plus i.i.d. noise of the measured 0.036 px RMS) is 0.38 / 0.33 px RMS in cx and 0.21 px
+// in cy (0.70 / 0.62 and 0.39 px at the raw 0.067 px), so the margin rests on corner accuracy.
+TEST(CalibrateRendered, ChessboardStereoMeetsAllIssueTargets) {
   expect_issue_targets(calibrate_stereo("chessboard_stereo", kChessboardArgs), "chessboard");
 }
 

@@ -503,6 +503,10 @@ bool DetectOptions::validate(std::string* why) const {
     if (why) *why = "subpix_window_fraction must be in (0, 1]";
     return false;
   }
+  if (!(subpix_blur_sigma >= 0 && subpix_blur_sigma <= 5)) {
+    if (why) *why = "subpix_blur_sigma must be in [0, 5] px";
+    return false;
+  }
   if (!(charuco_window_fraction > 0 && charuco_window_fraction <= 2)) {
     if (why) *why = "charuco_window_fraction must be in (0, 2]";
     return false;
@@ -517,6 +521,7 @@ bool DetectOptions::validate(std::string* why) const {
 json DetectOptions::to_json() const {
   return {{"sector_based", sector_based},
           {"subpix_window_fraction", subpix_window_fraction},
+          {"subpix_blur_sigma", subpix_blur_sigma},
           {"charuco_window_fraction", charuco_window_fraction},
           {"threads", threads}};
 }
@@ -567,7 +572,9 @@ Detection detect_board(const cv::Mat& image, const Board& board, const DetectOpt
       ok = cv::findChessboardCorners(gray, ps, c, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK);
       if (ok) {
         const int w = std::clamp(int(min_adjacent_px(c, board.cols, board.rows) * o.subpix_window_fraction), 3, 11);
-        cv::cornerSubPix(gray, c, cv::Size(w, w), cv::Size(-1, -1),
+        cv::Mat g = gray;  // see DetectOptions::subpix_blur_sigma
+        if (o.subpix_blur_sigma > 0) cv::GaussianBlur(gray, g, cv::Size(), o.subpix_blur_sigma);
+        cv::cornerSubPix(g, c, cv::Size(w, w), cv::Size(-1, -1),
                          cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.001));
       }
     }

@@ -51,6 +51,11 @@ struct DetectOptions {
   // distance in the image (px), clamped to [3, 11]. Keeps the window inside one square, where the
   // two edges through the corner are straight even under lens distortion and blur.
   double subpix_window_fraction = 0.35;
+  // chessboard: Gaussian blur (sigma, px; 0 = none) of the image cornerSubPix works on. On a sharp
+  // image cornerSubPix's bilinear sampling pulls corners towards pixel boundaries ("pixel
+  // locking", +-0.05 px on the rendered sets); the blur is point-symmetric about a saddle, so it
+  // removes most of that without moving the corner.
+  double subpix_blur_sigma = 1.5;
   // charuco: sub-pixel window half-size = this fraction of the white gap between a corner and the
   // nearest marker (px, from the smallest marker side in the image), clamped to [2, 11].
   double charuco_window_fraction = 1.0;
