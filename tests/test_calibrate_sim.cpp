@@ -68,8 +68,7 @@ StereoRun calibrate_stereo(const std::string& scene, const std::vector<std::stri
 
 // The issue's figures: fx, fy within 0.2 %, cx, cy within 0.5 px, baseline within 0.2 %,
 // rotation within 0.05 deg, corner-distance validation within 0.3 %.
-// `all` = false checks only focal lengths, baseline and corner spacing (see the ChArUco tests).
-void expect_issue_targets(const StereoRun& s, const std::string& what, bool all = true) {
+void expect_issue_targets(const StereoRun& s, const std::string& what) {
   ASSERT_EQ(s.exit_code, 0) << s.err;
   const Camera* cams[2][2] = {{&s.truth.left, &*s.truth.right}, {&s.got.left, &*s.got.right}};
   for (int c = 0; c < 2; ++c) {
@@ -79,10 +78,8 @@ void expect_issue_targets(const StereoRun& s, const std::string& what, bool all 
     const double ecx = g.cx() - t.cx(), ecy = g.cy() - t.cy();
     EXPECT_LT(std::abs(efx), 0.2) << what << " " << name << " fx";
     EXPECT_LT(std::abs(efy), 0.2) << what << " " << name << " fy";
-    if (all) {
-      EXPECT_LT(std::abs(ecx), 0.5) << what << " " << name << " cx";
-      EXPECT_LT(std::abs(ecy), 0.5) << what << " " << name << " cy";
-    }
+    EXPECT_LT(std::abs(ecx), 0.5) << what << " " << name << " cx";
+    EXPECT_LT(std::abs(ecy), 0.5) << what << " " << name << " cy";
     std::cout << "[ measured ] " << what << " " << name << ": fx " << efx << " %, fy " << efy << " %, cx " << ecx
               << " px, cy " << ecy << " px\n";
   }
@@ -91,9 +88,7 @@ void expect_issue_targets(const StereoRun& s, const std::string& what, bool all 
   const json& cv = s.report["calibration_views"];
   const double sp = cv["spacing_error_pct"].get<double>();
   EXPECT_LT(std::abs(eb), 0.2) << what << " baseline";
-  if (all) {
-    EXPECT_LT(er, 0.05) << what << " rotation";
-  }
+  EXPECT_LT(er, 0.05) << what << " rotation";
   EXPECT_LE(std::abs(sp), 0.3) << what << " corner-distance validation";
   std::cout << "[ measured ] " << what << ": baseline " << eb << " %, rotation " << er << " deg, corner spacing "
             << sp << " %, RMS " << s.report["rms_px"] << " px over " << cv["views"] << " views\n";
@@ -103,103 +98,121 @@ void expect_issue_targets(const StereoRun& s, const std::string& what, bool all 
 
 const std::vector<std::string> kChessboardArgs{"--cols", "9", "--rows", "6", "--square", "25"};
 
-// Corner error against the truth pixels over a rendered chessboard set (both cameras).
+// Corner error against the truth pixels over a rendered chessboard or ChArUco set (both cameras;
+// ChArUco corners matched by id).
 struct CornerError {
   double rms = 0;      // px
   double locking = 0;  // mean x error at sub-pixel phase 1/8..3/8 minus that at 5/8..7/8, px
+  int corners = 0;
 };
-CornerError chessboard_corner_error(const fs::path& dir, const calib::DetectOptions& o) {
-  const calib::Board board{calib::Pattern::chessboard, 9, 6, 25.0};
+CornerError corner_error(const fs::path& dir, const calib::Board& board, const calib::DetectOptions& o) {
+  const bool charuco = board.pattern == calib::Pattern::charuco;
   double se = 0, lo = 0, hi = 0;
-  int n = 0, nlo = 0, nhi = 0;
+  int nlo = 0, nhi = 0;
+  CornerError c;
   for (const auto& left_file : list_images((dir / "left").string())) {
-    const fs::path truth_file = dir / "truth" / (left_file.stem().string() + ".json");
-    const json t = read_json(truth_file);
+    const json t = read_json(dir / "truth" / (left_file.stem().string() + ".json"));
     for (const char* cam : {"left", "right"}) {
-      const cv::Mat img = read_image(dir / cam / (truth_file.stem().string() + ".png"), 1);
-      calib::Detection d = calib::detect_board(img, board, o);
-      const json& tc = t["chessboard"][cam];
-      EXPECT_TRUE(d.found) << truth_file << " " << cam;
+      calib::Detection d = calib::detect_board(read_image(dir / cam / left_file.filename(), 1), board, o);
+      EXPECT_TRUE(d.found) << left_file << " " << cam;
       if (!d.found) continue;
-      std::vector<cv::Point2d> truth;
-      for (const auto& p : tc) truth.emplace_back(p[0].get<double>(), p[1].get<double>());
-      // OpenCV may return the corners in reverse order.
-      if (cv::norm(cv::Point2d(d.points.front()) - truth.front()) > cv::norm(cv::Point2d(d.points.back()) - truth.front()))
+      std::map<int, cv::Point2d> truth;  // id -> pixel
+      int k = 0;
+      for (const auto& p : t[charuco ? "charuco" : "chessboard"][cam]) {
+        if (charuco) truth[p[0].get<int>()] = {p[1].get<double>(), p[2].get<double>()};
+        else truth[k++] = {p[0].get<double>(), p[1].get<double>()};
+      }
+      // OpenCV may return the chessboard corners in reverse order.
+      if (!charuco && cv::norm(cv::Point2d(d.points.front()) - truth[0]) >
+                          cv::norm(cv::Point2d(d.points.back()) - truth[0]))
         std::reverse(d.points.begin(), d.points.end());
-      for (size_t k = 0; k < truth.size(); ++k) {
-        const cv::Point2d e = cv::Point2d(d.points[k]) - truth[k];
+      for (size_t j = 0; j < d.points.size(); ++j) {
+        const auto it = truth.find(d.ids[j]);
+        EXPECT_NE(it, truth.end()) << "corner id " << d.ids[j] << " is not inside " << left_file << " " << cam;
+        if (it == truth.end()) continue;
+        const cv::Point2d e = cv::Point2d(d.points[j]) - it->second;
         se += e.dot(e);
-        ++n;
-        const double phase = truth[k].x - std::floor(truth[k].x);
+        ++c.corners;
+        const double phase = it->second.x - std::floor(it->second.x);
         if (phase >= 0.125 && phase < 0.375) lo += e.x, ++nlo;
         if (phase >= 0.625 && phase < 0.875) hi += e.x, ++nhi;
       }
     }
   }
-  CornerError c;
-  if (n) c.rms = std::sqrt(se / n);
+  if (c.corners) c.rms = std::sqrt(se / c.corners);
   if (nlo && nhi) c.locking = lo / nlo - hi / nhi;
   return c;
 }
 
-// The default detector (cornerSubPix on a 1.5 px Gaussian-blurred image) against cornerSubPix on
-// the raw image, on chessboard_stereo's 40 rendered images: the raw refinement is pixel-locked
-// (corners pulled towards pixel boundaries; measured 0.067 px RMS, the same without sensor noise,
-// so not noise), the blurred one is not (measured 0.036 px RMS).
-TEST(CalibrateRendered, ChessboardCornersBlurredRefinementBeatsRawCornerSubPix) {
-  const fs::path& d = rendered("chessboard_stereo");
-  calib::DetectOptions raw;
-  raw.subpix_blur_sigma = 0;
-  const CornerError before = chessboard_corner_error(d, raw), after = chessboard_corner_error(d, {});
-  std::cout << "[ measured ] chessboard corners vs truth: raw cornerSubPix " << before.rms << " px RMS (locking "
-            << before.locking << " px), blurred " << after.rms << " px RMS (locking " << after.locking << " px)\n";
-  EXPECT_LT(after.rms, 0.045);
-  EXPECT_LT(after.rms, 0.7 * before.rms);
-  EXPECT_LT(std::abs(after.locking), 0.5 * std::abs(before.locking));
+void print_corner_error(const std::string& what, const CornerError& c) {
+  std::cout << "[ measured ] " << what << " corners vs truth: " << c.rms << " px RMS, locking " << c.locking
+            << " px over " << c.corners << " corners\n";
 }
 
-// Focal lengths, baseline, rotation and corner spacing from chessboard_stereo (20 views).
-TEST(CalibrateRendered, ChessboardStereoMeetsFocalBaselineRotationAndSpacingTargets) {
+// Corners on chessboard_stereo's 40 rendered images against the truth pixels. cornerSubPix on the
+// raw image is pixel-locked (corners pulled towards pixel boundaries; 0.067 px RMS, the same with
+// sensor noise off, so not noise, and zero-mean in every view, so not a tilt bias); on the 1.5 px
+// blurred image 0.036 px; with the saddle-model fit (the default) 0.015 px.
+TEST(CalibrateRendered, ChessboardCornersMatchTruthWithoutPixelLocking) {
+  const fs::path& d = rendered("chessboard_stereo");
+  const calib::Board board{calib::Pattern::chessboard, 9, 6, 25.0};
+  calib::DetectOptions raw, blurred;
+  raw.subpix_blur_sigma = 0;
+  raw.saddle_fit = blurred.saddle_fit = false;
+  const CornerError r = corner_error(d, board, raw), b = corner_error(d, board, blurred), f = corner_error(d, board, {});
+  print_corner_error("chessboard raw cornerSubPix", r);
+  print_corner_error("chessboard blurred cornerSubPix", b);
+  print_corner_error("chessboard saddle fit (default)", f);
+  EXPECT_EQ(f.corners, 40 * 54);
+  EXPECT_LT(b.rms, 0.7 * r.rms);
+  EXPECT_LT(f.rms, 0.025);
+  EXPECT_LT(std::abs(f.locking), 0.1 * std::abs(r.locking));
+}
+
+// The same on charuco_stereo (partial views included; ids matched to the truth ids): OpenCV's
+// corners re-refined by cornerSubPix 0.078 px RMS, pixel-locked; with the saddle fit 0.022 px.
+TEST(CalibrateRendered, CharucoCornersMatchTruthWithoutPixelLocking) {
+  const fs::path& d = rendered("charuco_stereo");
+  calib::Board board{calib::Pattern::charuco, 8, 6, 30.0};
+  board.marker = 18.0;
+  calib::DetectOptions no_fit;
+  no_fit.saddle_fit = false;
+  const CornerError n = corner_error(d, board, no_fit), f = corner_error(d, board, {});
+  print_corner_error("charuco cornerSubPix", n);
+  print_corner_error("charuco saddle fit (default)", f);
+  EXPECT_EQ(f.corners, n.corners);
+  EXPECT_LT(f.rms, 0.03);
+  EXPECT_LT(std::abs(f.locking), 0.1 * std::abs(n.locking));
+}
+
+// Every figure from chessboard_stereo (20 views), principal point included. With cornerSubPix on
+// the raw image cx, cy missed 0.5 px (left cx +0.54, right cy +0.62 px), from pixel locking (see
+// above), not a tilt bias. Measured now: cx +0.05 / -0.01 px, cy -0.04 / +0.00 px (left / right).
+// These are statistical at heart: 25 calibrations from the truth corners plus i.i.d. noise of the
+// raw 0.067 px RMS scatter cx by 0.70 / 0.62 px RMS (0.38 / 0.33 px at the blurred 0.036 px).
+TEST(CalibrateRendered, ChessboardStereoMeetsAllIssueTargets) {
   const StereoRun s = calibrate_stereo("chessboard_stereo", kChessboardArgs);
-  expect_issue_targets(s, "chessboard", false);
+  expect_issue_targets(s, "chessboard");
   if (s.exit_code == 0) {
-    EXPECT_LT(binocle::testing::rotation_angle_deg(s.got.R, s.truth.R), 0.05);
     EXPECT_EQ(s.report["images"]["pairs_used"], 20);
   }
-}
-
-// Every figure, principal point included. With cornerSubPix on the raw image (before the 1.5 px
-// pre-blur) cx, cy missed 0.5 px (left cx +0.54, right cy +0.62 px): not a perspective or tilt
-// bias but pixel locking, whose error is fixed to the corner's sub-pixel phase and spatially
-// structured (identical with sensor noise off). Measured now: cx +0.12 / +0.04 px, cy +0.17 /
-// +0.32 px (left / right). The spread at this corner accuracy (25 calibrations from the truth
-// corners plus i.i.d. noise of the measured 0.036 px RMS) is 0.38 / 0.33 px RMS in cx and 0.21 px
-// in cy (0.70 / 0.62 and 0.39 px at the raw 0.067 px), so the margin rests on corner accuracy.
-TEST(CalibrateRendered, ChessboardStereoMeetsAllIssueTargets) {
-  expect_issue_targets(calibrate_stereo("chessboard_stereo", kChessboardArgs), "chessboard");
 }
 
 const std::vector<std::string> kCharucoArgs{"--pattern", "charuco", "--cols",   "8",           "--rows", "6",
                                             "--square",  "30",      "--marker", "18", "--dict", "DICT_4X4_50"};
 
-// Focal lengths, baseline and corner spacing from charuco_stereo (partial views included).
-TEST(CalibrateRendered, CharucoStereoMeetsFocalBaselineAndSpacingTargets) {
+// Every figure from charuco_stereo (partial views included, not dropped). Before the saddle fit
+// cx missed by -2.11 / -1.84 px: no id -> board-point mistake and no pixel-centre offset (corners
+// matched by id are zero-mean against the truth in every view), but pixel-locked corners (0.078 px
+// RMS), whose spatially structured error weighs far more than noise would: frame 8 (tilt 12 deg)
+// alone moved cx by 1.3 px. Measured now: cx -0.02 / -0.14 px, cy -0.15 / -0.38 px, rotation
+// 0.021 deg; the report's own 1-sigma of cx is ~0.4 px, so the margin in cy is statistical.
+TEST(CalibrateRendered, CharucoStereoMeetsAllIssueTargets) {
   const StereoRun s = calibrate_stereo("charuco_stereo", kCharucoArgs);
-  expect_issue_targets(s, "charuco", false);
+  expect_issue_targets(s, "charuco");
   if (s.exit_code == 0) {
     EXPECT_GE(s.report["images"]["pairs_used"].get<int>(), 19);  // partial views are used, not dropped
   }
-}
-
-// The principal point figure is not reached with charuco_stereo, and the rotation only just:
-// measured cx -2.11 / -1.84 px (left / right), cy 0.27 / -0.31 px, rotation 0.0497 deg (noise
-// seed 1, as here; seed 0 gave cx -2.0 / -1.75 px, rotation 0.056 deg; without the five partial views
-// cx -1.47 / -1.89 px). The report's own 1-sigma of cx is 1.45 px (35 corners per view against
-// chessboard_stereo's 54, and ChArUco corners refined in the small white gap next to the markers),
-// but two noise seeds agreeing means the error comes with this pose set, not the noise alone: a
-// residual corner bias in some views is suspected and not yet found. Kept at the issue's figures.
-TEST(CalibrateRendered, DISABLED_CharucoStereoMeetsAllIssueTargets) {
-  expect_issue_targets(calibrate_stereo("charuco_stereo", kCharucoArgs), "charuco");
 }
 
 // Circle centres are located to ~0.02 px (blob centroids), so 12 of the 20 views suffice.

@@ -11,6 +11,7 @@
 
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
+#include <Eigen/Dense>
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
@@ -73,6 +74,122 @@ double min_adjacent_px(const std::vector<cv::Point2f>& c, int cols, int rows) {
       if (y + 1 < rows) m = std::min(m, double(cv::norm(c[i] - c[i + cols])));
     }
   return m;
+}
+
+// Refines a chessboard-type saddle near q (px) by fitting I(x) = a + b tanh(n1.(x-q)/s) tanh(n2.(x-q)/s)
+// to the raw pixels within +-min(w, 6) px, each pixel's model averaged over 2 x 2 sub-samples (its area).
+// No image resampling, so no pixel locking. Levenberg-Marquardt on (qx, qy, theta1, theta2, a, b, s);
+// the line directions start from the sign changes of the image on a circle around q. Returns false
+// (q unchanged) when the neighbourhood is not a clean saddle or the fit wanders off.
+bool refine_saddle(const cv::Mat& gray, cv::Point2f& q_inout, int w) {
+  w = std::min(w, 6);  // the edges near the corner carry the information; wider only costs time
+  const cv::Point2d q0(q_inout);
+  const int cx = int(std::lround(q0.x)), cy = int(std::lround(q0.y));
+  if (w < 2 || cx - w < 1 || cy - w < 1 || cx + w >= gray.cols - 1 || cy + w >= gray.rows - 1) return false;
+  // Line directions: sign changes around a circle of radius 0.7 w.
+  constexpr int kRing = 72;
+  std::vector<double> ring(kRing);
+  double mean = 0;
+  for (int k = 0; k < kRing; ++k) {
+    const double t = 2 * kPi * k / kRing, r = 0.7 * w;
+    cv::Mat v;
+    cv::getRectSubPix(gray, {1, 1}, cv::Point2f(float(q0.x + r * std::cos(t)), float(q0.y + r * std::sin(t))), v, CV_32F);
+    ring[size_t(k)] = v.at<float>(0);
+    mean += ring[size_t(k)] / kRing;
+  }
+  std::vector<double> cross;
+  for (int k = 0; k < kRing; ++k) {
+    const double a = ring[size_t(k)] - mean, b = ring[size_t((k + 1) % kRing)] - mean;
+    if ((a < 0) != (b < 0)) cross.push_back(2 * kPi * (k + a / (a - b)) / kRing);
+  }
+  if (cross.size() != 4) return false;
+  // Each line runs through opposite crossings; its normal is 90 deg on.
+  double p[7] = {q0.x, q0.y, 0.5 * (cross[0] + cross[2] - kPi) + kPi / 2, 0.5 * (cross[1] + cross[3] - kPi) + kPi / 2,
+                 0, 0, 0.7};
+  std::vector<cv::Point2d> px;
+  std::vector<double> val;
+  for (int y = cy - w; y <= cy + w; ++y)
+    for (int x = cx - w; x <= cx + w; ++x) {
+      px.emplace_back(x, y);
+      val.push_back(gray.at<float>(y, x));
+    }
+  const int n = int(px.size());
+  constexpr double kSub[2] = {-0.25, 0.25};
+  // Model and Jacobian rows at the current parameters.
+  auto evaluate = [&](const double* pp, Eigen::VectorXd& r, Eigen::MatrixXd* J) {
+    const double c1 = std::cos(pp[2]), s1 = std::sin(pp[2]), c2 = std::cos(pp[3]), s2 = std::sin(pp[3]);
+    for (int i = 0; i < n; ++i) {
+      double m = 0, g[7] = {0, 0, 0, 0, 0, 0, 0};
+      for (double oy : kSub)
+        for (double ox : kSub) {
+          const double dx = px[size_t(i)].x + ox - pp[0], dy = px[size_t(i)].y + oy - pp[1];
+          const double l1 = c1 * dx + s1 * dy, l2 = c2 * dx + s2 * dy;
+          const double t1 = std::tanh(l1 / pp[6]), t2 = std::tanh(l2 / pp[6]);
+          const double d1 = (1 - t1 * t1) / pp[6], d2 = (1 - t2 * t2) / pp[6];
+          m += pp[4] + pp[5] * t1 * t2;
+          if (J) {
+            const double b = pp[5];
+            g[0] += b * (d1 * -c1 * t2 + t1 * d2 * -c2);
+            g[1] += b * (d1 * -s1 * t2 + t1 * d2 * -s2);
+            g[2] += b * d1 * (-s1 * dx + c1 * dy) * t2;
+            g[3] += b * t1 * d2 * (-s2 * dx + c2 * dy);
+            g[4] += 1;
+            g[5] += t1 * t2;
+            g[6] += b * (-d1 * l1 / pp[6] * t2 - t1 * d2 * l2 / pp[6]);
+          }
+        }
+      r[i] = m / 4 - val[size_t(i)];
+      if (J)
+        for (int j = 0; j < 7; ++j) (*J)(i, j) = g[j] / 4;
+    }
+  };
+  // a, b by linear least squares for the initial lines.
+  {
+    Eigen::VectorXd r(n);
+    Eigen::MatrixXd J(n, 7);
+    p[4] = 0;
+    p[5] = 1;
+    evaluate(p, r, &J);
+    Eigen::MatrixXd A(n, 2);
+    A.col(0) = J.col(4);
+    A.col(1) = J.col(5);
+    const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(val.data(), n);
+    const Eigen::Vector2d ab = A.colPivHouseholderQr().solve(v);
+    p[4] = ab[0];
+    p[5] = ab[1];
+  }
+  if (std::abs(p[5]) < 5) return false;  // too little contrast (8-bit levels)
+  Eigen::VectorXd r(n), r2(n);
+  Eigen::MatrixXd J(n, 7);
+  evaluate(p, r, &J);
+  double cost = r.squaredNorm(), lambda = 1e-3;
+  for (int it = 0; it < 30; ++it) {
+    const Eigen::MatrixXd H = J.transpose() * J;
+    const Eigen::VectorXd g = J.transpose() * r;
+    Eigen::MatrixXd A = H;
+    A.diagonal() += lambda * H.diagonal();
+    const Eigen::VectorXd step = A.ldlt().solve(-g);
+    double p2[7];
+    for (int j = 0; j < 7; ++j) p2[j] = p[j] + step[j];
+    if (!(p2[6] > 0.05)) p2[6] = 0.05;
+    evaluate(p2, r2, nullptr);
+    const double c2 = r2.squaredNorm();
+    if (c2 < cost) {
+      std::copy(p2, p2 + 7, p);
+      const bool done = cost - c2 < 1e-10 * cost || std::hypot(step[0], step[1]) < 1e-5;
+      cost = c2;
+      lambda = std::max(1e-7, lambda * 0.3);
+      if (done) break;
+      evaluate(p, r, &J);
+    } else {
+      lambda *= 10;
+      if (lambda > 1e6) break;
+    }
+  }
+  const cv::Point2d q(p[0], p[1]);
+  if (!std::isfinite(q.x) || !std::isfinite(q.y) || cv::norm(q - q0) > 1.0 || p[6] > w) return false;
+  q_inout = cv::Point2f(q);
+  return true;
 }
 
 // Adjacent feature pairs of a board (indices into object_points()).
@@ -522,6 +639,7 @@ json DetectOptions::to_json() const {
   return {{"sector_based", sector_based},
           {"subpix_window_fraction", subpix_window_fraction},
           {"subpix_blur_sigma", subpix_blur_sigma},
+          {"saddle_fit", saddle_fit},
           {"charuco_window_fraction", charuco_window_fraction},
           {"threads", threads}};
 }
@@ -576,6 +694,11 @@ Detection detect_board(const cv::Mat& image, const Board& board, const DetectOpt
         if (o.subpix_blur_sigma > 0) cv::GaussianBlur(gray, g, cv::Size(), o.subpix_blur_sigma);
         cv::cornerSubPix(g, c, cv::Size(w, w), cv::Size(-1, -1),
                          cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.001));
+        if (o.saddle_fit) {
+          cv::Mat gf;
+          gray.convertTo(gf, CV_32F);
+          for (auto& q : c) refine_saddle(gf, q, w);
+        }
       }
     }
     if (ok && int(c.size()) == board.cols * board.rows) {
@@ -605,7 +728,8 @@ Detection detect_board(const cv::Mat& image, const Board& board, const DetectOpt
       cv::aruco::interpolateCornersCharuco(mc, mid, gray, cb, cc, cid);
       // OpenCV 4.6 returns these corners about +0.5 px off in x and y (measured against rendered
       // truth, tests/test_synth.cpp): refine them again, with a window kept inside the white gap
-      // between the corner and the nearest marker so that marker edges do not pull on it.
+      // between the corner and the nearest marker so that marker edges do not pull on it; the
+      // saddle fit (same window) then removes cornerSubPix's pixel locking.
       if (!cc.empty()) {
         double side = 1e9;
         for (const auto& q : mc)
@@ -615,6 +739,11 @@ Detection detect_board(const cv::Mat& image, const Board& board, const DetectOpt
         const int w = std::clamp(int(gap_px * o.charuco_window_fraction), 2, 11);
         cv::cornerSubPix(gray, cc, cv::Size(w, w), cv::Size(-1, -1),
                          cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.001));
+        if (o.saddle_fit) {
+          cv::Mat gf;
+          gray.convertTo(gf, CV_32F);
+          for (auto& q : cc) refine_saddle(gf, q, w);
+        }
       }
       if (cc.size() >= 6) {
         d.found = true;

@@ -37,6 +37,8 @@ void add_board_flags(CLI::App* sub, Args& a, calib::CalibrateOptions& o) {
   sub->add_flag("--sector-based", o.detect.sector_based, "Chessboard: use the sector-based detector (slower)");
   sub->add_option("--subpix-blur", o.detect.subpix_blur_sigma,
                   "Chessboard: Gaussian sigma (px) of the image the sub-pixel refinement sees (0 = none)");
+  sub->add_flag_callback("--no-saddle-fit", [&o] { o.detect.saddle_fit = false; },
+                         "Chessboard, ChArUco: skip the final saddle-model fit of each corner (faster, less accurate)");
   sub->add_option("--threads", o.detect.threads, "Detection threads (0 = all cores)");
   sub->add_option("--outlier-k", o.outlier_k, "Reject views with RMS > median + k*1.4826*MAD (0 = keep all)");
   sub->add_option("--min-views", o.min_views, "Fewest usable views (exit 4 below)");
