@@ -52,7 +52,7 @@ const Scan& scan(int frames) {
 
 struct Match {
   std::string name;
-  double distance_error = 0, width_error = 0;
+  double truth_distance = 0, distance_error = 0, width_error = 0;
   bool found = false;
 };
 
@@ -66,6 +66,7 @@ std::vector<Match> match(const json& rec, const json& truth, int* false_obstacle
     if (name.rfind("obstacle_", 0) != 0) continue;
     Match m;
     m.name = name;
+    m.truth_distance = t["distance_mm"].get<double>();
     const double tx = t["center_mm"][0].get<double>(), tw = t["width_mm"].get<double>(), td = t["distance_mm"].get<double>();
     double best = 1e18;
     for (size_t i = 0; i < rec["obstacles"].size(); ++i) {
@@ -99,8 +100,11 @@ void check_frames(const std::vector<int>& frames, bool widths) {
     ASSERT_EQ(ms.size(), 4u);
     EXPECT_EQ(false_obstacles, 0) << "frame " << f << ": " << rec["obstacles"].dump();
     for (const auto& m : ms) {
-      std::printf("  frame %d %s: %s, distance error %+.3f mm, width error %+.3f mm\n", f, m.name.c_str(),
-                  m.found ? "found" : "MISSED", m.distance_error, m.width_error);
+      std::printf("  frame %d %s at %.0f mm: %s, distance error %+.3f mm, width error %+.3f mm\n", f, m.name.c_str(),
+                  m.truth_distance, m.found ? "found" : "MISSED", m.distance_error, m.width_error);
+      // The issue's range (80-130 mm): nearer, the floor laser passes over the 50 mm boxes' front
+      // edge and lights their top face, so their front is not seen.
+      if (m.truth_distance < 80 - 1e-6 || m.truth_distance > 130 + 1e-6) continue;
       ASSERT_TRUE(m.found) << "frame " << f << " " << m.name;
       EXPECT_LE(std::abs(m.distance_error), 0.3) << "frame " << f << " " << m.name;  // issue #5/#6: 0.3 mm
       if (widths) {
@@ -151,18 +155,19 @@ TEST(ScannerMono, StripesGetTheirOwnLaserPlane) {
   }
 }
 
-// Measured: frame 0 distance errors -0.052, -0.024, -0.075, -0.116 mm; frame 1 +0.007, +0.025,
-// -0.024, -0.060 mm (5, 10, 30, 50 mm boxes), no other obstacle (walls, ceiling, corners).
-TEST(ScannerMono, ToolsFindEveryBoxWithinTheDistanceTarget) { check_frames({0, 1}, false); }
+// Every box in the issue's 80-130 mm range found, distance within 0.3 mm, no other obstacle (walls,
+// ceiling, tunnel corners), frames 0-5 (the robot advancing 5 mm a frame). Measured: 17 boxes in
+// range, distance errors within -0.075 ... +0.025 mm.
+TEST(ScannerMono, ToolsFindEveryBoxWithinTheDistanceTarget) { check_frames({0, 1, 2, 3, 4, 5}, false); }
 
-// Measured width errors on frame 1: -0.081, +0.024, +0.076, -0.121 mm.
+// Frame 1 (10, 30, 50 mm boxes in range). Measured width errors: +0.024, +0.076, -0.121 mm.
 TEST(ScannerMono, ToolsMeasureWidthsWithinTheTarget) { check_frames({1}, true); }
 
-// DISABLED: frame 0's 50 mm box: width -1.737 mm (its right edge is an interior point of the front:
-// the front band is broken where the box's stripe meets the wall laser's line); frames 2-5: the
-// 5 mm box's front falls below the floor laser (it crosses the box top edge at Z = 71.4 mm, so the
-// line lights the top face: distance +1.5 ... +16.4 mm against the front face), and at frame 2 a
-// fitted face takes the 5 and 10 mm boxes' points (missed); 50 mm box width -6.5 mm at frame 2.
+// DISABLED: widths on frames 0-5: 13 of the 17 in-range boxes within 0.2 mm; out: frame 0 50 mm box
+// +0.352 mm (both edges from the stripe's sub-pixel ends, each ~0.2-0.3 mm = 0.3-0.5 px off at
+// 125 mm), frame 2 30 mm box -0.202 mm and 50 mm box -2.709 mm (one edge at an interior front
+// point), frame 5 50 mm box -43.6 mm (the box is split between the floor and the right laser's
+// lines; the nearest-distance piece is matched).
 TEST(ScannerMono, DISABLED_ToolsMeasureEveryFrameAsTheRobotAdvances) { check_frames({0, 1, 2, 3, 4, 5}, true); }
 
 TEST(ScannerMono, BadRecordsAreOneLine) {

@@ -246,8 +246,8 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
       res.faces.push_back(face);
     }
     if (faces.empty()) continue;
-    // Each point's displacement toward the camera from the face it stands in front of (the
-    // nearest in that sense); face points and points behind a face are not obstacle points.
+    // Each point's displacement toward the camera from the face it stands in front of (the floor,
+    // else the nearest in that sense); face points and points behind a face are not obstacle points.
     std::vector<int> face_of(pts.size(), -1);
     for (size_t i = 0; i < pts.size(); ++i) {
       double dmin = 1e18;
@@ -257,6 +257,12 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
         on = on || faces[f].distance(pts[i].X) <= o.face_tolerance_mm;
         behind = behind || d < -3 * o.face_tolerance_mm;
         if (d < dmin) dmin = d, face_of[i] = int(f);
+      }
+      // Obstacles stand on the floor: in front of it, a point's face is the floor (else a wall
+      // passing near a box would claim it, and its front would run across that wall).
+      if (fl) {
+        const double d = toward_camera(faces[0], pts[i].X);
+        if (d > 0) dmin = d, face_of[i] = 0;
       }
       pts[i].d = on || behind ? 0.0 : dmin;
       pts[i].s = (pts[i].X - faces[size_t(face_of[i])].p).dot(faces[size_t(face_of[i])].u);
@@ -294,10 +300,13 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
         p->s = (p->X - l.p).dot(l.u);
         p->d = toward_camera(l, p->X);
       }
-      double dmax = 0;
-      for (const auto* p : cl) dmax = std::max(dmax, p->d);
+      // The front's displacement: a high quantile, not the maximum (one noisy point would narrow the band).
+      std::vector<double> ds;
+      for (const auto* p : cl) ds.push_back(p->d);
+      std::sort(ds.begin(), ds.end());
+      const double dmax = ds.back(), dtop = ds[size_t(0.8 * double(ds.size() - 1))];
       std::vector<const LinePoint*> front, side;
-      for (const auto* p : cl) (p->d >= dmax - o.front_band_mm ? front : side).push_back(p);
+      for (const auto* p : cl) (p->d >= dtop - o.front_band_mm ? front : side).push_back(p);
       std::sort(front.begin(), front.end(), [](const LinePoint* a, const LinePoint* b) { return a->s < b->s; });
       if (front.size() < 2 || front.back()->s - front.front()->s < o.min_width_mm) continue;
       // The front runs along the face (an obstacle's face toward the scanner); where the line climbs
