@@ -248,21 +248,22 @@ void corridor_door_closed_loop(int frames, bool check_step) {
 // Patrol -> halt -> focused -> measured (door open, gap within 5 %) -> approached (30 frames).
 TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) { corridor_door_closed_loop(30, false); }
 
-// DISABLED: the step figure in closed loop. Measured (52 frames, supersample 1): the door raster
-// from ~1.13 m (where both jambs are still in the stereo overlap) finds no step, nor does the step
-// check 8 frames (~240 mm) nearer: the vertical stripes cross the riser (floor heights rising 0 ->
-// 17 mm at Z ~1120 mm) but the tread gives 4 points over ~20 mm of its 60 mm depth, short of
-// laser::analyze's plateau (5 points over >= 30 mm). Offline, the same stripes from 0.7-1.0 m give
-// 14.85-15.06 mm (CorridorDoorStepHeightFromLasers, vertical fan only). Not yet investigated: why
-// the step check nearer finds none (its raster pans over the middle half of the opening).
-TEST(LiveSimLasers, DISABLED_CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(52, true); }
+// The step figure in closed loop (47 frames, supersample 1). The door raster from ~1.13 m finds
+// no step: the vertical stripes cross the riser but the 60 mm tread gives ~4 points over ~20 mm,
+// short of laser::analyze's plateau (5 points over >= 30 mm). The step check 8 frames (~240 mm)
+// nearer does: its stripes cross the riser at Z ~850-870 mm with 6-13 tread points over 30-50 mm
+// (it had found none because laser::analyze split the treads at neighbour height differences
+// over 1.5 mm, stereo noise, and gave up on a stripe at its first short run). Measured: 14.37 mm,
+// traversable (offline, the same stripes from 0.7-1.0 m give 14.85-15.06 mm,
+// CorridorDoorStepHeightFromLasers). 47 frames: the step check's approach runs to the end.
+TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47, true); }
 
 // The figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
 // opening and a 15 mm doorstep. Measured on this closed-loop run (corridor_door_approach, 20 frames,
 // supersample 1, red segmentation, raster in 3 deg steps over the region from the right jamb's edge
 // to the heading): the door is found (10 bands, open, gap 803.7 mm, 1437.8 mm ahead), jamb
 // thicknesses 20.02 / 9.58 mm, and no step (from ~1.45 m the 60 mm tread gives too few stripe
-// points; see DISABLED_CorridorDoorStepInClosedLoop). Jamb thickness accuracy is laser::analyze's
+// points; see CorridorDoorStepInClosedLoop). Jamb thickness accuracy is laser::analyze's
 // (worked on separately); the door itself is asserted in CorridorDoorMeasuredThenApproached.
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
   const LaserRun r = run_corridor_door(20, 3.0);

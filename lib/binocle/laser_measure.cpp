@@ -11,6 +11,7 @@ namespace binocle::laser {
 namespace {
 
 constexpr double kDeg = 180.0 / M_PI;
+constexpr double kMinPlateauDepthMm = 30;  // a step's tread (or top) this deep at least
 
 double median(std::vector<double> v) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
@@ -266,28 +267,35 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     if (k < 3 || k >= ord.size()) continue;
     std::vector<double> floor_h;
     for (size_t j = 0; j < k; ++j) floor_h.push_back(fr.height(pts[ord[j]].X));
-    // The plateau: the first run after the riser of at least min_plateau_points neighbours whose
-    // heights agree (a horizontal surface), at least min_step_mm off the floor.
+    // The plateau: the first run after the riser of at least min_plateau_points neighbours over
+    // at least kMinPlateauDepthMm whose heights stay within half the floor band of the run's
+    // median (a horizontal surface, as noisy as the floor), at least min_step_mm off the floor.
+    // Against the run's level, not the previous point: neighbour differences of noisy stereo
+    // points split a tread into pieces too short to count. A run too short to be a plateau (riser
+    // points, a piece of tread) does not end the search.
+    const double tol = std::max(1.0, 0.5 * o.floor_tolerance_mm);
     std::vector<double> plateau, run;
-    double plateau_f0 = 0, plateau_f1 = 0, run_f0 = 0;
+    double run_f0 = 0, run_f1 = 0;
     const double base = median(floor_h);
-    for (size_t j = k; j <= ord.size() && plateau.empty(); ++j) {
+    for (size_t j = k; j <= ord.size(); ++j) {
       const bool end = j == ord.size();
       const double h = end ? 0 : fr.height(pts[ord[j]].X);
-      const bool cont = !end && !run.empty() && std::abs(h - run.back()) <= std::max(1.0, 0.25 * o.floor_tolerance_mm);
+      const bool cont = !end && !run.empty() && std::abs(h - median(run)) <= tol;
       if (!cont) {
-        if (int(run.size()) >= o.min_plateau_points && std::abs(median(run) - base) >= o.min_step_mm) {
+        if (int(run.size()) >= o.min_plateau_points && run_f1 - run_f0 >= kMinPlateauDepthMm &&
+            std::abs(median(run) - base) >= o.min_step_mm) {
           plateau = run;
-          plateau_f0 = run_f0;
-          plateau_f1 = fr.fw(pts[ord[j - 1]].X);
           break;
         }
         run.clear();
         if (!end) run_f0 = fr.fw(pts[ord[j]].X);
       }
-      if (!end) run.push_back(h);
+      if (!end) {
+        run.push_back(h);
+        run_f1 = fr.fw(pts[ord[j]].X);
+      }
     }
-    if (int(plateau.size()) < o.min_plateau_points || plateau_f1 - plateau_f0 < 30) continue;
+    if (plateau.empty()) continue;
     const double h = median(plateau) - base;
     if (std::abs(h) < o.min_step_mm || std::abs(h) > 600) continue;
     Step st;
