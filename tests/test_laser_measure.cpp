@@ -101,6 +101,27 @@ TEST(LaserMeasure, DoorstepHeightDistanceAndGait) {
   }
 }
 
+// A doorstep as the live step check sees it (corridor_door from ~0.85 m): one vertical stripe,
+// 15 mm riser, 60 mm tread, points 4 mm apart, heights as noisy as stereo stripes (sd 0.8 mm), and
+// the floor seen again beyond. Neighbour differences exceed 1.5 mm on ~1 pair in 5 there; the
+// tread is one plateau all the same.
+TEST(LaserMeasure, DoorstepOnNoisyStripe) {
+  for (uint64_t seed = 1; seed <= 8; ++seed) {
+    cv::RNG rng(seed);
+    std::vector<laser::LaserPoint> pts;
+    auto add = [&](double y, double z) { pts.push_back({cv::Vec3d(50, y + rng.gaussian(0.8), z), 0}); };
+    for (double z = 550; z < 850; z += 3) add(300, z);
+    for (double y = 300; y > 285; y -= 1.5) add(y, 850);
+    for (double z = 852; z <= 910; z += 4) add(285, z);
+    for (double z = 960; z < 1300; z += 5) add(300, z);
+    const auto r = laser::analyze(pts, {}, obstacles::Plane{cv::Vec3d(0, 1, 0), 300});
+    ASSERT_TRUE(r.step.has_value()) << "seed " << seed;
+    EXPECT_NEAR(r.step->height_mm, 15.0, 1.0) << "seed " << seed;
+    EXPECT_NEAR(r.step->distance_mm, 850, 5) << "seed " << seed;
+    EXPECT_TRUE(r.step->up);
+  }
+}
+
 TEST(LaserMeasure, FlatFloorHasNoStepAndNoObstacle) {
   std::vector<laser::LaserPoint> pts;
   cv::RNG rng(9);

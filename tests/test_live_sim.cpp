@@ -252,9 +252,11 @@ TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) { corridor_door_closed_l
 // no step: the vertical stripes cross the riser but the 60 mm tread gives ~4 points over ~20 mm,
 // short of laser::analyze's plateau (5 points over >= 30 mm). The step check 8 frames (~240 mm)
 // nearer does: its stripes cross the riser at Z ~850-870 mm with 6-13 tread points over 30-50 mm
-// (it had found none because laser::analyze split the treads at neighbour height differences
-// over 1.5 mm, stereo noise, and gave up on a stripe at its first short run). Measured: 14.37 mm,
-// traversable (offline, the same stripes from 0.7-1.0 m give 14.85-15.06 mm,
+// (it had found none: laser::analyze split the treads at neighbour height differences
+// over 1.5 mm, stereo noise, and gave up on a stripe at its first short run). Measured: 15.03 mm
+// (14.37 mm with the stripe's median floor height as the base: the fitted floor plane is tilted
+// ~0.16 deg from the mount's, 0.5 mm over the ~150 mm to the tread), traversable
+// (offline, the same stripes from 0.7-1.0 m give 14.85-15.06 mm,
 // CorridorDoorStepHeightFromLasers). 47 frames: the step check's approach runs to the end.
 TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47, true); }
 

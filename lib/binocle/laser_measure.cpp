@@ -274,7 +274,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     // points split a tread into pieces too short to count. A run too short to be a plateau (riser
     // points, a piece of tread) does not end the search.
     const double tol = std::max(1.0, 0.5 * o.floor_tolerance_mm);
-    std::vector<double> plateau, run;
+    std::vector<double> plateau, run, plateau_f, run_f;
     double run_f0 = 0, run_f1 = 0;
     const double base = median(floor_h);
     for (size_t j = k; j <= ord.size(); ++j) {
@@ -285,18 +285,37 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
         if (int(run.size()) >= o.min_plateau_points && run_f1 - run_f0 >= kMinPlateauDepthMm &&
             std::abs(median(run) - base) >= o.min_step_mm) {
           plateau = run;
+          plateau_f = run_f;
           break;
         }
         run.clear();
+        run_f.clear();
         if (!end) run_f0 = fr.fw(pts[ord[j]].X);
       }
       if (!end) {
         run.push_back(h);
         run_f1 = fr.fw(pts[ord[j]].X);
+        run_f.push_back(run_f1);
       }
     }
     if (plateau.empty()) continue;
-    const double h = median(plateau) - base;
+    // The floor's level under the plateau: a line h(forward) through this stripe's floor points,
+    // there. A fitted floor plane tilted by a few tenths of a degree (far stereo points) would
+    // otherwise bias the height by tilt x (distance from the floor points' middle).
+    double level = base;
+    {
+      double n = 0, sf = 0, sh = 0, sff = 0, sfh = 0;
+      for (size_t j = 0; j < k; ++j) {
+        const double f = fr.fw(pts[ord[j]].X), hh = floor_h[j];
+        n += 1, sf += f, sh += hh, sff += f * f, sfh += f * hh;
+      }
+      const double var = sff / n - (sf / n) * (sf / n);
+      if (k >= 5 && var > 50.0 * 50.0) {
+        const double slope = (sfh / n - (sf / n) * (sh / n)) / var;
+        level = sh / n + slope * (median(plateau_f) - sf / n);
+      }
+    }
+    const double h = median(plateau) - level;
     if (std::abs(h) < o.min_step_mm || std::abs(h) > 600) continue;
     Step st;
     st.height_mm = std::abs(h);
