@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numeric>
 
@@ -183,7 +184,9 @@ json Options::to_json() const {
 }
 
 json Door::to_json() const {
-  return json{{"jamb_thickness_mm", {jamb_thickness_mm[0], jamb_thickness_mm[1]}},
+  auto mm = [](double v) { return std::isfinite(v) ? json(v) : json(); };
+  return json{{"jamb_thickness_mm", {mm(jamb_thickness_mm[0]), mm(jamb_thickness_mm[1])}},
+              {"jamb_bands", {jamb_bands[0], jamb_bands[1]}},
               {"gap_mm", gap_mm}, {"open", open}, {"distance_mm", distance_mm},
               {"lateral_mm", lateral_mm}, {"bands", bands}};
 }
@@ -389,7 +392,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     bands[long(std::floor(fr.height(pts[i].X) / o.band_mm))].push_back(i);
   }
   struct BandDoor {
-    double center, gap, tl, tr, front;
+    double center, gap, tl, tr, front;  // tl/tr NaN: the band saw no more than one point of that jamb
     bool open;
   };
   std::vector<BandDoor> found;
@@ -436,14 +439,16 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
         // Thickness of each jamb: front face (nearest) to back edge (beside the opening).
         auto thickness = [&](const Run& run, bool left) {
           double fmin = 1e18, fmax = -1e18;
+          int n = 0;
           const double edge_s = left ? run.s1 : run.s0;
           for (size_t k : run.idx) {
             const cv::Vec3d& x = pts[idx[k]].X;
             if (std::abs(fr.lat(x) - edge_s) > o.jamb_max_width_mm) continue;
             fmin = std::min(fmin, fr.fw(x));
             fmax = std::max(fmax, fr.fw(x));
+            ++n;
           }
-          return fmax - fmin;
+          return n >= 2 ? fmax - fmin : std::numeric_limits<double>::quiet_NaN();
         };
         best_w = w;
         bd = {0.5 * (runs[l].s1 + runs[r].s0), w, thickness(runs[l], true), thickness(runs[r], false),
@@ -467,20 +472,22 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       int open_n = 0;
       for (const auto& f : found) {
         if (std::abs(f.center - found[best_i].center) >= 50) continue;
-        tl.push_back(f.tl);
-        tr.push_back(f.tr);
+        if (std::isfinite(f.tl)) tl.push_back(f.tl);
+        if (std::isfinite(f.tr)) tr.push_back(f.tr);
         gap.push_back(f.gap);
         front.push_back(f.front);
         center.push_back(f.center);
         open_n += f.open;
       }
       Door d;
-      d.jamb_thickness_mm = {median(tl), median(tr)};
+      const double nan = std::numeric_limits<double>::quiet_NaN();
+      d.jamb_thickness_mm = {tl.empty() ? nan : median(tl), tr.empty() ? nan : median(tr)};
+      d.jamb_bands = {int(tl.size()), int(tr.size())};
       d.gap_mm = median(gap);
       d.distance_mm = median(front);
       d.lateral_mm = median(center);
-      d.open = 2 * open_n > int(tl.size());
-      d.bands = int(tl.size());
+      d.open = 2 * open_n > int(gap.size());
+      d.bands = int(gap.size());
       res.door = d;
     }
   }

@@ -62,7 +62,8 @@ struct Discontinuity {
 };
 
 struct Door {
-  std::array<double, 2> jamb_thickness_mm{0, 0};  // left, right
+  std::array<double, 2> jamb_thickness_mm{0, 0};  // left, right; NaN (JSON null): no band saw that jamb's depth
+  std::array<int, 2> jamb_bands{0, 0};            // bands that measured each jamb's thickness
   double gap_mm = 0;                               // clear width between the jambs
   bool open = false;
   double distance_mm = 0;                          // Z of the jambs' front faces
