@@ -262,11 +262,12 @@ TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47
 
 // The issue's figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
 // opening and a 15 mm doorstep. Measured on this closed-loop run (corridor_door_approach, 20 frames,
-// supersample 1, red segmentation, raster in 3 deg steps over the region from the right jamb's edge
-// to the heading): the door is found (10 bands, open, gap 803.7 mm, 1437.8 mm ahead), jamb
-// thicknesses 20.02 / 9.58 mm, and no step (from ~1.45 m the 60 mm tread gives too few stripe
-// points; see CorridorDoorStepInClosedLoop). Jamb thickness accuracy is laser::analyze's
-// (worked on separately); the door itself is asserted in CorridorDoorMeasuredThenApproached.
+// supersample 1, raster in 3 deg steps from ~1.43 m; the same run as the patrol test above): door
+// found (8 bands, open, gap 798.8 mm, 1425 mm ahead), jamb thicknesses 11.18 / 16.02 mm from 5 / 3
+// bands, no step (from ~1.43 m the 60 mm tread gives too few stripe points; the step is measured
+// nearer, CorridorDoorStepInClosedLoop). At 1.4 m a 20 mm reveal 400 mm off-axis spans ~2.5 px
+// (~8 mm of depth per pixel of stripe end): 0.3 mm needs the back edge to ~0.04 px. Jamb thickness
+// accuracy is laser::analyze's (issue #6, ObstaclesSim.DISABLED_CorridorDoorJambThicknessFromLasers).
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
   const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;
