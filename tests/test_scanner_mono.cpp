@@ -177,3 +177,25 @@ TEST(ScannerMono, BadRecordsAreOneLine) {
   const auto r = laser::analyze_scanner({}, {}, std::nullopt);
   EXPECT_TRUE(r.obstacles.empty());
 }
+
+// Through the tool: a malformed mono record is one line naming the record and the field, exit 3,
+// nothing on stdout; a mono record without points is a valid empty result.
+TEST(ScannerMono, MeasureCliBadAndEmptyMonoRecords) {
+  const std::string bad = R"({"mode":"mono","stripes":[{"id":0,"laser":0}],"points3d":[[1,2]],"laser_planes":[[0,1,0,5]]})";
+  auto r = run_tool("binocle-measure", {"-"}, bad + "\n");
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_NE(r.err.find("stdin line 1"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("points3d[0]"), std::string::npos) << r.err;
+  const std::string planes = R"({"mode":"mono","stripes":[],"points3d":[],"laser_planes":[[0,1]]})";
+  r = run_tool("binocle-measure", {"-"}, planes + "\n");
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("laser_planes[0]"), std::string::npos) << r.err;
+  const std::string empty = R"({"mode":"mono","stripes":[],"points3d":[],"laser_planes":[]})";
+  r = run_tool("binocle-measure", {"-"}, empty + "\n");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto recs = parse_records(r.out);
+  ASSERT_EQ(recs.size(), 1u);
+  EXPECT_EQ(recs[0]["analysis"], "scanner");
+  EXPECT_TRUE(recs[0]["obstacles"].empty());
+}
