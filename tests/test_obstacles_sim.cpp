@@ -6,12 +6,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "binocle/disparity.hpp"
+#include "binocle/jamb_edges.hpp"
 #include "binocle/laser_measure.hpp"
 #include "binocle/obstacles.hpp"
 #include "binocle/rig.hpp"
@@ -220,6 +222,11 @@ struct DoorRaster {
   std::vector<laser::LaserPoint> pts;
   json door;  // the door's truth object
   laser::Result res;
+  cv::Mat left_off;  // the frames' raw left images with the lasers off, summed (CV_32FC3)
+  cv::Mat left8;     // the last one
+  int off_frames = 0;
+  Rig rig;
+  cv::Affine3d pose;  // world from left camera
 };
 
 // back_mm: the rig moved this far back from the scene's pose (and centred on the opening).
@@ -256,6 +263,12 @@ DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
     st.lasers[1].pan_deg = step_only ? -4.0 + 2.0 * i : -4.0 + 1.0 * i;
     st.lasers[1].tilt_deg = 1.5;
     const auto f = sim.render(st);
+    if (out.left_off.empty()) out.left_off = cv::Mat::zeros(f.left_off.size(), CV_32FC3);
+    cv::Mat lf;
+    f.left_off.convertTo(lf, CV_32FC3);
+    out.left_off += lf;
+    out.left8 = f.left_off;
+    ++out.off_frames;
     for (const auto& t : f.truth["objects"])
       if (t["kind"] == "door") door = t;
     StripesFrame sf;
@@ -275,6 +288,8 @@ DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
     }
     stripe_base += top;
   }
+  out.rig = rig;
+  out.pose = pose;
   if (!pts.empty()) out.res = laser::analyze(pts, {}, obstacles::floor_from_mount(rig));
   std::printf("%zu laser points; %s\n", pts.size(), out.res.to_json().dump().substr(0, 600).c_str());
   return out;
@@ -330,9 +345,41 @@ TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   ASSERT_FALSE(d.pts.empty());
   ASSERT_TRUE(door.is_object());
   ASSERT_TRUE(res.door.has_value()) << res.to_json().dump().substr(0, 2000);
-  std::printf("door %s\n", res.door->to_json().dump().c_str());
-  EXPECT_NEAR(res.door->jamb_thickness_mm[0], door["jamb_thickness_mm"][0].get<double>(), 0.3);
-  EXPECT_NEAR(res.door->jamb_thickness_mm[1], door["jamb_thickness_mm"][1].get<double>(), 0.3);
+  laser::Result r2 = res;
+  laser::JambImageOptions jo;
+  if (const char* e = std::getenv("JAMB_STEP")) jo.min_step = std::atof(e);
+  if (const char* e = std::getenv("JAMB_MAXH")) jo.max_height_mm = std::atof(e);
+  const auto fits = laser::measure_jambs(r2, std::getenv("JAMB_AVG") ? cv::Mat(d.left_off / d.off_frames) : d.left8, d.rig, jo);
+  {
+    // Truth: the inner faces' edges (world x = -+400, z = 1090 / 1110) in the rectified image.
+    cv::Mat r1, p1;
+    d.rig.R1.convertTo(r1, CV_64F);
+    d.rig.P1.convertTo(p1, CV_64F);
+    const cv::Matx33d R1(r1.ptr<double>());
+    const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2), cy = p1.at<double>(1, 2);
+    for (int j = 0; j < 2; ++j) {
+      if (!fits[size_t(j)].ok) continue;
+      const double v = fits[size_t(j)].v_px;
+      double ut[2];
+      for (int e = 0; e < 2; ++e) {
+        // bisection on height for the row v
+        double lo = 0, hi = 3000;
+        cv::Vec3d X;
+        for (int it = 0; it < 60; ++it) {
+          const double h = 0.5 * (lo + hi);
+          X = R1 * (d.pose.rotation().t() * (cv::Vec3d(j == 0 ? -400 : 400, h, e == 0 ? 1090 : 1110) - d.pose.translation()));
+          ((cy + f * X[1] / X[2]) > v ? lo : hi) = h;
+        }
+        ut[e] = cx + f * X[0] / X[2];
+      }
+      std::printf("jamb %d v %.1f front %.4f (truth %.4f, %+.4f) back %.4f (truth %.4f, %+.4f) width err %+.4f px\n", j, v,
+                  fits[size_t(j)].front.at(v), ut[0], fits[size_t(j)].front.at(v) - ut[0], fits[size_t(j)].back.at(v), ut[1],
+                  fits[size_t(j)].back.at(v) - ut[1], (fits[size_t(j)].back.at(v) - fits[size_t(j)].front.at(v)) - (ut[1] - ut[0]));
+    }
+  }
+  std::printf("door %s\n", r2.door->to_json().dump().c_str());
+  EXPECT_NEAR(r2.door->jamb_thickness_mm[0], door["jamb_thickness_mm"][0].get<double>(), 0.3);
+  EXPECT_NEAR(r2.door->jamb_thickness_mm[1], door["jamb_thickness_mm"][1].get<double>(), 0.3);
   EXPECT_EQ(res.door->open, door["open"].get<int>() != 0);
 }
 

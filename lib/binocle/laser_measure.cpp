@@ -13,6 +13,7 @@ namespace {
 
 constexpr double kDeg = 180.0 / M_PI;
 constexpr double kMinPlateauDepthMm = 30;  // a step's tread (or top) this deep at least
+constexpr double kCornerClearMm = 10;      // front-face points this far from a jamb's corner at least
 
 double median(std::vector<double> v) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
@@ -188,7 +189,8 @@ json Door::to_json() const {
   return json{{"jamb_thickness_mm", {mm(jamb_thickness_mm[0]), mm(jamb_thickness_mm[1])}},
               {"jamb_bands", {jamb_bands[0], jamb_bands[1]}},
               {"gap_mm", gap_mm}, {"open", open}, {"distance_mm", distance_mm},
-              {"lateral_mm", lateral_mm}, {"bands", bands}};
+              {"lateral_mm", lateral_mm}, {"bands", bands}, {"jamb_method", jamb_method},
+              {"jamb_edges", jamb_edges.is_null() ? json::array() : jamb_edges}};
 }
 
 json Step::to_json() const {
@@ -394,6 +396,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
   struct BandDoor {
     double center, gap, tl, tr, front;  // tl/tr NaN: the band saw no more than one point of that jamb
     bool open;
+    double el, er, fl, fr;  // inner faces' lateral, front faces' forward (NaN: no front points)
   };
   std::vector<BandDoor> found;
   for (auto& [b, idx] : bands) {
@@ -450,9 +453,21 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
           }
           return n >= 2 ? fmax - fmin : std::numeric_limits<double>::quiet_NaN();
         };
+        // Front face: the jamb's (and its wall's) points away from the corner.
+        auto front = [&](const Run& run, bool left) {
+          std::vector<double> f;
+          const double edge_s = left ? run.s1 : run.s0;
+          for (size_t k : run.idx) {
+            const cv::Vec3d& x = pts[idx[k]].X;
+            const double off = left ? edge_s - fr.lat(x) : fr.lat(x) - edge_s;
+            if (off > kCornerClearMm && off <= o.jamb_max_width_mm) f.push_back(fr.fw(x));
+          }
+          return median(f);
+        };
         best_w = w;
         bd = {0.5 * (runs[l].s1 + runs[r].s0), w, thickness(runs[l], true), thickness(runs[r], false),
-              0.5 * (runs[l].fmin + runs[r].fmin), open};
+              0.5 * (runs[l].fmin + runs[r].fmin), open, runs[l].s1, runs[r].s0, front(runs[l], true),
+              front(runs[r], false)};
       }
     if (best_w > 0) found.push_back(bd);
   }
@@ -468,10 +483,14 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       }
     }
     if (int(best_n) >= o.min_door_bands) {
-      std::vector<double> tl, tr, gap, front, center;
+      std::vector<double> tl, tr, gap, front, center, el, er, fl, frt;
       int open_n = 0;
       for (const auto& f : found) {
         if (std::abs(f.center - found[best_i].center) >= 50) continue;
+        el.push_back(f.el);
+        er.push_back(f.er);
+        if (std::isfinite(f.fl)) fl.push_back(f.fl);
+        if (std::isfinite(f.fr)) frt.push_back(f.fr);
         if (std::isfinite(f.tl)) tl.push_back(f.tl);
         if (std::isfinite(f.tr)) tr.push_back(f.tr);
         gap.push_back(f.gap);
@@ -488,6 +507,8 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       d.lateral_mm = median(center);
       d.open = 2 * open_n > int(gap.size());
       d.bands = int(gap.size());
+      d.edge_lateral_mm = {median(el), median(er)};
+      d.front_mm = {median(fl), median(frt)};
       res.door = d;
     }
   }

@@ -69,6 +69,12 @@ struct Door {
   double distance_mm = 0;                          // Z of the jambs' front faces
   double lateral_mm = 0;                           // middle of the opening, across (+ right)
   int bands = 0;                                   // height bands that measured it
+  // For the image refinement (jamb_edges.hpp): each jamb's inner face (lateral, floor frame) and
+  // front face (forward distance, the median of its points away from the corner), mm.
+  std::array<double, 2> edge_lateral_mm{0, 0};
+  std::array<double, 2> front_mm{0, 0};
+  std::string jamb_method = "laser";               // laser (stripe extent per band) | image (edge fit)
+  json jamb_edges;                                 // image: per-jamb fit summaries (JambFit::to_json)
   json to_json() const;
 };
 

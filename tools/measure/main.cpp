@@ -7,6 +7,7 @@
 #include "binocle/cli.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
+#include "binocle/jamb_edges.hpp"
 #include "binocle/laser_measure.hpp"
 #include "binocle/laser_scanner.hpp"
 #include "binocle/obstacles.hpp"
@@ -20,6 +21,8 @@ struct Args {
   std::string input;        // DISP.pfm | DISP.png | "-"
   std::string points;       // laser mode
   std::string rig, left, depth_model, output = "-", overlay, grid;
+  std::string image;        // laser mode: the left image the stripes came from (jamb edges)
+  laser::JambImageOptions jopt;
   bool dump_config = false;
   obstacles::Options opt;
   laser::Options lopt;
@@ -52,7 +55,8 @@ json run_disparity(const Args& a, const std::string& disp_path, const std::strin
   return out;
 }
 
-json run_points(const Args& a, const json& record, const std::string& name, const std::string& rig_path) {
+json run_points(const Args& a, const json& record, const std::string& name, const std::string& rig_path,
+               const std::string& image_path) {
   // A mono binocle-stripes record (seed 004's fixed lasers): obstacles are displacements of each
   // laser line from its face.
   if (record.is_object() && record.value("mode", "") == "mono" && !a.no_scanner) {
@@ -69,7 +73,19 @@ json run_points(const Args& a, const json& record, const std::string& name, cons
   std::optional<obstacles::Plane> prior;
   if (!rig_path.empty()) prior = obstacles::floor_from_mount(load_rig(rig_path));
   const auto pts = laser::points_from_json(record, name);
-  json out = laser::analyze(pts, a.lopt, prior).to_json();
+  laser::Result res = laser::analyze(pts, a.lopt, prior);
+  if (!image_path.empty()) {
+    if (rig_path.empty()) throw Error(ExitCode::usage, "--image needs --rig (to rectify the image and place the floor)");
+    const Rig rig = load_rig(rig_path);
+    const cv::Mat img = read_image(image_path);
+    try {
+      laser::measure_jambs(res, img, rig, a.jopt);
+    } catch (const Error& e) {
+      if (e.code() != ExitCode::bad_input) throw;
+      throw_bad_input(image_path, e.what());
+    }
+  }
+  json out = res.to_json();
   out["analysis"] = "stripes";
   return out;
 }
@@ -86,6 +102,8 @@ int main(int argc, char** argv) {
       "  binocle-measure disp.pfm --rig rig.yaml --left left.png -o obstacles.json \\\n"
       "      --overlay overlay.png --grid grid.png\n"
       "  binocle-measure --points stripes.json --rig rig.yaml --max-step 40 -o door.json\n"
+      "  binocle-measure --points stripes.json --rig rig.yaml --image left_off.png -o door.json\n"
+      "      (jamb thickness from the inner faces' edges in the raw left image; jamb_method: image)\n"
       "  binocle-disparity data/ | binocle-measure - > records.jsonl\n",
       "binocle-measure"};
   Args a;
@@ -93,6 +111,13 @@ int main(int argc, char** argv) {
   app.add_option("--points", a.points, "Laser points JSON ({\"points3d\": [[X,Y,Z,stripe],...]}, mm)");
   app.add_option("--rig", a.rig, "Rig YAML (needs Q for disparity; mount_* seed the floor)");
   app.add_option("--left", a.left, "Rectified left image for the overlay");
+  app.add_option("--image", a.image,
+                 "Laser mode: the raw left image of the stripes' pose (laser-off best; of BGR only blue + green "
+                 "are used); measures the door jambs' thickness from their inner faces' edges (needs --rig)");
+  app.add_flag("--image-rectified", a.jopt.rectified, "--image is already rectified with the rig");
+  app.add_option("--jamb-max-thickness", a.jopt.max_thickness_mm, "Jamb edges: back edge searched up to this, mm")
+      ->capture_default_str();
+  app.add_option("--jamb-min-rows", a.jopt.min_rows, "Jamb edges: image rows needed per jamb")->capture_default_str();
   app.add_option("--depth-model", a.depth_model,
                  "Depth model Z(d) instead of the rig's Q (binocle-fitdepth's model.yaml, binocle.depth_model/1)");
   app.add_option("-o,--output", a.output, "Output JSON (- = stdout)");
@@ -120,9 +145,13 @@ int main(int argc, char** argv) {
   return tool_main(app, argc, argv, [&]() -> int {
     a.lopt.seed = a.opt.seed;
     std::string why;
-    if (!a.opt.validate(&why) || !a.lopt.validate(&why) || !a.sopt.validate(&why)) throw Error(ExitCode::usage, "bad option: " + why);
+    if (!a.opt.validate(&why) || !a.lopt.validate(&why) || !a.sopt.validate(&why) ||
+        !a.jopt.validate(&why))
+      throw Error(ExitCode::usage, "bad option: " + why);
     if (a.dump_config) {
-      std::cout << json{{"obstacles", a.opt.to_json()}, {"laser", a.lopt.to_json()}, {"scanner", a.sopt.to_json()}}.dump(2)
+      std::cout << json{{"obstacles", a.opt.to_json()}, {"laser", a.lopt.to_json()}, {"scanner", a.sopt.to_json()},
+                        {"jamb_image", a.jopt.to_json()}}
+                       .dump(2)
                 << "\n";
       return 0;
     }
@@ -139,7 +168,7 @@ int main(int argc, char** argv) {
         const std::string rig = r.has("rig") ? r.str("rig") : a.rig;
         json res;
         if (r.has("points3d")) {
-          res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig);
+          res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig, a.image);
           res["format"] = "binocle.laser_obstacles/1";
         } else if (r.has("disparity")) {
           res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left, "", "");
@@ -161,9 +190,10 @@ int main(int argc, char** argv) {
     if (!a.points.empty()) {
       const json rec = read_json(a.points);
       json head{{"format", "binocle.laser_obstacles/1"}, {"points", a.points}};
-      head.update(run_points(a, rec, a.points, a.rig));
+      head.update(run_points(a, rec, a.points, a.rig, a.image));
       res = head;
       inputs = {a.points};
+      if (!a.image.empty()) inputs.push_back(a.image);
     } else {
       res = run_disparity(a, a.input, a.rig, a.left, a.overlay, a.grid);
       json head{{"format", "binocle.obstacles/1"}, {"disparity", a.input}};

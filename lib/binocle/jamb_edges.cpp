@@ -1,0 +1,363 @@
+#include "binocle/jamb_edges.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "binocle/error.hpp"
+
+namespace binocle::laser {
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const size_t k = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + long(k), v.end());
+  return v[k];
+}
+
+// Integrals of 1 and of (u - c) over [a, b] (empty when b <= a).
+inline void seg(double a, double b, double c, double& len, double& mom) {
+  if (b <= a) {
+    len = mom = 0;
+    return;
+  }
+  len = b - a;
+  mom = 0.5 * ((b - c) * (b - c) - (a - c) * (a - c));
+}
+
+// Variable projection: for edges (e0, e1) the five levels (left level and slope, middle, right
+// level and slope) are linear; returns the residual sum of squares and the levels.
+double row_cost(const std::vector<double>& p, double e0, double e1, double lv[5]) {
+  cv::Matx<double, 5, 5> N = cv::Matx<double, 5, 5>::zeros();
+  cv::Vec<double, 5> r = cv::Vec<double, 5>::all(0);
+  double yy = 0;
+  for (size_t k = 0; k < p.size(); ++k) {
+    const double lo = double(k) - 0.5, hi = double(k) + 0.5;
+    cv::Vec<double, 5> g;
+    double unused = 0;
+    seg(lo, std::min(hi, e0), e0, g[0], g[1]);
+    seg(std::max(lo, e0), std::min(hi, e1), 0, g[2], unused);
+    seg(std::max(lo, e1), hi, e1, g[3], g[4]);
+    N += g * g.t();
+    r += g * p[k];
+    yy += p[k] * p[k];
+  }
+  for (int i = 0; i < 5; ++i) N(i, i) += 1e-9;  // a level with no support stays at 0
+  cv::Vec<double, 5> x;
+  cv::solve(N, r, x, cv::DECOMP_CHOLESKY);
+  for (int i = 0; i < 5; ++i) lv[i] = x[i];
+  return std::max(0.0, yy - x.dot(r));
+}
+
+}  // namespace
+
+bool JambImageOptions::validate(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (!(min_height_mm >= 0 && max_height_mm > min_height_mm))
+    return fail("jamb image: max_height_mm must exceed min_height_mm >= 0");
+  if (!(max_thickness_mm > 0)) return fail("jamb image: max_thickness_mm must be > 0");
+  if (!(search_px > 0)) return fail("jamb image: search_px must be > 0");
+  if (margin_px < 2) return fail("jamb image: margin_px must be >= 2");
+  if (!(min_step >= 0)) return fail("jamb image: min_step must be >= 0");
+  if (min_rows < 3) return fail("jamb image: min_rows must be >= 3");
+  if (!(outlier_sigmas > 0)) return fail("jamb image: outlier_sigmas must be > 0");
+  if (!(ransac_px > 0)) return fail("jamb image: ransac_px must be > 0");
+  return true;
+}
+
+json JambImageOptions::to_json() const {
+  return json{{"min_height_mm", min_height_mm}, {"max_height_mm", max_height_mm},
+              {"max_thickness_mm", max_thickness_mm}, {"search_px", search_px}, {"margin_px", margin_px},
+              {"min_step", min_step}, {"min_rows", min_rows}, {"outlier_sigmas", outlier_sigmas}, {"ransac_px", ransac_px},
+              {"rectified", rectified}};
+}
+
+json JambFit::to_json() const {
+  if (!ok) return json{{"ok", false}, {"why", why}};
+  auto line = [](const EdgeLine& l) {
+    return json{{"u_px", l.a}, {"du_dv", l.b}, {"v0_px", l.v0}, {"rows", l.rows},
+                {"rms_px", l.rms_px}};
+  };
+  return json{{"ok", true}, {"thickness_mm", thickness_mm}, {"v_px", v_px},
+              {"front", line(front)}, {"back", line(back)}};
+}
+
+RowEdges fit_row_edges(const std::vector<double>& p, double e0_lo, double e0_hi, double e1_lo, double e1_hi,
+                       double min_width) {
+  RowEdges out;
+  if (p.size() < 5 || !(e0_hi >= e0_lo) || !(e1_hi >= e1_lo)) return out;
+  double lv[5];
+  double best = std::numeric_limits<double>::infinity(), b0 = 0, b1 = 0;
+  auto ok = [&](double a, double b) {
+    return b - a >= min_width && a >= e0_lo && a <= e0_hi && b >= e1_lo && b <= e1_hi;
+  };
+  // Coarse grid, then a pattern search down to 1e-3 px.
+  constexpr double kGrid = 0.25;
+  for (double a = e0_lo; a <= e0_hi + 1e-9; a += kGrid)
+    for (double b = std::max(e1_lo, a + min_width); b <= e1_hi + 1e-9; b += kGrid) {
+      const double c = row_cost(p, a, b, lv);
+      if (c < best) best = c, b0 = a, b1 = b;
+    }
+  if (!std::isfinite(best)) return out;
+  for (double s = kGrid / 2; s > 1e-3; s *= 0.5) {
+    bool moved = true;
+    for (int it = 0; moved && it < 20; ++it) {
+      moved = false;
+      const double cand[4][2] = {{b0 - s, b1}, {b0 + s, b1}, {b0, b1 - s}, {b0, b1 + s}};
+      for (const auto& c : cand) {
+        if (!ok(c[0], c[1])) continue;
+        const double v = row_cost(p, c[0], c[1], lv);
+        if (v < best) best = v, b0 = c[0], b1 = c[1], moved = true;
+      }
+    }
+  }
+  row_cost(p, b0, b1, lv);
+  out.ok = true;
+  out.e0 = b0;
+  out.e1 = b1;
+  out.level[0] = lv[0];
+  out.level[1] = lv[2];
+  out.level[2] = lv[3];
+  out.rms = std::sqrt(best / double(p.size()));
+  return out;
+}
+
+EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ransac_px) {
+  EdgeLine L;
+  if (pts.size() < 2) return L;
+  double v0 = 0;
+  for (const auto& p : pts) v0 += p.y;
+  L.v0 = v0 / double(pts.size());
+  // RANSAC over row pairs (deterministic): the line most rows agree on within ransac_px, so rows
+  // whose edge was lost to a background as bright as the face do not pull it.
+  std::vector<char> in(pts.size(), 0);
+  {
+    uint64_t state = 0x9e3779b97f4a7c15ULL;
+    auto next = [&]() {
+      state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+      return size_t(state >> 33) % pts.size();
+    };
+    size_t best = 0;
+    double ba = pts[0].x, bb = 0;
+    for (int it = 0; it < 300; ++it) {
+      const auto &p = pts[next()], &q = pts[next()];
+      if (std::abs(p.y - q.y) < 10) continue;
+      const double b = (q.x - p.x) / (q.y - p.y), a = p.x + b * (L.v0 - p.y);
+      size_t c = 0;
+      for (const auto& r : pts) c += std::abs(r.x - (a + b * (r.y - L.v0))) <= ransac_px;
+      if (c > best) best = c, ba = a, bb = b;
+    }
+    for (size_t i = 0; i < pts.size(); ++i) in[i] = std::abs(pts[i].x - (ba + bb * (pts[i].y - L.v0))) <= ransac_px;
+  }
+  for (int round = 0; round < 10; ++round) {
+    double n = 0, sv = 0, su = 0, svv = 0, svu = 0;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      if (!in[i]) continue;
+      const double v = pts[i].y - L.v0, u = pts[i].x;
+      n += 1, sv += v, su += u, svv += v * v, svu += v * u;
+    }
+    if (n < 2) {
+      L.rows = 0;
+      return L;
+    }
+    const double var = svv - sv * sv / n;
+    L.b = var > 1e-12 ? (svu - sv * su / n) / var : 0;
+    L.a = (su - L.b * sv) / n;
+    std::vector<double> res, in_res;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      res.push_back(std::abs(pts[i].x - L.at(pts[i].y)));
+      if (in[i]) in_res.push_back(res.back());
+    }
+    const double thr = std::min(ransac_px, std::max(1e-6, k * 1.4826 * median(in_res)));
+    bool changed = false;
+    double ss = 0;
+    int m = 0;
+    for (size_t i = 0; i < pts.size(); ++i) {
+      const char now = res[i] <= thr;
+      changed |= now != in[i];
+      in[i] = now;
+      if (now) ss += res[i] * res[i], ++m;
+    }
+    L.rows = m;
+    L.rms_px = m ? std::sqrt(ss / m) : 0;
+    if (!changed) break;
+  }
+  return L;
+}
+
+std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o) {
+  std::string why;
+  if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
+  std::array<JambFit, 2> fits;
+  if (!res.door || !res.floor) {
+    for (auto& f : fits) f.why = res.door ? "no floor" : "no door";
+    return fits;
+  }
+  if (!rig.has_rectification()) throw_bad_input("", "rig has no rectification (P1, P2, Q)");
+  if (image.size() != rig.image_size)
+    throw_bad_input("", cv::format("image is %dx%d but the rig says %dx%d", image.cols, image.rows,
+                                   rig.image_size.width, rig.image_size.height));
+  if ((image.depth() != CV_8U && image.depth() != CV_32F) || (image.channels() != 1 && image.channels() != 3))
+    throw_bad_input("", "image must be 8-bit or float, grey or BGR");
+  // The profile image: (blue + green) / 2 of BGR.
+  cv::Mat img;
+  {
+    cv::Mat d;
+    image.convertTo(d, CV_64F);
+    if (d.channels() == 3) {
+      std::vector<cv::Mat> ch;
+      cv::split(d, ch);
+      img = 0.5 * (ch[0] + ch[1]);
+    } else {
+      img = d;
+    }
+  }
+  Door& door = *res.door;
+  const obstacles::Plane& fl = *res.floor;
+  const cv::Vec3d up = -fl.n;
+  cv::Vec3d fwd = cv::Vec3d(0, 0, 1) - up * up[2];
+  fwd *= 1.0 / cv::norm(fwd);
+  const cv::Vec3d right = fwd.cross(up);
+  cv::Matx33d R1, P;
+  {
+    cv::Mat r, p;
+    rig.R1.convertTo(r, CV_64F);
+    rig.P1.convertTo(p, CV_64F);
+    R1 = cv::Matx33d(r.ptr<double>());
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) P(i, j) = p.at<double>(i, j);
+  }
+  const double f = P(0, 0), cx = P(0, 2), cy = P(1, 2);
+  // The front plane: through both jambs' front faces (yaw from their difference when both exist).
+  const auto& el = door.edge_lateral_mm;
+  const auto& ff = door.front_mm;
+  double slope = 0, base_f = 0, base_s = 0;
+  if (std::isfinite(ff[0]) && std::isfinite(ff[1]) && std::abs(el[1] - el[0]) > 1) {
+    slope = (ff[1] - ff[0]) / (el[1] - el[0]);
+    base_f = ff[0], base_s = el[0];
+  } else if (std::isfinite(ff[0]) || std::isfinite(ff[1])) {
+    base_f = std::isfinite(ff[0]) ? ff[0] : ff[1];
+    base_s = std::isfinite(ff[0]) ? el[0] : el[1];
+  } else {
+    for (auto& x : fits) x.why = "no front-face points";
+    return fits;
+  }
+  cv::Vec3d n = fwd - slope * right;
+  n *= 1.0 / cv::norm(n);
+  const double dn = n.dot(base_s * right + base_f * fwd);
+  cv::Vec3d m = n.cross(up);
+  m *= 1.0 / cv::norm(m);
+  auto point = [&](double lat, double fw, double h) { return lat * right + fw * fwd + (h - fl.d) * up; };
+  auto ray = [&](double u, double v) { return cv::Vec3d((u - cx) / f, (v - cy) / f, 1.0); };
+  // Image (raw or rectified) <-> rectified pixel.
+  auto to_image = [&](const std::vector<cv::Vec3d>& X) {
+    std::vector<cv::Point2d> uv;
+    if (o.rectified) {
+      for (const auto& x : X) uv.emplace_back(cx + f * x[0] / x[2], cy + f * x[1] / x[2]);
+      return uv;
+    }
+    std::vector<cv::Point3d> pc;
+    for (const auto& x : X) {
+      const cv::Vec3d c = R1.t() * x;
+      pc.emplace_back(c[0], c[1], c[2]);
+    }
+    return project_points(rig.left, rig.model, pc);
+  };
+  auto to_rect = [&](const std::vector<cv::Point2d>& uv) {
+    if (o.rectified) return uv;
+    std::vector<cv::Point2d> out;
+    for (const auto& q : undistort_to_normalized(rig.left, rig.model, uv)) {
+      const cv::Vec3d r = R1 * cv::Vec3d(q.x, q.y, 1.0);
+      out.emplace_back(cx + f * r[0] / r[2], cy + f * r[1] / r[2]);
+    }
+    return out;
+  };
+
+  json edges = json::array();
+  for (int j = 0; j < 2; ++j) {
+    JambFit& fit = fits[size_t(j)];
+    const bool left = j == 0;
+    if (!std::isfinite(el[size_t(j)])) {
+      fit.why = "no inner face";
+      edges.push_back(fit.to_json());
+      continue;
+    }
+    // Predicted corner and deepest back edge along the jamb, 1 mm apart in height.
+    const double lat = el[size_t(j)];
+    const double fw_c = (dn - n.dot(lat * right)) / n.dot(fwd);  // front plane at the corner
+    std::vector<cv::Vec3d> corner, back;
+    for (double h = o.min_height_mm; h <= o.max_height_mm; h += 1.0) {
+      const cv::Vec3d c = point(lat, fw_c, h);
+      corner.push_back(c);
+      back.push_back(c + o.max_thickness_mm * n);
+    }
+    const auto uc = to_image(corner), ub = to_image(back);
+    // Per image row, the nearest sample.
+    std::vector<cv::Point2d> pf, pb;  // image (row-fit) edges
+    int last_row = std::numeric_limits<int>::min();
+    for (size_t i = 0; i < uc.size(); ++i) {
+      const int v = int(std::lround(uc[i].y));
+      if (v == last_row || v < 0 || v >= img.rows) continue;
+      if (std::abs(uc[i].y - v) > 0.5) continue;
+      last_row = v;
+      const double w = std::abs(ub[i].x - uc[i].x);  // largest face width, px
+      // Edge ranges in image columns: the corner +- search; the back edge on the opening's side.
+      double e0_lo, e0_hi, e1_lo, e1_hi;
+      if (left) {
+        e0_lo = uc[i].x - o.search_px, e0_hi = uc[i].x + o.search_px;
+        e1_lo = e0_lo, e1_hi = e0_hi + w;
+      } else {
+        e1_lo = uc[i].x - o.search_px, e1_hi = uc[i].x + o.search_px;
+        e0_lo = e1_lo - w, e0_hi = e1_hi;
+      }
+      const int x0 = int(std::floor(e0_lo)) - o.margin_px, x1 = int(std::ceil(e1_hi)) + o.margin_px;
+      if (x0 < 0 || x1 >= img.cols) continue;
+      std::vector<double> prof(size_t(x1 - x0 + 1));
+      for (int x = x0; x <= x1; ++x) prof[size_t(x - x0)] = img.at<double>(v, x);
+      const RowEdges re = fit_row_edges(prof, e0_lo - x0, e0_hi - x0, e1_lo - x0, e1_hi - x0);
+      if (!re.ok) continue;
+      if (std::abs(re.level[0] - re.level[1]) < o.min_step || std::abs(re.level[1] - re.level[2]) < o.min_step)
+        continue;
+      const double uf = left ? re.e0 : re.e1, ubk = left ? re.e1 : re.e0;
+      pf.emplace_back(x0 + uf, v);
+      pb.emplace_back(x0 + ubk, v);
+    }
+    if (int(pf.size()) < o.min_rows) {
+      fit.why = cv::format("%zu rows with both edges (need %d)", pf.size(), o.min_rows);
+      edges.push_back(fit.to_json());
+      continue;
+    }
+    fit.front = fit_edge_line(to_rect(pf), o.outlier_sigmas, o.ransac_px);
+    fit.back = fit_edge_line(to_rect(pb), o.outlier_sigmas, o.ransac_px);
+    if (fit.front.rows < o.min_rows || fit.back.rows < o.min_rows) {
+      fit.why = cv::format("%d / %d inlier rows (need %d)", fit.front.rows, fit.back.rows, o.min_rows);
+      edges.push_back(fit.to_json());
+      continue;
+    }
+    // Rays at the fitted rows' middle: the corner on the front plane, the back edge on the inner
+    // face through the corner (perpendicular to the front plane, vertical).
+    fit.v_px = 0.5 * (fit.front.v0 + fit.back.v0);
+    const cv::Vec3d rf = ray(fit.front.at(fit.v_px), fit.v_px), rb = ray(fit.back.at(fit.v_px), fit.v_px);
+    const cv::Vec3d C = rf * (dn / n.dot(rf));
+    const cv::Vec3d B = rb * (m.dot(C) / m.dot(rb));
+    fit.thickness_mm = n.dot(B) - dn;
+    fit.ok = fit.thickness_mm > 0 && fit.thickness_mm <= o.max_thickness_mm;
+    if (!fit.ok) fit.why = cv::format("thickness %.2f mm out of (0, max_thickness_mm]", fit.thickness_mm);
+    edges.push_back(fit.to_json());
+  }
+  int measured = 0;
+  for (int j = 0; j < 2; ++j)
+    if (fits[size_t(j)].ok) {
+      door.jamb_thickness_mm[size_t(j)] = fits[size_t(j)].thickness_mm;
+      ++measured;
+    }
+  if (measured) door.jamb_method = measured == 2 ? "image" : "image+laser";
+  door.jamb_edges = edges;
+  return fits;
+}
+
+}  // namespace binocle::laser
