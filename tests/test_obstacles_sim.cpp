@@ -4,9 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -320,8 +320,86 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
   EXPECT_GE(d.res.door->bands, 3);
 }
 
+namespace {
+
+// The jamb raster of the tests below (rendered once; ~20 s at 3 x 3).
+const DoorRaster& jamb_raster() {
+  static const DoorRaster d = door_raster(400, 0, 0);  // the scene's 3 x 3 supersampling
+  return d;
+}
+
+// Truth: the inner faces' edges (world x = -+400 mm; front z 1090, back 1110) in the rectified
+// left image at row v. edge 0: front corner, 1: back edge.
+double truth_edge_u(const DoorRaster& d, int jamb, int edge, double v) {
+  cv::Mat r1, p1;
+  d.rig.R1.convertTo(r1, CV_64F);
+  d.rig.P1.convertTo(p1, CV_64F);
+  const cv::Matx33d R1(r1.ptr<double>());
+  const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2), cy = p1.at<double>(1, 2);
+  double lo = 0, hi = 3000;  // height of the edge point seen in row v (bisection)
+  cv::Vec3d X;
+  for (int it = 0; it < 60; ++it) {
+    const double h = 0.5 * (lo + hi);
+    X = R1 * (d.pose.rotation().t() *
+              (cv::Vec3d(jamb == 0 ? -400 : 400, h, edge == 0 ? 1090 : 1110) - d.pose.translation()));
+    ((cy + f * X[1] / X[2]) > v ? lo : hi) = h;
+  }
+  return cx + f * X[0] / X[2];
+}
+
+struct JambImageRun {
+  laser::Result res;
+  std::array<laser::JambFit, 2> fits;
+};
+
+// The raster's analysis refined on its laser-off left images: averaged over the raster's frames
+// (one pose), or the last one alone.
+JambImageRun jambs_from_image(const DoorRaster& d, bool averaged) {
+  JambImageRun out{d.res, {}};
+  const cv::Mat img = averaged ? cv::Mat(d.left_off / double(d.off_frames)) : d.left8;
+  out.fits = laser::measure_jambs(out.res, img, d.rig, {});
+  for (int j = 0; j < 2; ++j) {
+    const auto& f = out.fits[size_t(j)];
+    if (!f.ok) continue;
+    const double v = f.v_px, uf = truth_edge_u(d, j, 0, v), ub = truth_edge_u(d, j, 1, v);
+    std::printf("%s jamb %d (%d/%d rows): front %+.4f px, back %+.4f px, face width %+.4f px off the truth; "
+                "thickness %.3f mm\n",
+                averaged ? "mean image" : "one image", j, f.front.rows, f.back.rows, f.front.at(v) - uf,
+                f.back.at(v) - ub, (f.back.at(v) - f.front.at(v)) - (ub - uf), f.thickness_mm);
+  }
+  return out;
+}
+
+}  // namespace
+
+// The jambs' inner-face edges in the image, against the truth's (not an issue figure; what the
+// thickness below rests on). Measured (one laser-off frame): front corners +0.0013 / -0.0094 px,
+// back edges +0.140 / -0.113 px; the mean of the raster's 8 laser-off frames: +0.0071 / -0.0063,
+// +0.120 / -0.030 px.
+TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
+  const DoorRaster& d = jamb_raster();
+  ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
+  for (bool averaged : {false, true}) {
+    const JambImageRun r = jambs_from_image(d, averaged);
+    ASSERT_TRUE(r.res.door.has_value());
+    EXPECT_EQ(r.res.door->jamb_method, "image");
+    const json dj = r.res.door->to_json();
+    ASSERT_EQ(dj["jamb_edges"].size(), 2u) << dj.dump();
+    for (int j = 0; j < 2; ++j) {
+      const auto& f = r.fits[size_t(j)];
+      ASSERT_TRUE(f.ok) << f.why;
+      EXPECT_GE(f.front.rows, 100);
+      EXPECT_GE(f.back.rows, 40);
+      EXPECT_NEAR(f.front.at(f.v_px), truth_edge_u(d, j, 0, f.v_px), 0.05) << "jamb " << j;
+      EXPECT_NEAR(f.back.at(f.v_px), truth_edge_u(d, j, 1, f.v_px), 0.2) << "jamb " << j;
+      EXPECT_TRUE(dj["jamb_edges"][size_t(j)]["ok"].get<bool>());
+    }
+  }
+}
+
 // Issue #6 with lasers: jamb thickness within 0.3 mm (truth 20 mm each) and the door state, from
-// binocle-stripes' stereo points on a focused raster of corridor_door.
+// binocle-stripes' stereo points on a focused raster of corridor_door, the jambs' thickness from
+// their inner faces' edges in the raster's laser-off left images (laser::measure_jambs).
 // Why the scene's own frames found no door: at the scene's 1.1 m the left jamb (x = -400 mm) lies
 // outside the right camera's view (stereo overlap x in [-382, 622] mm at that depth), so only the
 // right jamb had stereo points; and the floor RANSAC, fed one floor stripe plus the lowest jamb
@@ -329,58 +407,32 @@ TEST(ObstaclesSim, CorridorDoorFoundAndOpenFromLasers) {
 // in height (different bands). Hence the rig 400 mm back and centred, and laser::analyze now keeps
 // the mount prior's floor normal when the floor inliers have no lateral spread (floor_min_spread_mm;
 // before, only exactly collinear inliers kept it).
-// DISABLED: measured (8 frames, 2695 points): door found in 8 bands, open (correct), gap 805.3 mm
-// (truth 800), jamb thickness 12.88 / 12.40 mm (truth 20 / 20). Why out of reach: the
-// horizontal stripe runs along the rectified rows, so its depth comes from the laser plane, whose
-// origin is only 30 mm off the camera centre: sigma_Z ~ sigma_v Z^2 / (f 30 mm), i.e. 4.5-9 mm per
-// point at 1.5 m unsmoothed (1-3 mm with the default +-5 column smoothing, which smears the jamb
-// corner over ~7 mm); and the back edge, seen along a 20 mm inner face only 2-3 px wide, moves
-// Z^2 / (f X) ~ 9.6 mm per pixel of stripe end, so 0.3 mm needs the end to 0.03 px. The front
-// faces' means agree with the truth to ~1-2 mm (e.g. 1493.3 vs 1493.6 mm). The step is measured
-// from a nearer pose (CorridorDoorStepHeightFromLasers).
+// From the stripes alone (jamb_method laser) the thickness was 12.88 / 12.40 mm: the horizontal
+// stripe's depth comes from the laser plane (origin 30 mm off the camera), and its last point on
+// the 2-3 px inner face is up to a pixel short of the back edge (~9.6 mm per px at 1.5 m).
+// DISABLED: measured from the image (8 frames, 2695 points; door open, correct): one laser-off
+// frame 21.33 / 20.71 mm, the mean of the 8 laser-off frames 21.09 / 20.15 mm (truth 20 / 20).
+// The front corners are within 0.01 px of the truth, the front faces' depth within ~2 mm (0.03 mm
+// of thickness); the error is the back edge, 0.12 px (left) / 0.03 px (right) outward, 9.6 mm/px.
+// Why: from 1.5 m the inner face is 2.3 px wide with at most one pure pixel, so the row fit takes
+// the face as one level; its texture (30 mm scale, 4 octaves) changes it across the face by a few
+// DN against a face-to-background step of 20-35 DN (behind the left jamb the corridor's left wall,
+// seen at the same grazing angle as the face, is as bright as it: only the ~110 rows with floor
+// behind them measure the back edge); the back-edge residuals' means over 20-row bins wander by up
+// to +-0.17 px (the texture's scale is ~14 px at 1.5 m, so the rows are far from independent), and
+// ~100 rows do not average that below ~0.1 px. Averaging frames removes the sensor noise only.
+// Within reach from a nearer or more oblique pose (the face's width grows as X / Z^2).
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
-  const DoorRaster d = door_raster(400, 0, 0);  // the scene's 3 x 3 supersampling
-  const auto& res = d.res;
-  const json& door = d.door;
+  const DoorRaster& d = jamb_raster();
   ASSERT_FALSE(d.pts.empty());
-  ASSERT_TRUE(door.is_object());
-  ASSERT_TRUE(res.door.has_value()) << res.to_json().dump().substr(0, 2000);
-  laser::Result r2 = res;
-  laser::JambImageOptions jo;
-  if (const char* e = std::getenv("JAMB_STEP")) jo.min_step = std::atof(e);
-  if (const char* e = std::getenv("JAMB_MAXH")) jo.max_height_mm = std::atof(e);
-  const auto fits = laser::measure_jambs(r2, std::getenv("JAMB_AVG") ? cv::Mat(d.left_off / d.off_frames) : d.left8, d.rig, jo);
-  {
-    // Truth: the inner faces' edges (world x = -+400, z = 1090 / 1110) in the rectified image.
-    cv::Mat r1, p1;
-    d.rig.R1.convertTo(r1, CV_64F);
-    d.rig.P1.convertTo(p1, CV_64F);
-    const cv::Matx33d R1(r1.ptr<double>());
-    const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2), cy = p1.at<double>(1, 2);
-    for (int j = 0; j < 2; ++j) {
-      if (!fits[size_t(j)].ok) continue;
-      const double v = fits[size_t(j)].v_px;
-      double ut[2];
-      for (int e = 0; e < 2; ++e) {
-        // bisection on height for the row v
-        double lo = 0, hi = 3000;
-        cv::Vec3d X;
-        for (int it = 0; it < 60; ++it) {
-          const double h = 0.5 * (lo + hi);
-          X = R1 * (d.pose.rotation().t() * (cv::Vec3d(j == 0 ? -400 : 400, h, e == 0 ? 1090 : 1110) - d.pose.translation()));
-          ((cy + f * X[1] / X[2]) > v ? lo : hi) = h;
-        }
-        ut[e] = cx + f * X[0] / X[2];
-      }
-      std::printf("jamb %d v %.1f front %.4f (truth %.4f, %+.4f) back %.4f (truth %.4f, %+.4f) width err %+.4f px\n", j, v,
-                  fits[size_t(j)].front.at(v), ut[0], fits[size_t(j)].front.at(v) - ut[0], fits[size_t(j)].back.at(v), ut[1],
-                  fits[size_t(j)].back.at(v) - ut[1], (fits[size_t(j)].back.at(v) - fits[size_t(j)].front.at(v)) - (ut[1] - ut[0]));
-    }
-  }
-  std::printf("door %s\n", r2.door->to_json().dump().c_str());
-  EXPECT_NEAR(r2.door->jamb_thickness_mm[0], door["jamb_thickness_mm"][0].get<double>(), 0.3);
-  EXPECT_NEAR(r2.door->jamb_thickness_mm[1], door["jamb_thickness_mm"][1].get<double>(), 0.3);
-  EXPECT_EQ(res.door->open, door["open"].get<int>() != 0);
+  ASSERT_TRUE(d.door.is_object());
+  ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
+  const JambImageRun r = jambs_from_image(d, true);
+  std::printf("door %s\n", r.res.door->to_json().dump().c_str());
+  EXPECT_EQ(r.res.door->jamb_method, "image");
+  EXPECT_NEAR(r.res.door->jamb_thickness_mm[0], d.door["jamb_thickness_mm"][0].get<double>(), 0.3);
+  EXPECT_NEAR(r.res.door->jamb_thickness_mm[1], d.door["jamb_thickness_mm"][1].get<double>(), 0.3);
+  EXPECT_EQ(r.res.door->open, d.door["open"].get<int>() != 0);
 }
 
 // The CLI record validates against data/schemas/obstacles.json.

@@ -189,7 +189,8 @@ EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ran
   return L;
 }
 
-std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o) {
+std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o,
+                                     bool camera_frame) {
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
   std::array<JambFit, 2> fits;
@@ -246,12 +247,14 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     for (auto& x : fits) x.why = "no front-face points";
     return fits;
   }
-  cv::Vec3d n = fwd - slope * right;
+  // Everything below in the rectified frame (Rin: the points' frame to it).
+  const cv::Matx33d Rin = camera_frame ? R1 : cv::Matx33d::eye();
+  cv::Vec3d n = Rin * (fwd - slope * right);
   n *= 1.0 / cv::norm(n);
-  const double dn = n.dot(base_s * right + base_f * fwd);
-  cv::Vec3d m = n.cross(up);
+  const double dn = n.dot(Rin * (base_s * right + base_f * fwd));
+  cv::Vec3d m = n.cross(Rin * up);
   m *= 1.0 / cv::norm(m);
-  auto point = [&](double lat, double fw, double h) { return lat * right + fw * fwd + (h - fl.d) * up; };
+  auto point = [&](double lat, double fw, double h) { return Rin * (lat * right + fw * fwd + (h - fl.d) * up); };
   auto ray = [&](double u, double v) { return cv::Vec3d((u - cx) / f, (v - cy) / f, 1.0); };
   // Image (raw or rectified) <-> rectified pixel.
   auto to_image = [&](const std::vector<cv::Vec3d>& X) {
@@ -288,7 +291,7 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     }
     // Predicted corner and deepest back edge along the jamb, 1 mm apart in height.
     const double lat = el[size_t(j)];
-    const double fw_c = (dn - n.dot(lat * right)) / n.dot(fwd);  // front plane at the corner
+    const double fw_c = (dn - n.dot(Rin * (lat * right))) / n.dot(Rin * fwd);  // front plane at the corner
     std::vector<cv::Vec3d> corner, back;
     for (double h = o.min_height_mm; h <= o.max_height_mm; h += 1.0) {
       const cv::Vec3d c = point(lat, fw_c, h);

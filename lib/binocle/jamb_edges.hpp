@@ -72,9 +72,11 @@ struct JambFit {
 // Measures both jambs of res.door (left, right) on `image` (BGR or grey; of a BGR image only blue
 // and green are used, which a red laser line does not reach, so a laser-on frame works too) and,
 // where a jamb is measured, replaces its jamb_thickness_mm and sets door.jamb_method = "image".
-// Needs res.door and res.floor; rig with rectification. Throws bad_input on an image of the
-// wrong size, Error(usage) on bad options.
+// Needs res.door and res.floor; rig with rectification. camera_frame: res was analysed from
+// points in the left camera frame (the live pipeline's), else the left rectified frame. The image
+// may be 8-bit or float (a mean of frames from one pose). Throws bad_input on an image of the
+// wrong size or type, Error(usage) on bad options.
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig,
-                                     const JambImageOptions& options);
+                                     const JambImageOptions& options, bool camera_frame = false);
 
 }  // namespace binocle::laser

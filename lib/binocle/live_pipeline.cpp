@@ -32,6 +32,7 @@ bool LivePipelineOptions::validate(std::string* why) const {
     if (!stripes.validate(&w)) return fail("stripes");
     if (!scan.validate(&w)) return fail("scan");
     if (!laser.validate(&w)) return fail("laser");
+    if (!jamb_image.validate(&w)) return fail("jamb_image");
     if (laser_mounts.empty()) {
       if (why) *why = "laser_mounts: the laser path needs at least one steerable laser";
       return false;
@@ -142,6 +143,23 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   sf.right = pair.right.image;
   sf.planes = planes_source_ ? planes_source_() : laser_planes_for(options_.laser_mounts, aims_);
   const StripesFrameResult sr = run_stripes_frame(&rig_, sf, options_.stripes);
+  // The mean image of one standing pose, for the jamb edges.
+  if (options_.jamb_from_image) {
+    if (!stood_) {
+      still_sum_.release();
+      still_frames_ = 0;
+    } else {
+      cv::Mat f;
+      pair.left.image.convertTo(f, CV_32FC(pair.left.image.channels()));
+      if (still_sum_.empty() || still_sum_.size() != f.size() || still_sum_.type() != f.type()) {
+        still_sum_ = f;
+        still_frames_ = 1;
+      } else {
+        still_sum_ += f;
+        ++still_frames_;
+      }
+    }
+  }
   // Stereo points are in the left rectified frame: back to the left camera frame (X = R1^T X_rect).
   cv::Matx33d R1;
   rig_.R1.convertTo(cv::Mat(3, 3, CV_64F, R1.val), CV_64F);
@@ -189,6 +207,7 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   }
   if (cmd.measurement_ready) measure(out);
   else if (approach_ && cmd.mode == ScanMode::patrol) approach_decision(out);
+  stood_ = out.value("action", "") == "stop";
 }
 
 // MEASURED: door (all points up to the region's depth + measure_depth_mm) and step (fans closer
@@ -210,7 +229,12 @@ void LivePipeline::measure(json& out) {
   out["measured_points"] = all.size();
   std::optional<laser::Door> door;
   std::optional<laser::Step> step;
-  if (!door_pts.empty()) door = laser::analyze(door_pts, options_.laser, floor_cam_).door;
+  if (!door_pts.empty()) {
+    laser::Result r = laser::analyze(door_pts, options_.laser, floor_cam_);
+    if (r.door && options_.jamb_from_image && still_frames_ > 0)
+      laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, options_.jamb_image, true);
+    door = r.door;
+  }
   if (!step_pts.empty()) step = laser::analyze(step_pts, options_.laser, floor_cam_).step;
   out["door"] = door ? door->to_json() : json();
   out["step"] = step ? step->to_json() : json();

@@ -14,6 +14,7 @@
 
 #include "binocle/devices.hpp"
 #include "binocle/disparity.hpp"
+#include "binocle/jamb_edges.hpp"
 #include "binocle/laser_measure.hpp"
 #include "binocle/live.hpp"
 #include "binocle/maneuver.hpp"
@@ -46,6 +47,10 @@ struct LivePipelineOptions {
   ScanOptions scan;               // origin_mm: the first mount's origin unless set otherwise;
                                   // floor: the rig's mount (height, pitch) unless set
   laser::Options laser;
+  // MEASURED: the jambs' thickness from their inner faces' edges in the mean of the left images
+  // the robot took standing (the focused raster; blue + green, which the red lasers miss).
+  bool jamb_from_image = true;
+  laser::JambImageOptions jamb_image;
   // MEASURED: the door is measured on the raster's points no further than the region of interest
   // plus this (what lies beyond is seen through the opening); the step on the points of fans closer
   // to vertical (all points when there are none).
@@ -113,6 +118,9 @@ class LivePipeline {
   int run_base_ = 0;                           // run ids unique across frames
   std::map<int, int> run_laser_;               // run id -> mount index (this raster)
   std::optional<Approach> approach_;
+  cv::Mat still_sum_;        // left images (CV_32FC3) taken while the robot stood since it last moved
+  int still_frames_ = 0;
+  bool stood_ = false;       // the previous frame's command kept the robot still
 };
 
 // Actuators over serial ports: motors (line protocol) and optional laser servos (parked at 0 deg).
