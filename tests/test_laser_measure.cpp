@@ -1,11 +1,14 @@
 // binocle::laser against seed 000's Table 3 and analytic door-frame / doorstep point sets.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
 #include "binocle/error.hpp"
+#include "binocle/jamb_edges.hpp"
 #include "binocle/laser_measure.hpp"
+#include "binocle/rig.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -207,4 +210,185 @@ TEST(MeasureCli, LaserPointsModeAndEmptySet) {
   EXPECT_NE(r.err.find("empty.json"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("empty point set"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(tmp / "e.json"));
+}
+
+// ---- jamb edges in the image (jamb_edges.hpp) ----
+namespace {
+
+// A box-integrated profile: level a0 + a1 (u - e0) left of e0, b between, c0 + c1 (u - e1) right of e1.
+std::vector<double> edge_profile(int n, double e0, double e1, double a0, double a1, double b, double c0, double c1,
+                                 double noise, cv::RNG& rng) {
+  std::vector<double> p(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) {
+    const double lo = k - 0.5, hi = k + 0.5;
+    double v = 0;
+    // Exact integrals of the three pieces over the pixel.
+    auto lin = [](double x0, double x1, double l0, double l1, double c) {
+      return x1 <= x0 ? 0.0 : l0 * (x1 - x0) + l1 * 0.5 * ((x1 - c) * (x1 - c) - (x0 - c) * (x0 - c));
+    };
+    v += lin(lo, std::min(hi, e0), a0, a1, e0);
+    v += lin(std::max(lo, e0), std::min(hi, e1), b, 0, 0);
+    v += lin(std::max(lo, e1), hi, c0, c1, e1);
+    p[size_t(k)] = v + rng.gaussian(noise);
+  }
+  return p;
+}
+
+// A level rig without distortion (rectification = identity), 640 x 480, f 700, baseline 120 mm.
+Rig level_rig() {
+  Rig rig;
+  rig.image_size = {640, 480};
+  rig.left.K = cv::Matx33d(700, 0, 319.5, 0, 700, 239.5, 0, 0, 1);
+  rig.right = rig.left;
+  rig.T = {-120, 0, 0};
+  rig.update_essential();
+  rig.compute_rectification(0.0);
+  return rig;
+}
+
+}  // namespace
+
+// Sub-pixel edges of a 2.3 px face (the jambs' inner faces from 1.5 m), levels as in corridor_door.
+TEST(JambEdges, RowFitRecoversSubpixelEdges) {
+  cv::RNG rng(5);
+  for (int t = 0; t < 20; ++t) {
+    const double e0 = 6 + rng.uniform(0.0, 1.0), e1 = e0 + 2.3 + rng.uniform(-0.3, 0.3);
+    const auto p = edge_profile(18, e0, e1, 150, -1.5, 100, 65, 0.8, 0, rng);
+    const auto r = laser::fit_row_edges(p, e0 - 2, e0 + 2, e0 - 2, e0 + 8);
+    ASSERT_TRUE(r.ok);
+    EXPECT_NEAR(r.e0, e0, 2e-3);
+    EXPECT_NEAR(r.e1, e1, 2e-3);
+    EXPECT_NEAR(r.level[1], 100, 0.5);
+  }
+  // With 2 DN of noise: unbiased over rows (mean error of 400 rows well under 0.02 px).
+  double s0 = 0, s1 = 0;
+  const int n = 400;
+  for (int t = 0; t < n; ++t) {
+    const double e0 = 6 + rng.uniform(0.0, 1.0), e1 = e0 + 2.3;
+    const auto r = laser::fit_row_edges(edge_profile(18, e0, e1, 150, 0, 100, 65, 0, 2.0, rng), e0 - 2, e0 + 2, e0 - 2,
+                                        e0 + 8);
+    ASSERT_TRUE(r.ok);
+    s0 += r.e0 - e0;
+    s1 += r.e1 - e1;
+  }
+  EXPECT_NEAR(s0 / n, 0, 0.02);
+  EXPECT_NEAR(s1 / n, 0, 0.02);
+}
+
+TEST(JambEdges, LineFitIgnoresOutlierRows) {
+  cv::RNG rng(9);
+  std::vector<cv::Point2d> pts;
+  for (int v = 0; v < 300; ++v) {
+    double u = 200 + 0.03 * (v - 150) + rng.gaussian(0.05);
+    if (v % 3 == 0) u += rng.uniform(0.8, 4.0);  // a third of the rows lost the edge
+    pts.emplace_back(u, v);
+  }
+  const auto L = laser::fit_edge_line(pts, 3, 0.5);
+  EXPECT_NEAR(L.at(150), 200, 0.01);
+  EXPECT_NEAR(L.b, 0.03, 1e-3);
+  EXPECT_GE(L.rows, 180);
+  EXPECT_LE(L.rows, 200);
+  EXPECT_LT(L.rms_px, 0.1);
+}
+
+// Synthetic truth end to end: a level camera 300 mm over the floor, jambs' front faces at 1500 mm,
+// inner faces at x = -+400 mm, 20 / 30 mm thick, drawn with exact pixel coverage (+ 2 DN noise).
+TEST(JambEdges, ThicknessFromSyntheticImage) {
+  const Rig rig = level_rig();
+  cv::Mat p1;
+  rig.P1.convertTo(p1, CV_64F);
+  const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2);
+  const double Z = 1500, t[2] = {20, 30};
+  const double uf[2] = {cx - f * 400 / Z, cx + f * 400 / Z};
+  const double ub[2] = {cx - f * 400 / (Z + t[0]), cx + f * 400 / (Z + t[1])};
+  cv::RNG rng(11);
+  cv::Mat img(rig.image_size, CV_8UC1);
+  for (int v = 0; v < img.rows; ++v) {
+    const auto lrow = edge_profile(img.cols, uf[0], ub[0], 150, 0, 100, 65, 0, 0, rng);
+    const auto rrow = edge_profile(img.cols, ub[1], uf[1], 65, 0, 100, 150, 0, 0, rng);
+    for (int u = 0; u < img.cols; ++u) {
+      const double val = u < cx ? lrow[size_t(u)] : rrow[size_t(u)];
+      img.at<uint8_t>(v, u) = cv::saturate_cast<uint8_t>(std::lround(val + rng.gaussian(2.0)));
+    }
+  }
+  laser::Result res;
+  res.floor = obstacles::Plane{{0, 1, 0}, 300};
+  laser::Door d;
+  d.edge_lateral_mm = {-401, 402};  // the lasers' estimate, a few mm off
+  // Both front faces 2 mm off (0.03 mm of thickness). Their difference sets the door's yaw: 1 mm
+  // over the 800 mm opening turns the inner faces by 0.07 deg, ~0.15 mm of thickness at this
+  // grazing view (the lasers put corridor_door's two 0.25 mm apart).
+  d.front_mm = {Z + 2, Z + 2};
+  d.jamb_thickness_mm = {13, 14};
+  res.door = d;
+  const auto fits = laser::measure_jambs(res, img, rig, {});
+  for (int j = 0; j < 2; ++j) {
+    ASSERT_TRUE(fits[size_t(j)].ok) << fits[size_t(j)].why;
+    EXPECT_NEAR(fits[size_t(j)].front.at(fits[size_t(j)].v_px), uf[j], 0.02);
+    EXPECT_NEAR(fits[size_t(j)].back.at(fits[size_t(j)].v_px), ub[j], 0.02);
+    EXPECT_NEAR(res.door->jamb_thickness_mm[size_t(j)], t[j], 0.3) << j;
+  }
+  EXPECT_EQ(res.door->jamb_method, "image");
+  EXPECT_EQ(res.door->to_json()["jamb_edges"].size(), 2u);
+}
+
+TEST(JambEdges, BadOptionsAndImagesAreRejected) {
+  laser::JambImageOptions o;
+  std::string why;
+  EXPECT_TRUE(o.validate(&why));
+  o.margin_px = 1;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("margin_px"), std::string::npos) << why;
+  o = {};
+  o.max_thickness_mm = 0;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("max_thickness_mm"), std::string::npos) << why;
+  o = {};
+  o.max_height_mm = o.min_height_mm;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("max_height_mm"), std::string::npos) << why;
+
+  const Rig rig = level_rig();
+  laser::Result res;
+  laser::JambImageOptions bad;
+  bad.min_rows = 0;
+  try {
+    laser::measure_jambs(res, cv::Mat(480, 640, CV_8UC1, cv::Scalar(0)), rig, bad);
+    FAIL() << "bad options accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::usage);
+    EXPECT_NE(std::string(e.what()).find("min_rows"), std::string::npos) << e.what();
+  }
+  try {
+    laser::measure_jambs(res, cv::Mat(240, 320, CV_8UC1, cv::Scalar(0)), rig, {});
+    FAIL() << "wrong image size accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::bad_input);
+    EXPECT_NE(std::string(e.what()).find("320x240"), std::string::npos) << e.what();
+  }
+  // No door: nothing measured, nothing thrown.
+  const auto fits = laser::measure_jambs(res, cv::Mat(480, 640, CV_8UC1, cv::Scalar(0)), rig, {});
+  EXPECT_FALSE(fits[0].ok);
+  EXPECT_EQ(fits[0].why, "no door");
+}
+
+// binocle-measure --image: needs --rig (usage), and an image of the rig's size (bad input, naming it).
+TEST(MeasureCli, JambImageNeedsRigAndMatchingSize) {
+  TempDir tmp;
+  json pts = json::array();
+  for (const auto& p : door_points(true, 0.05, 3)) pts.push_back({p.X[0], p.X[1], p.X[2], p.stripe});
+  write_json(tmp / "stripes.json", json{{"points3d", pts}});
+  write_image(tmp / "small.png", cv::Mat(240, 320, CV_8UC3, cv::Scalar(90, 90, 90)));
+  save_rig(tmp / "rig.yaml", level_rig());
+  auto r = run_tool("binocle-measure", {"--points", (tmp / "stripes.json").string(), "--image",
+                                        (tmp / "small.png").string()});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("--rig"), std::string::npos) << r.err;
+  r = run_tool("binocle-measure", {"--points", (tmp / "stripes.json").string(), "--image",
+                                   (tmp / "small.png").string(), "--rig", (tmp / "rig.yaml").string()});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("small.png"), std::string::npos) << r.err;
+  r = run_tool("binocle-measure", {"--points", (tmp / "stripes.json").string(), "--jamb-min-rows", "1"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("min_rows"), std::string::npos) << r.err;
 }

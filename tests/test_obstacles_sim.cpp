@@ -428,7 +428,7 @@ TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   ASSERT_TRUE(d.door.is_object());
   ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
   const JambImageRun r = jambs_from_image(d, true);
-  std::printf("door %s\n", r.res.door->to_json().dump().c_str());
+  std::printf("door %s; front faces %.2f / %.2f mm, inner faces %.2f / %.2f mm (lasers)\n", r.res.door->to_json().dump().c_str(), r.res.door->front_mm[0], r.res.door->front_mm[1], r.res.door->edge_lateral_mm[0], r.res.door->edge_lateral_mm[1]);
   EXPECT_EQ(r.res.door->jamb_method, "image");
   EXPECT_NEAR(r.res.door->jamb_thickness_mm[0], d.door["jamb_thickness_mm"][0].get<double>(), 0.3);
   EXPECT_NEAR(r.res.door->jamb_thickness_mm[1], d.door["jamb_thickness_mm"][1].get<double>(), 0.3);

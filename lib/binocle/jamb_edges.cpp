@@ -193,17 +193,17 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
                                      bool camera_frame) {
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
-  std::array<JambFit, 2> fits;
-  if (!res.door || !res.floor) {
-    for (auto& f : fits) f.why = res.door ? "no floor" : "no door";
-    return fits;
-  }
   if (!rig.has_rectification()) throw_bad_input("", "rig has no rectification (P1, P2, Q)");
   if (image.size() != rig.image_size)
     throw_bad_input("", cv::format("image is %dx%d but the rig says %dx%d", image.cols, image.rows,
                                    rig.image_size.width, rig.image_size.height));
   if ((image.depth() != CV_8U && image.depth() != CV_32F) || (image.channels() != 1 && image.channels() != 3))
     throw_bad_input("", "image must be 8-bit or float, grey or BGR");
+  std::array<JambFit, 2> fits;
+  if (!res.door || !res.floor) {
+    for (auto& f : fits) f.why = res.door ? "no floor" : "no door";
+    return fits;
+  }
   // The profile image: (blue + green) / 2 of BGR.
   cv::Mat img;
   {

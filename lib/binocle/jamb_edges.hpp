@@ -5,7 +5,9 @@
 // robust line over the hundreds of rows the jamb spans; the rays of the two lines, against the
 // front plane and the inner face through the corner, give the thickness.
 // Error budget: thickness ~ Z (u_f - u_b) / (u_b - cx), so 0.3 mm needs u_f - u_b to ~0.04 px at
-// 1.5 m; the depth of the front face matters only as thickness / Z (1 mm of Z: 0.013 mm).
+// 1.5 m; the depth of the front face matters only as thickness / Z (1 mm of Z: 0.013 mm), but the
+// door's yaw (from the two front faces' depths) turns the inner faces, and the back-edge ray meets
+// them at a grazing angle: 1 mm of front-depth difference across 800 mm, ~0.15 mm of thickness.
 #pragma once
 #include <array>
 #include <string>
