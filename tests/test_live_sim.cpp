@@ -268,6 +268,11 @@ TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47
 // nearer, CorridorDoorStepInClosedLoop). At 1.4 m a 20 mm reveal 400 mm off-axis spans ~2.5 px
 // (~8 mm of depth per pixel of stripe end): 0.3 mm needs the back edge to ~0.04 px. Jamb thickness
 // accuracy is laser::analyze's (issue #6, ObstaclesSim.DISABLED_CorridorDoorJambThicknessFromLasers).
+// With the image edges (laser::measure_jambs on the mean left image of the standing raster):
+// jamb_method image+laser, 11.18 (laser: the left jamb's row fits ended at their search limits in
+// all but 38 / 26 rows, fewer than min_rows 30) / 19.55 mm (image, 200 / 90 rows). This run renders
+// 1 x 1 samples per pixel, so each row's edge is quantised to a pixel boundary and only the edge's
+// slow tilt (~0.04 px/row) dithers it; the 3 x 3 offline raster gives 21.05 / 20.19 mm.
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
   const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;

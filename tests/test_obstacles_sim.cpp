@@ -373,9 +373,9 @@ JambImageRun jambs_from_image(const DoorRaster& d, bool averaged) {
 }  // namespace
 
 // The jambs' inner-face edges in the image, against the truth's (not an issue figure; what the
-// thickness below rests on). Measured (one laser-off frame): front corners +0.0013 / -0.0094 px,
-// back edges +0.140 / -0.113 px; the mean of the raster's 8 laser-off frames: +0.0071 / -0.0063,
-// +0.120 / -0.030 px.
+// thickness below rests on). Measured (one laser-off frame): front corners +0.0017 / -0.0023 px,
+// back edges +0.137 / -0.105 px; the mean of the raster's 8 laser-off frames: +0.0088 / -0.0033,
+// +0.118 / -0.033 px (left / right jamb; + is toward the image's right).
 TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
   const DoorRaster& d = jamb_raster();
   ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
@@ -411,9 +411,9 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
 // stripe's depth comes from the laser plane (origin 30 mm off the camera), and its last point on
 // the 2-3 px inner face is up to a pixel short of the back edge (~9.6 mm per px at 1.5 m).
 // DISABLED: measured from the image (8 frames, 2695 points; door open, correct): one laser-off
-// frame 21.33 / 20.71 mm, the mean of the 8 laser-off frames 21.09 / 20.15 mm (truth 20 / 20).
-// The front corners are within 0.01 px of the truth, the front faces' depth within ~2 mm (0.03 mm
-// of thickness); the error is the back edge, 0.12 px (left) / 0.03 px (right) outward, 9.6 mm/px.
+// frame 21.30 / 20.70 mm, the mean of the 8 laser-off frames 21.05 / 20.19 mm (truth 20 / 20).
+// The front corners are within 0.01 px of the truth, the two front faces' depths 0.25 mm apart
+// (yaw ~0.02 deg); the error is the back edge, 0.12 px (left) / 0.03 px (right) toward the opening.
 // Why: from 1.5 m the inner face is 2.3 px wide with at most one pure pixel, so the row fit takes
 // the face as one level; its texture (30 mm scale, 4 octaves) changes it across the face by a few
 // DN against a face-to-background step of 20-35 DN (behind the left jamb the corridor's left wall,

@@ -123,6 +123,9 @@ RowEdges fit_row_edges(const std::vector<double>& p, double e0_lo, double e0_hi,
   out.level[1] = lv[2];
   out.level[2] = lv[3];
   out.rms = std::sqrt(best / double(p.size()));
+  constexpr double kLim = 2e-3;
+  out.at_limit = b0 - e0_lo < kLim || e0_hi - b0 < kLim || b1 - e1_lo < kLim || e1_hi - b1 < kLim ||
+                 (b1 - b0) - min_width < kLim;
   return out;
 }
 
@@ -322,7 +325,7 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
       std::vector<double> prof(size_t(x1 - x0 + 1));
       for (int x = x0; x <= x1; ++x) prof[size_t(x - x0)] = img.at<double>(v, x);
       const RowEdges re = fit_row_edges(prof, e0_lo - x0, e0_hi - x0, e1_lo - x0, e1_hi - x0);
-      if (!re.ok) continue;
+      if (!re.ok || re.at_limit) continue;  // at a search limit: the edge is not in the window
       if (std::abs(re.level[0] - re.level[1]) < o.min_step || std::abs(re.level[1] - re.level[2]) < o.min_step)
         continue;
       const double uf = left ? re.e0 : re.e1, ubk = left ? re.e1 : re.e0;

@@ -46,6 +46,7 @@ struct RowEdges {
   double e0 = 0, e1 = 0;
   double level[3] = {0, 0, 0};  // left, middle, right (at the edges)
   double rms = 0;               // residual, DN
+  bool at_limit = false;        // an edge ended at its search range's end (or at min_width)
 };
 // e0 searched in [e0_lo, e0_hi], e1 in [e1_lo, e1_hi], e1 - e0 >= min_width.
 RowEdges fit_row_edges(const std::vector<double>& profile, double e0_lo, double e0_hi, double e1_lo,
