@@ -88,14 +88,17 @@ void census_9x7(const cv::Mat& grey, cv::Mat& padded, cv::Mat& out) {
 // predecessor with minimum 0 starts a path (L = C). sum = Σ_k L_k (+ other, the opposite pass's
 // sum, when given). Each path's min_d L goes to omin.
 #if defined(__AVX2__)
-// One path of paths_step. Mode 0: acc = other + L; 1: acc += L; 2: sum = acc + L.
-template <int Mode>
+// One path of paths_step. Mode 0: acc = other + L; 1: acc += L; 2: sum = acc + L, and with Final
+// also smin = min_d sum and rmin[d] = min(rmin[d], sum[d]) (the winner and the left-right check
+// read these instead of scanning the row again).
+template <int Mode, bool Final = false>
 inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, uint16_t pmin, uint16_t* o, int p2, __m256i vP1,
-                          int D, uint16_t* acc, uint16_t* sum, const uint16_t* other) {
+                          int D, uint16_t* acc, uint16_t* sum, const uint16_t* other, uint16_t* rmin = nullptr,
+                          uint16_t* smin = nullptr) {
   const __m256i pad = _mm256_set1_epi16(int16_t(kPadValue));
   const __m256i vMin = _mm256_set1_epi16(int16_t(pmin));
   const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pmin) + p2, 0x7FFF)));
-  __m256i run_min = _mm256_set1_epi16(-1);
+  __m256i run_min = _mm256_set1_epi16(-1), sum_min = run_min;
   __m256i prev = pad, cur = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
   for (int d = 0; d < D; d += 16) {
     const __m256i next = d + 16 < D ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + d + 16)) : pad;
@@ -109,32 +112,45 @@ inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, uint16_t pmin,
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), l);
     run_min = _mm256_min_epu16(run_min, l);
     __m256i* a = reinterpret_cast<__m256i*>(acc + d);
-    if constexpr (Mode == 0)
+    if constexpr (Mode == 0) {
       _mm256_storeu_si256(a, _mm256_add_epi16(l, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(other + d))));
-    else if constexpr (Mode == 1)
+    } else if constexpr (Mode == 1) {
       _mm256_storeu_si256(a, _mm256_add_epi16(_mm256_loadu_si256(a), l));
-    else
-      _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), _mm256_add_epi16(_mm256_loadu_si256(a), l));
+    } else {
+      const __m256i s = _mm256_add_epi16(_mm256_loadu_si256(a), l);
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(sum + d), s);
+      if constexpr (Final) {
+        sum_min = _mm256_min_epu16(sum_min, s);
+        __m256i* r = reinterpret_cast<__m256i*>(rmin + d);
+        _mm256_storeu_si256(r, _mm256_min_epu16(_mm256_loadu_si256(r), s));
+      }
+    }
     prev = cur;
     cur = next;
+  }
+  if constexpr (Final) {
+    const __m128i s8 = _mm_min_epu16(_mm256_castsi256_si128(sum_min), _mm256_extracti128_si256(sum_min, 1));
+    *smin = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(s8)) & 0xFFFF);
   }
   const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(run_min), _mm256_extracti128_si256(run_min, 1));
   return uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
 }
 #endif
 
-// other: the opposite pass's sum, or zeros.
-template <int N>
+// other: the opposite pass's sum, or zeros. Final: the row is complete here; also *smin =
+// min_d sum and rmin[d] = min(rmin[d], sum[d]) (rmin: this pixel's window of the right-image minima).
+template <int N, bool Final>
 inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
                        uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other,
-                       uint16_t* acc) {
+                       uint16_t* acc, uint16_t* rmin, uint16_t* smin) {
   static_assert(N >= 2);
 #if defined(__AVX2__)
   const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
   omin[0] = path_avx2<0>(cost, pred[0], pmin[0], out[0], p2[0], vP1, D, acc, sum, other);
   for (int k = 1; k < N - 1; ++k)
     omin[k] = path_avx2<1>(cost, pred[k], pmin[k], out[k], p2[k], vP1, D, acc, sum, other);
-  omin[N - 1] = path_avx2<2>(cost, pred[N - 1], pmin[N - 1], out[N - 1], p2[N - 1], vP1, D, acc, sum, other);
+  omin[N - 1] =
+      path_avx2<2, Final>(cost, pred[N - 1], pmin[N - 1], out[N - 1], p2[N - 1], vP1, D, acc, sum, other, rmin, smin);
 #else
   for (int k = 0; k < N; ++k) {
     const uint16_t* q = pred[k];
@@ -151,7 +167,15 @@ inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const u
       acc[d] = k == 0 ? l : uint16_t(acc[d] + l);
     }
   }
-  for (int d = 0; d < D; ++d) sum[d] = uint16_t(acc[d] + other[d]);
+  uint16_t m = 0xFFFF;
+  for (int d = 0; d < D; ++d) {
+    sum[d] = uint16_t(acc[d] + other[d]);
+    if constexpr (Final) {
+      m = std::min(m, sum[d]);
+      rmin[d] = std::min(rmin[d], sum[d]);
+    }
+  }
+  if constexpr (Final) *smin = m;
 #endif
 }
 
@@ -169,7 +193,7 @@ struct Ctx {
   const uint64_t* census_r = nullptr;
   const cv::Mat* grey = nullptr;       // left image for adaptive P2
   std::array<int, 256> p2_lut{};       // adaptive P2 by |ΔI|
-  const uint8_t* costs = nullptr;      // W×H×D matching costs (row_costs), computed before the passes
+  uint8_t* costs = nullptr;            // W×H×D matching costs (row_costs), by the row's first pass
 };
 
 // Per-thread state of one pass. The vertical and both diagonal paths keep one W×D buffer each,
@@ -185,6 +209,9 @@ struct PassState {
   std::vector<uint64_t> rrev;                    // reversed right census row (see hamming_row)
   std::vector<uint16_t> hsum[3];                 // ring of horizontally summed Hamming rows
   int hsum_row[3] = {-1, -1, -1};                // image row held by each ring slot
+  // Of the row being finalized: rmin[W-1-xr] = min_d S(xr+d, d), the right image's minimum cost
+  // (W+D+16), and bmin[x] = min_d S(x, d) (W).
+  std::vector<uint16_t> rmin, bmin;
   void init(const Ctx& c) {
     for (int k = 0; k < 3; ++k) {
       buf[k].assign(size_t(c.W) * c.D, 0);
@@ -192,6 +219,8 @@ struct PassState {
     }
     for (auto* v : {&h, &zero, &acc}) v->assign(c.D, 0);
     rrev.assign(size_t(c.W) + c.D + 16, 0);
+    rmin.assign(size_t(c.W) + c.D + 16, 0xFFFF);
+    bmin.assign(c.W, 0);
     if (c.cost_window > 1) {
       ham.assign(size_t(c.W) * c.D, 0);
       for (auto& h : hsum) h.assign(size_t(c.W) * c.D, 0);
@@ -286,18 +315,22 @@ void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
     const size_t n = size_t(W) * D;
 #if defined(__AVX2__)
     const __m256i ninth = _mm256_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
-    for (size_t i = 0; i < n; i += 32) {
-      __m256i q[2];
-      for (int j = 0; j < 2; ++j) {
-        const size_t k = i + 16 * size_t(j);
-        const __m256i s = _mm256_add_epi16(
-            _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[0] + k)),
-                             _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[1] + k))),
-            _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[2] + k)));
-        q[j] = _mm256_mulhrs_epi16(s, ninth);
-      }
+    auto mean16 = [&](size_t k) {
+      const __m256i s = _mm256_add_epi16(
+          _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[0] + k)),
+                           _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[1] + k))),
+          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[2] + k)));
+      return _mm256_mulhrs_epi16(s, ninth);
+    };
+    // Exactly n bytes: the next row may belong to the other pass.
+    size_t i = 0;
+    for (; i + 32 <= n; i += 32)
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(cost + i),
-                          _mm256_permute4x64_epi64(_mm256_packus_epi16(q[0], q[1]), 0xD8));
+                          _mm256_permute4x64_epi64(_mm256_packus_epi16(mean16(i), mean16(i + 16)), 0xD8));
+    if (i < n) {  // n is a multiple of 16
+      const __m256i q = mean16(i);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(cost + i),
+                       _mm_packus_epi16(_mm256_castsi256_si128(q), _mm256_extracti128_si256(q, 1)));
     }
 #else
     for (size_t i = 0; i < n; ++i) {
@@ -310,10 +343,10 @@ void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
     for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
 }
 
-// Aggregates the paths of one pass for row y into sum_row (W×D): stored, or added to other_row
-// (the opposite pass's sum of this row) when that is given.
+// Aggregates the paths of one pass for row y into sum_row (W×D): stored (Final false), or added
+// to other_row (the opposite pass's sum of this row; Final true: also st.bmin and st.rmin).
 // Dir = +1: forward pass (rows downwards, x rightwards; paths →, ↓, ↘, ↙); -1: backward pass.
-template <int Dir>
+template <int Dir, bool Final>
 void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row, const uint16_t* other_row) {
   const int W = c.W, D = c.D;
   const bool first_row = i == 0;
@@ -330,7 +363,7 @@ void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row,
   for (int x = x_begin; x != x_end; x += Dir) {
     const uint8_t* cost = costs + size_t(x) * D;
     uint16_t* sum = sum_row + size_t(x) * D;
-    const uint16_t* other = other_row ? other_row + size_t(x) * D : zero;
+    const uint16_t* other = Final ? other_row + size_t(x) * D : zero;
     const bool first_x = x == x_begin;
     const int xa = x - Dir, xb = x + Dir;  // predecessors of the diagonals in the previous row
     const bool start_a = first_row || first_x, start_b = first_row || xb < 0 || xb >= W;
@@ -348,12 +381,14 @@ void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row,
                        start_b ? P2 : p2_of[std::abs(i0 - img_prev[xb])]};
     uint16_t* out[4] = {h, L[0], L[1], L[2]};
     uint16_t omin[4];
+    uint16_t* rmin = Final ? st.rmin.data() + (W - 1 - x) : nullptr;
+    uint16_t* smin = Final ? &st.bmin[size_t(x)] : nullptr;
     if (c.diagonals) {
-      paths_step<4>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data());
+      paths_step<4, Final>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data(), rmin, smin);
       st.mins[1][sa] = omin[2];
       st.mins[2][sb] = omin[3];
     } else {
-      paths_step<2>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data());
+      paths_step<2, Final>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data(), rmin, smin);
     }
     st.mins[0][x] = omin[1];
     hmin = omin[0];
@@ -367,44 +402,23 @@ struct Finalizer {
   cv::Mat* confidence = nullptr;
 };
 
-// total: W×D summed costs of row y (modified temporarily). Writes the row's disparity and confidence.
-void finalize_row(const Finalizer& f, int y, uint16_t* total, std::vector<uint16_t>& rmin) {
+// total: W×D summed costs of row y (modified temporarily), with bmin and rmin from its
+// aggregation (PassState). Writes the row's disparity and confidence.
+void finalize_row(const Finalizer& f, int y, uint16_t* total, const uint16_t* bmins, const uint16_t* rmin) {
   const Ctx& c = *f.c;
   const int W = c.W, D = c.D;
   const DisparityOptions& o = *f.o;
   float* disp = f.disparity->ptr<float>(y);
   float* conf = f.confidence->ptr<float>(y);
   const float inf = std::numeric_limits<float>::infinity();
-  // Right-image minimum along each right pixel's diagonal: rmin[W-1-xr] = min_d total(xr+d, d).
-  if (o.lr_check) {
-    rmin.assign(size_t(W + D + 16), 0xFFFF);
-    for (int x = 0; x < W; ++x) {
-      const uint16_t* t = total + size_t(x) * D;
-      uint16_t* r = rmin.data() + (W - 1 - x);
-#if defined(__AVX2__)
-      for (int d = 0; d < D; d += 16) {
-        __m256i* rp = reinterpret_cast<__m256i*>(r + d);
-        _mm256_storeu_si256(rp, _mm256_min_epu16(_mm256_loadu_si256(rp),
-                                                 _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d))));
-      }
-#else
-      for (int d = 0; d < D; ++d) r[d] = std::min(r[d], t[d]);
-#endif
-    }
-  }
   const double uniq = o.uniqueness / 100.0;
   for (int x = 0; x < W; ++x) {
     uint16_t* t = total + size_t(x) * D;
     // Winner.
     int best = 0;
-    uint16_t bmin = 0xFFFF;
+    const uint16_t bmin = bmins[x];
 #if defined(__AVX2__)
     {
-      __m256i m = _mm256_set1_epi16(-1);
-      for (int d = 0; d < D; d += 16)
-        m = _mm256_min_epu16(m, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)));
-      const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(m), _mm256_extracti128_si256(m, 1));
-      bmin = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
       const __m256i target = _mm256_set1_epi16(int16_t(bmin));
       for (int d = 0; d < D; d += 16) {
         const __m256i eq = _mm256_cmpeq_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)), target);
@@ -416,8 +430,7 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, std::vector<uint16
       }
     }
 #else
-    for (int d = 0; d < D; ++d)
-      if (t[d] < bmin) bmin = t[d], best = d;
+    while (t[best] != bmin) ++best;
 #endif
     // Second best outside best ± 1.
     const uint16_t keep_lo = best > 0 ? t[best - 1] : 0, keep_mid = t[best], keep_hi = best + 1 < D ? t[best + 1] : 0;
@@ -478,26 +491,29 @@ struct Workspace {
   AlignedBuffer volume, costs;
   cv::Mat padded, census_l, census_r;  // reused: fresh pages cost page faults on every call
   PassState fwd, bwd;
-  std::vector<uint16_t> local_fwd, local_bwd, rmin_fwd, rmin_bwd;
+  std::vector<uint16_t> local_fwd, local_bwd;
 };
 
 template <int Dir>
 void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume, std::vector<uint16_t>& local,
-              std::vector<uint16_t>& rmin, std::vector<std::atomic<int>>& claims,
-              std::vector<std::atomic<int>>& ready) {
+              std::vector<std::atomic<int>>& claims, std::vector<std::atomic<int>>& ready) {
   const size_t row = size_t(c.W) * c.D;
   local.resize(row);
   for (int i = 0; i < c.H; ++i) {
     const int y = Dir > 0 ? i : c.H - 1 - i;
     if (claims[y].fetch_add(1) == 0) {
-      aggregate_row<Dir>(c, st, i, y, volume + row * y, nullptr);
+      // First here: this pass computes the row's costs (read hot by its own aggregation, later by the
+      // other pass) and stores its sum.
+      row_costs(c, st, y, c.costs + row * y);
+      aggregate_row<Dir, false>(c, st, i, y, volume + row * y, nullptr);
       ready[y].store(1, std::memory_order_release);
       ready[y].notify_all();
     } else {
       // The other pass claimed this row first (it is done, or finishing it at the meeting row).
       ready[y].wait(0, std::memory_order_acquire);
-      aggregate_row<Dir>(c, st, i, y, local.data(), volume + row * y);
-      finalize_row(f, y, local.data(), rmin);
+      std::fill(st.rmin.begin(), st.rmin.end(), uint16_t(0xFFFF));
+      aggregate_row<Dir, true>(c, st, i, y, local.data(), volume + row * y);
+      finalize_row(f, y, local.data(), st.bmin.data(), st.rmin.data());
     }
   }
 }
@@ -542,24 +558,15 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   ws.costs.reserve(row * c.H + 64);
   uint8_t* costs = ws.costs.as<uint8_t>();
   c.costs = costs;
-  auto cost_rows = [&](PassState& st, int y0, int y1) {
-    for (int y = y0; y < y1; ++y) row_costs(c, st, y, costs + row * y);
-  };
 
   const int threads = o.threads > 0 ? o.threads : cv::getNumberOfCPUs();
   if (threads >= 2 && c.H >= 2) {
-    {
-      std::thread half([&] { cost_rows(ws.bwd, c.H / 2, c.H); });
-      cost_rows(ws.fwd, 0, c.H / 2);
-      half.join();
-    }
-    std::thread back([&] { run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready); });
-    run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
+    std::thread back([&] { run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, claims, ready); });
+    run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, claims, ready);
     back.join();
   } else {
-    cost_rows(ws.fwd, 0, c.H);
-    run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, ws.rmin_fwd, claims, ready);
-    run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, ws.rmin_bwd, claims, ready);
+    run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, claims, ready);
+    run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, claims, ready);
   }
 }
 
