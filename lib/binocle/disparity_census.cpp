@@ -4,9 +4,8 @@
 //
 // Memory/threads: the aggregated cost S(x, y, d) of the forward paths (→, ↘, ↓, ↙) and of the
 // backward paths (←, ↖, ↑, ↗) are computed by two threads walking the rows in opposite directions.
-// The matching costs C(x, y, d) are computed first into a byte volume (two threads, half the rows
-// each) that both passes read. Whichever thread reaches a row first stores its row sum in a
-// 16-bit volume; the second adds its own sum and
+// Whichever thread reaches a row first computes its matching costs C(x, y, d) into a byte volume
+// and stores its row sum in a 16-bit volume; the second reads both, adds its own sum and
 // finalizes the row (the winner's minimum and the right-image minima come out of its last path,
 // then disparity and confidence). So each volume is written once and read once, both cores are
 // busy, and the result does not depend on timing.
@@ -113,10 +112,8 @@ inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, Range pr, Rang
   const __m256i vMin = _mm256_set1_epi16(int16_t(pmin));
   const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pmin) + p2, 0x7FFF)));
   __m256i run_min = _mm256_set1_epi16(-1), sum_min = run_min;
-  const int plo = pr.lo;
-  const unsigned pn = unsigned(pr.hi - pr.lo);
-  auto block = [=](int b) {  // one unsigned compare: plo <= b < plo + pn
-    return unsigned(b - plo) < pn ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + 16 * b)) : pad;
+  auto block = [&](int b) {
+    return b >= pr.lo && b < pr.hi ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + 16 * b)) : pad;
   };
   __m256i prev = block(r.lo - 1), cur = block(r.lo);
   for (int b = r.lo; b < r.hi; ++b) {
@@ -568,6 +565,9 @@ void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume,
   for (int i = 0; i < c.H; ++i) {
     const int y = Dir > 0 ? i : c.H - 1 - i;
     if (claims[y].fetch_add(1) == 0) {
+      // First here: this pass computes the row's costs (read hot by its own aggregation, later by the
+      // other pass) and stores its sum.
+      row_costs(c, st, y, c.costs + c.row_off[y]);
       aggregate_row<Dir, false>(c, st, i, y, volume + c.row_off[y], nullptr);
       ready[y].store(1, std::memory_order_release);
       ready[y].notify_all();
@@ -733,23 +733,12 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   uint8_t* costs = ws.costs.as<uint8_t>();
   c.costs = costs;
 
-  // The costs first (computing them inside the passes was slower: with the Hamming ring and the
-  // path buffers together the working set no longer fits in L2).
-  auto cost_rows = [&](PassState& st, int y0, int y1) {
-    for (int y = y0; y < y1; ++y) row_costs(c, st, y, costs + c.row_off[y]);
-  };
   const int threads = o.threads > 0 ? o.threads : cv::getNumberOfCPUs();
   if (threads >= 2 && c.H >= 2) {
-    {
-      std::thread half([&] { cost_rows(ws.bwd, c.H / 2, c.H); });
-      cost_rows(ws.fwd, 0, c.H / 2);
-      half.join();
-    }
     std::thread back([&] { run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, claims, ready); });
     run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, claims, ready);
     back.join();
   } else {
-    cost_rows(ws.fwd, 0, c.H);
     run_pass<+1>(c, f, ws.fwd, volume, ws.local_fwd, claims, ready);
     run_pass<-1>(c, f, ws.bwd, volume, ws.local_bwd, claims, ready);
   }
