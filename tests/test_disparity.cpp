@@ -268,30 +268,6 @@ TEST(Disparity, SingleAndTwoThreadsGiveTheSameResult) {
   EXPECT_EQ(cv::norm(fa, fb, cv::NORM_INF), 0.0);
 }
 
-// Range reduction: the same result on one or two threads, and the slanted plane still within the
-// issue's bad-1 <= 5 % for textured surfaces.
-TEST(Disparity, RangeReductionRecoversThePlaneOnOneAndTwoThreads) {
-  const SynthPair p = make_pair({320, 240}, 1);
-  DisparityOptions o;
-  o.max_disp = 64;
-  o.range_reduction = true;
-  o.threads = 1;
-  const cv::Mat a = compute_disparity(p.left, p.right, o).disparity;
-  o.threads = 2;
-  const cv::Mat b = compute_disparity(p.left, p.right, o).disparity;
-  cv::Mat fa = a.clone(), fb = b.clone();
-  EXPECT_EQ(cv::countNonZero((a == a) != (b == b)), 0);
-  fa.setTo(0, a == kInf);
-  fb.setTo(0, b == kInf);
-  EXPECT_EQ(cv::norm(fa, fb, cv::NORM_INF), 0.0);
-  const DisparityErrors e = evaluate_disparity(a, p.truth, 1.0, observable(p, 48));
-  EXPECT_LE(e.bad, 0.05) << e.to_json();
-  // The searched range is narrower than the full one somewhere (else nothing was reduced).
-  cv::Mat lo, hi;
-  detail::search_range(p.left, p.right, o.resolved(), lo, hi);
-  EXPECT_LT(cv::mean(hi - lo)[0], 64.0);
-}
-
 TEST(Disparity, DownscaleReportsFullResolutionDisparity) {
   cv::setNumThreads(1);
   const SynthPair p = make_pair({320, 240}, 5);
@@ -406,38 +382,6 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
   RecordProperty("bad2", std::to_string(e.bad));
   RecordProperty("filled", std::to_string(e.bad_filled));
   std::cerr << "aloe census-sgm: " << e.to_json().dump() << "\n";
-}
-
-// Range reduction on Aloe (224 disparities). Measured: mean searched range 88 px, the true
-// disparity outside it for 0.12 % of the GT-valid pixels; bad-2 16.69 % (full range 16.78),
-// filled 7.16 % (7.02), valid-only 2.87 % (2.80): the uniqueness and left-right tests only see
-// the searched range, so a few more wrong matches pass them. Asserted: the issue's valid-only
-// target, bad-2 not worse than the full range, and the truth inside the range for >= 99.5 %.
-TEST(DisparityAloe, RangeReductionKeepsTheTruthInRange) {
-  if (!binocle::testing::have_opencv_data()) GTEST_SKIP() << "opencv-doc data missing";
-  Aloe a = load_aloe();
-  DisparityOptions o;
-  o.max_disp = 224;
-  const DisparityErrors full = evaluate_disparity(compute_disparity(a.left, a.right, o).disparity, a.truth, 2.0);
-  o.range_reduction = true;
-  const DisparityErrors e = evaluate_disparity(compute_disparity(a.left, a.right, o).disparity, a.truth, 2.0);
-  EXPECT_LE(e.bad_valid, 0.03) << e.to_json();
-  EXPECT_LE(e.bad, full.bad) << e.to_json() << " vs full range " << full.to_json();
-  cv::Mat lo, hi;  // load_aloe gives grey images
-  detail::search_range(a.left, a.right, o.resolved(), lo, hi);
-  long n = 0, outside = 0;
-  for (int y = 0; y < a.truth.rows; ++y)
-    for (int x = 0; x < a.truth.cols; ++x) {
-      const float t = a.truth.at<float>(y, x);
-      if (!std::isfinite(t) || t <= 0) continue;
-      ++n;
-      // The searched blocks of 16 around [lo, hi).
-      outside += t < lo.at<uint16_t>(y, x) / 16 * 16 || t > (hi.at<uint16_t>(y, x) + 15) / 16 * 16 - 1;
-    }
-  ASSERT_GT(n, 0);
-  EXPECT_LE(double(outside) / n, 0.005) << outside << " of " << n;
-  std::cerr << "aloe range reduction: " << e.to_json().dump() << ", truth outside the range "
-            << 100.0 * outside / n << " %\n";
 }
 
 // Issue 4 acceptance on Aloe: bad-2 <= 13 %, filled <= 5.5 %. Measured here (full size, 224

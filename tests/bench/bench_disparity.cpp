@@ -5,8 +5,7 @@
 //   build/bin/bench_disparity --benchmark_filter=Aloe
 //
 // Aloe (Middlebury, opencv-doc): error counters bad2 / filled / valid_only (shares of GT-valid
-// pixels, threshold 2 px) and the time ratio ours / peer printed at the end; ours with the
-// defaults and with range_reduction (census-sgm-range). 640×480 and 1280×720
+// pixels, threshold 2 px) and the time ratio ours / peer printed at the end. 640×480 and 1280×720
 // (crops of aloe, 128 disparities): frames per second per method.
 #include <benchmark/benchmark.h>
 
@@ -94,11 +93,10 @@ void Aloe_TunedSGBM(benchmark::State& state) {
   cv::setNumThreads(-1);
 }
 
-void aloe_ours(benchmark::State& state, bool range_reduction) {
+void Aloe_Ours(benchmark::State& state) {
   const Pair& a = aloe();
   DisparityOptions o;
   o.max_disp = kAloeDisp;
-  o.range_reduction = range_reduction;
   o.threads = int(state.range(0));
   cv::setNumThreads(int(state.range(0)));
   DisparityResult r = compute_disparity(a.left, a.right, o);  // warm-up: the cost volume is reused
@@ -106,14 +104,11 @@ void aloe_ours(benchmark::State& state, bool range_reduction) {
   set_error_counters(state, r.disparity);
   cv::setNumThreads(-1);
 }
-void Aloe_Ours(benchmark::State& state) { aloe_ours(state, false); }
-void Aloe_OursRangeReduction(benchmark::State& state) { aloe_ours(state, true); }
 
 void Fps(benchmark::State& state, const std::string& method, int w, int h) {
   const Pair p = crop(w, h);
   DisparityOptions o;
   if (method == "realtime") o = realtime_preset();
-  else if (method == "census-sgm-range") o.range_reduction = true;
   else if (method != "tuned-sgbm") o.method = disparity_method_from_string(method);
   o.max_disp = 128;
   compute_disparity(p.left, p.right, o);  // warm-up
@@ -138,10 +133,9 @@ class RatioReporter : public benchmark::ConsoleReporter {
 
 BENCHMARK(Aloe_TunedSGBM)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK(Aloe_Ours)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK(Aloe_OursRangeReduction)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 
 int main(int argc, char** argv) {
-  for (const char* m : {"tuned-sgbm", "bm", "sgbm", "census-sgm", "census-sgm-range", "realtime"})
+  for (const char* m : {"tuned-sgbm", "bm", "sgbm", "census-sgm", "realtime"})
     for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}})
       benchmark::RegisterBenchmark(("Fps/" + std::string(m) + "/" + std::to_string(w) + "x" + std::to_string(h)).c_str(),
                                    [m = std::string(m), w = w, h = h](benchmark::State& s) { Fps(s, m, w, h); })
@@ -150,22 +144,19 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   RatioReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  for (const char* ours : {"Aloe_Ours", "Aloe_OursRangeReduction"})
-    for (const char* t : {"1", "2"}) {
-      const auto a = reporter.ms.find(std::string(ours) + "/" + t + "/min_time:1.000/real_time");
-      const auto b = reporter.ms.find(std::string("Aloe_TunedSGBM/") + t + "/min_time:1.000/real_time");
-      if (a != reporter.ms.end() && b != reporter.ms.end())
-        std::printf("aloe time ratio %s / tuned SGBM with %s thread(s): %.3f (%.1f ms / %.1f ms)\n", ours, t,
-                    a->second / b->second, a->second, b->second);
-    }
-  for (const char* ours : {"census-sgm", "census-sgm-range"})
-    for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
-      const std::string s = std::to_string(w) + "x" + std::to_string(h) + "/real_time";
-      const auto a = reporter.ms.find("Fps/" + std::string(ours) + "/" + s), b = reporter.ms.find("Fps/tuned-sgbm/" + s);
-      if (a != reporter.ms.end() && b != reporter.ms.end())
-        std::printf("%dx%d time ratio %s / tuned SGBM: %.3f (%.1f fps / %.1f fps)\n", w, h, ours, a->second / b->second,
-                    1000.0 / a->second, 1000.0 / b->second);
-    }
+  for (const char* t : {"1", "2"}) {
+    const auto a = reporter.ms.find(std::string("Aloe_Ours/") + t + "/min_time:1.000/real_time");
+    const auto b = reporter.ms.find(std::string("Aloe_TunedSGBM/") + t + "/min_time:1.000/real_time");
+    if (a != reporter.ms.end() && b != reporter.ms.end())
+      std::printf("aloe time ratio ours / tuned SGBM with %s thread(s): %.3f (%.1f ms / %.1f ms)\n", t,
+                  a->second / b->second, a->second, b->second);
+  }
+  for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
+    const std::string s = std::to_string(w) + "x" + std::to_string(h) + "/real_time";
+    const auto a = reporter.ms.find("Fps/census-sgm/" + s), b = reporter.ms.find("Fps/tuned-sgbm/" + s);
+    if (a != reporter.ms.end() && b != reporter.ms.end())
+      std::printf("%dx%d time ratio census-sgm / tuned SGBM: %.3f\n", w, h, a->second / b->second);
+  }
   benchmark::Shutdown();
   return 0;
 }
