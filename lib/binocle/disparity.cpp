@@ -236,8 +236,6 @@ bool DisparityOptions::validate(std::string* why) const {
     if (o.p1 < 0 || o.p2 < o.p1 || o.p2 > 8000) return fail("census-sgm needs 0 <= p1 <= p2 <= 8000");
     if (paths != 4 && paths != 8) return fail("paths must be 4 or 8");
     if (cost_window != 1 && cost_window != 3) return fail("cost_window must be 1 or 3");
-    if (range_window < 0 || range_window > 64) return fail("range_window must be 0..64 (coarse px)");
-    if (range_margin < 0) return fail("range_margin must be >= 0 (px)");
   }
   if (o.uniqueness < 0 || o.uniqueness > 100) return fail("uniqueness must be a percentage 0..100");
   if (lr_max_diff < 0) return fail("lr_max_diff must be >= 0");
@@ -262,9 +260,6 @@ json DisparityOptions::to_json() const {
               {"p2_gradient", p2_gradient},
               {"paths", paths},
               {"cost_window", cost_window},
-              {"range_reduction", range_reduction},
-              {"range_window", range_window},
-              {"range_margin", range_margin},
               {"uniqueness", uniqueness},
               {"lr_check", lr_check},
               {"lr_max_diff", lr_max_diff},
@@ -297,9 +292,6 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "p2_gradient") o.p2_gradient = v.get<int>();
       else if (key == "paths") o.paths = v.get<int>();
       else if (key == "cost_window") o.cost_window = v.get<int>();
-      else if (key == "range_reduction") o.range_reduction = v.get<bool>();
-      else if (key == "range_window") o.range_window = v.get<int>();
-      else if (key == "range_margin") o.range_margin = v.get<int>();
       else if (key == "uniqueness") o.uniqueness = v.get<int>();
       else if (key == "lr_check") o.lr_check = v.get<bool>();
       else if (key == "lr_max_diff") o.lr_max_diff = v.get<int>();

@@ -46,14 +46,6 @@ struct DisparityOptions {
   // census-sgm: matching cost = mean census Hamming distance over a cost_window² box (1 or 3).
   int cost_window = 3;
   int paths = 8;                 // census-sgm: 4 (horizontal + vertical) or 8 (plus diagonals)
-  // census-sgm: search each pixel only in the disparities a coarse pass (half resolution, 4 paths)
-  // found within range_window coarse px around it, widened by range_margin px and rounded out to
-  // blocks of 16; the full range where the coarse pass found nothing. Needs max_disp % 32 == 0
-  // (else ignored). Off by default: faster on wide ranges, but the uniqueness and left-right tests
-  // only see the searched range, which costs a little accuracy (docs/formats.md).
-  bool range_reduction = false;
-  int range_window = 16;  // coarse px (2 px of the image each)
-  int range_margin = 16;  // px
   // Uniqueness margin, percent: the best cost must beat every other (non-adjacent) disparity
   // by this margin, else the pixel is invalid. 0 = method default (sgbm 5, census-sgm 5, bm 15).
   int uniqueness = 0;
@@ -138,9 +130,6 @@ namespace detail {
 // confidence (CV_32F). Options must be resolved and valid.
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o,
                 cv::Mat& disparity, cv::Mat& confidence);
-// The disparities census_sgm searches per pixel: [lo, hi) px (CV_16U each; rounded to blocks of 16 there).
-void search_range(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o, cv::Mat& lo,
-                  cv::Mat& hi);
 }  // namespace detail
 
 }  // namespace binocle

@@ -14,7 +14,6 @@
 #include <atomic>
 #include <cstdint>
 #include <cstdlib>
-#include <cmath>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -37,13 +36,6 @@ namespace {
 constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L <= 63 + 8000)
 constexpr int kCensusW = 9, kCensusH = 7;
 constexpr uint8_t kOutsideCost = 24;  // cost of a match that leaves the right image (left margin)
-
-// Disparities [16·lo, 16·hi) of one pixel: the blocks of 16 that are matched and aggregated.
-struct Range {
-  uint8_t lo = 0, hi = 0;  // D <= 512: at most 32 blocks
-  Range() = default;
-  Range(int l, int h) : lo(uint8_t(l)), hi(uint8_t(h)) {}
-};
 
 // 64-byte aligned, not zero-initialised storage (the volume is large; page faults are paid once
 // per size because the workspace is reused by the next call on the same thread).
@@ -99,23 +91,17 @@ void census_9x7(const cv::Mat& grey, cv::Mat& padded, cv::Mat& out) {
 // One path of paths_step. Mode 0: acc = other + L; 1: acc += L; 2: sum = acc + L, and with Final
 // also smin = min_d sum and rmin[d] = min(rmin[d], sum[d]) (the winner and the left-right check
 // read these instead of scanning the row again).
-// Only the blocks of 16 disparities in r (this pixel's range) are computed; the predecessor's
-// values outside its range pr count as +inf (kPadValue).
 template <int Mode, bool Final = false>
-inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, Range pr, Range r, uint16_t pmin, uint16_t* o,
-                          int p2, __m256i vP1, uint16_t* acc, uint16_t* sum, const uint16_t* other,
-                          uint16_t* rmin = nullptr, uint16_t* smin = nullptr) {
+inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, uint16_t pmin, uint16_t* o, int p2, __m256i vP1,
+                          int D, uint16_t* acc, uint16_t* sum, const uint16_t* other, uint16_t* rmin = nullptr,
+                          uint16_t* smin = nullptr) {
   const __m256i pad = _mm256_set1_epi16(int16_t(kPadValue));
   const __m256i vMin = _mm256_set1_epi16(int16_t(pmin));
   const __m256i vMinP2 = _mm256_set1_epi16(int16_t(std::min(int(pmin) + p2, 0x7FFF)));
   __m256i run_min = _mm256_set1_epi16(-1), sum_min = run_min;
-  auto block = [&](int b) {
-    return b >= pr.lo && b < pr.hi ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + 16 * b)) : pad;
-  };
-  __m256i prev = block(r.lo - 1), cur = block(r.lo);
-  for (int b = r.lo; b < r.hi; ++b) {
-    const int d = 16 * b;
-    const __m256i next = block(b + 1);
+  __m256i prev = pad, cur = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q));
+  for (int d = 0; d < D; d += 16) {
+    const __m256i next = d + 16 < D ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q + d + 16)) : pad;
     // P(d-1) and P(d+1): cur shifted by one element, filled from prev / next.
     const __m256i lo = _mm256_alignr_epi8(cur, _mm256_permute2x128_si256(prev, cur, 0x21), 14);
     const __m256i hi = _mm256_alignr_epi8(_mm256_permute2x128_si256(cur, next, 0x21), cur, 2);
@@ -153,29 +139,26 @@ inline uint16_t path_avx2(const uint8_t* cost, const uint16_t* q, Range pr, Rang
 
 // other: the opposite pass's sum, or zeros. Final: the row is complete here; also *smin =
 // min_d sum and rmin[d] = min(rmin[d], sum[d]) (rmin: this pixel's window of the right-image minima).
-// pr[k]: the disparity range of path k's predecessor, r: this pixel's (blocks of 16).
 template <int N, bool Final>
-inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const Range* pr, Range r,
-                       const uint16_t* pmin, uint16_t* const* out, uint16_t* omin, const int* p2, int P1,
-                       uint16_t* sum, const uint16_t* other, uint16_t* acc, uint16_t* rmin, uint16_t* smin) {
+inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
+                       uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other,
+                       uint16_t* acc, uint16_t* rmin, uint16_t* smin) {
   static_assert(N >= 2);
 #if defined(__AVX2__)
   const __m256i vP1 = _mm256_set1_epi16(int16_t(P1));
-  omin[0] = path_avx2<0>(cost, pred[0], pr[0], r, pmin[0], out[0], p2[0], vP1, acc, sum, other);
+  omin[0] = path_avx2<0>(cost, pred[0], pmin[0], out[0], p2[0], vP1, D, acc, sum, other);
   for (int k = 1; k < N - 1; ++k)
-    omin[k] = path_avx2<1>(cost, pred[k], pr[k], r, pmin[k], out[k], p2[k], vP1, acc, sum, other);
-  omin[N - 1] = path_avx2<2, Final>(cost, pred[N - 1], pr[N - 1], r, pmin[N - 1], out[N - 1], p2[N - 1], vP1, acc,
-                                    sum, other, rmin, smin);
+    omin[k] = path_avx2<1>(cost, pred[k], pmin[k], out[k], p2[k], vP1, D, acc, sum, other);
+  omin[N - 1] =
+      path_avx2<2, Final>(cost, pred[N - 1], pmin[N - 1], out[N - 1], p2[N - 1], vP1, D, acc, sum, other, rmin, smin);
 #else
-  const int d0 = 16 * r.lo, d1 = 16 * r.hi;
   for (int k = 0; k < N; ++k) {
     const uint16_t* q = pred[k];
     uint16_t* o = out[k];
-    auto at = [&](int d) { return d >= 16 * pr[k].lo && d < 16 * pr[k].hi ? int(q[d]) : int(kPadValue); };
     omin[k] = 0xFFFF;
-    int before = at(d0 - 1);  // q[d-1] before it was overwritten
-    for (int d = d0; d < d1; ++d) {
-      const int a = at(d), e = at(d + 1);
+    int before = kPadValue;  // q[d-1] before it was overwritten
+    for (int d = 0; d < D; ++d) {
+      const int a = q[d], e = d + 1 < D ? q[d + 1] : kPadValue;
       const int t = std::min({a, std::min(before, e) + P1, int(pmin[k]) + p2[k]});
       const uint16_t l = uint16_t(cost[d] + t - pmin[k]);
       before = a;
@@ -185,7 +168,7 @@ inline void paths_step(const uint8_t* cost, const uint16_t* const* pred, const R
     }
   }
   uint16_t m = 0xFFFF;
-  for (int d = d0; d < d1; ++d) {
+  for (int d = 0; d < D; ++d) {
     sum[d] = uint16_t(acc[d] + other[d]);
     if constexpr (Final) {
       m = std::min(m, sum[d]);
@@ -211,28 +194,16 @@ struct Ctx {
   const cv::Mat* grey = nullptr;       // left image for adaptive P2
   std::array<int, 256> p2_lut{};       // adaptive P2 by |ΔI|
   uint8_t* costs = nullptr;            // W×H×D matching costs (row_costs), by the row's first pass
-  // Disparity ranges per pixel (W×H, row stride W): `match` is matched and aggregated; `vsum` is
-  // its union over rows y-1..y+1 (horizontal sums of the cost box), `ham` over the 3×3
-  // neighbourhood (Hamming costs), so that every box sum finds its terms.
-  const Range *match = nullptr, *vsum = nullptr, *ham = nullptr;
-  Range at(const Range* r, int x, int y) const { return r[size_t(y) * W + x]; }
-  // The cost and sum volumes hold only each pixel's `match` range, row after row: row y starts at
-  // row_off[y] (H+1 entries, the last is the total), and pixel (x, y)'s value at disparity d is
-  // row[pix_off[y·W + x] + d], pix_off including a front pad of D so that it is never negative.
-  const size_t* row_off = nullptr;
-  const int32_t* pix_off = nullptr;
 };
 
 // Per-thread state of one pass. The vertical and both diagonal paths keep one W×D buffer each,
 // updated in place: the vertical path's pixel x uses slot x; a diagonal whose predecessor is
 // (x - s, y - Dir) uses slot (x - s·i) mod W in the pass's i-th row, so that it reads its
 // predecessor from, and writes its own values to, the same slot (no copies; 3·W·D·2 bytes stay
-// in L2 for VGA). The horizontal path keeps one D buffer. Each slot remembers the disparity range
-// it holds.
+// in L2 for VGA). The horizontal path keeps one D buffer.
 struct PassState {
   std::vector<uint16_t> buf[3];   // W×D each: vertical, diagonal from x-Dir, diagonal from x+Dir
   std::vector<uint16_t> mins[3];  // W each, indexed like buf
-  std::vector<Range> ranges[3];   // W each, indexed like buf
   std::vector<uint16_t> h, zero, acc;  // D each
   std::vector<uint8_t> ham;                      // W×D Hamming costs of one row (cost window > 1)
   std::vector<uint64_t> rrev;                    // reversed right census row (see hamming_row)
@@ -243,27 +214,25 @@ struct PassState {
   std::vector<uint16_t> rmin, bmin;
   void init(const Ctx& c) {
     for (int k = 0; k < 3; ++k) {
-      buf[k].resize(size_t(c.W) * c.D);  // every slot is written before it is read
+      buf[k].assign(size_t(c.W) * c.D, 0);
       mins[k].assign(c.W, 0);
-      ranges[k].assign(c.W, Range{0, c.D / 16});
     }
     for (auto* v : {&h, &zero, &acc}) v->assign(c.D, 0);
     rrev.assign(size_t(c.W) + c.D + 16, 0);
     rmin.assign(size_t(c.W) + c.D + 16, 0xFFFF);
     bmin.assign(c.W, 0);
-    ham.assign(size_t(c.W) * c.D, 0);
     if (c.cost_window > 1) {
+      ham.assign(size_t(c.W) * c.D, 0);
       for (auto& h : hsum) h.assign(size_t(c.W) * c.D, 0);
       for (int& r : hsum_row) r = -1;
     }
   }
 };
 
-// Hamming costs of row y: out[x*D + d] = popcount(census_l(x) ^ census_r(x - d)) for d in the
-// pixel's `ham` range, the right column clamped at 0 (the left margin gets its constant cost
-// later). rrev is the right census row reversed and padded: rrev[i] = census_r(W-1-i), =
-// census_r(0) for i >= W, so that the D right pixels of one left pixel are contiguous and
-// increasing in d.
+// Hamming costs of row y: out[x*D + d] = popcount(census_l(x) ^ census_r(x - d)), the right
+// column clamped at 0 (the left margin gets its constant cost later). rrev is the right census
+// row reversed and padded: rrev[i] = census_r(W-1-i), = census_r(0) for i >= W, so that the D
+// right pixels of one left pixel are contiguous and increasing in d.
 void hamming_row(const Ctx& c, int y, uint64_t* rrev, uint8_t* out) {
   const int W = c.W, D = c.D;
   const uint64_t* cl = c.census_l + size_t(y) * W;
@@ -281,8 +250,7 @@ void hamming_row(const Ctx& c, int y, uint64_t* rrev, uint8_t* out) {
     const __m256i l = _mm256_set1_epi64x(int64_t(cl[x]));
     const uint64_t* r = rrev + (W - 1 - x);
     uint8_t* o = out + size_t(x) * D;
-    const Range rg = c.at(c.ham, x, y);
-    for (int d = 16 * rg.lo; d < 16 * rg.hi; d += 16) {
+    for (int d = 0; d < D; d += 16) {
       __m256i cnt[4];
       for (int j = 0; j < 4; ++j) {
         const __m256i v = _mm256_xor_si256(l, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(r + d + 4 * j)));
@@ -299,46 +267,39 @@ void hamming_row(const Ctx& c, int y, uint64_t* rrev, uint8_t* out) {
   for (int x = 0; x < W; ++x) {
     const uint64_t* r = rrev + (W - 1 - x);
     uint8_t* o = out + size_t(x) * D;
-    const Range rg = c.at(c.ham, x, y);
-    for (int d = 16 * rg.lo; d < 16 * rg.hi; ++d) o[d] = uint8_t(__builtin_popcountll(cl[x] ^ r[d]));
+    for (int d = 0; d < D; ++d) o[d] = uint8_t(__builtin_popcountll(cl[x] ^ r[d]));
   }
 #endif
 }
 
-// Sum over x-1..x+1 (clamped) of the Hamming row of image row y, uint16, in each pixel's `vsum` range.
-void horizontal_sum(const Ctx& c, int y, const uint8_t* ham, uint16_t* out) {
+// Sum over x-1..x+1 (clamped) of a Hamming row, uint16.
+void horizontal_sum(const Ctx& c, const uint8_t* ham, uint16_t* out) {
   const int D = c.D;
   for (int x = 0; x < c.W; ++x) {
     const uint8_t* a = ham + size_t(std::max(0, x - 1)) * D;
     const uint8_t* b = ham + size_t(x) * D;
     const uint8_t* e = ham + size_t(std::min(c.W - 1, x + 1)) * D;
     uint16_t* o = out + size_t(x) * D;
-    const Range rg = c.at(c.vsum, x, y);
 #if defined(__AVX2__)
-    for (int d = 16 * rg.lo; d < 16 * rg.hi; d += 16) {
+    for (int d = 0; d < D; d += 16) {
       auto load = [d](const uint8_t* p) {
         return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + d)));
       };
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), _mm256_add_epi16(_mm256_add_epi16(load(a), load(b)), load(e)));
     }
 #else
-    for (int d = 16 * rg.lo; d < 16 * rg.hi; ++d) o[d] = uint16_t(a[d] + b[d] + e[d]);
+    for (int d = 0; d < D; ++d) o[d] = uint16_t(a[d] + b[d] + e[d]);
 #endif
   }
 }
 
-// Matching costs of row y in each pixel's `match` range (W×D, uint8, Hamming units): the census
-// Hamming distance, or with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches
-// leaving the right image (x - d < 0) cost kOutsideCost.
-void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost_row) {
+// Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance, or
+// with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches leaving the right
+// image (x - d < 0) cost kOutsideCost.
+void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
   const int W = c.W, D = c.D;
-  const int32_t* pix = c.pix_off + size_t(y) * W;
   if (c.cost_window <= 1) {
-    hamming_row(c, y, st.rrev.data(), st.ham.data());
-    for (int x = 0; x < W; ++x) {
-      const Range rg = c.at(c.match, x, y);
-      std::memcpy(cost_row + pix[x] + 16 * rg.lo, st.ham.data() + size_t(x) * D + 16 * rg.lo, 16 * size_t(rg.hi - rg.lo));
-    }
+    hamming_row(c, y, st.rrev.data(), cost);
   } else {
     const int rows[3] = {std::max(0, y - 1), y, std::min(c.H - 1, y + 1)};
     const uint16_t* h[3];
@@ -346,40 +307,40 @@ void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost_row) {
       const int r = rows[k], slot = r % 3;
       if (st.hsum_row[slot] != r) {
         hamming_row(c, r, st.rrev.data(), st.ham.data());
-        horizontal_sum(c, r, st.ham.data(), st.hsum[slot].data());
+        horizontal_sum(c, st.ham.data(), st.hsum[slot].data());
         st.hsum_row[slot] = r;
       }
       h[k] = st.hsum[slot].data();
     }
-    for (int x = 0; x < W; ++x) {
-      const Range rg = c.at(c.match, x, y);
-      const size_t base = size_t(x) * D;
-      uint8_t* cost = cost_row + pix[x];
+    const size_t n = size_t(W) * D;
 #if defined(__AVX2__)
-      const __m256i ninth = _mm256_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
-      for (int d = 16 * rg.lo; d < 16 * rg.hi; d += 16) {
-        const size_t k = base + size_t(d);
-        const __m256i s = _mm256_add_epi16(
-            _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[0] + k)),
-                             _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[1] + k))),
-            _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[2] + k)));
-        const __m256i q = _mm256_mulhrs_epi16(s, ninth);
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(cost + d),
-                         _mm_packus_epi16(_mm256_castsi256_si128(q), _mm256_extracti128_si256(q, 1)));
-      }
-#else
-      for (int d = 16 * rg.lo; d < 16 * rg.hi; ++d) {
-        const size_t k = base + size_t(d);
-        const int s = h[0][k] + h[1][k] + h[2][k];  // <= 9·63
-        cost[d] = uint8_t((s * 3641 + 16384) >> 15);
-      }
-#endif
+    const __m256i ninth = _mm256_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
+    auto mean16 = [&](size_t k) {
+      const __m256i s = _mm256_add_epi16(
+          _mm256_add_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[0] + k)),
+                           _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[1] + k))),
+          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h[2] + k)));
+      return _mm256_mulhrs_epi16(s, ninth);
+    };
+    // Exactly n bytes: the next row may belong to the other pass.
+    size_t i = 0;
+    for (; i + 32 <= n; i += 32)
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(cost + i),
+                          _mm256_permute4x64_epi64(_mm256_packus_epi16(mean16(i), mean16(i + 16)), 0xD8));
+    if (i < n) {  // n is a multiple of 16
+      const __m256i q = mean16(i);
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(cost + i),
+                       _mm_packus_epi16(_mm256_castsi256_si128(q), _mm256_extracti128_si256(q, 1)));
     }
+#else
+    for (size_t i = 0; i < n; ++i) {
+      const int s = h[0][i] + h[1][i] + h[2][i];  // <= 9·63
+      cost[i] = uint8_t((s * 3641 + 16384) >> 15);
+    }
+#endif
   }
-  for (int x = 0; x < std::min(W, D); ++x) {
-    const Range rg = c.at(c.match, x, y);
-    for (int d = std::max(x + 1, 16 * rg.lo); d < 16 * rg.hi; ++d) cost_row[pix[x] + d] = kOutsideCost;
-  }
+  for (int x = 0; x < std::min(W, D); ++x)
+    for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
 }
 
 // Aggregates the paths of one pass for row y into sum_row (W×D): stored (Final false), or added
@@ -393,20 +354,16 @@ void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row,
   const uint8_t* img = c.grey->ptr<uint8_t>(y);
   const uint8_t* img_prev = first_row ? img : c.grey->ptr<uint8_t>(y - Dir);
   const uint16_t* zero = st.zero.data();
-  const Range full{0, D / 16};
   uint16_t* h = st.h.data();
   uint16_t hmin = 0;
-  Range hrange = full;
-  const uint8_t* costs = c.costs + c.row_off[y];
-  const int32_t* pix = c.pix_off + size_t(y) * W;
-  const Range* match = c.match + size_t(y) * W;
+  const uint8_t* costs = c.costs + size_t(y) * W * D;
   const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
   const int P2 = c.P2;
   const int* p2_of = c.p2_lut.data();  // P2 by |ΔI|
   for (int x = x_begin; x != x_end; x += Dir) {
-    const uint8_t* cost = costs + pix[x];
-    uint16_t* sum = sum_row + pix[x];
-    const uint16_t* other = Final ? other_row + pix[x] : zero;
+    const uint8_t* cost = costs + size_t(x) * D;
+    uint16_t* sum = sum_row + size_t(x) * D;
+    const uint16_t* other = Final ? other_row + size_t(x) * D : zero;
     const bool first_x = x == x_begin;
     const int xa = x - Dir, xb = x + Dir;  // predecessors of the diagonals in the previous row
     const bool start_a = first_row || first_x, start_b = first_row || xb < 0 || xb >= W;
@@ -417,8 +374,6 @@ void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row,
                       st.buf[2].data() + size_t(sb) * D};
     const int i0 = img[x];
     const uint16_t* pred[4] = {first_x ? zero : h, first_row ? zero : L[0], start_a ? zero : L[1], start_b ? zero : L[2]};
-    const Range pr[4] = {first_x ? full : hrange, first_row ? full : st.ranges[0][x], start_a ? full : st.ranges[1][sa],
-                         start_b ? full : st.ranges[2][sb]};
     const uint16_t pmin[4] = {first_x ? uint16_t(0) : hmin, first_row ? uint16_t(0) : st.mins[0][x],
                               start_a ? uint16_t(0) : st.mins[1][sa], start_b ? uint16_t(0) : st.mins[2][sb]};
     const int p2[4] = {first_x ? P2 : p2_of[std::abs(i0 - img[xa])], p2_of[std::abs(i0 - img_prev[x])],
@@ -428,19 +383,15 @@ void aggregate_row(const Ctx& c, PassState& st, int i, int y, uint16_t* sum_row,
     uint16_t omin[4];
     uint16_t* rmin = Final ? st.rmin.data() + (W - 1 - x) : nullptr;
     uint16_t* smin = Final ? &st.bmin[size_t(x)] : nullptr;
-    const Range r = match[x];
     if (c.diagonals) {
-      paths_step<4, Final>(cost, pred, pr, r, pmin, out, omin, p2, c.P1, sum, other, st.acc.data(), rmin, smin);
+      paths_step<4, Final>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data(), rmin, smin);
       st.mins[1][sa] = omin[2];
       st.mins[2][sb] = omin[3];
-      st.ranges[1][sa] = st.ranges[2][sb] = r;
     } else {
-      paths_step<2, Final>(cost, pred, pr, r, pmin, out, omin, p2, c.P1, sum, other, st.acc.data(), rmin, smin);
+      paths_step<2, Final>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc.data(), rmin, smin);
     }
     st.mins[0][x] = omin[1];
-    st.ranges[0][x] = r;
     hmin = omin[0];
-    hrange = r;
   }
 }
 
@@ -451,8 +402,8 @@ struct Finalizer {
   cv::Mat* confidence = nullptr;
 };
 
-// total: W×D summed costs of row y in each pixel's range (modified temporarily), with bmin and
-// rmin from its aggregation (PassState). Writes the row's disparity and confidence.
+// total: W×D summed costs of row y (modified temporarily), with bmin and rmin from its
+// aggregation (PassState). Writes the row's disparity and confidence.
 void finalize_row(const Finalizer& f, int y, uint16_t* total, const uint16_t* bmins, const uint16_t* rmin) {
   const Ctx& c = *f.c;
   const int W = c.W, D = c.D;
@@ -460,19 +411,16 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, const uint16_t* bm
   float* disp = f.disparity->ptr<float>(y);
   float* conf = f.confidence->ptr<float>(y);
   const float inf = std::numeric_limits<float>::infinity();
-  const Range* match = c.match + size_t(y) * W;
-  const int32_t* pix = c.pix_off + size_t(y) * W;
   const double uniq = o.uniqueness / 100.0;
   for (int x = 0; x < W; ++x) {
-    uint16_t* t = total + pix[x];
-    const int d0 = 16 * match[x].lo, d1 = 16 * match[x].hi;  // the disparities computed here
+    uint16_t* t = total + size_t(x) * D;
     // Winner.
-    int best = d0;
+    int best = 0;
     const uint16_t bmin = bmins[x];
 #if defined(__AVX2__)
     {
       const __m256i target = _mm256_set1_epi16(int16_t(bmin));
-      for (int d = d0; d < d1; d += 16) {
+      for (int d = 0; d < D; d += 16) {
         const __m256i eq = _mm256_cmpeq_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)), target);
         const unsigned mask = unsigned(_mm256_movemask_epi8(eq));
         if (mask) {
@@ -485,26 +433,25 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, const uint16_t* bm
     while (t[best] != bmin) ++best;
 #endif
     // Second best outside best ± 1.
-    const bool has_lo = best > d0, has_hi = best + 1 < d1;
-    const uint16_t keep_lo = has_lo ? t[best - 1] : 0, keep_mid = t[best], keep_hi = has_hi ? t[best + 1] : 0;
-    if (has_lo) t[best - 1] = 0xFFFF;
+    const uint16_t keep_lo = best > 0 ? t[best - 1] : 0, keep_mid = t[best], keep_hi = best + 1 < D ? t[best + 1] : 0;
+    if (best > 0) t[best - 1] = 0xFFFF;
     t[best] = 0xFFFF;
-    if (has_hi) t[best + 1] = 0xFFFF;
+    if (best + 1 < D) t[best + 1] = 0xFFFF;
     uint16_t second = 0xFFFF;
 #if defined(__AVX2__)
     {
       __m256i m = _mm256_set1_epi16(-1);
-      for (int d = d0; d < d1; d += 16)
+      for (int d = 0; d < D; d += 16)
         m = _mm256_min_epu16(m, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + d)));
       const __m128i m8 = _mm_min_epu16(_mm256_castsi256_si128(m), _mm256_extracti128_si256(m, 1));
       second = uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(m8)) & 0xFFFF);
     }
 #else
-    for (int d = d0; d < d1; ++d) second = std::min(second, t[d]);
+    for (int d = 0; d < D; ++d) second = std::min(second, t[d]);
 #endif
-    if (has_lo) t[best - 1] = keep_lo;
+    if (best > 0) t[best - 1] = keep_lo;
     t[best] = keep_mid;
-    if (has_hi) t[best + 1] = keep_hi;
+    if (best + 1 < D) t[best + 1] = keep_hi;
 
     const float confidence = second > 0 ? float(1.0 - double(bmin) / double(second)) : 0.f;
     bool valid = confidence >= uniq;
@@ -513,11 +460,8 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, const uint16_t* bm
     if (valid && o.lr_check && !outside) {
       const int xr = x - best;
       uint16_t m = 0xFFFF;
-      for (int d = std::max(0, best - o.lr_max_diff); d <= std::min(D - 1, best + o.lr_max_diff); ++d) {
-        if (xr + d >= W) continue;
-        const Range rg = match[xr + d];
-        if (d >= 16 * rg.lo && d < 16 * rg.hi) m = std::min(m, total[pix[xr + d] + d]);
-      }
+      for (int d = std::max(0, best - o.lr_max_diff); d <= std::min(D - 1, best + o.lr_max_diff); ++d)
+        if (xr + d < W) m = std::min(m, total[size_t(xr + d) * D + d]);
       if (m > rmin[size_t(W - 1 - xr)]) valid = false;
     }
     if (!valid) {
@@ -526,7 +470,7 @@ void finalize_row(const Finalizer& f, int y, uint16_t* total, const uint16_t* bm
       continue;
     }
     float d = float(best);
-    if (o.subpixel != Subpixel::none && has_lo && has_hi) {
+    if (o.subpixel != Subpixel::none && best > 0 && best < D - 1) {
       const float c0 = t[best - 1], c1 = t[best], c2 = t[best + 1];
       float off = 0;
       if (o.subpixel == Subpixel::parabola) {
@@ -548,31 +492,27 @@ struct Workspace {
   cv::Mat padded, census_l, census_r;  // reused: fresh pages cost page faults on every call
   PassState fwd, bwd;
   std::vector<uint16_t> local_fwd, local_bwd;
-  std::vector<Range> match, vsum, ham;  // W×H each (Ctx)
-  std::vector<size_t> row_off;
-  std::vector<int32_t> pix_off;
 };
 
 template <int Dir>
 void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume, std::vector<uint16_t>& local,
               std::vector<std::atomic<int>>& claims, std::vector<std::atomic<int>>& ready) {
-  size_t longest = 0;
-  for (int y = 0; y < c.H; ++y) longest = std::max(longest, c.row_off[y + 1] - c.row_off[y]);
-  local.resize(longest + size_t(c.D) + 16);
+  const size_t row = size_t(c.W) * c.D;
+  local.resize(row);
   for (int i = 0; i < c.H; ++i) {
     const int y = Dir > 0 ? i : c.H - 1 - i;
     if (claims[y].fetch_add(1) == 0) {
       // First here: this pass computes the row's costs (read hot by its own aggregation, later by the
       // other pass) and stores its sum.
-      row_costs(c, st, y, c.costs + c.row_off[y]);
-      aggregate_row<Dir, false>(c, st, i, y, volume + c.row_off[y], nullptr);
+      row_costs(c, st, y, c.costs + row * y);
+      aggregate_row<Dir, false>(c, st, i, y, volume + row * y, nullptr);
       ready[y].store(1, std::memory_order_release);
       ready[y].notify_all();
     } else {
       // The other pass claimed this row first (it is done, or finishing it at the meeting row).
       ready[y].wait(0, std::memory_order_acquire);
       std::fill(st.rmin.begin(), st.rmin.end(), uint16_t(0xFFFF));
-      aggregate_row<Dir, true>(c, st, i, y, local.data(), volume + c.row_off[y]);
+      aggregate_row<Dir, true>(c, st, i, y, local.data(), volume + row * y);
       finalize_row(f, y, local.data(), st.bmin.data(), st.rmin.data());
     }
   }
@@ -580,120 +520,10 @@ void run_pass(const Ctx& c, const Finalizer& f, PassState& st, uint16_t* volume,
 
 }  // namespace
 
-namespace {
-// Block ranges [lo, hi) per pixel (CV_8U, blocks of 16 disparities) from lo/hi disparities in px.
-void search_blocks(const cv::Mat& lo_px, const cv::Mat& hi_px, cv::Mat& lo, cv::Mat& hi) {
-  lo.create(lo_px.size(), CV_8U);
-  hi.create(lo_px.size(), CV_8U);
-  for (int y = 0; y < lo.rows; ++y)
-    for (int x = 0; x < lo.cols; ++x) {
-      lo.at<uint8_t>(y, x) = uint8_t(lo_px.at<uint16_t>(y, x) / 16);
-      hi.at<uint8_t>(y, x) = uint8_t((hi_px.at<uint16_t>(y, x) + 15) / 16);
-    }
-}
-
-}  // namespace
-
-void search_range(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o, cv::Mat& lo,
-                  cv::Mat& hi) {
-  const int D = o.max_disp, W = left_grey.cols, H = left_grey.rows;
-  lo.create(left_grey.size(), CV_16U);
-  hi.create(left_grey.size(), CV_16U);
-  lo.setTo(0);
-  hi.setTo(D);
-  if (!o.range_reduction || D % 32 != 0 || W < 32 || H < 32) return;
-  // The coarse pass: half resolution, half the disparities, 4 paths, no post-processing.
-  thread_local cv::Mat lc, rc, dc, cc, clo, chi;  // reused between calls
-  cv::pyrDown(left_grey, lc);
-  cv::pyrDown(right_grey, rc);
-  DisparityOptions co = o;
-  co.max_disp = D / 2;
-  co.paths = 4;
-  co.range_reduction = false;
-  census_sgm(lc, rc, co, dc, cc);
-  // Per coarse pixel the smallest and largest valid disparity in its window (full-resolution px).
-  const uint16_t none_lo = uint16_t(std::numeric_limits<uint16_t>::max()), none_hi = 0;
-  clo.create(dc.size(), CV_16U);
-  chi.create(dc.size(), CV_16U);
-  for (int y = 0; y < dc.rows; ++y)
-    for (int x = 0; x < dc.cols; ++x) {
-      const float d = dc.at<float>(y, x);
-      const bool ok = std::isfinite(d);
-      clo.at<uint16_t>(y, x) = ok ? uint16_t(std::floor(2 * d)) : none_lo;
-      chi.at<uint16_t>(y, x) = ok ? uint16_t(std::ceil(2 * d)) : none_hi;
-    }
-  const int k = 2 * o.range_window + 1;  // coarse px
-  const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, {k, k});
-  cv::erode(clo, clo, kernel);
-  cv::dilate(chi, chi, kernel);
-  for (int y = 0; y < H; ++y) {
-    uint16_t* l = lo.ptr<uint16_t>(y);
-    uint16_t* h = hi.ptr<uint16_t>(y);
-    const int yc = std::min(y / 2, dc.rows - 1);
-    for (int x = 0; x < W; ++x) {
-      const int xc = std::min(x / 2, dc.cols - 1);
-      const int a = clo.at<uint16_t>(yc, xc), b = chi.at<uint16_t>(yc, xc);
-      if (a > b) continue;  // nothing valid around: the full range
-      l[x] = uint16_t(std::max(0, a - o.range_margin));
-      h[x] = uint16_t(std::min(D, b + o.range_margin + 1));
-    }
-  }
-}
-
-namespace {
-// Fills the per-pixel ranges of c (match, and its unions vsum and ham) from search_range.
-void set_ranges(Ctx& c, Workspace& ws, const cv::Mat& lo_px, const cv::Mat& hi_px, bool full) {
-  const size_t n = size_t(c.W) * c.H;
-  for (auto* v : {&ws.match, &ws.vsum, &ws.ham}) v->resize(n);
-  thread_local cv::Mat lo, hi, vlo, vhi, hlo, hhi;  // reused between calls
-  if (full) {
-    for (auto* v : {&ws.match, &ws.vsum, &ws.ham}) std::fill(v->begin(), v->end(), Range(0, c.D / 16));
-  } else {
-    search_blocks(lo_px, hi_px, lo, hi);
-    cv::erode(lo, vlo, cv::getStructuringElement(cv::MORPH_RECT, {1, 3}));
-    cv::dilate(hi, vhi, cv::getStructuringElement(cv::MORPH_RECT, {1, 3}));
-    cv::erode(lo, hlo, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
-    cv::dilate(hi, hhi, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
-  }
-  for (int y = 0; y < c.H && !full; ++y)
-    for (int x = 0; x < c.W; ++x) {
-      const size_t i = size_t(y) * c.W + x;
-      ws.match[i] = Range(lo.at<uint8_t>(y, x), hi.at<uint8_t>(y, x));
-      ws.vsum[i] = Range(vlo.at<uint8_t>(y, x), vhi.at<uint8_t>(y, x));
-      ws.ham[i] = Range(hlo.at<uint8_t>(y, x), hhi.at<uint8_t>(y, x));
-    }
-  c.match = ws.match.data();
-  c.vsum = ws.vsum.data();
-  c.ham = ws.ham.data();
-  ws.row_off.resize(size_t(c.H) + 1);
-  ws.pix_off.resize(n);
-  size_t at = 0;
-  for (int y = 0; y < c.H; ++y) {
-    ws.row_off[size_t(y)] = at;
-    int32_t in_row = 0;
-    for (int x = 0; x < c.W; ++x) {
-      const Range r = ws.match[size_t(y) * c.W + x];
-      ws.pix_off[size_t(y) * c.W + x] = in_row + c.D - 16 * r.lo;
-      in_row += 16 * (r.hi - r.lo);
-    }
-    at += size_t(in_row);
-  }
-  ws.row_off[size_t(c.H)] = at;
-  c.row_off = ws.row_off.data();
-  c.pix_off = ws.pix_off.data();
-}
-}  // namespace
-
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o, cv::Mat& disparity,
                 cv::Mat& confidence) {
   CV_Assert(left_grey.type() == CV_8UC1 && right_grey.type() == CV_8UC1 && left_grey.size() == right_grey.size());
   CV_Assert(o.max_disp % 16 == 0 && o.max_disp > 0);
-  // The search range first: its coarse pass (a call of this function without range reduction)
-  // uses this thread's workspace too. Buffers are reused between calls (fresh pages are costly).
-  thread_local cv::Mat lo_reduced, hi_reduced, lo_full, hi_full;
-  cv::Mat& range_lo = o.range_reduction ? lo_reduced : lo_full;
-  cv::Mat& range_hi = o.range_reduction ? hi_reduced : hi_full;
-  search_range(left_grey, right_grey, o, range_lo, range_hi);
   thread_local std::unique_ptr<Workspace> ws_holder;
   if (!ws_holder) ws_holder = std::make_unique<Workspace>();
   Workspace& ws = *ws_holder;
@@ -713,20 +543,19 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   c.census_l = reinterpret_cast<const uint64_t*>(cl.data);
   c.census_r = reinterpret_cast<const uint64_t*>(cr.data);
   c.grey = &left_grey;
-  set_ranges(c, ws, range_lo, range_hi, !o.range_reduction);
   disparity.create(left_grey.size(), CV_32F);
   confidence.create(left_grey.size(), CV_32F);
   Finalizer f{&c, &o, &disparity, &confidence};
 
-  const size_t total = c.row_off[c.H] + size_t(c.D) + 16;  // + the front pad and a SIMD tail
-  ws.volume.reserve(total * sizeof(uint16_t));
+  const size_t row = size_t(c.W) * c.D;
+  ws.volume.reserve(row * c.H * sizeof(uint16_t));
   ws.fwd.init(c);
   ws.bwd.init(c);
   uint16_t* volume = ws.volume.as<uint16_t>();
   std::vector<std::atomic<int>> claims(c.H), ready(c.H);
   for (int y = 0; y < c.H; ++y) claims[y].store(0), ready[y].store(0);
 
-  ws.costs.reserve(total + 64);
+  ws.costs.reserve(row * c.H + 64);
   uint8_t* costs = ws.costs.as<uint8_t>();
   c.costs = costs;
 

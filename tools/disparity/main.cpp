@@ -55,7 +55,6 @@ int main(int argc, char** argv) {
   std::vector<std::string> inputs;
   std::string out_path, png16, color, conf, depth, ply, rig_path, config_path, preset, method, subpixel, roi;
   bool rectify = false, dump_config = false, no_lr = false, no_median = false, edge = false, no_margin = false;
-  bool range_reduction = false;
   DisparityOptions cli;
   app.add_option("inputs", inputs, "LEFT RIGHT | DATASET_DIR | - (JSON Lines on stdin)")->expected(0, 2);
   app.add_option("-o,--output", out_path, "disparity PFM (a directory for datasets / stdin)");
@@ -78,8 +77,6 @@ int main(int argc, char** argv) {
   auto* o_p2g = app.add_option("--p2-gradient", cli.p2_gradient, "census-sgm: P2 / (1 + |dI| / g), grey levels (0 = off)");
   auto* o_paths = app.add_option("--paths", cli.paths, "census-sgm aggregation paths: 4 or 8");
   auto* o_cw = app.add_option("--cost-window", cli.cost_window, "census-sgm: census cost averaged over N×N (1 or 3)");
-  app.add_flag("--range-reduction", range_reduction,
-               "census-sgm: search each pixel only around a half-resolution pass's disparities (faster)");
   auto* o_uniq = app.add_option("--uniqueness", cli.uniqueness, "uniqueness margin, percent (0 = method default)");
   app.add_flag("--no-lr-check", no_lr, "skip the left-right consistency check");
   auto* o_lrd = app.add_option("--lr-max-diff", cli.lr_max_diff, "left-right check tolerance, px (1)");
@@ -106,7 +103,6 @@ int main(int argc, char** argv) {
     if (*o_p2g) o.p2_gradient = cli.p2_gradient;
     if (*o_paths) o.paths = cli.paths;
     if (*o_cw) o.cost_window = cli.cost_window;
-    if (range_reduction) o.range_reduction = true;
     if (*o_uniq) o.uniqueness = cli.uniqueness;
     if (no_lr) o.lr_check = false;
     if (*o_lrd) o.lr_max_diff = cli.lr_max_diff;
