@@ -2,13 +2,13 @@
 // aggregation (Hirschmüller 2008) over 4 or 8 paths on uint16 costs with AVX2, and a
 // winner-take-all with uniqueness, left-right check and sub-pixel refinement done row by row.
 //
-// Memory/threads: the matching costs C(x, y, d) are computed first into a W×H×D byte volume
-// (two threads, half the rows each) that both passes read. The aggregated cost S(x, y, d) of the
-// forward paths (→, ↘, ↓, ↙) and of the backward paths (←, ↖, ↑, ↗) are computed by two threads
-// walking the rows in opposite directions. Whichever thread reaches a row first stores its row
-// sum in the one W×H×D uint16 volume; the second adds its own and finalizes the row (disparity,
-// confidence). So the volume is written once and read once, both cores are busy, and the result
-// does not depend on timing.
+// Memory/threads: the aggregated cost S(x, y, d) of the forward paths (→, ↘, ↓, ↙) and of the
+// backward paths (←, ↖, ↑, ↗) are computed by two threads walking the rows in opposite directions.
+// Whichever thread reaches a row first computes its matching costs C(x, y, d) into a W×H×D byte
+// volume and stores its row sum in the one W×H×D uint16 volume; the second reads both, adds its
+// own sum and finalizes the row (the winner's minimum and the right-image minima come out of its
+// last path, then disparity and confidence). So each volume is written once and read once, both
+// cores are busy, and the result does not depend on timing.
 #include <algorithm>
 #include <array>
 #include <atomic>
