@@ -31,14 +31,16 @@ struct SimFrame {
   Rig rig;
   synth::RenderedFrame frame;
   cv::Mat disparity;  // ours, rectified left grid, px
+  cv::Mat left;       // rectified left image
 };
 
 SimFrame disparity_of(const std::string& scene, int max_disp) {
   cv::setNumThreads(2);
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes" / (scene + ".yaml"), 7);
-  SimFrame s{sim.rig(), sim.render(sim.default_state(0)), {}};
+  SimFrame s{sim.rig(), sim.render(sim.default_state(0)), {}, {}};
   cv::Mat l, r;
   rectify_pair(make_rectify_maps(s.rig), s.frame.left, s.frame.right, l, r);
+  s.left = l;
   DisparityOptions o;  // default census-SGM
   o.max_disp = max_disp;
   s.disparity = compute_disparity(l, r, o).disparity;
@@ -122,7 +124,7 @@ const obstacles::Obstacle* best_overlap(const obstacles::Result& res, const cv::
 // check_width: the boxes whose width is checked (by truth name).
 static void boxes(const std::vector<std::string>& check_width) {
   const SimFrame s = disparity_of("boxes", 256);
-  const auto res = obstacles::detect(s.disparity, s.rig, {});
+  const auto res = obstacles::detect(s.disparity, s.rig, {}, {}, s.left);
   ASSERT_EQ(res.floor_source, "ransac") << res.to_json().dump();
   obstacles::Plane floor_rect;
   for (const auto& t : s.frame.truth["objects"])
@@ -167,26 +169,27 @@ static void boxes(const std::vector<std::string>& check_width) {
 
 TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes({}); }
 
-// The width from the silhouette edges where they are matched well: low_box, a 100 mm box whose
-// extreme corners are its top face's (seen in a few rows at their own depth), was -17.6 % with
-// per-column medians. Measured (seed 7): -2.14 %.
-TEST(ObstaclesSim, LowBoxWidthWithin3Percent) { boxes({"low_box"}); }
+// The width from the silhouette edges (obstacles.cpp, silhouette_width), with the rectified left
+// image: each edge at the colour step next to the disparity edge, its lateral position from the
+// cells past the matcher's contaminated edge pixels, a left edge next to an occlusion band at the
+// depth of the occluding contour triangulated from the band. Measured (seed 7): near_box -0.15 %
+// (was -4.26 %: its left part, cut by the stereo overlap in the disparity, is found by its colour
+// edge), far_box -1.20 % (was -13.60 %: its left side face, invalid in the disparity, gets its
+// far corner's depth from the occlusion band), low_box -1.66 % (was -2.14 %).
+TEST(ObstaclesSim, BoxWidthsWithin3PercentNearFarLow) { boxes({"near_box", "far_box", "low_box"}); }
 
-// DISABLED: the other widths are out of reach with our matcher's disparities at depth edges.
-// Measured (seed 7, census-SGM defaults, max_disp 256, silhouette widths): near_box -4.26 %
-// (120.5 vs 125.9 mm), pair_left +9.22 %, pair_right +7.90 %, far_box -13.60 %, low_box -2.14 %;
-// distances +0.70, +0.17, +0.10, +0.55, +0.23 %. Why, per box, from per-row edges against the
-// truth's: near_box's top face loses ~8 px at the stereo overlap's edge (matches 4-12 px from the
-// right image's left border are invalid; 1 px = 0.6 mm there). pair_left: at its left (occluding)
-// edge the front face's disparity is fattened 1-5 px onto the occluded background (2-20 mm per
-// row, runs of 5-30 rows, so no running median removes it); at its right edge the receding side
-// face's last 1-3 px are flattened or missing. pair_right: its left side face (16 px in the left
-// image) is foreshortened to 7.5 px in the right image, so the 9x7 census matches it as a flat
-// patch ~3 px nearer at its far corner (5-15 mm per row). far_box: its left side face is 5 px wide
-// in the left image and < 1 px in the right (seen edge-on by the right camera): its far corner
-// (2.9 m) gets the front face's depth (2.6 m): 446.4 vs 516.6 mm. None of these is in obstacles::
-// (the edges sit where the disparity puts them); they need a matcher that handles slanted and
-// occluding surfaces.
+// DISABLED: the pair's widths are still out of reach. Measured (seed 7, census-SGM defaults,
+// max_disp 256): pair_left +6.02 % (267.1 vs 252.0 mm; was +9.22 %), pair_right +3.44 % (260.9 vs
+// 252.2; was +7.90 %); the three above pass. Why: the census window biases the disparity right at
+// these edges in ways the left disparity map does not reveal. pair_left: at its occluding left edge
+// the front face's disparity ramps ~0.6 px low over its last ~8 px (Z 1 % far, the edge ~5 mm
+// outward), and its right side face's far corner is ~0.6 px too near (+3-5 mm) in the same ~10 rows
+// (rows 187-197), so a 9-row running median keeps both. pair_right: its left side face (16 px wide
+// in the left image, 7.5 px in the right) carries the front face's disparity or none in its outer
+// part; where the occlusion band is clean the triangulated contour fixes it, elsewhere the edge is
+// 5-10 mm outward. Other seeds (3, 11, 21) gave pair_left +5.4..+6.0 %, pair_right +1.8..+5.6 %
+// with an earlier variant of these settings. These need the matcher to model slanted and
+// occluding surfaces (or a second, right-image disparity).
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
   boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"});
 }

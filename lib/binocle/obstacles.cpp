@@ -109,6 +109,7 @@ struct Context {
   const DepthFunction& depth;
   std::optional<Plane> floor;
   const std::vector<int>* label = nullptr;  // cell -> positive cluster index (after merging)
+  cv::Mat image;                            // the rectified left image, CV_8UC3 (empty: none given)
   // d: the raw disparity (px), as binocle-fitdepth's models take it.
   double to_depth(double d) const {
     if (depth) return depth(d);
@@ -125,9 +126,59 @@ struct Context {
 // extreme corner thus counts at its own depth, not at a column's median depth. The extremes over
 // rows are taken after a running median over `width_edge_rows` rows, so a few rows with a stray
 // edge pixel do not set the width but a top face's corner (seen in several rows) does.
+// Colour step at the pixel boundary x - 0.5 of row v: the sum over channels of
+// |mean(I[x, x+h)) - mean(I[x-h, x))|, averaged over rows v-1..v+1; -1 where a window leaves the image.
+double colour_step(const cv::Mat& img, int v, int x, int h) {
+  if (x - h < 0 || x + h > img.cols) return -1;
+  double s = 0;
+  int n = 0;
+  for (int vv = std::max(0, v - 1); vv <= std::min(img.rows - 1, v + 1); ++vv, ++n) {
+    const cv::Vec3b* row = img.ptr<cv::Vec3b>(vv);
+    int d[3] = {0, 0, 0};
+    for (int k = 0; k < h; ++k)
+      for (int ch = 0; ch < 3; ++ch) d[ch] += int(row[x + k][ch]) - int(row[x - 1 - k][ch]);
+    s += double(std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2])) / h;
+  }
+  return n > 0 ? s / n : -1;
+}
+
+// The boundary x in [xlo, xhi] (between pixels x - 1 and x) with the strongest colour step of at
+// least min_step; x0 when there is none.
+int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double min_step) {
+  int best = x0;
+  double best_s = min_step;
+  for (int x = xlo; x <= xhi; ++x) {
+    const double sc = colour_step(img, v, x, h);
+    if (sc > best_s) best_s = sc, best = x;
+  }
+  return best;
+}
+
+// Width: the lateral extent (floor frame) between the cluster's silhouette edges. Each row's
+// leftmost and rightmost cells are its edges. The matcher's disparity is wrong in the few pixels at
+// a depth edge (the census window straddles it: the nearer surface is fattened outward, a receding
+// side face is flattened), so each edge is rebuilt from what is reliable:
+// - where: the left image's colour step within +-width_snap_px of the disparity edge (outward up to
+//   width_snap_occluded_px at a left edge, where a receding side face may be missing altogether);
+// - lateral position: a plane lat(u, v) of the cells' own lateral positions, fitted to the cells
+//   kSkip..kSkip+kInward inward of the edge (past the contaminated ones) in the rows within +-kRows
+//   and extrapolated to the boundary (exact for a front face, and a side face running along the
+//   view keeps its lateral position whatever its depth noise);
+// - at a left edge with an occlusion band (invalid cells, then a farther background): the
+//   background's last visible pixel xb puts the occluding contour at u_R = xb + 0.5 - d_bg in the
+//   right image, so the silhouette at ub has disparity ub - u_R (a triangulated contour: a side face
+//   seen edge-on by the right camera gets its far corner's depth). Used when it is farther than
+//   the plane's and within the ordering limit (|dd| <= |du| on a surface both cameras see).
+// The extremes over rows are taken after a running median over `width_edge_rows` rows, so a few
+// rows with a stray edge do not set the width but a top face's corner (seen in several rows) does.
 double silhouette_width(const Context& c, const std::vector<int>& cells, int label, int v0, int v1) {
-  constexpr int kInward = 4, kRows = 3;
+  constexpr int kSkip = 2, kInward = 6, kRows = 3, kStepHalf = 3;
+  constexpr double kMinStep = 20;  // grey levels, summed over the 3 channels
+  constexpr double kMargin = 16;   // px: the occlusion constraint needs both contours this far inside
+                                   // the right image (the matcher's border columns are invalid)
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
   const Grid& g = c.g;
+  const Options& o = c.o;
   const FloorFrame ff(c.floor ? c.floor->n : cv::Vec3d(0, 1, 0));
   const int r0 = v0 / g.step, nrows = (v1 - v0) / g.step + 1;
   std::vector<int> lo(size_t(nrows), INT32_MAX), hi(size_t(nrows), -1);
@@ -145,30 +196,63 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
   // Lateral position of row r's edge (r relative to r0); dir = +1 (left edge: inward is +u) or -1.
   auto edge = [&](int r, int dir) {
     const int col = dir > 0 ? lo[size_t(r)] : hi[size_t(r)];
-    // Least squares d = a + b du + e dv on the cells around the edge (du, dv relative to it).
+    // Least squares d = a + b du + e dv and lat = a' + b' du + e' dv (du in cells from the edge cell).
     cv::Matx33d A = cv::Matx33d::zeros();
-    cv::Vec3d rhs(0, 0, 0);
+    cv::Vec3d rhs_d(0, 0, 0), rhs_lat(0, 0, 0);
     int n = 0;
     for (int dr = -kRows; dr <= kRows; ++dr) {
       const int rr = r + dr;
       if (rr < 0 || rr >= nrows || hi[size_t(rr)] < 0) continue;
       const int ec = dir > 0 ? lo[size_t(rr)] : hi[size_t(rr)];
-      for (int k = 0; k <= kInward; ++k) {
+      for (int k = kSkip; k <= kSkip + kInward; ++k) {
         const int cc = ec + dir * k;
         if (!member(r0 + rr, cc)) continue;
+        const size_t j = size_t(r0 + rr) * size_t(g.cols) + size_t(cc);
         const cv::Vec3d x(1.0, double(cc - col), double(dr));
         A += x * x.t();
-        rhs += x * double(g.disp[size_t(r0 + rr) * size_t(g.cols) + size_t(cc)]);
+        rhs_d += x * double(g.disp[j]);
+        rhs_lat += x * cv::Vec3d(g.X[j]).dot(ff.right);
         ++n;
       }
     }
-    if (n < 8) return std::numeric_limits<double>::quiet_NaN();
-    cv::Vec3d sol;
-    if (!cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) return std::numeric_limits<double>::quiet_NaN();
-    const double z = c.to_depth(sol[0]);
-    if (!std::isfinite(z) || z <= 0) return std::numeric_limits<double>::quiet_NaN();
-    const cv::Vec3d x((col * g.step - g.cx) / g.f * z, ((r0 + r) * g.step - g.cy) / g.f * z, z);
-    return x.dot(ff.right) - dir * 0.5 * g.step * z / g.f;
+    cv::Vec3d pd, pl;
+    if (n < 8 || !cv::solve(A, rhs_d, pd, cv::DECOMP_CHOLESKY) || !cv::solve(A, rhs_lat, pl, cv::DECOMP_CHOLESKY))
+      return kNaN;
+    const int v = (r0 + r) * g.step;
+    const size_t row = size_t(r0 + r) * size_t(g.cols);
+    // The occlusion band left of a left edge: invalid cells, then the background's last visible one.
+    int xb = -1;
+    double dbg = 0;
+    if (dir > 0 && o.width_occlusion) {
+      int cc = col - 1;
+      while (cc >= 0 && g.disp[row + size_t(cc)] <= 0 && (col - cc) * g.step < pd[0] + 2) --cc;
+      if (cc >= 2 && col - cc >= 2 && g.disp[row + size_t(cc)] > 0 && g.disp[row + size_t(cc - 1)] > 0 &&
+          g.disp[row + size_t(cc - 2)] > 0) {
+        const float a = g.disp[row + size_t(cc)], b1 = g.disp[row + size_t(cc - 1)], b2 = g.disp[row + size_t(cc - 2)];
+        dbg = std::max(std::min(a, b1), std::min(std::max(a, b1), b2));  // median of 3
+        const int x = cc * g.step + g.step - 1;
+        if (dbg < pd[0] - 2 && x + 0.5 - dbg > kMargin && col * g.step - pd[0] > kMargin) xb = x;
+      }
+    }
+    // The silhouette boundary ub (px, between pixels), snapped to the colour step.
+    const int b0 = dir > 0 ? col * g.step : (col + 1) * g.step;
+    int b = b0;
+    if (!c.image.empty() && o.width_snap_px > 0) {
+      const int out = dir > 0 ? std::max(o.width_snap_px, o.width_snap_occluded_px) : o.width_snap_px;
+      int xlo = dir > 0 ? b0 - out : b0 - o.width_snap_px, xhi = dir > 0 ? b0 + o.width_snap_px : b0 + out;
+      if (xb >= 0) xlo = std::max(xlo, xb + 1);
+      b = snap_edge(c.image, v, xlo, xhi, b0, kStepHalf, kMinStep);
+    }
+    const double ub = b - 0.5;
+    const double du = (ub + 0.5 * dir * g.step - col * g.step) / g.step;  // from the edge cell's centre
+    const double dplane = pd[0] + pd[1] * du;
+    const double docc = xb >= 0 ? ub - (xb + 0.5 - dbg) : kInf;
+    if (docc < dplane && docc > dbg && docc >= pd[0] - (col * g.step - ub) - 1) {
+      const double z = c.to_depth(docc);
+      if (!std::isfinite(z) || z <= 0) return kNaN;
+      return cv::Vec3d((ub - g.cx) / g.f * z, (v - g.cy) / g.f * z, z).dot(ff.right);
+    }
+    return pl[0] + pl[1] * du;
   };
   std::vector<double> L, R;
   for (int r = 0; r < nrows; ++r) {
@@ -177,14 +261,14 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
     if (std::isfinite(l) && std::isfinite(rr)) L.push_back(l), R.push_back(rr);
   }
   if (L.empty()) return 0.0;
-  const size_t half = size_t(std::max(0, c.o.width_edge_rows / 2));
+  const size_t half = size_t(std::max(0, o.width_edge_rows / 2));
   double lmin = kInf, rmax = -kInf;
   std::vector<double> w;
   for (size_t k = 0; k < L.size(); ++k) {
-    const size_t a = k >= half ? k - half : 0, b = std::min(L.size(), k + half + 1);
-    w.assign(L.begin() + long(a), L.begin() + long(b));
+    const size_t a = k >= half ? k - half : 0, e = std::min(L.size(), k + half + 1);
+    w.assign(L.begin() + long(a), L.begin() + long(e));
     lmin = std::min(lmin, percentile(w, 0.5));
-    w.assign(R.begin() + long(a), R.begin() + long(b));
+    w.assign(R.begin() + long(a), R.begin() + long(e));
     rmax = std::max(rmax, percentile(w, 0.5));
   }
   return std::max(0.0, rmax - lmin);
@@ -366,6 +450,8 @@ bool Options::validate(std::string* why) const {
   if (!(merge_gap_mm >= 0)) return fail("merge_gap_mm must be >= 0");
   if (!(near_quantile >= 0.5 && near_quantile <= 1)) return fail("near_quantile must be in [0.5, 1]");
   if (width_edge_rows < 1 || width_edge_rows > 101) return fail("width_edge_rows must be in 1..101");
+  if (width_snap_px < 0 || width_snap_px > 32) return fail("width_snap_px must be in 0..32");
+  if (width_snap_occluded_px < 0 || width_snap_occluded_px > 64) return fail("width_snap_occluded_px must be in 0..64");
   if (!(layer_width_px > 0)) return fail("layer_width_px must be > 0");
   if (erode_px < 0) return fail("erode_px must be >= 0");
   if (!(min_area_px >= 0 && max_area_px > min_area_px)) return fail("max_area_px must exceed min_area_px >= 0");
@@ -400,6 +486,9 @@ json Options::to_json() const {
               {"near_quantile", near_quantile},
               {"merge_gap_mm", merge_gap_mm},
               {"width_edge_rows", width_edge_rows},
+              {"width_snap_px", width_snap_px},
+              {"width_snap_occluded_px", width_snap_occluded_px},
+              {"width_occlusion", width_occlusion},
               {"layer_width_px", layer_width_px},
               {"erode_px", erode_px},
               {"min_area_px", min_area_px},
@@ -460,7 +549,8 @@ void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& d
                                         " (compute disparity on images rectified with this rig)");
 }
 
-Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, const DepthFunction& depth) {
+Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, const DepthFunction& depth,
+              const cv::Mat& left_image) {
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
   check_inputs(disparity_in, rig, "", "");
@@ -486,7 +576,14 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.disp.assign(n, 0.f);
   g.cls.assign(n, kInvalid);
 
-  Context ctx{o, g, depth, std::nullopt};
+  Context ctx{o, g, depth, std::nullopt, nullptr, {}};
+  if (!left_image.empty() && left_image.size() == disparity.size() && o.width_snap_px > 0) {
+    cv::Mat img8 = left_image;  // a view when it is already 8-bit BGR
+    if (left_image.depth() != CV_8U) left_image.convertTo(img8, CV_8U, left_image.depth() == CV_16U ? 1.0 / 256 : 1.0);
+    if (img8.channels() == 1) cv::cvtColor(img8, ctx.image, cv::COLOR_GRAY2BGR);
+    else if (img8.channels() == 4) cv::cvtColor(img8, ctx.image, cv::COLOR_BGRA2BGR);
+    else ctx.image = img8;
+  }
   const double inv_f = 1.0 / g.f;
   Result res;
   std::vector<int>& valid = ws.valid;

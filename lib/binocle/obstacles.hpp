@@ -90,8 +90,15 @@ struct Options {
   double merge_gap_mm = 30;             // clusters touching in the image and this close on the floor merge
   double near_quantile = 0.9;           // distance_mm: quantile of the local disparity medians of the
                                         // nearest 2 % of the cluster (obstacles.cpp, positive_stats)
-  int width_edge_rows = 5;              // width: running median over this many rows of the
+  int width_edge_rows = 9;              // width: running median over this many rows of the
                                         // silhouette edges' lateral positions (obstacles.cpp)
+  // Width edges with the rectified left image (detect's left_image): each silhouette edge moves to
+  // the strongest colour step within +-width_snap_px of the disparity edge (0 = off), at a left edge
+  // up to width_snap_occluded_px outward (a side face the matcher lost). px.
+  int width_snap_px = 5;
+  int width_snap_occluded_px = 12;
+  bool width_occlusion = true;          // a left edge next to an occlusion band: its depth from the
+                                        // band (the occluding contour triangulated, obstacles.cpp)
   // Seed 001's depth layers (method "layers").
   double layer_width_px = 10;           // disparity interval width
   int erode_px = 2;                     // erosion kernel radius
@@ -131,8 +138,10 @@ void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& d
                   const std::string& rig_name);
 
 // The stage. `disparity`: CV_32F rectified left disparity (px), invalid = non-finite or <= 0.
+// `left_image`: the rectified left image the disparity was computed from (8/16-bit gray, BGR or
+// BGRA, the disparity's size; else ignored): it places the width's silhouette edges.
 Result detect(const cv::Mat& disparity, const Rig& rig, const Options& options,
-              const DepthFunction& depth = {});
+              const DepthFunction& depth = {}, const cv::Mat& left_image = {});
 
 // Boxes and distances on `image` (BGR or gray; empty = a colour-mapped disparity).
 cv::Mat draw_overlay(const cv::Mat& image, const cv::Mat& disparity, const Result& result);
