@@ -187,8 +187,9 @@ TEST(ObstaclesSim, BoxWidthsWithin3PercentNearFarLow) { boxes({"near_box", "far_
 // (rows 187-197), so a 9-row running median keeps both. pair_right: its left side face (16 px wide
 // in the left image, 7.5 px in the right) carries the front face's disparity or none in its outer
 // part; where the occlusion band is clean the triangulated contour fixes it, elsewhere the edge is
-// 5-10 mm outward. Other seeds (3, 11, 21) gave pair_left +5.4..+6.0 %, pair_right +1.8..+5.6 %
-// with an earlier variant of these settings. These need the matcher to model slanted and
+// 5-10 mm outward. Other sensor-noise seeds (3, 11, 21; not asserted): near_box -0.08/-0.26/-0.14 %,
+// far_box -4.70/+2.16/+0.92 %, low_box -2.93/-3.40/-3.60 % (was -1.75/-2.80/-2.53 %), pair_left
+// +6.59/+6.87/+5.95 %, pair_right +3.01/+3.98/+3.66 %: the seed-7 passes above are not margins. These need the matcher to model slanted and
 // occluding surfaces (or a second, right-image disparity).
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
   boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"});

@@ -28,14 +28,19 @@ struct Args {
 };
 
 json run_disparity(const Args& a, const std::string& disp_path, const std::string& rig_path,
-                   const std::string& left_path, const std::string& overlay, const std::string& grid) {
+                   const std::string& left_path, const std::string& overlay, const std::string& grid,
+                   bool left_for_widths) {
   if (rig_path.empty()) throw Error(ExitCode::usage, "a disparity map needs --rig (or a `rig` field in the record)");
   const Rig rig = load_rig(rig_path);
   const cv::Mat disp = read_disparity(disp_path);
   obstacles::check_inputs(disp, rig, disp_path, rig_path);
   obstacles::DepthFunction depth;
   if (!a.depth_model.empty()) depth = obstacles::load_depth_function(a.depth_model);
-  const obstacles::Result res = obstacles::detect(disp, rig, a.opt, depth);
+  // --left (rectified) places the widths' silhouette edges; a record's `left` is only drawn on (it
+  // may be the raw image).
+  cv::Mat left;
+  if (!left_path.empty() && (left_for_widths || !overlay.empty())) left = read_image(left_path);
+  const obstacles::Result res = obstacles::detect(disp, rig, a.opt, depth, left_for_widths ? left : cv::Mat());
   spdlog::info("{}: {} obstacles, floor {}", disp_path, res.obstacles.size(), res.floor_source);
   json out = res.to_json();
   out["depth_source"] = a.depth_model.empty() ? "rig_q" : "depth_model";
@@ -45,7 +50,6 @@ json run_disparity(const Args& a, const std::string& disp_path, const std::strin
     out["grid"]["path"] = grid;
   }
   if (!overlay.empty()) {
-    const cv::Mat left = left_path.empty() ? cv::Mat() : read_image(left_path);
     write_image(overlay, obstacles::draw_overlay(left, disp, res));
     out["overlay"] = overlay;
   }
@@ -92,7 +96,7 @@ int main(int argc, char** argv) {
   app.add_option("input", a.input, "Disparity map (.pfm, KITTI .png) or - for JSON Lines records on stdin");
   app.add_option("--points", a.points, "Laser points JSON ({\"points3d\": [[X,Y,Z,stripe],...]}, mm)");
   app.add_option("--rig", a.rig, "Rig YAML (needs Q for disparity; mount_* seed the floor)");
-  app.add_option("--left", a.left, "Rectified left image for the overlay");
+  app.add_option("--left", a.left, "Rectified left image: widths' silhouette edges, and the overlay");
   app.add_option("--depth-model", a.depth_model,
                  "Depth model Z(d) instead of the rig's Q (binocle-fitdepth's model.yaml, binocle.depth_model/1)");
   app.add_option("-o,--output", a.output, "Output JSON (- = stdout)");
@@ -142,7 +146,7 @@ int main(int argc, char** argv) {
           res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig);
           res["format"] = "binocle.laser_obstacles/1";
         } else if (r.has("disparity")) {
-          res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left, "", "");
+          res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left, "", "", false);
           res["format"] = "binocle.obstacles/1";
         } else {
           throw_bad_input("stdin line " + std::to_string(in.line_number()), "record has no `disparity` or `points3d`");
@@ -165,7 +169,7 @@ int main(int argc, char** argv) {
       res = head;
       inputs = {a.points};
     } else {
-      res = run_disparity(a, a.input, a.rig, a.left, a.overlay, a.grid);
+      res = run_disparity(a, a.input, a.rig, a.left, a.overlay, a.grid, true);
       json head{{"format", "binocle.obstacles/1"}, {"disparity", a.input}};
       head.update(res);
       res = head;
