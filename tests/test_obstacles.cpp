@@ -340,6 +340,10 @@ TEST(Obstacles, BadInputsAreBadInput) {
   std::string why;
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("method"), std::string::npos);
+  obstacles::Options snap;
+  snap.width_snap_px = -1;
+  EXPECT_FALSE(snap.validate(&why));
+  EXPECT_NE(why.find("width_snap_px"), std::string::npos) << why;
 }
 
 TEST(Obstacles, AllInvalidDisparityIsAnEmptyResult) {

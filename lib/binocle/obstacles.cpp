@@ -118,14 +118,6 @@ struct Context {
   }
 };
 
-// Width: the lateral extent (floor frame) between the cluster's silhouette edges. Each row's
-// leftmost and rightmost cells are its edges. An edge's disparity comes from a plane d(u, v) fitted
-// to the edge cells and the next `kInward` cells inward of the rows within +-kRows (so a receding
-// face's slope is extrapolated to its far corner and the noise averages over ~30 cells); the edge
-// point is the edge cell's centre at that depth, widened by half a cell footprint outward. A box's
-// extreme corner thus counts at its own depth, not at a column's median depth. The extremes over
-// rows are taken after a running median over `width_edge_rows` rows, so a few rows with a stray
-// edge pixel do not set the width but a top face's corner (seen in several rows) does.
 // Colour step at the pixel boundary x - 0.5 of row v: the sum over channels of
 // |mean(I[x, x+h)) - mean(I[x-h, x))|, averaged over rows v-1..v+1; -1 where a window leaves the image.
 double colour_step(const cv::Mat& img, int v, int x, int h) {
@@ -578,8 +570,9 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
 
   Context ctx{o, g, depth, std::nullopt, nullptr, {}};
   if (!left_image.empty() && left_image.size() == disparity.size() && o.width_snap_px > 0) {
-    cv::Mat img8 = left_image;  // a view when it is already 8-bit BGR
-    if (left_image.depth() != CV_8U) left_image.convertTo(img8, CV_8U, left_image.depth() == CV_16U ? 1.0 / 256 : 1.0);
+    cv::Mat img8;
+    if (left_image.depth() == CV_8U) img8 = left_image;  // a view, no copy
+    else left_image.convertTo(img8, CV_8U, left_image.depth() == CV_16U ? 1.0 / 256 : 1.0);
     if (img8.channels() == 1) cv::cvtColor(img8, ctx.image, cv::COLOR_GRAY2BGR);
     else if (img8.channels() == 4) cv::cvtColor(img8, ctx.image, cv::COLOR_BGRA2BGR);
     else ctx.image = img8;
