@@ -179,21 +179,37 @@ void measure_line(int s, const int* pos, int n, int line_len, const StripeOption
       for (int i = a; i <= b && !reaches; ++i) reaches = det[size_t(i) * det_step] >= strong_thr;
       if (reaches) continue;
     }
-    const int margin = std::clamp(len, 2, o.max_width_px);
     const int prev_end = k > 0 ? runs[2 * k - 1] : -1;
     const int next_start = k + 1 < nr ? runs[2 * k + 2] : line_len;
-    const int lo = std::max({0, prev_end + 1, a - margin - 2});
-    const int hi = std::min({line_len - 1, next_start - 1, b + margin + 2});
-    const int m = hi - lo + 1;
-    buf.resize(size_t(m));
-    sbuf.resize(size_t(m));
-    for (int i = 0; i < m; ++i) {
-      buf[size_t(i)] = float(get(lo + i));
-      sbuf[size_t(i)] = have_sat ? (sat(lo + i) >= o.saturation_level ? 1 : 0) : 0;
-    }
-    double c, w, pk;
-    if (profile_centre(buf.data(), have_sat ? sbuf.data() : nullptr, m, a - lo, b - lo, margin, o, &c, &w, &pk))
+    auto measure = [&](int margin) {
+      const int lo = std::max({0, prev_end + 1, a - margin - 2});
+      const int hi = std::min({line_len - 1, next_start - 1, b + margin + 2});
+      const int m = hi - lo + 1;
+      buf.resize(size_t(m));
+      sbuf.resize(size_t(m));
+      for (int i = 0; i < m; ++i) {
+        buf[size_t(i)] = float(get(lo + i));
+        sbuf[size_t(i)] = have_sat ? (sat(lo + i) >= o.saturation_level ? 1 : 0) : 0;
+      }
+      double c, w, pk;
+      if (!profile_centre(buf.data(), have_sat ? sbuf.data() : nullptr, m, a - lo, b - lo, margin, o, &c, &w, &pk))
+        return false;
       out.push_back({s, c + lo, w, pk, strong_thr <= 0});
+      return true;
+    };
+    if (measure(std::clamp(len, 2, o.max_width_px))) continue;
+    // A dim stripe just reaching the threshold gives a run of 1-2 px whose tails reach several px
+    // out, so the margin's background sits on its tails and the peak looks too low: measured
+    // again with the margin from the stripe's width at half the run's maximum. Only on laser-off
+    // responses (the laser's light alone): on a brightness image it would raise texture to stripes.
+    if (o.refit_narrow != 1 || (o.segmentation != Segmentation::difference && o.segmentation != Segmentation::ratio))
+      continue;
+    int top = 0;
+    for (int i = a; i <= b; ++i) top = std::max(top, int(get(i)));
+    int ea = a, eb = b;
+    while (ea - 1 > prev_end && 2 * int(get(ea - 1)) >= top && eb - ea < o.max_width_px) --ea;
+    while (eb + 1 < next_start && 2 * int(get(eb + 1)) >= top && eb - ea < o.max_width_px) ++eb;
+    if (eb - ea > len - 1) measure(std::clamp(eb - ea + 1, 2, o.max_width_px));
   }
 }
 
@@ -625,6 +641,7 @@ bool StripeOptions::validate(std::string* why) const {
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
   if (min_points < 2) return fail("min_points must be >= 2");
   if (grid_k < 1 || grid_k > 64) return fail("grid_k must be in [1, 64]");
+  if (refit_narrow < -1 || refit_narrow > 1) return fail("refit_narrow must be -1 (auto), 0 or 1");
   return true;
 }
 
@@ -650,7 +667,8 @@ json to_json(const StripeOptions& o) {
               {"max_gap_px", o.max_gap_px},
               {"max_jump_px", o.max_jump_px},
               {"min_points", o.min_points},
-              {"grid_k", o.grid_k}};
+              {"grid_k", o.grid_k},
+              {"refit_narrow", o.refit_narrow}};
 }
 
 void from_json(const json& j, StripeOptions& o, const std::string& name) {
@@ -695,6 +713,7 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("max_jump_px", o.max_jump_px);
   get("min_points", o.min_points);
   get("grid_k", o.grid_k);
+  get("refit_narrow", o.refit_narrow);
 }
 
 bool Stripe::across_at(double s, double* t, double max_gap) const {

@@ -74,6 +74,11 @@ struct StripeOptions {
   double max_jump_px = 2.0;     // continuity: centre change per column (row) step, px
   int min_points = 12;          // shorter chains are dropped
   int grid_k = 1;               // seed 004's k x k grid: 1 = full resolution, k > 1 = k x k block means
+  int refit_narrow = -1;        // difference/ratio: a run too narrow for its stripe (a dim stripe just
+                                // reaching the threshold) is measured again with a margin from the
+                                // stripe's width at half the run's maximum. 1 = on, 0 = off, -1 = auto:
+                                // on for stereo pairs, off for mono (it adds a stripe's dim partial end
+                                // pixels, and mono widths come from the sub-pixel ends)
 
   bool validate(std::string* why) const;
 };

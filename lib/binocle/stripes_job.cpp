@@ -1,5 +1,6 @@
 #include "binocle/stripes_job.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
@@ -18,12 +19,13 @@ cv::Mat side_by_side(const cv::Mat& a, const cv::Mat& b) {
   return out;
 }
 
-StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o, const std::string& name,
+StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o, bool stereo, const std::string& name,
                   const std::string& off_name) {
   if (!off.empty() && (off.size() != img.size() || off.type() != img.type()))
     throw_bad_input(off_name, "is " + size_str(off) + " but " + name + " is " + size_str(img) +
                                   " (a laser-off frame must match its image)");
   StripeOptions eff = o;
+  if (eff.refit_narrow < 0) eff.refit_narrow = stereo ? 1 : 0;
   if (!off.empty() && o.segmentation == Segmentation::brightness) eff.segmentation = Segmentation::difference;
   if (off.empty() && (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio))
     throw_bad_input(name, to_string(o.segmentation) + " segmentation needs its laser-off frame");
@@ -48,7 +50,9 @@ json to_json(const StripesJobOptions& o) {
                 {"min_row_slope", o.stereo.min_row_slope},
                 {"max_jump_px", o.stereo.max_jump_px},
                 {"smooth_half_px", o.stereo.smooth_half_px},
-                {"plane_check_px", o.stereo.plane_check_px}}},
+                {"plane_check_px", o.stereo.plane_check_px},
+                {"plane_only", o.stereo.plane_only},
+                {"plane_agree_px", o.stereo.plane_agree_px}}},
               {"mono", {{"min_range_mm", o.mono.min_range_mm}, {"max_range_mm", o.mono.max_range_mm}}},
               {"rectified", o.rectified}};
 }
@@ -72,6 +76,8 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
     get(s, "max_jump_px", o.stereo.max_jump_px);
     get(s, "smooth_half_px", o.stereo.smooth_half_px);
     get(s, "plane_check_px", o.stereo.plane_check_px);
+    get(s, "plane_only", o.stereo.plane_only);
+    get(s, "plane_agree_px", o.stereo.plane_agree_px);
   }
   if (j.contains("mono")) {
     get(j["mono"], "min_range_mm", o.mono.min_range_mm);
@@ -121,10 +127,10 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
       throw_bad_input(f.left_path, "no laser plane: the rig has no laser_planes (run binocle-calibrate laser)");
   }
 
-  res.left = extract(f.left, f.left_off, o.stripes, f.left_path, "left laser-off frame");
+  res.left = extract(f.left, f.left_off, o.stripes, res.is_stereo, f.left_path, "left laser-off frame");
   json stripes = to_json(res.left, "left");
   if (res.is_stereo) {
-    res.right = extract(f.right, f.right_off, o.stripes, f.right_path, "right laser-off frame");
+    res.right = extract(f.right, f.right_off, o.stripes, true, f.right_path, "right laser-off frame");
     const json r = to_json(res.right, "right");
     for (const auto& s : r["stripes"]) stripes["stripes"].push_back(s);
     for (const auto& s : r["crossings"]) stripes["crossings"].push_back(s);
@@ -142,6 +148,7 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     rec["crossings"] = std::move(stripes["crossings"]);
     rec["pairs"] = std::move(pairs);
     rec["flat_unmatched"] = res.stereo.flat_unmatched;
+    rec["plane_only"] = std::count(res.stereo.from_plane.begin(), res.stereo.from_plane.end(), char(2));
   } else {
     const auto planes = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
     res.mono = triangulate_mono(rig->left, rig->model, res.left, planes, o.mono);

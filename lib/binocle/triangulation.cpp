@@ -59,8 +59,19 @@ Stripe smooth_along(const Stripe& st, int half) {
     *rms = std::sqrt(r2 / std::max(1.0, n - 2));
     return true;
   };
+  std::vector<char> mixed(p.size(), 0);
   for (size_t i = 0; i < p.size(); ++i) {
     const size_t j0 = i >= size_t(half) ? i - size_t(half) : 0, j1 = std::min(p.size() - 1, i + size_t(half));
+    // A point that neither side's line (without it) predicts is the corner column of a kink, whose
+    // profile mixes the light of both surfaces (or an outlier): left out.
+    double pl, ql, pr, qr;
+    if (i > j0 && i < j1 && fit(i, j0, i - 1, &pl, &ql) && fit(i, i + 1, j1, &pr, &qr)) {
+      const double tol = std::max(0.3, 3.0 * std::max(ql, qr));
+      if (std::abs(p[i].v - pl) > tol && std::abs(p[i].v - pr) > tol) {
+        mixed[i] = 1;
+        continue;
+      }
+    }
     double v, rms;
     if (!fit(i, j0, j1, &v, &rms)) continue;
     double vl = 0, rl = 0, vr = 0, rr = 0;
@@ -69,6 +80,10 @@ Stripe smooth_along(const Stripe& st, int half) {
     if (rms > std::max(0.1, 2.0 * best_side)) v = okl && (!okr || rl <= rr) ? vl : vr;
     out.points[i].v = v;
   }
+  size_t k = 0;
+  for (size_t i = 0; i < p.size(); ++i)
+    if (!mixed[i]) out.points[k++] = out.points[i];
+  out.points.resize(k);
   return out;
 }
 
@@ -219,6 +234,45 @@ void plane_assist(const Stripe& l, const std::vector<double>& matched_u, const S
   }
 }
 
+// The left points of stripe `l` that no right stripe confirmed, triangulated on the stripe's laser
+// plane alone (the left ray meets the plane: the mono path), flagged 2 in from_plane. The plane is
+// the one the stripe's image-matched points lie on: the smallest median disparity residual, at most
+// plane_agree_px over at least 8 of them. Without such points (a stripe the right camera never
+// confirms) nothing is added: a plane is never guessed from one view.
+void plane_only(const Stripe& l, const RectGeom& g, const std::vector<cv::Vec4d>& planes,
+                const StereoMatchOptions& o, StereoResult& res) {
+  auto key = [&](const cv::Point2d& p) { return l.horizontal ? p.x : p.y; };
+  std::vector<double> matched;
+  std::vector<cv::Point3d> uvd;  // matched left (u, v) and disparity
+  for (const auto& p : res.pairs)
+    if (p.left_id == l.id) matched.push_back(key(p.left)), uvd.emplace_back(p.left.x, p.left.y, p.left.x - p.right.x);
+  if (uvd.size() < 8) return;
+  int best = -1;
+  double best_med = o.plane_agree_px;
+  std::vector<double> res_k;
+  for (size_t k = 0; k < planes.size(); ++k) {
+    res_k.clear();
+    for (const auto& q : uvd) {
+      double d;
+      res_k.push_back(g.plane_disparity(q.x, q.y, planes[k], &d) ? std::abs(d - q.z) : 1e9);
+    }
+    std::nth_element(res_k.begin(), res_k.begin() + long(res_k.size() / 2), res_k.end());
+    if (res_k[res_k.size() / 2] <= best_med) best_med = res_k[res_k.size() / 2], best = int(k);
+  }
+  if (best < 0) return;
+  std::sort(matched.begin(), matched.end());
+  for (const auto& p : l.points) {
+    const double s = l.horizontal ? p.u : p.v;
+    const auto it = std::lower_bound(matched.begin(), matched.end(), s - 0.25);
+    if (it != matched.end() && *it <= s + 0.25) continue;
+    double d;
+    if (!g.plane_disparity(p.u, p.v, planes[size_t(best)], &d) || d < o.min_disparity_px || d > o.max_disparity_px)
+      continue;
+    res.pairs.push_back({l.id, -1, {p.u, p.v}, {p.u - d, p.v}});
+    res.from_plane.push_back(2);
+  }
+}
+
 }  // namespace
 
 std::vector<cv::Vec4d> planes_to_rectified(const Rig& rig, const std::vector<cv::Vec4d>& planes_cam) {
@@ -294,6 +348,7 @@ bool StereoMatchOptions::validate(std::string* why) const {
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
   if (smooth_half_px < 0 || smooth_half_px > 50) return fail("smooth_half_px must be in [0, 50]");
   if (!(plane_check_px > 0)) return fail("plane_check_px must be > 0");
+  if (!(plane_agree_px > 0)) return fail("plane_agree_px must be > 0");
   return true;
 }
 
@@ -361,6 +416,23 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
       continue;
     }
     plane_assist(o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, matched_u, r, geom, planes, o, res);
+  }
+  if (o.plane_only && !planes.empty()) {
+    for (const auto& st : l.stripes)
+      plane_only(st.horizontal && o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, geom, planes, o, res);
+    // Left points of horizontal stripes that still have no pair.
+    res.flat_unmatched = 0;
+    for (const auto& st : l.stripes) {
+      if (!st.horizontal) continue;
+      std::vector<double> mu;
+      for (const auto& p : res.pairs)
+        if (p.left_id == st.id) mu.push_back(p.left.x);
+      std::sort(mu.begin(), mu.end());
+      for (const auto& p : st.points) {
+        const auto it = std::lower_bound(mu.begin(), mu.end(), p.u - 0.25);
+        res.flat_unmatched += it != mu.end() && *it <= p.u + 0.25 ? 0 : 1;
+      }
+    }
   }
   for (const auto& p : res.pairs) {
     const cv::Point3d X = triangulate_rectified(Q, p.left.x, p.left.y, p.left.x - p.right.x);

@@ -41,6 +41,11 @@ struct StereoMatchOptions {
                                      // row matching (0 = off); trades detail along the stripe for precision
   double plane_check_px = 1.0;       // laser-plane assist: the predicted right point must lie this close
                                      // (across the stripe) to a right stripe, px
+  bool plane_only = true;            // left points no right stripe confirms (too dim or too oblique in the
+                                     // right view, cut by its border) are triangulated on their stripe's
+                                     // laser plane alone (ray-plane, the mono path; from_plane 2)
+  double plane_agree_px = 0.5;       // ... when the stripe's matched points lie on that plane: median
+                                     // disparity residual at most this, px, over >= 8 of them
   bool validate(std::string* why) const;
 };
 
@@ -52,7 +57,9 @@ struct StripePair {
 struct StereoResult {
   std::vector<StripePair> pairs;
   std::vector<cv::Vec4d> points3d;  // X, Y, Z (mm, left rectified camera), left stripe id
-  std::vector<char> from_plane;     // per pair: 1 = depth from the laser plane (row match degenerate)
+  std::vector<char> from_plane;     // per pair: 0 = row match; 1 = depth from the laser plane, checked on a
+                                    // right stripe (row match degenerate); 2 = laser plane alone, no right
+                                    // stripe there (right_id -1; StereoMatchOptions::plane_only)
   int flat_unmatched = 0;           // left points of horizontal stripes left unmatched (flatter than
                                     // min_row_slope along the row and no laser plane to resolve them)
 };
