@@ -129,6 +129,9 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
     if (!std::isfinite(d3)) d3 = cv::norm(cam[i] - st[bi].X);
     const double disp = r.stereo.pairs[i].left.x - r.stereo.pairs[i].right.x;
     if (d2 > 1.0 || std::abs(disp - disparity_of(on)) > 1.0) {
+      if (getenv("BINOCLE_TEST_DUMP"))
+        std::printf("    outlier raw (%.1f, %.1f): %.2f px off the truth stripe, disparity error %+.2f px, source %d\n",
+                    proj[i].x, proj[i].y, d2, disp - disparity_of(on), int(r.stereo.from_plane[i]));
       ++e.outliers;
       continue;
     }
@@ -247,29 +250,39 @@ void expect_stereo_acceptance(const std::string& name, int frame, const StereoCa
 // The door wall is textured, so the stripe there is laser x albedo: ratio segmentation (on - off
 // over off) measures the centres albedo-free. Depth of the plane-assisted stripe comes from its
 // row through the 30 mm vertical laser offset: 1 px across the stripe is 12 mm at 0.5 m.
-// Measured: 106 estimates, 0 outliers, 3D RMS 0.237 mm (difference segmentation before the
-// one-sided smoothing at kinks: 0.610 mm; the left centre line against truth on the wall: mean
-// -0.030 -> -0.004 px, RMS after an 11-column mean 0.040 -> 0.016 px).
+// Measured: 112 estimates, 0 outliers, 3D RMS 0.238 mm, 108/110 visible points recovered (before
+// the plane-only points and the refit of narrow runs: 106 estimates, 0.237 mm; difference
+// segmentation before the one-sided smoothing at kinks: 0.610 mm; the left centre line against truth
+// on the wall: mean -0.030 -> -0.004 px, RMS after an 11-column mean 0.040 -> 0.016 px).
 TEST(StripesSim, StereoDualLineOnTheDoorAtHalfAMetreAccuracy) {
   expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::ratio, false, false, true, 50});
 }
-// DISABLED (recovery): 102/110 visible points recovered (92.7 %); with hysteresis 104/110 (94.5 %,
-// 0.239 mm); with hysteresis and min_contrast 14 104/110 and 1 outlier (0.9 %), min_contrast 10
-// 107/110 (97.3 %, 0 outliers, 0.234 mm). The misses are u 526-533 on the right jamb's side face (Z 506 -> 489 mm over 8
-// columns, raw v 174.1 -> 172.7): there the stripe is dim and wide (peak about 55 over a 53
-// threshold, FWHM about 6 px); hysteresis adds it to the left stripe, but the right camera sees
-// the face more obliquely and has no stripe there within plane_check_px, so no pair is made.
-TEST(StripesSim, DISABLED_StereoDualLineOnTheDoorAtHalfAMetre) {
+// The misses were u 526-533 on the right jamb's inner face (Z 506 -> 489 mm over 8 columns, raw v
+// 174.1 -> 172.7), for two reasons: (1) the stripe there is dim and wide (peak about 55 over a 53
+// threshold, FWHM about 6 px), so only 1-2 px of a column reach the threshold and the centre's
+// background, taken 2 px out, sat on its tails (refit_narrow measures such runs again with a margin
+// from the width at half maximum); (2) the right camera sees that face almost edge-on (the 20 mm
+// face spans under 2 columns there), so no right stripe confirms the points: they are triangulated
+// on the stripe's laser plane alone (StereoMatchOptions::plane_only). The face's end columns (u 525,
+// lit over part of the pixel, and the corner column u 533, mixing both faces' light) are left out.
+// Measured: 113 estimates, 0 outliers, 109/110 visible points recovered (99.1 %; the miss is u 533),
+// 3D RMS 0.266 mm (before: 102/110 = 92.7 % with these options, 104/110 with hysteresis). Without
+// hysteresis 108/110 (98.2 %, u 526 stays under the threshold); difference segmentation and defaults:
+// 108/110, 0 outliers, 3D RMS 0.550 mm (the door wall's texture biases the centres).
+TEST(StripesSim, StereoDualLineOnTheDoorAtHalfAMetre) {
   expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::ratio, true, true, true, 50});
 }
 
 // The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry.
-// DISABLED: measured 65 estimates, 0 outliers, 61/87 visible points recovered (70.1 %), 441 too
-// faint; ratio and hysteresis change nothing here (BINOCLE_TEST_DUMP=1 lists the misses): raw u
-// 70-73 and 83-94 at v 204 (Z 1.95-2.16 m, beyond the door: no left stripe there; the left
-// stripe on the door wall ends at u 68, v 195.7), u 570-574 at v 196.7 (Z 1.1 m, the jamb's
-// edge; the left stripe starts at u 575) and u 62, v 6-10 (the vertical stripe within 10 px of
-// the top edge, rectified v -0.3 to 3.8).
+// DISABLED: measured 66 estimates, 0 outliers, 62/87 visible points recovered (71.3 %; 70.1 % before
+// refit_narrow and the plane-only points), 441 too faint; ratio and hysteresis change nothing here
+// (BINOCLE_TEST_DUMP=1 lists the misses), and all of them are points the left extraction has no
+// centre for: raw u 70-73 and 83-94 at v 204 (Z 1.95-2.16 m, the corridor beyond the door: a
+// separate piece of stripe 8 px below the door wall's, under the automatic threshold and too short
+// or too dim to reach it in 3 columns, so hysteresis does not keep it; the left stripe on the door
+// wall ends at u 68, v 195.7), u 570-574 at v 196.7 (Z 1.1 m, the jamb's edge; the left stripe
+// starts at u 575) and u 62, v 6-10 (the vertical stripe within 10 px of the top edge, rectified v
+// -0.3 to 3.8).
 TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
   expect_stereo_acceptance("corridor_door", 0, {Segmentation::difference, false, true, false, 50});
 }
@@ -281,10 +294,18 @@ TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
 // and under min_contrast 20. Ratio segmentation, hysteresis (runs down to background +
 // min_contrast join a stripe with >= 3 points above the threshold) and min_contrast 14 (about 7
 // sigma of the difference's noise at this scene's sensor noise) recover it.
-// Measured: 1054 estimates, 0 outliers, 1047/1054 visible points recovered (99.3 %); with default
-// min_contrast 1021 (96.9 %); difference alone 955 (90.6 %), + hysteresis 968 (91.8 %).
+// Measured: 1113 estimates, 0 outliers, 1050/1054 visible points recovered (99.6 %; 1047 before
+// refit_narrow and the plane-only points).
 TEST(StripesSim, StereoDualLineOnTheTexturelessWall) {
   expect_stereo_acceptance("textureless", 0, {Segmentation::ratio, true, true, false, 300, 14});
+}
+// "The textureless scene works just as well" with the defaults (difference from the laser-off frame).
+// DISABLED: measured 1026 estimates, 0 outliers, 971/1054 visible points recovered (92.1 %; 90.6 %
+// before); difference + hysteresis 1019 (96.7 %, was 91.8 %). The misses are the dim floor stripe
+// above: its peaks (15-30 grey levels) are under min_contrast 20, and the default threshold is not
+// lowered by itself (a noise-derived min_contrast is not implemented yet).
+TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWallWithDefaults) {
+  expect_stereo_acceptance("textureless", 0, {Segmentation::difference, false, true, false, 300});
 }
 // Measured: 954 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.143 mm.
 TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) {

@@ -60,7 +60,23 @@ Stripe smooth_along(const Stripe& st, int half) {
     return true;
   };
   std::vector<char> mixed(p.size(), 0);
+  // A run's end column lit over part of its width only (the stripe ends inside it: its peak is
+  // under half its neighbours') has its centre pulled across the stripe: left out too.
   for (size_t i = 0; i < p.size(); ++i) {
+    const bool first = i == 0 || p[i].u - p[i - 1].u > 1.5, last = i + 1 == p.size() || p[i + 1].u - p[i].u > 1.5;
+    if (!first && !last) continue;
+    std::vector<double> pk;
+    for (size_t k = 1; k <= 5; ++k) {
+      const size_t j = first ? i + k : i - k;
+      if ((first ? j >= p.size() : i < k) || std::abs(p[j].u - p[i].u) > k + 0.5) break;
+      pk.push_back(p[j].peak);
+    }
+    if (pk.size() < 3) continue;
+    std::nth_element(pk.begin(), pk.begin() + long(pk.size() / 2), pk.end());
+    if (p[i].peak < 0.5 * pk[pk.size() / 2]) mixed[i] = 1;
+  }
+  for (size_t i = 0; i < p.size(); ++i) {
+    if (mixed[i]) continue;
     const size_t j0 = i >= size_t(half) ? i - size_t(half) : 0, j1 = std::min(p.size() - 1, i + size_t(half));
     // A point that neither side's line (without it) predicts is the corner column of a kink, whose
     // profile mixes the light of both surfaces (or an outlier): left out.
