@@ -190,7 +190,7 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
 }
 
 StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::RenderedFrame& f, Segmentation seg,
-                              bool hysteresis = false, int min_contrast = StripeOptions{}.min_contrast) {
+                              int hysteresis = StripeOptions{}.hysteresis, int min_contrast = StripeOptions{}.min_contrast) {
   StripesFrame in;
   in.name = f.name;
   in.left = f.left, in.right = f.right, in.left_off = f.left_off, in.right_off = f.right_off;
@@ -212,7 +212,7 @@ void print(const char* what, const StereoEval& e, double lo, double hi) {
 
 struct StereoCase {
   Segmentation seg = Segmentation::difference;
-  bool hysteresis = false;
+  int hysteresis = StripeOptions{}.hysteresis;  // 1 on, 0 off, -1 the default (auto: on for stereo)
   bool check_recovery = true, check_rms = false;  // recovery >= 99 %; 3D RMS <= 0.3 mm in the band
   // The least number of visible truth points (and of band points) the scene must show for the
   // figures to mean anything: the door scenes' frame 0 has about 100 (the far corridor's stripes
@@ -299,15 +299,17 @@ TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
 TEST(StripesSim, StereoDualLineOnTheTexturelessWall) {
   expect_stereo_acceptance("textureless", 0, {Segmentation::ratio, true, true, false, 300, 14});
 }
-// "The textureless scene works just as well" with the defaults (difference from the laser-off frame).
-// DISABLED: measured 1026 estimates, 0 outliers, 971/1054 visible points recovered (92.1 %; 90.6 %
-// before); difference + hysteresis 1019 (96.7 %, was 91.8 %). The misses are the dim floor stripe
-// above: its peaks (15-30 grey levels) are under min_contrast 20, and the default threshold is not
-// lowered by itself (a noise-derived min_contrast is not implemented yet).
-TEST(StripesSim, DISABLED_StereoDualLineOnTheTexturelessWallWithDefaults) {
-  expect_stereo_acceptance("textureless", 0, {Segmentation::difference, false, true, false, 300});
+// The figures with the defaults (the options binocle-stripes picks for a stereo pair with
+// laser-off frames: ratio segmentation, hysteresis with a noise-derived weak_contrast, refit_narrow,
+// plane-only points): "the textureless scene works just as well".
+TEST(StripesSim, StereoDualLineDefaultsOnTheTexturelessWall) {
+  expect_stereo_acceptance("textureless", 0, {Segmentation::brightness, -1, true, false, 300});
 }
-// Measured: 954 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.143 mm.
+TEST(StripesSim, StereoDualLineDefaultsOnTheDoorAtHalfAMetre) {
+  expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::brightness, -1, true, true, 50});
+}
+// Measured: 1120 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.149 mm (954
+// estimates and 0.143 mm before the plane-only points).
 TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) {
   expect_stereo_acceptance("textureless_near", 0, {Segmentation::difference, false, true, true, 300});
 }

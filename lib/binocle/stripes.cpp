@@ -4,6 +4,8 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <numeric>
 
 #include <opencv2/imgproc.hpp>
@@ -55,7 +57,7 @@ bool valid_range(const std::vector<int>& v) { return v.size() == 3; }
 
 // Automatic threshold from a sparse sample: background median plus half the way to the bright
 // tail (99.9th percentile), at least min_contrast above the background.
-int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr) {
+int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr, double* sigma = nullptr) {
   int hist[256] = {0};
   int n = 0;
   const int sy = r.rows >= 256 ? 4 : 1, sx = r.cols >= 256 ? 2 : 1;
@@ -81,6 +83,19 @@ int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr
     }
   }
   if (background) *background = median;
+  if (sigma) {
+    // Noise of the response from its 50th-90th percentile spread (1.28 sigma for Gaussian noise),
+    // grey level k counted as [k - 0.5, k + 0.5): a stripe covers a few % of the pixels at most.
+    auto percentile = [&](double q) {
+      double a = 0;
+      for (int i = 0; i < 256; ++i) {
+        if (a + hist[i] >= q * n) return i - 0.5 + (q * n - a) / std::max(1, hist[i]);
+        a += hist[i];
+      }
+      return 255.0;
+    };
+    *sigma = (percentile(0.9) - percentile(0.5)) / 1.2816;
+  }
   const int thr = median + std::max(min_contrast, (p999 - median) / 2);
   return std::clamp(thr, 1, 255);
 }
@@ -394,7 +409,7 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
 // thr_low > 0: hysteresis, a second pass at thr_low adds the weaker runs (not reaching thr) of a
 // stripe; chains with fewer than 3 strong candidates are dropped.
 std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr, int thr_low,
-                               const StripeOptions& o) {
+                               const StripeOptions& o, const StripeOptions& weak) {
   std::vector<uint32_t> hits;
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
@@ -408,6 +423,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
   for (int pass = 0; pass < (hysteresis ? 2 : 1); ++pass) {
     find_hits(det, pass == 0 ? thr : thr_low, hits);
     const int strong_thr = pass == 0 ? 0 : thr;
+    const StripeOptions& po = pass == 0 ? o : weak;  // continuations: the lower contrast
     if (want_v) {  // row scan: runs along x in each row
       size_t i = 0;
       while (i < hits.size()) {
@@ -417,7 +433,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
         const uint8_t* row = r.ptr<uint8_t>(y);
         const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
         measure_line(
-            y, pos.data(), int(pos.size()), r.cols, o, [&](int x) { return row[x]; },
+            y, pos.data(), int(pos.size()), r.cols, po, [&](int x) { return row[x]; },
             [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf, strong_thr, det.ptr<uint8_t>(y), 1);
       }
     }
@@ -436,7 +452,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
         const int n = start[size_t(x) + 1] - start[size_t(x)];
         if (n == 0) continue;
         measure_line(
-            x, ys.data() + start[size_t(x)], n, r.rows, o, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
+            x, ys.data() + start[size_t(x)], n, r.rows, po, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
             [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf, strong_thr,
             det.data + size_t(x), det.step[0]);
       }
@@ -641,6 +657,8 @@ bool StripeOptions::validate(std::string* why) const {
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
   if (min_points < 2) return fail("min_points must be >= 2");
   if (grid_k < 1 || grid_k > 64) return fail("grid_k must be in [1, 64]");
+  if (hysteresis < -1 || hysteresis > 1) return fail("hysteresis must be -1 (auto), 0 or 1");
+  if (weak_contrast < 0 || weak_contrast > 255) return fail("weak_contrast must be in [0, 255] (0 = automatic)");
   if (refit_narrow < -1 || refit_narrow > 1) return fail("refit_narrow must be -1 (auto), 0 or 1");
   return true;
 }
@@ -658,7 +676,8 @@ json to_json(const StripeOptions& o) {
               {"tophat_px", o.tophat_px},
               {"threshold", o.threshold},
               {"min_contrast", o.min_contrast},
-              {"hysteresis", o.hysteresis},
+              {"hysteresis", o.hysteresis < 0 ? json("auto") : json(o.hysteresis == 1)},
+              {"weak_contrast", o.weak_contrast},
               {"saturation_level", o.saturation_level},
               {"method", to_string(o.method)},
               {"steger_sigma_px", o.steger_sigma_px},
@@ -705,7 +724,18 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("tophat_px", o.tophat_px);
   get("threshold", o.threshold);
   get("min_contrast", o.min_contrast);
-  get("hysteresis", o.hysteresis);
+  if (j.contains("hysteresis")) {
+    const json& h = j["hysteresis"];
+    if (h.is_boolean())
+      o.hysteresis = h.get<bool>() ? 1 : 0;
+    else if (h.is_string() && h.get<std::string>() == "auto")
+      o.hysteresis = -1;
+    else if (h.is_number_integer())
+      o.hysteresis = h.get<int>();
+    else
+      throw_bad_input(name, "bad value for 'hysteresis' (true, false or \"auto\")");
+  }
+  get("weak_contrast", o.weak_contrast);
   get("saturation_level", o.saturation_level);
   get("steger_sigma_px", o.steger_sigma_px);
   get("max_width_px", o.max_width_px);
@@ -931,12 +961,17 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
                           : pick_channel(image, o.channel);
   StripeSet set;
   int background = 0;
-  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background);
-  // Hysteresis (automatic threshold only): runs down to min_contrast over the background join a
+  double sigma = 0;
+  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background, &sigma);
+  // Hysteresis (automatic threshold only): runs down to weak_contrast over the background join a
   // stripe that reaches the threshold elsewhere (dim parts: grazing incidence, far surfaces).
-  const int low = o.hysteresis && o.threshold == 0 ? std::clamp(background + std::max(1, o.min_contrast), 1, 255) : 0;
+  StripeOptions weak = o;
+  weak.min_contrast = o.weak_contrast > 0 ? std::min(o.weak_contrast, o.min_contrast)
+                                          : std::clamp(int(std::ceil(6.0 * sigma)), 4, std::max(4, o.min_contrast));
+  const int low = o.hysteresis == 1 && o.threshold == 0 ? std::clamp(background + std::max(1, weak.min_contrast), 1, 255) : 0;
+  if (getenv("BINOCLE_DEBUG_NOISE")) std::fprintf(stderr, "bg %d sigma %.3f weak %d thr %d\n", background, sigma, weak.min_contrast, set.threshold_used);
   if (o.grid_k == 1) {
-    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
@@ -954,7 +989,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     const int thr = o.threshold > 0 ? std::max(1, int(std::lround(o.threshold * std::min(1.0, 3.0 / k))))
                                     : auto_threshold(small, g.min_contrast);
     set.threshold_used = thr;
-    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g);
+    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g, g);
     for (auto& st : set.stripes)
       for (auto& p : st.points) {
         p.u = (p.u + 0.5) * k - 0.5;

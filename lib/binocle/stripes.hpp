@@ -61,10 +61,15 @@ struct StripeOptions {
   int tophat_px = 0;            // background subtraction: white top-hat with a square of this size (0 = off)
   int threshold = 0;            // grey level of the response a stripe pixel reaches (0 = automatic)
   int min_contrast = 20;        // a centre's peak must exceed its local background by this (grey levels)
-  bool hysteresis = false;      // automatic threshold: runs down to background + min_contrast extend a
-                                // stripe that reaches the threshold (>= 3 such points) elsewhere. Off by
-                                // default: it also carries a stripe across a depth edge onto the surface
-                                // behind (mono_laser's obstacle widths)
+  int hysteresis = -1;          // automatic threshold: runs down to background + weak_contrast extend a
+                                // stripe that reaches the threshold (>= 3 such points) elsewhere (dim
+                                // grazing parts). 1 = on, 0 = off, -1 = auto: binocle-stripes turns it on
+                                // for stereo pairs and off for mono (it can carry a stripe across a depth
+                                // edge onto the surface behind: mono_laser's obstacle widths);
+                                // extract_stripes itself takes auto as off
+  int weak_contrast = 0;        // hysteresis: peak over the local background a continuation's centre needs
+                                // (grey levels; 0 = automatic: 6 sigma of the response's noise, from its
+                                // 50th-90th percentile spread, in [4, min_contrast])
   int saturation_level = 250;   // input pixels at or above this are saturated (excluded from fits)
   CentreMethod method = CentreMethod::gaussian;
   double steger_sigma_px = 1.5; // Steger: smoothing scale, px

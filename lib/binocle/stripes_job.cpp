@@ -26,7 +26,12 @@ StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o
                                   " (a laser-off frame must match its image)");
   StripeOptions eff = o;
   if (eff.refit_narrow < 0) eff.refit_narrow = stereo ? 1 : 0;
-  if (!off.empty() && o.segmentation == Segmentation::brightness) eff.segmentation = Segmentation::difference;
+  if (eff.hysteresis < 0) eff.hysteresis = stereo ? 1 : 0;
+  // With a laser-off frame: stereo measures the centres on the ratio (the albedo of a textured
+  // surface cancels; corridor_door_near 0.27 mm against 0.56 mm with difference), mono keeps the
+  // difference its obstacle widths were measured with.
+  if (!off.empty() && o.segmentation == Segmentation::brightness)
+    eff.segmentation = stereo ? Segmentation::ratio : Segmentation::difference;
   if (off.empty() && (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio))
     throw_bad_input(name, to_string(o.segmentation) + " segmentation needs its laser-off frame");
   try {
