@@ -2,6 +2,7 @@
 // cutting a slanted wall (their intersection is a known 3D line).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include <opencv2/calib3d.hpp>
@@ -204,4 +205,44 @@ TEST(Triangulation, DualLineStereoMatchesOnRowsWithTheCrossingAnchor) {
   }
   EXPECT_GE(n_v1, 395u);  // every row of the vertical stripe seen in both images
   EXPECT_GE(n_h, 400u);   // the horizontal stripe where it is in both images and steep enough
+}
+
+TEST(Triangulation, PointsNoRightStripeConfirmsComeFromTheirLaserPlaneAlone) {
+  const Rig rig = stereo_rig();
+  const cv::Vec3d wn = unit({-0.3, 0, 1});
+  const cv::Vec4d wall(wn[0], wn[1], wn[2], 600 * wn[2]);
+  const cv::Vec3d vn = unit({1, -0.08, -0.05});
+  const cv::Vec4d vl(vn[0], vn[1], vn[2], 10), other(vn[0], vn[1], vn[2], 45);  // `other`: a parallel laser
+  cv::Vec3d vp, vd;
+  plane_line(vl, wall, &vp, &vd);
+  // The right camera sees the stripe on rows 40-240 only (the rest too dim or edge-on there).
+  StripeSet L, R;
+  L.stripes = {line_stripe(rig.P1, vp, vd, false, 0, 40, 440)};
+  R.stripes = {line_stripe(rig.P2, vp, vd, false, 0, 40, 240)};
+  auto count = [](const StereoResult& r, char source) {
+    return std::count(r.from_plane.begin(), r.from_plane.end(), source);
+  };
+  StereoMatchOptions off;
+  off.plane_only = false;
+  const StereoResult without = match_stereo(L, R, rig.Q, off, {other, vl});
+  EXPECT_EQ(count(without, 2), 0);
+  const long matched = count(without, 0);
+  EXPECT_GE(matched, 195);
+
+  const StereoResult res = match_stereo(L, R, rig.Q, {}, {other, vl});
+  EXPECT_EQ(count(res, 0), matched);
+  EXPECT_GE(count(res, 2), 195);  // rows 241-440
+  const cv::Matx33d Kr(cv::Mat(rig.P1.colRange(0, 3)));
+  for (size_t i = 0; i < res.pairs.size(); ++i) {
+    if (res.from_plane[i] != 2) continue;
+    EXPECT_EQ(res.pairs[i].right_id, -1);
+    EXPECT_GT(res.pairs[i].left.y, 239.0);
+    const cv::Vec3d ray = Kr.inv() * cv::Vec3d(res.pairs[i].left.x, res.pairs[i].left.y, 1);
+    const auto X = intersect_ray_plane({ray[0] / ray[2], ray[1] / ray[2]}, wall);
+    ASSERT_TRUE(X);
+    const cv::Vec4d& Y = res.points3d[i];
+    EXPECT_NEAR(cv::norm(cv::Vec3d(Y[0], Y[1], Y[2]) - cv::Vec3d(X->x, X->y, X->z)), 0.0, 1e-3) << i;
+  }
+  // Only a plane the matched points lie on is used: with the parallel laser's alone, none.
+  EXPECT_EQ(count(match_stereo(L, R, rig.Q, {}, {other}), 2), 0);
 }
