@@ -212,7 +212,7 @@ void print(const char* what, const StereoEval& e, double lo, double hi) {
 
 struct StereoCase {
   Segmentation seg = Segmentation::difference;
-  int hysteresis = StripeOptions{}.hysteresis;  // 1 on, 0 off, -1 the default (auto: on for stereo)
+  int hysteresis = StripeOptions{}.hysteresis;  // 1 on, 0 off, -1 the default (auto: on for stereo with off frames)
   bool check_recovery = true, check_rms = false;  // recovery >= 99 %; 3D RMS <= 0.3 mm in the band
   // The least number of visible truth points (and of band points) the scene must show for the
   // figures to mean anything: the door scenes' frame 0 has about 100 (the far corridor's stripes
@@ -302,6 +302,9 @@ TEST(StripesSim, StereoDualLineOnTheTexturelessWall) {
 // The figures with the defaults (the options binocle-stripes picks for a stereo pair with
 // laser-off frames: ratio segmentation, hysteresis with a noise-derived weak_contrast, refit_narrow,
 // plane-only points): "the textureless scene works just as well".
+// Measured: textureless 1120 estimates, 1 outlier (0.09 %), 1053/1054 visible points recovered
+// (99.9 %; 971/1054 = 92.1 % with difference alone); corridor_door_near 113 estimates, 0 outliers,
+// 109/110 (99.1 %), 3D RMS 0.270 mm (difference with hysteresis: 0.557 mm, the door wall's texture).
 TEST(StripesSim, StereoDualLineDefaultsOnTheTexturelessWall) {
   expect_stereo_acceptance("textureless", 0, {Segmentation::brightness, -1, true, false, 300});
 }

@@ -223,13 +223,15 @@ TEST(Triangulation, PointsNoRightStripeConfirmsComeFromTheirLaserPlaneAlone) {
     return std::count(r.from_plane.begin(), r.from_plane.end(), source);
   };
   StereoMatchOptions off;
-  off.plane_only = false;
+  off.plane_only = 0;
   const StereoResult without = match_stereo(L, R, rig.Q, off, {other, vl});
   EXPECT_EQ(count(without, 2), 0);
   const long matched = count(without, 0);
   EXPECT_GE(matched, 195);
 
-  const StereoResult res = match_stereo(L, R, rig.Q, {}, {other, vl});
+  StereoMatchOptions on;
+  on.plane_only = 1;
+  const StereoResult res = match_stereo(L, R, rig.Q, on, {other, vl});
   EXPECT_EQ(count(res, 0), matched);
   EXPECT_GE(count(res, 2), 195);  // rows 241-440
   const cv::Matx33d Kr(cv::Mat(rig.P1.colRange(0, 3)));
@@ -244,5 +246,6 @@ TEST(Triangulation, PointsNoRightStripeConfirmsComeFromTheirLaserPlaneAlone) {
     EXPECT_NEAR(cv::norm(cv::Vec3d(Y[0], Y[1], Y[2]) - cv::Vec3d(X->x, X->y, X->z)), 0.0, 1e-3) << i;
   }
   // Only a plane the matched points lie on is used: with the parallel laser's alone, none.
-  EXPECT_EQ(count(match_stereo(L, R, rig.Q, {}, {other}), 2), 0);
+  EXPECT_EQ(count(match_stereo(L, R, rig.Q, on, {other}), 2), 0);
+  EXPECT_EQ(count(match_stereo(L, R, rig.Q, {}, {other, vl}), 2), 0);  // auto is off in match_stereo
 }

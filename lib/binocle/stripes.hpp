@@ -64,7 +64,7 @@ struct StripeOptions {
   int hysteresis = -1;          // automatic threshold: runs down to background + weak_contrast extend a
                                 // stripe that reaches the threshold (>= 3 such points) elsewhere (dim
                                 // grazing parts). 1 = on, 0 = off, -1 = auto: binocle-stripes turns it on
-                                // for stereo pairs and off for mono (it can carry a stripe across a depth
+                                // for stereo pairs with laser-off frames, else off (mono, colour) (it can carry a stripe across a depth
                                 // edge onto the surface behind: mono_laser's obstacle widths);
                                 // extract_stripes itself takes auto as off
   int weak_contrast = 0;        // hysteresis: peak over the local background a continuation's centre needs

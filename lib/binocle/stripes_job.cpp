@@ -26,7 +26,8 @@ StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o
                                   " (a laser-off frame must match its image)");
   StripeOptions eff = o;
   if (eff.refit_narrow < 0) eff.refit_narrow = stereo ? 1 : 0;
-  if (eff.hysteresis < 0) eff.hysteresis = stereo ? 1 : 0;
+  // Auto hysteresis: stereo pairs with laser-off frames (whose response is the laser light alone).
+  if (eff.hysteresis < 0) eff.hysteresis = stereo && !off.empty() ? 1 : 0;
   // With a laser-off frame: stereo measures the centres on the ratio (the albedo of a textured
   // surface cancels; corridor_door_near 0.27 mm against 0.56 mm with difference), mono keeps the
   // difference its obstacle widths were measured with.
@@ -143,7 +144,9 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     const StripeSet rr = o.rectified ? res.right : rectify_stripes(*rig, true, res.right);
     // Laser planes (the frame's, else the rig's) resolve stripes that run along the rectified rows.
     const auto planes_cam = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
-    res.stereo = match_stereo(lr, rr, rig->Q, o.stereo, planes_to_rectified(*rig, planes_cam));
+    StereoMatchOptions so = o.stereo;
+    if (so.plane_only < 0) so.plane_only = !f.left_off.empty() && !f.right_off.empty() ? 1 : 0;
+    res.stereo = match_stereo(lr, rr, rig->Q, so, planes_to_rectified(*rig, planes_cam));
     json pairs = json::array();
     for (const auto& p : res.stereo.pairs)
       pairs.push_back({p.left.x, p.left.y, p.right.x, p.right.y, p.left_id, p.right_id});

@@ -364,6 +364,7 @@ bool StereoMatchOptions::validate(std::string* why) const {
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
   if (smooth_half_px < 0 || smooth_half_px > 50) return fail("smooth_half_px must be in [0, 50]");
   if (!(plane_check_px > 0)) return fail("plane_check_px must be > 0");
+  if (plane_only < -1 || plane_only > 1) return fail("plane_only must be -1 (auto), 0 or 1");
   if (!(plane_agree_px > 0)) return fail("plane_agree_px must be > 0");
   return true;
 }
@@ -433,7 +434,7 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
     }
     plane_assist(o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, matched_u, r, geom, planes, o, res);
   }
-  if (o.plane_only && !planes.empty()) {
+  if (o.plane_only == 1 && !planes.empty()) {
     for (const auto& st : l.stripes)
       plane_only(st.horizontal && o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, geom, planes, o, res);
     // Left points of horizontal stripes that still have no pair.

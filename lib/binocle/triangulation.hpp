@@ -41,9 +41,13 @@ struct StereoMatchOptions {
                                      // row matching (0 = off); trades detail along the stripe for precision
   double plane_check_px = 1.0;       // laser-plane assist: the predicted right point must lie this close
                                      // (across the stripe) to a right stripe, px
-  bool plane_only = true;            // left points no right stripe confirms (too dim or too oblique in the
+  int plane_only = -1;               // 1: left points no right stripe confirms (too dim or too oblique in the
                                      // right view, cut by its border) are triangulated on their stripe's
-                                     // laser plane alone (ray-plane, the mono path; from_plane 2)
+                                     // laser plane alone (ray-plane, the mono path; from_plane 2). 0: off.
+                                     // -1 = auto: binocle-stripes turns it on for frames with laser-off
+                                     // frames (match_stereo takes auto as off). Off with colour
+                                     // segmentation: the live door measurement (red, test_live_sim) lost
+                                     // the door with it (not investigated yet)
   double plane_agree_px = 0.5;       // ... when the stripe's matched points lie on that plane: median
                                      // disparity residual at most this, px, over >= 8 of them
   bool validate(std::string* why) const;
