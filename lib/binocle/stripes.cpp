@@ -4,8 +4,6 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <numeric>
 
 #include <opencv2/imgproc.hpp>
@@ -969,7 +967,6 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   weak.min_contrast = o.weak_contrast > 0 ? std::min(o.weak_contrast, o.min_contrast)
                                           : std::clamp(int(std::ceil(6.0 * sigma)), 4, std::max(4, o.min_contrast));
   const int low = o.hysteresis == 1 && o.threshold == 0 ? std::clamp(background + std::max(1, weak.min_contrast), 1, 255) : 0;
-  if (getenv("BINOCLE_DEBUG_NOISE")) std::fprintf(stderr, "bg %d sigma %.3f weak %d thr %d\n", background, sigma, weak.min_contrast, set.threshold_used);
   if (o.grid_k == 1) {
     set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak);
   } else {
