@@ -55,7 +55,7 @@ bool valid_range(const std::vector<int>& v) { return v.size() == 3; }
 
 // Automatic threshold from a sparse sample: background median plus half the way to the bright
 // tail (99.9th percentile), at least min_contrast above the background.
-int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr) {
+int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr, double* sigma = nullptr) {
   int hist[256] = {0};
   int n = 0;
   const int sy = r.rows >= 256 ? 4 : 1, sx = r.cols >= 256 ? 2 : 1;
@@ -81,6 +81,19 @@ int auto_threshold(const cv::Mat& r, int min_contrast, int* background = nullptr
     }
   }
   if (background) *background = median;
+  if (sigma) {
+    // Noise of the response from its 50th-90th percentile spread (1.28 sigma for Gaussian noise),
+    // grey level k counted as [k - 0.5, k + 0.5): a stripe covers a few % of the pixels at most.
+    auto percentile = [&](double q) {
+      double a = 0;
+      for (int i = 0; i < 256; ++i) {
+        if (a + hist[i] >= q * n) return i - 0.5 + (q * n - a) / std::max(1, hist[i]);
+        a += hist[i];
+      }
+      return 255.0;
+    };
+    *sigma = (percentile(0.9) - percentile(0.5)) / 1.2816;
+  }
   const int thr = median + std::max(min_contrast, (p999 - median) / 2);
   return std::clamp(thr, 1, 255);
 }
@@ -179,21 +192,37 @@ void measure_line(int s, const int* pos, int n, int line_len, const StripeOption
       for (int i = a; i <= b && !reaches; ++i) reaches = det[size_t(i) * det_step] >= strong_thr;
       if (reaches) continue;
     }
-    const int margin = std::clamp(len, 2, o.max_width_px);
     const int prev_end = k > 0 ? runs[2 * k - 1] : -1;
     const int next_start = k + 1 < nr ? runs[2 * k + 2] : line_len;
-    const int lo = std::max({0, prev_end + 1, a - margin - 2});
-    const int hi = std::min({line_len - 1, next_start - 1, b + margin + 2});
-    const int m = hi - lo + 1;
-    buf.resize(size_t(m));
-    sbuf.resize(size_t(m));
-    for (int i = 0; i < m; ++i) {
-      buf[size_t(i)] = float(get(lo + i));
-      sbuf[size_t(i)] = have_sat ? (sat(lo + i) >= o.saturation_level ? 1 : 0) : 0;
-    }
-    double c, w, pk;
-    if (profile_centre(buf.data(), have_sat ? sbuf.data() : nullptr, m, a - lo, b - lo, margin, o, &c, &w, &pk))
+    auto measure = [&](int margin) {
+      const int lo = std::max({0, prev_end + 1, a - margin - 2});
+      const int hi = std::min({line_len - 1, next_start - 1, b + margin + 2});
+      const int m = hi - lo + 1;
+      buf.resize(size_t(m));
+      sbuf.resize(size_t(m));
+      for (int i = 0; i < m; ++i) {
+        buf[size_t(i)] = float(get(lo + i));
+        sbuf[size_t(i)] = have_sat ? (sat(lo + i) >= o.saturation_level ? 1 : 0) : 0;
+      }
+      double c, w, pk;
+      if (!profile_centre(buf.data(), have_sat ? sbuf.data() : nullptr, m, a - lo, b - lo, margin, o, &c, &w, &pk))
+        return false;
       out.push_back({s, c + lo, w, pk, strong_thr <= 0});
+      return true;
+    };
+    if (measure(std::clamp(len, 2, o.max_width_px))) continue;
+    // A dim stripe just reaching the threshold gives a run of 1-2 px whose tails reach several px
+    // out, so the margin's background sits on its tails and the peak looks too low: measured
+    // again with the margin from the stripe's width at half the run's maximum. Only on laser-off
+    // responses (the laser's light alone): on a brightness image it would raise texture to stripes.
+    if (o.refit_narrow != 1 || (o.segmentation != Segmentation::difference && o.segmentation != Segmentation::ratio))
+      continue;
+    int top = 0;
+    for (int i = a; i <= b; ++i) top = std::max(top, int(get(i)));
+    int ea = a, eb = b;
+    while (ea - 1 > prev_end && 2 * int(get(ea - 1)) >= top && eb - ea < o.max_width_px) --ea;
+    while (eb + 1 < next_start && 2 * int(get(eb + 1)) >= top && eb - ea < o.max_width_px) ++eb;
+    if (eb - ea > len - 1) measure(std::clamp(eb - ea + 1, 2, o.max_width_px));
   }
 }
 
@@ -378,7 +407,7 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
 // thr_low > 0: hysteresis, a second pass at thr_low adds the weaker runs (not reaching thr) of a
 // stripe; chains with fewer than 3 strong candidates are dropped.
 std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr, int thr_low,
-                               const StripeOptions& o) {
+                               const StripeOptions& o, const StripeOptions& weak) {
   std::vector<uint32_t> hits;
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
@@ -392,6 +421,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
   for (int pass = 0; pass < (hysteresis ? 2 : 1); ++pass) {
     find_hits(det, pass == 0 ? thr : thr_low, hits);
     const int strong_thr = pass == 0 ? 0 : thr;
+    const StripeOptions& po = pass == 0 ? o : weak;  // continuations: the lower contrast
     if (want_v) {  // row scan: runs along x in each row
       size_t i = 0;
       while (i < hits.size()) {
@@ -401,7 +431,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
         const uint8_t* row = r.ptr<uint8_t>(y);
         const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
         measure_line(
-            y, pos.data(), int(pos.size()), r.cols, o, [&](int x) { return row[x]; },
+            y, pos.data(), int(pos.size()), r.cols, po, [&](int x) { return row[x]; },
             [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf, strong_thr, det.ptr<uint8_t>(y), 1);
       }
     }
@@ -420,7 +450,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
         const int n = start[size_t(x) + 1] - start[size_t(x)];
         if (n == 0) continue;
         measure_line(
-            x, ys.data() + start[size_t(x)], n, r.rows, o, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
+            x, ys.data() + start[size_t(x)], n, r.rows, po, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
             [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf, strong_thr,
             det.data + size_t(x), det.step[0]);
       }
@@ -625,6 +655,9 @@ bool StripeOptions::validate(std::string* why) const {
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
   if (min_points < 2) return fail("min_points must be >= 2");
   if (grid_k < 1 || grid_k > 64) return fail("grid_k must be in [1, 64]");
+  if (hysteresis < -1 || hysteresis > 1) return fail("hysteresis must be -1 (auto), 0 or 1");
+  if (weak_contrast < 0 || weak_contrast > 255) return fail("weak_contrast must be in [0, 255] (0 = automatic)");
+  if (refit_narrow < -1 || refit_narrow > 1) return fail("refit_narrow must be -1 (auto), 0 or 1");
   return true;
 }
 
@@ -641,7 +674,8 @@ json to_json(const StripeOptions& o) {
               {"tophat_px", o.tophat_px},
               {"threshold", o.threshold},
               {"min_contrast", o.min_contrast},
-              {"hysteresis", o.hysteresis},
+              {"hysteresis", o.hysteresis < 0 ? json("auto") : json(o.hysteresis == 1)},
+              {"weak_contrast", o.weak_contrast},
               {"saturation_level", o.saturation_level},
               {"method", to_string(o.method)},
               {"steger_sigma_px", o.steger_sigma_px},
@@ -650,7 +684,8 @@ json to_json(const StripeOptions& o) {
               {"max_gap_px", o.max_gap_px},
               {"max_jump_px", o.max_jump_px},
               {"min_points", o.min_points},
-              {"grid_k", o.grid_k}};
+              {"grid_k", o.grid_k},
+              {"refit_narrow", o.refit_narrow}};
 }
 
 void from_json(const json& j, StripeOptions& o, const std::string& name) {
@@ -687,7 +722,18 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("tophat_px", o.tophat_px);
   get("threshold", o.threshold);
   get("min_contrast", o.min_contrast);
-  get("hysteresis", o.hysteresis);
+  if (j.contains("hysteresis")) {
+    const json& h = j["hysteresis"];
+    if (h.is_boolean())
+      o.hysteresis = h.get<bool>() ? 1 : 0;
+    else if (h.is_string() && h.get<std::string>() == "auto")
+      o.hysteresis = -1;
+    else if (h.is_number_integer())
+      o.hysteresis = h.get<int>();
+    else
+      throw_bad_input(name, "bad value for 'hysteresis' (true, false or \"auto\")");
+  }
+  get("weak_contrast", o.weak_contrast);
   get("saturation_level", o.saturation_level);
   get("steger_sigma_px", o.steger_sigma_px);
   get("max_width_px", o.max_width_px);
@@ -695,6 +741,7 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("max_jump_px", o.max_jump_px);
   get("min_points", o.min_points);
   get("grid_k", o.grid_k);
+  get("refit_narrow", o.refit_narrow);
 }
 
 bool Stripe::across_at(double s, double* t, double max_gap) const {
@@ -912,12 +959,16 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
                           : pick_channel(image, o.channel);
   StripeSet set;
   int background = 0;
-  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background);
-  // Hysteresis (automatic threshold only): runs down to min_contrast over the background join a
+  double sigma = 0;
+  set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background, &sigma);
+  // Hysteresis (automatic threshold only): runs down to weak_contrast over the background join a
   // stripe that reaches the threshold elsewhere (dim parts: grazing incidence, far surfaces).
-  const int low = o.hysteresis && o.threshold == 0 ? std::clamp(background + std::max(1, o.min_contrast), 1, 255) : 0;
+  StripeOptions weak = o;
+  weak.min_contrast = o.weak_contrast > 0 ? std::min(o.weak_contrast, o.min_contrast)
+                                          : std::clamp(int(std::ceil(6.0 * sigma)), 4, std::max(4, o.min_contrast));
+  const int low = o.hysteresis == 1 && o.threshold == 0 ? std::clamp(background + std::max(1, weak.min_contrast), 1, 255) : 0;
   if (o.grid_k == 1) {
-    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
@@ -935,7 +986,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     const int thr = o.threshold > 0 ? std::max(1, int(std::lround(o.threshold * std::min(1.0, 3.0 / k))))
                                     : auto_threshold(small, g.min_contrast);
     set.threshold_used = thr;
-    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g);
+    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g, g);
     for (auto& st : set.stripes)
       for (auto& p : st.points) {
         p.u = (p.u + 0.5) * k - 0.5;

@@ -1,5 +1,6 @@
 #include "binocle/stripes_job.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
@@ -18,13 +19,20 @@ cv::Mat side_by_side(const cv::Mat& a, const cv::Mat& b) {
   return out;
 }
 
-StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o, const std::string& name,
+StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o, bool stereo, const std::string& name,
                   const std::string& off_name) {
   if (!off.empty() && (off.size() != img.size() || off.type() != img.type()))
     throw_bad_input(off_name, "is " + size_str(off) + " but " + name + " is " + size_str(img) +
                                   " (a laser-off frame must match its image)");
   StripeOptions eff = o;
-  if (!off.empty() && o.segmentation == Segmentation::brightness) eff.segmentation = Segmentation::difference;
+  if (eff.refit_narrow < 0) eff.refit_narrow = stereo ? 1 : 0;
+  // Auto hysteresis: stereo pairs with laser-off frames (whose response is the laser light alone).
+  if (eff.hysteresis < 0) eff.hysteresis = stereo && !off.empty() ? 1 : 0;
+  // With a laser-off frame: stereo measures the centres on the ratio (the albedo of a textured
+  // surface cancels; corridor_door_near 0.27 mm against 0.56 mm with difference), mono keeps the
+  // difference its obstacle widths were measured with.
+  if (!off.empty() && o.segmentation == Segmentation::brightness)
+    eff.segmentation = stereo ? Segmentation::ratio : Segmentation::difference;
   if (off.empty() && (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio))
     throw_bad_input(name, to_string(o.segmentation) + " segmentation needs its laser-off frame");
   try {
@@ -48,7 +56,9 @@ json to_json(const StripesJobOptions& o) {
                 {"min_row_slope", o.stereo.min_row_slope},
                 {"max_jump_px", o.stereo.max_jump_px},
                 {"smooth_half_px", o.stereo.smooth_half_px},
-                {"plane_check_px", o.stereo.plane_check_px}}},
+                {"plane_check_px", o.stereo.plane_check_px},
+                {"plane_only", o.stereo.plane_only},
+                {"plane_agree_px", o.stereo.plane_agree_px}}},
               {"mono", {{"min_range_mm", o.mono.min_range_mm}, {"max_range_mm", o.mono.max_range_mm}}},
               {"rectified", o.rectified}};
 }
@@ -72,6 +82,8 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
     get(s, "max_jump_px", o.stereo.max_jump_px);
     get(s, "smooth_half_px", o.stereo.smooth_half_px);
     get(s, "plane_check_px", o.stereo.plane_check_px);
+    get(s, "plane_only", o.stereo.plane_only);
+    get(s, "plane_agree_px", o.stereo.plane_agree_px);
   }
   if (j.contains("mono")) {
     get(j["mono"], "min_range_mm", o.mono.min_range_mm);
@@ -121,10 +133,10 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
       throw_bad_input(f.left_path, "no laser plane: the rig has no laser_planes (run binocle-calibrate laser)");
   }
 
-  res.left = extract(f.left, f.left_off, o.stripes, f.left_path, "left laser-off frame");
+  res.left = extract(f.left, f.left_off, o.stripes, res.is_stereo, f.left_path, "left laser-off frame");
   json stripes = to_json(res.left, "left");
   if (res.is_stereo) {
-    res.right = extract(f.right, f.right_off, o.stripes, f.right_path, "right laser-off frame");
+    res.right = extract(f.right, f.right_off, o.stripes, true, f.right_path, "right laser-off frame");
     const json r = to_json(res.right, "right");
     for (const auto& s : r["stripes"]) stripes["stripes"].push_back(s);
     for (const auto& s : r["crossings"]) stripes["crossings"].push_back(s);
@@ -132,7 +144,9 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     const StripeSet rr = o.rectified ? res.right : rectify_stripes(*rig, true, res.right);
     // Laser planes (the frame's, else the rig's) resolve stripes that run along the rectified rows.
     const auto planes_cam = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
-    res.stereo = match_stereo(lr, rr, rig->Q, o.stereo, planes_to_rectified(*rig, planes_cam));
+    StereoMatchOptions so = o.stereo;
+    if (so.plane_only < 0) so.plane_only = !f.left_off.empty() && !f.right_off.empty() ? 1 : 0;
+    res.stereo = match_stereo(lr, rr, rig->Q, so, planes_to_rectified(*rig, planes_cam));
     json pairs = json::array();
     for (const auto& p : res.stereo.pairs)
       pairs.push_back({p.left.x, p.left.y, p.right.x, p.right.y, p.left_id, p.right_id});
@@ -142,6 +156,7 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     rec["crossings"] = std::move(stripes["crossings"]);
     rec["pairs"] = std::move(pairs);
     rec["flat_unmatched"] = res.stereo.flat_unmatched;
+    rec["plane_only"] = std::count(res.stereo.from_plane.begin(), res.stereo.from_plane.end(), char(2));
   } else {
     const auto planes = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
     res.mono = triangulate_mono(rig->left, rig->model, res.left, planes, o.mono);
