@@ -1,5 +1,6 @@
 // binocle::obstacles::detect on a 640x480 disparity (floor + boxes, 0.3 px noise), one thread,
 // beside the peer: OpenCV's cv::reprojectImageTo3D of the same map (the 3D step alone).
+// BM_BinocleObstaclesWithLeft also passes a left image (the widths' silhouette-edge search).
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -56,6 +57,35 @@ void BM_BinocleObstacles(benchmark::State& state) {
   state.counters["obstacles"] = double(n);
 }
 BENCHMARK(BM_BinocleObstacles)->Unit(benchmark::kMillisecond);
+
+// A left image of the same scene: boxes 60 grey levels over a noisy floor, so edges are found.
+cv::Mat left_image(const cv::Mat& d) {
+  cv::Mat img(d.size(), CV_8U);
+  cv::RNG rng(2);
+  for (int v = 0; v < d.rows; ++v)
+    for (int u = 0; u < d.cols; ++u) {
+      const float x = d.at<float>(v, u);
+      const double floor_d = v > kCy + 1 ? kB * (v - kCy) / kH : 0;
+      const bool box = std::isfinite(x) && x > floor_d + 2;
+      img.at<uchar>(v, u) = cv::saturate_cast<uchar>((box ? 150 : 90) + rng.gaussian(4));
+    }
+  return img;
+}
+
+void BM_BinocleObstaclesWithLeft(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto r = rig();
+  const cv::Mat d = disparity();
+  const cv::Mat left = left_image(d);
+  size_t n = 0;
+  for (auto _ : state) {
+    auto res = binocle::obstacles::detect(d, r, {}, {}, left);
+    n = res.obstacles.size();
+    benchmark::DoNotOptimize(res);
+  }
+  state.counters["obstacles"] = double(n);
+}
+BENCHMARK(BM_BinocleObstaclesWithLeft)->Unit(benchmark::kMillisecond);
 
 void BM_OpenCvReprojectImageTo3D(benchmark::State& state) {
   cv::setNumThreads(1);
