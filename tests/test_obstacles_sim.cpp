@@ -284,6 +284,15 @@ DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
     sf.planes = planes_from_record(f.record);
     StripesJobOptions so;
     so.stripes.min_contrast = 8;
+    // The extraction this door analysis was built on: difference segmentation, no hysteresis, no
+    // narrow-run refit, no plane-only points. With binocle-stripes' newer stereo defaults for
+    // laser-off frames the lasers' jamb corners move and the image jamb fit fails (measured, mean
+    // image, truth 20 / 20 mm: defaults 10.7 / 46.3; hysteresis off alone 21.4 / 64.8, out of range;
+    // plane-only off alone 35.8 / 0.6). docs/formats.md states the limitation.
+    so.stripes.segmentation = Segmentation::difference;
+    so.stripes.hysteresis = 0;
+    so.stripes.refit_narrow = 0;
+    so.stereo.plane_only = 0;
     const auto r = run_stripes_frame(&rig, sf, so);
     int top = 0;
     for (const auto& p : r.stereo.points3d) {
