@@ -224,6 +224,7 @@ struct DoorRaster {
   laser::Result res;
   cv::Mat left_off;  // the frames' raw left images with the lasers off, summed (CV_32FC3)
   cv::Mat left8;     // the last one
+  cv::Mat right_off;  // the same of the right images
   int off_frames = 0;
   Rig rig;
   cv::Affine3d pose;  // world from left camera
@@ -268,6 +269,10 @@ DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
     f.left_off.convertTo(lf, CV_32FC3);
     out.left_off += lf;
     out.left8 = f.left_off;
+    if (out.right_off.empty()) out.right_off = cv::Mat::zeros(f.right_off.size(), CV_32FC3);
+    cv::Mat rf;
+    f.right_off.convertTo(rf, CV_32FC3);
+    out.right_off += rf;
     ++out.off_frames;
     for (const auto& t : f.truth["objects"])
       if (t["kind"] == "door") door = t;
@@ -330,18 +335,21 @@ const DoorRaster& jamb_raster() {
 
 // Truth: the inner faces' edges (world x = -+400 mm; front z 1090, back 1110) in the rectified
 // left image at row v. edge 0: front corner, 1: back edge.
-double truth_edge_u(const DoorRaster& d, int jamb, int edge, double v) {
-  cv::Mat r1, p1;
+// cam 1: in the rectified right image.
+double truth_edge_u(const DoorRaster& d, int jamb, int edge, double v, int cam = 0) {
+  cv::Mat r1, p1, p2;
   d.rig.R1.convertTo(r1, CV_64F);
   d.rig.P1.convertTo(p1, CV_64F);
+  d.rig.P2.convertTo(p2, CV_64F);
   const cv::Matx33d R1(r1.ptr<double>());
   const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2), cy = p1.at<double>(1, 2);
+  const cv::Vec3d C(cam ? -p2.at<double>(0, 3) / f : 0.0, 0, 0);  // the camera's centre, left rectified
   double lo = 0, hi = 3000;  // height of the edge point seen in row v (bisection)
   cv::Vec3d X;
   for (int it = 0; it < 60; ++it) {
     const double h = 0.5 * (lo + hi);
     X = R1 * (d.pose.rotation().t() *
-              (cv::Vec3d(jamb == 0 ? -400 : 400, h, edge == 0 ? 1090 : 1110) - d.pose.translation()));
+              (cv::Vec3d(jamb == 0 ? -400 : 400, h, edge == 0 ? 1090 : 1110) - d.pose.translation())) - C;
     ((cy + f * X[1] / X[2]) > v ? lo : hi) = h;
   }
   return cx + f * X[0] / X[2];
@@ -354,10 +362,12 @@ struct JambImageRun {
 
 // The raster's analysis refined on its laser-off left images: averaged over the raster's frames
 // (one pose), or the last one alone.
-JambImageRun jambs_from_image(const DoorRaster& d, bool averaged) {
+// stereo: with the mean right image too.
+JambImageRun jambs_from_image(const DoorRaster& d, bool averaged, bool stereo = false) {
   JambImageRun out{d.res, {}};
   const cv::Mat img = averaged ? cv::Mat(d.left_off / double(d.off_frames)) : d.left8;
-  out.fits = laser::measure_jambs(out.res, img, d.rig, {});
+  const cv::Mat right = stereo ? cv::Mat(d.right_off / double(d.off_frames)) : cv::Mat();
+  out.fits = laser::measure_jambs(out.res, img, d.rig, {}, false, right);
   for (int j = 0; j < 2; ++j) {
     const auto& f = out.fits[size_t(j)];
     if (!f.ok) continue;
@@ -366,6 +376,14 @@ JambImageRun jambs_from_image(const DoorRaster& d, bool averaged) {
                 "thickness %.3f mm\n",
                 averaged ? "mean image" : "one image", j, f.front.rows, f.back.rows, f.front.at(v) - uf,
                 f.back.at(v) - ub, (f.back.at(v) - f.front.at(v)) - (ub - uf), f.thickness_mm);
+    if (stereo && std::isfinite(f.thickness_right_mm))
+      std::printf("  right image (%d/%d rows, back rms %.3f px; left back rms %.3f px): front %+.4f, back %+.4f px off the "
+                  "truth; thickness left %.3f right %.3f (weight %.2f) combined %.3f, stereo-triangulated "
+                  "%.3f mm\n",
+                  f.right_front.rows, f.right_back.rows, f.right_back.rms_px, f.back.rms_px,
+                  f.right_front.at(v) - truth_edge_u(d, j, 0, v, 1), f.right_back.at(v) - truth_edge_u(d, j, 1, v, 1),
+                  f.thickness_left_mm, f.thickness_right_mm,
+                  f.weight_right, f.thickness_mm, f.thickness_stereo_mm);
   }
   return out;
 }
@@ -427,7 +445,8 @@ TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   ASSERT_FALSE(d.pts.empty());
   ASSERT_TRUE(d.door.is_object());
   ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
-  const JambImageRun r = jambs_from_image(d, true);
+  jambs_from_image(d, true);  // the left image alone, for the log
+  const JambImageRun r = jambs_from_image(d, true, true);
   std::printf("door %s; front faces %.2f / %.2f mm, inner faces %.2f / %.2f mm (lasers)\n", r.res.door->to_json().dump().c_str(), r.res.door->front_mm[0], r.res.door->front_mm[1], r.res.door->edge_lateral_mm[0], r.res.door->edge_lateral_mm[1]);
   EXPECT_EQ(r.res.door->jamb_method, "image");
   EXPECT_NEAR(r.res.door->jamb_thickness_mm[0], d.door["jamb_thickness_mm"][0].get<double>(), 0.3);

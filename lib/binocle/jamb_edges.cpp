@@ -82,8 +82,17 @@ json JambFit::to_json() const {
     return json{{"u_px", l.a}, {"du_dv", l.b}, {"v0_px", l.v0}, {"rows", l.rows},
                 {"rms_px", l.rms_px}};
   };
-  return json{{"ok", true}, {"thickness_mm", thickness_mm}, {"v_px", v_px},
-              {"front", line(front)}, {"back", line(back)}};
+  json j{{"ok", true}, {"thickness_mm", thickness_mm}, {"v_px", v_px},
+          {"front", line(front)}, {"back", line(back)}};
+  if (std::isfinite(thickness_right_mm)) {
+    j["thickness_left_mm"] = thickness_left_mm;
+    j["thickness_right_mm"] = thickness_right_mm;
+    j["weight_right"] = weight_right;
+    j["right_front"] = line(right_front);
+    j["right_back"] = line(right_back);
+    j["thickness_stereo_mm"] = std::isfinite(thickness_stereo_mm) ? json(thickness_stereo_mm) : json();
+  }
+  return j;
 }
 
 RowEdges fit_row_edges(const std::vector<double>& p, double e0_lo, double e0_hi, double e1_lo, double e1_hi,
@@ -193,13 +202,16 @@ EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ran
 }
 
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o,
-                                     bool camera_frame) {
+                                     bool camera_frame, const cv::Mat& right_image) {
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
   if (!rig.has_rectification()) throw_bad_input("", "rig has no rectification (P1, P2, Q)");
   if (image.size() != rig.image_size)
     throw_bad_input("", cv::format("image is %dx%d but the rig says %dx%d", image.cols, image.rows,
                                    rig.image_size.width, rig.image_size.height));
+  if (!right_image.empty() && !rig.right) throw_bad_input("", "a right image needs the rig's right camera");
+  if (!right_image.empty() && (right_image.size() != image.size() || right_image.type() != image.type()))
+    throw_bad_input("", "the right image must have the left one's size and type");
   if ((image.depth() != CV_8U && image.depth() != CV_32F) || (image.channels() != 1 && image.channels() != 3))
     throw_bad_input("", "image must be 8-bit or float, grey or BGR");
   std::array<JambFit, 2> fits;
@@ -207,10 +219,9 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     for (auto& f : fits) f.why = res.door ? "no floor" : "no door";
     return fits;
   }
-  // The profile image: (blue + green) / 2 of BGR.
-  cv::Mat img;
-  {
-    cv::Mat d;
+  // The profile images: (blue + green) / 2 of BGR.
+  auto profile_image = [](const cv::Mat& image) {
+    cv::Mat d, img;
     image.convertTo(d, CV_64F);
     if (d.channels() == 3) {
       std::vector<cv::Mat> ch;
@@ -219,23 +230,35 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     } else {
       img = d;
     }
-  }
+    return img;
+  };
+  const bool stereo = !right_image.empty();
+  std::array<cv::Mat, 2> imgs = {profile_image(image), stereo ? profile_image(right_image) : cv::Mat()};
   Door& door = *res.door;
   const obstacles::Plane& fl = *res.floor;
   const cv::Vec3d up = -fl.n;
   cv::Vec3d fwd = cv::Vec3d(0, 0, 1) - up * up[2];
   fwd *= 1.0 / cv::norm(fwd);
   const cv::Vec3d right = fwd.cross(up);
-  cv::Matx33d R1, P;
-  {
+  // Per camera (0 left, 1 right): rotation to its rectified frame, rectified intrinsics and its
+  // centre in the left rectified frame (the right one: (B, 0, 0) with P2(0,3) = -f B).
+  struct Cam {
+    cv::Matx33d R;
+    double f = 0, cx = 0, cy = 0;
+    cv::Vec3d C;
+  };
+  std::array<Cam, 2> cams;
+  for (int c = 0; c < 2; ++c) {
     cv::Mat r, p;
-    rig.R1.convertTo(r, CV_64F);
-    rig.P1.convertTo(p, CV_64F);
-    R1 = cv::Matx33d(r.ptr<double>());
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) P(i, j) = p.at<double>(i, j);
+    (c ? rig.R2 : rig.R1).convertTo(r, CV_64F);
+    (c ? rig.P2 : rig.P1).convertTo(p, CV_64F);
+    cams[size_t(c)].R = cv::Matx33d(r.ptr<double>());
+    cams[size_t(c)].f = p.at<double>(0, 0);
+    cams[size_t(c)].cx = p.at<double>(0, 2);
+    cams[size_t(c)].cy = p.at<double>(1, 2);
+    cams[size_t(c)].C = cv::Vec3d(-p.at<double>(0, 3) / p.at<double>(0, 0), 0, 0);
   }
-  const double f = P(0, 0), cx = P(0, 2), cy = P(1, 2);
+  const cv::Matx33d R1 = cams[0].R;
   // The front plane: through both jambs' front faces (yaw from their difference when both exist).
   const auto& el = door.edge_lateral_mm;
   const auto& ff = door.front_mm;
@@ -250,7 +273,7 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     for (auto& x : fits) x.why = "no front-face points";
     return fits;
   }
-  // Everything below in the rectified frame (Rin: the points' frame to it).
+  // Everything below in the left rectified frame (Rin: the points' frame to it).
   const cv::Matx33d Rin = camera_frame ? R1 : cv::Matx33d::eye();
   cv::Vec3d n = Rin * (fwd - slope * right);
   n *= 1.0 / cv::norm(n);
@@ -258,50 +281,54 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   cv::Vec3d m = n.cross(Rin * up);
   m *= 1.0 / cv::norm(m);
   auto point = [&](double lat, double fw, double h) { return Rin * (lat * right + fw * fwd + (h - fl.d) * up); };
-  auto ray = [&](double u, double v) { return cv::Vec3d((u - cx) / f, (v - cy) / f, 1.0); };
-  // Image (raw or rectified) <-> rectified pixel.
-  auto to_image = [&](const std::vector<cv::Vec3d>& X) {
+  // A camera's rectified ray direction (its origin: the camera's centre).
+  auto ray = [&](const Cam& K, double u, double v) {
+    return cv::Vec3d((u - K.cx) / K.f, (v - K.cy) / K.f, 1.0);
+  };
+  // Image (raw or rectified) <-> rectified pixel, per camera.
+  auto to_image = [&](int c, const std::vector<cv::Vec3d>& X) {
+    const Cam& K = cams[size_t(c)];
     std::vector<cv::Point2d> uv;
     if (o.rectified) {
-      for (const auto& x : X) uv.emplace_back(cx + f * x[0] / x[2], cy + f * x[1] / x[2]);
+      for (const auto& x : X) {
+        const cv::Vec3d y = x - K.C;
+        uv.emplace_back(K.cx + K.f * y[0] / y[2], K.cy + K.f * y[1] / y[2]);
+      }
       return uv;
     }
     std::vector<cv::Point3d> pc;
     for (const auto& x : X) {
-      const cv::Vec3d c = R1.t() * x;
-      pc.emplace_back(c[0], c[1], c[2]);
+      const cv::Vec3d y = K.R.t() * (x - K.C);
+      pc.emplace_back(y[0], y[1], y[2]);
     }
-    return project_points(rig.left, rig.model, pc);
+    return project_points(c ? *rig.right : rig.left, rig.model, pc);
   };
-  auto to_rect = [&](const std::vector<cv::Point2d>& uv) {
+  auto to_rect = [&](int c, const std::vector<cv::Point2d>& uv) {
     if (o.rectified) return uv;
+    const Cam& K = cams[size_t(c)];
     std::vector<cv::Point2d> out;
-    for (const auto& q : undistort_to_normalized(rig.left, rig.model, uv)) {
-      const cv::Vec3d r = R1 * cv::Vec3d(q.x, q.y, 1.0);
-      out.emplace_back(cx + f * r[0] / r[2], cy + f * r[1] / r[2]);
+    for (const auto& q : undistort_to_normalized(c ? *rig.right : rig.left, rig.model, uv)) {
+      const cv::Vec3d r = K.R * cv::Vec3d(q.x, q.y, 1.0);
+      out.emplace_back(K.cx + K.f * r[0] / r[2], K.cy + K.f * r[1] / r[2]);
     }
     return out;
   };
-
-  json edges = json::array();
-  for (int j = 0; j < 2; ++j) {
-    JambFit& fit = fits[size_t(j)];
-    const bool left = j == 0;
-    if (!std::isfinite(el[size_t(j)])) {
-      fit.why = "no inner face";
-      edges.push_back(fit.to_json());
-      continue;
-    }
+  // A jamb's two edges in camera c's image: per-row two-edge fits, then robust lines (rectified).
+  struct Edges {
+    EdgeLine front, back;
+    size_t rows = 0;  // rows with both edges
+  };
+  auto fit_edges = [&](int c, bool left, double lat, double fw_c) {
+    Edges E;
+    const cv::Mat& img = imgs[size_t(c)];
     // Predicted corner and deepest back edge along the jamb, 1 mm apart in height.
-    const double lat = el[size_t(j)];
-    const double fw_c = (dn - n.dot(Rin * (lat * right))) / n.dot(Rin * fwd);  // front plane at the corner
     std::vector<cv::Vec3d> corner, back;
     for (double h = o.min_height_mm; h <= o.max_height_mm; h += 1.0) {
-      const cv::Vec3d c = point(lat, fw_c, h);
-      corner.push_back(c);
-      back.push_back(c + o.max_thickness_mm * n);
+      const cv::Vec3d C = point(lat, fw_c, h);
+      corner.push_back(C);
+      back.push_back(C + o.max_thickness_mm * n);
     }
-    const auto uc = to_image(corner), ub = to_image(back);
+    const auto uc = to_image(c, corner), ub = to_image(c, back);
     // Per image row, the nearest sample.
     std::vector<cv::Point2d> pf, pb;  // image (row-fit) edges
     int last_row = std::numeric_limits<int>::min();
@@ -332,13 +359,40 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
       pf.emplace_back(x0 + uf, v);
       pb.emplace_back(x0 + ubk, v);
     }
-    if (int(pf.size()) < o.min_rows) {
-      fit.why = cv::format("%zu rows with both edges (need %d)", pf.size(), o.min_rows);
+    E.rows = pf.size();
+    if (int(pf.size()) >= o.min_rows) {
+      E.front = fit_edge_line(to_rect(c, pf), o.outlier_sigmas, o.ransac_px);
+      E.back = fit_edge_line(to_rect(c, pb), o.outlier_sigmas, o.ransac_px);
+    }
+    return E;
+  };
+  // Thickness from a back-edge ray of camera c at row v against the inner face through corner C.
+  auto thickness_at = [&](int c, const cv::Vec3d& C, double u, double v) {
+    const Cam& K = cams[size_t(c)];
+    const cv::Vec3d rb = ray(K, u, v);
+    const cv::Vec3d B = K.C + rb * (m.dot(C - K.C) / m.dot(rb));
+    return n.dot(B) - dn;
+  };
+
+  json edges = json::array();
+  for (int j = 0; j < 2; ++j) {
+    JambFit& fit = fits[size_t(j)];
+    const bool left = j == 0;
+    if (!std::isfinite(el[size_t(j)])) {
+      fit.why = "no inner face";
       edges.push_back(fit.to_json());
       continue;
     }
-    fit.front = fit_edge_line(to_rect(pf), o.outlier_sigmas, o.ransac_px);
-    fit.back = fit_edge_line(to_rect(pb), o.outlier_sigmas, o.ransac_px);
+    const double lat = el[size_t(j)];
+    const double fw_c = (dn - n.dot(Rin * (lat * right))) / n.dot(Rin * fwd);  // front plane at the corner
+    const Edges L = fit_edges(0, left, lat, fw_c);
+    if (int(L.rows) < o.min_rows) {
+      fit.why = cv::format("%zu rows with both edges (need %d)", L.rows, o.min_rows);
+      edges.push_back(fit.to_json());
+      continue;
+    }
+    fit.front = L.front;
+    fit.back = L.back;
     if (fit.front.rows < o.min_rows || fit.back.rows < o.min_rows) {
       fit.why = cv::format("%d / %d inlier rows (need %d)", fit.front.rows, fit.back.rows, o.min_rows);
       edges.push_back(fit.to_json());
@@ -347,10 +401,39 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     // Rays at the fitted rows' middle: the corner on the front plane, the back edge on the inner
     // face through the corner (perpendicular to the front plane, vertical).
     fit.v_px = 0.5 * (fit.front.v0 + fit.back.v0);
-    const cv::Vec3d rf = ray(fit.front.at(fit.v_px), fit.v_px), rb = ray(fit.back.at(fit.v_px), fit.v_px);
+    const cv::Vec3d rf = ray(cams[0], fit.front.at(fit.v_px), fit.v_px);
     const cv::Vec3d C = rf * (dn / n.dot(rf));
-    const cv::Vec3d B = rb * (m.dot(C) / m.dot(rb));
-    fit.thickness_mm = n.dot(B) - dn;
+    fit.thickness_left_mm = thickness_at(0, C, fit.back.at(fit.v_px), fit.v_px);
+    fit.thickness_mm = fit.thickness_left_mm;
+    if (stereo) {
+      // The same fit in the right image; its back-edge ray against the same inner face. Combined
+      // by the inverse variance of each back line at v (rms^2 / rows, times (d thickness / d u)^2).
+      const Edges Rt = fit_edges(1, left, lat, fw_c);
+      if (Rt.back.rows >= o.min_rows) {
+        fit.right_front = Rt.front;
+        fit.right_back = Rt.back;
+        // Row v of the left rectified image is row v of the right one (the corner's height).
+        fit.thickness_right_mm = thickness_at(1, C, Rt.back.at(fit.v_px), fit.v_px);
+        auto var = [&](int c, const EdgeLine& b) {
+          const double du = 0.1;
+          const double s = (thickness_at(c, C, b.at(fit.v_px) + du, fit.v_px) -
+                            thickness_at(c, C, b.at(fit.v_px), fit.v_px)) / du;
+          const double rms = std::max(b.rms_px, 1e-3);
+          return s * s * rms * rms / double(b.rows);
+        };
+        const double wl = 1.0 / var(0, fit.back), wr = 1.0 / var(1, Rt.back);
+        fit.thickness_mm = (wl * fit.thickness_left_mm + wr * fit.thickness_right_mm) / (wl + wr);
+        fit.weight_right = wr / (wl + wr);
+        // Stereo check: the back edge triangulated from its two image lines (independent of the
+        // inner-face plane), as a thickness.
+        const double d = fit.back.at(fit.v_px) - Rt.back.at(fit.v_px);
+        if (d > 0) {
+          const double Z = cams[0].f * cams[1].C[0] / d;
+          const cv::Vec3d Bs = ray(cams[0], fit.back.at(fit.v_px), fit.v_px) * Z;
+          fit.thickness_stereo_mm = n.dot(Bs) - dn;
+        }
+      }
+    }
     fit.ok = fit.thickness_mm > 0 && fit.thickness_mm <= o.max_thickness_mm;
     if (!fit.ok) fit.why = cv::format("thickness %.2f mm out of (0, max_thickness_mm]", fit.thickness_mm);
     edges.push_back(fit.to_json());

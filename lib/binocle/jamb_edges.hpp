@@ -10,6 +10,7 @@
 // them at a grazing angle: 1 mm of front-depth difference across 800 mm, ~0.15 mm of thickness.
 #pragma once
 #include <array>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -68,7 +69,15 @@ struct JambFit {
   std::string why;           // when not ok
   EdgeLine front, back;      // rectified left image
   double v_px = 0;           // the row where the rays are taken (the fitted rows' middle)
-  double thickness_mm = 0;
+  double thickness_mm = 0;        // the left camera's, or both cameras' combined
+  double thickness_left_mm = 0;   // from the left image's back edge
+  // With a right image: its lines (right rectified image), the thickness from its back edge
+  // (against the same inner face), its weight in thickness_mm, and the stereo check: the back
+  // edge triangulated from its two lines (NaN: not measured).
+  EdgeLine right_front, right_back;
+  double thickness_right_mm = std::numeric_limits<double>::quiet_NaN();
+  double weight_right = 0;
+  double thickness_stereo_mm = std::numeric_limits<double>::quiet_NaN();
   json to_json() const;
 };
 
@@ -80,6 +89,7 @@ struct JambFit {
 // may be 8-bit or float (a mean of frames from one pose). Throws bad_input on an image of the
 // wrong size or type, Error(usage) on bad options.
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig,
-                                     const JambImageOptions& options, bool camera_frame = false);
+                                     const JambImageOptions& options, bool camera_frame = false,
+                                     const cv::Mat& right_image = cv::Mat());
 
 }  // namespace binocle::laser
