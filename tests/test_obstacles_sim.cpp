@@ -413,6 +413,23 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
       EXPECT_TRUE(dj["jamb_edges"][size_t(j)]["ok"].get<bool>());
     }
   }
+  // With the mean right image: its lines in the right rectified image against the truth there.
+  // Measured: front corners -0.0041 / -0.0014 px, back edges +0.098 / -0.047 px.
+  const JambImageRun r = jambs_from_image(d, true, true);
+  const json dj = r.res.door->to_json();
+  for (int j = 0; j < 2; ++j) {
+    const auto& f = r.fits[size_t(j)];
+    ASSERT_TRUE(f.ok) << f.why;
+    ASSERT_TRUE(std::isfinite(f.thickness_right_mm)) << "jamb " << j;
+    EXPECT_GE(f.right_front.rows, 100);
+    EXPECT_GE(f.right_back.rows, 40);
+    EXPECT_NEAR(f.right_front.at(f.v_px), truth_edge_u(d, j, 0, f.v_px, 1), 0.05) << "jamb " << j;
+    EXPECT_NEAR(f.right_back.at(f.v_px), truth_edge_u(d, j, 1, f.v_px, 1), 0.2) << "jamb " << j;
+    // The combination lies between the two cameras' figures.
+    EXPECT_GE(f.thickness_mm, std::min(f.thickness_left_mm, f.thickness_right_mm));
+    EXPECT_LE(f.thickness_mm, std::max(f.thickness_left_mm, f.thickness_right_mm));
+    EXPECT_TRUE(dj["jamb_edges"][size_t(j)].contains("thickness_right_mm"));
+  }
 }
 
 // Issue #6 with lasers: jamb thickness within 0.3 mm (truth 20 mm each) and the door state, from
@@ -439,6 +456,25 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
 // behind them measure the back edge); the back-edge residuals' means over 20-row bins wander by up
 // to +-0.17 px (the texture's scale is ~14 px at 1.5 m, so the rows are far from independent), and
 // ~100 rows do not average that below ~0.1 px. Averaging frames removes the sensor noise only.
+// Follow-up, the right image too (measure_jambs' right_image; the assertion below is on the
+// combination), mean of the 8 laser-off frames, thickness left / right jamb (truth 20 / 20 mm):
+//   variant (window: max_thickness_mm, margin_px)      left image     right image    combined
+//   default (60, 4)                                     21.05 / 20.19  20.62 / 20.50  20.80 / 20.34
+//   (40, 4)                                             21.06 / 19.92  20.85 / 20.91  20.94 / 20.30
+//   (40, 2)                                             21.09 / 18.66  21.21 / 19.70  21.16 / 19.14
+//   (30, 4)                                             20.96 / 22.82  21.07 / 19.61  21.02 / 21.07
+//   (30, 2)                                             21.26 / 18.83  21.38 / 19.65  21.33 / 19.28
+//   face level linear in u too, (60, 4)                 44.1 / 68.4    21.29 / 43.58  (fails)
+//   face level linear in u too, (30, 4)                 19.74 / 21.10  21.27 / 23.25  20.94 / 21.50
+// (the outer levels were already linear per row; a linear face level is ill-conditioned on a
+// 2.5-3.2 px face.) Stereo check, default window: the back edge triangulated from its two image
+// lines gives 19.40 / 19.30 mm, but its disparity (~56 px) carries ~27 mm of depth per px, so it
+// checks to ~1 mm only. The right camera's front corners are within 0.005 px of the truth, its
+// back edges +0.098 / -0.047 px (left image: +0.118 / -0.033): in all four the face is fitted
+// wider than it is, i.e. the errors are correlated between the cameras (they see the same textured
+// face and nearly the same background just past the edge), so combining the cameras does not
+// average them away, and narrowing the window moves a jamb by up to 2.6 mm (the texture, not the
+// noise, decides the edge).
 // Within reach from a nearer or more oblique pose (the face's width grows as X / Z^2).
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   const DoorRaster& d = jamb_raster();
