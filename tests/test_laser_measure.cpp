@@ -332,6 +332,67 @@ TEST(JambEdges, ThicknessFromSyntheticImage) {
   EXPECT_EQ(res.door->to_json()["jamb_edges"].size(), 2u);
 }
 
+// The same scene in both cameras (the right one 120 mm to the right, so it sees the left jamb's
+// inner face wider): each camera's back edge against the inner face, their combination, and the
+// back edge triangulated from its two image lines.
+TEST(JambEdges, ThicknessFromSyntheticStereoPair) {
+  const Rig rig = level_rig();
+  cv::Mat p1;
+  rig.P1.convertTo(p1, CV_64F);
+  const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2), B = rig.baseline_mm();
+  const double Z = 1500, t[2] = {20, 30};
+  cv::RNG rng(13);
+  // Camera at lateral c: the inner faces' front corners and back edges, and the image.
+  auto render = [&](double c) {
+    const double uf[2] = {cx + f * (-400 - c) / Z, cx + f * (400 - c) / Z};
+    const double ub[2] = {cx + f * (-400 - c) / (Z + t[0]), cx + f * (400 - c) / (Z + t[1])};
+    cv::Mat img(rig.image_size, CV_8UC1);
+    for (int v = 0; v < img.rows; ++v) {
+      const auto lrow = edge_profile(img.cols, uf[0], ub[0], 150, 0, 100, 65, 0, 0, rng);
+      const auto rrow = edge_profile(img.cols, ub[1], uf[1], 65, 0, 100, 150, 0, 0, rng);
+      for (int u = 0; u < img.cols; ++u) {
+        const double val = u < 0.5 * (uf[0] + uf[1]) ? lrow[size_t(u)] : rrow[size_t(u)];
+        img.at<uint8_t>(v, u) = cv::saturate_cast<uint8_t>(std::lround(val + rng.gaussian(2.0)));
+      }
+    }
+    return img;
+  };
+  const cv::Mat left = render(0), right = render(B);
+  laser::Result res;
+  res.floor = obstacles::Plane{{0, 1, 0}, 300};
+  laser::Door d;
+  d.edge_lateral_mm = {-401, 402};
+  d.front_mm = {Z + 2, Z + 2};
+  res.door = d;
+  const auto fits = laser::measure_jambs(res, left, rig, {}, false, right);
+  for (int j = 0; j < 2; ++j) {
+    const auto& fj = fits[size_t(j)];
+    ASSERT_TRUE(fj.ok) << fj.why;
+    std::printf("jamb %d: left %.3f right %.3f (weight %.2f) combined %.3f stereo %.3f mm\n", j,
+                fj.thickness_left_mm, fj.thickness_right_mm, fj.weight_right, fj.thickness_mm,
+                fj.thickness_stereo_mm);
+    EXPECT_NEAR(fj.right_front.at(fj.v_px), cx + f * ((j ? 400 : -400) - B) / Z, 0.02);
+    EXPECT_NEAR(fj.right_back.at(fj.v_px), cx + f * ((j ? 400 : -400) - B) / (Z + t[j]), 0.02);
+    EXPECT_NEAR(fj.thickness_right_mm, t[j], 0.3) << j;
+    EXPECT_NEAR(fj.thickness_mm, t[j], 0.3) << j;
+    EXPECT_GT(fj.weight_right, 0);
+    EXPECT_LT(fj.weight_right, 1);
+    // 0.02 px of disparity is 0.5 mm of depth here.
+    EXPECT_NEAR(fj.thickness_stereo_mm, t[j], 1.0) << j;
+  }
+  // The left jamb's face is wider in the right image (its mm per px smaller): it weighs more.
+  EXPECT_GT(fits[0].weight_right, 0.5);
+  EXPECT_LT(fits[1].weight_right, 0.5);
+  const json e = res.door->to_json()["jamb_edges"][0];
+  EXPECT_TRUE(e.contains("thickness_right_mm") && e.contains("right_back") && e.contains("thickness_stereo_mm"));
+  try {
+    laser::measure_jambs(res, left, rig, {}, false, cv::Mat(240, 320, CV_8UC1, cv::Scalar(0)));
+    FAIL() << "wrong right image size accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::bad_input);
+  }
+}
+
 TEST(JambEdges, BadOptionsAndImagesAreRejected) {
   laser::JambImageOptions o;
   std::string why;

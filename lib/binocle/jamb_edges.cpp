@@ -409,29 +409,36 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
       // The same fit in the right image; its back-edge ray against the same inner face. Combined
       // by the inverse variance of each back line at v (rms^2 / rows, times (d thickness / d u)^2).
       const Edges Rt = fit_edges(1, left, lat, fw_c);
-      if (Rt.back.rows >= o.min_rows) {
+      if (Rt.front.rows >= o.min_rows && Rt.back.rows >= o.min_rows) {
         fit.right_front = Rt.front;
         fit.right_back = Rt.back;
-        // Row v of the left rectified image is row v of the right one (the corner's height).
-        fit.thickness_right_mm = thickness_at(1, C, Rt.back.at(fit.v_px), fit.v_px);
-        auto var = [&](int c, const EdgeLine& b) {
+        // Row v of the left rectified image is row v of the right one. The right camera's own
+        // corner (its front-corner ray on the front plane): a front-plane depth error then scales
+        // its corner and back edge alike, as for the left camera (with the left's corner, 2 mm of
+        // front depth gave 0.5 mm of thickness).
+        const cv::Vec3d rfr = ray(cams[1], Rt.front.at(fit.v_px), fit.v_px);
+        const cv::Vec3d Cr = cams[1].C + rfr * ((dn - n.dot(cams[1].C)) / n.dot(rfr));
+        fit.thickness_right_mm = thickness_at(1, Cr, Rt.back.at(fit.v_px), fit.v_px);
+        auto var = [&](int c, const cv::Vec3d& Cc, const EdgeLine& b) {
           const double du = 0.1;
-          const double s = (thickness_at(c, C, b.at(fit.v_px) + du, fit.v_px) -
-                            thickness_at(c, C, b.at(fit.v_px), fit.v_px)) / du;
+          const double s = (thickness_at(c, Cc, b.at(fit.v_px) + du, fit.v_px) -
+                            thickness_at(c, Cc, b.at(fit.v_px), fit.v_px)) / du;
           const double rms = std::max(b.rms_px, 1e-3);
           return s * s * rms * rms / double(b.rows);
         };
-        const double wl = 1.0 / var(0, fit.back), wr = 1.0 / var(1, Rt.back);
+        const double wl = 1.0 / var(0, C, fit.back), wr = 1.0 / var(1, Cr, Rt.back);
         fit.thickness_mm = (wl * fit.thickness_left_mm + wr * fit.thickness_right_mm) / (wl + wr);
         fit.weight_right = wr / (wl + wr);
-        // Stereo check: the back edge triangulated from its two image lines (independent of the
-        // inner-face plane), as a thickness.
-        const double d = fit.back.at(fit.v_px) - Rt.back.at(fit.v_px);
-        if (d > 0) {
-          const double Z = cams[0].f * cams[1].C[0] / d;
-          const cv::Vec3d Bs = ray(cams[0], fit.back.at(fit.v_px), fit.v_px) * Z;
-          fit.thickness_stereo_mm = n.dot(Bs) - dn;
-        }
+        // Stereo check: the corner and the back edge triangulated from their two image lines
+        // (independent of the front and inner-face planes); the thickness along n between them.
+        auto triangulate = [&](double ul, double ur) {
+          const double d = ul - ur;
+          return d > 0 ? ray(cams[0], ul, fit.v_px) * (cams[0].f * cams[1].C[0] / d)
+                       : cv::Vec3d(0, 0, std::numeric_limits<double>::quiet_NaN());
+        };
+        const cv::Vec3d Cs = triangulate(fit.front.at(fit.v_px), Rt.front.at(fit.v_px));
+        const cv::Vec3d Bs = triangulate(fit.back.at(fit.v_px), Rt.back.at(fit.v_px));
+        fit.thickness_stereo_mm = n.dot(Bs - Cs);
       }
     }
     fit.ok = fit.thickness_mm > 0 && fit.thickness_mm <= o.max_thickness_mm;
