@@ -456,25 +456,25 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
 // behind them measure the back edge); the back-edge residuals' means over 20-row bins wander by up
 // to +-0.17 px (the texture's scale is ~14 px at 1.5 m, so the rows are far from independent), and
 // ~100 rows do not average that below ~0.1 px. Averaging frames removes the sensor noise only.
-// Follow-up, the right image too (measure_jambs' right_image; the assertion below is on the
-// combination), mean of the 8 laser-off frames, thickness left / right jamb (truth 20 / 20 mm):
-//   variant (window: max_thickness_mm, margin_px)      left image     right image    combined
-//   default (60, 4)                                     21.05 / 20.19  20.62 / 20.50  20.80 / 20.34
-//   (40, 4)                                             21.06 / 19.92  20.85 / 20.91  20.94 / 20.30
-//   (40, 2)                                             21.09 / 18.66  21.21 / 19.70  21.16 / 19.14
-//   (30, 4)                                             20.96 / 22.82  21.07 / 19.61  21.02 / 21.07
-//   (30, 2)                                             21.26 / 18.83  21.38 / 19.65  21.33 / 19.28
-//   face level linear in u too, (60, 4)                 44.1 / 68.4    21.29 / 43.58  (fails)
-//   face level linear in u too, (30, 4)                 19.74 / 21.10  21.27 / 23.25  20.94 / 21.50
-// (the outer levels were already linear per row; a linear face level is ill-conditioned on a
-// 2.5-3.2 px face.) Stereo check, default window: the back edge triangulated from its two image
-// lines gives 19.40 / 19.30 mm, but its disparity (~56 px) carries ~27 mm of depth per px, so it
-// checks to ~1 mm only. The right camera's front corners are within 0.005 px of the truth, its
-// back edges +0.098 / -0.047 px (left image: +0.118 / -0.033): in all four the face is fitted
-// wider than it is, i.e. the errors are correlated between the cameras (they see the same textured
-// face and nearly the same background just past the edge), so combining the cameras does not
-// average them away, and narrowing the window moves a jamb by up to 2.6 mm (the texture, not the
-// noise, decides the edge).
+// Follow-up, the right image too (measure_jambs' right_image, each camera's back-edge ray against
+// the inner face through its own front corner; the assertion below is on the combination), mean of
+// the 8 laser-off frames, thickness left / right jamb (truth 20 / 20 mm):
+//   variant (window: max_thickness_mm, margin_px)  left image     right image    combined       stereo
+//   default (60, 4)                                 21.05 / 20.19  20.73 / 20.41  20.86 / 20.29  19.81 / 19.57
+//   (40, 4)                                         21.06 / 19.92  20.90 / 20.82  20.97 / 20.26  20.45 / 17.36
+//   (40, 2)                                         21.09 / 18.66  21.22 / 19.72  21.17 / 19.15  21.58 / 15.67
+//   (30, 4)                                         20.96 / 22.82  21.18 / 19.33  21.09 / 20.92  21.78 / 32.80
+//   (30, 2)                                         21.26 / 18.83  21.34 / 19.69  21.31 / 19.30  21.56 / 16.39
+//   face level linear in u too (60, 4) / (30, 4)    44.1 / 68.4,   19.74 / 21.10 (left image; dropped)
+// The outer (background) levels were already linear in u per row; a linear face level is
+// ill-conditioned on a 2.5-3.2 px face. Stereo: the corner and back edge triangulated from their
+// two image lines; at ~56 px of disparity one px is ~27 mm of depth, so this checks only to ~1 mm
+// (it differs from the combined figure by 0.25 to 12 mm across these windows).
+// The right camera's front corners are within 0.005 px of the truth, its back edges +0.098 /
+// -0.047 px (left image: +0.118 / -0.033): in all four the face is fitted wider than it is. The
+// errors are correlated between the cameras (they see the same textured face and nearly the same
+// background just past the edge), so combining them does not average them away, and changing the
+// window moves a jamb by up to 2.6 mm: the texture, not the noise, decides the back edge.
 // Within reach from a nearer or more oblique pose (the face's width grows as X / Z^2).
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   const DoorRaster& d = jamb_raster();
