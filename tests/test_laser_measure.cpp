@@ -452,4 +452,14 @@ TEST(MeasureCli, JambImageNeedsRigAndMatchingSize) {
   r = run_tool("binocle-measure", {"--points", (tmp / "stripes.json").string(), "--jamb-min-rows", "1"});
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_NE(r.err.find("min_rows"), std::string::npos) << r.err;
+  // --right-image: needs --image (usage), and the left image's size (bad input, naming it).
+  r = run_tool("binocle-measure", {"--points", (tmp / "stripes.json").string(), "--rig", (tmp / "rig.yaml").string(),
+                                   "--right-image", (tmp / "small.png").string()});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("--image"), std::string::npos) << r.err;
+  write_image(tmp / "full.png", cv::Mat(480, 640, CV_8UC3, cv::Scalar(90, 90, 90)));
+  r = run_tool("binocle-measure", {"--points", (tmp / "stripes.json").string(), "--rig", (tmp / "rig.yaml").string(),
+                                   "--image", (tmp / "full.png").string(), "--right-image", (tmp / "small.png").string()});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("small.png"), std::string::npos) << r.err;
 }

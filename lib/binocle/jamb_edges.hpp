@@ -88,6 +88,12 @@ struct JambFit {
 // points in the left camera frame (the live pipeline's), else the left rectified frame. The image
 // may be 8-bit or float (a mean of frames from one pose). Throws bad_input on an image of the
 // wrong size or type, Error(usage) on bad options.
+// right_image (optional; the right camera's image of the same pose, raw or rectified as `image`):
+// both edges are fitted there too; each camera's back-edge ray meets the inner face through that
+// camera's own front corner, and the two thicknesses are combined by the inverse variance of
+// their back lines (rms^2 / rows, scaled by d thickness / d u); the corner and back edge are also
+// triangulated from their two lines as a check (thickness_stereo_mm; ~27 mm of depth per px of
+// disparity at 1.5 m, so a coarse one).
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig,
                                      const JambImageOptions& options, bool camera_frame = false,
                                      const cv::Mat& right_image = cv::Mat());

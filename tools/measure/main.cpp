@@ -22,6 +22,7 @@ struct Args {
   std::string points;       // laser mode
   std::string rig, left, depth_model, output = "-", overlay, grid;
   std::string image;        // laser mode: the left image the stripes came from (jamb edges)
+  std::string right_image;  // and optionally the right one (both cameras' edges)
   laser::JambImageOptions jopt;
   bool dump_config = false;
   obstacles::Options opt;
@@ -78,11 +79,12 @@ json run_points(const Args& a, const json& record, const std::string& name, cons
     if (rig_path.empty()) throw Error(ExitCode::usage, "--image needs --rig (to rectify the image and place the floor)");
     const Rig rig = load_rig(rig_path);
     const cv::Mat img = read_image(image_path);
+    const cv::Mat right = a.right_image.empty() ? cv::Mat() : read_image(a.right_image);
     try {
-      laser::measure_jambs(res, img, rig, a.jopt);
+      laser::measure_jambs(res, img, rig, a.jopt, false, right);
     } catch (const Error& e) {
       if (e.code() != ExitCode::bad_input) throw;
-      throw_bad_input(image_path, e.what());
+      throw_bad_input(a.right_image.empty() ? image_path : image_path + " / " + a.right_image, e.what());
     }
   }
   json out = res.to_json();
@@ -114,7 +116,10 @@ int main(int argc, char** argv) {
   app.add_option("--image", a.image,
                  "Laser mode: the raw left image of the stripes' pose (laser-off best; of BGR only blue + green "
                  "are used); measures the door jambs' thickness from their inner faces' edges (needs --rig)");
-  app.add_flag("--image-rectified", a.jopt.rectified, "--image is already rectified with the rig");
+  app.add_option("--right-image", a.right_image,
+                 "With --image: the right image of the same pose; the jamb edges are fitted in both and the "
+                 "two cameras' thicknesses combined (jamb_edges gain thickness_left/right_mm, thickness_stereo_mm)");
+  app.add_flag("--image-rectified", a.jopt.rectified, "--image (and --right-image) already rectified with the rig");
   app.add_option("--jamb-max-thickness", a.jopt.max_thickness_mm, "Jamb edges: back edge searched up to this, mm")
       ->capture_default_str();
   app.add_option("--jamb-min-rows", a.jopt.min_rows, "Jamb edges: image rows needed per jamb")->capture_default_str();
@@ -148,6 +153,8 @@ int main(int argc, char** argv) {
     if (!a.opt.validate(&why) || !a.lopt.validate(&why) || !a.sopt.validate(&why) ||
         !a.jopt.validate(&why))
       throw Error(ExitCode::usage, "bad option: " + why);
+    if (!a.right_image.empty() && a.image.empty())
+      throw Error(ExitCode::usage, "--right-image needs --image (the left image of the same pose)");
     if (a.dump_config) {
       std::cout << json{{"obstacles", a.opt.to_json()}, {"laser", a.lopt.to_json()}, {"scanner", a.sopt.to_json()},
                         {"jamb_image", a.jopt.to_json()}}
@@ -194,6 +201,7 @@ int main(int argc, char** argv) {
       res = head;
       inputs = {a.points};
       if (!a.image.empty()) inputs.push_back(a.image);
+      if (!a.right_image.empty()) inputs.push_back(a.right_image);
     } else {
       res = run_disparity(a, a.input, a.rig, a.left, a.overlay, a.grid);
       json head{{"format", "binocle.obstacles/1"}, {"disparity", a.input}};
