@@ -228,6 +228,7 @@ struct DoorRaster {
   laser::Result res;
   cv::Mat left_off;  // the frames' raw left images with the lasers off, summed (CV_32FC3)
   cv::Mat left8;     // the last one
+  cv::Mat right_off;  // the same of the right images
   int off_frames = 0;
   Rig rig;
   cv::Affine3d pose;  // world from left camera
@@ -272,6 +273,10 @@ DoorRaster door_raster(double back_mm, int step_frames, int supersample) {
     f.left_off.convertTo(lf, CV_32FC3);
     out.left_off += lf;
     out.left8 = f.left_off;
+    if (out.right_off.empty()) out.right_off = cv::Mat::zeros(f.right_off.size(), CV_32FC3);
+    cv::Mat rf;
+    f.right_off.convertTo(rf, CV_32FC3);
+    out.right_off += rf;
     ++out.off_frames;
     for (const auto& t : f.truth["objects"])
       if (t["kind"] == "door") door = t;
@@ -343,18 +348,21 @@ const DoorRaster& jamb_raster() {
 
 // Truth: the inner faces' edges (world x = -+400 mm; front z 1090, back 1110) in the rectified
 // left image at row v. edge 0: front corner, 1: back edge.
-double truth_edge_u(const DoorRaster& d, int jamb, int edge, double v) {
-  cv::Mat r1, p1;
+// cam 1: in the rectified right image.
+double truth_edge_u(const DoorRaster& d, int jamb, int edge, double v, int cam = 0) {
+  cv::Mat r1, p1, p2;
   d.rig.R1.convertTo(r1, CV_64F);
   d.rig.P1.convertTo(p1, CV_64F);
+  d.rig.P2.convertTo(p2, CV_64F);
   const cv::Matx33d R1(r1.ptr<double>());
   const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2), cy = p1.at<double>(1, 2);
+  const cv::Vec3d C(cam ? -p2.at<double>(0, 3) / f : 0.0, 0, 0);  // the camera's centre, left rectified
   double lo = 0, hi = 3000;  // height of the edge point seen in row v (bisection)
   cv::Vec3d X;
   for (int it = 0; it < 60; ++it) {
     const double h = 0.5 * (lo + hi);
     X = R1 * (d.pose.rotation().t() *
-              (cv::Vec3d(jamb == 0 ? -400 : 400, h, edge == 0 ? 1090 : 1110) - d.pose.translation()));
+              (cv::Vec3d(jamb == 0 ? -400 : 400, h, edge == 0 ? 1090 : 1110) - d.pose.translation())) - C;
     ((cy + f * X[1] / X[2]) > v ? lo : hi) = h;
   }
   return cx + f * X[0] / X[2];
@@ -367,10 +375,12 @@ struct JambImageRun {
 
 // The raster's analysis refined on its laser-off left images: averaged over the raster's frames
 // (one pose), or the last one alone.
-JambImageRun jambs_from_image(const DoorRaster& d, bool averaged) {
+// stereo: with the mean right image too.
+JambImageRun jambs_from_image(const DoorRaster& d, bool averaged, bool stereo = false) {
   JambImageRun out{d.res, {}};
   const cv::Mat img = averaged ? cv::Mat(d.left_off / double(d.off_frames)) : d.left8;
-  out.fits = laser::measure_jambs(out.res, img, d.rig, {});
+  const cv::Mat right = stereo ? cv::Mat(d.right_off / double(d.off_frames)) : cv::Mat();
+  out.fits = laser::measure_jambs(out.res, img, d.rig, {}, false, right);
   for (int j = 0; j < 2; ++j) {
     const auto& f = out.fits[size_t(j)];
     if (!f.ok) continue;
@@ -379,6 +389,14 @@ JambImageRun jambs_from_image(const DoorRaster& d, bool averaged) {
                 "thickness %.3f mm\n",
                 averaged ? "mean image" : "one image", j, f.front.rows, f.back.rows, f.front.at(v) - uf,
                 f.back.at(v) - ub, (f.back.at(v) - f.front.at(v)) - (ub - uf), f.thickness_mm);
+    if (stereo && std::isfinite(f.thickness_right_mm))
+      std::printf("  right image (%d/%d rows, back rms %.3f px; left back rms %.3f px): front %+.4f, back %+.4f px off the "
+                  "truth; thickness left %.3f right %.3f (weight %.2f) combined %.3f, stereo-triangulated "
+                  "%.3f mm\n",
+                  f.right_front.rows, f.right_back.rows, f.right_back.rms_px, f.back.rms_px,
+                  f.right_front.at(v) - truth_edge_u(d, j, 0, v, 1), f.right_back.at(v) - truth_edge_u(d, j, 1, v, 1),
+                  f.thickness_left_mm, f.thickness_right_mm,
+                  f.weight_right, f.thickness_mm, f.thickness_stereo_mm);
   }
   return out;
 }
@@ -408,6 +426,23 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
       EXPECT_TRUE(dj["jamb_edges"][size_t(j)]["ok"].get<bool>());
     }
   }
+  // With the mean right image: its lines in the right rectified image against the truth there.
+  // Measured: front corners -0.0041 / -0.0014 px, back edges +0.098 / -0.047 px.
+  const JambImageRun r = jambs_from_image(d, true, true);
+  const json dj = r.res.door->to_json();
+  for (int j = 0; j < 2; ++j) {
+    const auto& f = r.fits[size_t(j)];
+    ASSERT_TRUE(f.ok) << f.why;
+    ASSERT_TRUE(std::isfinite(f.thickness_right_mm)) << "jamb " << j;
+    EXPECT_GE(f.right_front.rows, 100);
+    EXPECT_GE(f.right_back.rows, 40);
+    EXPECT_NEAR(f.right_front.at(f.v_px), truth_edge_u(d, j, 0, f.v_px, 1), 0.05) << "jamb " << j;
+    EXPECT_NEAR(f.right_back.at(f.v_px), truth_edge_u(d, j, 1, f.v_px, 1), 0.2) << "jamb " << j;
+    // The combination lies between the two cameras' figures.
+    EXPECT_GE(f.thickness_mm, std::min(f.thickness_left_mm, f.thickness_right_mm));
+    EXPECT_LE(f.thickness_mm, std::max(f.thickness_left_mm, f.thickness_right_mm));
+    EXPECT_TRUE(dj["jamb_edges"][size_t(j)].contains("thickness_right_mm"));
+  }
 }
 
 // Issue #6 with lasers: jamb thickness within 0.3 mm (truth 20 mm each) and the door state, from
@@ -434,13 +469,33 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
 // behind them measure the back edge); the back-edge residuals' means over 20-row bins wander by up
 // to +-0.17 px (the texture's scale is ~14 px at 1.5 m, so the rows are far from independent), and
 // ~100 rows do not average that below ~0.1 px. Averaging frames removes the sensor noise only.
+// Follow-up, the right image too (measure_jambs' right_image, each camera's back-edge ray against
+// the inner face through its own front corner; the assertion below is on the combination), mean of
+// the 8 laser-off frames, thickness left / right jamb (truth 20 / 20 mm):
+//   variant (window: max_thickness_mm, margin_px)  left image     right image    combined       stereo
+//   default (60, 4)                                 21.05 / 20.19  20.73 / 20.41  20.86 / 20.29  19.81 / 19.57
+//   (40, 4)                                         21.06 / 19.92  20.90 / 20.82  20.97 / 20.26  20.45 / 17.36
+//   (40, 2)                                         21.09 / 18.66  21.22 / 19.72  21.17 / 19.15  21.58 / 15.67
+//   (30, 4)                                         20.96 / 22.82  21.18 / 19.33  21.09 / 20.92  21.78 / 32.80
+//   (30, 2)                                         21.26 / 18.83  21.34 / 19.69  21.31 / 19.30  21.56 / 16.39
+//   face level linear in u too (60, 4) / (30, 4)    44.1 / 68.4,   19.74 / 21.10 (left image; dropped)
+// The outer (background) levels were already linear in u per row; a linear face level is
+// ill-conditioned on a 2.5-3.2 px face. Stereo: the corner and back edge triangulated from their
+// two image lines; at ~56 px of disparity one px is ~27 mm of depth, so this checks only to ~1 mm
+// (it differs from the combined figure by 0.25 to 12 mm across these windows).
+// The right camera's front corners are within 0.005 px of the truth, its back edges +0.098 /
+// -0.047 px (left image: +0.118 / -0.033): in all four the face is fitted wider than it is. The
+// errors are correlated between the cameras (they see the same textured face and nearly the same
+// background just past the edge), so combining them does not average them away, and changing the
+// window moves a jamb by up to 2.6 mm: the texture, not the noise, decides the back edge.
 // Within reach from a nearer or more oblique pose (the face's width grows as X / Z^2).
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   const DoorRaster& d = jamb_raster();
   ASSERT_FALSE(d.pts.empty());
   ASSERT_TRUE(d.door.is_object());
   ASSERT_TRUE(d.res.door.has_value()) << d.res.to_json().dump().substr(0, 2000);
-  const JambImageRun r = jambs_from_image(d, true);
+  jambs_from_image(d, true);  // the left image alone, for the log
+  const JambImageRun r = jambs_from_image(d, true, true);
   std::printf("door %s; front faces %.2f / %.2f mm, inner faces %.2f / %.2f mm (lasers)\n", r.res.door->to_json().dump().c_str(), r.res.door->front_mm[0], r.res.door->front_mm[1], r.res.door->edge_lateral_mm[0], r.res.door->edge_lateral_mm[1]);
   EXPECT_EQ(r.res.door->jamb_method, "image");
   EXPECT_NEAR(r.res.door->jamb_thickness_mm[0], d.door["jamb_thickness_mm"][0].get<double>(), 0.3);

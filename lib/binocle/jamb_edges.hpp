@@ -10,6 +10,7 @@
 // them at a grazing angle: 1 mm of front-depth difference across 800 mm, ~0.15 mm of thickness.
 #pragma once
 #include <array>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -68,7 +69,15 @@ struct JambFit {
   std::string why;           // when not ok
   EdgeLine front, back;      // rectified left image
   double v_px = 0;           // the row where the rays are taken (the fitted rows' middle)
-  double thickness_mm = 0;
+  double thickness_mm = 0;        // the left camera's, or both cameras' combined
+  double thickness_left_mm = 0;   // from the left image's back edge
+  // With a right image: its lines (right rectified image), the thickness from its back edge
+  // (against the same inner face), its weight in thickness_mm, and the stereo check: the back
+  // edge triangulated from its two lines (NaN: not measured).
+  EdgeLine right_front, right_back;
+  double thickness_right_mm = std::numeric_limits<double>::quiet_NaN();
+  double weight_right = 0;
+  double thickness_stereo_mm = std::numeric_limits<double>::quiet_NaN();
   json to_json() const;
 };
 
@@ -79,7 +88,14 @@ struct JambFit {
 // points in the left camera frame (the live pipeline's), else the left rectified frame. The image
 // may be 8-bit or float (a mean of frames from one pose). Throws bad_input on an image of the
 // wrong size or type, Error(usage) on bad options.
+// right_image (optional; the right camera's image of the same pose, raw or rectified as `image`):
+// both edges are fitted there too; each camera's back-edge ray meets the inner face through that
+// camera's own front corner, and the two thicknesses are combined by the inverse variance of
+// their back lines (rms^2 / rows, scaled by d thickness / d u); the corner and back edge are also
+// triangulated from their two lines as a check (thickness_stereo_mm; ~27 mm of depth per px of
+// disparity at 1.5 m, so a coarse one).
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig,
-                                     const JambImageOptions& options, bool camera_frame = false);
+                                     const JambImageOptions& options, bool camera_frame = false,
+                                     const cv::Mat& right_image = cv::Mat());
 
 }  // namespace binocle::laser
