@@ -273,6 +273,9 @@ TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47
 // all but 38 / 26 rows, fewer than min_rows 30) / 19.55 mm (image, 200 / 90 rows). This run renders
 // 1 x 1 samples per pixel, so each row's edge is quantised to a pixel boundary and only the edge's
 // slow tilt (~0.04 px/row) dithers it; the 3 x 3 offline raster gives 21.05 / 20.19 mm.
+// With the right images of the standing raster too (inverse-variance combination of both cameras'
+// fits): jamb_method image, 20.85 / 19.04 mm (left 22.67 / 18.72, right 19.97 / 20.05 mm per camera;
+// back-edge rows 70 / 99 left, 84 / 67 right).
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
   const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;

@@ -143,19 +143,24 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   sf.right = pair.right.image;
   sf.planes = planes_source_ ? planes_source_() : laser_planes_for(options_.laser_mounts, aims_);
   const StripesFrameResult sr = run_stripes_frame(&rig_, sf, options_.stripes);
-  // The mean image of one standing pose, for the jamb edges.
+  // The mean images of one standing pose, for the jamb edges (both cameras).
   if (options_.jamb_from_image) {
     if (!stood_) {
       still_sum_.release();
+      still_sum_right_.release();
       still_frames_ = 0;
     } else {
-      cv::Mat f;
-      pair.left.image.convertTo(f, CV_32FC(pair.left.image.channels()));
-      if (still_sum_.empty() || still_sum_.size() != f.size() || still_sum_.type() != f.type()) {
-        still_sum_ = f;
+      cv::Mat fl, fr;
+      pair.left.image.convertTo(fl, CV_32FC(pair.left.image.channels()));
+      pair.right.image.convertTo(fr, CV_32FC(pair.right.image.channels()));
+      if (still_sum_.empty() || still_sum_.size() != fl.size() || still_sum_.type() != fl.type() ||
+          still_sum_right_.size() != fr.size() || still_sum_right_.type() != fr.type()) {
+        still_sum_ = fl;
+        still_sum_right_ = fr;
         still_frames_ = 1;
       } else {
-        still_sum_ += f;
+        still_sum_ += fl;
+        still_sum_right_ += fr;
         ++still_frames_;
       }
     }
@@ -232,7 +237,8 @@ void LivePipeline::measure(json& out) {
   if (!door_pts.empty()) {
     laser::Result r = laser::analyze(door_pts, options_.laser, floor_cam_);
     if (r.door && options_.jamb_from_image && still_frames_ > 0)
-      laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, options_.jamb_image, true);
+      laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, options_.jamb_image, true,
+                           cv::Mat(still_sum_right_ / double(still_frames_)));
     door = r.door;
   }
   if (!step_pts.empty()) step = laser::analyze(step_pts, options_.laser, floor_cam_).step;

@@ -119,6 +119,7 @@ class LivePipeline {
   std::map<int, int> run_laser_;               // run id -> mount index (this raster)
   std::optional<Approach> approach_;
   cv::Mat still_sum_;        // left images (CV_32FC3) taken while the robot stood since it last moved
+  cv::Mat still_sum_right_;  // the right images of the same frames
   int still_frames_ = 0;
   bool stood_ = false;       // the previous frame's command kept the robot still
 };
