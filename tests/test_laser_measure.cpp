@@ -462,4 +462,20 @@ TEST(MeasureCli, JambImageNeedsRigAndMatchingSize) {
                                    "--image", (tmp / "full.png").string(), "--right-image", (tmp / "small.png").string()});
   EXPECT_EQ(r.exit_code, 3) << r.err;
   EXPECT_NE(r.err.find("small.png"), std::string::npos) << r.err;
+  // A missing or corrupt --image / --right-image: bad input naming the file, no output.
+  { std::ofstream(tmp / "corrupt.png") << "not a png"; }
+  const std::vector<std::pair<std::string, std::string>> bad = {{"--image", "missing.png"},
+                                                                {"--image", "corrupt.png"},
+                                                                {"--right-image", "missing.png"},
+                                                                {"--right-image", "corrupt.png"}};
+  for (const auto& [flag, file] : bad) {
+    std::vector<std::string> args = {"--points", (tmp / "stripes.json").string(), "--rig", (tmp / "rig.yaml").string(),
+                                     "-o", (tmp / "out.json").string()};
+    if (flag == "--right-image") args.insert(args.end(), {"--image", (tmp / "full.png").string()});
+    args.insert(args.end(), {flag, (tmp / file).string()});
+    r = run_tool("binocle-measure", args);
+    EXPECT_EQ(r.exit_code, 3) << flag << " " << file << ": " << r.err;
+    EXPECT_NE(r.err.find(file), std::string::npos) << r.err;
+    EXPECT_FALSE(std::filesystem::exists(tmp / "out.json")) << flag << " " << file;
+  }
 }
