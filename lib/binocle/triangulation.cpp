@@ -203,6 +203,25 @@ struct RectGeom {
 };
 
 // Points of a left horizontal stripe that the row match left out, resolved with a laser plane.
+// Sorted left columns of the pairs stripe `id` already has.
+std::vector<double> matched_columns(const StereoResult& res, int id) {
+  std::vector<double> u;
+  for (const auto& p : res.pairs)
+    if (p.left_id == id) u.push_back(p.left.x);
+  std::sort(u.begin(), u.end());
+  return u;
+}
+
+// Points of `st` with no pair within 0.25 px of their column.
+int unmatched_points(const Stripe& st, const std::vector<double>& matched_u) {
+  int n = 0;
+  for (const auto& p : st.points) {
+    const auto it = std::lower_bound(matched_u.begin(), matched_u.end(), p.u - 0.25);
+    n += it != matched_u.end() && *it <= p.u + 0.25 ? 0 : 1;
+  }
+  return n;
+}
+
 void plane_assist(const Stripe& l, const std::vector<double>& matched_u, const StripeSet& r, const RectGeom& g,
                   const std::vector<cv::Vec4d>& planes, const StereoMatchOptions& o, StereoResult& res) {
   auto on_right = [&](double ur, double v, int* rid) {
@@ -421,15 +440,9 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   // Horizontal stripes: the points the row match could not resolve.
   for (const auto& st : l.stripes) {
     if (!st.horizontal) continue;
-    std::vector<double> matched_u;
-    for (const auto& p : res.pairs)
-      if (p.left_id == st.id) matched_u.push_back(p.left.x);
-    std::sort(matched_u.begin(), matched_u.end());
+    const std::vector<double> matched_u = matched_columns(res, st.id);
     if (planes.empty()) {
-      for (const auto& p : st.points) {
-        const auto it = std::lower_bound(matched_u.begin(), matched_u.end(), p.u - 0.25);
-        res.flat_unmatched += it != matched_u.end() && *it <= p.u + 0.25 ? 0 : 1;
-      }
+      res.flat_unmatched += unmatched_points(st, matched_u);
       continue;
     }
     plane_assist(o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, matched_u, r, geom, planes, o, res);
@@ -439,17 +452,8 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
       plane_only(st.horizontal && o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, geom, planes, o, res);
     // Left points of horizontal stripes that still have no pair.
     res.flat_unmatched = 0;
-    for (const auto& st : l.stripes) {
-      if (!st.horizontal) continue;
-      std::vector<double> mu;
-      for (const auto& p : res.pairs)
-        if (p.left_id == st.id) mu.push_back(p.left.x);
-      std::sort(mu.begin(), mu.end());
-      for (const auto& p : st.points) {
-        const auto it = std::lower_bound(mu.begin(), mu.end(), p.u - 0.25);
-        res.flat_unmatched += it != mu.end() && *it <= p.u + 0.25 ? 0 : 1;
-      }
-    }
+    for (const auto& st : l.stripes)
+      if (st.horizontal) res.flat_unmatched += unmatched_points(st, matched_columns(res, st.id));
   }
   for (const auto& p : res.pairs) {
     const cv::Point3d X = triangulate_rectified(Q, p.left.x, p.left.y, p.left.x - p.right.x);
