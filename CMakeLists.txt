@@ -49,6 +49,14 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 # The library: every lib/binocle/*.cpp, one header per concept.
 file(GLOB BINOCLE_LIB_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/lib/binocle/*.cpp)
 add_library(binocle STATIC ${BINOCLE_LIB_SOURCES})
+# census-sgm's AVX-512 kernels: only this file gets the flags; it is called after a run-time CPU
+# check, so the library still runs on AVX2-only machines.
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag("-mavx512f -mavx512bw -mavx512vl -mavx512vpopcntdq" BINOCLE_HAS_AVX512)
+if(BINOCLE_HAS_AVX512)
+  set_source_files_properties(${CMAKE_SOURCE_DIR}/lib/binocle/disparity_census_avx512.cpp PROPERTIES
+                              COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512vpopcntdq")
+endif()
 target_include_directories(binocle PUBLIC ${CMAKE_SOURCE_DIR}/lib ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(binocle PUBLIC BINOCLE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(binocle PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json

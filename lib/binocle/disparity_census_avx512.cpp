@@ -1,0 +1,173 @@
+// AVX-512 (F/BW/VL/VPOPCNTDQ) primitives of census_sgm's row stages: 32 uint16 lanes per
+// instruction, the four paths of one pixel fused into one pass over d (the matching cost is
+// loaded once and the path sum stays in a register: 32 vector registers hold the four paths'
+// state), masked tails instead of padding, and vpopcntq for the Hamming costs. Results are
+// identical to the AVX2 unit's (disparity_census.cpp): the same saturating uint16 arithmetic, and
+// sums are mod 2^16 in any order.
+//
+// This file is compiled with -mavx512f -mavx512bw -mavx512vl -mavx512vpopcntdq (CMakeLists.txt)
+// when the compiler takes them; disparity_census.cpp calls it only on CPUs that have them.
+#include "binocle/disparity_census_kernels.hpp"
+
+#if defined(__AVX512F__) && defined(__AVX512BW__) && defined(__AVX512VL__) && defined(__AVX512VPOPCNTDQ__)
+// GCC 12's AVX-512 intrinsics start from _mm*_undefined_*() and warn -Wuninitialized once
+// inlined (GCC bug 105593); the locations are in the header, so silence it there only.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <immintrin.h>
+#pragma GCC diagnostic pop
+
+#include "binocle/disparity_census_rows.hpp"
+
+namespace binocle::detail::census {
+namespace {
+
+// Lanes of block d that hold d < D (D - d is 16 or >= 32: D is a multiple of 16).
+inline __mmask32 lanes(int d, int D) { return D - d >= 32 ? __mmask32(0xFFFFFFFFu) : __mmask32(0xFFFFu); }
+
+inline uint16_t min_epu16(__m512i v) {
+  const __m256i a = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64(v, 1));
+  const __m128i b = _mm_min_epu16(_mm256_castsi256_si128(a), _mm256_extracti128_si256(a, 1));
+  return uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(b)) & 0xFFFF);
+}
+
+struct Avx512 {
+  // One SGM step of N paths at one pixel (see disparity_census.cpp's paths_step): for each d block,
+  //   L_k(d) = C(d) + min(P_k(d), P_k(d±1) + P1, minP_k + P2_k) - minP_k,  sum = other + Σ_k L_k.
+  // out[k] may be pred[k] (in place): block d+32 is loaded before block d is stored.
+  template <int N, bool Final>
+  static void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
+                         uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other,
+                         uint16_t* /*acc*/, uint16_t* rmin, uint16_t* smin) {
+    // P(d-1) = lane j-1 of (prev, cur), P(d+1) = lane j+1 of (cur, next); index bit 5 picks the second.
+    const __m512i idx_lo = _mm512_set_epi16(30, 29, 28, 27, 26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 16, 15, 14, 13,
+                                            12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0, 63);
+    const __m512i idx_hi = _mm512_set_epi16(32, 31, 30, 29, 28, 27, 26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 16, 15,
+                                            14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1);
+    const __m512i pad = _mm512_set1_epi16(int16_t(kPadValue));
+    const __m512i vP1 = _mm512_set1_epi16(int16_t(P1));
+    __m512i prev[N], cur[N], vmin[N], vmin_p2[N], run[N];
+    const __mmask32 m0 = lanes(0, D);
+#pragma GCC unroll 4
+    for (int k = 0; k < N; ++k) {
+      prev[k] = pad;
+      cur[k] = _mm512_mask_loadu_epi16(pad, m0, pred[k]);
+      vmin[k] = _mm512_set1_epi16(int16_t(pmin[k]));
+      const int mp2 = int(pmin[k]) + p2[k];
+      vmin_p2[k] = _mm512_set1_epi16(int16_t(mp2 < 0x7FFF ? mp2 : 0x7FFF));
+      run[k] = _mm512_set1_epi16(-1);
+    }
+    __m512i sum_min = _mm512_set1_epi16(-1);
+    for (int d = 0; d < D; d += 32) {
+      const __mmask32 m = lanes(d, D);
+      const __mmask32 mn = d + 32 < D ? lanes(d + 32, D) : __mmask32(0);  // 0: pad, nothing read
+      const __m512i c = _mm512_cvtepu8_epi16(_mm256_maskz_loadu_epi8(m, cost + d));
+      __m512i s = Final ? _mm512_maskz_loadu_epi16(m, other + d) : _mm512_setzero_si512();
+#pragma GCC unroll 4
+      for (int k = 0; k < N; ++k) {
+        const __m512i next = _mm512_mask_loadu_epi16(pad, mn, pred[k] + d + 32);
+        const __m512i lo = _mm512_permutex2var_epi16(cur[k], idx_lo, prev[k]);
+        const __m512i hi = _mm512_permutex2var_epi16(cur[k], idx_hi, next);
+        __m512i t = _mm512_min_epu16(cur[k], _mm512_adds_epu16(_mm512_min_epu16(lo, hi), vP1));
+        t = _mm512_min_epu16(t, vmin_p2[k]);
+        const __m512i l = _mm512_sub_epi16(_mm512_add_epi16(c, t), vmin[k]);
+        _mm512_mask_storeu_epi16(out[k] + d, m, l);
+        run[k] = _mm512_mask_min_epu16(run[k], m, run[k], l);
+        s = _mm512_add_epi16(s, l);
+        prev[k] = cur[k];
+        cur[k] = next;
+      }
+      _mm512_mask_storeu_epi16(sum + d, m, s);
+      if constexpr (Final) {
+        sum_min = _mm512_mask_min_epu16(sum_min, m, sum_min, s);
+        const __m512i r = _mm512_maskz_loadu_epi16(m, rmin + d);
+        _mm512_mask_storeu_epi16(rmin + d, m, _mm512_min_epu16(r, s));
+      }
+    }
+#pragma GCC unroll 4
+    for (int k = 0; k < N; ++k) omin[k] = min_epu16(run[k]);
+    if constexpr (Final) *smin = min_epu16(sum_min);
+  }
+
+  // out[x*D + d] = popcount(cl[x] ^ rrev[W-1-x+d]), 16 d per step.
+  static void hamming_row(const uint64_t* cl, const uint64_t* rrev, int W, int D, uint8_t* out) {
+    for (int x = 0; x < W; ++x) {
+      const __m512i l = _mm512_set1_epi64(int64_t(cl[x]));
+      const uint64_t* r = rrev + (W - 1 - x);
+      uint8_t* o = out + size_t(x) * D;
+      for (int d = 0; d < D; d += 16) {
+        const __m512i a = _mm512_popcnt_epi64(_mm512_xor_si512(l, _mm512_loadu_si512(r + d)));
+        const __m512i b = _mm512_popcnt_epi64(_mm512_xor_si512(l, _mm512_loadu_si512(r + d + 8)));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(o + d),
+                         _mm_unpacklo_epi64(_mm512_cvtepi64_epi8(a), _mm512_cvtepi64_epi8(b)));
+      }
+    }
+  }
+
+  static __m512i load_u8(const uint8_t* p, __mmask32 m) { return _mm512_cvtepu8_epi16(_mm256_maskz_loadu_epi8(m, p)); }
+
+  static void horizontal_sum(const uint8_t* ham, int W, int D, uint16_t* out) {
+    for (int x = 0; x < W; ++x) {
+      const uint8_t* a = ham + size_t(x > 0 ? x - 1 : 0) * D;
+      const uint8_t* b = ham + size_t(x) * D;
+      const uint8_t* e = ham + size_t(x + 1 < W ? x + 1 : W - 1) * D;
+      uint16_t* o = out + size_t(x) * D;
+      for (int d = 0; d < D; d += 32) {
+        const __mmask32 m = lanes(d, D);
+        _mm512_mask_storeu_epi16(o + d, m,
+                                 _mm512_add_epi16(_mm512_add_epi16(load_u8(a + d, m), load_u8(b + d, m)), load_u8(e + d, m)));
+      }
+    }
+  }
+
+  // round((h0 + h1 + h2) / 9) <= 63, so narrowing without saturation is exact.
+  static void mean3(const uint16_t* h0, const uint16_t* h1, const uint16_t* h2, size_t n, uint8_t* cost) {
+    const __m512i ninth = _mm512_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
+    for (size_t i = 0; i < n; i += 32) {
+      const __mmask32 m = n - i >= 32 ? __mmask32(0xFFFFFFFFu) : __mmask32(0xFFFFu);
+      const __m512i s = _mm512_add_epi16(_mm512_add_epi16(_mm512_maskz_loadu_epi16(m, h0 + i),
+                                                          _mm512_maskz_loadu_epi16(m, h1 + i)),
+                                         _mm512_maskz_loadu_epi16(m, h2 + i));
+      _mm512_mask_cvtepi16_storeu_epi8(cost + i, m, _mm512_mulhrs_epi16(s, ninth));
+    }
+  }
+
+  static int winner(const uint16_t* t, int D, uint16_t bmin) {
+    const __m512i target = _mm512_set1_epi16(int16_t(bmin));
+    for (int d = 0; d < D; d += 32) {
+      const __mmask32 m = lanes(d, D);
+      const __mmask32 eq = _mm512_mask_cmpeq_epi16_mask(m, _mm512_maskz_loadu_epi16(m, t + d), target);
+      if (eq) return d + __builtin_ctz(eq);
+    }
+    return 0;
+  }
+
+  // min of t[d] over d outside best ± 1, by masking those lanes (t is not written).
+  static uint16_t second(uint16_t* t, int D, int best) {
+    __m512i v = _mm512_set1_epi16(-1);
+    for (int d = 0; d < D; d += 32) {
+      const int lo = best - 1 - d;  // first excluded lane of this block
+      const uint64_t ex = lo >= 0 ? (lo < 32 ? uint64_t(7) << lo : 0) : (lo > -3 ? uint64_t(7) >> -lo : 0);
+      const __mmask32 m = lanes(d, D) & __mmask32(~ex);
+      v = _mm512_mask_min_epu16(v, m, v, _mm512_maskz_loadu_epi16(m, t + d));
+    }
+    return min_epu16(v);
+  }
+};
+
+constexpr Kernels kAvx512 = Rows<Avx512>::table("avx512");
+
+}  // namespace
+
+const Kernels* kernels_avx512() { return &kAvx512; }
+
+}  // namespace binocle::detail::census
+
+#else
+
+namespace binocle::detail::census {
+const Kernels* kernels_avx512() { return nullptr; }
+}  // namespace binocle::detail::census
+
+#endif

@@ -1,0 +1,176 @@
+// Internal to disparity_census*.cpp: the row stages of census_sgm over a set of SIMD primitives K.
+// Each translation unit includes this with its own K defined in an anonymous namespace, so every
+// instantiation has internal linkage (nothing compiled with -mavx512* can be picked by the linker
+// for the AVX2 build). For the same reason this header uses no std:: templates.
+//
+// K provides (see disparity_census.cpp for the reference semantics):
+//   hamming_row(cl, rrev, W, D, out)           out[x*D+d] = popcount(cl[x] ^ rrev[W-1-x+d])
+//   horizontal_sum(ham, W, D, out)             out(x) = ham(x-1) + ham(x) + ham(x+1), clamped x
+//   mean3(h0, h1, h2, n, cost)                 cost[i] = round((h0+h1+h2)[i] / 9) (mulhrs 3641)
+//   paths_step<N, Final>(...)                  one SGM step of N paths at one pixel
+//   winner(t, D, bmin)                         first d with t[d] == bmin
+//   second(t, D, best)                         min of t outside best ± 1
+#pragma once
+
+#include <cstdlib>
+#include <limits>
+
+#include "binocle/disparity_census_kernels.hpp"
+
+namespace binocle::detail::census {
+
+template <class K>
+struct Rows {
+  static int imin(int a, int b) { return a < b ? a : b; }
+  static int imax(int a, int b) { return a > b ? a : b; }
+
+  // Hamming costs of row y: out[x*D + d] = popcount(census_l(x) ^ census_r(x - d)), the right
+  // column clamped at 0 (the left margin gets its constant cost later). rrev is the right census
+  // row reversed and padded: rrev[i] = census_r(W-1-i), = census_r(0) for i >= W, so that the D
+  // right pixels of one left pixel are contiguous and increasing in d.
+  static void hamming_row(const Ctx& c, int y, uint64_t* rrev, uint8_t* out) {
+    const int W = c.W, D = c.D;
+    const uint64_t* cl = c.census_l + size_t(y) * W;
+    const uint64_t* cr = c.census_r + size_t(y) * W;
+    for (int i = 0; i < W; ++i) rrev[i] = cr[W - 1 - i];
+    for (int i = W; i < W + D; ++i) rrev[i] = cr[0];
+    K::hamming_row(cl, rrev, W, D, out);
+  }
+
+  // Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance, or
+  // with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches leaving the right
+  // image (x - d < 0) cost kOutsideCost.
+  static void row_costs(const Ctx& c, const PassView& st, int y, uint8_t* cost) {
+    const int W = c.W, D = c.D;
+    if (c.cost_window <= 1) {
+      hamming_row(c, y, st.rrev, cost);
+    } else {
+      const int rows[3] = {imax(0, y - 1), y, imin(c.H - 1, y + 1)};
+      const uint16_t* h[3];
+      for (int k = 0; k < 3; ++k) {
+        const int r = rows[k], slot = r % 3;
+        if (st.hsum_row[slot] != r) {
+          hamming_row(c, r, st.rrev, st.ham);
+          K::horizontal_sum(st.ham, W, D, st.hsum[slot]);
+          st.hsum_row[slot] = r;
+        }
+        h[k] = st.hsum[slot];
+      }
+      K::mean3(h[0], h[1], h[2], size_t(W) * D, cost);  // exactly W·D bytes: the next row may be the other pass's
+    }
+    for (int x = 0; x < imin(W, D); ++x)
+      for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
+  }
+
+  // Aggregates the paths of one pass for row y into sum_row (W×D): stored (Final false), or added
+  // to other_row (the opposite pass's sum of this row; Final true: also st.bmin and st.rmin).
+  // Dir = +1: forward pass (rows downwards, x rightwards; paths →, ↓, ↘, ↙); -1: backward pass.
+  // A diagonal whose predecessor is (x - s, y - Dir) uses slot (x - s·i) mod W in the pass's i-th
+  // row, so that it reads its predecessor from, and writes its own values to, the same slot.
+  template <int Dir, bool Final>
+  static void aggregate_row(const Ctx& c, const PassView& st, int i, int y, uint16_t* sum_row,
+                            const uint16_t* other_row) {
+    const int W = c.W, D = c.D;
+    const bool first_row = i == 0;
+    const int x_begin = Dir > 0 ? 0 : W - 1, x_end = Dir > 0 ? W : -1;
+    const uint8_t* img = c.grey + size_t(y) * c.grey_step;
+    const uint8_t* img_prev = first_row ? img : img - Dir * ptrdiff_t(c.grey_step);
+    const uint16_t* zero = st.zero;
+    uint16_t* h = st.h;
+    uint16_t hmin = 0;
+    const uint8_t* costs = c.costs + size_t(y) * W * D;
+    const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
+    const int P2 = c.P2;
+    const int* p2_of = c.p2_lut;  // P2 by |ΔI|
+    for (int x = x_begin; x != x_end; x += Dir) {
+      const uint8_t* cost = costs + size_t(x) * D;
+      uint16_t* sum = sum_row + size_t(x) * D;
+      const uint16_t* other = Final ? other_row + size_t(x) * D : zero;
+      const bool first_x = x == x_begin;
+      const int xa = x - Dir, xb = x + Dir;  // predecessors of the diagonals in the previous row
+      const bool start_a = first_row || first_x, start_b = first_row || xb < 0 || xb >= W;
+      int sa = x - shift, sb = x + shift;
+      sa += sa < 0 ? W : sa >= W ? -W : 0;
+      sb += sb < 0 ? W : sb >= W ? -W : 0;
+      uint16_t* L[3] = {st.buf[0] + size_t(x) * D, st.buf[1] + size_t(sa) * D, st.buf[2] + size_t(sb) * D};
+      const int i0 = img[x];
+      const uint16_t* pred[4] = {first_x ? zero : h, first_row ? zero : L[0], start_a ? zero : L[1],
+                                 start_b ? zero : L[2]};
+      const uint16_t pmin[4] = {first_x ? uint16_t(0) : hmin, first_row ? uint16_t(0) : st.mins[0][x],
+                                start_a ? uint16_t(0) : st.mins[1][sa], start_b ? uint16_t(0) : st.mins[2][sb]};
+      const int p2[4] = {first_x ? P2 : p2_of[std::abs(i0 - img[xa])], p2_of[std::abs(i0 - img_prev[x])],
+                         start_a ? P2 : p2_of[std::abs(i0 - img_prev[xa])],
+                         start_b ? P2 : p2_of[std::abs(i0 - img_prev[xb])]};
+      uint16_t* out[4] = {h, L[0], L[1], L[2]};
+      uint16_t omin[4];
+      uint16_t* rmin = Final ? st.rmin + (W - 1 - x) : nullptr;
+      uint16_t* smin = Final ? &st.bmin[size_t(x)] : nullptr;
+      if (c.diagonals) {
+        K::template paths_step<4, Final>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc, rmin, smin);
+        st.mins[1][sa] = omin[2];
+        st.mins[2][sb] = omin[3];
+      } else {
+        K::template paths_step<2, Final>(cost, pred, pmin, out, omin, p2, c.P1, D, sum, other, st.acc, rmin, smin);
+      }
+      st.mins[0][x] = omin[1];
+      hmin = omin[0];
+    }
+  }
+
+  // total: W×D summed costs of row y (modified temporarily), with bmin and rmin from its
+  // aggregation. Writes the row's disparity and confidence.
+  static void finalize_row(const Ctx& c, const Finish& f, int y, uint16_t* total, const uint16_t* bmins,
+                           const uint16_t* rmin) {
+    const int W = c.W, D = c.D;
+    float* disp = f.disparity + size_t(y) * f.disparity_step;
+    float* conf = f.confidence + size_t(y) * f.confidence_step;
+    const float inf = std::numeric_limits<float>::infinity();
+    for (int x = 0; x < W; ++x) {
+      uint16_t* t = total + size_t(x) * D;
+      const uint16_t bmin = bmins[x];
+      const int best = K::winner(t, D, bmin);
+      const uint16_t second = K::second(t, D, best);  // outside best ± 1
+      const float confidence = second > 0 ? float(1.0 - double(bmin) / double(second)) : 0.f;
+      bool valid = confidence >= f.uniqueness;
+      const bool outside = best > x;  // the match leaves the right image
+      if (outside && !f.left_margin) valid = false;
+      if (valid && f.lr_check && !outside) {
+        const int xr = x - best;
+        uint16_t m = 0xFFFF;
+        for (int d = imax(0, best - f.lr_max_diff); d <= imin(D - 1, best + f.lr_max_diff); ++d)
+          if (xr + d < W && total[size_t(xr + d) * D + d] < m) m = total[size_t(xr + d) * D + d];
+        if (m > rmin[size_t(W - 1 - xr)]) valid = false;
+      }
+      if (!valid) {
+        disp[x] = inf;
+        conf[x] = 0;
+        continue;
+      }
+      float d = float(best);
+      if (f.subpixel != 0 && best > 0 && best < D - 1) {
+        const float c0 = t[best - 1], c1 = t[best], c2 = t[best + 1];
+        float off = 0;
+        if (f.subpixel == 1) {  // parabola
+          const float den = c0 - 2 * c1 + c2;
+          if (den > 0) off = (c0 - c2) / (2 * den);
+        } else {  // equiangular
+          const float den = c0 - c1 > c2 - c1 ? c0 - c1 : c2 - c1;
+          if (den > 0) off = (c0 - c2) / (2 * den);
+        }
+        d += off < -0.5f ? -0.5f : off > 0.5f ? 0.5f : off;
+      }
+      disp[x] = d;
+      conf[x] = confidence;
+    }
+  }
+
+  static constexpr Kernels table(const char* name) {
+    return Kernels{name,
+                   &row_costs,
+                   {{&aggregate_row<-1, false>, &aggregate_row<-1, true>},
+                    {&aggregate_row<+1, false>, &aggregate_row<+1, true>}},
+                   &finalize_row};
+  }
+};
+
+}  // namespace binocle::detail::census
