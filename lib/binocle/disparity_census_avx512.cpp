@@ -32,6 +32,24 @@ inline uint16_t min_epu16(__m512i v) {
   return uint16_t(_mm_cvtsi128_si32(_mm_minpos_epu16(b)) & 0xFFFF);
 }
 
+// Loads and stores of one block: plain for full blocks, masked only for a tail (masked loads do
+// not take store-forwarded data, and the rmin windows of neighbouring pixels overlap).
+constexpr __mmask32 kFull = __mmask32(0xFFFFFFFFu);
+inline __m512i load(const uint16_t* p, __mmask32 m) {
+  return m == kFull ? _mm512_loadu_si512(p) : _mm512_maskz_loadu_epi16(m, p);
+}
+inline __m512i load_or(__m512i fill, const uint16_t* p, __mmask32 m) {
+  return m == kFull ? _mm512_loadu_si512(p) : _mm512_mask_loadu_epi16(fill, m, p);
+}
+inline void store(uint16_t* p, __mmask32 m, __m512i v) {
+  if (m == kFull) _mm512_storeu_si512(p, v);
+  else _mm512_mask_storeu_epi16(p, m, v);
+}
+inline __m512i load_u8(const uint8_t* p, __mmask32 m) {
+  return _mm512_cvtepu8_epi16(m == kFull ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))
+                                         : _mm256_maskz_loadu_epi8(m, p));
+}
+
 struct Avx512 {
   // One SGM step of N paths at one pixel (see disparity_census.cpp's paths_step): for each d block,
   //   L_k(d) = C(d) + min(P_k(d), P_k(d±1) + P1, minP_k + P2_k) - minP_k,  sum = other + Σ_k L_k.
@@ -52,7 +70,7 @@ struct Avx512 {
 #pragma GCC unroll 4
     for (int k = 0; k < N; ++k) {
       prev[k] = pad;
-      cur[k] = _mm512_mask_loadu_epi16(pad, m0, pred[k]);
+      cur[k] = load_or(pad, pred[k], m0);
       vmin[k] = _mm512_set1_epi16(int16_t(pmin[k]));
       const int mp2 = int(pmin[k]) + p2[k];
       vmin_p2[k] = _mm512_set1_epi16(int16_t(mp2 < 0x7FFF ? mp2 : 0x7FFF));
@@ -61,28 +79,28 @@ struct Avx512 {
     __m512i sum_min = _mm512_set1_epi16(-1);
     for (int d = 0; d < D; d += 32) {
       const __mmask32 m = lanes(d, D);
-      const __mmask32 mn = d + 32 < D ? lanes(d + 32, D) : __mmask32(0);  // 0: pad, nothing read
-      const __m512i c = _mm512_cvtepu8_epi16(_mm256_maskz_loadu_epi8(m, cost + d));
-      __m512i s = Final ? _mm512_maskz_loadu_epi16(m, other + d) : _mm512_setzero_si512();
+      const bool more = d + 32 < D;
+      const __mmask32 mn = more ? lanes(d + 32, D) : __mmask32(0);
+      const __m512i c = load_u8(cost + d, m);
+      __m512i s = Final ? load(other + d, m) : _mm512_setzero_si512();
 #pragma GCC unroll 4
       for (int k = 0; k < N; ++k) {
-        const __m512i next = _mm512_mask_loadu_epi16(pad, mn, pred[k] + d + 32);
+        const __m512i next = more ? load_or(pad, pred[k] + d + 32, mn) : pad;
         const __m512i lo = _mm512_permutex2var_epi16(cur[k], idx_lo, prev[k]);
         const __m512i hi = _mm512_permutex2var_epi16(cur[k], idx_hi, next);
         __m512i t = _mm512_min_epu16(cur[k], _mm512_adds_epu16(_mm512_min_epu16(lo, hi), vP1));
         t = _mm512_min_epu16(t, vmin_p2[k]);
         const __m512i l = _mm512_sub_epi16(_mm512_add_epi16(c, t), vmin[k]);
-        _mm512_mask_storeu_epi16(out[k] + d, m, l);
+        store(out[k] + d, m, l);
         run[k] = _mm512_mask_min_epu16(run[k], m, run[k], l);
         s = _mm512_add_epi16(s, l);
         prev[k] = cur[k];
         cur[k] = next;
       }
-      _mm512_mask_storeu_epi16(sum + d, m, s);
+      store(sum + d, m, s);
       if constexpr (Final) {
         sum_min = _mm512_mask_min_epu16(sum_min, m, sum_min, s);
-        const __m512i r = _mm512_maskz_loadu_epi16(m, rmin + d);
-        _mm512_mask_storeu_epi16(rmin + d, m, _mm512_min_epu16(r, s));
+        store(rmin + d, m, _mm512_min_epu16(load(rmin + d, m), s));
       }
     }
 #pragma GCC unroll 4
@@ -105,8 +123,6 @@ struct Avx512 {
     }
   }
 
-  static __m512i load_u8(const uint8_t* p, __mmask32 m) { return _mm512_cvtepu8_epi16(_mm256_maskz_loadu_epi8(m, p)); }
-
   static void horizontal_sum(const uint8_t* ham, int W, int D, uint16_t* out) {
     for (int x = 0; x < W; ++x) {
       const uint8_t* a = ham + size_t(x > 0 ? x - 1 : 0) * D;
@@ -115,8 +131,7 @@ struct Avx512 {
       uint16_t* o = out + size_t(x) * D;
       for (int d = 0; d < D; d += 32) {
         const __mmask32 m = lanes(d, D);
-        _mm512_mask_storeu_epi16(o + d, m,
-                                 _mm512_add_epi16(_mm512_add_epi16(load_u8(a + d, m), load_u8(b + d, m)), load_u8(e + d, m)));
+        store(o + d, m, _mm512_add_epi16(_mm512_add_epi16(load_u8(a + d, m), load_u8(b + d, m)), load_u8(e + d, m)));
       }
     }
   }
@@ -126,9 +141,7 @@ struct Avx512 {
     const __m512i ninth = _mm512_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
     for (size_t i = 0; i < n; i += 32) {
       const __mmask32 m = n - i >= 32 ? __mmask32(0xFFFFFFFFu) : __mmask32(0xFFFFu);
-      const __m512i s = _mm512_add_epi16(_mm512_add_epi16(_mm512_maskz_loadu_epi16(m, h0 + i),
-                                                          _mm512_maskz_loadu_epi16(m, h1 + i)),
-                                         _mm512_maskz_loadu_epi16(m, h2 + i));
+      const __m512i s = _mm512_add_epi16(_mm512_add_epi16(load(h0 + i, m), load(h1 + i, m)), load(h2 + i, m));
       _mm512_mask_cvtepi16_storeu_epi8(cost + i, m, _mm512_mulhrs_epi16(s, ninth));
     }
   }
@@ -137,7 +150,7 @@ struct Avx512 {
     const __m512i target = _mm512_set1_epi16(int16_t(bmin));
     for (int d = 0; d < D; d += 32) {
       const __mmask32 m = lanes(d, D);
-      const __mmask32 eq = _mm512_mask_cmpeq_epi16_mask(m, _mm512_maskz_loadu_epi16(m, t + d), target);
+      const __mmask32 eq = _mm512_mask_cmpeq_epi16_mask(m, load(t + d, m), target);
       if (eq) return d + __builtin_ctz(eq);
     }
     return 0;
@@ -150,7 +163,7 @@ struct Avx512 {
       const int lo = best - 1 - d;  // first excluded lane of this block
       const uint64_t ex = lo >= 0 ? (lo < 32 ? uint64_t(7) << lo : 0) : (lo > -3 ? uint64_t(7) >> -lo : 0);
       const __mmask32 m = lanes(d, D) & __mmask32(~ex);
-      v = _mm512_mask_min_epu16(v, m, v, _mm512_maskz_loadu_epi16(m, t + d));
+      v = _mm512_mask_min_epu16(v, m, v, load(t + d, lanes(d, D)));
     }
     return min_epu16(v);
   }

@@ -6,10 +6,13 @@
 //
 // Aloe (Middlebury, opencv-doc): error counters bad2 / filled / valid_only (shares of GT-valid
 // pixels, threshold 2 px) and the time ratio ours / peer printed at the end. 640×480 and 1280×720
-// (crops of aloe, 128 disparities): frames per second per method.
+// (crops of aloe, 128 disparities): frames per second per method. Ours runs its AVX-512 kernels
+// where the CPU has them ("default", "census-sgm") and, for comparison, forced to AVX2 ("avx2",
+// "census-sgm-avx2": BINOCLE_SIMD=avx2).
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 
 #include <opencv2/calib3d.hpp>
@@ -93,7 +96,19 @@ void Aloe_TunedSGBM(benchmark::State& state) {
   cv::setNumThreads(-1);
 }
 
-void Aloe_Ours(benchmark::State& state) {
+// BINOCLE_SIMD=avx2 for the duration of one benchmark: our matcher's AVX2 kernels on an AVX-512 CPU.
+struct ForceAvx2 {
+  bool on;
+  explicit ForceAvx2(bool force) : on(force) {
+    if (on) setenv("BINOCLE_SIMD", "avx2", 1);
+  }
+  ~ForceAvx2() {
+    if (on) unsetenv("BINOCLE_SIMD");
+  }
+};
+
+void Aloe_Ours(benchmark::State& state, bool avx2) {
+  const ForceAvx2 force(avx2);
   const Pair& a = aloe();
   DisparityOptions o;
   o.max_disp = kAloeDisp;
@@ -108,7 +123,10 @@ void Aloe_Ours(benchmark::State& state) {
 void Fps(benchmark::State& state, const std::string& method, int w, int h) {
   const Pair p = crop(w, h);
   DisparityOptions o;
+  const bool avx2 = method == "census-sgm-avx2";  // ours, forced to the AVX2 kernels
+  const ForceAvx2 force(avx2);
   if (method == "realtime") o = realtime_preset();
+  else if (avx2) o.method = DisparityMethod::census_sgm;
   else if (method != "tuned-sgbm") o.method = disparity_method_from_string(method);
   o.max_disp = 128;
   compute_disparity(p.left, p.right, o);  // warm-up
@@ -132,10 +150,11 @@ class RatioReporter : public benchmark::ConsoleReporter {
 }  // namespace
 
 BENCHMARK(Aloe_TunedSGBM)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK(Aloe_Ours)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, default, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, avx2, true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 
 int main(int argc, char** argv) {
-  for (const char* m : {"tuned-sgbm", "bm", "sgbm", "census-sgm", "realtime"})
+  for (const char* m : {"tuned-sgbm", "bm", "sgbm", "census-sgm", "census-sgm-avx2", "realtime"})
     for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}})
       benchmark::RegisterBenchmark(("Fps/" + std::string(m) + "/" + std::to_string(w) + "x" + std::to_string(h)).c_str(),
                                    [m = std::string(m), w = w, h = h](benchmark::State& s) { Fps(s, m, w, h); })
@@ -144,19 +163,21 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   RatioReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  for (const char* t : {"1", "2"}) {
-    const auto a = reporter.ms.find(std::string("Aloe_Ours/") + t + "/min_time:1.000/real_time");
-    const auto b = reporter.ms.find(std::string("Aloe_TunedSGBM/") + t + "/min_time:1.000/real_time");
-    if (a != reporter.ms.end() && b != reporter.ms.end())
-      std::printf("aloe time ratio ours / tuned SGBM with %s thread(s): %.3f (%.1f ms / %.1f ms)\n", t,
-                  a->second / b->second, a->second, b->second);
-  }
-  for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
-    const std::string s = std::to_string(w) + "x" + std::to_string(h) + "/real_time";
-    const auto a = reporter.ms.find("Fps/census-sgm/" + s), b = reporter.ms.find("Fps/tuned-sgbm/" + s);
-    if (a != reporter.ms.end() && b != reporter.ms.end())
-      std::printf("%dx%d time ratio census-sgm / tuned SGBM: %.3f\n", w, h, a->second / b->second);
-  }
+  for (const char* v : {"default", "avx2"})
+    for (const char* t : {"1", "2"}) {
+      const auto a = reporter.ms.find(std::string("Aloe_Ours/") + v + "/" + t + "/min_time:1.000/real_time");
+      const auto b = reporter.ms.find(std::string("Aloe_TunedSGBM/") + t + "/min_time:1.000/real_time");
+      if (a != reporter.ms.end() && b != reporter.ms.end())
+        std::printf("aloe time ratio ours (%s) / tuned SGBM with %s thread(s): %.3f (%.1f ms / %.1f ms)\n", v, t,
+                    a->second / b->second, a->second, b->second);
+    }
+  for (const char* m : {"census-sgm", "census-sgm-avx2"})
+    for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
+      const std::string s = std::to_string(w) + "x" + std::to_string(h) + "/real_time";
+      const auto a = reporter.ms.find(std::string("Fps/") + m + "/" + s), b = reporter.ms.find("Fps/tuned-sgbm/" + s);
+      if (a != reporter.ms.end() && b != reporter.ms.end())
+        std::printf("%dx%d time ratio %s / tuned SGBM: %.3f\n", w, h, m, a->second / b->second);
+    }
   benchmark::Shutdown();
   return 0;
 }
