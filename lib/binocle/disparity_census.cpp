@@ -27,7 +27,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sys/mman.h>
 
-#if defined(__AVX2__)
+#if defined(__SSE2__)
 #include <immintrin.h>
 #endif
 
@@ -378,6 +378,9 @@ void run_pass(const census::Kernels& k, const Ctx& c, const census::Finish& f, P
       // other pass) and stores its sum.
       k.row_costs(c, v, y, c.costs + row * y);
       store(c, v, i, y, volume + row * y, nullptr);
+#if defined(__SSE2__)
+      _mm_sfence();  // the AVX-512 kernels write the volume with non-temporal stores
+#endif
       ready[y].store(1, std::memory_order_release);
       ready[y].notify_all();
     } else {

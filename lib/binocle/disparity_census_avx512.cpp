@@ -97,8 +97,13 @@ struct Avx512 {
         prev[k] = cur[k];
         cur[k] = next;
       }
-      store(sum + d, m, s);
-      if constexpr (Final) {
+      if constexpr (!Final) {
+        // The W×H×D volume is read back only by the other pass, much later: stream it past the
+        // caches (no read for ownership). run_pass fences before publishing the row.
+        if (m == kFull && (reinterpret_cast<uintptr_t>(sum + d) & 63) == 0) _mm512_stream_si512(reinterpret_cast<__m512i*>(sum + d), s);
+        else store(sum + d, m, s);
+      } else {
+        store(sum + d, m, s);
         sum_min = _mm512_mask_min_epu16(sum_min, m, sum_min, s);
         store(rmin + d, m, _mm512_min_epu16(load(rmin + d, m), s));
       }

@@ -19,6 +19,8 @@
 
 namespace binocle::detail::census {
 
+constexpr int kPrefetchAhead = 8;  // pixels
+
 template <class K>
 struct Rows {
   static int imin(int a, int b) { return a < b ? a : b; }
@@ -82,8 +84,17 @@ struct Rows {
     const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
     const int P2 = c.P2;
     const int* p2_of = c.p2_lut;  // P2 by |ΔI|
+    const int ahead = kPrefetchAhead * Dir;
     for (int x = x_begin; x != x_end; x += Dir) {
       const uint8_t* cost = costs + size_t(x) * D;
+      if (Final && x + ahead >= 0 && x + ahead < W) {
+        // The opposite pass wrote this row long ago: its sums and costs come from DRAM, in an
+        // order (x descending for Dir -1) the hardware prefetcher does not follow well.
+        const char* o = reinterpret_cast<const char*>(other_row + size_t(x + ahead) * D);
+        for (int b = 0; b < 2 * D; b += 64) __builtin_prefetch(o + b);
+        const char* q = reinterpret_cast<const char*>(cost + ptrdiff_t(ahead) * D);
+        for (int b = 0; b < D; b += 64) __builtin_prefetch(q + b);
+      }
       uint16_t* sum = sum_row + size_t(x) * D;
       const uint16_t* other = Final ? other_row + size_t(x) * D : zero;
       const bool first_x = x == x_begin;
