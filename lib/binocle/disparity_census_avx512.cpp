@@ -141,13 +141,25 @@ struct Avx512 {
     }
   }
 
-  // round((h0 + h1 + h2) / 9) <= 63, so narrowing without saturation is exact.
+  // round((h0 + h1 + h2) / 9) <= 63, so narrowing without saturation is exact. 64 bytes per
+  // store (a masked vpmovwb store is slow); n is a multiple of 16.
   static void mean3(const uint16_t* h0, const uint16_t* h1, const uint16_t* h2, size_t n, uint8_t* cost) {
     const __m512i ninth = _mm512_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
-    for (size_t i = 0; i < n; i += 32) {
-      const __mmask32 m = n - i >= 32 ? __mmask32(0xFFFFFFFFu) : __mmask32(0xFFFFu);
+    const __m512i order = _mm512_set_epi64(7, 5, 3, 1, 6, 4, 2, 0);  // undo packus' lane interleave
+    auto mean = [&](size_t i, __mmask32 m) {
       const __m512i s = _mm512_add_epi16(_mm512_add_epi16(load(h0 + i, m), load(h1 + i, m)), load(h2 + i, m));
-      _mm512_mask_cvtepi16_storeu_epi8(cost + i, m, _mm512_mulhrs_epi16(s, ninth));
+      return _mm512_mulhrs_epi16(s, ninth);
+    };
+    size_t i = 0;
+    for (; i + 64 <= n; i += 64) {
+      const __m512i p = _mm512_packus_epi16(mean(i, kFull), mean(i + 32, kFull));
+      _mm512_storeu_si512(cost + i, _mm512_permutexvar_epi64(order, p));
+    }
+    for (; i < n; i += 32) {
+      const __mmask32 m = n - i >= 32 ? kFull : __mmask32(0xFFFFu);
+      const __m256i b = _mm512_cvtepi16_epi8(mean(i, m));
+      if (m == kFull) _mm256_storeu_si256(reinterpret_cast<__m256i*>(cost + i), b);
+      else _mm_storeu_si128(reinterpret_cast<__m128i*>(cost + i), _mm256_castsi256_si128(b));
     }
   }
 
