@@ -128,26 +128,37 @@ struct Avx512 {
     }
   }
 
-  static void horizontal_sum(const uint8_t* ham, int W, int D, uint16_t* out) {
+  // The ring slot holds bytes here (sums of 3 Hamming costs <= 189), half the memory traffic of
+  // uint16; only mean3 below reads it. 64 lanes per add.
+  static void horizontal_sum(const uint8_t* ham, int W, int D, uint16_t* slot) {
+    uint8_t* out = reinterpret_cast<uint8_t*>(slot);
     for (int x = 0; x < W; ++x) {
       const uint8_t* a = ham + size_t(x > 0 ? x - 1 : 0) * D;
       const uint8_t* b = ham + size_t(x) * D;
       const uint8_t* e = ham + size_t(x + 1 < W ? x + 1 : W - 1) * D;
-      uint16_t* o = out + size_t(x) * D;
-      for (int d = 0; d < D; d += 32) {
-        const __mmask32 m = lanes(d, D);
-        store(o + d, m, _mm512_add_epi16(_mm512_add_epi16(load_u8(a + d, m), load_u8(b + d, m)), load_u8(e + d, m)));
+      uint8_t* o = out + size_t(x) * D;
+      int d = 0;
+      for (; d + 64 <= D; d += 64)
+        _mm512_storeu_si512(o + d, _mm512_add_epi8(_mm512_add_epi8(_mm512_loadu_si512(a + d), _mm512_loadu_si512(b + d)),
+                                                   _mm512_loadu_si512(e + d)));
+      for (; d < D; d += 16) {
+        auto ld = [d](const uint8_t* p) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + d)); };
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(o + d), _mm_add_epi8(_mm_add_epi8(ld(a), ld(b)), ld(e)));
       }
     }
   }
 
-  // round((h0 + h1 + h2) / 9) <= 63, so narrowing without saturation is exact. 64 bytes per
-  // store (a masked vpmovwb store is slow); n is a multiple of 16.
-  static void mean3(const uint16_t* h0, const uint16_t* h1, const uint16_t* h2, size_t n, uint8_t* cost) {
+  // cost = round((h0 + h1 + h2) / 9) from three byte slots of horizontal_sum (<= 567 in uint16;
+  // the mean <= 63, so narrowing without saturation is exact). 64 bytes per store (a masked
+  // vpmovwb store is slow); n is a multiple of 16.
+  static void mean3(const uint16_t* s0, const uint16_t* s1, const uint16_t* s2, size_t n, uint8_t* cost) {
+    const uint8_t* h0 = reinterpret_cast<const uint8_t*>(s0);
+    const uint8_t* h1 = reinterpret_cast<const uint8_t*>(s1);
+    const uint8_t* h2 = reinterpret_cast<const uint8_t*>(s2);
     const __m512i ninth = _mm512_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
     const __m512i order = _mm512_set_epi64(7, 5, 3, 1, 6, 4, 2, 0);  // undo packus' lane interleave
     auto mean = [&](size_t i, __mmask32 m) {
-      const __m512i s = _mm512_add_epi16(_mm512_add_epi16(load(h0 + i, m), load(h1 + i, m)), load(h2 + i, m));
+      const __m512i s = _mm512_add_epi16(_mm512_add_epi16(load_u8(h0 + i, m), load_u8(h1 + i, m)), load_u8(h2 + i, m));
       return _mm512_mulhrs_epi16(s, ninth);
     };
     size_t i = 0;

@@ -5,8 +5,9 @@
 //
 // K provides (see disparity_census.cpp for the reference semantics):
 //   hamming_row(cl, rrev, W, D, out)           out[x*D+d] = popcount(cl[x] ^ rrev[W-1-x+d])
-//   horizontal_sum(ham, W, D, out)             out(x) = ham(x-1) + ham(x) + ham(x+1), clamped x
-//   mean3(h0, h1, h2, n, cost)                 cost[i] = round((h0+h1+h2)[i] / 9) (mulhrs 3641)
+//   horizontal_sum(ham, W, D, slot)            slot(x) = ham(x-1) + ham(x) + ham(x+1), clamped x, in
+//                                              K's own layout (a uint16 ring slot of W·D)
+//   mean3(s0, s1, s2, n, cost)                 cost[i] = round((s0+s1+s2)[i] / 9) (mulhrs 3641)
 //   paths_step<N, Final>(...)                  one SGM step of N paths at one pixel
 //   winner(t, D, bmin)                         first d with t[d] == bmin
 //   second(t, D, best)                         min of t outside best ± 1
