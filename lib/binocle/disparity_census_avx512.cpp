@@ -58,6 +58,16 @@ struct Avx512 {
   static void paths_step(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin, uint16_t* const* out,
                          uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum, const uint16_t* other,
                          uint16_t* /*acc*/, uint16_t* rmin, uint16_t* smin) {
+    // D a multiple of 32 (the usual 64 / 128 / 224 / 256): no tail, no mask tests in the loop.
+    if (D % 32 == 0) paths_step_d<N, Final, false>(cost, pred, pmin, out, omin, p2, P1, D, sum, other, rmin, smin);
+    else paths_step_d<N, Final, true>(cost, pred, pmin, out, omin, p2, P1, D, sum, other, rmin, smin);
+  }
+
+  template <int N, bool Final, bool Tail>
+  static void paths_step_d(const uint8_t* cost, const uint16_t* const* pred, const uint16_t* pmin,
+                           uint16_t* const* out, uint16_t* omin, const int* p2, int P1, int D, uint16_t* sum,
+                           const uint16_t* other, uint16_t* rmin, uint16_t* smin) {
+    auto lanes = [D](int d) { return Tail ? census::lanes(d, D) : kFull; };
     // P(d-1) = lane j-1 of (prev, cur), P(d+1) = lane j+1 of (cur, next); index bit 5 picks the second.
     const __m512i idx_lo = _mm512_set_epi16(30, 29, 28, 27, 26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 16, 15, 14, 13,
                                             12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0, 63);
@@ -66,7 +76,7 @@ struct Avx512 {
     const __m512i pad = _mm512_set1_epi16(int16_t(kPadValue));
     const __m512i vP1 = _mm512_set1_epi16(int16_t(P1));
     __m512i prev[N], cur[N], vmin[N], vmin_p2[N], run[N];
-    const __mmask32 m0 = lanes(0, D);
+    const __mmask32 m0 = lanes(0);
 #pragma GCC unroll 4
     for (int k = 0; k < N; ++k) {
       prev[k] = pad;
@@ -78,9 +88,9 @@ struct Avx512 {
     }
     __m512i sum_min = _mm512_set1_epi16(-1);
     for (int d = 0; d < D; d += 32) {
-      const __mmask32 m = lanes(d, D);
+      const __mmask32 m = lanes(d);
       const bool more = d + 32 < D;
-      const __mmask32 mn = more ? lanes(d + 32, D) : __mmask32(0);
+      const __mmask32 mn = more ? lanes(d + 32) : __mmask32(0);
       const __m512i c = load_u8(cost + d, m);
       __m512i s = Final ? load(other + d, m) : _mm512_setzero_si512();
 #pragma GCC unroll 4
