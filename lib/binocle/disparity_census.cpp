@@ -64,30 +64,33 @@ struct AlignedBuffer {
 
 // 9×7 census of an 8-bit image: bit k set when neighbour k is darker than the centre. Borders
 // replicate.
-void census_9x7(const cv::Mat& grey, cv::Mat& padded, cv::Mat& out) {
+void census_9x7(const census::Kernels& k, const cv::Mat& grey, cv::Mat& padded, cv::Mat& out) {
   cv::copyMakeBorder(grey, padded, kCensusH / 2, kCensusH / 2, kCensusW / 2, kCensusW / 2, cv::BORDER_REPLICATE);
   out.create(grey.size(), CV_64FC1);  // used as uint64 storage
   cv::parallel_for_(cv::Range(0, grey.rows), [&](const cv::Range& r) {
-    for (int y = r.start; y < r.end; ++y) {
-      uint64_t* o = reinterpret_cast<uint64_t*>(out.ptr(y));
-      const uint8_t* c = padded.ptr<uint8_t>(y + kCensusH / 2) + kCensusW / 2;
-      std::fill(o, o + grey.cols, uint64_t(0));
-      int bit = 0;
-      for (int dy = -kCensusH / 2; dy <= kCensusH / 2; ++dy) {
-        const uint8_t* n = padded.ptr<uint8_t>(y + kCensusH / 2 + dy) + kCensusW / 2;
-        for (int dx = -kCensusW / 2; dx <= kCensusW / 2; ++dx) {
-          if (dx == 0 && dy == 0) continue;
-          const uint8_t* nn = n + dx;
-          for (int x = 0; x < grey.cols; ++x) o[x] |= uint64_t(nn[x] < c[x]) << bit;
-          ++bit;
-        }
-      }
-    }
+    for (int y = r.start; y < r.end; ++y)
+      k.census_row(padded.ptr<uint8_t>(y + kCensusH / 2) + kCensusW / 2, padded.step[0], grey.cols,
+                   reinterpret_cast<uint64_t*>(out.ptr(y)));
   });
 }
 
 // The AVX2 primitives of disparity_census_rows.hpp (portable C++ without -mavx2).
 struct Avx2 {
+// Census bits one neighbour at a time over the row (the compiler vectorises the x loop).
+static void census_row(const uint8_t* c, size_t step, int W, uint64_t* o) {
+  std::fill(o, o + W, uint64_t(0));
+  int bit = 0;
+  for (int dy = -kCensusH / 2; dy <= kCensusH / 2; ++dy) {
+    const uint8_t* n = c + ptrdiff_t(dy) * ptrdiff_t(step);
+    for (int dx = -kCensusW / 2; dx <= kCensusW / 2; ++dx) {
+      if (dx == 0 && dy == 0) continue;
+      const uint8_t* nn = n + dx;
+      for (int x = 0; x < W; ++x) o[x] |= uint64_t(nn[x] < c[x]) << bit;
+      ++bit;
+    }
+  }
+}
+
 // One SGM step of N paths for one pixel:
 //   L_k(d) = C(d) + min(P_k(d), P_k(d±1) + P1, minP_k + P2_k) - minP_k
 // pred[k]: the D values of path k's predecessor; out[k] may be the same buffer (in-place update:
@@ -430,8 +433,9 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   thread_local std::unique_ptr<Workspace> ws_holder;
   if (!ws_holder) ws_holder = std::make_unique<Workspace>();
   Workspace& ws = *ws_holder;
-  census_9x7(left_grey, ws.padded, ws.census_l);
-  census_9x7(right_grey, ws.padded, ws.census_r);
+  const census::Kernels& k = census::active_kernels();
+  census_9x7(k, left_grey, ws.padded, ws.census_l);
+  census_9x7(k, right_grey, ws.padded, ws.census_r);
   const cv::Mat &cl = ws.census_l, &cr = ws.census_r;
   Ctx c;
   c.W = left_grey.cols;
@@ -471,7 +475,6 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   ws.costs.reserve(row * c.H + 64);
   c.costs = ws.costs.as<uint8_t>();
 
-  const census::Kernels& k = census::active_kernels();
   const int threads = o.threads > 0 ? o.threads : cv::getNumberOfCPUs();
   if (threads >= 2 && c.H >= 2) {
     std::thread back([&] { run_pass<-1>(k, c, f, ws.bwd, volume, ws.local_bwd, claims, ready); });

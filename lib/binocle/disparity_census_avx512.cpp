@@ -51,6 +51,37 @@ inline __m512i load_u8(const uint8_t* p, __mmask32 m) {
 }
 
 struct Avx512 {
+  // 64 pixels at a time: one byte comparison per neighbour gives a 64-bit mask over the pixels
+  // (M[k] bit x); the census words are that 64×64 bit matrix transposed (out[x] bit k).
+  static void census_row(const uint8_t* c, size_t step, int W, uint64_t* out) {
+    constexpr int kW = 9, kH = 7;
+    for (int x0 = 0; x0 < W; x0 += 64) {
+      const int n = W - x0 < 64 ? W - x0 : 64;
+      const __mmask64 valid = n == 64 ? ~__mmask64(0) : (__mmask64(1) << n) - 1;
+      const __m512i centre = _mm512_maskz_loadu_epi8(valid, c + x0);
+      uint64_t m[64];
+      int bit = 0;
+      for (int dy = -kH / 2; dy <= kH / 2; ++dy) {
+        const uint8_t* row = c + x0 + ptrdiff_t(dy) * ptrdiff_t(step);
+        for (int dx = -kW / 2; dx <= kW / 2; ++dx) {
+          if (dx == 0 && dy == 0) continue;
+          m[bit++] = _mm512_cmplt_epu8_mask(_mm512_maskz_loadu_epi8(valid, row + dx), centre);
+        }
+      }
+      m[62] = m[63] = 0;
+      // Transpose (Hacker's Delight 7-3, LSB-first): at level j swap the block of rows k / k|j
+      // between the columns with bit j set in row k and those with it clear in row k|j.
+      uint64_t mask = 0x00000000FFFFFFFFull;
+      for (int j = 32; j != 0; j >>= 1, mask ^= mask << j)
+        for (int k = 0; k < 64; k = ((k | j) + 1) & ~j) {
+          const uint64_t t = ((m[k] >> j) ^ m[k | j]) & mask;
+          m[k | j] ^= t;
+          m[k] ^= t << j;
+        }
+      for (int x = 0; x < n; ++x) out[x0 + x] = m[x];
+    }
+  }
+
   // One SGM step of N paths at one pixel (see disparity_census.cpp's paths_step): for each d block,
   //   L_k(d) = C(d) + min(P_k(d), P_k(d±1) + P1, minP_k + P2_k) - minP_k,  sum = other + Σ_k L_k.
   // out[k] may be pred[k] (in place): block d+32 is loaded before block d is stored.

@@ -55,6 +55,10 @@ struct Finish {
 
 struct Kernels {
   const char* name;
+  // 9×7 census of one image row: centre points at the row's first pixel in an image padded by
+  // 4 columns and 3 rows (step bytes per row); out[x] bit k set when neighbour k (row-major,
+  // centre skipped) is darker than the centre.
+  void (*census_row)(const uint8_t* centre, size_t step, int W, uint64_t* out);
   // Matching costs of row y (W×D bytes).
   void (*row_costs)(const Ctx&, const PassView&, int y, uint8_t* cost);
   // [forward][final]: aggregates one pass's paths of row y (the pass's i-th row) into sum_row,

@@ -4,6 +4,7 @@
 // for the AVX2 build). For the same reason this header uses no std:: templates.
 //
 // K provides (see disparity_census.cpp for the reference semantics):
+//   census_row(centre, step, W, out)           Kernels::census_row
 //   hamming_row(cl, rrev, W, D, out)           out[x*D+d] = popcount(cl[x] ^ rrev[W-1-x+d])
 //   horizontal_sum(ham, W, D, slot)            slot(x) = ham(x-1) + ham(x) + ham(x+1), clamped x, in
 //                                              K's own layout (a uint16 ring slot of W·D)
@@ -178,6 +179,7 @@ struct Rows {
 
   static constexpr Kernels table(const char* name) {
     return Kernels{name,
+                   &K::census_row,
                    &row_costs,
                    {{&aggregate_row<-1, false>, &aggregate_row<-1, true>},
                     {&aggregate_row<+1, false>, &aggregate_row<+1, true>}},
