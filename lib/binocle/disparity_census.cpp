@@ -287,6 +287,10 @@ static int winner(const uint16_t* t, int D, uint16_t bmin) {
 #endif
 }
 
+static void confidences(const uint16_t* bmin, const uint16_t* second, int n, float* out) {
+  for (int i = 0; i < n; ++i) out[i] = second[i] > 0 ? float(1.0 - double(bmin[i]) / double(second[i])) : 0.f;
+}
+
 // min of t[d] over d outside best ± 1 (t is restored).
 static uint16_t second(uint16_t* t, int D, int best) {
   const uint16_t keep_lo = best > 0 ? t[best - 1] : 0, keep_mid = t[best], keep_hi = best + 1 < D ? t[best + 1] : 0;

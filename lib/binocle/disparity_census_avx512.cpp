@@ -225,6 +225,22 @@ struct Avx512 {
     return 0;
   }
 
+  // float(1 - bmin / second) in double, 8 lanes (vdivpd rounds like the scalar division).
+  static void confidences(const uint16_t* bmin, const uint16_t* second, int n, float* out) {
+    const __m512d one = _mm512_set1_pd(1.0);
+    for (int i = 0; i < n; i += 8) {
+      const __mmask8 m = n - i >= 8 ? __mmask8(0xFF) : __mmask8((1u << (n - i)) - 1);
+      auto wide = [m](const uint16_t* p) {
+        return _mm512_cvtepi32_pd(_mm256_cvtepu16_epi32(_mm_maskz_loadu_epi16(m, p)));
+      };
+      const __m512d b = wide(bmin + i), s = wide(second + i);
+      const __mmask8 nz = _mm512_mask_cmpneq_pd_mask(m, s, _mm512_setzero_pd());
+      const __m512d q = _mm512_maskz_div_pd(nz, b, _mm512_mask_blend_pd(nz, one, s));
+      const __m256 c = _mm512_cvtpd_ps(_mm512_mask_sub_pd(_mm512_setzero_pd(), nz, one, q));
+      _mm256_mask_storeu_ps(out + i, m, c);
+    }
+  }
+
   // min of t[d] over d outside best ± 1, by masking those lanes (t is not written).
   static uint16_t second(uint16_t* t, int D, int best) {
     __m512i v = _mm512_set1_epi16(-1);

@@ -12,6 +12,7 @@
 //   paths_step<N, Final>(...)                  one SGM step of N paths at one pixel
 //   winner(t, D, bmin)                         first d with t[d] == bmin
 //   second(t, D, best)                         min of t outside best ± 1
+//   confidences(bmin, second, n, out)          out[i] = float(1 - bmin[i] / second[i]) in double, 0 if second 0
 #pragma once
 
 #include <cstdlib>
@@ -138,12 +139,26 @@ struct Rows {
     float* disp = f.disparity + size_t(y) * f.disparity_step;
     float* conf = f.confidence + size_t(y) * f.confidence_step;
     const float inf = std::numeric_limits<float>::infinity();
+    // By blocks of 16 pixels: winners and runners-up, then the confidences together (divisions
+    // in a vector, off the per-pixel branches), then the checks.
+    constexpr int kBlock = 16;
+    int bests[kBlock];
+    uint16_t seconds[kBlock];
+    float confs[kBlock];
     for (int x = 0; x < W; ++x) {
+      const int i = x % kBlock;
+      if (i == 0) {
+        const int n = imin(kBlock, W - x);
+        for (int j = 0; j < n; ++j) {
+          uint16_t* tj = total + size_t(x + j) * D;
+          bests[j] = K::winner(tj, D, bmins[x + j]);
+          seconds[j] = K::second(tj, D, bests[j]);  // outside best ± 1
+        }
+        K::confidences(bmins + x, seconds, n, confs);
+      }
       uint16_t* t = total + size_t(x) * D;
-      const uint16_t bmin = bmins[x];
-      const int best = K::winner(t, D, bmin);
-      const uint16_t second = K::second(t, D, best);  // outside best ± 1
-      const float confidence = second > 0 ? float(1.0 - double(bmin) / double(second)) : 0.f;
+      const int best = bests[i];
+      const float confidence = confs[i];
       bool valid = confidence >= f.uniqueness;
       const bool outside = best > x;  // the match leaves the right image
       if (outside && !f.left_margin) valid = false;
