@@ -8,7 +8,7 @@
 //  - bm:         OpenCV StereoBM (SAD block matching, seed 002)
 //  - sgbm:       OpenCV StereoSGBM, MODE_SGBM_3WAY with the tuned settings of issue 4 (seed 001)
 //  - census-sgm: ours — 9×7 census (64-bit), Hamming cost averaged over a 3×3 box, semi-global
-//                aggregation over 8 paths in uint16 with AVX2 (P2 adaptive to intensity edges),
+//                aggregation over 8 paths in uint16, AVX-512 or AVX2 by CPU (P2 adaptive to edges),
 //                two threads (forward/backward passes meet in the middle), left-right check,
 //                sub-pixel, median, speckle removal, uniqueness confidence.
 #pragma once
