@@ -271,7 +271,7 @@ static void mean3(const uint16_t* h0, const uint16_t* h1, const uint16_t* h2, si
 }
 
 // The first d with t[d] == bmin (bmin is the row's minimum, so there is one).
-static int winner(const uint16_t* t, int D, uint16_t bmin) {
+static int winner(const uint16_t* t, [[maybe_unused]] int D, uint16_t bmin) {
 #if defined(__AVX2__)
   const __m256i target = _mm256_set1_epi16(int16_t(bmin));
   for (int d = 0; d < D; d += 16) {
