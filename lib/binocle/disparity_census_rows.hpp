@@ -16,7 +16,6 @@
 #pragma once
 
 #include <cstdlib>
-#include <limits>
 
 #include "binocle/disparity_census_kernels.hpp"
 
@@ -138,7 +137,7 @@ struct Rows {
     const int W = c.W, D = c.D;
     float* disp = f.disparity + size_t(y) * f.disparity_step;
     float* conf = f.confidence + size_t(y) * f.confidence_step;
-    const float inf = std::numeric_limits<float>::infinity();
+    const float inf = __builtin_huge_valf();  // not std::numeric_limits: no shared template instances
     // By blocks of 16 pixels: winners and runners-up, then the confidences together (divisions
     // in a vector, off the per-pixel branches), then the checks.
     constexpr int kBlock = 16;
