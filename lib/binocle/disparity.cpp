@@ -236,6 +236,8 @@ bool DisparityOptions::validate(std::string* why) const {
     if (o.p1 < 0 || o.p2 < o.p1 || o.p2 > 8000) return fail("census-sgm needs 0 <= p1 <= p2 <= 8000");
     if (paths != 4 && paths != 8) return fail("paths must be 4 or 8");
     if (cost_window != 1 && cost_window != 3) return fail("cost_window must be 1 or 3");
+    if (ad_cap < 0 || ad_cap > 192) return fail("ad_cap must be 0..192 grey levels");
+    if (o.p2 + ad_cap > 8000) return fail("census-sgm needs p2 + ad_cap <= 8000");
   }
   if (o.uniqueness < 0 || o.uniqueness > 100) return fail("uniqueness must be a percentage 0..100");
   if (lr_max_diff < 0) return fail("lr_max_diff must be >= 0");
@@ -260,6 +262,7 @@ json DisparityOptions::to_json() const {
               {"p2_gradient", p2_gradient},
               {"paths", paths},
               {"cost_window", cost_window},
+              {"ad_cap", ad_cap},
               {"uniqueness", uniqueness},
               {"lr_check", lr_check},
               {"lr_max_diff", lr_max_diff},
@@ -292,6 +295,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "p2_gradient") o.p2_gradient = v.get<int>();
       else if (key == "paths") o.paths = v.get<int>();
       else if (key == "cost_window") o.cost_window = v.get<int>();
+      else if (key == "ad_cap") o.ad_cap = v.get<int>();
       else if (key == "uniqueness") o.uniqueness = v.get<int>();
       else if (key == "lr_check") o.lr_check = v.get<bool>();
       else if (key == "lr_max_diff") o.lr_max_diff = v.get<int>();

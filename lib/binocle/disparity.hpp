@@ -7,7 +7,8 @@
 // Methods:
 //  - bm:         OpenCV StereoBM (SAD block matching, seed 002)
 //  - sgbm:       OpenCV StereoSGBM, MODE_SGBM_3WAY with the tuned settings of issue 4 (seed 001)
-//  - census-sgm: ours — 9×7 census (64-bit), Hamming cost averaged over a 3×3 box, semi-global
+//  - census-sgm: ours — 9×7 census (64-bit), Hamming + truncated absolute difference cost averaged
+//                over a 3×3 box, semi-global
 //                aggregation over 8 paths in uint16 with AVX2 (P2 adaptive to intensity edges),
 //                two threads (forward/backward passes meet in the middle), left-right check,
 //                sub-pixel, median, speckle removal, uniqueness confidence.
@@ -43,8 +44,11 @@ struct DisparityOptions {
   // census-sgm: P2 is divided by (1 + |ΔI| / p2_gradient) along a path, so depth edges at
   // intensity edges are cheap (0 = constant P2). Grey levels.
   int p2_gradient = 30;
-  // census-sgm: matching cost = mean census Hamming distance over a cost_window² box (1 or 3).
+  // census-sgm: matching cost = mean over a cost_window² box (1 or 3) of the census Hamming
+  // distance plus min(|ΔI|, ad_cap), the pair's absolute grey-level difference (AD-census;
+  // grey levels, 0..192, 0 = census only).
   int cost_window = 3;
+  int ad_cap = 40;
   int paths = 8;                 // census-sgm: 4 (horizontal + vertical) or 8 (plus diagonals)
   // Uniqueness margin, percent: the best cost must beat every other (non-adjacent) disparity
   // by this margin, else the pixel is invalid. 0 = method default (sgbm 5, census-sgm 5, bm 15).

@@ -1,4 +1,5 @@
-// Our matcher: 9×7 census + Hamming cost (optionally averaged over a 3×3 box), semi-global
+// Our matcher: 9×7 census + Hamming cost, plus the truncated absolute grey-level difference
+// (AD-census, optional), optionally averaged over a 3×3 box; semi-global
 // aggregation (Hirschmüller 2008) over 4 or 8 paths on uint16 costs with AVX2, and a
 // winner-take-all with uniqueness, left-right check and sub-pixel refinement done row by row.
 //
@@ -33,9 +34,10 @@
 namespace binocle::detail {
 namespace {
 
-constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L <= 63 + 8000)
+constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L <= 63 + ad_cap + P2 <= 8063)
 constexpr int kCensusW = 9, kCensusH = 7;
-constexpr uint8_t kOutsideCost = 24;  // cost of a match that leaves the right image (left margin)
+// Cost of a match that leaves the right image (left margin): census only / with the AD term.
+constexpr uint8_t kOutsideCost = 24, kOutsideCostAd = 36;
 
 // 64-byte aligned, not zero-initialised storage (the volume is large; page faults are paid once
 // per size because the workspace is reused by the next call on the same thread).
@@ -191,7 +193,10 @@ struct Ctx {
   bool diagonals = true;
   const uint64_t* census_l = nullptr;  // row stride W
   const uint64_t* census_r = nullptr;
-  const cv::Mat* grey = nullptr;       // left image for adaptive P2
+  const cv::Mat* grey = nullptr;       // left image for adaptive P2 and the AD term
+  const cv::Mat* grey_r = nullptr;     // right image (AD term)
+  int ad_cap = 0;                      // AD term: min(|ΔI|, ad_cap) added to the Hamming cost (0 = off)
+  uint8_t outside_cost = kOutsideCost;
   std::array<int, 256> p2_lut{};       // adaptive P2 by |ΔI|
   uint8_t* costs = nullptr;            // W×H×D matching costs (row_costs), by the row's first pass
 };
@@ -207,6 +212,7 @@ struct PassState {
   std::vector<uint16_t> h, zero, acc;  // D each
   std::vector<uint8_t> ham;                      // W×D Hamming costs of one row (cost window > 1)
   std::vector<uint64_t> rrev;                    // reversed right census row (see hamming_row)
+  std::vector<uint8_t> grev;                     // reversed right grey row (see add_ad_row)
   std::vector<uint16_t> hsum[3];                 // ring of horizontally summed Hamming rows
   int hsum_row[3] = {-1, -1, -1};                // image row held by each ring slot
   // Of the row being finalized: rmin[W-1-xr] = min_d S(xr+d, d), the right image's minimum cost
@@ -219,6 +225,7 @@ struct PassState {
     }
     for (auto* v : {&h, &zero, &acc}) v->assign(c.D, 0);
     rrev.assign(size_t(c.W) + c.D + 16, 0);
+    grev.assign(size_t(c.W) + c.D + 32, 0);
     rmin.assign(size_t(c.W) + c.D + 16, 0xFFFF);
     bmin.assign(c.W, 0);
     if (c.cost_window > 1) {
@@ -272,6 +279,50 @@ void hamming_row(const Ctx& c, int y, uint64_t* rrev, uint8_t* out) {
 #endif
 }
 
+// AD-census: adds min(|I_l(x) - I_r(x - d)|, ad_cap) to out[x*D + d] (saturating), the AD term
+// of Mei et al. 2011 in its plain truncated form; with grey levels and census bits on one scale
+// it breaks census ties on smooth intensity ramps and repetitive texture. grev is the right grey
+// row reversed like rrev in hamming_row (x - d < 0 reads column 0: those costs are replaced).
+void add_ad_row(const Ctx& c, int y, uint8_t* grev, uint8_t* out) {
+  const int W = c.W, D = c.D;
+  const uint8_t* l = c.grey->ptr<uint8_t>(y);
+  const uint8_t* r = c.grey_r->ptr<uint8_t>(y);
+  for (int i = 0; i < W; ++i) grev[i] = r[W - 1 - i];
+  for (int i = W; i < W + D + 32; ++i) grev[i] = r[0];
+  const uint8_t cap = uint8_t(c.ad_cap);
+#if defined(__AVX2__)
+  const __m256i vcap = _mm256_set1_epi8(int8_t(cap));
+  for (int x = 0; x < W; ++x) {
+    const __m256i vl = _mm256_set1_epi8(int8_t(l[x]));
+    const uint8_t* g = grev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    int d = 0;
+    for (; d + 32 <= D; d += 32) {
+      const __m256i v = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(g + d));
+      const __m256i ad = _mm256_min_epu8(_mm256_or_si256(_mm256_subs_epu8(v, vl), _mm256_subs_epu8(vl, v)), vcap);
+      __m256i* p = reinterpret_cast<__m256i*>(o + d);
+      _mm256_storeu_si256(p, _mm256_adds_epu8(_mm256_loadu_si256(p), ad));
+    }
+    if (d < D) {  // D is a multiple of 16
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(g + d));
+      const __m128i l8 = _mm256_castsi256_si128(vl);
+      const __m128i ad = _mm_min_epu8(_mm_or_si128(_mm_subs_epu8(v, l8), _mm_subs_epu8(l8, v)), _mm256_castsi256_si128(vcap));
+      __m128i* p = reinterpret_cast<__m128i*>(o + d);
+      _mm_storeu_si128(p, _mm_adds_epu8(_mm_loadu_si128(p), ad));
+    }
+  }
+#else
+  for (int x = 0; x < W; ++x) {
+    const uint8_t* g = grev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    for (int d = 0; d < D; ++d) {
+      const int ad = std::min(std::abs(int(l[x]) - int(g[d])), int(cap));
+      o[d] = uint8_t(std::min(255, o[d] + ad));
+    }
+  }
+#endif
+}
+
 // Sum over x-1..x+1 (clamped) of a Hamming row, uint16.
 void horizontal_sum(const Ctx& c, const uint8_t* ham, uint16_t* out) {
   const int D = c.D;
@@ -293,13 +344,14 @@ void horizontal_sum(const Ctx& c, const uint8_t* ham, uint16_t* out) {
   }
 }
 
-// Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance, or
-// with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches leaving the right
-// image (x - d < 0) cost kOutsideCost.
+// Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance (plus
+// the AD term), or with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches
+// leaving the right image (x - d < 0) cost outside_cost.
 void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
   const int W = c.W, D = c.D;
   if (c.cost_window <= 1) {
     hamming_row(c, y, st.rrev.data(), cost);
+    if (c.ad_cap > 0) add_ad_row(c, y, st.grev.data(), cost);
   } else {
     const int rows[3] = {std::max(0, y - 1), y, std::min(c.H - 1, y + 1)};
     const uint16_t* h[3];
@@ -307,6 +359,7 @@ void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
       const int r = rows[k], slot = r % 3;
       if (st.hsum_row[slot] != r) {
         hamming_row(c, r, st.rrev.data(), st.ham.data());
+        if (c.ad_cap > 0) add_ad_row(c, r, st.grev.data(), st.ham.data());
         horizontal_sum(c, st.ham.data(), st.hsum[slot].data());
         st.hsum_row[slot] = r;
       }
@@ -340,7 +393,7 @@ void row_costs(const Ctx& c, PassState& st, int y, uint8_t* cost) {
 #endif
   }
   for (int x = 0; x < std::min(W, D); ++x)
-    for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
+    for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = c.outside_cost;
 }
 
 // Aggregates the paths of one pass for row y into sum_row (W×D): stored (Final false), or added
@@ -543,6 +596,9 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   c.census_l = reinterpret_cast<const uint64_t*>(cl.data);
   c.census_r = reinterpret_cast<const uint64_t*>(cr.data);
   c.grey = &left_grey;
+  c.grey_r = &right_grey;
+  c.ad_cap = o.ad_cap;
+  c.outside_cost = o.ad_cap > 0 ? kOutsideCostAd : kOutsideCost;
   disparity.create(left_grey.size(), CV_32F);
   confidence.create(left_grey.size(), CV_32F);
   Finalizer f{&c, &o, &disparity, &confidence};

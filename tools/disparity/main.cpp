@@ -77,6 +77,7 @@ int main(int argc, char** argv) {
   auto* o_p2g = app.add_option("--p2-gradient", cli.p2_gradient, "census-sgm: P2 / (1 + |dI| / g), grey levels (0 = off)");
   auto* o_paths = app.add_option("--paths", cli.paths, "census-sgm aggregation paths: 4 or 8");
   auto* o_cw = app.add_option("--cost-window", cli.cost_window, "census-sgm: census cost averaged over N×N (1 or 3)");
+  auto* o_ad = app.add_option("--ad-cap", cli.ad_cap, "census-sgm: add min(|dI|, N) to the census cost, grey levels (40; 0 = census only)");
   auto* o_uniq = app.add_option("--uniqueness", cli.uniqueness, "uniqueness margin, percent (0 = method default)");
   app.add_flag("--no-lr-check", no_lr, "skip the left-right consistency check");
   auto* o_lrd = app.add_option("--lr-max-diff", cli.lr_max_diff, "left-right check tolerance, px (1)");
@@ -103,6 +104,7 @@ int main(int argc, char** argv) {
     if (*o_p2g) o.p2_gradient = cli.p2_gradient;
     if (*o_paths) o.paths = cli.paths;
     if (*o_cw) o.cost_window = cli.cost_window;
+    if (*o_ad) o.ad_cap = cli.ad_cap;
     if (*o_uniq) o.uniqueness = cli.uniqueness;
     if (no_lr) o.lr_check = false;
     if (*o_lrd) o.lr_max_diff = cli.lr_max_diff;
