@@ -117,6 +117,41 @@ void median_valid(cv::Mat& disp_io) {
   });
 }
 
+// Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
+// disparities in the (2·radius + 1)² window around them; the others keep their value.
+void median_at_hole_borders(cv::Mat& disp_io, int radius, int border) {
+  if (radius <= 0 || border <= 0) return;
+  thread_local cv::Mat copy, invalid, near;
+  disp_io.copyTo(copy);
+  cv::compare(copy, kInf, invalid, cv::CMP_EQ);
+  cv::dilate(invalid, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * border + 1, 2 * border + 1}));
+  const cv::Mat& disp = copy;
+  const cv::Mat& nearm = near;
+  cv::Mat& out = disp_io;
+  cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
+    std::vector<float> v;
+    v.reserve(size_t(2 * radius + 1) * (2 * radius + 1));
+    for (int y = r.start; y < r.end; ++y) {
+      const uint8_t* m = nearm.ptr<uint8_t>(y);
+      const float* c = disp.ptr<float>(y);
+      float* o = out.ptr<float>(y);
+      const int y0 = std::max(0, y - radius), y1 = std::min(disp.rows - 1, y + radius);
+      for (int x = 0; x < disp.cols; ++x) {
+        if (!m[x] || c[x] == kInf) continue;
+        const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
+        v.clear();
+        for (int yy = y0; yy <= y1; ++yy) {
+          const float* row = disp.ptr<float>(yy);
+          for (int xx = x0; xx <= x1; ++xx)
+            if (row[xx] < kInf) v.push_back(row[xx]);
+        }
+        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+        o[x] = v[v.size() / 2];
+      }
+    }
+  });
+}
+
 // Edge-aware post-filter: weighted median guided by the left image, on valid pixels only.
 cv::Mat edge_filter(const cv::Mat& disp, const cv::Mat& guide_grey) {
   cv::Mat finite = disp.clone();
@@ -135,6 +170,7 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
     if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
+    median_at_hole_borders(r.disparity, o.hole_median, o.hole_border);
   } else {
     r.disparity = opencv_match(lg, rg, o);
     r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
@@ -248,6 +284,8 @@ bool DisparityOptions::validate(std::string* why) const {
   if (flat_confidence_texture < 0) return fail("flat_confidence_texture must be >= 0");
   if (flat_min_confidence < 0 || flat_min_confidence > 1) return fail("flat_min_confidence must be 0..1");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
+  if (hole_median < 0 || hole_median > 15) return fail("hole_median must be 0..15 px");
+  if (hole_border < 0 || hole_border > 15) return fail("hole_border must be 0..15 px");
   if (threads < 0) return fail("threads must be >= 0");
   if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0) return fail("roi must be x,y,width,height >= 0");
   return true;
@@ -270,6 +308,8 @@ json DisparityOptions::to_json() const {
               {"speckle_window", speckle_window},
               {"speckle_range", speckle_range},
               {"median", median},
+              {"hole_median", hole_median},
+              {"hole_border", hole_border},
               {"edge_filter", edge_filter},
               {"min_confidence", min_confidence},
               {"min_texture", min_texture},
@@ -303,6 +343,8 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "speckle_window") o.speckle_window = v.get<int>();
       else if (key == "speckle_range") o.speckle_range = v.get<double>();
       else if (key == "median") o.median = v.get<bool>();
+      else if (key == "hole_median") o.hole_median = v.get<int>();
+      else if (key == "hole_border") o.hole_border = v.get<int>();
       else if (key == "edge_filter") o.edge_filter = v.get<bool>();
       else if (key == "min_confidence") o.min_confidence = v.get<double>();
       else if (key == "min_texture") o.min_texture = v.get<double>();
@@ -330,6 +372,7 @@ DisparityOptions realtime_preset() {
   o.paths = 4;
   o.downscale = 1;
   o.median = false;
+  o.hole_median = 0;
   return o;
 }
 

@@ -11,7 +11,8 @@
 //                over a 3×3 box, semi-global
 //                aggregation over 8 paths in uint16 with AVX2 (P2 adaptive to intensity edges),
 //                two threads (forward/backward passes meet in the middle), left-right check,
-//                sub-pixel, median, speckle removal, uniqueness confidence.
+//                sub-pixel, median, speckle removal, a wider median at hole borders, uniqueness
+//                confidence.
 #pragma once
 #include <string>
 
@@ -59,6 +60,12 @@ struct DisparityOptions {
   int speckle_window = 100;      // px: connected regions smaller than this are invalidated (0 = off)
   double speckle_range = 2.0;    // px: neighbours within this disparity step are connected
   bool median = true;            // census-sgm: 3×3 median of valid disparities before speckle removal
+  // census-sgm, after speckle removal: valid pixels within hole_border px of an invalid one take the
+  // median of the valid disparities in a (2·hole_median + 1)² window (px of the matching grid; 0 = off).
+  // SGM's streaks and foreground fattening sit at the borders of occlusions and mismatches, and
+  // row-wise filling of the holes would carry them across.
+  int hole_median = 5;
+  int hole_border = 3;
   bool edge_filter = false;      // edge-aware post-filter: weighted median guided by the left image
   // census-sgm: textureless pixels are invalid: the grey-level standard deviation in the 9×7 window around
   // the pixel must reach this (grey levels; 0 = off). Sensor noise alone gives ~1-2.
@@ -89,7 +96,7 @@ struct DisparityOptions {
   DisparityOptions resolved() const;
 };
 
-// A preset for >= 30 fps on 640×480: census-sgm, 4 paths, downscale 1, no median.
+// A preset for >= 30 fps on 640×480: census-sgm, 4 paths, downscale 1, no median, no hole median.
 DisparityOptions realtime_preset();
 
 struct DisparityResult {

@@ -85,6 +85,8 @@ int main(int argc, char** argv) {
   auto* o_sw = app.add_option("--speckle-window", cli.speckle_window, "remove regions smaller than this, px (100; 0 off)");
   auto* o_sr = app.add_option("--speckle-range", cli.speckle_range, "disparity step within a region, px (2)");
   app.add_flag("--no-median", no_median, "census-sgm: skip the 3x3 median");
+  auto* o_hm = app.add_option("--hole-median", cli.hole_median,
+                              "census-sgm: median radius at hole borders, px (5; 0 off)");
   app.add_flag("--edge-filter", edge, "edge-aware weighted median guided by the left image");
   app.add_flag("--no-left-margin", no_margin, "leave the left margin (x < d) invalid");
   auto* o_conf = app.add_option("--min-confidence", cli.min_confidence, "invalidate pixels below this confidence (0..1)");
@@ -112,6 +114,7 @@ int main(int argc, char** argv) {
     if (*o_sw) o.speckle_window = cli.speckle_window;
     if (*o_sr) o.speckle_range = cli.speckle_range;
     if (no_median) o.median = false;
+    if (*o_hm) o.hole_median = cli.hole_median;
     if (edge) o.edge_filter = true;
     if (no_margin) o.left_margin = false;
     if (*o_conf) o.min_confidence = cli.min_confidence;
