@@ -147,6 +147,18 @@ TEST(DisparityOptions, ValidateNamesTheBadField) {
   o.max_disp = 32;  // 32 / 4 = 8 is not a multiple of 16
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("downscale"), std::string::npos);
+  o = DisparityOptions{};
+  o.ad_cap = 200;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("ad_cap"), std::string::npos) << why;
+  o = DisparityOptions{};
+  o.p2 = 7990;  // the 16-bit sums need p2 + ad_cap <= 8000
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("ad_cap"), std::string::npos) << why;
+  o = DisparityOptions{};
+  o.hole_median = -1;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("hole_median"), std::string::npos) << why;
 }
 
 TEST(DisparityOptions, JsonRoundTripIsIdentity) {
@@ -385,15 +397,28 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
 }
 
 // Issue 4 acceptance on Aloe: bad-2 <= 13 %, filled <= 5.5 %. Measured here (full size, 224
-// disparities, default options: 3×3 census cost box, P2 adaptive to intensity edges): bad-2
-// 16.8 %, filled 7.0 %, valid-only 2.8 %, density 85.6 % (16.4 / 7.0 / 2.8 / 86.0 before flat_min_confidence;
-// before the cost box and adaptive P2: 20.0 / 7.1 / 2.3 / 81.9;
-// tuned SGBM: 16.3 / 6.8 / 2.8 / 86.1).
+// disparities, default options: AD-census cost in a 3×3 box, P2 adaptive to intensity edges, the
+// 11×11 median at hole borders): bad-2 16.31 %, filled 5.73 %, valid-only 2.43 %, density 85.8 %
+// (census only, no hole median: 16.78 / 7.02 / 2.80 / 85.6; AD-census without the hole median:
+// 16.41 / 6.30 / 2.55 / 85.8; 16.4 / 7.0 / 2.8 / 86.0 before flat_min_confidence; before the cost box
+// and adaptive P2: 20.0 / 7.1 / 2.3 / 81.9; tuned SGBM: 16.3 / 6.8 / 2.8 / 86.1).
+// Where the 5.73 % filled-bad pixels are (percent of GT-valid; occluded = some GT pixel to the right
+// lands at or left of its right-image column, 12.4 % of the pixels by this count, which takes in
+// steep slants too; margin x < d, 4.4 %): answered but wrong 2.08 (0.90 visible, 0.75 occluded, 0.43
+// margin); invalid and filled wrong 3.65 (LR-rejected 1.90, not unique 1.18, speckles 0.43,
+// textureless 0.14). 2.0 of them are occluded pixels whose row
+// neighbours are another surface (a leaf's self-occluded side takes the wall behind it) or are
+// themselves wrong; filling is fixed and occluded pixels stay invalid, so that part stays.
+// The ground truth is integer: rounding our output would give 15.79 / 4.78 / 1.82 (like a 2.5 px
+// threshold); not done, it throws sub-pixel precision away. Answered pixels within 5 px are +0.29 px
+// above the truth on average (census only; tuned SGBM +0.23): not corrected, it would be fitted to
+// this ground truth.
 // The gap is occlusion: 9.4 % of the GT-valid pixels are occluded in the right view (GT-derived:
 // some pixel to the right lands at or left of the same right-image column) and 4.4 % lie in the
 // left margin (x < d), 13.8 % together, more than the whole 13 % budget; a matcher that
-// invalidates what it cannot see counts them as bad (ours gets 87 % of the occluded ones bad).
-// Non-occluded: 9.6 % bad at 92.2 % density. Kept at the issue's figures, disabled.
+// invalidates what it cannot see counts them as bad (census only: 87 % of the occluded ones bad;
+// non-occluded 9.6 % bad at 92.2 % density). Kept at the issue's figures, disabled: bad-2 and filled
+// are out of reach (valid-only passes).
 TEST(DisparityAloe, DISABLED_CensusSgmMeetsTheIssueBad2AndFilledTargets) {
   Aloe a = load_aloe();
   DisparityOptions o;
@@ -451,8 +476,9 @@ DisparityOptions sim_options() {
 }
 }  // namespace
 
-// Issue target: bad-1 <= 5 % on textured surfaces. Measured (seed 7): boxes 4.97 % (1 frame),
-// corridor_door 2.4 % (2 frames); the real-time preset: 7.3 % and 4.1 % (before low_box moved).
+// Issue target: bad-1 <= 5 % on textured surfaces. Measured (seed 7): boxes 4.45 % (1 frame),
+// corridor_door 1.97 % (2 frames) (census only, no hole median: 4.97 / 2.41; AD-census alone 3.85 /
+// 1.96); the real-time preset: 6.96 % and 3.07 % (census only: 7.3 / 4.1, before low_box moved).
 // The figure depends on the scene's slanted faces: with the 100 mm low_box outside the view (as the
 // scene first was) boxes gave 4.4 %, with it in view at yaw 30 deg 5.4 %, at yaw 10 deg (now) 4.95 %.
 TEST(DisparitySim, TexturedSurfacesBad1OnBoxesAndCorridorDoor) {
@@ -471,8 +497,9 @@ TEST(DisparitySim, TexturedSurfacesBad1OnBoxesAndCorridorDoor) {
 // textureless surface (the blank patch on the back wall, 22 606 px). The interior is invalid
 // (texture_radius); within texture_radius of the edge SGM carries the wall's disparity in, and
 // where the pixel is noise-flat (std < 1.5 grey levels) it stays only when its confidence is
-// >= 0.3 (flat_min_confidence). Measured: 0.74 % (was 2.65 % without the confidence rule; the rule
-// costs Aloe 0.35 points of bad-2, 16.43 -> 16.78 %). Real-time preset: 5.15 % (not asserted).
+// >= 0.3 (flat_min_confidence). Measured: 0.26 % (0.74 % before the hole-border median; 2.65 % without
+// the confidence rule, which cost Aloe 0.35 points of bad-2, 16.43 -> 16.78 %). Real-time preset:
+// 4.62 % (5.15 % census only; not asserted).
 TEST(DisparitySim, TexturelessPixelsAreNotConfidentlyWrong) {
   cv::setNumThreads(2);
   const SimScore boxes = score_scene("boxes", 1, sim_options());
