@@ -118,8 +118,10 @@ void median_valid(cv::Mat& disp_io) {
 }
 
 // Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
-// disparities in the (2·radius + 1)² window around them; the others keep their value.
-void median_at_hole_borders(cv::Mat& disp_io, int radius, int border) {
+// disparities (in [0, max_disp)) in the (2·radius + 1)² window around them; the others keep their
+// value. Each row keeps a histogram of the window's values by whole pixel, slid along x (fine bins
+// plus groups of 16), so a pixel finds the median's bin in a few steps and sorts only that bin.
+void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_disp) {
   if (radius <= 0 || border <= 0) return;
   thread_local cv::Mat copy, invalid, near;
   disp_io.copyTo(copy);
@@ -128,25 +130,47 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border) {
   const cv::Mat& disp = copy;
   const cv::Mat& nearm = near;
   cv::Mat& out = disp_io;
+  const int bins = (max_disp + 16) / 16 * 16, groups = bins / 16;
+  auto bin_of = [bins](float d) { return std::clamp(int(d), 0, bins - 1); };
   cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
+    std::vector<int> fine(static_cast<size_t>(bins)), coarse(static_cast<size_t>(groups));
     std::vector<float> v;
-    v.reserve(size_t(2 * radius + 1) * (2 * radius + 1));
     for (int y = r.start; y < r.end; ++y) {
       const uint8_t* m = nearm.ptr<uint8_t>(y);
       const float* c = disp.ptr<float>(y);
       float* o = out.ptr<float>(y);
       const int y0 = std::max(0, y - radius), y1 = std::min(disp.rows - 1, y + radius);
+      std::fill(fine.begin(), fine.end(), 0);
+      std::fill(coarse.begin(), coarse.end(), 0);
+      int n = 0;
+      auto column = [&](int xx, int sign) {
+        for (int yy = y0; yy <= y1; ++yy) {
+          const float d = disp.ptr<float>(yy)[xx];
+          if (d == kInf) continue;
+          const int b = bin_of(d);
+          fine[size_t(b)] += sign;
+          coarse[size_t(b / 16)] += sign;
+          n += sign;
+        }
+      };
+      for (int xx = 0; xx < std::min(radius, disp.cols); ++xx) column(xx, +1);
       for (int x = 0; x < disp.cols; ++x) {
+        if (x + radius < disp.cols) column(x + radius, +1);
+        if (x - radius - 1 >= 0) column(x - radius - 1, -1);
         if (!m[x] || c[x] == kInf) continue;
-        const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
+        int k = n / 2, g = 0;  // rank of the median among the window's values
+        while (k >= coarse[size_t(g)]) k -= coarse[size_t(g++)];
+        int b = g * 16;
+        while (k >= fine[size_t(b)]) k -= fine[size_t(b++)];
         v.clear();
+        const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
         for (int yy = y0; yy <= y1; ++yy) {
           const float* row = disp.ptr<float>(yy);
           for (int xx = x0; xx <= x1; ++xx)
-            if (row[xx] < kInf) v.push_back(row[xx]);
+            if (row[xx] < kInf && bin_of(row[xx]) == b) v.push_back(row[xx]);
         }
-        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-        o[x] = v[v.size() / 2];
+        std::nth_element(v.begin(), v.begin() + k, v.end());
+        o[x] = v[size_t(k)];
       }
     }
   });
@@ -170,7 +194,7 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
     if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
-    median_at_hole_borders(r.disparity, o.hole_median, o.hole_border);
+    median_at_hole_borders(r.disparity, o.hole_median, o.hole_border, o.max_disp);
   } else {
     r.disparity = opencv_match(lg, rg, o);
     r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
