@@ -3,6 +3,7 @@
 // pair from opencv-doc (ground truth), depth/PLY geometry through Q, and end-to-end CLI runs.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -249,6 +250,49 @@ TEST(Disparity, InsideOfATexturelessPatchIsInvalid) {
       if (inner.at<uint8_t>(y, x)) {
         ASSERT_TRUE(std::isinf(r.disparity.at<float>(y, x))) << x << "," << y;
       }
+}
+
+// The hole-border median changes only valid pixels within hole_border of an invalid one, and those
+// take the median of the valid values in their window before it (computed here by sorting).
+TEST(Disparity, HoleBorderMedianTouchesOnlyHoleBorders) {
+  cv::setNumThreads(1);
+  const SynthPair p = make_pair({320, 240}, 8);
+  DisparityOptions o;
+  o.max_disp = 64;
+  o.min_texture = 0;  // the texture rule runs after the median and would add holes
+  o.flat_min_confidence = 0;
+  o.hole_median = 0;
+  const cv::Mat before = compute_disparity(p.left, p.right, o).disparity;
+  o.hole_median = 5;
+  const cv::Mat after = compute_disparity(p.left, p.right, o).disparity;
+  const int R = o.hole_median, B = o.hole_border;
+  long border = 0, changed = 0;
+  for (int y = 0; y < before.rows; ++y)
+    for (int x = 0; x < before.cols; ++x) {
+      const float b = before.at<float>(y, x), a = after.at<float>(y, x);
+      ASSERT_EQ(std::isfinite(a), std::isfinite(b)) << x << "," << y;
+      if (!std::isfinite(b)) continue;
+      bool near = false;
+      for (int dy = -B; dy <= B && !near; ++dy)
+        for (int dx = -B; dx <= B && !near; ++dx) {
+          const int yy = y + dy, xx = x + dx;
+          near = yy >= 0 && xx >= 0 && yy < before.rows && xx < before.cols && !std::isfinite(before.at<float>(yy, xx));
+        }
+      if (!near) {
+        ASSERT_EQ(a, b) << x << "," << y;
+        continue;
+      }
+      std::vector<float> v;
+      for (int yy = std::max(0, y - R); yy <= std::min(before.rows - 1, y + R); ++yy)
+        for (int xx = std::max(0, x - R); xx <= std::min(before.cols - 1, x + R); ++xx)
+          if (std::isfinite(before.at<float>(yy, xx))) v.push_back(before.at<float>(yy, xx));
+      std::sort(v.begin(), v.end());
+      ASSERT_EQ(a, v[v.size() / 2]) << x << "," << y;
+      ++border;
+      changed += a != b;
+    }
+  EXPECT_GT(border, 1000);  // the box's occlusion and the left margin give hole borders
+  EXPECT_GT(changed, 0);
 }
 
 TEST(Disparity, OpenCvMethodsRecoverThePlane) {
