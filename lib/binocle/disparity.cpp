@@ -117,6 +117,65 @@ void median_valid(cv::Mat& disp_io) {
   });
 }
 
+// Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
+// disparities (in [0, max_disp)) in the (2·radius + 1)² window around them; the others keep their
+// value. Each row keeps a histogram of the window's values by whole pixel, slid along x (fine bins
+// plus groups of 16), so a pixel finds the median's bin in a few steps and sorts only that bin.
+void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_disp) {
+  if (radius <= 0 || border <= 0) return;
+  thread_local cv::Mat copy, invalid, near;
+  disp_io.copyTo(copy);
+  cv::compare(copy, kInf, invalid, cv::CMP_EQ);
+  cv::dilate(invalid, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * border + 1, 2 * border + 1}));
+  const cv::Mat& disp = copy;
+  const cv::Mat& nearm = near;
+  cv::Mat& out = disp_io;
+  const int bins = (max_disp + 16) / 16 * 16, groups = bins / 16;
+  auto bin_of = [bins](float d) { return std::clamp(int(d), 0, bins - 1); };
+  cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
+    std::vector<int> fine(static_cast<size_t>(bins)), coarse(static_cast<size_t>(groups));
+    std::vector<float> v;
+    for (int y = r.start; y < r.end; ++y) {
+      const uint8_t* m = nearm.ptr<uint8_t>(y);
+      const float* c = disp.ptr<float>(y);
+      float* o = out.ptr<float>(y);
+      const int y0 = std::max(0, y - radius), y1 = std::min(disp.rows - 1, y + radius);
+      std::fill(fine.begin(), fine.end(), 0);
+      std::fill(coarse.begin(), coarse.end(), 0);
+      int n = 0;
+      auto column = [&](int xx, int sign) {
+        for (int yy = y0; yy <= y1; ++yy) {
+          const float d = disp.ptr<float>(yy)[xx];
+          if (d == kInf) continue;
+          const int b = bin_of(d);
+          fine[size_t(b)] += sign;
+          coarse[size_t(b / 16)] += sign;
+          n += sign;
+        }
+      };
+      for (int xx = 0; xx < std::min(radius, disp.cols); ++xx) column(xx, +1);
+      for (int x = 0; x < disp.cols; ++x) {
+        if (x + radius < disp.cols) column(x + radius, +1);
+        if (x - radius - 1 >= 0) column(x - radius - 1, -1);
+        if (!m[x] || c[x] == kInf) continue;
+        int k = n / 2, g = 0;  // rank of the median among the window's values
+        while (k >= coarse[size_t(g)]) k -= coarse[size_t(g++)];
+        int b = g * 16;
+        while (k >= fine[size_t(b)]) k -= fine[size_t(b++)];
+        v.clear();
+        const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
+        for (int yy = y0; yy <= y1; ++yy) {
+          const float* row = disp.ptr<float>(yy);
+          for (int xx = x0; xx <= x1; ++xx)
+            if (row[xx] < kInf && bin_of(row[xx]) == b) v.push_back(row[xx]);
+        }
+        std::nth_element(v.begin(), v.begin() + k, v.end());
+        o[x] = v[size_t(k)];
+      }
+    }
+  });
+}
+
 // Edge-aware post-filter: weighted median guided by the left image, on valid pixels only.
 cv::Mat edge_filter(const cv::Mat& disp, const cv::Mat& guide_grey) {
   cv::Mat finite = disp.clone();
@@ -135,6 +194,7 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
     if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
+    median_at_hole_borders(r.disparity, o.hole_median, o.hole_border, o.max_disp);
   } else {
     r.disparity = opencv_match(lg, rg, o);
     r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
@@ -236,6 +296,8 @@ bool DisparityOptions::validate(std::string* why) const {
     if (o.p1 < 0 || o.p2 < o.p1 || o.p2 > 8000) return fail("census-sgm needs 0 <= p1 <= p2 <= 8000");
     if (paths != 4 && paths != 8) return fail("paths must be 4 or 8");
     if (cost_window != 1 && cost_window != 3) return fail("cost_window must be 1 or 3");
+    if (ad_cap < 0 || ad_cap > 192) return fail("ad_cap must be 0..192 grey levels");
+    if (o.p2 + ad_cap > 8000) return fail("census-sgm needs p2 + ad_cap <= 8000");
   }
   if (o.uniqueness < 0 || o.uniqueness > 100) return fail("uniqueness must be a percentage 0..100");
   if (lr_max_diff < 0) return fail("lr_max_diff must be >= 0");
@@ -246,6 +308,8 @@ bool DisparityOptions::validate(std::string* why) const {
   if (flat_confidence_texture < 0) return fail("flat_confidence_texture must be >= 0");
   if (flat_min_confidence < 0 || flat_min_confidence > 1) return fail("flat_min_confidence must be 0..1");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
+  if (hole_median < 0 || hole_median > 15) return fail("hole_median must be 0..15 px");
+  if (hole_border < 0 || hole_border > 15) return fail("hole_border must be 0..15 px");
   if (threads < 0) return fail("threads must be >= 0");
   if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0) return fail("roi must be x,y,width,height >= 0");
   return true;
@@ -260,6 +324,7 @@ json DisparityOptions::to_json() const {
               {"p2_gradient", p2_gradient},
               {"paths", paths},
               {"cost_window", cost_window},
+              {"ad_cap", ad_cap},
               {"uniqueness", uniqueness},
               {"lr_check", lr_check},
               {"lr_max_diff", lr_max_diff},
@@ -267,6 +332,8 @@ json DisparityOptions::to_json() const {
               {"speckle_window", speckle_window},
               {"speckle_range", speckle_range},
               {"median", median},
+              {"hole_median", hole_median},
+              {"hole_border", hole_border},
               {"edge_filter", edge_filter},
               {"min_confidence", min_confidence},
               {"min_texture", min_texture},
@@ -292,6 +359,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "p2_gradient") o.p2_gradient = v.get<int>();
       else if (key == "paths") o.paths = v.get<int>();
       else if (key == "cost_window") o.cost_window = v.get<int>();
+      else if (key == "ad_cap") o.ad_cap = v.get<int>();
       else if (key == "uniqueness") o.uniqueness = v.get<int>();
       else if (key == "lr_check") o.lr_check = v.get<bool>();
       else if (key == "lr_max_diff") o.lr_max_diff = v.get<int>();
@@ -299,6 +367,8 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "speckle_window") o.speckle_window = v.get<int>();
       else if (key == "speckle_range") o.speckle_range = v.get<double>();
       else if (key == "median") o.median = v.get<bool>();
+      else if (key == "hole_median") o.hole_median = v.get<int>();
+      else if (key == "hole_border") o.hole_border = v.get<int>();
       else if (key == "edge_filter") o.edge_filter = v.get<bool>();
       else if (key == "min_confidence") o.min_confidence = v.get<double>();
       else if (key == "min_texture") o.min_texture = v.get<double>();
@@ -326,6 +396,7 @@ DisparityOptions realtime_preset() {
   o.paths = 4;
   o.downscale = 1;
   o.median = false;
+  o.hole_median = 0;
   return o;
 }
 

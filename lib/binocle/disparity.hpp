@@ -7,10 +7,12 @@
 // Methods:
 //  - bm:         OpenCV StereoBM (SAD block matching, seed 002)
 //  - sgbm:       OpenCV StereoSGBM, MODE_SGBM_3WAY with the tuned settings of issue 4 (seed 001)
-//  - census-sgm: ours — 9×7 census (64-bit), Hamming cost averaged over a 3×3 box, semi-global
-//                aggregation over 8 paths in uint16, AVX-512 or AVX2 by CPU (P2 adaptive to edges),
+//  - census-sgm: ours — 9×7 census (64-bit), Hamming + truncated absolute difference cost averaged
+//                over a 3×3 box, semi-global aggregation over 8 paths in uint16, AVX-512 or AVX2
+//                by CPU (P2 adaptive to edges),
 //                two threads (forward/backward passes meet in the middle), left-right check,
-//                sub-pixel, median, speckle removal, uniqueness confidence.
+//                sub-pixel, median, speckle removal, a wider median at hole borders, uniqueness
+//                confidence.
 #pragma once
 #include <string>
 
@@ -43,8 +45,11 @@ struct DisparityOptions {
   // census-sgm: P2 is divided by (1 + |ΔI| / p2_gradient) along a path, so depth edges at
   // intensity edges are cheap (0 = constant P2). Grey levels.
   int p2_gradient = 30;
-  // census-sgm: matching cost = mean census Hamming distance over a cost_window² box (1 or 3).
+  // census-sgm: matching cost = mean over a cost_window² box (1 or 3) of the census Hamming
+  // distance plus min(|ΔI|, ad_cap), the pair's absolute grey-level difference (AD-census;
+  // grey levels, 0..192, 0 = census only).
   int cost_window = 3;
+  int ad_cap = 40;
   int paths = 8;                 // census-sgm: 4 (horizontal + vertical) or 8 (plus diagonals)
   // Uniqueness margin, percent: the best cost must beat every other (non-adjacent) disparity
   // by this margin, else the pixel is invalid. 0 = method default (sgbm 5, census-sgm 5, bm 15).
@@ -55,6 +60,12 @@ struct DisparityOptions {
   int speckle_window = 100;      // px: connected regions smaller than this are invalidated (0 = off)
   double speckle_range = 2.0;    // px: neighbours within this disparity step are connected
   bool median = true;            // census-sgm: 3×3 median of valid disparities before speckle removal
+  // census-sgm, after speckle removal: valid pixels within hole_border px of an invalid one take the
+  // median of the valid disparities in a (2·hole_median + 1)² window (px of the matching grid; 0 = off).
+  // SGM's streaks and foreground fattening sit at the borders of occlusions and mismatches, and
+  // row-wise filling of the holes would carry them across.
+  int hole_median = 5;
+  int hole_border = 3;
   bool edge_filter = false;      // edge-aware post-filter: weighted median guided by the left image
   // census-sgm: textureless pixels are invalid: the grey-level standard deviation in the 9×7 window around
   // the pixel must reach this (grey levels; 0 = off). Sensor noise alone gives ~1-2.
@@ -85,7 +96,7 @@ struct DisparityOptions {
   DisparityOptions resolved() const;
 };
 
-// A preset for >= 30 fps on 640×480: census-sgm, 4 paths, downscale 1, no median.
+// A preset for >= 30 fps on 640×480: census-sgm, 4 paths, downscale 1, no median, no hole median.
 DisparityOptions realtime_preset();
 
 struct DisparityResult {

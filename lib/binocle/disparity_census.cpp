@@ -1,4 +1,5 @@
-// Our matcher: 9×7 census + Hamming cost (optionally averaged over a 3×3 box), semi-global
+// Our matcher: 9×7 census + Hamming cost plus the truncated absolute grey-level difference
+// (AD-census, optional; optionally averaged over a 3×3 box), semi-global
 // aggregation (Hirschmüller 2008) over 4 or 8 paths on uint16 costs with AVX2 or AVX-512, and a
 // winner-take-all with uniqueness, left-right check and sub-pixel refinement done row by row.
 //
@@ -224,6 +225,38 @@ static void hamming_row(const uint64_t* cl, const uint64_t* rrev, int W, int D, 
 #endif
 }
 
+static void add_ad(const uint8_t* l, const uint8_t* grev, int W, int D, uint8_t cap, uint8_t* out) {
+#if defined(__AVX2__)
+  const __m256i vcap = _mm256_set1_epi8(int8_t(cap)), vmax = _mm256_set1_epi8(int8_t(census::kMaxPixelCost));
+  for (int x = 0; x < W; ++x) {
+    const __m256i vl = _mm256_set1_epi8(int8_t(l[x]));
+    const uint8_t* g = grev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    auto step = [&](int d, auto load, auto store) {
+      const __m256i v = load(g + d);
+      const __m256i ad = _mm256_min_epu8(_mm256_or_si256(_mm256_subs_epu8(v, vl), _mm256_subs_epu8(vl, v)), vcap);
+      store(o + d, _mm256_min_epu8(_mm256_adds_epu8(load(o + d), ad), vmax));
+    };
+    int d = 0;
+    for (; d + 32 <= D; d += 32)
+      step(d, [](const uint8_t* p) { return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)); },
+           [](uint8_t* p, __m256i v) { _mm256_storeu_si256(reinterpret_cast<__m256i*>(p), v); });
+    if (d < D)  // D is a multiple of 16: one half block (only its low 16 bytes are used)
+      step(d, [](const uint8_t* p) { return _mm256_castsi128_si256(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); },
+           [](uint8_t* p, __m256i v) { _mm_storeu_si128(reinterpret_cast<__m128i*>(p), _mm256_castsi256_si128(v)); });
+  }
+#else
+  for (int x = 0; x < W; ++x) {
+    const uint8_t* g = grev + (W - 1 - x);
+    uint8_t* o = out + size_t(x) * D;
+    for (int d = 0; d < D; ++d) {
+      const int ad = std::min(std::abs(int(l[x]) - int(g[d])), int(cap));
+      o[d] = uint8_t(std::min(int(census::kMaxPixelCost), o[d] + ad));
+    }
+  }
+#endif
+}
+
 // Sum over x-1..x+1 (clamped) of a Hamming row, uint16.
 static void horizontal_sum(const uint8_t* ham, int W, int D, uint16_t* out) {
   for (int x = 0; x < W; ++x) {
@@ -246,7 +279,7 @@ static void horizontal_sum(const uint8_t* ham, int W, int D, uint16_t* out) {
 
 
 // cost[i] = round((h0 + h1 + h2)[i] / 9) for n (a multiple of 16) elements: the mean of a 3×3
-// box of Hamming costs (<= 9·63). Writes exactly n bytes.
+// box of pixel costs (<= 9 · kMaxPixelCost). Writes exactly n bytes.
 static void mean3(const uint16_t* h0, const uint16_t* h1, const uint16_t* h2, size_t n, uint8_t* cost) {
 #if defined(__AVX2__)
   const __m256i ninth = _mm256_set1_epi16(3641);  // round(2^15 / 9): mulhrs gives round(s / 9)
@@ -325,6 +358,7 @@ struct PassState {
   std::vector<uint16_t> h, zero, acc;
   std::vector<uint8_t> ham;
   std::vector<uint64_t> rrev;
+  std::vector<uint8_t> grev;
   std::vector<uint16_t> hsum[3];
   int hsum_row[3] = {-1, -1, -1};
   std::vector<uint16_t> rmin, bmin;
@@ -335,6 +369,7 @@ struct PassState {
     }
     for (auto* v : {&h, &zero, &acc}) v->assign(c.D, 0);
     rrev.assign(size_t(c.W) + c.D + 16, 0);
+    grev.assign(size_t(c.W) + c.D + 64, 0);
     rmin.assign(size_t(c.W) + c.D + 16, 0xFFFF);
     bmin.assign(c.W, 0);
     if (c.cost_window > 1) {
@@ -355,6 +390,7 @@ struct PassState {
     v.zero = zero.data();
     v.ham = ham.data();
     v.rrev = rrev.data();
+    v.grev = grev.data();
     v.hsum_row = hsum_row;
     v.rmin = rmin.data();
     v.bmin = bmin.data();
@@ -454,6 +490,10 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   c.census_r = reinterpret_cast<const uint64_t*>(cr.data);
   c.grey = left_grey.data;
   c.grey_step = left_grey.step[0];
+  c.grey_r = right_grey.data;
+  c.grey_r_step = right_grey.step[0];
+  c.ad_cap = o.ad_cap;
+  c.outside_cost = o.ad_cap > 0 ? census::kOutsideCostAd : census::kOutsideCost;
   disparity.create(left_grey.size(), CV_32F);
   confidence.create(left_grey.size(), CV_32F);
   census::Finish f;

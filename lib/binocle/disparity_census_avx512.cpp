@@ -169,7 +169,32 @@ struct Avx512 {
     }
   }
 
-  // The ring slot holds bytes here (sums of 3 Hamming costs <= 189), half the memory traffic of
+  static void add_ad(const uint8_t* l, const uint8_t* grev, int W, int D, uint8_t cap, uint8_t* out) {
+    const __m512i vcap = _mm512_set1_epi8(int8_t(cap)), vmax = _mm512_set1_epi8(int8_t(kMaxPixelCost));
+    auto ad_sum = [&](__m512i cur, __m512i v, __m512i vl) {
+      const __m512i ad = _mm512_min_epu8(_mm512_or_si512(_mm512_subs_epu8(v, vl), _mm512_subs_epu8(vl, v)), vcap);
+      return _mm512_min_epu8(_mm512_adds_epu8(cur, ad), vmax);
+    };
+    for (int x = 0; x < W; ++x) {
+      const __m512i vl = _mm512_set1_epi8(int8_t(l[x]));
+      const uint8_t* g = grev + (W - 1 - x);
+      uint8_t* o = out + size_t(x) * D;
+      int d = 0;
+      for (; d + 64 <= D; d += 64) _mm512_storeu_si512(o + d, ad_sum(_mm512_loadu_si512(o + d), _mm512_loadu_si512(g + d), vl));
+      // Tails of 32 and 16 (D is a multiple of 16) with plain narrower loads and stores.
+      if (d + 32 <= D) {
+        auto ld = [](const uint8_t* p) { return _mm512_castsi256_si512(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))); };
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + d), _mm512_castsi512_si256(ad_sum(ld(o + d), ld(g + d), vl)));
+        d += 32;
+      }
+      if (d < D) {
+        auto ld = [](const uint8_t* p) { return _mm512_castsi128_si512(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))); };
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(o + d), _mm512_castsi512_si128(ad_sum(ld(o + d), ld(g + d), vl)));
+      }
+    }
+  }
+
+  // The ring slot holds bytes here (sums of 3 pixel costs <= 3 · kMaxPixelCost = 255), half the memory traffic of
   // uint16; only mean3 below reads it. 64 lanes per add.
   static void horizontal_sum(const uint8_t* ham, int W, int D, uint16_t* slot) {
     uint8_t* out = reinterpret_cast<uint8_t*>(slot);
@@ -189,8 +214,8 @@ struct Avx512 {
     }
   }
 
-  // cost = round((h0 + h1 + h2) / 9) from three byte slots of horizontal_sum (<= 567 in uint16;
-  // the mean <= 63, so narrowing without saturation is exact). 64 bytes per store (a masked
+  // cost = round((h0 + h1 + h2) / 9) from three byte slots of horizontal_sum (<= 765 in uint16;
+  // the mean <= 85, so narrowing without saturation is exact). 64 bytes per store (a masked
   // vpmovwb store is slow); n is a multiple of 16.
   static void mean3(const uint16_t* s0, const uint16_t* s1, const uint16_t* s2, size_t n, uint8_t* cost) {
     const uint8_t* h0 = reinterpret_cast<const uint8_t*>(s0);

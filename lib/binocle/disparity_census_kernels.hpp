@@ -10,8 +10,11 @@
 
 namespace binocle::detail::census {
 
-constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L <= 63 + 8000)
-constexpr uint8_t kOutsideCost = 24;    // cost of a match that leaves the right image (left margin)
+constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L <= 85 + 8000)
+// Cost of a match that leaves the right image (left margin): census only / with the AD term.
+constexpr uint8_t kOutsideCost = 24, kOutsideCostAd = 36;
+// A pixel's census + AD cost is clamped here, so three of them sum in a byte (the AVX-512 box).
+constexpr uint8_t kMaxPixelCost = 85;
 
 struct Ctx {
   int W = 0, H = 0, D = 0, P1 = 0, P2 = 0;
@@ -19,8 +22,11 @@ struct Ctx {
   bool diagonals = true;
   const uint64_t* census_l = nullptr;  // row stride W
   const uint64_t* census_r = nullptr;
-  const uint8_t* grey = nullptr;       // left image for adaptive P2
-  size_t grey_step = 0;                // bytes
+  const uint8_t* grey = nullptr;       // left image for adaptive P2 and the AD term
+  const uint8_t* grey_r = nullptr;     // right image (AD term)
+  size_t grey_step = 0, grey_r_step = 0;  // bytes
+  int ad_cap = 0;                      // AD term min(|ΔI|, ad_cap) added to the Hamming cost (0 = off)
+  uint8_t outside_cost = kOutsideCost;
   int p2_lut[256] = {};                // adaptive P2 by |ΔI|
   uint8_t* costs = nullptr;            // W×H×D matching costs (row_costs), by the row's first pass
 };
@@ -35,6 +41,7 @@ struct PassView {
   const uint16_t* zero;  // D zeros
   uint8_t* ham;        // W×D Hamming costs of one row (cost window > 1)
   uint64_t* rrev;      // W+D+16: reversed right census row (see hamming_row)
+  uint8_t* grev;       // W+D+64: reversed right grey row (AD term, like rrev)
   uint16_t* hsum[3];   // ring of horizontally summed Hamming rows
   int* hsum_row;       // [3]: image row held by each ring slot
   // Of the row being finalized: rmin[W-1-xr] = min_d S(xr+d, d), the right image's minimum cost

@@ -6,6 +6,8 @@
 // K provides (see disparity_census.cpp for the reference semantics):
 //   census_row(centre, step, W, out)           Kernels::census_row
 //   hamming_row(cl, rrev, W, D, out)           out[x*D+d] = popcount(cl[x] ^ rrev[W-1-x+d])
+//   add_ad(l, grev, W, D, cap, out)            out[x*D+d] = min(out + min(|l[x] - grev[W-1-x+d]|, cap),
+//                                              kMaxPixelCost)
 //   horizontal_sum(ham, W, D, slot)            slot(x) = ham(x-1) + ham(x) + ham(x+1), clamped x, in
 //                                              K's own layout (a uint16 ring slot of W·D)
 //   mean3(s0, s1, s2, n, cost)                 cost[i] = round((s0+s1+s2)[i] / 9) (mulhrs 3641)
@@ -41,20 +43,38 @@ struct Rows {
     K::hamming_row(cl, rrev, W, D, out);
   }
 
-  // Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance, or
-  // with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches leaving the right
-  // image (x - d < 0) cost kOutsideCost.
+  // AD-census (Mei et al. 2011, in its plain truncated form): adds min(|I_l(x) - I_r(x - d)|,
+  // ad_cap) to the Hamming costs of row y, the sum clamped at kMaxPixelCost. With grey levels and
+  // census bits on one scale it breaks census ties on smooth ramps and repetitive texture. grev is
+  // the right grey row reversed like rrev (x - d < 0 reads column 0: those costs are replaced).
+  static void add_ad_row(const Ctx& c, int y, uint8_t* grev, uint8_t* out) {
+    const int W = c.W, D = c.D;
+    const uint8_t* l = c.grey + size_t(y) * c.grey_step;
+    const uint8_t* r = c.grey_r + size_t(y) * c.grey_r_step;
+    for (int i = 0; i < W; ++i) grev[i] = r[W - 1 - i];
+    for (int i = W; i < W + D + 64; ++i) grev[i] = r[0];
+    K::add_ad(l, grev, W, D, uint8_t(c.ad_cap), out);
+  }
+
+  static void pixel_costs(const Ctx& c, const PassView& st, int y, uint8_t* out) {
+    hamming_row(c, y, st.rrev, out);
+    if (c.ad_cap > 0) add_ad_row(c, y, st.grev, out);
+  }
+
+  // Matching costs of row y for all x (W×D, uint8, Hamming units): the census Hamming distance (plus
+  // the AD term), or with cost_window 3 its mean over the 3×3 neighbourhood (rounded). Matches
+  // leaving the right image (x - d < 0) cost outside_cost.
   static void row_costs(const Ctx& c, const PassView& st, int y, uint8_t* cost) {
     const int W = c.W, D = c.D;
     if (c.cost_window <= 1) {
-      hamming_row(c, y, st.rrev, cost);
+      pixel_costs(c, st, y, cost);
     } else {
       const int rows[3] = {imax(0, y - 1), y, imin(c.H - 1, y + 1)};
       const uint16_t* h[3];
       for (int k = 0; k < 3; ++k) {
         const int r = rows[k], slot = r % 3;
         if (st.hsum_row[slot] != r) {
-          hamming_row(c, r, st.rrev, st.ham);
+          pixel_costs(c, st, r, st.ham);
           K::horizontal_sum(st.ham, W, D, st.hsum[slot]);
           st.hsum_row[slot] = r;
         }
@@ -63,7 +83,7 @@ struct Rows {
       K::mean3(h[0], h[1], h[2], size_t(W) * D, cost);  // exactly W·D bytes: the next row may be the other pass's
     }
     for (int x = 0; x < imin(W, D); ++x)
-      for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = kOutsideCost;
+      for (int d = x + 1; d < D; ++d) cost[size_t(x) * D + d] = c.outside_cost;
   }
 
   // Aggregates the paths of one pass for row y into sum_row (W×D): stored (Final false), or added

@@ -77,6 +77,7 @@ int main(int argc, char** argv) {
   auto* o_p2g = app.add_option("--p2-gradient", cli.p2_gradient, "census-sgm: P2 / (1 + |dI| / g), grey levels (0 = off)");
   auto* o_paths = app.add_option("--paths", cli.paths, "census-sgm aggregation paths: 4 or 8");
   auto* o_cw = app.add_option("--cost-window", cli.cost_window, "census-sgm: census cost averaged over N×N (1 or 3)");
+  auto* o_ad = app.add_option("--ad-cap", cli.ad_cap, "census-sgm: add min(|dI|, N) to the census cost, grey levels (40; 0 = census only)");
   auto* o_uniq = app.add_option("--uniqueness", cli.uniqueness, "uniqueness margin, percent (0 = method default)");
   app.add_flag("--no-lr-check", no_lr, "skip the left-right consistency check");
   auto* o_lrd = app.add_option("--lr-max-diff", cli.lr_max_diff, "left-right check tolerance, px (1)");
@@ -84,6 +85,8 @@ int main(int argc, char** argv) {
   auto* o_sw = app.add_option("--speckle-window", cli.speckle_window, "remove regions smaller than this, px (100; 0 off)");
   auto* o_sr = app.add_option("--speckle-range", cli.speckle_range, "disparity step within a region, px (2)");
   app.add_flag("--no-median", no_median, "census-sgm: skip the 3x3 median");
+  auto* o_hm = app.add_option("--hole-median", cli.hole_median,
+                              "census-sgm: median radius at hole borders, px (5; 0 off)");
   app.add_flag("--edge-filter", edge, "edge-aware weighted median guided by the left image");
   app.add_flag("--no-left-margin", no_margin, "leave the left margin (x < d) invalid");
   auto* o_conf = app.add_option("--min-confidence", cli.min_confidence, "invalidate pixels below this confidence (0..1)");
@@ -103,6 +106,7 @@ int main(int argc, char** argv) {
     if (*o_p2g) o.p2_gradient = cli.p2_gradient;
     if (*o_paths) o.paths = cli.paths;
     if (*o_cw) o.cost_window = cli.cost_window;
+    if (*o_ad) o.ad_cap = cli.ad_cap;
     if (*o_uniq) o.uniqueness = cli.uniqueness;
     if (no_lr) o.lr_check = false;
     if (*o_lrd) o.lr_max_diff = cli.lr_max_diff;
@@ -110,6 +114,7 @@ int main(int argc, char** argv) {
     if (*o_sw) o.speckle_window = cli.speckle_window;
     if (*o_sr) o.speckle_range = cli.speckle_range;
     if (no_median) o.median = false;
+    if (*o_hm) o.hole_median = cli.hole_median;
     if (edge) o.edge_filter = true;
     if (no_margin) o.left_margin = false;
     if (*o_conf) o.min_confidence = cli.min_confidence;
