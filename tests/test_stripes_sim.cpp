@@ -435,6 +435,83 @@ TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdv
   for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, false, true);
 }
 
+// Sub-pixel stripe ends against the truth: the floor laser's stripe on a box's front face ends at
+// the face's vertical edges (x = centre +- width/2 at the front's depth; camera frame). Each
+// measured end (MonoResult::stripe_ends, on the laser plane) within 2 mm of a truth edge of a box
+// in the 80-130 mm range is scored by its error along x. Frames 0-5 of mono_laser, seeds 7 and 8.
+struct EndErrors {
+  std::vector<double> mm, px;  // per end: error along x (mm) and along the stripe (px, ~ fx / Z)
+  int expected = 0;            // truth edges whose stripe end was expected (the front's stripe reaches it)
+};
+
+static EndErrors mono_end_errors(const std::vector<uint64_t>& seeds, const std::vector<int>& frames) {
+  cv::setNumThreads(1);
+  EndErrors out;
+  for (const uint64_t seed : seeds) {
+    const auto sim = synth::Simulator::from_file(scene("mono_laser"), seed);
+    const double fx = sim.rig().left.fx();
+    for (const int frame : frames) {
+      const auto f = sim.render(sim.default_state(frame));
+      StripesFrame in;
+      in.name = f.name;
+      in.left = f.left, in.left_off = f.left_off;
+      in.planes = planes_from_record(f.record);
+      StripesJobOptions o;
+      o.stripes.segmentation = Segmentation::difference;
+      const auto r = run_stripes_frame(&sim.rig(), in, o);
+      for (const auto& obj : f.truth["objects"]) {
+        if (obj["name"].get<std::string>().rfind("obstacle_", 0) != 0) continue;
+        const double front = obj["distance_mm"].get<double>();
+        if (front < 80.0 - 1e-6 || front > 130.0 + 1e-6) continue;
+        const double cx = obj["center_mm"][0].get<double>(), w = obj["size_mm"][0].get<double>();
+        for (int e = 0; e < 2; ++e) {
+          const double edge = e == 0 ? cx - w / 2 : cx + w / 2;
+          // The floor laser's front-face stripe on this box: points within the face's x span at its depth.
+          for (size_t i = 0; i < r.mono.stripe_ends.size(); ++i) {
+            if (r.mono.plane_of_stripe[i] != 0) continue;
+            int on_front = 0;
+            for (const auto& p : r.mono.points3d)
+              on_front += int(p[3]) == r.left.stripes[i].id && std::abs(p[2] - front) < 1.5 && std::abs(p[0] - cx) < w / 2;
+            if (on_front < 3) continue;
+            const cv::Point3d q = r.mono.stripe_ends[i][size_t(e)];
+            if (std::abs(q.z - front) > 2.0 || std::abs(q.x - edge) > 2.0) continue;
+            ++out.expected;
+            if (!std::isfinite(q.x)) continue;
+            out.mm.push_back(q.x - edge);
+            out.px.push_back((q.x - edge) * fx / front);
+            const cv::Vec4d& pl = in.planes[0];
+            const cv::Point3d X(edge, (pl[3] - pl[0] * edge - pl[2] * front) / pl[1], front);
+            const auto uv = sim.project(0, {X});
+            std::printf("  seed %d frame %d %s edge %d: end %.3f px (truth %.3f, %+.3f px), error %+.3f mm\n", int(seed), frame,
+                        obj["name"].get<std::string>().c_str(), e,
+                        e == 0 ? r.left.stripes[i].end_lo : r.left.stripes[i].end_hi, uv[0].x,
+                        (e == 0 ? r.left.stripes[i].end_lo : r.left.stripes[i].end_hi) - uv[0].x, q.x - edge);
+          }
+        }
+      }
+    }
+  }
+  return out;
+}
+
+// DISABLED: measured (seeds 7, 8, frames 0-5): 66 ends, RMS 0.151 mm (0.156 px against the
+// projected truth edge), max 0.631 mm; all ends beyond 0.2 mm are the 50 mm box's (0.7 mm/px at
+// 100-125 mm), where light past the end (its left side face seen past the corner, the right
+// laser's line, the floor line behind) mixes into the last scan lines, and where the end's 3D
+// point inherits the z noise of the last 8 points (x/z ~ 0.9 there): with the line of 48 points
+// from the fourth one in, RMS 0.104 mm (but a 5 mm box's end then takes its side face's points).
+TEST(StripesSim, DISABLED_MonoStripeEndsAgainstTheBoxEdges) {
+  const auto e = mono_end_errors({7, 8}, {0, 1, 2, 3, 4, 5});
+  double ss = 0, sp = 0, mx = 0;
+  for (size_t k = 0; k < e.mm.size(); ++k) ss += e.mm[k] * e.mm[k], sp += e.px[k] * e.px[k], mx = std::max(mx, std::abs(e.mm[k]));
+  const double n = double(std::max<size_t>(1, e.mm.size()));
+  std::printf("  mono_laser stripe ends: %zu of %d measured, RMS %.3f mm (%.3f px), max %.3f mm\n", e.mm.size(), e.expected,
+              std::sqrt(ss / n), std::sqrt(sp / n), mx);
+  ASSERT_GE(e.mm.size(), 60u);
+  // Each end within 0.1 mm: half the 0.2 mm width budget.
+  EXPECT_LE(mx, 0.1);
+}
+
 // Centre lines in the raw left image against the simulator's truth stripe points, on a clean
 // (noise-free) render: RMS per method. The truth point of a column (row) scan is compared with the
 // extracted point of a horizontal (vertical) stripe on the same column (row), within 2 px.
