@@ -163,12 +163,13 @@ TEST(ScannerMono, ToolsFindEveryBoxWithinTheDistanceTarget) { check_frames({0, 1
 // Frame 1 (10, 30, 50 mm boxes in range). Measured width errors: +0.024, +0.076, -0.121 mm.
 TEST(ScannerMono, ToolsMeasureWidthsWithinTheTarget) { check_frames({1}, true); }
 
-// DISABLED: widths on frames 0-5: 13 of the 17 in-range boxes within 0.2 mm; out: frame 0 50 mm box
-// +0.352 mm (both edges from the stripe's sub-pixel ends, each ~0.2-0.3 mm = 0.3-0.5 px off at
-// 125 mm), frame 2 30 mm box -0.202 mm and 50 mm box -2.709 mm (one edge at an interior front
-// point), frame 5 50 mm box -43.6 mm (the box is split between the floor and the right laser's
-// lines; the nearest-distance piece is matched).
-TEST(ScannerMono, DISABLED_ToolsMeasureEveryFrameAsTheRobotAdvances) { check_frames({0, 1, 2, 3, 4, 5}, true); }
+// Widths on frames 0-5 (17 boxes in range), the 0.2 mm. Measured: errors within -0.184
+// (frame 1, 50 mm box) ... +0.153 mm (frame 3, 50 mm box); before: 13 of 17, out were frame 0's
+// 50 mm box +0.352 (its ends' 3D points took the depth of the last 8 points; now the end's ray
+// meets the front's line), frame 2's 50 mm box -2.709 (one edge at an interior front point: the
+// stripe's dim last points are the front's too) and frame 5's -43.6 mm (a fitted line through
+// two boxes' fronts cut the front in two).
+TEST(ScannerMono, ToolsMeasureEveryFrameAsTheRobotAdvances) { check_frames({0, 1, 2, 3, 4, 5}, true); }
 
 TEST(ScannerMono, BadRecordsAreOneLine) {
   EXPECT_THROW(laser::scan_stripes_from_json(json{{"points3d", json::array()}}, "x.json"), Error);

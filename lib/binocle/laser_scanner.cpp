@@ -248,13 +248,19 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
     if (faces.empty()) continue;
     // Each point's displacement toward the camera from the face it stands in front of (the floor,
     // else the nearest in that sense); face points and points behind a face are not obstacle points.
+    // A fitted line along the floor cannot claim a point standing in front of the floor: such a
+    // line (through the fronts of obstacles at different depths) would cut an obstacle's front in two.
+    std::vector<bool> along_floor(faces.size(), false);
+    if (fl)
+      for (size_t f = 1; f < faces.size(); ++f) along_floor[f] = std::abs(faces[f].u.dot(fl->u)) >= 0.5;
     std::vector<int> face_of(pts.size(), -1);
     for (size_t i = 0; i < pts.size(); ++i) {
       double dmin = 1e18;
       bool on = false, behind = false;
+      const bool on_floor_front = fl && toward_camera(faces[0], pts[i].X) > o.min_protrusion_mm;
       for (size_t f = 0; f < faces.size(); ++f) {
         const double d = toward_camera(faces[f], pts[i].X);
-        on = on || faces[f].distance(pts[i].X) <= o.face_tolerance_mm;
+        if (!(on_floor_front && along_floor[f])) on = on || faces[f].distance(pts[i].X) <= o.face_tolerance_mm;
         behind = behind || d < -3 * o.face_tolerance_mm;
         if (d < dmin) dmin = d, face_of[i] = int(f);
       }
@@ -324,13 +330,48 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
       // Width edges: the stripe's sub-pixel end where the front ends its stripe; else the side
       // face beyond it (the line turns the corner: median position of its points); else the
       // outermost front point.
+      // The front's outermost point stands for the stripe's last points when only a few of this
+      // obstacle's points follow it on its stripe (the dim, bent last scan lines of a free end).
+      // The front's line: fitted to its points, or, for a front shorter than 15 mm (whose fitted
+      // direction is noisy), along the face through the points' mean.
+      std::optional<Line> front_line;
+      if (front.size() >= 3) {
+        std::vector<cv::Vec3d> fx;
+        for (const auto* p : front) fx.push_back(p->X);
+        front_line = fit_pca(fx);
+        if (front.back()->s - front.front()->s < 15.0) front_line->u = l.u;
+      }
+      std::map<std::pair<size_t, size_t>, const LinePoint*> in_cluster;
+      for (const auto* p : cl) in_cluster[{p->stripe, p->index}] = p;
       double edge[2];
       for (int e = 0; e < 2; ++e) {
         const LinePoint* f = e == 0 ? front.front() : front.back();
+        {
+          const size_t n = stripes[f->stripe].points.size();
+          const LinePoint* g = f;
+          for (size_t k = 1; k <= 3; ++k) {
+            if (e == 0 ? f->index < k : f->index + k >= n) break;
+            const auto it = in_cluster.find({f->stripe, e == 0 ? f->index - k : f->index + k});
+            if (it == in_cluster.end() || std::abs(it->second->s - f->s) > 3.0) break;
+            g = it->second;
+            if (e == 0 ? g->index == 0 : g->index + 1 == n) f = g;  // reached the stripe's end
+          }
+        }
         edge[e] = f->s;
         const ScanStripe& st = stripes[f->stripe];
         const bool at_first = f->index == 0, at_last = f->index + 1 == st.points.size();
         std::optional<cv::Vec3d> end = at_first ? st.ends[0] : at_last ? st.ends[1] : std::nullopt;
+        if (end && front_line) {
+          // The end's ray (through the camera centre) where it passes the front's line: the depth
+          // of all the front's points, not of the few the end was triangulated with (at x/z ~ 1 a
+          // depth error moves the end along the face by as much).
+          const cv::Vec3d r = cv::normalize(*end), m = front_line->p, d = front_line->u;
+          const double b = r.dot(d), den = 1 - b * b;
+          if (den > 1e-9) {
+            const double t = (r.dot(m) - b * d.dot(m)) / den;
+            if (t > 0) end = r * t;
+          }
+        }
         if (end) {
           const double s = (*end - l.p).dot(l.u);
           if (std::abs(s - f->s) <= 2.0 && (e == 0 ? s <= f->s + 0.5 : s >= f->s - 0.5)) {
