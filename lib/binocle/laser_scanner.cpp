@@ -374,7 +374,7 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
         }
         if (end) {
           const double s = (*end - l.p).dot(l.u);
-          if (std::abs(s - f->s) <= 2.0 && (e == 0 ? s <= f->s + 0.5 : s >= f->s - 0.5)) {
+          if (std::abs(s - f->s) <= 3.0 && (e == 0 ? s <= f->s + 0.5 : s >= f->s - 0.5)) {
             edge[e] = s;
             ob.edges[size_t(e)] = "end";
             continue;

@@ -402,6 +402,143 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
   }
 }
 
+// ---- Sub-pixel stripe ends from the along-stripe profile (mono scanner widths, issue #5) ----
+// The light a scan line (column of a horizontal stripe) holds, summed across the stripe, is the
+// plateau level times the fraction of that pixel lit: a step at the end, cut by the pixel area.
+// One end: the centre line from the last points (a quadratic, for the lens' curvature); the
+// profile I(s) along it, summed over a window of +-1 FWHM with fractional end pixels (smooth in
+// the centre's sub-pixel position) minus one background level for the whole end (the median of
+// the darker side bands over the plateau lines: a per-line background from a few pixels would be
+// the largest noise); the plateau as a least-squares line through the lines 3..22 in from the end
+// (the light may change along the stripe); the lit fraction q = I / plateau. The end: the first
+// line below q = 1/2 walking out, the level `tail` just past it (light of a side face seen past
+// the corner, or of a surface behind), and end = last full line + 1/2 + the sum of (q - tail) /
+// (1 - tail) over the two transition lines (unclamped: an unlit line's noise averages out).
+namespace end_profile {
+
+constexpr int kInner = 3, kPlateau = 22, kFarLo = 4, kFarHi = 8;
+constexpr int kBand = 4;  // background band width each side of the window, px
+constexpr double kMaxTail = 0.1;  // largest light level past the end this estimate takes (plateau units)
+
+// Least-squares polynomial (degree <= 2) of t over s - s0: coefficients c0 + c1 d + c2 d^2.
+std::array<double, 3> fit_poly(const std::vector<double>& s, const std::vector<double>& t, int degree, double s0) {
+  cv::Mat A(int(s.size()), degree + 1, CV_64F), b(int(s.size()), 1, CV_64F), x;
+  for (int k = 0; k < A.rows; ++k) {
+    const double d = s[size_t(k)] - s0;
+    for (int j = 0; j <= degree; ++j) A.at<double>(k, j) = std::pow(d, j);
+    b.at<double>(k) = t[size_t(k)];
+  }
+  std::array<double, 3> c{0, 0, 0};
+  if (!cv::solve(A, b, x, cv::DECOMP_SVD)) return c;
+  for (int j = 0; j <= degree; ++j) c[size_t(j)] = x.at<double>(j);
+  return c;
+}
+
+// Sum of the response at scan line s over [t - H, t + H] (fractional end pixels) and the mean of
+// the darker of the two bands beyond it. False outside the image.
+bool window_sum(const cv::Mat& r, bool horizontal, int s, double t, double H, double* sum, double* band) {
+  const int len = horizontal ? r.rows : r.cols, lim = horizontal ? r.cols : r.rows;
+  if (s < 0 || s >= lim) return false;
+  auto at = [&](int i) { return double(horizontal ? r.at<uint8_t>(i, s) : r.at<uint8_t>(s, i)); };
+  const int lo = int(std::floor(t - H + 0.5)), hi = int(std::floor(t + H + 0.5));
+  if (lo - kBand - 1 < 0 || hi + kBand + 1 >= len) return false;
+  double acc = 0;
+  for (int i = lo; i <= hi; ++i) {
+    const double w = std::min(i + 0.5, t + H) - std::max(i - 0.5, t - H);
+    if (w > 0) acc += w * at(i);
+  }
+  double b1 = 0, b2 = 0;
+  for (int k = 1; k <= kBand; ++k) b1 += at(lo - k), b2 += at(hi + k);
+  *sum = acc;
+  *band = std::min(b1, b2) / kBand;
+  return true;
+}
+
+double nan() { return std::numeric_limits<double>::quiet_NaN(); }
+
+// One end (dir -1: low, +1: high); NaN when the stripe does not clearly end.
+double locate_end(const cv::Mat& r, const Stripe& st, int dir, double H) {
+  const auto& P = st.points;
+  const int n = int(P.size());
+  auto key = [&](const StripePoint& p) { return st.horizontal ? p.u : p.v; };
+  auto val = [&](const StripePoint& p) { return st.horizontal ? p.v : p.u; };
+  auto at = [&](int k) -> const StripePoint& { return dir < 0 ? P[size_t(k)] : P[size_t(n - 1 - k)]; };
+  const double s_end = key(at(0));
+  // Centre line from the points kInner - 1.. from the end (the last ones hold partial light).
+  std::vector<double> cs, ct;
+  for (int k = kInner - 1; k < std::min(n, kPlateau + 8); ++k) cs.push_back(key(at(k))), ct.push_back(val(at(k)));
+  if (cs.size() < 5) return nan();
+  const auto c = fit_poly(cs, ct, cs.size() >= 12 ? 2 : 1, s_end);
+  auto centre = [&](double s) { const double d = s - s_end; return c[0] + c[1] * d + c[2] * d * d; };
+  // Plateau lines: their sums and background bands.
+  std::vector<double> ps, pi, bands;
+  for (int k = kInner; k < std::min(n, kPlateau + 1); ++k) {
+    const int s = int(std::lround(key(at(k))));
+    double sum, band;
+    if (!window_sum(r, st.horizontal, s, centre(s), H, &sum, &band)) continue;
+    ps.push_back(s), pi.push_back(sum), bands.push_back(band);
+  }
+  if (ps.size() < 4) return nan();
+  std::vector<double> sorted = bands;
+  std::nth_element(sorted.begin(), sorted.begin() + long(sorted.size() / 2), sorted.end());
+  const double bg = sorted[sorted.size() / 2] * 2 * H;
+  for (auto& v : pi) v -= bg;
+  auto pl = fit_poly(ps, pi, 1, s_end);
+  // One refit without the outliers (a crossing stripe, a speck): beyond 3 robust sigmas.
+  {
+    std::vector<double> res;
+    for (size_t k = 0; k < ps.size(); ++k) res.push_back(std::abs(pi[k] - pl[0] - pl[1] * (ps[k] - s_end)));
+    sorted = res;
+    std::nth_element(sorted.begin(), sorted.begin() + long(sorted.size() / 2), sorted.end());
+    const double lim = 3 * 1.4826 * sorted[sorted.size() / 2] + 1e-9;
+    std::vector<double> s2, i2;
+    for (size_t k = 0; k < ps.size(); ++k)
+      if (res[k] <= lim) s2.push_back(ps[k]), i2.push_back(pi[k]);
+    if (s2.size() >= 4) pl = fit_poly(s2, i2, 1, s_end);
+  }
+  const int e0 = int(std::lround(s_end));
+  if (!(pl[0] + pl[1] * 0.0 > 0)) return nan();
+  auto q = [&](int s) {
+    double sum, band;
+    if (!window_sum(r, st.horizontal, s, centre(s), H, &sum, &band)) return nan();
+    return (sum - bg) / std::max(1e-9, pl[0] + pl[1] * (s - s_end));
+  };
+  // No clear end: the light goes on past it (at a level of more than 0.6 of the plateau).
+  std::vector<double> far;
+  for (int k = kFarLo; k <= kFarHi; ++k) far.push_back(q(e0 + dir * k));
+  if (std::any_of(far.begin(), far.end(), [](double v) { return !std::isfinite(v); })) return nan();
+  std::nth_element(far.begin(), far.begin() + 2, far.end());
+  if (far[2] > 0.6) return nan();
+  // The first line below half walking out from a full one, the tail level past it, the end.
+  int s1 = e0 - dir * kInner;
+  for (int k = 0; k < kInner + kFarLo && q(s1) >= 0.5; ++k) s1 += dir;
+  std::array<double, 3> tail{q(s1 + dir), q(s1 + 2 * dir), q(s1 + 3 * dir)};
+  if (std::any_of(tail.begin(), tail.end(), [](double v) { return !std::isfinite(v); })) return nan();
+  std::sort(tail.begin(), tail.end());
+  // Light past the transition (a side face seen past the corner, a crossing stripe): its level
+  // is not constant there, leave such an end to the plateau-fraction estimate.
+  if (std::abs(tail[1]) > kMaxTail || tail[2] > 2 * kMaxTail + 0.1) return nan();
+  const double tau = tail[1];
+  const int full = s1 - 2 * dir;
+  const double light = (q(full + dir) - tau) / (1 - tau) + (q(s1) - tau) / (1 - tau);
+  const double e = full + dir * (0.5 + std::clamp(light, -0.5, 2.5));
+  return e;
+}
+
+}  // namespace end_profile
+
+// Sub-pixel ends of a stripe from the response (see Stripe::end_lo): the plateau-fraction
+// estimate, and the profile one where that finds light going on past the end.
+void locate_ends_profile(const cv::Mat& r, Stripe& st) {
+  if (st.points.size() < 8) return;
+  locate_ends(r, st);
+  double w = 0;
+  for (const auto& p : st.points) w += p.width;
+  const double H = std::max(1.5, w / double(st.points.size()));
+  if (!std::isfinite(st.end_lo)) st.end_lo = end_profile::locate_end(r, st, -1, H);
+  if (!std::isfinite(st.end_hi)) st.end_hi = end_profile::locate_end(r, st, 1, H);
+}
+
 // Runs the full-resolution extraction on a response image.
 // `det` is thresholded for the stripe pixels, `r` measured (the same image but for ratio segmentation).
 // thr_low > 0: hysteresis, a second pass at thr_low adds the weaker runs (not reaching thr) of a
@@ -481,7 +618,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
       for (const auto& p : c.pts)
         st.points.push_back(horizontal ? StripePoint{double(p.s), p.t, p.width, p.peak}
                                        : StripePoint{p.t, double(p.s), p.width, p.peak});
-      locate_ends(r, st);
+      locate_ends_profile(r, st);
       group.push_back(std::move(st));
     }
     // Order: horizontal stripes top to bottom, vertical ones left to right (by mean position).
