@@ -430,7 +430,9 @@ TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistanceAsTheRobotAdvances)
 // (Stripe::end_lo/hi, about 0.7 mm per px at 120 mm): single ends are off by up to 0.3 mm, about
 // 0.4 px (frame 1, 50 mm: -0.30 and +0.19 mm; frame 5, 30 mm: +0.04 and -0.21 mm), the noise of
 // the end's light fraction over a plateau taken from five noisy cross-sections. Before the 80-130 mm range was
-// applied, the 5 mm box at 70-55 mm (lit on its top face) gave +0.87 to +1.42 mm.
+// applied, the 5 mm box at 70-55 mm (lit on its top face) gave +0.87 to +1.42 mm. (The scanner,
+// binocle-measure, takes each end where its ray meets the line of the whole front instead of the
+// end's own 3D point, and is within 0.2 mm on frames 0-5: test_scanner_mono.)
 TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances) {
   for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, false, true);
 }

@@ -105,6 +105,9 @@ struct Stripe {
   // 8 points): where the stripe's integrated cross-section (background removed) falls to
   // nothing, located as the last full point + 1/2 + the remaining integrated light in units of
   // the plateau's (exact for a pixel-area cut at an edge and for any symmetric blur of it).
+  // Where that finds the light going on past the end, the along-stripe profile's half-light
+  // transition (the lit fraction over a plateau line from 20 scan lines, less the level just past
+  // it), unless that level is above 0.1 of the plateau.
   double end_lo = std::numeric_limits<double>::quiet_NaN(), end_hi = std::numeric_limits<double>::quiet_NaN();
   // Position of the stripe across its direction at `s` (u for horizontal, v for vertical),
   // linearly interpolated between points no farther apart than `max_gap`; false outside.
