@@ -168,7 +168,9 @@ TEST(ScannerMono, ToolsMeasureWidthsWithinTheTarget) { check_frames({1}, true); 
 // 50 mm box +0.352 (its ends' 3D points took the depth of the last 8 points; now the end's ray
 // meets the front's line), frame 2's 50 mm box -2.709 (one edge at an interior front point: the
 // stripe's dim last points are the front's too) and frame 5's -43.6 mm (a fitted line through
-// two boxes' fronts cut the front in two).
+// two boxes' fronts cut the front in two). The scene's noise seed matters: binocle-synth --seed 1..8
+// gave 118 of 136 in-range boxes within 0.2 mm (worst 0.884 mm, all misses but one on the 50 mm
+// box, whose free ends at 0.7 mm/px take light past them: test_stripes_sim's stripe-end test).
 TEST(ScannerMono, ToolsMeasureEveryFrameAsTheRobotAdvances) { check_frames({0, 1, 2, 3, 4, 5}, true); }
 
 TEST(ScannerMono, BadRecordsAreOneLine) {
