@@ -599,3 +599,52 @@ TEST_F(Stripes, HysteresisKeepsTheDimPartOfAStripe) {
   EXPECT_GE(s[1].matched, s[1].expected - 2);
   EXPECT_LE(s[1].rms, 0.15);
 }
+
+// A far surface's piece of stripe with no pixel near the automatic threshold (a bright stripe
+// elsewhere sets it): peak about 21 grey levels over noise sigma 1.5 on both frames (2.1 in their difference;
+// the corridor wall beyond corridor_door's door: peaks 12-22 over 1.9). Hysteresis
+// keeps it as a chain of continuations alone (weak_min_points), its skipped columns measured at the
+// interpolated row; weak_min_points 0 drops it. A vertical one is not kept (light along an occluding
+// edge, see StripeOptions::weak_min_points).
+TEST_F(Stripes, HysteresisKeepsALongDimStripeWithoutABrightPart) {
+  Scene sc;
+  sc.ambient = 20;
+  const Curve bright = wavy_horizontal(120.3), dim = wavy_horizontal(340.3);
+  const Curve dim_v{[](double v) { return 580.4 + 0.05 * (v - 100); }, false, 0, 190};
+  Rendered r = render(sc, {bright, dim, dim_v});
+  cv::Mat on, off(sc.size, CV_64F, cv::Scalar(sc.ambient)), noise(sc.size, CV_64F);
+  r.image.convertTo(on, CV_64F);
+  on.rowRange(200, sc.size.height) = (on.rowRange(200, sc.size.height) - sc.ambient) * 0.12 + sc.ambient;
+  cv::Mat corner = on(cv::Rect(540, 0, sc.size.width - 540, 200));
+  corner = (corner - sc.ambient) * 0.12 + sc.ambient;
+  cv::RNG rng(5);
+  for (cv::Mat* m : {&on, &off}) {
+    rng.fill(noise, cv::RNG::NORMAL, 0, 1.5);
+    *m += noise;
+    m->convertTo(*m, CV_8U);
+  }
+  for (const int wmin : {StripeOptions{}.weak_min_points, 0}) {
+    StripeOptions o;
+    o.segmentation = Segmentation::difference;
+    o.hysteresis = 1;
+    o.weak_min_points = wmin;
+    const StripeSet set = extract_stripes(on, off, o);
+    const Stripe* found = nullptr;
+    for (const auto& st : set.stripes) {
+      EXPECT_TRUE(st.horizontal) << "weak_min_points " << wmin << ": stripe at u " << st.points.front().u;
+      if (st.horizontal && st.points.front().v > 250) found = &st;
+    }
+    if (wmin == 0) {
+      EXPECT_EQ(found, nullptr);
+      continue;
+    }
+    ASSERT_NE(found, nullptr);
+    const Score s = score(*found, r.truth[1]);
+    int off_by_1px = 0;
+    for (const auto& p : found->points) off_by_1px += std::abs(p.v - r.truth[1][size_t(std::lround(p.u))]) > 1.0;
+    std::printf("  dim stripe alone (threshold %d): %d/%d columns, RMS %.4f px, %d more than 1 px off\n",
+                set.threshold_used, s.matched, s.expected, s.rms, off_by_1px);
+    EXPECT_GE(s.matched, 0.99 * s.expected);
+    EXPECT_EQ(off_by_1px, 0);
+  }
+}

@@ -112,6 +112,9 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
         if (d < best) best = d, bs = s, bi = k;
       }
     if (best > 3.0) {
+      if (getenv("BINOCLE_TEST_DUMP"))
+        std::printf("    outlier raw (%.1f, %.1f): %.2f px from the nearest truth point, source %d\n", proj[i].x, proj[i].y,
+                    best, int(r.stereo.from_plane[i]));
       ++e.outliers;
       continue;
     }
@@ -273,18 +276,27 @@ TEST(StripesSim, StereoDualLineOnTheDoorAtHalfAMetre) {
   expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::ratio, true, true, true, 50});
 }
 
-// The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry.
-// DISABLED: measured 66 estimates, 0 outliers, 62/87 visible points recovered (71.3 %; 70.1 % before
-// refit_narrow and the plane-only points), 441 too faint; ratio and hysteresis change nothing here
-// (BINOCLE_TEST_DUMP=1 lists the misses), and all of them are points the left extraction has no
-// centre for: raw u 70-73 and 83-94 at v 204 (Z 1.95-2.16 m, the corridor beyond the door: a
-// separate piece of stripe 8 px below the door wall's, under the automatic threshold and too short
-// or too dim to reach it in 3 columns, so hysteresis does not keep it; the left stripe on the door
-// wall ends at u 68, v 195.7), u 570-574 at v 196.7 (Z 1.1 m, the jamb's edge; the left stripe
-// starts at u 575) and u 62, v 6-10 (the vertical stripe within 10 px of the top edge, rectified v
-// -0.3 to 3.8).
+// The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry, with
+// the defaults (ratio, hysteresis, refit_narrow, plane-only points, weak_min_points).
+// DISABLED: measured 95 estimates, 0 outliers, 81/87 visible points recovered (93.1 %), 441 too faint.
+// Before: defaults 70 estimates, 66/87 (75.9 %); difference without hysteresis 66, 62/87 (71.3 %).
+// The gain is the corridor wall beyond the door (raw u 70-94, v 204-205, Z 1.95-2.16 m): a stripe
+// piece with no pixel near the threshold (peaks 12-22 grey levels, noise sigma 1.9), now kept as a
+// chain of continuations alone with its gaps measured at the interpolated row (StripeOptions::
+// weak_min_points). The misses: u 83, v 204.6 (the left centre exists, no stereo estimate), and the
+// vertical stripe on the left wall at u 62, v 6-10 (Z 1.88 m, peaks 12-18, no point near the
+// threshold). That stripe is the same dim line from v 0 to v 29, but from v 11 on its left half is
+// hidden behind the jamb's edge (raw u 61 sees the jamb at 1.07 m, u 62 the wall): the truth has no
+// point there (the crossing lies between pixels on two surfaces), so keeping the vertical chain
+// (tried: weak chains of both orientations) gives 86/87 but 30 outliers of 136 (22 %): u 62, v 11-29
+// (row-matched, disparity within 0.13 px of the wall's, yet "off the truth stripe"), and the right
+// image's weak floor piece matched to the left jamb-edge light at u 74, v 295-306. On
+// corridor_door_near the same rule added 50 outliers (light along the right jamb's edge, u 115,
+// v 197-253, matched 64 px off). With 87 visible points 99 % needs all 87 and 0.5 % of ~100
+// estimates means no outlier, so the figure is out of reach on this frame while the truth drops
+// stripe points at occluding edges that the images show.
 TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
-  expect_stereo_acceptance("corridor_door", 0, {Segmentation::difference, false, true, false, 50});
+  expect_stereo_acceptance("corridor_door", 0, {Segmentation::brightness, -1, true, false, 50});
 }
 
 // A blank wall where passive stereo fails: 1.5 m (the scene) and 0.5 m (textureless_near).

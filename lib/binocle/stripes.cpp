@@ -402,12 +402,50 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
   }
 }
 
+// A dim stripe's peak splits between two pixels on some lines and falls under the low threshold
+// there: the chain's skipped lines (gaps up to max_gap_px) are measured again over the two pixels
+// around the position interpolated between their neighbours, with `guided`'s contrast; a centre
+// more than 1 px from the interpolation is not taken.
+void fill_gaps(Chain& c, bool horizontal, const cv::Mat& r, const cv::Mat& sat_src, const StripeOptions& guided) {
+  const int len = horizontal ? r.rows : r.cols;
+  std::vector<Candidate> out;
+  std::array<float, 64> buf{};
+  std::array<unsigned char, 64> sbuf{};
+  for (size_t k = 0; k < c.pts.size(); ++k) {
+    out.push_back(c.pts[k]);
+    if (k + 1 == c.pts.size()) break;
+    const Candidate &p = c.pts[k], &q = c.pts[k + 1];
+    if (q.s - p.s < 2 || q.s - p.s > guided.max_gap_px + 1) continue;
+    const int margin = std::clamp(int(std::lround(0.5 * (p.width + q.width))), 2, guided.max_width_px);
+    for (int s = p.s + 1; s < q.s; ++s) {
+      const double t = p.t + (q.t - p.t) * (s - p.s) / double(q.s - p.s);
+      const int a = int(std::floor(t)), b = a + 1;
+      const int lo = std::max(0, a - margin - 2), hi = std::min(len - 1, b + margin + 2);
+      const int m = hi - lo + 1;
+      if (a - lo < 2 || hi - b < 2 || m > int(buf.size())) continue;
+      for (int i = 0; i < m; ++i) {
+        const int x = horizontal ? s : lo + i, y = horizontal ? lo + i : s;
+        buf[size_t(i)] = float(r.at<uint8_t>(y, x));
+        sbuf[size_t(i)] = !sat_src.empty() && sat_src.at<uint8_t>(y, x) >= guided.saturation_level ? 1 : 0;
+      }
+      double cc, w, pk;
+      if (!profile_centre(buf.data(), sat_src.empty() ? nullptr : sbuf.data(), m, a - lo, b - lo, margin, guided, &cc,
+                          &w, &pk))
+        continue;
+      cc += lo;
+      if (std::abs(cc - t) <= 1.0) out.push_back({s, cc, w, pk, false});
+    }
+  }
+  c.pts = std::move(out);
+}
+
 // Runs the full-resolution extraction on a response image.
 // `det` is thresholded for the stripe pixels, `r` measured (the same image but for ratio segmentation).
 // thr_low > 0: hysteresis, a second pass at thr_low adds the weaker runs (not reaching thr) of a
-// stripe; chains with fewer than 3 strong candidates are dropped.
+// stripe; chains with fewer than 3 strong candidates are dropped unless, their gaps filled (`guided`,
+// see fill_gaps), they have weak_min_points.
 std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr, int thr_low,
-                               const StripeOptions& o, const StripeOptions& weak) {
+                               const StripeOptions& o, const StripeOptions& weak, const StripeOptions& guided) {
   std::vector<uint32_t> hits;
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
@@ -467,9 +505,17 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
     merge_collinear(chains, o);
     if (hysteresis)
       chains.erase(std::remove_if(chains.begin(), chains.end(),
-                                  [](const Chain& c) {
-                                    return std::count_if(c.pts.begin(), c.pts.end(),
-                                                         [](const Candidate& p) { return p.strong; }) < 3;
+                                  [&](Chain& c) {
+                                    if (std::count_if(c.pts.begin(), c.pts.end(),
+                                                      [](const Candidate& p) { return p.strong; }) >= 3)
+                                      return false;
+                                    // Continuations alone: a dim piece of a horizontal stripe (a far
+                                    // surface), kept when long enough. Not vertical ones: a vertical
+                                    // laser grazes vertical faces and lights thin lines along their
+                                    // occluding edges (door jambs), which such a piece most often is.
+                                    if (!horizontal || o.weak_min_points == 0) return true;
+                                    fill_gaps(c, horizontal, r, sat_src, guided);
+                                    return int(c.pts.size()) < o.weak_min_points;
                                   }),
                    chains.end());
     std::vector<Stripe> group;
@@ -657,6 +703,7 @@ bool StripeOptions::validate(std::string* why) const {
   if (grid_k < 1 || grid_k > 64) return fail("grid_k must be in [1, 64]");
   if (hysteresis < -1 || hysteresis > 1) return fail("hysteresis must be -1 (auto), 0 or 1");
   if (weak_contrast < 0 || weak_contrast > 255) return fail("weak_contrast must be in [0, 255] (0 = automatic)");
+  if (weak_min_points < 0) return fail("weak_min_points must be >= 0 (0 = off)");
   if (refit_narrow < -1 || refit_narrow > 1) return fail("refit_narrow must be -1 (auto), 0 or 1");
   return true;
 }
@@ -676,6 +723,7 @@ json to_json(const StripeOptions& o) {
               {"min_contrast", o.min_contrast},
               {"hysteresis", o.hysteresis < 0 ? json("auto") : json(o.hysteresis == 1)},
               {"weak_contrast", o.weak_contrast},
+              {"weak_min_points", o.weak_min_points},
               {"saturation_level", o.saturation_level},
               {"method", to_string(o.method)},
               {"steger_sigma_px", o.steger_sigma_px},
@@ -734,6 +782,7 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
       throw_bad_input(name, "bad value for 'hysteresis' (true, false or \"auto\")");
   }
   get("weak_contrast", o.weak_contrast);
+  get("weak_min_points", o.weak_min_points);
   get("saturation_level", o.saturation_level);
   get("steger_sigma_px", o.steger_sigma_px);
   get("max_width_px", o.max_width_px);
@@ -967,8 +1016,10 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   weak.min_contrast = o.weak_contrast > 0 ? std::min(o.weak_contrast, o.min_contrast)
                                           : std::clamp(int(std::ceil(6.0 * sigma)), 4, std::max(4, o.min_contrast));
   const int low = o.hysteresis == 1 && o.threshold == 0 ? std::clamp(background + std::max(1, weak.min_contrast), 1, 255) : 0;
+  StripeOptions guided = weak;  // fill_gaps: at a known position, 4 sigma of the noise
+  guided.min_contrast = std::min(weak.min_contrast, std::max(3, int(std::ceil(4.0 * sigma))));
   if (o.grid_k == 1) {
-    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak, guided);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
@@ -986,7 +1037,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     const int thr = o.threshold > 0 ? std::max(1, int(std::lround(o.threshold * std::min(1.0, 3.0 / k))))
                                     : auto_threshold(small, g.min_contrast);
     set.threshold_used = thr;
-    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g, g);
+    set.stripes = extract_at(small, small, cv::Mat(), thr, 0, g, g, g);
     for (auto& st : set.stripes)
       for (auto& p : st.points) {
         p.u = (p.u + 0.5) * k - 0.5;

@@ -70,6 +70,12 @@ struct StripeOptions {
   int weak_contrast = 0;        // hysteresis: peak over the local background a continuation's centre needs
                                 // (grey levels; 0 = automatic: 6 sigma of the response's noise, from its
                                 // 50th-90th percentile spread, in [4, min_contrast])
+  int weak_min_points = 16;     // hysteresis: a horizontal chain of continuations alone (fewer than 3
+                                // points reach the threshold: a dim piece of stripe on a far surface) is
+                                // kept when it has this many points (0 = never), its skipped columns
+                                // measured again at the position interpolated along it (down to 4 sigma
+                                // of the noise). Vertical ones are not kept: mostly light along an
+                                // occluding edge that the vertical laser grazes (door jambs)
   int saturation_level = 250;   // input pixels at or above this are saturated (excluded from fits)
   CentreMethod method = CentreMethod::gaussian;
   double steger_sigma_px = 1.5; // Steger: smoothing scale, px
