@@ -524,6 +524,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
       if (o.orientation == StripeOrientation::both && std::abs(chain_slope(c)) > 1.0) continue;
       Stripe st;
       st.horizontal = horizontal;
+      st.weak = hysteresis && std::count_if(c.pts.begin(), c.pts.end(), [](const Candidate& p) { return p.strong; }) < 3;
       for (const auto& p : c.pts)
         st.points.push_back(horizontal ? StripePoint{double(p.s), p.t, p.width, p.peak}
                                        : StripePoint{p.t, double(p.s), p.width, p.peak});

@@ -107,6 +107,8 @@ struct Stripe {
   int id = 0;
   bool horizontal = true;  // true: one point per column (points sorted by u); false: per row (by v)
   std::vector<StripePoint> points;
+  bool weak = false;  // found from continuations alone (StripeOptions::weak_min_points): stereo takes
+                      // it through a laser plane only, never by row matching
   // Sub-pixel ends along the stripe (u for horizontal, v for vertical; NaN for stripes shorter than
   // 8 points): where the stripe's integrated cross-section (background removed) falls to
   // nothing, located as the last full point + 1/2 + the remaining integrated light in units of

@@ -419,6 +419,9 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   for (size_t i = 0; i < l.stripes.size(); ++i)
     for (size_t j = 0; j < r.stripes.size(); ++j) {
       if (l.stripes[i].horizontal != r.stripes[j].horizontal) continue;
+      // A weak stripe (a dim far piece) has no row match: its rows hold brighter candidates of other
+      // surfaces; it is taken through the laser planes below.
+      if (l.stripes[i].weak || r.stripes[j].weak) continue;
       std::optional<double> hint;
       const auto it = anchor.find({l.stripes[i].id, r.stripes[j].id});
       if (it != anchor.end()) hint = it->second;
