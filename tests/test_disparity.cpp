@@ -155,6 +155,7 @@ TEST(DisparityOptions, ValidateNamesTheBadField) {
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("ad_cap"), std::string::npos) << why;
   o = DisparityOptions{};
+  o.ad_cap = 40;
   o.p2 = 7990;  // the 16-bit sums need p2 + ad_cap <= 8000
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("ad_cap"), std::string::npos) << why;
@@ -359,20 +360,23 @@ TEST(Disparity, Avx512KernelsMatchAvx2BitForBit) {
   struct Variant {
     int max_disp, paths, cost_window, threads;
     Subpixel subpixel;
+    int ad_cap;
   };
-  for (const Variant v : {Variant{64, 8, 3, 1, Subpixel::equiangular}, Variant{64, 8, 3, 2, Subpixel::equiangular},
-                          Variant{48, 8, 3, 2, Subpixel::parabola}, Variant{80, 4, 1, 1, Subpixel::none},
-                          Variant{16, 4, 3, 2, Subpixel::equiangular}}) {
+  for (const Variant v : {Variant{64, 8, 3, 1, Subpixel::equiangular, 0}, Variant{64, 8, 3, 2, Subpixel::equiangular, 40},
+                          Variant{48, 8, 3, 2, Subpixel::parabola, 0}, Variant{80, 4, 1, 1, Subpixel::none, 40},
+                          Variant{16, 4, 3, 2, Subpixel::equiangular, 40}, Variant{80, 8, 3, 1, Subpixel::equiangular, 192}}) {
     DisparityOptions o;
     o.max_disp = v.max_disp;
     o.paths = v.paths;
     o.cost_window = v.cost_window;
     o.threads = v.threads;
     o.subpixel = v.subpixel;
+    o.ad_cap = v.ad_cap;
     std::string what = "synthetic, max_disp ";
     what.append(std::to_string(v.max_disp)).append(" paths ").append(std::to_string(v.paths));
     what.append(" cost_window ").append(std::to_string(v.cost_window)).append(" threads ");
     what.append(std::to_string(v.threads)).append(" subpixel ").append(to_string(v.subpixel));
+    what.append(" ad_cap ").append(std::to_string(v.ad_cap));
     expect_identical_kernels(p.left, p.right, o, what);
   }
   if (!binocle::testing::have_opencv_data()) GTEST_SKIP() << "opencv-doc data missing";
@@ -381,6 +385,8 @@ TEST(Disparity, Avx512KernelsMatchAvx2BitForBit) {
   DisparityOptions o;
   o.max_disp = 224;
   expect_identical_kernels(a.left(band).clone(), a.right(band).clone(), o, "aloe rows 420-515, 224 disparities");
+  o.ad_cap = 40;
+  expect_identical_kernels(a.left(band).clone(), a.right(band).clone(), o, "aloe rows 420-515, 224 disparities, ad_cap 40");
 }
 
 TEST(Disparity, DownscaleReportsFullResolutionDisparity) {
@@ -499,10 +505,10 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
   std::cerr << "aloe census-sgm: " << e.to_json().dump() << "\n";
 }
 
-// Issue 4 acceptance on Aloe: bad-2 <= 13 %, filled <= 5.5 %. Measured here (full size, 224
-// disparities, default options: AD-census cost in a 3×3 box, P2 adaptive to intensity edges, the
-// 11×11 median at hole borders): bad-2 16.31 %, filled 5.73 %, valid-only 2.43 %, density 85.8 %
-// (census only, no hole median: 16.78 / 7.02 / 2.80 / 85.6; AD-census without the hole median:
+// Issue 4 acceptance on Aloe: bad-2 <= 13 %, filled <= 5.5 %, with our most accurate options
+// (accurate_preset: AD-census cost in a 3×3 box, P2 adaptive to intensity edges, the 11×11 median at
+// hole borders). Measured here (full size, 224 disparities): bad-2 16.31 %, filled 5.71 %, valid-only
+// 2.43 %, density 85.8 % (the defaults, census only, no hole median: 16.78 / 7.02 / 2.80 / 85.6; AD-census without the hole median:
 // 16.41 / 6.30 / 2.55 / 85.8; 16.4 / 7.0 / 2.8 / 86.0 before flat_min_confidence; before the cost box
 // and adaptive P2: 20.0 / 7.1 / 2.3 / 81.9; tuned SGBM: 16.3 / 6.8 / 2.8 / 86.1).
 // Where the 5.73 % filled-bad pixels are (percent of GT-valid; occluded = some GT pixel to the right
@@ -524,7 +530,7 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
 // are out of reach (valid-only passes).
 TEST(DisparityAloe, DISABLED_CensusSgmMeetsTheIssueBad2AndFilledTargets) {
   Aloe a = load_aloe();
-  DisparityOptions o;
+  DisparityOptions o = accurate_preset();
   o.max_disp = 224;
   const DisparityResult r = compute_disparity(a.left, a.right, o);
   const DisparityErrors e = evaluate_disparity(r.disparity, a.truth, 2.0);
@@ -572,42 +578,49 @@ SimScore score_scene(const std::string& scene, int frames, const DisparityOption
   return s;
 }
 
-DisparityOptions sim_options() {
-  DisparityOptions o;
+DisparityOptions sim_options(bool accurate = false) {
+  DisparityOptions o = accurate ? accurate_preset() : DisparityOptions{};
   o.max_disp = 256;  // the near box of `boxes` is at 210 px
   return o;
 }
 }  // namespace
 
-// Issue target: bad-1 <= 5 % on textured surfaces. Measured (seed 7): boxes 4.45 % (1 frame),
-// corridor_door 1.97 % (2 frames) (census only, no hole median: 4.97 / 2.41; AD-census alone 3.85 /
-// 1.96); the real-time preset: 6.96 % and 3.07 % (census only: 7.3 / 4.1, before low_box moved).
+// Issue target: bad-1 <= 5 % on textured surfaces, with the defaults and with accurate_preset.
+// Measured (seed 7): boxes 4.97 % (1 frame), corridor_door 2.41 % (2 frames); accurate_preset 4.45 /
+// 1.97 (AD-census alone 3.85 / 1.96); the real-time preset: 7.3 % and 4.1 % (before low_box moved; with ad_cap 40
+// 6.96 / 3.07).
 // The figure depends on the scene's slanted faces: with the 100 mm low_box outside the view (as the
 // scene first was) boxes gave 4.4 %, with it in view at yaw 30 deg 5.4 %, at yaw 10 deg (now) 4.95 %.
 TEST(DisparitySim, TexturedSurfacesBad1OnBoxesAndCorridorDoor) {
   cv::setNumThreads(2);
-  const SimScore boxes = score_scene("boxes", 1, sim_options());
-  ASSERT_GT(boxes.textured, 100000);
-  EXPECT_LE(boxes.bad1(), 0.05) << boxes.textured_bad << " of " << boxes.textured;
-  const SimScore door = score_scene("corridor_door", 2, sim_options());
-  ASSERT_GT(door.textured, 100000);
-  EXPECT_LE(door.bad1(), 0.05) << door.textured_bad << " of " << door.textured;
-  std::cerr << "[ measured ] textured bad-1: boxes " << 100 * boxes.bad1() << " %, corridor_door " << 100 * door.bad1()
-            << " %\n";
+  for (const bool accurate : {false, true}) {
+    const char* what = accurate ? "accurate_preset" : "defaults";
+    const SimScore boxes = score_scene("boxes", 1, sim_options(accurate));
+    ASSERT_GT(boxes.textured, 100000);
+    EXPECT_LE(boxes.bad1(), 0.05) << what << ": " << boxes.textured_bad << " of " << boxes.textured;
+    const SimScore door = score_scene("corridor_door", 2, sim_options(accurate));
+    ASSERT_GT(door.textured, 100000);
+    EXPECT_LE(door.bad1(), 0.05) << what << ": " << door.textured_bad << " of " << door.textured;
+    std::cerr << "[ measured ] " << what << " textured bad-1: boxes " << 100 * boxes.bad1() << " %, corridor_door "
+              << 100 * door.bad1() << " %\n";
+  }
 }
 
 // Issue target: <= 1 % of textureless pixels get a confident wrong value. Only `boxes` has a
 // textureless surface (the blank patch on the back wall, 22 606 px). The interior is invalid
 // (texture_radius); within texture_radius of the edge SGM carries the wall's disparity in, and
 // where the pixel is noise-flat (std < 1.5 grey levels) it stays only when its confidence is
-// >= 0.3 (flat_min_confidence). Measured: 0.26 % (0.74 % before the hole-border median; 2.65 % without
+// >= 0.3 (flat_min_confidence). Measured: defaults 0.74 %, accurate_preset 0.26 % (2.65 % without
 // the confidence rule, which cost Aloe 0.35 points of bad-2, 16.43 -> 16.78 %). Real-time preset:
-// 4.62 % (5.15 % census only; not asserted).
+// 5.15 % (4.62 % with ad_cap 40; not asserted).
 TEST(DisparitySim, TexturelessPixelsAreNotConfidentlyWrong) {
   cv::setNumThreads(2);
-  const SimScore boxes = score_scene("boxes", 1, sim_options());
-  ASSERT_GT(boxes.textureless, 10000);
-  EXPECT_LE(boxes.wrong(), 0.01) << boxes.confident_wrong << " of " << boxes.textureless;
+  for (const bool accurate : {false, true}) {
+    const SimScore boxes = score_scene("boxes", 1, sim_options(accurate));
+    ASSERT_GT(boxes.textureless, 10000);
+    EXPECT_LE(boxes.wrong(), 0.01) << (accurate ? "accurate_preset: " : "defaults: ") << boxes.confident_wrong << " of "
+                                   << boxes.textureless;
+  }
 }
 
 // ---- the CLI ----

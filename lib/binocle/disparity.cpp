@@ -390,6 +390,14 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
   return o;
 }
 
+DisparityOptions accurate_preset() {
+  DisparityOptions o;
+  o.method = DisparityMethod::census_sgm;
+  o.ad_cap = 40;
+  o.hole_median = 5;
+  return o;
+}
+
 DisparityOptions realtime_preset() {
   DisparityOptions o;
   o.method = DisparityMethod::census_sgm;

@@ -49,7 +49,7 @@ struct DisparityOptions {
   // distance plus min(|ΔI|, ad_cap), the pair's absolute grey-level difference (AD-census;
   // grey levels, 0..192, 0 = census only).
   int cost_window = 3;
-  int ad_cap = 40;
+  int ad_cap = 0;
   int paths = 8;                 // census-sgm: 4 (horizontal + vertical) or 8 (plus diagonals)
   // Uniqueness margin, percent: the best cost must beat every other (non-adjacent) disparity
   // by this margin, else the pixel is invalid. 0 = method default (sgbm 5, census-sgm 5, bm 15).
@@ -64,7 +64,7 @@ struct DisparityOptions {
   // median of the valid disparities in a (2·hole_median + 1)² window (px of the matching grid; 0 = off).
   // SGM's streaks and foreground fattening sit at the borders of occlusions and mismatches, and
   // row-wise filling of the holes would carry them across.
-  int hole_median = 5;
+  int hole_median = 0;
   int hole_border = 3;
   bool edge_filter = false;      // edge-aware post-filter: weighted median guided by the left image
   // census-sgm: textureless pixels are invalid: the grey-level standard deviation in the 9×7 window around
@@ -95,6 +95,11 @@ struct DisparityOptions {
   // Method-dependent defaults resolved (block_size, p1, p2, uniqueness).
   DisparityOptions resolved() const;
 };
+
+// The most accurate census-sgm: the AD term (ad_cap 40) and the hole-border median (hole_median 5).
+// Not the default: it moves the occluding edges that binocle-measure's obstacle widths are tuned on
+// (ObstaclesSim: far_box -6.9 %, low_box -4.0 % with it, -1.2 / -1.7 % without).
+DisparityOptions accurate_preset();
 
 // A preset for >= 30 fps on 640×480: census-sgm, 4 paths, downscale 1, no median, no hole median.
 DisparityOptions realtime_preset();

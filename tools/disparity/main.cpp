@@ -66,8 +66,8 @@ int main(int argc, char** argv) {
   app.add_option("--rig", rig_path, "rig.yaml with rectification (P1, P2, Q)");
   app.add_flag("--rectify", rectify, "the images are raw: rectify them with the rig first");
   app.add_option("--config", config_path, "options JSON (as --dump-config prints); flags override it");
-  app.add_option("--preset", preset, "default | realtime (census-sgm, 4 paths, half resolution)")
-      ->check(CLI::IsMember({"default", "realtime"}));
+  app.add_option("--preset", preset, "default | accurate (AD-census cost, hole-border median) | realtime (census-sgm, 4 paths, half resolution)")
+      ->check(CLI::IsMember({"default", "accurate", "realtime"}));
   app.add_flag("--dump-config", dump_config, "print the effective options as JSON and exit");
   auto* o_method = app.add_option("-m,--method", method, "census-sgm (default) | sgbm | bm");
   auto* o_max = app.add_option("-d,--max-disp", cli.max_disp, "disparities searched [0, N), px, multiple of 16 (128)");
@@ -96,7 +96,7 @@ int main(int argc, char** argv) {
   auto* o_threads = app.add_option("--threads", cli.threads, "worker threads (0 = all cores)");
 
   return tool_main(app, argc, argv, [&]() -> int {
-    DisparityOptions o = preset == "realtime" ? realtime_preset() : DisparityOptions{};
+    DisparityOptions o = preset == "realtime" ? realtime_preset() : preset == "accurate" ? accurate_preset() : DisparityOptions{};
     if (!config_path.empty()) o = DisparityOptions::from_json(read_json(config_path), config_path);
     if (*o_method) o.method = disparity_method_from_string(method);
     if (*o_max) o.max_disp = cli.max_disp;
