@@ -8,7 +8,7 @@
 // pixels, threshold 2 px) and the time ratio ours / peer printed at the end. 640×480 and 1280×720
 // (crops of aloe, 128 disparities): frames per second per method. Ours runs its AVX-512 kernels
 // where the CPU has them ("default", "census-sgm") and, for comparison, forced to AVX2 ("avx2",
-// "census-sgm-avx2": BINOCLE_SIMD=avx2).
+// "census-sgm-avx2": BINOCLE_SIMD=avx2); "accurate" is accurate_preset() (AD term, hole-border median).
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
@@ -107,10 +107,10 @@ struct ForceAvx2 {
   }
 };
 
-void Aloe_Ours(benchmark::State& state, bool avx2) {
+void Aloe_Ours(benchmark::State& state, bool avx2, bool accurate) {
   const ForceAvx2 force(avx2);
   const Pair& a = aloe();
-  DisparityOptions o;
+  DisparityOptions o = accurate ? accurate_preset() : DisparityOptions{};
   o.max_disp = kAloeDisp;
   o.threads = int(state.range(0));
   cv::setNumThreads(int(state.range(0)));
@@ -150,8 +150,9 @@ class RatioReporter : public benchmark::ConsoleReporter {
 }  // namespace
 
 BENCHMARK(Aloe_TunedSGBM)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK_CAPTURE(Aloe_Ours, default, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK_CAPTURE(Aloe_Ours, avx2, true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, default, false, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, avx2, true, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, accurate, false, true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 
 int main(int argc, char** argv) {
   for (const char* m : {"tuned-sgbm", "bm", "sgbm", "census-sgm", "census-sgm-avx2", "realtime"})
@@ -163,7 +164,7 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   RatioReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  for (const char* v : {"default", "avx2"})
+  for (const char* v : {"default", "avx2", "accurate"})
     for (const char* t : {"1", "2"}) {
       const auto a = reporter.ms.find(std::string("Aloe_Ours/") + v + "/" + t + "/min_time:1.000/real_time");
       const auto b = reporter.ms.find(std::string("Aloe_TunedSGBM/") + t + "/min_time:1.000/real_time");
