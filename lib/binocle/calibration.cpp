@@ -18,6 +18,7 @@
 #include "binocle/cli.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle::calib {
 namespace {
@@ -25,14 +26,6 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = 180.0 / kPi;
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t n = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + long(n), v.end());
-  double m = v[n];
-  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), v.begin() + long(n)));
-  return m;
-}
 
 const std::map<std::string, int>& dictionaries() {
   static const std::map<std::string, int> d = {
@@ -342,10 +335,10 @@ StereoFit fit_stereo(const std::vector<View>& views, cv::Size size, DistortionMo
 
 // Views whose error exceeds the robust threshold; returns the threshold.
 double outlier_threshold(const std::vector<double>& errors, const CalibrateOptions& o) {
-  const double m = median(errors);
+  const double m = median(errors, 0);
   std::vector<double> dev;
   for (double e : errors) dev.push_back(std::abs(e - m));
-  const double mad = median(dev);
+  const double mad = median(dev, 0);
   return std::max(m + o.outlier_k * 1.4826 * mad, o.outlier_floor_ratio * m);
 }
 

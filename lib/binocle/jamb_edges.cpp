@@ -5,16 +5,11 @@
 #include <limits>
 
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle::laser {
 namespace {
 
-double median(std::vector<double> v) {
-  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const size_t k = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + long(k), v.end());
-  return v[k];
-}
 
 // Integrals of 1 and of (u - c) over [a, b] (empty when b <= a).
 inline void seg(double a, double b, double c, double& len, double& mom) {
@@ -184,7 +179,7 @@ EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ran
       res.push_back(std::abs(pts[i].x - L.at(pts[i].y)));
       if (in[i]) in_res.push_back(res.back());
     }
-    const double thr = std::min(ransac_px, std::max(1e-6, k * 1.4826 * median(in_res)));
+    const double thr = std::min(ransac_px, std::max(1e-6, k * 1.4826 * upper_median(in_res)));
     bool changed = false;
     double ss = 0;
     int m = 0;

@@ -7,6 +7,7 @@
 #include <numeric>
 
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle::laser {
 namespace {
@@ -15,12 +16,6 @@ constexpr double kDeg = 180.0 / M_PI;
 constexpr double kMinPlateauDepthMm = 30;  // a step's tread (or top) this deep at least
 constexpr double kCornerClearMm = 10;      // front-face points this far from a jamb's corner at least
 
-double median(std::vector<double> v) {
-  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const size_t k = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + long(k), v.end());
-  return v[k];
-}
 
 // Floor-aligned coordinates of a point: lateral (right), forward, height above the floor.
 struct Frame {
@@ -281,14 +276,14 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     const double tol = std::max(1.0, 0.5 * o.floor_tolerance_mm);
     std::vector<double> plateau, run, plateau_f, run_f;
     double run_f0 = 0, run_f1 = 0;
-    const double base = median(floor_h);
+    const double base = upper_median(floor_h);
     for (size_t j = k; j <= ord.size(); ++j) {
       const bool end = j == ord.size();
       const double h = end ? 0 : fr.height(pts[ord[j]].X);
-      const bool cont = !end && !run.empty() && std::abs(h - median(run)) <= tol;
+      const bool cont = !end && !run.empty() && std::abs(h - upper_median(run)) <= tol;
       if (!cont) {
         if (int(run.size()) >= o.min_plateau_points && run_f1 - run_f0 >= kMinPlateauDepthMm &&
-            std::abs(median(run) - base) >= o.min_step_mm) {
+            std::abs(upper_median(run) - base) >= o.min_step_mm) {
           plateau = run;
           plateau_f = run_f;
           break;
@@ -317,10 +312,10 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       const double var = sff / n - (sf / n) * (sf / n);
       if (k >= 5 && var > 50.0 * 50.0) {
         const double slope = (sfh / n - (sf / n) * (sh / n)) / var;
-        level = sh / n + slope * (median(plateau_f) - sf / n);
+        level = sh / n + slope * (upper_median(plateau_f) - sf / n);
       }
     }
-    const double h = median(plateau) - level;
+    const double h = upper_median(plateau) - level;
     if (std::abs(h) < o.min_step_mm || std::abs(h) > 600) continue;
     Step st;
     st.height_mm = std::abs(h);
@@ -462,7 +457,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
             const double off = left ? edge_s - fr.lat(x) : fr.lat(x) - edge_s;
             if (off > kCornerClearMm && off <= o.jamb_max_width_mm) f.push_back(fr.fw(x));
           }
-          return median(f);
+          return upper_median(f);
         };
         best_w = w;
         bd = {0.5 * (runs[l].s1 + runs[r].s0), w, thickness(runs[l], true), thickness(runs[r], false),
@@ -500,15 +495,15 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       }
       Door d;
       const double nan = std::numeric_limits<double>::quiet_NaN();
-      d.jamb_thickness_mm = {tl.empty() ? nan : median(tl), tr.empty() ? nan : median(tr)};
+      d.jamb_thickness_mm = {tl.empty() ? nan : upper_median(tl), tr.empty() ? nan : upper_median(tr)};
       d.jamb_bands = {int(tl.size()), int(tr.size())};
-      d.gap_mm = median(gap);
-      d.distance_mm = median(front);
-      d.lateral_mm = median(center);
+      d.gap_mm = upper_median(gap);
+      d.distance_mm = upper_median(front);
+      d.lateral_mm = upper_median(center);
       d.open = 2 * open_n > int(gap.size());
       d.bands = int(gap.size());
-      d.edge_lateral_mm = {median(el), median(er)};
-      d.front_mm = {median(fl), median(frt)};
+      d.edge_lateral_mm = {upper_median(el), upper_median(er)};
+      d.front_mm = {upper_median(fl), upper_median(frt)};
       res.door = d;
     }
   }

@@ -5,6 +5,7 @@
 #include <map>
 
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle::laser {
 
@@ -93,10 +94,6 @@ std::optional<Line> floor_line(const cv::Vec4d& laser, const obstacles::Plane& f
   return Line{p, cv::normalize(u)};
 }
 
-double median(std::vector<double> v) {
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
 
 }  // namespace
 
@@ -385,7 +382,7 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
           if (e == 0 ? (p->s < f->s + 0.5 && p->s > f->s - 3.0) : (p->s > f->s - 0.5 && p->s < f->s + 3.0))
             beyond.push_back(p->s);
         if (beyond.size() >= 3) {
-          edge[e] = median(beyond);
+          edge[e] = upper_median(beyond);
           ob.edges[size_t(e)] = "side";
         }
       }
@@ -400,7 +397,7 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
       a.id = next_id++;
       a.kind = "positive";
       a.centroid_mm = sum / double(cl.size());
-      a.distance_mm = median(z);
+      a.distance_mm = upper_median(z);
       a.range_mm = std::hypot(nearest[0], nearest[2]);
       a.bearing_deg = std::atan2(a.centroid_mm[0], a.centroid_mm[2]) * 180.0 / CV_PI;
       a.width_mm = edge[1] - edge[0];

@@ -12,25 +12,18 @@
 #include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle::tracking {
 namespace {
 
 constexpr double kMadToSigma = 1.4826;
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + long(mid), v.end());
-  double m = v[mid];
-  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), v.begin() + long(mid)));
-  return m;
-}
 
 double mad(const std::vector<double>& v, double m) {
   std::vector<double> d(v.size());
   for (size_t i = 0; i < v.size(); ++i) d[i] = std::abs(v[i] - m);
-  return median(std::move(d));
+  return median(std::move(d), 0);
 }
 
 cv::Mat to_grey(const cv::Mat& image) {
@@ -373,13 +366,13 @@ void TargetTracker::measure_3d(TargetState& st) {
   for (const auto& f : features_)
     if (f.point) z.push_back(f.point->z);
   if (z.empty()) return;
-  const double zm = median(z), zmad = mad(z, zm);
+  const double zm = median(z, 0), zmad = mad(z, zm);
   const double zgate = opt_.depth_gate * zm + 3 * kMadToSigma * zmad;
   std::erase_if(features_, [&](const Feature& f) { return f.point && std::abs(f.point->z - zm) > zgate; });
   std::vector<double> disp;
   for (const auto& f : features_)
     if (f.point) disp.push_back(f.disparity);
-  target_disparity_ = median(disp);
+  target_disparity_ = median(disp, 0);
 
   if (!reference_) {
     // The reference: the ROI centre at the target's depth.
@@ -403,7 +396,7 @@ void TargetTracker::measure_3d(TargetState& st) {
     measure_3d(st);
     return;
   }
-  const double mx = median(ex), my = median(ey), mz = median(ez);
+  const double mx = median(ex, 0), my = median(ey, 0), mz = median(ez, 0);
   const double fl = opt_.measurement_floor_mm;
   const double gx = 3 * kMadToSigma * mad(ex, mx) + fl, gy = 3 * kMadToSigma * mad(ey, my) + fl,
                gz = 3 * kMadToSigma * mad(ez, mz) + fl;
@@ -514,17 +507,17 @@ FrameResult TargetTracker::process(const FrameInput& frame) {
           const double d0 = cv::norm(p0[keep[a]] - p0[keep[b]]);
           if (d0 > 5) ratios.push_back(cv::norm(p1[keep[a]] - p1[keep[b]]) / d0);
         }
-      const double s = ratios.empty() ? 1.0 : median(ratios);
+      const double s = ratios.empty() ? 1.0 : median(ratios, 0);
       std::vector<double> tx(n), ty(n);
       for (size_t k = 0; k < n; ++k) {
         const cv::Point2f q = p1[keep[k]] - c - float(s) * (p0[keep[k]] - c);
         tx[k] = q.x;
         ty[k] = q.y;
       }
-      const double mtx = median(tx), mty = median(ty);
+      const double mtx = median(tx, 0), mty = median(ty, 0);
       std::vector<double> res(n);
       for (size_t k = 0; k < n; ++k) res[k] = std::hypot(tx[k] - mtx, ty[k] - mty);
-      const double gate = std::max(opt_.motion_gate_px, 3 * kMadToSigma * median(res));
+      const double gate = std::max(opt_.motion_gate_px, 3 * kMadToSigma * median(res, 0));
       std::vector<size_t> inl;
       for (size_t k = 0; k < n; ++k)
         if (res[k] <= gate) inl.push_back(keep[k]);
@@ -728,7 +721,7 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
         ys.push_back(f->xy.y);
       }
     }
-    ref2 = {median(xs), median(ys)};
+    ref2 = {median(xs, 0), median(ys, 0)};
     const double n = double(xs.size());
     const double sx = std::max(0.1, kMadToSigma * mad(xs, ref2.x) / std::sqrt(n));
     const double sy = std::max(0.1, kMadToSigma * mad(ys, ref2.y) / std::sqrt(n));
@@ -759,7 +752,7 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
           Z.push_back(P[2]);
         }
       if (!Z.empty()) {
-        const cv::Vec3d ref3(median(X), median(Y), median(Z));
+        const cv::Vec3d ref3(median(X, 0), median(Y, 0), median(Z, 0));
         std::unordered_map<int, cv::Vec3d> off3;
         for (const auto& [f, P] : pts) {
           auto it = t.offset_mm.find(f->id);
@@ -776,7 +769,7 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
     st.scale = std::sqrt(std::max(1.0f, box.area())) / t.size0;
     if (!Z.empty()) {
       const double m = double(Z.size()), fl = opt_.measurement_floor_mm;
-      const cv::Vec3d med(median(X), median(Y), median(Z));
+      const cv::Vec3d med(median(X, 0), median(Y, 0), median(Z, 0));
       st.points_3d = int(Z.size());
       st.measured_mm = med;
       t.kf3.update({med[0], med[1], med[2]},
