@@ -36,14 +36,15 @@ struct SimFrame {
   cv::Mat left;       // rectified left image
 };
 
-SimFrame disparity_of(const std::string& scene, int max_disp) {
+// accurate: accurate_preset() instead of the default census-SGM; seed: the sensor noise's.
+SimFrame disparity_of(const std::string& scene, int max_disp, bool accurate = false, uint64_t seed = 7) {
   cv::setNumThreads(2);
-  const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes" / (scene + ".yaml"), 7);
+  const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes" / (scene + ".yaml"), seed);
   SimFrame s{sim.rig(), sim.render(sim.default_state(0)), {}, {}};
   cv::Mat l, r;
   rectify_pair(make_rectify_maps(s.rig), s.frame.left, s.frame.right, l, r);
   s.left = l;
-  DisparityOptions o;  // default census-SGM
+  DisparityOptions o = accurate ? accurate_preset() : DisparityOptions{};
   o.max_disp = max_disp;
   s.disparity = compute_disparity(l, r, o).disparity;
   return s;
@@ -123,9 +124,10 @@ const obstacles::Obstacle* best_overlap(const obstacles::Result& res, const cv::
 // The truth is what the stereo pair can see of each box (visible_truth above): a camera cannot
 // measure a hidden corner, nor the part of a box left of the stereo overlap (left columns whose
 // match would fall outside the right image). The simulator's world-aligned extents are printed too.
-// check_width: the boxes whose width is checked (by truth name).
-static void boxes(const std::vector<std::string>& check_width) {
-  const SimFrame s = disparity_of("boxes", 256);
+// check_width: the boxes whose width is checked (by truth name); accurate: the disparity from
+// accurate_preset() instead of the defaults.
+static void boxes(const std::vector<std::string>& check_width, bool accurate = false, uint64_t seed = 7) {
+  const SimFrame s = disparity_of("boxes", 256, accurate, seed);
   const auto res = obstacles::detect(s.disparity, s.rig, {}, {}, s.left);
   ASSERT_EQ(res.floor_source, "ransac") << res.to_json().dump();
   obstacles::Plane floor_rect;
@@ -195,6 +197,39 @@ TEST(ObstaclesSim, BoxWidthsWithin3PercentNearFarLow) { boxes({"near_box", "far_
 // occluding surfaces (or a second, right-image disparity).
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
   boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"});
+}
+
+// The same with the disparity from accurate_preset() (AD-census, hole-border median), better on
+// every disparity metric. DISABLED: two widths out of reach. Measured (max_disp 256; dW per box
+// near_box / pair_left / pair_right / far_box / low_box, %):
+//   seed 7:  -0.47 / +2.93 / +2.27 / -6.89 / -3.98   (defaults: -0.15 / +6.02 / +3.44 / -1.20 / -1.66)
+//   seed 3:  -0.04 / +6.19 / +3.47 / -4.33 / -3.97   (defaults: -0.08 / +6.59 / +3.01 / -4.70 / -2.93)
+//   seed 11: -0.32 / +6.32 / +3.11 / -2.98 / -3.98   (defaults: -0.26 / +6.87 / +3.98 / +2.16 / -3.40)
+//   seed 21: -0.90 / +3.11 / +2.82 / -3.09 / -4.29   (defaults: -0.14 / +5.95 / +3.66 / +0.92 / -3.60)
+// Why, from the per-row edges against the truth's (seed 7; lateral positions, floor frame, mm):
+// far_box: left edge -922.8 vs -956.1 (the right edge -441.7 vs -443.7 is fine). Its left side face
+// is invalid in both disparities, so its far corner's depth comes from the occlusion band
+// (silhouette_width: u_R = xb + 0.5 - d_bg). At rows 115-119 the silhouette's colour step is found
+// at the truth's pixel (ub 95.5), but the band's last valid background pixel xb is 88 with the
+// accurate disparity (d_bg 22.5, clean) where the truth's occlusion boundary is at u ~89.3: the
+// matcher drops the background pixel whose window reaches the box in the right image, so u_R is
+// 0.8 px short, the corner's disparity 0.8 px high (29.45 vs 28.7 px), ~3 % near at 2.6 m and the
+// corner ~35 mm inward. The default census-SGM fattens those pixels instead (d 23.2-23.4 at
+// u 89-90, xb 90) and errs the other way, by about as much, row by row: its seed-7 pass is luck of
+// the quantisation (seeds 3, 11, 21: -4.70 / +2.16 / +0.92 %). In about half the rows the snap
+// also takes the side face's inner corner (b 100-101, the stronger colour step) and the edge falls
+// back to the front face's plane (-822 mm), so only runs of ~5-9 rows carry the corner.
+// low_box: right edge 331.5 vs 340.0 (left 156.6 vs 158.8). The right extreme is the top face's far
+// corner, seen in one row (v 298) with the edge receding ~0.8 mm/row below it; per row we measure
+// 337.2 there, but the 9-row running median keeps the rows below the apex (max 331.5). The
+// defaults lose the same 7 mm there and pass by a 5 mm outward left edge.
+// Tried (not kept): the band boundary at xb + 1 (far_box -3.76 / -1.12 / +0.28 / +0.17 %, but the
+// defaults' far_box +2.13 / -1.48 / +5.61 / +4.32 %); an outer running quantile (0.7) instead of the
+// median (low_box -1.35 %, but pair_left +7.85 %: its ~10 rows of outward edges pass the quantile);
+// a Theil-Sen running line (far_box -5.88 %). A sub-pixel occlusion boundary needs the right image
+// (the box's silhouette there) or a matcher that reports its occlusion boundary.
+TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3PercentWithTheAccurateDisparity) {
+  boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"}, true);
 }
 
 // Issue #6: the hole is a negative obstacle with its near edge within 5 cm.
