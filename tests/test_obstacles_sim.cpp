@@ -221,8 +221,11 @@ TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
 // back to the front face's plane (-822 mm), so only runs of ~5-9 rows carry the corner.
 // low_box: right edge 331.5 vs 340.0 (left 156.6 vs 158.8). The right extreme is the top face's far
 // corner, seen in one row (v 298) with the edge receding ~0.8 mm/row below it; per row we measure
-// 337.2 there, but the 9-row running median keeps the rows below the apex (max 331.5). The
-// defaults lose the same 7 mm there and pass by a 5 mm outward left edge.
+// 337.2 there, but the 9-row running median keeps the rows below the apex (max 331.5). Per row the
+// edge is also ~2.5 mm inward: the top face's disparity next to its far edge is high (row 305:
+// 97.88 px at the edge, truth 97.17; the defaults 97.57), the matcher's support reaching the
+// nearer rows below, so Z is ~0.7 % short. The defaults lose about as much there (333.1) and pass
+// by a 5 mm outward left edge (153.9 vs 158.8).
 // Tried (not kept): the band boundary at xb + 1 (far_box -3.76 / -1.12 / +0.28 / +0.17 %, but the
 // defaults' far_box +2.13 / -1.48 / +5.61 / +4.32 %); an outer running quantile (0.7) instead of the
 // median (low_box -1.35 %, but pair_left +7.85 %: its ~10 rows of outward edges pass the quantile);
