@@ -229,8 +229,14 @@ TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
 // Tried (not kept): the band boundary at xb + 1 (far_box -3.76 / -1.12 / +0.28 / +0.17 %, but the
 // defaults' far_box +2.13 / -1.48 / +5.61 / +4.32 %); an outer running quantile (0.7) instead of the
 // median (low_box -1.35 %, but pair_left +7.85 %: its ~10 rows of outward edges pass the quantile);
-// a Theil-Sen running line (far_box -5.88 %). A sub-pixel occlusion boundary needs the right image
-// (the box's silhouette there) or a matcher that reports its occlusion boundary.
+// a Theil-Sen running line (far_box -5.88 %). The contour from the rectified right image instead
+// (its strongest colour step within +-2 px of the band's estimate, step half-width h px) fixes
+// far_box in some configurations only: h 3: accurate seed 7 +0.24 % but seeds 3/11/21 -6.1/-6.2/
+// -6.2 % (defaults -0.64..+0.18 %); h 1: accurate +0.19..+0.26 % on all four seeds but the defaults'
+// seed 21 +7.94 %. The side face is ~1.7 px wide in the right image, so the background-to-face and
+// face-to-front steps merge in the step window: a sub-pixel contour needs a model of that profile
+// (or a matcher that reports its occlusion boundary). With it, pair_left (+3.05 % seed 7, +4.3..6.3
+// % others) and low_box (-1.2..-3.8 %) would still miss.
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3PercentWithTheAccurateDisparity) {
   boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"}, true);
 }
