@@ -494,8 +494,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
         open_n += f.open;
       }
       Door d;
-      const double nan = std::numeric_limits<double>::quiet_NaN();
-      d.jamb_thickness_mm = {tl.empty() ? nan : upper_median(tl), tr.empty() ? nan : upper_median(tr)};
+      d.jamb_thickness_mm = {upper_median(tl), upper_median(tr)};  // NaN for a jamb without bands
       d.jamb_bands = {int(tl.size()), int(tr.size())};
       d.gap_mm = upper_median(gap);
       d.distance_mm = upper_median(front);

@@ -13,6 +13,7 @@
 #endif
 
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle {
 namespace {
@@ -479,25 +480,21 @@ double locate_end(const cv::Mat& r, const Stripe& st, int dir, double H) {
     ps.push_back(s), pi.push_back(sum), bands.push_back(band);
   }
   if (ps.size() < 4) return nan();
-  std::vector<double> sorted = bands;
-  std::nth_element(sorted.begin(), sorted.begin() + long(sorted.size() / 2), sorted.end());
-  const double bg = sorted[sorted.size() / 2] * 2 * H;
+  const double bg = upper_median(bands) * 2 * H;
   for (auto& v : pi) v -= bg;
   auto pl = fit_poly(ps, pi, 1, s_end);
   // One refit without the outliers (a crossing stripe, a speck): beyond 3 robust sigmas.
   {
     std::vector<double> res;
     for (size_t k = 0; k < ps.size(); ++k) res.push_back(std::abs(pi[k] - pl[0] - pl[1] * (ps[k] - s_end)));
-    sorted = res;
-    std::nth_element(sorted.begin(), sorted.begin() + long(sorted.size() / 2), sorted.end());
-    const double lim = 3 * 1.4826 * sorted[sorted.size() / 2] + 1e-9;
+    const double lim = 3 * 1.4826 * upper_median(res) + 1e-9;
     std::vector<double> s2, i2;
     for (size_t k = 0; k < ps.size(); ++k)
       if (res[k] <= lim) s2.push_back(ps[k]), i2.push_back(pi[k]);
     if (s2.size() >= 4) pl = fit_poly(s2, i2, 1, s_end);
   }
   const int e0 = int(std::lround(s_end));
-  if (!(pl[0] + pl[1] * 0.0 > 0)) return nan();
+  if (!(pl[0] > 0)) return nan();  // the plateau at the end
   auto q = [&](int s) {
     double sum, band;
     if (!window_sum(r, st.horizontal, s, centre(s), H, &sum, &band)) return nan();
@@ -640,28 +637,32 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
     chains.erase(std::remove_if(chains.begin(), chains.end(), [](const Chain& c) { return c.pts.size() < 4; }),
                  chains.end());
     merge_collinear(chains, o);
+    // With hysteresis, a chain of continuations alone (fewer than 3 strong points) is weak: a dim
+    // piece of a horizontal stripe (a far surface) is kept when, its gaps filled, it is long enough.
+    // Not vertical ones: a vertical laser grazes vertical faces and lights thin lines along their
+    // occluding edges (door jambs), which such a piece most often is.
+    std::vector<bool> weak(chains.size(), false), drop(chains.size(), false);
     if (hysteresis)
-      chains.erase(std::remove_if(chains.begin(), chains.end(),
-                                  [&](Chain& c) {
-                                    if (std::count_if(c.pts.begin(), c.pts.end(),
-                                                      [](const Candidate& p) { return p.strong; }) >= 3)
-                                      return false;
-                                    // Continuations alone: a dim piece of a horizontal stripe (a far
-                                    // surface), kept when long enough. Not vertical ones: a vertical
-                                    // laser grazes vertical faces and lights thin lines along their
-                                    // occluding edges (door jambs), which such a piece most often is.
-                                    if (!horizontal || o.weak_min_points == 0) return true;
-                                    fill_gaps(c, horizontal, r, sat_src, guided);
-                                    return int(c.pts.size()) < o.weak_min_points;
-                                  }),
-                   chains.end());
+      for (size_t i = 0; i < chains.size(); ++i) {
+        Chain& c = chains[i];
+        weak[i] = std::count_if(c.pts.begin(), c.pts.end(), [](const Candidate& p) { return p.strong; }) < 3;
+        if (!weak[i]) continue;
+        if (!horizontal || o.weak_min_points == 0) {
+          drop[i] = true;
+          continue;
+        }
+        fill_gaps(c, horizontal, r, sat_src, guided);
+        drop[i] = int(c.pts.size()) < o.weak_min_points;
+      }
     std::vector<Stripe> group;
-    for (auto& c : chains) {
+    for (size_t i = 0; i < chains.size(); ++i) {
+      const Chain& c = chains[i];
+      if (drop[i]) continue;
       if (int(c.pts.size()) < o.min_points) continue;
       if (o.orientation == StripeOrientation::both && std::abs(chain_slope(c)) > 1.0) continue;
       Stripe st;
       st.horizontal = horizontal;
-      st.weak = hysteresis && std::count_if(c.pts.begin(), c.pts.end(), [](const Candidate& p) { return p.strong; }) < 3;
+      st.weak = weak[i];
       for (const auto& p : c.pts)
         st.points.push_back(horizontal ? StripePoint{double(p.s), p.t, p.width, p.peak}
                                        : StripePoint{p.t, double(p.s), p.width, p.peak});

@@ -77,7 +77,7 @@ int main(int argc, char** argv) {
   auto* o_p2g = app.add_option("--p2-gradient", cli.p2_gradient, "census-sgm: P2 / (1 + |dI| / g), grey levels (0 = off)");
   auto* o_paths = app.add_option("--paths", cli.paths, "census-sgm aggregation paths: 4 or 8");
   auto* o_cw = app.add_option("--cost-window", cli.cost_window, "census-sgm: census cost averaged over N×N (1 or 3)");
-  auto* o_ad = app.add_option("--ad-cap", cli.ad_cap, "census-sgm: add min(|dI|, N) to the census cost, grey levels (40; 0 = census only)");
+  auto* o_ad = app.add_option("--ad-cap", cli.ad_cap, "census-sgm: add min(|dI|, N) to the census cost, grey levels (0 = census only, the default; accurate preset 40)");
   auto* o_uniq = app.add_option("--uniqueness", cli.uniqueness, "uniqueness margin, percent (0 = method default)");
   app.add_flag("--no-lr-check", no_lr, "skip the left-right consistency check");
   auto* o_lrd = app.add_option("--lr-max-diff", cli.lr_max_diff, "left-right check tolerance, px (1)");
@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
   auto* o_sr = app.add_option("--speckle-range", cli.speckle_range, "disparity step within a region, px (2)");
   app.add_flag("--no-median", no_median, "census-sgm: skip the 3x3 median");
   auto* o_hm = app.add_option("--hole-median", cli.hole_median,
-                              "census-sgm: median radius at hole borders, px (5; 0 off)");
+                              "census-sgm: median radius at hole borders, px (0 = off, the default; accurate preset 5)");
   app.add_flag("--edge-filter", edge, "edge-aware weighted median guided by the left image");
   app.add_flag("--no-left-margin", no_margin, "leave the left margin (x < d) invalid");
   auto* o_conf = app.add_option("--min-confidence", cli.min_confidence, "invalidate pixels below this confidence (0..1)");
