@@ -298,6 +298,43 @@ TEST(Disparity, HoleBorderMedianTouchesOnlyHoleBorders) {
   EXPECT_GT(changed, 0);
 }
 
+// The same rule called directly on random maps with holes of every density (so the window both
+// slides and jumps between border pixels), values spread over bins and clustered in a few, against
+// a brute-force median of each window.
+TEST(Disparity, HoleBorderMedianMatchesABruteForceMedian) {
+  cv::RNG rng(11);
+  for (const double hole_share : {0.002, 0.03, 0.3}) {
+    for (const bool clustered : {false, true}) {
+      cv::Mat d(97, 131, CV_32F);
+      for (int y = 0; y < d.rows; ++y)
+        for (int x = 0; x < d.cols; ++x)
+          d.at<float>(y, x) = clustered ? float(20 + rng.uniform(0, 3) + 0.25 * rng.uniform(0, 4))
+                                        : float(rng.uniform(0.0, 63.99));
+      for (int k = 0; k < int(hole_share * d.total()); ++k) d.at<float>(rng.uniform(0, d.rows), rng.uniform(0, d.cols)) = kInf;
+      const int R = 5, B = 3;
+      cv::Mat out = d.clone();
+      binocle::detail::median_at_hole_borders(out, R, B, 64);
+      for (int y = 0; y < d.rows; ++y)
+        for (int x = 0; x < d.cols; ++x) {
+          const float b = d.at<float>(y, x);
+          bool near = false;
+          for (int yy = std::max(0, y - B); yy <= std::min(d.rows - 1, y + B); ++yy)
+            for (int xx = std::max(0, x - B); xx <= std::min(d.cols - 1, x + B); ++xx) near |= !std::isfinite(d.at<float>(yy, xx));
+          float want = b;
+          if (std::isfinite(b) && near) {
+            std::vector<float> v;
+            for (int yy = std::max(0, y - R); yy <= std::min(d.rows - 1, y + R); ++yy)
+              for (int xx = std::max(0, x - R); xx <= std::min(d.cols - 1, x + R); ++xx)
+                if (std::isfinite(d.at<float>(yy, xx))) v.push_back(d.at<float>(yy, xx));
+            std::sort(v.begin(), v.end());
+            want = v[v.size() / 2];
+          }
+          ASSERT_EQ(out.at<float>(y, x), want) << x << "," << y << " holes " << hole_share << " clustered " << clustered;
+        }
+    }
+  }
+}
+
 TEST(Disparity, OpenCvMethodsRecoverThePlane) {
   cv::setNumThreads(1);
   const SynthPair p = make_pair({320, 240}, 3);

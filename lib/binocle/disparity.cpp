@@ -117,65 +117,6 @@ void median_valid(cv::Mat& disp_io) {
   });
 }
 
-// Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
-// disparities (in [0, max_disp)) in the (2·radius + 1)² window around them; the others keep their
-// value. Each row keeps a histogram of the window's values by whole pixel, slid along x (fine bins
-// plus groups of 16), so a pixel finds the median's bin in a few steps and sorts only that bin.
-void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_disp) {
-  if (radius <= 0 || border <= 0) return;
-  thread_local cv::Mat copy, invalid, near;
-  disp_io.copyTo(copy);
-  cv::compare(copy, kInf, invalid, cv::CMP_EQ);
-  cv::dilate(invalid, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * border + 1, 2 * border + 1}));
-  const cv::Mat& disp = copy;
-  const cv::Mat& nearm = near;
-  cv::Mat& out = disp_io;
-  const int bins = (max_disp + 16) / 16 * 16, groups = bins / 16;
-  auto bin_of = [bins](float d) { return std::clamp(int(d), 0, bins - 1); };
-  cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
-    std::vector<int> fine(static_cast<size_t>(bins)), coarse(static_cast<size_t>(groups));
-    std::vector<float> v;
-    for (int y = r.start; y < r.end; ++y) {
-      const uint8_t* m = nearm.ptr<uint8_t>(y);
-      const float* c = disp.ptr<float>(y);
-      float* o = out.ptr<float>(y);
-      const int y0 = std::max(0, y - radius), y1 = std::min(disp.rows - 1, y + radius);
-      std::fill(fine.begin(), fine.end(), 0);
-      std::fill(coarse.begin(), coarse.end(), 0);
-      int n = 0;
-      auto column = [&](int xx, int sign) {
-        for (int yy = y0; yy <= y1; ++yy) {
-          const float d = disp.ptr<float>(yy)[xx];
-          if (d == kInf) continue;
-          const int b = bin_of(d);
-          fine[size_t(b)] += sign;
-          coarse[size_t(b / 16)] += sign;
-          n += sign;
-        }
-      };
-      for (int xx = 0; xx < std::min(radius, disp.cols); ++xx) column(xx, +1);
-      for (int x = 0; x < disp.cols; ++x) {
-        if (x + radius < disp.cols) column(x + radius, +1);
-        if (x - radius - 1 >= 0) column(x - radius - 1, -1);
-        if (!m[x] || c[x] == kInf) continue;
-        int k = n / 2, g = 0;  // rank of the median among the window's values
-        while (k >= coarse[size_t(g)]) k -= coarse[size_t(g++)];
-        int b = g * 16;
-        while (k >= fine[size_t(b)]) k -= fine[size_t(b++)];
-        v.clear();
-        const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
-        for (int yy = y0; yy <= y1; ++yy) {
-          const float* row = disp.ptr<float>(yy);
-          for (int xx = x0; xx <= x1; ++xx)
-            if (row[xx] < kInf && bin_of(row[xx]) == b) v.push_back(row[xx]);
-        }
-        std::nth_element(v.begin(), v.begin() + k, v.end());
-        o[x] = v[size_t(k)];
-      }
-    }
-  });
-}
-
 // Edge-aware post-filter: weighted median guided by the left image, on valid pixels only.
 cv::Mat edge_filter(const cv::Mat& disp, const cv::Mat& guide_grey) {
   cv::Mat finite = disp.clone();
@@ -194,7 +135,7 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
     if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
-    median_at_hole_borders(r.disparity, o.hole_median, o.hole_border, o.max_disp);
+    detail::median_at_hole_borders(r.disparity, o.hole_median, o.hole_border, o.max_disp);
   } else {
     r.disparity = opencv_match(lg, rg, o);
     r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
@@ -607,6 +548,100 @@ DisparityErrors evaluate_disparity(const cv::Mat& est, const cv::Mat& truth, dou
   return r;
 }
 
+namespace detail {
+
+// Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
+// disparities (whole-pixel bins [0, max_disp + 16)) in the (2·radius + 1)² window around them; the
+// others keep their value. Only rows with such pixels are visited: a histogram of the window's bins
+// (fine bins plus groups of 16; invalid pixels in a bin of their own) slides from one such pixel to
+// the next (rebuilt when a jump is cheaper), finds the median's bin and its rank there, and only
+// that bin's values are gathered, sub-binned and selected.
+void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_disp) {
+  if (radius <= 0 || border <= 0) return;
+  thread_local cv::Mat copy, invalid, near, bin_map;
+  disp_io.copyTo(copy);
+  cv::compare(copy, kInf, invalid, cv::CMP_EQ);
+  cv::dilate(invalid, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * border + 1, 2 * border + 1}));
+  const int bins = (max_disp + 16) / 16 * 16, groups = bins / 16;
+  const uint16_t no_bin = uint16_t(bins);  // the invalid pixels' bin (group `groups`)
+  bin_map.create(copy.size(), CV_16U);
+  const cv::Mat& disp = copy;
+  cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
+    for (int y = r.start; y < r.end; ++y) {
+      const float* d = disp.ptr<float>(y);
+      uint16_t* b = bin_map.ptr<uint16_t>(y);
+      for (int x = 0; x < disp.cols; ++x)
+        b[x] = d[x] == kInf ? no_bin : uint16_t(std::clamp(int(d[x]), 0, bins - 1));
+    }
+  });
+  const cv::Mat& nearm = near;
+  const cv::Mat& binm = bin_map;
+  cv::Mat& out = disp_io;
+  const int span = 2 * radius + 1;
+  cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
+    std::vector<int> fine(size_t(bins) + 1), coarse(size_t(groups) + 1);
+    std::vector<float> v(size_t(span) * size_t(span)), w(v.size());
+    for (int y = r.start; y < r.end; ++y) {
+      const uint8_t* m = nearm.ptr<uint8_t>(y);
+      const uint16_t* bc = binm.ptr<uint16_t>(y);
+      float* o = out.ptr<float>(y);
+      const int y0 = std::max(0, y - radius), y1 = std::min(disp.rows - 1, y + radius);
+      auto column = [&](int xx, int sign) {
+        for (int yy = y0; yy <= y1; ++yy) {
+          const uint16_t b = binm.ptr<uint16_t>(yy)[xx];
+          fine[b] += sign;
+          coarse[b >> 4] += sign;
+        }
+      };
+      int wx = -1;  // the window's centre column (-1: empty)
+      for (int x = 0; x < disp.cols; ++x) {
+        if (!m[x] || bc[x] == no_bin) continue;
+        if (wx < 0 || x - wx > span) {
+          std::fill(fine.begin(), fine.end(), 0);
+          std::fill(coarse.begin(), coarse.end(), 0);
+          for (int xx = std::max(0, x - radius); xx <= std::min(disp.cols - 1, x + radius); ++xx) column(xx, +1);
+        } else {
+          for (int c = wx + 1; c <= x; ++c) {
+            if (c + radius < disp.cols) column(c + radius, +1);
+            if (c - radius - 1 >= 0) column(c - radius - 1, -1);
+          }
+        }
+        wx = x;
+        int n = 0;
+        for (int g = 0; g < groups; ++g) n += coarse[size_t(g)];
+        int k = n / 2, g = 0;  // rank of the median among the window's valid values
+        while (k >= coarse[size_t(g)]) k -= coarse[size_t(g++)];
+        int b = g * 16;
+        while (k >= fine[size_t(b)]) k -= fine[size_t(b++)];
+        const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
+        size_t cnt = 0;
+        for (int yy = y0; yy <= y1; ++yy) {
+          const float* row = disp.ptr<float>(yy);
+          const uint16_t* brow = binm.ptr<uint16_t>(yy);
+          for (int xx = x0; xx <= x1; ++xx) {
+            v[cnt] = row[xx];
+            cnt += brow[xx] == b;
+          }
+        }
+        // Within the bin, 16 sub-bins by value (a monotonic map, so ranks carry over), then
+        // select among the values of the median's sub-bin only.
+        int sub[16] = {0};
+        for (size_t i = 0; i < cnt; ++i) ++sub[std::clamp(int((v[i] - float(b)) * 16.0f), 0, 15)];
+        int s = 0;
+        while (k >= sub[s]) k -= sub[s++];
+        size_t cs = 0;
+        for (size_t i = 0; i < cnt; ++i) {
+          w[cs] = v[i];
+          cs += std::clamp(int((v[i] - float(b)) * 16.0f), 0, 15) == s;
+        }
+        std::nth_element(w.begin(), w.begin() + k, w.begin() + std::ptrdiff_t(cs));
+        o[x] = w[size_t(k)];
+      }
+    }
+  });
+}
+
+}  // namespace detail
 }  // namespace binocle
 
 namespace binocle {

@@ -146,6 +146,8 @@ namespace detail {
 // confidence (CV_32F). Options must be resolved and valid.
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o,
                 cv::Mat& disparity, cv::Mat& confidence);
+// The hole-border median (DisparityOptions::hole_median, hole_border) on a disparity map in place.
+void median_at_hole_borders(cv::Mat& disparity, int radius, int border, int max_disp);
 }  // namespace detail
 
 }  // namespace binocle

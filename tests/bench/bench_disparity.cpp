@@ -120,6 +120,24 @@ void Aloe_Ours(benchmark::State& state, bool avx2, bool accurate) {
   cv::setNumThreads(-1);
 }
 
+// The hole-border median alone (accurate_preset()'s post-filter), one thread, on Aloe's accurate
+// disparity before it.
+void Aloe_HoleMedian(benchmark::State& state) {
+  const Pair& a = aloe();
+  DisparityOptions o = accurate_preset();
+  o.max_disp = kAloeDisp;
+  const int radius = o.hole_median, border = o.hole_border;
+  o.hole_median = 0;
+  cv::setNumThreads(1);
+  const cv::Mat before = compute_disparity(a.left, a.right, o).disparity;
+  cv::Mat d;
+  for (auto _ : state) {
+    before.copyTo(d);
+    detail::median_at_hole_borders(d, radius, border, kAloeDisp);
+  }
+  cv::setNumThreads(-1);
+}
+
 void Fps(benchmark::State& state, const std::string& method, int w, int h) {
   const Pair p = crop(w, h);
   DisparityOptions o;
@@ -152,6 +170,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
 BENCHMARK(Aloe_TunedSGBM)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK_CAPTURE(Aloe_Ours, default, false, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK_CAPTURE(Aloe_Ours, avx2, true, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK(Aloe_HoleMedian)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK_CAPTURE(Aloe_Ours, accurate, false, true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 
 int main(int argc, char** argv) {
