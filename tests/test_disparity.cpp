@@ -300,12 +300,13 @@ TEST(Disparity, HoleBorderMedianTouchesOnlyHoleBorders) {
 
 // The same rule called directly on random maps with holes of every density (so the window both
 // slides and jumps between border pixels), values spread over bins and clustered in a few, against
-// a brute-force median of each window.
+// a brute-force median of each window. Two threads, and one 640×480 map so that both take rows.
 TEST(Disparity, HoleBorderMedianMatchesABruteForceMedian) {
+  cv::setNumThreads(2);
   cv::RNG rng(11);
   for (const double hole_share : {0.002, 0.03, 0.3}) {
     for (const bool clustered : {false, true}) {
-      cv::Mat d(97, 131, CV_32F);
+      cv::Mat d = hole_share == 0.03 ? cv::Mat(480, 640, CV_32F) : cv::Mat(97, 131, CV_32F);
       for (int y = 0; y < d.rows; ++y)
         for (int x = 0; x < d.cols; ++x)
           d.at<float>(y, x) = clustered ? float(20 + rng.uniform(0, 3) + 0.25 * rng.uniform(0, 4))

@@ -5,6 +5,10 @@
 #include <cmath>
 #include <limits>
 
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -550,92 +554,134 @@ DisparityErrors evaluate_disparity(const cv::Mat& est, const cv::Mat& truth, dou
 
 namespace detail {
 
+#if defined(__AVX2__)
+// For each 8-bit lane mask, the permutation that moves the set lanes to the front, in order.
+struct LeftPackTable {
+  __m256i idx[256];
+  LeftPackTable() {
+    for (unsigned m = 0; m < 256; ++m) {
+      alignas(32) int32_t lanes[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+      int n = 0;
+      for (int i = 0; i < 8; ++i)
+        if (m >> i & 1u) lanes[n++] = i;
+      idx[m] = _mm256_load_si256(reinterpret_cast<const __m256i*>(lanes));
+    }
+  }
+};
+const LeftPackTable kLeftPack;
+#endif
+
 // Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
-// disparities (whole-pixel bins [0, max_disp + 16)) in the (2·radius + 1)² window around them; the
-// others keep their value. Only rows with such pixels are visited: a histogram of the window's bins
-// (fine bins plus groups of 16; invalid pixels in a bin of their own) slides from one such pixel to
-// the next (rebuilt when a jump is cheaper), finds the median's bin and its rank there, and only
-// that bin's values are gathered, sub-binned and selected.
+// disparities in the (2·radius + 1)² window around them; the others keep their value. Only rows
+// with such pixels are visited. A histogram of the window's values in 1/16 px bins (three levels:
+// 1/16 px, 1 px, 16 px; invalid pixels in a bin of their own, values clamped to [0, max_disp + 16))
+// slides from one such pixel to the next (rebuilt when a jump is cheaper) and finds the median's
+// 1/16 px bin and its rank there; only that bin's few values are gathered and selected.
 void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_disp) {
   if (radius <= 0 || border <= 0) return;
-  thread_local cv::Mat copy, invalid, near, bin_map;
+  // Columns of no_bin either side of each row: the window slides without range checks (counts in
+  // the invalid bin are never read) and the gather loads whole vectors (the copy is padded too).
+  const int pad = std::max(radius + 1, 16);
+  thread_local cv::Mat copy_full, invalid, near, bin_full;
+  copy_full.create(disp_io.rows, disp_io.cols + 2 * pad, CV_32F);
+  copy_full.colRange(0, pad).setTo(0);
+  copy_full.colRange(disp_io.cols + pad, disp_io.cols + 2 * pad).setTo(0);
+  cv::Mat copy = copy_full.colRange(pad, disp_io.cols + pad);
   disp_io.copyTo(copy);
   cv::compare(copy, kInf, invalid, cv::CMP_EQ);
   cv::dilate(invalid, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * border + 1, 2 * border + 1}));
-  const int bins = (max_disp + 16) / 16 * 16, groups = bins / 16;
-  const uint16_t no_bin = uint16_t(bins);  // the invalid pixels' bin (group `groups`)
-  bin_map.create(copy.size(), CV_16U);
+  const int groups = (max_disp + 16) / 16, px_bins = groups * 16, bins = px_bins * 16;
+  const uint16_t no_bin = uint16_t(bins);  // the invalid pixels' bin (its own 1 px and 16 px bins)
+  bin_full.create(copy.rows, copy.cols + 2 * pad, CV_16U);
   const cv::Mat& disp = copy;
+  cv::Mat& binw = bin_full;  // the lambdas run on other threads: no thread_local inside them
   cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
     for (int y = r.start; y < r.end; ++y) {
       const float* d = disp.ptr<float>(y);
-      uint16_t* b = bin_map.ptr<uint16_t>(y);
+      uint16_t* b = binw.ptr<uint16_t>(y) + pad;
       for (int x = 0; x < disp.cols; ++x)
-        b[x] = d[x] == kInf ? no_bin : uint16_t(std::clamp(int(d[x]), 0, bins - 1));
+        b[x] = d[x] == kInf ? no_bin : uint16_t(std::clamp(int(d[x] * 16.0f), 0, bins - 1));
+      std::fill(b - pad, b, no_bin);
+      std::fill(b + disp.cols, b + disp.cols + pad, no_bin);
     }
   });
   const cv::Mat& nearm = near;
-  const cv::Mat& binm = bin_map;
+  const cv::Mat& binm = binw;
   cv::Mat& out = disp_io;
   const int span = 2 * radius + 1;
   cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
-    std::vector<int> fine(size_t(bins) + 1), coarse(size_t(groups) + 1);
-    std::vector<float> v(size_t(span) * size_t(span)), w(v.size());
+    std::vector<int> h0(size_t(bins) + 1), h1(size_t(px_bins) + 1), h2(size_t(groups) + 1);
+    std::vector<float> v(size_t(span) * size_t(span) + 8);
     for (int y = r.start; y < r.end; ++y) {
       const uint8_t* m = nearm.ptr<uint8_t>(y);
-      const uint16_t* bc = binm.ptr<uint16_t>(y);
+      const uint16_t* bc = binm.ptr<uint16_t>(y) + pad;
       float* o = out.ptr<float>(y);
       const int y0 = std::max(0, y - radius), y1 = std::min(disp.rows - 1, y + radius);
-      auto column = [&](int xx, int sign) {
+      auto bins_of = [&](int yy) { return binm.ptr<uint16_t>(yy) + pad; };
+      auto column = [&](int xx) {
         for (int yy = y0; yy <= y1; ++yy) {
-          const uint16_t b = binm.ptr<uint16_t>(yy)[xx];
-          fine[b] += sign;
-          coarse[b >> 4] += sign;
+          const uint16_t b = bins_of(yy)[xx];
+          ++h0[b], ++h1[b >> 4], ++h2[b >> 8];
+        }
+      };
+      // Column xx in, column xx - span out; equal bins (smooth surfaces) cancel without a store.
+      auto slide = [&](int xx) {
+        for (int yy = y0; yy <= y1; ++yy) {
+          const uint16_t* row = bins_of(yy);
+          const uint16_t a = row[xx], d = row[xx - span];
+          if (a == d) continue;
+          ++h0[a], --h0[d];
+          if ((a >> 4) == (d >> 4)) continue;
+          ++h1[a >> 4], --h1[d >> 4];
+          if ((a >> 8) != (d >> 8)) ++h2[a >> 8], --h2[d >> 8];
         }
       };
       int wx = -1;  // the window's centre column (-1: empty)
       for (int x = 0; x < disp.cols; ++x) {
         if (!m[x] || bc[x] == no_bin) continue;
         if (wx < 0 || x - wx > span) {
-          std::fill(fine.begin(), fine.end(), 0);
-          std::fill(coarse.begin(), coarse.end(), 0);
-          for (int xx = std::max(0, x - radius); xx <= std::min(disp.cols - 1, x + radius); ++xx) column(xx, +1);
+          std::fill(h0.begin(), h0.end(), 0);
+          std::fill(h1.begin(), h1.end(), 0);
+          std::fill(h2.begin(), h2.end(), 0);
+          for (int xx = x - radius; xx <= x + radius; ++xx) column(xx);
         } else {
-          for (int c = wx + 1; c <= x; ++c) {
-            if (c + radius < disp.cols) column(c + radius, +1);
-            if (c - radius - 1 >= 0) column(c - radius - 1, -1);
-          }
+          for (int c = wx + 1; c <= x; ++c) slide(c + radius);
         }
         wx = x;
         int n = 0;
-        for (int g = 0; g < groups; ++g) n += coarse[size_t(g)];
-        int k = n / 2, g = 0;  // rank of the median among the window's valid values
-        while (k >= coarse[size_t(g)]) k -= coarse[size_t(g++)];
-        int b = g * 16;
-        while (k >= fine[size_t(b)]) k -= fine[size_t(b++)];
+        for (int g = 0; g < groups; ++g) n += h2[size_t(g)];
+        int k = n / 2, b = 0;  // rank of the median among the window's valid values
+        while (k >= h2[size_t(b)]) k -= h2[size_t(b++)];
+        b *= 16;
+        while (k >= h1[size_t(b)]) k -= h1[size_t(b++)];
+        b *= 16;
+        while (k >= h0[size_t(b)]) k -= h0[size_t(b++)];
         const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
         size_t cnt = 0;
         for (int yy = y0; yy <= y1; ++yy) {
           const float* row = disp.ptr<float>(yy);
-          const uint16_t* brow = binm.ptr<uint16_t>(yy);
+          const uint16_t* brow = bins_of(yy);
+#if defined(__AVX2__)
+          // 8 lanes at a time, branch-free: the hits' lanes packed to the front by a permutation
+          // from a table (left-packing), stored at v + cnt; lanes past x1 never match.
+          const __m256i vb = _mm256_set1_epi32(b);
+          for (int xx = x0; xx <= x1; xx += 8) {
+            const __m256i q = _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(brow + xx)));
+            unsigned hit = unsigned(_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(q, vb))));
+            if (x1 - xx < 7) hit &= (1u << (x1 - xx + 1)) - 1u;
+            const __m256 vals = _mm256_loadu_ps(row + xx);
+            _mm256_storeu_ps(v.data() + cnt, _mm256_permutevar8x32_ps(vals, kLeftPack.idx[hit]));
+            cnt += size_t(__builtin_popcount(hit));
+          }
+#else
           for (int xx = x0; xx <= x1; ++xx) {
             v[cnt] = row[xx];
             cnt += brow[xx] == b;
           }
+#endif
         }
-        // Within the bin, 16 sub-bins by value (a monotonic map, so ranks carry over), then
-        // select among the values of the median's sub-bin only.
-        int sub[16] = {0};
-        for (size_t i = 0; i < cnt; ++i) ++sub[std::clamp(int((v[i] - float(b)) * 16.0f), 0, 15)];
-        int s = 0;
-        while (k >= sub[s]) k -= sub[s++];
-        size_t cs = 0;
-        for (size_t i = 0; i < cnt; ++i) {
-          w[cs] = v[i];
-          cs += std::clamp(int((v[i] - float(b)) * 16.0f), 0, 15) == s;
-        }
-        std::nth_element(w.begin(), w.begin() + k, w.begin() + std::ptrdiff_t(cs));
-        o[x] = w[size_t(k)];
+        std::nth_element(v.begin(), v.begin() + k, v.begin() + std::ptrdiff_t(cnt));
+        o[x] = v[size_t(k)];
       }
     }
   });
