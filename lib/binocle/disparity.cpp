@@ -571,6 +571,28 @@ struct LeftPackTable {
 const LeftPackTable kLeftPack;
 #endif
 
+// The k-th smallest of v[0, n) (v has room for 16 values). Up to 16 values: the one whose count of
+// smaller values is <= k < its count of smaller-or-equal values, by 16-lane compares; else
+// nth_element.
+float select_kth(float* v, size_t n, int k) {
+#if defined(__AVX2__)
+  if (n <= 16) {
+    for (size_t i = n; i < 16; ++i) v[i] = kInf;  // never below or equal to a finite value
+    const __m256 a = _mm256_loadu_ps(v), b = _mm256_loadu_ps(v + 8);
+    for (size_t i = 0; i < n; ++i) {
+      const __m256 c = _mm256_set1_ps(v[i]);
+      const int lt = __builtin_popcount(unsigned(_mm256_movemask_ps(_mm256_cmp_ps(a, c, _CMP_LT_OQ)))) +
+                     __builtin_popcount(unsigned(_mm256_movemask_ps(_mm256_cmp_ps(b, c, _CMP_LT_OQ))));
+      const int le = __builtin_popcount(unsigned(_mm256_movemask_ps(_mm256_cmp_ps(a, c, _CMP_LE_OQ)))) +
+                     __builtin_popcount(unsigned(_mm256_movemask_ps(_mm256_cmp_ps(b, c, _CMP_LE_OQ))));
+      if (lt <= k && k < le) return v[i];
+    }
+  }
+#endif
+  std::nth_element(v, v + k, v + n);
+  return v[k];
+}
+
 // Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
 // disparities in the (2·radius + 1)² window around them; the others keep their value. Only rows
 // with such pixels are visited. A histogram of the window's values in 1/16 px bins (three levels:
@@ -611,7 +633,7 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_di
   const int span = 2 * radius + 1;
   cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
     std::vector<int> h0(size_t(bins) + 1), h1(size_t(px_bins) + 1), h2(size_t(groups) + 1);
-    std::vector<float> v(size_t(span) * size_t(span) + 8);
+    std::vector<float> v(size_t(span) * size_t(span) + 16);
     for (int y = r.start; y < r.end; ++y) {
       const uint8_t* m = nearm.ptr<uint8_t>(y);
       const uint16_t* bc = binm.ptr<uint16_t>(y) + pad;
@@ -624,16 +646,12 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_di
           ++h0[b], ++h1[b >> 4], ++h2[b >> 8];
         }
       };
-      // Column xx in, column xx - span out; equal bins (smooth surfaces) cancel without a store.
+      // Column xx in, column xx - span out.
       auto slide = [&](int xx) {
         for (int yy = y0; yy <= y1; ++yy) {
           const uint16_t* row = bins_of(yy);
           const uint16_t a = row[xx], d = row[xx - span];
-          if (a == d) continue;
-          ++h0[a], --h0[d];
-          if ((a >> 4) == (d >> 4)) continue;
-          ++h1[a >> 4], --h1[d >> 4];
-          if ((a >> 8) != (d >> 8)) ++h2[a >> 8], --h2[d >> 8];
+          ++h0[a], --h0[d], ++h1[a >> 4], --h1[d >> 4], ++h2[a >> 8], --h2[d >> 8];
         }
       };
       int wx = -1;  // the window's centre column (-1: empty)
@@ -680,8 +698,7 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_di
           }
 #endif
         }
-        std::nth_element(v.begin(), v.begin() + k, v.begin() + std::ptrdiff_t(cnt));
-        o[x] = v[size_t(k)];
+        o[x] = select_kth(v.data(), cnt, k);
       }
     }
   });
