@@ -632,7 +632,8 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_di
   cv::Mat& out = disp_io;
   const int span = 2 * radius + 1;
   cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
-    std::vector<int> h0(size_t(bins) + 1), h1(size_t(px_bins) + 1), h2(size_t(groups) + 1);
+    // Counts <= (2·radius + 1)², in 16 bits: the histograms' footprint and their resets halve.
+    std::vector<int16_t> h0(size_t(bins) + 1), h1(size_t(px_bins) + 1), h2(size_t(groups) + 1);
     std::vector<float> v(size_t(span) * size_t(span) + 16);
     for (int y = r.start; y < r.end; ++y) {
       const uint8_t* m = nearm.ptr<uint8_t>(y);
@@ -666,9 +667,9 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_di
           for (int c = wx + 1; c <= x; ++c) slide(c + radius);
         }
         wx = x;
-        int n = 0;
-        for (int g = 0; g < groups; ++g) n += h2[size_t(g)];
-        int k = n / 2, b = 0;  // rank of the median among the window's valid values
+        const int n = (y1 - y0 + 1) * span - h0[no_bin];  // the window holds its padding columns too
+        int k = n / 2;  // rank of the median among the window's valid values
+        int b = 0;
         while (k >= h2[size_t(b)]) k -= h2[size_t(b++)];
         b *= 16;
         while (k >= h1[size_t(b)]) k -= h1[size_t(b++)];
