@@ -9,6 +9,7 @@
 // (crops of aloe, 128 disparities): frames per second per method. Ours runs its AVX-512 kernels
 // where the CPU has them ("default", "census-sgm") and, for comparison, forced to AVX2 ("avx2",
 // "census-sgm-avx2": BINOCLE_SIMD=avx2); "accurate" is accurate_preset() (AD term, hole-border median).
+// Aloe_HoleMedian times the hole-border median alone (one thread) on the accurate disparity before it.
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
