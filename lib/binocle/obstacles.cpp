@@ -146,6 +146,61 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
   return best;
 }
 
+// The outermost point of a silhouette edge: e[k] its lateral position (mm) in row v[k] (px).
+// Around each row a line e = a + b v is fitted over `window` rows (shifted to stay inside the
+// rows) robustly: the median of the slopes of row pairs half a window apart, the median
+// intercept, then Tukey-weighted least squares (scale: the residuals' MAD, at least kMinScale).
+// The extreme is over the fitted values at the rows that are inliers of their window's line, so
+// a run of rows shorter than half a window with stray edges does not set it, while a corner seen
+// in a single row, with the edge receding linearly below it, does. sign: +1 max, -1 min (returns
+// the extreme of sign * e).
+double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, int window, int sign) {
+  constexpr double kMinScale = 0.75, kTukey = 4.685, kInlier = 2.5;
+  const int n = int(e.size());
+  const int w = std::min(n, std::max(1, window));
+  std::vector<double> tmp;
+  double best = -kInf;
+  int last_a = -1;
+  double a = 0, b = 0, scale = kMinScale;
+  for (int k = 0; k < n; ++k) {
+    const int s0 = std::clamp(k - w / 2, 0, n - w);
+    if (s0 != last_a) {
+      last_a = s0;
+      const int h = std::max(1, w / 2);
+      tmp.clear();
+      for (int i = s0; i + h < s0 + w; ++i)
+        if (v[size_t(i + h)] != v[size_t(i)]) tmp.push_back((e[size_t(i + h)] - e[size_t(i)]) / (v[size_t(i + h)] - v[size_t(i)]));
+      b = tmp.empty() ? 0.0 : percentile(tmp, 0.5);
+      tmp.clear();
+      for (int i = s0; i < s0 + w; ++i) tmp.push_back(e[size_t(i)] - b * v[size_t(i)]);
+      a = percentile(tmp, 0.5);
+      for (int it = 0; it < 3; ++it) {
+        tmp.clear();
+        for (int i = s0; i < s0 + w; ++i) tmp.push_back(std::abs(e[size_t(i)] - a - b * v[size_t(i)]));
+        scale = std::max(kMinScale, 1.4826 * percentile(tmp, 0.5));
+        double S = 0, Sv = 0, Svv = 0, Se = 0, Sve = 0;
+        for (int i = s0; i < s0 + w; ++i) {
+          const double r = (e[size_t(i)] - a - b * v[size_t(i)]) / (kTukey * scale);
+          const double wi = std::abs(r) < 1 ? (1 - r * r) * (1 - r * r) : 0.0;
+          const double vi = v[size_t(i)] - v[size_t(s0)];
+          S += wi, Sv += wi * vi, Svv += wi * vi * vi, Se += wi * e[size_t(i)], Sve += wi * vi * e[size_t(i)];
+        }
+        const double det = S * Svv - Sv * Sv;
+        if (S <= 0) break;
+        if (det > 1e-9 * S * S) {
+          b = (S * Sve - Sv * Se) / det;
+          a = (Se - b * Sv) / S - b * v[size_t(s0)];
+        } else {
+          b = 0, a = Se / S;
+        }
+      }
+    }
+    const double fit = a + b * v[size_t(k)];
+    if (std::abs(e[size_t(k)] - fit) <= kInlier * scale) best = std::max(best, sign * fit);
+  }
+  return std::isfinite(best) ? best : sign * percentile(e, 0.5);
+}
+
 // Width: the lateral extent (floor frame) between the cluster's silhouette edges. Each row's
 // leftmost and rightmost cells are its edges. The matcher's disparity is wrong in the few pixels at
 // a depth edge (the census window straddles it: the nearer surface is fattened outward, a receding
@@ -159,13 +214,17 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
 // - at a left edge with an occlusion band (invalid cells, then a farther background): the
 //   background's last visible pixel xb puts the occluding contour at u_R = xb + 0.5 - d_bg in the
 //   right image, so the silhouette at ub has disparity ub - u_R (a triangulated contour: a side face
-//   seen edge-on by the right camera gets its far corner's depth). Used when it is farther than
+//   seen edge-on by the right camera gets its far corner's depth). Used where the matcher lost the
+//   face's outer part (the edge cell >= kLost px inside the silhouette), when it is farther than
 //   the plane's and within the ordering limit (|dd| <= |du| on a surface both cameras see).
-// The extremes over rows are taken after a running median over `width_edge_rows` rows, so a few
-// rows with a stray edge do not set the width but a top face's corner (seen in several rows) does.
+// The extremes over rows come from robust lines over `width_edge_rows` rows (edge_extreme): a
+// box's silhouette edge is a straight line per face edge, so a run of stray rows shorter than half
+// the window does not set the width, while a corner seen in one row (a top face's) does.
 double silhouette_width(const Context& c, const std::vector<int>& cells, int label, int v0, int v1) {
   constexpr int kSkip = 2, kInward = 6, kRows = 3, kStepHalf = 3;
   constexpr double kMinStep = 20;  // grey levels, summed over the 3 channels
+  constexpr double kOuterStep = 0.5;
+  constexpr double kLost = 4;     // px  // an outer step this fraction of the strongest one wins
   constexpr double kMargin = 16;   // px: the occlusion constraint needs both contours this far inside
                                    // the right image (the matcher's border columns are invalid)
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -234,35 +293,39 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
       int xlo = dir > 0 ? b0 - out : b0 - o.width_snap_px, xhi = dir > 0 ? b0 + o.width_snap_px : b0 + out;
       if (xb >= 0) xlo = std::max(xlo, xb + 1);
       b = snap_edge(c.image, v, xlo, xhi, b0, kStepHalf, kMinStep);
+      // Past an occlusion band the silhouette is the outermost clear step (a side face's inner
+      // corner, often the stronger one, lies inward of it).
+      if (xb >= 0 && b != b0) {
+        const double sb = colour_step(c.image, v, b, kStepHalf);
+        for (int x = xlo; x < b; ++x)
+          if (colour_step(c.image, v, x, kStepHalf) >= std::max(kMinStep, kOuterStep * sb)) {
+            b = x;
+            break;
+          }
+      }
     }
     const double ub = b - 0.5;
     const double du = (ub + 0.5 * dir * g.step - col * g.step) / g.step;  // from the edge cell's centre
     const double dplane = pd[0] + pd[1] * du;
     const double docc = xb >= 0 ? ub - (xb + 0.5 - dbg) : kInf;
-    if (docc < dplane && docc > dbg && docc >= pd[0] - (col * g.step - ub) - 1) {
+    // Only where the matcher lost the face's outer part (its edge cell kLost px or more inside the
+    // silhouette): where it kept it, the plane is better than the band's whole-pixel boundary.
+    const bool lost = col * g.step - ub >= kLost;
+    if (lost && docc < dplane && docc > dbg && docc >= pd[0] - (col * g.step - ub) - 1) {
       const double z = c.to_depth(docc);
       if (!std::isfinite(z) || z <= 0) return kNaN;
       return cv::Vec3d((ub - g.cx) / g.f * z, (v - g.cy) / g.f * z, z).dot(ff.right);
     }
     return pl[0] + pl[1] * du;
   };
-  std::vector<double> L, R;
+  std::vector<double> L, R, V;
   for (int r = 0; r < nrows; ++r) {
     if (hi[size_t(r)] < 0) continue;
     const double l = edge(r, +1), rr = edge(r, -1);
-    if (std::isfinite(l) && std::isfinite(rr)) L.push_back(l), R.push_back(rr);
+    if (std::isfinite(l) && std::isfinite(rr)) L.push_back(l), R.push_back(rr), V.push_back((r0 + r) * g.step);
   }
   if (L.empty()) return 0.0;
-  const size_t half = size_t(std::max(0, o.width_edge_rows / 2));
-  double lmin = kInf, rmax = -kInf;
-  std::vector<double> w;
-  for (size_t k = 0; k < L.size(); ++k) {
-    const size_t a = k >= half ? k - half : 0, e = std::min(L.size(), k + half + 1);
-    w.assign(L.begin() + long(a), L.begin() + long(e));
-    lmin = std::min(lmin, percentile(w, 0.5));
-    w.assign(R.begin() + long(a), R.begin() + long(e));
-    rmax = std::max(rmax, percentile(w, 0.5));
-  }
+  const double lmin = -edge_extreme(V, L, o.width_edge_rows, -1), rmax = edge_extreme(V, R, o.width_edge_rows, +1);
   return std::max(0.0, rmax - lmin);
 }
 

@@ -90,11 +90,13 @@ struct Options {
   double merge_gap_mm = 30;             // clusters touching in the image and this close on the floor merge
   double near_quantile = 0.9;           // distance_mm: quantile of the local disparity medians of the
                                         // nearest 2 % of the cluster (obstacles.cpp, positive_stats)
-  int width_edge_rows = 9;              // width: running median over this many rows of the
-                                        // silhouette edges' lateral positions (obstacles.cpp)
+  int width_edge_rows = 41;             // width: each silhouette edge's extreme from robust lines
+                                        // fitted over this many rows of its lateral positions
+                                        // (obstacles.cpp, edge_extreme)
   // Width edges with the rectified left image (detect's left_image): each silhouette edge moves to
   // the strongest colour step within +-width_snap_px of the disparity edge (0 = off), at a left edge
-  // up to width_snap_occluded_px outward (a side face the matcher lost). px.
+  // up to width_snap_occluded_px outward (a side face the matcher lost; past an occlusion band the
+  // outermost step at least half as strong). px.
   int width_snap_px = 5;
   int width_snap_occluded_px = 12;
   bool width_occlusion = true;          // a left edge next to an occlusion band: its depth from the
