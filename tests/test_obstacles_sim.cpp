@@ -175,70 +175,76 @@ TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes({}); }
 
 // The width from the silhouette edges (obstacles.cpp, silhouette_width), with the rectified left
 // image: each edge at the colour step next to the disparity edge, its lateral position from the
-// cells past the matcher's contaminated edge pixels, a left edge next to an occlusion band at the
-// depth of the occluding contour triangulated from the band. Measured (seed 7): near_box -0.15 %
-// (was -4.26 %: its left part, cut by the stereo overlap in the disparity, is found by its colour
-// edge), far_box -1.20 % (was -13.60 %: its left side face, invalid in the disparity, gets its
-// far corner's depth from the occlusion band), low_box -1.66 % (was -2.14 %).
-TEST(ObstaclesSim, BoxWidthsWithin3PercentNearFarLow) { boxes({"near_box", "far_box", "low_box"}); }
+// cells past the matcher's contaminated edge pixels, a left edge whose face the matcher lost at the
+// depth of the occluding contour triangulated from the occlusion band, and each edge's extreme from
+// robust lines over 41 rows (edge_extreme). Measured (seed 7): near_box -1.20 %, pair_left +1.55 %
+// (was +6.02 % with a 9-row running median of the edges: ~10-row runs of stray edges survived it),
+// far_box -1.29 %, low_box -1.24 % (was -1.66 %: the median dropped its top face's one-row corner).
+TEST(ObstaclesSim, BoxWidthsWithin3PercentExceptPairRight) {
+  boxes({"near_box", "pair_left", "far_box", "low_box"});
+}
 
-// DISABLED: the pair's widths are still out of reach. Measured (seed 7, census-SGM defaults,
-// max_disp 256): pair_left +6.02 % (267.1 vs 252.0 mm; was +9.22 %), pair_right +3.44 % (260.9 vs
-// 252.2; was +7.90 %); the three above pass. Why: the census window biases the disparity right at
-// these edges in ways the left disparity map does not reveal. pair_left: at its occluding left edge
-// the front face's disparity ramps ~0.6 px low over its last ~8 px (Z 1 % far, the edge ~5 mm
-// outward), and its right side face's far corner is ~0.6 px too near (+3-5 mm) in the same ~10 rows
-// (rows 187-197), so a 9-row running median keeps both. pair_right: its left side face (16 px wide
-// in the left image, 7.5 px in the right) carries the front face's disparity or none in its outer
-// part; where the occlusion band is clean the triangulated contour fixes it, elsewhere the edge is
-// 5-10 mm outward. Other sensor-noise seeds (3, 11, 21; not asserted): near_box -0.08/-0.26/-0.14 %,
-// far_box -4.70/+2.16/+0.92 %, low_box -2.93/-3.40/-3.60 % (was -1.75/-2.80/-2.53 %), pair_left
-// +6.59/+6.87/+5.95 %, pair_right +3.01/+3.98/+3.66 %: the seed-7 passes above are not margins. These need the matcher to model slanted and
-// occluding surfaces (or a second, right-image disparity).
+// The same on other sensor-noise seeds (held-out noise). Measured near_box / pair_left / low_box,
+// seeds 3 / 11 / 21: -1.04 / -1.30 / -1.20 %, +2.49 / +2.20 / +1.53 %, -2.07 / -1.09 / -1.42 %
+// (before the running lines: -0.08 / -0.26 / -0.14, +6.59 / +6.87 / +5.95, -2.93 / -3.40 / -3.60 %).
+TEST(ObstaclesSim, BoxWidthsWithin3PercentNearPairLeftLowOtherSeeds) {
+  for (uint64_t seed : {3, 11, 21}) {
+    SCOPED_TRACE(seed);
+    boxes({"near_box", "pair_left", "low_box"}, false, seed);
+  }
+}
+
+// DISABLED: pair_right on every seed and far_box on seed 3 are still out of reach. Measured
+// (census-SGM defaults, max_disp 256; dW per box near_box / pair_left / pair_right / far_box /
+// low_box, %; before this change in brackets):
+//   seed 7:  -1.20 / +1.55 / +3.35 / -1.29 / -1.24   (-0.15 / +6.02 / +3.44 / -1.20 / -1.66)
+//   seed 3:  -1.04 / +2.49 / +3.80 / -3.71 / -2.07   (-0.08 / +6.59 / +3.01 / -4.70 / -2.93)
+//   seed 11: -1.30 / +2.20 / +3.94 / -1.81 / -1.09   (-0.26 / +6.87 / +3.98 / +2.16 / -3.40)
+//   seed 21: -1.20 / +1.53 / +3.91 / -2.54 / -1.42   (-0.14 / +5.95 / +3.66 / +0.92 / -3.60)
+// Why, from the per-row edges against the truth's (seed 7; lateral, floor frame): pair_right's
+// left edge is its left side face (x = 225 mm, 16 px wide in the left image, 7.5 px in the right).
+// Its per-row position scatters +-5 mm, and in its top ~25 rows (v 143-166) it is 9-15 mm outward:
+// the matcher lost the face's outer part there, and the occlusion band's last background pixel xb
+// is 383-385 where the truth's contour needs ~385.4 (u_R = ub - d = 415.5 - 51.7 in the right
+// image), so the contour's disparity is 53-54 px against 51.7 (the corner ~4 % near). 25 rows are
+// more than half the 41-row window at the top of the box, so its line keeps them. Tried (not
+// kept): smoothing u_R with the same running lines over rows (pair_right +3.66..+4.14 %, far_box
+// -3.09 % seed 3: the band's boundary is biased by ~1.5 px over those rows, not just dithered);
+// the contour only where the face's lost part is >= 6 or 9 px (pair_right +4.75..+5.72 %: the
+// plane of the face's remaining cells is worse than the contour); an 81-row window (pair_right
+// +2.12..+3.02 %, but low_box -4.66..-5.75 %: the window spans both arms of its top face's corner).
+// far_box seed 3: its left side face is lost in the disparity and ~1.7 px wide in the right image,
+// so its far corner's depth comes from the band's whole-pixel boundary (~3 % of depth per px at
+// 2.6 m). These need the occluding contour in the right image to sub-pixel (detect has no right
+// image yet) or a matcher that reports its occlusion boundary.
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
-  boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"});
+  for (uint64_t seed : {7, 3, 11, 21}) {
+    SCOPED_TRACE(seed);
+    boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"}, false, seed);
+  }
 }
 
 // The same with the disparity from accurate_preset() (AD-census, hole-border median), better on
-// every disparity metric. DISABLED: two widths out of reach. Measured (max_disp 256; dW per box
-// near_box / pair_left / pair_right / far_box / low_box, %):
-//   seed 7:  -0.47 / +2.93 / +2.27 / -6.89 / -3.98   (defaults: -0.15 / +6.02 / +3.44 / -1.20 / -1.66)
-//   seed 3:  -0.04 / +6.19 / +3.47 / -4.33 / -3.97   (defaults: -0.08 / +6.59 / +3.01 / -4.70 / -2.93)
-//   seed 11: -0.32 / +6.32 / +3.11 / -2.98 / -3.98   (defaults: -0.26 / +6.87 / +3.98 / +2.16 / -3.40)
-//   seed 21: -0.90 / +3.11 / +2.82 / -3.09 / -4.29   (defaults: -0.14 / +5.95 / +3.66 / +0.92 / -3.60)
-// Why, from the per-row edges against the truth's (seed 7; lateral positions, floor frame, mm):
-// far_box: left edge -922.8 vs -956.1 (the right edge -441.7 vs -443.7 is fine). Its left side face
-// is invalid in both disparities, so its far corner's depth comes from the occlusion band
-// (silhouette_width: u_R = xb + 0.5 - d_bg). At rows 115-119 the silhouette's colour step is found
-// at the truth's pixel (ub 95.5), but the band's last valid background pixel xb is 88 with the
-// accurate disparity (d_bg 22.5, clean) where the truth's occlusion boundary is at u ~89.3: the
-// matcher drops the background pixel whose window reaches the box in the right image, so u_R is
-// 0.8 px short, the corner's disparity 0.8 px high (29.45 vs 28.7 px), ~3 % near at 2.6 m and the
-// corner ~35 mm inward. The default census-SGM fattens those pixels instead (d 23.2-23.4 at
-// u 89-90, xb 90) and errs the other way, by about as much, row by row: its seed-7 pass is luck of
-// the quantisation (seeds 3, 11, 21: -4.70 / +2.16 / +0.92 %). In about half the rows the snap
-// also takes the side face's inner corner (b 100-101, the stronger colour step) and the edge falls
-// back to the front face's plane (-822 mm), so only runs of ~5-9 rows carry the corner.
-// low_box: right edge 331.5 vs 340.0 (left 156.6 vs 158.8). The right extreme is the top face's far
-// corner, seen in one row (v 298) with the edge receding ~0.8 mm/row below it; per row we measure
-// 337.2 there, but the 9-row running median keeps the rows below the apex (max 331.5). Per row the
-// edge is also ~2.5 mm inward: the top face's disparity next to its far edge is high (row 305:
-// 97.88 px at the edge, truth 97.17; the defaults 97.57), the matcher's support reaching the
-// nearer rows below, so Z is ~0.7 % short. The defaults lose about as much there (333.1) and pass
-// by a 5 mm outward left edge (153.9 vs 158.8).
-// Tried (not kept): the band boundary at xb + 1 (far_box -3.76 / -1.12 / +0.28 / +0.17 %, but the
-// defaults' far_box +2.13 / -1.48 / +5.61 / +4.32 %); an outer running quantile (0.7) instead of the
-// median (low_box -1.35 %, but pair_left +7.85 %: its ~10 rows of outward edges pass the quantile);
-// a Theil-Sen running line (far_box -5.88 %). The contour from the rectified right image instead
-// (its strongest colour step within +-2 px of the band's estimate, step half-width h px) fixes
-// far_box in some configurations only: h 3: accurate seed 7 +0.24 % but seeds 3/11/21 -6.1/-6.2/
-// -6.2 % (defaults -0.64..+0.18 %); h 1: accurate +0.19..+0.26 % on all four seeds but the defaults'
-// seed 21 +7.94 %. The side face is ~1.7 px wide in the right image, so the background-to-face and
-// face-to-front steps merge in the step window: a sub-pixel contour needs a model of that profile
-// (or a matcher that reports its occlusion boundary). With it, pair_left (+3.05 % seed 7, +4.3..6.3
-// % others) and low_box (-1.2..-3.8 %) would still miss.
+// every disparity metric. DISABLED: far_box out of reach. Measured (max_disp 256; dW per box
+// near_box / pair_left / pair_right / far_box / low_box, %; before the running lines in brackets):
+//   seed 7:  -2.59 / +0.91 / +2.30 / -5.12 / -1.75   (-0.47 / +2.93 / +2.27 / -6.89 / -3.98)
+//   seed 3:  -2.02 / +1.21 / +1.60 / -10.39 / -2.19  (-0.04 / +6.19 / +3.47 / -4.33 / -3.97)
+//   seed 11: -2.07 / +1.01 / +1.46 / -2.72 / -2.21   (-0.32 / +6.32 / +3.11 / -2.98 / -3.98)
+//   seed 21: -2.25 / +1.10 / +1.00 / -10.95 / -1.93  (-0.90 / +3.11 / +2.82 / -3.09 / -4.29)
+// Why far_box: its left side face is invalid in this disparity too, so its far corner's depth
+// comes from the occlusion band (u_R = xb + 0.5 - d_bg). This matcher drops the background pixel
+// whose window reaches the box in the right image (seed 7, rows 115-119: xb 88 where the truth's
+// boundary is at u ~89.3), so u_R is ~0.8-1.3 px short and the corner ~3-4 % near at 2.6 m, ~35 mm
+// inward; the running lines now keep the corner rows wherever they are the majority, which makes
+// this bias the whole error (the old 9-row median mixed in front-face rows on some seeds and
+// corner rows on others). A sub-pixel contour needs the right image's silhouette and a model of
+// the ~1.7 px side face between its two colour steps (earlier experiment: h 1 fixed this preset,
+// +0.19..+0.26 %, but the defaults' seed 21 went to +7.94 %).
 TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3PercentWithTheAccurateDisparity) {
-  boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"}, true);
+  for (uint64_t seed : {7, 3, 11, 21}) {
+    SCOPED_TRACE(seed);
+    boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"}, true, seed);
+  }
 }
 
 // Issue #6: the hole is a negative obstacle with its near edge within 5 cm.
