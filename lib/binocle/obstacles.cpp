@@ -20,12 +20,15 @@ enum Cls : uint8_t { kInvalid = 0, kFloor = 1, kObstacle = 2, kNegative = 3, kMi
 
 json num_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
-double percentile(std::vector<double> v, double p) {
+// The p-quantile (nearest rank) of v, reordering v.
+double percentile_inplace(std::vector<double>& v, double p) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   const size_t k = std::min(v.size() - 1, size_t(std::max(0.0, p) * double(v.size() - 1) + 0.5));
   std::nth_element(v.begin(), v.begin() + long(k), v.end());
   return v[k];
 }
+
+double percentile(std::vector<double> v, double p) { return percentile_inplace(v, p); }
 
 struct UnionFind {
   std::vector<int>& parent;
@@ -148,7 +151,7 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
 
 // The outermost point of a silhouette edge: e[k] its lateral position (mm) in row v[k] (px).
 // Around each row a line e = a + b v is fitted over `window` rows (shifted to stay inside the
-// rows) robustly: the median of the slopes of row pairs half a window apart, the median
+// rows; one fit per kStride rows) robustly: the median of the slopes of row pairs half a window apart, the median
 // intercept, then Tukey-weighted least squares (scale: the residuals' MAD, at least kMinScale).
 // The extreme is over the fitted values at the rows that are inliers of their window's line, so
 // a run of rows shorter than half a window with stray edges does not set it, while a corner seen
@@ -156,6 +159,7 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
 // the extreme of sign * e).
 double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, int window, int sign) {
   constexpr double kMinScale = 0.75, kTukey = 4.685, kInlier = 2.5;
+  constexpr int kStride = 4;  // rows sharing one window
   const int n = int(e.size());
   const int w = std::min(n, std::max(1, window));
   std::vector<double> tmp;
@@ -163,21 +167,22 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
   int last_a = -1;
   double a = 0, b = 0, scale = kMinScale;
   for (int k = 0; k < n; ++k) {
-    const int s0 = std::clamp(k - w / 2, 0, n - w);
+    const int kc = std::min(n - 1, (k / kStride) * kStride + kStride / 2);
+    const int s0 = std::clamp(kc - w / 2, 0, n - w);
     if (s0 != last_a) {
       last_a = s0;
       const int h = std::max(1, w / 2);
       tmp.clear();
       for (int i = s0; i + h < s0 + w; ++i)
         if (v[size_t(i + h)] != v[size_t(i)]) tmp.push_back((e[size_t(i + h)] - e[size_t(i)]) / (v[size_t(i + h)] - v[size_t(i)]));
-      b = tmp.empty() ? 0.0 : percentile(tmp, 0.5);
+      b = tmp.empty() ? 0.0 : percentile_inplace(tmp, 0.5);
       tmp.clear();
       for (int i = s0; i < s0 + w; ++i) tmp.push_back(e[size_t(i)] - b * v[size_t(i)]);
-      a = percentile(tmp, 0.5);
+      a = percentile_inplace(tmp, 0.5);
       for (int it = 0; it < 3; ++it) {
         tmp.clear();
         for (int i = s0; i < s0 + w; ++i) tmp.push_back(std::abs(e[size_t(i)] - a - b * v[size_t(i)]));
-        scale = std::max(kMinScale, 1.4826 * percentile(tmp, 0.5));
+        scale = std::max(kMinScale, 1.4826 * percentile_inplace(tmp, 0.5));
         double S = 0, Sv = 0, Svv = 0, Se = 0, Sve = 0;
         for (int i = s0; i < s0 + w; ++i) {
           const double r = (e[size_t(i)] - a - b * v[size_t(i)]) / (kTukey * scale);
