@@ -177,15 +177,16 @@ TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes({}); }
 // image: each edge at the colour step next to the disparity edge, its lateral position from the
 // cells past the matcher's contaminated edge pixels, a left edge whose face the matcher lost at the
 // depth of the occluding contour triangulated from the occlusion band, and each edge's extreme from
-// robust lines over 41 rows (edge_extreme). Measured (seed 7): near_box -1.20 %, pair_left +1.55 %
+// robust lines over 41 rows (edge_extreme). Measured (seed 7): near_box -1.20 %, pair_left +1.62 %
 // (was +6.02 % with a 9-row running median of the edges: ~10-row runs of stray edges survived it),
-// far_box -1.29 %, low_box -1.24 % (was -1.66 %: the median dropped its top face's one-row corner).
+// far_box -2.23 % (was -1.20 %), low_box -1.22 % (was -1.66 %: the median dropped its top face's
+// one-row corner).
 TEST(ObstaclesSim, BoxWidthsWithin3PercentExceptPairRight) {
   boxes({"near_box", "pair_left", "far_box", "low_box"});
 }
 
 // The same on other sensor-noise seeds (held-out noise). Measured near_box / pair_left / low_box,
-// seeds 3 / 11 / 21: -1.04 / -1.30 / -1.20 %, +2.49 / +2.20 / +1.53 %, -2.07 / -1.09 / -1.42 %
+// seeds 3 / 11 / 21: -1.04 / -1.30 / -1.20 %, +2.49 / +2.30 / +1.62 %, -2.02 / -0.86 / -1.37 %
 // (before the running lines: -0.08 / -0.26 / -0.14, +6.59 / +6.87 / +5.95, -2.93 / -3.40 / -3.60 %).
 TEST(ObstaclesSim, BoxWidthsWithin3PercentNearPairLeftLowOtherSeeds) {
   for (uint64_t seed : {3, 11, 21}) {
@@ -197,10 +198,10 @@ TEST(ObstaclesSim, BoxWidthsWithin3PercentNearPairLeftLowOtherSeeds) {
 // DISABLED: pair_right on every seed and far_box on seed 3 are still out of reach. Measured
 // (census-SGM defaults, max_disp 256; dW per box near_box / pair_left / pair_right / far_box /
 // low_box, %; before this change in brackets):
-//   seed 7:  -1.20 / +1.55 / +3.35 / -1.29 / -1.24   (-0.15 / +6.02 / +3.44 / -1.20 / -1.66)
-//   seed 3:  -1.04 / +2.49 / +3.80 / -3.71 / -2.07   (-0.08 / +6.59 / +3.01 / -4.70 / -2.93)
-//   seed 11: -1.30 / +2.20 / +3.94 / -1.81 / -1.09   (-0.26 / +6.87 / +3.98 / +2.16 / -3.40)
-//   seed 21: -1.20 / +1.53 / +3.91 / -2.54 / -1.42   (-0.14 / +5.95 / +3.66 / +0.92 / -3.60)
+//   seed 7:  -1.20 / +1.62 / +3.35 / -2.23 / -1.22   (-0.15 / +6.02 / +3.44 / -1.20 / -1.66)
+//   seed 3:  -1.04 / +2.49 / +3.80 / -3.76 / -2.02   (-0.08 / +6.59 / +3.01 / -4.70 / -2.93)
+//   seed 11: -1.30 / +2.30 / +3.94 / -1.59 / -0.86   (-0.26 / +6.87 / +3.98 / +2.16 / -3.40)
+//   seed 21: -1.20 / +1.62 / +3.91 / -2.13 / -1.37   (-0.14 / +5.95 / +3.66 / +0.92 / -3.60)
 // Why, from the per-row edges against the truth's (seed 7; lateral, floor frame): pair_right's
 // left edge is its left side face (x = 225 mm, 16 px wide in the left image, 7.5 px in the right).
 // Its per-row position scatters +-5 mm, and in its top ~25 rows (v 143-166) it is 9-15 mm outward:
@@ -208,11 +209,13 @@ TEST(ObstaclesSim, BoxWidthsWithin3PercentNearPairLeftLowOtherSeeds) {
 // is 383-385 where the truth's contour needs ~385.4 (u_R = ub - d = 415.5 - 51.7 in the right
 // image), so the contour's disparity is 53-54 px against 51.7 (the corner ~4 % near). 25 rows are
 // more than half the 41-row window at the top of the box, so its line keeps them. Tried (not
-// kept): smoothing u_R with the same running lines over rows (pair_right +3.66..+4.14 %, far_box
+// kept; measured with one fit per row, within ~1 % of the figures above): smoothing u_R with the same running lines over rows (pair_right +3.66..+4.14 %, far_box
 // -3.09 % seed 3: the band's boundary is biased by ~1.5 px over those rows, not just dithered);
 // the contour only where the face's lost part is >= 6 or 9 px (pair_right +4.75..+5.72 %: the
 // plane of the face's remaining cells is worse than the contour); an 81-row window (pair_right
-// +2.12..+3.02 %, but low_box -4.66..-5.75 %: the window spans both arms of its top face's corner).
+// +2.12..+3.02 %, but low_box -4.66..-5.75 %: the window spans both arms of its top face's corner;
+// with one fit per 4 rows, a window of max(41, 0.45 / 0.55 of the edge's rows): pair_right +3.16..
+// +3.67 / +2.53..+3.34 %, low_box to -3.17 % at 0.55).
 // far_box seed 3: its left side face is lost in the disparity and ~1.7 px wide in the right image,
 // so its far corner's depth comes from the band's whole-pixel boundary (~3 % of depth per px at
 // 2.6 m). These need the occluding contour in the right image to sub-pixel (detect has no right
@@ -227,10 +230,10 @@ TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
 // The same with the disparity from accurate_preset() (AD-census, hole-border median), better on
 // every disparity metric. DISABLED: far_box out of reach. Measured (max_disp 256; dW per box
 // near_box / pair_left / pair_right / far_box / low_box, %; before the running lines in brackets):
-//   seed 7:  -2.59 / +0.91 / +2.30 / -5.12 / -1.75   (-0.47 / +2.93 / +2.27 / -6.89 / -3.98)
-//   seed 3:  -2.02 / +1.21 / +1.60 / -10.39 / -2.19  (-0.04 / +6.19 / +3.47 / -4.33 / -3.97)
-//   seed 11: -2.07 / +1.01 / +1.46 / -2.72 / -2.21   (-0.32 / +6.32 / +3.11 / -2.98 / -3.98)
-//   seed 21: -2.25 / +1.10 / +1.00 / -10.95 / -1.93  (-0.90 / +3.11 / +2.82 / -3.09 / -4.29)
+//   seed 7:  -2.56 / +0.97 / +2.30 / -5.87 / -1.66   (-0.47 / +2.93 / +2.27 / -6.89 / -3.98)
+//   seed 3:  -2.02 / +1.29 / +1.56 / -10.49 / -2.14  (-0.04 / +6.19 / +3.47 / -4.33 / -3.97)
+//   seed 11: -2.07 / +1.07 / +1.43 / -4.42 / -2.12   (-0.32 / +6.32 / +3.11 / -2.98 / -3.98)
+//   seed 21: -2.25 / +1.19 / +1.00 / -12.24 / -1.84  (-0.90 / +3.11 / +2.82 / -3.09 / -4.29)
 // Why far_box: its left side face is invalid in this disparity too, so its far corner's depth
 // comes from the occlusion band (u_R = xb + 0.5 - d_bg). This matcher drops the background pixel
 // whose window reaches the box in the right image (seed 7, rows 115-119: xb 88 where the truth's
