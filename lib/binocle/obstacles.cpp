@@ -151,8 +151,9 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
 
 // The outermost point of a silhouette edge: e[k] its lateral position (mm) in row v[k] (px).
 // Around each row a line e = a + b v is fitted over `window` rows (shifted to stay inside the
-// rows; one fit per kStride rows) robustly: the median of the slopes of row pairs half a window apart, the median
-// intercept, then Tukey-weighted least squares (scale: the residuals' MAD, at least kMinScale).
+// rows; one fit per kStride rows) robustly: the median of the slopes of row pairs half a window
+// apart, the median intercept, then Tukey-weighted least squares (scale: the residuals' MAD, at
+// least kMinScale, mm).
 // The extreme is over the fitted values at the rows that are inliers of their window's line, so
 // a run of rows shorter than half a window with stray edges does not set it, while a corner seen
 // in a single row, with the edge receding linearly below it, does. sign: +1 max, -1 min (returns
@@ -228,8 +229,8 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
 double silhouette_width(const Context& c, const std::vector<int>& cells, int label, int v0, int v1) {
   constexpr int kSkip = 2, kInward = 6, kRows = 3, kStepHalf = 3;
   constexpr double kMinStep = 20;  // grey levels, summed over the 3 channels
-  constexpr double kOuterStep = 0.5;
-  constexpr double kLost = 4;     // px  // an outer step this fraction of the strongest one wins
+  constexpr double kOuterStep = 0.5;  // past a band, an outer step this fraction of the strongest wins
+  constexpr double kLost = 4;         // px: the band's contour only where this much face is lost
   constexpr double kMargin = 16;   // px: the occlusion constraint needs both contours this far inside
                                    // the right image (the matcher's border columns are invalid)
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
