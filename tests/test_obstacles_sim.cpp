@@ -547,6 +547,68 @@ TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   EXPECT_EQ(r.res.door->open, d.door["open"].get<int>() != 0);
 }
 
+namespace {
+// The door of the raster `far` moved into the pose of `near` (the rig translated, not turned), as
+// odometry would: the translation in the far pose's floor frame.
+laser::Result door_at(const DoorRaster& far, const DoorRaster& near) {
+  laser::Result r = far.res;
+  cv::Mat r1;
+  far.rig.R1.convertTo(r1, CV_64F);
+  const cv::Vec3d D =
+      cv::Matx33d(r1.ptr<double>()) * (far.pose.rotation().t() * (near.pose.translation() - far.pose.translation()));
+  const cv::Vec3d up = -r.floor->n;
+  cv::Vec3d fwd = cv::Vec3d(0, 0, 1) - up * up[2];
+  fwd *= 1.0 / cv::norm(fwd);
+  laser::advance(r, D.dot(fwd), D.dot(fwd.cross(up)));
+  return r;
+}
+}  // namespace
+
+// Issue #6's jamb figure from nearer: the door from the 1.5 m raster above (lasers), the robot then
+// 400 mm nearer (Z 1.09 m to the front faces, still centred), standing for the raster's 8 frames;
+// the jambs' edges in the mean laser-off left image (laser::measure_jambs, default options), the
+// front plane the lasers' moved by the translation. The inner faces are 4.0 / 5.4 px wide there
+// (2.3 / 3.4 px from 1.5 m; width ~ X / Z^2) and a px of back edge is ~4.6 mm of depth (~8.6).
+// Why not the lasers from this pose: at 1.09 m the left jamb's front face is at the right image's
+// edge (right raw u ~ 5-50) and gives no stereo points (3 of ~1000), so laser::analyze finds no
+// door; nearer still (Z 1.0 / 0.9 m) the right jamb leaves the left camera's view.
+// Measured (thickness left / right jamb, truth 20 / 20 mm; face width in the left image; the test
+// asserts the 1.09 m left-image figures):
+//   Z (m)  face px     left image     right image    combined       stereo corners as front plane
+//   1.49   2.3 / 3.4   21.05 / 20.19  20.73 / 20.41  20.86 / 20.29  (DISABLED_...FromLasers)
+//   1.19   3.4 / 4.6   19.81 / 19.88  19.87 / 19.27  19.84 / 19.62  left 19.62 / 19.79, comb. 19.71 / 19.65
+//   1.09   4.0 / 5.4   20.25 / 20.15  21.36 / 20.09  20.88 / 20.12  left 20.34 / 20.28, comb. 20.92 / 20.16
+// From 1.09 m the left image's back edges are +0.049 / -0.102 px off the truth (from 1.5 m +0.118 /
+// -0.033 px, but each px now weighs half the depth). The right camera's back edge of the left jamb
+// is +0.38 px off at 1.09 m (its ray past the edge grazes the corridor's left wall, as bright as
+// the face): combining the cameras by their lines' scatter does not see that bias, so the
+// combination is not used here. Other variants measured at 1.09 m (left image): max_thickness_mm
+// 40: 20.12 / 20.09, margin_px 3: 20.22 / 20.18, 6: 20.27 / 20.20; min_step 12: 20.27 / 20.88; the
+// face level linear in u too: 20.80 / 19.86 (1.19 m: 19.88 / 19.97), the right image's left jamb
+// then 26.2 (dropped). The stereo-corner front plane (JambImageOptions::front_from_stereo) moved the
+// thickness by 0.1-0.2 mm here; it is for a prior whose depth odometry carried.
+TEST(ObstaclesSim, CorridorDoorJambThicknessFromNearer) {
+  const DoorRaster& far = jamb_raster();
+  ASSERT_TRUE(far.res.door.has_value()) << far.res.to_json().dump().substr(0, 2000);
+  const DoorRaster near = door_raster(0, 0, 0);
+  laser::Result res = door_at(far, near);
+  const auto fits = laser::measure_jambs(res, cv::Mat(near.left_off / double(near.off_frames)), near.rig, {});
+  for (int j = 0; j < 2; ++j) {
+    const auto& f = fits[size_t(j)];
+    ASSERT_TRUE(f.ok) << "jamb " << j << ": " << f.why;
+    const double v = f.v_px, uf = truth_edge_u(near, j, 0, v), ub = truth_edge_u(near, j, 1, v);
+    std::printf("from %.0f mm, jamb %d (%d/%d rows): face %.2f px, front %+.4f back %+.4f px off the truth; "
+                "thickness %.3f mm\n", res.door->front_mm[size_t(j)], j, f.front.rows, f.back.rows, ub - uf,
+                f.front.at(v) - uf, f.back.at(v) - ub, f.thickness_mm);
+    // Measured +0.004 / -0.062 px (the right jamb's corner at u ~618, near the image's edge).
+    EXPECT_NEAR(f.front.at(v), uf, 0.1) << "jamb " << j;
+  }
+  EXPECT_EQ(res.door->jamb_method, "image");
+  EXPECT_NEAR(res.door->jamb_thickness_mm[0], far.door["jamb_thickness_mm"][0].get<double>(), 0.3);
+  EXPECT_NEAR(res.door->jamb_thickness_mm[1], far.door["jamb_thickness_mm"][1].get<double>(), 0.3);
+  EXPECT_EQ(res.door->open, far.door["open"].get<int>() != 0);
+}
+
 // The CLI record validates against data/schemas/obstacles.json.
 TEST(ObstaclesSim, CliOutputMatchesSchema) {
   const SimFrame s = disparity_of("boxes", 256);

@@ -68,7 +68,7 @@ json JambImageOptions::to_json() const {
   return json{{"min_height_mm", min_height_mm}, {"max_height_mm", max_height_mm},
               {"max_thickness_mm", max_thickness_mm}, {"search_px", search_px}, {"margin_px", margin_px},
               {"min_step", min_step}, {"min_rows", min_rows}, {"outlier_sigmas", outlier_sigmas}, {"ransac_px", ransac_px},
-              {"rectified", rectified}};
+              {"rectified", rectified}, {"front_from_stereo", front_from_stereo}};
 }
 
 json JambFit::to_json() const {
@@ -87,6 +87,7 @@ json JambFit::to_json() const {
     j["right_back"] = line(right_back);
     j["thickness_stereo_mm"] = std::isfinite(thickness_stereo_mm) ? json(thickness_stereo_mm) : json();
   }
+  if (std::isfinite(corner_front_mm)) j["corner_mm"] = {corner_lateral_mm, corner_front_mm};
   return j;
 }
 
@@ -196,6 +197,17 @@ EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ran
   return L;
 }
 
+void advance(Result& res, double forward_mm, double lateral_mm) {
+  if (!res.door) return;
+  Door& d = *res.door;
+  for (int j = 0; j < 2; ++j) {
+    d.front_mm[size_t(j)] -= forward_mm;
+    d.edge_lateral_mm[size_t(j)] -= lateral_mm;
+  }
+  d.distance_mm -= forward_mm;
+  d.lateral_mm -= lateral_mm;
+}
+
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o,
                                      bool camera_frame, const cv::Mat& right_image) {
   std::string why;
@@ -212,6 +224,7 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   std::array<JambFit, 2> fits;
   if (!res.door || !res.floor) {
     for (auto& f : fits) f.why = res.door ? "no floor" : "no door";
+    if (res.door) res.door->jamb_edges = json::array({fits[0].to_json(), fits[1].to_json()});
     return fits;
   }
   // The profile images: (blue + green) / 2 of BGR.
@@ -255,26 +268,34 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   }
   const cv::Matx33d R1 = cams[0].R;
   // The front plane: through both jambs' front faces (yaw from their difference when both exist).
-  const auto& el = door.edge_lateral_mm;
-  const auto& ff = door.front_mm;
-  double slope = 0, base_f = 0, base_s = 0;
-  if (std::isfinite(ff[0]) && std::isfinite(ff[1]) && std::abs(el[1] - el[0]) > 1) {
-    slope = (ff[1] - ff[0]) / (el[1] - el[0]);
-    base_f = ff[0], base_s = el[0];
-  } else if (std::isfinite(ff[0]) || std::isfinite(ff[1])) {
-    base_f = std::isfinite(ff[0]) ? ff[0] : ff[1];
-    base_s = std::isfinite(ff[0]) ? el[0] : el[1];
-  } else {
-    for (auto& x : fits) x.why = "no front-face points";
-    return fits;
-  }
+  std::array<double, 2> el = door.edge_lateral_mm, ff = door.front_mm;
   // Everything below in the left rectified frame (Rin: the points' frame to it).
   const cv::Matx33d Rin = camera_frame ? R1 : cv::Matx33d::eye();
-  cv::Vec3d n = Rin * (fwd - slope * right);
-  n *= 1.0 / cv::norm(n);
-  const double dn = n.dot(Rin * (base_s * right + base_f * fwd));
-  cv::Vec3d m = n.cross(Rin * up);
-  m *= 1.0 / cv::norm(m);
+  cv::Vec3d n, m;
+  double dn = 0;
+  auto set_plane = [&]() {
+    double slope = 0, base_f = 0, base_s = 0;
+    if (std::isfinite(ff[0]) && std::isfinite(ff[1]) && std::abs(el[1] - el[0]) > 1) {
+      slope = (ff[1] - ff[0]) / (el[1] - el[0]);
+      base_f = ff[0], base_s = el[0];
+    } else if (std::isfinite(ff[0]) || std::isfinite(ff[1])) {
+      base_f = std::isfinite(ff[0]) ? ff[0] : ff[1];
+      base_s = std::isfinite(ff[0]) ? el[0] : el[1];
+    } else {
+      return false;
+    }
+    n = Rin * (fwd - slope * right);
+    n *= 1.0 / cv::norm(n);
+    dn = n.dot(Rin * (base_s * right + base_f * fwd));
+    m = n.cross(Rin * up);
+    m *= 1.0 / cv::norm(m);
+    return true;
+  };
+  if (!set_plane()) {
+    for (auto& x : fits) x.why = "no front-face points";
+    door.jamb_edges = json::array({fits[0].to_json(), fits[1].to_json()});
+    return fits;
+  }
   auto point = [&](double lat, double fw, double h) { return Rin * (lat * right + fw * fwd + (h - fl.d) * up); };
   // A camera's rectified ray direction (its origin: the camera's centre).
   auto ray = [&](const Cam& K, double u, double v) {
@@ -369,9 +390,43 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     return n.dot(B) - dn;
   };
 
+  auto corner_fw = [&](double lat) { return (dn - n.dot(Rin * (lat * right))) / n.dot(Rin * fwd); };
+  // front_from_stereo: each jamb's front corner triangulated from its two image lines (at the
+  // left line's middle row), then the front plane through them (depth, and yaw from both).
+  std::array<cv::Vec2d, 2> corner_stereo{cv::Vec2d(NAN, NAN), cv::Vec2d(NAN, NAN)};
+  if (stereo && o.front_from_stereo) {
+    std::array<double, 2> el2 = el, ff2 = ff;
+    int got = 0;
+    for (int j = 0; j < 2; ++j) {
+      if (!std::isfinite(el[size_t(j)])) continue;
+      const double lat = el[size_t(j)];
+      const Edges L = fit_edges(0, j == 0, lat, corner_fw(lat)), Rt = fit_edges(1, j == 0, lat, corner_fw(lat));
+      if (L.front.rows < o.min_rows || Rt.front.rows < o.min_rows) continue;
+      const double v = L.front.v0, d = L.front.at(v) - Rt.front.at(v);
+      if (!(d > 0)) continue;
+      const cv::Vec3d X = Rin.t() * (ray(cams[0], L.front.at(v), v) * (cams[0].f * cams[1].C[0] / d));
+      el2[size_t(j)] = X.dot(right);
+      ff2[size_t(j)] = X.dot(fwd);
+      corner_stereo[size_t(j)] = cv::Vec2d(el2[size_t(j)], ff2[size_t(j)]);
+      ++got;
+    }
+    if (got) {
+      // A jamb without a triangulated corner keeps the prior's front depth, shifted as the other's.
+      for (int j = 0; j < 2 && got == 1; ++j)
+        if (!std::isfinite(corner_stereo[size_t(j)][0]) && std::isfinite(ff[size_t(j)])) {
+          const size_t k = size_t(1 - j);
+          ff2[size_t(j)] = ff[size_t(j)] + (ff2[k] - ff[k]);
+        }
+      el = el2, ff = ff2;
+      set_plane();
+    }
+  }
+
   json edges = json::array();
   for (int j = 0; j < 2; ++j) {
     JambFit& fit = fits[size_t(j)];
+    fit.corner_lateral_mm = corner_stereo[size_t(j)][0];
+    fit.corner_front_mm = corner_stereo[size_t(j)][1];
     const bool left = j == 0;
     if (!std::isfinite(el[size_t(j)])) {
       fit.why = "no inner face";
@@ -379,7 +434,7 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
       continue;
     }
     const double lat = el[size_t(j)];
-    const double fw_c = (dn - n.dot(Rin * (lat * right))) / n.dot(Rin * fwd);  // front plane at the corner
+    const double fw_c = corner_fw(lat);  // front plane at the corner
     const Edges L = fit_edges(0, left, lat, fw_c);
     if (int(L.rows) < o.min_rows) {
       fit.why = cv::format("%zu rows with both edges (need %d)", L.rows, o.min_rows);

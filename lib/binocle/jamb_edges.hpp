@@ -33,6 +33,12 @@ struct JambImageOptions {
   double outlier_sigmas = 3;       // line fit: rows farther than this x 1.4826 MAD are dropped
   double ransac_px = 0.5;          // line fit: rows farther than this from the RANSAC line are dropped
   bool rectified = false;          // the image is the rectified left; else the raw left (rig's K, D, R1, P1)
+  // With a right image: the front plane (depth and yaw) from the two front corners triangulated
+  // from their left and right image lines, in place of the lasers' front faces (which then only
+  // place the search windows). The corners are within ~0.01 px in both images, so from 1.1 m
+  // (~77 px of disparity) their depth is known to ~0.2 mm; the door prior may be from another
+  // pose (e.g. the lasers' door from further back, moved by odometry: laser::advance).
+  bool front_from_stereo = false;
 
   bool validate(std::string* why) const;
   json to_json() const;
@@ -78,6 +84,10 @@ struct JambFit {
   double thickness_right_mm = std::numeric_limits<double>::quiet_NaN();
   double weight_right = 0;
   double thickness_stereo_mm = std::numeric_limits<double>::quiet_NaN();
+  // front_from_stereo: the triangulated front corner (lateral, forward mm in the door's frame; NaN:
+  // not used).
+  double corner_lateral_mm = std::numeric_limits<double>::quiet_NaN();
+  double corner_front_mm = std::numeric_limits<double>::quiet_NaN();
   json to_json() const;
 };
 
@@ -94,6 +104,11 @@ struct JambFit {
 // their back lines (rms^2 / rows, scaled by d thickness / d u); the corner and back edge are also
 // triangulated from their two lines as a check (thickness_stereo_mm; ~27 mm of depth per px of
 // disparity at 1.5 m, so a coarse one).
+// The door of `res` as seen after the robot moved forward_mm straight ahead along the floor
+// (along fwd, the camera's z projected onto the floor) and lateral_mm to its right, without
+// turning: positions across and along the floor shift, the floor plane stays.
+void advance(Result& res, double forward_mm, double lateral_mm = 0);
+
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig,
                                      const JambImageOptions& options, bool camera_frame = false,
                                      const cv::Mat& right_image = cv::Mat());
