@@ -170,8 +170,14 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
 // of 15 mm (the jamb thickness figure is in DISABLED_CorridorDoorJambAndStepFigures).
 namespace {
 // check_step: also the doorstep (from the first raster or the step check on the way).
-void corridor_door_closed_loop(int frames, bool check_step) {
-  const LaserRun r = run_corridor_door(frames, 2.5, "corridor_door_centred", [](LivePipelineOptions& o) {
+// check_jambs: also the jambs' thickness (issue #8: 0.3 mm of 20 / 20 mm) from the first raster,
+// the front plane from the stereo corners and the thickness from the left image.
+void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = false) {
+  const LaserRun r = run_corridor_door(frames, 2.5, "corridor_door_centred", [&](LivePipelineOptions& o) {
+    if (check_jambs) {
+      o.jamb_image.front_from_stereo = true;
+      o.jamb_image.combine_right = false;
+    }
     o.scan.max_range_mm = 1120;          // halt where both jambs are still in the stereo overlap
     o.scan.focused_half_width_deg = 3;   // the vertical fan pans over the region (jamb edge to heading) ±3 deg
     o.maneuver.far_mm = 1000;            // drive straight on while patrolling toward the door
@@ -208,6 +214,12 @@ void corridor_door_closed_loop(int frames, bool check_step) {
   EXPECT_NEAR(m["door"]["gap_mm"].get<double>(), 800.0, 0.05 * 800.0) << m.dump();
   ASSERT_NE(m["action"], "stop") << m.dump();
   EXPECT_NE(m["reason"].get<std::string>().find("door: open"), std::string::npos) << m.dump();
+  if (check_jambs) {
+    std::printf("jambs from %.0f mm: %s\n", m["door"]["distance_mm"].get<double>(), m["door"]["jamb_edges"].dump().c_str());
+    EXPECT_EQ(m["door"]["jamb_method"], "image") << m.dump();
+    EXPECT_NEAR(m["door"]["jamb_thickness_mm"][0].get<double>(), 20.0, 0.3) << m.dump();
+    EXPECT_NEAR(m["door"]["jamb_thickness_mm"][1].get<double>(), 20.0, 0.3) << m.dump();
+  }
   // The step (15 mm within 1 mm, traversable): from this raster or from the step check on the way.
   size_t si = mi;
   if (check_step) {
@@ -259,6 +271,24 @@ TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) { corridor_door_closed_l
 // (offline, the same stripes from 0.7-1.0 m give 14.85-15.06 mm,
 // CorridorDoorStepHeightFromLasers). 47 frames: the step check's approach runs to the end.
 TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47, true); }
+
+// Issue #8's jamb figure from the raster of corridor_door_centred (halted ~1.13 m from the front
+// faces, centred: offline, from 1.09 m, the left image gives 20.25 / 20.15 mm,
+// ObstaclesSim.CorridorDoorJambThicknessFromNearer). DISABLED: measured (47 frames, supersample 1):
+// with the default jamb options the lasers give no front-face points from this raster
+// (jamb_edges: "no front-face points"), so jamb_method stays laser: 2.67 / 2.82 mm from 1 band
+// each. With front_from_stereo (the door's distance_mm, 1134 mm, 24 mm beyond the true 1110, placing
+// the windows; the plane through the corners triangulated from both images) and the left image's
+// thickness: 19.11 / 22.61 mm; the triangulated corners at forward 1147.8 (left jamb) and 1115.8 mm
+// (right; truth 1110 / 1110): the left jamb's corner in the right image lies at its edge (raw u
+// ~25-50 px) and its fit there follows the wrong edge (with a 9 px window instead of 3: 1072.9 mm,
+// 25.32 / 18.38 mm); the plane's yaw from that corner then moves both jambs. Why: at supersample 1
+// each row's edge is a pixel boundary (offline at 1 x 1, from 1.09 / 1.15 m with the lasers'
+// front plane: 20.47 / 20.37 and 20.16 / 20.20 mm), the live frames carry the lasers, and the
+// lasers' front depth is 24 mm off, more than the right image's corner window absorbs near its edge.
+// Still missing: a front depth prior to a few mm (e.g. the right jamb's corner alone, which
+// triangulates to 5.8 mm, or the approach's dead reckoning from a door measured further back).
+TEST(LiveSimLasers, DISABLED_CorridorDoorJambsInClosedLoop) { corridor_door_closed_loop(47, true, true); }
 
 // The issue's figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
 // opening and a 15 mm doorstep. Measured on this closed-loop run (corridor_door_approach, 20 frames,

@@ -68,7 +68,8 @@ json JambImageOptions::to_json() const {
   return json{{"min_height_mm", min_height_mm}, {"max_height_mm", max_height_mm},
               {"max_thickness_mm", max_thickness_mm}, {"search_px", search_px}, {"margin_px", margin_px},
               {"min_step", min_step}, {"min_rows", min_rows}, {"outlier_sigmas", outlier_sigmas}, {"ransac_px", ransac_px},
-              {"rectified", rectified}, {"front_from_stereo", front_from_stereo}};
+              {"rectified", rectified}, {"front_from_stereo", front_from_stereo},
+              {"combine_right", combine_right}};
 }
 
 json JambFit::to_json() const {
@@ -269,6 +270,8 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   const cv::Matx33d R1 = cams[0].R;
   // The front plane: through both jambs' front faces (yaw from their difference when both exist).
   std::array<double, 2> el = door.edge_lateral_mm, ff = door.front_mm;
+  const bool from_stereo = stereo && o.front_from_stereo;
+  if (from_stereo && !std::isfinite(ff[0]) && !std::isfinite(ff[1])) ff = {door.distance_mm, door.distance_mm};
   // Everything below in the left rectified frame (Rin: the points' frame to it).
   const cv::Matx33d Rin = camera_frame ? R1 : cv::Matx33d::eye();
   cv::Vec3d n, m;
@@ -394,7 +397,7 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   // front_from_stereo: each jamb's front corner triangulated from its two image lines (at the
   // left line's middle row), then the front plane through them (depth, and yaw from both).
   std::array<cv::Vec2d, 2> corner_stereo{cv::Vec2d(NAN, NAN), cv::Vec2d(NAN, NAN)};
-  if (stereo && o.front_from_stereo) {
+  if (from_stereo) {
     std::array<double, 2> el2 = el, ff2 = ff;
     int got = 0;
     for (int j = 0; j < 2; ++j) {
@@ -477,8 +480,10 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
           return s * s * rms * rms / double(b.rows);
         };
         const double wl = 1.0 / var(0, C, fit.back), wr = 1.0 / var(1, Cr, Rt.back);
-        fit.thickness_mm = (wl * fit.thickness_left_mm + wr * fit.thickness_right_mm) / (wl + wr);
-        fit.weight_right = wr / (wl + wr);
+        if (o.combine_right) {
+          fit.thickness_mm = (wl * fit.thickness_left_mm + wr * fit.thickness_right_mm) / (wl + wr);
+          fit.weight_right = wr / (wl + wr);
+        }
         // Stereo check: the corner and the back edge triangulated from their two image lines
         // (independent of the front and inner-face planes); the thickness along n between them.
         auto triangulate = [&](double ul, double ur) {

@@ -38,7 +38,12 @@ struct JambImageOptions {
   // place the search windows). The corners are within ~0.01 px in both images, so from 1.1 m
   // (~77 px of disparity) their depth is known to ~0.2 mm; the door prior may be from another
   // pose (e.g. the lasers' door from further back, moved by odometry: laser::advance).
+  // Without the lasers' front faces (front_mm NaN) the windows are placed with the door's
+  // distance_mm as both jambs' front depth.
   bool front_from_stereo = false;
+  // With a right image: its back-edge thickness combined with the left one's (by their lines'
+  // scatter); false: the left camera's alone (the right image then only triangulates).
+  bool combine_right = true;
 
   bool validate(std::string* why) const;
   json to_json() const;

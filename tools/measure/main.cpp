@@ -127,6 +127,10 @@ int main(int argc, char** argv) {
   app.add_option("--jamb-max-thickness", a.jopt.max_thickness_mm, "Jamb edges: back edge searched up to this, mm")
       ->capture_default_str();
   app.add_option("--jamb-min-rows", a.jopt.min_rows, "Jamb edges: image rows needed per jamb")->capture_default_str();
+  app.add_flag("--jamb-front-stereo", a.jopt.front_from_stereo,
+               "Jamb edges (with --right-image): the front plane through the corners triangulated from both images");
+  app.add_flag("!--jamb-left-only", a.jopt.combine_right,
+               "Jamb edges (with --right-image): the thickness from the left image's back edges alone");
   app.add_option("--depth-model", a.depth_model,
                  "Depth model Z(d) instead of the rig's Q (binocle-fitdepth's model.yaml, binocle.depth_model/1)");
   app.add_option("-o,--output", a.output, "Output JSON (- = stdout)");
