@@ -396,7 +396,8 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   auto corner_fw = [&](double lat) { return (dn - n.dot(Rin * (lat * right))) / n.dot(Rin * fwd); };
   // front_from_stereo: each jamb's front corner triangulated from its two image lines (at the
   // left line's middle row), then the front plane through them (depth, and yaw from both).
-  std::array<cv::Vec2d, 2> corner_stereo{cv::Vec2d(NAN, NAN), cv::Vec2d(NAN, NAN)};
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  std::array<cv::Vec2d, 2> corner_stereo{cv::Vec2d(kNaN, kNaN), cv::Vec2d(kNaN, kNaN)};
   if (from_stereo) {
     std::array<double, 2> el2 = el, ff2 = ff;
     int got = 0;

@@ -96,6 +96,11 @@ struct JambFit {
   json to_json() const;
 };
 
+// The door of `res` as seen after the robot moved forward_mm straight ahead along the floor
+// (along fwd, the camera's z projected onto the floor) and lateral_mm to its right, without
+// turning: positions across and along the floor shift, the floor plane stays.
+void advance(Result& res, double forward_mm, double lateral_mm = 0);
+
 // Measures both jambs of res.door (left, right) on `image` (BGR or grey; of a BGR image only blue
 // and green are used, which a red laser line does not reach, so a laser-on frame works too) and,
 // where a jamb is measured, replaces its jamb_thickness_mm and sets door.jamb_method = "image".
@@ -106,14 +111,10 @@ struct JambFit {
 // right_image (optional; the right camera's image of the same pose, raw or rectified as `image`):
 // both edges are fitted there too; each camera's back-edge ray meets the inner face through that
 // camera's own front corner, and the two thicknesses are combined by the inverse variance of
-// their back lines (rms^2 / rows, scaled by d thickness / d u); the corner and back edge are also
+// their back lines (rms^2 / rows, scaled by d thickness / d u; combine_right false: the left's
+// alone); the corner and back edge are also
 // triangulated from their two lines as a check (thickness_stereo_mm; ~27 mm of depth per px of
 // disparity at 1.5 m, so a coarse one).
-// The door of `res` as seen after the robot moved forward_mm straight ahead along the floor
-// (along fwd, the camera's z projected onto the floor) and lateral_mm to its right, without
-// turning: positions across and along the floor shift, the floor plane stays.
-void advance(Result& res, double forward_mm, double lateral_mm = 0);
-
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig,
                                      const JambImageOptions& options, bool camera_frame = false,
                                      const cv::Mat& right_image = cv::Mat());
