@@ -607,6 +607,32 @@ TEST(ObstaclesSim, CorridorDoorJambThicknessFromNearer) {
   EXPECT_NEAR(res.door->jamb_thickness_mm[0], far.door["jamb_thickness_mm"][0].get<double>(), 0.3);
   EXPECT_NEAR(res.door->jamb_thickness_mm[1], far.door["jamb_thickness_mm"][1].get<double>(), 0.3);
   EXPECT_EQ(res.door->open, far.door["open"].get<int>() != 0);
+  // front_from_stereo: the corners triangulated from both mean images, against the truth's (world
+  // x -+400, z 1090) in the floor frame. Measured: (-340.07, 1090.26), (460.04, 1090.32) mm; the
+  // thickness from the left image on that plane 20.34 / 20.28 mm (see the table above).
+  laser::Result rs = door_at(far, near);
+  laser::JambImageOptions jo;
+  jo.front_from_stereo = true;
+  jo.combine_right = false;
+  const auto sf = laser::measure_jambs(rs, cv::Mat(near.left_off / double(near.off_frames)), near.rig, jo, false,
+                                       cv::Mat(near.right_off / double(near.off_frames)));
+  cv::Mat r1;
+  near.rig.R1.convertTo(r1, CV_64F);
+  const cv::Vec3d up = -rs.floor->n;
+  cv::Vec3d fwd = cv::Vec3d(0, 0, 1) - up * up[2];
+  fwd *= 1.0 / cv::norm(fwd);
+  for (int j = 0; j < 2; ++j) {
+    const auto& f = sf[size_t(j)];
+    ASSERT_TRUE(f.ok) << f.why;
+    ASSERT_TRUE(std::isfinite(f.corner_front_mm)) << "jamb " << j;
+    const cv::Vec3d X = cv::Matx33d(r1.ptr<double>()) *
+                        (near.pose.rotation().t() * (cv::Vec3d(j ? 400 : -400, 0, 1090) - near.pose.translation()));
+    std::printf("stereo corner %d: (%.2f, %.2f) mm, truth (%.2f, %.2f); thickness %.3f mm\n", j, f.corner_lateral_mm,
+                f.corner_front_mm, X.dot(fwd.cross(up)), X.dot(fwd), f.thickness_mm);
+    EXPECT_NEAR(f.corner_lateral_mm, X.dot(fwd.cross(up)), 1.0);
+    EXPECT_NEAR(f.corner_front_mm, X.dot(fwd), 1.0);
+    EXPECT_DOUBLE_EQ(f.thickness_mm, f.thickness_left_mm);  // combine_right false
+  }
 }
 
 // The CLI record validates against data/schemas/obstacles.json.
