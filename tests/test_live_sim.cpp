@@ -305,7 +305,8 @@ TEST(LiveSimLasers, DISABLED_CorridorDoorJambsInClosedLoop) { corridor_door_clos
 // slow tilt (~0.04 px/row) dithers it; the 3 x 3 offline raster gives 21.05 / 20.19 mm.
 // With the right images of the standing raster too (inverse-variance combination of both cameras'
 // fits): jamb_method image, 20.85 / 19.04 mm (left 22.67 / 18.72, right 19.97 / 20.05 mm per camera;
-// back-edge rows 70 / 99 left, 84 / 67 right).
+// back-edge rows 70 / 99 left, 84 / 67 right). From the centred scene's nearer raster (~1.13 m):
+// DISABLED_CorridorDoorJambsInClosedLoop.
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
   const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;

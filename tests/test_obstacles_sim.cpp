@@ -532,7 +532,8 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
 // errors are correlated between the cameras (they see the same textured face and nearly the same
 // background just past the edge), so combining them does not average them away, and changing the
 // window moves a jamb by up to 2.6 mm: the texture, not the noise, decides the back edge.
-// Within reach from a nearer or more oblique pose (the face's width grows as X / Z^2).
+// Within reach from a nearer or more oblique pose (the face's width grows as X / Z^2): from 1.09 m,
+// CorridorDoorJambThicknessFromNearer (20.25 / 20.15 mm).
 TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
   const DoorRaster& d = jamb_raster();
   ASSERT_FALSE(d.pts.empty());
