@@ -33,6 +33,17 @@ struct JambImageOptions {
   double outlier_sigmas = 3;       // line fit: rows farther than this x 1.4826 MAD are dropped
   double ransac_px = 0.5;          // line fit: rows farther than this from the RANSAC line are dropped
   bool rectified = false;          // the image is the rectified left; else the raw left (rig's K, D, R1, P1)
+  // With a right image: the front plane (depth and yaw) from the two front corners triangulated
+  // from their left and right image lines, in place of the lasers' front faces (which then only
+  // place the search windows). The corners are within ~0.01 px in both images, so from 1.1 m
+  // (~77 px of disparity) their depth is known to ~0.2 mm; the door prior may be from another
+  // pose (e.g. the lasers' door from further back, moved by odometry: laser::advance).
+  // Without the lasers' front faces (front_mm NaN) the windows are placed with the door's
+  // distance_mm as both jambs' front depth.
+  bool front_from_stereo = false;
+  // With a right image: its back-edge thickness combined with the left one's (by their lines'
+  // scatter); false: the left camera's alone (the right image then only triangulates).
+  bool combine_right = true;
 
   bool validate(std::string* why) const;
   json to_json() const;
@@ -78,8 +89,17 @@ struct JambFit {
   double thickness_right_mm = std::numeric_limits<double>::quiet_NaN();
   double weight_right = 0;
   double thickness_stereo_mm = std::numeric_limits<double>::quiet_NaN();
+  // front_from_stereo: the triangulated front corner (lateral, forward mm in the door's frame; NaN:
+  // not used).
+  double corner_lateral_mm = std::numeric_limits<double>::quiet_NaN();
+  double corner_front_mm = std::numeric_limits<double>::quiet_NaN();
   json to_json() const;
 };
+
+// The door of `res` as seen after the robot moved forward_mm straight ahead along the floor
+// (along fwd, the camera's z projected onto the floor) and lateral_mm to its right, without
+// turning: positions across and along the floor shift, the floor plane stays.
+void advance(Result& res, double forward_mm, double lateral_mm = 0);
 
 // Measures both jambs of res.door (left, right) on `image` (BGR or grey; of a BGR image only blue
 // and green are used, which a red laser line does not reach, so a laser-on frame works too) and,
@@ -91,7 +111,8 @@ struct JambFit {
 // right_image (optional; the right camera's image of the same pose, raw or rectified as `image`):
 // both edges are fitted there too; each camera's back-edge ray meets the inner face through that
 // camera's own front corner, and the two thicknesses are combined by the inverse variance of
-// their back lines (rms^2 / rows, scaled by d thickness / d u); the corner and back edge are also
+// their back lines (rms^2 / rows, scaled by d thickness / d u; combine_right false: the left's
+// alone); the corner and back edge are also
 // triangulated from their two lines as a check (thickness_stereo_mm; ~27 mm of depth per px of
 // disparity at 1.5 m, so a coarse one).
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig,
