@@ -5,11 +5,15 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 
+#include <opencv2/core/utility.hpp>
+
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
+#include "binocle/obstacles.hpp"
 #include "binocle/laser_scanner.hpp"
 #include "binocle/stripes_job.hpp"
 #include "binocle/synth.hpp"
@@ -114,6 +118,71 @@ void check_frames(const std::vector<int>& frames, bool widths) {
   }
 }
 
+// The tools' path through the library (binocle-stripes' record, binocle-measure's scanner) for one
+// noise seed: every in-range box's width error per frame. With BINOCLE_TEST_DUMP, each box edge's
+// stripe end against the truth edge projected into the image (px along the stripe).
+struct WidthCase {
+  int seed = 0, frame = 0;
+  std::string name;
+  double truth_distance = 0, width = 0, truth_width = 0;
+  bool found = false;
+};
+
+std::vector<WidthCase> lib_widths(uint64_t seed, const std::vector<int>& frames) {
+  cv::setNumThreads(1);
+  const auto sim = synth::Simulator::from_file(scene(), seed);
+  const auto floor = obstacles::floor_from_mount(sim.rig());
+  std::vector<WidthCase> out;
+  for (const int frame : frames) {
+    const auto f = sim.render(sim.default_state(frame));
+    StripesFrame in;
+    in.name = f.name, in.left = f.left, in.left_off = f.left_off;
+    in.planes = planes_from_record(f.record);
+    const auto r = run_stripes_frame(&sim.rig(), in, StripesJobOptions{});
+    const json rec = json::parse(r.record.dump());  // as binocle-measure reads it
+    const auto s = laser::analyze_scanner(laser::scan_stripes_from_json(rec, "record"), laser::planes_from_json(rec, "record"),
+                                          floor);
+    const json out_rec = {{"obstacles", s.to_json()["obstacles"]}};
+    int false_obstacles = 0;
+    for (const auto& m : match(out_rec, f.truth, &false_obstacles)) {
+      if (m.truth_distance < 80 - 1e-6 || m.truth_distance > 130 + 1e-6) continue;
+      WidthCase c;
+      c.seed = int(seed), c.frame = frame, c.name = m.name, c.truth_distance = m.truth_distance, c.found = m.found;
+      for (const auto& t : f.truth["objects"])
+        if (t["name"] == m.name) c.truth_width = t["width_mm"].get<double>();
+      c.width = c.truth_width + m.width_error;
+      out.push_back(c);
+      if (!getenv("BINOCLE_TEST_DUMP")) continue;
+      // The box's edges against the stripe ends on its front.
+      for (const auto& t : f.truth["objects"]) {
+        if (t["name"] != m.name) continue;
+        const double cx = t["center_mm"][0].get<double>(), w = t["width_mm"].get<double>(), z = t["distance_mm"].get<double>();
+        for (size_t i = 0; i < r.left.stripes.size(); ++i) {
+          const int l = r.mono.plane_of_stripe[i];
+          if (l < 0) continue;
+          int on_front = 0;
+          for (const auto& p : r.mono.points3d)
+            on_front += int(p[3]) == r.left.stripes[i].id && std::abs(p[2] - z) < 1.5 && std::abs(p[0] - cx) < w / 2;
+          if (on_front < 3) continue;
+          for (int e = 0; e < 2; ++e) {
+            const double x = e == 0 ? cx - w / 2 : cx + w / 2;
+            const cv::Vec4d& pl = in.planes[size_t(l)];
+            const cv::Point3d X(x, (pl[3] - pl[0] * x - pl[2] * z) / pl[1], z);
+            const auto uv = sim.project(0, {X});
+            const auto& st = r.left.stripes[i];
+            const double end = e == 0 ? st.end_lo : st.end_hi;
+            std::printf("    seed %d frame %d %s laser %d stripe %d edge %d: end %.3f px, truth %.3f (%+.3f px), "
+                        "points %.0f..%.0f, peak %.0f\n",
+                        int(seed), frame, m.name.c_str(), l, st.id, e, end, uv[0].x, end - uv[0].x, st.points.front().u,
+                        st.points.back().u, st.points[st.points.size() / 2].peak);
+          }
+        }
+      }
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 // Every stripe goes to the laser whose plane lit it: with crossed lasers every ray meets several
@@ -201,4 +270,27 @@ TEST(ScannerMono, MeasureCliBadAndEmptyMonoRecords) {
   ASSERT_EQ(recs.size(), 1u);
   EXPECT_EQ(recs[0]["analysis"], "scanner");
   EXPECT_TRUE(recs[0]["obstacles"].empty());
+}
+
+TEST(ScannerMono, WidthHarness) {
+  const char* env = getenv("BINOCLE_SEEDS");
+  std::vector<uint64_t> seeds;
+  const char* list = env ? env : "1,2,3,4,5,6,7,8";
+  for (const char* c = list; *c; ++c)
+    if (c == list || c[-1] == ',') seeds.push_back(std::strtoull(c, nullptr, 10));
+  int total = 0, ok = 0;
+  double worst = 0;
+  for (const auto seed : seeds) {
+    int n = 0, k = 0;
+    for (const auto& c : lib_widths(seed, {0, 1, 2, 3, 4, 5})) {
+      const double e = c.width - c.truth_width;
+      ++n, k += c.found && std::abs(e) <= 0.2;
+      worst = std::max(worst, c.found ? std::abs(e) : 1e9);
+      std::printf("  seed %d frame %d %s at %.0f mm: width %.3f (truth %.0f, error %+.3f)%s\n", c.seed, c.frame, c.name.c_str(),
+                  c.truth_distance, c.width, c.truth_width, e, std::abs(e) > 0.2 ? "  <-- MISS" : "");
+    }
+    std::printf("  seed %d: %d of %d\n", int(seed), k, n);
+    total += n, ok += k;
+  }
+  std::printf("  all: %d of %d within 0.2 mm, worst %.3f mm\n", ok, total, worst);
 }
