@@ -58,6 +58,7 @@ struct Match {
   std::string name;
   double truth_distance = 0, distance_error = 0, width_error = 0;
   bool found = false;
+  json obstacle;  // the matched record
 };
 
 // Each truth box: the reported obstacle whose centroid is laterally nearest (within its width + 10 mm)
@@ -84,6 +85,7 @@ std::vector<Match> match(const json& rec, const json& truth, int* false_obstacle
         m.found = true;
         m.distance_error = o["distance_mm"].get<double>() - td;
         m.width_error = o["width_mm"].get<double>() - tw;
+        m.obstacle = o;
       }
     }
     out.push_back(m);
@@ -126,6 +128,7 @@ struct WidthCase {
   std::string name;
   double truth_distance = 0, width = 0, truth_width = 0;
   bool found = false;
+  std::string ends;  // diagnostics: the edges' kinds and stripe ends against the truth
 };
 
 std::vector<WidthCase> lib_widths(uint64_t seed, const std::vector<int>& frames) {
@@ -151,12 +154,17 @@ std::vector<WidthCase> lib_widths(uint64_t seed, const std::vector<int>& frames)
       for (const auto& t : f.truth["objects"])
         if (t["name"] == m.name) c.truth_width = t["width_mm"].get<double>();
       c.width = c.truth_width + m.width_error;
-      out.push_back(c);
-      if (!getenv("BINOCLE_TEST_DUMP")) continue;
+      if (m.found) c.ends = m.obstacle["width_edges"].dump();
+      if (!getenv("BINOCLE_TEST_DUMP")) {
+        out.push_back(c);
+        continue;
+      }
       // The box's edges against the stripe ends on its front.
       for (const auto& t : f.truth["objects"]) {
         if (t["name"] != m.name) continue;
         const double cx = t["center_mm"][0].get<double>(), w = t["width_mm"].get<double>(), z = t["distance_mm"].get<double>();
+        double px_only = 0;
+        int px_n = 0;
         for (size_t i = 0; i < r.left.stripes.size(); ++i) {
           const int l = r.mono.plane_of_stripe[i];
           if (l < 0) continue;
@@ -171,13 +179,22 @@ std::vector<WidthCase> lib_widths(uint64_t seed, const std::vector<int>& frames)
             const auto uv = sim.project(0, {X});
             const auto& st = r.left.stripes[i];
             const double end = e == 0 ? st.end_lo : st.end_hi;
-            std::printf("    seed %d frame %d %s laser %d stripe %d edge %d: end %.3f px, truth %.3f (%+.3f px), "
-                        "points %.0f..%.0f, peak %.0f\n",
-                        int(seed), frame, m.name.c_str(), l, st.id, e, end, uv[0].x, end - uv[0].x, st.points.front().u,
-                        st.points.back().u, st.points[st.points.size() / 2].peak);
+            char buf[200];
+            std::snprintf(buf, sizeof buf, " | laser %d stripe %d edge %d: end %.3f px (truth %.3f, %+.3f px; points %.0f..%.0f, peak %.0f)",
+                          l, st.id, e, end, uv[0].x, end - uv[0].x, st.points.front().u, st.points.back().u,
+                          st.points[st.points.size() / 2].peak);
+            c.ends += buf;
+            // The end's ray at the true depth: the width error of the pixel ends alone.
+            const cv::Point3d q = r.mono.stripe_ends[i][size_t(e)];
+            if (std::isfinite(q.x)) px_only += (e == 0 ? -1 : 1) * (q.x / q.z * z - x);
+            ++px_n;
           }
         }
+        char buf[80];
+        std::snprintf(buf, sizeof buf, " | ends at the true depth: %+.3f mm (%d ends)", px_only, px_n);
+        c.ends += buf;
       }
+      out.push_back(c);
     }
   }
   return out;
@@ -286,8 +303,8 @@ TEST(ScannerMono, WidthHarness) {
       const double e = c.width - c.truth_width;
       ++n, k += c.found && std::abs(e) <= 0.2;
       worst = std::max(worst, c.found ? std::abs(e) : 1e9);
-      std::printf("  seed %d frame %d %s at %.0f mm: width %.3f (truth %.0f, error %+.3f)%s\n", c.seed, c.frame, c.name.c_str(),
-                  c.truth_distance, c.width, c.truth_width, e, std::abs(e) > 0.2 ? "  <-- MISS" : "");
+      std::printf("  seed %d frame %d %s at %.0f mm: width %.3f (truth %.0f, error %+.3f)%s %s\n", c.seed, c.frame, c.name.c_str(),
+                  c.truth_distance, c.width, c.truth_width, e, std::abs(e) > 0.2 ? "  <-- MISS" : "", c.ends.c_str());
     }
     std::printf("  seed %d: %d of %d\n", int(seed), k, n);
     total += n, ok += k;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <cstdlib>
 
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
@@ -336,7 +337,7 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
         std::vector<cv::Vec3d> fx;
         for (const auto* p : front) fx.push_back(p->X);
         front_line = fit_pca(fx);
-        if (front.back()->s - front.front()->s < 15.0) front_line->u = l.u;
+        if (getenv("EXP_PAR") || front.back()->s - front.front()->s < 15.0) front_line->u = l.u;
       }
       std::map<std::pair<size_t, size_t>, const LinePoint*> in_cluster;
       for (const auto* p : cl) in_cluster[{p->stripe, p->index}] = p;

@@ -4,6 +4,8 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <numeric>
 
 #include <opencv2/imgproc.hpp>
@@ -844,6 +846,7 @@ bool StripeOptions::validate(std::string* why) const {
   if (weak_contrast < 0 || weak_contrast > 255) return fail("weak_contrast must be in [0, 255] (0 = automatic)");
   if (weak_min_points < 0) return fail("weak_min_points must be >= 0 (0 = off)");
   if (refit_narrow < -1 || refit_narrow > 1) return fail("refit_narrow must be -1 (auto), 0 or 1");
+  if (!(end_edge_px >= 0 && end_edge_px <= 5)) return fail("end_edge_px must be in [0, 5] (0 = off)");
   return true;
 }
 
@@ -872,7 +875,8 @@ json to_json(const StripeOptions& o) {
               {"max_jump_px", o.max_jump_px},
               {"min_points", o.min_points},
               {"grid_k", o.grid_k},
-              {"refit_narrow", o.refit_narrow}};
+              {"refit_narrow", o.refit_narrow},
+              {"end_edge_px", o.end_edge_px}};
 }
 
 void from_json(const json& j, StripeOptions& o, const std::string& name) {
@@ -930,6 +934,7 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("min_points", o.min_points);
   get("grid_k", o.grid_k);
   get("refit_narrow", o.refit_narrow);
+  get("end_edge_px", o.end_edge_px);
 }
 
 bool Stripe::across_at(double s, double* t, double max_gap) const {
@@ -1127,6 +1132,111 @@ cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOp
   return r;
 }
 
+// ---- Stripe ends on the laser-off image's silhouette edges (StripeOptions::end_edge_px) ----
+// Where a stripe ends at a face's edge (a box's vertical corner), the laser-off image shows that
+// edge as a step between two surfaces, sharp to the pixel area (no blur). On each of the scan lines
+// across the stripe's end (+-kLines), with inside level A and outside level B from the two pure
+// pixels 2-3 px either side of the step's pixel k, the inside fraction of pixels k-1..k+1 locates
+// the step: edge = k - 1.5 + sum of (I - B) / (A - B) (inside on the low side). The lines' edges,
+// fitted by a line across them, give the edge at the stripe's centre line. Texture next to the
+// edge, a weak step or lines that do not agree reject it (the profile end stays).
+namespace end_edge {
+
+constexpr int kLines = 5;           // scan lines either side of the stripe's centre line
+constexpr int kMinLines = 6;        // of the 2 kLines + 1, with a clean step
+constexpr double kMinStep = 8.0;    // grey levels between the two sides
+constexpr double kFlat = 0.2;       // pure pixels: the two on one side differ by at most this of the step
+constexpr double kFlatNoise = 4.0;  // ... or this, grey levels (2 sigma of two pixels' difference at noise 1.5)
+constexpr double kMaxRms = 0.35;    // px, the lines' edges about their fitted line
+
+// One end: e (along the stripe, px), t (across: the centre line there), dir -1 low end, +1 high end.
+// NaN when no clean edge is found.
+double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
+  const int len = horizontal ? g.cols : g.rows, lim = horizontal ? g.rows : g.cols;
+  auto at = [&](int along, int across) { return double(horizontal ? g.at<float>(across, along) : g.at<float>(along, across)); };
+  const int c = int(std::lround(e)), t0 = int(std::lround(t));
+  if (c - 5 < 0 || c + 5 >= len || t0 - kLines < 0 || t0 + kLines >= lim) return std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> xs, ys;
+  double sign = 0;
+  for (int j = -kLines; j <= kLines; ++j) {
+    const int a = t0 + j;
+    int k = c;
+    double best = -1;
+    for (int m = c - 1; m <= c + 1; ++m) {
+      const double d = std::abs(at(m + 1, a) - at(m - 1, a));
+      if (d > best) best = d, k = m;
+    }
+    const double A1 = at(k - 2 * dir, a), A2 = at(k - 3 * dir, a), B1 = at(k + 2 * dir, a), B2 = at(k + 3 * dir, a);
+    const double A = (A1 + A2) / 2, B = (B1 + B2) / 2, step = A - B;
+    if (getenv("EXP_DBG") && std::abs(e - std::atof(getenv("EXP_DBG"))) < 2)
+      std::fprintf(stderr, "dbg e %.3f dir %d line %d k %d: A %.1f %.1f B %.1f %.1f  px %.1f %.1f %.1f\n", e, dir, a, k, A1, A2, B1, B2,
+                   at(k - 1, a), at(k, a), at(k + 1, a));
+    const double flat = std::max(kFlat * std::abs(step), kFlatNoise);
+    if (std::abs(step) < kMinStep || std::abs(A1 - A2) > flat || std::abs(B1 - B2) > flat) continue;
+    if (sign == 0) sign = step;
+    if (sign * step < 0) return std::numeric_limits<double>::quiet_NaN();  // not one edge
+    double F = 0;
+    for (int m = k - 1; m <= k + 1; ++m) F += (at(m, a) - B) / step;
+    xs.push_back(a - t), ys.push_back(dir > 0 ? k - 1.5 + F : k + 1.5 - F);
+  }
+  if (int(xs.size()) < kMinLines) return std::numeric_limits<double>::quiet_NaN();
+  // Line fit across the lines, once more without those beyond 3 robust sigmas.
+  auto fit = [&](const std::vector<double>& x, const std::vector<double>& y, double* a0, double* b0) {
+    double n = double(x.size()), sx = 0, sy = 0, sxx = 0, sxy = 0;
+    for (size_t i = 0; i < x.size(); ++i) sx += x[i], sy += y[i], sxx += x[i] * x[i], sxy += x[i] * y[i];
+    const double det = n * sxx - sx * sx;
+    *b0 = std::abs(det) > 1e-9 ? (n * sxy - sx * sy) / det : 0.0;
+    *a0 = (sy - *b0 * sx) / n;
+  };
+  double a0, b0;
+  fit(xs, ys, &a0, &b0);
+  std::vector<double> res;
+  for (size_t i = 0; i < xs.size(); ++i) res.push_back(std::abs(ys[i] - a0 - b0 * xs[i]));
+  const double lim_r = std::max(0.1, 3 * 1.4826 * upper_median(res));
+  std::vector<double> x2, y2;
+  for (size_t i = 0; i < xs.size(); ++i)
+    if (res[i] <= lim_r) x2.push_back(xs[i]), y2.push_back(ys[i]);
+  if (int(x2.size()) < kMinLines) return std::numeric_limits<double>::quiet_NaN();
+  fit(x2, y2, &a0, &b0);
+  double ss = 0;
+  for (size_t i = 0; i < x2.size(); ++i) ss += (y2[i] - a0 - b0 * x2[i]) * (y2[i] - a0 - b0 * x2[i]);
+  if (std::sqrt(ss / double(x2.size())) > kMaxRms) return std::numeric_limits<double>::quiet_NaN();
+  return a0;
+}
+
+// The centre line at the end: a line through the last (up to) 10 points.
+double across_at_end(const Stripe& st, int dir, double e) {
+  const auto& P = st.points;
+  const size_t m = std::min<size_t>(10, P.size());
+  double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (size_t k = 0; k < m; ++k) {
+    const auto& p = dir < 0 ? P[k] : P[P.size() - 1 - k];
+    const double x = st.horizontal ? p.u : p.v, y = st.horizontal ? p.v : p.u;
+    n += 1, sx += x, sy += y, sxx += x * x, sxy += x * y;
+  }
+  const double det = n * sxx - sx * sx;
+  const double b = std::abs(det) > 1e-9 ? (n * sxy - sx * sy) / det : 0.0;
+  return (sy - b * sx) / n + b * e;
+}
+
+void refine(const cv::Mat& off, std::vector<Stripe>& stripes, double max_shift_px) {
+  cv::Mat g;
+  if (off.channels() == 3)
+    cv::cvtColor(off, g, cv::COLOR_BGR2GRAY);
+  else
+    g = off;
+  g.convertTo(g, CV_32F);
+  for (auto& st : stripes)
+    for (const int dir : {-1, 1}) {
+      double& e = dir < 0 ? st.end_lo : st.end_hi;
+      if (!std::isfinite(e)) continue;
+      const double x = locate(g, st.horizontal, e, across_at_end(st, dir, e), dir);
+      if (std::isfinite(x) && std::abs(x - e) <= max_shift_px) e = x;
+    }
+}
+
+}  // namespace end_edge
+
 StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o) {
   std::string why;
   if (!o.validate(&why)) throw_bad_input("", "stripe options: " + why);
@@ -1159,6 +1269,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   guided.min_contrast = std::min(weak.min_contrast, std::max(3, int(std::ceil(4.0 * sigma))));
   if (o.grid_k == 1) {
     set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak, guided);
+    if (o.end_edge_px > 0 && !off.empty() && !getenv("EXP_NOEDGE")) end_edge::refine(off, set.stripes, o.end_edge_px);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
