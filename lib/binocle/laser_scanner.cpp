@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <cstdio>
 #include <cstdlib>
 
 #include "binocle/error.hpp"
@@ -11,6 +12,8 @@
 namespace binocle::laser {
 
 namespace {
+
+constexpr size_t kFewEnd = 1;  // stripe points past a front's outermost one that may still end it
 
 struct LinePoint {
   cv::Vec3d X;
@@ -83,6 +86,27 @@ std::optional<Line> fit_face(const std::vector<cv::Vec3d>& all, const std::vecto
     if (best.distance(X) <= o.face_tolerance_mm) in.push_back(X);
   const Line l = fit_pca(in);
   return acceptable(l) ? l : best;
+}
+
+// Whether a front's tilt from its face is significant: the slope of its displacement d(s) along
+// the face (least squares) beyond kTiltSigmas of its standard error. A front parallel to its face
+// within its points' noise takes the face's direction: a fitted direction's noise moves its ends'
+// depths by opposite amounts (50 mm box: 0.1 mm RMS in width; parallel, 0.04 mm).
+constexpr double kTiltSigmas = 3.0;
+bool significant_tilt(const std::vector<const LinePoint*>& front) {
+  const double n = double(front.size());
+  if (n < 4) return false;
+  double ms = 0, md = 0;
+  for (const auto* p : front) ms += p->s, md += p->d;
+  ms /= n, md /= n;
+  double sss = 0, ssd = 0;
+  for (const auto* p : front) sss += (p->s - ms) * (p->s - ms), ssd += (p->s - ms) * (p->d - md);
+  if (!(sss > 0)) return false;
+  const double b = ssd / sss;
+  double rr = 0;
+  for (const auto* p : front) rr += std::pow(p->d - md - b * (p->s - ms), 2);
+  const double se = std::sqrt(rr / (n - 2) / sss);
+  return std::abs(b) > kTiltSigmas * se;
 }
 
 // The line where a laser plane (n·X = d) meets the floor plane, oriented, from its point nearest the camera.
@@ -337,7 +361,7 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
         std::vector<cv::Vec3d> fx;
         for (const auto* p : front) fx.push_back(p->X);
         front_line = fit_pca(fx);
-        if (getenv("EXP_PAR") || front.back()->s - front.front()->s < 15.0) front_line->u = l.u;
+        if (front.back()->s - front.front()->s < 15.0 || !significant_tilt(front)) front_line->u = l.u;
       }
       std::map<std::pair<size_t, size_t>, const LinePoint*> in_cluster;
       for (const auto* p : cl) in_cluster[{p->stripe, p->index}] = p;
@@ -357,7 +381,9 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
         }
         edge[e] = f->s;
         const ScanStripe& st = stripes[f->stripe];
-        const bool at_first = f->index == 0, at_last = f->index + 1 == st.points.size();
+        // Within kFewEnd points of the stripe's end: those last points (the partial light of the
+        // corner pixel, their depth off the front's) stand for the end (checked below by its position).
+        const bool at_first = f->index <= kFewEnd, at_last = f->index + 1 + kFewEnd >= st.points.size();
         std::optional<cv::Vec3d> end = at_first ? st.ends[0] : at_last ? st.ends[1] : std::nullopt;
         if (end && front_line) {
           // The end's ray (through the camera centre) where it passes the front's line: the depth
@@ -370,6 +396,10 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
             if (t > 0) end = r * t;
           }
         }
+        if (getenv("EXP_DBG2"))
+          std::fprintf(stderr, "dbg2 laser %d edge %d: front %zu pts, f index %zu of %zu, end %d, f->s %.2f s %.2f, front0 s %.2f\n", laser, e,
+                       front.size(), f->index, st.points.size(), int(bool(end)), f->s, end ? (*end - l.p).dot(l.u) : 0.0,
+                       (e == 0 ? front.front() : front.back())->s);
         if (end) {
           const double s = (*end - l.p).dot(l.u);
           if (std::abs(s - f->s) <= 3.0 && (e == 0 ? s <= f->s + 0.5 : s >= f->s - 0.5)) {

@@ -1156,7 +1156,7 @@ double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
   auto at = [&](int along, int across) { return double(horizontal ? g.at<float>(across, along) : g.at<float>(along, across)); };
   const int c = int(std::lround(e)), t0 = int(std::lround(t));
   if (c - 5 < 0 || c + 5 >= len || t0 - kLines < 0 || t0 + kLines >= lim) return std::numeric_limits<double>::quiet_NaN();
-  std::vector<double> xs, ys;
+  std::vector<double> xs, ys, As, Bs;
   double sign = 0;
   for (int j = -kLines; j <= kLines; ++j) {
     const int a = t0 + j;
@@ -1167,7 +1167,7 @@ double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
       if (d > best) best = d, k = m;
     }
     const double A1 = at(k - 2 * dir, a), A2 = at(k - 3 * dir, a), B1 = at(k + 2 * dir, a), B2 = at(k + 3 * dir, a);
-    const double A = (A1 + A2) / 2, B = (B1 + B2) / 2, step = A - B;
+    const double A = A1, B = B1, step = A - B;  // the nearest pure pixels (a narrow side face: B2 may lie beyond it)
     if (getenv("EXP_DBG") && std::abs(e - std::atof(getenv("EXP_DBG"))) < 2)
       std::fprintf(stderr, "dbg e %.3f dir %d line %d k %d: A %.1f %.1f B %.1f %.1f  px %.1f %.1f %.1f\n", e, dir, a, k, A1, A2, B1, B2,
                    at(k - 1, a), at(k, a), at(k + 1, a));
@@ -1175,9 +1175,29 @@ double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
     if (std::abs(step) < kMinStep || std::abs(A1 - A2) > flat || std::abs(B1 - B2) > flat) continue;
     if (sign == 0) sign = step;
     if (sign * step < 0) return std::numeric_limits<double>::quiet_NaN();  // not one edge
+    // One step within one pixel: at most one of the three is partly lit (a third surface -- a
+    // sliver of a side face between the step's two -- makes two).
     double F = 0;
-    for (int m = k - 1; m <= k + 1; ++m) F += (at(m, a) - B) / step;
-    xs.push_back(a - t), ys.push_back(dir > 0 ? k - 1.5 + F : k + 1.5 - F);
+    int partial = 0;
+    const double tau = flat / std::abs(step);
+    for (int m = k - 1; m <= k + 1; ++m) {
+      const double fm = (at(m, a) - B) / step;
+      F += fm;
+      partial += fm > tau && fm < 1 - tau;
+    }
+    if (partial > 1) continue;
+    xs.push_back(a - t), ys.push_back(dir > 0 ? k - 1.5 + F : k + 1.5 - F), As.push_back(A), Bs.push_back(B);
+  }
+  if (int(xs.size()) < kMinLines) return std::numeric_limits<double>::quiet_NaN();
+  // The same two surfaces on every line: lines whose levels differ from the lines' medians (the
+  // floor below a box's corner, a texture spot) are left out.
+  {
+    const double mA = upper_median(As), mB = upper_median(Bs);
+    const double flat = std::max(kFlat * std::abs(mA - mB), kFlatNoise);
+    std::vector<double> x1, y1;
+    for (size_t i = 0; i < xs.size(); ++i)
+      if (std::abs(As[i] - mA) <= flat && std::abs(Bs[i] - mB) <= flat) x1.push_back(xs[i]), y1.push_back(ys[i]);
+    xs.swap(x1), ys.swap(y1);
   }
   if (int(xs.size()) < kMinLines) return std::numeric_limits<double>::quiet_NaN();
   // Line fit across the lines, once more without those beyond 3 robust sigmas.
