@@ -402,7 +402,9 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
                        (e == 0 ? front.front() : front.back())->s);
         if (end) {
           const double s = (*end - l.p).dot(l.u);
-          if (std::abs(s - f->s) <= 3.0 && (e == 0 ? s <= f->s + 0.5 : s >= f->s - 0.5)) {
+          // Beyond the front's outermost point (not the stripe's last points': their depth may be off).
+          const double f0 = (e == 0 ? front.front() : front.back())->s;
+          if (std::abs(s - f0) <= 3.0 && (e == 0 ? s <= f0 + 0.5 : s >= f0 - 0.5)) {
             edge[e] = s;
             ob.edges[size_t(e)] = "end";
             continue;

@@ -90,7 +90,7 @@ struct StripeOptions {
                                 // stripe's width at half the run's maximum. 1 = on, 0 = off, -1 = auto:
                                 // on for stereo pairs, off for mono (it adds a stripe's dim partial end
                                 // pixels, and mono widths come from the sub-pixel ends)
-  double end_edge_px = 1.0;     // with a laser-off frame: a stripe end moves to the off image's step
+  double end_edge_px = 1.5;     // with a laser-off frame: a stripe end moves to the off image's step
                                 // edge (the silhouette of the face the stripe ends on) when one is
                                 // found within this of it, px (0 = off; full resolution only)
 
