@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
-#include <cstdio>
-#include <cstdlib>
 
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
@@ -396,10 +394,6 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
             if (t > 0) end = r * t;
           }
         }
-        if (getenv("EXP_DBG2"))
-          std::fprintf(stderr, "dbg2 laser %d edge %d: front %zu pts, f index %zu of %zu, end %d, f->s %.2f s %.2f, front0 s %.2f\n", laser, e,
-                       front.size(), f->index, st.points.size(), int(bool(end)), f->s, end ? (*end - l.p).dot(l.u) : 0.0,
-                       (e == 0 ? front.front() : front.back())->s);
         if (end) {
           const double s = (*end - l.p).dot(l.u);
           // Beyond the front's outermost point (not the stripe's last points': their depth may be off).

@@ -4,8 +4,6 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <numeric>
 
 #include <opencv2/imgproc.hpp>
@@ -1152,12 +1150,16 @@ constexpr double kMaxRms = 0.35;    // px, the lines' edges about their fitted l
 // One end: e (along the stripe, px), t (across: the centre line there), dir -1 low end, +1 high end.
 // NaN when no clean edge is found.
 double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
+  const double none = std::numeric_limits<double>::quiet_NaN();
   const int len = horizontal ? g.cols : g.rows, lim = horizontal ? g.rows : g.cols;
   auto at = [&](int along, int across) { return double(horizontal ? g.at<float>(across, along) : g.at<float>(along, across)); };
   const int c = int(std::lround(e)), t0 = int(std::lround(t));
-  if (c - 5 < 0 || c + 5 >= len || t0 - kLines < 0 || t0 + kLines >= lim) return std::numeric_limits<double>::quiet_NaN();
-  std::vector<double> xs, ys, As, Bs;
-  double sign = 0;
+  if (c - 5 < 0 || c + 5 >= len || t0 - kLines < 0 || t0 + kLines >= lim) return none;
+  struct Line {
+    int a, k;
+    double A, B;  // the nearest pure pixels inside and outside (a narrow side face: the next may lie beyond it)
+  };
+  std::vector<Line> lines;
   for (int j = -kLines; j <= kLines; ++j) {
     const int a = t0 + j;
     int k = c;
@@ -1167,39 +1169,36 @@ double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
       if (d > best) best = d, k = m;
     }
     const double A1 = at(k - 2 * dir, a), A2 = at(k - 3 * dir, a), B1 = at(k + 2 * dir, a), B2 = at(k + 3 * dir, a);
-    const double A = A1, B = B1, step = A - B;  // the nearest pure pixels (a narrow side face: B2 may lie beyond it)
-    if (getenv("EXP_DBG") && std::abs(e - std::atof(getenv("EXP_DBG"))) < 2)
-      std::fprintf(stderr, "dbg e %.3f dir %d line %d k %d: A %.1f %.1f B %.1f %.1f  px %.1f %.1f %.1f\n", e, dir, a, k, A1, A2, B1, B2,
-                   at(k - 1, a), at(k, a), at(k + 1, a));
-    const double flat = std::max(kFlat * std::abs(step), kFlatNoise);
+    const double step = A1 - B1, flat = std::max(kFlat * std::abs(step), kFlatNoise);
     if (std::abs(step) < kMinStep || std::abs(A1 - A2) > flat || std::abs(B1 - B2) > flat) continue;
-    if (sign == 0) sign = step;
-    if (sign * step < 0) return std::numeric_limits<double>::quiet_NaN();  // not one edge
-    // One step within one pixel: at most one of the three is partly lit (a third surface -- a
-    // sliver of a side face between the step's two -- makes two).
+    if (!lines.empty() && (lines.front().A - lines.front().B) * step < 0) return none;  // not one edge
+    lines.push_back({a, k, A1, B1});
+  }
+  if (int(lines.size()) < kMinLines) return none;
+  // The same two surfaces on every line: the levels are the lines' medians, and lines whose levels
+  // differ from them (the floor below a box's corner, a texture spot) are left out.
+  std::vector<double> As, Bs;
+  for (const auto& l : lines) As.push_back(l.A), Bs.push_back(l.B);
+  const double A = upper_median(As), B = upper_median(Bs), step = A - B;
+  const double flat = std::max(kFlat * std::abs(step), kFlatNoise), tau = flat / std::abs(step);
+  std::vector<double> xs, ys;
+  for (const auto& l : lines) {
+    if (std::abs(l.A - A) > flat || std::abs(l.B - B) > flat) continue;
+    // One step within one pixel: at most one of the three partly inside (a third surface -- a
+    // sliver of a side face between the step's two -- makes two); the others count as 0 or 1.
     double F = 0;
     int partial = 0;
-    const double tau = flat / std::abs(step);
-    for (int m = k - 1; m <= k + 1; ++m) {
-      const double fm = (at(m, a) - B) / step;
-      F += fm;
-      partial += fm > tau && fm < 1 - tau;
+    for (int m = l.k - 1; m <= l.k + 1; ++m) {
+      const double f = (at(m, l.a) - B) / step;
+      if (f > tau && f < 1 - tau)
+        F += f, ++partial;
+      else
+        F += f >= 0.5 ? 1.0 : 0.0;
     }
     if (partial > 1) continue;
-    xs.push_back(a - t), ys.push_back(dir > 0 ? k - 1.5 + F : k + 1.5 - F), As.push_back(A), Bs.push_back(B);
+    xs.push_back(l.a - t), ys.push_back(dir > 0 ? l.k - 1.5 + F : l.k + 1.5 - F);
   }
-  if (int(xs.size()) < kMinLines) return std::numeric_limits<double>::quiet_NaN();
-  // The same two surfaces on every line: lines whose levels differ from the lines' medians (the
-  // floor below a box's corner, a texture spot) are left out.
-  {
-    const double mA = upper_median(As), mB = upper_median(Bs);
-    const double flat = std::max(kFlat * std::abs(mA - mB), kFlatNoise);
-    std::vector<double> x1, y1;
-    for (size_t i = 0; i < xs.size(); ++i)
-      if (std::abs(As[i] - mA) <= flat && std::abs(Bs[i] - mB) <= flat) x1.push_back(xs[i]), y1.push_back(ys[i]);
-    xs.swap(x1), ys.swap(y1);
-  }
-  if (int(xs.size()) < kMinLines) return std::numeric_limits<double>::quiet_NaN();
+  if (int(xs.size()) < kMinLines) return none;
   // Line fit across the lines, once more without those beyond 3 robust sigmas.
   auto fit = [&](const std::vector<double>& x, const std::vector<double>& y, double* a0, double* b0) {
     double n = double(x.size()), sx = 0, sy = 0, sxx = 0, sxy = 0;
@@ -1216,11 +1215,11 @@ double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
   std::vector<double> x2, y2;
   for (size_t i = 0; i < xs.size(); ++i)
     if (res[i] <= lim_r) x2.push_back(xs[i]), y2.push_back(ys[i]);
-  if (int(x2.size()) < kMinLines) return std::numeric_limits<double>::quiet_NaN();
+  if (int(x2.size()) < kMinLines) return none;
   fit(x2, y2, &a0, &b0);
   double ss = 0;
   for (size_t i = 0; i < x2.size(); ++i) ss += (y2[i] - a0 - b0 * x2[i]) * (y2[i] - a0 - b0 * x2[i]);
-  if (std::sqrt(ss / double(x2.size())) > kMaxRms) return std::numeric_limits<double>::quiet_NaN();
+  if (std::sqrt(ss / double(x2.size())) > kMaxRms) return none;
   return a0;
 }
 
@@ -1289,7 +1288,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   guided.min_contrast = std::min(weak.min_contrast, std::max(3, int(std::ceil(4.0 * sigma))));
   if (o.grid_k == 1) {
     set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak, guided);
-    if (o.end_edge_px > 0 && !off.empty() && !getenv("EXP_NOEDGE")) end_edge::refine(off, set.stripes, o.end_edge_px);
+    if (o.end_edge_px > 0 && !off.empty()) end_edge::refine(off, set.stripes, o.end_edge_px);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.
     const int k = o.grid_k;
