@@ -246,17 +246,17 @@ TEST(ScannerMono, StripesGetTheirOwnLaserPlane) {
 // range, distance errors within -0.075 ... +0.025 mm.
 TEST(ScannerMono, ToolsFindEveryBoxWithinTheDistanceTarget) { check_frames({0, 1, 2, 3, 4, 5}, false); }
 
-// Frame 1 (10, 30, 50 mm boxes in range). Measured width errors: +0.024, +0.076, -0.121 mm.
+// Frame 1 (10, 30, 50 mm boxes in range). Measured width errors: +0.052, +0.050, -0.005 mm
+// (before the stripe ends took the laser-off image's edges: +0.024, +0.076, -0.121 mm).
 TEST(ScannerMono, ToolsMeasureWidthsWithinTheTarget) { check_frames({1}, true); }
 
-// Widths on frames 0-5 (17 boxes in range), the issue's 0.2 mm. Measured: errors within -0.184
-// (frame 1, 50 mm box) ... +0.153 mm (frame 3, 50 mm box); before: 13 of 17, out were frame 0's
+// Widths on frames 0-5 (17 boxes in range), the issue's 0.2 mm. Measured: errors within -0.095
+// (frame 2, 50 mm box) ... +0.114 mm (frame 0, 50 mm box); before the off-image edges: -0.184 ...
+// +0.153 mm; before that: 13 of 17, out were frame 0's
 // 50 mm box +0.352 (its ends' 3D points took the depth of the last 8 points; now the end's ray
 // meets the front's line), frame 2's 50 mm box -2.709 (one edge at an interior front point: the
 // stripe's dim last points are the front's too) and frame 5's -43.6 mm (a fitted line through
-// two boxes' fronts cut the front in two). The scene's noise seed matters: binocle-synth --seed 1..8
-// gave 118 of 136 in-range boxes within 0.2 mm (worst 0.884 mm, all misses but one on the 50 mm
-// box, whose free ends at 0.7 mm/px take light past them: test_stripes_sim's stripe-end test).
+// two boxes' fronts cut the front in two). Other noise seeds: WidthsWithinTheTargetOnOtherNoiseSeeds.
 TEST(ScannerMono, ToolsMeasureEveryFrameAsTheRobotAdvances) { check_frames({0, 1, 2, 3, 4, 5}, true); }
 
 TEST(ScannerMono, BadRecordsAreOneLine) {
@@ -289,10 +289,18 @@ TEST(ScannerMono, MeasureCliBadAndEmptyMonoRecords) {
   EXPECT_TRUE(recs[0]["obstacles"].empty());
 }
 
-TEST(ScannerMono, WidthHarness) {
+// The issue's width target on other sensor-noise seeds (binocle-synth --seed N), through the tools'
+// library path (lib_widths): every in-range box of frames 0-5 within 0.2 mm. Seeds 1-2 by default;
+// BINOCLE_SEEDS=1,2,...,8 runs others (BINOCLE_TEST_DUMP=1 adds each edge's stripe end against the
+// projected truth edge). Measured, seeds 1-8 (136 in-range boxes): 136 within 0.2 mm, worst 0.160 mm
+// (seed 0: 17 of 17, worst 0.120 mm). Before the stripe ends took the laser-off image's step edges
+// (StripeOptions::end_edge_px), the front took its face's direction unless its tilt is significant,
+// and an end was checked against the front's outermost point: 118 of 136, worst 0.884 mm
+// (per seed 1-8: 15, 16, 14, 14, 15, 12, 17, 15 of 17), 17 of the 18 misses the 50 mm box.
+TEST(ScannerMono, WidthsWithinTheTargetOnOtherNoiseSeeds) {
   const char* env = getenv("BINOCLE_SEEDS");
+  const char* list = env ? env : "1,2";
   std::vector<uint64_t> seeds;
-  const char* list = env ? env : "1,2,3,4,5,6,7,8";
   for (const char* c = list; *c; ++c)
     if (c == list || c[-1] == ',') seeds.push_back(std::strtoull(c, nullptr, 10));
   int total = 0, ok = 0;
@@ -302,11 +310,14 @@ TEST(ScannerMono, WidthHarness) {
     for (const auto& c : lib_widths(seed, {0, 1, 2, 3, 4, 5})) {
       const double e = c.width - c.truth_width;
       ++n, k += c.found && std::abs(e) <= 0.2;
-      worst = std::max(worst, c.found ? std::abs(e) : 1e9);
-      std::printf("  seed %d frame %d %s at %.0f mm: width %.3f (truth %.0f, error %+.3f)%s %s\n", c.seed, c.frame, c.name.c_str(),
-                  c.truth_distance, c.width, c.truth_width, e, std::abs(e) > 0.2 ? "  <-- MISS" : "", c.ends.c_str());
+      if (c.found) worst = std::max(worst, std::abs(e));
+      std::printf("  seed %d frame %d %s at %.0f mm: width %.3f mm (truth %.0f, error %+.3f)%s\n", c.seed, c.frame, c.name.c_str(),
+                  c.truth_distance, c.width, c.truth_width, e, c.ends.c_str());
+      ASSERT_TRUE(c.found) << "seed " << c.seed << " frame " << c.frame << " " << c.name;
+      EXPECT_LE(std::abs(e), 0.2) << "seed " << c.seed << " frame " << c.frame << " " << c.name;  // issue #5: 0.2 mm
     }
-    std::printf("  seed %d: %d of %d\n", int(seed), k, n);
+    std::printf("  seed %d: %d of %d in-range boxes within 0.2 mm\n", int(seed), k, n);
+    EXPECT_GE(n, 17) << "seed " << seed;  // frames 0-5: 17 boxes in the 80-130 mm range
     total += n, ok += k;
   }
   std::printf("  all: %d of %d within 0.2 mm, worst %.3f mm\n", ok, total, worst);

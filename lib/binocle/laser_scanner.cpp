@@ -353,7 +353,8 @@ ScanResult analyze_scanner(const std::vector<ScanStripe>& stripes, const std::ve
       // The front's outermost point stands for the stripe's last points when only a few of this
       // obstacle's points follow it on its stripe (the dim, bent last scan lines of a free end).
       // The front's line: fitted to its points, or, for a front shorter than 15 mm (whose fitted
-      // direction is noisy), along the face through the points' mean.
+      // direction is noisy) or one not significantly tilted from its face, along the face through
+      // the points' mean.
       std::optional<Line> front_line;
       if (front.size() >= 3) {
         std::vector<cv::Vec3d> fx;

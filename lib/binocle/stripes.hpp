@@ -118,7 +118,8 @@ struct Stripe {
   // the plateau's (exact for a pixel-area cut at an edge and for any symmetric blur of it).
   // Where that finds the light going on past the end, the along-stripe profile's half-light
   // transition (the lit fraction over a plateau line from 20 scan lines, less the level just past
-  // it), unless that level is above 0.1 of the plateau.
+  // it), unless that level is above 0.1 of the plateau. With a laser-off frame, either moves to
+  // the off image's step edge within StripeOptions::end_edge_px (the face's own edge).
   double end_lo = std::numeric_limits<double>::quiet_NaN(), end_hi = std::numeric_limits<double>::quiet_NaN();
   // Position of the stripe across its direction at `s` (u for horizontal, v for vertical),
   // linearly interpolated between points no farther apart than `max_gap`; false outside.
