@@ -296,7 +296,10 @@ TEST(ScannerMono, MeasureCliBadAndEmptyMonoRecords) {
 // (seed 0: 17 of 17, worst 0.120 mm). Before the stripe ends took the laser-off image's step edges
 // (StripeOptions::end_edge_px), the front took its face's direction unless its tilt is significant,
 // and an end was checked against the front's outermost point: 118 of 136, worst 0.884 mm
-// (per seed 1-8: 15, 16, 14, 14, 15, 12, 17, 15 of 17), 17 of the 18 misses the 50 mm box.
+// (per seed 1-8: 15, 16, 14, 14, 15, 12, 17, 15 of 17), 17 of the 18 misses the 50 mm box. The
+// stripe ends of the 10/30/50 mm boxes' fronts (256, seeds 1-8) against the projected truth edges:
+// RMS 0.159 -> 0.072 px, max 1.39 -> 0.30 px; the front's direction (the 30/50 mm boxes' width error
+// left with the ends at their true depth): RMS 0.102 -> 0.079 mm.
 TEST(ScannerMono, WidthsWithinTheTargetOnOtherNoiseSeeds) {
   const char* env = getenv("BINOCLE_SEEDS");
   const char* list = env ? env : "1,2";

@@ -447,7 +447,7 @@ TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistanceAsTheRobotAdvances)
 // end's own 3D point, and is within 0.2 mm on frames 0-5: test_scanner_mono.) With the ends on the
 // laser-off image's step edges (StripeOptions::end_edge_px), frame 1: +0.015 +0.001 +0.507; frame 2:
 // -0.062 -0.180 -0.078; frame 3: +0.066 +0.032 -0.286; frame 5: -0.206 +0.229: the pixel ends are
-// within 0.12 px of the projected truth edges there (test_scanner_mono's dump), the error left is
+// within 0.13 px of the projected truth edges there (test_scanner_mono's dump), the error left is
 // the depth of the end's own 3D point, from the last 8 points (x/z ~ 0.9 at the 50 mm box).
 TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances) {
   for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, false, true);
@@ -519,7 +519,7 @@ static EndErrors mono_end_errors(const std::vector<uint64_t>& seeds, const std::
 // point inherits the z noise of the last 8 points (x/z ~ 0.9 there): with the line of 48 points
 // from the fourth one in, RMS 0.104 mm (but a 5 mm box's end then takes its side face's points).
 // With the ends on the laser-off image's step edges: 66 ends, RMS 0.151 mm (0.278 px), max 0.612 mm,
-// although the pixel ends themselves are mostly within 0.12 px of the projected edges (seed 7 frame 5,
+// although the pixel ends are within 0.13 px of the projected edges on these frames (seed 7 frame 5,
 // 50 mm box: -0.002 px, +0.383 mm): these figures are dominated by the end's 3D depth, not its pixel.
 TEST(StripesSim, DISABLED_MonoStripeEndsAgainstTheBoxEdges) {
   const auto e = mono_end_errors({7, 8}, {0, 1, 2, 3, 4, 5});
