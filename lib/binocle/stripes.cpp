@@ -1132,12 +1132,13 @@ cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOp
 
 // ---- Stripe ends on the laser-off image's silhouette edges (StripeOptions::end_edge_px) ----
 // Where a stripe ends at a face's edge (a box's vertical corner), the laser-off image shows that
-// edge as a step between two surfaces, sharp to the pixel area (no blur). On each of the scan lines
-// across the stripe's end (+-kLines), with inside level A and outside level B from the two pure
-// pixels 2-3 px either side of the step's pixel k, the inside fraction of pixels k-1..k+1 locates
-// the step: edge = k - 1.5 + sum of (I - B) / (A - B) (inside on the low side). The lines' edges,
-// fitted by a line across them, give the edge at the stripe's centre line. Texture next to the
-// edge, a weak step or lines that do not agree reject it (the profile end stays).
+// edge as a step between two surfaces, cut by the pixel area. On each of the scan lines across the
+// stripe's end (+-kLines) the step's pixel k is found, with pure pixels 2-3 px either side; the
+// inside level A and outside level B are the lines' medians of the nearest pure pixels, and the one
+// partly inside pixel of k-1..k+1 (the others counted 0 or 1) locates the step: edge = k - 1.5 +
+// sum of the inside fractions (inside on the low side). The lines' edges, fitted by a line across
+// them, give the edge at the stripe's centre line. Texture next to the edge, a weak step, a third
+// surface or lines that do not agree reject it (the profile end stays).
 namespace end_edge {
 
 constexpr int kLines = 5;           // scan lines either side of the stripe's centre line
