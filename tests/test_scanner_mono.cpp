@@ -5,11 +5,15 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 
+#include <opencv2/core/utility.hpp>
+
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
+#include "binocle/obstacles.hpp"
 #include "binocle/laser_scanner.hpp"
 #include "binocle/stripes_job.hpp"
 #include "binocle/synth.hpp"
@@ -54,6 +58,7 @@ struct Match {
   std::string name;
   double truth_distance = 0, distance_error = 0, width_error = 0;
   bool found = false;
+  json obstacle;  // the matched record
 };
 
 // Each truth box: the reported obstacle whose centroid is laterally nearest (within its width + 10 mm)
@@ -80,6 +85,7 @@ std::vector<Match> match(const json& rec, const json& truth, int* false_obstacle
         m.found = true;
         m.distance_error = o["distance_mm"].get<double>() - td;
         m.width_error = o["width_mm"].get<double>() - tw;
+        m.obstacle = o;
       }
     }
     out.push_back(m);
@@ -112,6 +118,86 @@ void check_frames(const std::vector<int>& frames, bool widths) {
       }
     }
   }
+}
+
+// The tools' path through the library (binocle-stripes' record, binocle-measure's scanner) for one
+// noise seed: every in-range box's width error per frame. With BINOCLE_TEST_DUMP, each box edge's
+// stripe end against the truth edge projected into the image (px along the stripe).
+struct WidthCase {
+  int seed = 0, frame = 0;
+  std::string name;
+  double truth_distance = 0, width = 0, truth_width = 0;
+  bool found = false;
+  std::string ends;  // diagnostics: the edges' kinds and stripe ends against the truth
+};
+
+std::vector<WidthCase> lib_widths(uint64_t seed, const std::vector<int>& frames) {
+  cv::setNumThreads(1);
+  const auto sim = synth::Simulator::from_file(scene(), seed);
+  const auto floor = obstacles::floor_from_mount(sim.rig());
+  std::vector<WidthCase> out;
+  for (const int frame : frames) {
+    const auto f = sim.render(sim.default_state(frame));
+    StripesFrame in;
+    in.name = f.name, in.left = f.left, in.left_off = f.left_off;
+    in.planes = planes_from_record(f.record);
+    const auto r = run_stripes_frame(&sim.rig(), in, StripesJobOptions{});
+    const json rec = json::parse(r.record.dump());  // as binocle-measure reads it
+    const auto s = laser::analyze_scanner(laser::scan_stripes_from_json(rec, "record"), laser::planes_from_json(rec, "record"),
+                                          floor);
+    const json out_rec = {{"obstacles", s.to_json()["obstacles"]}};
+    int false_obstacles = 0;
+    for (const auto& m : match(out_rec, f.truth, &false_obstacles)) {
+      if (m.truth_distance < 80 - 1e-6 || m.truth_distance > 130 + 1e-6) continue;
+      WidthCase c;
+      c.seed = int(seed), c.frame = frame, c.name = m.name, c.truth_distance = m.truth_distance, c.found = m.found;
+      for (const auto& t : f.truth["objects"])
+        if (t["name"] == m.name) c.truth_width = t["width_mm"].get<double>();
+      c.width = c.truth_width + m.width_error;
+      if (m.found) c.ends = m.obstacle["width_edges"].dump();
+      if (!getenv("BINOCLE_TEST_DUMP")) {
+        out.push_back(c);
+        continue;
+      }
+      // The box's edges against the stripe ends on its front.
+      for (const auto& t : f.truth["objects"]) {
+        if (t["name"] != m.name) continue;
+        const double cx = t["center_mm"][0].get<double>(), w = t["width_mm"].get<double>(), z = t["distance_mm"].get<double>();
+        double px_only = 0;
+        int px_n = 0;
+        for (size_t i = 0; i < r.left.stripes.size(); ++i) {
+          const int l = r.mono.plane_of_stripe[i];
+          if (l < 0) continue;
+          int on_front = 0;
+          for (const auto& p : r.mono.points3d)
+            on_front += int(p[3]) == r.left.stripes[i].id && std::abs(p[2] - z) < 1.5 && std::abs(p[0] - cx) < w / 2;
+          if (on_front < 3) continue;
+          for (int e = 0; e < 2; ++e) {
+            const double x = e == 0 ? cx - w / 2 : cx + w / 2;
+            const cv::Vec4d& pl = in.planes[size_t(l)];
+            const cv::Point3d X(x, (pl[3] - pl[0] * x - pl[2] * z) / pl[1], z);
+            const auto uv = sim.project(0, {X});
+            const auto& st = r.left.stripes[i];
+            const double end = e == 0 ? st.end_lo : st.end_hi;
+            char buf[200];
+            std::snprintf(buf, sizeof buf, " | laser %d stripe %d edge %d: end %.3f px (truth %.3f, %+.3f px; points %.0f..%.0f, peak %.0f)",
+                          l, st.id, e, end, uv[0].x, end - uv[0].x, st.points.front().u, st.points.back().u,
+                          st.points[st.points.size() / 2].peak);
+            c.ends += buf;
+            // The end's ray at the true depth: the width error of the pixel ends alone.
+            const cv::Point3d q = r.mono.stripe_ends[i][size_t(e)];
+            if (std::isfinite(q.x)) px_only += (e == 0 ? -1 : 1) * (q.x / q.z * z - x);
+            ++px_n;
+          }
+        }
+        char buf[80];
+        std::snprintf(buf, sizeof buf, " | ends at the true depth: %+.3f mm (%d ends)", px_only, px_n);
+        c.ends += buf;
+      }
+      out.push_back(c);
+    }
+  }
+  return out;
 }
 
 }  // namespace
@@ -160,17 +246,17 @@ TEST(ScannerMono, StripesGetTheirOwnLaserPlane) {
 // range, distance errors within -0.075 ... +0.025 mm.
 TEST(ScannerMono, ToolsFindEveryBoxWithinTheDistanceTarget) { check_frames({0, 1, 2, 3, 4, 5}, false); }
 
-// Frame 1 (10, 30, 50 mm boxes in range). Measured width errors: +0.024, +0.076, -0.121 mm.
+// Frame 1 (10, 30, 50 mm boxes in range). Measured width errors: +0.052, +0.050, -0.005 mm
+// (before the stripe ends took the laser-off image's edges: +0.024, +0.076, -0.121 mm).
 TEST(ScannerMono, ToolsMeasureWidthsWithinTheTarget) { check_frames({1}, true); }
 
-// Widths on frames 0-5 (17 boxes in range), the issue's 0.2 mm. Measured: errors within -0.184
-// (frame 1, 50 mm box) ... +0.153 mm (frame 3, 50 mm box); before: 13 of 17, out were frame 0's
+// Widths on frames 0-5 (17 boxes in range), the issue's 0.2 mm. Measured: errors within -0.095
+// (frame 2, 50 mm box) ... +0.114 mm (frame 0, 50 mm box); before the off-image edges: -0.184 ...
+// +0.153 mm; before that: 13 of 17, out were frame 0's
 // 50 mm box +0.352 (its ends' 3D points took the depth of the last 8 points; now the end's ray
 // meets the front's line), frame 2's 50 mm box -2.709 (one edge at an interior front point: the
 // stripe's dim last points are the front's too) and frame 5's -43.6 mm (a fitted line through
-// two boxes' fronts cut the front in two). The scene's noise seed matters: binocle-synth --seed 1..8
-// gave 118 of 136 in-range boxes within 0.2 mm (worst 0.884 mm, all misses but one on the 50 mm
-// box, whose free ends at 0.7 mm/px take light past them: test_stripes_sim's stripe-end test).
+// two boxes' fronts cut the front in two). Other noise seeds: WidthsWithinTheTargetOnOtherNoiseSeeds.
 TEST(ScannerMono, ToolsMeasureEveryFrameAsTheRobotAdvances) { check_frames({0, 1, 2, 3, 4, 5}, true); }
 
 TEST(ScannerMono, BadRecordsAreOneLine) {
@@ -201,4 +287,41 @@ TEST(ScannerMono, MeasureCliBadAndEmptyMonoRecords) {
   ASSERT_EQ(recs.size(), 1u);
   EXPECT_EQ(recs[0]["analysis"], "scanner");
   EXPECT_TRUE(recs[0]["obstacles"].empty());
+}
+
+// The issue's width target on other sensor-noise seeds (binocle-synth --seed N), through the tools'
+// library path (lib_widths): every in-range box of frames 0-5 within 0.2 mm. Seeds 1-2 by default;
+// BINOCLE_SEEDS=1,2,...,8 runs others (BINOCLE_TEST_DUMP=1 adds each edge's stripe end against the
+// projected truth edge). Measured, seeds 1-8 (136 in-range boxes): 136 within 0.2 mm, worst 0.160 mm
+// (seed 0: 17 of 17, worst 0.120 mm). Before the stripe ends took the laser-off image's step edges
+// (StripeOptions::end_edge_px), the front took its face's direction unless its tilt is significant,
+// and an end was checked against the front's outermost point: 118 of 136, worst 0.884 mm
+// (per seed 1-8: 15, 16, 14, 14, 15, 12, 17, 15 of 17), 17 of the 18 misses the 50 mm box. The
+// stripe ends of the 10/30/50 mm boxes' fronts (256, seeds 1-8) against the projected truth edges:
+// RMS 0.159 -> 0.072 px, max 1.39 -> 0.30 px; the front's direction (the 30/50 mm boxes' width error
+// left with the ends at their true depth): RMS 0.102 -> 0.079 mm.
+TEST(ScannerMono, WidthsWithinTheTargetOnOtherNoiseSeeds) {
+  const char* env = getenv("BINOCLE_SEEDS");
+  const char* list = env ? env : "1,2";
+  std::vector<uint64_t> seeds;
+  for (const char* c = list; *c; ++c)
+    if (c == list || c[-1] == ',') seeds.push_back(std::strtoull(c, nullptr, 10));
+  int total = 0, ok = 0;
+  double worst = 0;
+  for (const auto seed : seeds) {
+    int n = 0, k = 0;
+    for (const auto& c : lib_widths(seed, {0, 1, 2, 3, 4, 5})) {
+      const double e = c.width - c.truth_width;
+      ++n, k += c.found && std::abs(e) <= 0.2;
+      if (c.found) worst = std::max(worst, std::abs(e));
+      std::printf("  seed %d frame %d %s at %.0f mm: width %.3f mm (truth %.0f, error %+.3f)%s\n", c.seed, c.frame, c.name.c_str(),
+                  c.truth_distance, c.width, c.truth_width, e, c.ends.c_str());
+      ASSERT_TRUE(c.found) << "seed " << c.seed << " frame " << c.frame << " " << c.name;
+      EXPECT_LE(std::abs(e), 0.2) << "seed " << c.seed << " frame " << c.frame << " " << c.name;  // issue #5: 0.2 mm
+    }
+    std::printf("  seed %d: %d of %d in-range boxes within 0.2 mm\n", int(seed), k, n);
+    EXPECT_GE(n, 17) << "seed " << seed;  // frames 0-5: 17 boxes in the 80-130 mm range
+    total += n, ok += k;
+  }
+  std::printf("  all: %d of %d within 0.2 mm, worst %.3f mm\n", ok, total, worst);
 }
