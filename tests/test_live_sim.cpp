@@ -168,21 +168,28 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
 // jambs' lower 250 mm) measures the door and the step; door open and step traversable -> the robot
 // drives toward the middle of the opening. Figures: gap within 5 % of 800 mm, step within 1 mm
 // of 15 mm (the jamb thickness figure is in DISABLED_CorridorDoorJambAndStepFigures).
+#ifndef JAMB_RANGE
+#define JAMB_RANGE 1400
+#endif
+#ifndef JAMB_APPROACH
+#define JAMB_APPROACH 6
+#endif
 namespace {
 // check_step: also the doorstep (from the first raster or the step check on the way).
 // check_jambs: also the jambs' thickness (issue #8: 0.3 mm of 20 / 20 mm) from the first raster,
 // the front plane from the stereo corners and the thickness from the left image.
 void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = false) {
   const LaserRun r = run_corridor_door(frames, 2.5, "corridor_door_centred", [&](LivePipelineOptions& o) {
-    if (check_jambs) {
-      o.jamb_image.front_from_stereo = true;
-      o.jamb_image.combine_right = false;
-    }
     o.scan.max_range_mm = 1120;          // halt where both jambs are still in the stereo overlap
     o.scan.focused_half_width_deg = 3;   // the vertical fan pans over the region (jamb edge to heading) ±3 deg
     o.maneuver.far_mm = 1000;            // drive straight on while patrolling toward the door
     o.laser_plane_mm = 5;                // set while chasing stereo ghosts; not re-checked at the default 15
     o.approach_frames = 8;               // then the step check, ~240 mm nearer
+    o.frame_interval_s = 0.1;            // the scene's 10 fps (lockstep: the stamps are wall time)
+    if (check_jambs) {
+      o.scan.max_range_mm = JAMB_RANGE;
+      o.approach_frames = JAMB_APPROACH;
+    }
   });
   std::string seq;
   std::vector<std::string> modes;
@@ -193,12 +200,16 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
   const auto halt = std::find(modes.begin(), modes.end(), "halt");
   const auto focused = std::find(halt, modes.end(), "focused");
   const auto measured = std::find(focused, modes.end(), "measured");
-  ASSERT_EQ(modes.front(), "patrol") << seq;
+  if (!check_jambs) {  // (check_jambs: halts at once)
+    ASSERT_EQ(modes.front(), "patrol") << seq;
+  }
   ASSERT_NE(halt, modes.end()) << seq;
   ASSERT_NE(focused, modes.end()) << seq;
   ASSERT_NE(measured, modes.end()) << seq;
   const size_t hi = size_t(halt - modes.begin()), mi = size_t(measured - modes.begin());
-  EXPECT_EQ(r.records.front()["action"], "forward") << seq;
+  if (!check_jambs) {
+    EXPECT_EQ(r.records.front()["action"], "forward") << seq;
+  }
   // The halt is on the door frame above the floor, not on a floor point: the region's near side
   // at the jambs' depth (their front faces at world z 1090) and above the floor (camera y 300 there).
   const json& h = r.records[hi];
@@ -214,11 +225,25 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
   EXPECT_NEAR(m["door"]["gap_mm"].get<double>(), 800.0, 0.05 * 800.0) << m.dump();
   ASSERT_NE(m["action"], "stop") << m.dump();
   EXPECT_NE(m["reason"].get<std::string>().find("door: open"), std::string::npos) << m.dump();
+  std::printf("first raster from %.0f mm (pose z %.0f): jambs %s\n", m["door"]["distance_mm"].get<double>(),
+              m["pose_mm"][2].get<double>(), m["door"]["jamb_thickness_mm"].dump().c_str());
   if (check_jambs) {
-    std::printf("jambs from %.0f mm: %s\n", m["door"]["distance_mm"].get<double>(), m["door"]["jamb_edges"].dump().c_str());
-    EXPECT_EQ(m["door"]["jamb_method"], "image") << m.dump();
-    EXPECT_NEAR(m["door"]["jamb_thickness_mm"][0].get<double>(), 20.0, 0.3) << m.dump();
-    EXPECT_NEAR(m["door"]["jamb_thickness_mm"][1].get<double>(), 20.0, 0.3) << m.dump();
+    // The step check's record: the first raster's door moved by the commanded motion, its jambs
+    // measured in the nearer pose's mean left image.
+    size_t ji = mi + 1;
+    while (ji < r.records.size() && modes[ji] != "measured") ++ji;
+    ASSERT_LT(ji, r.records.size()) << seq;
+    const json& j = r.records[ji];
+    ASSERT_TRUE(j["door"].is_object()) << j.dump();
+    const double moved = j["pose_mm"][2].get<double>() - m["pose_mm"][2].get<double>();
+    std::printf("step check from %.0f mm (pose z %.0f; odometry %s, true %.1f mm): jambs %s\n%s\n",
+                j["door"]["distance_mm"].get<double>(), j["pose_mm"][2].get<double>(),
+                j["door"]["odometry"].dump().c_str(), moved, j["door"]["jamb_thickness_mm"].dump().c_str(),
+                j["door"]["jamb_edges"].dump().c_str());
+    EXPECT_NEAR(j["door"]["odometry"]["forward_mm"].get<double>(), moved, 1.0) << j.dump();
+    EXPECT_EQ(j["door"]["jamb_method"], "image") << j.dump();
+    EXPECT_NEAR(j["door"]["jamb_thickness_mm"][0].get<double>(), 20.0, 0.3) << j.dump();
+    EXPECT_NEAR(j["door"]["jamb_thickness_mm"][1].get<double>(), 20.0, 0.3) << j.dump();
   }
   // The step (15 mm within 1 mm, traversable): from this raster or from the step check on the way.
   size_t si = mi;
@@ -288,7 +313,7 @@ TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47
 // lasers' front depth is 24 mm off, more than the right image's corner window absorbs near its edge.
 // Still missing: a front depth prior to a few mm (e.g. the right jamb's corner alone, which
 // triangulates to 5.8 mm, or the approach's dead reckoning from a door measured further back).
-TEST(LiveSimLasers, DISABLED_CorridorDoorJambsInClosedLoop) { corridor_door_closed_loop(47, true, true); }
+TEST(LiveSimLasers, DISABLED_CorridorDoorJambsInClosedLoop) { corridor_door_closed_loop(40, false, true); }
 
 // The issue's figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
 // opening and a 15 mm doorstep. Measured on this closed-loop run (corridor_door_approach, 20 frames,

@@ -198,15 +198,20 @@ EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ran
   return L;
 }
 
-void advance(Result& res, double forward_mm, double lateral_mm) {
+void advance(Result& res, double forward_mm, double lateral_mm, double turn_deg) {
   if (!res.door) return;
   Door& d = *res.door;
-  for (int j = 0; j < 2; ++j) {
-    d.front_mm[size_t(j)] -= forward_mm;
-    d.edge_lateral_mm[size_t(j)] -= lateral_mm;
-  }
-  d.distance_mm -= forward_mm;
-  d.lateral_mm -= lateral_mm;
+  const double c = std::cos(turn_deg * M_PI / 180), s = std::sin(turn_deg * M_PI / 180);
+  // (lateral, forward) in the old frame -> the new one: shifted, then turned by -turn_deg.
+  // A jamb without front-face points (front NaN) turns about the door's distance.
+  const double z0 = d.distance_mm;
+  auto move = [&](double& lat, double& fwd) {
+    const double l = lat - lateral_mm, f = (std::isfinite(fwd) ? fwd : z0) - forward_mm;
+    lat = l * c - f * s;
+    if (std::isfinite(fwd)) fwd = f * c + l * s;
+  };
+  for (size_t j = 0; j < 2; ++j) move(d.edge_lateral_mm[j], d.front_mm[j]);
+  move(d.lateral_mm, d.distance_mm);
 }
 
 std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o,

@@ -98,8 +98,10 @@ struct JambFit {
 
 // The door of `res` as seen after the robot moved forward_mm straight ahead along the floor
 // (along fwd, the camera's z projected onto the floor) and lateral_mm to its right, without
-// turning: positions across and along the floor shift, the floor plane stays.
-void advance(Result& res, double forward_mm, double lateral_mm = 0);
+// turning: positions across and along the floor shift, the floor plane stays. turn_deg: then
+// turned by this (+ toward the right) about the vertical through the left camera; the door's
+// corners (edge_lateral_mm, front_mm) and middle turn the other way about it.
+void advance(Result& res, double forward_mm, double lateral_mm = 0, double turn_deg = 0);
 
 // Measures both jambs of res.door (left, right) on `image` (BGR or grey; of a BGR image only blue
 // and green are used, which a red laser line does not reach, so a laser-on frame works too) and,

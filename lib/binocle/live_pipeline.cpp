@@ -24,6 +24,18 @@ bool LivePipelineOptions::validate(std::string* why) const {
     if (why) *why = "maneuver: " + w;
     return false;
   }
+  if (!(full_speed_mm_s > 0) || !(full_turn_deg_s >= 0)) {
+    if (why) *why = full_speed_mm_s > 0 ? "full_turn_deg_s: must be >= 0" : "full_speed_mm_s: must be > 0";
+    return false;
+  }
+  if (!(frame_interval_s >= 0)) {
+    if (why) *why = "frame_interval_s: must be >= 0 (0: from the frames' stamps)";
+    return false;
+  }
+  if (!(jamb_max_turn_deg >= 0)) {
+    if (why) *why = "jamb_max_turn_deg: must be >= 0";
+    return false;
+  }
   if (lasers) {
     auto fail = [&](const char* stage) {
       if (why) *why = std::string(stage).append(": ").append(w);
@@ -143,6 +155,7 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   sf.right = pair.right.image;
   sf.planes = planes_source_ ? planes_source_() : laser_planes_for(options_.laser_mounts, aims_);
   const StripesFrameResult sr = run_stripes_frame(&rig_, sf, options_.stripes);
+  dead_reckon(pair);
   // The mean images of one standing pose, for the jamb edges (both cameras).
   if (options_.jamb_from_image) {
     if (!stood_) {
@@ -212,7 +225,24 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   }
   if (cmd.measurement_ready) measure(out);
   else if (approach_ && cmd.mode == ScanMode::patrol) approach_decision(out);
-  stood_ = out.value("action", "") == "stop";
+  const std::string action = out.value("action", "");
+  stood_ = action == "stop";
+  // What the loop will command (as run_live_loop maps the decision), for the dead reckoning.
+  last_speed_ = stood_ ? 0.0 : out.value("speed", 0.0);
+  last_turn_ = stood_ ? 0.0 : (action == "left" ? -1.0 : 1.0) * std::abs(out.value("turn_percent", 0.0));
+}
+
+// The previous frame's command acted from its image to this one: a unicycle on the floor, the
+// step along the heading it started with (then the turn), in the door's floor frame.
+void LivePipeline::dead_reckon(const StereoPair& pair) {
+  double dt = options_.frame_interval_s;
+  if (dt <= 0) dt = last_stamp_ ? std::chrono::duration<double>(pair.left.stamp - *last_stamp_).count() : 0.0;
+  last_stamp_ = pair.left.stamp;
+  if (!door_far_ || !(dt > 0)) return;
+  const double step = last_speed_ * options_.full_speed_mm_s * dt;
+  odo_forward_mm_ += step * std::cos(odo_heading_rad_);
+  odo_lateral_mm_ += step * std::sin(odo_heading_rad_);
+  odo_heading_rad_ += last_turn_ / 100.0 * options_.full_turn_deg_s * M_PI / 180 * dt;
 }
 
 // MEASURED: door (all points up to the region's depth + measure_depth_mm) and step (fans closer
@@ -234,8 +264,33 @@ void LivePipeline::measure(json& out) {
   out["measured_points"] = all.size();
   std::optional<laser::Door> door;
   std::optional<laser::Step> step;
-  if (!door_pts.empty()) {
+  json door_odometry;
+  if (step_check_ && door_far_ && options_.jamb_nearer) {
+    // The step check stands nearer the door: the first raster's door, moved by the motion
+    // commanded since, is the door (the jambs may be out of the lasers' reach from here), its
+    // jambs measured in this pose's mean left image.
+    laser::Result r = *door_far_;
+    const double turned_deg = odo_heading_rad_ * 180 / M_PI;
+    laser::advance(r, odo_forward_mm_, odo_lateral_mm_, turned_deg);
+    const laser::Door& dd = *r.door;
+    door_odometry = {{"forward_mm", odo_forward_mm_},
+                     {"lateral_mm", odo_lateral_mm_},
+                     {"turn_deg", turned_deg},
+                     {"edge_lateral_mm", {dd.edge_lateral_mm[0], dd.edge_lateral_mm[1]}},
+                     {"front_mm", {dd.front_mm[0], dd.front_mm[1]}}};
+    if (options_.jamb_from_image && still_frames_ > 0 && std::abs(turned_deg) <= options_.jamb_max_turn_deg) {
+      laser::JambImageOptions jo = options_.jamb_image;
+      jo.combine_right = false;
+      const cv::Mat right = jo.front_from_stereo ? cv::Mat(still_sum_right_ / double(still_frames_)) : cv::Mat();
+      laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, jo, true, right);
+    }
+    door = r.door;
+  } else if (!door_pts.empty()) {
     laser::Result r = laser::analyze(door_pts, options_.laser, floor_cam_);
+    if (r.door && !step_check_) {
+      door_far_ = r;  // before its image jambs: the nearer pose measures them again
+      odo_forward_mm_ = odo_lateral_mm_ = odo_heading_rad_ = 0;
+    }
     if (r.door && options_.jamb_from_image && still_frames_ > 0)
       laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, options_.jamb_image, true,
                            cv::Mat(still_sum_right_ / double(still_frames_)));
@@ -243,6 +298,7 @@ void LivePipeline::measure(json& out) {
   }
   if (!step_pts.empty()) step = laser::analyze(step_pts, options_.laser, floor_cam_).step;
   out["door"] = door ? door->to_json() : json();
+  if (door && !door_odometry.is_null()) out["door"]["odometry"] = door_odometry;
   out["step"] = step ? step->to_json() : json();
   auto stop = [&](const std::string& why) {
     out["action"] = "stop";
@@ -308,6 +364,7 @@ void LivePipeline::approach_decision(json& out) {
     return;
   }
   approach_.reset();
+  door_far_.reset();
   scanner_->suppress_halts(false);
 }
 

@@ -61,6 +61,18 @@ struct LivePipelineOptions {
   // opening follows (HALT, FOCUSED, MEASURED), and the approach goes on unless it finds a step
   // that is not traversable.
   int approach_frames = 30;
+  // Dead reckoning (the pipeline's own commanded motion, no odometry sensor): speed 1 is
+  // full_speed_mm_s, turn_percent 100 is full_turn_deg_s; a frame's command acts for
+  // frame_interval_s (0: the time between the left images' stamps). When the step check of an
+  // approach stands, the door measured from the first raster is moved by the motion commanded since
+  // (laser::advance) and its jambs measured again in the step check's mean left image (the left image
+  // alone: nearer, the inner faces are wider), unless the robot turned by more than
+  // jamb_max_turn_deg since (commanded turns are the least certain part of the motion).
+  double full_speed_mm_s = 300;
+  double full_turn_deg_s = 45;
+  double frame_interval_s = 0;
+  bool jamb_nearer = true;
+  double jamb_max_turn_deg = 10;
   LivePipelineOptions() {
     obstacles.step_px = 2;
     stripes.stripes.segmentation = Segmentation::red;
@@ -122,6 +134,12 @@ class LivePipeline {
   cv::Mat still_sum_right_;  // the right images of the same frames
   int still_frames_ = 0;
   bool stood_ = false;       // the previous frame's command kept the robot still
+  // Dead reckoning since the door was measured (its floor frame: forward, right, heading).
+  void dead_reckon(const StereoPair& pair);
+  std::optional<laser::Result> door_far_;  // the first raster's door (before the image jambs)
+  double odo_forward_mm_ = 0, odo_lateral_mm_ = 0, odo_heading_rad_ = 0;
+  double last_speed_ = 0, last_turn_ = 0;  // the previous frame's command (turn: + right)
+  std::optional<Clock::time_point> last_stamp_;
 };
 
 // Actuators over serial ports: motors (line protocol) and optional laser servos (parked at 0 deg).
