@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <limits>
 
 #include "binocle/live_pipeline.hpp"
 #include "testing.hpp"
@@ -65,6 +66,7 @@ LaserRun run_corridor_door(int frames, double raster_step_deg, const std::string
   opt.lasers = true;
   opt.laser_mounts = robot.laser_mounts();
   opt.scan.focused_step_deg = raster_step_deg;  // the default 0.5 deg gives 25 raster lines
+  opt.frame_interval_s = robot.frame_interval_s();  // lockstep: the stamps are wall time
   if (tweak) tweak(opt);
   LivePipeline pipeline(robot.rig(), opt);
   pipeline.set_laser_planes_source([&] { return robot.laser_planes(); });
@@ -168,16 +170,10 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
 // jambs' lower 250 mm) measures the door and the step; door open and step traversable -> the robot
 // drives toward the middle of the opening. Figures: gap within 5 % of 800 mm, step within 1 mm
 // of 15 mm (the jamb thickness figure is in DISABLED_CorridorDoorJambAndStepFigures).
-#ifndef JAMB_RANGE
-#define JAMB_RANGE 1400
-#endif
-#ifndef JAMB_APPROACH
-#define JAMB_APPROACH 6
-#endif
 namespace {
 // check_step: also the doorstep (from the first raster or the step check on the way).
-// check_jambs: also the jambs' thickness (issue #8: 0.3 mm of 20 / 20 mm) from the first raster,
-// the front plane from the stereo corners and the thickness from the left image.
+// check_jambs: also the jambs' thickness (issue #8: 0.3 mm of 20 / 20 mm) from the step check:
+// the first raster's door moved by dead reckoning, the jambs in that pose's mean left image.
 void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = false) {
   const LaserRun r = run_corridor_door(frames, 2.5, "corridor_door_centred", [&](LivePipelineOptions& o) {
     o.scan.max_range_mm = 1120;          // halt where both jambs are still in the stereo overlap
@@ -185,10 +181,9 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
     o.maneuver.far_mm = 1000;            // drive straight on while patrolling toward the door
     o.laser_plane_mm = 5;                // set while chasing stereo ghosts; not re-checked at the default 15
     o.approach_frames = 8;               // then the step check, ~240 mm nearer
-    o.frame_interval_s = 0.1;            // the scene's 10 fps (lockstep: the stamps are wall time)
     if (check_jambs) {
-      o.scan.max_range_mm = JAMB_RANGE;
-      o.approach_frames = JAMB_APPROACH;
+      o.scan.max_range_mm = 1400;  // halts at once, 1.29 m from the front faces (the raster's door)
+      o.approach_frames = 6;       // the step check ~180 mm nearer, ~1.11 m (the jambs from there)
     }
   });
   std::string seq;
@@ -252,6 +247,16 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
     ASSERT_LT(si, r.records.size()) << seq;
     const json& s = r.records[si];
     std::cerr << "step from frame " << si << ": " << s["step"].dump() << "\n";
+    if (s["door"].is_object() && s["door"].contains("odometry"))
+      std::cerr << "door moved by " << s["door"]["odometry"].dump() << ", jambs " << s["door"]["jamb_thickness_mm"].dump()
+                << " (" << s["door"]["jamb_method"] << ")\n";
+    // The step check's door: the first raster's, moved by the commanded motion (dead reckoning),
+    // against the simulated robot's motion (the robot heads along world z there, no turn yet).
+    ASSERT_TRUE(s["door"].is_object() && s["door"].contains("odometry")) << s.dump();
+    EXPECT_NEAR(s["door"]["odometry"]["forward_mm"].get<double>(),
+                s["pose_mm"][2].get<double>() - m["pose_mm"][2].get<double>(), 1.0) << s.dump();
+    EXPECT_NEAR(s["door"]["odometry"]["lateral_mm"].get<double>(),
+                s["pose_mm"][0].get<double>() - m["pose_mm"][0].get<double>(), 1.0) << s.dump();
     EXPECT_NEAR(s["step"]["height_mm"].get<double>(), 15.0, 1.0) << s.dump();
     EXPECT_TRUE(s["step"]["traversable"].get<bool>());
   }
@@ -297,23 +302,49 @@ TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) { corridor_door_closed_l
 // CorridorDoorStepHeightFromLasers). 47 frames: the step check's approach runs to the end.
 TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47, true); }
 
-// Issue #8's jamb figure from the raster of corridor_door_centred (halted ~1.13 m from the front
-// faces, centred: offline, from 1.09 m, the left image gives 20.25 / 20.15 mm,
-// ObstaclesSim.CorridorDoorJambThicknessFromNearer). DISABLED: measured (47 frames, supersample 1):
-// with the default jamb options the lasers give no front-face points from this raster
-// (jamb_edges: "no front-face points"), so jamb_method stays laser: 2.67 / 2.82 mm from 1 band
-// each. With front_from_stereo (the door's distance_mm, 1134 mm, 24 mm beyond the true 1110, placing
-// the windows; the plane through the corners triangulated from both images) and the left image's
-// thickness: 19.11 / 22.61 mm; the triangulated corners at forward 1147.8 (left jamb) and 1115.8 mm
-// (right; truth 1110 / 1110): the left jamb's corner in the right image lies at its edge (raw u
-// ~25-50 px) and its fit there follows the wrong edge (with a 9 px window instead of 3: 1072.9 mm,
-// 25.32 / 18.38 mm); the plane's yaw from that corner then moves both jambs. Why: at supersample 1
-// each row's edge is a pixel boundary (offline at 1 x 1, from 1.09 / 1.15 m with the lasers'
-// front plane: 20.47 / 20.37 and 20.16 / 20.20 mm), the live frames carry the lasers, and the
-// lasers' front depth is 24 mm off, more than the right image's corner window absorbs near its edge.
-// Still missing: a front depth prior to a few mm (e.g. the right jamb's corner alone, which
-// triangulates to 5.8 mm, or the approach's dead reckoning from a door measured further back).
+// Issue #8's jamb figure in closed loop by dead reckoning (corridor_door_centred, 40 frames,
+// supersample 1): the robot halts at once, 1.29 m from the front faces; the raster's door is kept;
+// 6 approach frames (commanded forward, turning right toward the opening's bearing) later the step
+// check stands ~1.11 m away (offline, from 1.09 m: 20.25 / 20.15 mm,
+// ObstaclesSim.CorridorDoorJambThicknessFromNearer), and the kept door, moved by the commanded
+// motion (laser::advance with the turn), places the fits in its mean left image.
+// DISABLED: measured the dead reckoning within 0.05 mm (forward 179.95 / true 180.0 mm, lateral
+// 3.36 / 3.36 mm, turn 2.57 deg), but the jambs 47.50 / 59.98 mm (truth 20 / 20): the 1.29 m
+// raster's door is too wide (gap 845.7 mm, truth 800) with its inner faces 19 / 28 mm outward of the
+// truth after the move (lateral -411.8 / 434.7 mm against -392.8 / 406.4; front faces 1098.2 /
+// 1131.7 against 1093.5 / 1129.3), ~12-18 px at 1.1 m, far beyond the fit's 3 px corner window;
+// with search_px 20 the fits lock onto other edges (127 / 99 mm, rejected). From the 1.13 m raster
+// instead (max_range 1120, 2 approach frames, 60 mm nearer: forward 60.00 / true 60.0 mm) the
+// edges place the windows but the lasers gave no front-face points there: default options "no
+// front-face points" (2.67 / 2.82 mm, laser); front_from_stereo 2.67 (left jamb: 46 / 23 rows) /
+// 20.85 mm. (The 1.13 m raster's own image fit with front_from_stereo: 19.11 / 22.75 mm.)
+// Still missing: a far raster whose stripe ends place the inner faces to a few mm (the far raster
+// here is 2.5 deg steps, red segmentation, supersample 1; the offline 1.5 m raster that reaches
+// the figure uses difference segmentation on laser-off frames, see docs/formats.md).
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambsInClosedLoop) { corridor_door_closed_loop(40, false, true); }
+
+// laser::advance with a turn: the door's corners and middle shifted, then turned about the camera.
+TEST(LiveSim, AdvanceMovesAndTurnsTheDoor) {
+  laser::Result r;
+  laser::Door d;
+  d.edge_lateral_mm = {-400, 400};
+  d.front_mm = {1000, std::numeric_limits<double>::quiet_NaN()};
+  d.distance_mm = 1000;
+  d.lateral_mm = 0;
+  r.door = d;
+  laser::advance(r, 100, 50, 90);  // 100 mm on, 50 mm right, then facing right
+  // Relative (-450, 900) / (350, 900): turned right by 90 deg, ahead is +lateral, left is +forward.
+  EXPECT_NEAR(r.door->edge_lateral_mm[0], -900, 1e-9);
+  EXPECT_NEAR(r.door->front_mm[0], -450, 1e-9);
+  EXPECT_NEAR(r.door->edge_lateral_mm[1], -900, 1e-9);  // NaN front: turned about distance_mm
+  EXPECT_TRUE(std::isnan(r.door->front_mm[1]));
+  EXPECT_NEAR(r.door->lateral_mm, -900, 1e-9);
+  EXPECT_NEAR(r.door->distance_mm, -50, 1e-9);
+  laser::advance(r, 0, 0, -90);  // turning back restores the shifted door
+  EXPECT_NEAR(r.door->edge_lateral_mm[0], -450, 1e-9);
+  EXPECT_NEAR(r.door->front_mm[0], 900, 1e-9);
+  EXPECT_NEAR(r.door->distance_mm, 900, 1e-9);
+}
 
 // The issue's figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
 // opening and a 15 mm doorstep. Measured on this closed-loop run (corridor_door_approach, 20 frames,

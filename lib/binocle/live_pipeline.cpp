@@ -555,6 +555,7 @@ cv::Affine3d SimulatedRobot::pose() const {
   return impl_->pose;
 }
 double SimulatedRobot::render_ms_total() const { return impl_->render_ms; }
+double SimulatedRobot::frame_interval_s() const { return 1.0 / std::max(1.0, impl_->sim.fps()); }
 std::vector<LaserMount> SimulatedRobot::laser_mounts() const {
   std::vector<LaserMount> out;
   for (const auto& l : impl_->lasers)

@@ -194,6 +194,7 @@ class SimulatedRobot {
   Actuators& actuators();
   cv::Affine3d pose() const;  // world_from_left_camera
   double render_ms_total() const;
+  double frame_interval_s() const;  // 1 / the scene's fps (what drive() integrates over)
   std::vector<LaserMount> laser_mounts() const;  // the scene's servo-steered lasers
   // True laser planes (left camera frame) of the last rendered frame, lasers that are on.
   std::vector<cv::Vec4d> laser_planes() const;

@@ -119,6 +119,8 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   popt.scan.focused_step_deg = c.scan_step_deg;
   for (const auto& m : c.laser_mounts) popt.laser_mounts.push_back(parse_mount(m));
   if (c.lasers && popt.laser_mounts.empty() && robot) popt.laser_mounts = robot->laser_mounts();
+  // The simulator runs in lockstep (its frames' stamps are wall time): dead reckoning at its rate.
+  if (robot) popt.frame_interval_s = robot->frame_interval_s();
   if (c.lasers && popt.laser_mounts.empty())
     throw Error(ExitCode::usage, robot ? "--lasers: the scene has no steerable laser"
                                        : "--lasers needs --laser-mount x,y,z,roll for each steerable laser");
