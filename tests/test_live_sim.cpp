@@ -181,6 +181,7 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
     o.maneuver.far_mm = 1000;            // drive straight on while patrolling toward the door
     o.laser_plane_mm = 5;                // set while chasing stereo ghosts; not re-checked at the default 15
     o.approach_frames = 8;               // then the step check, ~240 mm nearer
+    o.jamb_nearer = true;                // the step check's door by dead reckoning (checked below)
     if (check_jambs) {
       o.scan.max_range_mm = 1400;  // halts at once, 1.29 m from the front faces (the raster's door)
       o.approach_frames = 6;       // the step check ~180 mm nearer, ~1.11 m (the jambs from there)

@@ -67,11 +67,13 @@ struct LivePipelineOptions {
   // approach stands, the door measured from the first raster is moved by the motion commanded since
   // (laser::advance) and its jambs measured again in the step check's mean left image (the left image
   // alone: nearer, the inner faces are wider), unless the robot turned by more than
-  // jamb_max_turn_deg since (commanded turns are the least certain part of the motion).
+  // jamb_max_turn_deg since (commanded turns are the least certain part of the motion). Off by
+  // default: in the one closed-loop run measured the far raster's inner faces were ~20 mm off, so
+  // the nearer fits found other edges (47.5 / 60.0 mm of 20 / 20; test_live_sim).
   double full_speed_mm_s = 300;
   double full_turn_deg_s = 45;
   double frame_interval_s = 0;
-  bool jamb_nearer = true;
+  bool jamb_nearer = false;
   double jamb_max_turn_deg = 10;
   LivePipelineOptions() {
     obstacles.step_px = 2;
