@@ -26,6 +26,7 @@ StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o
                                   " (a laser-off frame must match its image)");
   StripeOptions eff = o;
   if (eff.refit_narrow < 0) eff.refit_narrow = stereo ? 1 : 0;
+  if (stereo) eff.end_edge_px = 0;  // stripe ends serve mono triangulation only: no off-image edge search
   // Auto hysteresis: stereo pairs with laser-off frames (whose response is the laser light alone).
   if (eff.hysteresis < 0) eff.hysteresis = stereo && !off.empty() ? 1 : 0;
   // With a laser-off frame: stereo measures the centres on the ratio (the albedo of a textured
