@@ -34,16 +34,18 @@ struct SimFrame {
   synth::RenderedFrame frame;
   cv::Mat disparity;  // ours, rectified left grid, px
   cv::Mat left;       // rectified left image
+  cv::Mat right;      // rectified right image
 };
 
 // accurate: accurate_preset() instead of the default census-SGM; seed: the sensor noise's.
 SimFrame disparity_of(const std::string& scene, int max_disp, bool accurate = false, uint64_t seed = 7) {
   cv::setNumThreads(2);
   const auto sim = synth::Simulator::from_file(source_dir() / "data/scenes" / (scene + ".yaml"), seed);
-  SimFrame s{sim.rig(), sim.render(sim.default_state(0)), {}, {}};
+  SimFrame s{sim.rig(), sim.render(sim.default_state(0)), {}, {}, {}};
   cv::Mat l, r;
   rectify_pair(make_rectify_maps(s.rig), s.frame.left, s.frame.right, l, r);
   s.left = l;
+  s.right = r;
   DisparityOptions o = accurate ? accurate_preset() : DisparityOptions{};
   o.max_disp = max_disp;
   s.disparity = compute_disparity(l, r, o).disparity;
@@ -125,10 +127,11 @@ const obstacles::Obstacle* best_overlap(const obstacles::Result& res, const cv::
 // measure a hidden corner, nor the part of a box left of the stereo overlap (left columns whose
 // match would fall outside the right image). The simulator's world-aligned extents are printed too.
 // check_width: the boxes whose width is checked (by truth name); accurate: the disparity from
-// accurate_preset() instead of the defaults.
-static void boxes(const std::vector<std::string>& check_width, bool accurate = false, uint64_t seed = 7) {
+// accurate_preset() instead of the defaults; with_right: detect gets the rectified right image too.
+static void boxes(const std::vector<std::string>& check_width, bool accurate = false, uint64_t seed = 7,
+                  bool with_right = true) {
   const SimFrame s = disparity_of("boxes", 256, accurate, seed);
-  const auto res = obstacles::detect(s.disparity, s.rig, {}, {}, s.left);
+  const auto res = obstacles::detect(s.disparity, s.rig, {}, {}, s.left, with_right ? s.right : cv::Mat());
   ASSERT_EQ(res.floor_source, "ransac") << res.to_json().dump();
   obstacles::Plane floor_rect;
   for (const auto& t : s.frame.truth["objects"])
@@ -182,7 +185,7 @@ TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes({}); }
 // far_box -2.23 % (was -1.20 %), low_box -1.22 % (was -1.66 %: the median dropped its top face's
 // one-row corner).
 TEST(ObstaclesSim, BoxWidthsWithin3PercentExceptPairRight) {
-  boxes({"near_box", "pair_left", "far_box", "low_box"});
+  boxes({"near_box", "pair_left", "far_box", "low_box"}, false, 7, false);
 }
 
 // The same on other sensor-noise seeds (held-out noise). Measured near_box / pair_left / low_box,
@@ -191,7 +194,7 @@ TEST(ObstaclesSim, BoxWidthsWithin3PercentExceptPairRight) {
 TEST(ObstaclesSim, BoxWidthsWithin3PercentNearPairLeftLowOtherSeeds) {
   for (uint64_t seed : {3, 11, 21}) {
     SCOPED_TRACE(seed);
-    boxes({"near_box", "pair_left", "low_box"}, false, seed);
+    boxes({"near_box", "pair_left", "low_box"}, false, seed, false);
   }
 }
 

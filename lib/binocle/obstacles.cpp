@@ -113,6 +113,7 @@ struct Context {
   std::optional<Plane> floor;
   const std::vector<int>* label = nullptr;  // cell -> positive cluster index (after merging)
   cv::Mat image;                            // the rectified left image, CV_8UC3 (empty: none given)
+  cv::Mat right;                            // the rectified right image, CV_8UC3 (empty: none given)
   // d: the raw disparity (px), as binocle-fitdepth's models take it.
   double to_depth(double d) const {
     if (depth) return depth(d);
@@ -120,6 +121,17 @@ struct Context {
     return w > 0 ? g.f / w : kInf;
   }
 };
+
+// 8-bit BGR (a view when it already is).
+cv::Mat to_bgr8(const cv::Mat& image) {
+  cv::Mat img8, out;
+  if (image.depth() == CV_8U) img8 = image;
+  else image.convertTo(img8, CV_8U, image.depth() == CV_16U ? 1.0 / 256 : 1.0);
+  if (img8.channels() == 1) cv::cvtColor(img8, out, cv::COLOR_GRAY2BGR);
+  else if (img8.channels() == 4) cv::cvtColor(img8, out, cv::COLOR_BGRA2BGR);
+  else out = img8;
+  return out;
+}
 
 // Colour step at the pixel boundary x - 0.5 of row v: the sum over channels of
 // |mean(I[x, x+h)) - mean(I[x-h, x))|, averaged over rows v-1..v+1; -1 where a window leaves the image.
@@ -135,6 +147,30 @@ double colour_step(const cv::Mat& img, int v, int x, int h) {
     s += double(std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2])) / h;
   }
   return n > 0 ? s / n : -1;
+}
+
+// Sub-pixel position (px, pixel centres at integers) of a box-filtered step from the colour a
+// (left) to c (right) in row v, scanning from pixel x: the first pixel k whose share of a,
+// t = (I - c).(a - c) / |a - c|^2, is below 1 - kPure lies at k - 0.5 + t. NaN where a and c are too
+// alike or no pixel within 5 departs from a.
+double step_position(const cv::Mat& img, int v, int x, const cv::Vec3d& a, const cv::Vec3d& c) {
+  constexpr double kMinContrast2 = 300;  // |a - c|^2, grey levels^2 summed over channels
+  constexpr double kPure = 0.1;
+  const cv::Vec3d ac = a - c;
+  const double ac2 = ac.dot(ac);
+  if (ac2 < kMinContrast2 || v < 0 || v >= img.rows) return std::numeric_limits<double>::quiet_NaN();
+  const cv::Vec3b* row = img.ptr<cv::Vec3b>(v);
+  for (int k = std::max(0, x); k < std::min(img.cols, x + 5); ++k) {
+    const double t = (cv::Vec3d(row[k]) - c).dot(ac) / ac2;
+    if (t < 1 - kPure) return k - 0.5 + std::clamp(t, 0.0, 1.0);
+  }
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+cv::Vec3d mean_colour(const cv::Mat& img, int v, int x0, int x1) {
+  cv::Vec3d s(0, 0, 0);
+  for (int x = x0; x <= x1; ++x) s += cv::Vec3d(img.at<cv::Vec3b>(v, x));
+  return s * (1.0 / (x1 - x0 + 1));
 }
 
 // The boundary x in [xlo, xhi] (between pixels x - 1 and x) with the strongest colour step of at
@@ -157,16 +193,19 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
 // The extreme is over the fitted values at the rows that are inliers of their window's line, so
 // a run of rows shorter than half a window with stray edges does not set it, while a corner seen
 // in a single row, with the edge receding linearly below it, does. sign: +1 max, -1 min (returns
-// the extreme of sign * e).
-double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, int window, int sign) {
-  constexpr double kMinScale = 0.75, kTukey = 4.685, kInlier = 2.5;
+// the extreme of sign * e). running_lines: the fitted value and inlier flag of every row (min_scale
+// in e's unit).
+void running_lines(const std::vector<double>& v, const std::vector<double>& e, int window, double min_scale,
+                   std::vector<double>& fits, std::vector<char>& inliers) {
+  constexpr double kTukey = 4.685, kInlier = 2.5;
   constexpr int kStride = 4;  // rows sharing one window
   const int n = int(e.size());
   const int w = std::min(n, std::max(1, window));
+  fits.assign(size_t(n), 0.0);
+  inliers.assign(size_t(n), 0);
   std::vector<double> tmp;
-  double best = -kInf;
   int last_a = -1;
-  double a = 0, b = 0, scale = kMinScale;
+  double a = 0, b = 0, scale = min_scale;
   for (int k = 0; k < n; ++k) {
     const int kc = std::min(n - 1, (k / kStride) * kStride + kStride / 2);
     const int s0 = std::clamp(kc - w / 2, 0, n - w);
@@ -183,7 +222,7 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
       for (int it = 0; it < 3; ++it) {
         tmp.clear();
         for (int i = s0; i < s0 + w; ++i) tmp.push_back(std::abs(e[size_t(i)] - a - b * v[size_t(i)]));
-        scale = std::max(kMinScale, 1.4826 * percentile_inplace(tmp, 0.5));
+        scale = std::max(min_scale, 1.4826 * percentile_inplace(tmp, 0.5));
         double S = 0, Sv = 0, Svv = 0, Se = 0, Sve = 0;
         for (int i = s0; i < s0 + w; ++i) {
           const double r = (e[size_t(i)] - a - b * v[size_t(i)]) / (kTukey * scale);
@@ -201,9 +240,19 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
         }
       }
     }
-    const double fit = a + b * v[size_t(k)];
-    if (std::abs(e[size_t(k)] - fit) <= kInlier * scale) best = std::max(best, sign * fit);
+    fits[size_t(k)] = a + b * v[size_t(k)];
+    inliers[size_t(k)] = std::abs(e[size_t(k)] - fits[size_t(k)]) <= kInlier * scale;
   }
+}
+
+double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, int window, int sign) {
+  constexpr double kMinScale = 0.75;  // mm
+  std::vector<double> fits;
+  std::vector<char> inliers;
+  running_lines(v, e, window, kMinScale, fits, inliers);
+  double best = -kInf;
+  for (size_t k = 0; k < e.size(); ++k)
+    if (inliers[k]) best = std::max(best, sign * fits[k]);
   return std::isfinite(best) ? best : sign * percentile(e, 0.5);
 }
 
@@ -231,6 +280,8 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
   constexpr double kMinStep = 20;  // grey levels, summed over the 3 channels
   constexpr double kOuterStep = 0.5;  // past a band, an outer step this fraction of the strongest wins
   constexpr double kLost = 4;         // px: the band's contour only where this much face is lost
+  constexpr double kContourScale = 0.15;  // px: the contours' running lines' smallest scale
+  constexpr int kRightSearch = 3;     // px: the right image's contour within this of the band's
   constexpr double kMargin = 16;   // px: the occlusion constraint needs both contours this far inside
                                    // the right image (the matcher's border columns are invalid)
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -239,6 +290,20 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
   const FloorFrame ff(c.floor ? c.floor->n : cv::Vec3d(0, 1, 0));
   const int r0 = v0 / g.step, nrows = (v1 - v0) / g.step + 1;
   std::vector<int> lo(size_t(nrows), INT32_MAX), hi(size_t(nrows), -1);
+  // A left edge's occluding contour in both images (px), for smoothing over rows.
+  struct Contour {
+    double v, ul, ur, dplane, dbg, pd0, lost_px, plane_lat;
+  };
+  std::vector<Contour> contours;
+  // The lateral position of a left edge at u (px) with the contour's disparity d: accepted where the
+  // matcher lost kLost px of the face or more, farther than the plane, nearer than the background
+  // and within the ordering limit (|dd| <= |du| on a surface both cameras see); else the plane's.
+  auto contour_lat = [&](const Contour& ct, double u, double d) {
+    if (!(ct.lost_px >= kLost && d < ct.dplane && d > ct.dbg && d >= ct.pd0 - ct.lost_px - 1)) return ct.plane_lat;
+    const double z = c.to_depth(d);
+    if (!std::isfinite(z) || z <= 0) return kNaN;
+    return cv::Vec3d((u - g.cx) / g.f * z, (ct.v - g.cy) / g.f * z, z).dot(ff.right);
+  };
   for (int i : cells) {
     const size_t r = size_t(i / g.cols - r0);
     const int col = i % g.cols;
@@ -300,9 +365,11 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
       if (xb >= 0) xlo = std::max(xlo, xb + 1);
       b = snap_edge(c.image, v, xlo, xhi, b0, kStepHalf, kMinStep);
       // Past an occlusion band the silhouette is the outermost clear step (a side face's inner
-      // corner, often the stronger one, lies inward of it).
-      if (xb >= 0 && b != b0) {
-        const double sb = colour_step(c.image, v, b, kStepHalf);
+      // corner, often the stronger one, lies inward of it). Without the right image only where the
+      // snap moved the edge: the band's whole-pixel depth goes with that (every band row measured
+      // far_box +7.69 %, seed 7).
+      const double sb = colour_step(c.image, v, b, kStepHalf);
+      if (xb >= 0 && (c.right.empty() ? b != b0 : sb >= kMinStep)) {
         for (int x = xlo; x < b; ++x)
           if (colour_step(c.image, v, x, kStepHalf) >= std::max(kMinStep, kOuterStep * sb)) {
             b = x;
@@ -313,22 +380,82 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
     const double ub = b - 0.5;
     const double du = (ub + 0.5 * dir * g.step - col * g.step) / g.step;  // from the edge cell's centre
     const double dplane = pd[0] + pd[1] * du;
-    const double docc = xb >= 0 ? ub - (xb + 0.5 - dbg) : kInf;
+    double uc = ub;  // the occluding contour in the left image
+    bool stereo = false;
+    double docc = xb >= 0 ? ub - (xb + 0.5 - dbg) : kInf;
+    // With the right image: the contour there is its colour step near the band's estimate, both
+    // contours to sub-pixel (the band's boundary is whole-pixel and biased by the matcher).
+    if (xb >= 0 && !c.right.empty() && colour_step(c.image, v, b, kStepHalf) >= kMinStep) {
+      const double ur0 = xb + 0.5 - dbg;
+      const int xc = int(std::lround(ur0 + 0.5));
+      const int rlo = xc - kRightSearch, rhi = std::min(xc + kRightSearch, int(std::floor(ub - dbg + 0.5)));
+      int br = snap_edge(c.right, v, rlo, rhi, -1, kStepHalf, kMinStep);
+      if (br >= 0) {
+        const double sb = colour_step(c.right, v, br, kStepHalf);
+        for (int x = rlo; x < br; ++x)
+          if (colour_step(c.right, v, x, kStepHalf) >= std::max(kMinStep, kOuterStep * sb)) {
+            br = x;
+            break;
+          }
+        // Both steps from their own background (two pixels before them) to the face's colour
+        // just inside the left image's silhouette (the same surface in both views).
+        // The snapped boundaries may be a pixel off: the background from 3-4 px out, the face from
+        // 2 px in, the step scanned from 2 px out.
+        if (b >= 4 && b + 2 < c.image.cols && br >= 4) {
+          const cv::Vec3d face = mean_colour(c.image, v, b + 2, b + 2);
+          const double ul = step_position(c.image, v, b - 2, mean_colour(c.image, v, b - 4, b - 3), face);
+          const double ur = step_position(c.right, v, br - 2, mean_colour(c.right, v, br - 4, br - 3), face);
+          if (std::isfinite(ul) && std::isfinite(ur)) {
+            uc = ul;
+            docc = ul - ur;
+            stereo = true;
+          }
+        }
+      }
+    }
+    const double lost_px = col * g.step - ub;
+    const double plane_lat = pl[0] + pl[1] * du;
+    const Contour ct{double(v), uc, uc - docc, dplane, dbg, pd[0], lost_px, plane_lat};
+    if (stereo) {
+      contours.push_back(ct);
+      return plane_lat;  // replaced once both contours are smoothed over rows
+    }
     // Only where the matcher lost the face's outer part (its edge cell kLost px or more inside the
     // silhouette): where it kept it, the plane is better than the band's whole-pixel boundary.
-    const bool lost = col * g.step - ub >= kLost;
-    if (lost && docc < dplane && docc > dbg && docc >= pd[0] - (col * g.step - ub) - 1) {
-      const double z = c.to_depth(docc);
-      if (!std::isfinite(z) || z <= 0) return kNaN;
-      return cv::Vec3d((ub - g.cx) / g.f * z, (v - g.cy) / g.f * z, z).dot(ff.right);
-    }
-    return pl[0] + pl[1] * du;
+    return contour_lat(ct, uc, docc);
   };
   std::vector<double> L, R, V;
+  std::vector<int> contour_row;  // index into L of each entry of `contours`, -1 = dropped
   for (int r = 0; r < nrows; ++r) {
     if (hi[size_t(r)] < 0) continue;
+    const size_t nc = contours.size();
     const double l = edge(r, +1), rr = edge(r, -1);
-    if (std::isfinite(l) && std::isfinite(rr)) L.push_back(l), R.push_back(rr), V.push_back((r0 + r) * g.step);
+    const bool keep = std::isfinite(l) && std::isfinite(rr);
+    if (contours.size() > nc) contour_row.push_back(keep ? int(L.size()) : -1);
+    if (keep) L.push_back(l), R.push_back(rr), V.push_back((r0 + r) * g.step);
+  }
+  // The stereo contours: each image's occluding contour is a straight line over rows (a vertical
+  // box edge, rectified), so both are smoothed with robust running lines before triangulating.
+  {
+    std::vector<double> cv_, cl, cr, fl, fr;
+    std::vector<char> il, ir;
+    std::vector<size_t> at;
+    for (size_t k = 0; k < contours.size(); ++k)
+      if (contour_row[k] >= 0) {
+        at.push_back(k);
+        cv_.push_back(V[size_t(contour_row[k])]);
+        cl.push_back(contours[k].ul);
+        cr.push_back(contours[k].ur);
+      }
+    if (!at.empty()) {
+      running_lines(cv_, cl, o.width_edge_rows, kContourScale, fl, il);
+      running_lines(cv_, cr, o.width_edge_rows, kContourScale, fr, ir);
+      for (size_t m = 0; m < at.size(); ++m) {
+        const Contour& ct = contours[at[m]];
+        const double lat = contour_lat(ct, fl[m], fl[m] - fr[m]);
+        if (std::isfinite(lat)) L[size_t(contour_row[at[m]])] = lat;
+      }
+    }
   }
   if (L.empty()) return 0.0;
   const double lmin = -edge_extreme(V, L, o.width_edge_rows, -1), rmax = edge_extreme(V, R, o.width_edge_rows, +1);
@@ -611,7 +738,7 @@ void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& d
 }
 
 Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, const DepthFunction& depth,
-              const cv::Mat& left_image) {
+              const cv::Mat& left_image, const cv::Mat& right_image) {
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
   check_inputs(disparity_in, rig, "", "");
@@ -637,14 +764,11 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.disp.assign(n, 0.f);
   g.cls.assign(n, kInvalid);
 
-  Context ctx{o, g, depth, std::nullopt, nullptr, {}};
+  Context ctx{o, g, depth, std::nullopt, nullptr, {}, {}};
   if (!left_image.empty() && left_image.size() == disparity.size() && o.width_snap_px > 0) {
-    cv::Mat img8;
-    if (left_image.depth() == CV_8U) img8 = left_image;  // a view, no copy
-    else left_image.convertTo(img8, CV_8U, left_image.depth() == CV_16U ? 1.0 / 256 : 1.0);
-    if (img8.channels() == 1) cv::cvtColor(img8, ctx.image, cv::COLOR_GRAY2BGR);
-    else if (img8.channels() == 4) cv::cvtColor(img8, ctx.image, cv::COLOR_BGRA2BGR);
-    else ctx.image = img8;
+    ctx.image = to_bgr8(left_image);
+    if (o.width_occlusion && !right_image.empty() && right_image.size() == disparity.size())
+      ctx.right = to_bgr8(right_image);
   }
   const double inv_f = 1.0 / g.f;
   Result res;

@@ -142,8 +142,10 @@ void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& d
 // The stage. `disparity`: CV_32F rectified left disparity (px), invalid = non-finite or <= 0.
 // `left_image`: the rectified left image the disparity was computed from (8/16-bit gray, BGR or
 // BGRA, the disparity's size; else ignored): it places the width's silhouette edges.
+// `right_image`: the rectified right image (same types; used with left_image and width_occlusion):
+// a left edge's occluding contour triangulated from both images' colour steps to sub-pixel.
 Result detect(const cv::Mat& disparity, const Rig& rig, const Options& options,
-              const DepthFunction& depth = {}, const cv::Mat& left_image = {});
+              const DepthFunction& depth = {}, const cv::Mat& left_image = {}, const cv::Mat& right_image = {});
 
 // Boxes and distances on `image` (BGR or gray; empty = a colour-mapped disparity).
 cv::Mat draw_overlay(const cv::Mat& image, const cv::Mat& disparity, const Result& result);
