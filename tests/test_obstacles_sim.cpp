@@ -177,76 +177,60 @@ static void boxes(const std::vector<std::string>& check_width, bool accurate = f
 TEST(ObstaclesSim, BoxesFoundLocatedAndSeparate) { boxes({}); }
 
 // The width from the silhouette edges (obstacles.cpp, silhouette_width), with the rectified left
-// image: each edge at the colour step next to the disparity edge, its lateral position from the
-// cells past the matcher's contaminated edge pixels, a left edge whose face the matcher lost at the
-// depth of the occluding contour triangulated from the occlusion band, and each edge's extreme from
-// robust lines over 41 rows (edge_extreme). Measured (seed 7): near_box -1.20 %, pair_left +1.62 %
-// (was +6.02 % with a 9-row running median of the edges: ~10-row runs of stray edges survived it),
-// far_box -2.23 % (was -1.20 %), low_box -1.22 % (was -1.66 %: the median dropped its top face's
-// one-row corner).
-TEST(ObstaclesSim, BoxWidthsWithin3PercentExceptPairRight) {
+// image alone: each edge at the colour step next to the disparity edge, its lateral position from
+// the cells past the matcher's contaminated edge pixels, a left edge whose face the matcher lost at
+// the depth of the occluding contour triangulated from the occlusion band, and each edge's extreme
+// from robust lines over 41 rows (edge_extreme). Measured (seed 7): near_box -1.20 %, pair_left
+// +1.62 %, far_box -2.23 %, low_box -1.22 %. pair_right (+3.35 %) needs the right image (below): its
+// left side face is 16 px wide in the left image, 7.5 px in the right, the matcher lost its outer
+// part in the top ~25 rows, and the band's whole-pixel boundary puts that corner ~4 % near.
+TEST(ObstaclesSim, BoxWidthsWithin3PercentExceptPairRightLeftImageOnly) {
   boxes({"near_box", "pair_left", "far_box", "low_box"}, false, 7, false);
 }
 
-// The same on other sensor-noise seeds (held-out noise). Measured near_box / pair_left / low_box,
+// The same on other sensor-noise seeds, left image alone. Measured near_box / pair_left / low_box,
 // seeds 3 / 11 / 21: -1.04 / -1.30 / -1.20 %, +2.49 / +2.30 / +1.62 %, -2.02 / -0.86 / -1.37 %
-// (before the running lines: -0.08 / -0.26 / -0.14, +6.59 / +6.87 / +5.95, -2.93 / -3.40 / -3.60 %).
-TEST(ObstaclesSim, BoxWidthsWithin3PercentNearPairLeftLowOtherSeeds) {
+// (far_box -3.76 / -1.59 / -2.13 %, pair_right +3.80 / +3.94 / +3.91 %).
+TEST(ObstaclesSim, BoxWidthsWithin3PercentNearPairLeftLowOtherSeedsLeftImageOnly) {
   for (uint64_t seed : {3, 11, 21}) {
     SCOPED_TRACE(seed);
     boxes({"near_box", "pair_left", "low_box"}, false, seed, false);
   }
 }
 
-// DISABLED: pair_right on every seed and far_box on seed 3 are still out of reach. Measured
-// (census-SGM defaults, max_disp 256; dW per box near_box / pair_left / pair_right / far_box /
-// low_box, %; before this change in brackets):
-//   seed 7:  -1.20 / +1.62 / +3.35 / -2.23 / -1.22   (-0.15 / +6.02 / +3.44 / -1.20 / -1.66)
-//   seed 3:  -1.04 / +2.49 / +3.80 / -3.76 / -2.02   (-0.08 / +6.59 / +3.01 / -4.70 / -2.93)
-//   seed 11: -1.30 / +2.30 / +3.94 / -1.59 / -0.86   (-0.26 / +6.87 / +3.98 / +2.16 / -3.40)
-//   seed 21: -1.20 / +1.62 / +3.91 / -2.13 / -1.37   (-0.14 / +5.95 / +3.66 / +0.92 / -3.60)
-// Why, from the per-row edges against the truth's (seed 7; lateral, floor frame): pair_right's
-// left edge is its left side face (x = 225 mm, 16 px wide in the left image, 7.5 px in the right).
-// Its per-row position scatters +-5 mm, and in its top ~25 rows (v 143-166) it is 9-15 mm outward:
-// the matcher lost the face's outer part there, and the occlusion band's last background pixel xb
-// is 383-385 where the truth's contour needs ~385.4 (u_R = ub - d = 415.5 - 51.7 in the right
-// image), so the contour's disparity is 53-54 px against 51.7 (the corner ~4 % near). 25 rows are
-// more than half the 41-row window at the top of the box, so its line keeps them. Tried (not
-// kept; measured with one fit per row, within ~1 % of the figures above): smoothing u_R with the same running lines over rows (pair_right +3.66..+4.14 %, far_box
-// -3.09 % seed 3: the band's boundary is biased by ~1.5 px over those rows, not just dithered);
-// the contour only where the face's lost part is >= 6 or 9 px (pair_right +4.75..+5.72 %: the
-// plane of the face's remaining cells is worse than the contour); an 81-row window (pair_right
-// +2.12..+3.02 %, but low_box -4.66..-5.75 %: the window spans both arms of its top face's corner;
-// with one fit per 4 rows, a window of max(41, 0.45 / 0.55 of the edge's rows): pair_right +3.16..
-// +3.67 / +2.53..+3.34 %, low_box to -3.17 % at 0.55).
-// far_box seed 3: its left side face is lost in the disparity and ~1.7 px wide in the right image,
-// so its far corner's depth comes from the band's whole-pixel boundary (~3 % of depth per px at
-// 2.6 m). These need the occluding contour in the right image to sub-pixel (detect has no right
-// image yet) or a matcher that reports its occlusion boundary.
-TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3Percent) {
+// With the rectified right image too: a left edge next to an occlusion band takes the occluding
+// contour from both images, each to sub-pixel (the first pixel leaving the background's colour
+// toward the face's colour just inside the left silhouette, the same surface in both views), both
+// contours smoothed over rows by robust running lines, then triangulated. Measured (census-SGM
+// defaults, max_disp 256; dW near_box / pair_left / pair_right / far_box / low_box, %; the left image
+// alone in brackets):
+//   seed 7:  -1.20 / +1.62 / +0.56 / +0.72 / -1.08   (-1.20 / +1.62 / +3.35 / -2.23 / -1.22)
+//   seed 3:  -1.04 / +2.18 / +1.12 / +0.18 / -2.50   (-1.04 / +2.49 / +3.80 / -3.76 / -2.02)
+//   seed 11: -1.30 / +2.30 / +0.39 / +2.19 / -1.11   (-1.30 / +2.30 / +3.94 / -1.59 / -0.86)
+//   seed 21: -1.20 / +1.62 / -0.07 / +0.23 / -1.62   (-1.20 / +1.62 / +3.91 / -2.13 / -1.37)
+// dZ unchanged (+0.01..+0.70 %). Tried (not kept): the contours triangulated per row, without the
+// running lines (far_box +4.83 / +4.91 / -0.83 / +4.80 %: single rows a pixel off, mostly outward);
+// each step's sub-pixel position between its own neighbours I[x-2] and I[x+1], per row and at every
+// band row (far_box -1.83 / -2.93 / -3.22 / -2.93 %: its side face is ~1.3 px wide in the right
+// image, so the pixel past the step is already half front face).
+TEST(ObstaclesSim, BoxWidthsWithin3Percent) {
   for (uint64_t seed : {7, 3, 11, 21}) {
     SCOPED_TRACE(seed);
     boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"}, false, seed);
   }
 }
 
-// The same with the disparity from accurate_preset() (AD-census, hole-border median), better on
-// every disparity metric. DISABLED: far_box out of reach. Measured (max_disp 256; dW per box
-// near_box / pair_left / pair_right / far_box / low_box, %; before the running lines in brackets):
-//   seed 7:  -2.56 / +0.97 / +2.30 / -5.87 / -1.66   (-0.47 / +2.93 / +2.27 / -6.89 / -3.98)
-//   seed 3:  -2.02 / +1.29 / +1.56 / -10.49 / -2.14  (-0.04 / +6.19 / +3.47 / -4.33 / -3.97)
-//   seed 11: -2.07 / +1.07 / +1.43 / -4.42 / -2.12   (-0.32 / +6.32 / +3.11 / -2.98 / -3.98)
-//   seed 21: -2.25 / +1.19 / +1.00 / -12.24 / -1.84  (-0.90 / +3.11 / +2.82 / -3.09 / -4.29)
-// Why far_box: its left side face is invalid in this disparity too, so its far corner's depth
-// comes from the occlusion band (u_R = xb + 0.5 - d_bg). This matcher drops the background pixel
-// whose window reaches the box in the right image (seed 7, rows 115-119: xb 88 where the truth's
-// boundary is at u ~89.3), so u_R is ~0.8-1.3 px short and the corner ~3-4 % near at 2.6 m, ~35 mm
-// inward; the running lines now keep the corner rows wherever they are the majority, which makes
-// this bias the whole error (the old 9-row median mixed in front-face rows on some seeds and
-// corner rows on others). A sub-pixel contour needs the right image's silhouette and a model of
-// the ~1.7 px side face between its two colour steps (earlier experiment: h 1 fixed this preset,
-// +0.19..+0.26 %, but the defaults' seed 21 went to +7.94 %).
-TEST(ObstaclesSim, DISABLED_BoxWidthsWithin3PercentWithTheAccurateDisparity) {
+// The same with the disparity from accurate_preset() (AD-census, hole-border median). Measured
+// (max_disp 256; dW near_box / pair_left / pair_right / far_box / low_box, %; without the right
+// image, before this change, in brackets):
+//   seed 7:  -2.56 / +1.03 / +0.21 / -0.40 / -1.69   (-2.56 / +0.97 / +2.30 / -5.87 / -1.66)
+//   seed 3:  -2.02 / +1.33 / +0.64 / +1.51 / -2.56   (-2.02 / +1.29 / +1.56 / -10.49 / -2.14)
+//   seed 11: -2.07 / +1.38 / +0.11 / +1.34 / -2.20   (-2.07 / +1.07 / +1.43 / -4.42 / -2.12)
+//   seed 21: -2.25 / +1.21 / -0.07 / +2.17 / -1.77   (-2.25 / +1.19 / +1.00 / -12.24 / -1.84)
+// far_box's left side face is invalid in this disparity, and the band's boundary is ~1 px short
+// (this matcher drops the background pixel whose window reaches the box in the right image); the
+// right image's contour does not depend on it.
+TEST(ObstaclesSim, BoxWidthsWithin3PercentWithTheAccurateDisparity) {
   for (uint64_t seed : {7, 3, 11, 21}) {
     SCOPED_TRACE(seed);
     boxes({"near_box", "pair_left", "pair_right", "far_box", "low_box"}, true, seed);
@@ -667,3 +651,30 @@ TEST(ObstaclesSim, CliOutputMatchesSchema) {
   EXPECT_FALSE(binocle::testing::schema_problems(schema, broken).empty());
 }
 
+
+// binocle-measure --left --right: the widths of the library's detect with both rectified images;
+// --right without --left is a usage error (2), a --right of another size bad input (3).
+TEST(ObstaclesSim, CliRightImageWidths) {
+  const SimFrame s = disparity_of("boxes", 256);
+  TempDir tmp;
+  write_pfm(tmp / "d.pfm", s.disparity);
+  save_rig(tmp / "rig.yaml", s.rig);
+  write_image(tmp / "l.png", s.left);
+  write_image(tmp / "r.png", s.right);
+  const std::string d = (tmp / "d.pfm").string(), rig = (tmp / "rig.yaml").string();
+  const auto r = run_tool("binocle-measure",
+                          {d, "--rig", rig, "--left", (tmp / "l.png").string(), "--right", (tmp / "r.png").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json out = json::parse(r.out);
+  const auto lib = obstacles::detect(read_disparity(tmp / "d.pfm"), s.rig, {}, {}, s.left, s.right);
+  ASSERT_EQ(out["obstacles"].size(), lib.obstacles.size());
+  for (size_t k = 0; k < lib.obstacles.size(); ++k)
+    EXPECT_NEAR(out["obstacles"][k]["width_mm"].get<double>(), lib.obstacles[k].width_mm, 1e-6) << k;
+
+  EXPECT_EQ(run_tool("binocle-measure", {d, "--rig", rig, "--right", (tmp / "r.png").string()}).exit_code, 2);
+  write_image(tmp / "small.png", cv::Mat(s.right, cv::Rect(0, 0, 320, 240)).clone());
+  const auto bad = run_tool("binocle-measure", {d, "--rig", rig, "--left", (tmp / "l.png").string(), "--right",
+                                                (tmp / "small.png").string()});
+  EXPECT_EQ(bad.exit_code, 3) << bad.err;
+  EXPECT_NE(bad.err.find("small.png"), std::string::npos) << bad.err;
+}

@@ -272,6 +272,12 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
 //   seen edge-on by the right camera gets its far corner's depth). Used where the matcher lost the
 //   face's outer part (the edge cell >= kLost px inside the silhouette), when it is farther than
 //   the plane's and within the ordering limit (|dd| <= |du| on a surface both cameras see).
+//   With the right image the contour is measured in both images instead (the band's boundary is
+//   whole-pixel and biased by the matcher by ~1 px): in the right one at the outermost clear step
+//   within kRightSearch px of the band's estimate, in each to sub-pixel (step_position, from the
+//   background's colour toward the face's, the same surface in both views), and both contours are
+//   smoothed over rows by running lines before triangulating (single rows are a pixel off, mostly
+//   outward).
 // The extremes over rows come from robust lines over `width_edge_rows` rows (edge_extreme): a
 // box's silhouette edge is a straight line per face edge, so a run of stray rows shorter than half
 // the window does not set the width, while a corner seen in one row (a top face's) does.

@@ -100,7 +100,8 @@ struct Options {
   int width_snap_px = 5;
   int width_snap_occluded_px = 12;
   bool width_occlusion = true;          // a left edge next to an occlusion band: its depth from the
-                                        // band (the occluding contour triangulated, obstacles.cpp)
+                                        // band (the occluding contour triangulated, obstacles.cpp;
+                                        // with detect's right_image, from both images' colour steps)
   // Seed 001's depth layers (method "layers").
   double layer_width_px = 10;           // disparity interval width
   int erode_px = 2;                     // erosion kernel radius

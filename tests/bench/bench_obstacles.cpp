@@ -1,9 +1,13 @@
 // binocle::obstacles::detect on a 640x480 disparity (floor + boxes, 0.3 px noise), one thread,
 // beside the peer: OpenCV's cv::reprojectImageTo3D of the same map (the 3D step alone).
-// BM_BinocleObstaclesWithLeft also passes a left image (the widths' silhouette-edge search).
+// BM_BinocleObstaclesWithLeft also passes a left image (the widths' silhouette-edge search);
+// BM_BinocleObstaclesWithLeftAndRight a right image too, with the left disparity's occlusion bands
+// invalid (the occluding contours from both images).
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
@@ -86,6 +90,48 @@ void BM_BinocleObstaclesWithLeft(benchmark::State& state) {
   state.counters["obstacles"] = double(n);
 }
 BENCHMARK(BM_BinocleObstaclesWithLeft)->Unit(benchmark::kMillisecond);
+
+// The right view of the same scene (the left image forward-warped by the disparity, the nearer
+// surface winning), and the left disparity with its occluded pixels invalid.
+void right_view(const cv::Mat& left, cv::Mat& d, cv::Mat& right) {
+  right = cv::Mat(left.size(), CV_8U);
+  cv::RNG rng(3);
+  std::vector<float> best(size_t(left.cols));
+  std::vector<int> from(size_t(left.cols));
+  for (int v = 0; v < left.rows; ++v) {
+    std::fill(best.begin(), best.end(), 0.f);
+    std::fill(from.begin(), from.end(), -1);
+    for (int u = 0; u < left.cols; ++u) {
+      const float x = d.at<float>(v, u);
+      const int ur = std::isfinite(x) ? int(std::lround(u - x)) : -1;
+      if (ur >= 0 && ur < left.cols && x > best[size_t(ur)]) best[size_t(ur)] = x, from[size_t(ur)] = u;
+    }
+    for (int u = 0; u < left.cols; ++u) {
+      const float x = d.at<float>(v, u);
+      const int ur = std::isfinite(x) ? int(std::lround(u - x)) : -1;
+      if (ur >= 0 && ur < left.cols && x < best[size_t(ur)] - 1) d.at<float>(v, u) = INFINITY;
+      right.at<uchar>(v, u) = from[size_t(u)] >= 0 ? left.at<uchar>(v, from[size_t(u)])
+                                                   : cv::saturate_cast<uchar>(90 + rng.gaussian(4));
+    }
+  }
+}
+
+void BM_BinocleObstaclesWithLeftAndRight(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto r = rig();
+  cv::Mat d = disparity();
+  const cv::Mat left = left_image(d);
+  cv::Mat right;
+  right_view(left, d, right);
+  size_t n = 0;
+  for (auto _ : state) {
+    auto res = binocle::obstacles::detect(d, r, {}, {}, left, right);
+    n = res.obstacles.size();
+    benchmark::DoNotOptimize(res);
+  }
+  state.counters["obstacles"] = double(n);
+}
+BENCHMARK(BM_BinocleObstaclesWithLeftAndRight)->Unit(benchmark::kMillisecond);
 
 void BM_OpenCvReprojectImageTo3D(benchmark::State& state) {
   cv::setNumThreads(1);

@@ -21,6 +21,7 @@ struct Args {
   std::string input;        // DISP.pfm | DISP.png | "-"
   std::string points;       // laser mode
   std::string rig, left, depth_model, output = "-", overlay, grid;
+  std::string right;        // disparity mode: the rectified right image (with --left)
   std::string image;        // laser mode: the left image the stripes came from (jamb edges)
   std::string right_image;  // and optionally the right one (both cameras' edges)
   laser::JambImageOptions jopt;
@@ -44,7 +45,16 @@ json run_disparity(const Args& a, const std::string& disp_path, const std::strin
   // may be the raw image).
   cv::Mat left;
   if (!left_path.empty() && (left_for_widths || !overlay.empty())) left = read_image(left_path);
-  const obstacles::Result res = obstacles::detect(disp, rig, a.opt, depth, left_for_widths ? left : cv::Mat());
+  cv::Mat right;
+  if (left_for_widths && !a.right.empty()) {
+    right = read_image(a.right);
+    if (right.size() != disp.size())
+      throw_bad_input(a.right, "right image is " + std::to_string(right.cols) + "x" + std::to_string(right.rows) +
+                                   " but the disparity is " + std::to_string(disp.cols) + "x" +
+                                   std::to_string(disp.rows) + " (give the right image rectified with this rig)");
+  }
+  const obstacles::Result res =
+      obstacles::detect(disp, rig, a.opt, depth, left_for_widths ? left : cv::Mat(), right);
   spdlog::info("{}: {} obstacles, floor {}", disp_path, res.obstacles.size(), res.floor_source);
   json out = res.to_json();
   out["depth_source"] = a.depth_model.empty() ? "rig_q" : "depth_model";
@@ -107,6 +117,7 @@ int main(int argc, char** argv) {
       "Examples:\n"
       "  binocle-measure disp.pfm --rig rig.yaml --left left.png -o obstacles.json \\\n"
       "      --overlay overlay.png --grid grid.png\n"
+      "  binocle-measure disp.pfm --rig rig.yaml --left left_rect.png --right right_rect.png -o obstacles.json\n"
       "  binocle-measure --points stripes.json --rig rig.yaml --max-step 40 -o door.json\n"
       "  binocle-measure --points stripes.json --rig rig.yaml --image left_off.png -o door.json\n"
       "      (jamb thickness from the inner faces' edges in the raw left image; jamb_method: image)\n"
@@ -117,6 +128,9 @@ int main(int argc, char** argv) {
   app.add_option("--points", a.points, "Laser points JSON ({\"points3d\": [[X,Y,Z,stripe],...]}, mm)");
   app.add_option("--rig", a.rig, "Rig YAML (needs Q for disparity; mount_* seed the floor)");
   app.add_option("--left", a.left, "Rectified left image: widths' silhouette edges, and the overlay");
+  app.add_option("--right", a.right,
+                 "With --left: the rectified right image; a left edge's occluding contour is triangulated "
+                 "from both images (widths)");
   app.add_option("--image", a.image,
                  "Laser mode: the raw left image of the stripes' pose (laser-off best; of BGR only blue + green "
                  "are used); measures the door jambs' thickness from their inner faces' edges (needs --rig)");
@@ -161,6 +175,8 @@ int main(int argc, char** argv) {
     if (!a.opt.validate(&why) || !a.lopt.validate(&why) || !a.sopt.validate(&why) ||
         !a.jopt.validate(&why))
       throw Error(ExitCode::usage, "bad option: " + why);
+    if (!a.right.empty() && a.left.empty())
+      throw Error(ExitCode::usage, "--right needs --left (the rectified left image the disparity came from)");
     if (!a.right_image.empty() && a.image.empty())
       throw Error(ExitCode::usage, "--right-image needs --image (the left image of the same pose)");
     if (a.dump_config) {
