@@ -372,8 +372,8 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
       b = snap_edge(c.image, v, xlo, xhi, b0, kStepHalf, kMinStep);
       // Past an occlusion band the silhouette is the outermost clear step (a side face's inner
       // corner, often the stronger one, lies inward of it). Without the right image only where the
-      // snap moved the edge: the band's whole-pixel depth goes with that (every band row measured
-      // far_box +7.69 %, seed 7).
+      // snap moved the edge: the band's whole-pixel depth is tuned to that (this rule at every band
+      // row measured far_box +7.69 %, seed 7).
       const double sb = colour_step(c.image, v, b, kStepHalf);
       if (xb >= 0 && (c.right.empty() ? b != b0 : sb >= kMinStep)) {
         for (int x = xlo; x < b; ++x)
@@ -403,10 +403,9 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
             br = x;
             break;
           }
-        // Both steps from their own background (two pixels before them) to the face's colour
-        // just inside the left image's silhouette (the same surface in both views).
-        // The snapped boundaries may be a pixel off: the background from 3-4 px out, the face from
-        // 2 px in, the step scanned from 2 px out.
+        // Each step from its own background to the face's colour just inside the left image's
+        // silhouette (the same surface in both views). The snapped boundaries may be a pixel off:
+        // the background from 3-4 px out, the face from 2 px in, the step scanned from 2 px out.
         if (b >= 4 && b + 2 < c.image.cols && br >= 4) {
           const cv::Vec3d face = mean_colour(c.image, v, b + 2, b + 2);
           const double ul = step_position(c.image, v, b - 2, mean_colour(c.image, v, b - 4, b - 3), face);
