@@ -678,3 +678,42 @@ TEST(ObstaclesSim, CliRightImageWidths) {
   EXPECT_EQ(bad.exit_code, 3) << bad.err;
   EXPECT_NE(bad.err.find("small.png"), std::string::npos) << bad.err;
 }
+
+// Pipeline mode: a binocle-rectify record (`left_raw` set) gives its rectified pair to the widths,
+// as --left / --right do; --overlay and --grid are directories with one PNG per frame.
+TEST(ObstaclesSim, PipelineRecordsFromRectifyGiveTheWidthsBothImages) {
+  const SimFrame s = disparity_of("boxes", 256);
+  TempDir tmp;
+  write_pfm(tmp / "d.pfm", s.disparity);
+  save_rig(tmp / "rig.yaml", s.rig);
+  write_image(tmp / "l.png", s.left);
+  write_image(tmp / "r.png", s.right);
+  const json rec{{"frame", "000007"},
+                 {"disparity", (tmp / "d.pfm").string()},
+                 {"rig", (tmp / "rig.yaml").string()},
+                 {"left", (tmp / "l.png").string()},
+                 {"right", (tmp / "r.png").string()},
+                 {"left_raw", "raw/left/000007.png"}};
+  const auto r = run_tool("binocle-measure", {"-", "--overlay", (tmp / "ov").string(), "--grid", (tmp / "grid").string()},
+                          rec.dump() + "\n");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json out = json::parse(r.out);
+  const auto lib = obstacles::detect(read_disparity(tmp / "d.pfm"), s.rig, {}, {}, s.left, s.right);
+  ASSERT_EQ(out["obstacles"].size(), lib.obstacles.size());
+  for (size_t k = 0; k < lib.obstacles.size(); ++k)
+    EXPECT_NEAR(out["obstacles"][k]["width_mm"].get<double>(), lib.obstacles[k].width_mm, 1e-6) << k;
+  EXPECT_EQ(out["overlay"], (tmp / "ov" / "000007.png").string());
+  EXPECT_EQ(read_image(tmp / "ov" / "000007.png").size(), s.left.size());
+  EXPECT_FALSE(read_image(tmp / "grid" / "000007.png").empty());
+
+  // Without `left_raw` the record's `left` may be a raw image: widths from the disparity alone.
+  json raw = rec;
+  raw.erase("left_raw");
+  const auto r2 = run_tool("binocle-measure", {"-"}, raw.dump() + "\n");
+  ASSERT_EQ(r2.exit_code, 0) << r2.err;
+  const auto alone = obstacles::detect(read_disparity(tmp / "d.pfm"), s.rig, {});
+  const json out2 = json::parse(r2.out);
+  ASSERT_EQ(out2["obstacles"].size(), alone.obstacles.size());
+  for (size_t k = 0; k < alone.obstacles.size(); ++k)
+    EXPECT_NEAR(out2["obstacles"][k]["width_mm"].get<double>(), alone.obstacles[k].width_mm, 1e-6) << k;
+}

@@ -33,23 +33,23 @@ struct Args {
 };
 
 json run_disparity(const Args& a, const std::string& disp_path, const std::string& rig_path,
-                   const std::string& left_path, const std::string& overlay, const std::string& grid,
-                   bool left_for_widths) {
+                   const std::string& left_path, const std::string& right_path, const std::string& overlay,
+                   const std::string& grid, bool left_for_widths) {
   if (rig_path.empty()) throw Error(ExitCode::usage, "a disparity map needs --rig (or a `rig` field in the record)");
   const Rig rig = load_rig(rig_path);
   const cv::Mat disp = read_disparity(disp_path);
   obstacles::check_inputs(disp, rig, disp_path, rig_path);
   obstacles::DepthFunction depth;
   if (!a.depth_model.empty()) depth = obstacles::load_depth_function(a.depth_model);
-  // --left (rectified) places the widths' silhouette edges; a record's `left` is only drawn on (it
-  // may be the raw image).
+  // --left (rectified) places the widths' silhouette edges; so does a record's `left` when the record
+  // came through binocle-rectify (`left_raw` set), else it is only drawn on (it may be the raw image).
   cv::Mat left;
   if (!left_path.empty() && (left_for_widths || !overlay.empty())) left = read_image(left_path);
   cv::Mat right;
-  if (left_for_widths && !a.right.empty()) {
-    right = read_image(a.right);
+  if (left_for_widths && !right_path.empty()) {
+    right = read_image(right_path);
     if (right.size() != disp.size())
-      throw_bad_input(a.right, "right image is " + std::to_string(right.cols) + "x" + std::to_string(right.rows) +
+      throw_bad_input(right_path, "right image is " + std::to_string(right.cols) + "x" + std::to_string(right.rows) +
                                    " but the disparity is " + std::to_string(disp.cols) + "x" +
                                    std::to_string(disp.rows) + " (give the right image rectified with this rig)");
   }
@@ -202,7 +202,18 @@ int main(int argc, char** argv) {
           res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig, a.image);
           res["format"] = "binocle.laser_obstacles/1";
         } else if (r.has("disparity")) {
-          res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left, "", "", false);
+          // binocle-rectify's records (`left_raw` set) carry the rectified pair: widths from both.
+          const bool rectified = r.has("left") && r.has("left_raw");
+          // --overlay / --grid are directories here: one PNG per record, named by its frame.
+          const std::string frame = r.has("frame") ? r.str("frame") : fmt::format("{:06d}", in.line_number() - 1);
+          const auto png_in = [&](const std::string& dir) {
+            if (dir.empty()) return std::string();
+            fs::create_directories(dir);
+            return (fs::path(dir) / (frame + ".png")).string();
+          };
+          res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left,
+                              rectified && r.has("right") ? r.str("right") : "", png_in(a.overlay), png_in(a.grid),
+                              rectified);
           res["format"] = "binocle.obstacles/1";
         } else {
           throw_bad_input("stdin line " + std::to_string(in.line_number()), "record has no `disparity` or `points3d`");
@@ -227,7 +238,7 @@ int main(int argc, char** argv) {
       if (!a.image.empty()) inputs.push_back(a.image);
       if (!a.right_image.empty()) inputs.push_back(a.right_image);
     } else {
-      res = run_disparity(a, a.input, a.rig, a.left, a.overlay, a.grid, true);
+      res = run_disparity(a, a.input, a.rig, a.left, a.right, a.overlay, a.grid, true);
       json head{{"format", "binocle.obstacles/1"}, {"disparity", a.input}};
       head.update(res);
       res = head;
