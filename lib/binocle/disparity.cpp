@@ -135,8 +135,10 @@ cv::Mat edge_filter(const cv::Mat& disp, const cv::Mat& guide_grey) {
 DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& o) {
   DisparityResult r;
   const cv::Mat lg = to_grey(left), rg = to_grey(right);
+  thread_local cv::Mat match_cost;
+  const bool exempt_matched = o.method == DisparityMethod::census_sgm && o.min_texture > 0 && o.flat_max_cost > 0;
   if (o.method == DisparityMethod::census_sgm) {
-    detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
+    detail::census_sgm(lg, rg, o, r.disparity, r.confidence, exempt_matched ? &match_cost : nullptr);
     if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
     detail::median_at_hole_borders(r.disparity, o.hole_median, o.hole_border, o.max_disp);
@@ -165,11 +167,21 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
       cv::compare(var, s2, veryflat, cv::CMP_LT);
       cv::compare(r.confidence, float(o.flat_min_confidence), unsure, cv::CMP_LT);
       cv::bitwise_and(unsure, veryflat, unsure);
+      if (exempt_matched) {
+        thread_local cv::Mat unmatched;
+        cv::compare(match_cost, o.flat_max_cost, unmatched, cv::CMP_GT);
+        cv::bitwise_and(unsure, unmatched, unsure);
+      }
       r.disparity.setTo(kInf, unsure);
       r.confidence.setTo(0, unsure);
     }
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
+    if (exempt_matched) {
+      thread_local cv::Mat matched;
+      cv::compare(match_cost, o.flat_max_cost, matched, cv::CMP_LE);
+      flat.setTo(0, matched);
+    }
     r.disparity.setTo(kInf, flat);
     r.confidence.setTo(0, flat);
   }
@@ -252,6 +264,7 @@ bool DisparityOptions::validate(std::string* why) const {
   if (texture_radius < 0 || texture_radius > 100) return fail("texture_radius must be 0..100");
   if (flat_confidence_texture < 0) return fail("flat_confidence_texture must be >= 0");
   if (flat_min_confidence < 0 || flat_min_confidence > 1) return fail("flat_min_confidence must be 0..1");
+  if (flat_max_cost < 0 || flat_max_cost > 85) return fail("flat_max_cost must be 0..85 (matching cost units)");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
   if (hole_median < 0 || hole_median > 15) return fail("hole_median must be 0..15 px");
   if (hole_border < 0 || hole_border > 15) return fail("hole_border must be 0..15 px");
@@ -285,6 +298,7 @@ json DisparityOptions::to_json() const {
               {"texture_radius", texture_radius},
               {"flat_confidence_texture", flat_confidence_texture},
               {"flat_min_confidence", flat_min_confidence},
+              {"flat_max_cost", flat_max_cost},
               {"downscale", downscale},
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
               {"left_margin", left_margin},
@@ -320,6 +334,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "texture_radius") o.texture_radius = v.get<int>();
       else if (key == "flat_confidence_texture") o.flat_confidence_texture = v.get<double>();
       else if (key == "flat_min_confidence") o.flat_min_confidence = v.get<double>();
+      else if (key == "flat_max_cost") o.flat_max_cost = v.get<int>();
       else if (key == "downscale") o.downscale = v.get<int>();
       else if (key == "roi") {
         const auto a = v.get<std::vector<int>>();
@@ -340,6 +355,8 @@ DisparityOptions accurate_preset() {
   o.method = DisparityMethod::census_sgm;
   o.ad_cap = 40;
   o.hole_median = 5;
+  o.flat_max_cost = 16;
+  o.median = false;  // the hole-border median does its work where it matters (Aloe 5.606 -> 5.602 % filled)
   return o;
 }
 

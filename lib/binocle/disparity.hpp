@@ -76,6 +76,9 @@ struct DisparityOptions {
   // flat_min_confidence (0 = off).
   double flat_confidence_texture = 1.5;
   double flat_min_confidence = 0.3;
+  // census-sgm: a low-texture pixel (either rule above) whose matching cost at the winner (the 3×3 mean of
+  // census Hamming + AD, 0..85) is at most this keeps its value: its weak texture matched (0 = off).
+  int flat_max_cost = 0;
   // Pixels whose confidence (0..1, see DisparityResult) is below this are invalidated.
   double min_confidence = 0.0;
   // Speed: compute on images pyrDown'ed this many times (factor 2^downscale), report the result
@@ -143,9 +146,10 @@ DisparityErrors evaluate_disparity(const cv::Mat& estimate, const cv::Mat& truth
 
 namespace detail {
 // Our matcher on 8-bit grey images of equal size; writes disparity (CV_32F, +inf invalid) and
-// confidence (CV_32F). Options must be resolved and valid.
+// confidence (CV_32F), and when match_cost is given the matching cost at the integer winner (CV_8U,
+// Hamming units with the AD term, 255 = invalid). Options must be resolved and valid.
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o,
-                cv::Mat& disparity, cv::Mat& confidence);
+                cv::Mat& disparity, cv::Mat& confidence, cv::Mat* match_cost = nullptr);
 // The hole-border median (DisparityOptions::hole_median, hole_border) on a disparity map in place.
 void median_at_hole_borders(cv::Mat& disparity, int radius, int border, int max_disp);
 }  // namespace detail

@@ -467,7 +467,7 @@ const Kernels& active_kernels() {
 }  // namespace census
 
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o, cv::Mat& disparity,
-                cv::Mat& confidence) {
+                cv::Mat& confidence, cv::Mat* match_cost) {
   CV_Assert(left_grey.type() == CV_8UC1 && right_grey.type() == CV_8UC1 && left_grey.size() == right_grey.size());
   CV_Assert(o.max_disp % 16 == 0 && o.max_disp > 0);
   thread_local std::unique_ptr<Workspace> ws_holder;
@@ -501,6 +501,11 @@ void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const Dispa
   f.confidence = confidence.ptr<float>(0);
   f.disparity_step = disparity.step[0] / sizeof(float);
   f.confidence_step = confidence.step[0] / sizeof(float);
+  if (match_cost) {
+    match_cost->create(left_grey.size(), CV_8U);
+    f.match_cost = match_cost->data;
+    f.match_cost_step = match_cost->step[0];
+  }
   f.uniqueness = o.uniqueness / 100.0;
   f.left_margin = o.left_margin;
   f.lr_check = o.lr_check;

@@ -54,6 +54,8 @@ struct Finish {
   float* disparity = nullptr;  // CV_32F rows
   float* confidence = nullptr;
   size_t disparity_step = 0, confidence_step = 0;  // floats
+  uint8_t* match_cost = nullptr;  // optional: the matching cost C(x, y, d) at the integer winner (255 = invalid)
+  size_t match_cost_step = 0;     // bytes
   double uniqueness = 0;                           // fraction
   bool left_margin = false, lr_check = true;
   int lr_max_diff = 1;

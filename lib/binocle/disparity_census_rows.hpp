@@ -157,6 +157,8 @@ struct Rows {
     const int W = c.W, D = c.D;
     float* disp = f.disparity + size_t(y) * f.disparity_step;
     float* conf = f.confidence + size_t(y) * f.confidence_step;
+    uint8_t* mcost = f.match_cost ? f.match_cost + size_t(y) * f.match_cost_step : nullptr;
+    const uint8_t* costs = c.costs + size_t(y) * W * D;
     const float inf = __builtin_huge_valf();  // not std::numeric_limits: no shared template instances
     // By blocks of 16 pixels: winners and runners-up, then the confidences together (divisions
     // in a vector, off the per-pixel branches), then the checks.
@@ -188,6 +190,7 @@ struct Rows {
           if (xr + d < W && total[size_t(xr + d) * D + d] < m) m = total[size_t(xr + d) * D + d];
         if (m > rmin[size_t(W - 1 - xr)]) valid = false;
       }
+      if (mcost) mcost[x] = valid ? costs[size_t(x) * D + best] : uint8_t(255);
       if (!valid) {
         disp[x] = inf;
         conf[x] = 0;
