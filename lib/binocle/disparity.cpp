@@ -74,7 +74,8 @@ void remove_speckles(cv::Mat& disp, int window, double range) {
   for (int y = 0; y < disp.rows; ++y) {
     const float* d = disp.ptr<float>(y);
     int16_t* f = fixed.ptr<int16_t>(y);
-    for (int x = 0; x < disp.cols; ++x) f[x] = std::isfinite(d[x]) ? int16_t(std::lround(d[x] * 16)) : int16_t(-16);
+    // lround of d·16 (d >= 0): exact in double, and the loop vectorises (lround is a libm call).
+    for (int x = 0; x < disp.cols; ++x) f[x] = d[x] < kInf ? int16_t(int(double(d[x]) * 16 + 0.5)) : int16_t(-16);
   }
   cv::filterSpeckles(fixed, -16, window, int(std::lround(range * 16)), buf);
   for (int y = 0; y < disp.rows; ++y) {
@@ -148,42 +149,60 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   }
   if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
   if (o.method == DisparityMethod::census_sgm && o.min_texture > 0) {
-    thread_local cv::Mat f, f2, mean, sq, var, flat;  // reused between calls
-    lg.convertTo(f, CV_32F);
-    cv::multiply(f, f, f2);
-    cv::boxFilter(f, mean, CV_32F, {9, 7});
-    cv::boxFilter(f2, sq, CV_32F, {9, 7});
-    cv::multiply(mean, mean, mean);
-    cv::subtract(sq, mean, var);
-    const float t2 = float(o.min_texture * o.min_texture);
-    // Only the inside of a flat region: pixels within texture_radius of texture keep their value
-    // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
-    cv::compare(var, t2, flat, cv::CMP_LT);
+    // 9×7 grey-level variance in integers: 63² var = 63 Σg² - (Σg)² (sums < 2^28).
+    thread_local cv::Mat g2, sum, sum2, flat, veryflat;  // reused between calls
+    lg.convertTo(g2, CV_16U);
+    cv::multiply(g2, g2, g2);
+    cv::boxFilter(lg, sum, CV_32S, {9, 7}, {-1, -1}, false);
+    cv::boxFilter(g2, sum2, CV_32S, {9, 7}, {-1, -1}, false);
+    const double n2 = 63.0 * 63.0;
+    const int flat_below = int(std::ceil(n2 * o.min_texture * o.min_texture));
+    const int veryflat_below = int(std::ceil(n2 * o.flat_confidence_texture * o.flat_confidence_texture));
+    flat.create(lg.size(), CV_8U);
+    veryflat.create(lg.size(), CV_8U);
+    for (int y = 0; y < lg.rows; ++y) {
+      const int* s1 = sum.ptr<int>(y);
+      const int* s2 = sum2.ptr<int>(y);
+      uint8_t* fl = flat.ptr<uint8_t>(y);
+      uint8_t* vf = veryflat.ptr<uint8_t>(y);
+      for (int x = 0; x < lg.cols; ++x) {
+        const int v = 63 * s2[x] - s1[x] * s1[x];
+        fl[x] = v < flat_below ? 255 : 0;
+        vf[x] = v < veryflat_below ? 255 : 0;
+      }
+    }
+    // A pixel the rules below would invalidate keeps its value when its weak texture matched
+    // (flat_max_cost).
+    const int max_cost = exempt_matched ? o.flat_max_cost : -1;
+    auto invalidate = [&](const cv::Mat& mask) {
+      for (int y = 0; y < lg.rows; ++y) {
+        const uint8_t* m = mask.ptr<uint8_t>(y);
+        const uint8_t* mc = exempt_matched ? match_cost.ptr<uint8_t>(y) : nullptr;
+        float* d = r.disparity.ptr<float>(y);
+        float* c = r.confidence.ptr<float>(y);
+        for (int x = 0; x < lg.cols; ++x)
+          if (m[x] && !(mc && mc[x] <= max_cost)) {
+            d[x] = kInf;
+            c[x] = 0;
+          }
+      }
+    };
     // Near texture, a very flat pixel (sensor noise only) keeps SGM's value only when it is confident:
     // there the cost curve is flat and what SGM carried in from the edge can be off by pixels.
     if (o.flat_min_confidence > 0) {
-      thread_local cv::Mat unsure, veryflat;
-      const float s2 = float(o.flat_confidence_texture * o.flat_confidence_texture);
-      cv::compare(var, s2, veryflat, cv::CMP_LT);
-      cv::compare(r.confidence, float(o.flat_min_confidence), unsure, cv::CMP_LT);
-      cv::bitwise_and(unsure, veryflat, unsure);
-      if (exempt_matched) {
-        thread_local cv::Mat unmatched;
-        cv::compare(match_cost, o.flat_max_cost, unmatched, cv::CMP_GT);
-        cv::bitwise_and(unsure, unmatched, unsure);
+      const float min_conf = float(o.flat_min_confidence);
+      for (int y = 0; y < lg.rows; ++y) {
+        uint8_t* vf = veryflat.ptr<uint8_t>(y);
+        const float* c = r.confidence.ptr<float>(y);
+        for (int x = 0; x < lg.cols; ++x) vf[x] = vf[x] && c[x] < min_conf ? 255 : 0;
       }
-      r.disparity.setTo(kInf, unsure);
-      r.confidence.setTo(0, unsure);
+      invalidate(veryflat);
     }
+    // Only the inside of a flat region: pixels within texture_radius of texture keep their value
+    // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
-    if (exempt_matched) {
-      thread_local cv::Mat matched;
-      cv::compare(match_cost, o.flat_max_cost, matched, cv::CMP_LE);
-      flat.setTo(0, matched);
-    }
-    r.disparity.setTo(kInf, flat);
-    r.confidence.setTo(0, flat);
+    invalidate(flat);
   }
   return r;
 }
@@ -408,11 +427,16 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
   if (o.min_confidence > 0) small.disparity.setTo(kInf, small.confidence < o.min_confidence);
 
   DisparityResult res;
-  res.disparity = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
-  res.confidence = cv::Mat(left.size(), CV_32F, cv::Scalar(0));
   const cv::Rect inner(roi.x - x0, 0, roi.width, roi.height);
-  small.disparity(inner).copyTo(res.disparity(roi));
-  small.confidence(inner).copyTo(res.confidence(roi));
+  if (roi.size() == left.size() && small.disparity.size() == left.size()) {
+    res.disparity = small.disparity;
+    res.confidence = small.confidence;
+  } else {
+    res.disparity = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
+    res.confidence = cv::Mat(left.size(), CV_32F, cv::Scalar(0));
+    small.disparity(inner).copyTo(res.disparity(roi));
+    small.confidence(inner).copyTo(res.confidence(roi));
+  }
   long long valid = 0;
   for (int y = 0; y < res.disparity.rows; ++y) {
     float* d = res.disparity.ptr<float>(y);
