@@ -255,6 +255,31 @@ TEST(Disparity, InsideOfATexturelessPatchIsInvalid) {
       }
 }
 
+// flat_max_cost keeps weakly textured pixels whose texture matched; a uniform patch (no noise, as a
+// saturated highlight) matches at every disparity with cost 0 and must stay invalid.
+TEST(Disparity, AccuratePresetLeavesAUniformPatchInvalid) {
+  cv::setNumThreads(1);
+  SynthPair p = make_pair({320, 240}, 2, true);
+  // The patch without noise in both views: u = (x + 12) / 0.96 is its texture coordinate in the right one.
+  const cv::Rect flat_u(40, 30, 80, 60);
+  p.left.setTo(128, p.flat);
+  for (int y = 0; y < p.right.rows; ++y)
+    for (int x = 0; x < p.right.cols; ++x)
+      if (flat_u.contains(cv::Point(int((x + 12) / 0.96), y))) p.right.at<uint8_t>(y, x) = 128;
+  DisparityOptions o = accurate_preset();
+  o.max_disp = 64;
+  ASSERT_GT(o.flat_max_cost, 0);
+  const DisparityResult r = compute_disparity(p.left, p.right, o);
+  cv::Mat inner;
+  const int k = 2 * (o.texture_radius + 5) + 1;
+  cv::erode(p.flat, inner, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
+  ASSERT_GT(cv::countNonZero(inner), 1000);
+  long valid = 0;
+  for (int y = 0; y < inner.rows; ++y)
+    for (int x = 0; x < inner.cols; ++x) valid += inner.at<uint8_t>(y, x) && std::isfinite(r.disparity.at<float>(y, x));
+  EXPECT_EQ(valid, 0) << "of " << cv::countNonZero(inner);
+}
+
 // The hole-border median changes only valid pixels within hole_border of an invalid one, and those
 // take the median of the valid values in their window before it (computed here by sorting).
 TEST(Disparity, HoleBorderMedianTouchesOnlyHoleBorders) {

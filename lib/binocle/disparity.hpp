@@ -147,7 +147,8 @@ DisparityErrors evaluate_disparity(const cv::Mat& estimate, const cv::Mat& truth
 namespace detail {
 // Our matcher on 8-bit grey images of equal size; writes disparity (CV_32F, +inf invalid) and
 // confidence (CV_32F), and when match_cost is given the matching cost at the integer winner (CV_8U,
-// Hamming units with the AD term, 255 = invalid). Options must be resolved and valid.
+// Hamming units with the AD term, 255 = invalid or a census with < 4 bits set, as in a uniform patch).
+// Options must be resolved and valid.
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o,
                 cv::Mat& disparity, cv::Mat& confidence, cv::Mat* match_cost = nullptr);
 // The hole-border median (DisparityOptions::hole_median, hole_border) on a disparity map in place.

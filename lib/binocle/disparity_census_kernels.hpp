@@ -15,6 +15,8 @@ constexpr uint16_t kPadValue = 0x3FFF;  // P(-1) and P(D): never the minimum (L 
 constexpr uint8_t kOutsideCost = 24, kOutsideCostAd = 36;
 // A pixel's census + AD cost is clamped here, so three of them sum in a byte (the AVX-512 box).
 constexpr uint8_t kMaxPixelCost = 85;
+// Finish::match_cost is 255 (no evidence of a match) for pixels whose census has fewer bits set.
+constexpr int kMinCensusBits = 4;
 
 struct Ctx {
   int W = 0, H = 0, D = 0, P1 = 0, P2 = 0;
@@ -54,7 +56,8 @@ struct Finish {
   float* disparity = nullptr;  // CV_32F rows
   float* confidence = nullptr;
   size_t disparity_step = 0, confidence_step = 0;  // floats
-  uint8_t* match_cost = nullptr;  // optional: the matching cost C(x, y, d) at the integer winner (255 = invalid)
+  uint8_t* match_cost = nullptr;  // optional: the matching cost C(x, y, d) at the integer winner (255 = invalid
+                                  // or kMinCensusBits)
   size_t match_cost_step = 0;     // bytes
   double uniqueness = 0;                           // fraction
   bool left_margin = false, lr_check = true;

@@ -103,6 +103,7 @@ struct Rows {
     uint16_t* h = st.h;
     uint16_t hmin = 0;
     const uint8_t* costs = c.costs + size_t(y) * W * D;
+    const uint64_t* census_l = c.census_l + size_t(y) * W;
     const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
     const int P2 = c.P2;
     const int* p2_of = c.p2_lut;  // P2 by |ΔI|
@@ -159,6 +160,7 @@ struct Rows {
     float* conf = f.confidence + size_t(y) * f.confidence_step;
     uint8_t* mcost = f.match_cost ? f.match_cost + size_t(y) * f.match_cost_step : nullptr;
     const uint8_t* costs = c.costs + size_t(y) * W * D;
+    const uint64_t* census_l = c.census_l + size_t(y) * W;
     const float inf = __builtin_huge_valf();  // not std::numeric_limits: no shared template instances
     // By blocks of 16 pixels: winners and runners-up, then the confidences together (divisions
     // in a vector, off the per-pixel branches), then the checks.
@@ -190,7 +192,12 @@ struct Rows {
           if (xr + d < W && total[size_t(xr + d) * D + d] < m) m = total[size_t(xr + d) * D + d];
         if (m > rmin[size_t(W - 1 - xr)]) valid = false;
       }
-      if (mcost) mcost[x] = valid ? costs[size_t(x) * D + best] : uint8_t(255);
+      if (mcost) {
+        // A pixel with fewer than kMinCensusBits neighbours darker than itself (a uniform patch has
+        // none) matches at every disparity; its cost says nothing.
+        const bool structured = __builtin_popcountll(census_l[x]) >= kMinCensusBits;
+        mcost[x] = valid && structured ? costs[size_t(x) * D + best] : uint8_t(255);
+      }
       if (!valid) {
         disp[x] = inf;
         conf[x] = 0;
