@@ -163,6 +163,10 @@ TEST(DisparityOptions, ValidateNamesTheBadField) {
   o.hole_median = -1;
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("hole_median"), std::string::npos) << why;
+  o = DisparityOptions{};
+  o.flat_max_cost = 86;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("flat_max_cost"), std::string::npos) << why;
 }
 
 TEST(DisparityOptions, JsonRoundTripIsIdentity) {
@@ -170,6 +174,7 @@ TEST(DisparityOptions, JsonRoundTripIsIdentity) {
   o.p2_gradient = 12;
   o.roi = cv::Rect(1, 2, 30, 40);
   o.subpixel = Subpixel::parabola;
+  o.flat_max_cost = 9;
   const json j = o.to_json();
   EXPECT_EQ(DisparityOptions::from_json(j, "x").to_json(), j);
   EXPECT_THROW(DisparityOptions::from_json(json{{"max_dips", 3}}, "x"), Error);
@@ -570,17 +575,22 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
 
 // Issue 4 acceptance on Aloe: bad-2 <= 13 %, filled <= 5.5 %, with our most accurate options
 // (accurate_preset: AD-census cost in a 3×3 box, P2 adaptive to intensity edges, the 11×11 median at
-// hole borders). Measured here (full size, 224 disparities): bad-2 16.31 %, filled 5.71 %, valid-only
-// 2.43 %, density 85.8 % (the defaults, census only, no hole median: 16.78 / 7.02 / 2.80 / 85.6; AD-census without the hole median:
-// 16.41 / 6.30 / 2.55 / 85.8; 16.4 / 7.0 / 2.8 / 86.0 before flat_min_confidence; before the cost box
-// and adaptive P2: 20.0 / 7.1 / 2.3 / 81.9; tuned SGBM: 16.3 / 6.8 / 2.8 / 86.1).
-// Where the 5.73 % filled-bad pixels are (percent of GT-valid; occluded = some GT pixel to the right
-// lands at or left of its right-image column, 12.4 % of the pixels by this count, which takes in
-// steep slants too; margin x < d, 4.4 %): answered but wrong 2.08 (0.90 visible, 0.75 occluded, 0.43
-// margin); invalid and filled wrong 3.65 (LR-rejected 1.90, not unique 1.18, speckles 0.43,
-// textureless 0.14). 2.0 of them are occluded pixels whose row
-// neighbours are another surface (a leaf's self-occluded side takes the wall behind it) or are
-// themselves wrong; filling is fixed and occluded pixels stay invalid, so that part stays.
+// hole borders, low-texture pixels kept where their matching cost is <= 16, no 3×3 median).
+// Measured here (full size, 224 disparities): bad-2 15.87 %, filled 5.607 %, valid-only 2.42 %, density
+// 86.2 % (before flat_max_cost: 16.31 / 5.71 / 2.43 / 85.8; the defaults, census only, no hole median:
+// 16.78 / 7.02 / 2.80 / 85.6; AD-census without the hole median: 16.41 / 6.30 / 2.55 / 85.8; tuned SGBM:
+// 16.3 / 6.8 / 2.8 / 86.1). Tried and not taken (filled, % with flat_max_cost): uniqueness 3 / 4 / 8,
+// lr_max_diff 0 / 2 / 3, speckle_window 50 / 200, p1 8 / 14, ad_cap 25 / 60, outside cost 30-45,
+// left_margin off, a lower quantile at hole borders, eroding fattened occlusion edges, segment-mean
+// confidence, a cost cap on every pixel: all worse or within ±0.05 and not monotone (speckle_window 150
+// with speckle_range 3 gives 5.497, 140 and 160 give 5.53 / 5.58: noise, not a calibration).
+// Where the 5.61 % filled-bad pixels are (percent of GT-valid): answered but wrong 2.09 (off by > 10 px
+// 0.86: regions of the periodic wallpaper matched about one period off, left-right consistent, as at
+// row 400 x ~1080, 160 px for a truth of 51; off by 2-10 px 1.23, mostly at occluding edges); invalid
+// and filled wrong 3.52, of which 1.58 take a wrong value from their row neighbour (0.99 too high) and
+// 1.94 a right value of another surface (occluded pixels whose
+// row neighbours are another surface, e.g. a leaf's self-occluded side takes the wall behind it);
+// filling is fixed and occluded pixels stay invalid, so that part stays.
 // The ground truth is integer: rounding our output would give 15.79 / 4.78 / 1.82 (like a 2.5 px
 // threshold); not done, it throws sub-pixel precision away. Answered pixels within 5 px are +0.29 px
 // above the truth on average (census only; tuned SGBM +0.23): not corrected, it would be fitted to
@@ -649,8 +659,8 @@ DisparityOptions sim_options(bool accurate = false) {
 }  // namespace
 
 // Issue target: bad-1 <= 5 % on textured surfaces, with the defaults and with accurate_preset.
-// Measured (seed 7): boxes 4.97 % (1 frame), corridor_door 2.41 % (2 frames); accurate_preset 4.45 /
-// 1.97 (AD-census alone 3.85 / 1.96); the real-time preset: 7.3 % and 4.1 % (before low_box moved; with ad_cap 40
+// Measured (seed 7): boxes 4.97 % (1 frame), corridor_door 2.41 % (2 frames); accurate_preset 4.43 /
+// 2.00 (4.45 / 1.97 before flat_max_cost and without the 3×3 median; AD-census alone 3.85 / 1.96); the real-time preset: 7.3 % and 4.1 % (before low_box moved; with ad_cap 40
 // 6.96 / 3.07).
 // The figure depends on the scene's slanted faces: with the 100 mm low_box outside the view (as the
 // scene first was) boxes gave 4.4 %, with it in view at yaw 30 deg 5.4 %, at yaw 10 deg (now) 4.95 %.
@@ -673,8 +683,10 @@ TEST(DisparitySim, TexturedSurfacesBad1OnBoxesAndCorridorDoor) {
 // textureless surface (the blank patch on the back wall, 22 606 px). The interior is invalid
 // (texture_radius); within texture_radius of the edge SGM carries the wall's disparity in, and
 // where the pixel is noise-flat (std < 1.5 grey levels) it stays only when its confidence is
-// >= 0.3 (flat_min_confidence). Measured: defaults 0.74 %, accurate_preset 0.26 % (2.65 % without
-// the confidence rule, which cost Aloe 0.35 points of bad-2, 16.43 -> 16.78 %). Real-time preset:
+// >= 0.3 (flat_min_confidence). Measured: defaults 0.74 %, accurate_preset 0.33 % (0.26 % before its
+// flat_max_cost 16, which keeps low-texture pixels whose matching cost is <= 16: the patch's noise
+// census matches at ~16-32; 1.16 % at 20; the defaults with 16: 1.01 %, so not theirs); 2.65 % without
+// the confidence rule, which cost Aloe 0.35 points of bad-2, 16.43 -> 16.78 %. Real-time preset:
 // 5.15 % (4.62 % with ad_cap 40; not asserted).
 TEST(DisparitySim, TexturelessPixelsAreNotConfidentlyWrong) {
   cv::setNumThreads(2);

@@ -77,7 +77,8 @@ struct DisparityOptions {
   double flat_confidence_texture = 1.5;
   double flat_min_confidence = 0.3;
   // census-sgm: a low-texture pixel (either rule above) whose matching cost at the winner (the 3×3 mean of
-  // census Hamming + AD, 0..85) is at most this keeps its value: its weak texture matched (0 = off).
+  // census Hamming + AD, 0..85) is at most this keeps its value: its weak texture matched (sensor noise
+  // alone matches at ~16-32). Not when its census has < 4 bits set (a uniform patch). 0 = off.
   int flat_max_cost = 0;
   // Pixels whose confidence (0..1, see DisparityResult) is below this are invalidated.
   double min_confidence = 0.0;
@@ -99,7 +100,8 @@ struct DisparityOptions {
   DisparityOptions resolved() const;
 };
 
-// The most accurate census-sgm: the AD term (ad_cap 40) and the hole-border median (hole_median 5).
+// The most accurate census-sgm: the AD term (ad_cap 40), the hole-border median (hole_median 5),
+// flat_max_cost 16, no 3×3 median.
 // Not the default: it moves the occluding edges that binocle-measure's obstacle widths are tuned on
 // (ObstaclesSim: far_box -6.9 %, low_box -4.0 % with it, -1.2 / -1.7 % without).
 DisparityOptions accurate_preset();

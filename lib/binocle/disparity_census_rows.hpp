@@ -103,7 +103,6 @@ struct Rows {
     uint16_t* h = st.h;
     uint16_t hmin = 0;
     const uint8_t* costs = c.costs + size_t(y) * W * D;
-    const uint64_t* census_l = c.census_l + size_t(y) * W;
     const int shift = int((int64_t(i) * Dir) % W);  // slot offsets of the diagonals in this row
     const int P2 = c.P2;
     const int* p2_of = c.p2_lut;  // P2 by |ΔI|
