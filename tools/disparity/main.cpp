@@ -66,7 +66,7 @@ int main(int argc, char** argv) {
   app.add_option("--rig", rig_path, "rig.yaml with rectification (P1, P2, Q)");
   app.add_flag("--rectify", rectify, "the images are raw: rectify them with the rig first");
   app.add_option("--config", config_path, "options JSON (as --dump-config prints); flags override it");
-  app.add_option("--preset", preset, "default | accurate (AD-census cost, hole-border median) | realtime (census-sgm, 4 paths, half resolution)")
+  app.add_option("--preset", preset, "default | accurate (AD-census cost, hole-border median, matched low-texture pixels kept) | realtime (census-sgm, 4 paths, half resolution)")
       ->check(CLI::IsMember({"default", "accurate", "realtime"}));
   app.add_flag("--dump-config", dump_config, "print the effective options as JSON and exit");
   auto* o_method = app.add_option("-m,--method", method, "census-sgm (default) | sgbm | bm");
