@@ -582,7 +582,8 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
 // 16.3 / 6.8 / 2.8 / 86.1). Tried and not taken (filled, % with flat_max_cost): uniqueness 3 / 4 / 8,
 // lr_max_diff 0 / 2 / 3, speckle_window 50 / 200, p1 8 / 14, ad_cap 25 / 60, outside cost 30-45,
 // left_margin off, a lower quantile at hole borders, eroding fattened occlusion edges, segment-mean
-// confidence, a cost cap on every pixel: all worse or within ±0.05 and not monotone (speckle_window 150
+// confidence, a cost cap on every pixel, a runner-up outside best ± 2 instead of ± 1 (bad-2 14.82 / filled
+// 5.64 % at uniqueness 5, 15.26 / 5.58 at 8): all worse or within ±0.05 and not monotone (speckle_window 150
 // with speckle_range 3 gives 5.497, 140 and 160 give 5.53 / 5.58: noise, not a calibration).
 // Where the 5.61 % filled-bad pixels are (percent of GT-valid): answered but wrong 2.09 (off by > 10 px
 // 0.86: regions of the periodic wallpaper matched about one period off, left-right consistent, as at

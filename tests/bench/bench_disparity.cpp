@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <set>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -156,14 +157,24 @@ void Fps(benchmark::State& state, const std::string& method, int w, int h) {
   state.counters["fps"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
 }
 
-// Collects real times so the ratios can be printed after the table.
+// Collects real times so the ratios can be printed after the table: with --benchmark_repetitions the
+// median of the repetitions (the machine is shared: one slow repetition must not decide the ratio).
 class RatioReporter : public benchmark::ConsoleReporter {
  public:
   std::map<std::string, double> ms;
   void ReportRuns(const std::vector<Run>& runs) override {
-    for (const auto& r : runs) ms[r.benchmark_name()] = r.GetAdjustedRealTime();
+    for (const auto& r : runs) {
+      if (r.run_type == Run::RT_Iteration && !medians_.count(r.run_name.str())) ms[r.run_name.str()] = r.GetAdjustedRealTime();
+      if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median") {
+        medians_.insert(r.run_name.str());
+        ms[r.run_name.str()] = r.GetAdjustedRealTime();
+      }
+    }
     ConsoleReporter::ReportRuns(runs);
   }
+
+ private:
+  std::set<std::string> medians_;
 };
 
 }  // namespace
