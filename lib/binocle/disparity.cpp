@@ -74,7 +74,8 @@ void remove_speckles(cv::Mat& disp, int window, double range) {
   for (int y = 0; y < disp.rows; ++y) {
     const float* d = disp.ptr<float>(y);
     int16_t* f = fixed.ptr<int16_t>(y);
-    for (int x = 0; x < disp.cols; ++x) f[x] = std::isfinite(d[x]) ? int16_t(std::lround(d[x] * 16)) : int16_t(-16);
+    // lround of d·16 (d >= 0): exact in double, and the loop vectorises (lround is a libm call).
+    for (int x = 0; x < disp.cols; ++x) f[x] = d[x] < kInf ? int16_t(int(double(d[x]) * 16 + 0.5)) : int16_t(-16);
   }
   cv::filterSpeckles(fixed, -16, window, int(std::lround(range * 16)), buf);
   for (int y = 0; y < disp.rows; ++y) {
@@ -135,8 +136,10 @@ cv::Mat edge_filter(const cv::Mat& disp, const cv::Mat& guide_grey) {
 DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& o) {
   DisparityResult r;
   const cv::Mat lg = to_grey(left), rg = to_grey(right);
+  thread_local cv::Mat match_cost;
+  const bool exempt_matched = o.method == DisparityMethod::census_sgm && o.min_texture > 0 && o.flat_max_cost > 0;
   if (o.method == DisparityMethod::census_sgm) {
-    detail::census_sgm(lg, rg, o, r.disparity, r.confidence);
+    detail::census_sgm(lg, rg, o, r.disparity, r.confidence, exempt_matched ? &match_cost : nullptr);
     if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
     detail::median_at_hole_borders(r.disparity, o.hole_median, o.hole_border, o.max_disp);
@@ -146,32 +149,60 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   }
   if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
   if (o.method == DisparityMethod::census_sgm && o.min_texture > 0) {
-    thread_local cv::Mat f, f2, mean, sq, var, flat;  // reused between calls
-    lg.convertTo(f, CV_32F);
-    cv::multiply(f, f, f2);
-    cv::boxFilter(f, mean, CV_32F, {9, 7});
-    cv::boxFilter(f2, sq, CV_32F, {9, 7});
-    cv::multiply(mean, mean, mean);
-    cv::subtract(sq, mean, var);
-    const float t2 = float(o.min_texture * o.min_texture);
-    // Only the inside of a flat region: pixels within texture_radius of texture keep their value
-    // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
-    cv::compare(var, t2, flat, cv::CMP_LT);
+    // 9×7 grey-level variance in integers: 63² var = 63 Σg² - (Σg)² (sums < 2^28).
+    thread_local cv::Mat g2, sum, sum2, flat, veryflat;  // reused between calls
+    lg.convertTo(g2, CV_16U);
+    cv::multiply(g2, g2, g2);
+    cv::boxFilter(lg, sum, CV_32S, {9, 7}, {-1, -1}, false);
+    cv::boxFilter(g2, sum2, CV_32S, {9, 7}, {-1, -1}, false);
+    const double n2 = 63.0 * 63.0;
+    const int flat_below = int(std::ceil(n2 * o.min_texture * o.min_texture));
+    const int veryflat_below = int(std::ceil(n2 * o.flat_confidence_texture * o.flat_confidence_texture));
+    flat.create(lg.size(), CV_8U);
+    veryflat.create(lg.size(), CV_8U);
+    for (int y = 0; y < lg.rows; ++y) {
+      const int* s1 = sum.ptr<int>(y);
+      const int* s2 = sum2.ptr<int>(y);
+      uint8_t* fl = flat.ptr<uint8_t>(y);
+      uint8_t* vf = veryflat.ptr<uint8_t>(y);
+      for (int x = 0; x < lg.cols; ++x) {
+        const int v = 63 * s2[x] - s1[x] * s1[x];
+        fl[x] = v < flat_below ? 255 : 0;
+        vf[x] = v < veryflat_below ? 255 : 0;
+      }
+    }
+    // A pixel the rules below would invalidate keeps its value when its weak texture matched
+    // (flat_max_cost).
+    const int max_cost = exempt_matched ? o.flat_max_cost : -1;
+    auto invalidate = [&](const cv::Mat& mask) {
+      for (int y = 0; y < lg.rows; ++y) {
+        const uint8_t* m = mask.ptr<uint8_t>(y);
+        const uint8_t* mc = exempt_matched ? match_cost.ptr<uint8_t>(y) : nullptr;
+        float* d = r.disparity.ptr<float>(y);
+        float* c = r.confidence.ptr<float>(y);
+        for (int x = 0; x < lg.cols; ++x)
+          if (m[x] && !(mc && mc[x] <= max_cost)) {
+            d[x] = kInf;
+            c[x] = 0;
+          }
+      }
+    };
     // Near texture, a very flat pixel (sensor noise only) keeps SGM's value only when it is confident:
     // there the cost curve is flat and what SGM carried in from the edge can be off by pixels.
     if (o.flat_min_confidence > 0) {
-      thread_local cv::Mat unsure, veryflat;
-      const float s2 = float(o.flat_confidence_texture * o.flat_confidence_texture);
-      cv::compare(var, s2, veryflat, cv::CMP_LT);
-      cv::compare(r.confidence, float(o.flat_min_confidence), unsure, cv::CMP_LT);
-      cv::bitwise_and(unsure, veryflat, unsure);
-      r.disparity.setTo(kInf, unsure);
-      r.confidence.setTo(0, unsure);
+      const float min_conf = float(o.flat_min_confidence);
+      for (int y = 0; y < lg.rows; ++y) {
+        uint8_t* vf = veryflat.ptr<uint8_t>(y);
+        const float* c = r.confidence.ptr<float>(y);
+        for (int x = 0; x < lg.cols; ++x) vf[x] = vf[x] && c[x] < min_conf ? 255 : 0;
+      }
+      invalidate(veryflat);
     }
+    // Only the inside of a flat region: pixels within texture_radius of texture keep their value
+    // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
-    r.disparity.setTo(kInf, flat);
-    r.confidence.setTo(0, flat);
+    invalidate(flat);
   }
   return r;
 }
@@ -252,6 +283,7 @@ bool DisparityOptions::validate(std::string* why) const {
   if (texture_radius < 0 || texture_radius > 100) return fail("texture_radius must be 0..100");
   if (flat_confidence_texture < 0) return fail("flat_confidence_texture must be >= 0");
   if (flat_min_confidence < 0 || flat_min_confidence > 1) return fail("flat_min_confidence must be 0..1");
+  if (flat_max_cost < 0 || flat_max_cost > 85) return fail("flat_max_cost must be 0..85 (matching cost units)");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
   if (hole_median < 0 || hole_median > 15) return fail("hole_median must be 0..15 px");
   if (hole_border < 0 || hole_border > 15) return fail("hole_border must be 0..15 px");
@@ -285,6 +317,7 @@ json DisparityOptions::to_json() const {
               {"texture_radius", texture_radius},
               {"flat_confidence_texture", flat_confidence_texture},
               {"flat_min_confidence", flat_min_confidence},
+              {"flat_max_cost", flat_max_cost},
               {"downscale", downscale},
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
               {"left_margin", left_margin},
@@ -320,6 +353,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "texture_radius") o.texture_radius = v.get<int>();
       else if (key == "flat_confidence_texture") o.flat_confidence_texture = v.get<double>();
       else if (key == "flat_min_confidence") o.flat_min_confidence = v.get<double>();
+      else if (key == "flat_max_cost") o.flat_max_cost = v.get<int>();
       else if (key == "downscale") o.downscale = v.get<int>();
       else if (key == "roi") {
         const auto a = v.get<std::vector<int>>();
@@ -340,6 +374,8 @@ DisparityOptions accurate_preset() {
   o.method = DisparityMethod::census_sgm;
   o.ad_cap = 40;
   o.hole_median = 5;
+  o.flat_max_cost = 16;
+  o.median = false;  // the hole-border median does its work where it matters (Aloe 5.606 -> 5.602 % filled)
   return o;
 }
 
@@ -391,11 +427,16 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
   if (o.min_confidence > 0) small.disparity.setTo(kInf, small.confidence < o.min_confidence);
 
   DisparityResult res;
-  res.disparity = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
-  res.confidence = cv::Mat(left.size(), CV_32F, cv::Scalar(0));
   const cv::Rect inner(roi.x - x0, 0, roi.width, roi.height);
-  small.disparity(inner).copyTo(res.disparity(roi));
-  small.confidence(inner).copyTo(res.confidence(roi));
+  if (roi.size() == left.size() && small.disparity.size() == left.size()) {
+    res.disparity = small.disparity;
+    res.confidence = small.confidence;
+  } else {
+    res.disparity = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
+    res.confidence = cv::Mat(left.size(), CV_32F, cv::Scalar(0));
+    small.disparity(inner).copyTo(res.disparity(roi));
+    small.confidence(inner).copyTo(res.confidence(roi));
+  }
   long long valid = 0;
   for (int y = 0; y < res.disparity.rows; ++y) {
     float* d = res.disparity.ptr<float>(y);

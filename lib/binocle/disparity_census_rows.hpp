@@ -157,6 +157,9 @@ struct Rows {
     const int W = c.W, D = c.D;
     float* disp = f.disparity + size_t(y) * f.disparity_step;
     float* conf = f.confidence + size_t(y) * f.confidence_step;
+    uint8_t* mcost = f.match_cost ? f.match_cost + size_t(y) * f.match_cost_step : nullptr;
+    const uint8_t* costs = c.costs + size_t(y) * W * D;
+    const uint64_t* census_l = c.census_l + size_t(y) * W;
     const float inf = __builtin_huge_valf();  // not std::numeric_limits: no shared template instances
     // By blocks of 16 pixels: winners and runners-up, then the confidences together (divisions
     // in a vector, off the per-pixel branches), then the checks.
@@ -187,6 +190,12 @@ struct Rows {
         for (int d = imax(0, best - f.lr_max_diff); d <= imin(D - 1, best + f.lr_max_diff); ++d)
           if (xr + d < W && total[size_t(xr + d) * D + d] < m) m = total[size_t(xr + d) * D + d];
         if (m > rmin[size_t(W - 1 - xr)]) valid = false;
+      }
+      if (mcost) {
+        // A pixel with fewer than kMinCensusBits neighbours darker than itself (a uniform patch has
+        // none) matches at every disparity; its cost says nothing.
+        const bool structured = __builtin_popcountll(census_l[x]) >= kMinCensusBits;
+        mcost[x] = valid && structured ? costs[size_t(x) * D + best] : uint8_t(255);
       }
       if (!valid) {
         disp[x] = inf;
