@@ -220,13 +220,13 @@ TEST(ObstaclesSim, BoxWidthsWithin3Percent) {
   }
 }
 
-// The same with the disparity from accurate_preset() (AD-census, hole-border median). Measured
-// (max_disp 256; dW near_box / pair_left / pair_right / far_box / low_box, %; without the right
-// image, before this change, in brackets):
-//   seed 7:  -2.56 / +1.03 / +0.21 / -0.40 / -1.69   (-2.56 / +0.97 / +2.30 / -5.87 / -1.66)
-//   seed 3:  -2.02 / +1.33 / +0.64 / +1.51 / -2.56   (-2.02 / +1.29 / +1.56 / -10.49 / -2.14)
-//   seed 11: -2.07 / +1.38 / +0.11 / +1.34 / -2.20   (-2.07 / +1.07 / +1.43 / -4.42 / -2.12)
-//   seed 21: -2.25 / +1.21 / -0.07 / +2.17 / -1.77   (-2.25 / +1.19 / +1.00 / -12.24 / -1.84)
+// The same with the disparity from accurate_preset() (AD-census, hole-border median, flat_max_cost,
+// no 3×3 median). Measured (max_disp 256; dW near_box / pair_left / pair_right / far_box / low_box,
+// %; without the right image and with the preset before flat_max_cost, in brackets):
+//   seed 7:  -2.06 / +1.03 / +0.21 / -0.48 / -1.69   (-2.56 / +0.97 / +2.30 / -5.87 / -1.66)
+//   seed 3:  -1.93 / +1.32 / +0.56 / +1.49 / -2.51   (-2.02 / +1.29 / +1.56 / -10.49 / -2.14)
+//   seed 11: -2.09 / +1.30 / +0.18 / +1.28 / -2.11   (-2.07 / +1.07 / +1.43 / -4.42 / -2.12)
+//   seed 21: -2.27 / +1.24 / -0.04 / +1.78 / -1.62   (-2.25 / +1.19 / +1.00 / -12.24 / -1.84)
 // far_box's left side face is invalid in this disparity, and the band's boundary is ~1 px short
 // (this matcher drops the background pixel whose window reaches the box in the right image); the
 // right image's contour does not depend on it.

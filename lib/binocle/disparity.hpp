@@ -102,8 +102,9 @@ struct DisparityOptions {
 
 // The most accurate census-sgm: the AD term (ad_cap 40), the hole-border median (hole_median 5),
 // flat_max_cost 16, no 3×3 median.
-// Not the default: it moves the occluding edges that binocle-measure's obstacle widths are tuned on
-// (ObstaclesSim: far_box -6.9 %, low_box -4.0 % with it, -1.2 / -1.7 % without).
+// Not the default: it costs ~15 % more time, and it moves the occluding edges so that obstacle
+// widths from the left image alone miss (far_box -4 .. -13 %); with the right image too
+// (obstacles::detect's right_image) they hold (ObstaclesSim.BoxWidthsWithin3PercentWithTheAccurateDisparity).
 DisparityOptions accurate_preset();
 
 // A preset for >= 30 fps on 640×480: census-sgm, 4 paths, downscale 1, no median, no hole median.
