@@ -245,19 +245,26 @@ void LivePipeline::dead_reckon(const StereoPair& pair) {
   odo_heading_rad_ += last_turn_ / 100.0 * options_.full_turn_deg_s * M_PI / 180 * dt;
 }
 
-// MEASURED: door (all points up to the region's depth + measure_depth_mm) and step (fans closer
-// to vertical) by laser::analyze with the mount's floor prior; then the decision.
+// MEASURED: door (points up to the region's depth + measure_depth_mm, of the fans closer to
+// horizontal when they show one) and step (fans closer to vertical) by laser::analyze with the
+// mount's floor prior; then the decision.
 void LivePipeline::measure(json& out) {
   const double zmax = scanner_->region_of_interest().z + options_.measure_depth_mm;
-  std::vector<laser::LaserPoint> door_pts, step_pts, all;
+  std::vector<laser::LaserPoint> door_pts, door_h_pts, step_pts, all;
   for (const auto& p : scanner_->collected()) {
     const laser::LaserPoint lp{cv::Vec3d(p[0], p[1], p[2]), int(p[3])};
     all.push_back(lp);
-    if (p[2] <= zmax) door_pts.push_back(lp);
     const auto it = run_laser_.find(int(p[3]));
+    bool vertical = false, horizontal = false;
     if (it != run_laser_.end() && size_t(it->second) < options_.laser_mounts.size()) {
       const double r = options_.laser_mounts[size_t(it->second)].roll_deg * M_PI / 180;
-      if (std::abs(std::sin(r)) > std::abs(std::cos(r))) step_pts.push_back(lp);
+      vertical = std::abs(std::sin(r)) > std::abs(std::cos(r));
+      horizontal = !vertical;
+      if (vertical) step_pts.push_back(lp);
+    }
+    if (p[2] <= zmax) {
+      door_pts.push_back(lp);
+      if (horizontal) door_h_pts.push_back(lp);
     }
   }
   if (step_pts.empty()) step_pts = all;
@@ -277,7 +284,8 @@ void LivePipeline::measure(json& out) {
                      {"lateral_mm", odo_lateral_mm_},
                      {"turn_deg", turned_deg},
                      {"edge_lateral_mm", {dd.edge_lateral_mm[0], dd.edge_lateral_mm[1]}},
-                     {"front_mm", {dd.front_mm[0], dd.front_mm[1]}}};
+                     {"front_mm", {dd.front_mm[0], dd.front_mm[1]}},
+                     {"corners", {far_corner_stereo_[0] ? "stereo" : "laser", far_corner_stereo_[1] ? "stereo" : "laser"}}};
     if (options_.jamb_from_image && still_frames_ > 0 && std::abs(turned_deg) <= options_.jamb_max_turn_deg) {
       laser::JambImageOptions jo = options_.jamb_image;
       jo.combine_right = false;
@@ -286,10 +294,18 @@ void LivePipeline::measure(json& out) {
     }
     door = r.door;
   } else if (!door_pts.empty()) {
-    laser::Result r = laser::analyze(door_pts, options_.laser, floor_cam_);
+    // The door from the fans closer to horizontal when they show one: such a fan crosses a jamb
+    // along the image row, a point per column, where a vertical fan samples it across only at the
+    // raster's pan step (2.5 deg: ~56 mm at 1.3 m), which moved the inner faces outward (in the
+    // closed loop, gap 846 mm of 800 from all the points, 802 mm from the horizontal fans').
+    laser::Result r;
+    if (!door_h_pts.empty()) r = laser::analyze(door_h_pts, options_.laser, floor_cam_);
+    if (!r.door) r = laser::analyze(door_pts, options_.laser, floor_cam_);
     if (r.door && !step_check_) {
       door_far_ = r;  // before its image jambs: the nearer pose measures them again
       odo_forward_mm_ = odo_lateral_mm_ = odo_heading_rad_ = 0;
+      far_corner_stereo_ = {false, false};
+      if (options_.jamb_nearer && options_.jamb_from_image && still_frames_ > 0) refine_far_corners();
     }
     if (r.door && options_.jamb_from_image && still_frames_ > 0)
       laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, options_.jamb_image, true,
@@ -329,6 +345,27 @@ void LivePipeline::measure(json& out) {
     approach_ = a;
     scanner_->suppress_halts(true);
     approach_decision(out);
+  }
+}
+
+// The kept door's front corners triangulated from the standing raster's mean left and right
+// images (measure_jambs' front_from_stereo), in place of the lasers' inner faces and front faces:
+// the horizontal fans' depth comes from the laser plane (30 mm from the camera: ~80 mm per px of
+// stripe at 1.3 m), which left the door's yaw ~0.3-0.4 deg off; the nearer image fit takes its
+// front plane from these corners, and a yaw error there grazes the back-edge ray along the inner
+// face (~0.15 mm of thickness per mm of front-depth difference).
+void LivePipeline::refine_far_corners() {
+  laser::Result r = *door_far_;
+  laser::JambImageOptions jo = options_.jamb_image;
+  jo.front_from_stereo = true;
+  const auto fits = laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, jo, true,
+                                         cv::Mat(still_sum_right_ / double(still_frames_)));
+  laser::Door& d = *door_far_->door;
+  for (size_t j = 0; j < 2; ++j) {
+    if (!std::isfinite(fits[j].corner_front_mm) || !std::isfinite(fits[j].corner_lateral_mm)) continue;
+    d.edge_lateral_mm[j] = fits[j].corner_lateral_mm;
+    d.front_mm[j] = fits[j].corner_front_mm;
+    far_corner_stereo_[j] = true;
   }
 }
 

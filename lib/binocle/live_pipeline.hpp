@@ -113,6 +113,7 @@ class LivePipeline {
  private:
   void laser_stage(const StereoPair& pair, int64_t frame, json& decision);
   void measure(json& decision);
+  void refine_far_corners();
   struct Approach {
     double bearing_deg = 0, half_angle_deg = 0, distance_mm = 0, gap_mm = 0;
     int frames_left = 0;
@@ -139,6 +140,7 @@ class LivePipeline {
   // Dead reckoning since the door was measured (its floor frame: forward, right, heading).
   void dead_reckon(const StereoPair& pair);
   std::optional<laser::Result> door_far_;  // the first raster's door (before the image jambs)
+  std::array<bool, 2> far_corner_stereo_{false, false};  // its corners triangulated (refine_far_corners)
   double odo_forward_mm_ = 0, odo_lateral_mm_ = 0, odo_heading_rad_ = 0;
   double last_speed_ = 0, last_turn_ = 0;  // the previous frame's command (turn: + right)
   std::optional<Clock::time_point> last_stamp_;
