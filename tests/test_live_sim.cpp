@@ -57,10 +57,12 @@ namespace {
 struct LaserRun {
   std::vector<json> records;
   LiveSummary summary;
+  Rig rig;
 };
+// supersample: the simulator's samples per pixel side (1 by default; the scenes' own is 3).
 LaserRun run_corridor_door(int frames, double raster_step_deg, const std::string& scene = "corridor_door_approach",
-                           const std::function<void(LivePipelineOptions&)>& tweak = {}) {
-  SimulatedRobot robot(binocle::testing::source_dir() / "data/scenes" / (scene + ".yaml"), 1, 300, 45, 1);
+                           const std::function<void(LivePipelineOptions&)>& tweak = {}, int supersample = 1) {
+  SimulatedRobot robot(binocle::testing::source_dir() / "data/scenes" / (scene + ".yaml"), 1, 300, 45, supersample);
   LivePipelineOptions opt;
   opt.disparity.max_disp = 256;
   opt.lasers = true;
@@ -76,6 +78,7 @@ LaserRun run_corridor_door(int frames, double raster_step_deg, const std::string
   lo.max_frames = frames;
   lo.stale_timeout_ms = 60000;
   LaserRun run;
+  run.rig = robot.rig();
   run.summary = run_live_loop(
       capture,
       [&](const StereoPair& p, int64_t f) {
@@ -95,6 +98,8 @@ LaserRun run_corridor_door(int frames, double raster_step_deg, const std::string
         // Where the simulated robot (left camera) stood for this frame, world mm.
         const cv::Vec3d t = robot.pose().translation();
         d["pose_mm"] = {t[0], t[1], t[2]};
+        const cv::Matx33d Rw = robot.pose().rotation();
+        d["pose_rotation"] = {Rw(0, 0), Rw(0, 1), Rw(0, 2), Rw(1, 0), Rw(1, 1), Rw(1, 2), Rw(2, 0), Rw(2, 1), Rw(2, 2)};
         return d;
       },
       robot.actuators(), [&](const json& r) { run.records.push_back(r); }, lo);
@@ -171,10 +176,51 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
 // drives toward the middle of the opening. Figures: gap within 5 % of 800 mm, step within 1 mm
 // of 15 mm (the jamb thickness figure is in DISABLED_CorridorDoorJambAndStepFigures).
 namespace {
+// Truth for corridor_door_centred: the inner face's front corner (edge 0, world z 1090) or back
+// edge (1, z 1110) of jamb 0 (x -400) or 1 (x 400) in the rectified left image at row v, seen from
+// the record's pose.
+double truth_edge_u(const Rig& rig, const json& rec, int jamb, int edge, double v) {
+  cv::Mat r1, p1;
+  rig.R1.convertTo(r1, CV_64F);
+  rig.P1.convertTo(p1, CV_64F);
+  const cv::Matx33d R1(r1.ptr<double>());
+  cv::Matx33d Rw;
+  for (int k = 0; k < 9; ++k) Rw.val[k] = rec["pose_rotation"][size_t(k)].get<double>();
+  const cv::Vec3d t(rec["pose_mm"][0].get<double>(), rec["pose_mm"][1].get<double>(), rec["pose_mm"][2].get<double>());
+  const double f = p1.at<double>(0, 0), cx = p1.at<double>(0, 2), cy = p1.at<double>(1, 2);
+  double lo = 0, hi = 3000;  // the height of the edge point seen in row v (bisection)
+  cv::Vec3d X;
+  for (int it = 0; it < 60; ++it) {
+    const double h = 0.5 * (lo + hi);
+    X = R1 * (Rw.t() * (cv::Vec3d(jamb == 0 ? -400 : 400, h, edge == 0 ? 1090 : 1110) - t));
+    ((cy + f * X[1] / X[2]) > v ? lo : hi) = h;
+  }
+  return cx + f * X[0] / X[2];
+}
+
+// The step check's moved corner of jamb 0 / 1 (door.odometry) against the truth's (world x -+400,
+// z 1090), lateral and forward in the mount's floor frame; prints both, returns the distance (mm).
+double corner_error_mm(const Rig& rig, const json& rec, int jamb) {
+  const double p = rig.mount_pitch_deg.value_or(0.0) * M_PI / 180;
+  const cv::Vec3d up(0, -std::cos(p), -std::sin(p));
+  cv::Vec3d fwd = cv::Vec3d(0, 0, 1) - up * up[2];
+  fwd *= 1.0 / cv::norm(fwd);
+  const cv::Vec3d right = fwd.cross(up);
+  cv::Matx33d Rw;
+  for (int k = 0; k < 9; ++k) Rw.val[k] = rec["pose_rotation"][size_t(k)].get<double>();
+  const cv::Vec3d t(rec["pose_mm"][0].get<double>(), rec["pose_mm"][1].get<double>(), rec["pose_mm"][2].get<double>());
+  const cv::Vec3d X = Rw.t() * (cv::Vec3d(jamb ? 400 : -400, 0, 1090) - t);
+  const json& o = rec["door"]["odometry"];
+  const double lat = o["edge_lateral_mm"][size_t(jamb)].get<double>(), fw = o["front_mm"][size_t(jamb)].get<double>();
+  std::printf("corner %d (%s): (%.2f, %.2f) mm, truth (%.2f, %.2f)\n", jamb,
+              o["corners"][size_t(jamb)].get<std::string>().c_str(), lat, fw, X.dot(right), X.dot(fwd));
+  return std::hypot(lat - X.dot(right), fw - X.dot(fwd));
+}
+
 // check_step: also the doorstep (from the first raster or the step check on the way).
 // check_jambs: also the jambs' thickness (issue #8: 0.3 mm of 20 / 20 mm) from the step check:
 // the first raster's door moved by dead reckoning, the jambs in that pose's mean left image.
-void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = false) {
+void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = false, int supersample = 1) {
   const LaserRun r = run_corridor_door(frames, 2.5, "corridor_door_centred", [&](LivePipelineOptions& o) {
     o.scan.max_range_mm = 1120;          // halt where both jambs are still in the stereo overlap
     o.scan.focused_half_width_deg = 3;   // the vertical fan pans over the region (jamb edge to heading) ±3 deg
@@ -186,7 +232,7 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
       o.scan.max_range_mm = 1400;  // halts at once, 1.29 m from the front faces (the raster's door)
       o.approach_frames = 6;       // the step check ~180 mm nearer, ~1.11 m (the jambs from there)
     }
-  });
+  }, supersample);
   std::string seq;
   std::vector<std::string> modes;
   for (const auto& rec : r.records) {
@@ -236,8 +282,35 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
                 j["door"]["distance_mm"].get<double>(), j["pose_mm"][2].get<double>(),
                 j["door"]["odometry"].dump().c_str(), moved, j["door"]["jamb_thickness_mm"].dump().c_str(),
                 j["door"]["jamb_edges"].dump().c_str());
+    for (int k = 0; k < 2; ++k) {
+      const json& e = j["door"]["jamb_edges"][size_t(k)];
+      if (!e.value("ok", false)) continue;
+      const double v = e["v_px"].get<double>();
+      auto at = [&](const char* which) {
+        const json& l = e[which];
+        return l["u_px"].get<double>() + l["du_dv"].get<double>() * (v - l["v0_px"].get<double>());
+      };
+      std::printf("jamb %d: front %+.4f back %+.4f px off the truth (face %.2f px)\n", k,
+                  at("front") - truth_edge_u(r.rig, j, k, 0, v), at("back") - truth_edge_u(r.rig, j, k, 1, v),
+                  truth_edge_u(r.rig, j, k, 1, v) - truth_edge_u(r.rig, j, k, 0, v));
+    }
+    for (int k = 0; k < 2; ++k) {
+      EXPECT_EQ(j["door"]["odometry"]["corners"][size_t(k)], "stereo") << j.dump();
+      EXPECT_LT(corner_error_mm(r.rig, j, k), 1.0) << "jamb " << k;
+    }
     EXPECT_NEAR(j["door"]["odometry"]["forward_mm"].get<double>(), moved, 1.0) << j.dump();
     EXPECT_EQ(j["door"]["jamb_method"], "image") << j.dump();
+    // The thickness: the mean of the approach's views and the standing fit.
+    for (int k = 0; k < 2; ++k) EXPECT_GE(j["door"]["jamb_views"][size_t(k)]["views"].get<int>(), 4) << j.dump();
+    // The cost: the moving approach frames' process_ms before the step check (with a jamb fit
+    // each) and after it (without).
+    double ms[2] = {0, 0};
+    int n[2] = {0, 0};
+    for (size_t i = mi + 1; i < r.records.size(); ++i)
+      if (r.records[i].contains("approach") && r.records[i - 1]["action"] != "stop")
+        ms[i > ji] += r.records[i]["process_ms"].get<double>(), ++n[i > ji];
+    std::printf("jamb views %s; moving approach frames: %d with a jamb fit, %.0f ms each; %d without, %.0f ms\n",
+                j["door"]["jamb_views"].dump().c_str(), n[0], n[0] ? ms[0] / n[0] : 0.0, n[1], n[1] ? ms[1] / n[1] : 0.0);
     EXPECT_NEAR(j["door"]["jamb_thickness_mm"][0].get<double>(), 20.0, 0.3) << j.dump();
     EXPECT_NEAR(j["door"]["jamb_thickness_mm"][1].get<double>(), 20.0, 0.3) << j.dump();
   }
@@ -258,6 +331,7 @@ void corridor_door_closed_loop(int frames, bool check_step, bool check_jambs = f
                 s["pose_mm"][2].get<double>() - m["pose_mm"][2].get<double>(), 1.0) << s.dump();
     EXPECT_NEAR(s["door"]["odometry"]["lateral_mm"].get<double>(),
                 s["pose_mm"][0].get<double>() - m["pose_mm"][0].get<double>(), 1.0) << s.dump();
+    for (int k = 0; k < 2; ++k) corner_error_mm(r.rig, s, k);
     EXPECT_NEAR(s["step"]["height_mm"].get<double>(), 15.0, 1.0) << s.dump();
     EXPECT_TRUE(s["step"]["traversable"].get<bool>());
   }
@@ -303,26 +377,23 @@ TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) { corridor_door_closed_l
 // CorridorDoorStepHeightFromLasers). 47 frames: the step check's approach runs to the end.
 TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47, true); }
 
-// Issue #8's jamb figure in closed loop by dead reckoning (corridor_door_centred, 40 frames,
-// supersample 1): the robot halts at once, 1.29 m from the front faces; the raster's door is kept;
-// 6 approach frames (commanded forward, turning right toward the opening's bearing) later the step
-// check stands ~1.11 m away (offline, from 1.09 m: 20.25 / 20.15 mm,
-// ObstaclesSim.CorridorDoorJambThicknessFromNearer), and the kept door, moved by the commanded
-// motion (laser::advance with the turn), places the fits in its mean left image.
-// DISABLED: measured the dead reckoning within 0.05 mm (forward 179.95 / true 180.0 mm, lateral
-// 3.36 / 3.36 mm, turn 2.57 deg), but the jambs 47.50 / 59.98 mm (truth 20 / 20): the 1.29 m
-// raster's door is too wide (gap 845.7 mm, truth 800) with its inner faces 19 / 28 mm outward of the
-// truth after the move (lateral -411.8 / 434.7 mm against -392.8 / 406.4; front faces 1098.2 /
-// 1131.7 against 1093.5 / 1129.3), ~12-18 px at 1.1 m, far beyond the fit's 3 px corner window;
-// with search_px 20 the fits lock onto other edges (127 / 99 mm, rejected). From the 1.13 m raster
-// instead (max_range 1120, 2 approach frames, 60 mm nearer: forward 60.00 / true 60.0 mm) the
-// edges place the windows but the lasers gave no front-face points there: default options "no
-// front-face points" (2.67 / 2.82 mm, laser); front_from_stereo 2.67 (left jamb: 46 / 23 rows) /
-// 20.85 mm. (The 1.13 m raster's own image fit with front_from_stereo: 19.11 / 22.75 mm.)
-// Still missing: a far raster whose stripe ends place the inner faces to a few mm (the far raster
-// here is 2.5 deg steps, red segmentation, supersample 1; the offline 1.5 m raster that reaches
-// the figure uses difference segmentation on laser-off frames, see docs/formats.md).
-TEST(LiveSimLasers, DISABLED_CorridorDoorJambsInClosedLoop) { corridor_door_closed_loop(40, false, true); }
+// Issue #8's jamb figure in closed loop by dead reckoning (corridor_door_centred, 40 frames, the
+// scenes' 3 x 3 samples per pixel; ~50 s): the robot halts at once, 1.29 m from the front faces;
+// the raster's door is kept (from its horizontal fan, its corners triangulated from the raster's
+// mean stereo images); 6 approach frames (commanded forward, turning right toward the opening's
+// bearing) later the step check stands ~1.11 m away, and the kept door, moved by the commanded
+// motion (laser::advance with the turn), places the fits in its mean left image and in each
+// approach frame's left image (jamb_approach_views); the thickness is their mean.
+// Measured: dead reckoning forward 179.96 / true 180.0 mm; kept corners within 0.6 mm of the truth
+// ((-391.09, 1094.76) / (408.26, 1128.67) against (-390.92, 1094.16) / (408.34, 1128.75));
+// thickness 20.07 / 19.94 mm from 6 views (the standing fit alone 20.38 / 20.52: its back edges
+// +0.086 / -0.158 px off the truth). The step check 7 / 8 approach frames on (1.08 / 1.05 m):
+// 20.02 / 19.97 and 20.06 / 19.95 mm.
+// Before (all the fans' door, no stereo corners, one view): 47.50 / 59.98 mm at 1 x 1 samples (the
+// door's inner faces 19 / 28 mm outward, beyond the fit's 3 px corner window). At 1 x 1 samples
+// now: 20.35 / 19.63 mm (point-sampled pixels: the right corner's depth 2.4 mm off, the record's
+// door from all the fans 846 mm wide, the kept one 802 mm).
+TEST(LiveSimLasers, CorridorDoorJambsInClosedLoop) { corridor_door_closed_loop(40, false, true, 3); }
 
 // laser::advance with a turn: the door's corners and middle shifted, then turned about the camera.
 TEST(LiveSim, AdvanceMovesAndTurnsTheDoor) {
@@ -363,7 +434,7 @@ TEST(LiveSim, AdvanceMovesAndTurnsTheDoor) {
 // With the right images of the standing raster too (inverse-variance combination of both cameras'
 // fits): jamb_method image, 20.85 / 19.04 mm (left 22.67 / 18.72, right 19.97 / 20.05 mm per camera;
 // back-edge rows 70 / 99 left, 84 / 67 right). From the centred scene's nearer raster (~1.13 m):
-// DISABLED_CorridorDoorJambsInClosedLoop.
+// CorridorDoorJambsInClosedLoop.
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
   const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;

@@ -156,6 +156,9 @@ void LivePipeline::laser_stage(const StereoPair& pair, int64_t frame, json& out)
   sf.planes = planes_source_ ? planes_source_() : laser_planes_for(options_.laser_mounts, aims_);
   const StripesFrameResult sr = run_stripes_frame(&rig_, sf, options_.stripes);
   dead_reckon(pair);
+  if (options_.jamb_nearer && options_.jamb_approach_views && options_.jamb_from_image && door_far_ && approach_ &&
+      !approach_->step_checked && !stood_)
+    jamb_approach_view(pair.left.image);
   // The mean images of one standing pose, for the jamb edges (both cameras).
   if (options_.jamb_from_image) {
     if (!stood_) {
@@ -245,9 +248,8 @@ void LivePipeline::dead_reckon(const StereoPair& pair) {
   odo_heading_rad_ += last_turn_ / 100.0 * options_.full_turn_deg_s * M_PI / 180 * dt;
 }
 
-// MEASURED: door (points up to the region's depth + measure_depth_mm, of the fans closer to
-// horizontal when they show one) and step (fans closer to vertical) by laser::analyze with the
-// mount's floor prior; then the decision.
+// MEASURED: door (all points up to the region's depth + measure_depth_mm) and step (fans closer
+// to vertical) by laser::analyze with the mount's floor prior; then the decision.
 void LivePipeline::measure(json& out) {
   const double zmax = scanner_->region_of_interest().z + options_.measure_depth_mm;
   std::vector<laser::LaserPoint> door_pts, door_h_pts, step_pts, all;
@@ -271,7 +273,7 @@ void LivePipeline::measure(json& out) {
   out["measured_points"] = all.size();
   std::optional<laser::Door> door;
   std::optional<laser::Step> step;
-  json door_odometry;
+  json door_odometry, door_views;
   if (step_check_ && door_far_ && options_.jamb_nearer) {
     // The step check stands nearer the door: the first raster's door, moved by the motion
     // commanded since, is the door (the jambs may be out of the lasers' reach from here), its
@@ -290,21 +292,42 @@ void LivePipeline::measure(json& out) {
       laser::JambImageOptions jo = options_.jamb_image;
       jo.combine_right = false;
       const cv::Mat right = jo.front_from_stereo ? cv::Mat(still_sum_right_ / double(still_frames_)) : cv::Mat();
-      laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, jo, true, right);
+      const auto fits = laser::measure_jambs(r, cv::Mat(still_sum_ / double(still_frames_)), rig_, jo, true, right);
+      if (options_.jamb_approach_views) {
+        json views = json::array();
+        for (size_t j = 0; j < 2; ++j) {
+          // The moving views, less any at this pose (the first frame after the halt), and this one.
+          std::vector<double> t;
+          for (const auto& v : jamb_views_[j])
+            if (std::abs(v.forward_mm - odo_forward_mm_) > 1 || std::abs(v.heading_rad - odo_heading_rad_) > 1e-4)
+              t.push_back(v.thickness_mm);
+          if (fits[j].ok) t.push_back(fits[j].thickness_mm);
+          double mean = 0, ss = 0;
+          for (double x : t) mean += x / double(t.size());
+          for (double x : t) ss += (x - mean) * (x - mean);
+          const double sd = t.size() > 1 ? std::sqrt(ss / double(t.size() - 1)) : 0.0;
+          if (fits[j].ok && t.size() > 1) r.door->jamb_thickness_mm[j] = mean;
+          views.push_back({{"views", t.size()}, {"sd_mm", sd}});
+        }
+        door_views = views;
+      }
     }
     door = r.door;
   } else if (!door_pts.empty()) {
-    // The door from the fans closer to horizontal when they show one: such a fan crosses a jamb
-    // along the image row, a point per column, where a vertical fan samples it across only at the
-    // raster's pan step (2.5 deg: ~56 mm at 1.3 m), which moved the inner faces outward (in the
-    // closed loop, gap 846 mm of 800 from all the points, 802 mm from the horizontal fans').
-    laser::Result r;
-    if (!door_h_pts.empty()) r = laser::analyze(door_h_pts, options_.laser, floor_cam_);
-    if (!r.door) r = laser::analyze(door_pts, options_.laser, floor_cam_);
+    laser::Result r = laser::analyze(door_pts, options_.laser, floor_cam_);
     if (r.door && !step_check_) {
+      // The door kept for the nearer pose, from the fans closer to horizontal when they show one:
+      // such a fan crosses a jamb along the image row, a point per column, where a vertical fan
+      // samples it only at the raster's pan step (2.5 deg: ~56 mm at 1.3 m), which moves the inner
+      // faces outward (closed loop: gap 846 mm of 800 from all the points, 801 mm from these).
       door_far_ = r;  // before its image jambs: the nearer pose measures them again
+      if (options_.jamb_nearer && !door_h_pts.empty()) {
+        laser::Result h = laser::analyze(door_h_pts, options_.laser, floor_cam_);
+        if (h.door) door_far_ = h;
+      }
       odo_forward_mm_ = odo_lateral_mm_ = odo_heading_rad_ = 0;
       far_corner_stereo_ = {false, false};
+      jamb_views_ = {};
       if (options_.jamb_nearer && options_.jamb_from_image && still_frames_ > 0) refine_far_corners();
     }
     if (r.door && options_.jamb_from_image && still_frames_ > 0)
@@ -315,6 +338,7 @@ void LivePipeline::measure(json& out) {
   if (!step_pts.empty()) step = laser::analyze(step_pts, options_.laser, floor_cam_).step;
   out["door"] = door ? door->to_json() : json();
   if (door && !door_odometry.is_null()) out["door"]["odometry"] = door_odometry;
+  if (door && !door_views.is_null()) out["door"]["jamb_views"] = door_views;
   out["step"] = step ? step->to_json() : json();
   auto stop = [&](const std::string& why) {
     out["action"] = "stop";
@@ -346,6 +370,19 @@ void LivePipeline::measure(json& out) {
     scanner_->suppress_halts(true);
     approach_decision(out);
   }
+}
+
+// One view of the approach: the kept door dead-reckoned to this frame, its jambs in this left image.
+void LivePipeline::jamb_approach_view(const cv::Mat& left) {
+  if (std::abs(odo_heading_rad_) * 180 / M_PI > options_.jamb_max_turn_deg) return;
+  laser::Result r = *door_far_;
+  laser::advance(r, odo_forward_mm_, odo_lateral_mm_, odo_heading_rad_ * 180 / M_PI);
+  laser::JambImageOptions jo = options_.jamb_image;
+  jo.combine_right = false;
+  jo.front_from_stereo = false;
+  const auto fits = laser::measure_jambs(r, left, rig_, jo, true);
+  for (size_t j = 0; j < 2; ++j)
+    if (fits[j].ok) jamb_views_[j].push_back({fits[j].thickness_mm, odo_forward_mm_, odo_heading_rad_});
 }
 
 // The kept door's front corners triangulated from the standing raster's mean left and right

@@ -67,14 +67,22 @@ struct LivePipelineOptions {
   // approach stands, the door measured from the first raster is moved by the motion commanded since
   // (laser::advance) and its jambs measured again in the step check's mean left image (the left image
   // alone: nearer, the inner faces are wider), unless the robot turned by more than
-  // jamb_max_turn_deg since (commanded turns are the least certain part of the motion). Off by
-  // default: in the one closed-loop run measured the far raster's inner faces were ~20 mm off, so
-  // the nearer fits found other edges (47.5 / 60.0 mm of 20 / 20; test_live_sim).
+  // jamb_max_turn_deg since (commanded turns are the least certain part of the motion). The door
+  // kept is the first raster's from its fans closer to horizontal, its front corners triangulated
+  // from that raster's mean stereo images (refine_far_corners). Off by default: checked on one
+  // scene (corridor_door_centred: 20.07 / 19.94 mm of 20 / 20 with jamb_approach_views;
+  // test_live_sim), and it adds a jamb fit to every approach frame.
   double full_speed_mm_s = 300;
   double full_turn_deg_s = 45;
   double frame_interval_s = 0;
   bool jamb_nearer = false;
   double jamb_max_turn_deg = 10;
+  // With jamb_nearer: the jambs are also fitted in the left image of every frame the robot moved
+  // for on the approach to the step check (the kept door dead-reckoned to it); the step check
+  // reports each jamb's mean over those views and its own standing fit (door.jamb_views): a back
+  // edge's bias follows what lies behind it, which changes with the pose (one pose: +-0.5 mm from
+  // ~1.1 m).
+  bool jamb_approach_views = true;
   LivePipelineOptions() {
     obstacles.step_px = 2;
     stripes.stripes.segmentation = Segmentation::red;
@@ -141,6 +149,13 @@ class LivePipeline {
   void dead_reckon(const StereoPair& pair);
   std::optional<laser::Result> door_far_;  // the first raster's door (before the image jambs)
   std::array<bool, 2> far_corner_stereo_{false, false};  // its corners triangulated (refine_far_corners)
+  // jamb_approach_views: per jamb, the thickness fitted in each moving frame of the approach, with
+  // the dead-reckoned pose (forward mm, heading rad) it was taken at.
+  struct JambView {
+    double thickness_mm, forward_mm, heading_rad;
+  };
+  std::array<std::vector<JambView>, 2> jamb_views_;
+  void jamb_approach_view(const cv::Mat& left);
   double odo_forward_mm_ = 0, odo_lateral_mm_ = 0, odo_heading_rad_ = 0;
   double last_speed_ = 0, last_turn_ = 0;  // the previous frame's command (turn: + right)
   std::optional<Clock::time_point> last_stamp_;
