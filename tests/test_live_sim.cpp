@@ -433,8 +433,9 @@ TEST(LiveSim, AdvanceMovesAndTurnsTheDoor) {
 // slow tilt (~0.04 px/row) dithers it; the 3 x 3 offline raster gives 21.05 / 20.19 mm.
 // With the right images of the standing raster too (inverse-variance combination of both cameras'
 // fits): jamb_method image, 20.85 / 19.04 mm (left 22.67 / 18.72, right 19.97 / 20.05 mm per camera;
-// back-edge rows 70 / 99 left, 84 / 67 right). From the centred scene's nearer raster (~1.13 m):
-// CorridorDoorJambsInClosedLoop.
+// back-edge rows 70 / 99 left, 84 / 67 right). Re-measured with the kept-door changes (this run
+// sets no jamb_nearer, so none of them applies): 20.85 / 19.04 mm, no step. The figure in closed
+// loop, from nearer and several views: CorridorDoorJambsInClosedLoop.
 TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
   const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;
