@@ -378,7 +378,7 @@ TEST(LiveSimLasers, CorridorDoorMeasuredThenApproached) { corridor_door_closed_l
 TEST(LiveSimLasers, CorridorDoorStepInClosedLoop) { corridor_door_closed_loop(47, true); }
 
 // Issue #8's jamb figure in closed loop by dead reckoning (corridor_door_centred, 40 frames, the
-// scenes' 3 x 3 samples per pixel; ~50 s): the robot halts at once, 1.29 m from the front faces;
+// scenes' 3 x 3 samples per pixel; 35-70 s): the robot halts at once, 1.29 m from the front faces;
 // the raster's door is kept (from its horizontal fan, its corners triangulated from the raster's
 // mean stereo images); 6 approach frames (commanded forward, turning right toward the opening's
 // bearing) later the step check stands ~1.11 m away, and the kept door, moved by the commanded

@@ -319,7 +319,8 @@ void LivePipeline::measure(json& out) {
       // The door kept for the nearer pose, from the fans closer to horizontal when they show one:
       // such a fan crosses a jamb along the image row, a point per column, where a vertical fan
       // samples it only at the raster's pan step (2.5 deg: ~56 mm at 1.3 m), which moves the inner
-      // faces outward (closed loop: gap 846 mm of 800 from all the points, 801 mm from these).
+      // faces outward (closed loop, 1 x 1 samples: gap 846 mm of 800 from all the fans, 802 from
+      // these).
       door_far_ = r;  // before its image jambs: the nearer pose measures them again
       if (options_.jamb_nearer && !door_h_pts.empty()) {
         laser::Result h = laser::analyze(door_h_pts, options_.laser, floor_cam_);
