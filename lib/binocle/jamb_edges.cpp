@@ -21,13 +21,49 @@ inline void seg(double a, double b, double c, double& len, double& mom) {
   mom = 0.5 * ((b - c) * (b - c) - (a - c) * (a - c));
 }
 
+// The row's prefix sums of 1, k, k^2, p, k p and p^2 (sample k covers [k - 0.5, k + 0.5]), so that a
+// segment's whole pixels add to the normal equations in O(1).
+struct RowSums {
+  std::vector<double> s1, sk, skk, sp, skp;  // size n + 1
+  double pp = 0;
+  explicit RowSums(const std::vector<double>& p) : s1(p.size() + 1, 0), sk(s1), skk(s1), sp(s1), skp(s1) {
+    for (size_t k = 0; k < p.size(); ++k) {
+      const double x = double(k);
+      s1[k + 1] = s1[k] + 1, sk[k + 1] = sk[k] + x, skk[k + 1] = skk[k] + x * x;
+      sp[k + 1] = sp[k] + p[k], skp[k + 1] = skp[k] + x * p[k];
+      pp += p[k] * p[k];
+    }
+  }
+};
+
 // Variable projection: for edges (e0, e1) the five levels (left level and slope, middle, right
-// level and slope) are linear; returns the residual sum of squares and the levels.
-double row_cost(const std::vector<double>& p, double e0, double e1, double lv[5]) {
+// level and slope) are linear; returns the residual sum of squares and the levels. The unknowns'
+// coefficients of sample k: (len, moment about e0) of its part left of e0, len of its part between
+// the edges, (len, moment about e1) of its part right of e1. Whole pixels come from the prefix
+// sums, the (at most two) pixels an edge cuts are integrated directly.
+double row_cost(const std::vector<double>& p, const RowSums& S, double e0, double e1, double lv[5]) {
+  const long n = long(p.size());
   cv::Matx<double, 5, 5> N = cv::Matx<double, 5, 5>::zeros();
   cv::Vec<double, 5> r = cv::Vec<double, 5>::all(0);
-  double yy = 0;
-  for (size_t k = 0; k < p.size(); ++k) {
+  auto clampi = [n](double v) { return std::clamp<long>(long(v), 0, n); };
+  // Whole pixels: left [0, l_end), middle [m_begin, m_end), right [r_begin, n).
+  const long l_end = clampi(std::floor(e0 - 0.5) + 1), m_begin = clampi(std::ceil(e0 + 0.5));
+  const long m_end = std::max(m_begin, clampi(std::floor(e1 - 0.5) + 1)), r_begin = clampi(std::ceil(e1 + 0.5));
+  auto sum = [](const std::vector<double>& v, long a, long b) { return b > a ? v[size_t(b)] - v[size_t(a)] : 0.0; };
+  auto linear_part = [&](long a, long b, double c, int i) {  // level i, slope i + 1 about c
+    const double c1 = sum(S.s1, a, b), ck = sum(S.sk, a, b), ckk = sum(S.skk, a, b);
+    const double cp = sum(S.sp, a, b), ckp = sum(S.skp, a, b);
+    N(i, i) += c1;
+    N(i, i + 1) += ck - c * c1;
+    N(i + 1, i + 1) += ckk - 2 * c * ck + c * c * c1;
+    r[i] += cp;
+    r[i + 1] += ckp - c * cp;
+  };
+  linear_part(0, l_end, e0, 0);
+  linear_part(r_begin, n, e1, 3);
+  N(2, 2) += sum(S.s1, m_begin, m_end);
+  r[2] += sum(S.sp, m_begin, m_end);
+  auto cut_pixel = [&](long k) {
     const double lo = double(k) - 0.5, hi = double(k) + 0.5;
     cv::Vec<double, 5> g;
     double unused = 0;
@@ -35,14 +71,33 @@ double row_cost(const std::vector<double>& p, double e0, double e1, double lv[5]
     seg(std::max(lo, e0), std::min(hi, e1), 0, g[2], unused);
     seg(std::max(lo, e1), hi, e1, g[3], g[4]);
     N += g * g.t();
-    r += g * p[k];
-    yy += p[k] * p[k];
-  }
+    r += g * p[size_t(k)];
+  };
+  for (long k = l_end; k < std::min(m_begin, r_begin); ++k) cut_pixel(k);
+  for (long k = std::max(m_end, std::min(m_begin, r_begin)); k < r_begin; ++k) cut_pixel(k);
   for (int i = 0; i < 5; ++i) N(i, i) += 1e-9;  // a level with no support stays at 0
-  cv::Vec<double, 5> x;
-  cv::solve(N, r, x, cv::DECOMP_CHOLESKY);
-  for (int i = 0; i < 5; ++i) lv[i] = x[i];
-  return std::max(0.0, yy - x.dot(r));
+  // Cholesky N = L L^T on the upper triangle (N is positive definite by the ridge above).
+  double L[5][5] = {}, y[5], x[5];
+  for (int i = 0; i < 5; ++i) {
+    for (int j = 0; j <= i; ++j) {
+      double v = N(j, i);
+      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
+      L[i][j] = i == j ? std::sqrt(std::max(v, 1e-300)) : v / L[j][j];
+    }
+  }
+  for (int i = 0; i < 5; ++i) {
+    double v = r[i];
+    for (int k = 0; k < i; ++k) v -= L[i][k] * y[k];
+    y[i] = v / L[i][i];
+  }
+  for (int i = 4; i >= 0; --i) {
+    double v = y[i];
+    for (int k = i + 1; k < 5; ++k) v -= L[k][i] * x[k];
+    x[i] = v / L[i][i];
+  }
+  double fit = 0;
+  for (int i = 0; i < 5; ++i) lv[i] = x[i], fit += x[i] * r[i];
+  return std::max(0.0, S.pp - fit);
 }
 
 }  // namespace
@@ -97,6 +152,7 @@ RowEdges fit_row_edges(const std::vector<double>& p, double e0_lo, double e0_hi,
   RowEdges out;
   if (p.size() < 5 || !(e0_hi >= e0_lo) || !(e1_hi >= e1_lo)) return out;
   double lv[5];
+  const RowSums sums(p);
   double best = std::numeric_limits<double>::infinity(), b0 = 0, b1 = 0;
   auto ok = [&](double a, double b) {
     return b - a >= min_width && a >= e0_lo && a <= e0_hi && b >= e1_lo && b <= e1_hi;
@@ -105,7 +161,7 @@ RowEdges fit_row_edges(const std::vector<double>& p, double e0_lo, double e0_hi,
   constexpr double kGrid = 0.25;
   for (double a = e0_lo; a <= e0_hi + 1e-9; a += kGrid)
     for (double b = std::max(e1_lo, a + min_width); b <= e1_hi + 1e-9; b += kGrid) {
-      const double c = row_cost(p, a, b, lv);
+      const double c = row_cost(p, sums, a, b, lv);
       if (c < best) best = c, b0 = a, b1 = b;
     }
   if (!std::isfinite(best)) return out;
@@ -116,12 +172,12 @@ RowEdges fit_row_edges(const std::vector<double>& p, double e0_lo, double e0_hi,
       const double cand[4][2] = {{b0 - s, b1}, {b0 + s, b1}, {b0, b1 - s}, {b0, b1 + s}};
       for (const auto& c : cand) {
         if (!ok(c[0], c[1])) continue;
-        const double v = row_cost(p, c[0], c[1], lv);
+        const double v = row_cost(p, sums, c[0], c[1], lv);
         if (v < best) best = v, b0 = c[0], b1 = c[1], moved = true;
       }
     }
   }
-  row_cost(p, b0, b1, lv);
+  row_cost(p, sums, b0, b1, lv);
   out.ok = true;
   out.e0 = b0;
   out.e1 = b1;

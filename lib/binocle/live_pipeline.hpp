@@ -81,7 +81,7 @@ struct LivePipelineOptions {
   // for on the approach to the step check (the kept door dead-reckoned to it); the step check
   // reports each jamb's mean over those views and its own standing fit (door.jamb_views): a back
   // edge's bias follows what lies behind it, which changes with the pose (one pose: +-0.5 mm from
-  // ~1.1 m). Each view costs a jamb fit (0.4-0.7 s of process_ms in test_live_sim, against 20-40 ms
+  // ~1.1 m). Each view costs a jamb fit (~0.2 s of process_ms in test_live_sim, against 20-40 ms
   // for such a frame without).
   bool jamb_approach_views = true;
   LivePipelineOptions() {

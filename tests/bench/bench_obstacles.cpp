@@ -12,6 +12,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include "binocle/jamb_edges.hpp"
 #include "binocle/obstacles.hpp"
 
 namespace {
@@ -147,3 +148,22 @@ BENCHMARK(BM_OpenCvReprojectImageTo3D)->Unit(benchmark::kMillisecond);
 }  // namespace
 
 BENCHMARK_MAIN();
+
+// laser::fit_row_edges, the jamb image fit's per-row two-edge fit (measure_jambs runs it on every
+// row of both jambs): a 30-px profile, the corner searched over +-3 px and the back edge over the
+// 10-px face, as for a 20 mm reveal at ~1.1 m.
+void BM_JambRowEdgeFit(benchmark::State& state) {
+  std::vector<double> p(30);
+  const double e0 = 11.3, e1 = 15.8;
+  for (size_t k = 0; k < p.size(); ++k) {  // levels 150 / 100 / 65, each pixel's box integral
+    const double lo = double(k) - 0.5, hi = double(k) + 0.5;
+    auto part = [](double a, double b) { return std::max(0.0, b - a); };
+    p[k] = 150 * part(lo, std::min(hi, e0)) + 100 * part(std::max(lo, e0), std::min(hi, e1)) +
+           65 * part(std::max(lo, e1), hi);
+  }
+  for (auto _ : state) {
+    auto r = binocle::laser::fit_row_edges(p, e0 - 3, e0 + 3, e0 - 3, e0 + 10);
+    benchmark::DoNotOptimize(r);
+  }
+}
+BENCHMARK(BM_JambRowEdgeFit)->Unit(benchmark::kMicrosecond);
