@@ -458,7 +458,8 @@ json LivePipeline::process(const StereoPair& pair, int64_t frame) {
   if (maps_) rectify_pair(*maps_, lg, rg, l, r);
   else l = lg, r = rg;
   const DisparityResult disp = compute_disparity(l, r, options_.disparity);
-  const obstacles::Result obs = obstacles::detect(disp.disparity, rig_, options_.obstacles);
+  // The rectified pair places the widths' silhouettes and occluding contours.
+  const obstacles::Result obs = obstacles::detect(disp.disparity, rig_, options_.obstacles, {}, l, r);
   json rec = obs.to_json();
   rec["frame"] = std::to_string(frame);
   rec["image_width"] = rig_.image_size.width;
