@@ -270,8 +270,10 @@ void advance(Result& res, double forward_mm, double lateral_mm, double turn_deg)
   move(d.lateral_mm, d.distance_mm);
 }
 
-std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o,
-                                     bool camera_frame, const cv::Mat& right_image) {
+namespace {
+// measure_jambs without the door's jamb_edges record (set once by measure_jambs from the fits).
+std::array<JambFit, 2> fit_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o,
+                                 bool camera_frame, const cv::Mat& right_image) {
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
   if (!rig.has_rectification()) throw_bad_input("", "rig has no rectification (P1, P2, Q)");
@@ -286,7 +288,6 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   std::array<JambFit, 2> fits;
   if (!res.door || !res.floor) {
     for (auto& f : fits) f.why = res.door ? "no floor" : "no door";
-    if (res.door) res.door->jamb_edges = json::array({fits[0].to_json(), fits[1].to_json()});
     return fits;
   }
   // The profile images: (blue + green) / 2 of BGR.
@@ -357,7 +358,6 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
   };
   if (!set_plane()) {
     for (auto& x : fits) x.why = "no front-face points";
-    door.jamb_edges = json::array({fits[0].to_json(), fits[1].to_json()});
     return fits;
   }
   auto point = [&](double lat, double fw, double h) { return Rin * (lat * right + fw * fwd + (h - fl.d) * up); };
@@ -487,7 +487,6 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     }
   }
 
-  json edges = json::array();
   for (int j = 0; j < 2; ++j) {
     JambFit& fit = fits[size_t(j)];
     fit.corner_lateral_mm = corner_stereo[size_t(j)][0];
@@ -495,7 +494,6 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     const bool left = j == 0;
     if (!std::isfinite(el[size_t(j)])) {
       fit.why = "no inner face";
-      edges.push_back(fit.to_json());
       continue;
     }
     const double lat = el[size_t(j)];
@@ -503,14 +501,12 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     const Edges L = fit_edges(0, left, lat, fw_c);
     if (int(L.rows) < o.min_rows) {
       fit.why = cv::format("%zu rows with both edges (need %d)", L.rows, o.min_rows);
-      edges.push_back(fit.to_json());
       continue;
     }
     fit.front = L.front;
     fit.back = L.back;
     if (fit.front.rows < o.min_rows || fit.back.rows < o.min_rows) {
       fit.why = cv::format("%d / %d inlier rows (need %d)", fit.front.rows, fit.back.rows, o.min_rows);
-      edges.push_back(fit.to_json());
       continue;
     }
     // Rays at the fitted rows' middle: the corner on the front plane, the back edge on the inner
@@ -560,7 +556,6 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
     }
     fit.ok = fit.thickness_mm > 0 && fit.thickness_mm <= o.max_thickness_mm;
     if (!fit.ok) fit.why = cv::format("thickness %.2f mm out of (0, max_thickness_mm]", fit.thickness_mm);
-    edges.push_back(fit.to_json());
   }
   int measured = 0;
   for (int j = 0; j < 2; ++j)
@@ -569,7 +564,14 @@ std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Ri
       ++measured;
     }
   if (measured) door.jamb_method = measured == 2 ? "image" : "image+laser";
-  door.jamb_edges = edges;
+  return fits;
+}
+}  // namespace
+
+std::array<JambFit, 2> measure_jambs(Result& res, const cv::Mat& image, const Rig& rig, const JambImageOptions& o,
+                                     bool camera_frame, const cv::Mat& right_image) {
+  const std::array<JambFit, 2> fits = fit_jambs(res, image, rig, o, camera_frame, right_image);
+  if (res.door) res.door->jamb_edges = json::array({fits[0].to_json(), fits[1].to_json()});
   return fits;
 }
 
