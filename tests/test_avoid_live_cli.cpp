@@ -67,6 +67,14 @@ TEST(AvoidLiveCli, UnknownSourceMissingDeviceAndNonTtyPortExit5) {
   EXPECT_TRUE(r.out.empty());
 }
 
+// --jamb-nearer refits the lasers' jambs: without --lasers it is a usage error, before any frame.
+TEST(AvoidLiveCli, JambNearerNeedsLasers) {
+  const auto r = run_tool("binocle-avoid", {"live", "--left", "sim:" + kScene, "--jamb-nearer", "--max-frames", "1"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("--jamb-nearer needs --lasers"), std::string::npos) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+}
+
 TEST(AvoidLiveCli, SimulatedRunDrivesOnlyStopForACloseObstacleAndEndsWithStop) {
   Pty motor;
   auto r = run_tool("binocle-avoid", {"live", "--left", "sim:" + kScene, "--motor", motor.path, "--max-frames", "2",

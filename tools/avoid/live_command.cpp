@@ -41,6 +41,9 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
   live.add_option("--scan-range-mm", c.scan_range_mm, "--lasers: depth jumps nearer than this start a HALT, mm")
       ->capture_default_str();
   live.add_option("--scan-step-deg", c.scan_step_deg, "--lasers: focused raster step, deg")->capture_default_str();
+  live.add_flag("--jamb-nearer", c.jamb_nearer,
+                "--lasers: keep the first raster's door, dead-reckon it and refit the jambs in the images on the way "
+                "to the step check (a jamb fit per approach frame, ~0.2 s: mind --stale-ms)");
   live.add_option("--laser-mount", c.laser_mounts,
                   "A steerable laser 'x,y,z,roll' (mm in the left camera frame, deg; repeat per laser; "
                   "sim: the scene's)");
@@ -117,6 +120,8 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   popt.lasers = c.lasers;
   popt.scan.max_range_mm = c.scan_range_mm;
   popt.scan.focused_step_deg = c.scan_step_deg;
+  popt.jamb_nearer = c.jamb_nearer;
+  if (c.jamb_nearer && !c.lasers) throw Error(ExitCode::usage, "--jamb-nearer needs --lasers");
   for (const auto& m : c.laser_mounts) popt.laser_mounts.push_back(parse_mount(m));
   if (c.lasers && popt.laser_mounts.empty() && robot) popt.laser_mounts = robot->laser_mounts();
   // The simulator runs in lockstep (its frames' stamps are wall time): dead reckoning at its rate.

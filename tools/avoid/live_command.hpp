@@ -12,6 +12,7 @@ struct LiveCommand {
   std::vector<int> laser_channels{0, 1, 2, 3};  // pan, tilt of laser 0, then of laser 1, ...
   std::vector<std::string> laser_mounts;         // "x,y,z,roll" (mm, deg) per steerable laser
   bool lasers = false;
+  bool jamb_nearer = false;  // --lasers: the jambs refitted nearer by dead reckoning
   double max_skew_ms = 20, stale_ms = 80, max_seconds = -1;
   double scan_range_mm = 3000, scan_step_deg = 0.5;  // --lasers: discontinuities nearer than this halt; raster step
   int max_frames = -1, max_disp = 128, supersample = 0;
