@@ -3,16 +3,25 @@
 // BM_BinocleObstaclesWithLeft also passes a left image (the widths' silhouette-edge search);
 // BM_BinocleObstaclesWithLeftAndRight a right image too, with the left disparity's occlusion bands
 // invalid (the occluding contours from both images).
+// BM_BinocleObstaclesSim*: frame 0 of a simulator scene (data/scenes/), rendered, rectified, our
+// census-SGM disparity (default options, max_disp as tests/test_obstacles_sim.cpp uses), then detect
+// on one thread: disparity only, and with the rectified left and right images.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
 #include <cmath>
+#include <map>
+#include <string>
 #include <vector>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include "binocle/disparity.hpp"
 #include "binocle/obstacles.hpp"
+#include "binocle/rig.hpp"
+#include "binocle/synth.hpp"
+#include "testing.hpp"
 
 namespace {
 constexpr double kF = 500, kCx = 320, kCy = 240, kB = 120, kH = 400;
@@ -132,6 +141,50 @@ void BM_BinocleObstaclesWithLeftAndRight(benchmark::State& state) {
   state.counters["obstacles"] = double(n);
 }
 BENCHMARK(BM_BinocleObstaclesWithLeftAndRight)->Unit(benchmark::kMillisecond);
+
+struct SimScene {
+  binocle::Rig rig;
+  cv::Mat disparity, left, right;  // rectified left grid
+};
+
+// Rendered once per scene and kept (seed 7, as the tests'); the matcher's threads are not timed.
+const SimScene& sim_scene(const std::string& name, int max_disp) {
+  static std::map<std::string, SimScene> cache;
+  auto it = cache.find(name);
+  if (it != cache.end()) return it->second;
+  const auto sim = binocle::synth::Simulator::from_file(binocle::testing::source_dir() / "data/scenes" / (name + ".yaml"), 7);
+  SimScene s{sim.rig(), {}, {}, {}};
+  const auto frame = sim.render(sim.default_state(0));
+  binocle::rectify_pair(binocle::make_rectify_maps(s.rig), frame.left, frame.right, s.left, s.right);
+  binocle::DisparityOptions o;
+  o.max_disp = max_disp;
+  s.disparity = binocle::compute_disparity(s.left, s.right, o).disparity;
+  return cache.emplace(name, std::move(s)).first->second;
+}
+
+void sim_detect(benchmark::State& state, const std::string& name, int max_disp, bool images) {
+  const SimScene& s = sim_scene(name, max_disp);
+  cv::setNumThreads(1);
+  size_t n = 0;
+  for (auto _ : state) {
+    auto res = images ? binocle::obstacles::detect(s.disparity, s.rig, {}, {}, s.left, s.right)
+                      : binocle::obstacles::detect(s.disparity, s.rig, {});
+    n = res.obstacles.size();
+    benchmark::DoNotOptimize(res);
+  }
+  state.counters["obstacles"] = double(n);
+}
+
+void BM_BinocleObstaclesSimBoxes(benchmark::State& state) { sim_detect(state, "boxes", 256, false); }
+BENCHMARK(BM_BinocleObstaclesSimBoxes)->Unit(benchmark::kMillisecond);
+void BM_BinocleObstaclesSimBoxesWithLeftAndRight(benchmark::State& state) { sim_detect(state, "boxes", 256, true); }
+BENCHMARK(BM_BinocleObstaclesSimBoxesWithLeftAndRight)->Unit(benchmark::kMillisecond);
+void BM_BinocleObstaclesSimAvoidLeft(benchmark::State& state) { sim_detect(state, "avoid_left_obstacle", 128, false); }
+BENCHMARK(BM_BinocleObstaclesSimAvoidLeft)->Unit(benchmark::kMillisecond);
+void BM_BinocleObstaclesSimAvoidLeftWithLeftAndRight(benchmark::State& state) {
+  sim_detect(state, "avoid_left_obstacle", 128, true);
+}
+BENCHMARK(BM_BinocleObstaclesSimAvoidLeftWithLeftAndRight)->Unit(benchmark::kMillisecond);
 
 void BM_OpenCvReprojectImageTo3D(benchmark::State& state) {
   cv::setNumThreads(1);
