@@ -20,10 +20,36 @@ enum Cls : uint8_t { kInvalid = 0, kFloor = 1, kObstacle = 2, kNegative = 3, kMi
 
 json num_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
+// The k-th smallest of a large v without a selection over all of it: a sorted sample of v brackets
+// the k-th value; one pass counts the values below the bracket and gathers those inside, and the
+// selection runs on those alone. nullopt when the k-th value is outside the bracket (rare).
+std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
+  constexpr size_t kSample = 1024, kSpread = 32;  // bracket: +-kSpread sample ranks around k's
+  const size_t n = v.size();
+  static thread_local std::vector<double> sample, inside;
+  sample.resize(kSample);
+  for (size_t s = 0; s < kSample; ++s) sample[s] = v[s * n / kSample];
+  std::sort(sample.begin(), sample.end());
+  const size_t r = k * kSample / n;
+  const double lo = r >= kSpread ? sample[r - kSpread] : -kInf;
+  const double hi = r + kSpread < kSample ? sample[r + kSpread] : kInf;
+  inside.clear();
+  size_t below = 0;
+  for (const double x : v) {
+    below += x < lo;
+    if (x >= lo && x <= hi) inside.push_back(x);
+  }
+  if (k < below || k >= below + inside.size()) return std::nullopt;
+  std::nth_element(inside.begin(), inside.begin() + long(k - below), inside.end());
+  return inside[k - below];
+}
+
 // The p-quantile (nearest rank) of v, reordering v.
 double percentile_inplace(std::vector<double>& v, double p) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   const size_t k = std::min(v.size() - 1, size_t(std::max(0.0, p) * double(v.size() - 1) + 0.5));
+  if (v.size() >= 8192)
+    if (const auto x = kth_in_bracket(v, k)) return *x;
   std::nth_element(v.begin(), v.begin() + long(k), v.end());
   return v[k];
 }
@@ -88,6 +114,7 @@ struct Grid {
 struct Workspace {
   Grid g;
   std::vector<int> valid, parent, slot, label;
+  std::vector<double> bound;
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -474,15 +501,16 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   ob.points = int(cells.size());
   int u0 = INT32_MAX, v0 = INT32_MAX, u1 = -1, v1 = -1;
   cv::Vec3d sum(0, 0, 0);
-  std::vector<double> zs;
-  zs.reserve(cells.size());
+  std::vector<double> ds;
+  ds.reserve(cells.size());
   for (int i : cells) {
-    u0 = std::min(u0, g.u(i));
-    u1 = std::max(u1, g.u(i));
-    v0 = std::min(v0, g.v(i));
-    v1 = std::max(v1, g.v(i));
+    const int u = (i % g.cols) * g.step, v = (i / g.cols) * g.step;  // g.u(i), g.v(i)
+    u0 = std::min(u0, u);
+    u1 = std::max(u1, u);
+    v0 = std::min(v0, v);
+    v1 = std::max(v1, v);
     sum += cv::Vec3d(g.X[size_t(i)]);
-    zs.push_back(g.X[size_t(i)][2]);
+    ds.push_back(g.disp[size_t(i)]);
   }
   ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
   ob.centroid_mm = sum * (1.0 / double(cells.size()));
@@ -491,10 +519,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   // each gets the median disparity of its 5x5 neighbourhood inside the cluster (noise / 4); the
   // nearest part is the 90 % quantile of those medians. On a fronto-parallel face that is its
   // nearest row, on a yawed box its nearest corner, within ~2 px; stray matches cannot pull it.
-  std::vector<double> ds;
-  ds.reserve(cells.size());
-  for (int i : cells) ds.push_back(g.disp[size_t(i)]);
-  const double cand = percentile(ds, 0.98);
+  const double cand = percentile_inplace(ds, 0.98);  // reorders ds: its quantiles below stay the same
   std::vector<double> meds, nb;
   const int label = c.label ? (*c.label)[size_t(cells.front())] : -1;
   for (int i : cells) {
@@ -509,10 +534,15 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
         if (c.label ? (*c.label)[j] != label : g.cls[j] != kObstacle) continue;
         nb.push_back(g.disp[j]);
       }
-    if (nb.size() >= 5) meds.push_back(percentile(nb, 0.5));
+    if (nb.size() >= 5) meds.push_back(percentile_inplace(nb, 0.5));
   }
-  double z = c.to_depth(meds.empty() ? percentile(ds, 0.9) : percentile(meds, o.near_quantile));
-  if (!std::isfinite(z)) z = percentile(zs, 0.1);
+  double z = c.to_depth(meds.empty() ? percentile_inplace(ds, 0.9) : percentile_inplace(meds, o.near_quantile));
+  if (!std::isfinite(z)) {
+    std::vector<double> zs;
+    zs.reserve(cells.size());
+    for (int i : cells) zs.push_back(g.X[size_t(i)][2]);
+    z = percentile_inplace(zs, 0.1);
+  }
   cv::Vec3d near_sum(0, 0, 0);
   {
     const double s = std::max(5.0, g.sigma_z(z, o.disparity_noise_px));
@@ -533,7 +563,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
     std::vector<double> hs;
     hs.reserve(cells.size());
     for (int i : cells) hs.push_back(c.floor->height_above(cv::Vec3d(g.X[size_t(i)])));
-    ob.height_mm = percentile(hs, 0.99);
+    ob.height_mm = percentile_inplace(hs, 0.99);
     const cv::Vec3d near = near_sum * (z / std::max(1e-9, near_sum[2]));
     ob.range_mm = std::hypot(near.dot(ff.fwd), near.dot(ff.right));
     ob.bearing_deg = std::atan2(ob.centroid_mm.dot(ff.right), ob.centroid_mm.dot(ff.fwd)) * kDeg;
@@ -945,32 +975,74 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   std::vector<std::vector<int>> pos_clusters, neg_clusters;
   auto is_neg = [&](size_t i) { return g.cls[i] == kNegative || g.cls[i] == kMissing; };
   if (o.method == "clusters") {
-    UnionFind uf(ws.parent, n);
-    auto joins = [&](size_t a, size_t b) {
-      const double za = g.X[a][2], zb = g.X[b][2];
-      return std::abs(za - zb) <= o.cluster_step_mm + o.cluster_step_sigmas * g.sigma_z(std::min(za, zb), o.disparity_noise_px);
+    // Union-find on raw arrays; every root is the smallest cell of its set (unite hangs the larger
+    // root under the smaller), so parent[i] <= i.
+    ws.parent.resize(n);
+    int* parent = ws.parent.data();
+    std::iota(parent, parent + n, 0);
+    auto find = [parent](int x) {
+      while (parent[x] != x) {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+      }
+      return x;
     };
-    for (int r = 0; r < g.rows; ++r) {
-      for (int cidx = 0; cidx < g.cols; ++cidx) {
-        const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
-        if (g.cls[i] == kObstacle) {
-          if (cidx + 1 < g.cols && g.cls[i + 1] == kObstacle && joins(i, i + 1)) uf.unite(int(i), int(i + 1));
-          if (r + 1 < g.rows) {
-            const size_t j = i + size_t(g.cols);
-            if (g.cls[j] == kObstacle && joins(i, j)) uf.unite(int(i), int(j));
+    auto unite = [&](int a, int b) {
+      a = find(a);
+      b = find(b);
+      if (a != b) parent[std::max(a, b)] = std::min(a, b);
+    };
+    // Locals, not the thread-local grid's fields: they would be reloaded at every cell.
+    const cv::Vec3f* X = g.X.data();
+    const uint8_t* cls = g.cls.data();
+    const int cols = g.cols, rows = g.rows;
+    const double step_mm = o.cluster_step_mm, sigmas = o.cluster_step_sigmas, q32 = std::abs(g.q32), f = g.f,
+                 sd = o.disparity_noise_px;
+    // Neighbours join if |dZ| <= step_mm + sigmas * sigma_z(the nearer Z): each cell's own bound,
+    // computed once per cell (two rows at a time), is the pair's bound when it is the nearer one.
+    std::vector<double>& bound = ws.bound;
+    bound.resize(2 * size_t(cols));
+    auto row_bounds = [&](int r) {
+      double* b = bound.data() + size_t(r % 2) * size_t(cols);
+      const cv::Vec3f* x = X + size_t(r) * size_t(cols);
+      for (int k = 0; k < cols; ++k) {
+        const double z = x[k][2];
+        b[k] = step_mm + sigmas * (z * z * q32 / f * sd);  // Grid::sigma_z
+      }
+    };
+    auto joins = [&](size_t a, size_t b, double bound_a, double bound_b) {
+      const double za = X[a][2], zb = X[b][2];
+      return std::abs(za - zb) <= (za <= zb ? bound_a : bound_b);
+    };
+    auto neg = [cls](size_t i) { return cls[i] == kNegative || cls[i] == kMissing; };
+    if (rows > 0) row_bounds(0);
+    for (int r = 0; r < rows; ++r) {
+      if (r + 1 < rows) row_bounds(r + 1);
+      const double* b0 = bound.data() + size_t(r % 2) * size_t(cols);
+      const double* b1 = bound.data() + size_t((r + 1) % 2) * size_t(cols);
+      for (int cidx = 0; cidx < cols; ++cidx) {
+        const size_t i = size_t(r) * size_t(cols) + size_t(cidx);
+        if (cls[i] == kObstacle) {
+          if (cidx + 1 < cols && cls[i + 1] == kObstacle && joins(i, i + 1, b0[cidx], b0[cidx + 1]))
+            unite(int(i), int(i + 1));
+          if (r + 1 < rows) {
+            const size_t j = i + size_t(cols);
+            if (cls[j] == kObstacle && joins(i, j, b0[cidx], b1[cidx])) unite(int(i), int(j));
           }
-        } else if (is_neg(i)) {
-          if (cidx + 1 < g.cols && is_neg(i + 1)) uf.unite(int(i), int(i + 1));
-          if (r + 1 < g.rows && is_neg(i + size_t(g.cols))) uf.unite(int(i), int(i + size_t(g.cols)));
+        } else if (neg(i)) {
+          if (cidx + 1 < cols && neg(i + 1)) unite(int(i), int(i + 1));
+          if (r + 1 < rows && neg(i + size_t(cols))) unite(int(i), int(i + size_t(cols)));
         }
       }
     }
     std::vector<int>& slot = ws.slot;
     slot.assign(n, -1);
+    // In increasing order a cell's parent (a smaller cell of its set) already points at the root.
     for (size_t i = 0; i < n; ++i) {
-      const bool pos = g.cls[i] == kObstacle;
-      if (!pos && !is_neg(i)) continue;
-      const int root = uf.find(int(i));
+      const bool pos = cls[i] == kObstacle;
+      if (!pos && !neg(i)) continue;
+      const int root = parent[parent[i]];
+      parent[i] = root;
       auto& list = pos ? pos_clusters : neg_clusters;
       if (slot[size_t(root)] < 0) {
         slot[size_t(root)] = int(list.size());
@@ -1120,21 +1192,53 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     uint8_t& v = res.grid.at<uint8_t>(r, c);
     if (overwrite || v == 128) v = value;
   };
+  // The bin of a bearing without atan2 per point: the tangents of the bin boundaries bracket
+  // lat / fw; within kNearEdge of a boundary the bin is taken from atan2 as defined. The range: a
+  // point's hypot can only lower its bin's minimum if its squared range is within rounding of the
+  // bin's smallest so far, so hypot runs only then. Both give atan2's / hypot's answers exactly.
+  constexpr double kNearEdge = 1e-9;
+  const int nbins = int(res.profile.range_mm.size());
+  std::vector<double> edge_tan(size_t(nbins) + 1), min_sq(size_t(nbins), kInf);
+  bool tan_bins = true;
+  for (int k = 0; k <= nbins; ++k) {
+    const double a = res.profile.start_deg + k * o.profile_bin_deg;
+    tan_bins &= std::abs(a) < 89;
+    edge_tan[size_t(k)] = std::tan(a / kDeg);
+  }
+  int last_bin = 0;  // neighbouring cells mostly share a bin
+  auto profile_bin = [&](double lat, double fw) {
+    if (tan_bins) {
+      const double t = lat / fw, tol = kNearEdge * (1 + std::abs(t));
+      int k = last_bin;  // edge_tan[k] <= t < edge_tan[k + 1]
+      if (!(k < nbins && edge_tan[size_t(k)] <= t && t < edge_tan[size_t(k + 1)])) {
+        k = int(std::upper_bound(edge_tan.begin(), edge_tan.end(), t) - edge_tan.begin()) - 1;
+        last_bin = std::clamp(k, 0, nbins - 1);
+      }
+      const bool near_lo = k >= 0 && t - edge_tan[size_t(k)] <= tol;
+      const bool near_hi = k < nbins && edge_tan[size_t(k + 1)] - t <= tol;
+      if (!near_lo && !near_hi) return k < nbins ? k : -1;
+    }
+    return int(std::floor((std::atan2(lat, fw) * kDeg - res.profile.start_deg) / o.profile_bin_deg));
+  };
   auto profile_point = [&](const cv::Vec3d& x) {
     const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
     if (fw <= 0) return;
-    const double b = std::atan2(lat, fw) * kDeg;
-    const int k = int(std::floor((b - res.profile.start_deg) / o.profile_bin_deg));
-    if (k < 0 || k >= int(res.profile.range_mm.size())) return;
+    const int k = profile_bin(lat, fw);
+    if (k < 0 || k >= nbins) return;
+    const double sq = lat * lat + fw * fw;
+    if (sq > min_sq[size_t(k)] * (1 + kNearEdge)) return;
+    min_sq[size_t(k)] = std::min(min_sq[size_t(k)], sq);
     double& v = res.profile.range_mm[size_t(k)];
     v = std::min(v, std::hypot(lat, fw));
   };
   // Free floor: every other cell in each direction is enough (a pixel's floor footprint is a few mm
   // against 20 mm grid cells); obstacles below mark every cell.
   const int free_stride = g.step == 1 ? 2 : 1;
-  for (int i : valid)
-    if (g.cls[size_t(i)] == kFloor && (i % g.cols) % free_stride == 0 && (i / g.cols) % free_stride == 0)
-      grid_cell(cv::Vec3d(g.X[size_t(i)]), 255, false);
+  for (int r = 0; r < g.rows; r += free_stride)
+    for (int cidx = 0; cidx < g.cols; cidx += free_stride) {
+      const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
+      if (g.cls[i] == kFloor) grid_cell(cv::Vec3d(g.X[i]), 255, false);
+    }
   for (const auto* cl : kept_pos)
     for (int i : *cl) {
       const cv::Vec3d x(g.X[size_t(i)]);
