@@ -29,10 +29,17 @@ std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
   static thread_local std::vector<double> sample, inside;
   sample.resize(kSample);
   for (size_t s = 0; s < kSample; ++s) sample[s] = v[s * n / kSample];
-  std::sort(sample.begin(), sample.end());
   const size_t r = k * kSample / n;
-  const double lo = r >= kSpread ? sample[r - kSpread] : -kInf;
-  const double hi = r + kSpread < kSample ? sample[r + kSpread] : kInf;
+  double lo = -kInf, hi = kInf;
+  if (r >= kSpread) {
+    std::nth_element(sample.begin(), sample.begin() + long(r - kSpread), sample.end());
+    lo = sample[r - kSpread];
+  }
+  if (r + kSpread < kSample) {
+    const auto from = r >= kSpread ? sample.begin() + long(r - kSpread) : sample.begin();
+    std::nth_element(from, sample.begin() + long(r + kSpread), sample.end());
+    hi = sample[r + kSpread];
+  }
   inside.clear();
   size_t below = 0;
   for (const double x : v) {
@@ -102,8 +109,16 @@ struct Grid {
   std::vector<cv::Vec3f> X;
   std::vector<float> disp;
   std::vector<uint8_t> cls;
-  int u(int i) const { return (i % cols) * step; }
-  int v(int i) const { return (i / cols) * step; }
+  double inv_cols = 1;  // 1 / cols: a cell's row by a multiplication (a division per cell is slow)
+  int row(int i) const {
+    int r = int(double(i) * inv_cols);
+    if (r * cols > i) --r;
+    else if ((r + 1) * cols <= i) ++r;
+    return r;  // i / cols
+  }
+  int col(int i) const { return i - row(i) * cols; }  // i % cols
+  int u(int i) const { return col(i) * step; }
+  int v(int i) const { return row(i) * step; }
   cv::Vec3d ray(int i) const { return {(u(i) - cx) / f, (v(i) - cy) / f, 1.0}; }
   // 1-sigma depth noise at depth Z for a disparity noise of sd px.
   double sigma_z(double z, double sd) const { return z * z * std::abs(q32) / f * sd; }
@@ -338,8 +353,8 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
     return cv::Vec3d((u - g.cx) / g.f * z, (ct.v - g.cy) / g.f * z, z).dot(ff.right);
   };
   for (int i : cells) {
-    const size_t r = size_t(i / g.cols - r0);
-    const int col = i % g.cols;
+    const int row = g.row(i), col = i - row * g.cols;
+    const size_t r = size_t(row - r0);
     lo[r] = std::min(lo[r], col);
     hi[r] = std::max(hi[r], col);
   }
@@ -501,16 +516,19 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   ob.points = int(cells.size());
   int u0 = INT32_MAX, v0 = INT32_MAX, u1 = -1, v1 = -1;
   cv::Vec3d sum(0, 0, 0);
-  std::vector<double> ds;
+  std::vector<double> ds, hs;  // disparities; heights above the floor
   ds.reserve(cells.size());
+  if (c.floor) hs.reserve(cells.size());
   for (int i : cells) {
-    const int u = (i % g.cols) * g.step, v = (i / g.cols) * g.step;  // g.u(i), g.v(i)
+    const int r = g.row(i), u = (i - r * g.cols) * g.step, v = r * g.step;  // g.u(i), g.v(i)
     u0 = std::min(u0, u);
     u1 = std::max(u1, u);
     v0 = std::min(v0, v);
     v1 = std::max(v1, v);
-    sum += cv::Vec3d(g.X[size_t(i)]);
+    const cv::Vec3d x(g.X[size_t(i)]);
+    sum += x;
     ds.push_back(g.disp[size_t(i)]);
+    if (c.floor) hs.push_back(c.floor->height_above(x));
   }
   ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
   ob.centroid_mm = sum * (1.0 / double(cells.size()));
@@ -560,9 +578,6 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   ob.width_mm = silhouette_width(c, cells, label, v0, v1);
   if (c.floor) {
     const FloorFrame ff(c.floor->n);
-    std::vector<double> hs;
-    hs.reserve(cells.size());
-    for (int i : cells) hs.push_back(c.floor->height_above(cv::Vec3d(g.X[size_t(i)])));
     ob.height_mm = percentile_inplace(hs, 0.99);
     const cv::Vec3d near = near_sum * (z / std::max(1e-9, near_sum[2]));
     ob.range_mm = std::hypot(near.dot(ff.fwd), near.dot(ff.right));
@@ -787,6 +802,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.step = o.step_px;
   g.cols = (disparity.cols + g.step - 1) / g.step;
   g.rows = (disparity.rows + g.step - 1) / g.step;
+  g.inv_cols = 1.0 / g.cols;
   g.f = q.at<double>(2, 3);
   g.cx = -q.at<double>(0, 3);
   g.cy = -q.at<double>(1, 3);
@@ -975,22 +991,16 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   std::vector<std::vector<int>> pos_clusters, neg_clusters;
   auto is_neg = [&](size_t i) { return g.cls[i] == kNegative || g.cls[i] == kMissing; };
   if (o.method == "clusters") {
-    // Union-find on raw arrays; every root is the smallest cell of its set (unite hangs the larger
-    // root under the smaller), so parent[i] <= i.
+    // Union-find on raw arrays, set in the scan below; every root is the smallest cell of its set (a
+    // union hangs the larger root under the smaller), so parent[i] <= i.
     ws.parent.resize(n);
     int* parent = ws.parent.data();
-    std::iota(parent, parent + n, 0);
     auto find = [parent](int x) {
       while (parent[x] != x) {
         parent[x] = parent[parent[x]];
         x = parent[x];
       }
       return x;
-    };
-    auto unite = [&](int a, int b) {
-      a = find(a);
-      b = find(b);
-      if (a != b) parent[std::max(a, b)] = std::min(a, b);
     };
     // Locals, not the thread-local grid's fields: they would be reloaded at every cell.
     const cv::Vec3f* X = g.X.data();
@@ -1015,24 +1025,32 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       return std::abs(za - zb) <= (za <= zb ? bound_a : bound_b);
     };
     auto neg = [cls](size_t i) { return cls[i] == kNegative || cls[i] == kMissing; };
-    if (rows > 0) row_bounds(0);
+    // One scan, each cell joined to its left and upper neighbours: the left one's root is the one
+    // the scan just gave it, so only the upper one needs a find.
     for (int r = 0; r < rows; ++r) {
-      if (r + 1 < rows) row_bounds(r + 1);
+      row_bounds(r);
       const double* b0 = bound.data() + size_t(r % 2) * size_t(cols);
-      const double* b1 = bound.data() + size_t((r + 1) % 2) * size_t(cols);
+      const double* bu = bound.data() + size_t((r + 1) % 2) * size_t(cols);
+      int left_root = -1;  // root of the previous cell (when linked to it)
       for (int cidx = 0; cidx < cols; ++cidx) {
         const size_t i = size_t(r) * size_t(cols) + size_t(cidx);
+        bool jl = false, ju = false;
         if (cls[i] == kObstacle) {
-          if (cidx + 1 < cols && cls[i + 1] == kObstacle && joins(i, i + 1, b0[cidx], b0[cidx + 1]))
-            unite(int(i), int(i + 1));
-          if (r + 1 < rows) {
-            const size_t j = i + size_t(cols);
-            if (cls[j] == kObstacle && joins(i, j, b0[cidx], b1[cidx])) unite(int(i), int(j));
-          }
+          jl = cidx > 0 && cls[i - 1] == kObstacle && joins(i - 1, i, b0[cidx - 1], b0[cidx]);
+          ju = r > 0 && cls[i - size_t(cols)] == kObstacle && joins(i - size_t(cols), i, bu[cidx], b0[cidx]);
         } else if (neg(i)) {
-          if (cidx + 1 < cols && neg(i + 1)) unite(int(i), int(i + 1));
-          if (r + 1 < rows && neg(i + size_t(cols))) unite(int(i), int(i + size_t(cols)));
+          jl = cidx > 0 && neg(i - 1);
+          ju = r > 0 && neg(i - size_t(cols));
         }
+        int root = int(i);
+        if (jl) root = left_root;
+        if (ju) {
+          const int ru = find(int(i - size_t(cols)));
+          if (jl && ru != root) parent[std::max(ru, root)] = std::min(ru, root);
+          root = jl ? std::min(ru, root) : ru;
+        }
+        parent[i] = root;
+        left_root = root;
       }
     }
     std::vector<int>& slot = ws.slot;
@@ -1118,8 +1136,9 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       if (int(pos_clusters[k].size()) < min_merge) continue;
       Extent e;
       for (int i : pos_clusters[k]) {
-        e.u0 = std::min(e.u0, i % g.cols), e.u1 = std::max(e.u1, i % g.cols);
-        e.v0 = std::min(e.v0, i / g.cols), e.v1 = std::max(e.v1, i / g.cols);
+        const int row = g.row(i), col = i - row * g.cols;
+        e.u0 = std::min(e.u0, col), e.u1 = std::max(e.u1, col);
+        e.v0 = std::min(e.v0, row), e.v1 = std::max(e.v1, row);
         const cv::Vec3d x(g.X[size_t(i)]);
         const double l = x.dot(ff.right), fw = x.dot(ff.fwd);
         e.l0 = std::min(e.l0, l), e.l1 = std::max(e.l1, l), e.f0 = std::min(e.f0, fw), e.f1 = std::max(e.f1, fw);
