@@ -51,10 +51,28 @@ std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
   return inside[k - below];
 }
 
+// The k-th smallest of a short v by counting each value's rank (no branches in the inner loop,
+// which vectorizes; a selection's data-dependent branches cost more at these sizes).
+std::optional<double> kth_by_rank(const std::vector<double>& v, size_t k) {
+  const size_t n = v.size();
+  const double* x = v.data();
+  for (size_t j = 0; j < n; ++j) {
+    size_t less = 0, not_more = 0;
+    for (size_t i = 0; i < n; ++i) {
+      less += x[i] < x[j];
+      not_more += x[i] <= x[j];
+    }
+    if (less <= k && k < not_more) return x[j];
+  }
+  return std::nullopt;  // unordered values (NaN)
+}
+
 // The p-quantile (nearest rank) of v, reordering v.
 double percentile_inplace(std::vector<double>& v, double p) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   const size_t k = std::min(v.size() - 1, size_t(std::max(0.0, p) * double(v.size() - 1) + 0.5));
+  if (v.size() <= 64)
+    if (const auto x = kth_by_rank(v, k)) return *x;
   if (v.size() >= 8192)
     if (const auto x = kth_in_bracket(v, k)) return *x;
   std::nth_element(v.begin(), v.begin() + long(k), v.end());
@@ -811,7 +829,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.doff = std::abs(g.q32) > 0 ? q.at<double>(3, 3) / g.q32 : 0.0;
   if (g.q32 < 0) g.q32 = -g.q32;  // B > 0 whichever way T points (disparity is x_l - x_r >= 0)
   const size_t n = size_t(g.cols) * size_t(g.rows);
-  g.X.assign(n, cv::Vec3f(0, 0, 0));
+  g.X.resize(n);  // read at valid cells only (and by the clustering's bounds, used at obstacles)
   g.disp.assign(n, 0.f);
   g.cls.assign(n, kInvalid);
 
@@ -961,21 +979,27 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
 
   // --- classify ---
   int floor_count = 0;
-  for (int i : valid) {
-    const cv::Vec3d x(g.X[size_t(i)]);
-    if (!ctx.floor) {
-      g.cls[size_t(i)] = kObstacle;
-      continue;
+  if (ctx.floor) {
+    // Locals: the class stores (bytes) could alias the plane and options, reloaded at every cell.
+    const Plane floor = *ctx.floor;
+    const double tol = o.floor_tolerance_mm, min_h = o.min_obstacle_height_mm, max_h = o.max_obstacle_height_mm, neg_h = o.negative_depth_mm;
+    const bool negative = o.detect_negative;
+    const cv::Vec3f* X = g.X.data();
+    uint8_t* cls = g.cls.data();
+    for (int i : valid) {
+      const cv::Vec3d x(X[size_t(i)]);
+      const double h = floor.height_above(x), b = tol + kb * std::max(1.0, x[2]) * std::abs(floor.n.dot(x));  // band
+      if (std::abs(h) <= b) {
+        cls[size_t(i)] = kFloor;
+        ++floor_count;
+      } else if (h > std::max(b, min_h) && h < max_h) {
+        cls[size_t(i)] = kObstacle;
+      } else if (negative && h < -std::max(b, neg_h)) {
+        cls[size_t(i)] = kNegative;
+      }
     }
-    const double h = ctx.floor->height_above(x), b = band(*ctx.floor, x);
-    if (std::abs(h) <= b) {
-      g.cls[size_t(i)] = kFloor;
-      ++floor_count;
-    } else if (h > std::max(b, o.min_obstacle_height_mm) && h < o.max_obstacle_height_mm) {
-      g.cls[size_t(i)] = kObstacle;
-    } else if (o.detect_negative && h < -std::max(b, o.negative_depth_mm)) {
-      g.cls[size_t(i)] = kNegative;
-    }
+  } else {
+    for (int i : valid) g.cls[size_t(i)] = kObstacle;
   }
   res.floor_points = floor_count * g.step * g.step;
   if (ctx.floor && o.detect_negative && o.missing_floor_is_negative) {
@@ -1203,12 +1227,16 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   const int grows = int(std::ceil(o.grid_depth_mm / o.grid_cell_mm));
   res.grid = cv::Mat(grows, gcols, CV_8U, cv::Scalar(128));
   const double inv_cell = 1.0 / o.grid_cell_mm;
-  auto grid_cell = [&](const cv::Vec3d& x, uint8_t value, bool overwrite) {
-    const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
-    const int c = int(std::floor((lat + 0.5 * o.grid_width_mm) * inv_cell));
+  // Locals: the grid's byte stores could alias fields, which would then be reloaded at every point.
+  const cv::Vec3d right = ff.right, fwd = ff.fwd;
+  const double half_width = 0.5 * o.grid_width_mm;
+  uint8_t* const grid = res.grid.data;
+  const size_t grid_step = res.grid.step[0];
+  auto grid_cell = [=](double lat, double fw, uint8_t value, bool overwrite) {
+    const int c = int(std::floor((lat + half_width) * inv_cell));
     const int r = grows - 1 - int(std::floor(fw * inv_cell));
     if (c < 0 || c >= gcols || r < 0 || r >= grows || fw < 0) return;
-    uint8_t& v = res.grid.at<uint8_t>(r, c);
+    uint8_t& v = grid[size_t(r) * grid_step + size_t(c)];
     if (overwrite || v == 128) v = value;
   };
   // The bin of a bearing without atan2 per point: the tangents of the bin boundaries bracket
@@ -1227,6 +1255,10 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   int last_bin = 0;  // neighbouring cells mostly share a bin
   auto profile_bin = [&](double lat, double fw) {
     if (tan_bins) {
+      // Clear of the last point's bin edges (t = lat / fw, times fw > 0): that bin, no division.
+      const double margin = kNearEdge * (fw + std::abs(lat));
+      if (lat - fw * edge_tan[size_t(last_bin)] > margin && fw * edge_tan[size_t(last_bin + 1)] - lat > margin)
+        return last_bin;
       const double t = lat / fw, tol = kNearEdge * (1 + std::abs(t));
       int k = last_bin;  // edge_tan[k] <= t < edge_tan[k + 1]
       if (!(k < nbins && edge_tan[size_t(k)] <= t && t < edge_tan[size_t(k + 1)])) {
@@ -1239,8 +1271,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     }
     return int(std::floor((std::atan2(lat, fw) * kDeg - res.profile.start_deg) / o.profile_bin_deg));
   };
-  auto profile_point = [&](const cv::Vec3d& x) {
-    const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
+  auto profile_point = [&](double lat, double fw) {
     if (fw <= 0) return;
     const int k = profile_bin(lat, fw);
     if (k < 0 || k >= nbins) return;
@@ -1256,20 +1287,25 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   for (int r = 0; r < g.rows; r += free_stride)
     for (int cidx = 0; cidx < g.cols; cidx += free_stride) {
       const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
-      if (g.cls[i] == kFloor) grid_cell(cv::Vec3d(g.X[i]), 255, false);
+      if (g.cls[i] == kFloor) {
+        const cv::Vec3d x(g.X[i]);
+        grid_cell(x.dot(right), x.dot(fwd), 255, false);
+      }
     }
   for (const auto* cl : kept_pos)
     for (int i : *cl) {
       const cv::Vec3d x(g.X[size_t(i)]);
-      grid_cell(x, 0, true);
-      profile_point(x);
+      const double lat = x.dot(right), fw = x.dot(fwd);
+      grid_cell(lat, fw, 0, true);
+      profile_point(lat, fw);
     }
   for (const auto* cl : kept_neg)
     for (int i : *cl) {
       const auto hit = floor_hit(g, *ctx.floor, i);
       if (!hit) continue;
-      grid_cell(*hit, 0, true);
-      profile_point(*hit);
+      const double lat = hit->dot(right), fw = hit->dot(fwd);
+      grid_cell(lat, fw, 0, true);
+      profile_point(lat, fw);
     }
   return res;
 }
