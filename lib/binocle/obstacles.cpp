@@ -24,7 +24,7 @@ json num_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); 
 // the k-th value; one pass counts the values below the bracket and gathers those inside, and the
 // selection runs on those alone. nullopt when the k-th value is outside the bracket (rare).
 std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
-  constexpr size_t kSample = 1024, kSpread = 32;  // bracket: +-kSpread sample ranks around k's
+  constexpr size_t kSample = 256, kSpread = 16;  // bracket: +-kSpread sample ranks around k's
   const size_t n = v.size();
   static thread_local std::vector<double> sample, inside;
   sample.resize(kSample);
@@ -40,13 +40,15 @@ std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
     std::nth_element(from, sample.begin() + long(r + kSpread), sample.end());
     hi = sample[r + kSpread];
   }
-  inside.clear();
-  size_t below = 0;
-  for (const double x : v) {
+  inside.resize(n);
+  size_t below = 0, m = 0;
+  for (const double x : v) {  // no branches: every value written, kept when inside
     below += x < lo;
-    if (x >= lo && x <= hi) inside.push_back(x);
+    inside[m] = x;
+    m += (x >= lo) & (x <= hi);
   }
-  if (k < below || k >= below + inside.size()) return std::nullopt;
+  inside.resize(m);
+  if (k < below || k >= below + m) return std::nullopt;
   std::nth_element(inside.begin(), inside.begin() + long(k - below), inside.end());
   return inside[k - below];
 }
