@@ -137,6 +137,14 @@ struct Grid {
     return r;  // i / cols
   }
   int col(int i) const { return i - row(i) * cols; }  // i % cols
+  // Row and column of cells visited mostly in increasing order: the row is kept from cell to cell.
+  struct RowTracker {
+    const Grid& g;
+    int r = 0, start = 0;
+    void at(int i) {
+      if (i < start || i - start >= g.cols) r = g.row(i), start = r * g.cols;
+    }
+  };
   int u(int i) const { return col(i) * step; }
   int v(int i) const { return row(i) * step; }
   cv::Vec3d ray(int i) const { return {(u(i) - cx) / f, (v(i) - cy) / f, 1.0}; }
@@ -372,9 +380,11 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
     if (!std::isfinite(z) || z <= 0) return kNaN;
     return cv::Vec3d((u - g.cx) / g.f * z, (ct.v - g.cy) / g.f * z, z).dot(ff.right);
   };
+  Grid::RowTracker rt{g};
   for (int i : cells) {
-    const int row = g.row(i), col = i - row * g.cols;
-    const size_t r = size_t(row - r0);
+    rt.at(i);
+    const int col = i - rt.start;
+    const size_t r = size_t(rt.r - r0);
     lo[r] = std::min(lo[r], col);
     hi[r] = std::max(hi[r], col);
   }
@@ -539,8 +549,10 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   std::vector<double> ds, hs;  // disparities; heights above the floor
   ds.reserve(cells.size());
   if (c.floor) hs.reserve(cells.size());
+  Grid::RowTracker rt{g};
   for (int i : cells) {
-    const int r = g.row(i), u = (i - r * g.cols) * g.step, v = r * g.step;  // g.u(i), g.v(i)
+    rt.at(i);
+    const int u = (i - rt.start) * g.step, v = rt.r * g.step;  // g.u(i), g.v(i)
     u0 = std::min(u0, u);
     u1 = std::max(u1, u);
     v0 = std::min(v0, v);
