@@ -856,8 +856,16 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   const double inv_f = 1.0 / g.f;
   Result res;
   std::vector<int>& valid = ws.valid;
-  valid.clear();
-  valid.reserve(n);
+  valid.resize(n);
+  // Locals: the class stores (bytes) could alias the grid's and options' fields, reloaded per pixel.
+  const int cols = g.cols, step = g.step;
+  const double q32 = g.q32, doff = g.doff, f = g.f, cx = g.cx, min_disp = o.min_disparity_px,
+               min_range = o.min_range_mm, max_range = o.max_range_mm;
+  float* const disp_out = g.disp.data();
+  cv::Vec3f* const X_out = g.X.data();
+  uint8_t* const cls_out = g.cls.data();
+  int* const valid_out = valid.data();
+  size_t n_valid = 0;
   // Left margin that no matcher can see: below the horizon, every surface on a pixel's ray lies at or
   // in front of the floor, so its disparity is at least the floor's; where that exceeds the column x,
   // the match lies outside the right image and any disparity found there is a guess.
@@ -885,27 +893,28 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       }
       first_matchable = lo;
     }
-    for (int cidx = first_matchable; cidx < g.cols; ++cidx) {
-      const int i = r * g.cols + cidx;
-      const float d = row[cidx * g.step];
-      if (!std::isfinite(d) || d <= 0 || d < o.min_disparity_px) continue;
+    for (int cidx = first_matchable; cidx < cols; ++cidx) {
+      const int i = r * cols + cidx;
+      const float d = row[cidx * step];
+      if (!std::isfinite(d) || d <= 0 || d < min_disp) continue;
       const double dd = double(d);
       // The rig's Q inline; a depth model is one call per pixel.
       double z;
       if (depth) {
         z = depth(dd);
       } else {
-        const double w = g.q32 * (dd + g.doff);
-        z = w > 0 ? g.f / w : kInf;
+        const double w = q32 * (dd + doff);
+        z = w > 0 ? f / w : kInf;
       }
-      if (!(z >= o.min_range_mm && z <= o.max_range_mm)) continue;  // also drops NaN
-      g.disp[size_t(i)] = float(dd);
+      if (!(z >= min_range && z <= max_range)) continue;  // also drops NaN
+      disp_out[i] = float(dd);
       const double zf = z * inv_f;
-      g.X[size_t(i)] = cv::Vec3f(float((cidx * g.step - g.cx) * zf), float(yrow * zf), float(z));
-      g.cls[size_t(i)] = kOther;
-      valid.push_back(i);
+      X_out[i] = cv::Vec3f(float((cidx * step - cx) * zf), float(yrow * zf), float(z));
+      cls_out[i] = kOther;
+      valid_out[n_valid++] = i;
     }
   }
+  valid.resize(n_valid);
   res.valid_points = int(valid.size()) * g.step * g.step;
 
   // --- floor ---
