@@ -597,11 +597,13 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   {
     const double s = std::max(5.0, g.sigma_z(z, o.disparity_noise_px));
     int n = 0;
-    for (int i : cells) {
-      const double zi = g.X[size_t(i)][2];
-      if (zi < z - 3 * s || zi > z + 3 * s) continue;
-      near_sum += cv::Vec3d(g.X[size_t(i)]);
-      ++n;
+    const double zlo = z - 3 * s, zhi = z + 3 * s;
+    for (int i : cells) {  // no branch: a point outside adds a zero, which leaves the sum as it is
+      const cv::Vec3d x(g.X[size_t(i)]);
+      const bool in = !(x[2] < zlo || x[2] > zhi);
+      const double w = in ? 1.0 : 0.0;
+      near_sum += cv::Vec3d(x[0] * w, x[1] * w, x[2] * w);
+      n += in;
     }
     if (n > 0) near_sum *= 1.0 / n;
     else near_sum = ob.centroid_mm;
