@@ -1184,8 +1184,10 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     for (size_t k = 0; k < pos_clusters.size(); ++k) {
       if (int(pos_clusters[k].size()) < min_merge) continue;
       Extent e;
+      Grid::RowTracker rt{g};
       for (int i : pos_clusters[k]) {
-        const int row = g.row(i), col = i - row * g.cols;
+        rt.at(i);
+        const int row = rt.r, col = i - rt.start;
         e.u0 = std::min(e.u0, col), e.u1 = std::max(e.u1, col);
         e.v0 = std::min(e.v0, row), e.v1 = std::max(e.v1, row);
         const cv::Vec3d x(g.X[size_t(i)]);
