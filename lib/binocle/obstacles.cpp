@@ -20,8 +20,8 @@ enum Cls : uint8_t { kInvalid = 0, kFloor = 1, kObstacle = 2, kNegative = 3, kMi
 
 json num_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
-// The k-th smallest of a large v without a selection over all of it: a sorted sample of v brackets
-// the k-th value; one pass counts the values below the bracket and gathers those inside, and the
+// The k-th smallest of a large v without a selection over all of it: a sample of v brackets the
+// k-th value; one pass counts the values below the bracket and gathers those inside, and the
 // selection runs on those alone. nullopt when the k-th value is outside the bracket (rare).
 std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
   constexpr size_t kSample = 256, kSpread = 16;  // bracket: +-kSpread sample ranks around k's
@@ -1007,13 +1007,15 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   if (ctx.floor) {
     // Locals: the class stores (bytes) could alias the plane and options, reloaded at every cell.
     const Plane floor = *ctx.floor;
-    const double tol = o.floor_tolerance_mm, min_h = o.min_obstacle_height_mm, max_h = o.max_obstacle_height_mm, neg_h = o.negative_depth_mm;
+    const double tol = o.floor_tolerance_mm, min_h = o.min_obstacle_height_mm, max_h = o.max_obstacle_height_mm,
+                 neg_h = o.negative_depth_mm;
     const bool negative = o.detect_negative;
     const cv::Vec3f* X = g.X.data();
     uint8_t* cls = g.cls.data();
     for (int i : valid) {
       const cv::Vec3d x(X[size_t(i)]);
-      const double h = floor.height_above(x), b = tol + kb * std::max(1.0, x[2]) * std::abs(floor.n.dot(x));  // band
+      const double h = floor.height_above(x);
+      const double b = tol + kb * std::max(1.0, x[2]) * std::abs(floor.n.dot(x));  // band(floor, x)
       if (std::abs(h) <= b) {
         cls[size_t(i)] = kFloor;
         ++floor_count;

@@ -152,7 +152,8 @@ const SimScene& sim_scene(const std::string& name, int max_disp) {
   static std::map<std::string, SimScene> cache;
   auto it = cache.find(name);
   if (it != cache.end()) return it->second;
-  const auto sim = binocle::synth::Simulator::from_file(binocle::testing::source_dir() / "data/scenes" / (name + ".yaml"), 7);
+  const auto scene = binocle::testing::source_dir() / "data/scenes" / (name + ".yaml");
+  const auto sim = binocle::synth::Simulator::from_file(scene, 7);
   SimScene s{sim.rig(), {}, {}, {}};
   const auto frame = sim.render(sim.default_state(0));
   binocle::rectify_pair(binocle::make_rectify_maps(s.rig), frame.left, frame.right, s.left, s.right);
