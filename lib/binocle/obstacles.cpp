@@ -20,10 +20,63 @@ enum Cls : uint8_t { kInvalid = 0, kFloor = 1, kObstacle = 2, kNegative = 3, kMi
 
 json num_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
+// The k-th smallest of a large v without a selection over all of it: a sample of v brackets the
+// k-th value; one pass counts the values below the bracket and gathers those inside, and the
+// selection runs on those alone. nullopt when the k-th value is outside the bracket (rare).
+std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
+  constexpr size_t kSample = 256, kSpread = 16;  // bracket: +-kSpread sample ranks around k's
+  const size_t n = v.size();
+  static thread_local std::vector<double> sample, inside;
+  sample.resize(kSample);
+  for (size_t s = 0; s < kSample; ++s) sample[s] = v[s * n / kSample];
+  const size_t r = k * kSample / n;
+  double lo = -kInf, hi = kInf;
+  if (r >= kSpread) {
+    std::nth_element(sample.begin(), sample.begin() + long(r - kSpread), sample.end());
+    lo = sample[r - kSpread];
+  }
+  if (r + kSpread < kSample) {
+    const auto from = r >= kSpread ? sample.begin() + long(r - kSpread) : sample.begin();
+    std::nth_element(from, sample.begin() + long(r + kSpread), sample.end());
+    hi = sample[r + kSpread];
+  }
+  inside.resize(n);
+  size_t below = 0, m = 0;
+  for (const double x : v) {  // no branches: every value written, kept when inside
+    below += x < lo;
+    inside[m] = x;
+    m += (x >= lo) & (x <= hi);
+  }
+  inside.resize(m);
+  if (k < below || k >= below + m) return std::nullopt;
+  std::nth_element(inside.begin(), inside.begin() + long(k - below), inside.end());
+  return inside[k - below];
+}
+
+// The k-th smallest of a short v by counting each value's rank (no branches in the inner loop,
+// which vectorizes; a selection's data-dependent branches cost more at these sizes).
+std::optional<double> kth_by_rank(const std::vector<double>& v, size_t k) {
+  const size_t n = v.size();
+  const double* x = v.data();
+  for (size_t j = 0; j < n; ++j) {
+    size_t less = 0, not_more = 0;
+    for (size_t i = 0; i < n; ++i) {
+      less += x[i] < x[j];
+      not_more += x[i] <= x[j];
+    }
+    if (less <= k && k < not_more) return x[j];
+  }
+  return std::nullopt;  // unordered values (NaN)
+}
+
 // The p-quantile (nearest rank) of v, reordering v.
 double percentile_inplace(std::vector<double>& v, double p) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   const size_t k = std::min(v.size() - 1, size_t(std::max(0.0, p) * double(v.size() - 1) + 0.5));
+  if (v.size() <= 64)
+    if (const auto x = kth_by_rank(v, k)) return *x;
+  if (v.size() >= 8192)
+    if (const auto x = kth_in_bracket(v, k)) return *x;
   std::nth_element(v.begin(), v.begin() + long(k), v.end());
   return v[k];
 }
@@ -76,8 +129,24 @@ struct Grid {
   std::vector<cv::Vec3f> X;
   std::vector<float> disp;
   std::vector<uint8_t> cls;
-  int u(int i) const { return (i % cols) * step; }
-  int v(int i) const { return (i / cols) * step; }
+  double inv_cols = 1;  // 1 / cols: a cell's row by a multiplication (a division per cell is slow)
+  int row(int i) const {
+    int r = int(double(i) * inv_cols);
+    if (r * cols > i) --r;
+    else if ((r + 1) * cols <= i) ++r;
+    return r;  // i / cols
+  }
+  int col(int i) const { return i - row(i) * cols; }  // i % cols
+  // Row and column of cells visited mostly in increasing order: the row is kept from cell to cell.
+  struct RowTracker {
+    const Grid& g;
+    int r = 0, start = 0;
+    void at(int i) {
+      if (i < start || i - start >= g.cols) r = g.row(i), start = r * g.cols;
+    }
+  };
+  int u(int i) const { return col(i) * step; }
+  int v(int i) const { return row(i) * step; }
   cv::Vec3d ray(int i) const { return {(u(i) - cx) / f, (v(i) - cy) / f, 1.0}; }
   // 1-sigma depth noise at depth Z for a disparity noise of sd px.
   double sigma_z(double z, double sd) const { return z * z * std::abs(q32) / f * sd; }
@@ -88,6 +157,7 @@ struct Grid {
 struct Workspace {
   Grid g;
   std::vector<int> valid, parent, slot, label;
+  std::vector<double> bound;
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -310,9 +380,11 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
     if (!std::isfinite(z) || z <= 0) return kNaN;
     return cv::Vec3d((u - g.cx) / g.f * z, (ct.v - g.cy) / g.f * z, z).dot(ff.right);
   };
+  Grid::RowTracker rt{g};
   for (int i : cells) {
-    const size_t r = size_t(i / g.cols - r0);
-    const int col = i % g.cols;
+    rt.at(i);
+    const int col = i - rt.start;
+    const size_t r = size_t(rt.r - r0);
     lo[r] = std::min(lo[r], col);
     hi[r] = std::max(hi[r], col);
   }
@@ -474,15 +546,21 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   ob.points = int(cells.size());
   int u0 = INT32_MAX, v0 = INT32_MAX, u1 = -1, v1 = -1;
   cv::Vec3d sum(0, 0, 0);
-  std::vector<double> zs;
-  zs.reserve(cells.size());
+  std::vector<double> ds, hs;  // disparities; heights above the floor
+  ds.reserve(cells.size());
+  if (c.floor) hs.reserve(cells.size());
+  Grid::RowTracker rt{g};
   for (int i : cells) {
-    u0 = std::min(u0, g.u(i));
-    u1 = std::max(u1, g.u(i));
-    v0 = std::min(v0, g.v(i));
-    v1 = std::max(v1, g.v(i));
-    sum += cv::Vec3d(g.X[size_t(i)]);
-    zs.push_back(g.X[size_t(i)][2]);
+    rt.at(i);
+    const int u = (i - rt.start) * g.step, v = rt.r * g.step;  // g.u(i), g.v(i)
+    u0 = std::min(u0, u);
+    u1 = std::max(u1, u);
+    v0 = std::min(v0, v);
+    v1 = std::max(v1, v);
+    const cv::Vec3d x(g.X[size_t(i)]);
+    sum += x;
+    ds.push_back(g.disp[size_t(i)]);
+    if (c.floor) hs.push_back(c.floor->height_above(x));
   }
   ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
   ob.centroid_mm = sum * (1.0 / double(cells.size()));
@@ -491,10 +569,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   // each gets the median disparity of its 5x5 neighbourhood inside the cluster (noise / 4); the
   // nearest part is the 90 % quantile of those medians. On a fronto-parallel face that is its
   // nearest row, on a yawed box its nearest corner, within ~2 px; stray matches cannot pull it.
-  std::vector<double> ds;
-  ds.reserve(cells.size());
-  for (int i : cells) ds.push_back(g.disp[size_t(i)]);
-  const double cand = percentile(ds, 0.98);
+  const double cand = percentile_inplace(ds, 0.98);  // reorders ds: its quantiles below stay the same
   std::vector<double> meds, nb;
   const int label = c.label ? (*c.label)[size_t(cells.front())] : -1;
   for (int i : cells) {
@@ -509,19 +584,26 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
         if (c.label ? (*c.label)[j] != label : g.cls[j] != kObstacle) continue;
         nb.push_back(g.disp[j]);
       }
-    if (nb.size() >= 5) meds.push_back(percentile(nb, 0.5));
+    if (nb.size() >= 5) meds.push_back(percentile_inplace(nb, 0.5));
   }
-  double z = c.to_depth(meds.empty() ? percentile(ds, 0.9) : percentile(meds, o.near_quantile));
-  if (!std::isfinite(z)) z = percentile(zs, 0.1);
+  double z = c.to_depth(meds.empty() ? percentile_inplace(ds, 0.9) : percentile_inplace(meds, o.near_quantile));
+  if (!std::isfinite(z)) {
+    std::vector<double> zs;
+    zs.reserve(cells.size());
+    for (int i : cells) zs.push_back(g.X[size_t(i)][2]);
+    z = percentile_inplace(zs, 0.1);
+  }
   cv::Vec3d near_sum(0, 0, 0);
   {
     const double s = std::max(5.0, g.sigma_z(z, o.disparity_noise_px));
     int n = 0;
-    for (int i : cells) {
-      const double zi = g.X[size_t(i)][2];
-      if (zi < z - 3 * s || zi > z + 3 * s) continue;
-      near_sum += cv::Vec3d(g.X[size_t(i)]);
-      ++n;
+    const double zlo = z - 3 * s, zhi = z + 3 * s;
+    for (int i : cells) {  // no branch: a point outside adds a zero, which leaves the sum as it is
+      const cv::Vec3d x(g.X[size_t(i)]);
+      const bool in = !(x[2] < zlo || x[2] > zhi);
+      const double w = in ? 1.0 : 0.0;
+      near_sum += cv::Vec3d(x[0] * w, x[1] * w, x[2] * w);
+      n += in;
     }
     if (n > 0) near_sum *= 1.0 / n;
     else near_sum = ob.centroid_mm;
@@ -530,10 +612,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   ob.width_mm = silhouette_width(c, cells, label, v0, v1);
   if (c.floor) {
     const FloorFrame ff(c.floor->n);
-    std::vector<double> hs;
-    hs.reserve(cells.size());
-    for (int i : cells) hs.push_back(c.floor->height_above(cv::Vec3d(g.X[size_t(i)])));
-    ob.height_mm = percentile(hs, 0.99);
+    ob.height_mm = percentile_inplace(hs, 0.99);
     const cv::Vec3d near = near_sum * (z / std::max(1e-9, near_sum[2]));
     ob.range_mm = std::hypot(near.dot(ff.fwd), near.dot(ff.right));
     ob.bearing_deg = std::atan2(ob.centroid_mm.dot(ff.right), ob.centroid_mm.dot(ff.fwd)) * kDeg;
@@ -757,6 +836,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.step = o.step_px;
   g.cols = (disparity.cols + g.step - 1) / g.step;
   g.rows = (disparity.rows + g.step - 1) / g.step;
+  g.inv_cols = 1.0 / g.cols;
   g.f = q.at<double>(2, 3);
   g.cx = -q.at<double>(0, 3);
   g.cy = -q.at<double>(1, 3);
@@ -765,7 +845,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   g.doff = std::abs(g.q32) > 0 ? q.at<double>(3, 3) / g.q32 : 0.0;
   if (g.q32 < 0) g.q32 = -g.q32;  // B > 0 whichever way T points (disparity is x_l - x_r >= 0)
   const size_t n = size_t(g.cols) * size_t(g.rows);
-  g.X.assign(n, cv::Vec3f(0, 0, 0));
+  g.X.resize(n);  // read at valid cells only (and by the clustering's bounds, used at obstacles)
   g.disp.assign(n, 0.f);
   g.cls.assign(n, kInvalid);
 
@@ -778,8 +858,16 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   const double inv_f = 1.0 / g.f;
   Result res;
   std::vector<int>& valid = ws.valid;
-  valid.clear();
-  valid.reserve(n);
+  valid.resize(n);
+  // Locals: the class stores (bytes) could alias the grid's and options' fields, reloaded per pixel.
+  const int cols = g.cols, step = g.step;
+  const double q32 = g.q32, doff = g.doff, f = g.f, cx = g.cx, min_disp = o.min_disparity_px,
+               min_range = o.min_range_mm, max_range = o.max_range_mm;
+  float* const disp_out = g.disp.data();
+  cv::Vec3f* const X_out = g.X.data();
+  uint8_t* const cls_out = g.cls.data();
+  int* const valid_out = valid.data();
+  size_t n_valid = 0;
   // Left margin that no matcher can see: below the horizon, every surface on a pixel's ray lies at or
   // in front of the floor, so its disparity is at least the floor's; where that exceeds the column x,
   // the match lies outside the right image and any disparity found there is a guess.
@@ -807,27 +895,28 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       }
       first_matchable = lo;
     }
-    for (int cidx = first_matchable; cidx < g.cols; ++cidx) {
-      const int i = r * g.cols + cidx;
-      const float d = row[cidx * g.step];
-      if (!std::isfinite(d) || d <= 0 || d < o.min_disparity_px) continue;
+    for (int cidx = first_matchable; cidx < cols; ++cidx) {
+      const int i = r * cols + cidx;
+      const float d = row[cidx * step];
+      if (!std::isfinite(d) || d <= 0 || d < min_disp) continue;
       const double dd = double(d);
       // The rig's Q inline; a depth model is one call per pixel.
       double z;
       if (depth) {
         z = depth(dd);
       } else {
-        const double w = g.q32 * (dd + g.doff);
-        z = w > 0 ? g.f / w : kInf;
+        const double w = q32 * (dd + doff);
+        z = w > 0 ? f / w : kInf;
       }
-      if (!(z >= o.min_range_mm && z <= o.max_range_mm)) continue;  // also drops NaN
-      g.disp[size_t(i)] = float(dd);
+      if (!(z >= min_range && z <= max_range)) continue;  // also drops NaN
+      disp_out[i] = float(dd);
       const double zf = z * inv_f;
-      g.X[size_t(i)] = cv::Vec3f(float((cidx * g.step - g.cx) * zf), float(yrow * zf), float(z));
-      g.cls[size_t(i)] = kOther;
-      valid.push_back(i);
+      X_out[i] = cv::Vec3f(float((cidx * step - cx) * zf), float(yrow * zf), float(z));
+      cls_out[i] = kOther;
+      valid_out[n_valid++] = i;
     }
   }
+  valid.resize(n_valid);
   res.valid_points = int(valid.size()) * g.step * g.step;
 
   // --- floor ---
@@ -915,21 +1004,29 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
 
   // --- classify ---
   int floor_count = 0;
-  for (int i : valid) {
-    const cv::Vec3d x(g.X[size_t(i)]);
-    if (!ctx.floor) {
-      g.cls[size_t(i)] = kObstacle;
-      continue;
+  if (ctx.floor) {
+    // Locals: the class stores (bytes) could alias the plane and options, reloaded at every cell.
+    const Plane floor = *ctx.floor;
+    const double tol = o.floor_tolerance_mm, min_h = o.min_obstacle_height_mm, max_h = o.max_obstacle_height_mm,
+                 neg_h = o.negative_depth_mm;
+    const bool negative = o.detect_negative;
+    const cv::Vec3f* X = g.X.data();
+    uint8_t* cls = g.cls.data();
+    for (int i : valid) {
+      const cv::Vec3d x(X[size_t(i)]);
+      const double h = floor.height_above(x);
+      const double b = tol + kb * std::max(1.0, x[2]) * std::abs(floor.n.dot(x));  // band(floor, x)
+      if (std::abs(h) <= b) {
+        cls[size_t(i)] = kFloor;
+        ++floor_count;
+      } else if (h > std::max(b, min_h) && h < max_h) {
+        cls[size_t(i)] = kObstacle;
+      } else if (negative && h < -std::max(b, neg_h)) {
+        cls[size_t(i)] = kNegative;
+      }
     }
-    const double h = ctx.floor->height_above(x), b = band(*ctx.floor, x);
-    if (std::abs(h) <= b) {
-      g.cls[size_t(i)] = kFloor;
-      ++floor_count;
-    } else if (h > std::max(b, o.min_obstacle_height_mm) && h < o.max_obstacle_height_mm) {
-      g.cls[size_t(i)] = kObstacle;
-    } else if (o.detect_negative && h < -std::max(b, o.negative_depth_mm)) {
-      g.cls[size_t(i)] = kNegative;
-    }
+  } else {
+    for (int i : valid) g.cls[size_t(i)] = kObstacle;
   }
   res.floor_points = floor_count * g.step * g.step;
   if (ctx.floor && o.detect_negative && o.missing_floor_is_negative) {
@@ -945,32 +1042,76 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   std::vector<std::vector<int>> pos_clusters, neg_clusters;
   auto is_neg = [&](size_t i) { return g.cls[i] == kNegative || g.cls[i] == kMissing; };
   if (o.method == "clusters") {
-    UnionFind uf(ws.parent, n);
-    auto joins = [&](size_t a, size_t b) {
-      const double za = g.X[a][2], zb = g.X[b][2];
-      return std::abs(za - zb) <= o.cluster_step_mm + o.cluster_step_sigmas * g.sigma_z(std::min(za, zb), o.disparity_noise_px);
+    // Union-find on raw arrays, set in the scan below; every root is the smallest cell of its set (a
+    // union hangs the larger root under the smaller), so parent[i] <= i.
+    ws.parent.resize(n);
+    int* parent = ws.parent.data();
+    auto find = [parent](int x) {
+      while (parent[x] != x) {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+      }
+      return x;
     };
-    for (int r = 0; r < g.rows; ++r) {
-      for (int cidx = 0; cidx < g.cols; ++cidx) {
-        const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
-        if (g.cls[i] == kObstacle) {
-          if (cidx + 1 < g.cols && g.cls[i + 1] == kObstacle && joins(i, i + 1)) uf.unite(int(i), int(i + 1));
-          if (r + 1 < g.rows) {
-            const size_t j = i + size_t(g.cols);
-            if (g.cls[j] == kObstacle && joins(i, j)) uf.unite(int(i), int(j));
-          }
-        } else if (is_neg(i)) {
-          if (cidx + 1 < g.cols && is_neg(i + 1)) uf.unite(int(i), int(i + 1));
-          if (r + 1 < g.rows && is_neg(i + size_t(g.cols))) uf.unite(int(i), int(i + size_t(g.cols)));
+    // Locals, not the thread-local grid's fields: they would be reloaded at every cell.
+    const cv::Vec3f* X = g.X.data();
+    const uint8_t* cls = g.cls.data();
+    const int cols = g.cols, rows = g.rows;
+    const double step_mm = o.cluster_step_mm, sigmas = o.cluster_step_sigmas, q32 = std::abs(g.q32), f = g.f,
+                 sd = o.disparity_noise_px;
+    // Neighbours join if |dZ| <= step_mm + sigmas * sigma_z(the nearer Z): each cell's own bound,
+    // computed once per cell (two rows at a time), is the pair's bound when it is the nearer one.
+    std::vector<double>& bound = ws.bound;
+    bound.resize(2 * size_t(cols));
+    auto row_bounds = [&](int r) {
+      double* b = bound.data() + size_t(r % 2) * size_t(cols);
+      const cv::Vec3f* x = X + size_t(r) * size_t(cols);
+      for (int k = 0; k < cols; ++k) {
+        const double z = x[k][2];
+        b[k] = step_mm + sigmas * (z * z * q32 / f * sd);  // Grid::sigma_z
+      }
+    };
+    auto joins = [&](size_t a, size_t b, double bound_a, double bound_b) {
+      const double za = X[a][2], zb = X[b][2];
+      return std::abs(za - zb) <= (za <= zb ? bound_a : bound_b);
+    };
+    auto neg = [cls](size_t i) { return cls[i] == kNegative || cls[i] == kMissing; };
+    // One scan, each cell joined to its left and upper neighbours: the left one's root is the one
+    // the scan just gave it, so only the upper one needs a find.
+    for (int r = 0; r < rows; ++r) {
+      row_bounds(r);
+      const double* b0 = bound.data() + size_t(r % 2) * size_t(cols);
+      const double* bu = bound.data() + size_t((r + 1) % 2) * size_t(cols);
+      int left_root = -1;  // root of the previous cell (when linked to it)
+      for (int cidx = 0; cidx < cols; ++cidx) {
+        const size_t i = size_t(r) * size_t(cols) + size_t(cidx);
+        bool jl = false, ju = false;
+        if (cls[i] == kObstacle) {
+          jl = cidx > 0 && cls[i - 1] == kObstacle && joins(i - 1, i, b0[cidx - 1], b0[cidx]);
+          ju = r > 0 && cls[i - size_t(cols)] == kObstacle && joins(i - size_t(cols), i, bu[cidx], b0[cidx]);
+        } else if (neg(i)) {
+          jl = cidx > 0 && neg(i - 1);
+          ju = r > 0 && neg(i - size_t(cols));
         }
+        int root = int(i);
+        if (jl) root = left_root;
+        if (ju) {
+          const int ru = find(int(i - size_t(cols)));
+          if (jl && ru != root) parent[std::max(ru, root)] = std::min(ru, root);
+          root = jl ? std::min(ru, root) : ru;
+        }
+        parent[i] = root;
+        left_root = root;
       }
     }
     std::vector<int>& slot = ws.slot;
     slot.assign(n, -1);
+    // In increasing order a cell's parent (a smaller cell of its set) already points at the root.
     for (size_t i = 0; i < n; ++i) {
-      const bool pos = g.cls[i] == kObstacle;
-      if (!pos && !is_neg(i)) continue;
-      const int root = uf.find(int(i));
+      const bool pos = cls[i] == kObstacle;
+      if (!pos && !neg(i)) continue;
+      const int root = parent[parent[i]];
+      parent[i] = root;
       auto& list = pos ? pos_clusters : neg_clusters;
       if (slot[size_t(root)] < 0) {
         slot[size_t(root)] = int(list.size());
@@ -1045,9 +1186,12 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     for (size_t k = 0; k < pos_clusters.size(); ++k) {
       if (int(pos_clusters[k].size()) < min_merge) continue;
       Extent e;
+      Grid::RowTracker rt{g};
       for (int i : pos_clusters[k]) {
-        e.u0 = std::min(e.u0, i % g.cols), e.u1 = std::max(e.u1, i % g.cols);
-        e.v0 = std::min(e.v0, i / g.cols), e.v1 = std::max(e.v1, i / g.cols);
+        rt.at(i);
+        const int row = rt.r, col = i - rt.start;
+        e.u0 = std::min(e.u0, col), e.u1 = std::max(e.u1, col);
+        e.v0 = std::min(e.v0, row), e.v1 = std::max(e.v1, row);
         const cv::Vec3d x(g.X[size_t(i)]);
         const double l = x.dot(ff.right), fw = x.dot(ff.fwd);
         e.l0 = std::min(e.l0, l), e.l1 = std::max(e.l1, l), e.f0 = std::min(e.f0, fw), e.f1 = std::max(e.f1, fw);
@@ -1112,41 +1256,85 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   const int grows = int(std::ceil(o.grid_depth_mm / o.grid_cell_mm));
   res.grid = cv::Mat(grows, gcols, CV_8U, cv::Scalar(128));
   const double inv_cell = 1.0 / o.grid_cell_mm;
-  auto grid_cell = [&](const cv::Vec3d& x, uint8_t value, bool overwrite) {
-    const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
-    const int c = int(std::floor((lat + 0.5 * o.grid_width_mm) * inv_cell));
+  // Locals: the grid's byte stores could alias fields, which would then be reloaded at every point.
+  const cv::Vec3d right = ff.right, fwd = ff.fwd;
+  const double half_width = 0.5 * o.grid_width_mm;
+  uint8_t* const grid = res.grid.data;
+  const size_t grid_step = res.grid.step[0];
+  auto grid_cell = [=](double lat, double fw, uint8_t value, bool overwrite) {
+    const int c = int(std::floor((lat + half_width) * inv_cell));
     const int r = grows - 1 - int(std::floor(fw * inv_cell));
     if (c < 0 || c >= gcols || r < 0 || r >= grows || fw < 0) return;
-    uint8_t& v = res.grid.at<uint8_t>(r, c);
+    uint8_t& v = grid[size_t(r) * grid_step + size_t(c)];
     if (overwrite || v == 128) v = value;
   };
-  auto profile_point = [&](const cv::Vec3d& x) {
-    const double lat = x.dot(ff.right), fw = x.dot(ff.fwd);
+  // The bin of a bearing without atan2 per point: the tangents of the bin boundaries bracket
+  // lat / fw; within kNearEdge of a boundary the bin is taken from atan2 as defined. The range: a
+  // point's hypot can only lower its bin's minimum if its squared range is within rounding of the
+  // bin's smallest so far, so hypot runs only then. Both give atan2's / hypot's answers exactly.
+  constexpr double kNearEdge = 1e-9;
+  const int nbins = int(res.profile.range_mm.size());
+  std::vector<double> edge_tan(size_t(nbins) + 1), min_sq(size_t(nbins), kInf);
+  bool tan_bins = true;
+  for (int k = 0; k <= nbins; ++k) {
+    const double a = res.profile.start_deg + k * o.profile_bin_deg;
+    tan_bins &= std::abs(a) < 89;
+    edge_tan[size_t(k)] = std::tan(a / kDeg);
+  }
+  int last_bin = 0;  // neighbouring cells mostly share a bin
+  auto profile_bin = [&](double lat, double fw) {
+    if (tan_bins) {
+      // Clear of the last point's bin edges (t = lat / fw, times fw > 0): that bin, no division.
+      const double margin = kNearEdge * (fw + std::abs(lat));
+      if (lat - fw * edge_tan[size_t(last_bin)] > margin && fw * edge_tan[size_t(last_bin + 1)] - lat > margin)
+        return last_bin;
+      const double t = lat / fw, tol = kNearEdge * (1 + std::abs(t));
+      int k = last_bin;  // edge_tan[k] <= t < edge_tan[k + 1]
+      if (!(k < nbins && edge_tan[size_t(k)] <= t && t < edge_tan[size_t(k + 1)])) {
+        k = int(std::upper_bound(edge_tan.begin(), edge_tan.end(), t) - edge_tan.begin()) - 1;
+        last_bin = std::clamp(k, 0, nbins - 1);
+      }
+      const bool near_lo = k >= 0 && t - edge_tan[size_t(k)] <= tol;
+      const bool near_hi = k < nbins && edge_tan[size_t(k + 1)] - t <= tol;
+      if (!near_lo && !near_hi) return k < nbins ? k : -1;
+    }
+    return int(std::floor((std::atan2(lat, fw) * kDeg - res.profile.start_deg) / o.profile_bin_deg));
+  };
+  auto profile_point = [&](double lat, double fw) {
     if (fw <= 0) return;
-    const double b = std::atan2(lat, fw) * kDeg;
-    const int k = int(std::floor((b - res.profile.start_deg) / o.profile_bin_deg));
-    if (k < 0 || k >= int(res.profile.range_mm.size())) return;
+    const int k = profile_bin(lat, fw);
+    if (k < 0 || k >= nbins) return;
+    const double sq = lat * lat + fw * fw;
+    if (sq > min_sq[size_t(k)] * (1 + kNearEdge)) return;
+    min_sq[size_t(k)] = std::min(min_sq[size_t(k)], sq);
     double& v = res.profile.range_mm[size_t(k)];
     v = std::min(v, std::hypot(lat, fw));
   };
   // Free floor: every other cell in each direction is enough (a pixel's floor footprint is a few mm
   // against 20 mm grid cells); obstacles below mark every cell.
   const int free_stride = g.step == 1 ? 2 : 1;
-  for (int i : valid)
-    if (g.cls[size_t(i)] == kFloor && (i % g.cols) % free_stride == 0 && (i / g.cols) % free_stride == 0)
-      grid_cell(cv::Vec3d(g.X[size_t(i)]), 255, false);
+  for (int r = 0; r < g.rows; r += free_stride)
+    for (int cidx = 0; cidx < g.cols; cidx += free_stride) {
+      const size_t i = size_t(r) * size_t(g.cols) + size_t(cidx);
+      if (g.cls[i] == kFloor) {
+        const cv::Vec3d x(g.X[i]);
+        grid_cell(x.dot(right), x.dot(fwd), 255, false);
+      }
+    }
   for (const auto* cl : kept_pos)
     for (int i : *cl) {
       const cv::Vec3d x(g.X[size_t(i)]);
-      grid_cell(x, 0, true);
-      profile_point(x);
+      const double lat = x.dot(right), fw = x.dot(fwd);
+      grid_cell(lat, fw, 0, true);
+      profile_point(lat, fw);
     }
   for (const auto* cl : kept_neg)
     for (int i : *cl) {
       const auto hit = floor_hit(g, *ctx.floor, i);
       if (!hit) continue;
-      grid_cell(*hit, 0, true);
-      profile_point(*hit);
+      const double lat = hit->dot(right), fw = hit->dot(fwd);
+      grid_cell(lat, fw, 0, true);
+      profile_point(lat, fw);
     }
   return res;
 }
