@@ -652,29 +652,41 @@ TEST(ObstaclesSim, CliOutputMatchesSchema) {
 }
 
 
-// binocle-measure --left --right: the widths of the library's detect with both rectified images;
-// --right without --left is a usage error (2), a --right of another size bad input (3).
-TEST(ObstaclesSim, CliRightImageWidths) {
-  const SimFrame s = disparity_of("boxes", 256);
+namespace {
+// A boxes frame's disparity, rig and rectified pair as binocle-measure's input files.
+struct MeasureInputs {
+  SimFrame s = disparity_of("boxes", 256);
   TempDir tmp;
-  write_pfm(tmp / "d.pfm", s.disparity);
-  save_rig(tmp / "rig.yaml", s.rig);
-  write_image(tmp / "l.png", s.left);
-  write_image(tmp / "r.png", s.right);
-  const std::string d = (tmp / "d.pfm").string(), rig = (tmp / "rig.yaml").string();
-  const auto r = run_tool("binocle-measure",
-                          {d, "--rig", rig, "--left", (tmp / "l.png").string(), "--right", (tmp / "r.png").string()});
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  const json out = json::parse(r.out);
-  const auto lib = obstacles::detect(read_disparity(tmp / "d.pfm"), s.rig, {}, {}, s.left, s.right);
+  std::string disp = (tmp / "d.pfm").string(), rig = (tmp / "rig.yaml").string();
+  std::string left = (tmp / "l.png").string(), right = (tmp / "r.png").string();
+  MeasureInputs() {
+    write_pfm(disp, s.disparity);
+    save_rig(rig, s.rig);
+    write_image(left, s.left);
+    write_image(right, s.right);
+  }
+};
+
+void expect_same_widths(const json& out, const obstacles::Result& lib) {
   ASSERT_EQ(out["obstacles"].size(), lib.obstacles.size());
   for (size_t k = 0; k < lib.obstacles.size(); ++k)
     EXPECT_NEAR(out["obstacles"][k]["width_mm"].get<double>(), lib.obstacles[k].width_mm, 1e-6) << k;
+}
+}  // namespace
 
-  EXPECT_EQ(run_tool("binocle-measure", {d, "--rig", rig, "--right", (tmp / "r.png").string()}).exit_code, 2);
-  write_image(tmp / "small.png", cv::Mat(s.right, cv::Rect(0, 0, 320, 240)).clone());
-  const auto bad = run_tool("binocle-measure", {d, "--rig", rig, "--left", (tmp / "l.png").string(), "--right",
-                                                (tmp / "small.png").string()});
+// binocle-measure --left --right: the widths of the library's detect with both rectified images;
+// --right without --left is a usage error (2), a --right of another size bad input (3).
+TEST(ObstaclesSim, CliRightImageWidths) {
+  const MeasureInputs in;
+  const auto r = run_tool("binocle-measure", {in.disp, "--rig", in.rig, "--left", in.left, "--right", in.right});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  expect_same_widths(json::parse(r.out),
+                     obstacles::detect(read_disparity(in.disp), in.s.rig, {}, {}, in.s.left, in.s.right));
+
+  EXPECT_EQ(run_tool("binocle-measure", {in.disp, "--rig", in.rig, "--right", in.right}).exit_code, 2);
+  const std::string small = (in.tmp / "small.png").string();
+  write_image(small, cv::Mat(in.s.right, cv::Rect(0, 0, 320, 240)).clone());
+  const auto bad = run_tool("binocle-measure", {in.disp, "--rig", in.rig, "--left", in.left, "--right", small});
   EXPECT_EQ(bad.exit_code, 3) << bad.err;
   EXPECT_NE(bad.err.find("small.png"), std::string::npos) << bad.err;
 }
@@ -682,38 +694,23 @@ TEST(ObstaclesSim, CliRightImageWidths) {
 // Pipeline mode: a binocle-rectify record (`left_raw` set) gives its rectified pair to the widths,
 // as --left / --right do; --overlay and --grid are directories with one PNG per frame.
 TEST(ObstaclesSim, PipelineRecordsFromRectifyGiveTheWidthsBothImages) {
-  const SimFrame s = disparity_of("boxes", 256);
-  TempDir tmp;
-  write_pfm(tmp / "d.pfm", s.disparity);
-  save_rig(tmp / "rig.yaml", s.rig);
-  write_image(tmp / "l.png", s.left);
-  write_image(tmp / "r.png", s.right);
-  const json rec{{"frame", "000007"},
-                 {"disparity", (tmp / "d.pfm").string()},
-                 {"rig", (tmp / "rig.yaml").string()},
-                 {"left", (tmp / "l.png").string()},
-                 {"right", (tmp / "r.png").string()},
-                 {"left_raw", "raw/left/000007.png"}};
-  const auto r = run_tool("binocle-measure", {"-", "--overlay", (tmp / "ov").string(), "--grid", (tmp / "grid").string()},
+  const MeasureInputs in;
+  const json rec{{"frame", "000007"}, {"disparity", in.disp}, {"rig", in.rig},
+                 {"left", in.left},   {"right", in.right},    {"left_raw", "raw/left/000007.png"}};
+  const auto r = run_tool("binocle-measure",
+                          {"-", "--overlay", (in.tmp / "ov").string(), "--grid", (in.tmp / "grid").string()},
                           rec.dump() + "\n");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json out = json::parse(r.out);
-  const auto lib = obstacles::detect(read_disparity(tmp / "d.pfm"), s.rig, {}, {}, s.left, s.right);
-  ASSERT_EQ(out["obstacles"].size(), lib.obstacles.size());
-  for (size_t k = 0; k < lib.obstacles.size(); ++k)
-    EXPECT_NEAR(out["obstacles"][k]["width_mm"].get<double>(), lib.obstacles[k].width_mm, 1e-6) << k;
-  EXPECT_EQ(out["overlay"], (tmp / "ov" / "000007.png").string());
-  EXPECT_EQ(read_image(tmp / "ov" / "000007.png").size(), s.left.size());
-  EXPECT_FALSE(read_image(tmp / "grid" / "000007.png").empty());
+  expect_same_widths(out, obstacles::detect(read_disparity(in.disp), in.s.rig, {}, {}, in.s.left, in.s.right));
+  EXPECT_EQ(out["overlay"], (in.tmp / "ov" / "000007.png").string());
+  EXPECT_EQ(read_image(in.tmp / "ov" / "000007.png").size(), in.s.left.size());
+  EXPECT_FALSE(read_image(in.tmp / "grid" / "000007.png").empty());
 
   // Without `left_raw` the record's `left` may be a raw image: widths from the disparity alone.
   json raw = rec;
   raw.erase("left_raw");
   const auto r2 = run_tool("binocle-measure", {"-"}, raw.dump() + "\n");
   ASSERT_EQ(r2.exit_code, 0) << r2.err;
-  const auto alone = obstacles::detect(read_disparity(tmp / "d.pfm"), s.rig, {});
-  const json out2 = json::parse(r2.out);
-  ASSERT_EQ(out2["obstacles"].size(), alone.obstacles.size());
-  for (size_t k = 0; k < alone.obstacles.size(); ++k)
-    EXPECT_NEAR(out2["obstacles"][k]["width_mm"].get<double>(), alone.obstacles[k].width_mm, 1e-6) << k;
+  expect_same_widths(json::parse(r2.out), obstacles::detect(read_disparity(in.disp), in.s.rig, {}));
 }
