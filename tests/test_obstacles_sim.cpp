@@ -713,4 +713,14 @@ TEST(ObstaclesSim, PipelineRecordsFromRectifyGiveTheWidthsBothImages) {
   const auto r2 = run_tool("binocle-measure", {"-"}, raw.dump() + "\n");
   ASSERT_EQ(r2.exit_code, 0) << r2.err;
   expect_same_widths(json::parse(r2.out), obstacles::detect(read_disparity(in.disp), in.s.rig, {}));
+
+  // A record's rectified right image that is missing or not an image: exit 3 naming it, no output.
+  for (const std::string& bad_right : {(in.tmp / "none.png").string(), in.rig}) {
+    json bad = rec;
+    bad["right"] = bad_right;
+    const auto r3 = run_tool("binocle-measure", {"-"}, bad.dump() + "\n");
+    EXPECT_EQ(r3.exit_code, 3) << r3.err;
+    EXPECT_NE(r3.err.find(bad_right), std::string::npos) << r3.err;
+    EXPECT_TRUE(r3.out.empty()) << r3.out;
+  }
 }
