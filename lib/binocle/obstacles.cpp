@@ -1342,12 +1342,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
 cv::Mat draw_overlay(const cv::Mat& image, const cv::Mat& disparity, const Result& result) {
   cv::Mat out;
   if (!image.empty() && image.size() == disparity.size()) {
-    cv::Mat img8;
-    if (image.depth() != CV_8U) image.convertTo(img8, CV_8U, image.depth() == CV_16U ? 1.0 / 256 : 1.0);
-    else img8 = image;
-    if (img8.channels() == 1) cv::cvtColor(img8, out, cv::COLOR_GRAY2BGR);
-    else if (img8.channels() == 4) cv::cvtColor(img8, out, cv::COLOR_BGRA2BGR);
-    else out = img8.clone();
+    out = to_bgr8(image).clone();  // drawn on: never the caller's pixels
   } else {
     cv::Mat d = disparity.clone();
     cv::Mat bad = (d != d) | (d <= 0) | (d == std::numeric_limits<float>::infinity());
