@@ -158,6 +158,7 @@ struct Workspace {
   Grid g;
   std::vector<int> valid, parent, slot, label;
   std::vector<double> bound;
+  std::vector<uint8_t> links;
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -326,6 +327,33 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
   return std::isfinite(best) ? best : sign * percentile(e, 0.5);
 }
 
+// Solves the symmetric positive definite A x = b1 and A y = b2 (A's upper triangle) by Cholesky;
+// false when A is singular to working precision.
+bool solve_sym3(const double (&A)[3][3], const double (&b1)[3], const double (&b2)[3], double (&x)[3],
+                double (&y)[3]) {
+  constexpr double kTiny = 1e-12;
+  const double l00 = A[0][0];
+  if (!(l00 > kTiny * std::abs(A[0][0]))) return false;
+  const double s00 = std::sqrt(l00);
+  const double l10 = A[0][1] / s00, l20 = A[0][2] / s00;
+  const double p11 = A[1][1] - l10 * l10;
+  if (!(p11 > kTiny * std::abs(A[1][1]))) return false;
+  const double s11 = std::sqrt(p11);
+  const double l21 = (A[1][2] - l20 * l10) / s11;
+  const double p22 = A[2][2] - l20 * l20 - l21 * l21;
+  if (!(p22 > kTiny * std::abs(A[2][2]))) return false;
+  const double s22 = std::sqrt(p22);
+  auto solve = [&](const double (&b)[3], double (&out)[3]) {
+    const double z0 = b[0] / s00, z1 = (b[1] - l10 * z0) / s11, z2 = (b[2] - l20 * z0 - l21 * z1) / s22;
+    out[2] = z2 / s22;
+    out[1] = (z1 - l21 * out[2]) / s11;
+    out[0] = (z0 - l10 * out[1] - l20 * out[2]) / s00;
+  };
+  solve(b1, x);
+  solve(b2, y);
+  return true;
+}
+
 // Width: the lateral extent (floor frame) between the cluster's silhouette edges. Each row's
 // leftmost and rightmost cells are its edges. The matcher's disparity is wrong in the few pixels at
 // a depth edge (the census window straddles it: the nearer surface is fattened outward, a receding
@@ -380,44 +408,78 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
     if (!std::isfinite(z) || z <= 0) return kNaN;
     return cv::Vec3d((u - g.cx) / g.f * z, (ct.v - g.cy) / g.f * z, z).dot(ff.right);
   };
-  Grid::RowTracker rt{g};
-  for (int i : cells) {
-    rt.at(i);
-    const int col = i - rt.start;
-    const size_t r = size_t(rt.r - r0);
-    lo[r] = std::min(lo[r], col);
-    hi[r] = std::max(hi[r], col);
+  {
+    // A row's extremes in registers until the row changes (cells come mostly in increasing order).
+    const int cols = g.cols;
+    int row = -1, start = 0, end = 0, rlo = INT32_MAX, rhi = -1;
+    auto flush = [&] {
+      if (row < 0) return;
+      lo[size_t(row)] = std::min(lo[size_t(row)], rlo);
+      hi[size_t(row)] = std::max(hi[size_t(row)], rhi);
+    };
+    for (const int i : cells) {
+      if (i < start || i >= end) {
+        flush();
+        const int r = g.row(i);
+        row = r - r0, start = r * cols, end = start + cols, rlo = INT32_MAX, rhi = -1;
+      }
+      rlo = std::min(rlo, i - start);
+      rhi = std::max(rhi, i - start);
+    }
+    flush();
   }
   auto member = [&](int row, int col) {
     if (col < 0 || col >= g.cols) return false;
     const size_t j = size_t(row) * size_t(g.cols) + size_t(col);
     return c.label ? (*c.label)[j] == label : g.cls[j] == kObstacle;
   };
-  // Lateral position of row r's edge (r relative to r0); dir = +1 (left edge: inward is +u) or -1.
-  auto edge = [&](int r, int dir) {
-    const int col = dir > 0 ? lo[size_t(r)] : hi[size_t(r)];
-    // Least squares d = a + b du + e dv and lat = a' + b' du + e' dv (du in cells from the edge cell).
-    cv::Matx33d A = cv::Matx33d::zeros();
-    cv::Vec3d rhs_d(0, 0, 0), rhs_lat(0, 0, 0);
-    int n = 0;
-    for (int dr = -kRows; dr <= kRows; ++dr) {
-      const int rr = r + dr;
-      if (rr < 0 || rr >= nrows || hi[size_t(rr)] < 0) continue;
+  // Each row's sums over the cells kSkip..kSkip+kInward inward of its edge, u = cc - (the row's edge
+  // cell), once per row and side: every edge fit below combines the 2 kRows + 1 rows around it.
+  struct Moments {
+    int n = 0, su = 0, suu = 0;
+    double sd = 0, sud = 0, sl = 0, sul = 0;
+  };
+  std::vector<Moments> moments[2];
+  for (int side = 0; side < 2; ++side) {
+    const int dir = side == 0 ? +1 : -1;
+    moments[side].assign(size_t(nrows), Moments{});
+    for (int rr = 0; rr < nrows; ++rr) {
+      if (hi[size_t(rr)] < 0) continue;
       const int ec = dir > 0 ? lo[size_t(rr)] : hi[size_t(rr)];
+      Moments& m = moments[side][size_t(rr)];
       for (int k = kSkip; k <= kSkip + kInward; ++k) {
         const int cc = ec + dir * k;
         if (!member(r0 + rr, cc)) continue;
         const size_t j = size_t(r0 + rr) * size_t(g.cols) + size_t(cc);
-        const cv::Vec3d x(1.0, double(cc - col), double(dr));
-        A += x * x.t();
-        rhs_d += x * double(g.disp[j]);
-        rhs_lat += x * cv::Vec3d(g.X[j]).dot(ff.right);
-        ++n;
+        const int u = dir * k;
+        const double d = g.disp[j], lat = cv::Vec3d(g.X[j]).dot(ff.right);
+        m.n += 1, m.su += u, m.suu += u * u;
+        m.sd += d, m.sud += u * d, m.sl += lat, m.sul += u * lat;
       }
     }
-    cv::Vec3d pd, pl;
-    if (n < 8 || !cv::solve(A, rhs_d, pd, cv::DECOMP_CHOLESKY) || !cv::solve(A, rhs_lat, pl, cv::DECOMP_CHOLESKY))
-      return kNaN;
+  }
+  // Lateral position of row r's edge (r relative to r0); dir = +1 (left edge: inward is +u) or -1.
+  auto edge = [&](int r, int dir) {
+    const int col = dir > 0 ? lo[size_t(r)] : hi[size_t(r)];
+    // Least squares d = a + b du + e dv and lat = a' + b' du + e' dv (du in cells from the edge cell,
+    // du = u + off with off = the row's edge cell - this row's).
+    long n = 0, s1 = 0, s2 = 0, s11 = 0, s12 = 0, s22 = 0;
+    double rhs_d[3] = {}, rhs_lat[3] = {};
+    for (int dr = -kRows; dr <= kRows; ++dr) {
+      const int rr = r + dr;
+      if (rr < 0 || rr >= nrows || hi[size_t(rr)] < 0) continue;
+      const Moments& m = moments[dir > 0 ? 0 : 1][size_t(rr)];
+      if (m.n == 0) continue;
+      const long off = (dir > 0 ? lo[size_t(rr)] : hi[size_t(rr)]) - col;
+      const long sdu = m.su + off * m.n;
+      n += m.n, s1 += sdu, s2 += long(dr) * m.n;
+      s11 += m.suu + 2 * off * m.su + off * off * m.n, s12 += long(dr) * sdu, s22 += long(dr) * dr * m.n;
+      rhs_d[0] += m.sd, rhs_d[1] += m.sud + double(off) * m.sd, rhs_d[2] += dr * m.sd;
+      rhs_lat[0] += m.sl, rhs_lat[1] += m.sul + double(off) * m.sl, rhs_lat[2] += dr * m.sl;
+    }
+    const double A[3][3] = {{double(n), double(s1), double(s2)}, {0, double(s11), double(s12)}, {0, 0, double(s22)}};
+    double pd[3], pl[3];
+    if (n < 8 || !solve_sym3(A, rhs_d, rhs_lat, pd, pl)) return kNaN;
     const int v = (r0 + r) * g.step;
     const size_t row = size_t(r0 + r) * size_t(g.cols);
     // The occlusion band left of a left edge: invalid cells, then the background's last visible one.
@@ -539,52 +601,98 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
   return std::max(0.0, rmax - lmin);
 }
 
+// The median (percentile_inplace's nearest rank, p = 0.5) of up to 25 floats: each value's rank
+// counted over a fixed 32 lanes padded with +inf, which no finite value exceeds (vectorizes).
+class SmallMedian {
+ public:
+  SmallMedian() { std::fill(std::begin(v_), std::end(v_), std::numeric_limits<float>::infinity()); }
+  void push(float x) { v_[n_++] = x; }
+  size_t size() const { return size_t(n_); }
+  double median() const {
+    const int k = int(0.5 * double(n_ - 1) + 0.5);
+    for (int j = 0; j < n_; ++j) {
+      const float x = v_[j];
+      int less = 0, not_more = 0;
+      for (int i = 0; i < kLanes; ++i) {
+        less += v_[i] < x;
+        not_more += v_[i] <= x;
+      }
+      if (less <= k && k < not_more) return double(x);
+    }
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+
+ private:
+  static constexpr int kLanes = 32;
+  float v_[kLanes];
+  int n_ = 0;
+};
+
 Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   const Grid& g = c.g;
   const Options& o = c.o;
   Obstacle ob;
   ob.points = int(cells.size());
-  int u0 = INT32_MAX, v0 = INT32_MAX, u1 = -1, v1 = -1;
-  cv::Vec3d sum(0, 0, 0);
-  std::vector<double> ds, hs;  // disparities; heights above the floor
-  ds.reserve(cells.size());
-  if (c.floor) hs.reserve(cells.size());
+  const size_t m = cells.size();
+  // Disparities; heights above the floor. Per-thread buffers: a cluster of a wall is ~1 MB each.
+  static thread_local std::vector<double> ds, hs;
+  ds.resize(m);
+  hs.resize(c.floor ? m : 0);
+  // Locals and raw arrays: the stores below could otherwise alias the grid's fields.
+  const cv::Vec3f* const X = g.X.data();
+  const float* const disp = g.disp.data();
+  const int* const cell = cells.data();
+  const int cols = g.cols;
+  int col0 = INT32_MAX, col1 = -1, row0 = INT32_MAX, row1 = -1;
+  double sx = 0, sy = 0, sz = 0;
   Grid::RowTracker rt{g};
-  for (int i : cells) {
-    rt.at(i);
-    const int u = (i - rt.start) * g.step, v = rt.r * g.step;  // g.u(i), g.v(i)
-    u0 = std::min(u0, u);
-    u1 = std::max(u1, u);
-    v0 = std::min(v0, v);
-    v1 = std::max(v1, v);
-    const cv::Vec3d x(g.X[size_t(i)]);
-    sum += x;
-    ds.push_back(g.disp[size_t(i)]);
-    if (c.floor) hs.push_back(c.floor->height_above(x));
+  for (size_t k = 0; k < m; ++k) {
+    const int i = cell[k];
+    if (i < rt.start || i - rt.start >= cols) rt.at(i);
+    const int col = i - rt.start;
+    col0 = std::min(col0, col);
+    col1 = std::max(col1, col);
+    row0 = std::min(row0, rt.r);
+    row1 = std::max(row1, rt.r);
+    const cv::Vec3f& x = X[size_t(i)];
+    sx += double(x[0]);
+    sy += double(x[1]);
+    sz += double(x[2]);
+    ds[k] = double(disp[size_t(i)]);
   }
+  if (c.floor) {
+    const Plane floor = *c.floor;
+    double* const h = hs.data();
+    for (size_t k = 0; k < m; ++k) h[k] = floor.height_above(cv::Vec3d(X[size_t(cell[k])]));
+  }
+  const int u0 = col0 * g.step, u1 = col1 * g.step, v0 = row0 * g.step, v1 = row1 * g.step;
   ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
-  ob.centroid_mm = sum * (1.0 / double(cells.size()));
+  ob.centroid_mm = cv::Vec3d(sx, sy, sz) * (1.0 / double(m));
   // The nearest part. Disparity noise is symmetric (depth noise is not) but an extreme of noisy
   // values is biased near, so: candidates = the cells in the top 2 % of the cluster's disparity;
   // each gets the median disparity of its 5x5 neighbourhood inside the cluster (noise / 4); the
   // nearest part is the 90 % quantile of those medians. On a fronto-parallel face that is its
   // nearest row, on a yawed box its nearest corner, within ~2 px; stray matches cannot pull it.
   const double cand = percentile_inplace(ds, 0.98);  // reorders ds: its quantiles below stay the same
-  std::vector<double> meds, nb;
+  std::vector<double> meds;
   const int label = c.label ? (*c.label)[size_t(cells.front())] : -1;
-  for (int i : cells) {
-    if (g.disp[size_t(i)] < cand) continue;
-    nb.clear();
-    const int cu = i % g.cols, cv_ = i / g.cols;
-    for (int dv = -2; dv <= 2; ++dv)
-      for (int du = -2; du <= 2; ++du) {
-        const int uu = cu + du, vv = cv_ + dv;
-        if (uu < 0 || vv < 0 || uu >= g.cols || vv >= g.rows) continue;
-        const size_t j = size_t(vv) * size_t(g.cols) + size_t(uu);
-        if (c.label ? (*c.label)[j] != label : g.cls[j] != kObstacle) continue;
-        nb.push_back(g.disp[j]);
+  const int* const labels = c.label ? c.label->data() : nullptr;
+  const uint8_t* const cls = g.cls.data();
+  for (size_t k = 0; k < m; ++k) {
+    const int i = cell[k];
+    if (disp[size_t(i)] < cand) continue;
+    SmallMedian nb;
+    const int cu = i % cols, cv_ = i / cols;
+    const int ulo = std::max(0, cu - 2), uhi = std::min(cols - 1, cu + 2);
+    for (int vv = std::max(0, cv_ - 2); vv <= std::min(g.rows - 1, cv_ + 2); ++vv) {
+      const size_t row = size_t(vv) * size_t(cols);
+      for (int uu = ulo; uu <= uhi; ++uu) {
+        const size_t j = row + size_t(uu);
+        if (labels ? labels[j] != label : cls[j] != kObstacle) continue;
+        nb.push(disp[j]);
       }
-    if (nb.size() >= 5) meds.push_back(percentile_inplace(nb, 0.5));
+    }
+    if (nb.size() >= 5) meds.push_back(nb.median());
   }
   double z = c.to_depth(meds.empty() ? percentile_inplace(ds, 0.9) : percentile_inplace(meds, o.near_quantile));
   if (!std::isfinite(z)) {
@@ -1060,45 +1168,64 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     const double step_mm = o.cluster_step_mm, sigmas = o.cluster_step_sigmas, q32 = std::abs(g.q32), f = g.f,
                  sd = o.disparity_noise_px;
     // Neighbours join if |dZ| <= step_mm + sigmas * sigma_z(the nearer Z): each cell's own bound,
-    // computed once per cell (two rows at a time), is the pair's bound when it is the nearer one.
-    std::vector<double>& bound = ws.bound;
-    bound.resize(2 * size_t(cols));
-    auto row_bounds = [&](int r) {
-      double* b = bound.data() + size_t(r % 2) * size_t(cols);
-      const cv::Vec3f* x = X + size_t(r) * size_t(cols);
+    // computed once per cell, is the pair's bound when it is the nearer one. Per row (two rows kept):
+    // Z and bound of every cell, then each cell's links (1: to its left neighbour, 2: to its upper
+    // one) without branches, then the union-find over the linked cells.
+    std::vector<double>& zb = ws.bound;
+    zb.resize(4 * size_t(cols));
+    std::vector<uint8_t>& links = ws.links;
+    links.resize(2 * size_t(cols));
+    auto neg = [cls](size_t i) { return cls[i] == kNegative || cls[i] == kMissing; };
+    for (int r = 0; r < rows; ++r) {
+      const size_t cur = size_t(r % 2) * size_t(cols), up = size_t((r + 1) % 2) * size_t(cols);
+      double* const z0 = zb.data() + cur;
+      double* const b0 = zb.data() + 2 * size_t(cols) + cur;
+      const double* const zu = zb.data() + up;
+      const double* const bu = zb.data() + 2 * size_t(cols) + up;
+      const cv::Vec3f* const x = X + size_t(r) * size_t(cols);
       for (int k = 0; k < cols; ++k) {
         const double z = x[k][2];
-        b[k] = step_mm + sigmas * (z * z * q32 / f * sd);  // Grid::sigma_z
+        z0[k] = z;
+        b0[k] = step_mm + sigmas * (z * z * q32 / f * sd);  // Grid::sigma_z
       }
-    };
-    auto joins = [&](size_t a, size_t b, double bound_a, double bound_b) {
-      const double za = X[a][2], zb = X[b][2];
-      return std::abs(za - zb) <= (za <= zb ? bound_a : bound_b);
-    };
-    auto neg = [cls](size_t i) { return cls[i] == kNegative || cls[i] == kMissing; };
-    // One scan, each cell joined to its left and upper neighbours: the left one's root is the one
-    // the scan just gave it, so only the upper one needs a find.
-    for (int r = 0; r < rows; ++r) {
-      row_bounds(r);
-      const double* b0 = bound.data() + size_t(r % 2) * size_t(cols);
-      const double* bu = bound.data() + size_t((r + 1) % 2) * size_t(cols);
+      const uint8_t* const c0 = cls + size_t(r) * size_t(cols);
+      uint8_t* const l0 = links.data() + cur;
+      const uint8_t* const lu = links.data() + up;
+      // Links, as 0/1 integers so that the loop vectorizes (z and bounds of invalid cells are
+      // arbitrary finite values, masked out by the classes).
+      auto link = [&](uint8_t c, uint8_t cn, double zn, double z, double bn, double b) {
+        const int pos = c == kObstacle, ng = (c == kNegative) | (c == kMissing);
+        const int pn = cn == kObstacle, nn = (cn == kNegative) | (cn == kMissing);
+        const double dz = zn - z, adz = dz < 0 ? -dz : dz;
+        const int near = adz <= (zn <= z ? bn : b);
+        return (pos & pn & near) | (ng & nn);
+      };
+      l0[0] = r > 0 ? uint8_t(link(c0[0], c0[-cols], zu[0], z0[0], bu[0], b0[0]) << 1) : uint8_t(0);
+      if (r > 0) {
+        const uint8_t* const cu = c0 - cols;
+        for (int k = 1; k < cols; ++k)
+          l0[k] = uint8_t(link(c0[k], c0[k - 1], z0[k - 1], z0[k], b0[k - 1], b0[k]) |
+                          (link(c0[k], cu[k], zu[k], z0[k], bu[k], b0[k]) << 1));
+      } else {
+        for (int k = 1; k < cols; ++k) l0[k] = uint8_t(link(c0[k], c0[k - 1], z0[k - 1], z0[k], b0[k - 1], b0[k]));
+      }
+      // Each cell joined to its left and upper neighbours: the left one's root is the one just given
+      // to it, so only the upper one needs a find, and not even that when the left cell is linked up
+      // and the upper cell left (the left cell's union already made them one set).
       int left_root = -1;  // root of the previous cell (when linked to it)
-      for (int cidx = 0; cidx < cols; ++cidx) {
-        const size_t i = size_t(r) * size_t(cols) + size_t(cidx);
-        bool jl = false, ju = false;
-        if (cls[i] == kObstacle) {
-          jl = cidx > 0 && cls[i - 1] == kObstacle && joins(i - 1, i, b0[cidx - 1], b0[cidx]);
-          ju = r > 0 && cls[i - size_t(cols)] == kObstacle && joins(i - size_t(cols), i, bu[cidx], b0[cidx]);
-        } else if (neg(i)) {
-          jl = cidx > 0 && neg(i - 1);
-          ju = r > 0 && neg(i - size_t(cols));
+      for (int k = 0; k < cols; ++k) {
+        const uint8_t lk = l0[k];
+        const size_t i = size_t(r) * size_t(cols) + size_t(k);
+        if (lk == 0) {  // a cell of its own (only obstacle and negative cells are read later)
+          parent[i] = int(i);
+          left_root = int(i);
+          continue;
         }
-        int root = int(i);
-        if (jl) root = left_root;
-        if (ju) {
+        int root = (lk & 1) ? left_root : int(i);
+        if ((lk & 2) && !((lk & 1) && (l0[k - 1] & 2) && (lu[k] & 1))) {
           const int ru = find(int(i - size_t(cols)));
-          if (jl && ru != root) parent[std::max(ru, root)] = std::min(ru, root);
-          root = jl ? std::min(ru, root) : ru;
+          if ((lk & 1) && ru != root) parent[std::max(ru, root)] = std::min(ru, root);
+          root = (lk & 1) ? std::min(ru, root) : ru;
         }
         parent[i] = root;
         left_root = root;
