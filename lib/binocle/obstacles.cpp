@@ -14,6 +14,7 @@ namespace binocle::obstacles {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDeg = 180.0 / M_PI;
 
 enum Cls : uint8_t { kInvalid = 0, kFloor = 1, kObstacle = 2, kNegative = 3, kMissing = 4, kOther = 5 };
@@ -159,6 +160,7 @@ struct Workspace {
   std::vector<int> valid, parent, slot, label;
   std::vector<double> bound;
   std::vector<uint8_t> links;
+  std::vector<double> zrow;
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -388,7 +390,6 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
   constexpr int kRightSearch = 3;     // px: the right image's contour within this of the band's
   constexpr double kMargin = 16;   // px: the occlusion constraint needs both contours this far inside
                                    // the right image (the matcher's border columns are invalid)
-  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
   const Grid& g = c.g;
   const Options& o = c.o;
   const FloorFrame ff(c.floor ? c.floor->n : cv::Vec3d(0, 1, 0));
@@ -976,6 +977,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   uint8_t* const cls_out = g.cls.data();
   int* const valid_out = valid.data();
   size_t n_valid = 0;
+  ws.zrow.resize(size_t(cols));
   // Left margin that no matcher can see: below the horizon, every surface on a pixel's ray lies at or
   // in front of the floor, so its disparity is at least the floor's; where that exceeds the column x,
   // the match lies outside the right image and any disparity found there is a guess.
@@ -1003,20 +1005,31 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       }
       first_matchable = lo;
     }
+    // The rig's Q: every column's depth first, in a loop without branches (it vectorizes, and the
+    // division is most of the cost), NaN where the cell is not kept; a depth model is one call per cell.
+    double* const zrow = ws.zrow.data();
+    if (!depth) {
+      for (int cidx = first_matchable; cidx < cols; ++cidx) {
+        const double dd = row[cidx * step];
+        const double w = q32 * (dd + doff);
+        const double z = f / w;  // kept only where w > 0 (a conditional division would not vectorize)
+        const bool keep = std::isfinite(dd) & (dd > 0) & (dd >= min_disp) & (w > 0) & (z >= min_range) & (z <= max_range);
+        zrow[cidx] = keep ? z : kNaN;
+      }
+    }
     for (int cidx = first_matchable; cidx < cols; ++cidx) {
       const int i = r * cols + cidx;
-      const float d = row[cidx * step];
-      if (!std::isfinite(d) || d <= 0 || d < min_disp) continue;
-      const double dd = double(d);
-      // The rig's Q inline; a depth model is one call per pixel.
       double z;
       if (depth) {
-        z = depth(dd);
+        const float d = row[cidx * step];
+        if (!std::isfinite(d) || d <= 0 || d < min_disp) continue;
+        z = depth(double(d));
+        if (!(z >= min_range && z <= max_range)) continue;  // also drops NaN
       } else {
-        const double w = q32 * (dd + doff);
-        z = w > 0 ? f / w : kInf;
+        z = zrow[cidx];
+        if (std::isnan(z)) continue;
       }
-      if (!(z >= min_range && z <= max_range)) continue;  // also drops NaN
+      const double dd = double(row[cidx * step]);
       disp_out[i] = float(dd);
       const double zf = z * inv_f;
       X_out[i] = cv::Vec3f(float((cidx * step - cx) * zf), float(yrow * zf), float(z));
@@ -1234,17 +1247,24 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     std::vector<int>& slot = ws.slot;
     slot.assign(n, -1);
     // In increasing order a cell's parent (a smaller cell of its set) already points at the root.
+    // Runs of cells share a root: the last root's list is kept at hand.
+    int last_root = -1;
+    std::vector<int>* last_list = nullptr;
     for (size_t i = 0; i < n; ++i) {
       const bool pos = cls[i] == kObstacle;
       if (!pos && !neg(i)) continue;
       const int root = parent[parent[i]];
       parent[i] = root;
-      auto& list = pos ? pos_clusters : neg_clusters;
-      if (slot[size_t(root)] < 0) {
-        slot[size_t(root)] = int(list.size());
-        list.emplace_back();
+      if (root != last_root) {
+        auto& list = pos ? pos_clusters : neg_clusters;
+        if (slot[size_t(root)] < 0) {
+          slot[size_t(root)] = int(list.size());
+          list.emplace_back();
+        }
+        last_root = root;
+        last_list = &list[size_t(slot[size_t(root)])];
       }
-      list[size_t(slot[size_t(root)])].push_back(int(i));
+      last_list->push_back(int(i));
     }
   } else {
     // Seed 001: disparity depth layers, erosion, external contours, area limits.
@@ -1448,13 +1468,24 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         grid_cell(x.dot(right), x.dot(fwd), 255, false);
       }
     }
-  for (const auto* cl : kept_pos)
-    for (int i : *cl) {
-      const cv::Vec3d x(g.X[size_t(i)]);
-      const double lat = x.dot(right), fw = x.dot(fwd);
-      grid_cell(lat, fw, 0, true);
-      profile_point(lat, fw);
+  // Obstacle cells: floor-frame coordinates first (a loop without branches), then grid and profile.
+  static thread_local std::vector<double> lats, fws;
+  for (const auto* cl : kept_pos) {
+    const size_t m = cl->size();
+    lats.resize(m);
+    fws.resize(m);
+    const int* const cell = cl->data();
+    const cv::Vec3f* const X = g.X.data();
+    double* const lat = lats.data();
+    double* const fw = fws.data();
+    for (size_t k = 0; k < m; ++k) {
+      const cv::Vec3d x(X[size_t(cell[k])]);
+      lat[k] = x.dot(right);
+      fw[k] = x.dot(fwd);
     }
+    for (size_t k = 0; k < m; ++k) grid_cell(lat[k], fw[k], 0, true);
+    for (size_t k = 0; k < m; ++k) profile_point(lat[k], fw[k]);
+  }
   for (const auto* cl : kept_neg)
     for (int i : *cl) {
       const auto hit = floor_hit(g, *ctx.floor, i);
