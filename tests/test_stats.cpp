@@ -1,7 +1,12 @@
 // The shared medians: which element, even counts, empty input.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <random>
+#include <vector>
 
 #include "binocle/stats.hpp"
 
@@ -20,4 +25,29 @@ TEST(Stats, UpperMedianIsAnElementAndNanWhenEmpty) {
   EXPECT_DOUBLE_EQ(upper_median({4, 1, 3, 2}), 3);
   EXPECT_DOUBLE_EQ(upper_median({-1}), -1);
   EXPECT_TRUE(std::isnan(upper_median({})));
+}
+
+// The network against the 0-1 principle (a min/max network selects rank k of every input iff it
+// does so for every input of 0s and 1s): all 2^25 of them.
+TEST(Stats, MedianOf25IsRank12OfEveryZeroOneInput) {
+  long failures = 0;
+  for (uint32_t bits = 0; bits < (1u << 25); ++bits) {
+    float v[25];
+    for (int b = 0; b < 25; ++b) v[b] = float((bits >> b) & 1u);
+    const float want = std::popcount(bits) >= 13 ? 1.f : 0.f;  // 13 or more ones: rank 12 is a 1
+    failures += binocle::median_of_25(v) != want;
+  }
+  EXPECT_EQ(failures, 0);
+}
+
+TEST(Stats, MedianOf25MatchesNthElementOnRandomValues) {
+  std::mt19937 rng(25);
+  std::uniform_int_distribution<int> level(0, 30);  // few levels: many ties
+  for (int t = 0; t < 20000; ++t) {
+    float v[25];
+    for (float& x : v) x = float(level(rng)) * 0.25f;
+    std::vector<float> s(v, v + 25);
+    std::nth_element(s.begin(), s.begin() + 12, s.end());
+    ASSERT_EQ(binocle::median_of_25(v), s[12]) << "trial " << t;
+  }
 }

@@ -1,4 +1,5 @@
 #include "binocle/obstacles.hpp"
+#include "binocle/stats.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -602,14 +603,16 @@ double silhouette_width(const Context& c, const std::vector<int>& cells, int lab
   return std::max(0.0, rmax - lmin);
 }
 
-// The median (percentile_inplace's nearest rank, p = 0.5) of up to 25 floats: each value's rank
-// counted over a fixed 32 lanes padded with +inf, which no finite value exceeds (vectorizes).
+// The median (percentile_inplace's nearest rank, p = 0.5) of up to 25 floats: a full 5x5 window by
+// the min/max network, fewer values by counting each one's rank over a fixed 32 lanes padded with
+// +inf, which no finite value exceeds (vectorizes).
 class SmallMedian {
  public:
   SmallMedian() { std::fill(std::begin(v_), std::end(v_), std::numeric_limits<float>::infinity()); }
   void push(float x) { v_[n_++] = x; }
   size_t size() const { return size_t(n_); }
   double median() const {
+    if (n_ == 25) return double(median_of_25(v_));
     const int k = int(0.5 * double(n_ - 1) + 0.5);
     for (int j = 0; j < n_; ++j) {
       const float x = v_[j];
