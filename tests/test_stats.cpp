@@ -51,3 +51,37 @@ TEST(Stats, MedianOf25MatchesNthElementOnRandomValues) {
     ASSERT_EQ(binocle::median_of_25(v), s[12]) << "trial " << t;
   }
 }
+
+// The same for the double networks: every 0-1 input for 21 values, random 0-1 inputs for 41 (2^41
+// is too many; the generator's folding and pruning are the ones checked exhaustively above).
+TEST(Stats, MedianOf21And41AreTheirMiddleRankOnZeroOneInputs) {
+  long failures = 0;
+  for (uint32_t bits = 0; bits < (1u << 21); ++bits) {
+    double v[21];
+    for (int b = 0; b < 21; ++b) v[b] = double((bits >> b) & 1u);
+    failures += binocle::median_of_21(v) != (std::popcount(bits) >= 11 ? 1.0 : 0.0);
+  }
+  std::mt19937_64 rng(41);
+  for (int t = 0; t < 1000000; ++t) {
+    const uint64_t bits = rng() & ((uint64_t(1) << 41) - 1);
+    double v[41];
+    for (int b = 0; b < 41; ++b) v[b] = double((bits >> b) & 1u);
+    failures += binocle::median_of_41(v) != (std::popcount(bits) >= 21 ? 1.0 : 0.0);
+  }
+  EXPECT_EQ(failures, 0);
+}
+
+TEST(Stats, MedianOf21And41MatchNthElementOnRandomValues) {
+  std::mt19937 rng(2141);
+  std::uniform_int_distribution<int> level(0, 40);
+  for (int t = 0; t < 20000; ++t) {
+    std::vector<double> v(41);
+    for (double& x : v) x = level(rng) * 0.125 - 2;
+    std::vector<double> s = v;
+    std::nth_element(s.begin(), s.begin() + 20, s.end());
+    ASSERT_EQ(binocle::median_of_41(v.data()), s[20]) << "trial " << t;
+    s.assign(v.begin(), v.begin() + 21);
+    std::nth_element(s.begin(), s.begin() + 10, s.end());
+    ASSERT_EQ(binocle::median_of_21(v.data()), s[10]) << "trial " << t;
+  }
+}

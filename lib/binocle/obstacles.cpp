@@ -269,6 +269,13 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
 // in a single row, with the edge receding linearly below it, does. sign: +1 max, -1 min (returns
 // the extreme of sign * e). running_lines: the fitted value and inlier flag of every row (min_scale
 // in e's unit).
+// percentile_inplace(v, 0.5), by a median network at the running lines' usual window sizes.
+double median_of(std::vector<double>& v) {
+  if (v.size() == 41) return median_of_41(v.data());
+  if (v.size() == 21) return median_of_21(v.data());
+  return percentile_inplace(v, 0.5);
+}
+
 void running_lines(const std::vector<double>& v, const std::vector<double>& e, int window, double min_scale,
                    std::vector<double>& fits, std::vector<char>& inliers) {
   constexpr double kTukey = 4.685, kInlier = 2.5;
@@ -289,14 +296,14 @@ void running_lines(const std::vector<double>& v, const std::vector<double>& e, i
       tmp.clear();
       for (int i = s0; i + h < s0 + w; ++i)
         if (v[size_t(i + h)] != v[size_t(i)]) tmp.push_back((e[size_t(i + h)] - e[size_t(i)]) / (v[size_t(i + h)] - v[size_t(i)]));
-      b = tmp.empty() ? 0.0 : percentile_inplace(tmp, 0.5);
+      b = tmp.empty() ? 0.0 : median_of(tmp);
       tmp.clear();
       for (int i = s0; i < s0 + w; ++i) tmp.push_back(e[size_t(i)] - b * v[size_t(i)]);
-      a = percentile_inplace(tmp, 0.5);
+      a = median_of(tmp);
       for (int it = 0; it < 3; ++it) {
         tmp.clear();
         for (int i = s0; i < s0 + w; ++i) tmp.push_back(std::abs(e[size_t(i)] - a - b * v[size_t(i)]));
-        scale = std::max(min_scale, 1.4826 * percentile_inplace(tmp, 0.5));
+        scale = std::max(min_scale, 1.4826 * median_of(tmp));
         double S = 0, Sv = 0, Svv = 0, Se = 0, Sve = 0;
         for (int i = s0; i < s0 + w; ++i) {
           const double r = (e[size_t(i)] - a - b * v[size_t(i)]) / (kTukey * scale);
@@ -1008,10 +1015,20 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       }
       first_matchable = lo;
     }
-    // The rig's Q: every column's depth first, in a loop without branches (it vectorizes, and the
-    // division is most of the cost), NaN where the cell is not kept; a depth model is one call per cell.
+    // Every column's depth first, NaN where the cell is not kept: by the rig's Q in a loop without
+    // branches (it vectorizes, and the division is most of the cost), or one depth model call per cell.
     double* const zrow = ws.zrow.data();
-    if (!depth) {
+    if (depth) {
+      for (int cidx = first_matchable; cidx < cols; ++cidx) {
+        const float d = row[cidx * step];
+        double z = kNaN;
+        if (std::isfinite(d) && d > 0 && d >= min_disp) {
+          z = depth(double(d));
+          if (!(z >= min_range && z <= max_range)) z = kNaN;  // also drops NaN
+        }
+        zrow[cidx] = z;
+      }
+    } else {
       for (int cidx = first_matchable; cidx < cols; ++cidx) {
         const double dd = row[cidx * step];
         const double w = q32 * (dd + doff);
@@ -1020,24 +1037,17 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         zrow[cidx] = keep ? z : kNaN;
       }
     }
+    // Then every cell written, without branches (X is NaN at cells not kept; only kept cells are read).
     for (int cidx = first_matchable; cidx < cols; ++cidx) {
-      const int i = r * cols + cidx;
-      double z;
-      if (depth) {
-        const float d = row[cidx * step];
-        if (!std::isfinite(d) || d <= 0 || d < min_disp) continue;
-        z = depth(double(d));
-        if (!(z >= min_range && z <= max_range)) continue;  // also drops NaN
-      } else {
-        z = zrow[cidx];
-        if (std::isnan(z)) continue;
-      }
-      const double dd = double(row[cidx * step]);
-      disp_out[i] = float(dd);
+      const size_t i = size_t(r) * size_t(cols) + size_t(cidx);
+      const double z = zrow[cidx];
+      const bool keep = !std::isnan(z);
       const double zf = z * inv_f;
+      disp_out[i] = keep ? row[cidx * step] : 0.f;
       X_out[i] = cv::Vec3f(float((cidx * step - cx) * zf), float(yrow * zf), float(z));
-      cls_out[i] = kOther;
-      valid_out[n_valid++] = i;
+      cls_out[i] = keep ? uint8_t(kOther) : uint8_t(kInvalid);
+      valid_out[n_valid] = int(i);
+      n_valid += keep;
     }
   }
   valid.resize(n_valid);
@@ -1208,7 +1218,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       uint8_t* const l0 = links.data() + cur;
       const uint8_t* const lu = links.data() + up;
       // Links, as 0/1 integers so that the loop vectorizes (z and bounds of invalid cells are
-      // arbitrary finite values, masked out by the classes).
+      // arbitrary values, NaN or not, masked out by the classes).
       auto link = [&](uint8_t c, uint8_t cn, double zn, double z, double bn, double b) {
         const int pos = c == kObstacle, ng = (c == kNegative) | (c == kMissing);
         const int pn = cn == kObstacle, nn = (cn == kNegative) | (cn == kMissing);
