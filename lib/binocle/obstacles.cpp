@@ -259,6 +259,13 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
   return best;
 }
 
+// percentile_inplace(v, 0.5), by a median network at the running lines' usual window sizes.
+double median_of(std::vector<double>& v) {
+  if (v.size() == 41) return median_of_41(v.data());
+  if (v.size() == 21) return median_of_21(v.data());
+  return percentile_inplace(v, 0.5);
+}
+
 // The outermost point of a silhouette edge: e[k] its lateral position (mm) in row v[k] (px).
 // Around each row a line e = a + b v is fitted over `window` rows (shifted to stay inside the
 // rows; one fit per kStride rows) robustly: the median of the slopes of row pairs half a window
@@ -269,13 +276,6 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
 // in a single row, with the edge receding linearly below it, does. sign: +1 max, -1 min (returns
 // the extreme of sign * e). running_lines: the fitted value and inlier flag of every row (min_scale
 // in e's unit).
-// percentile_inplace(v, 0.5), by a median network at the running lines' usual window sizes.
-double median_of(std::vector<double>& v) {
-  if (v.size() == 41) return median_of_41(v.data());
-  if (v.size() == 21) return median_of_21(v.data());
-  return percentile_inplace(v, 0.5);
-}
-
 void running_lines(const std::vector<double>& v, const std::vector<double>& e, int window, double min_scale,
                    std::vector<double>& fits, std::vector<char>& inliers) {
   constexpr double kTukey = 4.685, kInlier = 2.5;
