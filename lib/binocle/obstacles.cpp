@@ -162,6 +162,11 @@ struct Workspace {
   std::vector<double> bound;
   std::vector<uint8_t> links;
   std::vector<double> zrow;
+  struct Run {  // a row's run of linked cells: its first cell, its length, its kind
+    int head, length;
+    bool positive;
+  };
+  std::vector<Run> runs;
 };
 Workspace& workspace() {
   static thread_local Workspace w;
@@ -1201,7 +1206,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     zb.resize(4 * size_t(cols));
     std::vector<uint8_t>& links = ws.links;
     links.resize(2 * size_t(cols));
-    auto neg = [cls](size_t i) { return cls[i] == kNegative || cls[i] == kMissing; };
+    std::vector<Workspace::Run>& runs = ws.runs;
+    runs.clear();
     for (int r = 0; r < rows; ++r) {
       const size_t cur = size_t(r % 2) * size_t(cols), up = size_t((r + 1) % 2) * size_t(cols);
       double* const z0 = zb.data() + cur;
@@ -1235,49 +1241,51 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       } else {
         for (int k = 1; k < cols; ++k) l0[k] = uint8_t(link(c0[k], c0[k - 1], z0[k - 1], z0[k], b0[k - 1], b0[k]));
       }
-      // Each cell joined to its left and upper neighbours: the left one's root is the one just given
-      // to it, so only the upper one needs a find, and not even that when the left cell is linked up
-      // and the upper cell left (the left cell's union already made them one set).
-      int left_root = -1;  // root of the previous cell (when linked to it)
-      for (int k = 0; k < cols; ++k) {
-        const uint8_t lk = l0[k];
-        const size_t i = size_t(r) * size_t(cols) + size_t(k);
-        if (lk == 0) {  // a cell of its own (only obstacle and negative cells are read later)
-          parent[i] = int(i);
-          left_root = int(i);
+      // Runs: the cells of a row chained by left links share a set, headed by the run's first cell
+      // (every cell of the run points at it). A run joins the set of each upper cell it is linked
+      // to, found once per upper run: consecutive upper cells linked to each other are one set.
+      const size_t row0 = size_t(r) * size_t(cols);
+      int k = 0;
+      while (k < cols) {
+        const uint8_t c = c0[k];
+        if (c != kObstacle && c != kNegative && c != kMissing) {
+          ++k;
           continue;
         }
-        int root = (lk & 1) ? left_root : int(i);
-        if ((lk & 2) && !((lk & 1) && (l0[k - 1] & 2) && (lu[k] & 1))) {
-          const int ru = find(int(i - size_t(cols)));
-          if ((lk & 1) && ru != root) parent[std::max(ru, root)] = std::min(ru, root);
-          root = (lk & 1) ? std::min(ru, root) : ru;
+        const int start = k;
+        int e = k + 1;
+        while (e < cols && (l0[e] & 1)) ++e;
+        const int head = int(row0) + start;
+        int root = head;
+        parent[size_t(head)] = head;
+        for (int j = start; j < e; ++j) {
+          parent[row0 + size_t(j)] = head;
+          if (!(l0[j] & 2) || (j > start && (l0[j - 1] & 2) && (lu[j] & 1))) continue;
+          const int ru = find(int(row0 + size_t(j) - size_t(cols)));
+          if (ru != root) {
+            parent[size_t(std::max(ru, root))] = std::min(ru, root);
+            root = std::min(ru, root);
+          }
         }
-        parent[i] = root;
-        left_root = root;
+        runs.push_back({head, e - start, c == kObstacle});
+        k = e;
       }
     }
+    // The clusters, runs in increasing order (so every list is in increasing cell order, and the
+    // clusters come in the order of their smallest cells).
     std::vector<int>& slot = ws.slot;
     slot.assign(n, -1);
-    // In increasing order a cell's parent (a smaller cell of its set) already points at the root.
-    // Runs of cells share a root: the last root's list is kept at hand.
-    int last_root = -1;
-    std::vector<int>* last_list = nullptr;
-    for (size_t i = 0; i < n; ++i) {
-      const bool pos = cls[i] == kObstacle;
-      if (!pos && !neg(i)) continue;
-      const int root = parent[parent[i]];
-      parent[i] = root;
-      if (root != last_root) {
-        auto& list = pos ? pos_clusters : neg_clusters;
-        if (slot[size_t(root)] < 0) {
-          slot[size_t(root)] = int(list.size());
-          list.emplace_back();
-        }
-        last_root = root;
-        last_list = &list[size_t(slot[size_t(root)])];
+    for (const Workspace::Run& run : runs) {
+      const int root = find(run.head);
+      auto& list = run.positive ? pos_clusters : neg_clusters;
+      if (slot[size_t(root)] < 0) {
+        slot[size_t(root)] = int(list.size());
+        list.emplace_back();
       }
-      last_list->push_back(int(i));
+      auto& cells = list[size_t(slot[size_t(root)])];
+      const size_t at = cells.size();
+      cells.resize(at + size_t(run.length));
+      std::iota(cells.begin() + long(at), cells.end(), run.head);
     }
   } else {
     // Seed 001: disparity depth layers, erosion, external contours, area limits.
