@@ -1450,17 +1450,18 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     edge_tan[size_t(k)] = std::tan(a / kDeg);
   }
   int last_bin = 0;  // neighbouring cells mostly share a bin
-  auto profile_bin = [&](double lat, double fw) {
+  // hint: the bin to try first (a hint, updated; the answer does not depend on it).
+  auto profile_bin = [&](double lat, double fw, int& hint) {
     if (tan_bins) {
       // Clear of the last point's bin edges (t = lat / fw, times fw > 0): that bin, no division.
       const double margin = kNearEdge * (fw + std::abs(lat));
-      if (lat - fw * edge_tan[size_t(last_bin)] > margin && fw * edge_tan[size_t(last_bin + 1)] - lat > margin)
-        return last_bin;
+      if (lat - fw * edge_tan[size_t(hint)] > margin && fw * edge_tan[size_t(hint + 1)] - lat > margin)
+        return hint;
       const double t = lat / fw, tol = kNearEdge * (1 + std::abs(t));
-      int k = last_bin;  // edge_tan[k] <= t < edge_tan[k + 1]
+      int k = hint;  // edge_tan[k] <= t < edge_tan[k + 1]
       if (!(k < nbins && edge_tan[size_t(k)] <= t && t < edge_tan[size_t(k + 1)])) {
         k = int(std::upper_bound(edge_tan.begin(), edge_tan.end(), t) - edge_tan.begin()) - 1;
-        last_bin = std::clamp(k, 0, nbins - 1);
+        hint = std::clamp(k, 0, nbins - 1);
       }
       const bool near_lo = k >= 0 && t - edge_tan[size_t(k)] <= tol;
       const bool near_hi = k < nbins && edge_tan[size_t(k + 1)] - t <= tol;
@@ -1468,9 +1469,9 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     }
     return int(std::floor((std::atan2(lat, fw) * kDeg - res.profile.start_deg) / o.profile_bin_deg));
   };
-  auto profile_point = [&](double lat, double fw) {
+  auto profile_point = [&](double lat, double fw, int& hint) {
     if (fw <= 0) return;
-    const int k = profile_bin(lat, fw);
+    const int k = profile_bin(lat, fw, hint);
     if (k < 0 || k >= nbins) return;
     const double sq = lat * lat + fw * fw;
     if (sq > min_sq[size_t(k)] * (1 + kNearEdge)) return;
@@ -1491,6 +1492,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     }
   // Obstacle cells: floor-frame coordinates first (a loop without branches), then grid and profile.
   static thread_local std::vector<double> lats, fws;
+  std::vector<int> column_bin(size_t(cols), 0);
   for (const auto* cl : kept_pos) {
     const size_t m = cl->size();
     lats.resize(m);
@@ -1505,7 +1507,14 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       fw[k] = x.dot(fwd);
     }
     for (size_t k = 0; k < m; ++k) grid_cell(lat[k], fw[k], 0, true);
-    for (size_t k = 0; k < m; ++k) profile_point(lat[k], fw[k]);
+    // Each cell's bin first tried: the one of the last cell in its column (a wall's column stays
+    // in one bin, while a row crosses a bin every few cells).
+    Grid::RowTracker rt{g};
+    for (size_t k = 0; k < m; ++k) {
+      const int i = cell[k];
+      if (i < rt.start || i - rt.start >= cols) rt.at(i);
+      profile_point(lat[k], fw[k], column_bin[size_t(i - rt.start)]);
+    }
   }
   for (const auto* cl : kept_neg)
     for (int i : *cl) {
@@ -1513,7 +1522,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       if (!hit) continue;
       const double lat = hit->dot(right), fw = hit->dot(fwd);
       grid_cell(lat, fw, 0, true);
-      profile_point(lat, fw);
+      profile_point(lat, fw, last_bin);
     }
   return res;
 }
