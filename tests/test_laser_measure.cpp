@@ -22,7 +22,8 @@ namespace {
 // opening |X| < 450. Horizontal laser stripes at several heights sample, densely as in seed 000's
 // focused raster scan (0.25 mm along the jambs' inner faces), the wall, the jamb fronts, the inner
 // faces and, through the opening, a far room (open) or a door panel at Z = 1520 (closed).
-std::vector<laser::LaserPoint> door_points(bool open, double noise_mm, uint64_t seed) {
+// right_inner = false: no band sees the right jamb's inner face.
+std::vector<laser::LaserPoint> door_points(bool open, double noise_mm, uint64_t seed, bool right_inner = true) {
   cv::RNG rng(seed);
   std::vector<laser::LaserPoint> pts;
   int stripe = 0;
@@ -39,7 +40,8 @@ std::vector<laser::LaserPoint> door_points(bool open, double noise_mm, uint64_t 
     } else {
       for (double x = -440; x <= 440; x += 5) add(x, 1520);
     }
-    for (double z = 1500; z >= 1480; z -= 0.25) add(450, z);
+    if (right_inner)
+      for (double z = 1500; z >= 1480; z -= 0.25) add(450, z);
     for (double x = 450; x <= 510; x += 2) add(x, 1480);
     for (double x = 512; x < 1000; x += 5) add(x, 1500);
   }
@@ -81,6 +83,20 @@ TEST(LaserMeasure, OpenDoorJambsGapAndState) {
   EXPECT_TRUE(r.door->open);
   EXPECT_NEAR(r.door->distance_mm, 1480, 2);
   EXPECT_FALSE(r.discontinuities.empty());
+}
+
+// A jamb whose inner face no band saw has no thickness (null), not the span of its front face's
+// noise (1.65-1.85 mm on these seeds before a band had to show a depth behind its front face beyond
+// that face's scatter); the other jamb keeps its.
+TEST(LaserMeasure, JambWithoutItsInnerFaceHasNoThickness) {
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    const auto r = laser::analyze(door_points(true, 0.5, seed, false), {});
+    ASSERT_TRUE(r.door.has_value()) << r.to_json().dump();
+    EXPECT_NEAR(r.door->jamb_thickness_mm[0], 20.0, 1.5) << "seed " << seed;
+    EXPECT_TRUE(std::isnan(r.door->jamb_thickness_mm[1])) << "seed " << seed << ": " << r.door->jamb_thickness_mm[1];
+    EXPECT_EQ(r.door->jamb_bands[1], 0) << "seed " << seed;
+    EXPECT_GT(r.door->jamb_bands[0], 0) << "seed " << seed;
+  }
 }
 
 TEST(LaserMeasure, ClosedDoorIsNotOpen) {

@@ -15,6 +15,11 @@ namespace {
 constexpr double kDeg = 180.0 / M_PI;
 constexpr double kMinPlateauDepthMm = 30;  // a step's tread (or top) this deep at least
 constexpr double kCornerClearMm = 10;      // front-face points this far from a jamb's corner at least
+// A band measures a jamb when its deepest point lies kRevealSigmas robust sigmas of the front faces'
+// points behind its deepest front point (else it saw the front face only); the sigma needs
+// kMinFrontPoints of them.
+constexpr double kRevealSigmas = 4;
+constexpr size_t kMinFrontPoints = 5;
 
 
 // Floor-aligned coordinates of a point: lateral (right), forward, height above the floor.
@@ -392,6 +397,8 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     double center, gap, tl, tr, front;  // tl/tr NaN: the band saw no more than one point of that jamb
     bool open;
     double el, er, fl, fr;  // inner faces' lateral, front faces' forward (NaN: no front points)
+    std::vector<double> res_l, res_r;  // front points' forward offsets from their median, per jamb
+    double reveal_l, reveal_r;          // how far the deepest point lies behind the front points' deepest
   };
   std::vector<BandDoor> found;
   for (auto& [b, idx] : bands) {
@@ -434,6 +441,37 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
           open = open && runs[m].fmin > std::min(runs[l].fmin, runs[r].fmin) + o.clear_mm;
         }
         if (!recessed) continue;
+        // Front face: the jamb's (and its wall's) points away from the corner.
+        auto front_depths = [&](const Run& run, bool left) {
+          std::vector<double> f;
+          const double edge_s = left ? run.s1 : run.s0;
+          for (size_t k : run.idx) {
+            const cv::Vec3d& x = pts[idx[k]].X;
+            const double off = left ? edge_s - fr.lat(x) : fr.lat(x) - edge_s;
+            if (off > kCornerClearMm && off <= o.jamb_max_width_mm) f.push_back(fr.fw(x));
+          }
+          return f;
+        };
+        auto front = [&](const Run& run, bool left) { return upper_median(front_depths(run, left)); };
+        // The deepest point of the jamb's window behind the deepest front point: the inner face's
+        // depth where the band saw it, noise otherwise. NaN without front points.
+        auto reveal = [&](const Run& run, bool left) {
+          const std::vector<double> f = front_depths(run, left);
+          if (f.empty()) return std::numeric_limits<double>::quiet_NaN();
+          double deepest = -1e18;
+          const double edge_s = left ? run.s1 : run.s0;
+          for (size_t k : run.idx) {
+            const cv::Vec3d& x = pts[idx[k]].X;
+            if (std::abs(fr.lat(x) - edge_s) <= o.jamb_max_width_mm) deepest = std::max(deepest, fr.fw(x));
+          }
+          return deepest - *std::max_element(f.begin(), f.end());
+        };
+        auto front_offsets = [&](const Run& run, bool left) {
+          std::vector<double> f = front_depths(run, left);
+          const double med = upper_median(f);
+          for (double& v : f) v -= med;
+          return f;
+        };
         // Thickness of each jamb: front face (nearest) to back edge (beside the opening).
         auto thickness = [&](const Run& run, bool left) {
           double fmin = 1e18, fmax = -1e18;
@@ -448,21 +486,10 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
           }
           return n >= 2 ? fmax - fmin : std::numeric_limits<double>::quiet_NaN();
         };
-        // Front face: the jamb's (and its wall's) points away from the corner.
-        auto front = [&](const Run& run, bool left) {
-          std::vector<double> f;
-          const double edge_s = left ? run.s1 : run.s0;
-          for (size_t k : run.idx) {
-            const cv::Vec3d& x = pts[idx[k]].X;
-            const double off = left ? edge_s - fr.lat(x) : fr.lat(x) - edge_s;
-            if (off > kCornerClearMm && off <= o.jamb_max_width_mm) f.push_back(fr.fw(x));
-          }
-          return upper_median(f);
-        };
         best_w = w;
         bd = {0.5 * (runs[l].s1 + runs[r].s0), w, thickness(runs[l], true), thickness(runs[r], false),
               0.5 * (runs[l].fmin + runs[r].fmin), open, runs[l].s1, runs[r].s0, front(runs[l], true),
-              front(runs[r], false)};
+              front(runs[r], false), front_offsets(runs[l], true), front_offsets(runs[r], false), reveal(runs[l], true), reveal(runs[r], false)};
       }
     if (best_w > 0) found.push_back(bd);
   }
@@ -480,14 +507,26 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     if (int(best_n) >= o.min_door_bands) {
       std::vector<double> tl, tr, gap, front, center, el, er, fl, frt;
       int open_n = 0;
+      // A band that saw a jamb's front face alone spans that face's noise: its thickness counts only
+      // when its deepest point lies behind its deepest front point by more than the front faces'
+      // scatter allows (kRevealSigmas, pooled over the bands: 1.4826 MAD of the front points' offsets
+      // from their band's median; none without kMinFrontPoints front points in all).
+      auto scatter = [&](bool left) {
+        std::vector<double> r;
+        for (const auto& f : found)
+          if (std::abs(f.center - found[best_i].center) < 50)
+            for (double v : left ? f.res_l : f.res_r) r.push_back(std::abs(v));
+        return r.size() >= kMinFrontPoints ? 1.4826 * upper_median(r) : std::numeric_limits<double>::quiet_NaN();
+      };
+      const double sigma_l = scatter(true), sigma_r = scatter(false);
       for (const auto& f : found) {
         if (std::abs(f.center - found[best_i].center) >= 50) continue;
         el.push_back(f.el);
         er.push_back(f.er);
         if (std::isfinite(f.fl)) fl.push_back(f.fl);
         if (std::isfinite(f.fr)) frt.push_back(f.fr);
-        if (std::isfinite(f.tl)) tl.push_back(f.tl);
-        if (std::isfinite(f.tr)) tr.push_back(f.tr);
+        if (std::isfinite(f.tl) && f.reveal_l > kRevealSigmas * sigma_l) tl.push_back(f.tl);
+        if (std::isfinite(f.tr) && f.reveal_r > kRevealSigmas * sigma_r) tr.push_back(f.tr);
         gap.push_back(f.gap);
         front.push_back(f.front);
         center.push_back(f.center);
