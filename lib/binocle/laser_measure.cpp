@@ -441,55 +441,44 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
           open = open && runs[m].fmin > std::min(runs[l].fmin, runs[r].fmin) + o.clear_mm;
         }
         if (!recessed) continue;
-        // Front face: the jamb's (and its wall's) points away from the corner.
-        auto front_depths = [&](const Run& run, bool left) {
+        // One jamb as this band saw it. Thickness: front face (nearest) to back edge (beside the
+        // opening), the depth span of the points within jamb_max_width_mm of the corner (NaN below
+        // two). Front face: the jamb's (and its wall's) points away from the corner: their median
+        // depth, and their offsets from it. Reveal: how far the deepest point lies behind the deepest
+        // front point, the inner face's depth where the band saw it, noise otherwise (NaN without
+        // front points).
+        struct Jamb {
+          double thickness, front;
+          std::vector<double> offsets;
+          double reveal;
+        };
+        auto jamb = [&](const Run& run, bool left) {
+          constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+          double fmin = 1e18, fmax = -1e18;
+          int n = 0;
           std::vector<double> f;
           const double edge_s = left ? run.s1 : run.s0;
           for (size_t k : run.idx) {
             const cv::Vec3d& x = pts[idx[k]].X;
-            const double off = left ? edge_s - fr.lat(x) : fr.lat(x) - edge_s;
-            if (off > kCornerClearMm && off <= o.jamb_max_width_mm) f.push_back(fr.fw(x));
+            const double lat = fr.lat(x), fw = fr.fw(x);
+            if (std::abs(lat - edge_s) <= o.jamb_max_width_mm) {
+              fmin = std::min(fmin, fw);
+              fmax = std::max(fmax, fw);
+              ++n;
+            }
+            const double off = left ? edge_s - lat : lat - edge_s;
+            if (off > kCornerClearMm && off <= o.jamb_max_width_mm) f.push_back(fw);
           }
-          return f;
-        };
-        auto front = [&](const Run& run, bool left) { return upper_median(front_depths(run, left)); };
-        // The deepest point of the jamb's window behind the deepest front point: the inner face's
-        // depth where the band saw it, noise otherwise. NaN without front points.
-        auto reveal = [&](const Run& run, bool left) {
-          const std::vector<double> f = front_depths(run, left);
-          if (f.empty()) return std::numeric_limits<double>::quiet_NaN();
-          double deepest = -1e18;
-          const double edge_s = left ? run.s1 : run.s0;
-          for (size_t k : run.idx) {
-            const cv::Vec3d& x = pts[idx[k]].X;
-            if (std::abs(fr.lat(x) - edge_s) <= o.jamb_max_width_mm) deepest = std::max(deepest, fr.fw(x));
-          }
-          return deepest - *std::max_element(f.begin(), f.end());
-        };
-        auto front_offsets = [&](const Run& run, bool left) {
-          std::vector<double> f = front_depths(run, left);
-          const double med = upper_median(f);
-          for (double& v : f) v -= med;
-          return f;
-        };
-        // Thickness of each jamb: front face (nearest) to back edge (beside the opening).
-        auto thickness = [&](const Run& run, bool left) {
-          double fmin = 1e18, fmax = -1e18;
-          int n = 0;
-          const double edge_s = left ? run.s1 : run.s0;
-          for (size_t k : run.idx) {
-            const cv::Vec3d& x = pts[idx[k]].X;
-            if (std::abs(fr.lat(x) - edge_s) > o.jamb_max_width_mm) continue;
-            fmin = std::min(fmin, fr.fw(x));
-            fmax = std::max(fmax, fr.fw(x));
-            ++n;
-          }
-          return n >= 2 ? fmax - fmin : std::numeric_limits<double>::quiet_NaN();
+          Jamb j{n >= 2 ? fmax - fmin : kNaN, upper_median(f), f, kNaN};
+          if (!f.empty()) j.reveal = fmax - *std::max_element(f.begin(), f.end());
+          for (double& v : j.offsets) v -= j.front;
+          return j;
         };
         best_w = w;
-        bd = {0.5 * (runs[l].s1 + runs[r].s0), w, thickness(runs[l], true), thickness(runs[r], false),
-              0.5 * (runs[l].fmin + runs[r].fmin), open, runs[l].s1, runs[r].s0, front(runs[l], true),
-              front(runs[r], false), front_offsets(runs[l], true), front_offsets(runs[r], false), reveal(runs[l], true), reveal(runs[r], false)};
+        const Jamb jl = jamb(runs[l], true), jr = jamb(runs[r], false);
+        bd = {0.5 * (runs[l].s1 + runs[r].s0), w, jl.thickness, jr.thickness,
+              0.5 * (runs[l].fmin + runs[r].fmin), open, runs[l].s1, runs[r].s0, jl.front, jr.front, jl.offsets,
+              jr.offsets, jl.reveal, jr.reveal};
       }
     if (best_w > 0) found.push_back(bd);
   }

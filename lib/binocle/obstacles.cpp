@@ -161,7 +161,7 @@ struct Workspace {
   std::vector<int> valid, parent, slot, label;
   std::vector<double> bound;
   std::vector<uint8_t> links;
-  std::vector<double> zrow;
+  std::vector<double> zrow, lats, fws;
   struct Run {  // a row's run of linked cells: its first cell, its length, its kind
     int head, length;
     bool positive;
@@ -1491,7 +1491,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       }
     }
   // Obstacle cells: floor-frame coordinates first (a loop without branches), then grid and profile.
-  static thread_local std::vector<double> lats, fws;
+  std::vector<double>& lats = ws.lats;
+  std::vector<double>& fws = ws.fws;
   std::vector<int> column_bin(size_t(cols), 0);
   for (const auto* cl : kept_pos) {
     const size_t m = cl->size();
