@@ -393,12 +393,21 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     if (on_floor(pts[i].X)) continue;
     bands[long(std::floor(fr.height(pts[i].X) / o.band_mm))].push_back(i);
   }
+  // One jamb as a band saw it. thickness: front face (nearest) to back edge (beside the opening),
+  // the depth span of the points within jamb_max_width_mm of the corner (NaN below two). front: the
+  // median depth of the jamb's (and its wall's) points away from the corner (NaN: none), offsets:
+  // theirs from it. reveal: how far the deepest point lies behind the deepest front point, the inner
+  // face's depth where the band saw it, noise otherwise (NaN without front points).
+  struct BandJamb {
+    double thickness, front;
+    std::vector<double> offsets;
+    double reveal;
+  };
   struct BandDoor {
-    double center, gap, tl, tr, front;  // tl/tr NaN: the band saw no more than one point of that jamb
+    double center, gap, front;
     bool open;
-    double el, er, fl, fr;  // inner faces' lateral, front faces' forward (NaN: no front points)
-    std::vector<double> res_l, res_r;  // front points' forward offsets from their median, per jamb
-    double reveal_l, reveal_r;          // how far the deepest point lies behind the front points' deepest
+    std::array<double, 2> edge;      // inner faces' lateral, left and right
+    std::array<BandJamb, 2> jambs;  // left, right
   };
   std::vector<BandDoor> found;
   for (auto& [b, idx] : bands) {
@@ -441,17 +450,6 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
           open = open && runs[m].fmin > std::min(runs[l].fmin, runs[r].fmin) + o.clear_mm;
         }
         if (!recessed) continue;
-        // One jamb as this band saw it. Thickness: front face (nearest) to back edge (beside the
-        // opening), the depth span of the points within jamb_max_width_mm of the corner (NaN below
-        // two). Front face: the jamb's (and its wall's) points away from the corner: their median
-        // depth, and their offsets from it. Reveal: how far the deepest point lies behind the deepest
-        // front point, the inner face's depth where the band saw it, noise otherwise (NaN without
-        // front points).
-        struct Jamb {
-          double thickness, front;
-          std::vector<double> offsets;
-          double reveal;
-        };
         auto jamb = [&](const Run& run, bool left) {
           constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
           double fmin = 1e18, fmax = -1e18;
@@ -469,16 +467,14 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
             const double off = left ? edge_s - lat : lat - edge_s;
             if (off > kCornerClearMm && off <= o.jamb_max_width_mm) f.push_back(fw);
           }
-          Jamb j{n >= 2 ? fmax - fmin : kNaN, upper_median(f), f, kNaN};
+          BandJamb j{n >= 2 ? fmax - fmin : kNaN, upper_median(f), f, kNaN};
           if (!f.empty()) j.reveal = fmax - *std::max_element(f.begin(), f.end());
           for (double& v : j.offsets) v -= j.front;
           return j;
         };
         best_w = w;
-        const Jamb jl = jamb(runs[l], true), jr = jamb(runs[r], false);
-        bd = {0.5 * (runs[l].s1 + runs[r].s0), w, jl.thickness, jr.thickness,
-              0.5 * (runs[l].fmin + runs[r].fmin), open, runs[l].s1, runs[r].s0, jl.front, jr.front, jl.offsets,
-              jr.offsets, jl.reveal, jr.reveal};
+        bd = {0.5 * (runs[l].s1 + runs[r].s0), w, 0.5 * (runs[l].fmin + runs[r].fmin), open,
+              {runs[l].s1, runs[r].s0}, {jamb(runs[l], true), jamb(runs[r], false)}};
       }
     if (best_w > 0) found.push_back(bd);
   }
@@ -494,43 +490,44 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       }
     }
     if (int(best_n) >= o.min_door_bands) {
-      std::vector<double> tl, tr, gap, front, center, el, er, fl, frt;
+      std::vector<const BandDoor*> agree;
+      for (const auto& f : found)
+        if (std::abs(f.center - found[best_i].center) < 50) agree.push_back(&f);
+      std::vector<double> gap, front, center;
       int open_n = 0;
-      // A band that saw a jamb's front face alone spans that face's noise: its thickness counts only
-      // when its deepest point lies behind its deepest front point by more than the front faces'
-      // scatter allows (kRevealSigmas, pooled over the bands: 1.4826 MAD of the front points' offsets
-      // from their band's median; none without kMinFrontPoints front points in all).
-      auto scatter = [&](bool left) {
-        std::vector<double> r;
-        for (const auto& f : found)
-          if (std::abs(f.center - found[best_i].center) < 50)
-            for (double v : left ? f.res_l : f.res_r) r.push_back(std::abs(v));
-        return r.size() >= kMinFrontPoints ? 1.4826 * upper_median(r) : std::numeric_limits<double>::quiet_NaN();
-      };
-      const double sigma_l = scatter(true), sigma_r = scatter(false);
-      for (const auto& f : found) {
-        if (std::abs(f.center - found[best_i].center) >= 50) continue;
-        el.push_back(f.el);
-        er.push_back(f.er);
-        if (std::isfinite(f.fl)) fl.push_back(f.fl);
-        if (std::isfinite(f.fr)) frt.push_back(f.fr);
-        if (std::isfinite(f.tl) && f.reveal_l > kRevealSigmas * sigma_l) tl.push_back(f.tl);
-        if (std::isfinite(f.tr) && f.reveal_r > kRevealSigmas * sigma_r) tr.push_back(f.tr);
-        gap.push_back(f.gap);
-        front.push_back(f.front);
-        center.push_back(f.center);
-        open_n += f.open;
+      for (const BandDoor* f : agree) {
+        gap.push_back(f->gap);
+        front.push_back(f->front);
+        center.push_back(f->center);
+        open_n += f->open;
       }
       Door d;
-      d.jamb_thickness_mm = {upper_median(tl), upper_median(tr)};  // NaN for a jamb without bands
-      d.jamb_bands = {int(tl.size()), int(tr.size())};
       d.gap_mm = upper_median(gap);
       d.distance_mm = upper_median(front);
       d.lateral_mm = upper_median(center);
       d.open = 2 * open_n > int(gap.size());
       d.bands = int(gap.size());
-      d.edge_lateral_mm = {upper_median(el), upper_median(er)};
-      d.front_mm = {upper_median(fl), upper_median(frt)};
+      for (size_t side = 0; side < 2; ++side) {
+        // A band that saw a jamb's front face alone spans that face's noise: its thickness counts
+        // only when its deepest point lies behind its deepest front point by more than the front
+        // faces' scatter allows (kRevealSigmas, pooled over the bands: 1.4826 MAD of the front
+        // points' offsets from their band's median; none without kMinFrontPoints in all).
+        std::vector<double> scatter, thickness, edge, front_face;
+        for (const BandDoor* f : agree)
+          for (double v : f->jambs[side].offsets) scatter.push_back(std::abs(v));
+        const double sigma =
+            scatter.size() >= kMinFrontPoints ? 1.4826 * upper_median(scatter) : std::numeric_limits<double>::quiet_NaN();
+        for (const BandDoor* f : agree) {
+          const BandJamb& j = f->jambs[side];
+          edge.push_back(f->edge[side]);
+          if (std::isfinite(j.front)) front_face.push_back(j.front);
+          if (std::isfinite(j.thickness) && j.reveal > kRevealSigmas * sigma) thickness.push_back(j.thickness);
+        }
+        d.jamb_thickness_mm[side] = upper_median(thickness);  // NaN for a jamb no band measured
+        d.jamb_bands[side] = int(thickness.size());
+        d.edge_lateral_mm[side] = upper_median(edge);
+        d.front_mm[side] = upper_median(front_face);
+      }
       res.door = d;
     }
   }

@@ -159,9 +159,9 @@ struct Grid {
 struct Workspace {
   Grid g;
   std::vector<int> valid, parent, slot, label;
-  std::vector<double> bound;
+  std::vector<double> z_bound;  // the clustering's two rows of Z and of join bounds
   std::vector<uint8_t> links;
-  std::vector<double> zrow, lats, fws;
+  std::vector<double> zrow, lats, fws, ds, hs;
   struct Run {  // a row's run of linked cells: its first cell, its length, its kind
     int head, length;
     bool positive;
@@ -347,9 +347,8 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
 bool solve_sym3(const double (&A)[3][3], const double (&b1)[3], const double (&b2)[3], double (&x)[3],
                 double (&y)[3]) {
   constexpr double kTiny = 1e-12;
-  const double l00 = A[0][0];
-  if (!(l00 > kTiny * std::abs(A[0][0]))) return false;
-  const double s00 = std::sqrt(l00);
+  if (!(A[0][0] > 0)) return false;
+  const double s00 = std::sqrt(A[0][0]);
   const double l10 = A[0][1] / s00, l20 = A[0][2] / s00;
   const double p11 = A[1][1] - l10 * l10;
   if (!(p11 > kTiny * std::abs(A[1][1]))) return false;
@@ -650,8 +649,9 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   Obstacle ob;
   ob.points = int(cells.size());
   const size_t m = cells.size();
-  // Disparities; heights above the floor. Per-thread buffers: a cluster of a wall is ~1 MB each.
-  static thread_local std::vector<double> ds, hs;
+  // Disparities; heights above the floor (a wall's cluster makes ~1 MB each: the workspace's).
+  std::vector<double>& ds = workspace().ds;
+  std::vector<double>& hs = workspace().hs;
   ds.resize(m);
   hs.resize(c.floor ? m : 0);
   // Locals and raw arrays: the stores below could otherwise alias the grid's fields.
@@ -1202,7 +1202,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     // computed once per cell, is the pair's bound when it is the nearer one. Per row (two rows kept):
     // Z and bound of every cell, then each cell's links (1: to its left neighbour, 2: to its upper
     // one) without branches, then the union-find over the linked cells.
-    std::vector<double>& zb = ws.bound;
+    std::vector<double>& zb = ws.z_bound;
     zb.resize(4 * size_t(cols));
     std::vector<uint8_t>& links = ws.links;
     links.resize(2 * size_t(cols));
