@@ -6,6 +6,8 @@
 
 #include "binocle/cli.hpp"
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
+#include "binocle/scene_family.hpp"
 #include "binocle/synth.hpp"
 
 int main(int argc, char** argv) {
@@ -15,16 +17,23 @@ int main(int argc, char** argv) {
       "Prints one JSON record per frame on stdout. Scene format: docs/formats.md#simulator.\n\n"
       "Example:\n"
       "  $ binocle-synth data/scenes/corridor_door.yaml -o /tmp/door --frames 4 --seed 7\n"
-      "  {\"frame\":\"000000\",\"left\":\"/tmp/door/left/000000.png\",...,\"truth\":\"/tmp/door/truth/000000.json\"}\n",
+      "  {\"frame\":\"000000\",\"left\":\"/tmp/door/left/000000.png\",...,\"truth\":\"/tmp/door/truth/000000.json\"}\n"
+      "  $ binocle-synth data/families/boxes.yaml --draw 12 -o /tmp/boxes12   # scene 12 of a family\n"
+      "  $ binocle-synth /tmp/boxes12/scene_drawn.yaml --seed 12 -o /tmp/again  # the same images again\n",
       "binocle-synth"};
   std::string scene, outdir;
   int frames = -1;
   binocle::synth::SimOptions opt;
   bool dump_config = false;
-  app.add_option("scene", scene, "Scene YAML file (data/scenes/*.yaml)")->required();
+  uint64_t draw = 0;
+  app.add_option("scene", scene, "Scene YAML file (data/scenes/*.yaml) or scene family (data/families/*.yaml)")
+      ->required();
   app.add_option("-o,--output", outdir, "Output dataset directory (created)")->required();
   app.add_option("--frames", frames, "Number of frames (default: the scene's)")->check(CLI::PositiveNumber);
-  app.add_option("--seed", opt.seed, "Noise seed (same seed -> identical images)");
+  auto* o_seed = app.add_option("--seed", opt.seed, "Noise seed (same seed -> identical images; with --draw: N)");
+  auto* o_draw = app.add_option("--draw", draw,
+                                "Draw scene number N of a scene family; the drawn scene is written to "
+                                "OUTDIR/scene_drawn.yaml");
   app.add_option("--supersample", opt.supersample, "Samples per pixel side, K x K (default: the scene's)")
       ->check(CLI::Range(1, 16));
   app.add_flag("--noise-free", opt.noise_free, "No sensor noise (exact rounding of the rendered radiance)");
@@ -34,20 +43,33 @@ int main(int argc, char** argv) {
   return binocle::tool_main(app, argc, argv, [&]() -> int {
     std::string why;
     if (!opt.validate(&why)) throw binocle::Error(binocle::ExitCode::usage, why);
+    if (*o_draw && !*o_seed) opt.seed = draw;
     if (dump_config) {
       binocle::json j = opt.to_json();
       j["scene"] = scene;
       j["output"] = outdir;
       j["frames"] = frames;
+      if (*o_draw) j["draw"] = draw;
       std::cout << j.dump(2) << std::endl;
       return 0;
     }
-    const auto sim = binocle::synth::Simulator::from_file(scene, opt);
+    const binocle::fs::path root(outdir);
+    std::string scene_file = scene;
+    if (*o_draw) {
+      const auto drawn = binocle::synth::draw_scene(scene, draw);
+      binocle::fs::create_directories(root);
+      scene_file = (root / "scene_drawn.yaml").string();
+      binocle::write_text_atomically(scene_file, drawn.yaml + "# rendered with --seed " + std::to_string(opt.seed) + "\n");
+      spdlog::info("drew scene {} of {} ({} value(s), {} attempt(s)) into {}", draw, scene, drawn.values.size(),
+                   drawn.attempts, scene_file);
+    } else if (binocle::synth::is_family(scene)) {
+      throw binocle::Error(binocle::ExitCode::usage, scene + " is a scene family: give --draw N to draw one scene");
+    }
+    const auto sim = binocle::synth::Simulator::from_file(scene_file, opt);
     const int n = frames > 0 ? frames : sim.frame_count();
     spdlog::info("rendering {} frame(s) of scene '{}' ({}x{}, {}, supersample {}x{}) into {}", n, sim.scene_name(),
                  sim.rig().image_size.width, sim.rig().image_size.height, sim.rig().is_stereo() ? "stereo" : "mono",
                  sim.supersample(), sim.supersample(), outdir);
-    const binocle::fs::path root(outdir);
     size_t stripe_points = 0;
     sim.write_dataset(root, n, [&](const binocle::synth::RenderedFrame& f, const binocle::json& rec) {
       binocle::json out;
