@@ -228,6 +228,24 @@ TEST(MeasureCli, LaserPointsModeAndEmptySet) {
   EXPECT_FALSE(fs::exists(tmp / "e.json"));
 }
 
+// In a stream (binocle-stripes - | binocle-measure -) a frame whose lasers lit nothing is an empty
+// result, and the frames after it are measured.
+TEST(MeasureCli, PipelineFrameWithoutPointsIsAnEmptyResult) {
+  json pts = json::array();
+  for (const auto& p : door_points(true, 0.05, 3)) pts.push_back({p.X[0], p.X[1], p.X[2], p.stripe});
+  const std::string in = json{{"frame", "a"}, {"points3d", json::array()}}.dump() + "\n" +
+                         json{{"frame", "b"}, {"points3d", pts}}.dump() + "\n";
+  const auto r = run_tool("binocle-measure", {"-"}, in);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto recs = binocle::testing::parse_records(r.out);
+  ASSERT_EQ(recs.size(), 2u);
+  EXPECT_EQ(recs[0]["frame"], "a");
+  EXPECT_EQ(recs[0]["format"], "binocle.laser_obstacles/1");
+  EXPECT_TRUE(recs[0]["obstacles"].empty());
+  EXPECT_TRUE(recs[0]["door"].is_null());
+  EXPECT_TRUE(recs[1]["door"].is_object()) << recs[1].dump();
+}
+
 // ---- jamb edges in the image (jamb_edges.hpp) ----
 namespace {
 

@@ -174,6 +174,30 @@ TEST_F(RectifyReal, CliReadsRecordsFromStdin) {
   EXPECT_TRUE(fs::exists(recs[1]["left"].get<std::string>()));
 }
 
+// A laser dataset's off frames are rectified with the pair, so that the stages after it
+// (binocle-stripes' difference segmentation) see one geometry; the raw paths are kept.
+TEST(RectifySim, LaserOffFramesAreRectifiedWithThePair) {
+  TempDir tmp;
+  const auto s = run_tool("binocle-synth", {(binocle::testing::source_dir() / "data/scenes/corridor_door.yaml").string(),
+                                            "--frames", "1", "--supersample", "1", "-o", (tmp / "ds").string()});
+  ASSERT_EQ(s.exit_code, 0) << s.err;
+  const auto r = run_tool("binocle-rectify", {"--rig", (tmp / "ds" / "rig.yaml").string(), (tmp / "ds").string(), "-o",
+                                              (tmp / "rect").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto recs = binocle::testing::parse_records(r.out);
+  ASSERT_EQ(recs.size(), 1u);
+  ASSERT_TRUE(recs[0].contains("left_off")) << recs[0].dump();
+  EXPECT_EQ(fs::path(recs[0]["left_off"].get<std::string>()), tmp / "rect" / "left_off" / "000000.png");
+  EXPECT_EQ(fs::path(recs[0]["right_off_raw"].get<std::string>()), tmp / "ds" / "right_off" / "000000.png");
+  const Rig rig = load_rig(tmp / "ds" / "rig.yaml");
+  const RectifyMaps maps = make_rectify_maps(rig);
+  cv::Mat l, rr;
+  rectify_pair(maps, cv::imread((tmp / "ds" / "left_off" / "000000.png").string()),
+               cv::imread((tmp / "ds" / "right_off" / "000000.png").string()), l, rr);
+  EXPECT_EQ(cv::norm(l, cv::imread(recs[0]["left_off"].get<std::string>()), cv::NORM_INF), 0);
+  EXPECT_EQ(cv::norm(rr, cv::imread(recs[0]["right_off"].get<std::string>()), cv::NORM_INF), 0);
+}
+
 TEST_F(RectifyReal, CliSizeMismatchIsOneLineBadInput) {
   TempDir tmp;
   save_rig(tmp / "rig.yaml", *rig_);

@@ -229,8 +229,12 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
                const std::optional<obstacles::Plane>& prior) {
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
-  if (pts.empty()) throw_bad_input("", "empty point set");
   Result res;
+  if (pts.empty()) {  // a frame whose lasers lit nothing: no obstacle, the floor from the mount
+    res.floor = prior;
+    res.floor_source = prior ? "mount" : "none";
+    return res;
+  }
   int inliers = 0;
   auto fl = fit_floor(pts, o, prior, &inliers);
   if (fl && inliers >= std::max(3.0, o.min_floor_fraction * double(pts.size()))) {

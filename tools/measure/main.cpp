@@ -71,7 +71,7 @@ json run_disparity(const Args& a, const std::string& disp_path, const std::strin
 }
 
 json run_points(const Args& a, const json& record, const std::string& name, const std::string& rig_path,
-               const std::string& image_path) {
+               const std::string& image_path, bool allow_empty = false) {
   // A mono binocle-stripes record (seed 004's fixed lasers): obstacles are displacements of each
   // laser line from its face.
   if (record.is_object() && record.value("mode", "") == "mono" && !a.no_scanner) {
@@ -87,8 +87,12 @@ json run_points(const Args& a, const json& record, const std::string& name, cons
   }
   std::optional<obstacles::Plane> prior;
   if (!rig_path.empty()) prior = obstacles::floor_from_mount(load_rig(rig_path));
-  const auto pts = laser::points_from_json(record, name);
+  // In a stream, a frame without laser points is an empty result (binocle-stripes: no stripe is
+  // valid); a points file without points is bad input.
+  const bool empty = allow_empty && record.contains("points3d") && record["points3d"].is_array() && record["points3d"].empty();
+  const auto pts = empty ? std::vector<laser::LaserPoint>{} : laser::points_from_json(record, name);
   laser::Result res = laser::analyze(pts, a.lopt, prior);
+  if (empty) return res.to_json();
   if (!image_path.empty()) {
     if (rig_path.empty()) throw Error(ExitCode::usage, "--image needs --rig (to rectify the image and place the floor)");
     const Rig rig = load_rig(rig_path);
@@ -199,7 +203,7 @@ int main(int argc, char** argv) {
         const std::string rig = r.has("rig") ? r.str("rig") : a.rig;
         json res;
         if (r.has("points3d")) {
-          res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig, a.image);
+          res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig, a.image, true);
           res["format"] = "binocle.laser_obstacles/1";
         } else if (r.has("disparity")) {
           // binocle-rectify's records (`left_raw` set) carry the rectified pair: widths from both.

@@ -23,7 +23,14 @@ std::vector<Pair> pairs_from_inputs(const std::vector<std::string>& in) {
   std::vector<Pair> out;
   if (in.size() == 1) {
     const Dataset ds = open_dataset(in[0]);
-    for (const auto& f : ds.frames) out.push_back({f.name, f.left, f.right, f.record});
+    for (const auto& f : ds.frames) {
+      Pair p{f.name, f.left, f.right, f.record};
+      // frames.jsonl paths are relative to the dataset; records leave here usable from anywhere
+      for (const char* key : {"left_off", "right_off"})
+        if (p.record.contains(key) && p.record[key].is_string() && fs::path(p.record[key].get<std::string>()).is_relative())
+          p.record[key] = (ds.root / p.record[key].get<std::string>()).string();
+      out.push_back(std::move(p));
+    }
     if (!ds.stereo) throw_bad_input(in[0], "dataset has no right/ directory");
   } else if (fs::is_directory(in[0]) || fs::is_directory(in[1]) || in[0].find_first_of("*?[") != std::string::npos) {
     for (const auto& [l, r] : pair_by_name(list_images(in[0]), list_images(in[1])))
@@ -120,6 +127,25 @@ int main(int argc, char** argv) {
       write_image(out / "left" / name, lr);
       write_image(out / "right" / rname, rr);
       json rec = p->record;
+      // The laser-off pair is rectified with the laser-on pair: downstream stages see one geometry.
+      const PipelineRecord in{p->record};
+      if (!in.str("left_off").empty() && !in.str("right_off").empty()) {
+        const cv::Mat lo = read_image(in.str("left_off")), ro = read_image(in.str("right_off"));
+        for (const auto& [img, file] : {std::pair{lo, in.str("left_off")}, std::pair{ro, in.str("right_off")}})
+          if (img.size() != rig.image_size)
+            throw_bad_input(file, "is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) + " but its laser-on image is " +
+                                      std::to_string(rig.image_size.width) + "x" + std::to_string(rig.image_size.height));
+        cv::Mat lor, ror;
+        rectify_pair(maps, lo, ro, lor, ror);
+        fs::create_directories(out / "left_off");
+        fs::create_directories(out / "right_off");
+        write_image(out / "left_off" / name, lor);
+        write_image(out / "right_off" / rname, ror);
+        rec["left_off_raw"] = in.str("left_off");
+        rec["right_off_raw"] = in.str("right_off");
+        rec["left_off"] = (out / "left_off" / name).string();
+        rec["right_off"] = (out / "right_off" / rname).string();
+      }
       rec["format"] = "binocle.rectify/1";
       rec["frame"] = p->frame;
       rec["left_raw"] = p->left.string();
