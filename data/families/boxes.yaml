@@ -27,4 +27,4 @@ objects:
     item: { kind: box, name: box, material: { choice: [ box_0, box_1, box_2 ] }, on_floor: 1, center_mm: [ { uniform: [ -1800.0, 1800.0 ] }, 0.0, { uniform: [ 500.0, 4000.0 ] } ], size_mm: [ { log_uniform: [ 50.0, 800.0 ] }, { uniform: [ 100.0, 600.0 ] }, { log_uniform: [ 50.0, 800.0 ] } ], yaw_deg: { uniform: [ -45.0, 45.0 ] } }
   - repeat: { int: [ 0, 1 ] }
     item: { kind: box, name: touching, material: { choice: [ box_0, box_1, box_2 ] }, center_mm: [ 0.0, 0.0, 0.0 ], size_mm: [ { uniform: [ 100.0, 600.0 ] }, { uniform: [ 100.0, 600.0 ] }, { uniform: [ 100.0, 600.0 ] } ], beside_previous: 0.0 }
-draw: { separate: { kinds: [ box ], gap_mm: 100.0 }, visible: { kinds: [ box ], margin_px: 40.0 } }
+draw: { separate: { kinds: [ box ], gap_mm: 100.0 }, visible: { kinds: [ box ], margin_px: 40.0, min_depth_mm: 300.0 } }

@@ -1,9 +1,9 @@
 %YAML:1.0
 ---
 # Family: one textured box 1.5-4 m ahead moving at a drawn constant velocity (up to 300 mm/s across,
-# 0-250 mm/s toward the camera) in front of a back wall, 60 frames at 30 fps, for binocle-track.
+# 0-250 mm/s toward the camera) in front of a back wall, 30 frames at 30 fps, for binocle-track.
 name: moving_family
-frames: 60
+frames: 30
 fps: 30
 rig:
   image_width: 640
@@ -22,4 +22,4 @@ objects:
   - { kind: floor, name: floor, material: floor }
   - { kind: wall, name: back_wall, material: wall, from_mm: [ -5000.0, 6500.0 ], to_mm: [ 5000.0, 6500.0 ], height_mm: 3000.0 }
   - { kind: box, name: target, material: target, on_floor: 1, center_mm: [ { uniform: [ -600.0, 600.0 ] }, 0.0, { uniform: [ 1500.0, 4000.0 ] } ], size_mm: [ { uniform: [ 200.0, 500.0 ] }, { uniform: [ 250.0, 600.0 ] }, { uniform: [ 200.0, 500.0 ] } ], yaw_deg: { uniform: [ -30.0, 30.0 ] }, velocity_mm_s: [ { uniform: [ -300.0, 300.0 ] }, 0.0, { uniform: [ -250.0, 0.0 ] } ] }
-draw: { visible: { kinds: [ box ] } }
+draw: { visible: { kinds: [ box ], min_depth_mm: 800.0 } }
