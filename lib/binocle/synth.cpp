@@ -12,6 +12,8 @@
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
 #include "binocle/cli.hpp"
@@ -31,12 +33,27 @@ struct CamModel {
   double fx = 1, fy = 1, cx = 0, cy = 0;
   double k[8] = {0, 0, 0, 0, 0, 0, 0, 0};  // k1 k2 p1 p2 k3 k4 k5 k6
 
+  double r2_fold = kInf;  // squared normalized radius where the radial map r -> r * rad(r) folds back
+
   explicit CamModel(const Camera& c) {
     fx = c.fx();
     fy = c.fy();
     cx = c.cx();
     cy = c.cy();
     for (int i = 0; i < std::min<int>(8, int(c.D.total())); ++i) k[i] = c.D.at<double>(0, i);
+    // Beyond the first radius where d(r * rad)/dr <= 0 the model maps rays back inwards: those
+    // rays are not imaged (a pixel there would be seen twice), so projection and undistortion stop at it.
+    for (int i = 1; i <= 40000; ++i) {
+      const double r = i * 5e-4, r2 = r * r;
+      const double a = 1 + r2 * (k[0] + r2 * (k[1] + r2 * k[4]));
+      const double b = 1 + r2 * (k[5] + r2 * (k[6] + r2 * k[7]));
+      const double da = 2 * r * (k[0] + r2 * (2 * k[1] + 3 * r2 * k[4]));
+      const double db = 2 * r * (k[5] + r2 * (2 * k[6] + 3 * r2 * k[7]));
+      if (!(b > 0) || a / b + r * (da * b - a * db) / (b * b) <= 0) {
+        r2_fold = r2;
+        break;
+      }
+    }
   }
   // normalized undistorted (x, y) -> normalized distorted, with the Jacobian.
   void distort(double x, double y, double& xd, double& yd, double J[4]) const {
@@ -58,8 +75,10 @@ struct CamModel {
   }
   bool project(const cv::Vec3d& X, double& u, double& v) const {
     if (X[2] <= 1e-9) return false;
+    const double x = X[0] / X[2], y = X[1] / X[2];
+    if (x * x + y * y >= r2_fold) return false;
     double xd, yd;
-    distort(X[0] / X[2], X[1] / X[2], xd, yd, nullptr);
+    distort(x, y, xd, yd, nullptr);
     u = fx * xd + cx;
     v = fy * yd + cy;
     return true;
@@ -84,7 +103,7 @@ struct CamModel {
     }
     double xd, yd;
     distort(x, y, xd, yd, J);
-    if (!(J[0] * J[3] - J[1] * J[2] > 1e-6)) return false;
+    if (!(J[0] * J[3] - J[1] * J[2] > 1e-6) || !(x * x + y * y < r2_fold)) return false;
     return std::abs(xd - xd0) * fx + std::abs(yd - yd0) * fy < 1e-7;
   }
 };
@@ -113,6 +132,21 @@ inline double value_noise(double x, double y, uint32_t seed) {
   return (a + (b - a) * tx) + ((c + (d - c) * tx) - (a + (b - a) * tx)) * ty;
 }
 
+// Value noise in [0, 1] with `cells` lattice cells per unit of x and y, periodic with period 1.
+inline double periodic_value_noise(double x, double y, int cells, uint32_t seed) {
+  x *= cells;
+  y *= cells;
+  const double fx = std::floor(x), fy = std::floor(y);
+  auto wrap = [cells](double v) { return int32_t(v - cells * std::floor(v / cells)); };
+  const int32_t ix = wrap(fx), iy = wrap(fy), jx = (ix + 1) % cells, jy = (iy + 1) % cells;
+  double tx = x - fx, ty = y - fy;
+  tx = tx * tx * (3 - 2 * tx);
+  ty = ty * ty * (3 - 2 * ty);
+  const double a = lattice(ix, iy, seed), b = lattice(jx, iy, seed);
+  const double c = lattice(ix, jy, seed), d = lattice(jx, jy, seed);
+  return (a + (b - a) * tx) + ((c + (d - c) * tx) - (a + (b - a) * tx)) * ty;
+}
+
 double albedo_at(const Material& m, double s0, double s1) {
   switch (m.type) {
     case MaterialType::plain: return m.albedo;
@@ -132,6 +166,29 @@ double albedo_at(const Material& m, double s0, double s1) {
       const double sn = std::sin(2 * CV_PI * w / m.period_mm);
       const double v = m.square ? (sn >= 0 ? 1.0 : -1.0) : sn;
       return std::clamp(m.albedo * (1 + m.contrast * v), 0.0, 1.0);
+    }
+    case MaterialType::dots: {  // one dark disc per jittered cell: coverage pi r^2 density
+      const double c = 10.0 / std::sqrt(m.density);
+      const double fx = std::floor(s0 / c), fy = std::floor(s1 / c);
+      const uint32_t h = hash3(int32_t(fx), int32_t(fy), uint32_t(m.seed * 977 + 11));
+      const double span = c - 2 * m.radius_mm;
+      const double px = fx * c + m.radius_mm + span * double(h & 0xffff) / 65536.0;
+      const double py = fy * c + m.radius_mm + span * double(h >> 16) / 65536.0;
+      const bool in = (s0 - px) * (s0 - px) + (s1 - py) * (s1 - py) < m.radius_mm * m.radius_mm;
+      return std::clamp(in ? m.albedo * (1 - m.contrast) : m.albedo, 0.0, 1.0);
+    }
+    case MaterialType::wallpaper: {  // a value-noise motif repeating with period_mm along both axes
+      const double th = m.orientation_deg * kDeg;
+      const double w0 = s0 * std::cos(th) + s1 * std::sin(th), w1 = -s0 * std::sin(th) + s1 * std::cos(th);
+      const double sum = periodic_value_noise(w0 / m.period_mm, w1 / m.period_mm, m.motif_cells, uint32_t(m.seed * 131)) +
+                         0.5 * periodic_value_noise(w0 / m.period_mm, w1 / m.period_mm, 2 * m.motif_cells,
+                                                    uint32_t(m.seed * 131 + 1));
+      return std::clamp(m.albedo * (1 + m.contrast * (2 * sum / 1.5 - 1)), 0.0, 1.0);
+    }
+    case MaterialType::carpet: {  // independent uniform grain cells of grain_mm
+      const double u = lattice(int32_t(std::floor(s0 / m.grain_mm)), int32_t(std::floor(s1 / m.grain_mm)),
+                               uint32_t(m.seed * 613 + 7));
+      return std::clamp(m.albedo * (1 + m.contrast * (2 * u - 1)), 0.0, 1.0);
     }
     case MaterialType::dot: {
       const double r2 = s0 * s0 + s1 * s1;
@@ -159,7 +216,7 @@ double albedo_at(const Material& m, double s0, double s1) {
     }
     case MaterialType::circles: {
       const double x = s0 + m.origin[0], y = s1 + m.origin[1];
-      const double r2 = m.radius_mm * m.radius_mm;
+      const double r2 = m.disc_radius_mm * m.disc_radius_mm;
       const int i0 = int(std::floor(y / m.square_mm));
       for (int i = std::max(0, i0); i <= std::min(m.rows - 1, i0 + 1); ++i) {
         const double cy = i * m.square_mm;
@@ -331,7 +388,9 @@ struct Geometry {
     return false;
   }
   // Laser irradiance factor (without albedo and power colour) at point p with normal n.
-  double laser_factor(const Laser& L, const cv::Vec3d& p, const cv::Vec3d& n, bool check_shadow = true) const {
+  // `sheet` (optional) receives the irradiance factor before the cosine (for specular terms).
+  double laser_factor(const Laser& L, const cv::Vec3d& p, const cv::Vec3d& n, bool check_shadow = true,
+                      double* sheet = nullptr) const {
     const double s = L.g.normal.dot(p) - L.g.d;
     const double sig = L.spec->sigma_mm;
     if (std::abs(s) > 5 * sig) return 0;
@@ -341,7 +400,9 @@ struct Geometry {
     const double r = std::sqrt(v.dot(v));
     const double cosi = std::abs(n.dot(v)) / r;
     if (check_shadow && occluded(L.g.origin, v, 1 - 1e-6)) return 0;
-    return std::exp(-s * s / (2 * sig * sig)) * cosi * (L.spec->ref_mm / r);
+    const double profile = std::exp(-s * s / (2 * sig * sig));
+    if (sheet) *sheet = profile * (L.spec->ref_mm / r);
+    return profile * cosi * (L.spec->ref_mm / r);
   }
   bool lit(const Laser& L, const cv::Vec3d& p) const {
     const cv::Vec3d v = p - L.g.origin;
@@ -447,6 +508,10 @@ struct Simulator::Impl {
 
   Geometry build(const FrameState& st) const;
   void render_camera(const Geometry& g, int cam, uint64_t seed, int frame, RenderedFrame& out) const;
+  // Optics and sensor of one image (`image` 0 laser-on, 1 laser-off): vignetting, defocus, motion
+  // blur, noise, clipping, gamma, 8 bit, JPEG.
+  cv::Mat expose(cv::Mat radiance, const cv::Mat& zcam, uint64_t seed, int frame, int cam, int image) const;
+  cv::Mat defocus(const cv::Mat& radiance, const cv::Mat& zcam) const;
   void render_truth_maps(const Geometry& g, RenderedFrame& out) const;
   json stripes(const Geometry& g) const;
   json objects(const Geometry& g, double t) const;
@@ -561,8 +626,8 @@ double Simulator::ray_table_error_px() const {
       for (int x = 0; x < W; ++x) {
         const cv::Vec2f n = im.rays[c][size_t(y) * W + x];
         if (std::isnan(n[0])) continue;
-        double u, v;
-        im.cams[c].project({n[0], n[1], 1.0}, u, v);
+        double u = 0, v = 0;
+        if (!im.cams[c].project({n[0], n[1], 1.0}, u, v)) return kInf;  // a stored ray beyond the fold
         const cv::Vec2d o = im.pattern[size_t((y % S) * S + x % S)];
         const double u0 = x / S + o[0], v0 = y / S + o[1];
         worst = std::max(worst, std::hypot(u - u0, v - v0));
@@ -804,13 +869,17 @@ void Simulator::Impl::render_camera(const Geometry& g, int cam, uint64_t seed, i
   const Scene& s = *scene;
   const int W = s.rig.image_size.width, H = s.rig.image_size.height, WS = W * S;
   const bool lasers = !s.lasers.empty();
-  cv::Mat on(H, W, CV_8UC3), off;
-  if (lasers) off.create(H, W, CV_8UC3);
+  // Radiance (DN, before the sensor) of the laser-on and laser-off images.
+  cv::Mat rad_on(H, W, CV_64FC3), rad_off;
+  if (lasers) rad_off.create(H, W, CV_64FC3);
   cv::Mat depth;
   if (cam == 0) depth.create(H, W, CV_32F);
+  const SensorSpec& sen = s.sensor;
+  const bool focus = sen.defocus_px > 0 && sen.focus_mm > 0;
+  cv::Mat zcam;  // mean Z (mm, this camera's frame) of the pixel's samples, for depth-dependent defocus
+  if (focus) zcam.create(H, W, CV_64F);
   const auto& table = rays[cam];
   const cv::Vec3d origin = cam == 0 ? cv::Vec3d(0, 0, 0) : C_r;
-  const SensorSpec& sen = s.sensor;
   const double inv_n = 1.0 / (S * S);
   const bool odd = S % 2 == 1;
 
@@ -822,6 +891,8 @@ void Simulator::Impl::render_camera(const Geometry& g, int cam, uint64_t seed, i
       for (int x = 0; x < W; ++x) {
         double* b = &base[size_t(x) * 3];
         double* l = &las[size_t(x) * 3];
+        double zsum = 0;
+        int zn = 0;
         for (int sy = 0; sy < S; ++sy) {
           for (int sx = 0; sx < S; ++sx) {
             const cv::Vec2f n = table[size_t(y * S + sy) * WS + (x * S + sx)];
@@ -832,6 +903,10 @@ void Simulator::Impl::render_camera(const Geometry& g, int cam, uint64_t seed, i
             if (cam == 0 && odd && sy == S / 2 && sx == S / 2)
               depth.at<float>(y, x) = h.prim >= 0 ? float(h.t) : std::numeric_limits<float>::infinity();
             if (h.prim < 0) continue;
+            if (focus) {
+              zsum += h.t;  // d has unit z in this camera's frame, so t is that camera's Z
+              ++zn;
+            }
             const Prim& p = g.prims[h.prim];
             const Material& m = s.materials[p.material];
             const double alb = albedo_at(m, h.s0, h.s1);
@@ -841,19 +916,42 @@ void Simulator::Impl::render_camera(const Geometry& g, int cam, uint64_t seed, i
             b[0] += shade * m.color[2];
             b[1] += shade * m.color[1];
             b[2] += shade * m.color[0];
-            if (!lasers) continue;
+            if (m.specular <= 0 && !lasers) continue;
             const cv::Vec3d P = origin + h.t * d;
+            cv::Vec3d view, nv;  // unit direction to this camera; the normal on the viewer's side
+            if (m.specular > 0) {
+              view = cv::normalize(origin - P);
+              nv = h.n.dot(view) >= 0 ? h.n : -h.n;
+              // Blinn-Phong highlight of the headlight, which sits at the left camera (the rig's light)
+              const cv::Vec3d half = cv::normalize(view + cv::normalize(-P));
+              const double e = 255.0 * sen.exposure * sen.headlight * m.specular *
+                               std::pow(std::max(0.0, nv.dot(half)), m.shininess);
+              b[0] += e;
+              b[1] += e;
+              b[2] += e;
+            }
+            if (!lasers) continue;
             for (const Laser& L : g.lasers) {
               if (!L.on) continue;
-              const double f = g.laser_factor(L, P, h.n);
+              double sheet = 0;
+              const double f = g.laser_factor(L, P, h.n, true, m.specular > 0 ? &sheet : nullptr);
               if (f <= 0) continue;
               const double e = sen.exposure * L.spec->power * alb * f;
               l[0] += e * L.spec->rgb[2] * m.color[2];
               l[1] += e * L.spec->rgb[1] * m.color[1];
               l[2] += e * L.spec->rgb[0] * m.color[0];
+              if (m.specular > 0) {  // the laser's own highlight: the light's colour, not the surface's
+                const cv::Vec3d half = cv::normalize(view + cv::normalize(L.g.origin - P));
+                const double es = sen.exposure * L.spec->power * sheet * m.specular *
+                                  std::pow(std::max(0.0, nv.dot(half)), m.shininess);
+                l[0] += es * L.spec->rgb[2];
+                l[1] += es * L.spec->rgb[1];
+                l[2] += es * L.spec->rgb[0];
+              }
             }
           }
         }
+        if (focus) zcam.at<double>(y, x) = zn > 0 ? zsum / zn : kInf;
         if (cam == 0 && !odd) {
           double nx, ny;
           float z = std::numeric_limits<float>::infinity();
@@ -864,21 +962,21 @@ void Simulator::Impl::render_camera(const Geometry& g, int cam, uint64_t seed, i
           depth.at<float>(y, x) = z;
         }
       }
-      // sensor: exposure was applied; shot noise (variance gain * signal) + read noise, 8 bit
-      for (int k = 0; k < (lasers ? 2 : 1); ++k) {
-        Gauss rng(mix_seed(seed, uint64_t(frame), uint64_t(cam), uint64_t(k), uint64_t(y)));
-        cv::Vec3b* row = (k == 0 ? on : off).ptr<cv::Vec3b>(y);
-        const bool noisy = sen.noise_sigma > 0 || sen.shot_gain > 0;
-        for (int x = 0; x < W; ++x)
-          for (int c = 0; c < 3; ++c) {
-            double v = base[size_t(x) * 3 + c] * inv_n;
-            if (k == 0) v += las[size_t(x) * 3 + c] * inv_n;
-            if (noisy) v += rng() * std::sqrt(sen.noise_sigma * sen.noise_sigma + sen.shot_gain * std::max(0.0, v));
-            row[x][c] = cv::saturate_cast<uchar>(std::lround(std::clamp(v, 0.0, 255.0)));
-          }
+      double* on_row = rad_on.ptr<double>(y);
+      double* off_row = lasers ? rad_off.ptr<double>(y) : nullptr;
+      for (size_t i = 0; i < size_t(W) * 3; ++i) {
+        const double v = base[i] * inv_n;
+        if (lasers) {
+          off_row[i] = v;
+          on_row[i] = v + las[i] * inv_n;
+        } else {
+          on_row[i] = v;
+        }
       }
     }
   });
+  const cv::Mat on = expose(rad_on, zcam, seed, frame, cam, 0);
+  const cv::Mat off = lasers ? expose(rad_off, zcam, seed, frame, cam, 1) : cv::Mat();
   if (cam == 0) {
     out.left = on;
     out.left_off = off;
@@ -887,6 +985,104 @@ void Simulator::Impl::render_camera(const Geometry& g, int cam, uint64_t seed, i
     out.right = on;
     out.right_off = off;
   }
+}
+
+cv::Mat Simulator::Impl::expose(cv::Mat radiance, const cv::Mat& zcam, uint64_t seed, int frame, int cam,
+                                int image) const {
+  const SensorSpec& sen = scene->sensor;
+  const int W = radiance.cols, H = radiance.rows;
+  if (sen.vignetting > 0) {
+    const CamModel& c = cams[size_t(cam)];
+    double rc2 = 0;  // farthest image corner from the principal point
+    for (const double u : {0.0, W - 1.0})
+      for (const double v : {0.0, H - 1.0}) rc2 = std::max(rc2, (u - c.cx) * (u - c.cx) + (v - c.cy) * (v - c.cy));
+    cv::parallel_for_(cv::Range(0, H), [&](const cv::Range& r) {
+      for (int y = r.start; y < r.end; ++y) {
+        cv::Vec3d* row = radiance.ptr<cv::Vec3d>(y);
+        for (int x = 0; x < W; ++x)
+          row[x] *= 1 - sen.vignetting * ((x - c.cx) * (x - c.cx) + (y - c.cy) * (y - c.cy)) / rc2;
+      }
+    });
+  }
+  if (sen.defocus_px > 0) radiance = defocus(radiance, zcam);
+  if (sen.motion_blur_px > 0) {
+    // A line of length motion_blur_px through the kernel's centre, splatted bilinearly.
+    const double L = sen.motion_blur_px, th = sen.motion_blur_deg * kDeg;
+    const int half = int(std::ceil(L / 2)) + 1;
+    cv::Mat k = cv::Mat::zeros(2 * half + 1, 2 * half + 1, CV_64F);
+    const int n = std::max(16, int(std::ceil(16 * L)));
+    for (int i = 0; i < n; ++i) {
+      const double t = ((i + 0.5) / n - 0.5) * L;
+      const double x = half + t * std::cos(th), y = half + t * std::sin(th);
+      const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+      const double ax = x - x0, ay = y - y0;
+      k.at<double>(y0, x0) += (1 - ax) * (1 - ay);
+      k.at<double>(y0, x0 + 1) += ax * (1 - ay);
+      k.at<double>(y0 + 1, x0) += (1 - ax) * ay;
+      k.at<double>(y0 + 1, x0 + 1) += ax * ay;
+    }
+    k /= cv::sum(k)[0];
+    cv::Mat blurred;
+    cv::filter2D(radiance, blurred, -1, k, cv::Point(-1, -1), 0, cv::BORDER_REFLECT_101);
+    radiance = blurred;
+  }
+  // sensor: exposure was applied; shot noise (variance gain * signal) + read noise, clipping,
+  // gamma encoding, 8 bit
+  cv::Mat img(H, W, CV_8UC3);
+  const bool noisy = sen.noise_sigma > 0 || sen.shot_gain > 0;
+  const bool encode = sen.gamma != 1.0;
+  cv::parallel_for_(cv::Range(0, H), [&](const cv::Range& range) {
+    for (int y = range.start; y < range.end; ++y) {
+      Gauss rng(mix_seed(seed, uint64_t(frame), uint64_t(cam), uint64_t(image), uint64_t(y)));
+      const double* in = radiance.ptr<double>(y);
+      uchar* row = img.ptr<uchar>(y);
+      for (int i = 0; i < W * 3; ++i) {
+        double v = in[i];
+        if (noisy) v += rng() * std::sqrt(sen.noise_sigma * sen.noise_sigma + sen.shot_gain * std::max(0.0, v));
+        v = std::clamp(v, 0.0, 255.0);
+        if (encode) v = 255.0 * std::pow(v / 255.0, 1.0 / sen.gamma);
+        row[i] = cv::saturate_cast<uchar>(std::lround(v));
+      }
+    }
+  });
+  if (sen.jpeg_quality > 0) {
+    std::vector<uchar> buf;
+    if (!cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, sen.jpeg_quality}))
+      throw Error(ExitCode::internal, "JPEG encoding failed");
+    img = cv::imdecode(buf, cv::IMREAD_COLOR);
+  }
+  return img;
+}
+
+cv::Mat Simulator::Impl::defocus(const cv::Mat& radiance, const cv::Mat& zcam) const {
+  const SensorSpec& sen = scene->sensor;
+  cv::Mat out;
+  if (zcam.empty()) {
+    cv::GaussianBlur(radiance, out, cv::Size(0, 0), sen.defocus_px, sen.defocus_px, cv::BORDER_REFLECT_101);
+    return out;
+  }
+  // Depth-dependent sigma: blur the image at evenly spaced sigmas and blend, per pixel, the two
+  // levels around its own sigma (a gather approximation of the thin-lens blur).
+  const double smax = std::min(50.0, 4 * sen.defocus_px);
+  const int levels = std::max(2, std::min(17, int(std::ceil(smax / 0.5)) + 1));
+  const double step = smax / (levels - 1);
+  std::vector<cv::Mat> blur(static_cast<size_t>(levels));
+  blur[0] = radiance;
+  for (int i = 1; i < levels; ++i)
+    cv::GaussianBlur(radiance, blur[size_t(i)], cv::Size(0, 0), i * step, i * step, cv::BORDER_REFLECT_101);
+  out.create(radiance.size(), radiance.type());
+  cv::parallel_for_(cv::Range(0, radiance.rows), [&](const cv::Range& r) {
+    for (int y = r.start; y < r.end; ++y)
+      for (int x = 0; x < radiance.cols; ++x) {
+        const double z = zcam.at<double>(y, x);
+        const double sig = std::isfinite(z) ? sen.defocus_px * std::abs(1 - sen.focus_mm / z) : sen.defocus_px;
+        const double q = std::min(sig, smax) / step;
+        const int i0 = std::min(levels - 2, int(q));
+        const double w = q - i0;
+        out.at<cv::Vec3d>(y, x) = (1 - w) * blur[size_t(i0)].at<cv::Vec3d>(y, x) + w * blur[size_t(i0 + 1)].at<cv::Vec3d>(y, x);
+      }
+  });
+  return out;
 }
 
 void Simulator::Impl::render_truth_maps(const Geometry& g, RenderedFrame& out) const {

@@ -186,7 +186,10 @@ Material read_material(Map m, size_t index) {
   else if (type == "plain" || type == "textureless") mat.type = MaterialType::plain;
   else if (type == "stripes" || type == "repetitive") mat.type = MaterialType::stripes;
   else if (type == "dot") mat.type = MaterialType::dot;
-  else m.fail_key("type", "is '" + type + "', expected texture|plain|stripes|dot");
+  else if (type == "dots") mat.type = MaterialType::dots;
+  else if (type == "wallpaper") mat.type = MaterialType::wallpaper;
+  else if (type == "carpet") mat.type = MaterialType::carpet;
+  else m.fail_key("type", "is '" + type + "', expected texture|plain|stripes|dot|dots|wallpaper|carpet");
   mat.albedo = m.num("albedo", 0.5);
   if (mat.albedo < 0 || mat.albedo > 1) m.fail_key("albedo", "must be in [0, 1]");
   mat.contrast = m.nonneg("contrast", 0.4);
@@ -197,6 +200,16 @@ Material read_material(Map m, size_t index) {
   mat.orientation_deg = m.num("orientation_deg", 0);
   mat.square = m.boolean("square", true);
   mat.sigma_mm = m.positive("sigma_mm", 5);
+  mat.density = m.positive("density", 0.5);
+  mat.radius_mm = m.positive("radius_mm", 2);
+  if (mat.type == MaterialType::dots && mat.radius_mm * std::sqrt(mat.density) > 5)
+    m.fail_key("radius_mm", "must be < 5 / sqrt(density) (a disc must fit its cell of 10 / sqrt(density) mm)");
+  mat.motif_cells = m.integer("motif_cells", 6);
+  if (mat.motif_cells < 1 || mat.motif_cells > 64) m.fail_key("motif_cells", "must be in 1..64");
+  mat.grain_mm = m.positive("grain_mm", 1);
+  mat.specular = m.num("specular", 0);
+  if (mat.specular < 0 || mat.specular > 1) m.fail_key("specular", "must be in [0, 1]");
+  mat.shininess = m.positive("shininess", 20);
   mat.color = m.vec3("color", cv::Vec3d(1, 1, 1));
   mat.seed = uint64_t(m.integer("seed", int(index + 1)));
   m.finish();
@@ -321,6 +334,18 @@ Scene parse_scene(const fs::path& path) {
     s.sensor.ambient = n.nonneg("ambient", 0.6);
     s.sensor.headlight = n.nonneg("headlight", 0.3);
     s.sensor.exposure = n.positive("exposure", 1.0);
+    s.sensor.vignetting = n.num("vignetting", 0);
+    if (s.sensor.vignetting < 0 || s.sensor.vignetting > 1) n.fail_key("vignetting", "must be in [0, 1]");
+    s.sensor.defocus_px = n.nonneg("defocus_px", 0);
+    s.sensor.focus_mm = n.nonneg("focus_mm", 0);
+    s.sensor.motion_blur_px = n.nonneg("motion_blur_px", 0);
+    s.sensor.motion_blur_deg = n.num("motion_blur_deg", 0);
+    for (const char* k : {"defocus_px", "motion_blur_px"})
+      if (n.num(k, 0) > 50) n.fail_key(k, "must be <= 50 px");
+    s.sensor.gamma = n.positive("gamma", 1.0);
+    s.sensor.jpeg_quality = n.integer("jpeg_quality", 0);
+    if (n.has("jpeg_quality") && (s.sensor.jpeg_quality < 1 || s.sensor.jpeg_quality > 100))
+      n.fail_key("jpeg_quality", "must be in 1..100 (omit the key for no JPEG)");
     n.finish();
     if (r.has("mount_height_mm")) rig.mount_height_mm = r.num("mount_height_mm");
     if (r.has("mount_pitch_deg")) rig.mount_pitch_deg = r.num("mount_pitch_deg");
@@ -492,7 +517,7 @@ Scene parse_scene(const fs::path& path) {
         o.diameter_mm = m.positive("diameter_mm");
         if (o.diameter_mm >= std::sqrt(2.0) * o.square_mm)
           m.fail_key("diameter_mm", "must be smaller than the diagonal spacing sqrt(2) * square_mm");
-        board.radius_mm = o.diameter_mm / 2;
+        board.disc_radius_mm = o.diameter_mm / 2;
       }
       o.border_mm = m.nonneg("border_mm", kind == "charuco" ? 0.5 * o.square_mm : o.square_mm);
       if (m.has("random")) {

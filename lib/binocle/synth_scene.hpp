@@ -12,7 +12,7 @@
 
 namespace binocle::synth {
 
-enum class MaterialType { texture, plain, stripes, dot, chessboard, charuco, circles };
+enum class MaterialType { texture, plain, stripes, dot, dots, wallpaper, carpet, chessboard, charuco, circles };
 
 struct Material {
   std::string name;
@@ -25,6 +25,12 @@ struct Material {
   double orientation_deg = 0; // stripes: 0 = stripes vary along the surface's first axis
   bool square = true;         // stripes: square wave (else sinusoidal)
   double sigma_mm = 5;        // dot: Gaussian radius, mm
+  double density = 0.5;       // dots: dots per cm^2 (one per jittered cell)
+  double radius_mm = 2;       // dots: disc radius, mm
+  int motif_cells = 6;        // wallpaper: value-noise cells per period (the motif's detail)
+  double grain_mm = 1;        // carpet: grain cell size, mm
+  double specular = 0;        // Blinn-Phong specular strength, 0..1 (0 = matte, no cost)
+  double shininess = 20;      // Blinn-Phong exponent
   cv::Vec3d color{1, 1, 1};   // tint (R, G, B) multiplying the albedo
   uint64_t seed = 0;          // texture seed (derived from the object when 0)
   // chessboard (set by the chessboard object)
@@ -43,7 +49,7 @@ struct Material {
   double marker_mm = 0;
   // circles: asymmetric grid of cols x rows dark discs, centre (row i, col j) at
   // ((2 j + i % 2) square_mm, i square_mm); disc radius.
-  double radius_mm = 0;
+  double disc_radius_mm = 0;
 };
 
 // Material class written into truth/<frame>_material.png.
@@ -55,7 +61,10 @@ inline int material_class(MaterialType t) {
     case MaterialType::circles: return 1;
     case MaterialType::plain: return 2;
     case MaterialType::dot: return 2;
+    case MaterialType::dots: return 1;
+    case MaterialType::carpet: return 1;
     case MaterialType::stripes: return 3;
+    case MaterialType::wallpaper: return 3;
   }
   return 0;
 }
@@ -154,6 +163,15 @@ struct SensorSpec {
   double ambient = 0.6;      // ambient illumination, 0..1
   double headlight = 0.3;    // light at the camera, Lambertian, 0..1
   double exposure = 1.0;     // multiplies the radiance before noise
+  // Optics and encoding; the defaults are off and cost nothing.
+  double vignetting = 0;     // radiance falloff 1 - vignetting * (r / r_corner)^2, r from the principal point
+  double defocus_px = 0;     // Gaussian blur sigma (px); with focus_mm: the sigma at infinite depth
+  double focus_mm = 0;       // > 0: sigma(Z) = defocus_px * |1 - focus_mm / Z| (thin lens), per pixel
+  double motion_blur_px = 0; // length of a linear motion blur (px)
+  double motion_blur_deg = 0;  // its direction in the image (0 = along +x, 90 = along +y)
+  double gamma = 1.0;        // encoding: out = 255 (v / 255)^(1 / gamma), after noise and clipping
+  int jpeg_quality = 0;      // 1..100: the image goes through an in-memory JPEG round trip; 0 = none
+  bool blurred() const { return defocus_px > 0 || motion_blur_px > 0; }
 };
 
 struct Scene {
