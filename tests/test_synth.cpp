@@ -32,6 +32,8 @@ fs::path scene_path(const std::string& name) { return binocle::testing::source_d
 
 void write_file(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
 
+double worst_of(const std::vector<double>& v) { return v.empty() ? 0.0 : *std::max_element(v.begin(), v.end()); }
+
 // A small stereo rig with real distortion, shared by the hand-made test scenes.
 const char* kRig = R"(
 rig:
@@ -56,69 +58,93 @@ TEST(Synth, RayTablesReprojectToTheirSamples) {
   EXPECT_LT(sim.ray_table_error_px(), 1e-4);
 }
 
-// Small bright Gaussian dots at known 3D points: their rendered intensity centroids must match the
-// projection of the points through the rig (OpenCV's model) to < 0.05 px, in both cameras.
-TEST(Synth, ProjectionOfKnownPointsMatchesRenderedDots) {
+namespace {
+
+// Small bright Gaussian dots (quads facing the camera) at known 3D points of the left camera
+// frame, rendered through `rig`: per dot inside both images, the distance (px) of its intensity
+// centroid from the projection of its point through the rig (OpenCV's model).
+std::vector<double> dot_centroid_errors(const std::string& rig, const std::vector<cv::Point3d>& points,
+                                        double sigma_mm, int* outside) {
   cv::setNumThreads(2);
   TempDir tmp;
   std::ostringstream scene;
-  scene << "%YAML:1.0\n---\n" << kRig << "render: { supersample: 3 }\nmaterials:\n"
-        << "  - { name: dot, type: dot, albedo: 0.1, contrast: 0.8, sigma_mm: 2.0 }\n"
+  scene << "%YAML:1.0\n---\n" << rig << "render: { supersample: 3 }\nmaterials:\n"
+        << "  - { name: dot, type: dot, albedo: 0.1, contrast: 0.8, sigma_mm: " << sigma_mm << " }\n"
         << "  - { name: back, type: plain, albedo: 0.1 }\nobjects:\n"
         << "  - { kind: quad, name: back, material: back, frame: camera, center_mm: [ 0.0, 0.0, 3000.0 ], size_mm: [ 8000.0, 8000.0 ] }\n";
-  std::vector<cv::Point3d> points;
-  int k = 0;
-  for (double x : {-220.0, 0.0, 200.0})
-    for (double y : {-150.0, 10.0, 140.0}) {
-      const cv::Point3d p(x, y, 800 + 40 * k);
-      points.push_back(p);
-      scene << "  - { kind: quad, name: dot" << k++ << ", material: dot, frame: camera, center_mm: [ " << p.x << ", "
-            << p.y << ", " << p.z << " ], size_mm: [ 80.0, 80.0 ] }\n";
-    }
+  for (size_t k = 0; k < points.size(); ++k)
+    scene << "  - { kind: quad, name: dot" << k << ", material: dot, frame: camera, center_mm: [ " << points[k].x
+          << ", " << points[k].y << ", " << points[k].z << " ], size_mm: [ 80.0, 80.0 ] }\n";
   write_file(tmp / "dots.yaml", scene.str());
   const Simulator sim = Simulator::from_file(tmp / "dots.yaml");
   const synth::RenderedFrame f = sim.render(sim.default_state(0));
-  const Rig& rig = sim.rig();
+  const Rig& r = sim.rig();
   std::vector<cv::Point3d> points_right;
   for (const auto& p : points) {
-    const cv::Vec3d q = rig.R * cv::Vec3d(p.x, p.y, p.z) + rig.T;
+    const cv::Vec3d q = r.R * cv::Vec3d(p.x, p.y, p.z) + r.T;
     points_right.emplace_back(q[0], q[1], q[2]);
   }
-  const auto proj_left = project_points(rig.left, rig.model, points);
-  const auto proj_right = project_points(*rig.right, rig.model, points_right);
-  double worst = 0;
+  const auto proj_left = project_points(r.left, r.model, points);
+  const auto proj_right = project_points(*r.right, r.model, points_right);
+  std::vector<double> errors;
+  std::vector<cv::Mat> gray(2);
   for (int cam = 0; cam < 2; ++cam) {
-    cv::Mat gray;
-    cv::cvtColor(cam == 0 ? f.left : f.right, gray, cv::COLOR_BGR2GRAY);
-    gray.convertTo(gray, CV_64F);
-    const auto& proj = cam == 0 ? proj_left : proj_right;
-    for (size_t i = 0; i < proj.size(); ++i) {
+    cv::cvtColor(cam == 0 ? f.left : f.right, gray[size_t(cam)], cv::COLOR_BGR2GRAY);
+    gray[size_t(cam)].convertTo(gray[size_t(cam)], CV_64F);
+  }
+  const int rad = 6;
+  for (size_t i = 0; i < points.size(); ++i) {
+    bool in = true;
+    for (const auto* proj : {&proj_left, &proj_right}) {
+      const int u0 = int(std::lround((*proj)[i].x)), v0 = int(std::lround((*proj)[i].y));
+      in = in && u0 - rad >= 0 && v0 - rad >= 0 && u0 + rad < f.left.cols && v0 + rad < f.left.rows;
+    }
+    if (!in) {
+      ++*outside;
+      continue;
+    }
+    for (int cam = 0; cam < 2; ++cam) {
+      const cv::Mat& g = gray[size_t(cam)];
+      const cv::Point2d pr = (cam == 0 ? proj_left : proj_right)[i];
       // A small dot (sigma ~0.9 px): the centroid of a larger one is biased by the distortion's
       // curvature across it, which is the measurement's error, not the renderer's.
-      const int u0 = int(std::lround(proj[i].x)), v0 = int(std::lround(proj[i].y)), r = 6;
-      ASSERT_TRUE(u0 - r >= 0 && v0 - r >= 0 && u0 + r < gray.cols && v0 + r < gray.rows);
+      const int u0 = int(std::lround(pr.x)), v0 = int(std::lround(pr.y));
       std::vector<double> border;
-      for (int k = -r; k <= r; ++k)
-        for (const cv::Point e : {cv::Point(u0 + k, v0 - r), cv::Point(u0 + k, v0 + r), cv::Point(u0 - r, v0 + k),
-                                  cv::Point(u0 + r, v0 + k)})
-          border.push_back(gray.at<double>(e));
+      for (int k = -rad; k <= rad; ++k)
+        for (const cv::Point e : {cv::Point(u0 + k, v0 - rad), cv::Point(u0 + k, v0 + rad), cv::Point(u0 - rad, v0 + k),
+                                  cv::Point(u0 + rad, v0 + k)})
+          border.push_back(g.at<double>(e));
       std::nth_element(border.begin(), border.begin() + long(border.size() / 2), border.end());
       const double bg = border[border.size() / 2];  // the rendered (rounded) background level
       double sw = 0, su = 0, sv = 0;
-      for (int v = v0 - r; v <= v0 + r; ++v)
-        for (int u = u0 - r; u <= u0 + r; ++u) {
-          const double w = gray.at<double>(v, u) - bg;
+      for (int v = v0 - rad; v <= v0 + rad; ++v)
+        for (int u = u0 - rad; u <= u0 + rad; ++u) {
+          const double w = g.at<double>(v, u) - bg;
           sw += w;
           su += w * u;
           sv += w * v;
         }
-      ASSERT_GT(sw, 200.0) << "dot " << i << " not rendered in camera " << cam;
-      const double err = std::hypot(su / sw - proj[i].x, sv / sw - proj[i].y);
-      EXPECT_LT(err, 0.05) << "camera " << cam << " dot " << i;
-      worst = std::max(worst, err);
+      EXPECT_GT(sw, 200.0) << "dot " << i << " not rendered in camera " << cam;
+      errors.push_back(std::hypot(su / sw - pr.x, sv / sw - pr.y));
     }
   }
-  std::cout << "[ measured ] dot centroid vs projection: worst " << worst << " px\n";
+  return errors;
+}
+
+}  // namespace
+
+// Dots at known 3D points: their rendered intensity centroids match the projections to < 0.05 px
+// in both cameras.
+TEST(Synth, ProjectionOfKnownPointsMatchesRenderedDots) {
+  std::vector<cv::Point3d> points;
+  int k = 0;
+  for (double x : {-220.0, 0.0, 200.0})
+    for (double y : {-150.0, 10.0, 140.0}) points.emplace_back(x, y, 800 + 40 * k++);
+  int outside = 0;
+  const auto errors = dot_centroid_errors(kRig, points, 2.0, &outside);
+  EXPECT_EQ(outside, 0);
+  for (const double e : errors) EXPECT_LT(e, 0.05);
+  std::cout << "[ measured ] dot centroid vs projection: worst " << worst_of(errors) << " px\n";
 }
 
 // A fronto-parallel plane and a tilted floor: truth depth equals the analytic depth of each pixel's
@@ -189,6 +215,83 @@ TEST(Synth, PlaneDepthAndDisparityAreAnalytic) {
   std::cout << "[ measured ] disparity vs analytic: worst " << worst_d << " px\n";
 }
 
+namespace {
+
+struct PeakCheck {
+  int checked = 0, skipped = 0;
+  std::vector<double> errors;  // |centroid - truth| per checked point, px
+};
+
+// Every truth stripe point of `f` (one laser on, noise free) against the rendered intensity peak:
+// the centroid of the laser-on minus laser-off profile in `channel` (BGR index) along the point's
+// scan column (row), where the surface is locally planar.
+PeakCheck stripe_truth_on_peak(const synth::RenderedFrame& f, int laser, int channel) {
+  PeakCheck out;
+  for (const auto& stripe : f.truth["stripes"]) {
+    const bool left = stripe["camera"] == "left";
+    EXPECT_EQ(stripe["laser"].get<int>(), laser);
+    cv::Mat on, off, diff;
+    (left ? f.left : f.right).convertTo(on, CV_64FC3);
+    (left ? f.left_off : f.right_off).convertTo(off, CV_64FC3);
+    diff = on - off;
+    std::vector<cv::Mat> ch;
+    cv::split(diff, ch);
+    const cv::Mat& img = ch[size_t(channel)];
+    const bool columns = stripe["scan"] == "columns";
+    EXPECT_GT(stripe["points"].size(), 100u);
+    for (const auto& p : stripe["points"]) {
+      const double u = p[0], v = p[1];
+      const double q = columns ? v : u;     // the coordinate along the scan line
+      const int line = int(std::lround(columns ? u : v));
+      // The window grows from +-3 px until the profile's tails are < 3 % of the peak (a stripe on
+      // the floor, seen at a grazing angle, is several pixels wide); narrower adds rounding noise.
+      const int c = int(std::lround(q)), len = columns ? img.rows : img.cols;
+      auto at = [&](int k) {
+        k = std::clamp(k, 0, len - 1);
+        return columns ? img.at<double>(k, line) : img.at<double>(line, k);
+      };
+      double peak = 0;
+      for (int k = c - 1; k <= c + 1; ++k) peak = std::max(peak, at(k));
+      int r = 3;
+      while (r < 12 && (at(c - r) > 0.03 * peak || at(c + r) > 0.03 * peak)) ++r;
+      if (c - r < 0 || c + r >= len) {
+        ++out.skipped;
+        continue;
+      }
+      double sw = 0, sq = 0;
+      for (int k = c - r; k <= c + r; ++k) {
+        sw += at(k);
+        sq += at(k) * k;
+      }
+      // locally planar surface along the scan line (not at the floor/wall crease)
+      if (left) {
+        auto z = [&](int k) {
+          return double(columns ? f.depth_left.at<float>(std::clamp(k, 0, len - 1), line)
+                                : f.depth_left.at<float>(line, std::clamp(k, 0, len - 1)));
+        };
+        const double curv = std::abs(z(c - r) - 2 * z(c) + z(c + r));
+        if (!(curv < 1e-3 * z(c))) {
+          ++out.skipped;
+          continue;
+        }
+      } else if (std::abs(at(c - r)) > 0.02 * peak || std::abs(at(c + r)) > 0.02 * peak) {
+        ++out.skipped;
+        continue;
+      }
+      if (peak < 60) {  // grazing, dim stripe (on the far floor): 8-bit rounding limits its centroid
+        ++out.skipped;
+        continue;
+      }
+      out.errors.push_back(std::abs(sq / sw - q));
+      ++out.checked;
+    }
+  }
+  return out;
+}
+
+
+}  // namespace
+
 // Every truth stripe point lies on the rendered intensity peak (laser-on minus laser-off, noise
 // free) within 0.05 px, along its scan column (row), where the surface is locally planar.
 TEST(Synth, TruthStripePointsLieOnTheRenderedPeak) {
@@ -202,69 +305,11 @@ TEST(Synth, TruthStripePointsLieOnTheRenderedPeak) {
   for (int laser = 0; laser < 2; ++laser) {
     synth::FrameState st = sim.default_state(0);
     st.lasers[size_t(1 - laser)].on = false;  // one laser at a time: no crossing in the profile
-    const synth::RenderedFrame f = sim.render(st);
-    for (const auto& stripe : f.truth["stripes"]) {
-      const bool left = stripe["camera"] == "left";
-      ASSERT_EQ(stripe["laser"].get<int>(), laser);
-      cv::Mat on, off, diff;
-      (left ? f.left : f.right).convertTo(on, CV_64FC3);
-      (left ? f.left_off : f.right_off).convertTo(off, CV_64FC3);
-      diff = on - off;
-      std::vector<cv::Mat> ch;
-      cv::split(diff, ch);
-      const cv::Mat& red = ch[2];
-      const bool columns = stripe["scan"] == "columns";
-      ASSERT_GT(stripe["points"].size(), 100u);
-      for (const auto& p : stripe["points"]) {
-        const double u = p[0], v = p[1];
-        const double q = columns ? v : u;     // the coordinate along the scan line
-        const int line = int(std::lround(columns ? u : v));
-        // The window grows from +-3 px until the profile's tails are < 3 % of the peak (a stripe on
-        // the floor, seen at a grazing angle, is several pixels wide); narrower adds rounding noise.
-        const int c = int(std::lround(q)), len = columns ? red.rows : red.cols;
-        auto at = [&](int k) {
-          k = std::clamp(k, 0, len - 1);
-          return columns ? red.at<double>(k, line) : red.at<double>(line, k);
-        };
-        double peak = 0;
-        for (int k = c - 1; k <= c + 1; ++k) peak = std::max(peak, at(k));
-        int r = 3;
-        while (r < 12 && (at(c - r) > 0.03 * peak || at(c + r) > 0.03 * peak)) ++r;
-        if (c - r < 0 || c + r >= len) {
-          ++skipped;
-          continue;
-        }
-        double sw = 0, sq = 0;
-        for (int k = c - r; k <= c + r; ++k) {
-          sw += at(k);
-          sq += at(k) * k;
-        }
-        // locally planar surface along the scan line (not at the floor/wall crease)
-        if (left) {
-          auto z = [&](int k) {
-            return double(columns ? f.depth_left.at<float>(std::clamp(k, 0, len - 1), line)
-                                  : f.depth_left.at<float>(line, std::clamp(k, 0, len - 1)));
-          };
-          const double curv = std::abs(z(c - r) - 2 * z(c) + z(c + r));
-          if (!(curv < 1e-3 * z(c))) {
-            ++skipped;
-            continue;
-          }
-        } else if (std::abs(at(c - r)) > 0.02 * peak || std::abs(at(c + r)) > 0.02 * peak) {
-          ++skipped;
-          continue;
-        }
-        if (peak < 60) {  // grazing, dim stripe (on the far floor): 8-bit rounding limits its centroid
-          ++skipped;
-          continue;
-        }
-        const double err = std::abs(sq / sw - q);
-        EXPECT_LT(err, 0.05) << (left ? "left" : "right") << " laser " << laser << " at " << u << "," << v << " centroid "
-                             << sq / sw << " window +-" << r << " peak " << peak;
-        worst = std::max(worst, err);
-        ++checked;
-      }
-    }
+    const PeakCheck pc = stripe_truth_on_peak(sim.render(st), laser, 2);
+    for (const double e : pc.errors) EXPECT_LT(e, 0.05) << "laser " << laser;
+    worst = std::max(worst, worst_of(pc.errors));
+    checked += pc.checked;
+    skipped += pc.skipped;
   }
   EXPECT_GT(checked, 1500);
   EXPECT_LT(skipped, checked / 3);  // the crease, dim grazing floor stripes and the image border
