@@ -772,3 +772,275 @@ TEST(SynthCli, DumpConfigAndHelp) {
   EXPECT_EQ(h.exit_code, 0);
   EXPECT_NE(h.out.find("binocle-synth data/scenes/"), std::string::npos);
 }
+
+// ---------------------------------------------------------------- appearance and sensor effects
+namespace {
+
+// A pinhole stereo rig (no distortion, fx = fy = 200, 320 x 240, 120 mm baseline), noise free,
+// lit by ambient light only unless `sensor` says otherwise; `sensor` adds keys to rig.sensor.
+std::string flat_rig(const std::string& sensor = "", const std::string& lighting = "ambient: 1.0, headlight: 0.0") {
+  return "rig:\n  image_width: 320\n  image_height: 240\n"
+         "  left: { fx: 200.0, fy: 200.0, cx: 159.5, cy: 119.5, dist: [ 0.0, 0.0, 0.0, 0.0, 0.0 ] }\n"
+         "  baseline_mm: 120.0\n  sensor: { noise_sigma: 0.0, shot_gain: 0.0, " +
+         lighting + (sensor.empty() ? "" : ", " + sensor) + " }\n";
+}
+
+// A scene of one camera-frame quad of material `material` (a YAML flow map without the name)
+// facing the camera at depth z_mm, large enough to fill the view.
+synth::RenderedFrame render_wall(const std::string& rig, const std::string& material, double z_mm, int supersample = 3,
+                                 const std::string& quad_extra = "") {
+  TempDir tmp;
+  std::ostringstream s;
+  s << "%YAML:1.0\n---\n" << rig << "render: { supersample: " << supersample << " }\n"
+    << "materials:\n  - { name: m, " << material << " }\nobjects:\n"
+    << "  - { kind: quad, name: q, material: m, frame: camera, center_mm: [ 0.0, 0.0, " << z_mm
+    << " ], size_mm: [ " << 5 * z_mm << ", " << 5 * z_mm << " ]" << quad_extra << " }\n";
+  write_file(tmp / "s.yaml", s.str());
+  const Simulator sim = Simulator::from_file(tmp / "s.yaml");
+  return sim.render(sim.default_state(0));
+}
+
+cv::Mat gray64(const cv::Mat& bgr) {
+  cv::Mat g;
+  cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
+  g.convertTo(g, CV_64F);
+  return g;
+}
+
+// Amplitude of the sinusoid of period T px along x, over a window spanning whole periods.
+double amplitude_along_x(const cv::Mat& g, double T, const cv::Rect& r) {
+  const double mean = cv::mean(g(r))[0];
+  double c = 0, sn = 0;
+  for (int y = r.y; y < r.y + r.height; ++y)
+    for (int x = r.x; x < r.x + r.width; ++x) {
+      const double v = g.at<double>(y, x) - mean;
+      c += v * std::cos(2 * CV_PI * x / T);
+      sn += v * std::sin(2 * CV_PI * x / T);
+    }
+  return 2 * std::hypot(c, sn) / double(r.area());
+}
+
+double gradient_energy_x(const cv::Mat& g, const cv::Rect& r) {
+  double e = 0;
+  for (int y = r.y; y < r.y + r.height; ++y)
+    for (int x = r.x; x < r.x + r.width; ++x) {
+      const double d = 0.5 * (g.at<double>(y, x + 1) - g.at<double>(y, x - 1));
+      e += d * d;
+    }
+  return e / double(r.area());
+}
+
+double sinc(double x) { return x == 0 ? 1.0 : std::sin(CV_PI * x) / (CV_PI * x); }
+
+double psnr(const cv::Mat& a, const cv::Mat& b) { return cv::PSNR(a, b); }
+
+}  // namespace
+
+// Gamma encoding of a plain patch: 255 (albedo)^(1/gamma), to the 8-bit rounding.
+TEST(SynthSensor, GammaEncodesAPlainPatch) {
+  cv::setNumThreads(2);
+  for (const double gamma : {0.8, 1.8, 2.2})
+    for (const double albedo : {0.1, 0.45, 0.9}) {
+      std::ostringstream k;
+      k << "gamma: " << gamma;
+      std::ostringstream m;
+      m << "type: plain, albedo: " << albedo;
+      const cv::Mat g = gray64(render_wall(flat_rig(k.str()), m.str(), 1000).left);
+      const double expect = 255 * std::pow(albedo, 1 / gamma);
+      double lo, hi;
+      cv::minMaxLoc(g, &lo, &hi);
+      EXPECT_LE(std::abs(lo - expect), 0.5 + 1e-6) << "gamma " << gamma << " albedo " << albedo;
+      EXPECT_LE(std::abs(hi - expect), 0.5 + 1e-6) << "gamma " << gamma << " albedo " << albedo;
+    }
+}
+
+// Vignetting: every pixel of a plain patch is 1 - v (r / r_corner)^2 of the centre, so the
+// corner / centre ratio is 1 - v.
+TEST(SynthSensor, VignettingFallsOffToTheCorners) {
+  cv::setNumThreads(2);
+  const double v = 0.4, level = 255 * 0.8;
+  const cv::Mat g = gray64(render_wall(flat_rig("vignetting: 0.4"), "type: plain, albedo: 0.8", 1000).left);
+  const double rc2 = 159.5 * 159.5 + 119.5 * 119.5;
+  double worst = 0;
+  for (int y = 0; y < g.rows; ++y)
+    for (int x = 0; x < g.cols; ++x) {
+      const double r2 = (x - 159.5) * (x - 159.5) + (y - 119.5) * (y - 119.5);
+      worst = std::max(worst, std::abs(g.at<double>(y, x) - level * (1 - v * r2 / rc2)));
+    }
+  EXPECT_LE(worst, 0.5 + 1e-6);
+  const double centre = 0.25 * (g.at<double>(119, 159) + g.at<double>(120, 160) + g.at<double>(119, 160) + g.at<double>(120, 159));
+  for (const cv::Point c : {cv::Point(0, 0), cv::Point(319, 0), cv::Point(0, 239), cv::Point(319, 239)})
+    EXPECT_NEAR(g.at<double>(c) / centre, 1 - v, 1.0 / level) << c;
+  std::cout << "[ measured ] vignetting 0.4: corner/centre " << g.at<double>(0, 0) / centre << ", worst pixel "
+            << worst << " DN from the model\n";
+}
+
+// Defocus and motion blur of a sinusoidal grating (period T = 40 px): the mean stays, the
+// amplitude falls as the blur's transfer function at 1/T (Gaussian exp(-2 pi^2 sigma^2 / T^2),
+// a line of length L along theta sinc(L cos(theta) / T)) and the gradient energy as its square.
+TEST(SynthSensor, BlurKeepsTheMeanAndAttenuatesAsItsTransferFunction) {
+  cv::setNumThreads(2);
+  const std::string grating = "type: stripes, square: 0, albedo: 0.5, contrast: 0.6, period_mm: 200.0";
+  const double T = 40;  // 200 mm at 1000 mm with f = 200 px
+  const cv::Rect r(40, 40, 240, 160);
+  const cv::Mat sharp = gray64(render_wall(flat_rig(), grating, 1000).left);
+  const double a0 = amplitude_along_x(sharp, T, r), e0 = gradient_energy_x(sharp, r), m0 = cv::mean(sharp(r))[0];
+  ASSERT_GT(a0, 60.0);
+  struct Case {
+    std::string keys;
+    double expect;
+  };
+  const std::vector<Case> cases = {
+      {"defocus_px: 6.0", std::exp(-2 * CV_PI * CV_PI * 36 / (T * T))},
+      {"defocus_px: 3.0", std::exp(-2 * CV_PI * CV_PI * 9 / (T * T))},
+      {"motion_blur_px: 20.0", sinc(20 / T)},
+      {"motion_blur_px: 20.0, motion_blur_deg: 60.0", sinc(20 * 0.5 / T)},
+      {"motion_blur_px: 20.0, motion_blur_deg: 90.0", 1.0},
+  };
+  for (const auto& c : cases) {
+    const cv::Mat g = gray64(render_wall(flat_rig(c.keys), grating, 1000).left);
+    const double a = amplitude_along_x(g, T, r) / a0, e = gradient_energy_x(g, r) / e0;
+    EXPECT_NEAR(cv::mean(g(r))[0], m0, 0.1) << c.keys;
+    // 8-bit rounding and the kernels' sampling (a 1 px bilinear splat: sinc^2(1/T) = 0.998) are < 1 %
+    EXPECT_NEAR(a, c.expect, 0.01) << c.keys;
+    EXPECT_NEAR(e, c.expect * c.expect, 0.02) << c.keys;
+    std::cout << "[ measured ] " << c.keys << ": amplitude ratio " << a << " (analytic " << c.expect
+              << "), gradient energy ratio " << e << "\n";
+  }
+}
+
+// Depth-dependent defocus: sigma(Z) = defocus_px |1 - focus_mm / Z|; a grating at the focus
+// distance stays sharp, one behind it blurs as its own sigma. Gratings of T = 8 px at every depth.
+TEST(SynthSensor, DefocusDependsOnDepthThroughTheFocusDistance) {
+  cv::setNumThreads(2);
+  const double T = 8, defocus = 2, focus = 1250;
+  const cv::Rect r(40, 40, 240, 160);
+  for (const double z : {1250.0, 2000.0, 2500.0}) {
+    std::ostringstream grating;
+    grating << "type: stripes, square: 0, albedo: 0.5, contrast: 0.6, period_mm: " << T * z / 200;
+    const cv::Mat sharp = gray64(render_wall(flat_rig(), grating.str(), z).left);
+    const cv::Mat g = gray64(render_wall(flat_rig("defocus_px: 2.0, focus_mm: 1250.0"), grating.str(), z).left);
+    const double sigma = defocus * std::abs(1 - focus / z);
+    const double expect = std::exp(-2 * CV_PI * CV_PI * sigma * sigma / (T * T));
+    const double a = amplitude_along_x(g, T, r) / amplitude_along_x(sharp, T, r);
+    // the per-pixel blend of blur levels 0.5 px apart deviates from a true Gaussian by < 1.5 %
+    EXPECT_NEAR(a, expect, 0.015) << "Z " << z;
+    EXPECT_NEAR(cv::mean(g(r))[0], cv::mean(sharp(r))[0], 0.1);
+    std::cout << "[ measured ] defocus at Z " << z << " (sigma " << sigma << " px): amplitude ratio " << a
+              << " (analytic " << expect << ")\n";
+  }
+}
+
+// JPEG round trip: quality 95 is closer to the uncompressed image than quality 60, both lossy.
+TEST(SynthSensor, JpegQualityOrdersThePsnr) {
+  cv::setNumThreads(2);
+  const std::string tex = "type: texture, albedo: 0.5, contrast: 0.5, scale_mm: 60.0";
+  const cv::Mat raw = render_wall(flat_rig(), tex, 1000).left;
+  const cv::Mat q95 = render_wall(flat_rig("jpeg_quality: 95"), tex, 1000).left;
+  const cv::Mat q60 = render_wall(flat_rig("jpeg_quality: 60"), tex, 1000).left;
+  const double p95 = psnr(raw, q95), p60 = psnr(raw, q60);
+  EXPECT_GT(p95, p60 + 3);
+  EXPECT_GT(p60, 28.0);  // quality 60 on a smooth texture: visible blocks, not a broken image
+  EXPECT_LT(p95, 60.0);  // quality 95 still changes pixels
+  EXPECT_GT(cv::norm(raw, q95, cv::NORM_L1), 0.0);
+  std::cout << "[ measured ] JPEG PSNR vs uncompressed: quality 95 " << p95 << " dB, quality 60 " << p60 << " dB\n";
+}
+
+// Random dots: dark discs covering pi r^2 density of the surface; the mean is albedo (1 - contrast
+// coverage) and the fraction of dark pixels the coverage.
+TEST(SynthMaterials, DotsCoverTheirArea) {
+  cv::setNumThreads(2);
+  const double albedo = 0.6, contrast = 0.8, r = 3, density = 1;  // per cm^2
+  const double coverage = CV_PI * r * r * density / 100;
+  // 250 mm away with f = 200: 0.8 px per mm, disc radius 2.4 px, cells 8 px
+  const cv::Mat g = gray64(render_wall(flat_rig(), "type: dots, albedo: 0.6, contrast: 0.8, radius_mm: 3.0, density: 1.0", 250).left);
+  const double mean = cv::mean(g)[0], expect = 255 * albedo * (1 - contrast * coverage);
+  const double mid = 255 * albedo * (1 - contrast / 2);
+  const double dark = double(cv::countNonZero(g < mid)) / double(g.total());
+  EXPECT_NEAR(mean / expect, 1.0, 0.01);
+  EXPECT_NEAR(dark, coverage, 0.02);
+  std::cout << "[ measured ] dots: mean " << mean << " DN (analytic " << expect << "), dark fraction " << dark
+            << " (coverage " << coverage << ")\n";
+}
+
+// Wallpaper: the motif repeats with its period: the autocorrelation peaks at T = 12 px along both
+// image axes (30 mm at 500 mm with f = 200) and is low in between.
+TEST(SynthMaterials, WallpaperRepeatsWithItsPeriod) {
+  cv::setNumThreads(2);
+  const cv::Mat g = gray64(
+      render_wall(flat_rig(), "type: wallpaper, albedo: 0.5, contrast: 0.6, period_mm: 30.0, motif_cells: 6", 500).left);
+  const cv::Rect r(40, 40, 200, 120);
+  for (const bool along_x : {true, false}) {
+    const cv::Mat a = g(r) - cv::mean(g(r))[0];
+    auto corr = [&](int lag) {
+      const cv::Rect s = along_x ? cv::Rect(r.x + lag, r.y, r.width, r.height) : cv::Rect(r.x, r.y + lag, r.width, r.height);
+      const cv::Mat b = g(s) - cv::mean(g(s))[0];
+      return a.dot(b) / std::sqrt(a.dot(a) * b.dot(b));
+    };
+    int best = 0;
+    double best_c = -2, low = 2;
+    for (int lag = 4; lag <= 30; ++lag) {
+      const double c = corr(lag);
+      if (lag <= 8) low = std::min(low, c);
+      if (c > best_c) {
+        best_c = c;
+        best = lag;
+      }
+    }
+    EXPECT_TRUE(best == 12 || best == 24) << (along_x ? "x" : "y") << " peak at " << best;
+    EXPECT_GT(corr(12), 0.95);
+    EXPECT_LT(low, 0.3);  // a motif with detail, not a smooth field
+    std::cout << "[ measured ] wallpaper autocorrelation along " << (along_x ? "x" : "y") << ": peak at " << best
+              << " px (period 12), r(12) " << corr(12) << ", min r(4..8) " << low << "\n";
+  }
+}
+
+// Carpet grain: independent uniform cells of g px; a pixel's box average has the standard deviation
+// sigma phi(g), phi = g (1 - g/3) per axis for g <= 1 and 1 - 1/(3 g) above (random cell phase:
+// g irrational), sigma = albedo contrast / sqrt(3) * 255.
+TEST(SynthMaterials, CarpetGrainHasItsScale) {
+  cv::setNumThreads(2);
+  const double albedo = 0.5, contrast = 0.8, sigma = 255 * albedo * contrast / std::sqrt(3.0);
+  for (const double g_px : {0.537, 3.71}) {
+    std::ostringstream m;
+    m << "type: carpet, albedo: 0.5, contrast: 0.8, grain_mm: " << g_px * 1000 / 200;
+    const cv::Mat g = gray64(render_wall(flat_rig(), m.str(), 1000, 8).left);
+    cv::Scalar mu, sd;
+    cv::meanStdDev(g, mu, sd);
+    const double phi = g_px <= 1 ? g_px * (1 - g_px / 3) : 1 - 1 / (3 * g_px);
+    EXPECT_NEAR(sd[0] / (sigma * phi), 1.0, 0.04) << "grain " << g_px << " px";
+    EXPECT_NEAR(mu[0], 255 * albedo, 2.0);
+    std::cout << "[ measured ] carpet grain " << g_px << " px: std " << sd[0] << " DN (analytic " << sigma * phi << ")\n";
+  }
+}
+
+// A glossy plane facing the rig: the headlight (at the left camera) shows its Blinn-Phong highlight
+// where the half vector meets the normal: at the foot of the left camera's perpendicular in the left
+// image, and below the midpoint of the two cameras in the right one (so the views differ).
+TEST(SynthMaterials, SpecularHighlightSitsWhereTheMirrorGeometryPutsIt) {
+  cv::setNumThreads(2);
+  const std::string lighting = "ambient: 0.2, headlight: 0.5";
+  const std::string rig = flat_rig("", lighting);
+  const synth::RenderedFrame matte = render_wall(rig, "type: plain, albedo: 0.3", 1000);
+  const synth::RenderedFrame glossy = render_wall(rig, "type: plain, albedo: 0.3, specular: 0.8, shininess: 400.0", 1000);
+  // expected highlight pixels: left (cx, cy); right: the plane point X = B / 2 seen from X = B
+  const cv::Point2d expect[2] = {{159.5, 119.5}, {159.5 - 200 * 60.0 / 1000, 119.5}};
+  for (int cam = 0; cam < 2; ++cam) {
+    const cv::Mat d = gray64(cam == 0 ? glossy.left : glossy.right) - gray64(cam == 0 ? matte.left : matte.right);
+    double hi;
+    cv::minMaxLoc(d, nullptr, &hi);
+    EXPECT_NEAR(hi, 255 * 0.5 * 0.8, 2.0);  // the full highlight at its peak
+    double sw = 0, su = 0, sv = 0;
+    for (int v = 0; v < d.rows; ++v)
+      for (int u = 0; u < d.cols; ++u) {
+        const double w = d.at<double>(v, u) - hi / 2;
+        if (w <= 0) continue;
+        sw += w;
+        su += w * u;
+        sv += w * v;
+      }
+    const cv::Point2d c(su / sw, sv / sw);
+    EXPECT_LT(cv::norm(c - expect[cam]), 0.2) << "camera " << cam << " highlight at " << c;
+    std::cout << "[ measured ] highlight camera " << cam << " at " << c << " (mirror point " << expect[cam] << ")\n";
+  }
+}
