@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <iomanip>
 #include <map>
 #include <sstream>
 
@@ -64,7 +65,7 @@ namespace {
 // frame, rendered through `rig`: per dot inside both images, the distance (px) of its intensity
 // centroid from the projection of its point through the rig (OpenCV's model).
 std::vector<double> dot_centroid_errors(const std::string& rig, const std::vector<cv::Point3d>& points,
-                                        double sigma_mm, int* outside) {
+                                        double sigma_mm, int* outside, double min_energy = 200) {
   cv::setNumThreads(2);
   TempDir tmp;
   std::ostringstream scene;
@@ -124,7 +125,7 @@ std::vector<double> dot_centroid_errors(const std::string& rig, const std::vecto
           su += w * u;
           sv += w * v;
         }
-      EXPECT_GT(sw, 200.0) << "dot " << i << " not rendered in camera " << cam;
+      EXPECT_GT(sw, min_energy) << "dot " << i << " not rendered in camera " << cam;
       errors.push_back(std::hypot(su / sw - pr.x, sv / sw - pr.y));
     }
   }
@@ -219,7 +220,7 @@ namespace {
 
 struct PeakCheck {
   int checked = 0, skipped = 0;
-  std::vector<double> errors;  // |centroid - truth| per checked point, px
+  std::vector<double> errors;       // |centroid - truth| per checked point, px
 };
 
 // Every truth stripe point of `f` (one laser on, noise free) against the rendered intensity peak:
@@ -1043,4 +1044,136 @@ TEST(SynthMaterials, SpecularHighlightSitsWhereTheMirrorGeometryPutsIt) {
     EXPECT_LT(cv::norm(c - expect[cam]), 0.2) << "camera " << cam << " highlight at " << c;
     std::cout << "[ measured ] highlight camera " << cam << " at " << c << " (mirror point " << expect[cam] << ")\n";
   }
+}
+
+namespace {
+
+// kRig with the left and right k1 replaced (strong barrel distortion when k1 = -0.35).
+std::string rig_with_k1(double k1, double fx = 350) {
+  std::string r = kRig;
+  std::ostringstream a, b;
+  a << std::fixed << std::setprecision(2) << "fx: " << fx << ", fy: " << fx + 1 << ", cx: 161.0, cy: 119.0, dist: [ " << k1 << ",";
+  b << std::fixed << std::setprecision(2) << "fx: " << fx + 2 << ", fy: " << fx + 2.5 << ", cx: 158.5, cy: 121.0, dist: [ " << k1 + 0.02 << ",";
+  for (const auto& [from, to] : {std::pair<std::string, std::string>{"fx: 350.0, fy: 351.0, cx: 161.0, cy: 119.0, dist: [ -0.2,", a.str()},
+                                  {"fx: 352.0, fy: 352.5, cx: 158.5, cy: 121.0, dist: [ -0.18,", b.str()}})
+    r.replace(r.find(from), from.size(), to);
+  return r;
+}
+
+}  // namespace
+
+// Lasers in any orientation: diagonal fans (roll 45 and -60 deg, panned and tilted), red and green,
+// thin and thick sheets, through mild and strong (k1 = -0.35) distortion where the stripes curve:
+// every truth point lies on the rendered peak of the laser's own colour channel.
+TEST(SynthLasers, DiagonalStripesOfAnyColourLieOnTheirTruth) {
+  cv::setNumThreads(2);
+  struct Laser {
+    std::string keys;
+    int channel;  // BGR
+  };
+  const std::vector<Laser> lasers = {
+      {"origin_mm: [ 60.0, -30.0, 0.0 ], roll_deg: 45.0, pan_deg: 3.0, tilt_deg: 2.0, color: green, sigma_mm: 1.0, power: 400.0", 1},
+      {"origin_mm: [ -50.0, 20.0, 0.0 ], roll_deg: -60.0, pan_deg: -4.0, tilt_deg: -3.0, color: red, sigma_mm: 2.5, "
+       "power: 400.0", 2},
+  };
+  for (const double k1 : {-0.2, -0.35}) {
+    TempDir tmp;
+    std::ostringstream s;
+    s << "%YAML:1.0\n---\n" << rig_with_k1(k1) << "render: { supersample: 3 }\nmaterials:\n"
+      << "  - { name: m, type: plain, albedo: 0.35 }\nobjects:\n"  // dark enough that the stripe does not clip
+      << "  - { kind: quad, name: wall, material: m, frame: camera, center_mm: [ 0.0, 0.0, 900.0 ], size_mm: [ 5000.0, 5000.0 ] }\n"
+      << "lasers:\n";
+    for (const auto& l : lasers) s << "  - { " << l.keys << ", half_angle_deg: 60.0 }\n";
+    write_file(tmp / "s.yaml", s.str());
+    synth::SimOptions opt;
+    opt.noise_free = true;
+    const Simulator sim = Simulator::from_file(tmp / "s.yaml", opt);
+    for (int laser = 0; laser < 2; ++laser) {
+      synth::FrameState st = sim.default_state(0);
+      st.lasers[size_t(1 - laser)].on = false;
+      const PeakCheck pc = stripe_truth_on_peak(sim.render(st), laser, lasers[size_t(laser)].channel);
+      EXPECT_GT(pc.checked, 400) << "k1 " << k1 << " laser " << laser;
+      EXPECT_LT(pc.skipped, pc.checked / 4);  // the image border, and right-camera profiles with tails
+      for (const double e : pc.errors) EXPECT_LT(e, 0.05) << "k1 " << k1 << " laser " << laser;
+      std::vector<double> e = pc.errors;
+      std::sort(e.begin(), e.end());
+      std::cout << "[ measured ] k1 " << k1 << " laser " << laser << ": " << pc.checked << " truth points ("
+                << pc.skipped << " skipped), |centroid - truth| median " << e[e.size() / 2] << " p95 "
+                << e[e.size() * 95 / 100] << " worst " << e.back() << " px\n";
+    }
+  }
+}
+
+// Strong barrel distortion (k1 = -0.35, k2 = 0.05 with f = 260 px): r -> r (1 + k1 r^2 + k2 r^4)
+// folds where its derivative vanishes, beyond which no ray is imaged; pixels outside the fold's image radius stay
+// black with no depth, pixels inside are rendered, and known points project onto rendered dots.
+TEST(SynthDistortion, StrongBarrelRendersWithCorrectTruth) {
+  cv::setNumThreads(2);
+  const double k1 = -0.35;
+  const std::string rig = rig_with_k1(k1, 260);
+  // Points across the image up to its edges (left-camera normalized x in -0.45..0.6, y in +-0.42).
+  std::vector<cv::Point3d> points;
+  int k = 0;
+  for (double x : {-0.45, 0.05, 0.6})
+    for (double y : {-0.42, 0.02, 0.42}) {
+      const double z = 800 + 40 * k++;
+      points.emplace_back(x * z, y * z, z);
+    }
+  int outside = 0;
+  // the lens compresses the image ~2x in area near the fold: less energy per dot
+  const auto errors = dot_centroid_errors(rig, points, 2.5, &outside, 100);
+  EXPECT_LE(outside, 2);
+  for (const double e : errors) EXPECT_LT(e, 0.05);
+  std::cout << "[ measured ] k1 -0.35: dot centroid vs projection over " << errors.size() << " views, worst "
+            << worst_of(errors) << " px\n";
+
+  // The fold: radius of the distorted image r_d(r_fold) in normalized units.
+  TempDir tmp;
+  write_file(tmp / "s.yaml", "%YAML:1.0\n---\n" + rig +
+                                 "render: { supersample: 3 }\nmaterials:\n  - { name: m, type: plain, albedo: 0.5 }\nobjects:\n"
+                                 "  - { kind: quad, name: q, material: m, frame: camera, center_mm: [ 0.0, 0.0, 1000.0 ], "
+                                 "size_mm: [ 20000.0, 20000.0 ] }\n");
+  const Simulator sim = Simulator::from_file(tmp / "s.yaml");
+  EXPECT_LT(sim.ray_table_error_px(), 1e-4);
+  const synth::RenderedFrame f = sim.render(sim.default_state(0));
+  // the distorted radius r (1 + k1 r^2 + k2 r^4) at its first maximum (kRig's k2 = 0.05)
+  double rd_max = 0;
+  for (double r = 0; r < 3; r += 1e-5) {
+    const double rd = r * (1 + k1 * r * r + 0.05 * r * r * r * r);
+    if (rd < rd_max) break;
+    rd_max = rd;
+  }
+  int black = 0, lit = 0;
+  for (int v = 0; v < f.left.rows; ++v)
+    for (int u = 0; u < f.left.cols; ++u) {
+      const double rd = std::hypot((u - 161.0) / 260, (v - 119.0) / 261);
+      const int g = f.left.at<cv::Vec3b>(v, u)[1];
+      if (rd > 1.02 * rd_max) {
+        EXPECT_EQ(g, 0) << u << "," << v;
+        EXPECT_FALSE(std::isfinite(f.depth_left.at<float>(v, u))) << u << "," << v;
+        ++black;
+      } else if (rd < 0.98 * rd_max) {
+        EXPECT_NEAR(g, 128, 1) << u << "," << v;
+        EXPECT_TRUE(std::isfinite(f.depth_left.at<float>(v, u))) << u << "," << v;
+        ++lit;
+      }
+    }
+  EXPECT_GT(black, 100);  // the four corners are beyond the fold
+  EXPECT_GT(lit, 50000);
+  // the truth disparity of the rectified grid, where defined, is that of the plane at Z = 1000
+  const Rig& r = sim.rig();
+  const cv::Matx33d R1(r.R1);
+  const cv::Matx34d P1(r.P1), P2(r.P2);
+  int n = 0;
+  for (int y = 0; y < f.disparity_rect.rows; y += 3)
+    for (int x = 0; x < f.disparity_rect.cols; x += 3) {
+      const float d = f.disparity_rect.at<float>(y, x);
+      if (!std::isfinite(d)) continue;
+      const cv::Vec3d ray = R1.t() * cv::Vec3d((x - P1(0, 2)) / P1(0, 0), (y - P1(1, 2)) / P1(1, 1), 1);
+      const cv::Vec3d X = ray * (1000 / ray[2]);
+      EXPECT_NEAR(d, -P2(0, 3) / (R1 * X)[2], 1e-3);
+      ++n;
+    }
+  EXPECT_GT(n, 1000);
+  std::cout << "[ measured ] k1 -0.35: " << black << " pixels beyond the fold black, " << lit << " inside lit\n";
 }

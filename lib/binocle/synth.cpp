@@ -872,8 +872,8 @@ void Simulator::Impl::render_camera(const Geometry& g, int cam, uint64_t seed, i
   // Radiance (DN, before the sensor) of the laser-on and laser-off images.
   cv::Mat rad_on(H, W, CV_64FC3), rad_off;
   if (lasers) rad_off.create(H, W, CV_64FC3);
-  cv::Mat depth;
-  if (cam == 0) depth.create(H, W, CV_32F);
+  cv::Mat depth;  // pixels whose centre sample has no ray (beyond the distortion's fold) stay +inf
+  if (cam == 0) depth = cv::Mat(H, W, CV_32F, cv::Scalar(std::numeric_limits<float>::infinity()));
   const SensorSpec& sen = s.sensor;
   const bool focus = sen.defocus_px > 0 && sen.focus_mm > 0;
   cv::Mat zcam;  // mean Z (mm, this camera's frame) of the pixel's samples, for depth-dependent defocus
