@@ -17,6 +17,7 @@
 #include "binocle/calibration.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
+#include "binocle/rectify.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/synth.hpp"
 #include "binocle/synth_scene.hpp"
@@ -1176,4 +1177,154 @@ TEST(SynthDistortion, StrongBarrelRendersWithCorrectTruth) {
     }
   EXPECT_GT(n, 1000);
   std::cout << "[ measured ] k1 -0.35: " << black << " pixels beyond the fold black, " << lit << " inside lit\n";
+}
+
+namespace {
+
+// A textured stereo scene through a distorted 640 x 480 rig with `sensor` keys added to rig.sensor:
+// a floor, a back wall and boxes of every new material, one of them glossy, and a diagonal laser.
+std::string effects_scene(const std::string& sensor, bool laser) {
+  std::string s = R"(%YAML:1.0
+---
+rig:
+  image_width: 640
+  image_height: 480
+  left: { fx: 700.0, fy: 700.0, cx: 321.0, cy: 238.0, dist: [ -0.2, 0.05, 0.0005, -0.0003, 0.0 ] }
+  right: { fx: 702.0, fy: 701.0, cx: 318.5, cy: 241.0, dist: [ -0.19, 0.045, -0.0004, 0.0002, 0.0 ] }
+  baseline_mm: 120.0
+  right_rotation_deg: [ 0.3, -0.5, 0.2 ]
+  sensor: { SENSOR }
+rig_pose: { position_mm: [ 0.0, 400.0, 0.0 ], pitch_deg: 10.0 }
+materials:
+  - { name: floor, type: texture, albedo: 0.45, contrast: 0.5, scale_mm: 60.0, octaves: 6 }
+  - { name: wall, type: texture, albedo: 0.55, contrast: 0.5, scale_mm: 80.0, specular: 0.3, shininess: 30.0 }
+  - { name: carpet, type: carpet, albedo: 0.4, contrast: 0.7, grain_mm: 4.0 }
+  - { name: dots, type: dots, albedo: 0.7, contrast: 0.7, density: 0.3, radius_mm: 5.0 }
+  - { name: paper, type: wallpaper, albedo: 0.5, contrast: 0.5, period_mm: 90.0, motif_cells: 5 }
+objects:
+  - { kind: floor, name: floor, material: floor }
+  - { kind: wall, name: back, material: wall, from_mm: [ -4000.0, 2600.0 ], to_mm: [ 4000.0, 2600.0 ], height_mm: 2500.0 }
+  - { kind: box, name: b1, material: carpet, center_mm: [ -450.0, 250.0, 1500.0 ], size_mm: [ 400.0, 500.0, 300.0 ], yaw_deg: 20.0 }
+  - { kind: box, name: b2, material: dots, center_mm: [ 350.0, 200.0, 1300.0 ], size_mm: [ 300.0, 400.0, 300.0 ], yaw_deg: -15.0 }
+  - { kind: box, name: b3, material: paper, center_mm: [ 50.0, 350.0, 2000.0 ], size_mm: [ 500.0, 700.0, 200.0 ] }
+)";
+  s.replace(s.find("SENSOR"), 6, sensor);
+  if (laser)
+    s += "lasers:\n  - { origin_mm: [ 60.0, -40.0, 0.0 ], roll_deg: 30.0, tilt_deg: 8.0, color: green, power: 200.0, "
+         "sigma_mm: 1.5 }\n";
+  return s;
+}
+
+}  // namespace
+
+// Every effect on (materials, specular on surfaces and laser, vignetting, depth-dependent defocus,
+// motion blur, noise, gamma, JPEG): the same scene and seed give byte-identical images and truth at
+// one and at two threads.
+TEST(SynthSensor, EveryEffectIsDeterministicAtAnyThreadCount) {
+  TempDir tmp;
+  write_file(tmp / "s.yaml", effects_scene("noise_sigma: 2.0, shot_gain: 0.05, ambient: 0.5, headlight: 0.4, exposure: 1.1, "
+                                           "vignetting: 0.3, defocus_px: 1.5, focus_mm: 1500.0, motion_blur_px: 3.0, "
+                                           "motion_blur_deg: 30.0, gamma: 2.2, jpeg_quality: 75",
+                                           true));
+  cv::setNumThreads(1);
+  const Simulator a_sim = Simulator::from_file(tmp / "s.yaml", 5);
+  const synth::RenderedFrame a = a_sim.render(a_sim.default_state(0));
+  cv::setNumThreads(2);
+  const Simulator b_sim = Simulator::from_file(tmp / "s.yaml", 5);
+  const synth::RenderedFrame b = b_sim.render(b_sim.default_state(0));
+  for (const auto& [x, y] : {std::pair{&a.left, &b.left}, {&a.right, &b.right}, {&a.left_off, &b.left_off},
+                             {&a.right_off, &b.right_off}}) {
+    ASSERT_FALSE(x->empty());
+    EXPECT_EQ(cv::norm(*x, *y, cv::NORM_INF), 0.0);
+  }
+  EXPECT_EQ(cv::norm(a.disparity_rect, b.disparity_rect, cv::NORM_INF), 0.0);
+  EXPECT_EQ(a.truth["stripes"].dump(), b.truth["stripes"].dump());
+  EXPECT_GT(a.truth["stripes"].size(), 0u);
+}
+
+// Truth check: OpenCV's StereoSGBM on the rectified, moderately degraded textured pair (noise 2 DN,
+// gamma 2.2, vignetting 0.3, 0.7 px defocus, JPEG 85) agrees with the truth disparity within 1 px on
+// >= 90 % of the textured pixels also visible in the right image and right of the search range;
+// pixels SGBM leaves invalid count as disagreeing. SGBM's 5 x 5 window is biased on surfaces slanted
+// in y (the floor: disparity grows 0.3 px per row), so those pixels are checked instead by a
+// one-row matcher (SSD over 21 px, 1/32 px steps) on the noise-free pair, whose median offset from
+// the truth must be ~0 (a truth error would shift it).
+TEST(SynthSensor, SgbmOnADegradedPairAgreesWithTheTruthDisparity) {
+  cv::setNumThreads(2);
+  TempDir tmp;
+  write_file(tmp / "s.yaml", effects_scene("noise_sigma: 2.0, shot_gain: 0.02, ambient: 0.6, headlight: 0.3, vignetting: 0.3, "
+                                           "defocus_px: 0.7, gamma: 2.2, jpeg_quality: 85",
+                                           false));
+  const Simulator sim = Simulator::from_file(tmp / "s.yaml", 3);
+  const synth::RenderedFrame f = sim.render(sim.default_state(0));
+  const RectifyMaps maps = make_rectify_maps(sim.rig());
+  cv::Mat lr, rr, lg, rg, disp;
+  rectify_pair(maps, f.left, f.right, lr, rr);
+  cv::cvtColor(lr, lg, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(rr, rg, cv::COLOR_BGR2GRAY);
+  const int num = 128, block = 5;
+  auto sgbm = cv::StereoSGBM::create(0, num, block, 8 * block * block, 32 * block * block, 1, 0, 10, 100, 2,
+                                     cv::StereoSGBM::MODE_SGBM);
+  sgbm->compute(lg, rg, disp);
+  const cv::Mat& t = f.disparity_rect;
+  int n = 0, good = 0, n_all = 0, good_all = 0;
+  std::vector<double> slanted;  // one-row matcher - truth on the y-slanted pixels, px
+  cv::Mat L, R;
+  {
+    // the one-row matcher is too weak for the noise: it runs on the same pair without noise
+    synth::SimOptions opt;
+    opt.noise_free = true;
+    const Simulator clean = Simulator::from_file(tmp / "s.yaml", opt);
+    const synth::RenderedFrame fc = clean.render(clean.default_state(0));
+    cv::Mat a, b;
+    rectify_pair(maps, fc.left, fc.right, a, b);
+    cv::cvtColor(a, L, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(b, R, cv::COLOR_BGR2GRAY);
+    L.convertTo(L, CV_64F);
+    R.convertTo(R, CV_64F);
+  }
+  for (int y = 1; y + 1 < disp.rows; ++y)
+    for (int x = num; x < disp.cols - 10; ++x) {
+      const float d_true = t.at<float>(y, x);
+      if (f.material_rect.at<uchar>(y, x) != 1 || f.visible_rect.at<uchar>(y, x) != 255 || !std::isfinite(d_true)) continue;
+      const double dy = 0.5 * (t.at<float>(y + 1, x) - t.at<float>(y - 1, x));
+      const short d = disp.at<short>(y, x);
+      const bool ok = d >= 0 && std::abs(d / 16.0 - d_true) <= 1.0;
+      ++n_all;
+      good_all += ok;
+      if (std::isfinite(dy) && std::abs(dy) < 0.1) {
+        ++n;
+        good += ok;
+      } else if (std::isfinite(dy) && y % 3 == 0 && x % 7 == 0 && x - d_true - 14 >= 0) {
+        double best = 1e18, bd = 0;
+        for (double dd = d_true - 3; dd <= d_true + 3; dd += 1.0 / 32) {
+          double ssd = 0;
+          for (int k = -10; k <= 10; ++k) {
+            const double xr = x + k - dd;
+            const int x0 = int(std::floor(xr));
+            const double a = xr - x0;
+            const double e = L.at<double>(y, x + k) - ((1 - a) * R.at<double>(y, x0) + a * R.at<double>(y, x0 + 1));
+            ssd += e * e;
+          }
+          if (ssd < best) {
+            best = ssd;
+            bd = dd;
+          }
+        }
+        slanted.push_back(bd - d_true);
+      }
+    }
+  ASSERT_GT(n, 50000);
+  ASSERT_GT(slanted.size(), 500u);
+  const double frac = double(good) / n;
+  EXPECT_GE(frac, 0.90);
+  std::sort(slanted.begin(), slanted.end());
+  const double med = slanted[slanted.size() / 2];
+  size_t within = 0;
+  for (const double e : slanted) within += std::abs(e) <= 1.0;
+  EXPECT_LT(std::abs(med), 0.1);
+  std::cout << "[ measured ] SGBM vs truth disparity: " << 100 * frac << " % within 1 px on " << n
+            << " textured visible pixels not slanted in y (" << 100.0 * good_all / n_all << " % on all " << n_all
+            << "); slanted (floor) pixels by a one-row matcher: median " << med << " px, "
+            << 100.0 * double(within) / double(slanted.size()) << " % within 1 px of " << slanted.size() << "\n";
 }
