@@ -707,6 +707,19 @@ TEST(SynthCli, BadScenesExit3NamingFileAndKeyAndWriteNothing) {
       {"bad_color", replaced("color: red", "color: blue"), "lasers[0].color"},
       {"short_vector", replaced("origin_mm: [ 60.0, -30.0, 0.0 ]", "origin_mm: [ 60.0, -30.0 ]"), "lasers[0].origin_mm"},
       {"no_rig", "%YAML:1.0\n---\nmaterials: []\nobjects: []\n", "rig"},
+      {"negative_noise", replaced("noise_sigma: 1.0", "noise_sigma: -1.0"), "rig.sensor.noise_sigma"},
+      {"negative_defocus", replaced("headlight: 0.3 }", "headlight: 0.3, defocus_px: -0.5 }"), "rig.sensor.defocus_px"},
+      {"negative_motion", replaced("headlight: 0.3 }", "headlight: 0.3, motion_blur_px: -2.0 }"), "rig.sensor.motion_blur_px"},
+      {"jpeg_zero", replaced("headlight: 0.3 }", "headlight: 0.3, jpeg_quality: 0 }"), "rig.sensor.jpeg_quality"},
+      {"jpeg_high", replaced("headlight: 0.3 }", "headlight: 0.3, jpeg_quality: 101 }"), "rig.sensor.jpeg_quality"},
+      {"gamma_zero", replaced("headlight: 0.3 }", "headlight: 0.3, gamma: 0.0 }"), "rig.sensor.gamma"},
+      {"gamma_negative", replaced("headlight: 0.3 }", "headlight: 0.3, gamma: -2.2 }"), "rig.sensor.gamma"},
+      {"vignetting", replaced("headlight: 0.3 }", "headlight: 0.3, vignetting: 1.5 }"), "rig.sensor.vignetting"},
+      {"specular", replaced("type: plain, albedo: 0.55", "type: plain, albedo: 0.55, specular: 1.5"), "materials[0].specular"},
+      {"shininess", replaced("type: plain, albedo: 0.55", "type: plain, albedo: 0.55, shininess: 0.0"), "materials[0].shininess"},
+      {"dot_radius", replaced("type: plain, albedo: 0.55", "type: dots, density: 4.0, radius_mm: 3.0"), "materials[0].radius_mm"},
+      {"grain", replaced("type: plain, albedo: 0.55", "type: carpet, grain_mm: -1.0"), "materials[0].grain_mm"},
+      {"sheet", replaced("color: red", "color: red, sigma_mm: -1.0"), "lasers[0].sigma_mm"},
   };
   for (const auto& c : cases) {
     SCOPED_TRACE(c.name);
