@@ -1341,3 +1341,52 @@ TEST(SynthSensor, SgbmOnADegradedPairAgreesWithTheTruthDisparity) {
             << "); slanted (floor) pixels by a one-row matcher: median " << med << " px, "
             << 100.0 * double(within) / double(slanted.size()) << " % within 1 px of " << slanted.size() << "\n";
 }
+
+// A laser line on a glossy plane facing the rig: the laser's own highlight (laser-on minus laser-off,
+// glossy minus matte) peaks along the stripe where the half vector between the laser origin
+// (X = 100 mm) and the camera meets the normal: the plane point midway between them in X.
+TEST(SynthMaterials, LaserHighlightOnAGlossySurfaceFollowsTheMirrorGeometry) {
+  cv::setNumThreads(2);
+  const std::string rig = flat_rig("", "ambient: 0.3, headlight: 0.0");
+  auto render = [&](const std::string& material) {
+    TempDir tmp;
+    write_file(tmp / "s.yaml", "%YAML:1.0\n---\n" + rig + "render: { supersample: 3 }\nmaterials:\n  - { name: m, " + material +
+                                   " }\nobjects:\n  - { kind: quad, name: q, material: m, frame: camera, center_mm: [ 0.0, 0.0, 1000.0 ], "
+                                   "size_mm: [ 5000.0, 5000.0 ] }\nlasers:\n  - { origin_mm: [ 100.0, 0.0, 0.0 ], color: green, "
+                                   "sigma_mm: 3.0, power: 100.0, half_angle_deg: 60.0 }\n");
+    synth::SimOptions opt;
+    opt.noise_free = true;
+    const Simulator sim = Simulator::from_file(tmp / "s.yaml", opt);
+    return sim.render(sim.default_state(0));
+  };
+  const synth::RenderedFrame matte = render("type: plain, albedo: 0.3");
+  const synth::RenderedFrame glossy = render("type: plain, albedo: 0.3, specular: 0.8, shininess: 400.0");
+  // left camera at X = 0: mirror point X = 50 -> u = cx + 200 * 50 / 1000; right at X = 120: X = 110 -> -10 in its frame
+  const double expect[2] = {159.5 + 10, 159.5 - 2};
+  for (int cam = 0; cam < 2; ++cam) {
+    auto laser_only = [&](const synth::RenderedFrame& f) {
+      cv::Mat on, off;
+      (cam == 0 ? f.left : f.right).convertTo(on, CV_64FC3);
+      (cam == 0 ? f.left_off : f.right_off).convertTo(off, CV_64FC3);
+      std::vector<cv::Mat> ch;
+      cv::split(on - off, ch);
+      return ch[1];  // green
+    };
+    const cv::Mat d = laser_only(glossy) - laser_only(matte);
+    cv::Mat profile;
+    cv::reduce(d.rowRange(112, 128), profile, 0, cv::REDUCE_SUM, CV_64F);  // across the stripe (row 119.5)
+    double hi;
+    cv::minMaxLoc(profile, nullptr, &hi);
+    ASSERT_GT(hi, 100.0) << "no laser highlight in camera " << cam;
+    double sw = 0, su = 0;
+    for (int u = 0; u < profile.cols; ++u) {
+      const double w = profile.at<double>(0, u) - hi / 2;
+      if (w <= 0) continue;
+      sw += w;
+      su += w * u;
+    }
+    EXPECT_NEAR(su / sw, expect[cam], 0.3) << "camera " << cam;
+    std::cout << "[ measured ] laser highlight camera " << cam << " at u " << su / sw << " (mirror point " << expect[cam]
+              << ")\n";
+  }
+}
