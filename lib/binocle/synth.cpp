@@ -1063,7 +1063,13 @@ cv::Mat Simulator::Impl::defocus(const cv::Mat& radiance, const cv::Mat& zcam) c
   }
   // Depth-dependent sigma: blur the image at evenly spaced sigmas and blend, per pixel, the two
   // levels around its own sigma (a gather approximation of the thin-lens blur).
-  const double smax = std::min(50.0, 4 * sen.defocus_px);
+  auto sigma_at = [&](double z) {
+    return std::min(std::min(50.0, 4 * sen.defocus_px),
+                    std::isfinite(z) ? sen.defocus_px * std::abs(1 - sen.focus_mm / z) : sen.defocus_px);
+  };
+  double smax = 1e-3;  // the largest sigma in this image: no level beyond it is needed
+  for (int y = 0; y < zcam.rows; ++y)
+    for (int x = 0; x < zcam.cols; ++x) smax = std::max(smax, sigma_at(zcam.at<double>(y, x)));
   const int levels = std::max(2, std::min(17, int(std::ceil(smax / 0.5)) + 1));
   const double step = smax / (levels - 1);
   std::vector<cv::Mat> blur(static_cast<size_t>(levels));
@@ -1074,9 +1080,7 @@ cv::Mat Simulator::Impl::defocus(const cv::Mat& radiance, const cv::Mat& zcam) c
   cv::parallel_for_(cv::Range(0, radiance.rows), [&](const cv::Range& r) {
     for (int y = r.start; y < r.end; ++y)
       for (int x = 0; x < radiance.cols; ++x) {
-        const double z = zcam.at<double>(y, x);
-        const double sig = std::isfinite(z) ? sen.defocus_px * std::abs(1 - sen.focus_mm / z) : sen.defocus_px;
-        const double q = std::min(sig, smax) / step;
+        const double q = std::min(sigma_at(zcam.at<double>(y, x)), smax) / step;
         const int i0 = std::min(levels - 2, int(q));
         const double w = q - i0;
         out.at<cv::Vec3d>(y, x) = (1 - w) * blur[size_t(i0)].at<cv::Vec3d>(y, x) + w * blur[size_t(i0 + 1)].at<cv::Vec3d>(y, x);

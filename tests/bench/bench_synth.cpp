@@ -3,6 +3,10 @@
 // undistorting every sample position into a ray (cv::undistortPoints) and remapping the pair.
 #include <benchmark/benchmark.h>
 
+#include <fstream>
+#include <iterator>
+#include <string>
+
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
@@ -25,6 +29,27 @@ void BM_SynthRenderCorridorDoorStereo(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_SynthRenderCorridorDoorStereo)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The same frame with every appearance and sensor effect on (glossy walls, vignetting,
+// depth-dependent defocus, motion blur, gamma, JPEG): the cost of the effects against the run above.
+void BM_SynthRenderCorridorDoorEveryEffect(benchmark::State& state) {
+  cv::setNumThreads(2);
+  std::ifstream in(kScene);
+  std::string text((std::istreambuf_iterator<char>(in)), {});
+  auto replace = [&](const std::string& from, const std::string& to) { text.replace(text.find(from), from.size(), to); };
+  replace("exposure: 1.0 }", "exposure: 1.0, vignetting: 0.3, defocus_px: 1.5, focus_mm: 1500.0, motion_blur_px: 3.0, "
+                             "motion_blur_deg: 30.0, gamma: 2.2, jpeg_quality: 80 }");
+  replace("scale_mm: 120.0, octaves: 5,", "scale_mm: 120.0, octaves: 5, specular: 0.4, shininess: 30.0,");
+  const binocle::testing::TempDir tmp;
+  std::ofstream(tmp / "scene.yaml") << text;
+  const auto sim = binocle::synth::Simulator::from_file(tmp / "scene.yaml", 1);
+  int i = 0;
+  for (auto _ : state) {
+    auto f = sim.render(sim.default_state(i++ % sim.frame_count()));
+    benchmark::DoNotOptimize(f.left.data);
+  }
+}
+BENCHMARK(BM_SynthRenderCorridorDoorEveryEffect)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Building the simulator = parsing + the per-sample ray tables of both cameras (our Newton solve).
 void BM_SynthBuildRayTables(benchmark::State& state) {
