@@ -203,7 +203,7 @@ Material read_material(Map m, size_t index) {
   mat.density = m.positive("density", 0.5);
   mat.radius_mm = m.positive("radius_mm", 2);
   if (mat.type == MaterialType::dots && mat.radius_mm * std::sqrt(mat.density) > 5)
-    m.fail_key("radius_mm", "must be < 5 / sqrt(density) (a disc must fit its cell of 10 / sqrt(density) mm)");
+    m.fail_key("radius_mm", "must be <= 5 / sqrt(density) (a disc must fit its cell of 10 / sqrt(density) mm)");
   mat.motif_cells = m.integer("motif_cells", 6);
   if (mat.motif_cells < 1 || mat.motif_cells > 64) m.fail_key("motif_cells", "must be in 1..64");
   mat.grain_mm = m.positive("grain_mm", 1);
@@ -340,12 +340,16 @@ Scene parse_scene(const fs::path& path) {
     s.sensor.focus_mm = n.nonneg("focus_mm", 0);
     s.sensor.motion_blur_px = n.nonneg("motion_blur_px", 0);
     s.sensor.motion_blur_deg = n.num("motion_blur_deg", 0);
-    for (const char* k : {"defocus_px", "motion_blur_px"})
-      if (n.num(k, 0) > 50) n.fail_key(k, "must be <= 50 px");
+    if (s.sensor.defocus_px > 50) n.fail_key("defocus_px", "must be <= 50 px");
+    if (s.sensor.motion_blur_px > 50) n.fail_key("motion_blur_px", "must be <= 50 px");
     s.sensor.gamma = n.positive("gamma", 1.0);
-    s.sensor.jpeg_quality = n.integer("jpeg_quality", 0);
-    if (n.has("jpeg_quality") && (s.sensor.jpeg_quality < 1 || s.sensor.jpeg_quality > 100))
-      n.fail_key("jpeg_quality", "must be in 1..100 (omit the key for no JPEG)");
+    if (n.has("jpeg_quality")) {  // a number (a family may draw it from a range), rounded
+      const double q = n.num("jpeg_quality");
+      if (!(q >= 1 && q <= 100)) n.fail_key("jpeg_quality", "must be in 1..100 (omit the key for no JPEG)");
+      s.sensor.jpeg_quality = int(std::lround(q));
+    } else {
+      n.get("jpeg_quality", false);
+    }
     n.finish();
     if (r.has("mount_height_mm")) rig.mount_height_mm = r.num("mount_height_mm");
     if (r.has("mount_pitch_deg")) rig.mount_pitch_deg = r.num("mount_pitch_deg");

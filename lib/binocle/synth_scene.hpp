@@ -171,7 +171,6 @@ struct SensorSpec {
   double motion_blur_deg = 0;  // its direction in the image (0 = along +x, 90 = along +y)
   double gamma = 1.0;        // encoding: out = 255 (v / 255)^(1 / gamma), after noise and clipping
   int jpeg_quality = 0;      // 1..100: the image goes through an in-memory JPEG round trip; 0 = none
-  bool blurred() const { return defocus_px > 0 || motion_blur_px > 0; }
 };
 
 struct Scene {
