@@ -913,7 +913,11 @@ TEST(SynthSensor, BlurKeepsTheMeanAndAttenuatesAsItsTransferFunction) {
       {"motion_blur_px: 20.0, motion_blur_deg: 90.0", 1.0},
   };
   for (const auto& c : cases) {
-    const cv::Mat g = gray64(render_wall(flat_rig(c.keys), grating, 1000).left);
+    const cv::Mat img = render_wall(flat_rig(c.keys), grating, 1000).left;
+    cv::setNumThreads(1);  // large kernels (OpenCV's DFT path) are as deterministic as small ones
+    EXPECT_EQ(cv::norm(img, render_wall(flat_rig(c.keys), grating, 1000).left, cv::NORM_INF), 0.0) << c.keys;
+    cv::setNumThreads(2);
+    const cv::Mat g = gray64(img);
     const double a = amplitude_along_x(g, T, r) / a0, e = gradient_energy_x(g, r) / e0;
     EXPECT_NEAR(cv::mean(g(r))[0], m0, 0.1) << c.keys;
     // 8-bit rounding and the kernels' sampling (a 1 px bilinear splat: sinc^2(1/T) = 0.998) are < 1 %
