@@ -40,6 +40,13 @@ cv::Mat from_fixed16(const cv::Mat& fixed) {
   return out;
 }
 
+// OpenCV SGBM-3WAY with the options' (resolved) settings; preFilterCap 63.
+cv::Ptr<cv::StereoSGBM> make_sgbm(const DisparityOptions& o) {
+  return cv::StereoSGBM::create(0, o.max_disp, o.block_size, o.p1, o.p2, o.lr_check ? o.lr_max_diff : -1, 63,
+                                o.uniqueness, o.speckle_window, int(std::lround(o.speckle_range)),
+                                cv::StereoSGBM::MODE_SGBM_3WAY);
+}
+
 cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& o) {
   const int pad = o.left_margin ? o.max_disp : 0;
   cv::Mat l = left, r = right;
@@ -58,10 +65,7 @@ cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityO
     bm->setDisp12MaxDiff(o.lr_check ? o.lr_max_diff : -1);
     bm->compute(l, r, fixed);
   } else {
-    auto sgbm = cv::StereoSGBM::create(0, o.max_disp, o.block_size, o.p1, o.p2, o.lr_check ? o.lr_max_diff : -1,
-                                       63, o.uniqueness, o.speckle_window, int(std::lround(o.speckle_range)),
-                                       cv::StereoSGBM::MODE_SGBM_3WAY);
-    sgbm->compute(l, r, fixed);
+    make_sgbm(o)->compute(l, r, fixed);
   }
   return from_fixed16(fixed(cv::Rect(pad, 0, left.cols, left.rows)));
 }
@@ -449,6 +453,32 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
   res.valid_fraction = double(valid) / double(left.total());
   res.time_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return res;
+}
+
+cv::Mat sgbm_wls_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options) {
+  DisparityOptions o = options;
+  o.method = DisparityMethod::sgbm;
+  std::string why;
+  if (!o.validate(&why)) throw_bad_input("", why);
+  if (left.size() != right.size()) throw_bad_input("", "left and right differ in size");
+  o = o.resolved();
+  const cv::Mat lg = to_grey(left), rg = to_grey(right);
+  const int pad = o.left_margin ? o.max_disp : 0;
+  cv::Mat l = lg, r = rg;
+  if (pad > 0) {
+    cv::copyMakeBorder(lg, l, 0, 0, pad, 0, cv::BORDER_REPLICATE);
+    cv::copyMakeBorder(rg, r, 0, 0, pad, 0, cv::BORDER_REPLICATE);
+  }
+  const cv::Ptr<cv::StereoSGBM> sgbm = make_sgbm(o);
+  const cv::Ptr<cv::StereoMatcher> right_matcher = cv::ximgproc::createRightMatcher(sgbm);
+  cv::Mat dl, dr, filtered;
+  sgbm->compute(l, r, dl);
+  right_matcher->compute(r, l, dr);
+  const cv::Ptr<cv::ximgproc::DisparityWLSFilter> wls = cv::ximgproc::createDisparityWLSFilter(sgbm);
+  wls->setLambda(8000.0);  // OpenCV's sample defaults
+  wls->setSigmaColor(1.5);
+  wls->filter(dl, l, filtered, dr, cv::Rect(), r);
+  return from_fixed16(filtered(cv::Rect(pad, 0, left.cols, left.rows)));
 }
 
 cv::Mat depth_from_disparity(const cv::Mat& disparity, const Rig& rig) {

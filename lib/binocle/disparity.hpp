@@ -121,6 +121,11 @@ struct DisparityResult {
 // on different sizes or options a method does not allow.
 DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options);
 
+// A dense reference for benchmarks: OpenCV SGBM-3WAY with the options' sgbm settings (method is
+// ignored; sgbm defaults = the tuned settings), its right-view matcher, and ximgproc's WLS filter
+// guided by the left image (lambda 8000, sigma 1.5: OpenCV's sample defaults). Grey, px, +inf invalid.
+cv::Mat sgbm_wls_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options);
+
 // Depth (mm, +inf = invalid) of each pixel through the rig's Q.
 cv::Mat depth_from_disparity(const cv::Mat& disparity, const Rig& rig);
 // Point cloud (mm, left rectified camera frame) of the valid pixels with their colours.

@@ -1,5 +1,6 @@
 find_package(benchmark REQUIRED)
-# Each tests/bench/bench_*.cpp is a Google Benchmark executable (build/bin/bench_*).
+# Each tests/bench/bench_*.cpp becomes build/bin/bench_*: Google Benchmark executables, and plain programs
+# with their own main (bench_realdata: the real pairs with ground truth, docs/notes/stereo-realdata.md).
 file(GLOB BINOCLE_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 foreach(src ${BINOCLE_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)

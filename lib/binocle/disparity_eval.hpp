@@ -1,0 +1,62 @@
+// Scoring disparity maps against real ground truth (docs/notes/stereo-realdata.md): the pairs of
+// `realdata/stereo` in their datasets' encodings, KITTI-style figures on all, valid-only and
+// non-occluded pixels, and the causes of the errors.
+#pragma once
+#include <array>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "binocle/io.hpp"
+
+namespace binocle {
+
+// A rectified pair with ground truth for the left image (CV_32F px, +inf = unknown).
+struct GroundTruthPair {
+  std::string name;
+  cv::Mat left, right;  // as stored (8-bit grey or BGR)
+  cv::Mat truth;
+  int max_disp = 0;     // search range, px (multiple of 16)
+};
+
+// A folder holding left.png, right.png and gt.png or gt.pfm. The ground truth's encoding follows
+// the file: 16-bit PNG = KITTI (value / 256, 0 = none), 8-bit PNG = Middlebury (value px at the
+// images' size, 0 = none), PFM = ETH3D/Middlebury (inf = none). Throws bad_input naming the file.
+GroundTruthPair read_ground_truth_pair(const fs::path& dir, int max_disp);
+
+// Pixels whose ground-truth match is visible in the right view, from the ground truth alone: each
+// known pixel x with disparity g lands on right column x - g; splatted into the two nearest columns,
+// the largest disparity landing there (the nearest surface) hides the others. A pixel is visible
+// when its disparity is within tolerance_px of that largest one and x - g lies inside the right
+// image. With sparse truth (KITTI, ETH3D) occluders without truth are not seen. CV_8U 255 = visible.
+cv::Mat visible_in_right(const cv::Mat& truth, double tolerance_px = 1.0);
+
+// Shares of the known truth pixels inside mask (empty = all): bad-1/2/4 (off by > 1, 2, 4 px) and
+// KITTI's D1 (off by > 3 px and > 5 % of the truth). `all` counts invalid estimates as wrong,
+// `valid` scores only the answered pixels.
+struct StereoScores {
+  std::array<double, 3> bad_all{}, bad_valid{};  // thresholds 1, 2, 4 px
+  double d1_all = 0, d1_valid = 0;
+  double density = 0;   // answered share of the known pixels
+  long long count = 0;  // known pixels inside mask
+  json to_json() const;
+};
+StereoScores score_disparity(const cv::Mat& estimate, const cv::Mat& truth, const cv::Mat& mask = cv::Mat());
+
+// Why a known pixel is hard, one cause per pixel by priority: occluded (not visible_in_right), near a
+// depth edge (within 3 px of a 4-neighbour truth step > 1.5 px), textureless (9×7 grey standard
+// deviation < 4 grey levels), large disparity (truth >= max_disp / 2), else other.
+enum class ErrorCause : uint8_t { other, occluded, depth_edge, textureless, large_disparity, unknown };
+constexpr int kErrorCauses = 5;
+std::string to_string(ErrorCause c);
+cv::Mat error_causes(const cv::Mat& truth, const cv::Mat& left, int max_disp);  // CV_8U ErrorCause
+
+// Per cause: known pixels, and those off by > threshold_px or invalid.
+struct CauseSplit {
+  std::array<long long, kErrorCauses> pixels{}, bad{};
+  json to_json() const;
+};
+CauseSplit split_errors_by_cause(const cv::Mat& estimate, const cv::Mat& truth, const cv::Mat& causes,
+                                 double threshold_px);
+
+}  // namespace binocle

@@ -1,0 +1,304 @@
+// Our matcher (default and each preset) beside tuned OpenCV SGBM-3WAY and SGBM + ximgproc's WLS filter on
+// the real pairs with ground truth: every pair of ../shared/realdata/stereo and Aloe (opencv-doc), all
+// methods in one run with the same threads. A plain program (no Google Benchmark):
+//
+//   build/bin/bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] [--methods a,b]
+//
+// Per pair and method: bad-1/2/4 and KITTI D1 on valid-only pixels, on all truth pixels (unfilled and after
+// the KITTI devkit's row fill, fill_invalid_rowwise) and on non-occluded pixels (visible_in_right: the
+// truth's match is visible in the right view, from the truth itself), density, the median wall time of
+// the matching call over --repeat runs after a warm-up, the bad-2 split by cause, and the ratios to tuned
+// SGBM with their means over the pairs. docs/notes/stereo-realdata.md has the figures and how they were run.
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "binocle/disparity.hpp"
+#include "binocle/disparity_eval.hpp"
+#include "testing.hpp"
+
+using namespace binocle;
+
+namespace {
+
+// Search ranges from realdata/README.md (px); other folders: by dataset prefix, raised to cover the truth.
+int search_range(const std::string& name, const cv::Mat& truth) {
+  static const std::map<std::string, int> known = {{"kitti2015_000000_10", 128}, {"kitti2012_000001_10", 160},
+                                                   {"eth3d_playground", 64},     {"mb2005_Art", 256},
+                                                   {"mb2006_Baby", 64}};
+  if (auto it = known.find(name); it != known.end()) return it->second;
+  int r = 128;
+  if (name.rfind("eth3d", 0) == 0 || name.rfind("mb2006", 0) == 0) r = 64;
+  if (name.rfind("mb2005", 0) == 0) r = 256;
+  double gmax = 0;
+  for (int y = 0; y < truth.rows; ++y)
+    for (int x = 0; x < truth.cols; ++x)
+      if (const float g = truth.at<float>(y, x); std::isfinite(g)) gmax = std::max(gmax, double(g));
+  while (r <= gmax) r += 16;
+  return r;
+}
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');)
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+struct Method {
+  std::string name;
+  std::function<cv::Mat(const GroundTruthPair&, int threads)> run;
+};
+
+DisparityOptions with_range(DisparityOptions o, const GroundTruthPair& p, int threads) {
+  o.max_disp = p.max_disp;
+  o.threads = threads;
+  return o;
+}
+
+std::vector<Method> all_methods() {
+  auto ours = [](DisparityOptions preset) {
+    return [preset](const GroundTruthPair& p, int threads) {
+      return compute_disparity(p.left, p.right, with_range(preset, p, threads)).disparity;
+    };
+  };
+  DisparityOptions sgbm;
+  sgbm.method = DisparityMethod::sgbm;  // its defaults are the tuned settings of issue 4
+  return {
+      {"tuned-sgbm", ours(sgbm)},
+      {"sgbm-wls",
+       [sgbm](const GroundTruthPair& p, int threads) {
+         return sgbm_wls_disparity(p.left, p.right, with_range(sgbm, p, threads));
+       }},
+      {"ours", ours(DisparityOptions{})},
+      {"ours-accurate", ours(accurate_preset())},
+      {"ours-realtime", ours(realtime_preset())},
+  };
+}
+
+struct Row {
+  double time_ms = 0;
+  StereoScores all, filled, noc;
+  CauseSplit causes, causes_filled;
+};
+
+double ratio(double a, double b) { return b > 0 ? a / b : (a > 0 ? INFINITY : 1.0); }
+
+std::string machine() {
+  std::ifstream cpu("/proc/cpuinfo");
+  std::string line, model = "?";
+  while (std::getline(cpu, line))
+    if (line.rfind("model name", 0) == 0) {
+      model = line.substr(line.find(':') + 2);
+      break;
+    }
+  char host[256] = "?";
+  gethostname(host, sizeof host - 1);
+  return std::string(host) + ", " + model + ", " + std::to_string(cv::getNumberOfCPUs()) + " CPUs";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  fs::path data = testing::source_dir() / ".." / "shared" / "realdata" / "stereo";
+  std::string json_path, only_pairs, only_methods;
+  int repeat = 3, threads = 2;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "bench_realdata: error: %s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--data") data = value();
+    else if (a == "--json") json_path = value();
+    else if (a == "--repeat") repeat = std::max(1, std::stoi(value()));
+    else if (a == "--threads") threads = std::max(1, std::stoi(value()));
+    else if (a == "--pairs") only_pairs = value();
+    else if (a == "--methods") only_methods = value();
+    else {
+      std::fprintf(stderr,
+                   "usage: bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] "
+                   "[--methods a,b]\n");
+      return a == "--help" || a == "-h" ? 0 : 2;
+    }
+  }
+
+  std::vector<GroundTruthPair> pairs;
+  if (fs::is_directory(data)) {
+    std::vector<fs::path> dirs;
+    for (const auto& e : fs::directory_iterator(data))
+      if (e.is_directory() && fs::exists(e.path() / "left.png")) dirs.push_back(e.path());
+    std::sort(dirs.begin(), dirs.end());
+    for (const auto& d : dirs) {
+      GroundTruthPair p = read_ground_truth_pair(d, 16);
+      p.max_disp = search_range(p.name, p.truth);
+      pairs.push_back(std::move(p));
+    }
+  } else {
+    std::fprintf(stderr, "bench_realdata: %s not found: real pairs skipped\n", data.string().c_str());
+  }
+  if (testing::have_opencv_data()) {
+    const fs::path dir = testing::opencv_data_dir();
+    GroundTruthPair a;
+    a.name = "aloe";
+    a.left = cv::imread((dir / "aloeL.jpg").string(), cv::IMREAD_GRAYSCALE);
+    a.right = cv::imread((dir / "aloeR.jpg").string(), cv::IMREAD_GRAYSCALE);
+    const cv::Mat gt = cv::imread((dir / "aloeGT.png").string(), cv::IMREAD_GRAYSCALE);  // value = px, 0 unknown
+    gt.convertTo(a.truth, CV_32F);
+    a.truth.setTo(INFINITY, gt == 0);
+    a.max_disp = 224;  // as bench_disparity and tests/test_disparity.cpp
+    pairs.push_back(std::move(a));
+  }
+  if (!only_pairs.empty()) {
+    const auto keep = split_list(only_pairs);
+    std::erase_if(pairs, [&](const GroundTruthPair& p) { return std::find(keep.begin(), keep.end(), p.name) == keep.end(); });
+  }
+  if (pairs.empty()) {
+    std::fprintf(stderr, "bench_realdata: no pairs (data absent): nothing measured\n");
+    return 0;
+  }
+  std::vector<Method> methods = all_methods();
+  if (!only_methods.empty()) {
+    auto keep = split_list(only_methods);
+    keep.insert(keep.begin(), "tuned-sgbm");  // the peer of every ratio
+    std::erase_if(methods, [&](const Method& m) { return std::find(keep.begin(), keep.end(), m.name) == keep.end(); });
+  }
+  cv::setNumThreads(threads);
+
+  std::map<std::string, std::map<std::string, Row>> rows;  // pair -> method -> row
+  for (const auto& p : pairs) {
+    const cv::Mat visible = visible_in_right(p.truth);
+    const cv::Mat causes = error_causes(p.truth, p.left, p.max_disp);
+    for (const auto& m : methods) {
+      cv::Mat d = m.run(p, threads);  // warm-up: buffers reused between calls
+      std::vector<double> ms;
+      for (int k = 0; k < repeat; ++k) {
+        const auto t0 = std::chrono::steady_clock::now();
+        d = m.run(p, threads);
+        ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      }
+      std::sort(ms.begin(), ms.end());
+      Row r;
+      r.time_ms = ms[ms.size() / 2];
+      const cv::Mat filled = fill_invalid_rowwise(d);
+      r.all = score_disparity(d, p.truth);
+      r.filled = score_disparity(filled, p.truth);
+      r.noc = score_disparity(d, p.truth, visible);
+      r.causes = split_errors_by_cause(d, p.truth, causes, 2.0);
+      r.causes_filled = split_errors_by_cause(filled, p.truth, causes, 2.0);
+      rows[p.name][m.name] = r;
+      std::fprintf(stderr, "bench_realdata: %s %s %.0f ms\n", p.name.c_str(), m.name.c_str(), r.time_ms);
+    }
+  }
+
+  // The table: percentages; ratios to tuned SGBM on the same pair.
+  std::printf("%-20s %-14s | %6s %6s %6s %6s | %6s %6s %6s %6s | %6s %6s | %5s %7s | %5s %5s %5s %5s %5s\n", "pair",
+              "method", "f-b1", "f-b2", "f-b4", "f-D1", "bad2", "noc2", "val2", "valD1", "val1", "val4", "dens",
+              "ms", "xf-b2", "xnoc2", "xval2", "xf-D1", "xtime");
+  struct Sum {
+    double f2 = 0, fd1 = 0, noc2 = 0, val2 = 0, time = 0, worst_f2 = 0;
+    double abs_f2 = 0, abs_fd1 = 0, abs_noc2 = 0, abs_val2 = 0;
+  };
+  std::map<std::string, Sum> sums;
+  json jpairs = json::array();
+  for (const auto& p : pairs) {
+    const Row& peer = rows[p.name]["tuned-sgbm"];
+    json jp{{"name", p.name}, {"width", p.left.cols}, {"height", p.left.rows}, {"max_disp", p.max_disp}};
+    for (const auto& m : methods) {
+      const Row& r = rows[p.name][m.name];
+      const double xf2 = ratio(r.filled.bad_all[1], peer.filled.bad_all[1]);
+      const double xnoc = ratio(r.noc.bad_all[1], peer.noc.bad_all[1]);
+      const double xval = ratio(r.all.bad_valid[1], peer.all.bad_valid[1]);
+      const double xd1 = ratio(r.filled.d1_all, peer.filled.d1_all);
+      const double xt = ratio(r.time_ms, peer.time_ms);
+      std::printf("%-20s %-14s | %6.2f %6.2f %6.2f %6.2f | %6.2f %6.2f %6.2f %6.2f | %6.2f %6.2f | %5.1f %7.1f | "
+                  "%5.2f %5.2f %5.2f %5.2f %5.2f\n",
+                  p.name.c_str(), m.name.c_str(), 100 * r.filled.bad_all[0], 100 * r.filled.bad_all[1],
+                  100 * r.filled.bad_all[2], 100 * r.filled.d1_all, 100 * r.all.bad_all[1], 100 * r.noc.bad_all[1],
+                  100 * r.all.bad_valid[1], 100 * r.all.d1_valid, 100 * r.all.bad_valid[0], 100 * r.all.bad_valid[2],
+                  100 * r.all.density, r.time_ms, xf2, xnoc, xval, xd1, xt);
+      Sum& s = sums[m.name];
+      s.f2 += xf2;
+      s.fd1 += xd1;
+      s.noc2 += xnoc;
+      s.val2 += xval;
+      s.time += xt;
+      s.worst_f2 = std::max(s.worst_f2, xf2);
+      s.abs_f2 += r.filled.bad_all[1];
+      s.abs_fd1 += r.filled.d1_all;
+      s.abs_noc2 += r.noc.bad_all[1];
+      s.abs_val2 += r.all.bad_valid[1];
+      jp["methods"][m.name] = json{{"time_ms", r.time_ms},
+                                   {"unfilled", r.all.to_json()},
+                                   {"filled", r.filled.to_json()},
+                                   {"noc", r.noc.to_json()},
+                                   {"bad2_by_cause", r.causes.to_json()},
+                                   {"bad2_filled_by_cause", r.causes_filled.to_json()},
+                                   {"ratio_to_tuned_sgbm",
+                                    {{"bad2_filled", xf2}, {"bad2_noc", xnoc}, {"bad2_valid", xval}, {"d1_filled", xd1},
+                                     {"time", xt}}}};
+    }
+    jpairs.push_back(jp);
+  }
+  const double n = double(pairs.size());
+  std::printf("\nmeans over %zu pairs (ratios to tuned SGBM per pair, then their mean; worst = largest filled ratio)\n",
+              pairs.size());
+  std::printf("%-14s | %7s %7s %7s %7s | %6s %6s %6s %6s %6s %6s\n", "method", "f-b2", "f-D1", "noc2", "val2", "xf-b2",
+              "worst", "xnoc2", "xval2", "xf-D1", "xtime");
+  json jmeans = json::object();
+  for (const auto& m : methods) {
+    const Sum& s = sums[m.name];
+    std::printf("%-14s | %7.2f %7.2f %7.2f %7.2f | %6.2f %6.2f %6.2f %6.2f %6.2f %6.2f\n", m.name.c_str(),
+                100 * s.abs_f2 / n, 100 * s.abs_fd1 / n, 100 * s.abs_noc2 / n, 100 * s.abs_val2 / n, s.f2 / n,
+                s.worst_f2, s.noc2 / n, s.val2 / n, s.fd1 / n, s.time / n);
+    jmeans[m.name] = json{{"bad2_filled", s.abs_f2 / n},       {"d1_filled", s.abs_fd1 / n},
+                          {"bad2_noc", s.abs_noc2 / n},         {"bad2_valid", s.abs_val2 / n},
+                          {"ratio_bad2_filled", s.f2 / n},      {"worst_ratio_bad2_filled", s.worst_f2},
+                          {"ratio_bad2_noc", s.noc2 / n},       {"ratio_bad2_valid", s.val2 / n},
+                          {"ratio_d1_filled", s.fd1 / n},       {"ratio_time", s.time / n}};
+  }
+  // Where ours loses bad-2 (unfilled and filled), summed over the pairs.
+  std::printf("\nbad-2 by cause, summed over the pairs: bad / pixels (%% of that cause), unfilled ; filled\n");
+  for (const auto& m : methods) {
+    CauseSplit tot, totf;
+    for (const auto& p : pairs)
+      for (int k = 0; k < kErrorCauses; ++k) {
+        tot.pixels[k] += rows[p.name][m.name].causes.pixels[k];
+        tot.bad[k] += rows[p.name][m.name].causes.bad[k];
+        totf.bad[k] += rows[p.name][m.name].causes_filled.bad[k];
+      }
+    std::printf("%-14s", m.name.c_str());
+    for (int k = 0; k < kErrorCauses; ++k)
+      std::printf(" | %s %lld/%lld (%.1f ; %.1f %%)", to_string(ErrorCause(k)).c_str(), tot.bad[k], tot.pixels[k],
+                  100.0 * double(tot.bad[k]) / double(std::max(1LL, tot.pixels[k])),
+                  100.0 * double(totf.bad[k]) / double(std::max(1LL, tot.pixels[k])));
+    std::printf("\n");
+  }
+  if (!json_path.empty()) {
+    std::string command;
+    for (int i = 0; i < argc; ++i) command += std::string(i ? " " : "") + argv[i];
+    const std::time_t now = std::time(nullptr);
+    char date[64];
+    std::strftime(date, sizeof date, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+    const json out{{"meta", {{"tool", "bench_realdata"}, {"command", command}, {"date", date}, {"machine", machine()},
+                             {"threads", threads}, {"repeat", repeat}}},
+                   {"pairs", jpairs},
+                   {"means", jmeans}};
+    std::ofstream(json_path) << out.dump(2) << "\n";
+  }
+  return 0;
+}
