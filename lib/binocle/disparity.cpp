@@ -470,6 +470,11 @@ cv::Mat sgbm_wls_disparity(const cv::Mat& left, const cv::Mat& right, const Disp
     cv::copyMakeBorder(rg, r, 0, 0, pad, 0, cv::BORDER_REPLICATE);
   }
   const cv::Ptr<cv::StereoSGBM> sgbm = make_sgbm(o);
+  // The filter weighs the raw matches by its own left-right confidence: no invalidation before it
+  // (invalid pixels would enter as disparity -1), as in OpenCV's sample.
+  sgbm->setSpeckleWindowSize(0);
+  sgbm->setUniquenessRatio(0);
+  sgbm->setDisp12MaxDiff(-1);
   const cv::Ptr<cv::StereoMatcher> right_matcher = cv::ximgproc::createRightMatcher(sgbm);
   cv::Mat dl, dr, filtered;
   sgbm->compute(l, r, dl);

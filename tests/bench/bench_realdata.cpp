@@ -3,7 +3,10 @@
 // methods in one run with the same threads. A plain program (no Google Benchmark):
 //
 //   build/bin/bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] [--methods a,b]
+//                            [--variant 'NAME={"ad_cap": 40}' ...]
 //
+// A --variant is ours with the JSON's options (DisparityOptions::from_json keys) over the defaults, measured
+// beside the others (to try a change on all pairs before keeping it).
 // Per pair and method: bad-1/2/4 and KITTI D1 on valid-only pixels, on all truth pixels (unfilled and after
 // the KITTI devkit's row fill, fill_invalid_rowwise) and on non-occluded pixels (visible_in_right: the
 // truth's match is visible in the right view, from the truth itself), density, the median wall time of
@@ -67,12 +70,13 @@ DisparityOptions with_range(DisparityOptions o, const GroundTruthPair& p, int th
   return o;
 }
 
-std::vector<Method> all_methods() {
-  auto ours = [](DisparityOptions preset) {
-    return [preset](const GroundTruthPair& p, int threads) {
-      return compute_disparity(p.left, p.right, with_range(preset, p, threads)).disparity;
-    };
+auto ours(const DisparityOptions& preset) {
+  return [preset](const GroundTruthPair& p, int threads) {
+    return compute_disparity(p.left, p.right, with_range(preset, p, threads)).disparity;
   };
+}
+
+std::vector<Method> all_methods() {
   DisparityOptions sgbm;
   sgbm.method = DisparityMethod::sgbm;  // its defaults are the tuned settings of issue 4
   return {
@@ -114,6 +118,7 @@ int main(int argc, char** argv) {
   fs::path data = testing::source_dir() / ".." / "shared" / "realdata" / "stereo";
   std::string json_path, only_pairs, only_methods;
   int repeat = 3, threads = 2;
+  std::vector<Method> variants;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -129,10 +134,25 @@ int main(int argc, char** argv) {
     else if (a == "--threads") threads = std::max(1, std::stoi(value()));
     else if (a == "--pairs") only_pairs = value();
     else if (a == "--methods") only_methods = value();
+    else if (a == "--variant") {
+      const std::string v = value();
+      const auto eq = v.find('=');
+      if (eq == std::string::npos) {
+        std::fprintf(stderr, "bench_realdata: error: --variant needs NAME=JSON\n");
+        return 2;
+      }
+      try {
+        const DisparityOptions o = DisparityOptions::from_json(json::parse(v.substr(eq + 1)), "--variant");
+        variants.push_back({v.substr(0, eq), ours(o)});
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "bench_realdata: error: --variant %s: %s\n", v.c_str(), e.what());
+        return 2;
+      }
+    }
     else {
       std::fprintf(stderr,
                    "usage: bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] "
-                   "[--methods a,b]\n");
+                   "[--methods a,b] [--variant NAME=JSON ...]\n");
       return a == "--help" || a == "-h" ? 0 : 2;
     }
   }
@@ -177,6 +197,7 @@ int main(int argc, char** argv) {
     keep.insert(keep.begin(), "tuned-sgbm");  // the peer of every ratio
     std::erase_if(methods, [&](const Method& m) { return std::find(keep.begin(), keep.end(), m.name) == keep.end(); });
   }
+  for (const auto& v : variants) methods.push_back(v);
   cv::setNumThreads(threads);
 
   std::map<std::string, std::map<std::string, Row>> rows;  // pair -> method -> row
