@@ -152,7 +152,9 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
   }
   if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
+  cv::Mat before_texture;  // fill: the values the texture rules take away
   if (o.method == DisparityMethod::census_sgm && o.min_texture > 0) {
+    if (o.fill) before_texture = r.disparity.clone();
     // 9×7 grey-level variance in integers: 63² var = 63 Σg² - (Σg)² (sums < 2^28).
     thread_local cv::Mat g2, sum, sum2, flat, veryflat;  // reused between calls
     lg.convertTo(g2, CV_16U);
@@ -207,6 +209,11 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
     invalidate(flat);
+  }
+  if (o.fill) {
+    r.filled = r.disparity.clone();
+    if (!before_texture.empty()) before_texture.copyTo(r.filled, r.filled != r.filled | r.filled == kInf);
+    r.filled = fill_invalid_rowwise(r.filled);
   }
   return r;
 }
@@ -325,6 +332,7 @@ json DisparityOptions::to_json() const {
               {"downscale", downscale},
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
               {"left_margin", left_margin},
+              {"fill", fill},
               {"threads", threads}};
 }
 
@@ -364,6 +372,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
         if (a.size() != 4) throw_bad_input(name, "roi must be [x, y, width, height]");
         o.roi = cv::Rect(a[0], a[1], a[2], a[3]);
       } else if (key == "left_margin") o.left_margin = v.get<bool>();
+      else if (key == "fill") o.fill = v.get<bool>();
       else if (key == "threads") o.threads = v.get<int>();
       else throw_bad_input(name, "unknown disparity option '" + key + "'");
     }
@@ -427,6 +436,10 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
     small.disparity *= float(f);  // inf stays inf
     cv::resize(small.disparity, small.disparity, work.size(), 0, 0, cv::INTER_NEAREST);
     cv::resize(small.confidence, small.confidence, work.size(), 0, 0, cv::INTER_NEAREST);
+    if (o.fill) {
+      small.filled *= float(f);
+      cv::resize(small.filled, small.filled, work.size(), 0, 0, cv::INTER_NEAREST);
+    }
   }
   if (o.min_confidence > 0) small.disparity.setTo(kInf, small.confidence < o.min_confidence);
 
@@ -435,12 +448,18 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
   if (roi.size() == left.size() && small.disparity.size() == left.size()) {
     res.disparity = small.disparity;
     res.confidence = small.confidence;
+    res.filled = small.filled;
   } else {
     res.disparity = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
     res.confidence = cv::Mat(left.size(), CV_32F, cv::Scalar(0));
     small.disparity(inner).copyTo(res.disparity(roi));
     small.confidence(inner).copyTo(res.confidence(roi));
+    if (o.fill) {
+      res.filled = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
+      small.filled(inner).copyTo(res.filled(roi));
+    }
   }
+  if (o.fill) res.filled_mask = (res.filled == res.filled) & (res.filled < kInf) & (res.disparity == kInf);
   long long valid = 0;
   for (int y = 0; y < res.disparity.rows; ++y) {
     float* d = res.disparity.ptr<float>(y);
@@ -814,7 +833,10 @@ json process_pair(const PairInput& in, const DisparityOptions& options, const Di
     left = lr;
     right = rr;
   }
-  const DisparityResult r = compute_disparity(left, right, options);
+  if (!out.filled_mask.empty() && out.filled.empty()) throw_bad_input("", "--fill-mask needs --fill");
+  DisparityOptions o = options;
+  o.fill = o.fill || !out.filled.empty();
+  const DisparityResult r = compute_disparity(left, right, o);
   // Everything computed: now write.
   json rec;
   write_pfm(out.disparity, r.disparity);
@@ -840,6 +862,15 @@ json process_pair(const PairInput& in, const DisparityOptions& options, const Di
     write_ply(out.ply, cloud, provenance().to_line());
     rec["ply"] = out.ply.string();
     rec["points"] = cloud.points.size();
+  }
+  if (!out.filled.empty()) {
+    write_pfm(out.filled, r.filled);
+    rec["filled"] = out.filled.string();
+    rec["filled_fraction"] = double(cv::countNonZero(r.filled_mask)) / double(r.filled_mask.total());
+  }
+  if (!out.filled_mask.empty()) {
+    write_image(out.filled_mask, r.filled_mask);
+    rec["filled_mask"] = out.filled_mask.string();
   }
   rec["valid_fraction"] = r.valid_fraction;
   rec["time_ms"] = r.time_ms;

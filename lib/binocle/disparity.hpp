@@ -91,6 +91,12 @@ struct DisparityOptions {
   // image (sgbm: images padded on the left by max_disp; ours: constant cost there).
   bool left_margin = true;
   int threads = 0;               // 0 = all cores (census-sgm uses at most 2, one per pass)
+  // Also a filled map (DisparityResult::filled, binocle-disparity --fill): the invalid pixels take, in this
+  // order, census-sgm's own value where only the texture rules invalidated it (textureless: SGM carried a
+  // value in, unconfirmed), else the background (smaller) of the nearest valid disparities to their left
+  // and right on the row (occlusions lie beside the nearer surface along the epipolar line). The filled
+  // pixels are marked (filled_mask); `disparity` itself stays unfilled.
+  bool fill = false;
 
   bool validate(std::string* why) const;
   json to_json() const;
@@ -113,6 +119,8 @@ DisparityOptions realtime_preset();
 struct DisparityResult {
   cv::Mat disparity;   // CV_32F, full-resolution left grid, px; +inf = invalid
   cv::Mat confidence;  // CV_32F 0..1 (1 - best/second-best cost; bm/sgbm: 1 where valid); 0 = invalid
+  cv::Mat filled;       // with options.fill: CV_32F, disparity with its holes filled (+inf where nothing to fill from)
+  cv::Mat filled_mask;  // with options.fill: CV_8U, 255 = a filled pixel (no measurement; its confidence is 0)
   double valid_fraction = 0;  // share of finite disparities
   double time_ms = 0;         // matching time (no io)
 };
@@ -175,6 +183,8 @@ struct DisparityOutputs {
   fs::path confidence;  // PFM of the confidence (0..1)
   fs::path depth;       // depth PFM, mm (needs a rig)
   fs::path ply;         // coloured point cloud, mm (needs a rig)
+  fs::path filled;      // PFM of the filled map (DisparityOptions::fill; set by process_pair when given)
+  fs::path filled_mask; // 8-bit PNG, 255 = filled pixel (needs filled)
 };
 struct PairInput {
   fs::path left, right;
@@ -184,7 +194,8 @@ struct PairInput {
 };
 // Reads, checks sizes (left vs right, rig vs images), matches, writes every requested output
 // atomically (nothing is written when any check fails) and returns the output record fields:
-// disparity, [png16, color, confidence, depth, ply], valid_fraction, time_ms, width, height.
+// disparity, [png16, color, confidence, depth, ply, filled, filled_mask, filled_fraction], valid_fraction,
+// time_ms, width, height.
 json process_pair(const PairInput& in, const DisparityOptions& options, const DisparityOutputs& out);
 
 }  // namespace binocle

@@ -59,9 +59,12 @@ std::vector<std::string> split_list(const std::string& s) {
   return out;
 }
 
+struct Output {
+  cv::Mat disparity, filled;  // filled: the method's own fill (empty: it has none)
+};
 struct Method {
   std::string name;
-  std::function<cv::Mat(const GroundTruthPair&, int threads)> run;
+  std::function<Output(const GroundTruthPair&, int threads)> run;
 };
 
 DisparityOptions with_range(DisparityOptions o, const GroundTruthPair& p, int threads) {
@@ -70,9 +73,13 @@ DisparityOptions with_range(DisparityOptions o, const GroundTruthPair& p, int th
   return o;
 }
 
+// Ours with its own fill (DisparityOptions::fill, as binocle-disparity --fill).
 auto ours(const DisparityOptions& preset) {
   return [preset](const GroundTruthPair& p, int threads) {
-    return compute_disparity(p.left, p.right, with_range(preset, p, threads)).disparity;
+    DisparityOptions o = with_range(preset, p, threads);
+    o.fill = true;
+    DisparityResult r = compute_disparity(p.left, p.right, o);
+    return Output{r.disparity, r.filled};
   };
 }
 
@@ -80,10 +87,13 @@ std::vector<Method> all_methods() {
   DisparityOptions sgbm;
   sgbm.method = DisparityMethod::sgbm;  // its defaults are the tuned settings of issue 4
   return {
-      {"tuned-sgbm", ours(sgbm)},
+      {"tuned-sgbm",
+       [sgbm](const GroundTruthPair& p, int threads) {
+         return Output{compute_disparity(p.left, p.right, with_range(sgbm, p, threads)).disparity, {}};
+       }},
       {"sgbm-wls",
        [sgbm](const GroundTruthPair& p, int threads) {
-         return sgbm_wls_disparity(p.left, p.right, with_range(sgbm, p, threads));
+         return Output{sgbm_wls_disparity(p.left, p.right, with_range(sgbm, p, threads)), {}};
        }},
       {"ours", ours(DisparityOptions{})},
       {"ours-accurate", ours(accurate_preset())},
@@ -93,7 +103,7 @@ std::vector<Method> all_methods() {
 
 struct Row {
   double time_ms = 0;
-  StereoScores all, filled, noc;
+  StereoScores all, filled, own_filled, noc;  // own_filled: the method's own fill, else = filled
   CauseSplit causes, causes_filled;
 };
 
@@ -205,34 +215,37 @@ int main(int argc, char** argv) {
     const cv::Mat visible = visible_in_right(p.truth);
     const cv::Mat causes = error_causes(p.truth, p.left, p.max_disp);
     for (const auto& m : methods) {
-      cv::Mat d = m.run(p, threads);  // warm-up: buffers reused between calls
+      Output out = m.run(p, threads);  // warm-up: buffers reused between calls
       std::vector<double> ms;
       for (int k = 0; k < repeat; ++k) {
         const auto t0 = std::chrono::steady_clock::now();
-        d = m.run(p, threads);
+        out = m.run(p, threads);
         ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
       }
       std::sort(ms.begin(), ms.end());
       Row r;
       r.time_ms = ms[ms.size() / 2];
+      const cv::Mat& d = out.disparity;
       const cv::Mat filled = fill_invalid_rowwise(d);
       r.all = score_disparity(d, p.truth);
       r.filled = score_disparity(filled, p.truth);
+      r.own_filled = out.filled.empty() ? r.filled : score_disparity(out.filled, p.truth);
       r.noc = score_disparity(d, p.truth, visible);
       r.causes = split_errors_by_cause(d, p.truth, causes, 2.0);
-      r.causes_filled = split_errors_by_cause(filled, p.truth, causes, 2.0);
+      r.causes_filled = split_errors_by_cause(out.filled.empty() ? filled : out.filled, p.truth, causes, 2.0);
       rows[p.name][m.name] = r;
       std::fprintf(stderr, "bench_realdata: %s %s %.0f ms\n", p.name.c_str(), m.name.c_str(), r.time_ms);
     }
   }
 
-  // The table: percentages; ratios to tuned SGBM on the same pair.
-  std::printf("%-20s %-14s | %6s %6s %6s %6s | %6s %6s %6s %6s | %6s %6s | %5s %7s | %5s %5s %5s %5s %5s\n", "pair",
-              "method", "f-b1", "f-b2", "f-b4", "f-D1", "bad2", "noc2", "val2", "valD1", "val1", "val4", "dens",
-              "ms", "xf-b2", "xnoc2", "xval2", "xf-D1", "xtime");
+  // The table: percentages; ratios to tuned SGBM on the same pair. f- = after the devkit's row fill, o- = after
+  // the method's own fill (ours: --fill; the others: the devkit's), the "filled" figure of issue 23.
+  std::printf("%-20s %-14s | %5s %5s %5s %5s | %5s %5s | %5s %5s %5s %5s %5s %5s | %5s %7s | %5s %5s %5s %5s %5s %5s\n",
+              "pair", "method", "f-b1", "f-b2", "f-b4", "f-D1", "o-b2", "o-D1", "bad2", "noc2", "val2", "valD1", "val1",
+              "val4", "dens", "ms", "xf-b2", "xo-b2", "xnoc2", "xval2", "xo-D1", "xtime");
   struct Sum {
-    double f2 = 0, fd1 = 0, noc2 = 0, val2 = 0, time = 0, worst_f2 = 0;
-    double abs_f2 = 0, abs_fd1 = 0, abs_noc2 = 0, abs_val2 = 0;
+    double f2 = 0, o2 = 0, od1 = 0, noc2 = 0, val2 = 0, time = 0, worst_o2 = 0;
+    double abs_f2 = 0, abs_o2 = 0, abs_od1 = 0, abs_noc2 = 0, abs_val2 = 0;
   };
   std::map<std::string, Sum> sums;
   json jpairs = json::array();
@@ -242,58 +255,64 @@ int main(int argc, char** argv) {
     for (const auto& m : methods) {
       const Row& r = rows[p.name][m.name];
       const double xf2 = ratio(r.filled.bad_all[1], peer.filled.bad_all[1]);
+      const double xo2 = ratio(r.own_filled.bad_all[1], peer.own_filled.bad_all[1]);
       const double xnoc = ratio(r.noc.bad_all[1], peer.noc.bad_all[1]);
       const double xval = ratio(r.all.bad_valid[1], peer.all.bad_valid[1]);
-      const double xd1 = ratio(r.filled.d1_all, peer.filled.d1_all);
+      const double xd1 = ratio(r.own_filled.d1_all, peer.own_filled.d1_all);
       const double xt = ratio(r.time_ms, peer.time_ms);
-      std::printf("%-20s %-14s | %6.2f %6.2f %6.2f %6.2f | %6.2f %6.2f %6.2f %6.2f | %6.2f %6.2f | %5.1f %7.1f | "
-                  "%5.2f %5.2f %5.2f %5.2f %5.2f\n",
+      std::printf("%-20s %-14s | %5.2f %5.2f %5.2f %5.2f | %5.2f %5.2f | %5.2f %5.2f %5.2f %5.2f %5.2f %5.2f | %5.1f %7.1f | "
+                  "%5.2f %5.2f %5.2f %5.2f %5.2f %5.2f\n",
                   p.name.c_str(), m.name.c_str(), 100 * r.filled.bad_all[0], 100 * r.filled.bad_all[1],
-                  100 * r.filled.bad_all[2], 100 * r.filled.d1_all, 100 * r.all.bad_all[1], 100 * r.noc.bad_all[1],
-                  100 * r.all.bad_valid[1], 100 * r.all.d1_valid, 100 * r.all.bad_valid[0], 100 * r.all.bad_valid[2],
-                  100 * r.all.density, r.time_ms, xf2, xnoc, xval, xd1, xt);
+                  100 * r.filled.bad_all[2], 100 * r.filled.d1_all, 100 * r.own_filled.bad_all[1],
+                  100 * r.own_filled.d1_all, 100 * r.all.bad_all[1], 100 * r.noc.bad_all[1], 100 * r.all.bad_valid[1],
+                  100 * r.all.d1_valid, 100 * r.all.bad_valid[0], 100 * r.all.bad_valid[2], 100 * r.all.density,
+                  r.time_ms, xf2, xo2, xnoc, xval, xd1, xt);
       Sum& s = sums[m.name];
       s.f2 += xf2;
-      s.fd1 += xd1;
+      s.o2 += xo2;
+      s.od1 += xd1;
       s.noc2 += xnoc;
       s.val2 += xval;
       s.time += xt;
-      s.worst_f2 = std::max(s.worst_f2, xf2);
+      s.worst_o2 = std::max(s.worst_o2, xo2);
       s.abs_f2 += r.filled.bad_all[1];
-      s.abs_fd1 += r.filled.d1_all;
+      s.abs_o2 += r.own_filled.bad_all[1];
+      s.abs_od1 += r.own_filled.d1_all;
       s.abs_noc2 += r.noc.bad_all[1];
       s.abs_val2 += r.all.bad_valid[1];
       jp["methods"][m.name] = json{{"time_ms", r.time_ms},
                                    {"unfilled", r.all.to_json()},
-                                   {"filled", r.filled.to_json()},
+                                   {"devkit_filled", r.filled.to_json()},
+                                   {"own_filled", r.own_filled.to_json()},
                                    {"noc", r.noc.to_json()},
                                    {"bad2_by_cause", r.causes.to_json()},
-                                   {"bad2_filled_by_cause", r.causes_filled.to_json()},
+                                   {"bad2_own_filled_by_cause", r.causes_filled.to_json()},
                                    {"ratio_to_tuned_sgbm",
-                                    {{"bad2_filled", xf2}, {"bad2_noc", xnoc}, {"bad2_valid", xval}, {"d1_filled", xd1},
-                                     {"time", xt}}}};
+                                    {{"bad2_devkit_filled", xf2}, {"bad2_own_filled", xo2}, {"bad2_noc", xnoc},
+                                     {"bad2_valid", xval}, {"d1_own_filled", xd1}, {"time", xt}}}};
     }
     jpairs.push_back(jp);
   }
   const double n = double(pairs.size());
-  std::printf("\nmeans over %zu pairs (ratios to tuned SGBM per pair, then their mean; worst = largest filled ratio)\n",
+  std::printf("\nmeans over %zu pairs (ratios to tuned SGBM per pair, then their mean; worst = largest o-b2 ratio)\n",
               pairs.size());
-  std::printf("%-14s | %7s %7s %7s %7s | %6s %6s %6s %6s %6s %6s\n", "method", "f-b2", "f-D1", "noc2", "val2", "xf-b2",
-              "worst", "xnoc2", "xval2", "xf-D1", "xtime");
+  std::printf("%-14s | %6s %6s %6s %6s %6s | %6s %6s %6s %6s %6s %6s %6s\n", "method", "f-b2", "o-b2", "o-D1", "noc2",
+              "val2", "xf-b2", "xo-b2", "worst", "xnoc2", "xval2", "xo-D1", "xtime");
   json jmeans = json::object();
   for (const auto& m : methods) {
     const Sum& s = sums[m.name];
-    std::printf("%-14s | %7.2f %7.2f %7.2f %7.2f | %6.2f %6.2f %6.2f %6.2f %6.2f %6.2f\n", m.name.c_str(),
-                100 * s.abs_f2 / n, 100 * s.abs_fd1 / n, 100 * s.abs_noc2 / n, 100 * s.abs_val2 / n, s.f2 / n,
-                s.worst_f2, s.noc2 / n, s.val2 / n, s.fd1 / n, s.time / n);
-    jmeans[m.name] = json{{"bad2_filled", s.abs_f2 / n},       {"d1_filled", s.abs_fd1 / n},
-                          {"bad2_noc", s.abs_noc2 / n},         {"bad2_valid", s.abs_val2 / n},
-                          {"ratio_bad2_filled", s.f2 / n},      {"worst_ratio_bad2_filled", s.worst_f2},
-                          {"ratio_bad2_noc", s.noc2 / n},       {"ratio_bad2_valid", s.val2 / n},
-                          {"ratio_d1_filled", s.fd1 / n},       {"ratio_time", s.time / n}};
+    std::printf("%-14s | %6.2f %6.2f %6.2f %6.2f %6.2f | %6.2f %6.2f %6.2f %6.2f %6.2f %6.2f %6.2f\n", m.name.c_str(),
+                100 * s.abs_f2 / n, 100 * s.abs_o2 / n, 100 * s.abs_od1 / n, 100 * s.abs_noc2 / n,
+                100 * s.abs_val2 / n, s.f2 / n, s.o2 / n, s.worst_o2, s.noc2 / n, s.val2 / n, s.od1 / n, s.time / n);
+    jmeans[m.name] = json{{"bad2_devkit_filled", s.abs_f2 / n},  {"bad2_own_filled", s.abs_o2 / n},
+                          {"d1_own_filled", s.abs_od1 / n},      {"bad2_noc", s.abs_noc2 / n},
+                          {"bad2_valid", s.abs_val2 / n},        {"ratio_bad2_devkit_filled", s.f2 / n},
+                          {"ratio_bad2_own_filled", s.o2 / n},   {"worst_ratio_bad2_own_filled", s.worst_o2},
+                          {"ratio_bad2_noc", s.noc2 / n},        {"ratio_bad2_valid", s.val2 / n},
+                          {"ratio_d1_own_filled", s.od1 / n},    {"ratio_time", s.time / n}};
   }
   // Where ours loses bad-2 (unfilled and filled), summed over the pairs.
-  std::printf("\nbad-2 by cause, summed over the pairs: bad / pixels (%% of that cause), unfilled ; filled\n");
+  std::printf("\nbad-2 by cause, summed over the pairs: bad / pixels (%% of that cause), unfilled ; own-filled\n");
   for (const auto& m : methods) {
     CauseSplit tot, totf;
     for (const auto& p : pairs)

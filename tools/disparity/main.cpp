@@ -23,6 +23,8 @@ coloured PLY point cloud.
 Examples:
   # a Middlebury-style rectified pair, no rig
   binocle-disparity aloeL.jpg aloeR.jpg -o disp.pfm --max-disp 224 --color viz.png --png16 disp.png
+  # also a filled map for evaluation or display, its filled pixels marked in a mask
+  binocle-disparity aloeL.jpg aloeR.jpg -o disp.pfm --max-disp 224 --fill filled.pfm --fill-mask filled.png
   # raw images of a calibrated rig: rectify, then depth and a point cloud
   binocle-disparity left.png right.png --rig rig.yaml --rectify -o d.pfm --depth z.pfm --ply cloud.ply
   # a dataset directory (left/ right/ rig.yaml): one record per frame on stdout
@@ -35,7 +37,7 @@ Examples:
 Input: LEFT RIGHT (a pair), a dataset directory, or '-' (JSON Lines records with left, right,
 optionally rig and frame). With a directory or '-', -o and the other output options name
 directories; files are <frame>_disp.pfm, <frame>_disp.png, <frame>_color.png,
-<frame>_conf.pfm, <frame>_depth.pfm, <frame>.ply.
+<frame>_conf.pfm, <frame>_depth.pfm, <frame>.ply, <frame>_filled.pfm, <frame>_filled_mask.png.
 stdout: one JSON record per pair (format binocle.disparity/1, docs/formats.md).
 Exit codes: 0 ok, 2 usage, 3 bad input (unreadable image, size mismatch, option a method
 does not allow), 1 internal.)";
@@ -53,7 +55,7 @@ int main(int argc, char** argv) {
   app.formatter(std::make_shared<CLI::Formatter>());
   add_common_flags(app);
   std::vector<std::string> inputs;
-  std::string out_path, png16, color, conf, depth, ply, rig_path, config_path, preset, method, subpixel, roi;
+  std::string out_path, png16, color, conf, depth, ply, fill, fill_mask, rig_path, config_path, preset, method, subpixel, roi;
   bool rectify = false, dump_config = false, no_lr = false, no_median = false, edge = false, no_margin = false;
   DisparityOptions cli;
   app.add_option("inputs", inputs, "LEFT RIGHT | DATASET_DIR | - (JSON Lines on stdin)")->expected(0, 2);
@@ -63,6 +65,10 @@ int main(int argc, char** argv) {
   app.add_option("--confidence", conf, "also write the confidence map (PFM, 0..1)");
   app.add_option("--depth", depth, "also write depth (PFM, mm; needs --rig)");
   app.add_option("--ply", ply, "also write a coloured point cloud (PLY, mm; needs --rig)");
+  app.add_option("--fill", fill,
+                 "also write a filled map (PFM): holes take census-sgm's unconfirmed value where only the texture "
+                 "rules removed it, else the row's background; the disparity itself stays unfilled");
+  app.add_option("--fill-mask", fill_mask, "with --fill: also write its mask (8-bit PNG, 255 = filled pixel)");
   app.add_option("--rig", rig_path, "rig.yaml with rectification (P1, P2, Q)");
   app.add_flag("--rectify", rectify, "the images are raw: rectify them with the rig first");
   app.add_option("--config", config_path, "options JSON (as --dump-config prints); flags override it");
@@ -137,6 +143,7 @@ int main(int argc, char** argv) {
     if (!o.validate(&why)) throw_bad_input(config_path, why);
     if (inputs.empty()) throw Error(ExitCode::usage, "no input (LEFT RIGHT, a dataset directory or -); see --help");
     if (out_path.empty()) throw Error(ExitCode::usage, "-o/--output is required");
+    if (!fill_mask.empty() && fill.empty()) throw Error(ExitCode::usage, "--fill-mask needs --fill");
 
     std::map<std::string, Rig> rigs;
     auto get_rig = [&](const std::string& path) -> const Rig& {
@@ -154,7 +161,7 @@ int main(int argc, char** argv) {
     if (inputs.size() == 2) {
       PairInput in{inputs[0], inputs[1], std::nullopt, rig_path, rectify};
       if (!rig_path.empty()) in.rig = get_rig(rig_path);
-      json rec = process_pair(in, o, {out_path, png16, color, conf, depth, ply});
+      json rec = process_pair(in, o, {out_path, png16, color, conf, depth, ply, fill, fill_mask});
       rec["left"] = inputs[0];
       rec["right"] = inputs[1];
       if (!rig_path.empty()) rec["rig"] = rig_path;
@@ -178,7 +185,8 @@ int main(int argc, char** argv) {
       if (!rig_file.empty()) in.rig = get_rig(rig_file);
       const DisparityOutputs out{out_in(out_path, name, "_disp.pfm"), out_in(png16, name, "_disp.png"),
                                  out_in(color, name, "_color.png"),   out_in(conf, name, "_conf.pfm"),
-                                 out_in(depth, name, "_depth.pfm"),   out_in(ply, name, ".ply")};
+                                 out_in(depth, name, "_depth.pfm"),   out_in(ply, name, ".ply"),
+                                 out_in(fill, name, "_filled.pfm"),   out_in(fill_mask, name, "_filled_mask.png")};
       const json r = process_pair(in, o, out);
       for (const auto& [k, v] : r.items()) rec[k] = v;
       rec["frame"] = name;
