@@ -15,6 +15,7 @@
 
 #include "binocle/disparity.hpp"
 #include "binocle/disparity_census_kernels.hpp"
+#include "binocle/disparity_eval.hpp"
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
@@ -167,6 +168,10 @@ TEST(DisparityOptions, ValidateNamesTheBadField) {
   o.flat_max_cost = 86;
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("flat_max_cost"), std::string::npos) << why;
+  o = DisparityOptions{};
+  o.fill_row_median = 0;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("fill_row_median"), std::string::npos) << why;
 }
 
 TEST(DisparityOptions, JsonRoundTripIsIdentity) {
@@ -175,6 +180,8 @@ TEST(DisparityOptions, JsonRoundTripIsIdentity) {
   o.roi = cv::Rect(1, 2, 30, 40);
   o.subpixel = Subpixel::parabola;
   o.flat_max_cost = 9;
+  o.fill = true;
+  o.fill_row_median = 3;
   const json j = o.to_json();
   EXPECT_EQ(DisparityOptions::from_json(j, "x").to_json(), j);
   EXPECT_THROW(DisparityOptions::from_json(json{{"max_dips", 3}}, "x"), Error);
@@ -697,6 +704,161 @@ TEST(DisparitySim, TexturelessPixelsAreNotConfidentlyWrong) {
     EXPECT_LE(boxes.wrong(), 0.01) << (accurate ? "accurate_preset: " : "defaults: ") << boxes.confident_wrong << " of "
                                    << boxes.textureless;
   }
+}
+
+// ---- the filled map (DisparityOptions::fill) ----
+
+// Every measured pixel keeps its value, the mask marks exactly the pixels that got one from the fill,
+// the unfilled disparity is the same with and without fill, and the occluded strip beside the box
+// takes the background's disparity.
+TEST(Disparity, FillKeepsMeasuredValuesAndFillsOcclusionsWithTheBackground) {
+  cv::setNumThreads(1);
+  const SynthPair p = make_pair({320, 240}, 3);
+  DisparityOptions o;
+  o.max_disp = 64;
+  const DisparityResult plain = compute_disparity(p.left, p.right, o);
+  EXPECT_TRUE(plain.filled.empty());
+  o.fill = true;
+  const DisparityResult r = compute_disparity(p.left, p.right, o);
+  ASSERT_EQ(r.filled.size(), r.disparity.size());
+  ASSERT_EQ(r.filled_mask.type(), CV_8UC1);
+  long occluded = 0, occluded_good = 0, marked = 0;
+  for (int y = 0; y < r.disparity.rows; ++y)
+    for (int x = 0; x < r.disparity.cols; ++x) {
+      const float d = r.disparity.at<float>(y, x), f = r.filled.at<float>(y, x);
+      const uint8_t m = r.filled_mask.at<uint8_t>(y, x);
+      const float d0 = plain.disparity.at<float>(y, x);
+      ASSERT_TRUE(d == d0 || (std::isinf(d) && std::isinf(d0))) << x << "," << y;
+      if (std::isfinite(d)) {
+        ASSERT_EQ(f, d) << x << "," << y;
+        ASSERT_EQ(m, 0) << x << "," << y;
+        continue;
+      }
+      ASSERT_EQ(m, std::isfinite(f) ? 255 : 0) << x << "," << y;
+      marked += m != 0;
+      if (p.occluded.at<uint8_t>(y, x) && m) {
+        ++occluded;
+        occluded_good += std::abs(f - p.truth.at<float>(y, x)) <= 1.0f;
+      }
+    }
+  EXPECT_EQ(marked, cv::countNonZero(r.filled_mask));
+  ASSERT_GT(occluded, 1000);
+  // Measured (seed 3): 2432 of 2548.
+  EXPECT_GE(double(occluded_good) / occluded, 0.9) << occluded_good << " of " << occluded;
+  std::cerr << "[ measured ] filled occluded pixels within 1 px: " << occluded_good << " of " << occluded << "\n";
+}
+
+// The inside of a textureless patch is invalid in the disparity (InsideOfATexturelessPatchIsInvalid) but
+// filled, marked, with the value SGM carried in from the surrounding plane.
+TEST(Disparity, FillGivesTheTexturelessInsideSgmsValueMarked) {
+  cv::setNumThreads(1);
+  const SynthPair p = make_pair({320, 240}, 2, true);
+  DisparityOptions o;
+  o.max_disp = 64;
+  o.fill = true;
+  const DisparityResult r = compute_disparity(p.left, p.right, o);
+  cv::Mat inner;
+  const int k = 2 * (o.texture_radius + 5) + 1;
+  cv::erode(p.flat, inner, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
+  const cv::Mat rows = fill_invalid_rowwise(r.disparity);
+  long n = 0, good = 0, good_rows = 0;
+  for (int y = 0; y < inner.rows; ++y)
+    for (int x = 0; x < inner.cols; ++x)
+      if (inner.at<uint8_t>(y, x)) {
+        ++n;
+        ASSERT_TRUE(std::isinf(r.disparity.at<float>(y, x))) << x << "," << y;
+        ASSERT_EQ(r.filled_mask.at<uint8_t>(y, x), 255) << x << "," << y;
+        good += std::abs(r.filled.at<float>(y, x) - p.truth.at<float>(y, x)) <= 1.0f;
+        good_rows += std::abs(rows.at<float>(y, x) - p.truth.at<float>(y, x)) <= 1.0f;
+      }
+  ASSERT_GT(n, 1000);
+  // Measured (seed 2): 974 of 2016 within 1 px, the devkit's row fill of the same map 720.
+  EXPECT_GT(good, good_rows) << good << " vs the row fill's " << good_rows << " of " << n;
+  std::cerr << "[ measured ] textureless inside within 1 px: fill " << good << ", row fill " << good_rows << " of " << n
+            << "\n";
+}
+
+// ---- scoring against ground truth (disparity_eval) ----
+
+// The truth's own left-right check finds the analytic occlusion beside the box (up to its boundary
+// columns) and the pixels whose match leaves the right image.
+TEST(DisparityEval, VisibleInRightFindsTheAnalyticOcclusion) {
+  const SynthPair p = make_pair({320, 240}, 3);
+  const cv::Mat v = visible_in_right(p.truth);
+  long occluded = 0, wrong = 0;
+  for (int y = 0; y < v.rows; ++y)
+    for (int x = 0; x < v.cols; ++x) {
+      const float d = p.truth.at<float>(y, x);
+      if (x - d < 0) {
+        ASSERT_EQ(v.at<uint8_t>(y, x), 0) << x << "," << y;
+        continue;
+      }
+      const bool occ = p.occluded.at<uint8_t>(y, x) != 0;
+      occluded += occ;
+      wrong += occ == (v.at<uint8_t>(y, x) != 0);
+    }
+  ASSERT_GT(occluded, 2000);
+  // The 120 rows of the box: one boundary column each (measured 120 of 2640).
+  EXPECT_LE(wrong, 120) << wrong << " of " << occluded << " occluded";
+}
+
+TEST(DisparityEval, ScoresCountThresholdsKittiD1AndInvalidPixels) {
+  // Truth 100 px in row 0 and 40 px in row 1; estimates off by 0.5, 1.5, 3.5, 4.5 px and one invalid per row.
+  cv::Mat truth(2, 6, CV_32F, cv::Scalar(100)), est(2, 6, CV_32F);
+  truth.row(1).setTo(40);
+  truth.at<float>(0, 5) = truth.at<float>(1, 5) = kInf;  // unknown: not counted
+  const float off[5] = {0.5f, 1.5f, 3.5f, 4.5f, 0};
+  for (int y = 0; y < 2; ++y)
+    for (int x = 0; x < 5; ++x) est.at<float>(y, x) = truth.at<float>(y, x) + off[x];
+  est.at<float>(0, 4) = est.at<float>(1, 4) = kInf;
+  est.at<float>(0, 5) = est.at<float>(1, 5) = 7;
+  const StereoScores s = score_disparity(est, truth);
+  EXPECT_EQ(s.count, 10);
+  EXPECT_DOUBLE_EQ(s.density, 0.8);
+  EXPECT_DOUBLE_EQ(s.bad_all[0], 8.0 / 10);   // 1.5, 3.5, 4.5 and invalid, both rows
+  EXPECT_DOUBLE_EQ(s.bad_all[1], 6.0 / 10);   // 3.5, 4.5, invalid
+  EXPECT_DOUBLE_EQ(s.bad_all[2], 4.0 / 10);   // 4.5, invalid
+  EXPECT_DOUBLE_EQ(s.bad_valid[1], 4.0 / 8);
+  // D1: > 3 px and > 5 %: at 100 px only 4.5 px are not (5 % = 5 px), at 40 px 3.5 and 4.5 are.
+  EXPECT_DOUBLE_EQ(s.d1_valid, 2.0 / 8);
+  EXPECT_DOUBLE_EQ(s.d1_all, 4.0 / 10);
+  cv::Mat mask = cv::Mat::zeros(truth.size(), CV_8U);
+  mask.row(1).setTo(255);
+  const StereoScores m = score_disparity(est, truth, mask);
+  EXPECT_EQ(m.count, 5);
+  EXPECT_DOUBLE_EQ(m.d1_valid, 2.0 / 4);
+}
+
+TEST(DisparityEval, GroundTruthPairReadsEachEncoding) {
+  TempDir tmp;
+  cv::Mat img(4, 5, CV_8UC3, cv::Scalar(10, 20, 30));
+  for (const std::string kind : {"kitti", "middlebury", "pfm"}) {
+    const fs::path dir = tmp / kind;
+    fs::create_directories(dir);
+    cv::imwrite((dir / "left.png").string(), img);
+    cv::imwrite((dir / "right.png").string(), img);
+    if (kind == "kitti") {
+      cv::Mat gt(4, 5, CV_16U, cv::Scalar(256 * 12 + 128));  // 12.5 px
+      gt.at<uint16_t>(0, 0) = 0;
+      cv::imwrite((dir / "gt.png").string(), gt);
+    } else if (kind == "middlebury") {
+      cv::Mat gt(4, 5, CV_8U, cv::Scalar(12));
+      gt.at<uint8_t>(0, 0) = 0;
+      cv::imwrite((dir / "gt.png").string(), gt);
+    } else {
+      cv::Mat gt(4, 5, CV_32F, cv::Scalar(12.25f));
+      gt.at<float>(0, 0) = kInf;
+      write_pfm(dir / "gt.pfm", gt);
+    }
+    const GroundTruthPair p = read_ground_truth_pair(dir, 32);
+    EXPECT_EQ(p.max_disp, 32);
+    ASSERT_EQ(p.truth.size(), img.size()) << kind;
+    EXPECT_TRUE(std::isinf(p.truth.at<float>(0, 0))) << kind;
+    const float want = kind == "kitti" ? 12.5f : kind == "middlebury" ? 12.0f : 12.25f;
+    EXPECT_FLOAT_EQ(p.truth.at<float>(3, 4), want) << kind;
+  }
+  fs::remove(tmp / "pfm" / "gt.pfm");
+  EXPECT_THROW(read_ground_truth_pair(tmp / "pfm", 32), Error);
 }
 
 // ---- the CLI ----

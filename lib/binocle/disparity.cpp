@@ -16,6 +16,7 @@
 
 #include "binocle/cli.hpp"
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle {
 namespace {
@@ -68,6 +69,38 @@ cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityO
     make_sgbm(o)->compute(l, r, fixed);
   }
   return from_fixed16(fixed(cv::Rect(pad, 0, left.cols, left.rows)));
+}
+
+// The fill's background along the rows: each run of invalid pixels takes the smaller of the medians of
+// the up to `side` nearest valid disparities to its left and to its right (one side at the image
+// border). A median, as the valid pixels at a hole's border often carry SGM's streaks or the nearer
+// surface's fattening; the smaller, as an occluded pixel belongs to the farther surface.
+cv::Mat fill_rows_background(const cv::Mat& disparity, int side) {
+  cv::Mat out = disparity.clone();
+  std::vector<double> lv, rv;
+  for (int y = 0; y < out.rows; ++y) {
+    const float* d = disparity.ptr<float>(y);
+    float* o = out.ptr<float>(y);
+    const int W = out.cols;
+    for (int x = 0; x < W;) {
+      if (d[x] < kInf) {
+        ++x;
+        continue;
+      }
+      const int start = x;
+      while (x < W && !(d[x] < kInf)) ++x;
+      lv.clear();
+      rv.clear();
+      for (int k = start - 1; k >= 0 && int(lv.size()) < side; --k)
+        if (d[k] < kInf) lv.push_back(d[k]);
+      for (int k = x; k < W && int(rv.size()) < side; ++k)
+        if (d[k] < kInf) rv.push_back(d[k]);
+      const double l = lv.empty() ? kInf : upper_median(lv), r = rv.empty() ? kInf : upper_median(rv);
+      const float v = float(std::min(l, r));
+      if (v < kInf) std::fill(o + start, o + x, v);
+    }
+  }
+  return out;
 }
 
 // Invalidates connected regions (4-neighbours within speckle_range px) smaller than window px.
@@ -213,7 +246,7 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   if (o.fill) {
     r.filled = r.disparity.clone();
     if (!before_texture.empty()) before_texture.copyTo(r.filled, r.filled != r.filled | r.filled == kInf);
-    r.filled = fill_invalid_rowwise(r.filled);
+    r.filled = fill_rows_background(r.filled, o.fill_row_median);
   }
   return r;
 }
@@ -268,6 +301,7 @@ bool DisparityOptions::validate(std::string* why) const {
   if (max_disp <= 0 || max_disp % 16 != 0)
     return fail("max_disp " + std::to_string(max_disp) + " is not a positive multiple of 16 (method " + m + ")");
   if (downscale < 0 || downscale > 3) return fail("downscale must be 0..3 (pyrDown levels)");
+  if (fill_row_median < 1 || fill_row_median > 64) return fail("fill_row_median must be 1..64 (valid pixels per side)");
   if ((max_disp >> downscale) % 16 != 0 || (max_disp >> downscale) == 0)
     return fail("max_disp " + std::to_string(max_disp) + " / 2^downscale is not a multiple of 16 (use a multiple of " +
                 std::to_string(16 << downscale) + ")");
@@ -333,6 +367,7 @@ json DisparityOptions::to_json() const {
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
               {"left_margin", left_margin},
               {"fill", fill},
+              {"fill_row_median", fill_row_median},
               {"threads", threads}};
 }
 
@@ -373,6 +408,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
         o.roi = cv::Rect(a[0], a[1], a[2], a[3]);
       } else if (key == "left_margin") o.left_margin = v.get<bool>();
       else if (key == "fill") o.fill = v.get<bool>();
+      else if (key == "fill_row_median") o.fill_row_median = v.get<int>();
       else if (key == "threads") o.threads = v.get<int>();
       else throw_bad_input(name, "unknown disparity option '" + key + "'");
     }

@@ -93,10 +93,12 @@ struct DisparityOptions {
   int threads = 0;               // 0 = all cores (census-sgm uses at most 2, one per pass)
   // Also a filled map (DisparityResult::filled, binocle-disparity --fill): the invalid pixels take, in this
   // order, census-sgm's own value where only the texture rules invalidated it (textureless: SGM carried a
-  // value in, unconfirmed), else the background (smaller) of the nearest valid disparities to their left
-  // and right on the row (occlusions lie beside the nearer surface along the epipolar line). The filled
-  // pixels are marked (filled_mask); `disparity` itself stays unfilled.
+  // value in, unconfirmed), else the background along the row: the smaller of the medians of the
+  // fill_row_median nearest valid disparities to the hole's left and to its right (occlusions lie beside
+  // the nearer surface along the epipolar line; the median steps over streaks at the hole's border). The
+  // filled pixels are marked (filled_mask); `disparity` itself stays unfilled.
   bool fill = false;
+  int fill_row_median = 5;  // valid pixels per side, 1..64 (1 = the nearest, as the KITTI devkit's fill)
 
   bool validate(std::string* why) const;
   json to_json() const;
