@@ -620,6 +620,43 @@ TEST(DisparityAloe, DISABLED_CensusSgmMeetsTheIssueBad2AndFilledTargets) {
   EXPECT_LE(e.bad_valid, 0.03) << e.to_json();
 }
 
+// ---- real pairs with ground truth (../shared/realdata/stereo, docs/notes/stereo-realdata.md) ----
+
+// Regression guards for the defaults on the real pairs: bad-2 (%) after the own fill, on the non-occluded
+// pixels (visible_in_right) and on the answered pixels, each at the figure bench_realdata measured
+// plus 0.25 points (docs/notes/stereo-realdata.md has the figures).
+TEST(DisparityRealData, DefaultsHoldTheirMeasuredFigures) {
+  const fs::path dir = binocle::testing::source_dir() / ".." / "shared" / "realdata" / "stereo";
+  if (!fs::is_directory(dir)) GTEST_SKIP() << dir.string() << " is absent";
+  struct Guard {
+    const char* name;
+    double own_filled, noc, valid;
+  };
+  const Guard guards[] = {{"eth3d_playground", 2.50, 6.93, 1.55},    {"kitti2012_000001_10", 8.16, 30.75, 2.30},
+                          {"kitti2015_000000_10", 11.22, 21.46, 7.38}, {"mb2005_Art", 16.44, 21.17, 4.75},
+                          {"mb2006_Baby", 6.41, 6.25, 2.85}};
+  cv::setNumThreads(2);
+  for (const Guard& g : guards) {
+    if (!fs::is_directory(dir / g.name)) {
+      std::cerr << "[ skipped  ] " << g.name << " is absent\n";
+      continue;
+    }
+    const GroundTruthPair p = read_ground_truth_pair(dir / g.name);
+    DisparityOptions o;
+    o.max_disp = p.max_disp;
+    o.threads = 2;
+    o.fill = true;
+    const DisparityResult r = compute_disparity(p.left, p.right, o);
+    const StereoScores own = score_disparity(r.filled, p.truth), all = score_disparity(r.disparity, p.truth);
+    const StereoScores noc = score_disparity(r.disparity, p.truth, visible_in_right(p.truth));
+    EXPECT_LE(100 * own.bad_all[1], g.own_filled + 0.25) << g.name;
+    EXPECT_LE(100 * noc.bad_all[1], g.noc + 0.25) << g.name;
+    EXPECT_LE(100 * all.bad_valid[1], g.valid + 0.25) << g.name;
+    std::cerr << "[ measured ] " << g.name << " bad-2 own-filled " << 100 * own.bad_all[1] << " %, non-occluded "
+              << 100 * noc.bad_all[1] << " %, valid-only " << 100 * all.bad_valid[1] << " %\n";
+  }
+}
+
 // ---- simulated scenes: true rectified disparity, visibility and material per pixel ----
 
 namespace {
@@ -974,6 +1011,41 @@ TEST(DisparityCli, JsonLinesOnStdinAndDatasetDirectory) {
   EXPECT_EQ(std::count(r2.out.begin(), r2.out.end(), '\n'), 2);
   EXPECT_TRUE(fs::exists(f.tmp / "dout" / "000001_disp.pfm"));
   EXPECT_TRUE(fs::exists(f.tmp / "dout" / "000001_color.png"));
+}
+
+TEST(DisparityCli, FillWritesAMarkedSecondMap) {
+  CliFixture f;
+  const auto r = run_tool("binocle-disparity", {f.left.string(), f.right.string(), "-d", "64", "-o",
+                                                (f.tmp / "d.pfm").string(), "--fill", (f.tmp / "f.pfm").string(),
+                                                "--fill-mask", (f.tmp / "m.png").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json rec = json::parse(r.out);
+  EXPECT_EQ(rec["filled"], (f.tmp / "f.pfm").string());
+  EXPECT_EQ(rec["filled_mask"], (f.tmp / "m.png").string());
+  const cv::Mat d = read_pfm(f.tmp / "d.pfm"), filled = read_pfm(f.tmp / "f.pfm");
+  const cv::Mat mask = cv::imread((f.tmp / "m.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(mask.type(), CV_8UC1);
+  long holes = 0;
+  for (int y = 0; y < d.rows; ++y)
+    for (int x = 0; x < d.cols; ++x) {
+      const float v = d.at<float>(y, x);
+      if (std::isfinite(v)) {
+        ASSERT_EQ(filled.at<float>(y, x), v);
+        ASSERT_EQ(mask.at<uint8_t>(y, x), 0);
+      } else {
+        ++holes;
+        ASSERT_EQ(mask.at<uint8_t>(y, x), std::isfinite(filled.at<float>(y, x)) ? 255 : 0);
+      }
+    }
+  ASSERT_GT(holes, 0);
+  EXPECT_NEAR(rec["filled_fraction"].get<double>(), double(cv::countNonZero(mask)) / double(mask.total()), 1e-9);
+  // --fill-mask alone is a usage error, nothing written.
+  const auto u = run_tool("binocle-disparity", {f.left.string(), f.right.string(), "-d", "64", "-o",
+                                                (f.tmp / "d2.pfm").string(), "--fill-mask", (f.tmp / "m2.png").string()});
+  EXPECT_EQ(u.exit_code, 2) << u.err;
+  EXPECT_NE(u.err.find("--fill-mask needs --fill"), std::string::npos) << u.err;
+  EXPECT_FALSE(fs::exists(f.tmp / "d2.pfm"));
+  EXPECT_FALSE(fs::exists(f.tmp / "m2.png"));
 }
 
 TEST(DisparityCli, DumpConfigReplaysAndHelpHasAnExample) {

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -17,10 +18,25 @@ bool known(float g) { return std::isfinite(g) && g > 0; }
 
 }  // namespace
 
+int search_range(const std::string& name, const cv::Mat& truth) {
+  static const std::map<std::string, int> readme = {{"kitti2015_000000_10", 128}, {"kitti2012_000001_10", 160},
+                                                    {"eth3d_playground", 64},     {"mb2005_Art", 256},
+                                                    {"mb2006_Baby", 64}};
+  if (auto it = readme.find(name); it != readme.end()) return it->second;
+  int r = 128;
+  if (name.rfind("eth3d", 0) == 0 || name.rfind("mb2006", 0) == 0) r = 64;
+  if (name.rfind("mb2005", 0) == 0) r = 256;
+  double largest = 0;
+  for (int y = 0; y < truth.rows; ++y)
+    for (int x = 0; x < truth.cols; ++x)
+      if (const float g = truth.at<float>(y, x); known(g)) largest = std::max(largest, double(g));
+  while (r <= largest) r += 16;
+  return r;
+}
+
 GroundTruthPair read_ground_truth_pair(const fs::path& dir, int max_disp) {
   GroundTruthPair p;
   p.name = dir.filename().string();
-  p.max_disp = max_disp;
   p.left = read_image(dir / "left.png", cv::IMREAD_UNCHANGED);
   p.right = read_image(dir / "right.png", cv::IMREAD_UNCHANGED);
   if (p.left.size() != p.right.size())
@@ -38,6 +54,7 @@ GroundTruthPair read_ground_truth_pair(const fs::path& dir, int max_disp) {
     p.truth.setTo(kInf, raw == 0);
   }
   if (p.truth.size() != p.left.size()) throw_bad_input(dir.string(), "ground truth differs in size from left.png");
+  p.max_disp = max_disp > 0 ? max_disp : search_range(p.name, p.truth);
   return p;
 }
 

@@ -21,8 +21,14 @@ struct GroundTruthPair {
 
 // A folder holding left.png, right.png and gt.png or gt.pfm. The ground truth's encoding follows
 // the file: 16-bit PNG = KITTI (value / 256, 0 = none), 8-bit PNG = Middlebury (value px at the
-// images' size, 0 = none), PFM = ETH3D/Middlebury (inf = none). Throws bad_input naming the file.
-GroundTruthPair read_ground_truth_pair(const fs::path& dir, int max_disp);
+// images' size, 0 = none), PFM = ETH3D/Middlebury (inf = none). max_disp 0 = search_range(name,
+// truth). Throws bad_input naming the file.
+GroundTruthPair read_ground_truth_pair(const fs::path& dir, int max_disp = 0);
+
+// The search range of a realdata/stereo pair (px): the README's for its folders (KITTI 2015 128,
+// kitti2012_000001_10 160, ETH3D 64, Middlebury 2005 full size 256, 2006 third size 64); another
+// folder by its dataset prefix (else 128), raised in steps of 16 above its largest truth.
+int search_range(const std::string& name, const cv::Mat& truth);
 
 // Pixels whose ground-truth match is visible in the right view, from the ground truth alone: each
 // known pixel x with disparity g lands on right column x - g; splatted into the two nearest columns,

@@ -34,23 +34,6 @@ using namespace binocle;
 
 namespace {
 
-// Search ranges from realdata/README.md (px); other folders: by dataset prefix, raised to cover the truth.
-int search_range(const std::string& name, const cv::Mat& truth) {
-  static const std::map<std::string, int> known = {{"kitti2015_000000_10", 128}, {"kitti2012_000001_10", 160},
-                                                   {"eth3d_playground", 64},     {"mb2005_Art", 256},
-                                                   {"mb2006_Baby", 64}};
-  if (auto it = known.find(name); it != known.end()) return it->second;
-  int r = 128;
-  if (name.rfind("eth3d", 0) == 0 || name.rfind("mb2006", 0) == 0) r = 64;
-  if (name.rfind("mb2005", 0) == 0) r = 256;
-  double gmax = 0;
-  for (int y = 0; y < truth.rows; ++y)
-    for (int x = 0; x < truth.cols; ++x)
-      if (const float g = truth.at<float>(y, x); std::isfinite(g)) gmax = std::max(gmax, double(g));
-  while (r <= gmax) r += 16;
-  return r;
-}
-
 std::vector<std::string> split_list(const std::string& s) {
   std::vector<std::string> out;
   std::stringstream ss(s);
@@ -174,9 +157,7 @@ int main(int argc, char** argv) {
       if (e.is_directory() && fs::exists(e.path() / "left.png")) dirs.push_back(e.path());
     std::sort(dirs.begin(), dirs.end());
     for (const auto& d : dirs) {
-      GroundTruthPair p = read_ground_truth_pair(d, 16);
-      p.max_disp = search_range(p.name, p.truth);
-      pairs.push_back(std::move(p));
+      pairs.push_back(read_ground_truth_pair(d));
     }
   } else {
     std::fprintf(stderr, "bench_realdata: %s not found: real pairs skipped\n", data.string().c_str());
