@@ -172,6 +172,10 @@ TEST(DisparityOptions, ValidateNamesTheBadField) {
   o.fill_row_median = 0;
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("fill_row_median"), std::string::npos) << why;
+  o = DisparityOptions{};
+  o.fill_hole_median = 16;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("fill_hole_median"), std::string::npos) << why;
 }
 
 TEST(DisparityOptions, JsonRoundTripIsIdentity) {
@@ -182,6 +186,7 @@ TEST(DisparityOptions, JsonRoundTripIsIdentity) {
   o.flat_max_cost = 9;
   o.fill = true;
   o.fill_row_median = 3;
+  o.fill_hole_median = 4;
   const json j = o.to_json();
   EXPECT_EQ(DisparityOptions::from_json(j, "x").to_json(), j);
   EXPECT_THROW(DisparityOptions::from_json(json{{"max_dips", 3}}, "x"), Error);
@@ -632,9 +637,9 @@ TEST(DisparityRealData, DefaultsHoldTheirMeasuredFigures) {
     const char* name;
     double own_filled, noc, valid;
   };
-  const Guard guards[] = {{"eth3d_playground", 2.50, 6.93, 1.55},    {"kitti2012_000001_10", 8.16, 30.75, 2.30},
-                          {"kitti2015_000000_10", 11.22, 21.46, 7.38}, {"mb2005_Art", 16.44, 21.17, 4.75},
-                          {"mb2006_Baby", 6.41, 6.25, 2.85}};
+  const Guard guards[] = {{"eth3d_playground", 2.40, 6.93, 1.55},    {"kitti2012_000001_10", 7.75, 30.75, 2.30},
+                          {"kitti2015_000000_10", 10.60, 21.46, 7.38}, {"mb2005_Art", 16.34, 21.17, 4.75},
+                          {"mb2006_Baby", 6.53, 6.25, 2.85}};
   cv::setNumThreads(2);
   for (const Guard& g : guards) {
     if (!fs::is_directory(dir / g.name)) {
@@ -766,13 +771,19 @@ TEST(Disparity, FillKeepsMeasuredValuesAndFillsOcclusionsWithTheBackground) {
       const uint8_t m = r.filled_mask.at<uint8_t>(y, x);
       const float d0 = plain.disparity.at<float>(y, x);
       ASSERT_TRUE(d == d0 || (std::isinf(d) && std::isinf(d0))) << x << "," << y;
+      marked += m != 0;
       if (std::isfinite(d)) {
-        ASSERT_EQ(f, d) << x << "," << y;
-        ASSERT_EQ(m, 0) << x << "," << y;
+        // A measured value stays, unless the hole-border median replaced it (marked).
+        ASSERT_EQ(m, f == d ? 0 : 255) << x << "," << y;
+        if (m) {
+          const cv::Rect near(x - o.hole_border, y - o.hole_border, 2 * o.hole_border + 1, 2 * o.hole_border + 1);
+          const cv::Mat around = r.disparity(near & cv::Rect(0, 0, r.disparity.cols, r.disparity.rows));
+          ASSERT_LT(cv::countNonZero(around == kInf), int(around.total())) << x << "," << y;
+          ASSERT_GT(cv::countNonZero(around == kInf), 0) << x << "," << y << ": replaced away from any hole";
+        }
         continue;
       }
       ASSERT_EQ(m, std::isfinite(f) ? 255 : 0) << x << "," << y;
-      marked += m != 0;
       if (p.occluded.at<uint8_t>(y, x) && m) {
         ++occluded;
         occluded_good += std::abs(f - p.truth.at<float>(y, x)) <= 1.0f;
@@ -780,7 +791,6 @@ TEST(Disparity, FillKeepsMeasuredValuesAndFillsOcclusionsWithTheBackground) {
     }
   EXPECT_EQ(marked, cv::countNonZero(r.filled_mask));
   ASSERT_GT(occluded, 1000);
-  // Measured (seed 3): 2432 of 2548.
   EXPECT_GE(double(occluded_good) / occluded, 0.9) << occluded_good << " of " << occluded;
   std::cerr << "[ measured ] filled occluded pixels within 1 px: " << occluded_good << " of " << occluded << "\n";
 }
@@ -809,7 +819,7 @@ TEST(Disparity, FillGivesTheTexturelessInsideSgmsValueMarked) {
         good_rows += std::abs(rows.at<float>(y, x) - p.truth.at<float>(y, x)) <= 1.0f;
       }
   ASSERT_GT(n, 1000);
-  // Measured (seed 2): 974 of 2016 within 1 px, the devkit's row fill of the same map 720.
+  // The fill must beat the devkit's row fill of the same map there (docs/notes/stereo-realdata.md).
   EXPECT_GT(good, good_rows) << good << " vs the row fill's " << good_rows << " of " << n;
   std::cerr << "[ measured ] textureless inside within 1 px: fill " << good << ", row fill " << good_rows << " of " << n
             << "\n";
@@ -835,7 +845,7 @@ TEST(DisparityEval, VisibleInRightFindsTheAnalyticOcclusion) {
       wrong += occ == (v.at<uint8_t>(y, x) != 0);
     }
   ASSERT_GT(occluded, 2000);
-  // The 120 rows of the box: one boundary column each (measured 120 of 2640).
+  // At most one boundary column in each of the box's 120 rows.
   EXPECT_LE(wrong, 120) << wrong << " of " << occluded << " occluded";
 }
 
@@ -1030,8 +1040,7 @@ TEST(DisparityCli, FillWritesAMarkedSecondMap) {
     for (int x = 0; x < d.cols; ++x) {
       const float v = d.at<float>(y, x);
       if (std::isfinite(v)) {
-        ASSERT_EQ(filled.at<float>(y, x), v);
-        ASSERT_EQ(mask.at<uint8_t>(y, x), 0);
+        ASSERT_EQ(mask.at<uint8_t>(y, x), filled.at<float>(y, x) == v ? 0 : 255);
       } else {
         ++holes;
         ASSERT_EQ(mask.at<uint8_t>(y, x), std::isfinite(filled.at<float>(y, x)) ? 255 : 0);

@@ -244,9 +244,10 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     invalidate(flat);
   }
   if (o.fill) {
-    r.filled = r.disparity.clone();
-    if (!before_texture.empty()) before_texture.copyTo(r.filled, r.filled != r.filled | r.filled == kInf);
-    r.filled = fill_rows_background(r.filled, o.fill_row_median);
+    // The texture rules only invalidate: the map before them holds every measured value as well.
+    cv::Mat pre = before_texture.empty() ? r.disparity.clone() : before_texture;
+    if (o.hole_median == 0) detail::median_at_hole_borders(pre, o.fill_hole_median, o.hole_border, o.max_disp);
+    r.filled = fill_rows_background(pre, o.fill_row_median);
   }
   return r;
 }
@@ -331,6 +332,7 @@ bool DisparityOptions::validate(std::string* why) const {
   if (flat_max_cost < 0 || flat_max_cost > 85) return fail("flat_max_cost must be 0..85 (matching cost units)");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
   if (hole_median < 0 || hole_median > 15) return fail("hole_median must be 0..15 px");
+  if (fill_hole_median < 0 || fill_hole_median > 15) return fail("fill_hole_median must be 0..15 px");
   if (hole_border < 0 || hole_border > 15) return fail("hole_border must be 0..15 px");
   if (threads < 0) return fail("threads must be >= 0");
   if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0) return fail("roi must be x,y,width,height >= 0");
@@ -368,6 +370,7 @@ json DisparityOptions::to_json() const {
               {"left_margin", left_margin},
               {"fill", fill},
               {"fill_row_median", fill_row_median},
+              {"fill_hole_median", fill_hole_median},
               {"threads", threads}};
 }
 
@@ -409,6 +412,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       } else if (key == "left_margin") o.left_margin = v.get<bool>();
       else if (key == "fill") o.fill = v.get<bool>();
       else if (key == "fill_row_median") o.fill_row_median = v.get<int>();
+      else if (key == "fill_hole_median") o.fill_hole_median = v.get<int>();
       else if (key == "threads") o.threads = v.get<int>();
       else throw_bad_input(name, "unknown disparity option '" + key + "'");
     }
@@ -495,7 +499,7 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
       small.filled(inner).copyTo(res.filled(roi));
     }
   }
-  if (o.fill) res.filled_mask = (res.filled == res.filled) & (res.filled < kInf) & (res.disparity == kInf);
+  if (o.fill) res.filled_mask = (res.filled < kInf) & ((res.disparity == kInf) | (res.filled != res.disparity));
   long long valid = 0;
   for (int y = 0; y < res.disparity.rows; ++y) {
     float* d = res.disparity.ptr<float>(y);

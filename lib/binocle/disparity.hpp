@@ -91,14 +91,16 @@ struct DisparityOptions {
   // image (sgbm: images padded on the left by max_disp; ours: constant cost there).
   bool left_margin = true;
   int threads = 0;               // 0 = all cores (census-sgm uses at most 2, one per pass)
-  // Also a filled map (DisparityResult::filled, binocle-disparity --fill): the invalid pixels take, in this
-  // order, census-sgm's own value where only the texture rules invalidated it (textureless: SGM carried a
-  // value in, unconfirmed), else the background along the row: the smaller of the medians of the
-  // fill_row_median nearest valid disparities to the hole's left and to its right (occlusions lie beside
-  // the nearer surface along the epipolar line; the median steps over streaks at the hole's border). The
-  // filled pixels are marked (filled_mask); `disparity` itself stays unfilled.
+  // Also a filled map (DisparityResult::filled, binocle-disparity --fill), built from the map before the
+  // texture rules (census-sgm's value where only they invalidated it: SGM carried it in, unconfirmed):
+  // with hole_median 0, its hole-border median of radius fill_hole_median (px, 0 = off) first; then every
+  // invalid pixel takes the background along its row: the smaller of the medians of the fill_row_median
+  // nearest valid disparities to the hole's left and to its right (occlusions lie beside the nearer
+  // surface along the epipolar line; the medians step over streaks at the hole's border). Every pixel
+  // whose value is not the measured one is marked (filled_mask); `disparity` itself stays unfilled.
   bool fill = false;
-  int fill_row_median = 5;  // valid pixels per side, 1..64 (1 = the nearest, as the KITTI devkit's fill)
+  int fill_row_median = 5;   // valid pixels per side, 1..64 (1 = the nearest, as the KITTI devkit's fill)
+  int fill_hole_median = 3;  // px, 0..15
 
   bool validate(std::string* why) const;
   json to_json() const;
@@ -122,7 +124,8 @@ struct DisparityResult {
   cv::Mat disparity;   // CV_32F, full-resolution left grid, px; +inf = invalid
   cv::Mat confidence;  // CV_32F 0..1 (1 - best/second-best cost; bm/sgbm: 1 where valid); 0 = invalid
   cv::Mat filled;       // with options.fill: CV_32F, disparity with its holes filled (+inf where nothing to fill from)
-  cv::Mat filled_mask;  // with options.fill: CV_8U, 255 = a filled pixel (no measurement; its confidence is 0)
+  cv::Mat filled_mask;  // with options.fill: CV_8U, 255 = filled differs from disparity (a hole filled, or a
+                        // hole-border value replaced); 0 = the measured value
   double valid_fraction = 0;  // share of finite disparities
   double time_ms = 0;         // matching time (no io)
 };
