@@ -632,25 +632,7 @@ cv::Mat colorize_disparity(const cv::Mat& disparity, double max_disp) {
 
 cv::Mat fill_invalid_rowwise(const cv::Mat& disparity) {
   CV_Assert(disparity.type() == CV_32FC1);
-  cv::Mat out = disparity.clone();
-  for (int y = 0; y < out.rows; ++y) {
-    float* d = out.ptr<float>(y);
-    const int W = out.cols;
-    int x = 0;
-    while (x < W) {
-      if (std::isfinite(d[x])) {
-        ++x;
-        continue;
-      }
-      const int start = x;
-      while (x < W && !std::isfinite(d[x])) ++x;
-      const float left = start > 0 ? d[start - 1] : kInf, right = x < W ? d[x] : kInf;
-      const float v = std::min(left, right);
-      if (std::isfinite(v))
-        for (int k = start; k < x; ++k) d[k] = v;
-    }
-  }
-  return out;
+  return fill_rows_background(disparity, 1);
 }
 
 json DisparityErrors::to_json() const {
