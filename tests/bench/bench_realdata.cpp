@@ -107,7 +107,7 @@ std::string machine() {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int run(int argc, char** argv) {
   fs::path data = testing::source_dir() / ".." / "shared" / "realdata" / "stereo";
   std::string json_path, only_pairs, only_methods;
   int repeat = 3, threads = 2;
@@ -322,4 +322,13 @@ int main(int argc, char** argv) {
     std::ofstream(json_path) << out.dump(2) << "\n";
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {  // an unreadable pair: one line, nothing measured
+    std::fprintf(stderr, "bench_realdata: error: %s\n", e.what());
+    return 3;
+  }
 }
