@@ -66,9 +66,11 @@ int main(int argc, char** argv) {
   app.add_option("--depth", depth, "also write depth (PFM, mm; needs --rig)");
   app.add_option("--ply", ply, "also write a coloured point cloud (PLY, mm; needs --rig)");
   app.add_option("--fill", fill,
-                 "also write a filled map (PFM): holes take census-sgm's unconfirmed value where only the texture "
-                 "rules removed it, else the row's background; the disparity itself stays unfilled");
-  app.add_option("--fill-mask", fill_mask, "with --fill: also write its mask (8-bit PNG, 255 = filled pixel)");
+                 "also write a filled map (PFM): census-sgm's unconfirmed value where only the texture rules "
+                 "removed it, a hole-border median, then each hole from the row's background; the disparity "
+                 "itself stays unfilled");
+  app.add_option("--fill-mask", fill_mask,
+                 "with --fill: also write its mask (8-bit PNG, 255 = not the measured value, 0 = measured)");
   app.add_option("--rig", rig_path, "rig.yaml with rectification (P1, P2, Q)");
   app.add_flag("--rectify", rectify, "the images are raw: rectify them with the rig first");
   app.add_option("--config", config_path, "options JSON (as --dump-config prints); flags override it");
