@@ -15,6 +15,7 @@
 
 #include "binocle/disparity.hpp"
 #include "binocle/disparity_census_kernels.hpp"
+#include "binocle/disparity_eval.hpp"
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
@@ -167,6 +168,14 @@ TEST(DisparityOptions, ValidateNamesTheBadField) {
   o.flat_max_cost = 86;
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("flat_max_cost"), std::string::npos) << why;
+  o = DisparityOptions{};
+  o.fill_row_median = 0;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("fill_row_median"), std::string::npos) << why;
+  o = DisparityOptions{};
+  o.fill_hole_median = 16;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("fill_hole_median"), std::string::npos) << why;
 }
 
 TEST(DisparityOptions, JsonRoundTripIsIdentity) {
@@ -175,6 +184,9 @@ TEST(DisparityOptions, JsonRoundTripIsIdentity) {
   o.roi = cv::Rect(1, 2, 30, 40);
   o.subpixel = Subpixel::parabola;
   o.flat_max_cost = 9;
+  o.fill = true;
+  o.fill_row_median = 3;
+  o.fill_hole_median = 4;
   const json j = o.to_json();
   EXPECT_EQ(DisparityOptions::from_json(j, "x").to_json(), j);
   EXPECT_THROW(DisparityOptions::from_json(json{{"max_dips", 3}}, "x"), Error);
@@ -613,6 +625,43 @@ TEST(DisparityAloe, DISABLED_CensusSgmMeetsTheIssueBad2AndFilledTargets) {
   EXPECT_LE(e.bad_valid, 0.03) << e.to_json();
 }
 
+// ---- real pairs with ground truth (../shared/realdata/stereo, docs/notes/stereo-realdata.md) ----
+
+// Regression guards for the defaults on the real pairs: bad-2 (%) after the own fill, on the non-occluded
+// pixels (visible_in_right) and on the answered pixels, each at the figure bench_realdata measured
+// plus 0.25 points (docs/notes/stereo-realdata.md has the figures).
+TEST(DisparityRealData, DefaultsHoldTheirMeasuredFigures) {
+  const fs::path dir = binocle::testing::source_dir() / ".." / "shared" / "realdata" / "stereo";
+  if (!fs::is_directory(dir)) GTEST_SKIP() << dir.string() << " is absent";
+  struct Guard {
+    const char* name;
+    double own_filled, noc, valid;
+  };
+  const Guard guards[] = {{"eth3d_playground", 2.40, 6.93, 1.55},    {"kitti2012_000001_10", 7.75, 30.75, 2.30},
+                          {"kitti2015_000000_10", 10.60, 21.46, 7.38}, {"mb2005_Art", 16.34, 21.17, 4.75},
+                          {"mb2006_Baby", 6.53, 6.25, 2.85}};
+  cv::setNumThreads(2);
+  for (const Guard& g : guards) {
+    if (!fs::is_directory(dir / g.name)) {
+      std::cerr << "[ skipped  ] " << g.name << " is absent\n";
+      continue;
+    }
+    const GroundTruthPair p = read_ground_truth_pair(dir / g.name);
+    DisparityOptions o;
+    o.max_disp = p.max_disp;
+    o.threads = 2;
+    o.fill = true;
+    const DisparityResult r = compute_disparity(p.left, p.right, o);
+    const StereoScores own = score_disparity(r.filled, p.truth), all = score_disparity(r.disparity, p.truth);
+    const StereoScores noc = score_disparity(r.disparity, p.truth, visible_in_right(p.truth));
+    EXPECT_LE(100 * own.bad_all[1], g.own_filled + 0.25) << g.name;
+    EXPECT_LE(100 * noc.bad_all[1], g.noc + 0.25) << g.name;
+    EXPECT_LE(100 * all.bad_valid[1], g.valid + 0.25) << g.name;
+    std::cerr << "[ measured ] " << g.name << " bad-2 own-filled " << 100 * own.bad_all[1] << " %, non-occluded "
+              << 100 * noc.bad_all[1] << " %, valid-only " << 100 * all.bad_valid[1] << " %\n";
+  }
+}
+
 // ---- simulated scenes: true rectified disparity, visibility and material per pixel ----
 
 namespace {
@@ -697,6 +746,166 @@ TEST(DisparitySim, TexturelessPixelsAreNotConfidentlyWrong) {
     EXPECT_LE(boxes.wrong(), 0.01) << (accurate ? "accurate_preset: " : "defaults: ") << boxes.confident_wrong << " of "
                                    << boxes.textureless;
   }
+}
+
+// ---- the filled map (DisparityOptions::fill) ----
+
+// Every measured pixel keeps its value, the mask marks exactly the pixels that got one from the fill,
+// the unfilled disparity is the same with and without fill, and the occluded strip beside the box
+// takes the background's disparity.
+TEST(Disparity, FillKeepsMeasuredValuesAndFillsOcclusionsWithTheBackground) {
+  cv::setNumThreads(1);
+  const SynthPair p = make_pair({320, 240}, 3);
+  DisparityOptions o;
+  o.max_disp = 64;
+  const DisparityResult plain = compute_disparity(p.left, p.right, o);
+  EXPECT_TRUE(plain.filled.empty());
+  o.fill = true;
+  const DisparityResult r = compute_disparity(p.left, p.right, o);
+  ASSERT_EQ(r.filled.size(), r.disparity.size());
+  ASSERT_EQ(r.filled_mask.type(), CV_8UC1);
+  long occluded = 0, occluded_good = 0, marked = 0;
+  for (int y = 0; y < r.disparity.rows; ++y)
+    for (int x = 0; x < r.disparity.cols; ++x) {
+      const float d = r.disparity.at<float>(y, x), f = r.filled.at<float>(y, x);
+      const uint8_t m = r.filled_mask.at<uint8_t>(y, x);
+      const float d0 = plain.disparity.at<float>(y, x);
+      ASSERT_TRUE(d == d0 || (std::isinf(d) && std::isinf(d0))) << x << "," << y;
+      marked += m != 0;
+      if (std::isfinite(d)) {
+        // A measured value stays, unless the hole-border median replaced it (marked).
+        ASSERT_EQ(m, f == d ? 0 : 255) << x << "," << y;
+        if (m) {
+          const cv::Rect near(x - o.hole_border, y - o.hole_border, 2 * o.hole_border + 1, 2 * o.hole_border + 1);
+          const cv::Mat around = r.disparity(near & cv::Rect(0, 0, r.disparity.cols, r.disparity.rows));
+          ASSERT_LT(cv::countNonZero(around == kInf), int(around.total())) << x << "," << y;
+          ASSERT_GT(cv::countNonZero(around == kInf), 0) << x << "," << y << ": replaced away from any hole";
+        }
+        continue;
+      }
+      ASSERT_EQ(m, std::isfinite(f) ? 255 : 0) << x << "," << y;
+      if (p.occluded.at<uint8_t>(y, x) && m) {
+        ++occluded;
+        occluded_good += std::abs(f - p.truth.at<float>(y, x)) <= 1.0f;
+      }
+    }
+  EXPECT_EQ(marked, cv::countNonZero(r.filled_mask));
+  ASSERT_GT(occluded, 1000);
+  EXPECT_GE(double(occluded_good) / occluded, 0.9) << occluded_good << " of " << occluded;
+  std::cerr << "[ measured ] filled occluded pixels within 1 px: " << occluded_good << " of " << occluded << "\n";
+}
+
+// The inside of a textureless patch is invalid in the disparity (InsideOfATexturelessPatchIsInvalid) but
+// filled, marked, with the value SGM carried in from the surrounding plane.
+TEST(Disparity, FillGivesTheTexturelessInsideSgmsValueMarked) {
+  cv::setNumThreads(1);
+  const SynthPair p = make_pair({320, 240}, 2, true);
+  DisparityOptions o;
+  o.max_disp = 64;
+  o.fill = true;
+  const DisparityResult r = compute_disparity(p.left, p.right, o);
+  cv::Mat inner;
+  const int k = 2 * (o.texture_radius + 5) + 1;
+  cv::erode(p.flat, inner, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
+  const cv::Mat rows = fill_invalid_rowwise(r.disparity);
+  long n = 0, good = 0, good_rows = 0;
+  for (int y = 0; y < inner.rows; ++y)
+    for (int x = 0; x < inner.cols; ++x)
+      if (inner.at<uint8_t>(y, x)) {
+        ++n;
+        ASSERT_TRUE(std::isinf(r.disparity.at<float>(y, x))) << x << "," << y;
+        ASSERT_EQ(r.filled_mask.at<uint8_t>(y, x), 255) << x << "," << y;
+        good += std::abs(r.filled.at<float>(y, x) - p.truth.at<float>(y, x)) <= 1.0f;
+        good_rows += std::abs(rows.at<float>(y, x) - p.truth.at<float>(y, x)) <= 1.0f;
+      }
+  ASSERT_GT(n, 1000);
+  // The fill must beat the devkit's row fill of the same map there (docs/notes/stereo-realdata.md).
+  EXPECT_GT(good, good_rows) << good << " vs the row fill's " << good_rows << " of " << n;
+  std::cerr << "[ measured ] textureless inside within 1 px: fill " << good << ", row fill " << good_rows << " of " << n
+            << "\n";
+}
+
+// ---- scoring against ground truth (disparity_eval) ----
+
+// The truth's own left-right check finds the analytic occlusion beside the box (up to its boundary
+// columns) and the pixels whose match leaves the right image.
+TEST(DisparityEval, VisibleInRightFindsTheAnalyticOcclusion) {
+  const SynthPair p = make_pair({320, 240}, 3);
+  const cv::Mat v = visible_in_right(p.truth);
+  long occluded = 0, wrong = 0;
+  for (int y = 0; y < v.rows; ++y)
+    for (int x = 0; x < v.cols; ++x) {
+      const float d = p.truth.at<float>(y, x);
+      if (x - d < 0) {
+        ASSERT_EQ(v.at<uint8_t>(y, x), 0) << x << "," << y;
+        continue;
+      }
+      const bool occ = p.occluded.at<uint8_t>(y, x) != 0;
+      occluded += occ;
+      wrong += occ == (v.at<uint8_t>(y, x) != 0);
+    }
+  ASSERT_GT(occluded, 2000);
+  // At most one boundary column in each of the box's 120 rows.
+  EXPECT_LE(wrong, 120) << wrong << " of " << occluded << " occluded";
+}
+
+TEST(DisparityEval, ScoresCountThresholdsKittiD1AndInvalidPixels) {
+  // Truth 100 px in row 0 and 40 px in row 1; estimates off by 0.5, 1.5, 3.5, 4.5 px and one invalid per row.
+  cv::Mat truth(2, 6, CV_32F, cv::Scalar(100)), est(2, 6, CV_32F);
+  truth.row(1).setTo(40);
+  truth.at<float>(0, 5) = truth.at<float>(1, 5) = kInf;  // unknown: not counted
+  const float off[5] = {0.5f, 1.5f, 3.5f, 4.5f, 0};
+  for (int y = 0; y < 2; ++y)
+    for (int x = 0; x < 5; ++x) est.at<float>(y, x) = truth.at<float>(y, x) + off[x];
+  est.at<float>(0, 4) = est.at<float>(1, 4) = kInf;
+  est.at<float>(0, 5) = est.at<float>(1, 5) = 7;
+  const StereoScores s = score_disparity(est, truth);
+  EXPECT_EQ(s.count, 10);
+  EXPECT_DOUBLE_EQ(s.density, 0.8);
+  EXPECT_DOUBLE_EQ(s.bad_all[0], 8.0 / 10);   // 1.5, 3.5, 4.5 and invalid, both rows
+  EXPECT_DOUBLE_EQ(s.bad_all[1], 6.0 / 10);   // 3.5, 4.5, invalid
+  EXPECT_DOUBLE_EQ(s.bad_all[2], 4.0 / 10);   // 4.5, invalid
+  EXPECT_DOUBLE_EQ(s.bad_valid[1], 4.0 / 8);
+  // D1: > 3 px and > 5 %: at 100 px only 4.5 px are not (5 % = 5 px), at 40 px 3.5 and 4.5 are.
+  EXPECT_DOUBLE_EQ(s.d1_valid, 2.0 / 8);
+  EXPECT_DOUBLE_EQ(s.d1_all, 4.0 / 10);
+  cv::Mat mask = cv::Mat::zeros(truth.size(), CV_8U);
+  mask.row(1).setTo(255);
+  const StereoScores m = score_disparity(est, truth, mask);
+  EXPECT_EQ(m.count, 5);
+  EXPECT_DOUBLE_EQ(m.d1_valid, 2.0 / 4);
+}
+
+TEST(DisparityEval, GroundTruthPairReadsEachEncoding) {
+  TempDir tmp;
+  cv::Mat img(4, 5, CV_8UC3, cv::Scalar(10, 20, 30));
+  for (const std::string kind : {"kitti", "middlebury", "pfm"}) {
+    const fs::path dir = tmp / kind;
+    fs::create_directories(dir);
+    cv::imwrite((dir / "left.png").string(), img);
+    cv::imwrite((dir / "right.png").string(), img);
+    if (kind == "kitti") {
+      cv::Mat gt(4, 5, CV_16U, cv::Scalar(256 * 12 + 128));  // 12.5 px
+      gt.at<uint16_t>(0, 0) = 0;
+      cv::imwrite((dir / "gt.png").string(), gt);
+    } else if (kind == "middlebury") {
+      cv::Mat gt(4, 5, CV_8U, cv::Scalar(12));
+      gt.at<uint8_t>(0, 0) = 0;
+      cv::imwrite((dir / "gt.png").string(), gt);
+    } else {
+      cv::Mat gt(4, 5, CV_32F, cv::Scalar(12.25f));
+      gt.at<float>(0, 0) = kInf;
+      write_pfm(dir / "gt.pfm", gt);
+    }
+    const GroundTruthPair p = read_ground_truth_pair(dir, 32);
+    EXPECT_EQ(p.max_disp, 32);
+    ASSERT_EQ(p.truth.size(), img.size()) << kind;
+    EXPECT_TRUE(std::isinf(p.truth.at<float>(0, 0))) << kind;
+    const float want = kind == "kitti" ? 12.5f : kind == "middlebury" ? 12.0f : 12.25f;
+    EXPECT_FLOAT_EQ(p.truth.at<float>(3, 4), want) << kind;
+  }
+  fs::remove(tmp / "pfm" / "gt.pfm");
+  EXPECT_THROW(read_ground_truth_pair(tmp / "pfm", 32), Error);
 }
 
 // ---- the CLI ----
@@ -812,6 +1021,40 @@ TEST(DisparityCli, JsonLinesOnStdinAndDatasetDirectory) {
   EXPECT_EQ(std::count(r2.out.begin(), r2.out.end(), '\n'), 2);
   EXPECT_TRUE(fs::exists(f.tmp / "dout" / "000001_disp.pfm"));
   EXPECT_TRUE(fs::exists(f.tmp / "dout" / "000001_color.png"));
+}
+
+TEST(DisparityCli, FillWritesAMarkedSecondMap) {
+  CliFixture f;
+  const auto r = run_tool("binocle-disparity", {f.left.string(), f.right.string(), "-d", "64", "-o",
+                                                (f.tmp / "d.pfm").string(), "--fill", (f.tmp / "f.pfm").string(),
+                                                "--fill-mask", (f.tmp / "m.png").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json rec = json::parse(r.out);
+  EXPECT_EQ(rec["filled"], (f.tmp / "f.pfm").string());
+  EXPECT_EQ(rec["filled_mask"], (f.tmp / "m.png").string());
+  const cv::Mat d = read_pfm(f.tmp / "d.pfm"), filled = read_pfm(f.tmp / "f.pfm");
+  const cv::Mat mask = cv::imread((f.tmp / "m.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(mask.type(), CV_8UC1);
+  long holes = 0;
+  for (int y = 0; y < d.rows; ++y)
+    for (int x = 0; x < d.cols; ++x) {
+      const float v = d.at<float>(y, x);
+      if (std::isfinite(v)) {
+        ASSERT_EQ(mask.at<uint8_t>(y, x), filled.at<float>(y, x) == v ? 0 : 255);
+      } else {
+        ++holes;
+        ASSERT_EQ(mask.at<uint8_t>(y, x), std::isfinite(filled.at<float>(y, x)) ? 255 : 0);
+      }
+    }
+  ASSERT_GT(holes, 0);
+  EXPECT_NEAR(rec["filled_fraction"].get<double>(), double(cv::countNonZero(mask)) / double(mask.total()), 1e-9);
+  // --fill-mask alone is a usage error, nothing written.
+  const auto u = run_tool("binocle-disparity", {f.left.string(), f.right.string(), "-d", "64", "-o",
+                                                (f.tmp / "d2.pfm").string(), "--fill-mask", (f.tmp / "m2.png").string()});
+  EXPECT_EQ(u.exit_code, 2) << u.err;
+  EXPECT_NE(u.err.find("--fill-mask needs --fill"), std::string::npos) << u.err;
+  EXPECT_FALSE(fs::exists(f.tmp / "d2.pfm"));
+  EXPECT_FALSE(fs::exists(f.tmp / "m2.png"));
 }
 
 TEST(DisparityCli, DumpConfigReplaysAndHelpHasAnExample) {

@@ -16,6 +16,7 @@
 
 #include "binocle/cli.hpp"
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle {
 namespace {
@@ -40,6 +41,13 @@ cv::Mat from_fixed16(const cv::Mat& fixed) {
   return out;
 }
 
+// OpenCV SGBM-3WAY with the options' (resolved) settings; preFilterCap 63.
+cv::Ptr<cv::StereoSGBM> make_sgbm(const DisparityOptions& o) {
+  return cv::StereoSGBM::create(0, o.max_disp, o.block_size, o.p1, o.p2, o.lr_check ? o.lr_max_diff : -1, 63,
+                                o.uniqueness, o.speckle_window, int(std::lround(o.speckle_range)),
+                                cv::StereoSGBM::MODE_SGBM_3WAY);
+}
+
 cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& o) {
   const int pad = o.left_margin ? o.max_disp : 0;
   cv::Mat l = left, r = right;
@@ -58,12 +66,41 @@ cv::Mat opencv_match(const cv::Mat& left, const cv::Mat& right, const DisparityO
     bm->setDisp12MaxDiff(o.lr_check ? o.lr_max_diff : -1);
     bm->compute(l, r, fixed);
   } else {
-    auto sgbm = cv::StereoSGBM::create(0, o.max_disp, o.block_size, o.p1, o.p2, o.lr_check ? o.lr_max_diff : -1,
-                                       63, o.uniqueness, o.speckle_window, int(std::lround(o.speckle_range)),
-                                       cv::StereoSGBM::MODE_SGBM_3WAY);
-    sgbm->compute(l, r, fixed);
+    make_sgbm(o)->compute(l, r, fixed);
   }
   return from_fixed16(fixed(cv::Rect(pad, 0, left.cols, left.rows)));
+}
+
+// The fill's background along the rows: each run of invalid pixels takes the smaller of the medians of
+// the up to `side` nearest valid disparities to its left and to its right (one side at the image
+// border). A median, as the valid pixels at a hole's border often carry SGM's streaks or the nearer
+// surface's fattening; the smaller, as an occluded pixel belongs to the farther surface.
+cv::Mat fill_rows_background(const cv::Mat& disparity, int side) {
+  cv::Mat out = disparity.clone();
+  std::vector<double> lv, rv;
+  for (int y = 0; y < out.rows; ++y) {
+    const float* d = disparity.ptr<float>(y);
+    float* o = out.ptr<float>(y);
+    const int W = out.cols;
+    for (int x = 0; x < W;) {
+      if (d[x] < kInf) {
+        ++x;
+        continue;
+      }
+      const int start = x;
+      while (x < W && !(d[x] < kInf)) ++x;
+      lv.clear();
+      rv.clear();
+      for (int k = start - 1; k >= 0 && int(lv.size()) < side; --k)
+        if (d[k] < kInf) lv.push_back(d[k]);
+      for (int k = x; k < W && int(rv.size()) < side; ++k)
+        if (d[k] < kInf) rv.push_back(d[k]);
+      const double l = lv.empty() ? kInf : upper_median(lv), r = rv.empty() ? kInf : upper_median(rv);
+      const float v = float(std::min(l, r));
+      if (v < kInf) std::fill(o + start, o + x, v);
+    }
+  }
+  return out;
 }
 
 // Invalidates connected regions (4-neighbours within speckle_range px) smaller than window px.
@@ -148,7 +185,9 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     r.confidence = cv::Mat(r.disparity.size(), CV_32F, cv::Scalar(1.0));
   }
   if (o.edge_filter) r.disparity = edge_filter(r.disparity, lg);
+  cv::Mat before_texture;  // fill: the values the texture rules take away
   if (o.method == DisparityMethod::census_sgm && o.min_texture > 0) {
+    if (o.fill) before_texture = r.disparity.clone();
     // 9×7 grey-level variance in integers: 63² var = 63 Σg² - (Σg)² (sums < 2^28).
     thread_local cv::Mat g2, sum, sum2, flat, veryflat;  // reused between calls
     lg.convertTo(g2, CV_16U);
@@ -204,6 +243,12 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
     invalidate(flat);
   }
+  if (o.fill) {
+    // The texture rules only invalidate: the map before them holds every measured value as well.
+    cv::Mat pre = before_texture.empty() ? r.disparity.clone() : before_texture;
+    if (o.hole_median == 0) detail::median_at_hole_borders(pre, o.fill_hole_median, o.hole_border, o.max_disp);
+    r.filled = fill_rows_background(pre, o.fill_row_median);
+  }
   return r;
 }
 
@@ -257,6 +302,7 @@ bool DisparityOptions::validate(std::string* why) const {
   if (max_disp <= 0 || max_disp % 16 != 0)
     return fail("max_disp " + std::to_string(max_disp) + " is not a positive multiple of 16 (method " + m + ")");
   if (downscale < 0 || downscale > 3) return fail("downscale must be 0..3 (pyrDown levels)");
+  if (fill_row_median < 1 || fill_row_median > 64) return fail("fill_row_median must be 1..64 (valid pixels per side)");
   if ((max_disp >> downscale) % 16 != 0 || (max_disp >> downscale) == 0)
     return fail("max_disp " + std::to_string(max_disp) + " / 2^downscale is not a multiple of 16 (use a multiple of " +
                 std::to_string(16 << downscale) + ")");
@@ -286,6 +332,7 @@ bool DisparityOptions::validate(std::string* why) const {
   if (flat_max_cost < 0 || flat_max_cost > 85) return fail("flat_max_cost must be 0..85 (matching cost units)");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
   if (hole_median < 0 || hole_median > 15) return fail("hole_median must be 0..15 px");
+  if (fill_hole_median < 0 || fill_hole_median > 15) return fail("fill_hole_median must be 0..15 px");
   if (hole_border < 0 || hole_border > 15) return fail("hole_border must be 0..15 px");
   if (threads < 0) return fail("threads must be >= 0");
   if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0) return fail("roi must be x,y,width,height >= 0");
@@ -321,6 +368,9 @@ json DisparityOptions::to_json() const {
               {"downscale", downscale},
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
               {"left_margin", left_margin},
+              {"fill", fill},
+              {"fill_row_median", fill_row_median},
+              {"fill_hole_median", fill_hole_median},
               {"threads", threads}};
 }
 
@@ -360,6 +410,9 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
         if (a.size() != 4) throw_bad_input(name, "roi must be [x, y, width, height]");
         o.roi = cv::Rect(a[0], a[1], a[2], a[3]);
       } else if (key == "left_margin") o.left_margin = v.get<bool>();
+      else if (key == "fill") o.fill = v.get<bool>();
+      else if (key == "fill_row_median") o.fill_row_median = v.get<int>();
+      else if (key == "fill_hole_median") o.fill_hole_median = v.get<int>();
       else if (key == "threads") o.threads = v.get<int>();
       else throw_bad_input(name, "unknown disparity option '" + key + "'");
     }
@@ -423,6 +476,10 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
     small.disparity *= float(f);  // inf stays inf
     cv::resize(small.disparity, small.disparity, work.size(), 0, 0, cv::INTER_NEAREST);
     cv::resize(small.confidence, small.confidence, work.size(), 0, 0, cv::INTER_NEAREST);
+    if (o.fill) {
+      small.filled *= float(f);
+      cv::resize(small.filled, small.filled, work.size(), 0, 0, cv::INTER_NEAREST);
+    }
   }
   if (o.min_confidence > 0) small.disparity.setTo(kInf, small.confidence < o.min_confidence);
 
@@ -431,12 +488,18 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
   if (roi.size() == left.size() && small.disparity.size() == left.size()) {
     res.disparity = small.disparity;
     res.confidence = small.confidence;
+    res.filled = small.filled;
   } else {
     res.disparity = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
     res.confidence = cv::Mat(left.size(), CV_32F, cv::Scalar(0));
     small.disparity(inner).copyTo(res.disparity(roi));
     small.confidence(inner).copyTo(res.confidence(roi));
+    if (o.fill) {
+      res.filled = cv::Mat(left.size(), CV_32F, cv::Scalar(kInf));
+      small.filled(inner).copyTo(res.filled(roi));
+    }
   }
+  if (o.fill) res.filled_mask = (res.filled < kInf) & ((res.disparity == kInf) | (res.filled != res.disparity));
   long long valid = 0;
   for (int y = 0; y < res.disparity.rows; ++y) {
     float* d = res.disparity.ptr<float>(y);
@@ -449,6 +512,37 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
   res.valid_fraction = double(valid) / double(left.total());
   res.time_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return res;
+}
+
+cv::Mat sgbm_wls_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options) {
+  DisparityOptions o = options;
+  o.method = DisparityMethod::sgbm;
+  std::string why;
+  if (!o.validate(&why)) throw_bad_input("", why);
+  if (left.size() != right.size()) throw_bad_input("", "left and right differ in size");
+  o = o.resolved();
+  const cv::Mat lg = to_grey(left), rg = to_grey(right);
+  const int pad = o.left_margin ? o.max_disp : 0;
+  cv::Mat l = lg, r = rg;
+  if (pad > 0) {
+    cv::copyMakeBorder(lg, l, 0, 0, pad, 0, cv::BORDER_REPLICATE);
+    cv::copyMakeBorder(rg, r, 0, 0, pad, 0, cv::BORDER_REPLICATE);
+  }
+  const cv::Ptr<cv::StereoSGBM> sgbm = make_sgbm(o);
+  // The filter weighs the raw matches by its own left-right confidence: no invalidation before it
+  // (invalid pixels would enter as disparity -1), as in OpenCV's sample.
+  sgbm->setSpeckleWindowSize(0);
+  sgbm->setUniquenessRatio(0);
+  sgbm->setDisp12MaxDiff(-1);
+  const cv::Ptr<cv::StereoMatcher> right_matcher = cv::ximgproc::createRightMatcher(sgbm);
+  cv::Mat dl, dr, filtered;
+  sgbm->compute(l, r, dl);
+  right_matcher->compute(r, l, dr);
+  const cv::Ptr<cv::ximgproc::DisparityWLSFilter> wls = cv::ximgproc::createDisparityWLSFilter(sgbm);
+  wls->setLambda(8000.0);  // OpenCV's sample defaults
+  wls->setSigmaColor(1.5);
+  wls->filter(dl, l, filtered, dr, cv::Rect(), r);
+  return from_fixed16(filtered(cv::Rect(pad, 0, left.cols, left.rows)));
 }
 
 cv::Mat depth_from_disparity(const cv::Mat& disparity, const Rig& rig) {
@@ -538,25 +632,7 @@ cv::Mat colorize_disparity(const cv::Mat& disparity, double max_disp) {
 
 cv::Mat fill_invalid_rowwise(const cv::Mat& disparity) {
   CV_Assert(disparity.type() == CV_32FC1);
-  cv::Mat out = disparity.clone();
-  for (int y = 0; y < out.rows; ++y) {
-    float* d = out.ptr<float>(y);
-    const int W = out.cols;
-    int x = 0;
-    while (x < W) {
-      if (std::isfinite(d[x])) {
-        ++x;
-        continue;
-      }
-      const int start = x;
-      while (x < W && !std::isfinite(d[x])) ++x;
-      const float left = start > 0 ? d[start - 1] : kInf, right = x < W ? d[x] : kInf;
-      const float v = std::min(left, right);
-      if (std::isfinite(v))
-        for (int k = start; k < x; ++k) d[k] = v;
-    }
-  }
-  return out;
+  return fill_rows_background(disparity, 1);
 }
 
 json DisparityErrors::to_json() const {
@@ -779,7 +855,10 @@ json process_pair(const PairInput& in, const DisparityOptions& options, const Di
     left = lr;
     right = rr;
   }
-  const DisparityResult r = compute_disparity(left, right, options);
+  if (!out.filled_mask.empty() && out.filled.empty()) throw_bad_input("", "--fill-mask needs --fill");
+  DisparityOptions o = options;
+  o.fill = o.fill || !out.filled.empty();
+  const DisparityResult r = compute_disparity(left, right, o);
   // Everything computed: now write.
   json rec;
   write_pfm(out.disparity, r.disparity);
@@ -805,6 +884,15 @@ json process_pair(const PairInput& in, const DisparityOptions& options, const Di
     write_ply(out.ply, cloud, provenance().to_line());
     rec["ply"] = out.ply.string();
     rec["points"] = cloud.points.size();
+  }
+  if (!out.filled.empty()) {
+    write_pfm(out.filled, r.filled);
+    rec["filled"] = out.filled.string();
+    rec["filled_fraction"] = double(cv::countNonZero(r.filled_mask)) / double(r.filled_mask.total());
+  }
+  if (!out.filled_mask.empty()) {
+    write_image(out.filled_mask, r.filled_mask);
+    rec["filled_mask"] = out.filled_mask.string();
   }
   rec["valid_fraction"] = r.valid_fraction;
   rec["time_ms"] = r.time_ms;

@@ -91,6 +91,16 @@ struct DisparityOptions {
   // image (sgbm: images padded on the left by max_disp; ours: constant cost there).
   bool left_margin = true;
   int threads = 0;               // 0 = all cores (census-sgm uses at most 2, one per pass)
+  // Also a filled map (DisparityResult::filled, binocle-disparity --fill), built from the map before the
+  // texture rules (census-sgm's value where only they invalidated it: SGM carried it in, unconfirmed):
+  // with hole_median 0, its hole-border median of radius fill_hole_median (px, 0 = off) first; then every
+  // invalid pixel takes the background along its row: the smaller of the medians of the fill_row_median
+  // nearest valid disparities to the hole's left and to its right (occlusions lie beside the nearer
+  // surface along the epipolar line; the medians step over streaks at the hole's border). Every pixel
+  // whose value is not the measured one is marked (filled_mask); `disparity` itself stays unfilled.
+  bool fill = false;
+  int fill_row_median = 5;   // valid pixels per side, 1..64 (1 = the nearest, as the KITTI devkit's fill)
+  int fill_hole_median = 3;  // px, 0..15
 
   bool validate(std::string* why) const;
   json to_json() const;
@@ -113,6 +123,9 @@ DisparityOptions realtime_preset();
 struct DisparityResult {
   cv::Mat disparity;   // CV_32F, full-resolution left grid, px; +inf = invalid
   cv::Mat confidence;  // CV_32F 0..1 (1 - best/second-best cost; bm/sgbm: 1 where valid); 0 = invalid
+  cv::Mat filled;       // with options.fill: CV_32F, disparity with its holes filled (+inf where nothing to fill from)
+  cv::Mat filled_mask;  // with options.fill: CV_8U, 255 = filled differs from disparity (a hole filled, or a
+                        // hole-border value replaced); 0 = the measured value
   double valid_fraction = 0;  // share of finite disparities
   double time_ms = 0;         // matching time (no io)
 };
@@ -120,6 +133,11 @@ struct DisparityResult {
 // Computes the disparity of a rectified pair (8-bit grey or BGR, same size). Throws bad_input
 // on different sizes or options a method does not allow.
 DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options);
+
+// A dense reference for benchmarks: OpenCV SGBM-3WAY with the options' sgbm settings (method is
+// ignored; sgbm defaults = the tuned settings), its right-view matcher, and ximgproc's WLS filter
+// guided by the left image (lambda 8000, sigma 1.5: OpenCV's sample defaults). Grey, px, +inf invalid.
+cv::Mat sgbm_wls_disparity(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& options);
 
 // Depth (mm, +inf = invalid) of each pixel through the rig's Q.
 cv::Mat depth_from_disparity(const cv::Mat& disparity, const Rig& rig);
@@ -170,6 +188,8 @@ struct DisparityOutputs {
   fs::path confidence;  // PFM of the confidence (0..1)
   fs::path depth;       // depth PFM, mm (needs a rig)
   fs::path ply;         // coloured point cloud, mm (needs a rig)
+  fs::path filled;      // PFM of the filled map (DisparityOptions::fill; set by process_pair when given)
+  fs::path filled_mask; // 8-bit PNG, 255 = filled pixel (needs filled)
 };
 struct PairInput {
   fs::path left, right;
@@ -179,7 +199,8 @@ struct PairInput {
 };
 // Reads, checks sizes (left vs right, rig vs images), matches, writes every requested output
 // atomically (nothing is written when any check fails) and returns the output record fields:
-// disparity, [png16, color, confidence, depth, ply], valid_fraction, time_ms, width, height.
+// disparity, [png16, color, confidence, depth, ply, filled, filled_mask, filled_fraction], valid_fraction,
+// time_ms, width, height.
 json process_pair(const PairInput& in, const DisparityOptions& options, const DisparityOutputs& out);
 
 }  // namespace binocle
