@@ -360,12 +360,21 @@ bool constraints_hold(const tree& scene, const tree& rules, const std::set<std::
       if (p.contains("position_mm") && is_num3(p["position_mm"])) pos = vec3(p["position_mm"]);
       ypr = {p.value("yaw_deg", ypr[0]), p.value("pitch_deg", ypr[1]), p.value("roll_deg", 0.0)};
     }
+    const double min_depth = vis.value("min_depth_mm", 50.0);
     const cv::Matx33d world_from_cam = camera_axes_in_world(ypr);
     for (const auto& o : objects) {
       if (!o.is_object() || !kinds.count(o.value("kind", "")) || !o.contains("center_mm") || !is_num3(o["center_mm"]))
         continue;
       const cv::Vec3d pc = world_from_cam.t() * (vec3(o["center_mm"]) - pos);
-      if (pc[2] < 50) return false;
+      if (pc[2] < min_depth) return false;
+      if (is_box(o) && is_num3(o.value("size_mm", tree()))) {  // every footprint corner beyond min_depth
+        const Footprint f = footprint(o, 0);
+        for (const double sx : {-1.0, 1.0})
+          for (const double sz : {-1.0, 1.0}) {
+            const cv::Vec2d q = f.c + sx * f.hw * f.ax + sz * f.hd * f.az;
+            if ((world_from_cam.t() * (cv::Vec3d(q[0], pos[1], q[1]) - pos))[2] < min_depth) return false;
+          }
+      }
       const double u = cx + fx * pc[0] / pc[2], v = cy + fy * pc[1] / pc[2];
       if (u < -margin || u > W - 1 + margin || v < -margin || v > H - 1 + margin) return false;
     }
