@@ -17,14 +17,14 @@ rig:
   right: { fx: 702.0, fy: 701.0, cx: 321.0, cy: 238.0, dist: [ { uniform: [ -0.3, 0.0 ] }, { uniform: [ 0.0, 0.1 ] }, 0.0, 0.0, 0.0 ] }
   baseline_mm: { uniform: [ 100.0, 140.0 ] }
   right_rotation_deg: [ { uniform: [ -0.3, 0.3 ] }, { uniform: [ -0.3, 0.3 ] }, { uniform: [ -0.3, 0.3 ] } ]
-  sensor: { noise_sigma: { uniform: [ 0.5, 3.0 ] }, shot_gain: { uniform: [ 0.0, 0.04 ] }, ambient: { uniform: [ 0.3, 0.7 ] }, headlight: { uniform: [ 0.2, 0.45 ] }, exposure: { log_uniform: [ 0.8, 1.2 ] } }
+  sensor: { noise_sigma: { uniform: [ 0.5, 3.0 ] }, shot_gain: { uniform: [ 0.0, 0.04 ] }, ambient: { uniform: [ 0.3, 0.7 ] }, headlight: { uniform: [ 0.2, 0.45 ] }, exposure: { log_uniform: [ 0.8, 1.2 ] }, vignetting: { uniform: [ 0.0, 0.4 ] }, gamma: { uniform: [ 1.0, 2.2 ] }, defocus_px: { choice: [ 0.0, { uniform: [ 0.3, 1.0 ] } ], weights: [ 1.0, 1.0 ] }, jpeg_quality: { choice: [ 100, { int: [ 70, 95 ] } ], weights: [ 1.0, 2.0 ] } }
   mount_height_mm: 300.0
   mount_pitch_deg: 8.0
 rig_pose: { position_mm: [ { uniform: [ -150.0, 150.0 ] }, 300.0, { uniform: [ -200.0, 100.0 ] } ], yaw_deg: { uniform: [ -5.0, 5.0 ] }, pitch_deg: { uniform: [ 6.0, 10.0 ] } }
 materials:
-  - { name: floor, type: texture, albedo: { uniform: [ 0.2, 0.7 ] }, contrast: { uniform: [ 0.3, 0.6 ] }, scale_mm: { log_uniform: [ 15.0, 100.0 ] }, octaves: { int: [ 3, 6 ] }, seed: { int: [ 1, 99999 ] } }
+  - { name: floor, type: { choice: [ texture, texture, carpet ] }, grain_mm: { uniform: [ 2.0, 6.0 ] }, specular: { choice: [ 0.0, { uniform: [ 0.05, 0.4 ] } ] }, shininess: { log_uniform: [ 5.0, 60.0 ] }, albedo: { uniform: [ 0.2, 0.7 ] }, contrast: { uniform: [ 0.3, 0.6 ] }, scale_mm: { log_uniform: [ 15.0, 100.0 ] }, octaves: { int: [ 3, 6 ] }, seed: { int: [ 1, 99999 ] } }
   - { name: wall, type: { choice: [ texture, texture, plain ] }, albedo: { uniform: [ 0.3, 0.85 ] }, contrast: { uniform: [ 0.1, 0.5 ] }, scale_mm: { log_uniform: [ 30.0, 250.0 ] }, octaves: { int: [ 3, 6 ] }, seed: { int: [ 1, 99999 ] } }
-  - { name: frame, type: { choice: [ texture, texture, plain ] }, albedo: { uniform: [ 0.3, 0.85 ] }, contrast: { uniform: [ 0.1, 0.4 ] }, scale_mm: { log_uniform: [ 10.0, 60.0 ] }, octaves: 4, seed: { int: [ 1, 99999 ] } }
+  - { name: frame, type: { choice: [ texture, texture, plain ] }, specular: { choice: [ 0.0, { uniform: [ 0.05, 0.4 ] } ] }, shininess: { log_uniform: [ 5.0, 60.0 ] }, albedo: { uniform: [ 0.3, 0.85 ] }, contrast: { uniform: [ 0.1, 0.4 ] }, scale_mm: { log_uniform: [ 10.0, 60.0 ] }, octaves: 4, seed: { int: [ 1, 99999 ] } }
   - { name: step, type: texture, albedo: { uniform: [ 0.2, 0.6 ] }, contrast: { uniform: [ 0.2, 0.5 ] }, scale_mm: 20.0, octaves: 3, seed: { int: [ 1, 99999 ] } }
 objects:
   - { kind: floor, name: floor, material: floor }

@@ -15,7 +15,7 @@ rig:
   image_height: 480
   stereo: 0
   left: { fx: { uniform: [ 450.0, 800.0 ] }, fy: 700.0, cx: { uniform: [ 310.0, 330.0 ] }, cy: { uniform: [ 230.0, 250.0 ] }, dist: [ { uniform: [ -0.35, 0.0 ] }, { uniform: [ 0.0, 0.12 ] }, 0.0, 0.0, 0.0 ] }
-  sensor: { noise_sigma: { uniform: [ 0.5, 4.0 ] }, shot_gain: { uniform: [ 0.0, 0.05 ] }, ambient: { uniform: [ 0.3, 0.8 ] }, headlight: { uniform: [ 0.1, 0.5 ] }, exposure: { log_uniform: [ 0.6, 1.5 ] } }
+  sensor: { noise_sigma: { uniform: [ 0.5, 4.0 ] }, shot_gain: { uniform: [ 0.0, 0.05 ] }, ambient: { uniform: [ 0.3, 0.8 ] }, headlight: { uniform: [ 0.1, 0.5 ] }, exposure: { log_uniform: [ 0.6, 1.5 ] }, vignetting: { uniform: [ 0.0, 0.5 ] }, gamma: { uniform: [ 1.0, 2.2 ] }, defocus_px: { choice: [ 0.0, { uniform: [ 0.3, 1.5 ] } ], weights: [ 1.0, 1.0 ] }, motion_blur_px: { choice: [ 0.0, { uniform: [ 0.5, 3.0 ] } ], weights: [ 2.0, 1.0 ] }, motion_blur_deg: { uniform: [ 0.0, 180.0 ] }, jpeg_quality: { choice: [ 100, { int: [ 60, 95 ] } ], weights: [ 1.0, 2.0 ] } }
   mount_height_mm: 300.0
   mount_pitch_deg: 3.0
 render: { supersample: 2 }

@@ -13,14 +13,14 @@ rig:
   image_height: 480
   stereo: 0
   left: { fx: { uniform: [ 190.0, 210.0 ] }, fy: 200.0, cx: 319.5, cy: 239.5, dist: [ { uniform: [ -0.06, 0.0 ] }, 0.001, 0.0, 0.0, 0.0 ] }
-  sensor: { noise_sigma: { uniform: [ 0.5, 3.0 ] }, shot_gain: { uniform: [ 0.0, 0.04 ] }, ambient: { uniform: [ 0.2, 0.5 ] }, headlight: { uniform: [ 0.2, 0.4 ] }, exposure: { log_uniform: [ 0.6, 1.0 ] } }
+  sensor: { noise_sigma: { uniform: [ 0.5, 3.0 ] }, shot_gain: { uniform: [ 0.0, 0.04 ] }, ambient: { uniform: [ 0.2, 0.5 ] }, headlight: { uniform: [ 0.2, 0.4 ] }, exposure: { log_uniform: [ 0.6, 1.0 ] }, vignetting: { uniform: [ 0.0, 0.4 ] }, gamma: { uniform: [ 1.0, 2.2 ] }, defocus_px: { choice: [ 0.0, { uniform: [ 0.3, 1.0 ] } ], weights: [ 1.0, 1.0 ] }, jpeg_quality: { choice: [ 100, { int: [ 70, 95 ] } ], weights: [ 1.0, 2.0 ] } }
   mount_height_mm: 86.5
   mount_pitch_deg: 0.0
 rig_pose: { position_mm: [ 0.0, 86.5, 0.0 ], velocity_mm_s: [ 0.0, 0.0, 5.0 ] }
 materials:
   - { name: floor, type: texture, albedo: { uniform: [ 0.25, 0.6 ] }, contrast: { uniform: [ 0.2, 0.6 ] }, scale_mm: { log_uniform: [ 10.0, 60.0 ] }, octaves: 4, seed: { int: [ 1, 99999 ] } }
   - { name: tunnel, type: texture, albedo: { uniform: [ 0.3, 0.7 ] }, contrast: { uniform: [ 0.1, 0.5 ] }, scale_mm: { log_uniform: [ 20.0, 100.0 ] }, octaves: 4, seed: { int: [ 1, 99999 ] } }
-  - { name: metal, type: { choice: [ plain, texture ] }, albedo: { uniform: [ 0.4, 0.9 ] }, contrast: 0.3, scale_mm: 10.0, seed: { int: [ 1, 99999 ] } }
+  - { name: metal, type: { choice: [ plain, texture ] }, specular: { choice: [ 0.0, { uniform: [ 0.1, 0.7 ] } ] }, shininess: { log_uniform: [ 10.0, 100.0 ] }, albedo: { uniform: [ 0.4, 0.9 ] }, contrast: 0.3, scale_mm: 10.0, seed: { int: [ 1, 99999 ] } }
 objects:
   - { kind: floor, name: floor, material: floor }
   - { kind: quad, name: ceiling, material: tunnel, center_mm: [ 0.0, { var: ceiling }, 1000.0 ], size_mm: [ 400.0, 3000.0 ], pitch_deg: 90.0 }

@@ -10,7 +10,7 @@ rig:
   image_height: 480
   left: { fx: { uniform: [ 600.0, 800.0 ] }, fy: 700.0, cx: 319.5, cy: 239.5, dist: [ { uniform: [ -0.3, 0.0 ] }, { uniform: [ 0.0, 0.1 ] }, 0.0, 0.0, 0.0 ] }
   baseline_mm: { uniform: [ 80.0, 160.0 ] }
-  sensor: { noise_sigma: { uniform: [ 0.5, 3.0 ] }, shot_gain: { uniform: [ 0.0, 0.04 ] }, ambient: { uniform: [ 0.35, 0.7 ] }, headlight: { uniform: [ 0.2, 0.45 ] }, exposure: { log_uniform: [ 0.8, 1.2 ] } }
+  sensor: { noise_sigma: { uniform: [ 0.5, 3.0 ] }, shot_gain: { uniform: [ 0.0, 0.04 ] }, ambient: { uniform: [ 0.35, 0.7 ] }, headlight: { uniform: [ 0.2, 0.45 ] }, exposure: { log_uniform: [ 0.8, 1.2 ] }, vignetting: { uniform: [ 0.0, 0.5 ] }, gamma: { uniform: [ 1.0, 2.2 ] }, defocus_px: { choice: [ 0.0, { uniform: [ 0.3, 1.5 ] } ], weights: [ 1.0, 1.0 ] }, motion_blur_px: { choice: [ 0.0, { uniform: [ 0.5, 3.0 ] } ], weights: [ 2.0, 1.0 ] }, motion_blur_deg: { uniform: [ 0.0, 180.0 ] }, jpeg_quality: { choice: [ 100, { int: [ 60, 95 ] } ], weights: [ 1.0, 2.0 ] } }
   mount_height_mm: 300.0
   mount_pitch_deg: { uniform: [ 0.0, 6.0 ] }
 render: { supersample: 2 }

@@ -19,6 +19,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "binocle/disparity_eval.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/synth.hpp"
@@ -281,7 +282,7 @@ DisparityScore score_map(const cv::Mat& ours, const cv::Mat& gt, const cv::Mat& 
 
 // Disparity scored on the truth maps beside OpenCV SGBM on the same rectified pair (the peer, and
 // the truth check: where SGBM answers on textured pixels it must agree with the truth).
-void score_disparity(const Context& c, Table& t, const std::string& stage, const json& rec, const Draw& d, int max_disp) {
+void score_sim_disparity(const Context& c, Table& t, const std::string& stage, const json& rec, const Draw& d, int max_disp) {
   const std::string frame = rec.value("frame", "000000");
   cv::Mat ours;
   try {
@@ -334,7 +335,7 @@ void stage_boxes(const Context& c, Table& t, int k) {
     return;
   }
   const json& rec = recs[0];
-  score_disparity(c, t, "disparity (boxes)", rec, *d, max_disp_for(*d));
+  score_sim_disparity(c, t, "disparity (boxes)", rec, *d, max_disp_for(*d));
 
   const Rig rig = load_rig(d->dir / "rig.yaml");
   const json truth = read_json(d->dir / "truth" / "000000.json");
@@ -419,7 +420,7 @@ void stage_hole(const Context& c, Table& t, int k) {
   for (const auto& o : truth["objects"])
     if (o["kind"] == "hole") near_edge = o["near_edge_mm"];
   if (recs.empty()) return t.add("hole", "near edge error", "mm", 50, true, "draw", std::nullopt);
-  score_disparity(c, t, "disparity (hole)", recs[0], *d, max_disp_for(*d));
+  score_sim_disparity(c, t, "disparity (hole)", recs[0], *d, max_disp_for(*d));
   std::optional<double> err;
   for (const auto& o : recs[0]["obstacles"])
     if (o["kind"] == "negative") {
@@ -665,66 +666,51 @@ void stage_heading(const Context& c, Table& t, int k) {
 }
 
 // ---------------------------------------------------------------- real data
-// Every pair of realdata/stereo: ours (default) and OpenCV SGBM through binocle-disparity; bad-2
-// on the ground truth's valid pixels, counting a missing answer as bad (what a robot gets), and
-// the ratio to SGBM's per pair.
-cv::Mat read_gt(const fs::path& dir) {
-  if (fs::exists(dir / "gt.pfm")) {
-    cv::Mat g = read_pfm(dir / "gt.pfm");
-    cv::Mat ok = g == g;  // not NaN
-    g.setTo(0, ~ok);
-    g.setTo(0, g == std::numeric_limits<float>::infinity());
-    return g;
-  }
-  const cv::Mat raw = cv::imread((dir / "gt.png").string(), cv::IMREAD_UNCHANGED);
-  cv::Mat g;
-  if (raw.depth() == CV_16U) raw.convertTo(g, CV_32F, 1.0 / 256);
-  else raw.convertTo(g, CV_32F);
-  return g;
-}
-
+// Every pair of realdata/stereo through binocle-disparity: ours (default, and its own `--fill`)
+// beside OpenCV SGBM (`--method sgbm`, the tuned settings), scored with disparity_eval: bad-2 on all
+// known pixels (a missing answer counts as bad: what a robot gets), on the pixels visible in the
+// right view, on the answered pixels only, and the per-pair ratios to SGBM.
 void stage_realdata_stereo(const Context& c, Table& t) {
   const fs::path root = c.realdata / "stereo";
   if (!fs::is_directory(root)) return;
-  for (const auto& e : fs::directory_iterator(root)) {
-    if (!e.is_directory()) continue;
-    const fs::path dir = e.path();
-    fs::path l, r;
-    for (const auto& name : {"left.png", "im0.png", "view1.png", "im2.png"})
-      if (fs::exists(dir / name)) l = dir / name;
-    for (const auto& name : {"right.png", "im1.png", "view5.png", "im3.png"})
-      if (fs::exists(dir / name)) r = dir / name;
-    if (l.empty() || r.empty() || (!fs::exists(dir / "gt.png") && !fs::exists(dir / "gt.pfm"))) continue;
-    const std::string id = dir.filename().string();
-    const int max_disp = id.rfind("kitti2012", 0) == 0 ? 160 : id.rfind("kitti", 0) == 0 ? 128 : id.rfind("mb2005", 0) == 0 ? 256 : 64;
-    const cv::Mat gt = read_gt(dir);
-    const fs::path out = c.work / "realdata" / id;
+  std::vector<fs::path> dirs;
+  for (const auto& e : fs::directory_iterator(root))
+    if (e.is_directory() && fs::exists(e.path() / "left.png")) dirs.push_back(e.path());
+  std::sort(dirs.begin(), dirs.end());
+  for (const fs::path& dir : dirs) {
+    const GroundTruthPair gt = read_ground_truth_pair(dir);
+    const cv::Mat noc = visible_in_right(gt.truth);
+    const fs::path out = c.work / "realdata" / gt.name;
     fs::create_directories(out);
-    std::map<std::string, double> bad2;
+    std::map<std::string, StereoScores> all, visible;
     for (const std::string method : {"census-sgm", "sgbm"}) {
-      const fs::path pfm = out / (method + ".pfm");
-      const bool ok = sh(c, "binocle-disparity " + shell_quote(l.string()) + " " + shell_quote(r.string()) + " --method " +
-                                method + " --max-disp " + std::to_string(max_disp) + " -o " + shell_quote(pfm.string()) +
-                                " >/dev/null",
-                         out / "log");
-      if (!ok) continue;
-      const cv::Mat d = read_pfm(pfm);
-      if (d.size() != gt.size()) continue;
-      long n = 0, bad = 0;
-      for (int v = 0; v < gt.rows; ++v)
-        for (int u = 0; u < gt.cols; ++u) {
-          const float g = gt.at<float>(v, u), o = d.at<float>(v, u);
-          if (!(g > 0)) continue;
-          ++n;
-          bad += !(std::isfinite(o) && o > 0) || std::abs(o - g) > 2;
-        }
-      if (n > 0) bad2[method] = 100.0 * bad / n;
+      const fs::path pfm = out / (method + ".pfm"), filled = out / (method + "_filled.pfm");
+      const std::string fill = method == "census-sgm" ? " --fill " + shell_quote(filled.string()) : "";
+      if (!sh(c, "binocle-disparity " + shell_quote((dir / "left.png").string()) + " " +
+                     shell_quote((dir / "right.png").string()) + " --method " + method + " --max-disp " +
+                     std::to_string(gt.max_disp) + " -o " + shell_quote(pfm.string()) + fill + " >/dev/null",
+              out / "log"))
+        continue;
+      all[method] = binocle::score_disparity(read_pfm(pfm), gt.truth);
+      visible[method] = binocle::score_disparity(read_pfm(pfm), gt.truth, noc);
+      if (!fill.empty()) all["filled"] = binocle::score_disparity(read_pfm(filled), gt.truth);
     }
-    if (bad2.count("census-sgm")) t.add("real stereo", "bad-2 (missing = bad), ours", "%", kInfo, true, "pair", bad2["census-sgm"]);
-    if (bad2.count("sgbm")) t.add("real stereo", "bad-2 (missing = bad), OpenCV SGBM", "%", kInfo, true, "pair", bad2["sgbm"]);
-    if (bad2.count("census-sgm") && bad2.count("sgbm") && bad2["sgbm"] > 0)
-      t.add("real stereo", "bad-2 ours / SGBM", "x", 1.0, true, "pair", bad2["census-sgm"] / bad2["sgbm"]);
-    std::fprintf(stderr, "realdata %-24s ours %6.2f %%  sgbm %6.2f %%\n", id.c_str(), bad2["census-sgm"], bad2["sgbm"]);
+    if (!all.count("census-sgm") || !all.count("sgbm")) {
+      t.add("real stereo", "bad-2 ours / SGBM", "x", 1.0, true, "pair", std::nullopt);
+      continue;
+    }
+    const double sg = all["sgbm"].bad_all[1], sg_noc = visible["sgbm"].bad_all[1], sg_valid = all["sgbm"].bad_valid[1];
+    t.add("real stereo", "bad-2 all pixels, ours", "%", kInfo, true, "pair", 100 * all["census-sgm"].bad_all[1]);
+    t.add("real stereo", "bad-2 all pixels, OpenCV SGBM", "%", kInfo, true, "pair", 100 * sg);
+    t.add("real stereo", "bad-2 ours / SGBM (unfilled, missing = bad)", "x", kInfo, true, "pair",
+          all["census-sgm"].bad_all[1] / sg);
+    if (all.count("filled"))
+      t.add("real stereo", "filled bad-2 ours (own fill) / SGBM", "x", 0.8, true, "pair", all["filled"].bad_all[1] / sg);
+    t.add("real stereo", "non-occluded bad-2 ours / SGBM", "x", 0.9, true, "pair", visible["census-sgm"].bad_all[1] / sg_noc);
+    t.add("real stereo", "valid-only bad-2 ours / SGBM", "x", 0.6, true, "pair", all["census-sgm"].bad_valid[1] / sg_valid);
+    t.add("real stereo", "density ours", "%", kInfo, false, "pair", 100 * all["census-sgm"].density);
+    std::fprintf(stderr, "realdata %-24s bad-2 ours %6.2f %% (filled %6.2f %%), sgbm %6.2f %%\n", gt.name.c_str(),
+                 100 * all["census-sgm"].bad_all[1], all.count("filled") ? 100 * all["filled"].bad_all[1] : NAN, 100 * sg);
   }
 }
 
