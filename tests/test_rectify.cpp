@@ -198,6 +198,50 @@ TEST(RectifySim, LaserOffFramesAreRectifiedWithThePair) {
   EXPECT_EQ(cv::norm(rr, cv::imread(recs[0]["right_off"].get<std::string>()), cv::NORM_INF), 0);
 }
 
+// binocle-rectify | binocle-stripes -: the stripes stage takes the records' pair as rectified (it
+// must not rectify it a second time), so the pipeline gives the points of the dataset mode.
+TEST(RectifySim, StripesAfterRectifyMatchTheDatasetMode) {
+  TempDir tmp;
+  const auto s = run_tool("binocle-synth", {(binocle::testing::source_dir() / "data/scenes/corridor_door.yaml").string(),
+                                            "--frames", "1", "--supersample", "1", "-o", (tmp / "ds").string()});
+  ASSERT_EQ(s.exit_code, 0) << s.err;
+  const auto direct = run_tool("binocle-stripes", {(tmp / "ds").string()});
+  ASSERT_EQ(direct.exit_code, 0) << direct.err;
+  const auto rect = run_tool("binocle-rectify", {"--rig", (tmp / "ds" / "rig.yaml").string(), (tmp / "ds").string(), "-o",
+                                                 (tmp / "rect").string()});
+  ASSERT_EQ(rect.exit_code, 0) << rect.err;
+  const auto piped = run_tool("binocle-stripes", {"-"}, rect.out);
+  ASSERT_EQ(piped.exit_code, 0) << piped.err;
+  const json a = binocle::testing::parse_records(direct.out).at(0), b = binocle::testing::parse_records(piped.out).at(0);
+  ASSERT_GT(a["points3d"].size(), 100u);
+  EXPECT_GE(b["points3d"].size(), a["points3d"].size() * 9 / 10) << "piped " << b["points3d"].size() << " of "
+                                                                   << a["points3d"].size();
+  // As close to the truth stripes as the dataset mode's: median 3D distance to the nearest truth
+  // point (left camera frame; the sampling along the stripe differs between the two).
+  const json truth = read_json(tmp / "ds" / "truth" / "000000.json");
+  std::vector<cv::Point3d> T;
+  for (const auto& st : truth["stripes"])
+    if (st["camera"] == "left")
+      for (const auto& p : st["points"]) T.emplace_back(p[2].get<double>(), p[3].get<double>(), p[4].get<double>());
+  const Rig rig = load_rig(tmp / "ds" / "rig.yaml");
+  cv::Mat r1;
+  rig.R1.convertTo(r1, CV_64F);
+  const cv::Matx33d R1(r1.ptr<double>());
+  auto median_to_truth = [&](const json& pts) {
+    std::vector<double> d;
+    for (const auto& p : pts) {
+      const cv::Point3d c = R1.t() * cv::Point3d(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
+      double best = 1e18;
+      for (const auto& q : T) best = std::min(best, cv::norm(c - q));
+      d.push_back(best);
+    }
+    std::nth_element(d.begin(), d.begin() + long(d.size() / 2), d.end());
+    return d[d.size() / 2];
+  };
+  const double da = median_to_truth(a["points3d"]), db = median_to_truth(b["points3d"]);
+  EXPECT_LE(db, 1.1 * da + 0.2) << "dataset mode " << da << " mm, after rectify " << db << " mm";
+}
+
 TEST_F(RectifyReal, CliSizeMismatchIsOneLineBadInput) {
   TempDir tmp;
   save_rig(tmp / "rig.yaml", *rig_);

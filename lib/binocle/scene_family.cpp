@@ -45,20 +45,9 @@ tree from_node(const cv::FileNode& n) {
 }
 
 tree read_tree(const fs::path& path) {
-  const std::string file = path.string();
-  if (!fs::exists(path)) throw_bad_input(file, "no such file");
-  if (fs::is_directory(path)) throw_bad_input(file, "is a directory, expected a scene YAML file");
-  cv::FileStorage storage;
-  try {
-    if (!storage.open(file, cv::FileStorage::READ | cv::FileStorage::FORMAT_YAML))
-      throw_bad_input(file, "cannot open as YAML");
-  } catch (const cv::Exception& e) {
-    std::string msg = e.err;
-    std::replace(msg.begin(), msg.end(), '\n', ' ');
-    throw_bad_input(file, "malformed YAML: " + msg);
-  }
+  cv::FileStorage storage = open_scene_yaml(path);
   tree t = from_node(storage.root());
-  if (!t.is_object()) throw_bad_input(file, "the document must be a map");
+  if (!t.is_object()) throw_bad_input(path.string(), "the document must be a map");
   return t;
 }
 

@@ -267,7 +267,7 @@ LaserGeometry laser_geometry(const LaserSpec& l, double pan_deg, double tilt_deg
   return g;
 }
 
-Scene parse_scene(const fs::path& path) {
+cv::FileStorage open_scene_yaml(const fs::path& path) {
   const std::string file = path.string();
   if (!fs::exists(path)) throw_bad_input(file, "no such file");
   if (fs::is_directory(path)) throw_bad_input(file, "is a directory, expected a scene YAML file");
@@ -280,6 +280,12 @@ Scene parse_scene(const fs::path& path) {
     std::replace(msg.begin(), msg.end(), '\n', ' ');
     throw_bad_input(file, "malformed YAML: " + msg);
   }
+  return storage;
+}
+
+Scene parse_scene(const fs::path& path) {
+  const std::string file = path.string();
+  cv::FileStorage storage = open_scene_yaml(path);
   Scene s;
   s.file = file;
   Map root(file, storage.root(), "");

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
+#include <opencv2/core/persistence.hpp>
 
 #include "binocle/rig.hpp"
 #include "binocle/synth.hpp"
@@ -190,6 +191,8 @@ struct Scene {
 
 // Parses and validates a scene file; throws bad_input naming the file and the key.
 Scene parse_scene(const fs::path& path);
+// Opens a scene (or family) YAML file for reading; bad_input naming the file when it cannot.
+cv::FileStorage open_scene_yaml(const fs::path& path);
 
 // Laser plane n.X = d (left camera frame) of a laser at given servo angles; also returns the
 // central direction and the spread direction of the fan.

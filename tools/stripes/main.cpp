@@ -27,7 +27,7 @@ Examples:
   binocle-stripes --rig rig.yaml left.png right.png --ply pts.ply --overlay lines.png
   binocle-stripes --rig mono.yaml --segmentation red --grid 9 scan.jpg
   binocle-stripes data/corridor_door --ply out/ply --overlay out/png -o stripes.jsonl
-  binocle-synth corridor_door - | binocle-stripes - | binocle-obstacles -
+  binocle-rectify --rig rig.yaml data/door -o rect | binocle-stripes - | binocle-measure -
 Exit codes: 0 ok, 2 usage, 3 bad input (unreadable image, size mismatch, rig without
 rectification for raw stereo, mono without a laser plane).)";
 
@@ -35,6 +35,7 @@ struct Job {
   std::string name;
   fs::path left, right, left_off, right_off, rig;
   json record = json::object();
+  bool rectified = false;  // a binocle-rectify record (it has `left_raw`): the pair is rectified already
 };
 
 fs::path beside(const fs::path& img, const std::string& dir) {
@@ -156,7 +157,9 @@ int main(int argc, char** argv) {
       if (!j.left_off.empty()) f.left_off = read_image(j.left_off, 1);
       if (!j.right_off.empty()) f.right_off = read_image(j.right_off, 1);
       f.planes = planes_from_record(j.record);
-      StripesFrameResult r = run_stripes_frame(get_rig(j.rig), f, o);
+      auto jo = o;
+      jo.rectified = o.rectified || j.rectified;
+      StripesFrameResult r = run_stripes_frame(get_rig(j.rig), f, jo);
       json rec = j.record.is_object() ? j.record : json::object();
       for (auto& [k, v] : r.record.items()) rec[k] = v;
       rec["left"] = j.left.string();
@@ -193,6 +196,7 @@ int main(int argc, char** argv) {
         j.left_off = pr.str("left_off");
         j.right_off = pr.str("right_off");
         j.rig = rig_path.empty() ? fs::path(pr.str("rig")) : fs::path(rig_path);
+        j.rectified = pr.has("left_raw") && !pr.str("right").empty();
         j.name = pr.str("frame").empty() ? j.left.stem().string() : pr.str("frame");
         process(j);
       }
