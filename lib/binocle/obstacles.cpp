@@ -934,7 +934,7 @@ std::optional<Plane> floor_from_mount(const Rig& rig) {
 void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& disparity_name,
                   const std::string& rig_name) {
   if (rig.Q.empty() || rig.Q.rows != 4 || rig.Q.cols != 4)
-    throw_bad_input(rig_name, "rig has no rectification Q (run binocle-calib to rectify the rig first)");
+    throw_bad_input(rig_name, "rig has no rectification Q (calibrate it with binocle-calibrate stereo, or rectify the pair with binocle-rectify first)");
   if (disparity.empty()) throw_bad_input(disparity_name, "empty disparity map");
   if (disparity.channels() != 1) throw_bad_input(disparity_name, "disparity must have one channel");
   if (disparity.size() != rig.image_size)

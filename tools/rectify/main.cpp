@@ -51,7 +51,7 @@ int main(int argc, char** argv) {
       "Examples:\n"
       "  binocle-rectify --rig rig.yaml left01.jpg right01.jpg -o rect --check --epilines\n"
       "  binocle-rectify --rig rig.yaml DATASET -o rect\n"
-      "  binocle-something ... | binocle-rectify --rig rig.yaml - -o rect   # records with left/right",
+      "  binocle-synth scene.yaml -o ds | binocle-rectify --rig ds/rig.yaml - -o rect   # records with left/right",
       "binocle-rectify"};
   add_common_flags(app);
   std::string rig_path, outdir;
