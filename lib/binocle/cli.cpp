@@ -9,6 +9,7 @@
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/core/utils/logger.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -19,10 +20,7 @@ namespace binocle {
 namespace {
 
 Provenance g_provenance;
-std::atomic<bool> g_interrupted{false};
 int g_verbosity = 0;
-
-void on_signal(int) { g_interrupted.store(true); }
 
 std::string now_utc() {
   const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
@@ -34,6 +32,21 @@ std::string now_utc() {
 }
 
 }  // namespace
+
+std::string one_line(std::string_view message, size_t max_bytes) {
+  std::string out;
+  for (const char ch : message) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (out.size() >= max_bytes) {
+      out += "...";
+      break;
+    }
+    if (c == '\n' || c == '\r' || c == '\t') out += ' ';
+    else if (c < 0x20 || c == 0x7f) out += fmt::format("\\x{:02x}", c);
+    else out += ch;
+  }
+  return out;
+}
 
 json Provenance::to_json() const {
   return json{{"tool", tool}, {"version", version}, {"argv", argv}, {"time", time_utc}};
@@ -60,9 +73,6 @@ json meta_json(const std::vector<std::string>& inputs) {
   return m;
 }
 
-bool interrupted() { return g_interrupted.load(); }
-void request_interrupt() { g_interrupted.store(true); }
-
 void add_common_flags(CLI::App& app) {
   app.add_flag_function("-v,--verbose", [](int64_t n) { g_verbosity += int(n); }, "More log output on stderr");
   app.add_flag_function("-q,--quiet", [](int64_t n) { g_verbosity -= int(n); }, "Only errors on stderr");
@@ -80,6 +90,7 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
   spdlog::set_default_logger(logger);
   spdlog::set_level(spdlog::level::info);
   cv::setNumThreads(std::max(1, cv::getNumberOfCPUs()));
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_ERROR);  // our messages only
 
   try {
     app.parse(argc, argv);
@@ -90,30 +101,42 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::cerr << tool << ": error: " << e.what() << " (see " << tool << " --help)\n";
+    std::cerr << tool << ": error: " << one_line(e.what()) << " (see " << tool << " --help)\n";
     return int(ExitCode::usage);
   }
   if (g_verbosity > 0) spdlog::set_level(g_verbosity > 1 ? spdlog::level::trace : spdlog::level::debug);
   if (g_verbosity < 0) spdlog::set_level(spdlog::level::err);
 
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
+  install_interrupt_handlers();
+  std::signal(SIGPIPE, SIG_IGN);  // a closed stdout is EPIPE, reported as ExitCode::broken_pipe
+  const auto fail = [&](ExitCode code, const std::string& message) {
+    if (code == ExitCode::broken_pipe) {
+      spdlog::debug("{}", one_line(message));
+      return int(code);
+    }
+    spdlog::error("{}", one_line(message));
+    return int(code);
+  };
   try {
-    const int rc = body();
-    if (interrupted() && rc == 0) return int(ExitCode::interrupted);
+    int rc = body();
+    check_stdout();
+    if (interrupted() && rc == 0) rc = int(ExitCode::interrupted);
     return rc;
   } catch (const Error& e) {
-    spdlog::error("{}", e.what());
-    return int(e.code());
+    return fail(e.code(), e.what());
   } catch (const CLI::ParseError& e) {
-    spdlog::error("{}", e.what());
-    return int(ExitCode::usage);
+    return fail(ExitCode::usage, e.what());
+  } catch (const json::exception& e) {
+    // A value of the wrong type or range in a record or config: the input's fault.
+    return fail(ExitCode::bad_input, std::string("bad value in JSON input: ") + e.what());
+  } catch (const fs::filesystem_error& e) {
+    return fail(ExitCode::bad_input, e.path1().string() + ": " + e.code().message());
+  } catch (const std::bad_alloc&) {
+    return fail(ExitCode::bad_input, "out of memory (an input declares more data than fits)");
   } catch (const cv::Exception& e) {
-    spdlog::error("internal error (OpenCV): {}", e.what());
-    return int(ExitCode::internal);
+    return fail(ExitCode::internal, std::string("internal error (OpenCV): ") + e.what());
   } catch (const std::exception& e) {
-    spdlog::error("internal error: {}", e.what());
-    return int(ExitCode::internal);
+    return fail(ExitCode::internal, std::string("internal error: ") + e.what());
   }
 }
 

@@ -4,8 +4,10 @@
 #include <atomic>
 #include <functional>
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include "binocle/interrupt.hpp"
 #include "binocle/io.hpp"
 
 namespace CLI { class App; }
@@ -29,12 +31,12 @@ json meta_json(const std::vector<std::string>& inputs = {});
 // binocle::Error -> its code, anything else -> 1. The message is one line on stderr.
 int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
 
+// A message made safe for one stderr line: control bytes escaped (\xNN), newlines as spaces,
+// cut after max_bytes with "...".
+std::string one_line(std::string_view message, size_t max_bytes = 400);
+
 // Adds -v/--verbose and -q/--quiet to an app (tool_main reads them).
 void add_common_flags(CLI::App& app);
-
-// Set when SIGINT/SIGTERM arrived; long loops check it and stop cleanly.
-bool interrupted();
-void request_interrupt();
 
 // "prefix: [#####.....] 12/40" on stderr, redrawn only when stderr is a terminal.
 class Progress {

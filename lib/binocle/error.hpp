@@ -12,7 +12,8 @@ enum class ExitCode : int {
   bad_input = 3,    // missing/corrupt/malformed input file, size mismatch, no pattern found
   job_failed = 4,   // valid input, but the job could not succeed (e.g. calibration diverged)
   device = 5,       // camera, serial port or other hardware problem
-  interrupted = 130 // SIGINT/SIGTERM
+  interrupted = 130, // SIGINT/SIGTERM
+  broken_pipe = 141  // stdout's reader went away (EPIPE); quiet, as a shell's SIGPIPE death
 };
 
 // The one exception type that crosses library boundaries. `what()` is a complete

@@ -9,10 +9,16 @@
 #include <random>
 #include <sstream>
 
+#include <algorithm>
+#include <cerrno>
+
+#include <fcntl.h>
 #include <opencv2/imgcodecs.hpp>
+#include <poll.h>
 #include <unistd.h>
 
 #include "binocle/error.hpp"
+#include "binocle/interrupt.hpp"
 
 namespace binocle {
 namespace {
@@ -34,16 +40,241 @@ void ensure_parent(const fs::path& path) {
   }
 }
 
+// Where a write to `path` lands: symlinks followed (a relative link from the link's directory).
+fs::path follow_symlinks(const fs::path& path) {
+  fs::path p = path;
+  for (int hops = 0; hops < 40; ++hops) {
+    std::error_code ec;
+    if (!fs::is_symlink(fs::symlink_status(p, ec))) return p;
+    const fs::path t = fs::read_symlink(p, ec);
+    if (ec) return p;
+    p = t.is_absolute() ? t : p.parent_path() / t;
+  }
+  throw_bad_input(path.string(), "too many levels of symbolic links");
+}
+
+// An existing target that is neither a regular file nor a directory (device, FIFO, socket,
+// /dev/stdout): written in place, never renamed over.
+bool is_special_target(const fs::path& path) {
+  std::error_code ec;
+  const auto st = fs::status(path, ec);
+  return !ec && fs::exists(st) && !fs::is_regular_file(st) && !fs::is_directory(st);
+}
+
+[[noreturn]] void throw_stdout_failure(int err) {
+  pollfd p{STDOUT_FILENO, POLLOUT, 0};
+  const bool peer_closed = ::poll(&p, 1, 0) == 1 && (p.revents & POLLERR);
+  if (err == EPIPE || peer_closed) throw Error(ExitCode::broken_pipe, "<stdout>: closed by its reader");
+  throw_bad_input("<stdout>", std::string("write failed: ") + std::strerror(err ? err : EIO));
+}
+
+// Writes all of [data, data + n) to fd; a failure is bad_input naming `name` (EPIPE on stdout:
+// broken_pipe).
+void write_all(int fd, const char* data, size_t n, const std::string& name) {
+  while (n > 0) {
+    const ssize_t w = ::write(fd, data, n);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) {
+      if (errno == EPIPE) throw Error(ExitCode::broken_pipe, name + ": closed by its reader");
+      throw_bad_input(name, std::string("cannot write: ") + std::strerror(errno));
+    }
+    data += w;
+    n -= size_t(w);
+  }
+}
+
+// Copies the finished temporary into a special target (a FIFO without a reader is refused
+// instead of blocking).
+void copy_into(const fs::path& tmp, const fs::path& target) {
+  const int out = ::open(target.c_str(), O_WRONLY | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
+  if (out < 0) throw_bad_input(target.string(), std::string("cannot open for writing: ") + std::strerror(errno));
+  ::fcntl(out, F_SETFL, ::fcntl(out, F_GETFL) & ~O_NONBLOCK);
+  std::ifstream in(tmp, std::ios::binary);
+  std::vector<char> buf(1 << 16);
+  try {
+    while (in) {
+      in.read(buf.data(), std::streamsize(buf.size()));
+      write_all(out, buf.data(), size_t(in.gcount()), target.string());
+    }
+  } catch (...) {
+    ::close(out);
+    throw;
+  }
+  ::close(out);
+}
+
+// read() that returns early on SIGINT/SIGTERM (Error(ExitCode::interrupted)) even when the fd
+// would block: poll() waits on the fd and the interrupt pipe together.
+size_t read_interruptible(int fd, char* buf, size_t n, const std::string& name) {
+  for (;;) {
+    throw_if_interrupted();
+    const int ifd = interrupt_fd();
+    if (ifd >= 0) {
+      pollfd p[2] = {{fd, POLLIN, 0}, {ifd, POLLIN, 0}};
+      const int r = ::poll(p, 2, -1);
+      if (r < 0 && errno != EINTR) throw_bad_input(name, std::string("cannot read: ") + std::strerror(errno));
+      if (r <= 0 || (p[0].revents == 0)) continue;  // EINTR or the interrupt pipe: checked above
+    }
+    const ssize_t got = ::read(fd, buf, n);
+    if (got >= 0) return size_t(got);
+    if (errno == EINTR || errno == EAGAIN) continue;
+    throw_bad_input(name, std::string("cannot read: ") + std::strerror(errno));
+  }
+}
+
+int open_for_reading(const fs::path& path, const std::string& what) {
+  if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
+  if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not " + what);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw_bad_input(path.string(), std::string("cannot open: ") + std::strerror(errno));
+  return fd;
+}
+
+// Builds the value as nlohmann's DOM parser does, refusing deep nesting before it is built and
+// naming the field of a number that does not fit.
+class LimitedSax {
+ public:
+  using dom = nlohmann::detail::json_sax_dom_parser<json>;
+  LimitedSax(json& root, std::string where) : dom_(root, true), where_(std::move(where)) {}
+
+  bool null() { return dom_.null(); }
+  bool boolean(bool v) { return dom_.boolean(v); }
+  bool number_integer(json::number_integer_t v) { return dom_.number_integer(v); }
+  bool number_unsigned(json::number_unsigned_t v) { return dom_.number_unsigned(v); }
+  bool number_float(json::number_float_t v, const json::string_t& s) { return dom_.number_float(v, s); }
+  bool string(json::string_t& v) { return dom_.string(v); }
+  bool binary(json::binary_t& v) { return dom_.binary(v); }
+  bool start_object(std::size_t n) {
+    push("");
+    return dom_.start_object(n);
+  }
+  bool key(json::string_t& k) {
+    path_.back() = k;
+    return dom_.key(k);
+  }
+  bool end_object() {
+    path_.pop_back();
+    return dom_.end_object();
+  }
+  bool start_array(std::size_t n) {
+    push("[]");
+    return dom_.start_array(n);
+  }
+  bool end_array() {
+    path_.pop_back();
+    return dom_.end_array();
+  }
+  template <class Exception>
+  bool parse_error(std::size_t position, const std::string& token, const Exception& e) {
+    if (e.id == 406) {  // out_of_range: number overflow
+      std::string field;
+      for (const auto& k : path_)
+        if (!k.empty()) field += (field.empty() || k == "[]" ? "" : ".") + k;
+      throw_bad_input(where_, (field.empty() ? std::string() : "field '" + field + "': ") + "number " +
+                                  token.substr(0, 40) + " is out of range");
+    }
+    throw_bad_input(where_, "malformed JSON at byte " + std::to_string(position) + ": " + e.what());
+  }
+
+ private:
+  void push(std::string k) {
+    if (int(path_.size()) >= kMaxJsonDepth)
+      throw_bad_input(where_, "JSON nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+    path_.push_back(std::move(k));
+  }
+  dom dom_;
+  std::string where_;
+  std::vector<std::string> path_;
+};
+
 }  // namespace
 
+void check_image_size(long long width, long long height, const std::string& file, const std::string& what) {
+  if (width <= 0 || height <= 0 || width > kMaxImageSide || height > kMaxImageSide ||
+      width * height > kMaxImagePixels)
+    throw_bad_input(file, what + " " + std::to_string(width) + "x" + std::to_string(height) +
+                              " is outside 1.." + std::to_string(kMaxImageSide) + " px per side or over " +
+                              std::to_string(kMaxImagePixels) + " px");
+}
+
+json parse_json(std::string_view text, const std::string& where) {
+  json root;
+  LimitedSax sax(root, where);
+  json::sax_parse(text, &sax);
+  return root;
+}
+
+fs::path file_in_dir(const std::string& dir, const std::string& name, const std::string& suffix,
+                     const std::string& what) {
+  const bool plain = !name.empty() && name != "." && name != ".." &&
+                     std::none_of(name.begin(), name.end(), [](char c) {
+                       return c == '/' || c == '\\' || (static_cast<unsigned char>(c) < 0x20) || c == 0x7f;
+                     });
+  if (!plain)
+    throw_bad_input(what, "frame name '" + name.substr(0, 80) +
+                              "' is not a plain file name (no '/', '\\', '..' or control bytes)");
+  if (!dir.empty() && !fs::is_directory(dir)) {
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec) throw_bad_input(dir, "cannot create directory: " + ec.message());
+  }
+  return fs::path(dir) / (name + suffix);
+}
+
+void write_stdout(const std::string& text) {
+  errno = 0;
+  std::cout.write(text.data(), std::streamsize(text.size()));
+  std::cout.flush();
+  if (!std::cout) throw_stdout_failure(errno);
+}
+
+void check_stdout() {
+  errno = 0;
+  std::cout.flush();
+  if (!std::cout) throw_stdout_failure(errno);
+}
+
 void write_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write) {
-  ensure_parent(path);
-  const fs::path tmp = temporary_beside(path);
+  if (is_special_target(path)) {
+    // Encoded beside nothing: in the temp directory, then copied into the device or FIFO.
+    const fs::path tmp = temporary_beside(fs::temp_directory_path() / path.filename());
+    try {
+      write(tmp);
+      copy_into(tmp, path);
+    } catch (const cv::Exception& e) {
+      std::error_code ignored;
+      fs::remove(tmp, ignored);
+      throw_bad_input(path.string(), std::string("cannot write: ") + e.err);
+    } catch (...) {
+      std::error_code ignored;
+      fs::remove(tmp, ignored);
+      throw;
+    }
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    return;
+  }
+  const fs::path target = follow_symlinks(path);
+  if (fs::is_directory(target)) throw_bad_input(path.string(), "is a directory (a file name is needed)");
+  ensure_parent(target);
+  const fs::path tmp = temporary_beside(target);
+  {  // an unwritable directory is one clear line, before any encoder runs
+    const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (fd < 0) {
+      const auto dir = target.parent_path().empty() ? fs::path(".") : target.parent_path();
+      throw_bad_input(path.string(), "cannot write in " + dir.string() + ": " + std::strerror(errno));
+    }
+    ::close(fd);
+  }
   try {
     write(tmp);
     std::error_code ec;
-    fs::rename(tmp, path, ec);
+    fs::rename(tmp, target, ec);
     if (ec) throw_bad_input(path.string(), "cannot write: " + ec.message());
+  } catch (const cv::Exception& e) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw_bad_input(path.string(), std::string("cannot write: ") + e.err);
   } catch (...) {
     std::error_code ignored;
     fs::remove(tmp, ignored);
@@ -109,16 +340,25 @@ cv::Mat read_pfm(std::istream& in, const std::string& name) {
   std::string magic;
   in >> magic;
   if (magic != "Pf" && magic != "PF") throw_bad_input(name, "not a PFM file (magic '" + magic.substr(0, 8) + "')");
-  long width = 0, height = 0;
+  long long width = 0, height = 0;
   double scale = 0;
   in >> width >> height >> scale;
-  if (!in || width <= 0 || height <= 0 || width > 100000 || height > 100000 || scale == 0 ||
-      !std::isfinite(scale))
-    throw_bad_input(name, "malformed PFM header");
+  if (!in || scale == 0 || !std::isfinite(scale)) throw_bad_input(name, "malformed PFM header");
+  check_image_size(width, height, name, "PFM header declares");
   in.get();  // the single whitespace after the scale
   const int channels = magic == "PF" ? 3 : 1;
-  cv::Mat image(int(height), int(width), CV_MAKETYPE(CV_32F, channels));
   const size_t row_bytes = size_t(width) * channels * sizeof(float);
+  // A seekable stream must hold the declared data before it is allocated.
+  const std::streampos here = in.tellg();
+  if (here >= 0 && in.seekg(0, std::ios::end)) {
+    const std::streamoff left = in.tellg() - here;
+    in.seekg(here);
+    if (left < std::streamoff(row_bytes * size_t(height)))
+      throw_bad_input(name, "truncated PFM data (header declares " + std::to_string(width) + "x" +
+                                std::to_string(height) + ", " + std::to_string(left) + " bytes follow)");
+  }
+  in.clear();
+  cv::Mat image(int(height), int(width), CV_MAKETYPE(CV_32F, channels));
   const bool file_little = scale < 0;
   const bool host_little = std::endian::native == std::endian::little;
   for (int y = int(height) - 1; y >= 0; --y) {
@@ -134,6 +374,7 @@ cv::Mat read_pfm(std::istream& in, const std::string& name) {
 
 cv::Mat read_pfm(const fs::path& path) {
   if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
+  if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not a PFM file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw_bad_input(path.string(), "cannot open file");
   return read_pfm(in, path.string());
@@ -242,24 +483,24 @@ PointCloud read_ply(const fs::path& path) {
 // ---------- JSON ----------
 
 json read_json(const fs::path& path) {
-  std::ifstream file;
-  std::istream* in = &std::cin;
-  if (path != "-") {
-    if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
-    file.open(path);
-    if (!file) throw_bad_input(path.string(), "cannot open file");
-    in = &file;
-  }
+  const bool is_stdin = path == "-";
+  const std::string name = is_stdin ? "<stdin>" : path.string();
+  const int fd = is_stdin ? STDIN_FILENO : open_for_reading(path, "a JSON file");
+  std::string text;
   try {
-    return json::parse(*in);
-  } catch (const json::parse_error& e) {
-    throw_bad_input(path.string(), std::string("malformed JSON: ") + e.what());
+    char buf[1 << 16];
+    while (const size_t n = read_interruptible(fd, buf, sizeof buf, name)) text.append(buf, n);
+  } catch (...) {
+    if (!is_stdin) ::close(fd);
+    throw;
   }
+  if (!is_stdin) ::close(fd);
+  return parse_json(text, name);
 }
 
 void write_json(const fs::path& path, const json& value, int indent) {
   if (path == "-") {
-    std::cout << value.dump(indent) << "\n" << std::flush;
+    write_stdout(value.dump(indent) + "\n");
     return;
   }
   write_text_atomically(path, value.dump(indent) + "\n");
@@ -267,45 +508,65 @@ void write_json(const fs::path& path, const json& value, int indent) {
 
 JsonLinesReader::JsonLinesReader(const std::string& path) : name_(path == "-" ? "<stdin>" : path) {
   if (path == "-") {
-    in_ = &std::cin;
+    fd_ = STDIN_FILENO;
   } else {
-    if (!fs::exists(path)) throw_bad_input(path, "no such file");
-    owned_ = std::make_unique<std::ifstream>(path);
-    if (!*owned_) throw_bad_input(path, "cannot open file");
-    in_ = owned_.get();
+    fd_ = open_for_reading(path, "a JSON Lines file");
+    owns_fd_ = true;
   }
 }
-JsonLinesReader::~JsonLinesReader() = default;
+
+JsonLinesReader::~JsonLinesReader() {
+  if (owns_fd_) ::close(fd_);
+}
 
 std::optional<json> JsonLinesReader::next() {
-  std::string line;
-  while (std::getline(*in_, line)) {
-    ++line_;
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    try {
-      return json::parse(line);
-    } catch (const json::parse_error& e) {
-      throw_bad_input(name_, "line " + std::to_string(line_) + ": malformed JSON record: " + e.what());
+  for (;;) {
+    const size_t nl = buffer_.find('\n', start_);
+    if (nl == std::string::npos && !eof_) {
+      buffer_.erase(0, start_);
+      start_ = 0;
+      char buf[1 << 16];
+      const size_t n = read_interruptible(fd_, buf, sizeof buf, name_);
+      if (n == 0) eof_ = true;
+      buffer_.append(buf, n);
+      continue;
     }
+    if (nl == std::string::npos && start_ >= buffer_.size()) return std::nullopt;
+    const size_t end = nl == std::string::npos ? buffer_.size() : nl;
+    const std::string_view line(buffer_.data() + start_, end - start_);
+    start_ = nl == std::string::npos ? buffer_.size() : nl + 1;
+    ++line_;
+    if (line.find_first_not_of(" \t\r") == std::string_view::npos) continue;
+    return parse_json(line, name_ + ": line " + std::to_string(line_));
   }
-  return std::nullopt;
 }
 
 JsonLinesWriter::JsonLinesWriter(const std::string& path) {
-  if (path == "-") {
-    out_ = &std::cout;
-  } else {
+  if (path == "-") {  // through write_stdout
+    to_stdout_ = true;
+    return;
+  }
+  if (is_special_target(path)) {
     target_ = path;
+    in_place_ = true;
+    owned_ = std::make_unique<std::ofstream>(target_, std::ios::binary);
+  } else {
+    target_ = follow_symlinks(path);
+    if (fs::is_directory(target_)) throw_bad_input(path, "is a directory (a file name is needed)");
     ensure_parent(target_);
     tmp_ = temporary_beside(target_);
-    owned_ = std::make_unique<std::ofstream>(tmp_);
-    if (!*owned_) throw_bad_input(path, "cannot write file");
-    out_ = owned_.get();
+    owned_ = std::make_unique<std::ofstream>(tmp_, std::ios::binary);
   }
+  if (!*owned_) {
+    const int err = errno;
+    owned_.reset();
+    throw_bad_input(path, std::string("cannot write: ") + std::strerror(err ? err : EIO));
+  }
+  out_ = owned_.get();
 }
 
 JsonLinesWriter::~JsonLinesWriter() {
-  if (owned_) {
+  if (owned_ && !in_place_) {
     owned_.reset();
     std::error_code ignored;
     fs::remove(tmp_, ignored);
@@ -313,9 +574,14 @@ JsonLinesWriter::~JsonLinesWriter() {
 }
 
 void JsonLinesWriter::write(const json& record) {
+  if (to_stdout_) {
+    write_stdout(record.dump() + '\n');
+    return;
+  }
+  if (!out_) throw Error(ExitCode::internal, target_.string() + ": written after close()");
   (*out_) << record.dump() << '\n';
   out_->flush();
-  if (!*out_) throw_bad_input(target_.empty() ? "<stdout>" : target_.string(), "write failed");
+  if (!*out_) throw_bad_input(target_.string(), "write failed");
 }
 
 void JsonLinesWriter::close() {
@@ -323,7 +589,16 @@ void JsonLinesWriter::close() {
   owned_->flush();
   const bool ok = bool(*owned_);
   owned_.reset();
+  out_ = nullptr;
+  if (in_place_) {
+    if (!ok) throw_bad_input(target_.string(), "write failed");
+    return;
+  }
   std::error_code ec;
+  if (interrupted() && !keep_when_interrupted_) {
+    fs::remove(tmp_, ec);
+    throw Error(ExitCode::interrupted, "interrupted; " + target_.string() + " not written");
+  }
   if (ok) fs::rename(tmp_, target_, ec);
   if (!ok || ec) {
     fs::remove(tmp_, ec);

@@ -8,6 +8,7 @@
 #include <optional>
 #include <ostream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -20,6 +21,9 @@ namespace fs = std::filesystem;
 
 // Runs `write(tmp_path)` and renames tmp_path onto `path`; removes tmp_path on failure.
 // The temporary keeps the target's extension, so OpenCV writers pick the right codec.
+// A symlink is followed (the rename lands on its target, the link stays); a target that exists
+// and is not a regular file (device, FIFO, socket, /dev/stdout) is written in place, never
+// renamed over. An unwritable directory is bad input naming it.
 void write_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write);
 void write_text_atomically(const fs::path& path, const std::string& text);
 
@@ -51,7 +55,20 @@ struct PointCloud {
 void write_ply(const fs::path& path, const PointCloud& cloud, const std::string& comment = "");
 PointCloud read_ply(const fs::path& path);
 
-// JSON files. read_json throws bad_input naming the file and the parse position.
+// Input limits, checked before anything is allocated (docs/formats.md "Limits").
+inline constexpr int kMaxJsonDepth = 256;              // nesting of arrays/objects in one JSON value
+inline constexpr int kMaxImageSide = 32768;            // px, PFM headers and rig image sizes
+inline constexpr long long kMaxImagePixels = 1LL << 27;  // px per image (134 M)
+
+// Throws bad_input naming `file` unless 0 < width, height <= kMaxImageSide and width * height <=
+// kMaxImagePixels.
+void check_image_size(long long width, long long height, const std::string& file, const std::string& what);
+
+// Parses one JSON value. Nesting deeper than kMaxJsonDepth, malformed text and numbers out of
+// range are bad_input "<where>: ..." (an overflow names its field); never a crash.
+json parse_json(std::string_view text, const std::string& where);
+
+// JSON files ("-" = stdin). read_json throws bad_input naming the file and the parse position.
 json read_json(const fs::path& path);
 void write_json(const fs::path& path, const json& value, int indent = 2);
 
@@ -68,8 +85,10 @@ class JsonLinesReader {
 
  private:
   std::string name_;
-  std::unique_ptr<std::istream> owned_;
-  std::istream* in_ = nullptr;
+  int fd_ = -1;
+  bool owns_fd_ = false, eof_ = false;
+  std::string buffer_;
+  size_t start_ = 0;
   int line_ = 0;
 };
 
@@ -81,14 +100,30 @@ class JsonLinesWriter {
   ~JsonLinesWriter();
   void write(const json& record);
   // For a file target: renames the temporary onto the target. Without close(), the
-  // destructor discards the temporary (a failed run leaves no half file).
+  // destructor discards the temporary (a failed run leaves no half file). After SIGINT/SIGTERM
+  // close() discards it too and throws Error(ExitCode::interrupted), unless keep_when_interrupted()
+  // was called (a live log that ends at the interrupt is complete).
   void close();
+  void keep_when_interrupted() { keep_when_interrupted_ = true; }
 
  private:
   std::unique_ptr<std::ostream> owned_;
   std::ostream* out_ = nullptr;
   fs::path target_, tmp_;
+  bool to_stdout_ = false, in_place_ = false, keep_when_interrupted_ = false;
 };
+
+// `dir / (name + suffix)` for an output named by a record (its frame): `name` must be a plain
+// file name (no '/', '\\', control bytes, not "." or ".."), else bad_input naming `what`.
+// Creates `dir` when missing.
+fs::path file_in_dir(const std::string& dir, const std::string& name, const std::string& suffix,
+                     const std::string& what);
+
+// Writes `text` to stdout and flushes. A closed pipe (EPIPE) throws Error(ExitCode::broken_pipe),
+// any other failure (e.g. a full disk) bad_input "<stdout>: write failed: ...".
+void write_stdout(const std::string& text);
+// Flushes stdout and throws as write_stdout does when anything written to it failed.
+void check_stdout();
 
 // Numeric conversions for JSON.
 json to_json(const cv::Mat& m);  // a matrix as nested arrays (rows)
