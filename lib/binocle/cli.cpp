@@ -1,5 +1,6 @@
 #include "binocle/cli.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -71,6 +72,15 @@ json meta_json(const std::vector<std::string>& inputs) {
   json m = provenance().to_json();
   if (!inputs.empty()) m["inputs"] = inputs;
   return m;
+}
+
+Error bad_option(const CLI::App& app, const std::string& why) {
+  const size_t end = why.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_");
+  std::string flag = "--" + why.substr(0, end);
+  std::replace(flag.begin(), flag.end(), '_', '-');
+  if (flag.size() > 2 && app.get_option_no_throw(flag) != nullptr)
+    return Error(ExitCode::usage, flag + ": " + why);
+  return Error(ExitCode::usage, "bad option: " + why);
 }
 
 void add_common_flags(CLI::App& app) {

@@ -7,6 +7,7 @@
 #include <string_view>
 #include <vector>
 
+#include "binocle/error.hpp"
 #include "binocle/interrupt.hpp"
 #include "binocle/io.hpp"
 
@@ -34,6 +35,10 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
 // A message made safe for one stderr line: control bytes escaped (\xNN), newlines as spaces,
 // cut after max_bytes with "...".
 std::string one_line(std::string_view message, size_t max_bytes = 400);
+
+// A usage error (exit 2) for an options struct's validate() message; when the message starts with
+// a field whose flag exists in `app` (max_disp -> --max-disp) the flag is named first.
+Error bad_option(const CLI::App& app, const std::string& why);
 
 // Adds -v/--verbose and -q/--quiet to an app (tool_main reads them).
 void add_common_flags(CLI::App& app);

@@ -527,12 +527,7 @@ SampleReadResult read_depth_samples(std::istream& in, const std::string& name, b
     DepthSample s;
     s.source = name + ":" + std::to_string(lineno);
     if (jsonl) {
-      json j;
-      try {
-        j = json::parse(t);
-      } catch (const json::exception& e) {
-        throw_bad_input(name, where() + ": not valid JSON (" + std::string(e.what()) + ")");
-      }
+      const json j = parse_json(t, name + ": " + where());
       auto field = [&](const char* a, const char* b, double* v) {
         const json* f = j.contains(a) ? &j[a] : (j.contains(b) ? &j[b] : nullptr);
         if (!f || !f->is_number())

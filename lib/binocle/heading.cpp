@@ -49,6 +49,9 @@ HeadingEstimator::HeadingEstimator(const Camera& camera, DistortionModel model, 
     : camera_(camera), size_(size), options_(options), pitch_rad_(pitch_deg * kDeg) {
   std::string why;
   if (!options_.validate(&why)) throw_bad_input("", "heading options: " + why);
+  if (size.width < kMinHeadingImageSide || size.height < kMinHeadingImageSide)
+    throw_bad_input("", "image is " + std::to_string(size.width) + "x" + std::to_string(size.height) +
+                            ", too small for a heading (at least " + std::to_string(kMinHeadingImageSide) + " px a side)");
   distorted_ = cv::countNonZero(camera.D != 0) > 0;
   if (distorted_) {
     if (model == DistortionModel::fisheye)

@@ -14,6 +14,9 @@
 
 namespace binocle {
 
+// Smaller images have no lines to fit (and OpenCV's line detector asserts on them).
+inline constexpr int kMinHeadingImageSide = 16;  // px
+
 struct HeadingOptions {
   double min_segment_px = 20;        // shorter segments are ignored
   double reject_vertical_deg = 10;   // segments within this of vertical are ignored

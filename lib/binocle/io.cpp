@@ -291,9 +291,27 @@ void write_text_atomically(const fs::path& path, const std::string& text) {
   });
 }
 
+namespace {
+
+// libjpeg decodes a cut-off JPEG with a warning and grey rows; a complete one has an end-of-image
+// marker after its last start-of-scan (neither can occur inside entropy-coded data).
+bool is_truncated_jpeg(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  unsigned char magic[3] = {};
+  in.read(reinterpret_cast<char*>(magic), 3);
+  if (in.gcount() != 3 || magic[0] != 0xFF || magic[1] != 0xD8 || magic[2] != 0xFF) return false;
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t sos = bytes.rfind("\xFF\xDA");
+  const size_t eoi = bytes.rfind("\xFF\xD9");
+  return sos == std::string::npos || eoi == std::string::npos || eoi < sos;
+}
+
+}  // namespace
+
 cv::Mat read_image(const fs::path& path, int imread_flags) {
   if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
   if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not an image");
+  if (is_truncated_jpeg(path)) throw_bad_input(path.string(), "truncated JPEG (no end-of-image marker after its data)");
   cv::Mat image;
   try {
     image = cv::imread(path.string(), imread_flags);

@@ -1,9 +1,12 @@
 #include "binocle/rig.hpp"
 
+#include <cmath>
+
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle {
 
@@ -87,6 +90,9 @@ bool Rig::validate(std::string* why) const {
     if (cv::norm(T) <= 0) return fail("T must be non-zero for a stereo rig");
   }
   if (!laser_planes.empty() && laser_planes.cols != 4) return fail("laser_planes must be N x 4");
+  for (int i = 0; i < laser_planes.rows; ++i)
+    if (!(cv::norm(laser_planes.row(i).colRange(0, 3)) > 1e-9))
+      return fail("laser_planes row " + std::to_string(i) + " has a zero normal");
   if (!P1.empty() && (P1.rows != 3 || P1.cols != 4)) return fail("P1 must be 3x4");
   if (!P2.empty() && (P2.rows != 3 || P2.cols != 4)) return fail("P2 must be 3x4");
   if (!Q.empty() && (Q.rows != 4 || Q.cols != 4)) return fail("Q must be 4x4");
@@ -114,6 +120,7 @@ cv::Mat read_mat(const cv::FileStorage& fs, const std::string& key, const std::s
                               ", expected " + std::to_string(rows) + "x" + std::to_string(cols));
   cv::Mat d;
   m.convertTo(d, CV_64F);
+  if (!cv::checkRange(d)) throw_bad_input(file, "key '" + key + "' has a NaN or infinite entry");
   return d;
 }
 
@@ -121,7 +128,18 @@ int read_int(const cv::FileStorage& fs, const std::string& key, const std::strin
   const cv::FileNode node = fs[key];
   if (node.empty() || node.isNone()) throw_bad_input(file, "missing key '" + key + "'");
   if (!node.isInt() && !node.isReal()) throw_bad_input(file, "key '" + key + "' must be a number");
-  return int(node.real());
+  const double v = node.real();
+  if (!std::isfinite(v) || v != std::floor(v) || std::abs(v) > 1e9)
+    throw_bad_input(file, "key '" + key + "' must be an integer");
+  return int(v);
+}
+
+double read_real(const cv::FileStorage& fs, const std::string& key, const std::string& file) {
+  const cv::FileNode node = fs[key];
+  if (!node.isInt() && !node.isReal()) throw_bad_input(file, "key '" + key + "' must be a number");
+  const double v = node.real();
+  if (!std::isfinite(v)) throw_bad_input(file, "key '" + key + "' is NaN or infinite");
+  return v;
 }
 
 }  // namespace
@@ -137,6 +155,7 @@ Rig load_rig(const fs::path& path) {
   }
   Rig rig;
   rig.image_size = {read_int(fs, "image_width", file), read_int(fs, "image_height", file)};
+  check_image_size(rig.image_size.width, rig.image_size.height, file, "image_width x image_height");
   if (!fs["distortion_model"].empty()) {
     try {
       rig.model = distortion_model_from_string(std::string(fs["distortion_model"]));
@@ -163,8 +182,8 @@ Rig load_rig(const fs::path& path) {
     rig.Q = read_mat(fs, "Q", file, false, 4, 4);
   }
   rig.laser_planes = read_mat(fs, "laser_planes", file, false, -1, 4);
-  if (!fs["mount_height_mm"].empty()) rig.mount_height_mm = fs["mount_height_mm"].real();
-  if (!fs["mount_pitch_deg"].empty()) rig.mount_pitch_deg = fs["mount_pitch_deg"].real();
+  if (!fs["mount_height_mm"].empty()) rig.mount_height_mm = read_real(fs, "mount_height_mm", file);
+  if (!fs["mount_pitch_deg"].empty()) rig.mount_pitch_deg = read_real(fs, "mount_pitch_deg", file);
   std::string why;
   if (!rig.validate(&why)) throw_bad_input(file, why);
   return rig;

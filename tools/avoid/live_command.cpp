@@ -145,6 +145,7 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   std::unique_ptr<LiveRecorder> recorder;
   if (!c.record.empty()) recorder = std::make_unique<LiveRecorder>(c.record, rig);
   JsonLinesWriter out(c.output);
+  out.keep_when_interrupted();  // a live run ends at the interrupt: its log up to there is complete
   bool first = true;
   const LiveSummary summary = run_live_loop(
       *capture,

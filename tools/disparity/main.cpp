@@ -134,9 +134,14 @@ int main(int argc, char** argv) {
       return 0;
     }
     std::string why;
-    if (!o.validate(&why)) throw_bad_input(config_path, why);
+    if (!o.validate(&why)) {  // a flag's value is a usage error, a --config file's bad input
+      if (config_path.empty()) throw bad_option(app, why);
+      throw_bad_input(config_path, why);
+    }
     if (inputs.empty()) throw Error(ExitCode::usage, "no input (LEFT RIGHT, a dataset directory or -); see --help");
     if (out_path.empty()) throw Error(ExitCode::usage, "-o/--output is required");
+    if (inputs.size() == 2 && rig_path.empty() && (!depth.empty() || !ply.empty()))
+      throw Error(ExitCode::usage, std::string(depth.empty() ? "--ply" : "--depth") + " needs --rig");
 
     std::map<std::string, Rig> rigs;
     auto get_rig = [&](const std::string& path) -> const Rig& {
@@ -147,7 +152,7 @@ int main(int argc, char** argv) {
     auto emit = [&](json rec, const std::vector<std::string>& in_files) {
       rec["format"] = "binocle.disparity/1";
       rec["meta"] = meta_json(in_files);
-      std::cout << rec.dump() << std::endl;
+      write_stdout(rec.dump() + "\n");
     };
 
     // One pair.
@@ -167,9 +172,7 @@ int main(int argc, char** argv) {
 
     // A sequence: a dataset directory or records on stdin.
     auto out_in = [&](const std::string& dir, const std::string& name, const std::string& suffix) -> fs::path {
-      if (dir.empty()) return {};
-      fs::create_directories(dir);
-      return fs::path(dir) / (name + suffix);
+      return dir.empty() ? fs::path() : file_in_dir(dir, name, suffix, "frame " + name);
     };
     auto run_one = [&](json rec, const fs::path& left, const fs::path& right, const std::string& rig_file, int index) {
       if (interrupted()) return;

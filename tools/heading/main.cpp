@@ -75,7 +75,12 @@ int main(int argc, char** argv) {
           const double f = size.width / 2.0 / std::tan(fov_deg * M_PI / 360);
           cam.K = cv::Matx33d(f, 0, size.width / 2.0, 0, f, size.height / 2.0, 0, 0, 1);
         }
-        est = std::make_unique<HeadingEstimator>(cam, rig ? rig->model : DistortionModel::plumb_bob, size, opt, pitch);
+        try {
+          est = std::make_unique<HeadingEstimator>(cam, rig ? rig->model : DistortionModel::plumb_bob, size, opt, pitch);
+        } catch (const Error& e) {
+          if (e.code() != ExitCode::bad_input) throw;
+          throw_bad_input(name, e.what());
+        }
       } else if (img.size() != size) {
         throw_bad_input(name, cv::format("is %dx%d, other frames are %dx%d", img.cols, img.rows, size.width, size.height));
       }
@@ -89,12 +94,12 @@ int main(int argc, char** argv) {
       record["frame"] = frame;
       record["heading"] = r.to_json();
       if (!overlay_dir.empty()) {
-        const fs::path out = fs::path(overlay_dir) / (frame + "_heading.png");
+        const fs::path out = file_in_dir(overlay_dir, frame, "_heading.png", path.string());
         write_image(out, draw_heading(e.undistort(img), r));
         record["heading_overlay"] = out.string();
       }
       record["meta"] = meta_json({path.string()});
-      std::cout << record.dump() << "\n" << std::flush;
+      write_stdout(record.dump() + "\n");
     };
     if (reader) {
       while (auto rec = reader->next()) {

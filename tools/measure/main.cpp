@@ -207,9 +207,7 @@ int main(int argc, char** argv) {
           // --overlay / --grid are directories here: one PNG per record, named by its frame.
           const std::string frame = r.has("frame") ? r.str("frame") : fmt::format("{:06d}", in.line_number() - 1);
           const auto png_in = [&](const std::string& dir) {
-            if (dir.empty()) return std::string();
-            fs::create_directories(dir);
-            return (fs::path(dir) / (frame + ".png")).string();
+            return dir.empty() ? std::string() : file_in_dir(dir, frame, ".png", in.name() + ": line " + std::to_string(in.line_number())).string();
           };
           res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left,
                               rectified && r.has("right") ? r.str("right") : "", png_in(a.overlay), png_in(a.grid),

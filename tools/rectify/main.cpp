@@ -80,10 +80,16 @@ int main(int argc, char** argv) {
     }
     const RectifyMaps maps = make_rectify_maps(rig);
     const fs::path out(outdir);
-    fs::create_directories(out / "left");
-    fs::create_directories(out / "right");
-    if (o.epilines) fs::create_directories(out / "epilines");
-    save_rig(out / "rig.yaml", rig, provenance().to_line());
+    // OUTDIR is made once the first pair has been read and checked, so bad input leaves nothing.
+    bool started = false;
+    const auto start_output = [&] {
+      if (started) return;
+      started = true;
+      fs::create_directories(out / "left");
+      fs::create_directories(out / "right");
+      if (o.epilines) fs::create_directories(out / "epilines");
+      save_rig(out / "rig.yaml", rig, provenance().to_line());
+    };
 
     const bool from_stdin = inputs.size() == 1 && inputs[0] == "-";
     std::unique_ptr<JsonLinesReader> reader;
@@ -114,6 +120,7 @@ int main(int argc, char** argv) {
           throw_bad_input(file.string(), "is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) + " but " +
                                              rig_path + " says " + std::to_string(rig.image_size.width) + "x" +
                                              std::to_string(rig.image_size.height) + " (wrong rig for these images?)");
+      start_output();
       cv::Mat lr, rr;
       rectify_pair(maps, l, r, lr, rr);
       const std::string name = p->left.stem().string() + ".png", rname = p->right.stem().string() + ".png";
@@ -151,6 +158,7 @@ int main(int argc, char** argv) {
       n++;
     }
     writer.close();
+    if (!interrupted()) start_output();  // no pairs: OUTDIR still holds the rectified rig
     spdlog::info("rectified {} pair(s) into {}", n, out.string());
     if (drifted && fail_on_drift) return int(ExitCode::job_failed);
     return 0;

@@ -166,12 +166,12 @@ int main(int argc, char** argv) {
       if (!j.right.empty()) ins.push_back(j.right.string());
       if (!j.rig.empty()) ins.push_back(j.rig.string());
       if (!ply.empty()) {
-        const fs::path p = sequence ? fs::path(ply) / (j.name + ".ply") : fs::path(ply);
+        const fs::path p = sequence ? file_in_dir(ply, j.name, ".ply", "frame " + j.name) : fs::path(ply);
         write_ply(p, r.cloud, provenance().to_line());
         rec["ply"] = p.string();
       }
       if (!overlay.empty()) {
-        const fs::path p = sequence ? fs::path(overlay) / (j.name + ".png") : fs::path(overlay);
+        const fs::path p = sequence ? file_in_dir(overlay, j.name, ".png", "frame " + j.name) : fs::path(overlay);
         write_image(p, r.overlay);
         rec["overlay"] = p.string();
       }

@@ -1,0 +1,368 @@
+// Issue #27: hostile input and a faulty machine, through the real binaries. Each case: the exit code
+// of docs/formats.md "Exit codes", one stderr line naming the file and the problem, nothing left
+// behind in the work directory, special files intact.
+#include <chrono>
+#include <csignal>
+#include <fstream>
+#include <set>
+#include <thread>
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "binocle/io.hpp"
+#include "binocle/rig.hpp"
+#include "testing.hpp"
+
+using namespace binocle;
+using namespace binocle::testing;
+
+namespace {
+
+// One boxes.yaml frame (stereo, rig with rectification), rendered once for all cases.
+struct Fixture {
+  TempDir dir;
+  fs::path rig, left, right, disp;
+  bool ok = false;
+};
+
+Fixture& fixture() {
+  static Fixture f = [] {
+    Fixture x;
+    const auto r = run_tool("binocle-synth", {(source_dir() / "data/scenes/boxes.yaml").string(), "-o",
+                                              (x.dir / "ds").string(), "--frames", "1"});
+    x.rig = x.dir / "ds/rig.yaml";
+    x.left = x.dir / "ds/left/000000.png";
+    x.right = x.dir / "ds/right/000000.png";
+    x.disp = x.dir / "ds/truth/000000_disp.pfm";
+    x.ok = r.exit_code == 0 && fs::exists(x.rig) && fs::exists(x.left) && fs::exists(x.disp);
+    return x;
+  }();
+  return f;
+}
+
+void write_file(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
+
+// The fixture's rig with the first entry of `key`'s data replaced by `value`.
+std::string rig_with(const std::string& key, const std::string& value) {
+  std::string t = read_text(fixture().rig);
+  const size_t k = t.find("\n" + key + ":");
+  const size_t d = t.find("data: [", k);
+  if (k == std::string::npos || d == std::string::npos) return t;
+  const size_t b = d + 7, e = t.find_first_of(",]", b);
+  return t.replace(b, e - b, " " + value);
+}
+
+std::set<std::string> listing(const fs::path& dir) {
+  std::set<std::string> names;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) names.insert(fs::relative(e.path(), dir).string());
+  return names;
+}
+
+struct Case {
+  std::string name, tool;
+  std::vector<std::string> args;  // "@/x" is the work directory's x
+  std::string stdin_text;
+  int exit_code;
+  std::string err_has;            // the one stderr line must contain it
+};
+
+// Runs the case in a fresh work directory holding `files`; checks exit code, one stderr line and
+// that the directory holds exactly `files` afterwards.
+void run_case(const Case& c, const std::map<std::string, std::string>& files = {}) {
+  SCOPED_TRACE(c.name);
+  TempDir work;
+  for (const auto& [n, text] : files) write_file(work / n, text);
+  const auto before = listing(work.path());
+  std::vector<std::string> args;
+  for (auto a : c.args) {
+    if (a.rfind("@/", 0) == 0) a = (work / a.substr(2)).string();
+    args.push_back(a);
+  }
+  const auto r = run_tool(c.tool, args, c.stdin_text);
+  EXPECT_EQ(r.exit_code, c.exit_code) << r.err.substr(0, 600);
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err.substr(0, 600);
+  EXPECT_EQ(r.err.rfind(c.tool + ": error: ", 0), 0u) << r.err.substr(0, 600);
+  EXPECT_NE(r.err.find(c.err_has), std::string::npos) << r.err.substr(0, 600);
+  EXPECT_LT(r.err.size(), 600u);
+  EXPECT_TRUE(std::none_of(r.err.begin(), r.err.end(), [](char ch) {
+    return (static_cast<unsigned char>(ch) < 0x20 && ch != '\n') || ch == 0x7f;
+  })) << "control bytes on stderr";
+  EXPECT_EQ(listing(work.path()), before) << "files left behind or removed";
+}
+
+// Records on stdin every streaming reader must refuse with exit 3 (findings 1, 2, 8).
+std::vector<std::pair<std::string, std::string>> hostile_lines() {
+  return {{"deep nesting", std::string(150000, '[') + "\n"},
+          {"number overflow", "{\"t\":1e400}\n"},
+          {"overflow in a nested field", "{\"a\":{\"b\":[1,-1e999]}}\n"},
+          {"over-long line", "{\"x\":" + std::string(10 << 20, '9') + "x}\n"},
+          {"control bytes", std::string("{\"left\":\x01\x02\x1b[31m}\n")}};
+}
+
+const std::map<std::string, std::vector<std::string>> kStdinTools = {
+    {"binocle-measure", {"-", "-o", "@/out.jsonl"}},
+    {"binocle-disparity", {"-", "-o", "@/out"}},
+    {"binocle-stripes", {"-", "-o", "@/out.jsonl"}},
+    {"binocle-heading", {"-"}},
+    {"binocle-track", {"-", "-o", "@/out.jsonl"}},
+    {"binocle-avoid", {"decide", "-", "-o", "@/out.jsonl"}},
+};
+
+}  // namespace
+
+TEST(BadInput, HostileStdinRecordsExit3InEveryReader) {
+  for (const auto& [tool, args] : kStdinTools)
+    for (const auto& [what, text] : hostile_lines()) {
+      const std::string want = what == "deep nesting" ? "nested deeper than"
+                               : what == "number overflow" ? "field 't': number 1e400 is out of range"
+                               : what == "overflow in a nested field" ? "field 'a.b[]'"
+                                                                       : "<stdin>";
+      run_case({tool + ": " + what, tool, args, text, 3, want});
+    }
+}
+
+TEST(BadInput, RectifyReadsNothingBeforeItsInputAndLeavesNoOutdir) {
+  if (!fixture().ok) GTEST_SKIP() << "binocle-synth fixture not rendered";
+  run_case({"rectify deep nesting", "binocle-rectify", {"--rig", fixture().rig.string(), "-o", "@/out", "-"},
+            std::string(150000, '{') + "\n", 3, "nested deeper than"});
+  run_case({"rectify missing image", "binocle-rectify",
+            {"--rig", fixture().rig.string(), "-o", "@/out", "@/nope.png", fixture().right.string()}, "", 3,
+            "nope.png: no such file"});
+}
+
+TEST(BadInput, FileInputs) {
+  if (!fixture().ok) GTEST_SKIP() << "binocle-synth fixture not rendered";
+  const std::string rig = fixture().rig.string(), disp = fixture().disp.string();
+  const std::vector<std::pair<Case, std::map<std::string, std::string>>> cases = {
+      {{"PFM declaring 100000x100000", "binocle-measure", {"@/huge.pfm", "--rig", rig}, "", 3, "huge.pfm: PFM header declares 100000x100000"},
+       {{"huge.pfm", "Pf\n100000 100000\n-1\n"}}},
+      {{"PFM declaring more than it holds", "binocle-measure", {"@/short.pfm", "--rig", rig}, "", 3, "short.pfm: truncated PFM data"},
+       {{"short.pfm", "Pf\n4000 3000\n-1\n" + std::string(64, '\0')}}},
+      {{"rig declaring 100000x100000", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: image_width x image_height 100000x100000"},
+       {{"rig.yaml", "%YAML:1.0\n---\nimage_width: 100000\nimage_height: 100000\n"}}},
+      {{"rig K1 NaN", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: key 'K1' has a NaN"},
+       {{"rig.yaml", rig_with("K1", ".Nan")}}},
+      {{"rig T inf", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: key 'T' has a NaN or infinite"},
+       {{"rig.yaml", rig_with("T", ".Inf")}}},
+      {{"rig Q NaN", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: key 'Q' has a NaN"},
+       {{"rig.yaml", rig_with("Q", ".Nan")}}},
+      {{"--points overflow", "binocle-measure", {"--points", "@/p.json"}, "", 3, "p.json: field 'points3d[]': number"},
+       {{"p.json", "{\"points3d\":[[1,2,1e400,0]]}"}}},
+      {{"--points deep", "binocle-measure", {"--points", "@/p.json"}, "", 3, "p.json: JSON nested deeper"},
+       {{"p.json", std::string(100000, '[')}}},
+      {{"--config overflow", "binocle-disparity", {"--config", "@/c.json", "--dump-config"}, "", 3, "c.json: field 'max_disp'"},
+       {{"c.json", "{\"max_disp\": 1e400}"}}},
+      {{"1x1 image to heading", "binocle-heading", {"@/one.png"}, "", 3, "one.png: image is 1x1, too small"}, {}},
+      {{"truncated JPEG", "binocle-heading", {"@/cut.jpg"}, "", 3, "cut.jpg: truncated JPEG"}, {}},
+      {{"frame name with ..", "binocle-disparity", {"-", "-o", "@/out"},
+        "{\"left\":\"" + fixture().left.string() + "\",\"right\":\"" + fixture().right.string() +
+            "\",\"frame\":\"../evil\"}\n",
+        3, "frame name '../evil' is not a plain file name"},
+       {}},
+      {{"measure grid frame traversal", "binocle-measure", {"-", "--rig", rig, "--grid", "@/g"},
+        "{\"disparity\":\"" + disp + "\",\"frame\":\"a/../../b\"}\n", 3, "is not a plain file name"},
+       {}},
+      {{"wrong JSON type", "binocle-disparity", {"-", "-o", "@/out"}, "{\"left\":123,\"right\":\"r.png\"}\n", 3, "JSON"}, {}},
+      {{"--max-disp 17 is a usage error", "binocle-disparity", {"a.png", "b.png", "-o", "@/d.pfm", "--max-disp", "17"}, "", 2, "--max-disp"}, {}},
+      {{"--depth without --rig", "binocle-disparity", {"a.png", "b.png", "-o", "@/d.pfm", "--depth", "@/z.pfm"}, "", 2, "--depth needs --rig"}, {}},
+      {{"unwritable output directory", "binocle-measure", {disp, "--rig", rig, "-o", "/proc/self/x/out.json"}, "", 3, "/proc/self/x"}, {}},
+  };
+  for (const auto& [c, files] : cases) {
+    if (c.name == "1x1 image to heading" || c.name == "truncated JPEG") {
+      // Images are binary: made here, checked by the same rules.
+      SCOPED_TRACE(c.name);
+      TempDir work;
+      if (c.name == "1x1 image to heading") {
+        cv::imwrite((work / "one.png").string(), cv::Mat(1, 1, CV_8UC1, cv::Scalar(7)));
+      } else {
+        std::vector<uchar> jpg;
+        cv::imencode(".jpg", cv::imread(fixture().left.string()), jpg);
+        jpg.resize(jpg.size() / 2);
+        write_file(work / "cut.jpg", std::string(jpg.begin(), jpg.end()));
+      }
+      const auto before = listing(work.path());
+      const auto r = run_tool(c.tool, {(work / c.args[0].substr(2)).string()});
+      EXPECT_EQ(r.exit_code, c.exit_code) << r.err;
+      EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+      EXPECT_NE(r.err.find(c.err_has), std::string::npos) << r.err;
+      EXPECT_EQ(listing(work.path()), before);
+      continue;
+    }
+    run_case(c, files);
+  }
+}
+
+TEST(BadInput, MeasurePointsDirectory) {
+  TempDir work;
+  fs::create_directories(work / "d");
+  const auto r = run_tool("binocle-measure", {"--points", (work / "d").string()});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("d: is a directory"), std::string::npos) << r.err;
+}
+
+// Finding 3: -o naming a device is written in place; a symlink is followed and stays a link.
+TEST(BadInput, OutputsRespectWhatTheyReplace) {
+  if (!fixture().ok) GTEST_SKIP() << "binocle-synth fixture not rendered";
+  const std::string rig = fixture().rig.string(), disp = fixture().disp.string();
+  for (const std::string& opt : {"-o", "--grid"}) {
+    const auto r = run_tool("binocle-measure", {disp, "--rig", rig, opt, "/dev/null"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    struct stat st {};
+    ASSERT_EQ(::stat("/dev/null", &st), 0);
+    EXPECT_TRUE(S_ISCHR(st.st_mode)) << "/dev/null replaced by " << opt;
+  }
+  TempDir work;
+  fs::create_directories(work / "real");
+  fs::create_symlink("real/out.json", work / "link.json");
+  const auto r = run_tool("binocle-measure", {disp, "--rig", rig, "-o", (work / "link.json").string()});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::is_symlink(work / "link.json"));
+  const json out = json::parse(read_text(work / "real/out.json"));
+  EXPECT_EQ(out.value("format", ""), "binocle.obstacles/1");
+  EXPECT_EQ(listing(work.path()), (std::set<std::string>{"link.json", "real", "real/out.json"}));
+  // A JSON Lines -o that is a symlink, from stdin records.
+  fs::create_symlink("real/recs.jsonl", work / "recs.jsonl");
+  const auto s = run_tool("binocle-measure", {"-", "--rig", rig, "-o", (work / "recs.jsonl").string()},
+                          "{\"disparity\":\"" + disp + "\"}\n");
+  EXPECT_EQ(s.exit_code, 0) << s.err;
+  EXPECT_TRUE(fs::is_symlink(work / "recs.jsonl"));
+  EXPECT_EQ(parse_records(read_text(work / "real/recs.jsonl")).size(), 1u);
+}
+
+namespace {
+
+struct Spawned {
+  pid_t pid = -1;
+  int stdin_fd = -1;  // our end of the child's stdin pipe
+};
+
+// Starts a tool with stdin a pipe we hold, stdout to `out_path`, stderr to `err_path`.
+Spawned spawn(const std::string& tool, const std::vector<std::string>& args, const std::string& out_path,
+              const std::string& err_path) {
+  int p[2];
+  if (::pipe(p) != 0) return {};
+  const std::string exe = (bin_dir() / tool).string();
+  std::vector<std::string> argv_s{exe};
+  argv_s.insert(argv_s.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : argv_s) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::dup2(p[0], 0);
+    ::close(p[1]);
+    const int out = ::open(out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int err = ::open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(out, 1);
+    ::dup2(err, 2);
+    ::execv(exe.c_str(), argv.data());
+    ::_exit(127);
+  }
+  ::close(p[0]);
+  return {pid, p[1]};
+}
+
+int wait_exit(pid_t pid) {
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+}  // namespace
+
+// Finding 5: a tool blocked reading stdin stops at SIGTERM/SIGINT within 0.5 s, exit 130, its -o
+// file absent (never partial under its final name) and no temporary left.
+TEST(BadInput, SignalInterruptsABlockedStdinRead) {
+  for (const auto& [tool, args0] : kStdinTools) {
+    for (const int sig : {SIGTERM, SIGINT}) {
+      SCOPED_TRACE(tool + " signal " + std::to_string(sig));
+      TempDir work;
+      std::vector<std::string> args;
+      for (auto a : args0) args.push_back(a.rfind("@/", 0) == 0 ? (work / a.substr(2)).string() : a);
+      const Spawned s = spawn(tool, args, (work / "stdout").string(), (work / "stderr").string());
+      ASSERT_GT(s.pid, 0);
+      std::this_thread::sleep_for(std::chrono::milliseconds(400));  // started and blocked in read
+      const auto t0 = std::chrono::steady_clock::now();
+      ::kill(s.pid, sig);
+      const int rc = wait_exit(s.pid);
+      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      ::close(s.stdin_fd);
+      EXPECT_EQ(rc, 130) << read_text(work / "stderr");
+      EXPECT_LT(ms, 500.0);
+      EXPECT_EQ(listing(work.path()), (std::set<std::string>{"stderr", "stdout"}));
+    }
+  }
+}
+
+// Finding 4: a full stdout is an error (exit 3, one line); a closed pipe is quiet exit 141.
+TEST(BadInput, StdoutFailuresAreReported) {
+  if (!fixture().ok) GTEST_SKIP() << "binocle-synth fixture not rendered";
+  const std::vector<std::pair<std::string, std::vector<std::string>>> writers = {
+      {"binocle-measure", {fixture().disp.string(), "--rig", fixture().rig.string()}},
+      {"binocle-heading", {fixture().left.string()}},
+      {"binocle-disparity", {"--dump-config"}},
+      {"binocle-measure", {"--dump-config"}},
+  };
+  for (const auto& [tool, args] : writers) {
+    SCOPED_TRACE(tool + " " + args[0]);
+    TempDir work;
+    {
+      const Spawned s = spawn(tool, args, "/dev/full", (work / "err").string());
+      ::close(s.stdin_fd);
+      EXPECT_EQ(wait_exit(s.pid), 3);
+      const std::string err = read_text(work / "err");
+      EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+      EXPECT_NE(err.find("<stdout>: write failed"), std::string::npos) << err;
+    }
+    {
+      // stdout a pipe nobody reads: EPIPE on the first write.
+      int p[2];
+      ASSERT_EQ(::pipe(p), 0);
+      const pid_t pid = ::fork();
+      if (pid == 0) {
+        ::close(p[0]);
+        ::dup2(p[1], 1);
+        const int err = ::open((work / "err2").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        ::dup2(err, 2);
+        const int devnull = ::open("/dev/null", O_RDONLY);
+        ::dup2(devnull, 0);
+        std::vector<std::string> argv_s{(bin_dir() / tool).string()};
+        argv_s.insert(argv_s.end(), args.begin(), args.end());
+        std::vector<char*> argv;
+        for (auto& a : argv_s) argv.push_back(a.data());
+        argv.push_back(nullptr);
+        ::execv(argv[0], argv.data());
+        ::_exit(127);
+      }
+      ::close(p[0]);
+      ::close(p[1]);
+      EXPECT_EQ(wait_exit(pid), 141);
+      EXPECT_EQ(read_text(work / "err2"), "");
+    }
+    EXPECT_EQ(listing(work.path()), (std::set<std::string>{"err", "err2"}));
+  }
+}
+
+// The library side of the same rules, without processes.
+TEST(BadInput, ParseJsonLimits) {
+  EXPECT_NO_THROW(parse_json(std::string(kMaxJsonDepth, '[') + std::string(kMaxJsonDepth, ']'), "x"));
+  EXPECT_THROW(parse_json(std::string(kMaxJsonDepth + 1, '[') + std::string(kMaxJsonDepth + 1, ']'), "x"), Error);
+  try {
+    parse_json("{\"a\":[{\"b\":1e400}]}", "f.json: line 2");
+    FAIL() << "no throw";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::bad_input);
+    EXPECT_EQ(std::string(e.what()), "f.json: line 2: field 'a[].b': number 1e400 is out of range");
+  }
+  EXPECT_EQ(parse_json("{\"a\":[1,2.5,\"s\",null,true]}", "x"), json::parse("{\"a\":[1,2.5,\"s\",null,true]}"));
+  EXPECT_THROW(file_in_dir("", "..", ".png", "x"), Error);
+  EXPECT_THROW(file_in_dir("", "a/b", ".png", "x"), Error);
+  EXPECT_THROW(file_in_dir("", "a\\b", ".png", "x"), Error);
+  EXPECT_THROW(file_in_dir("", std::string("a\nb"), ".png", "x"), Error);
+  EXPECT_EQ(file_in_dir("", "000001", "_disp.pfm", "x"), fs::path("000001_disp.pfm"));
+}
