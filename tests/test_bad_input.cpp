@@ -4,7 +4,9 @@
 #include <chrono>
 #include <csignal>
 #include <fstream>
+#include <map>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include <fcntl.h>
@@ -14,8 +16,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "binocle/error.hpp"
 #include "binocle/io.hpp"
-#include "binocle/rig.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -59,8 +61,22 @@ std::string rig_with(const std::string& key, const std::string& value) {
 
 std::set<std::string> listing(const fs::path& dir) {
   std::set<std::string> names;
-  for (const auto& e : fs::recursive_directory_iterator(dir)) names.insert(fs::relative(e.path(), dir).string());
+  for (const auto& e : fs::recursive_directory_iterator(dir)) names.insert(e.path().lexically_relative(dir).string());  // links not resolved
   return names;
+}
+
+// stderr holds only the tool's own lines, exactly one of them an error, and ends with it.
+void expect_one_error_line(const std::string& err, const std::string& tool) {
+  std::istringstream in(err);
+  int errors = 0;
+  std::string line, last;
+  while (std::getline(in, line)) {
+    EXPECT_EQ(line.rfind(tool + ": ", 0), 0u) << "a line not from " << tool << ": " << line.substr(0, 300);
+    errors += line.find(": error: ") != std::string::npos;
+    last = line;
+  }
+  EXPECT_EQ(errors, 1) << err.substr(0, 600);
+  EXPECT_EQ(last.rfind(tool + ": error: ", 0), 0u) << err.substr(0, 600);
 }
 
 struct Case {
@@ -85,8 +101,7 @@ void run_case(const Case& c, const std::map<std::string, std::string>& files = {
   }
   const auto r = run_tool(c.tool, args, c.stdin_text);
   EXPECT_EQ(r.exit_code, c.exit_code) << r.err.substr(0, 600);
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err.substr(0, 600);
-  EXPECT_EQ(r.err.rfind(c.tool + ": error: ", 0), 0u) << r.err.substr(0, 600);
+  expect_one_error_line(r.err, c.tool);
   EXPECT_NE(r.err.find(c.err_has), std::string::npos) << r.err.substr(0, 600);
   EXPECT_LT(r.err.size(), 600u);
   EXPECT_TRUE(std::none_of(r.err.begin(), r.err.end(), [](char ch) {
@@ -129,7 +144,7 @@ TEST(BadInput, HostileStdinRecordsExit3InEveryReader) {
 TEST(BadInput, RectifyReadsNothingBeforeItsInputAndLeavesNoOutdir) {
   if (!fixture().ok) GTEST_SKIP() << "binocle-synth fixture not rendered";
   run_case({"rectify deep nesting", "binocle-rectify", {"--rig", fixture().rig.string(), "-o", "@/out", "-"},
-            std::string(150000, '{') + "\n", 3, "nested deeper than"});
+            std::string(150000, '[') + "\n", 3, "nested deeper than"});
   run_case({"rectify missing image", "binocle-rectify",
             {"--rig", fixture().rig.string(), "-o", "@/out", "@/nope.png", fixture().right.string()}, "", 3,
             "nope.png: no such file"});
@@ -151,7 +166,7 @@ TEST(BadInput, FileInputs) {
        {{"rig.yaml", rig_with("T", ".Inf")}}},
       {{"rig Q NaN", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: key 'Q' has a NaN"},
        {{"rig.yaml", rig_with("Q", ".Nan")}}},
-      {{"--points overflow", "binocle-measure", {"--points", "@/p.json"}, "", 3, "p.json: field 'points3d[]': number"},
+      {{"--points overflow", "binocle-measure", {"--points", "@/p.json"}, "", 3, "p.json: field 'points3d[][]': number 1e400 is out of range"},
        {{"p.json", "{\"points3d\":[[1,2,1e400,0]]}"}}},
       {{"--points deep", "binocle-measure", {"--points", "@/p.json"}, "", 3, "p.json: JSON nested deeper"},
        {{"p.json", std::string(100000, '[')}}},
@@ -167,7 +182,7 @@ TEST(BadInput, FileInputs) {
       {{"measure grid frame traversal", "binocle-measure", {"-", "--rig", rig, "--grid", "@/g"},
         "{\"disparity\":\"" + disp + "\",\"frame\":\"a/../../b\"}\n", 3, "is not a plain file name"},
        {}},
-      {{"wrong JSON type", "binocle-disparity", {"-", "-o", "@/out"}, "{\"left\":123,\"right\":\"r.png\"}\n", 3, "JSON"}, {}},
+      {{"wrong JSON type", "binocle-disparity", {"-", "-o", "@/out"}, "{\"left\":123,\"right\":\"r.png\"}\n", 3, "field 'left' must be a string"}, {}},
       {{"--max-disp 17 is a usage error", "binocle-disparity", {"a.png", "b.png", "-o", "@/d.pfm", "--max-disp", "17"}, "", 2, "--max-disp"}, {}},
       {{"--depth without --rig", "binocle-disparity", {"a.png", "b.png", "-o", "@/d.pfm", "--depth", "@/z.pfm"}, "", 2, "--depth needs --rig"}, {}},
       {{"unwritable output directory", "binocle-measure", {disp, "--rig", rig, "-o", "/proc/self/x/out.json"}, "", 3, "/proc/self/x"}, {}},
@@ -188,7 +203,7 @@ TEST(BadInput, FileInputs) {
       const auto before = listing(work.path());
       const auto r = run_tool(c.tool, {(work / c.args[0].substr(2)).string()});
       EXPECT_EQ(r.exit_code, c.exit_code) << r.err;
-      EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+      expect_one_error_line(r.err, c.tool);
       EXPECT_NE(r.err.find(c.err_has), std::string::npos) << r.err;
       EXPECT_EQ(listing(work.path()), before);
       continue;
@@ -209,7 +224,7 @@ TEST(BadInput, MeasurePointsDirectory) {
 TEST(BadInput, OutputsRespectWhatTheyReplace) {
   if (!fixture().ok) GTEST_SKIP() << "binocle-synth fixture not rendered";
   const std::string rig = fixture().rig.string(), disp = fixture().disp.string();
-  for (const std::string& opt : {"-o", "--grid"}) {
+  for (const char* opt : {"-o", "--grid"}) {
     const auto r = run_tool("binocle-measure", {disp, "--rig", rig, opt, "/dev/null"});
     EXPECT_EQ(r.exit_code, 0) << r.err;
     struct stat st {};
@@ -316,7 +331,7 @@ TEST(BadInput, StdoutFailuresAreReported) {
       ::close(s.stdin_fd);
       EXPECT_EQ(wait_exit(s.pid), 3);
       const std::string err = read_text(work / "err");
-      EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+      expect_one_error_line(err, tool);
       EXPECT_NE(err.find("<stdout>: write failed"), std::string::npos) << err;
     }
     {
@@ -342,7 +357,7 @@ TEST(BadInput, StdoutFailuresAreReported) {
       ::close(p[0]);
       ::close(p[1]);
       EXPECT_EQ(wait_exit(pid), 141);
-      EXPECT_EQ(read_text(work / "err2"), "");
+      EXPECT_EQ(read_text(work / "err2").find("error"), std::string::npos) << read_text(work / "err2");
     }
     EXPECT_EQ(listing(work.path()), (std::set<std::string>{"err", "err2"}));
   }

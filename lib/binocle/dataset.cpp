@@ -99,7 +99,8 @@ Dataset open_dataset(const fs::path& root) {
 }
 
 std::string PipelineRecord::str(const std::string& key) const {
-  if (!has(key) || !j[key].is_string()) return "";
+  if (!has(key)) return "";
+  if (!j[key].is_string()) throw_bad_input("", "field '" + key + "' must be a string");
   return j[key].get<std::string>();
 }
 

@@ -213,11 +213,6 @@ fs::path file_in_dir(const std::string& dir, const std::string& name, const std:
   if (!plain)
     throw_bad_input(what, "frame name '" + name.substr(0, 80) +
                               "' is not a plain file name (no '/', '\\', '..' or control bytes)");
-  if (!dir.empty() && !fs::is_directory(dir)) {
-    std::error_code ec;
-    fs::create_directories(dir, ec);
-    if (ec) throw_bad_input(dir, "cannot create directory: " + ec.message());
-  }
   return fs::path(dir) / (name + suffix);
 }
 
@@ -236,8 +231,11 @@ void check_stdout() {
 
 void write_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write) {
   if (is_special_target(path)) {
-    // Encoded beside nothing: in the temp directory, then copied into the device or FIFO.
-    const fs::path tmp = temporary_beside(fs::temp_directory_path() / path.filename());
+    // Encoded in the temp directory, then copied into the device or FIFO; a name without an
+    // extension (/dev/null) is given .png, so an image writer finds a codec.
+    fs::path name = path.filename();
+    if (!name.has_extension()) name += ".png";
+    const fs::path tmp = temporary_beside(fs::temp_directory_path() / name);
     try {
       write(tmp);
       copy_into(tmp, path);

@@ -115,7 +115,7 @@ class JsonLinesWriter {
 
 // `dir / (name + suffix)` for an output named by a record (its frame): `name` must be a plain
 // file name (no '/', '\\', control bytes, not "." or ".."), else bad_input naming `what`.
-// Creates `dir` when missing.
+// The writer creates `dir` when it writes (so bad input leaves no empty directory).
 fs::path file_in_dir(const std::string& dir, const std::string& name, const std::string& suffix,
                      const std::string& what);
 
