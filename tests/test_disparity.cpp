@@ -776,9 +776,17 @@ TEST(DisparityCli, BadInputIsOneLineExit3AndNoOutput) {
   // A non-image file.
   std::ofstream(f.tmp / "junk.png") << "not an image";
   expect_bad({f.left.string(), (f.tmp / "junk.png").string(), "-o", out.string()}, "junk.png");
-  // A max disparity the method does not allow.
-  expect_bad({f.left.string(), f.right.string(), "-d", "100", "-o", out.string()}, "max_disp");
-  expect_bad({f.left.string(), f.right.string(), "-m", "bm", "--block", "4", "-o", out.string()}, "block_size");
+  // A max disparity the method does not allow: a usage error naming the flag (issue #27).
+  for (const auto& [args, flag] : std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"-d", "100"}, "--max-disp: max_disp"}, {{"-m", "bm", "--block", "4"}, "block_size"}}) {
+    std::vector<std::string> a{f.left.string(), f.right.string(), "-o", out.string()};
+    a.insert(a.end(), args.begin(), args.end());
+    const auto r = run_tool("binocle-disparity", a);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find(flag), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+  }
   // A rig of another size.
   save_rig(f.tmp / "rig.yaml", simple_rig({640, 480}, 400, 50));
   expect_bad({f.left.string(), f.right.string(), "--rig", (f.tmp / "rig.yaml").string(), "-o", out.string()},
