@@ -185,6 +185,12 @@ TEST(BadInput, FileInputs) {
       {{"wrong JSON type", "binocle-disparity", {"-", "-o", "@/out"}, "{\"left\":123,\"right\":\"r.png\"}\n", 3, "field 'left' must be a string"}, {}},
       {{"--max-disp 17 is a usage error", "binocle-disparity", {"a.png", "b.png", "-o", "@/d.pfm", "--max-disp", "17"}, "", 2, "--max-disp"}, {}},
       {{"--depth without --rig", "binocle-disparity", {"a.png", "b.png", "-o", "@/d.pfm", "--depth", "@/z.pfm"}, "", 2, "--depth needs --rig"}, {}},
+      {{"fitdepth on 8 identical pairs", "binocle-fitdepth", {"@/same.csv", "--inverse-offset", "-o", "@/m.yaml"}, "", 4,
+        "8 pairs at 1 distinct disparity but model poly3 has 4 parameters"},
+       {{"same.csv", "10,1000\n10,1000\n10,1000\n10,1000\n10,1000\n10,1000\n10,1000\n10,1000\n"}}},
+      {{"fitdepth JSON Lines overflow", "binocle-fitdepth", {"@/p.jsonl", "-o", "@/m.yaml"}, "", 3,
+        "p.jsonl: line 2: field 'distance_mm': number 1e999 is out of range"},
+       {{"p.jsonl", "{\"disparity_px\":10,\"distance_mm\":1000}\n{\"disparity_px\":20,\"distance_mm\":1e999}\n"}}},
       {{"unwritable output directory", "binocle-measure", {disp, "--rig", rig, "-o", "/proc/self/x/out.json"}, "", 3, "/proc/self/x"}, {}},
   };
   for (const auto& [c, files] : cases) {
@@ -361,6 +367,18 @@ TEST(BadInput, StdoutFailuresAreReported) {
     }
     EXPECT_EQ(listing(work.path()), (std::set<std::string>{"err", "err2"}));
   }
+}
+
+// A 1e308 mm pair is not a measurement: rejected like a negative one, the fit stays finite.
+TEST(BadInput, FitdepthRejectsAbsurdDistances) {
+  TempDir work;
+  write_file(work / "p.csv", "10,1000\n20,500\n30,1e308\n40,250\n50,200\n25,400\n");
+  const auto r = run_tool("binocle-fitdepth", {(work / "p.csv").string(), "--degree", "1", "-q"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json out = json::parse(r.out);
+  EXPECT_EQ(out["samples"], 5);
+  EXPECT_EQ(out["rejected"]["distance"], 1);
+  for (const auto& m : out["models"]) EXPECT_TRUE(m["r2"].is_number()) << m.dump();
 }
 
 // The library side of the same rules, without processes.

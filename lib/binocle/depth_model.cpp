@@ -312,6 +312,16 @@ FittedDepthModel fit_depth_model(const std::vector<DepthSample>& samples, DepthM
   if (n < m.parameter_count())
     throw_job_failed(std::to_string(n) + " pair" + (n == 1 ? "" : "s") + " but model " + m.name() + " has " +
                      std::to_string(m.parameter_count()) + " parameters (measure more distances)");
+  // Repeated disparities add no constraint: a curve through fewer distinct points than it has
+  // parameters is not determined (identical pairs would "fit" with R2 1).
+  std::vector<double> distinct;
+  for (const auto& s : samples) distinct.push_back(s.disparity_px);
+  std::sort(distinct.begin(), distinct.end());
+  const int k = int(std::unique(distinct.begin(), distinct.end()) - distinct.begin());
+  if (k < m.parameter_count())
+    throw_job_failed(std::to_string(n) + " pairs at " + std::to_string(k) + " distinct disparit" +
+                     (k == 1 ? "y" : "ies") + " but model " + m.name() + " has " +
+                     std::to_string(m.parameter_count()) + " parameters (measure more distances)");
   double dmin = kInf, dmax = -kInf;
   for (const auto& s : samples) {
     dmin = std::min(dmin, s.disparity_px);
@@ -501,10 +511,10 @@ json DepthFitReport::to_json() const {
 SampleReadResult screen_depth_samples(std::vector<DepthSample> samples) {
   SampleReadResult r;
   for (auto& s : samples) {
-    if (!std::isfinite(s.disparity_px) || s.disparity_px <= 0) {
+    if (!std::isfinite(s.disparity_px) || s.disparity_px <= 0 || s.disparity_px > kMaxSampleDisparityPx) {
       ++r.rejected_disparity;
       r.rejected_sources.push_back(s.source);
-    } else if (!std::isfinite(s.distance_mm) || s.distance_mm <= 0) {
+    } else if (!std::isfinite(s.distance_mm) || s.distance_mm <= 0 || s.distance_mm > kMaxSampleDistanceMm) {
       ++r.rejected_distance;
       r.rejected_sources.push_back(s.source);
     } else {

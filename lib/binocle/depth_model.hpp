@@ -112,15 +112,19 @@ FittedDepthModel fit_depth_model(const std::vector<DepthSample>& samples, DepthM
 // "#" starts a comment anywhere on a line.
 // The format is picked by extension (.csv / .jsonl, .json) or, for "-", by the first character.
 // A malformed line -> bad_input naming the file and its line number.
+// Pairs beyond these are not measurements (and their squares would overflow the fit).
+inline constexpr double kMaxSampleDisparityPx = 1e6;
+inline constexpr double kMaxSampleDistanceMm = 1e9;  // 1000 km
+
 struct SampleReadResult {
   std::vector<DepthSample> samples;  // the usable pairs
-  int rejected_disparity = 0;        // disparity <= 0 or non-finite (not used)
-  int rejected_distance = 0;         // distance <= 0 or non-finite (not used)
+  int rejected_disparity = 0;        // disparity <= 0, > kMaxSampleDisparityPx or non-finite (not used)
+  int rejected_distance = 0;         // distance <= 0, > kMaxSampleDistanceMm or non-finite (not used)
   std::vector<std::string> rejected_sources;
 };
 SampleReadResult read_depth_samples(const std::string& path_or_dash);
 SampleReadResult read_depth_samples(std::istream& in, const std::string& name, bool jsonl);
-// Drops samples with non-positive/non-finite disparity or distance, counting them.
+// Drops samples with non-positive/non-finite/out-of-range disparity or distance, counting them.
 SampleReadResult screen_depth_samples(std::vector<DepthSample> samples);
 
 // Collect mode: measures the robust disparity of the target region in every frame of a
