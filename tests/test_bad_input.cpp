@@ -59,6 +59,12 @@ std::string rig_with(const std::string& key, const std::string& value) {
   return t.replace(b, e - b, " " + value);
 }
 
+std::string png_bytes(int w, int h) {
+  std::vector<uchar> buf;
+  cv::imencode(".png", cv::Mat(h, w, CV_8UC3, cv::Scalar(90, 120, 200)), buf);
+  return {buf.begin(), buf.end()};
+}
+
 std::set<std::string> listing(const fs::path& dir) {
   std::set<std::string> names;
   for (const auto& e : fs::recursive_directory_iterator(dir)) names.insert(e.path().lexically_relative(dir).string());  // links not resolved
@@ -191,6 +197,10 @@ TEST(BadInput, FileInputs) {
       {{"fitdepth JSON Lines overflow", "binocle-fitdepth", {"@/p.jsonl", "-o", "@/m.yaml"}, "", 3,
         "p.jsonl: line 2: field 'distance_mm': number 1e999 is out of range"},
        {{"p.jsonl", "{\"disparity_px\":10,\"distance_mm\":1000}\n{\"disparity_px\":20,\"distance_mm\":1e999}\n"}}},
+      {{"measure --left of another size", "binocle-measure", {disp, "--rig", rig, "--left", "@/small.png"}, "", 3,
+        "small.png: left image is 2x2 but the disparity is"},
+       {{"small.png", png_bytes(2, 2)}}},
+      {{"avoid decide reads a directory", "binocle-avoid", {"decide", "@/", "-o", "@/d.jsonl"}, "", 3, "is a directory"}, {}},
       {{"unwritable output directory", "binocle-measure", {disp, "--rig", rig, "-o", "/proc/self/x/out.json"}, "", 3, "/proc/self/x"}, {}},
   };
   for (const auto& [c, files] : cases) {

@@ -44,14 +44,18 @@ json run_disparity(const Args& a, const std::string& disp_path, const std::strin
   // --left (rectified) places the widths' silhouette edges; so does a record's `left` when the record
   // came through binocle-rectify (`left_raw` set), else it is only drawn on (it may be the raw image).
   cv::Mat left;
+  const auto check_size = [&](const cv::Mat& img, const std::string& path, const std::string& which) {
+    if (img.size() != disp.size())
+      throw_bad_input(path, which + " image is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
+                                " but the disparity is " + std::to_string(disp.cols) + "x" + std::to_string(disp.rows) +
+                                " (give the " + which + " image rectified with this rig)");
+  };
   if (!left_path.empty() && (left_for_widths || !overlay.empty())) left = read_image(left_path);
+  if (left_for_widths && !left.empty()) check_size(left, left_path, "left");
   cv::Mat right;
   if (left_for_widths && !right_path.empty()) {
     right = read_image(right_path);
-    if (right.size() != disp.size())
-      throw_bad_input(right_path, "right image is " + std::to_string(right.cols) + "x" + std::to_string(right.rows) +
-                                   " but the disparity is " + std::to_string(disp.cols) + "x" +
-                                   std::to_string(disp.rows) + " (give the right image rectified with this rig)");
+    check_size(right, right_path, "right");
   }
   const obstacles::Result res =
       obstacles::detect(disp, rig, a.opt, depth, left_for_widths ? left : cv::Mat(), right);
