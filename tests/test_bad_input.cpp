@@ -277,12 +277,6 @@ Spawned spawn(const std::string& tool, const std::vector<std::string>& args, con
               const std::string& err_path) {
   int p[2];
   if (::pipe(p) != 0) return {};
-  const std::string exe = (bin_dir() / tool).string();
-  std::vector<std::string> argv_s{exe};
-  argv_s.insert(argv_s.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : argv_s) argv.push_back(a.data());
-  argv.push_back(nullptr);
   const pid_t pid = ::fork();
   if (pid == 0) {
     ::dup2(p[0], 0);
@@ -291,8 +285,7 @@ Spawned spawn(const std::string& tool, const std::vector<std::string>& args, con
     const int err = ::open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     ::dup2(out, 1);
     ::dup2(err, 2);
-    ::execv(exe.c_str(), argv.data());
-    ::_exit(127);
+    exec_tool(tool, args);
   }
   ::close(p[0]);
   return {pid, p[1]};
@@ -362,13 +355,7 @@ TEST(BadInput, StdoutFailuresAreReported) {
         ::dup2(err, 2);
         const int devnull = ::open("/dev/null", O_RDONLY);
         ::dup2(devnull, 0);
-        std::vector<std::string> argv_s{(bin_dir() / tool).string()};
-        argv_s.insert(argv_s.end(), args.begin(), args.end());
-        std::vector<char*> argv;
-        for (auto& a : argv_s) argv.push_back(a.data());
-        argv.push_back(nullptr);
-        ::execv(argv[0], argv.data());
-        ::_exit(127);
+        exec_tool(tool, args);
       }
       ::close(p[0]);
       ::close(p[1]);

@@ -229,6 +229,27 @@ void check_stdout() {
   if (!std::cout) throw_stdout_failure(errno);
 }
 
+namespace {
+
+// Runs `steps`, then removes the temporary whatever happened (after a rename it is already
+// gone); an encoder's cv::Exception becomes bad input naming `path`.
+void using_temporary(const fs::path& tmp, const fs::path& path, const std::function<void()>& steps) {
+  struct Remove {
+    const fs::path& p;
+    ~Remove() {
+      std::error_code ignored;
+      fs::remove(p, ignored);
+    }
+  } remove{tmp};
+  try {
+    steps();
+  } catch (const cv::Exception& e) {
+    throw_bad_input(path.string(), std::string("cannot write: ") + e.err);
+  }
+}
+
+}  // namespace
+
 void write_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write) {
   if (is_special_target(path)) {
     // Encoded in the temp directory, then copied into the device or FIFO; a name without an
@@ -236,20 +257,10 @@ void write_atomically(const fs::path& path, const std::function<void(const fs::p
     fs::path name = path.filename();
     if (!name.has_extension()) name += ".png";
     const fs::path tmp = temporary_beside(fs::temp_directory_path() / name);
-    try {
+    using_temporary(tmp, path, [&] {
       write(tmp);
       copy_into(tmp, path);
-    } catch (const cv::Exception& e) {
-      std::error_code ignored;
-      fs::remove(tmp, ignored);
-      throw_bad_input(path.string(), std::string("cannot write: ") + e.err);
-    } catch (...) {
-      std::error_code ignored;
-      fs::remove(tmp, ignored);
-      throw;
-    }
-    std::error_code ignored;
-    fs::remove(tmp, ignored);
+    });
     return;
   }
   const fs::path target = follow_symlinks(path);
@@ -264,20 +275,12 @@ void write_atomically(const fs::path& path, const std::function<void(const fs::p
     }
     ::close(fd);
   }
-  try {
+  using_temporary(tmp, path, [&] {
     write(tmp);
     std::error_code ec;
     fs::rename(tmp, target, ec);
     if (ec) throw_bad_input(path.string(), "cannot write: " + ec.message());
-  } catch (const cv::Exception& e) {
-    std::error_code ignored;
-    fs::remove(tmp, ignored);
-    throw_bad_input(path.string(), std::string("cannot write: ") + e.err);
-  } catch (...) {
-    std::error_code ignored;
-    fs::remove(tmp, ignored);
-    throw;
-  }
+  });
 }
 
 void write_text_atomically(const fs::path& path, const std::string& text) {

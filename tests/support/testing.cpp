@@ -59,16 +59,21 @@ std::string read_text(const fs::path& path) {
   return s.str();
 }
 
-RunResult run_tool(const std::string& tool, const std::vector<std::string>& args, const std::string& stdin_text) {
-  TempDir io;
-  const fs::path in_path = io / "stdin", out_path = io / "stdout", err_path = io / "stderr";
-  { std::ofstream(in_path, std::ios::binary) << stdin_text; }
+void exec_tool(const std::string& tool, const std::vector<std::string>& args) {
   const std::string exe = (bin_dir() / tool).string();
   std::vector<std::string> argv_s{exe};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
   std::vector<char*> argv;
   for (auto& a : argv_s) argv.push_back(a.data());
   argv.push_back(nullptr);
+  ::execv(exe.c_str(), argv.data());
+  ::_exit(127);
+}
+
+RunResult run_tool(const std::string& tool, const std::vector<std::string>& args, const std::string& stdin_text) {
+  TempDir io;
+  const fs::path in_path = io / "stdin", out_path = io / "stdout", err_path = io / "stderr";
+  { std::ofstream(in_path, std::ios::binary) << stdin_text; }
   const pid_t pid = ::fork();
   if (pid == 0) {
     const int in = ::open(in_path.c_str(), O_RDONLY);
@@ -77,8 +82,7 @@ RunResult run_tool(const std::string& tool, const std::vector<std::string>& args
     ::dup2(in, 0);
     ::dup2(out, 1);
     ::dup2(err, 2);
-    ::execv(exe.c_str(), argv.data());
-    ::_exit(127);
+    exec_tool(tool, args);
   }
   int status = 0;
   ::waitpid(pid, &status, 0);

@@ -43,6 +43,9 @@ std::string read_text(const fs::path& path);
 // Runs build/bin/<tool> with arguments (no shell), capturing stdout and stderr; `stdin_text`
 // is fed on standard input.
 
+// In a forked child: replaces the process with build/bin/<tool> (exit 127 when it cannot).
+[[noreturn]] void exec_tool(const std::string& tool, const std::vector<std::string>& args);
+
 RunResult run_tool(const std::string& tool, const std::vector<std::string>& args,
                    const std::string& stdin_text = "");
 
