@@ -310,7 +310,7 @@ TEST(BadInput, SignalInterruptsABlockedStdinRead) {
       for (auto a : args0) args.push_back(a.rfind("@/", 0) == 0 ? (work / a.substr(2)).string() : a);
       const Spawned s = spawn(tool, args, (work / "stdout").string(), (work / "stderr").string());
       ASSERT_GT(s.pid, 0);
-      std::this_thread::sleep_for(std::chrono::milliseconds(400));  // started and blocked in read
+      std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // started (handlers installed) and blocked in read
       const auto t0 = std::chrono::steady_clock::now();
       ::kill(s.pid, sig);
       const int rc = wait_exit(s.pid);
