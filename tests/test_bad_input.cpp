@@ -166,6 +166,7 @@ TEST(BadInput, FileInputs) {
        {{"short.pfm", "Pf\n4000 3000\n-1\n" + std::string(64, '\0')}}},
       {{"rig declaring 100000x100000", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: image_width x image_height 100000x100000"},
        {{"rig.yaml", "%YAML:1.0\n---\nimage_width: 100000\nimage_height: 100000\n"}}},
+      {{"empty rig", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: empty file"}, {{"rig.yaml", ""}}},
       {{"rig K1 NaN", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: key 'K1' has a NaN"},
        {{"rig.yaml", rig_with("K1", ".Nan")}}},
       {{"rig T inf", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: key 'T' has a NaN or infinite"},

@@ -147,6 +147,8 @@ double read_real(const cv::FileStorage& fs, const std::string& key, const std::s
 Rig load_rig(const fs::path& path) {
   const std::string file = path.string();
   if (!fs::exists(path)) throw_bad_input(file, "no such file");
+  if (fs::is_directory(path)) throw_bad_input(file, "is a directory, not a rig YAML");
+  if (fs::is_regular_file(path) && fs::file_size(path) == 0) throw_bad_input(file, "empty file (expected a rig YAML)");
   cv::FileStorage fs;
   try {
     if (!fs.open(file, cv::FileStorage::READ)) throw_bad_input(file, "cannot open as YAML/XML");
