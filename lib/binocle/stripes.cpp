@@ -129,6 +129,50 @@ cv::Mat ratio_response(const cv::Mat& on, const cv::Mat& off, int floor) {
   return r;
 }
 
+// The laser's light over its surroundings per pixel (float BGR): on minus off, else the image minus
+// its local mean (a box of `box` px).
+cv::Mat light_excess(const cv::Mat& image, const cv::Mat& off, int box) {
+  cv::Mat f, b;
+  image.convertTo(f, CV_32FC3);
+  if (!off.empty() && off.size() == image.size() && off.type() == image.type())
+    off.convertTo(b, CV_32FC3);
+  else
+    cv::blur(f, b, {box, box}, {-1, -1}, cv::BORDER_REFLECT);
+  return f - b;
+}
+
+// The image projected on the unit chroma direction c, less its local mean (a box of `box` px),
+// smoothed with a Gaussian of `sigma` px first, times `gain`, as grey levels (CV_8U, negative parts 0).
+cv::Mat chroma_response(const cv::Mat& image, const cv::Vec3d& c, double gain, int box, double sigma) {
+  cv::Mat q, m, f;
+  image.convertTo(f, CV_32FC3);
+  cv::transform(f, q, cv::Matx13f(float(c[0]), float(c[1]), float(c[2])));
+  // JPEG and Bayer chroma is sampled at half resolution: smoothing it at that scale loses no stripe
+  // detail and removes most of the chroma speckle.
+  if (sigma > 0) cv::GaussianBlur(q, q, {0, 0}, sigma);
+  cv::blur(q, m, {box, box}, {-1, -1}, cv::BORDER_REFLECT);
+  cv::Mat r;
+  cv::Mat(q - m).convertTo(r, CV_8U, gain);
+  return r;
+}
+
+// Stripe-like structure (StripeOptions::structure): long enough, widths that agree, a smooth centre line.
+template <typename Pts>
+bool stripe_like(const Pts& pts, const StripeOptions& o) {
+  if (pts.size() < 3) return false;
+  if (pts.back().s - pts.front().s + 1 < o.min_length_px) return false;
+  std::vector<double> w, dev;
+  for (const auto& p : pts) w.push_back(p.width);
+  const double wm = upper_median(w);
+  for (auto& x : w) x = std::abs(x - wm);
+  if (!(wm > 0) || upper_median(w) > o.max_width_spread * wm) return false;
+  std::vector<double> d2;
+  for (size_t i = 1; i + 1 < pts.size(); ++i)
+    if (pts[i].s - pts[i - 1].s == 1 && pts[i + 1].s - pts[i].s == 1)
+      d2.push_back(std::abs(pts[i - 1].t - 2 * pts[i].t + pts[i + 1].t));
+  return !d2.empty() && upper_median(d2) <= o.max_roughness_px;
+}
+
 // Row-major positions (y << 16 | x) of the pixels >= thr.
 void find_hits(const cv::Mat& r, int thr, std::vector<uint32_t>& hits) {
   hits.clear();
@@ -659,6 +703,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
       const Chain& c = chains[i];
       if (drop[i]) continue;
       if (int(c.pts.size()) < o.min_points) continue;
+      if (o.structure == 1 && !stripe_like(c.pts, o)) continue;
       if (o.orientation == StripeOrientation::both && std::abs(chain_slope(c)) > 1.0) continue;
       Stripe st;
       st.horizontal = horizontal;
@@ -789,6 +834,8 @@ std::string to_string(Segmentation s) {
     case Segmentation::green: return "green";
     case Segmentation::difference: return "difference";
     case Segmentation::ratio: return "ratio";
+    case Segmentation::chroma: return "chroma";
+    case Segmentation::automatic: return "auto";
   }
   return "brightness";
 }
@@ -799,7 +846,9 @@ Segmentation segmentation_from_string(const std::string& s) {
   if (s == "green") return Segmentation::green;
   if (s == "difference") return Segmentation::difference;
   if (s == "ratio") return Segmentation::ratio;
-  throw_bad_input("", "unknown segmentation '" + s + "' (brightness, red, green, difference, ratio)");
+  if (s == "chroma") return Segmentation::chroma;
+  if (s == "auto") return Segmentation::automatic;
+  throw_bad_input("", "unknown segmentation '" + s + "' (auto, brightness, red, green, chroma, difference, ratio)");
 }
 
 std::string to_string(StripeOrientation o) {
@@ -845,6 +894,13 @@ bool StripeOptions::validate(std::string* why) const {
   if (weak_min_points < 0) return fail("weak_min_points must be >= 0 (0 = off)");
   if (refit_narrow < -1 || refit_narrow > 1) return fail("refit_narrow must be -1 (auto), 0 or 1");
   if (!(end_edge_px >= 0 && end_edge_px <= 5)) return fail("end_edge_px must be in [0, 5] (0 = off)");
+  if (chroma_box_px < 3 || chroma_box_px > 255) return fail("chroma_box_px must be in [3, 255]");
+  if (!(chroma_sigma_px >= 0 && chroma_sigma_px <= 5)) return fail("chroma_sigma_px must be in [0, 5] (0 = off)");
+  if (!(min_chroma > 0)) return fail("min_chroma must be > 0");
+  if (structure < -1 || structure > 1) return fail("structure must be -1 (auto), 0 or 1");
+  if (min_length_px < 0) return fail("min_length_px must be >= 0");
+  if (!(max_width_spread > 0)) return fail("max_width_spread must be > 0");
+  if (!(max_roughness_px > 0)) return fail("max_roughness_px must be > 0");
   return true;
 }
 
@@ -874,7 +930,14 @@ json to_json(const StripeOptions& o) {
               {"min_points", o.min_points},
               {"grid_k", o.grid_k},
               {"refit_narrow", o.refit_narrow},
-              {"end_edge_px", o.end_edge_px}};
+              {"end_edge_px", o.end_edge_px},
+              {"chroma_box_px", o.chroma_box_px},
+              {"chroma_sigma_px", o.chroma_sigma_px},
+              {"min_chroma", o.min_chroma},
+              {"structure", o.structure},
+              {"min_length_px", o.min_length_px},
+              {"max_width_spread", o.max_width_spread},
+              {"max_roughness_px", o.max_roughness_px}};
 }
 
 void from_json(const json& j, StripeOptions& o, const std::string& name) {
@@ -933,6 +996,13 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("grid_k", o.grid_k);
   get("refit_narrow", o.refit_narrow);
   get("end_edge_px", o.end_edge_px);
+  get("chroma_box_px", o.chroma_box_px);
+  get("chroma_sigma_px", o.chroma_sigma_px);
+  get("min_chroma", o.min_chroma);
+  get("structure", o.structure);
+  get("min_length_px", o.min_length_px);
+  get("max_width_spread", o.max_width_spread);
+  get("max_roughness_px", o.max_roughness_px);
 }
 
 bool Stripe::across_at(double s, double* t, double max_gap) const {
@@ -1067,11 +1137,78 @@ bool profile_centre(const float* p, const unsigned char* sat, int n, int a, int 
   return true;
 }
 
-cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o) {
+LaserColour estimate_laser_colour(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o) {
+  LaserColour out;
+  if (image.empty() || image.channels() != 3) return out;
+  const cv::Mat d = light_excess(image, off, o.chroma_box_px);
+  // Chroma of the excess (its grey part removed) on every second pixel of every second row, where
+  // the excess is light added (grey part >= 0).
+  std::vector<cv::Vec3f> x;
+  std::vector<float> mag;
+  x.reserve(size_t(d.total() / 4));
+  for (int y = 0; y < d.rows; y += 2) {
+    const cv::Vec3f* row = d.ptr<cv::Vec3f>(y);
+    for (int u = 0; u < d.cols; u += 2) {
+      const cv::Vec3f& p = row[u];
+      const float g = (p[0] + p[1] + p[2]) / 3;
+      if (g < 0) continue;
+      const cv::Vec3f c(p[0] - g, p[1] - g, p[2] - g);
+      x.push_back(c);
+      mag.push_back(float(cv::norm(c)));
+    }
+  }
+  if (x.size() < 100) return out;
+  const size_t k = std::max<size_t>(20, x.size() / 500);
+  std::vector<float> sorted = mag;
+  std::nth_element(sorted.begin(), sorted.end() - long(k), sorted.end());
+  const float cut = sorted[sorted.size() - k];
+  cv::Vec3d sum(0, 0, 0);
+  int n = 0;
+  for (size_t i = 0; i < x.size(); ++i)
+    if (mag[i] >= cut && mag[i] > 0) sum += cv::Vec3d(x[i]) / double(mag[i]), ++n;
+  if (n == 0) return out;
+  const double resultant = cv::norm(sum) / n;
+  if (!(resultant > 0)) return out;
+  out.bgr = sum / cv::norm(sum);
+  double along = 0;
+  for (size_t i = 0; i < x.size(); ++i)
+    if (mag[i] >= cut) along += cv::Vec3d(x[i]).dot(out.bgr);
+  out.chroma = along / n;
+  out.coloured = resultant >= 0.4 && out.chroma >= o.min_chroma;
+  return out;
+}
+
+Segmentation resolve_segmentation(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o,
+                                  LaserColour* colour) {
+  if (o.segmentation == Segmentation::chroma && colour) *colour = estimate_laser_colour(image, off, o);
+  if (o.segmentation != Segmentation::automatic) return o.segmentation;
+  if (!off.empty()) return Segmentation::difference;
+  const LaserColour c = estimate_laser_colour(image, off, o);
+  if (colour) *colour = c;
+  return c.coloured ? Segmentation::chroma : Segmentation::brightness;
+}
+
+cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o_in, const LaserColour* colour) {
   CV_Assert(image.depth() == CV_8U && (image.channels() == 1 || image.channels() == 3));
+  StripeOptions o = o_in;
+  LaserColour lc;
+  if (colour) lc = *colour;
+  if (o.segmentation == Segmentation::automatic) o.segmentation = resolve_segmentation(image, off, o, colour ? nullptr : &lc);
   cv::Mat r;
   switch (o.segmentation) {
+    case Segmentation::automatic:
     case Segmentation::brightness: r = pick_channel(image, o.channel); break;
+    case Segmentation::chroma: {
+      if (image.channels() != 3) throw_bad_input("", "chroma segmentation needs a colour (BGR) image");
+      if (!colour && lc.chroma <= 0) lc = estimate_laser_colour(image, off, o);
+      if (!(lc.chroma > 0)) {
+        r = cv::Mat::zeros(image.size(), CV_8U);  // no colour at all: no stripe
+        break;
+      }
+      // Gain: the laser's chroma excess at about 100 grey levels (min_contrast keeps its meaning).
+      r = chroma_response(image, lc.bgr, std::clamp(100.0 / lc.chroma, 1.0, 4.0), o.chroma_box_px, o.chroma_sigma_px);
+      break;
+    }
     case Segmentation::difference:
     case Segmentation::ratio: {
       if (off.empty()) throw_bad_input("", to_string(o.segmentation) + " segmentation needs the laser-off frame");
@@ -1257,12 +1394,18 @@ void refine(const cv::Mat& off, std::vector<Stripe>& stripes, double max_shift_p
 
 }  // namespace end_edge
 
-StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o) {
+StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o_in) {
   std::string why;
-  if (!o.validate(&why)) throw_bad_input("", "stripe options: " + why);
+  if (!o_in.validate(&why)) throw_bad_input("", "stripe options: " + why);
   if (image.empty()) throw_bad_input("", "empty image");
   if (image.cols > 65535 || image.rows > 65535) throw_bad_input("", "image larger than 65535 px");
-  const cv::Mat r = stripe_response(image, off, o);
+  LaserColour colour;
+  StripeOptions o = o_in;
+  o.segmentation = resolve_segmentation(image, off, o_in, &colour);
+  const bool colour_seg = o.segmentation == Segmentation::red || o.segmentation == Segmentation::green ||
+                          o.segmentation == Segmentation::chroma;
+  if (o.structure < 0) o.structure = colour_seg ? 1 : 0;
+  cv::Mat r = stripe_response(image, off, o, &colour);
   // Ratio: the stripe pixels are found on the difference (the ratio lifts dark surfaces' noise),
   // the centres measured on the ratio.
   cv::Mat det = r;
@@ -1272,10 +1415,21 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
     det = stripe_response(image, off, d);
   }
   // Saturation is judged on the laser-on input itself (a clipped top is clipped in any response).
-  const cv::Mat sat = o.segmentation == Segmentation::red || o.segmentation == Segmentation::green
-                          ? cv::Mat()
-                          : pick_channel(image, o.channel);
+  // Chroma: the stripe pixels are found on the chroma, the centres measured on the laser's own
+  // channel, sampled at full resolution (a camera's chroma is not) and judged there for saturation.
+  cv::Mat sat;
+  if (o.segmentation == Segmentation::chroma) {
+    std::vector<cv::Mat> ch;
+    cv::split(image, ch);
+    const int k = colour.bgr[0] >= colour.bgr[1] && colour.bgr[0] >= colour.bgr[2] ? 0 : colour.bgr[1] >= colour.bgr[2] ? 1 : 2;
+    sat = ch[size_t(k)];
+    r = sat;
+  } else if (!colour_seg) {
+    sat = pick_channel(image, o.channel);
+  }
   StripeSet set;
+  set.segmentation_used = o.segmentation;
+  if (o.segmentation == Segmentation::chroma) set.laser_bgr = colour.bgr;
   int background = 0;
   double sigma = 0;
   set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background, &sigma);

@@ -34,9 +34,13 @@ enum class Segmentation {
   red,         // HSV ranges (seed 004: [0,50,50]-[10,255,255] and [170,50,50]-[180,255,255]); V inside
   green,       // HSV range [40,50,50]-[80,255,255]; V inside
   difference,  // laser-on minus laser-off (needs the off frame), of the chosen channel
-  ratio        // (on - off) / off, scaled by the off frame's median: the laser light relative to the
+  ratio,       // (on - off) / off, scaled by the off frame's median: the laser light relative to the
                // ambient light, free of the surface's albedo (a textured surface does not bias the
                // centre); off is floored at ratio_floor against noise in dark areas
+  chroma,      // the laser's colour estimated from the image (estimate_laser_colour): the image projected
+               // on the laser's chroma direction, less its local mean (a box of chroma_box_px)
+  automatic    // "auto": with a laser-off frame difference (binocle-stripes: ratio for stereo pairs);
+               // else chroma when the image holds a coloured laser (estimate_laser_colour), else brightness
 };
 std::string to_string(Segmentation s);
 Segmentation segmentation_from_string(const std::string& s);  // throws bad_input
@@ -51,7 +55,7 @@ std::string to_string(StripeOrientation o);
 StripeOrientation stripe_orientation_from_string(const std::string& s);  // throws bad_input
 
 struct StripeOptions {
-  Segmentation segmentation = Segmentation::brightness;
+  Segmentation segmentation = Segmentation::automatic;
   std::string channel = "max";  // brightness/difference channel of a colour image: max, gray, red, green, blue
   // HSV ranges for `red` / `green` (OpenCV H in 0..180). A second range is used when hsv_lo2/hi2 are set.
   std::vector<int> hsv_lo1{0, 50, 50}, hsv_hi1{10, 255, 255}, hsv_lo2{170, 50, 50}, hsv_hi2{180, 255, 255};
@@ -90,6 +94,17 @@ struct StripeOptions {
                                 // stripe's width at half the run's maximum. 1 = on, 0 = off, -1 = auto:
                                 // on for stereo pairs, off for mono (it adds a stripe's dim partial end
                                 // pixels, and mono widths come from the sub-pixel ends)
+  int chroma_box_px = 15;       // chroma: side of the box whose mean is the local background, px
+  double chroma_sigma_px = 1.0; // chroma: Gaussian smoothing of the chroma before the background, px (0 = off)
+  double min_chroma = 12.0;     // auto/chroma: a coloured laser lifts its pixels' chroma over their
+                                // local background by at least this, grey levels
+  int structure = -1;           // stripe-like structure only (a chain is kept when it is min_length_px long,
+                                // its widths agree within max_width_spread and its centre line is smooth
+                                // within max_roughness_px): 1 on, 0 off, -1 = auto: on for colour
+                                // segmentations (red, green, chroma; texture and JPEG noise pass them)
+  int min_length_px = 20;       // structure: extent of a stripe along its direction, px
+  double max_width_spread = 0.5;  // structure: MAD of the widths over their median, at most
+  double max_roughness_px = 0.5;  // structure: median |second difference| of the centres along it, px
   double end_edge_px = 1.5;     // with a laser-off frame: a stripe end moves to the off image's step
                                 // edge (the silhouette of the face the stripe ends on) when one is
                                 // found within this of it, px (0 = off; full resolution only)
@@ -139,11 +154,31 @@ struct StripeSet {
   std::vector<Stripe> stripes;
   std::vector<StripeCrossing> crossings;
   int threshold_used = 0;
+  Segmentation segmentation_used = Segmentation::brightness;  // what `automatic` resolved to
+  cv::Vec3d laser_bgr{0, 0, 0};  // chroma: the laser's unit chroma direction (B, G, R; sums to 0)
 };
+
+// The laser's colour, estimated from a BGR image (and its laser-off frame when there is one): the
+// chroma (colour less its grey part) of each pixel over its local mean; the most chromatic 0.2 %
+// of the pixels vote with their chroma direction. `coloured` when their mean chroma reaches
+// min_chroma and their directions agree (mean resultant length >= 0.4; directions at random give about 1/sqrt(voters), under 0.25).
+struct LaserColour {
+  bool coloured = false;
+  cv::Vec3d bgr{0, 0, 0};  // unit chroma direction (B, G, R), components sum to 0
+  double chroma = 0;       // the voters' mean chroma along bgr, grey levels
+};
+LaserColour estimate_laser_colour(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o);
+
+// What `automatic` segmentation resolves to for this image (and off frame); others are returned as they are.
+Segmentation resolve_segmentation(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o,
+                                  LaserColour* colour = nullptr);
 
 // The stripe response of an image (CV_8U), after segmentation, median, CLAHE and top-hat.
 // `off` may be empty unless segmentation is `difference` (then it must have the image's size).
-cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o);
+// `automatic` is resolved first (resolve_segmentation); chroma estimates the laser's colour unless
+// `colour` gives it.
+cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOptions& o,
+                        const LaserColour* colour = nullptr);
 
 // Finds, measures and labels the stripes. `image` is CV_8UC1 or CV_8UC3 (BGR); `off` as above.
 // Ids are 0, 1, ... in order (horizontal stripes top to bottom, then vertical left to right).

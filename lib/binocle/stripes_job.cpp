@@ -32,7 +32,7 @@ StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o
   // With a laser-off frame: stereo measures the centres on the ratio (the albedo of a textured
   // surface cancels; corridor_door_near 0.27 mm against 0.56 mm with difference), mono keeps the
   // difference its obstacle widths were measured with.
-  if (!off.empty() && o.segmentation == Segmentation::brightness)
+  if (!off.empty() && (o.segmentation == Segmentation::brightness || o.segmentation == Segmentation::automatic))
     eff.segmentation = stereo ? Segmentation::ratio : Segmentation::difference;
   if (off.empty() && (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio))
     throw_bad_input(name, to_string(o.segmentation) + " segmentation needs its laser-off frame");
@@ -184,6 +184,14 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
   }
   rec["points3d"] = std::move(p3);
   rec["threshold"] = res.left.threshold_used;
+  // What the segmentation was (auto resolves per image) and, for chroma, the laser colour it estimated.
+  auto seg = [](const StripeSet& s) {
+    json j{{"method", to_string(s.segmentation_used)}};
+    if (s.segmentation_used == Segmentation::chroma) j["laser_bgr"] = {s.laser_bgr[0], s.laser_bgr[1], s.laser_bgr[2]};
+    return j;
+  };
+  rec["segmentation"] = {{"left", seg(res.left)}};
+  if (res.is_stereo) rec["segmentation"]["right"] = seg(res.right);
   res.record = std::move(rec);
   res.overlay = side_by_side(draw_stripes(f.left, res.left), res.is_stereo ? draw_stripes(f.right, res.right) : cv::Mat());
   return res;

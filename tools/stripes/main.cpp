@@ -64,7 +64,7 @@ int main(int argc, char** argv) {
   app.add_option("--config", config, "JSON options file (as printed by --dump-config)");
   app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
   app.add_option("--method", method, "Centre line: centroid, gaussian (default) or steger");
-  app.add_option("--segmentation", segmentation, "brightness (default), red, green (HSV), difference or ratio (on-off over off: albedo-free)");
+  app.add_option("--segmentation", segmentation, "auto (default: the laser-off difference/ratio, else the laser colour estimated from a colour image, else brightness), brightness, red, green (HSV), chroma, difference or ratio (on-off over off: albedo-free)");
   app.add_option("--orientation", orientation, "horizontal, vertical or both (default)");
   app.add_option("--channel", channel, "Channel of a colour image: max (default), gray, red, green, blue");
   app.add_option("--threshold", o.stripes.threshold, "Stripe threshold, grey levels (0 = automatic)");

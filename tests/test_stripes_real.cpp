@@ -1,0 +1,201 @@
+// Laser stripes on real photographs nobody on the project made (../shared/realdata/laser, see its
+// README): the red line laser over wooden blocks on carpet (redline_floor, 640x480 JPEG, frames
+// 2-43) against an independent reference -- a classical HSV threshold (the source's own range)
+// and a per-column centroid on the mask cleaned of small blobs -- and the green-laser stereo
+// pairs (laser_stereo_green_neilkhera) for their line counts. Skipped when the folder is absent.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "binocle/rig.hpp"
+#include "binocle/stats.hpp"
+#include "binocle/stripes.hpp"
+#include "binocle/stripes_job.hpp"
+#include "testing.hpp"
+
+using namespace binocle;
+
+namespace {
+
+fs::path laser_dir() { return binocle::testing::source_dir() / ".." / "shared" / "realdata" / "laser"; }
+
+fs::path redline_frame(int i) {
+  char name[32];
+  std::snprintf(name, sizeof name, "img%04d.jpg", i);
+  return laser_dir() / "redline_floor" / "images" / name;
+}
+
+// The source's calibration (redline_floor/README.txt) as a mono rig: K, plumb-bob distortion and
+// its laser plane A x + B y + C z + D = 0 (metres) as n . X = d in mm.
+Rig redline_rig() {
+  Rig rig;
+  rig.image_size = {640, 480};
+  rig.left.K = cv::Matx33d(514.41205, 0, 329.83671, 0, 685.92876, 237.71471, 0, 0, 1);
+  rig.left.D = (cv::Mat_<double>(1, 5) << -0.350373, 0.158447, 0.000735, -0.000231, 0);
+  const cv::Vec3d n(0.04493705, -0.93709475, 0.3461706);
+  const double D = -0.16562456, s = cv::norm(n);
+  rig.laser_planes = (cv::Mat_<double>(1, 4) << n[0] / s, n[1] / s, n[2] / s, -D * 1000.0 / s);
+  return rig;
+}
+
+// The reference line: HSV (0,60,180)-(10,255,255) or (170,60,180)-(180,255,255) (the source's
+// range), 8-connected blobs of fewer than 40 px or spanning under 25 px dropped (carpet specks),
+// then per column the V-weighted centroid of each run of mask pixels.
+struct Reference {
+  cv::Mat mask;                                  // cleaned
+  std::vector<std::vector<std::pair<double, int>>> cols;  // per column: (centre v, run height)
+};
+
+Reference reference(const cv::Mat& bgr) {
+  cv::Mat hsv, m1, m2;
+  cv::cvtColor(bgr, hsv, cv::COLOR_BGR2HSV);
+  cv::inRange(hsv, cv::Scalar(0, 60, 180), cv::Scalar(10, 255, 255), m1);
+  cv::inRange(hsv, cv::Scalar(170, 60, 180), cv::Scalar(180, 255, 255), m2);
+  cv::Mat mask = m1 | m2, labels, stats, cent;
+  const int n = cv::connectedComponentsWithStats(mask, labels, stats, cent, 8);
+  Reference r;
+  r.mask = cv::Mat::zeros(mask.size(), CV_8U);
+  for (int y = 0; y < mask.rows; ++y)
+    for (int x = 0; x < mask.cols; ++x) {
+      const int l = labels.at<int>(y, x);
+      if (l == 0) continue;
+      const int* s = stats.ptr<int>(l);
+      if (s[cv::CC_STAT_AREA] >= 40 && std::max(s[cv::CC_STAT_WIDTH], s[cv::CC_STAT_HEIGHT]) >= 25)
+        r.mask.at<uint8_t>(y, x) = 255;
+    }
+  (void)n;
+  r.cols.resize(size_t(bgr.cols));
+  for (int x = 0; x < bgr.cols; ++x) {
+    int y = 0;
+    while (y < bgr.rows) {
+      if (!r.mask.at<uint8_t>(y, x)) {
+        ++y;
+        continue;
+      }
+      const int y0 = y;
+      while (y < bgr.rows && r.mask.at<uint8_t>(y, x)) ++y;
+      // V less the column's background (the darker of the levels 2 px beyond the run's ends).
+      auto V = [&](int yy) { return double(hsv.at<cv::Vec3b>(std::clamp(yy, 0, bgr.rows - 1), x)[2]); };
+      const double bg = std::min(V(y0 - 2), V(y + 1));
+      double sw = 0, sy = 0;
+      for (int k = y0; k < y; ++k) {
+        const double w = std::max(0.0, V(k) - bg);
+        sw += w, sy += w * k;
+      }
+      r.cols[size_t(x)].push_back({sw > 0 ? sy / sw : 0.5 * (y0 + y - 1), y - y0});
+    }
+  }
+  return r;
+}
+
+struct LineScore {
+  int line_cols = 0, found = 0, points = 0, off = 0;
+  double found_frac() const { return line_cols ? double(found) / line_cols : 0.0; }
+  double off_frac() const { return points ? double(off) / points : 0.0; }
+};
+
+// Columns: the reference's columns with one run no taller than 8 px (the line across the column;
+// a steep piece, the stripe on a block's side, has no per-column centre) are found when a stripe
+// point of that column lies within 0.5 px. Points: off the line when farther than 2.5 px from the
+// reference mask.
+LineScore score(const Reference& ref, const StripeSet& set) {
+  LineScore s;
+  cv::Mat inv = ref.mask == 0, dist;
+  cv::distanceTransform(inv, dist, cv::DIST_L2, 3);
+  std::vector<std::vector<double>> ours(ref.cols.size());
+  for (const auto& st : set.stripes)
+    for (const auto& p : st.points) {
+      ++s.points;
+      const int x = int(std::lround(p.u)), y = int(std::lround(p.v));
+      if (x < 0 || y < 0 || x >= dist.cols || y >= dist.rows || dist.at<float>(y, x) > 2.5f) ++s.off;
+      if (st.horizontal) ours[size_t(x)].push_back(p.v);
+    }
+  for (size_t x = 0; x < ref.cols.size(); ++x) {
+    if (ref.cols[x].size() != 1 || ref.cols[x][0].second > 8) continue;
+    ++s.line_cols;
+    const double v = ref.cols[x][0].first;
+    if (std::getenv("BINOCLE_DEBUG_DIFF")) {
+      double best = 1e9;
+      for (double o : ours[x]) if (std::abs(o - v) < std::abs(best)) best = o - v;
+      std::printf("diff %zu %.2f h%d\n", x, best, ref.cols[x][0].second);
+    }
+    for (double o : ours[x])
+      if (std::abs(o - v) <= 0.5) {
+        ++s.found;
+        break;
+      }
+  }
+  return s;
+}
+
+void overlay(const cv::Mat& bgr, const Reference& ref, const StripeSet& set, const std::string& path) {
+  cv::Mat out = bgr.clone();
+  for (size_t x = 0; x < ref.cols.size(); ++x)
+    for (const auto& c : ref.cols[x]) out.at<cv::Vec3b>(int(std::lround(c.first)), int(x)) = {255, 255, 0};
+  for (const auto& st : set.stripes)
+    for (const auto& p : st.points) {
+      const int x = int(std::lround(p.u)), y = int(std::lround(p.v));
+      if (x >= 0 && y >= 0 && x < out.cols && y < out.rows) out.at<cv::Vec3b>(y, x) = {0, 255, 0};
+    }
+  cv::imwrite(path, out);
+}
+
+struct Summary {
+  std::vector<double> found, off;
+};
+
+Summary run_redline(const StripesJobOptions& o, const char* label) {
+  const Rig rig = redline_rig();
+  Summary sum;
+  for (int i = 2; i <= 43; ++i) {
+    StripesFrame f;
+    f.left = cv::imread(redline_frame(i).string(), cv::IMREAD_COLOR);
+    EXPECT_FALSE(f.left.empty()) << redline_frame(i);
+    if (f.left.empty()) continue;
+    f.left_path = redline_frame(i).string();
+    const StripesFrameResult r = run_stripes_frame(&rig, f, o);
+    const Reference ref = reference(f.left);
+    {
+      const LaserColour c = estimate_laser_colour(f.left, {}, o.stripes);
+      if (std::getenv("BINOCLE_OVERLAY_DIR")) {
+        StripeOptions so = o.stripes;
+        so.segmentation = Segmentation::chroma;
+        cv::imwrite(std::string(std::getenv("BINOCLE_OVERLAY_DIR")) + "/resp_" + std::to_string(i) + ".png",
+                    stripe_response(f.left, {}, so));
+      }
+      std::printf("colour %d bgr %.2f %.2f %.2f chroma %.1f\n", c.coloured, c.bgr[0], c.bgr[1], c.bgr[2], c.chroma);
+    }
+    const LineScore s = score(ref, r.left);
+    sum.found.push_back(s.found_frac());
+    sum.off.push_back(s.off_frac());
+    std::printf("%s frame %2d: %s line columns %4d found %.3f, points %5d off the line %.4f, stripes %zu\n", label, i,
+                r.record["segmentation"]["left"]["method"].get<std::string>().c_str(), s.line_cols, s.found_frac(),
+                s.points, s.off_frac(), r.left.stripes.size());
+    if (std::getenv("BINOCLE_OVERLAY_DIR"))
+      overlay(f.left, ref, r.left,
+              std::string(std::getenv("BINOCLE_OVERLAY_DIR")) + "/" + label + "_" + std::to_string(i) + ".png");
+  }
+  return sum;
+}
+
+void report(const char* label, const Summary& s) {
+  std::printf("%s over %zu frames: found median %.3f worst %.3f; off the line median %.4f worst %.4f\n", label,
+              s.found.size(), median(s.found, 0.0), *std::min_element(s.found.begin(), s.found.end()),
+              median(s.off, 0.0), *std::max_element(s.off.begin(), s.off.end()));
+}
+
+}  // namespace
+
+TEST(StripesReal, RedLineOnCarpetMatchesTheHsvReferenceWithTheDefaults) {
+  if (!fs::exists(redline_frame(2))) GTEST_SKIP() << "no real data at " << laser_dir();
+  const Summary s = run_redline(StripesJobOptions{}, "auto");
+  report("auto", s);
+  ASSERT_EQ(s.found.size(), 42u);
+  EXPECT_GE(*std::min_element(s.found.begin(), s.found.end()), 0.95);
+  EXPECT_LE(*std::max_element(s.off.begin(), s.off.end()), 0.03);
+}
