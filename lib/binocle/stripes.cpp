@@ -160,12 +160,18 @@ cv::Mat chroma_response(const cv::Mat& image, const cv::Vec3d& c, double gain, i
 template <typename Pts>
 bool stripe_like(const Pts& pts, const StripeOptions& o) {
   if (pts.size() < 3) return false;
-  if (pts.back().s - pts.front().s + 1 < o.min_length_px) return false;
-  std::vector<double> w, dev;
-  for (const auto& p : pts) w.push_back(p.width);
-  const double wm = upper_median(w);
-  for (auto& x : w) x = std::abs(x - wm);
-  if (!(wm > 0) || upper_median(w) > o.max_width_spread * wm) return false;
+  const int extent = pts.back().s - pts.front().s + 1;
+  if (extent < o.min_length_px || double(pts.size()) < o.min_coverage * extent) return false;
+  // Relative spread (MAD over the median) of a per-point value.
+  auto spread = [&](auto get) {
+    std::vector<double> v;
+    for (const auto& p : pts) v.push_back(get(p));
+    const double m = upper_median(v);
+    for (auto& x : v) x = std::abs(x - m);
+    return m > 0 ? upper_median(v) / m : 1e9;
+  };
+  if (spread([](const auto& p) { return p.width; }) > o.max_width_spread) return false;
+  if (spread([](const auto& p) { return p.peak; }) > o.max_peak_spread) return false;
   std::vector<double> d2;
   for (size_t i = 1; i + 1 < pts.size(); ++i)
     if (pts[i].s - pts[i - 1].s == 1 && pts[i + 1].s - pts[i].s == 1)
@@ -901,6 +907,8 @@ bool StripeOptions::validate(std::string* why) const {
   if (min_length_px < 0) return fail("min_length_px must be >= 0");
   if (!(max_width_spread > 0)) return fail("max_width_spread must be > 0");
   if (!(max_roughness_px > 0)) return fail("max_roughness_px must be > 0");
+  if (!(max_peak_spread > 0)) return fail("max_peak_spread must be > 0");
+  if (!(min_coverage >= 0 && min_coverage <= 1)) return fail("min_coverage must be in [0, 1]");
   return true;
 }
 
@@ -937,6 +945,8 @@ json to_json(const StripeOptions& o) {
               {"structure", o.structure},
               {"min_length_px", o.min_length_px},
               {"max_width_spread", o.max_width_spread},
+              {"max_peak_spread", o.max_peak_spread},
+              {"min_coverage", o.min_coverage},
               {"max_roughness_px", o.max_roughness_px}};
 }
 
@@ -1002,6 +1012,8 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("structure", o.structure);
   get("min_length_px", o.min_length_px);
   get("max_width_spread", o.max_width_spread);
+  get("max_peak_spread", o.max_peak_spread);
+  get("min_coverage", o.min_coverage);
   get("max_roughness_px", o.max_roughness_px);
 }
 

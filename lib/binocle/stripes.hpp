@@ -98,12 +98,16 @@ struct StripeOptions {
   double chroma_sigma_px = 1.0; // chroma: Gaussian smoothing of the chroma before the background, px (0 = off)
   double min_chroma = 12.0;     // auto/chroma: a coloured laser lifts its pixels' chroma over their
                                 // local background by at least this, grey levels
-  int structure = -1;           // stripe-like structure only (a chain is kept when it is min_length_px long,
-                                // its widths agree within max_width_spread and its centre line is smooth
+  int structure = -1;           // stripe-like structure only (a chain is kept when it is min_length_px long
+                                // and covers min_coverage of it,
+                                // its widths and peaks agree within max_width_spread / max_peak_spread
+                                // and its centre line is smooth
                                 // within max_roughness_px): 1 on, 0 off, -1 = auto: on for colour
                                 // segmentations (red, green, chroma; texture and JPEG noise pass them)
   int min_length_px = 20;       // structure: extent of a stripe along its direction, px
+  double min_coverage = 0.75;   // structure: points per scan line of that extent (a stripe is continuous)
   double max_width_spread = 0.5;  // structure: MAD of the widths over their median, at most
+  double max_peak_spread = 0.5;   // structure: MAD of the peaks (contrast over the local background) over their median
   double max_roughness_px = 0.5;  // structure: median |second difference| of the centres along it, px
   double end_edge_px = 1.5;     // with a laser-off frame: a stripe end moves to the off image's step
                                 // edge (the silhouette of the face the stripe ends on) when one is
