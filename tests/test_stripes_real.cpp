@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -100,10 +101,11 @@ Reference reference(const cv::Mat& bgr) {
 }
 
 struct LineScore {
-  int line_cols = 0, found = 0, points = 0, off = 0;
+  int line_cols = 0, found = 0, detected = 0, points = 0, off = 0;
   std::vector<double> abs_diff;  // |ours - reference| per line column with a point within 3 px
   std::vector<double> ref_d2, our_d2;
   double found_frac() const { return line_cols ? double(found) / line_cols : 0.0; }
+  double detected_frac() const { return line_cols ? double(detected) / line_cols : 0.0; }
   double off_frac() const { return points ? double(off) / points : 0.0; }
 };
 
@@ -165,6 +167,7 @@ LineScore score(const Reference& ref, const StripeSet& set) {
     for (double o : ours[x])
       if (std::abs(o - v) < std::abs(best)) best = o - v;
     if (std::abs(best) <= 3.0) s.abs_diff.push_back(std::abs(best));
+    s.detected += std::abs(best) <= 1.5;
     for (double o : ours[x])
       if (std::abs(o - v) <= 0.5) {
         ++s.found;
@@ -187,7 +190,7 @@ void overlay(const cv::Mat& bgr, const Reference& ref, const StripeSet& set, con
 }
 
 struct Summary {
-  std::vector<double> found, off, abs_diff, ref_d2, our_d2;
+  std::vector<double> found, detected, off, abs_diff, ref_d2, our_d2;
 };
 
 Summary run_redline(const StripesJobOptions& o, const char* label) {
@@ -214,6 +217,7 @@ Summary run_redline(const StripesJobOptions& o, const char* label) {
     const LineScore s = score(ref, r.left);
     sum.found.push_back(s.found_frac());
     sum.off.push_back(s.off_frac());
+    sum.detected.push_back(s.detected_frac());
     sum.abs_diff.insert(sum.abs_diff.end(), s.abs_diff.begin(), s.abs_diff.end());
     sum.ref_d2.insert(sum.ref_d2.end(), s.ref_d2.begin(), s.ref_d2.end());
     sum.our_d2.insert(sum.our_d2.end(), s.our_d2.begin(), s.our_d2.end());
@@ -231,6 +235,8 @@ void report(const char* label, const Summary& s) {
   std::printf("%s over %zu frames: found median %.3f worst %.3f; off the line median %.4f worst %.4f\n", label,
               s.found.size(), median(s.found, 0.0), *std::min_element(s.found.begin(), s.found.end()),
               median(s.off, 0.0), *std::max_element(s.off.begin(), s.off.end()));
+  std::printf("%s line columns with a point within 1.5 px: median %.3f worst %.3f\n", label, median(s.detected, 0.0),
+              *std::min_element(s.detected.begin(), s.detected.end()));
   std::vector<double> d = s.abs_diff;
   std::sort(d.begin(), d.end());
   if (!d.empty())
@@ -247,6 +253,8 @@ TEST(StripesReal, RedLineOnCarpetMatchesTheHsvReferenceWithTheDefaults) {
   StripesJobOptions dflt;
   if (std::getenv("M")) dflt.stripes.method = centre_method_from_string(std::getenv("M"));
   if (std::getenv("S")) dflt.stripes.structure = std::atoi(std::getenv("S"));
+  if (std::getenv("H")) dflt.stripes.hysteresis = std::atoi(std::getenv("H"));
+  if (std::getenv("C")) dflt.stripes.min_contrast = std::atoi(std::getenv("C"));
   const Summary s = run_redline(dflt, "auto");
   report("auto", s);
   ASSERT_EQ(s.found.size(), 42u);
@@ -267,7 +275,7 @@ TEST(StripesReal, RedSegmentationKeepsOnlyStripeLikeStructure) {
 }
 
 // The green-laser stereo pairs (1280x720 JPEG): three lines over the rocks, one over the foam
-// blocks. Counted as the long stripes (>= 100 px along) of each image.
+// blocks, in each image.
 TEST(StripesReal, GreenLaserPairsGiveTheirLineCounts) {
   const fs::path dir = laser_dir() / "laser_stereo_green_neilkhera";
   if (!fs::exists(dir / "pair1_rocks" / "left.jpg")) GTEST_SKIP() << "no real data at " << dir;
@@ -276,13 +284,35 @@ TEST(StripesReal, GreenLaserPairsGiveTheirLineCounts) {
       const cv::Mat img = cv::imread((dir / name / (std::string(side) + ".jpg")).string(), cv::IMREAD_COLOR);
       ASSERT_FALSE(img.empty());
       const StripeSet set = extract_stripes(img, {}, StripeOptions{});
-      size_t long_ones = 0;
+      // Lines: pieces >= 30 px along, 150 px in all, a piece joined to another's line when it continues it
+      // (the line is cut where it crosses a block's or a rock's edge): its near end within 30 px
+      // + 0.3 px per px of the gap of the other's end across the line.
+      std::vector<const Stripe*> longs;
       for (const auto& st : set.stripes) {
         const double a = st.horizontal ? st.points.front().u : st.points.front().v;
         const double b = st.horizontal ? st.points.back().u : st.points.back().v;
-        long_ones += b - a >= 100;
+        if (b - a >= 30) longs.push_back(&st);
       }
-      std::printf("%s %s: %s, %zu stripes, %zu of them >= 100 px\n", name.c_str(), side,
+      std::vector<size_t> line(longs.size());
+      for (size_t i = 0; i < line.size(); ++i) line[i] = i;
+      auto s_of = [](const Stripe* st, const StripePoint& p) { return st->horizontal ? p.u : p.v; };
+      auto t_of = [](const Stripe* st, const StripePoint& p) { return st->horizontal ? p.v : p.u; };
+      for (size_t i = 0; i < longs.size(); ++i)
+        for (size_t j = 0; j < longs.size(); ++j) {
+          const Stripe *a = longs[i], *b = longs[j];
+          if (i == j || a->horizontal != b->horizontal) continue;
+          const double gap = s_of(b, b->points.front()) - s_of(a, a->points.back());
+          if (gap < -20) continue;  // overlapping along the line: two lines
+          if (std::abs(t_of(b, b->points.front()) - t_of(a, a->points.back())) > 30 + 0.3 * std::max(0.0, gap)) continue;
+          const size_t from = line[j], to = line[i];
+          for (auto& l : line)
+            if (l == from) l = to;
+        }
+      std::map<size_t, double> extent;  // per line: the summed extent of its pieces, px
+      for (size_t i = 0; i < longs.size(); ++i)
+        extent[line[i]] += std::abs(s_of(longs[i], longs[i]->points.back()) - s_of(longs[i], longs[i]->points.front()));
+      const size_t long_ones = size_t(std::count_if(extent.begin(), extent.end(), [](const auto& e) { return e.second >= 150; }));
+      std::printf("%s %s: %s, %zu stripes, %zu lines (pieces >= 30 px, >= 150 px in all)\n", name.c_str(), side,
                   to_string(set.segmentation_used).c_str(), set.stripes.size(), long_ones);
       if (std::getenv("BINOCLE_OVERLAY_DIR"))
         cv::imwrite(std::string(std::getenv("BINOCLE_OVERLAY_DIR")) + "/green_" + name + "_" + side + ".png",
