@@ -611,3 +611,37 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
   json bad{{"format", "binocle.stripes/1"}, {"mode", "both"}};
   EXPECT_FALSE(schema_problems(schema, bad).empty());
 }
+
+// Stripes at any angle (issue 21): a plain wall at 1.2 m (and the same wall yawed 15 deg) lit by a
+// horizontal, a vertical and a diagonal (45 deg) laser, with the defaults (laser-off frames: ratio).
+// A diagonal stripe may be scanned per column in one image and per row in the other; its right
+// points are its sub-pixel crossings of the left point's row. Targets: recall >= 98 % of the visible
+// truth points, outliers (> 1 px) <= 0.5 %, 3D RMS <= 0.3 mm at 0.5 m scaled by Z^2 (so 0.3 (Z/500)^2
+// at the wall's Z; the band is 1.0-1.4 m and its RMS is scaled to 0.5 m by (500/1200)^2).
+TEST(StripesSim, StereoDiagonalLaserOnAWallAtAnyAngle) {
+  cv::setNumThreads(1);
+  std::vector<double> recall, outliers, rms05;
+  for (const std::string name : {"diagonal_wall", "diagonal_wall_yawed"})
+    for (const uint64_t seed : {7u, 8u, 9u})
+      for (const int frame : {0, 1}) {
+        const auto sim = synth::Simulator::from_file(scene(name), seed);
+        const auto f = sim.render(sim.default_state(frame));
+        const auto r = run_stereo(sim, f, StripeOptions{}.segmentation);
+        const StereoEval e = evaluate_stereo(sim, f, r, 1000, 1400);
+        print((name + " seed " + std::to_string(seed) + " frame " + std::to_string(frame)).c_str(), e, 1000, 1400);
+        ASSERT_GT(e.visible_truth, 300);
+        recall.push_back(double(e.recovered) / e.visible_truth);
+        outliers.push_back(double(e.outliers) / std::max(1, e.estimates));
+        rms05.push_back(e.rms_band_mm * std::pow(500.0 / 1200.0, 2));
+      }
+  auto stats = [](std::vector<double> v, const char* what) {
+    std::sort(v.begin(), v.end());
+    std::printf("  %s over %zu scenes: min %.4f median %.4f max %.4f\n", what, v.size(), v.front(), v[v.size() / 2],
+                v.back());
+    return v;
+  };
+  const auto rc = stats(recall, "recall"), ol = stats(outliers, "outliers"), rm = stats(rms05, "3D RMS at 0.5 m (mm)");
+  EXPECT_GE(rc.front(), 0.98);
+  EXPECT_LE(ol.back(), 0.005);
+  EXPECT_LE(rm.back(), 0.3);
+}

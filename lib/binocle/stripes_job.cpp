@@ -59,7 +59,8 @@ json to_json(const StripesJobOptions& o) {
                 {"smooth_half_px", o.stereo.smooth_half_px},
                 {"plane_check_px", o.stereo.plane_check_px},
                 {"plane_only", o.stereo.plane_only},
-                {"plane_agree_px", o.stereo.plane_agree_px}}},
+                {"plane_agree_px", o.stereo.plane_agree_px},
+                {"diagonal_deg", o.stereo.diagonal_deg}}},
               {"mono", {{"min_range_mm", o.mono.min_range_mm}, {"max_range_mm", o.mono.max_range_mm}}},
               {"rectified", o.rectified}};
 }
@@ -85,6 +86,7 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
     get(s, "plane_check_px", o.stereo.plane_check_px);
     get(s, "plane_only", o.stereo.plane_only);
     get(s, "plane_agree_px", o.stereo.plane_agree_px);
+    get(s, "diagonal_deg", o.stereo.diagonal_deg);
   }
   if (j.contains("mono")) {
     get(j["mono"], "min_range_mm", o.mono.min_range_mm);

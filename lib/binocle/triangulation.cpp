@@ -103,6 +103,18 @@ Stripe smooth_along(const Stripe& st, int half) {
   return out;
 }
 
+// Angle of a stripe's principal direction from the image rows, deg in [0, 90].
+double stripe_angle_deg(const Stripe& st) {
+  double n = 0, mu = 0, mv = 0;
+  for (const auto& p : st.points) n += 1, mu += p.u, mv += p.v;
+  if (n < 2) return st.horizontal ? 0.0 : 90.0;
+  mu /= n, mv /= n;
+  double suu = 0, svv = 0, suv = 0;
+  for (const auto& p : st.points) suu += (p.u - mu) * (p.u - mu), svv += (p.v - mv) * (p.v - mv), suv += (p.u - mu) * (p.v - mv);
+  const double a = 0.5 * std::atan2(2 * suv, suu - svv);  // principal axis
+  return std::abs(std::atan(std::tan(a))) * 180.0 / CV_PI;
+}
+
 std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::optional<double> hint,
                                    const StereoMatchOptions& o) {
   std::vector<StripePair> out;
@@ -119,10 +131,12 @@ std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::option
   for (size_t i = 0; i < l.points.size(); ++i) {
     const auto& p = l.points[i];
     cands.clear();
-    if (l.horizontal) {
-      // A left stripe flat along the row is flat in the right image too (the same 3D curve on
-      // the same rows): a sloped right stripe crossing its row is another surface's.
-      if (std::abs(left_slope(i)) < o.min_row_slope) continue;
+    // A left stripe flat along the row is flat in the right image too (the same 3D curve on
+    // the same rows): a sloped right stripe crossing its row is another surface's.
+    if (l.horizontal && std::abs(left_slope(i)) < o.min_row_slope) continue;
+    // The right stripe's sub-pixel crossings of the row, whichever way it was scanned (a diagonal
+    // stripe may be scanned per column in one image and per row in the other).
+    if (r.horizontal) {
       row_crossings(r, p.v, o.min_row_slope, cands);
     } else {
       double ur;
@@ -385,6 +399,7 @@ bool StereoMatchOptions::validate(std::string* why) const {
   if (!(plane_check_px > 0)) return fail("plane_check_px must be > 0");
   if (plane_only < -1 || plane_only > 1) return fail("plane_only must be -1 (auto), 0 or 1");
   if (!(plane_agree_px > 0)) return fail("plane_agree_px must be > 0");
+  if (!(diagonal_deg >= 0 && diagonal_deg <= 45)) return fail("diagonal_deg must be in [0, 45]");
   return true;
 }
 
@@ -418,7 +433,13 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   std::vector<Cand> cands;
   for (size_t i = 0; i < l.stripes.size(); ++i)
     for (size_t j = 0; j < r.stripes.size(); ++j) {
-      if (l.stripes[i].horizontal != r.stripes[j].horizontal) continue;
+      // Stripes are matched within their scan class, and across it when both run within
+      // diagonal_deg of the diagonal (the same line scanned per column in one image, per row in
+      // the other).
+      if (l.stripes[i].horizontal != r.stripes[j].horizontal &&
+          (std::abs(stripe_angle_deg(l.stripes[i]) - 45.0) > o.diagonal_deg ||
+           std::abs(stripe_angle_deg(r.stripes[j]) - 45.0) > o.diagonal_deg))
+        continue;
       // A weak stripe (a dim far piece) has no row match: its rows hold brighter candidates of other
       // surfaces; it is taken through the laser planes below.
       if (l.stripes[i].weak || r.stripes[j].weak) continue;

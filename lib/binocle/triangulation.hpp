@@ -50,6 +50,8 @@ struct StereoMatchOptions {
                                      // the door with it (not investigated yet)
   double plane_agree_px = 0.5;       // ... when the stripe's matched points lie on that plane: median
                                      // disparity residual at most this, px, over >= 8 of them
+  double diagonal_deg = 20.0;        // a left and a right stripe of different scan classes (per column /
+                                     // per row) are matched when both run within this of 45 deg, deg
   bool validate(std::string* why) const;
 };
 

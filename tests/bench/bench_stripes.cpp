@@ -70,6 +70,36 @@ void BM_OpenCvThresholdMoments(benchmark::State& state) {
                                                 benchmark::Counter::kIsRate);
 }
 
+// A colour image: the same stripes in red over a textured, coloured background (the real carpet's
+// case), through the default automatic segmentation (the laser colour estimated, chroma detection).
+cv::Mat colour_stripe_image() {
+  const cv::Mat g = stripe_image(0, 1);
+  cv::Mat tex(g.size(), CV_32F);
+  cv::RNG rng(7);
+  rng.fill(tex, cv::RNG::NORMAL, 0, 12);
+  cv::GaussianBlur(tex, tex, {0, 0}, 1.0);
+  std::vector<cv::Mat> ch(3);
+  cv::Mat gf, laser;
+  g.convertTo(gf, CV_32F);
+  laser = gf - 20;
+  ch[0] = 60 + tex + 0.15 * laser;  // B
+  ch[1] = 90 + tex + 0.15 * laser;  // G
+  ch[2] = 100 + tex + 0.6 * laser;  // R
+  cv::Mat bgr, out;
+  cv::merge(ch, bgr);
+  bgr.convertTo(out, CV_8UC3);
+  return out;
+}
+
+void BM_OursColourAuto(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const cv::Mat img = colour_stripe_image();
+  const StripeOptions o;
+  for (auto _ : state) benchmark::DoNotOptimize(extract_stripes(img, {}, o));
+  state.counters["Mpix/s"] = benchmark::Counter(double(img.total()) * double(state.iterations()) / 1e6,
+                                                benchmark::Counter::kIsRate);
+}
+
 void BM_StereoPair640x480(benchmark::State& state) {
   cv::setNumThreads(1);
   Rig rig;
@@ -93,6 +123,7 @@ BENCHMARK_CAPTURE(BM_Ours, gaussian, CentreMethod::gaussian, 1)->Unit(benchmark:
 BENCHMARK_CAPTURE(BM_Ours, centroid, CentreMethod::centroid, 1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Ours, steger, CentreMethod::steger, 1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Ours, gaussian_grid9, CentreMethod::gaussian, 9)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_OursColourAuto)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_OpenCvThresholdMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StereoPair640x480)->Unit(benchmark::kMicrosecond);
 BENCHMARK_MAIN();
