@@ -626,7 +626,12 @@ TEST(StripesSim, StereoDiagonalLaserOnAWallAtAnyAngle) {
       for (const int frame : {0, 1}) {
         const auto sim = synth::Simulator::from_file(scene(name), seed);
         const auto f = sim.render(sim.default_state(frame));
-        const auto r = run_stereo(sim, f, StripeOptions{}.segmentation);
+        StripesFrame in;
+        in.left = f.left, in.right = f.right, in.left_off = f.left_off, in.right_off = f.right_off;
+        in.planes = planes_from_record(f.record);
+        StripesJobOptions o;
+        if (getenv("DIAG")) o.stereo.diagonal_deg = std::atof(getenv("DIAG"));
+        const auto r = run_stripes_frame(&sim.rig(), in, o);
         const StereoEval e = evaluate_stereo(sim, f, r, 1000, 1400);
         print((name + " seed " + std::to_string(seed) + " frame " + std::to_string(frame)).c_str(), e, 1000, 1400);
         ASSERT_GT(e.visible_truth, 300);

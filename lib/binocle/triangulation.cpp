@@ -451,7 +451,25 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
                                     smooth_along(r.stripes[j], o.smooth_half_px), hint, o)
                        : match_pair(l.stripes[i], r.stripes[j], hint, o);
       if (pairs.empty()) continue;
-      cands.push_back({double(pairs.size()) + (hint ? 1e6 : 0.0), i, j, std::move(pairs)});
+      // Identity by the laser planes when they are known: a pair of stripes is the same laser line
+      // when its matches lie on one plane (disparity within plane_check_px of the plane's); two
+      // different lines crossing the same rows also give a smooth disparity, on no plane. Scored by
+      // that plane's support, dropped when under half the matches.
+      double support = double(pairs.size());
+      if (!planes.empty()) {
+        support = 0;
+        for (const auto& pl : planes) {
+          int n = 0;
+          for (const auto& pr : pairs) {
+            double dp;
+            n += geom.plane_disparity(pr.left.x, pr.left.y, pl, &dp) &&
+                 std::abs(pr.left.x - pr.right.x - dp) <= o.plane_check_px;
+          }
+          support = std::max(support, double(n));
+        }
+        if (2 * support < double(pairs.size())) continue;
+      }
+      cands.push_back({support + (hint ? 1e6 : 0.0), i, j, std::move(pairs)});
     }
   std::sort(cands.begin(), cands.end(), [](const Cand& a, const Cand& b) { return a.score > b.score; });
   std::vector<char> lused(l.stripes.size(), 0), rused(r.stripes.size(), 0);
