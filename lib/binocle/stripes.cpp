@@ -19,6 +19,7 @@ namespace binocle {
 namespace {
 
 constexpr double kFwhmPerSigma = 2.3548200450309493;  // 2 sqrt(2 ln 2)
+constexpr double kMinCrossingDeg = 25.0;  // two stripes of one scan class cross when this far apart in angle
 
 // One candidate centre on a scan line: s = line index (column u or row v), t = centre across.
 struct Candidate {
@@ -765,6 +766,37 @@ std::vector<StripeCrossing> find_crossings(const std::vector<Stripe>& stripes) {
       out.push_back({h.id, v.id, {u0, v0}});
     }
   }
+  // Two stripes of one scan class that cross at an angle (a diagonal laser over a horizontal or a
+  // vertical one): lines t = a + b s fitted near the crossing, intersected; the flatter one takes
+  // the horizontal_id place. (Angles are from the rows, unsigned: two diagonals at +-45 deg are not
+  // seen crossing.)
+  for (size_t i = 0; i < stripes.size(); ++i)
+    for (size_t j = i + 1; j < stripes.size(); ++j) {
+      const Stripe &a = stripes[i], &b = stripes[j];
+      if (a.horizontal != b.horizontal || a.points.size() < 8 || b.points.size() < 8) continue;
+      const double aa = stripe_angle_deg(a), ab = stripe_angle_deg(b);
+      if (std::abs(aa - ab) < kMinCrossingDeg) continue;
+      const bool h = a.horizontal;
+      auto key = [h](const StripePoint& p) { return h ? p.u : p.v; };
+      const double lo = std::max(key(a.points.front()), key(b.points.front()));
+      const double hi = std::min(key(a.points.back()), key(b.points.back()));
+      if (hi - lo < 4) continue;
+      double s0 = 0.5 * (lo + hi), t0 = 0;
+      bool ok = false;
+      for (int it = 0; it < 6; ++it) {
+        double a1, b1, a2, b2;
+        if (!fit_line(a.points, h, s0, half, &a1, &b1) || !fit_line(b.points, h, s0, half, &a2, &b2)) break;
+        if (std::abs(b1 - b2) < 1e-3) break;
+        s0 = (a2 - a1) / (b1 - b2);
+        t0 = a1 + b1 * s0;
+        ok = s0 >= lo - 2 && s0 <= hi + 2;
+        if (!ok) break;
+      }
+      if (!ok) continue;
+      const bool a_first = aa < ab;  // the flatter one first (nearer the rows)
+      const Stripe &f = a_first ? a : b, &g = a_first ? b : a;
+      out.push_back({f.id, g.id, h ? cv::Point2d(s0, t0) : cv::Point2d(t0, s0)});
+    }
   return out;
 }
 
@@ -788,7 +820,9 @@ void fill_crossings(std::vector<Stripe>& stripes, const std::vector<StripeCrossi
       if (!st || !other) continue;
       const bool h = st->horizontal;
       const double s0 = h ? x.uv.x : x.uv.y;
-      const int R = int(std::ceil(1.5 * mean_width(*other))) + 2;
+      // The other stripe's light covers its width over sin(crossing angle) along this stripe's scan.
+      const double cross = std::abs(stripe_angle_deg(*st) - stripe_angle_deg(*other)) * CV_PI / 180.0;
+      const int R = int(std::ceil(1.5 * mean_width(*other) / std::max(0.5, std::sin(cross)))) + 2;
       // Line fit on the stripe's points just outside the zone, both sides.
       std::vector<StripePoint> ring, rest;
       for (const auto& p : st->points) {
@@ -1015,6 +1049,17 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("max_peak_spread", o.max_peak_spread);
   get("min_coverage", o.min_coverage);
   get("max_roughness_px", o.max_roughness_px);
+}
+
+double stripe_angle_deg(const Stripe& st) {
+  double n = 0, mu = 0, mv = 0;
+  for (const auto& p : st.points) n += 1, mu += p.u, mv += p.v;
+  if (n < 2) return st.horizontal ? 0.0 : 90.0;
+  mu /= n, mv /= n;
+  double suu = 0, svv = 0, suv = 0;
+  for (const auto& p : st.points)
+    suu += (p.u - mu) * (p.u - mu), svv += (p.v - mv) * (p.v - mv), suv += (p.u - mu) * (p.v - mv);
+  return std::abs(0.5 * std::atan2(2 * suv, suu - svv)) * 180.0 / CV_PI;  // principal axis
 }
 
 bool Stripe::across_at(double s, double* t, double max_gap) const {

@@ -145,7 +145,11 @@ struct Stripe {
   bool across_at(double s, double* t, double max_gap = 1.5) const;
 };
 
-// Crossing of a horizontal and a vertical stripe (seed 000's correspondence anchor), located
+// Angle of a stripe's principal direction from the image rows, deg in [0, 90].
+double stripe_angle_deg(const Stripe& st);
+
+// Crossing of a horizontal and a vertical stripe, or of two stripes of one scan class at least 25 deg
+// apart (horizontal_id then the flatter one) (seed 000's correspondence anchor), located
 // by intersecting lines fitted to each stripe near the crossing. Within 1.5 FWHM (+2 px) of the
 // other stripe, a stripe's centres are taken from that same line fit (its own profiles there
 // hold both stripes' light).

@@ -103,18 +103,6 @@ Stripe smooth_along(const Stripe& st, int half) {
   return out;
 }
 
-// Angle of a stripe's principal direction from the image rows, deg in [0, 90].
-double stripe_angle_deg(const Stripe& st) {
-  double n = 0, mu = 0, mv = 0;
-  for (const auto& p : st.points) n += 1, mu += p.u, mv += p.v;
-  if (n < 2) return st.horizontal ? 0.0 : 90.0;
-  mu /= n, mv /= n;
-  double suu = 0, svv = 0, suv = 0;
-  for (const auto& p : st.points) suu += (p.u - mu) * (p.u - mu), svv += (p.v - mv) * (p.v - mv), suv += (p.u - mu) * (p.v - mv);
-  const double a = 0.5 * std::atan2(2 * suv, suu - svv);  // principal axis
-  return std::abs(std::atan(std::tan(a))) * 180.0 / CV_PI;
-}
-
 std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::optional<double> hint,
                                    const StereoMatchOptions& o) {
   std::vector<StripePair> out;
@@ -418,13 +406,21 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   const RectGeom geom(Q);
   // Anchors: a crossing seen on the same rectified row in both images ties its two stripes.
   std::map<std::pair<int, int>, double> anchor;  // (left id, right id) -> disparity
-  for (const auto& cl : l.crossings)
+  // Only a crossing with one candidate on its row: with three lasers, two crossings share a row
+  // (both on the horizontal stripe) and would tie the wrong stripes.
+  for (const auto& cl : l.crossings) {
+    const StripeCrossing* match = nullptr;
+    int n = 0;
     for (const auto& cr : r.crossings) {
       const double d = cl.uv.x - cr.uv.x;
       if (std::abs(cl.uv.y - cr.uv.y) > 2.0 || d < o.min_disparity_px || d > o.max_disparity_px) continue;
-      anchor[{cl.horizontal_id, cr.horizontal_id}] = d;
-      anchor[{cl.vertical_id, cr.vertical_id}] = d;
+      match = &cr, ++n;
     }
+    if (n != 1) continue;
+    const double d = cl.uv.x - match->uv.x;
+    anchor[{cl.horizontal_id, match->horizontal_id}] = d;
+    anchor[{cl.vertical_id, match->vertical_id}] = d;
+  }
   struct Cand {
     double score;
     size_t li, ri;
