@@ -74,6 +74,7 @@ struct StereoEval {
   int band_points = 0;        // inliers whose truth Z is in [band_lo, band_hi]
   double rms_band_mm = 0;     // 3D RMS of those
   double rms_all_mm = 0;      // 3D RMS of all inliers (any range)
+  double rms_at_05_mm = 0;    // 3D RMS of all inliers, each error scaled to Z = 0.5 m by (500 / Z)^2
   double max_z = 0;
 };
 
@@ -100,7 +101,7 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
   };
   StereoEval e;
   e.estimates = int(cam.size());
-  double acc_band = 0, acc_all = 0;
+  double acc_band = 0, acc_all = 0, acc_05 = 0;
   int n_all = 0;
   std::vector<cv::Point2d> inlier_px;
   for (size_t i = 0; i < cam.size(); ++i) {
@@ -142,10 +143,13 @@ StereoEval evaluate_stereo(const synth::Simulator& sim, const synth::RenderedFra
     if (getenv("BINOCLE_TEST_DUMP"))
       std::printf("    inlier raw (%.1f, %.1f) Z %.1f mm, error %.3f mm\n", proj[i].x, proj[i].y, on.z, d3);
     acc_all += d3 * d3, ++n_all;
+    const double s05 = d3 * std::pow(500.0 / on.z, 2);
+    acc_05 += s05 * s05;
     e.max_z = std::max(e.max_z, on.z);
     if (on.z >= band_lo && on.z <= band_hi) acc_band += d3 * d3, ++e.band_points;
   }
   e.rms_all_mm = n_all ? std::sqrt(acc_all / n_all) : 0;
+  e.rms_at_05_mm = n_all ? std::sqrt(acc_05 / n_all) : 0;
   e.rms_band_mm = e.band_points ? std::sqrt(acc_band / e.band_points) : 0;
   // Recovery of the truth points that can be seen: in both cameras (visible_rect at the point's
   // rectified pixel: no occlusion, inside both images) and bright enough in both, i.e. the
@@ -616,8 +620,8 @@ TEST(StripesSim, CliRecordsOnSimulatedDatasetsMatchTheSchema) {
 // horizontal, a vertical and a diagonal (45 deg) laser, with the defaults (laser-off frames: ratio).
 // A diagonal stripe may be scanned per column in one image and per row in the other; its right
 // points are its sub-pixel crossings of the left point's row. Targets: recall >= 98 % of the visible
-// truth points, outliers (> 1 px) <= 0.5 %, 3D RMS <= 0.3 mm at 0.5 m scaled by Z^2 (so 0.3 (Z/500)^2
-// at the wall's Z; the band is 1.0-1.4 m and its RMS is scaled to 0.5 m by (500/1200)^2).
+// truth points, outliers (> 1 px) <= 0.5 %, 3D RMS <= 0.3 mm at 0.5 m scaled by Z^2 (each inlier's
+// 3D error times (500 / Z)^2).
 TEST(StripesSim, StereoDiagonalLaserOnAWallAtAnyAngle) {
   cv::setNumThreads(1);
   std::vector<double> recall, outliers, rms05;
@@ -633,11 +637,19 @@ TEST(StripesSim, StereoDiagonalLaserOnAWallAtAnyAngle) {
         if (getenv("DIAG")) o.stereo.diagonal_deg = std::atof(getenv("DIAG"));
         const auto r = run_stripes_frame(&sim.rig(), in, o);
         const StereoEval e = evaluate_stereo(sim, f, r, 1000, 1400);
+        if (getenv("BINOCLE_TEST_DUMP"))
+          for (const auto* set : {&r.left, &r.right}) {
+            for (const auto& st : set->stripes)
+              std::printf("    stripe %d %s %zu points, %.1f deg\n", st.id, st.horizontal ? "h" : "v", st.points.size(),
+                          stripe_angle_deg(st));
+            for (const auto& x : set->crossings)
+              std::printf("    crossing %d x %d at (%.1f, %.1f)\n", x.horizontal_id, x.vertical_id, x.uv.x, x.uv.y);
+          }
         print((name + " seed " + std::to_string(seed) + " frame " + std::to_string(frame)).c_str(), e, 1000, 1400);
         ASSERT_GT(e.visible_truth, 300);
         recall.push_back(double(e.recovered) / e.visible_truth);
         outliers.push_back(double(e.outliers) / std::max(1, e.estimates));
-        rms05.push_back(e.rms_band_mm * std::pow(500.0 / 1200.0, 2));
+        rms05.push_back(e.rms_at_05_mm);
       }
   auto stats = [](std::vector<double> v, const char* what) {
     std::sort(v.begin(), v.end());

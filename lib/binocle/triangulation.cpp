@@ -239,19 +239,30 @@ void plane_assist(const Stripe& l, const std::vector<double>& matched_u, const S
     const auto it = std::lower_bound(matched_u.begin(), matched_u.end(), u - 0.25);
     return it != matched_u.end() && *it <= u + 0.25;
   };
-  // The stripe's plane: the one whose predictions land on a right stripe most often.
-  int best = -1;
-  size_t best_hits = 0;
+  // The stripe's plane: the one whose predictions land on a right stripe most often. A flat right
+  // stripe covers its row wherever a plane puts the point, so with three lasers another plane may
+  // land as often: of the planes within 10 % of the most hits, the one whose predicted disparity
+  // varies least along the stripe (a plane crossing the stripe's own at an angle slices its rays
+  // obliquely, its depth running away from the crossing).
+  std::vector<size_t> hits(planes.size(), 0);
+  std::vector<double> spread(planes.size(), 0);
   for (size_t k = 0; k < planes.size(); ++k) {
-    size_t hits = 0;
+    double dmin = 1e18, dmax = -1e18;
     for (const auto& p : l.points) {
       double d;
       int rid;
       if (g.plane_disparity(p.u, p.v, planes[k], &d) && d >= o.min_disparity_px && d <= o.max_disparity_px &&
           on_right(p.u - d, p.v, &rid))
-        ++hits;
+        ++hits[k], dmin = std::min(dmin, d), dmax = std::max(dmax, d);
     }
-    if (hits > best_hits) best = int(k), best_hits = hits;
+    spread[k] = dmax - dmin;
+  }
+  int best = -1;
+  size_t best_hits = 0;
+  const size_t most = planes.empty() ? 0 : *std::max_element(hits.begin(), hits.end());
+  for (size_t k = 0; k < planes.size(); ++k) {
+    if (hits[k] == 0 || 10 * hits[k] < 9 * most) continue;
+    if (best < 0 || spread[k] < spread[size_t(best)]) best = int(k), best_hits = hits[k];
   }
   if (best < 0 || best_hits < l.points.size() / 2) {
     for (const auto& p : l.points) res.flat_unmatched += is_matched(p.u) ? 0 : 1;
