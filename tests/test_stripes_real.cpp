@@ -285,16 +285,19 @@ TEST(StripesReal, DISABLED_RedLineOnCarpetMeetsTheIssueTargets) {
   EXPECT_LE(*std::max_element(s.off.begin(), s.off.end()), 0.03);
 }
 
-// The seed 004 HSV segmentation the issue measured (95 % carpet noise before the structure
-// filter), now with the structure filter its colour segmentation turns on.
-TEST(StripesReal, RedSegmentationKeepsOnlyStripeLikeStructure) {
+// The seed 004 HSV segmentation the issue measured (95 % carpet noise), with the structure filter
+// asked for (it is off by default for red): the noise goes, but where the HSV mask joins the line to
+// the carpet the line goes too (docs/formats.md), which is why `auto` is the default.
+TEST(StripesReal, RedSegmentationWithTheStructureFilter) {
   if (!fs::exists(redline_frame(2))) GTEST_SKIP() << "no real data at " << laser_dir();
   StripesJobOptions o;
   o.stripes.segmentation = Segmentation::red;
+  o.stripes.structure = 1;
+  if (const char* j = std::getenv("BINOCLE_REAL_OPTIONS")) from_json(json::parse(j), o, "BINOCLE_REAL_OPTIONS");
   const Summary s = run_redline(o, "red");
   report("red", s);
   ASSERT_EQ(s.found.size(), 42u);
-  EXPECT_LE(median(s.off, 1.0), 0.10);
+  EXPECT_LE(median(s.off, 1.0), 0.03);
 }
 
 // The green-laser stereo pairs (1280x720 JPEG): three lines over the rocks, one over the foam

@@ -671,7 +671,7 @@ DiagonalFigures run_diagonal() {
 
 }  // namespace
 
-// Measured (docs/formats.md): recall min 0.918 median 0.995 max 1.000; outliers 0.06 % / 0.69 % /
+// Measured (docs/formats.md): recall min 0.918 median 0.995 max 1.000; outliers 0.06 % / 0.63 % /
 // 1.31 %; 3D RMS at 0.5 m 0.186 / 0.318 / 0.342 mm (flat wall 0.19-0.23, yawed 0.32-0.34). Before
 // (stripes matched within their scan class only): recall median 0.69, one scene 40 % outliers. The
 // issue's targets are the DISABLED test below; these bounds guard the median scene's recall target

@@ -1461,7 +1461,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   o.segmentation = resolve_segmentation(image, off, o_in, &colour);
   const bool colour_seg = o.segmentation == Segmentation::red || o.segmentation == Segmentation::green ||
                           o.segmentation == Segmentation::chroma;
-  if (o.structure < 0) o.structure = colour_seg ? 1 : 0;
+  if (o.structure < 0) o.structure = o.segmentation == Segmentation::chroma ? 1 : 0;
   cv::Mat r = stripe_response(image, off, o, &colour);
   // Ratio: the stripe pixels are found on the difference (the ratio lifts dark surfaces' noise),
   // the centres measured on the ratio.

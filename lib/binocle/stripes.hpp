@@ -102,8 +102,9 @@ struct StripeOptions {
                                 // and covers min_coverage of it,
                                 // its widths and peaks agree within max_width_spread / max_peak_spread
                                 // and its centre line is smooth
-                                // within max_roughness_px): 1 on, 0 off, -1 = auto: on for colour
-                                // segmentations (red, green, chroma; texture and JPEG noise pass them)
+                                // within max_roughness_px): 1 on, 0 off, -1 = auto: on for chroma
+                                // (texture and JPEG chroma noise pass it); off for red/green (on the real
+                                // carpet their HSV masks merge the line with the carpet and it would go too)
   int min_length_px = 20;       // structure: extent of a stripe along its direction, px
   double min_coverage = 0.75;   // structure: points per scan line of that extent (a stripe is continuous)
   double max_width_spread = 0.5;  // structure: MAD of the widths over their median, at most

@@ -460,11 +460,11 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
       if (pairs.empty()) continue;
       // Identity by the laser planes when they are known: a pair of stripes is the same laser line
       // when its matches lie on one plane (disparity within plane_check_px of the plane's); two
-      // different lines crossing the same rows also give a smooth disparity, on no plane. Scored by
-      // that plane's support, dropped when under half the matches.
-      double support = double(pairs.size());
+      // different lines crossing the same rows also give a smooth disparity, on no plane. Ranked by
+      // that plane's support first, then by the matches (planes known only roughly -- servo-steered
+      // lasers -- may support no pair: then the matches alone decide, as without planes).
+      double support = 0;
       if (!planes.empty()) {
-        support = 0;
         for (const auto& pl : planes) {
           int n = 0;
           for (const auto& pr : pairs) {
@@ -474,9 +474,8 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
           }
           support = std::max(support, double(n));
         }
-        if (2 * support < double(pairs.size())) continue;
       }
-      cands.push_back({support + (hint ? 1e6 : 0.0), i, j, std::move(pairs)});
+      cands.push_back({(hint ? 1e12 : 0.0) + 1e6 * support + double(pairs.size()), i, j, std::move(pairs)});
     }
   std::sort(cands.begin(), cands.end(), [](const Cand& a, const Cand& b) { return a.score > b.score; });
   std::vector<char> lused(l.stripes.size(), 0), rused(r.stripes.size(), 0);
