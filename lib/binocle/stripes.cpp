@@ -133,27 +133,36 @@ cv::Mat ratio_response(const cv::Mat& on, const cv::Mat& off, int floor) {
 // The laser's light over its surroundings per pixel (float BGR): on minus off, else the image minus
 // its local mean (a box of `box` px).
 cv::Mat light_excess(const cv::Mat& image, const cv::Mat& off, int box) {
-  cv::Mat f, b;
+  // Per-thread buffers: large images freshly allocated on every frame cost their page faults again.
+  thread_local cv::Mat f, b;
   image.convertTo(f, CV_32FC3);
   if (!off.empty() && off.size() == image.size() && off.type() == image.type())
     off.convertTo(b, CV_32FC3);
   else
     cv::blur(f, b, {box, box}, {-1, -1}, cv::BORDER_REFLECT);
-  return f - b;
+  cv::subtract(f, b, b);
+  return b;
 }
 
 // The image projected on the unit chroma direction c, less its local mean (a box of `box` px),
 // smoothed with a Gaussian of `sigma` px first, times `gain`, as grey levels (CV_8U, negative parts 0).
 cv::Mat chroma_response(const cv::Mat& image, const cv::Vec3d& c, double gain, int box, double sigma) {
-  cv::Mat q, m, f;
-  image.convertTo(f, CV_32FC3);
-  cv::transform(f, q, cv::Matx13f(float(c[0]), float(c[1]), float(c[2])));
+  // The projection from the three 8-bit planes straight into one float plane (no float colour
+  // image); per-thread buffers (see light_excess).
+  thread_local std::vector<cv::Mat> ch;
+  thread_local cv::Mat q, g, m, t;
+  cv::split(image, ch);
+  cv::addWeighted(ch[0], c[0], ch[1], c[1], 0.0, q, CV_32F);
+  ch[2].convertTo(t, CV_32F, c[2]);
+  cv::add(q, t, q);
   // JPEG and Bayer chroma is sampled at half resolution: smoothing it at that scale loses no stripe
   // detail and removes most of the chroma speckle.
-  if (sigma > 0) cv::GaussianBlur(q, q, {0, 0}, sigma);
-  cv::blur(q, m, {box, box}, {-1, -1}, cv::BORDER_REFLECT);
+  const cv::Mat* src = &q;
+  if (sigma > 0) cv::GaussianBlur(q, g, {0, 0}, sigma), src = &g;
+  cv::blur(*src, m, {box, box}, {-1, -1}, cv::BORDER_REFLECT);
+  cv::subtract(*src, m, t);
   cv::Mat r;
-  cv::Mat(q - m).convertTo(r, CV_8U, gain);
+  t.convertTo(r, CV_8U, gain);
   return r;
 }
 
@@ -1200,9 +1209,10 @@ LaserColour estimate_laser_colour(const cv::Mat& image, const cv::Mat& off, cons
   const cv::Mat d = light_excess(image, off, o.chroma_box_px);
   // Chroma of the excess (its grey part removed) on every second pixel of every second row, where
   // the excess is light added (grey part >= 0).
-  std::vector<cv::Vec3f> x;
-  std::vector<float> mag;
-  x.reserve(size_t(d.total() / 4));
+  thread_local std::vector<cv::Vec3f> x;
+  thread_local std::vector<float> mag, sorted;
+  x.clear(), mag.clear();
+  x.reserve(d.total() / 4);
   for (int y = 0; y < d.rows; y += 2) {
     const cv::Vec3f* row = d.ptr<cv::Vec3f>(y);
     for (int u = 0; u < d.cols; u += 2) {
@@ -1216,7 +1226,7 @@ LaserColour estimate_laser_colour(const cv::Mat& image, const cv::Mat& off, cons
   }
   if (x.size() < 100) return out;
   const size_t k = std::max<size_t>(20, x.size() / 500);
-  std::vector<float> sorted = mag;
+  sorted.assign(mag.begin(), mag.end());
   std::nth_element(sorted.begin(), sorted.end() - long(k), sorted.end());
   const float cut = sorted[sorted.size() - k];
   cv::Vec3d sum(0, 0, 0);

@@ -12,7 +12,10 @@
 //             refined by Newton steps on the continuous smoothed profile
 // Saturated pixels (>= saturation_level in the input) are left out of the Gaussian fit; the
 // centroid and Steger estimates of a clipped, symmetric top stay unbiased.
-// Candidates are linked into stripes by continuity (neighbouring columns, small jumps).
+// Candidates are linked into stripes by continuity (neighbouring columns, small jumps). The default
+// segmentation (`automatic`) takes the laser-off frame when there is one, else the laser's colour
+// estimated from the image (chroma), else brightness; with chroma only stripe-like chains are kept
+// (StripeOptions::structure).
 #pragma once
 #include <limits>
 #include <string>
@@ -169,8 +172,9 @@ struct StripeSet {
 
 // The laser's colour, estimated from a BGR image (and its laser-off frame when there is one): the
 // chroma (colour less its grey part) of each pixel over its local mean; the most chromatic 0.2 %
-// of the pixels vote with their chroma direction. `coloured` when their mean chroma reaches
-// min_chroma and their directions agree (mean resultant length >= 0.4; directions at random give about 1/sqrt(voters), under 0.25).
+// of the pixels (every second pixel and row) vote with their chroma direction. `coloured` when
+// their mean chroma reaches min_chroma and their directions agree (mean resultant length >= 0.4;
+// directions at random give about 1/sqrt(voters), under 0.25).
 struct LaserColour {
   bool coloured = false;
   cv::Vec3d bgr{0, 0, 0};  // unit chroma direction (B, G, R), components sum to 0

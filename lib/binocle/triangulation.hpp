@@ -1,6 +1,8 @@
 // Triangulation of laser stripes (docs/formats.md#binocle-stripes):
 //  - stereo: centre-line points of the left and right images matched on the same rectified row
-//    (epipolar constraint), ambiguities resolved by stripe label and the crossing anchor, and
+//    (epipolar constraint: a left point against the right stripe's sub-pixel crossing of its row,
+//    whichever way either was scanned), ambiguities resolved by stripe label, laser-plane support
+//    and the crossing anchor, and
 //    triangulated through Q (X, Y, Z in the left rectified camera frame, mm);
 //  - mono: each centre-line pixel's ray intersected with its calibrated laser plane n.X = d
 //    (X, Y, Z in the camera frame, mm) -- the rigorous form of seed 004's distance and width
