@@ -119,10 +119,12 @@ std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::option
   for (size_t i = 0; i < l.points.size(); ++i) {
     const auto& p = l.points[i];
     cands.clear();
-    if (l.horizontal) {
-      // A left stripe flat along the row is flat in the right image too (the same 3D curve on
-      // the same rows): a sloped right stripe crossing its row is another surface's.
-      if (std::abs(left_slope(i)) < o.min_row_slope) continue;
+    // A left stripe flat along the row is flat in the right image too (the same 3D curve on
+    // the same rows): a sloped right stripe crossing its row is another surface's.
+    if (l.horizontal && std::abs(left_slope(i)) < o.min_row_slope) continue;
+    // The right stripe's sub-pixel crossings of the row, whichever way it was scanned (a diagonal
+    // stripe may be scanned per column in one image and per row in the other).
+    if (r.horizontal) {
       row_crossings(r, p.v, o.min_row_slope, cands);
     } else {
       double ur;
@@ -237,19 +239,30 @@ void plane_assist(const Stripe& l, const std::vector<double>& matched_u, const S
     const auto it = std::lower_bound(matched_u.begin(), matched_u.end(), u - 0.25);
     return it != matched_u.end() && *it <= u + 0.25;
   };
-  // The stripe's plane: the one whose predictions land on a right stripe most often.
-  int best = -1;
-  size_t best_hits = 0;
+  // The stripe's plane: the one whose predictions land on a right stripe most often. A flat right
+  // stripe covers its row wherever a plane puts the point, so with three lasers another plane may
+  // land as often: of the planes within 10 % of the most hits, the one whose predicted disparity
+  // varies least along the stripe (a plane crossing the stripe's own at an angle slices its rays
+  // obliquely, its depth running away from the crossing).
+  std::vector<size_t> hits(planes.size(), 0);
+  std::vector<double> spread(planes.size(), 0);
   for (size_t k = 0; k < planes.size(); ++k) {
-    size_t hits = 0;
+    double dmin = 1e18, dmax = -1e18;
     for (const auto& p : l.points) {
       double d;
       int rid;
       if (g.plane_disparity(p.u, p.v, planes[k], &d) && d >= o.min_disparity_px && d <= o.max_disparity_px &&
           on_right(p.u - d, p.v, &rid))
-        ++hits;
+        ++hits[k], dmin = std::min(dmin, d), dmax = std::max(dmax, d);
     }
-    if (hits > best_hits) best = int(k), best_hits = hits;
+    spread[k] = dmax - dmin;
+  }
+  int best = -1;
+  size_t best_hits = 0;
+  const size_t most = planes.empty() ? 0 : *std::max_element(hits.begin(), hits.end());
+  for (size_t k = 0; k < planes.size(); ++k) {
+    if (hits[k] == 0 || 10 * hits[k] < 9 * most) continue;
+    if (best < 0 || spread[k] < spread[size_t(best)]) best = int(k), best_hits = hits[k];
   }
   if (best < 0 || best_hits < l.points.size() / 2) {
     for (const auto& p : l.points) res.flat_unmatched += is_matched(p.u) ? 0 : 1;
@@ -385,6 +398,7 @@ bool StereoMatchOptions::validate(std::string* why) const {
   if (!(plane_check_px > 0)) return fail("plane_check_px must be > 0");
   if (plane_only < -1 || plane_only > 1) return fail("plane_only must be -1 (auto), 0 or 1");
   if (!(plane_agree_px > 0)) return fail("plane_agree_px must be > 0");
+  if (!(diagonal_deg >= 0 && diagonal_deg <= 45)) return fail("diagonal_deg must be in [0, 45]");
   return true;
 }
 
@@ -403,13 +417,21 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   const RectGeom geom(Q);
   // Anchors: a crossing seen on the same rectified row in both images ties its two stripes.
   std::map<std::pair<int, int>, double> anchor;  // (left id, right id) -> disparity
-  for (const auto& cl : l.crossings)
+  // Only a crossing with one candidate on its row: with three lasers, two crossings share a row
+  // (both on the horizontal stripe) and would tie the wrong stripes.
+  for (const auto& cl : l.crossings) {
+    const StripeCrossing* match = nullptr;
+    int n = 0;
     for (const auto& cr : r.crossings) {
       const double d = cl.uv.x - cr.uv.x;
       if (std::abs(cl.uv.y - cr.uv.y) > 2.0 || d < o.min_disparity_px || d > o.max_disparity_px) continue;
-      anchor[{cl.horizontal_id, cr.horizontal_id}] = d;
-      anchor[{cl.vertical_id, cr.vertical_id}] = d;
+      match = &cr, ++n;
     }
+    if (n != 1) continue;
+    const double d = cl.uv.x - match->uv.x;
+    anchor[{cl.horizontal_id, match->horizontal_id}] = d;
+    anchor[{cl.vertical_id, match->vertical_id}] = d;
+  }
   struct Cand {
     double score;
     size_t li, ri;
@@ -418,7 +440,13 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   std::vector<Cand> cands;
   for (size_t i = 0; i < l.stripes.size(); ++i)
     for (size_t j = 0; j < r.stripes.size(); ++j) {
-      if (l.stripes[i].horizontal != r.stripes[j].horizontal) continue;
+      // Stripes are matched within their scan class, and across it when both run within
+      // diagonal_deg of the diagonal (the same line scanned per column in one image, per row in
+      // the other).
+      if (l.stripes[i].horizontal != r.stripes[j].horizontal &&
+          (std::abs(stripe_angle_deg(l.stripes[i]) - 45.0) > o.diagonal_deg ||
+           std::abs(stripe_angle_deg(r.stripes[j]) - 45.0) > o.diagonal_deg))
+        continue;
       // A weak stripe (a dim far piece) has no row match: its rows hold brighter candidates of other
       // surfaces; it is taken through the laser planes below.
       if (l.stripes[i].weak || r.stripes[j].weak) continue;
@@ -430,7 +458,24 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
                                     smooth_along(r.stripes[j], o.smooth_half_px), hint, o)
                        : match_pair(l.stripes[i], r.stripes[j], hint, o);
       if (pairs.empty()) continue;
-      cands.push_back({double(pairs.size()) + (hint ? 1e6 : 0.0), i, j, std::move(pairs)});
+      // Identity by the laser planes when they are known: a pair of stripes is the same laser line
+      // when its matches lie on one plane (disparity within plane_check_px of the plane's); two
+      // different lines crossing the same rows also give a smooth disparity, on no plane. Ranked by
+      // that plane's support first, then by the matches (planes known only roughly -- servo-steered
+      // lasers -- may support no pair: then the matches alone decide, as without planes).
+      double support = 0;
+      if (!planes.empty()) {
+        for (const auto& pl : planes) {
+          int n = 0;
+          for (const auto& pr : pairs) {
+            double dp;
+            n += geom.plane_disparity(pr.left.x, pr.left.y, pl, &dp) &&
+                 std::abs(pr.left.x - pr.right.x - dp) <= o.plane_check_px;
+          }
+          support = std::max(support, double(n));
+        }
+      }
+      cands.push_back({(hint ? 1e12 : 0.0) + 1e6 * support + double(pairs.size()), i, j, std::move(pairs)});
     }
   std::sort(cands.begin(), cands.end(), [](const Cand& a, const Cand& b) { return a.score > b.score; });
   std::vector<char> lused(l.stripes.size(), 0), rused(r.stripes.size(), 0);

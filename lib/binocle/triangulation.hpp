@@ -1,6 +1,8 @@
 // Triangulation of laser stripes (docs/formats.md#binocle-stripes):
 //  - stereo: centre-line points of the left and right images matched on the same rectified row
-//    (epipolar constraint), ambiguities resolved by stripe label and the crossing anchor, and
+//    (epipolar constraint: a left point against the right stripe's sub-pixel crossing of its row,
+//    whichever way either was scanned), ambiguities resolved by stripe label, laser-plane support
+//    and the crossing anchor, and
 //    triangulated through Q (X, Y, Z in the left rectified camera frame, mm);
 //  - mono: each centre-line pixel's ray intersected with its calibrated laser plane n.X = d
 //    (X, Y, Z in the camera frame, mm) -- the rigorous form of seed 004's distance and width
@@ -50,6 +52,8 @@ struct StereoMatchOptions {
                                      // the door with it (not investigated yet)
   double plane_agree_px = 0.5;       // ... when the stripe's matched points lie on that plane: median
                                      // disparity residual at most this, px, over >= 8 of them
+  double diagonal_deg = 20.0;        // a left and a right stripe of different scan classes (per column /
+                                     // per row) are matched when both run within this of 45 deg, deg
   bool validate(std::string* why) const;
 };
 
