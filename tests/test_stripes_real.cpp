@@ -31,18 +31,7 @@ fs::path redline_frame(int i) {
   return laser_dir() / "redline_floor" / "images" / name;
 }
 
-// The source's calibration (redline_floor/README.txt) as a mono rig: K, plumb-bob distortion and
-// its laser plane A x + B y + C z + D = 0 (metres) as n . X = d in mm.
-Rig redline_rig() {
-  Rig rig;
-  rig.image_size = {640, 480};
-  rig.left.K = cv::Matx33d(514.41205, 0, 329.83671, 0, 685.92876, 237.71471, 0, 0, 1);
-  rig.left.D = (cv::Mat_<double>(1, 5) << -0.350373, 0.158447, 0.000735, -0.000231, 0);
-  const cv::Vec3d n(0.04493705, -0.93709475, 0.3461706);
-  const double D = -0.16562456, s = cv::norm(n);
-  rig.laser_planes = (cv::Mat_<double>(1, 4) << n[0] / s, n[1] / s, n[2] / s, -D * 1000.0 / s);
-  return rig;
-}
+Rig redline_rig() { return binocle::testing::redline_floor_rig(); }
 
 // The reference line: HSV (0,60,180)-(10,255,255) or (170,60,180)-(180,255,255) (the source's
 // range), 8-connected blobs of fewer than 20 px or spanning under 12 px dropped (carpet specks),

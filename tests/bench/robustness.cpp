@@ -19,6 +19,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "binocle/disparity.hpp"
 #include "binocle/disparity_eval.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
@@ -667,7 +668,8 @@ void stage_heading(const Context& c, Table& t, int k) {
 
 // ---------------------------------------------------------------- real data
 // Every pair of realdata/stereo through binocle-disparity: ours (default, and its own `--fill`)
-// beside OpenCV SGBM (`--method sgbm`, the tuned settings), scored with disparity_eval: bad-2 on all
+// beside OpenCV SGBM (`--method sgbm`, the tuned settings; filled with the KITTI devkit's row fill),
+// scored with disparity_eval: bad-2 on all
 // known pixels (a missing answer counts as bad: what a robot gets), on the pixels visible in the
 // right view, on the answered pixels only, and the per-pair ratios to SGBM.
 void stage_realdata_stereo(const Context& c, Table& t) {
@@ -692,6 +694,7 @@ void stage_realdata_stereo(const Context& c, Table& t) {
               out / "log"))
         continue;
       all[method] = binocle::score_disparity(read_pfm(pfm), gt.truth);
+      if (method == "sgbm") all["sgbm_filled"] = binocle::score_disparity(fill_invalid_rowwise(read_pfm(pfm)), gt.truth);
       visible[method] = binocle::score_disparity(read_pfm(pfm), gt.truth, noc);
       if (!fill.empty()) all["filled"] = binocle::score_disparity(read_pfm(filled), gt.truth);
     }
@@ -705,12 +708,71 @@ void stage_realdata_stereo(const Context& c, Table& t) {
     t.add("real stereo", "bad-2 ours / SGBM (unfilled, missing = bad)", "x", kInfo, true, "pair",
           all["census-sgm"].bad_all[1] / sg);
     if (all.count("filled"))
-      t.add("real stereo", "filled bad-2 ours (own fill) / SGBM", "x", 0.8, true, "pair", all["filled"].bad_all[1] / sg);
+      t.add("real stereo", "filled bad-2 ours (own fill) / SGBM (devkit row fill)", "x", 0.8, true, "pair",
+            all["filled"].bad_all[1] / all["sgbm_filled"].bad_all[1]);
     t.add("real stereo", "non-occluded bad-2 ours / SGBM", "x", 0.9, true, "pair", visible["census-sgm"].bad_all[1] / sg_noc);
     t.add("real stereo", "valid-only bad-2 ours / SGBM", "x", 0.6, true, "pair", all["census-sgm"].bad_valid[1] / sg_valid);
     t.add("real stereo", "density ours", "%", kInfo, false, "pair", 100 * all["census-sgm"].density);
     std::fprintf(stderr, "realdata %-24s bad-2 ours %6.2f %% (filled %6.2f %%), sgbm %6.2f %%\n", gt.name.c_str(),
                  100 * all["census-sgm"].bad_all[1], all.count("filled") ? 100 * all["filled"].bad_all[1] : NAN, 100 * sg);
+  }
+}
+
+// realdata/laser/redline_floor: one camera and one red laser plane fixed to each other over a carpet
+// floor with wooden blocks, the platform advancing 20 mm a frame. Through `binocle-stripes -` with
+// the source's calibration and the defaults. The floor line must be the same in every frame: per
+// image column (of the undistorted pinhole projection) the median depth over all frames is the
+// floor (a block covers a column in fewer than half of the frames); per frame, the floor columns
+// (within 20 mm of it) give the median |Z - floor| (mm), and the columns the line was found in.
+void stage_realdata_laser(const Context& c, Table& t) {
+  const fs::path dir = c.realdata / "laser" / "redline_floor" / "images";
+  if (!fs::is_directory(dir)) return;
+  const fs::path out = c.work / "realdata" / "redline_floor";
+  fs::create_directories(out);
+  const Rig rig = binocle::testing::redline_floor_rig();
+  save_rig(out / "rig.yaml", rig, "realdata/laser/redline_floor/README.txt");
+  std::string records;
+  std::vector<fs::path> images;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().extension() == ".jpg") images.push_back(e.path());
+  std::sort(images.begin(), images.end());
+  for (const auto& p : images)
+    records += json{{"frame", p.stem().string()}, {"left", p.string()}, {"rig", (out / "rig.yaml").string()}}.dump() + "\n";
+  write_text_atomically(out / "in.jsonl", records);
+  if (!sh(c, "binocle-stripes - < " + shell_quote((out / "in.jsonl").string()) + " > " + shell_quote((out / "stripes.jsonl").string()),
+          out / "log"))
+    return t.add("real laser", "floor line depth spread", "mm", 3, true, "frame", std::nullopt);
+  const cv::Matx33d K = rig.left.K;
+  std::vector<std::map<int, double>> per_frame;  // column -> median Z of the frame's points there
+  for (const auto& r : read_records(out / "stripes.jsonl")) {
+    std::map<int, std::vector<double>> cols;
+    for (const auto& p : r["points3d"]) {
+      const double X = p[0], Z = p[2];
+      if (!(Z > 0)) continue;
+      cols[int(std::lround(K(0, 0) * X / Z + K(0, 2)))].push_back(Z);
+    }
+    std::map<int, double> z;
+    for (auto& [u, v] : cols) z[u] = quantile(v, 0.5);
+    per_frame.push_back(std::move(z));
+  }
+  std::map<int, std::vector<double>> by_col;
+  for (const auto& f : per_frame)
+    for (const auto& [u, z] : f) by_col[u].push_back(z);
+  std::map<int, double> floor;
+  for (auto& [u, v] : by_col)
+    if (v.size() * 2 > per_frame.size()) floor[u] = quantile(v, 0.5);
+  for (const auto& f : per_frame) {
+    std::vector<double> dev;
+    int found = 0;
+    for (const auto& [u, zf] : floor) {
+      const auto it = f.find(u);
+      if (it == f.end()) continue;
+      ++found;
+      if (std::abs(it->second - zf) < 20) dev.push_back(std::abs(it->second - zf));
+    }
+    t.add("real laser", "floor columns found", "%", kInfo, false, "frame", floor.empty() ? 0.0 : 100.0 * found / double(floor.size()));
+    t.add("real laser", "floor line depth off its median over frames", "mm", 3, true, "frame",
+          dev.empty() ? std::nullopt : std::optional<double>(quantile(dev, 0.5)));
   }
 }
 
@@ -800,7 +862,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, " (%.0f s)\n", stage_seconds[name]);
   }
   if (!no_real && wanted("real")) {
-    if (fs::is_directory(c.realdata)) stage_realdata_stereo(c, table);
+    if (fs::is_directory(c.realdata)) {
+      stage_realdata_stereo(c, table);
+      stage_realdata_laser(c, table);
+    }
     else std::fprintf(stderr, "no real data at %s: the real-data part is skipped\n", c.realdata.string().c_str());
   }
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -23,6 +23,18 @@ fs::path source_dir() { return BINOCLE_SOURCE_DIR; }
 fs::path bin_dir() { return BINOCLE_BIN_DIR; }
 fs::path opencv_data_dir() { return BINOCLE_OPENCV_DATA; }
 bool have_opencv_data() { return fs::exists(opencv_data_dir() / "left01.jpg"); }
+fs::path realdata_dir() { return source_dir().parent_path() / "shared" / "realdata"; }
+
+Rig redline_floor_rig() {
+  Rig rig;
+  rig.image_size = {640, 480};
+  rig.left.K = cv::Matx33d(514.41205, 0, 329.83671, 0, 685.92876, 237.71471, 0, 0, 1);
+  rig.left.D = (cv::Mat_<double>(1, 5) << -0.350373, 0.158447, 0.000735, -0.000231, 0);
+  const cv::Vec3d n(0.04493705, -0.93709475, 0.3461706);
+  const double D = -0.16562456, s = cv::norm(n);
+  rig.laser_planes = (cv::Mat_<double>(1, 4) << n[0] / s, n[1] / s, n[2] / s, -D * 1000.0 / s);
+  return rig;
+}
 
 TempDir::TempDir() {
   std::random_device rd;

@@ -6,6 +6,7 @@
 #include <opencv2/core.hpp>
 
 #include "binocle/io.hpp"
+#include "binocle/rig.hpp"
 
 namespace binocle::testing {
 
@@ -13,6 +14,11 @@ fs::path source_dir();          // the repository
 fs::path bin_dir();             // build/bin
 fs::path opencv_data_dir();     // /usr/share/doc/opencv-doc/examples/data
 bool have_opencv_data();
+fs::path realdata_dir();        // ../shared/realdata beside the repository (may be absent)
+
+// realdata/laser/redline_floor's camera and laser plane (its README: the source's calibration) as a
+// mono rig: K, plumb-bob distortion, and the plane A x + B y + C z + D = 0 (metres) as n . X = d (mm).
+Rig redline_floor_rig();
 
 constexpr double kDeg = 180.0 / 3.14159265358979323846;  // degrees per radian
 
