@@ -668,7 +668,8 @@ void stage_heading(const Context& c, Table& t, int k) {
 
 // ---------------------------------------------------------------- real data
 // Every pair of realdata/stereo through binocle-disparity: ours (default, and its own `--fill`)
-// beside OpenCV SGBM (`--method sgbm`, the tuned settings; filled with the KITTI devkit's row fill),
+// beside OpenCV SGBM (`--method sgbm`, the tuned settings; filled with the KITTI devkit's row fill)
+// and SGBM with ximgproc's WLS filter,
 // scored with disparity_eval: bad-2 on all
 // known pixels (a missing answer counts as bad: what a robot gets), on the pixels visible in the
 // right view, on the answered pixels only, and the per-pair ratios to SGBM.
@@ -698,6 +699,11 @@ void stage_realdata_stereo(const Context& c, Table& t) {
       visible[method] = binocle::score_disparity(read_pfm(pfm), gt.truth, noc);
       if (!fill.empty()) all["filled"] = binocle::score_disparity(read_pfm(filled), gt.truth);
     }
+    {  // the second peer, in process: SGBM with ximgproc's WLS filter (OpenCV's sample settings)
+      DisparityOptions o;
+      o.max_disp = gt.max_disp;
+      all["sgbm_wls"] = binocle::score_disparity(sgbm_wls_disparity(gt.left, gt.right, o), gt.truth);
+    }
     if (!all.count("census-sgm") || !all.count("sgbm")) {
       t.add("real stereo", "bad-2 ours / SGBM", "x", 1.0, true, "pair", std::nullopt);
       continue;
@@ -705,6 +711,7 @@ void stage_realdata_stereo(const Context& c, Table& t) {
     const double sg = all["sgbm"].bad_all[1], sg_noc = visible["sgbm"].bad_all[1], sg_valid = all["sgbm"].bad_valid[1];
     t.add("real stereo", "bad-2 all pixels, ours", "%", kInfo, true, "pair", 100 * all["census-sgm"].bad_all[1]);
     t.add("real stereo", "bad-2 all pixels, OpenCV SGBM", "%", kInfo, true, "pair", 100 * sg);
+    t.add("real stereo", "bad-2 all pixels, SGBM + WLS filter", "%", kInfo, true, "pair", 100 * all["sgbm_wls"].bad_all[1]);
     t.add("real stereo", "bad-2 ours / SGBM (unfilled, missing = bad)", "x", kInfo, true, "pair",
           all["census-sgm"].bad_all[1] / sg);
     if (all.count("filled"))
