@@ -302,6 +302,26 @@ int wait_exit(pid_t pid) {
 
 // Finding 5: a tool blocked reading stdin stops at SIGTERM/SIGINT within 0.5 s, exit 130, its -o
 // file absent (never partial under its final name) and no temporary left.
+// Waits until the process sleeps in poll() (its handlers are installed and it waits for input),
+// by the kernel's wait channel; a fixed second where /proc has no wait channel. At most 30 s (a
+// loaded machine, a sanitizer build).
+void wait_until_blocked_in_poll(pid_t pid) {
+  const fs::path wchan = fs::path("/proc") / std::to_string(pid) / "wchan";
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(30)) {
+    const std::string w = read_text(wchan);  // "0" while it runs
+    if (w.empty()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+      return;
+    }
+    if (w.find("poll") != std::string::npos) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+}
+
 TEST(BadInput, SignalInterruptsABlockedStdinRead) {
   for (const auto& [tool, args0] : kStdinTools) {
     for (const int sig : {SIGTERM, SIGINT}) {
@@ -311,14 +331,15 @@ TEST(BadInput, SignalInterruptsABlockedStdinRead) {
       for (auto a : args0) args.push_back(a.rfind("@/", 0) == 0 ? (work / a.substr(2)).string() : a);
       const Spawned s = spawn(tool, args, (work / "stdout").string(), (work / "stderr").string());
       ASSERT_GT(s.pid, 0);
-      std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // started (handlers installed) and blocked in read
+      wait_until_blocked_in_poll(s.pid);
       const auto t0 = std::chrono::steady_clock::now();
       ::kill(s.pid, sig);
       const int rc = wait_exit(s.pid);
       const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       ::close(s.stdin_fd);
       EXPECT_EQ(rc, 130) << read_text(work / "stderr");
-      EXPECT_LT(ms, 500.0);
+      // Under the sanitizers the exit itself includes LeakSanitizer's scan of the heap.
+      EXPECT_LT(ms, getenv("BINOCLE_SANITIZED") ? 3000.0 : 500.0);
       EXPECT_EQ(listing(work.path()), (std::set<std::string>{"stderr", "stdout"}));
     }
   }
