@@ -57,7 +57,7 @@ std::optional<std::string> draw_kind(const tree& n) {
   for (const auto& k : kDrawKinds) {
     if (!n.contains(k)) continue;
     if (n.size() == 1 || (k == "choice" && n.size() == 2 && n.contains("weights"))) return k;
-    if (k == "var" && n.size() == 1 + n.contains("scale") + n.contains("offset")) return k;
+    if (k == "var" && n.size() == size_t(1) + n.contains("scale") + n.contains("offset")) return k;
   }
   return std::nullopt;
 }
