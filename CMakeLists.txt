@@ -43,6 +43,7 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)  # CRC-32 of PNG chunks, checked before decoding
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -61,7 +62,7 @@ endif()
 target_include_directories(binocle PUBLIC ${CMAKE_SOURCE_DIR}/lib ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(binocle PUBLIC BINOCLE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(binocle PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json
-                      spdlog::spdlog Threads::Threads)
+                      spdlog::spdlog Threads::Threads ZLIB::ZLIB)
 
 # The tools: each tools/<name>/ becomes binocle-<name>.
 file(GLOB BINOCLE_TOOL_DIRS LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/*)

@@ -1,18 +1,30 @@
 #!/bin/sh
-# Builds the libFuzzer harnesses with clang in build-fuzz/ and runs each for SECONDS (default 60),
-# corpus in build-fuzz/corpus/<harness>/ (seeded from data/ and a few records).
-# Usage: scripts/fuzz.sh [SECONDS]
+# Builds the libFuzzer harnesses (tests/fuzz, clang-14, ASan + UBSan) in build-fuzz/ and runs each
+# for SECONDS (default 60). Working corpora live in build-fuzz/corpus/<harness>/, seeded from
+# tests/fuzz/corpus/<harness>/; a crash, timeout or sanitizer report stops the script (exit 1)
+# with the input saved as build-fuzz/artifacts/<harness>-*.
+# Usage: scripts/fuzz.sh [SECONDS] [HARNESS...]
 set -eu
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
+[ $# -gt 0 ] && shift
+harnesses=${*:-"fuzz_json_lines fuzz_rig fuzz_scene fuzz_pfm fuzz_png16 fuzz_ply fuzz_depth_model fuzz_depth_samples"}
 cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DBINOCLE_FUZZ=ON -DBINOCLE_TESTS=OFF -DBINOCLE_BENCH=OFF > /dev/null
-for h in fuzz_json_lines; do
-  nice cmake --build build-fuzz --target "$h"
+# shellcheck disable=SC2086
+nice cmake --build build-fuzz --target $harnesses
+mkdir -p build-fuzz/artifacts
+for h in $harnesses; do
   corpus=build-fuzz/corpus/$h
   mkdir -p "$corpus"
-  printf '{"frame":"000000","left":"l.png","right":"r.png","t":0.5}\n' > "$corpus/record"
-  printf '{"points3d":[[1,2,3,0],[4,5,6,1]],"mode":"mono"}\n{"t":1e400}\n' > "$corpus/points"
+  cp tests/fuzz/corpus/"$h"/* "$corpus"/
+  echo "fuzz: $h for ${seconds} s" >&2
   nice "build-fuzz/bin/$h" "$corpus" -max_total_time="$seconds" -max_len=65536 -timeout=10 -rss_limit_mb=2048 \
-    -print_final_stats=1
+    -artifact_prefix="build-fuzz/artifacts/$h-" -print_final_stats=1 2> "build-fuzz/$h.log" || {
+    tail -40 "build-fuzz/$h.log" >&2
+    echo "fuzz: $h FAILED (log build-fuzz/$h.log)" >&2
+    exit 1
+  }
+  runs=$(sed -n 's/^stat::number_of_executed_units: *//p' "build-fuzz/$h.log")
+  echo "fuzz: $h ok, $runs runs, 0 crashes / timeouts / sanitizer reports" >&2
 done

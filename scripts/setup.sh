@@ -4,8 +4,9 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build ccache pkg-config
   libopencv-dev libopencv-contrib-dev opencv-doc
-  libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev
+  libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev zlib1g-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  clang-14 libclang-rt-14-dev python3
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Setup, build and run every test: the normal build, then the AddressSanitizer + UBSan build.
+# Setup, build and run every test: the normal build, then the AddressSanitizer + UBSan build (the
+# bad-input matrix, tests/test_bad_input.cpp, runs in both), then a fuzz smoke run of every parser
+# harness (BINOCLE_FUZZ_SECONDS each, default 60; BINOCLE_SKIP_FUZZ=1 skips it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
@@ -10,4 +12,7 @@ if [ "${BINOCLE_SKIP_SANITIZE:-0}" != 1 ]; then
   ./scripts/build.sh build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBINOCLE_SANITIZE=ON -DBINOCLE_BENCH=OFF
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
   (cd build-asan && BINOCLE_SANITIZED=1 ctest --output-on-failure -j "$jobs")
+fi
+if [ "${BINOCLE_SKIP_FUZZ:-0}" != 1 ]; then
+  ./scripts/fuzz.sh "${BINOCLE_FUZZ_SECONDS:-60}"
 fi

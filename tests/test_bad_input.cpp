@@ -15,6 +15,7 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
@@ -63,6 +64,35 @@ std::string png_bytes(int w, int h) {
   std::vector<uchar> buf;
   cv::imencode(".png", cv::Mat(h, w, CV_8UC3, cv::Scalar(90, 120, 200)), buf);
   return {buf.begin(), buf.end()};
+}
+
+// A small PNG cut to half its bytes, with one IDAT byte flipped, or declaring another size (with a
+// correct IHDR CRC): damage libpng would report on stderr by itself.
+std::string png_cut() {
+  const std::string png = png_bytes(64, 48);
+  return png.substr(0, png.size() / 2);
+}
+std::string png_flipped() {
+  std::string png = png_bytes(64, 48);
+  png[png.find("IDAT") + 10] ^= 0x5A;
+  return png;
+}
+std::string png_declaring(uint32_t w, uint32_t h) {
+  std::string png = png_bytes(4, 4);
+  for (int i = 0; i < 4; ++i) {
+    png[size_t(16 + i)] = char((w >> (24 - 8 * i)) & 0xFF);
+    png[size_t(20 + i)] = char((h >> (24 - 8 * i)) & 0xFF);
+  }
+  const uint32_t crc = uint32_t(crc32(0L, reinterpret_cast<const Bytef*>(png.data() + 12), 17));
+  for (int i = 0; i < 4; ++i) png[size_t(29 + i)] = char((crc >> (24 - 8 * i)) & 0xFF);
+  return png;
+}
+
+// The boxes scene with its name replaced by bytes that are not UTF-8.
+std::string scene_with_bad_name() {
+  std::string t = read_text(source_dir() / "data/scenes/boxes.yaml");
+  const size_t k = t.find("\nname: ");
+  return t.replace(k + 1, t.find('\n', k + 1) - k - 1, "name: \"bo\xff\xfexes\"");
 }
 
 std::set<std::string> listing(const fs::path& dir) {
@@ -203,6 +233,27 @@ TEST(BadInput, FileInputs) {
        {{"small.png", png_bytes(2, 2)}}},
       {{"avoid decide reads a directory", "binocle-avoid", {"decide", "@/", "-o", "@/d.jsonl"}, "", 3, "is a directory"}, {}},
       {{"unwritable output directory", "binocle-measure", {disp, "--rig", rig, "-o", "/proc/self/x/out.json"}, "", 3, "/proc/self/x"}, {}},
+      {{"truncated PNG", "binocle-heading", {"@/cut.png"}, "", 3, "cut.png: truncated PNG"}, {{"cut.png", png_cut()}}},
+      {{"PNG with a damaged chunk", "binocle-heading", {"@/bad.png"}, "", 3, "bad.png: damaged PNG: CRC mismatch in chunk 'IDAT'"},
+       {{"bad.png", png_flipped()}}},
+      {{"PNG declaring 100000x100000", "binocle-heading", {"@/huge.png"}, "", 3, "huge.png: PNG header declares 100000x100000"},
+       {{"huge.png", png_declaring(100000, 100000)}}},
+      {{"disparity --color with no image format", "binocle-disparity",
+        {fixture().left.string(), fixture().right.string(), "-o", "@/d.pfm", "--color", "@/v.xyz"}, "", 2,
+        "--color " }, {}},
+      {{"fitdepth --plot with no image format", "binocle-fitdepth", {"@/p.csv", "-o", "@/m.yaml", "--plot", "@/f.xyz"},
+        "", 2, "--plot "},
+       {{"p.csv", "10,1000\n20,500\n30,333\n40,250\n50,200\n"}}},
+      {{"stripes mono image of another size than the rig", "binocle-stripes", {"@/small.png", "--rig", rig}, "", 3,
+        "small.png: is 32x24 but the rig says"},
+       {{"small.png", png_bytes(32, 24)}}},
+      {{"record laser plane with a zero normal", "binocle-stripes", {"-", "--rig", rig},
+        "{\"left\":\"" + fixture().left.string() + "\",\"lasers\":[{\"plane\":[0,0,0,100]}]}\n", 3,
+        "field 'lasers[0].plane' has a zero normal"},
+       {}},
+      {{"scene name that is not UTF-8", "binocle-synth", {"@/s.yaml", "-o", "@/out"}, "", 3,
+        "s.yaml: key 'name' is not valid UTF-8"},
+       {{"s.yaml", scene_with_bad_name()}}},
   };
   for (const auto& [c, files] : cases) {
     if (c.name == "1x1 image to heading" || c.name == "truncated JPEG") {

@@ -16,6 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <poll.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include "binocle/error.hpp"
 #include "binocle/interrupt.hpp"
@@ -197,6 +198,32 @@ void check_image_size(long long width, long long height, const std::string& file
                               std::to_string(kMaxImagePixels) + " px");
 }
 
+bool is_valid_utf8(std::string_view text) {
+  size_t i = 0;
+  while (i < text.size()) {
+    const auto b0 = static_cast<unsigned char>(text[i]);
+    if (b0 < 0x80) {
+      ++i;
+      continue;
+    }
+    int extra = 0;
+    uint32_t cp = 0, min_cp = 0;
+    if ((b0 & 0xE0) == 0xC0) extra = 1, cp = b0 & 0x1F, min_cp = 0x80;
+    else if ((b0 & 0xF0) == 0xE0) extra = 2, cp = b0 & 0x0F, min_cp = 0x800;
+    else if ((b0 & 0xF8) == 0xF0) extra = 3, cp = b0 & 0x07, min_cp = 0x10000;
+    else return false;
+    if (i + size_t(extra) >= text.size()) return false;
+    for (int k = 1; k <= extra; ++k) {
+      const auto b = static_cast<unsigned char>(text[i + size_t(k)]);
+      if ((b & 0xC0) != 0x80) return false;
+      cp = (cp << 6) | (b & 0x3F);
+    }
+    if (cp < min_cp || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return false;
+    i += size_t(extra) + 1;
+  }
+  return true;
+}
+
 json parse_json(std::string_view text, const std::string& where) {
   json root;
   LimitedSax sax(root, where);
@@ -296,26 +323,85 @@ namespace {
 
 // libjpeg decodes a cut-off JPEG with a warning and grey rows; a complete one has an end-of-image
 // marker after its last start-of-scan (neither can occur inside entropy-coded data).
-bool is_truncated_jpeg(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  unsigned char magic[3] = {};
-  in.read(reinterpret_cast<char*>(magic), 3);
-  if (in.gcount() != 3 || magic[0] != 0xFF || magic[1] != 0xD8 || magic[2] != 0xFF) return false;
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+bool is_truncated_jpeg(std::string_view bytes) {
   const size_t sos = bytes.rfind("\xFF\xDA");
   const size_t eoi = bytes.rfind("\xFF\xD9");
-  return sos == std::string::npos || eoi == std::string::npos || eoi < sos;
+  return sos == std::string_view::npos || eoi == std::string_view::npos || eoi < sos;
+}
+
+std::string printable(std::string s) {
+  for (char& c : s)
+    if (c < 0x20 || c > 0x7E) c = '?';
+  return s;
+}
+
+std::string read_file_bytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw_bad_input(path.string(), std::string("cannot open: ") + std::strerror(errno));
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) throw_bad_input(path.string(), "read error");
+  return bytes;
+}
+
+uint32_t big_endian32(std::string_view b, size_t at) {
+  return uint32_t(uint8_t(b[at])) << 24 | uint32_t(uint8_t(b[at + 1])) << 16 | uint32_t(uint8_t(b[at + 2])) << 8 |
+         uint32_t(uint8_t(b[at + 3]));
+}
+
+// Walks a PNG's chunks (length, type, data, CRC-32) to IEND before libpng sees it, so a cut-off or
+// damaged file is one line naming the byte offset instead of libpng's own stderr message.
+void check_png_chunks(std::string_view bytes, const std::string& file) {
+  size_t at = 8;
+  bool header = false;
+  while (true) {
+    if (at + 12 > bytes.size())
+      throw_bad_input(file, "truncated PNG at byte " + std::to_string(bytes.size()) + " (expected a chunk header at " +
+                                std::to_string(at) + ")");
+    const uint32_t length = big_endian32(bytes, at);
+    const std::string type(bytes.substr(at + 4, 4));
+    if (length > 0x7FFFFFFFu || at + 12 + length > bytes.size())
+      throw_bad_input(file, "truncated PNG: chunk '" + printable(type) + "' at byte " + std::to_string(at) +
+                                " declares " + std::to_string(length) + " bytes, the file has " +
+                                std::to_string(bytes.size() - std::min(bytes.size(), at + 12)) + " left");
+    const auto* data = reinterpret_cast<const Bytef*>(bytes.data() + at + 4);
+    if (uint32_t(crc32(0L, data, uInt(length) + 4)) != big_endian32(bytes, at + 8 + length))
+      throw_bad_input(file, "damaged PNG: CRC mismatch in chunk '" + printable(type) + "' at byte " + std::to_string(at));
+    if (!header) {
+      if (type != "IHDR" || length != 13) throw_bad_input(file, "not a PNG: the first chunk is not IHDR");
+      check_image_size(big_endian32(bytes, at + 8), big_endian32(bytes, at + 12), file, "PNG header declares");
+      header = true;
+    }
+    if (type == "IEND") return;
+    at += 12 + length;
+  }
 }
 
 }  // namespace
 
+void check_image_output(const std::string& path, const std::string& option) {
+  if (path.empty()) return;
+  const std::string ext = fs::path(path).extension().string();
+  bool writable = false;
+  try {
+    writable = !ext.empty() && cv::haveImageWriter(path);
+  } catch (const cv::Exception&) {
+  }
+  if (!writable)
+    throw Error(ExitCode::usage, option + " " + path + ": no image format for '" + ext + "' (use .png)");
+}
+
 cv::Mat read_image(const fs::path& path, int imread_flags) {
   if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
   if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not an image");
-  if (is_truncated_jpeg(path)) throw_bad_input(path.string(), "truncated JPEG (no end-of-image marker after its data)");
+  const std::string file = path.string();
+  const std::string bytes = read_file_bytes(path);
+  if (bytes.size() >= 3 && bytes.compare(0, 3, "\xFF\xD8\xFF") == 0 && is_truncated_jpeg(bytes))
+    throw_bad_input(file, "truncated JPEG (no end-of-image marker after its data)");
+  if (bytes.size() >= 8 && bytes.compare(0, 8, "\x89PNG\r\n\x1A\n") == 0) check_png_chunks(bytes, file);
   cv::Mat image;
   try {
-    image = cv::imread(path.string(), imread_flags);
+    const cv::Mat buffer(1, int(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
+    image = cv::imdecode(buffer, imread_flags);
   } catch (const cv::Exception& e) {
     throw_bad_input(path.string(), "cannot decode image");
   }

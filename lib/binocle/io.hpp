@@ -29,6 +29,11 @@ void write_text_atomically(const fs::path& path, const std::string& text);
 
 // Reads an image (8-bit, as cv::imread flags). Throws bad_input naming the file when it is
 // missing or cannot be decoded.
+// Usage error (exit 2) naming `option` when OpenCV has no writer for `path`'s extension; checked
+// before a tool writes anything, so a bad name does not leave the other outputs behind. An empty
+// path passes.
+void check_image_output(const std::string& path, const std::string& option);
+
 cv::Mat read_image(const fs::path& path, int imread_flags = -1 /* cv::IMREAD_UNCHANGED */);
 void write_image(const fs::path& path, const cv::Mat& image);
 
@@ -63,6 +68,10 @@ inline constexpr long long kMaxImagePixels = 1LL << 27;  // px per image (134 M)
 // Throws bad_input naming `file` unless 0 < width, height <= kMaxImageSide and width * height <=
 // kMaxImagePixels.
 void check_image_size(long long width, long long height, const std::string& file, const std::string& what);
+
+// True when `text` is well-formed UTF-8 (no overlong forms, surrogates or code points past
+// U+10FFFF): every string that reaches a JSON output must be, or nlohmann's dump throws.
+bool is_valid_utf8(std::string_view text);
 
 // Parses one JSON value. Nesting deeper than kMaxJsonDepth, malformed text and numbers out of
 // range are bad_input "<where>: ..." (an overflow names its field); never a crash.

@@ -414,7 +414,9 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     std::array<BandJamb, 2> jambs;  // left, right
   };
   std::vector<BandDoor> found;
-  for (auto& [b, idx] : bands) {
+  for (auto& band : bands) {  // not a structured binding: lambdas below capture idx (clang < 16)
+    const auto& b = band.first;
+    auto& idx = band.second;
     if (idx.size() < 6) continue;
     // In viewing-angle order (image column order): surfaces along the line of sight, like a
     // jamb's inner face, stay in sequence, unlike in lateral order.

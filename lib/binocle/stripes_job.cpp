@@ -95,14 +95,24 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
   get(j, "rectified", o.rectified);
 }
 
-std::vector<cv::Vec4d> planes_from_record(const json& record) {
+std::vector<cv::Vec4d> planes_from_record(const json& record, const std::string& where) {
   std::vector<cv::Vec4d> out;
   if (!record.is_object() || !record.contains("lasers") || !record["lasers"].is_array()) return out;
-  for (const auto& l : record["lasers"]) {
+  const json& lasers = record["lasers"];
+  for (size_t i = 0; i < lasers.size(); ++i) {
+    const json& l = lasers[i];
     if (!l.is_object() || (l.contains("on") && l["on"].is_boolean() && !l["on"].get<bool>())) continue;
     if (!l.contains("plane") || !l["plane"].is_array() || l["plane"].size() != 4) continue;
-    out.emplace_back(l["plane"][0].get<double>(), l["plane"][1].get<double>(), l["plane"][2].get<double>(),
-                     l["plane"][3].get<double>());
+    const std::string field = "lasers[" + std::to_string(i) + "].plane";
+    cv::Vec4d p;
+    for (int k = 0; k < 4; ++k) {
+      const json& v = l["plane"][size_t(k)];
+      if (!v.is_number() || !std::isfinite(v.get<double>()))
+        throw_bad_input(where, "field '" + field + "' must hold four finite numbers");
+      p[k] = v.get<double>();
+    }
+    if (std::hypot(p[0], p[1], p[2]) < 1e-9) throw_bad_input(where, "field '" + field + "' has a zero normal");
+    out.push_back(p);
   }
   return out;
 }
@@ -132,6 +142,10 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
                                        std::to_string(rig->image_size.height));
   } else {
     if (!rig) throw_bad_input(f.left_path, "mono triangulation needs a rig with laser_planes (--rig rig.yaml)");
+    if (rig->image_size != f.left.size())
+      throw_bad_input(f.left_path, "is " + size_str(f.left) + " but the rig says " +
+                                       std::to_string(rig->image_size.width) + "x" +
+                                       std::to_string(rig->image_size.height));
     if (f.planes.empty() && rig->laser_planes.empty())
       throw_bad_input(f.left_path, "no laser plane: the rig has no laser_planes (run binocle-calibrate laser)");
   }

@@ -46,6 +46,7 @@ struct StripesFrameResult {
 StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& frame, const StripesJobOptions& o);
 
 // Laser planes of the lasers that are on in a frames.jsonl record ({"lasers": [{"on", "plane"}]}).
-std::vector<cv::Vec4d> planes_from_record(const json& record);
+// A plane that is not four finite numbers or has a zero normal is bad_input naming `where`.
+std::vector<cv::Vec4d> planes_from_record(const json& record, const std::string& where = "record");
 
 }  // namespace binocle

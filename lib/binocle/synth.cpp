@@ -1484,9 +1484,9 @@ RenderedFrame Simulator::render(const FrameState& st) const {
   return out;
 }
 
-void Simulator::write_dataset(const fs::path& outdir, int frames) const { write_dataset(outdir, frames, {}); }
+int Simulator::write_dataset(const fs::path& outdir, int frames) const { return write_dataset(outdir, frames, {}); }
 
-void Simulator::write_dataset(const fs::path& outdir, int frames,
+int Simulator::write_dataset(const fs::path& outdir, int frames,
                               const std::function<void(const RenderedFrame&, const json&)>& on_frame) const {
   const Scene& s = *scene_;
   const int n = frames < 0 ? s.frames : frames;
@@ -1501,6 +1501,7 @@ void Simulator::write_dataset(const fs::path& outdir, int frames,
   save_rig(outdir / "rig.yaml", s.rig, provenance().to_line() + " (true calibration of scene " + s.name + ")");
   JsonLinesWriter frames_out((outdir / "frames.jsonl").string());
   Progress progress("binocle-synth", size_t(n));
+  int written = 0;
   for (int i = 0; i < n; ++i) {
     if (interrupted()) break;
     const RenderedFrame f = render(default_state(i));
@@ -1520,8 +1521,10 @@ void Simulator::write_dataset(const fs::path& outdir, int frames,
     frames_out.write(f.record);
     if (on_frame) on_frame(f, f.record);
     progress.tick();
+    ++written;
   }
   frames_out.close();
+  return written;
 }
 
 }  // namespace binocle::synth

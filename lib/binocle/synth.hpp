@@ -77,11 +77,12 @@ class Simulator {
   RenderedFrame render(const FrameState& state) const;
 
   // Renders frames [0, frames) (frames < 0: the scene's count) into a dataset directory:
-  // left/ right/ [left_off/ right_off/] rig.yaml frames.jsonl truth/. Atomic per file.
-  void write_dataset(const fs::path& outdir, int frames = -1) const;
+  // left/ right/ [left_off/ right_off/] rig.yaml frames.jsonl truth/. Atomic per file. Returns the
+  // frames written: fewer than asked when interrupted() stopped it.
+  int write_dataset(const fs::path& outdir, int frames = -1) const;
   // As above; `on_frame(frame, record)` runs after each frame is on disk, with the frames.jsonl
   // record whose paths are relative to outdir.
-  void write_dataset(const fs::path& outdir, int frames,
+  int write_dataset(const fs::path& outdir, int frames,
                      const std::function<void(const RenderedFrame&, const json& record)>& on_frame) const;
 
   const std::string& scene_name() const;

@@ -11,6 +11,7 @@
 
 #include "binocle/calibration.hpp"
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 #include "binocle/synth_scene.hpp"
 
 namespace binocle::synth {
@@ -104,7 +105,9 @@ class Map {
     const auto n = get(k, !def.has_value());
     if (!n) return *def;
     if (!n->isString()) fail_key(k, "must be a string");
-    return n->string();
+    const std::string value = n->string();
+    if (!is_valid_utf8(value)) fail_key(k, "is not valid UTF-8");
+    return value;
   }
   std::vector<double> vec(const std::string& k, size_t min_n, size_t max_n, bool required) {
     const auto n = get(k, required);
@@ -289,7 +292,11 @@ Scene parse_scene(const fs::path& path) {
   Scene s;
   s.file = file;
   Map root(file, storage.root(), "");
-  s.name = root.str("name", path.stem().string());
+  std::string stem = path.stem().string();
+  if (!is_valid_utf8(stem))  // the default name goes into JSON: a non-UTF-8 file name's bytes become '?'
+    for (char& c : stem)
+      if (static_cast<unsigned char>(c) >= 0x80) c = '?';
+  s.name = root.str("name", stem);
   s.frames = root.integer("frames", 1);
   if (s.frames < 1) root.fail_key("frames", "must be >= 1");
   s.fps = root.positive("fps", 30);

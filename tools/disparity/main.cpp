@@ -151,6 +151,11 @@ int main(int argc, char** argv) {
     if (!fill_mask.empty() && fill.empty()) throw Error(ExitCode::usage, "--fill-mask needs --fill");
     if (inputs.size() == 2 && rig_path.empty() && (!depth.empty() || !ply.empty()))
       throw Error(ExitCode::usage, std::string(depth.empty() ? "--ply" : "--depth") + " needs --rig");
+    if (inputs.size() == 2) {  // one pair: the outputs are files
+      check_image_output(color, "--color");
+      check_image_output(png16, "--png16");
+      check_image_output(fill_mask, "--fill-mask");
+    }
 
     std::map<std::string, Rig> rigs;
     auto get_rig = [&](const std::string& path) -> const Rig& {

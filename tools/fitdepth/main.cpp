@@ -78,6 +78,7 @@ int main(int argc, char** argv) {
     }
     if (pairs_path.empty() == dataset_dir.empty())
       throw Error(ExitCode::usage, "give either a pairs file or --dataset (see binocle-fitdepth --help)");
+    check_image_output(plot_out, "--plot");
 
     SampleReadResult in;
     json skipped = json::array();

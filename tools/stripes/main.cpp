@@ -156,7 +156,7 @@ int main(int argc, char** argv) {
       if (!j.right.empty()) f.right = read_image(j.right, 1);
       if (!j.left_off.empty()) f.left_off = read_image(j.left_off, 1);
       if (!j.right_off.empty()) f.right_off = read_image(j.right_off, 1);
-      f.planes = planes_from_record(j.record);
+      f.planes = planes_from_record(j.record, "record of frame " + j.name);
       auto jo = o;
       jo.rectified = o.rectified || j.rectified;
       StripesFrameResult r = run_stripes_frame(get_rig(j.rig), f, jo);

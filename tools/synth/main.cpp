@@ -71,7 +71,7 @@ int main(int argc, char** argv) {
                  sim.rig().image_size.width, sim.rig().image_size.height, sim.rig().is_stereo() ? "stereo" : "mono",
                  sim.supersample(), sim.supersample(), outdir);
     size_t stripe_points = 0;
-    sim.write_dataset(root, n, [&](const binocle::synth::RenderedFrame& f, const binocle::json& rec) {
+    const int written = sim.write_dataset(root, n, [&](const binocle::synth::RenderedFrame& f, const binocle::json& rec) {
       binocle::json out;
       out["frame"] = f.name;
       out["t"] = rec["t"];
@@ -85,7 +85,7 @@ int main(int argc, char** argv) {
       std::cout << out.dump() << std::endl;
       for (const auto& s : f.truth["stripes"]) stripe_points += s["points"].size();
     });
-    spdlog::info("wrote {} frame(s), {} truth stripe point(s) to {}", n, stripe_points, outdir);
+    spdlog::info("wrote {} of {} frame(s), {} truth stripe point(s) to {}", written, n, stripe_points, outdir);
     return 0;
   });
 }
