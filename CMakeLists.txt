@@ -44,6 +44,9 @@ find_package(nlohmann_json REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)  # CRC-32 of PNG chunks, checked before decoding
+# TurboJPEG (libjpeg-turbo's own API): reports corrupt JPEG data that libjpeg would print and decode.
+find_path(TURBOJPEG_INCLUDE_DIR turbojpeg.h REQUIRED)
+find_library(TURBOJPEG_LIBRARY turbojpeg REQUIRED)
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -60,9 +63,10 @@ if(BINOCLE_HAS_AVX512)
                               COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512vpopcntdq")
 endif()
 target_include_directories(binocle PUBLIC ${CMAKE_SOURCE_DIR}/lib ${OpenCV_INCLUDE_DIRS})
+target_include_directories(binocle PRIVATE ${TURBOJPEG_INCLUDE_DIR})
 target_compile_definitions(binocle PUBLIC BINOCLE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(binocle PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json
-                      spdlog::spdlog Threads::Threads ZLIB::ZLIB)
+                      spdlog::spdlog Threads::Threads ZLIB::ZLIB ${TURBOJPEG_LIBRARY})
 
 # The tools: each tools/<name>/ becomes binocle-<name>.
 file(GLOB BINOCLE_TOOL_DIRS LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/*)

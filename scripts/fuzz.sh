@@ -9,8 +9,10 @@ cd "$(dirname "$0")/.."
 seconds=${1:-60}
 [ $# -gt 0 ] && shift
 harnesses=${*:-"fuzz_json_lines fuzz_rig fuzz_scene fuzz_pfm fuzz_png16 fuzz_ply fuzz_depth_model fuzz_depth_samples"}
+# -O1 with line tables only: a third quicker to build than -O2 -g, and still symbolized reports.
 cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DBINOCLE_FUZZ=ON -DBINOCLE_TESTS=OFF -DBINOCLE_BENCH=OFF > /dev/null
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only" -DBINOCLE_FUZZ=ON -DBINOCLE_TESTS=OFF \
+  -DBINOCLE_BENCH=OFF > /dev/null
 # shellcheck disable=SC2086
 nice cmake --build build-fuzz --target $harnesses
 mkdir -p build-fuzz/artifacts

@@ -47,6 +47,7 @@ def main():
     ap.add_argument("--window", type=float, default=None, help="s per compared window (default: min(60, 20%% of the run))")
     ap.add_argument("--max-growth", type=float, default=0.01)
     ap.add_argument("--supersample", type=int, default=1)
+    ap.add_argument("--samples", help="also write the samples (t_s,rss_kib,fds) as CSV here")
     a = ap.parse_args()
     warmup = a.warmup if a.warmup is not None else 0.1 * a.seconds
     window = a.window if a.window is not None else min(60.0, 0.2 * a.seconds)
@@ -79,6 +80,17 @@ def main():
     rss_last = statistics.mean(s[1] for s in last) if last else None
     growth = (rss_last - rss_first) / rss_first if rss_first else None
     fds_after_warmup = [s[2] for s in samples if s[0] >= warmup]
+    steady = [s for s in samples if s[0] >= warmup]
+    slope = None  # least-squares RSS trend after the warm-up, KiB per minute
+    if len(steady) >= 3:
+        mt = statistics.mean(s[0] for s in steady)
+        mr = statistics.mean(s[1] for s in steady)
+        den = sum((s[0] - mt) ** 2 for s in steady)
+        slope = 60.0 * sum((s[0] - mt) * (s[1] - mr) for s in steady) / den if den > 0 else None
+    if a.samples:
+        with open(a.samples, "w") as f:
+            f.write("t_s,rss_kib,fds\n")
+            f.writelines(f"{t:.1f},{r},{n}\n" for t, r, n in samples)
     latencies = sorted(r["latency_ms"] for r in records if "latency_ms" in r)
     events = {}
     for r in records:
@@ -102,6 +114,7 @@ def main():
         "warmup_s": warmup, "window_s": window,
         "rss_kib": {"first_window": rss_first, "last_window": rss_last, "max": max((s[1] for s in samples), default=None)},
         "rss_growth_percent": None if growth is None else round(growth * 100, 3),
+        "rss_trend_kib_per_min": None if slope is None else round(slope, 1),
         "fds": {"after_warmup": fds_after_warmup[0] if fds_after_warmup else None,
                 "max": max(fds_after_warmup, default=None)},
         "frames": summary.get("frames"), "fps": summary.get("fps"), "stops": summary.get("stops"),

@@ -1,6 +1,7 @@
 // Issue #27: hostile input and a faulty machine, through the real binaries. Each case: the exit code
 // of docs/formats.md "Exit codes", one stderr line naming the file and the problem, nothing left
 // behind in the work directory, special files intact.
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <fstream>
@@ -86,6 +87,15 @@ std::string png_declaring(uint32_t w, uint32_t h) {
   const uint32_t crc = uint32_t(crc32(0L, reinterpret_cast<const Bytef*>(png.data() + 12), 17));
   for (int i = 0; i < 4; ++i) png[size_t(29 + i)] = char((crc >> (24 - 8 * i)) & 0xFF);
   return png;
+}
+
+// The fixture's left image as a JPEG whose entropy-coded data has a run of 0xFF bytes at a third:
+// complete (an end-of-image marker), decodable with garbage, and libjpeg warns on stderr.
+std::string jpeg_damaged() {
+  std::vector<uchar> jpg;
+  cv::imencode(".jpg", cv::imread(fixture().left.string()), jpg);
+  std::fill(jpg.begin() + std::ptrdiff_t(jpg.size() / 3), jpg.begin() + std::ptrdiff_t(jpg.size() / 3 + 50), uchar(0xFF));
+  return {jpg.begin(), jpg.end()};
 }
 
 // The boxes scene with its name replaced by bytes that are not UTF-8.
@@ -233,6 +243,8 @@ TEST(BadInput, FileInputs) {
        {{"small.png", png_bytes(2, 2)}}},
       {{"avoid decide reads a directory", "binocle-avoid", {"decide", "@/", "-o", "@/d.jsonl"}, "", 3, "is a directory"}, {}},
       {{"unwritable output directory", "binocle-measure", {disp, "--rig", rig, "-o", "/proc/self/x/out.json"}, "", 3, "/proc/self/x"}, {}},
+      {{"JPEG with damaged data", "binocle-heading", {"@/bad.jpg"}, "", 3, "bad.jpg: corrupt JPEG: "},
+       {{"bad.jpg", jpeg_damaged()}}},
       {{"truncated PNG", "binocle-heading", {"@/cut.png"}, "", 3, "cut.png: truncated PNG"}, {{"cut.png", png_cut()}}},
       {{"PNG with a damaged chunk", "binocle-heading", {"@/bad.png"}, "", 3, "bad.png: damaged PNG: CRC mismatch in chunk 'IDAT'"},
        {{"bad.png", png_flipped()}}},

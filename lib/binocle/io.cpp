@@ -16,6 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <poll.h>
 #include <unistd.h>
+#include <turbojpeg.h>
 #include <zlib.h>
 
 #include "binocle/error.hpp"
@@ -343,6 +344,30 @@ std::string read_file_bytes(const fs::path& path) {
   return bytes;
 }
 
+// libjpeg decodes damaged entropy-coded data with a "Corrupt JPEG data: ..." line of its own on
+// stderr and garbage pixels. TurboJPEG reports those warnings instead of printing them: the whole
+// scan is entropy-decoded at 1/8 scale (IDCT all but skipped) to find them before OpenCV decodes.
+void check_jpeg_data(std::string_view bytes, const std::string& file) {
+  tjhandle tj = tjInitDecompress();
+  if (!tj) return;  // no checker: the decoder alone decides
+  struct Destroy {
+    tjhandle h;
+    ~Destroy() { tjDestroy(h); }
+  } destroy{tj};
+  const auto* data = reinterpret_cast<const unsigned char*>(bytes.data());
+  const auto size = static_cast<unsigned long>(bytes.size());
+  int width = 0, height = 0, subsampling = 0, colorspace = 0;
+  if (tjDecompressHeader3(tj, data, size, &width, &height, &subsampling, &colorspace) != 0)
+    throw_bad_input(file, std::string("not a decodable JPEG: ") + tjGetErrorStr2(tj));
+  check_image_size(width, height, file, "JPEG header declares");
+  const tjscalingfactor eighth{1, 8};
+  const int w = TJSCALED(width, eighth), h = TJSCALED(height, eighth);
+  const bool cmyk = colorspace == TJCS_CMYK || colorspace == TJCS_YCCK;
+  std::vector<unsigned char> small(size_t(w) * size_t(h) * (cmyk ? 4 : 1));
+  if (tjDecompress2(tj, data, size, small.data(), w, 0, h, cmyk ? TJPF_CMYK : TJPF_GRAY, TJFLAG_STOPONWARNING) != 0)
+    throw_bad_input(file, std::string("corrupt JPEG: ") + tjGetErrorStr2(tj));
+}
+
 uint32_t big_endian32(std::string_view b, size_t at) {
   return uint32_t(uint8_t(b[at])) << 24 | uint32_t(uint8_t(b[at + 1])) << 16 | uint32_t(uint8_t(b[at + 2])) << 8 |
          uint32_t(uint8_t(b[at + 3]));
@@ -395,8 +420,10 @@ cv::Mat read_image(const fs::path& path, int imread_flags) {
   if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not an image");
   const std::string file = path.string();
   const std::string bytes = read_file_bytes(path);
-  if (bytes.size() >= 3 && bytes.compare(0, 3, "\xFF\xD8\xFF") == 0 && is_truncated_jpeg(bytes))
-    throw_bad_input(file, "truncated JPEG (no end-of-image marker after its data)");
+  if (bytes.size() >= 3 && bytes.compare(0, 3, "\xFF\xD8\xFF") == 0) {
+    if (is_truncated_jpeg(bytes)) throw_bad_input(file, "truncated JPEG (no end-of-image marker after its data)");
+    check_jpeg_data(bytes, file);
+  }
   if (bytes.size() >= 8 && bytes.compare(0, 8, "\x89PNG\r\n\x1A\n") == 0) check_png_chunks(bytes, file);
   cv::Mat image;
   try {
