@@ -97,8 +97,9 @@ void LiveRecorder::run() {
     // Images first, then the frames.jsonl line: every line names complete images.
     const std::string name = item.record["frame"].get<std::string>() + ".png";
     try {
-      for (const auto& [sub, img] : {std::pair{"left", &item.left}, std::pair{"right", &item.right}}) {
-        const fs::path path = partial_ / sub / name;
+      for (const auto& eye : {std::pair{"left", &item.left}, std::pair{"right", &item.right}}) {
+        const cv::Mat* img = eye.second;  // not a structured binding: the lambda captures it (clang < 16)
+        const fs::path path = partial_ / eye.first / name;
         write_atomically(path, [&](const fs::path& tmp) {
           if (!cv::imwrite(tmp.string(), *img, params)) throw_bad_input(path.string(), "cannot write image");
         });
