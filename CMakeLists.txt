@@ -43,6 +43,9 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
+# Bag storage (lib/binocle/bag.cpp): ROS 2's sqlite3 and MCAP with zstd/lz4 chunks.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(BAGLIBS REQUIRED IMPORTED_TARGET sqlite3 libzstd liblz4 zlib)
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -61,7 +64,54 @@ endif()
 target_include_directories(binocle PUBLIC ${CMAKE_SOURCE_DIR}/lib ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(binocle PUBLIC BINOCLE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(binocle PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json
-                      spdlog::spdlog Threads::Threads)
+                      spdlog::spdlog Threads::Threads PkgConfig::BAGLIBS)
+
+# ROS 1 bags through Debian's rosbag_storage (librosbag-dev, libsensor-msgs-dev). Its CMake
+# config drags in pluginlib/ament (which needs the system python's ament_package) and its .pc
+# files are broken (a literal "\${prefix}", a missing pluginlib.pc), so the few libraries the
+# reader needs are found directly. The reader is C++17: ROS 1's generated messages do not
+# compile as C++20.
+option(BINOCLE_ROS1 "Read ROS 1 .bag files (librosbag-dev, libsensor-msgs-dev)" ON)
+if(BINOCLE_ROS1)
+  find_path(ROS1_BAG_INCLUDE rosbag/bag.h)
+  find_path(ROS1_SENSOR_MSGS_INCLUDE sensor_msgs/Image.h)
+  find_path(ROS1_PLUGINLIB_INCLUDE pluginlib/class_loader.hpp PATH_SUFFIXES pluginlib)
+  find_path(ROS1_CLASS_LOADER_INCLUDE class_loader/class_loader.hpp PATH_SUFFIXES class_loader)
+  find_path(ROS1_RCUTILS_INCLUDE rcutils/types.h PATH_SUFFIXES rcutils)
+  find_path(ROS1_RCPPUTILS_INCLUDE rcpputils/shared_library.hpp PATH_SUFFIXES rcpputils)
+  find_path(ROS1_AMENT_INDEX_INCLUDE ament_index_cpp/get_resource.hpp PATH_SUFFIXES ament_index_cpp)
+  set(ROS1_LIB_NAMES rosbag_storage roscpp_serialization rostime cpp_common console_bridge roslz4 boost_filesystem)
+  set(ROS1_LIBS "")
+  set(ROS1_OK ON)
+  foreach(l ${ROS1_LIB_NAMES})
+    find_library(ROS1_LIB_${l} ${l})
+    if(ROS1_LIB_${l})
+      list(APPEND ROS1_LIBS ${ROS1_LIB_${l}})
+    else()
+      set(ROS1_OK OFF)
+    endif()
+  endforeach()
+  foreach(v ROS1_BAG_INCLUDE ROS1_SENSOR_MSGS_INCLUDE ROS1_PLUGINLIB_INCLUDE ROS1_CLASS_LOADER_INCLUDE
+            ROS1_RCUTILS_INCLUDE ROS1_RCPPUTILS_INCLUDE ROS1_AMENT_INDEX_INCLUDE)
+    if(NOT ${v})
+      set(ROS1_OK OFF)
+    endif()
+  endforeach()
+  if(ROS1_OK)
+    add_library(binocle_ros1 OBJECT ${CMAKE_SOURCE_DIR}/lib/binocle/ros1/ros1_bag.cpp)
+    set_target_properties(binocle_ros1 PROPERTIES CXX_STANDARD 17)
+    target_include_directories(binocle_ros1 PRIVATE ${CMAKE_SOURCE_DIR}/lib)
+    target_include_directories(binocle_ros1 SYSTEM PRIVATE ${ROS1_BAG_INCLUDE} ${ROS1_SENSOR_MSGS_INCLUDE}
+      ${ROS1_PLUGINLIB_INCLUDE} ${ROS1_CLASS_LOADER_INCLUDE} ${ROS1_RCUTILS_INCLUDE} ${ROS1_RCPPUTILS_INCLUDE}
+      ${ROS1_AMENT_INDEX_INCLUDE})
+    target_sources(binocle PRIVATE $<TARGET_OBJECTS:binocle_ros1>)
+    target_link_libraries(binocle PUBLIC ${ROS1_LIBS})
+    target_compile_definitions(binocle PRIVATE BINOCLE_HAVE_ROS1)
+    message(STATUS "ROS 1 bags: on")
+  else()
+    message(WARNING "ROS 1 bags: off (librosbag-dev / libsensor-msgs-dev not found)")
+  endif()
+endif()
 
 # The tools: each tools/<name>/ becomes binocle-<name>.
 file(GLOB BINOCLE_TOOL_DIRS LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/*)
