@@ -4,6 +4,7 @@ include(GoogleTest)
 # Each tests/test_*.cpp is its own executable, discovered test by test.
 file(GLOB BINOCLE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_library(binocle_testing STATIC ${CMAKE_CURRENT_SOURCE_DIR}/support/testing.cpp
+            ${CMAKE_CURRENT_SOURCE_DIR}/support/bag_writer.cpp
             ${CMAKE_CURRENT_SOURCE_DIR}/support/schema.cpp)
 target_include_directories(binocle_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
 target_link_libraries(binocle_testing PUBLIC binocle GTest::gtest GTest::gmock)

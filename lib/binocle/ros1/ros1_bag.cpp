@@ -60,6 +60,27 @@ void check_ros1_header(const fs::path& p) {
   if (index_pos == 0) fail_at(name, 17, "an indexed bag (index_pos 0: the recorder did not close it; `rosbag reindex` it)");
   if (index_pos >= size)
     fail_at(name, size, "the bag index at byte " + std::to_string(index_pos) + ", the file ends (truncated)");
+  // The index: conn_count connection records, then chunk_count chunk-info records, each
+  // header_len, header, data_len, data.
+  auto count = [&](const char* key) {
+    const std::string& v = fields[key];
+    if (v.size() != 4) fail_at(name, 17, std::string("a 4-byte ") + key + " in the bag header");
+    return uint32_t(uint8_t(v[0])) | uint32_t(uint8_t(v[1])) << 8 | uint32_t(uint8_t(v[2])) << 16 |
+           uint32_t(uint8_t(v[3])) << 24;
+  };
+  const uint64_t records = uint64_t(count("conn_count")) + count("chunk_count");
+  uint64_t at = index_pos;
+  in.seekg(std::streamoff(at));
+  for (uint64_t i = 0; i < records; ++i) {
+    for (const char* part : {"header", "data"}) {
+      const uint32_t n = u32(at, (std::string("an index record's ") + part + " length").c_str());
+      if (n > size - at - 4)
+        fail_at(name, size, "an index record " + std::string(part) + " of " + std::to_string(n) + " bytes at byte " +
+                                std::to_string(at + 4) + ", the file ends (truncated)");
+      at += 4 + uint64_t(n);
+      in.seekg(std::streamoff(at));
+    }
+  }
 }
 
 ros::Header header(const std_msgs::Header& h) {
