@@ -536,6 +536,19 @@ TEST(Import, TruncatedOrCorruptBagsExit3WithNoOutput) {
       fs::remove(cut_bag);
       EXPECT_EQ(entries_in(work), 0u) << name_of(s);
     }
+    if (s == Storage::db3) {
+      // The b-tree root pages of the topics and messages tables (pages 3 and 4: the writer creates
+      // schema, topics, messages in that order): SQLite reports them malformed.
+      const size_t page = size_t(bytes[16]) << 8 | bytes[17];
+      for (size_t p : {3u, 4u}) {
+        auto bad = bytes;
+        for (size_t i = 0; i < 16; ++i) bad[(p - 1) * page + i] ^= 0xFF;
+        const fs::path bad_bag = work / "flipped.db3";
+        put_file(bad_bag, bad);
+        expect_bad_input(bad_bag, work / "out", "db3 page " + std::to_string(p) + " flipped");
+        fs::remove(bad_bag);
+      }
+    }
     if (bag.extension() == ".mcap" && s != Storage::mcap_unchunked_nosummary) {
       const auto [at, len] = first_chunk(bytes);
       ASSERT_GT(len, 100u);

@@ -162,8 +162,33 @@ class Db3Reader : public BagReader {
     }
     ~Db() { sqlite3_close(db); }
     [[noreturn]] void fail(const std::string& what) const {
+      const int code = db ? sqlite3_errcode(db) & 0xFF : SQLITE_NOMEM;
+      if (code == SQLITE_CORRUPT || code == SQLITE_NOTADB) corrupt();
       throw_bad_input(name, "sqlite3: " + what + ": " + (db ? sqlite3_errmsg(db) : "out of memory") +
                                 " (expected a rosbag2 database with topics and messages tables)");
+    }
+    // SQLite names no offset for a corrupt page; its integrity check names the page.
+    [[noreturn]] void corrupt() const {
+      std::string report = "database disk image is malformed";
+      uint64_t page = 0;
+      sqlite3_stmt* st = nullptr;
+      if (sqlite3_prepare_v2(db, "PRAGMA integrity_check(1)", -1, &st, nullptr) == SQLITE_OK && sqlite3_step(st) == SQLITE_ROW) {
+        if (const auto* t = sqlite3_column_text(st, 0)) report = reinterpret_cast<const char*>(t);
+        size_t at = report.find("page ");
+        if (at == std::string::npos) at = report.find("Page ");
+        if (at != std::string::npos) page = std::strtoull(report.c_str() + at + 5, nullptr, 10);
+      }
+      sqlite3_finalize(st);
+      const std::string h = read_prefix(name, 18);
+      uint64_t size = h.size() == 18 ? (uint64_t(uint8_t(h[16])) << 8 | uint8_t(h[17])) : 0;
+      if (size == 1) size = 65536;
+      if (page > 0 && size > 0)
+        fail_at(name, (page - 1) * size, "an intact SQLite page " + std::to_string(page) + " (" + one_line_text(report) + ")");
+      fail_at(name, 0, "an intact SQLite database (" + one_line_text(report) + ")");
+    }
+    static std::string one_line_text(std::string s) {
+      std::replace(s.begin(), s.end(), '\n', ' ');
+      return s.size() > 200 ? s.substr(0, 200) + "..." : s;
     }
     sqlite3* db = nullptr;
     std::string name;
@@ -292,6 +317,13 @@ std::vector<uint8_t> decompress_chunk(const std::string& compression, const uint
   return out;
 }
 
+const char* record_name(uint8_t op) {
+  static const char* names[] = {"an unknown", "a Header", "a Footer", "a Schema", "a Channel", "a Message", "a Chunk",
+                                "a MessageIndex", "a ChunkIndex", "an Attachment", "an AttachmentIndex", "a Statistics",
+                                "a Metadata", "a MetadataIndex", "a SummaryOffset", "a DataEnd"};
+  return op < 16 ? names[op] : names[0];
+}
+
 // Walks the records of `p[0, n)`: the file (top = true) or one decompressed chunk.
 void walk_records(const uint8_t* p, size_t n, uint64_t base, bool top, McapState& st, const std::string& name,
                   const std::function<void(const McapMessageView&)>& fn) {
@@ -303,8 +335,9 @@ void walk_records(const uint8_t* p, size_t n, uint64_t base, bool top, McapState
     uint64_t len = 0;
     for (int i = 0; i < 8; ++i) len |= uint64_t(p[pos + 1 + size_t(i)]) << (8 * i);
     if (len > n - pos - 9)
-      fail_at(name, at, "a record of " + std::to_string(len) + " bytes (opcode " + std::to_string(op) + "), the " +
-                            std::string(top ? "file" : "chunk") + " ends after " + std::to_string(n - pos - 9));
+      fail_at(name, at, std::string(record_name(op)) + " record of " + std::to_string(len) + " bytes, the " +
+                            std::string(top ? "file" : "chunk") + " ends " + std::to_string(n - pos - 9) +
+                            " bytes into it (truncated)");
     const uint8_t* c = p + pos + 9;
     const uint64_t c_at = at + 9;
     pos += 9 + size_t(len);
