@@ -34,6 +34,8 @@ namespace {
 const uint8_t kMcapMagic[8] = {0x89, 'M', 'C', 'A', 'P', '0', '\r', '\n'};
 const char kSqliteMagic[16] = "SQLite format 3";  // 15 chars + NUL
 const char kRos1Magic[] = "#ROSBAG V2.0\n";
+// Recorders write chunks of a few MiB; a larger declared size is corruption, not a chunk to allocate.
+constexpr uint64_t kMaxChunkBytes = uint64_t(1) << 30;
 
 std::string read_prefix(const fs::path& p, size_t n) {
   std::ifstream in(p, std::ios::binary);
@@ -283,7 +285,15 @@ struct McapState {
 
 std::vector<uint8_t> decompress_chunk(const std::string& compression, const uint8_t* p, size_t n, uint64_t size,
                                       const std::string& name, uint64_t at) {
-  if (size > (uint64_t(1) << 34)) fail_at(name, at, "a chunk of at most 16 GiB uncompressed");
+  if (size > kMaxChunkBytes) fail_at(name, at, "a chunk of at most 1 GiB uncompressed, it declares " + std::to_string(size));
+  if (compression.empty() && n != size)
+    fail_at(name, at, "an uncompressed chunk of " + std::to_string(size) + " bytes, it holds " + std::to_string(n));
+  if (compression == "zstd") {
+    const unsigned long long declared = ZSTD_getFrameContentSize(p, n);
+    if (declared == ZSTD_CONTENTSIZE_ERROR) fail_at(name, at, "a zstd frame");
+    if (declared != ZSTD_CONTENTSIZE_UNKNOWN && declared != size)
+      fail_at(name, at, "a zstd frame of " + std::to_string(size) + " bytes, it declares " + std::to_string(declared));
+  }
   std::vector<uint8_t> out(static_cast<size_t>(size));
   if (compression == "zstd") {
     const size_t r = ZSTD_decompress(out.data(), out.size(), p, n);
@@ -309,7 +319,6 @@ std::vector<uint8_t> decompress_chunk(const std::string& compression, const uint
     if (r != 0 || out_pos != size)
       fail_at(name, at, std::to_string(size) + " bytes from a complete lz4 frame, got " + std::to_string(out_pos));
   } else if (compression.empty()) {
-    if (n != size) fail_at(name, at, "an uncompressed chunk of " + std::to_string(size) + " bytes, it holds " + std::to_string(n));
     std::memcpy(out.data(), p, n);
   } else {
     fail_at(name, at, "chunk compression '', zstd or lz4, found '" + compression + "'");
