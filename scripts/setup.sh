@@ -6,6 +6,9 @@ packages=(
   libopencv-dev libopencv-contrib-dev opencv-doc
   libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libsqlite3-dev libzstd-dev liblz4-dev zlib1g-dev             # binocle-import: ROS 2 bags (sqlite3, MCAP)
+  librosbag-dev libsensor-msgs-dev                              # binocle-import: ROS 1 bags
+  python3-rosbag python3-sensor-msgs                            # test_import: ROS 1 bags written by rosbag
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -319,7 +319,7 @@ std::vector<uint8_t> decompress_chunk(const std::string& compression, const uint
     if (r != 0 || out_pos != size)
       fail_at(name, at, std::to_string(size) + " bytes from a complete lz4 frame, got " + std::to_string(out_pos));
   } else if (compression.empty()) {
-    std::memcpy(out.data(), p, n);
+    if (n > 0) std::memcpy(out.data(), p, n);
   } else {
     fail_at(name, at, "chunk compression '', zstd or lz4, found '" + compression + "'");
   }
