@@ -586,6 +586,30 @@ TEST(Import, RefusesANonEmptyOutput) {
   EXPECT_FALSE(fs::exists(tmp / "o3"));
 }
 
+// Files that are no recording at all: exit 3, one line naming the file.
+TEST(Import, NonBagsAreRefusedByContent) {
+  TempDir tmp;
+  std::ofstream(tmp / "empty.mcap") << "";
+  std::ofstream(tmp / "text.db3") << "hello, not a database\n";
+  std::ofstream(tmp / "old.bag") << "#ROSBAG V1.2\n" << std::string(100, 'x');
+  fs::create_directories(tmp / "not_a_bag");
+  std::ofstream(tmp / "magic_only.mcap", std::ios::binary) << std::string("\x89MCAP0\r\n", 8);
+  for (const auto& [file, want] : std::vector<std::pair<std::string, std::string>>{
+           {"empty.mcap", "byte 0: expected the magic"},
+           {"text.db3", "byte 0: expected the magic"},
+           {"old.bag", "byte 0: expected \"#ROSBAG V2.0\""},
+           {"not_a_bag", "without metadata.yaml"},
+           {"magic_only.mcap", "byte 8: expected a Footer record"},
+           {"missing.mcap", "no such file"}}) {
+    const auto res = run_tool("binocle-import", import_args(tmp / file, tmp / "out"));
+    EXPECT_EQ(res.exit_code, 3) << file << ": " << res.err;
+    EXPECT_NE(res.err.find(file + ": "), std::string::npos) << res.err;
+    EXPECT_NE(res.err.find(want), std::string::npos) << res.err;
+    EXPECT_EQ(std::count(res.err.begin(), res.err.end(), '\n'), 1) << res.err;
+    EXPECT_FALSE(fs::exists(tmp / "out"));
+  }
+}
+
 // --- library units ---------------------------------------------------------------------------
 
 // Approximate sync against drawn truth: true pairs with |dt| <= 4 ms, distractors >= 12 ms away

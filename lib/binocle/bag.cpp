@@ -20,6 +20,10 @@
 namespace binocle {
 namespace fs = std::filesystem;
 
+void throw_bad_bag(const std::string& file, uint64_t offset, const std::string& expected) {
+  throw_bad_input(file, "byte " + std::to_string(offset) + ": expected " + expected);
+}
+
 const char* to_string(BagFormat f) {
   switch (f) {
     case BagFormat::db3: return "db3";
@@ -81,7 +85,7 @@ class MappedFile {
 };
 
 [[noreturn]] void fail_at(const std::string& file, uint64_t offset, const std::string& expected) {
-  throw_bad_input(file, "byte " + std::to_string(offset) + ": expected " + expected);
+  throw_bad_bag(file, offset, expected);
 }
 
 // --- sqlite3 (.db3) ----------------------------------------------------------------------------

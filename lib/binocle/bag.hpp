@@ -43,6 +43,9 @@ class BagReader {
   virtual void read(const std::set<std::string>& topics, const std::function<void(const BagMessage&)>& fn) = 0;
 };
 
+// Throws bad_input "<file>: byte <offset>: expected <expected>": the one error shape of the readers.
+[[noreturn]] void throw_bad_bag(const std::string& file, uint64_t offset, const std::string& expected);
+
 // Opens a recording by content: a ROS 2 bag directory (metadata.yaml and its .db3 / .mcap files,
 // read in name order), a .db3 (SQLite) file, an .mcap file or a ROS 1 .bag file. Anything else,
 // or a file that is not what its first bytes promise, is bad_input.

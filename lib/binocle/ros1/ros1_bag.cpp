@@ -19,7 +19,7 @@ namespace fs = std::filesystem;
 namespace {
 
 [[noreturn]] void fail_at(const std::string& file, uint64_t offset, const std::string& expected) {
-  throw_bad_input(file, "byte " + std::to_string(offset) + ": expected " + expected);
+  throw_bad_bag(file, offset, expected);
 }
 
 // rosbag reports a truncated file as an unindexed bag or a short read without an offset, so read
