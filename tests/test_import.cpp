@@ -72,7 +72,14 @@ const fs::path& sim_dataset() {
 }
 
 // How a recording carries the images.
-enum class Carry { raw_bgr_rgb, raw_mono, compressed_png };
+enum class Carry { raw_bgr_rgb, raw_mono, raw_mono16_be, compressed_png, compressed_jpeg, jpeg_left_png_right };
+
+// The JPEG a camera driver would send for an image (quality 90).
+std::vector<uint8_t> jpeg_of(const cv::Mat& img) {
+  std::vector<uint8_t> buf;
+  cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 90});
+  return buf;
+}
 
 struct SpecOptions {
   Carry carry = Carry::raw_bgr_rgb;
@@ -87,17 +94,37 @@ SpecMessage image_message(const std::string& topic, const cv::Mat& img, Carry ca
                           const fs::path& file) {
   SpecMessage m;
   m.topic = topic;
+  if (carry == Carry::jpeg_left_png_right) carry = right ? Carry::compressed_png : Carry::compressed_jpeg;
   if (carry == Carry::compressed_png) {
     m.kind = "CompressedImage";
     m.format = "png";
     m.data = file_bytes(file);
     return m;
   }
+  if (carry == Carry::compressed_jpeg) {
+    m.kind = "CompressedImage";
+    m.format = "bgr8; jpeg compressed bgr8";  // image_transport's format string
+    m.data = jpeg_of(img);
+    return m;
+  }
   m.kind = "Image";
   cv::Mat pix = img;
-  if (carry == Carry::raw_mono) {
+  if (carry == Carry::raw_mono || carry == Carry::raw_mono16_be) {
     if (pix.channels() == 3) cv::cvtColor(pix, pix, cv::COLOR_BGR2GRAY);
     m.encoding = "mono8";
+    if (carry == Carry::raw_mono16_be) {
+      // 16 bits: grey * 257 + x, stored big endian.
+      cv::Mat wide(pix.size(), CV_16UC1);
+      for (int y = 0; y < pix.rows; ++y)
+        for (int x = 0; x < pix.cols; ++x) {
+          const uint16_t v = uint16_t(pix.at<uint8_t>(y, x) * 257 + x);
+          const uint8_t be[2] = {uint8_t(v >> 8), uint8_t(v & 0xFF)};
+          std::memcpy(&wide.at<uint16_t>(y, x), be, 2);
+        }
+      pix = wide;
+      m.encoding = "mono16";
+      m.is_bigendian = 1;
+    }
   } else {
     EXPECT_EQ(pix.channels(), 3);
     m.encoding = right ? "rgb8" : "bgr8";
@@ -364,6 +391,62 @@ TEST(Import, CompressedPngBytesAreKept) {
       EXPECT_TRUE(same_file(a.frames[i].left, b.frames[i].left)) << name_of(s) << " " << i;
       EXPECT_TRUE(same_file(a.frames[i].right, b.frames[i].right)) << name_of(s) << " " << i;
     }
+  }
+}
+
+// JPEGs (image_transport's format string) are kept byte for byte; a pair with a JPEG left and a
+// PNG right is stored as PNG on both sides (datasets pair by file name), the JPEG decoded.
+TEST(Import, CompressedJpegBytesAreKeptAndMixedPairsBecomePng) {
+  const fs::path& orig = sim_dataset();
+  const Dataset a = open_dataset(orig);
+  for (Carry carry : {Carry::compressed_jpeg, Carry::jpeg_left_png_right}) {
+    TempDir tmp;
+    Expected ex;
+    SpecOptions so;
+    so.carry = carry;
+    std::string why;
+    const fs::path bag = write_bag(tmp / "bag", Storage::mcap_zstd, spec_from_dataset(orig, so, &ex), &why);
+    const auto res = run_tool("binocle-import", import_args(bag, tmp / "out"));
+    ASSERT_EQ(res.exit_code, 0) << res.err;
+    const Dataset b = open_dataset(tmp / "out");
+    ASSERT_EQ(b.frames.size(), a.frames.size());
+    for (size_t i = 0; i < a.frames.size(); ++i) {
+      const auto jl = jpeg_of(read_image(a.frames[i].left));
+      if (carry == Carry::compressed_jpeg) {
+        EXPECT_EQ(testing::parse_records(res.out).at(0)["image_storage"], "jpeg");
+        EXPECT_EQ(b.frames[i].left.extension(), ".jpg");
+        EXPECT_EQ(file_bytes(b.frames[i].left), jl) << i;
+        EXPECT_EQ(file_bytes(b.frames[i].right), jpeg_of(read_image(a.frames[i].right))) << i;
+      } else {
+        EXPECT_EQ(b.frames[i].left.extension(), ".png");
+        EXPECT_TRUE(same_pixels(read_image(b.frames[i].left), cv::imdecode(jl, cv::IMREAD_UNCHANGED))) << i;
+        EXPECT_TRUE(same_file(b.frames[i].right, a.frames[i].right)) << i;
+      }
+    }
+  }
+}
+
+// mono16 (big endian here) becomes a 16-bit PNG with the same values.
+TEST(Import, Mono16BecomesA16BitPng) {
+  const fs::path& orig = sim_dataset();
+  TempDir tmp;
+  Expected ex;
+  SpecOptions so;
+  so.carry = Carry::raw_mono16_be;
+  std::string why;
+  const fs::path bag = write_bag(tmp / "bag", Storage::db3, spec_from_dataset(orig, so, &ex), &why);
+  const auto res = run_tool("binocle-import", import_args(bag, tmp / "out"));
+  ASSERT_EQ(res.exit_code, 0) << res.err;
+  const Dataset a = open_dataset(orig), b = open_dataset(tmp / "out");
+  for (size_t i = 0; i < a.frames.size(); ++i) {
+    cv::Mat gray;
+    cv::cvtColor(read_image(a.frames[i].left), gray, cv::COLOR_BGR2GRAY);
+    const cv::Mat got = read_image(b.frames[i].left, cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(got.type(), CV_16UC1);
+    int wrong = 0;
+    for (int y = 0; y < gray.rows; ++y)
+      for (int x = 0; x < gray.cols; ++x) wrong += got.at<uint16_t>(y, x) != uint16_t(gray.at<uint8_t>(y, x) * 257 + x);
+    EXPECT_EQ(wrong, 0) << i;
   }
 }
 
