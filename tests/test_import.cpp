@@ -667,6 +667,15 @@ TEST(Import, RefusesANonEmptyOutput) {
   EXPECT_EQ(missing.exit_code, 3) << missing.err;
   EXPECT_NE(missing.err.find("/nope"), std::string::npos);
   EXPECT_FALSE(fs::exists(tmp / "o3"));
+  const auto wrong = run_tool("binocle-import", {bag.string(), "--left", "/stereo/left/camera_info", "--right",
+                                                 "/stereo/right/image", "-o", (tmp / "o4").string()});
+  EXPECT_EQ(wrong.exit_code, 3) << wrong.err;
+  EXPECT_NE(wrong.err.find("has type sensor_msgs/msg/CameraInfo, expected sensor_msgs/Image"), std::string::npos) << wrong.err;
+  EXPECT_FALSE(fs::exists(tmp / "o4"));
+  const auto one_info = run_tool("binocle-import", {bag.string(), "--left", "/stereo/left/image", "--right", "/stereo/right/image",
+                                                    "--camera-info-left", "/stereo/left/camera_info", "-o", (tmp / "o5").string()});
+  EXPECT_EQ(one_info.exit_code, 2) << one_info.err;
+  EXPECT_NE(one_info.err.find("--camera-info-right"), std::string::npos) << one_info.err;
 }
 
 // Files that are no recording at all: exit 3, one line naming the file.

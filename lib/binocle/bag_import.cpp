@@ -280,19 +280,19 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
   // Topics: present, and of the right types.
   std::map<std::string, BagTopic> topics;
   for (auto& t : bag.topics()) topics[t.name] = t;
-  auto need = [&](const std::string& name, std::initializer_list<ros::Kind> kinds, const char* role) -> bool {
+  // False when the topic is absent; bad_input when it has another type.
+  auto need = [&](const std::string& name, bool camera_info, const char* role) -> bool {
     const auto it = topics.find(name);
     if (it == topics.end()) return false;
     const auto k = ros::kind_of(it->second.type);
-    if (std::find(kinds.begin(), kinds.end(), k) == kinds.end())
+    const bool ok = camera_info ? k == ros::Kind::camera_info : k == ros::Kind::image || k == ros::Kind::compressed_image;
+    if (!ok)
       throw_bad_input(bag_name, std::string(role) + " topic " + name + " has type " + it->second.type + ", expected " +
-                                    (k == ros::Kind::camera_info || *kinds.begin() == ros::Kind::camera_info
-                                         ? "sensor_msgs/CameraInfo"
-                                         : "sensor_msgs/Image or sensor_msgs/CompressedImage"));
+                                    (camera_info ? "sensor_msgs/CameraInfo" : "sensor_msgs/Image or sensor_msgs/CompressedImage"));
     return true;
   };
   for (const auto& [topic, role] : {std::pair{o.left_topic, "left"}, std::pair{o.right_topic, "right"}})
-    if (!need(topic, {ros::Kind::image, ros::Kind::compressed_image}, role))
+    if (!need(topic, false, role))
       throw_bad_input(bag_name, std::string("has no ") + role + " image topic " + topic + " (see --list)");
   ImportSummary s;
   s.bag = bag_name;
@@ -301,7 +301,7 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
   bool want_rig = !o.camera_info_left.empty();
   if (want_rig) {
     for (const auto& [topic, role] : {std::pair{o.camera_info_left, "left camera_info"}, std::pair{o.camera_info_right, "right camera_info"}})
-      if (!need(topic, {ros::Kind::camera_info}, role)) {
+      if (!need(topic, true, role)) {
         s.warnings.push_back(std::string("no ") + role + " topic " + topic + " in the bag: the dataset has no rig.yaml");
         want_rig = false;
       }
@@ -392,7 +392,7 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
   const int64_t t0 = shots[0][pairs.front().first].stamp_ns;
   for (size_t i = 0; i < pairs.size(); ++i) {
     Shot* sh[2] = {&shots[0][pairs[i].first], &shots[1][pairs[i].second]};
-    char name[16];
+    char name[24];
     std::snprintf(name, sizeof name, "%06zu", i);
     if (sh[0]->ext != sh[1]->ext) {
       for (Shot* x : sh)
