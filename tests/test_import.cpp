@@ -13,6 +13,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "bag_writer.hpp"
+#include "schema.hpp"
 #include "binocle/bag.hpp"
 #include "binocle/bag_import.hpp"
 #include "binocle/dataset.hpp"
@@ -327,7 +328,9 @@ TEST_P(ImportRoundTrip, ImagesStampsRigAndPipelineMatchTheOriginal) {
   EXPECT_EQ(summary["unpaired_left"], 0);
   EXPECT_EQ(summary["unpaired_right"], 0);
   EXPECT_EQ(summary["rig"], true);
-  EXPECT_EQ(summary["format"], GetParam() == Storage::ros1 ? "ros1" : GetParam() <= Storage::db3_dir ? "db3" : "mcap");
+  EXPECT_EQ(summary["storage"], GetParam() == Storage::ros1 ? "ros1" : GetParam() <= Storage::db3_dir ? "db3" : "mcap");
+  const auto problems = testing::schema_problems(testing::load_schema("import"), summary);
+  EXPECT_TRUE(problems.empty()) << problems.front();
 
   const Dataset a = open_dataset(orig), b = open_dataset(out);
   ASSERT_EQ(b.frames.size(), a.frames.size());
@@ -339,6 +342,8 @@ TEST_P(ImportRoundTrip, ImagesStampsRigAndPipelineMatchTheOriginal) {
     EXPECT_EQ(b.frames[i].record.at("stamp_right_ns").get<int64_t>(), ex.right_ns[i]);
     EXPECT_EQ(b.frames[i].record.at("log_time_left_ns").get<int64_t>(), ex.left_ns[i] + 2000000);
     EXPECT_DOUBLE_EQ(b.frames[i].record.at("t").get<double>(), double(ex.left_ns[i] - ex.left_ns[0]) / 1e9);
+    const auto fp = testing::schema_problems(testing::load_schema("import").at("$defs").at("frame"), b.frames[i].record);
+    EXPECT_TRUE(fp.empty()) << fp.front();
   }
   const Rig ra = load_rig(orig / "rig.yaml"), rb = load_rig(out / "rig.yaml");
   EXPECT_EQ(rb.image_size, ra.image_size);
@@ -562,6 +567,8 @@ TEST(Import, ListPrintsTopicsTypesAndCounts) {
     const auto res = run_tool("binocle-import", {bag.string(), "--list"});
     ASSERT_EQ(res.exit_code, 0) << res.err;
     const auto j = testing::parse_records(res.out).at(0);
+    EXPECT_EQ(j["format"], "binocle.import-list/1");
+    EXPECT_EQ(j["storage"], s == Storage::ros1 ? "ros1" : s == Storage::db3 ? "db3" : "mcap");
     const std::string ns = s == Storage::ros1 ? "sensor_msgs/" : "sensor_msgs/msg/";
     ASSERT_EQ(j["topics"].size(), 4u) << j.dump();
     std::map<std::string, std::pair<std::string, uint64_t>> got;

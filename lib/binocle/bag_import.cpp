@@ -41,8 +41,9 @@ json ImportOptions::to_json() const {
 }
 
 json ImportSummary::to_json() const {
-  return {{"bag", bag},
-          {"format", format},
+  return {{"format", "binocle.import/1"},
+          {"bag", bag},
+          {"storage", format},
           {"output", output},
           {"left_messages", left_messages},
           {"right_messages", right_messages},
@@ -266,7 +267,7 @@ json list_topics(BagReader& bag, const fs::path& bag_path) {
   json topics = json::array();
   for (const auto& t : bag.topics())
     topics.push_back({{"name", t.name}, {"type", t.type}, {"serialization", t.serialization}, {"count", t.count}});
-  return {{"bag", bag_path.string()}, {"format", to_string(bag.format())}, {"topics", topics}};
+  return {{"format", "binocle.import-list/1"}, {"bag", bag_path.string()}, {"storage", to_string(bag.format())}, {"topics", topics}};
 }
 
 ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::path& out, const ImportOptions& o,

@@ -44,7 +44,7 @@ cv::Mat image_to_mat(const ros::Image& image, const std::string& where);
 Rig rig_from_camera_info(const ros::CameraInfo& left, const ros::CameraInfo& right, const std::string& where);
 
 struct ImportSummary {
-  std::string bag, format, output;
+  std::string bag, format, output;  // format: the storage, db3 | mcap | ros1
   size_t left_messages = 0, right_messages = 0;
   size_t pairs = 0, unpaired_left = 0, unpaired_right = 0;
   double max_pair_dt_ms = 0;  // |left stamp - right stamp| over the pairs
@@ -60,7 +60,7 @@ struct ImportSummary {
 ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::path& out, const ImportOptions& options,
                          const std::function<void(size_t done, size_t total)>& progress = {});
 
-// `--list`: {"bag", "format", "topics": [{"name", "type", "serialization", "count"}]}.
+// `--list`: {"format": "binocle.import-list/1", "bag", "storage", "topics": [{"name", "type", "serialization", "count"}]}.
 json list_topics(BagReader& bag, const fs::path& bag_path);
 
 }  // namespace binocle::bag_import

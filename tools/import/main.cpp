@@ -20,10 +20,10 @@ int main(int argc, char** argv) {
       "Formats: docs/formats.md#binocle-import, docs/ros.md.\n\n"
       "Example:\n"
       "  $ binocle-import run1/ --list\n"
-      "  {\"bag\":\"run1/\",\"format\":\"mcap\",\"topics\":[{\"count\":300,\"name\":\"/stereo/left/image_raw\",...}]}\n"
+      "  {\"bag\":\"run1/\",\"format\":\"binocle.import-list/1\",\"storage\":\"mcap\",\"topics\":[{\"count\":300,...}]}\n"
       "  $ binocle-import run1/ --left /stereo/left/image_raw --right /stereo/right/image_raw \\\n"
       "      --camera-info-left /stereo/left/camera_info --camera-info-right /stereo/right/camera_info -o ds1\n"
-      "  {\"bag\":\"run1/\",\"pairs\":300,\"unpaired_left\":0,\"unpaired_right\":1,\"rig\":true,...}\n",
+      "  {\"bag\":\"run1/\",\"format\":\"binocle.import/1\",\"pairs\":300,\"unpaired_left\":0,\"unpaired_right\":1,\"rig\":true,...}\n",
       "binocle-import"};
   std::string bag_path, output;
   bool list = false, dump_config = false;
