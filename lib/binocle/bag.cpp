@@ -519,6 +519,10 @@ std::unique_ptr<BagReader> open_bag(const fs::path& path) {
     if (!db3.empty() && !mcap.empty()) throw_bad_input(name, "holds both .db3 and .mcap files; expected one storage");
     if (!db3.empty()) return open_db3(db3);
     if (!mcap.empty()) return open_mcap(mcap);
+    for (const auto& e : fs::directory_iterator(path))
+      if (e.path().extension() == ".zstd")
+        throw_bad_input(e.path().string(), "a file-compressed rosbag2 split (compression_mode FILE): decompress it "
+                                           "first (zstd -d), then import the directory");
     throw_bad_input(name, "ROS 2 bag directory without .db3 or .mcap files");
   }
   if (!fs::exists(path)) throw_bad_input(name, "no such file or directory");
