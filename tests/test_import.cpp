@@ -271,6 +271,15 @@ std::vector<std::string> import_args(const fs::path& bag, const fs::path& out, b
   return a;
 }
 
+// The simulator dataset recorded as `s` with `so`, imported into tmp/out (with camera_info topics).
+testing::RunResult import_recording(const TempDir& tmp, Storage s, const SpecOptions& so) {
+  Expected ex;
+  std::string why;
+  const fs::path bag = write_bag(tmp / "bag", s, spec_from_dataset(sim_dataset(), so, &ex), &why);
+  EXPECT_FALSE(bag.empty()) << why;
+  return run_tool("binocle-import", import_args(bag, tmp / "out"));
+}
+
 bool same_pixels(const cv::Mat& a, const cv::Mat& b) {
   if (a.size() != b.size() || a.type() != b.type()) return false;
   for (int y = 0; y < a.rows; ++y)
@@ -406,12 +415,9 @@ TEST(Import, CompressedJpegBytesAreKeptAndMixedPairsBecomePng) {
   const Dataset a = open_dataset(orig);
   for (Carry carry : {Carry::compressed_jpeg, Carry::jpeg_left_png_right}) {
     TempDir tmp;
-    Expected ex;
     SpecOptions so;
     so.carry = carry;
-    std::string why;
-    const fs::path bag = write_bag(tmp / "bag", Storage::mcap_zstd, spec_from_dataset(orig, so, &ex), &why);
-    const auto res = run_tool("binocle-import", import_args(bag, tmp / "out"));
+    const auto res = import_recording(tmp, Storage::mcap_zstd, so);
     ASSERT_EQ(res.exit_code, 0) << res.err;
     const Dataset b = open_dataset(tmp / "out");
     ASSERT_EQ(b.frames.size(), a.frames.size());
@@ -435,12 +441,9 @@ TEST(Import, CompressedJpegBytesAreKeptAndMixedPairsBecomePng) {
 TEST(Import, Mono16BecomesA16BitPng) {
   const fs::path& orig = sim_dataset();
   TempDir tmp;
-  Expected ex;
   SpecOptions so;
   so.carry = Carry::raw_mono16_be;
-  std::string why;
-  const fs::path bag = write_bag(tmp / "bag", Storage::db3, spec_from_dataset(orig, so, &ex), &why);
-  const auto res = run_tool("binocle-import", import_args(bag, tmp / "out"));
+  const auto res = import_recording(tmp, Storage::db3, so);
   ASSERT_EQ(res.exit_code, 0) << res.err;
   const Dataset a = open_dataset(orig), b = open_dataset(tmp / "out");
   for (size_t i = 0; i < a.frames.size(); ++i) {
@@ -459,13 +462,10 @@ TEST(Import, Mono16BecomesA16BitPng) {
 TEST(Import, Mono8WithPaddedStep) {
   const fs::path& orig = sim_dataset();
   TempDir tmp;
-  Expected ex;
   SpecOptions so;
   so.carry = Carry::raw_mono;
   so.step_pad = 13;
-  std::string why;
-  const fs::path bag = write_bag(tmp / "bag", Storage::mcap_lz4, spec_from_dataset(orig, so, &ex), &why);
-  const auto res = run_tool("binocle-import", import_args(bag, tmp / "out"));
+  const auto res = import_recording(tmp, Storage::mcap_lz4, so);
   ASSERT_EQ(res.exit_code, 0) << res.err;
   const Dataset a = open_dataset(orig), b = open_dataset(tmp / "out");
   for (size_t i = 0; i < a.frames.size(); ++i) {
