@@ -553,6 +553,26 @@ TEST(Import, MissingCameraInfoGivesNoRigAndAWarning) {
   }
 }
 
+// A camera_info that changes mid-recording: the rig comes from the first message, with a warning.
+TEST(Import, ChangingCameraInfoUsesTheFirstAndWarns) {
+  const fs::path& orig = sim_dataset();
+  TempDir tmp;
+  Expected ex;
+  BagSpec spec = spec_from_dataset(orig, {}, &ex);
+  for (auto it = spec.messages.rbegin(); it != spec.messages.rend(); ++it)
+    if (it->topic == "/stereo/right/camera_info") {
+      it->k[0] += 3.0;
+      break;
+    }
+  std::string why;
+  const fs::path bag = write_bag(tmp / "bag", Storage::mcap_zstd, spec, &why);
+  const auto res = run_tool("binocle-import", import_args(bag, tmp / "out"));
+  ASSERT_EQ(res.exit_code, 0) << res.err;
+  EXPECT_NE(res.err.find("/stereo/right/camera_info changes during the recording"), std::string::npos) << res.err;
+  const Rig a = load_rig(orig / "rig.yaml"), b = load_rig(tmp / "out" / "rig.yaml");
+  EXPECT_EQ(b.right->K(0, 0), a.right->K(0, 0));
+}
+
 // --list: topics, types and counts as JSON, the same for every storage.
 TEST(Import, ListPrintsTopicsTypesAndCounts) {
   const fs::path& orig = sim_dataset();

@@ -330,6 +330,7 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
 
   std::vector<Shot> shots[2];
   std::optional<ros::CameraInfo> info[2];
+  bool info_changed[2] = {false, false};
   size_t done = 0;
   std::set<std::string> wanted{o.left_topic, o.right_topic};
   if (want_rig) wanted.insert({o.camera_info_left, o.camera_info_right});
@@ -337,7 +338,15 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
     throw_if_interrupted();
     if (want_rig && (m.topic == o.camera_info_left || m.topic == o.camera_info_right)) {
       const int side = m.topic == o.camera_info_left ? 0 : 1;
-      if (const auto* ci = std::get_if<ros::CameraInfo>(&m.msg); ci && !info[side]) info[side] = *ci;
+      if (const auto* ci = std::get_if<ros::CameraInfo>(&m.msg)) {
+        if (!info[side]) {
+          info[side] = *ci;
+        } else if (!info_changed[side] && (ci->k != info[side]->k || ci->d != info[side]->d || ci->r != info[side]->r ||
+                                           ci->p != info[side]->p)) {
+          info_changed[side] = true;
+          s.warnings.push_back(m.topic + " changes during the recording; rig.yaml is made from its first message");
+        }
+      }
       return;
     }
     const int side = m.topic == o.left_topic ? 0 : 1;
@@ -430,6 +439,9 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
       s.warnings.push_back(std::string("no decodable message on ") + (info[0] ? o.camera_info_right : o.camera_info_left) +
                            ": the dataset has no rig.yaml");
     } else {
+      for (const auto* ci : {&*info[0], &*info[1]})
+        if (ci->binning_x > 1 || ci->binning_y > 1 || ci->roi_width > 0 || ci->roi_height > 0)
+          s.warnings.push_back("camera_info binning/roi are ignored: rig.yaml describes the full-resolution sensor");
       const Rig rig = rig_from_camera_info(*info[0], *info[1], bag_name + ": " + o.camera_info_left + ", " + o.camera_info_right);
       if (rig.image_size != shots[0][pairs.front().first].size && !shots[0][pairs.front().first].size.empty())
         s.warnings.push_back("camera_info size " + std::to_string(rig.image_size.width) + "x" +
