@@ -553,6 +553,36 @@ TEST(Import, MissingCameraInfoGivesNoRigAndAWarning) {
   }
 }
 
+// A driver that leaves header stamps at 0: refused with the hint, and paired by receive time with
+// --sync-on log (log times keep the original pairs 0..10 ms apart).
+TEST(Import, ZeroHeaderStampsNeedSyncOnLog) {
+  const fs::path& orig = sim_dataset();
+  TempDir tmp;
+  Expected ex;
+  SpecOptions so;
+  so.jitter_ns = 5000000;
+  BagSpec spec = spec_from_dataset(orig, so, &ex);
+  for (auto& m : spec.messages) m.sec = 0, m.nanosec = 0;
+  std::string why;
+  const fs::path bag = write_bag(tmp / "bag", Storage::db3, spec, &why);
+  const auto res = run_tool("binocle-import", import_args(bag, tmp / "out"));
+  EXPECT_EQ(res.exit_code, 3) << res.err;
+  EXPECT_NE(res.err.find("header stamp is 0"), std::string::npos) << res.err;
+  EXPECT_NE(res.err.find("--sync-on log"), std::string::npos) << res.err;
+  EXPECT_FALSE(fs::exists(tmp / "out"));
+  auto args = import_args(bag, tmp / "out");
+  args.insert(args.end(), {"--sync-on", "log"});
+  const auto log = run_tool("binocle-import", args);
+  ASSERT_EQ(log.exit_code, 0) << log.err;
+  EXPECT_EQ(testing::parse_records(log.out).at(0)["pairs"], kFrames);
+  const Dataset a = open_dataset(orig), b = open_dataset(tmp / "out");
+  ASSERT_EQ(b.frames.size(), a.frames.size());
+  for (size_t i = 0; i < a.frames.size(); ++i) {
+    EXPECT_EQ(b.frames[i].record.at("log_time_right_ns").get<int64_t>(), ex.right_ns[i] + 2000000);
+    EXPECT_TRUE(same_pixels(read_image(a.frames[i].right), read_image(b.frames[i].right))) << i;
+  }
+}
+
 // A camera_info that changes mid-recording: the rig comes from the first message, with a warning.
 TEST(Import, ChangingCameraInfoUsesTheFirstAndWarns) {
   const fs::path& orig = sim_dataset();

@@ -27,6 +27,7 @@ bool ImportOptions::validate(std::string* why) const {
   if (left_topic == right_topic) return fail("right_topic: must differ from the left topic");
   if (!(sync_tolerance_ms >= 0) || !std::isfinite(sync_tolerance_ms) || sync_tolerance_ms > 1e6)
     return fail("sync_tolerance_ms: must be in [0, 1e6] ms");
+  if (sync_on != "header" && sync_on != "log") return fail("sync_on: must be header or log");
   if (camera_info_left.empty() != camera_info_right.empty())
     return fail("camera_info_right: give both camera_info topics or neither");
   return true;
@@ -37,7 +38,8 @@ json ImportOptions::to_json() const {
           {"right_topic", right_topic},
           {"camera_info_left", camera_info_left},
           {"camera_info_right", camera_info_right},
-          {"sync_tolerance_ms", sync_tolerance_ms}};
+          {"sync_tolerance_ms", sync_tolerance_ms},
+          {"sync_on", sync_on}};
 }
 
 json ImportSummary::to_json() const {
@@ -378,9 +380,23 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
   if (shots[0].empty() || shots[1].empty())
     throw_bad_input(bag_name, "no messages on " + (shots[0].empty() ? o.left_topic : o.right_topic));
 
+  const bool by_log = o.sync_on == "log";
+  auto key = [&](const Shot& sh) { return by_log ? sh.log_ns : sh.stamp_ns; };
   std::vector<int64_t> stamps[2];
-  for (int k = 0; k < 2; ++k)
-    for (const auto& sh : shots[k]) stamps[k].push_back(sh.stamp_ns);
+  for (int k = 0; k < 2; ++k) {
+    const std::string& topic = k ? o.right_topic : o.left_topic;
+    for (const auto& sh : shots[k]) stamps[k].push_back(key(sh));
+    if (!by_log && std::all_of(stamps[k].begin(), stamps[k].end(), [](int64_t t) { return t == 0; }))
+      throw_bad_input(bag_name, "every " + topic + " header stamp is 0 (the driver does not stamp its images): "
+                                "pair by the recorder's receive time with --sync-on log");
+    std::vector<int64_t> sorted = stamps[k];
+    std::sort(sorted.begin(), sorted.end());
+    size_t dup = 0;
+    for (size_t i = 1; i < sorted.size(); ++i) dup += sorted[i] == sorted[i - 1];
+    if (dup)
+      s.warnings.push_back(std::to_string(dup) + " " + topic + " image(s) share their " + (by_log ? "log time" : "header stamp") +
+                           " with another: their pairing is ambiguous");
+  }
   const auto pairs = pair_stamps(stamps[0], stamps[1], int64_t(std::llround(o.sync_tolerance_ms * 1e6)));
   s.pairs = pairs.size();
   s.unpaired_left = shots[0].size() - pairs.size();
@@ -399,7 +415,7 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
   fs::create_directories(work.path / "right");
   std::set<std::string> storage;
   JsonLinesWriter frames((work.path / "frames.jsonl").string());
-  const int64_t t0 = shots[0][pairs.front().first].stamp_ns;
+  const int64_t t0 = key(shots[0][pairs.front().first]);
   for (size_t i = 0; i < pairs.size(); ++i) {
     Shot* sh[2] = {&shots[0][pairs[i].first], &shots[1][pairs[i].second]};
     char name[24];
@@ -418,10 +434,10 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
     const std::string lrel = "left/" + std::string(name) + sh[0]->ext, rrel = "right/" + std::string(name) + sh[1]->ext;
     fs::rename(sh[0]->file, work.path / lrel);
     fs::rename(sh[1]->file, work.path / rrel);
-    const double dt_ms = double(sh[1]->stamp_ns - sh[0]->stamp_ns) / 1e6;
+    const double dt_ms = double(key(*sh[1]) - key(*sh[0])) / 1e6;
     s.max_pair_dt_ms = std::max(s.max_pair_dt_ms, std::abs(dt_ms));
     frames.write({{"frame", name},
-                  {"t", double(sh[0]->stamp_ns - t0) / 1e9},
+                  {"t", double(key(*sh[0]) - t0) / 1e9},
                   {"left", lrel},
                   {"right", rrel},
                   {"stamp_left_ns", sh[0]->stamp_ns},

@@ -21,7 +21,8 @@ struct ImportOptions {
   std::string right_topic;              // same
   std::string camera_info_left;         // sensor_msgs CameraInfo; "" = none
   std::string camera_info_right;        // same
-  double sync_tolerance_ms = 10.0;      // ms: a left and a right header stamp closer than this may pair
+  double sync_tolerance_ms = 10.0;      // ms: a left and a right stamp closer than this may pair
+  std::string sync_on = "header";       // "header": the images' header stamps; "log": the recorder's receive times
   bool validate(std::string* why) const;
   json to_json() const;
 };

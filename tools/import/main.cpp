@@ -37,6 +37,9 @@ int main(int argc, char** argv) {
   app.add_option("--sync-tolerance-ms", opt.sync_tolerance_ms,
                  "Largest left/right header stamp difference that pairs, ms")
       ->capture_default_str();
+  app.add_option("--sync-on", opt.sync_on, "Pair by the images' header stamps or by the recorder's receive (log) times")
+      ->check(CLI::IsMember({"header", "log"}))
+      ->capture_default_str();
   app.add_option("-o,--output", output, "Output dataset directory (must not exist, or be empty)");
   app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
   binocle::add_common_flags(app);
