@@ -729,6 +729,19 @@ TEST(Import, RefusesANonEmptyOutput) {
   EXPECT_EQ(wrong.exit_code, 3) << wrong.err;
   EXPECT_NE(wrong.err.find("has type sensor_msgs/msg/CameraInfo, expected sensor_msgs/Image"), std::string::npos) << wrong.err;
   EXPECT_FALSE(fs::exists(tmp / "o4"));
+  // A trailing slash names the same directory; a failure leaves no parent it created.
+  const auto slash = run_tool("binocle-import", import_args(bag, (tmp / "o6").string() + "/"));
+  EXPECT_EQ(slash.exit_code, 0) << slash.err;
+  EXPECT_EQ(open_dataset(tmp / "o6").frames.size(), size_t(kFrames));
+  {  // refused after the images are read (zero header stamps): the work directory exists by then
+    BagSpec zero = spec_from_dataset(sim_dataset(), {}, &ex);
+    for (auto& m : zero.messages) m.sec = 0, m.nanosec = 0;
+    const fs::path zbag = write_bag(tmp / "zbag", Storage::mcap_plain, zero, &why);
+    const auto nested = run_tool("binocle-import", import_args(zbag, tmp / "new" / "deeper" / "o7"));
+    EXPECT_EQ(nested.exit_code, 3) << nested.err;
+    EXPECT_NE(nested.err.find("header stamp is 0"), std::string::npos) << nested.err;
+  }
+  EXPECT_FALSE(fs::exists(tmp / "new"));
   const auto one_info = run_tool("binocle-import", {bag.string(), "--left", "/stereo/left/image", "--right", "/stereo/right/image",
                                                     "--camera-info-left", "/stereo/left/camera_info", "-o", (tmp / "o5").string()});
   EXPECT_EQ(one_info.exit_code, 2) << one_info.err;

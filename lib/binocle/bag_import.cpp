@@ -256,10 +256,13 @@ void write_bytes(const fs::path& p, const uint8_t* data, size_t n) {
 // Removes the work directory unless released (every error path leaves nothing).
 struct TempDir {
   fs::path path;
+  fs::path created_parent;  // the outermost directory made for -o's parent, removed on failure too
   bool keep = false;
   ~TempDir() {
     std::error_code ec;
-    if (!keep && !path.empty()) fs::remove_all(path, ec);
+    if (keep) return;
+    if (!path.empty()) fs::remove_all(path, ec);
+    if (!created_parent.empty()) fs::remove_all(created_parent, ec);
   }
 };
 
@@ -272,8 +275,12 @@ json list_topics(BagReader& bag, const fs::path& bag_path) {
   return {{"format", "binocle.import-list/1"}, {"bag", bag_path.string()}, {"storage", to_string(bag.format())}, {"topics", topics}};
 }
 
-ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::path& out, const ImportOptions& o,
+ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::path& out_arg, const ImportOptions& o,
                          const std::function<void(size_t, size_t)>& progress) {
+  fs::path out = out_arg.lexically_normal();
+  if (out.filename().empty()) out = out.parent_path();  // "ds/"
+  if (out.empty() || out.filename() == "." || out.filename() == "..")
+    throw_bad_input(out_arg.string(), "name a new dataset directory for -o");
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, why);
   const std::string bag_name = bag_path.string();
@@ -300,7 +307,7 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
   ImportSummary s;
   s.bag = bag_name;
   s.format = to_string(bag.format());
-  s.output = out.string();
+  s.output = out_arg.string();
   bool want_rig = !o.camera_info_left.empty();
   if (want_rig) {
     for (const auto& [topic, role] : {std::pair{o.camera_info_left, "left camera_info"}, std::pair{o.camera_info_right, "right camera_info"}})
@@ -315,10 +322,11 @@ ImportSummary import_bag(BagReader& bag, const fs::path& bag_path, const fs::pat
 
   // Work directory beside the output, renamed onto it at the end.
   const fs::path parent = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  TempDir work;
+  for (fs::path p = parent; !p.empty() && !fs::exists(p); p = p.parent_path()) work.created_parent = p;
   std::error_code ec;
   fs::create_directories(parent, ec);
   if (ec) throw_bad_input(parent.string(), "cannot create: " + ec.message());
-  TempDir work;
   {
     std::random_device rd;
     for (int attempt = 0; attempt < 100 && work.path.empty(); ++attempt) {
