@@ -885,6 +885,35 @@ TEST(Cdr, DecodesWhatTheSpecWriterEncodesAndRefusesEveryPrefix) {
   EXPECT_EQ(d.d, ci.d);
   EXPECT_TRUE(std::equal(d.p.begin(), d.p.end(), ci.p.begin()));
   EXPECT_TRUE(std::equal(d.k.begin(), d.k.end(), ci.k.begin()));
+  // The same message big endian (encapsulation 00 00) decodes to the same values.
+  const auto be = testing::encode_cdr(ci, true);
+  ASSERT_NE(be, bytes);
+  const auto msg_be = ros::decode_cdr(ros::Kind::camera_info, be.data(), be.size(), "ci");
+  const auto& dbe = std::get<ros::CameraInfo>(msg_be);
+  EXPECT_EQ(dbe.header.stamp, d.header.stamp);
+  EXPECT_EQ(dbe.header.frame_id, d.header.frame_id);
+  EXPECT_EQ(dbe.width, d.width);
+  EXPECT_EQ(dbe.d, d.d);
+  EXPECT_EQ(dbe.k, d.k);
+  EXPECT_EQ(dbe.p, d.p);
+  SpecMessage im;
+  im.kind = "Image";
+  im.height = 2;
+  im.width = 3;
+  im.step = 3;
+  im.encoding = "mono8";
+  im.data = {1, 2, 3, 4, 5, 6};
+  stamp(im, 1234567890123456789);
+  for (bool big : {false, true}) {
+    const auto b = testing::encode_cdr(im, big);
+    const auto msg_im = ros::decode_cdr(ros::Kind::image, b.data(), b.size(), "im");
+    const auto& img = std::get<ros::Image>(msg_im);
+    EXPECT_EQ(img.header.stamp.ns(), 1234567890123456789);
+    EXPECT_EQ(img.width, 3u);
+    EXPECT_EQ(img.step, 3u);
+    EXPECT_EQ(img.encoding, "mono8");
+    EXPECT_EQ(img.data, im.data);
+  }
   for (size_t n = 0; n < bytes.size(); ++n) {
     try {
       ros::decode_cdr(ros::Kind::camera_info, bytes.data(), n, "ci", 1000);

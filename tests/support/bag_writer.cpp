@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstring>
 #include <fstream>
 #include <map>
@@ -27,7 +28,9 @@ const char* ros2_type(const std::string& kind) {
 
 // CDR writer: alignment counted from the byte after the encapsulation header.
 struct Cdr {
-  std::vector<uint8_t> b{0x00, 0x01, 0x00, 0x00};
+  explicit Cdr(bool big) : big_endian(big), b{0x00, uint8_t(big ? 0x00 : 0x01), 0x00, 0x00} {}
+  bool big_endian;
+  std::vector<uint8_t> b;
   void pad(size_t n) {
     while ((b.size() - 4) % n) b.push_back(0);
   }
@@ -36,6 +39,7 @@ struct Cdr {
     pad(sizeof(T));
     uint8_t raw[sizeof(T)];
     std::memcpy(raw, &v, sizeof(T));  // the test machines are little endian
+    if (big_endian) std::reverse(raw, raw + sizeof(T));
     b.insert(b.end(), raw, raw + sizeof(T));
   }
   void str(const std::string& s) {
@@ -74,8 +78,8 @@ std::vector<std::pair<std::string, std::string>> BagSpec::topics() const {
   return t;
 }
 
-std::vector<uint8_t> encode_cdr(const SpecMessage& m) {
-  Cdr c;
+std::vector<uint8_t> encode_cdr(const SpecMessage& m, bool big_endian) {
+  Cdr c(big_endian);
   c.put<int32_t>(m.sec);
   c.put<uint32_t>(m.nanosec);
   c.str(m.frame_id);

@@ -35,8 +35,8 @@ struct BagSpec {
   std::vector<std::pair<std::string, std::string>> topics() const;
 };
 
-// CDR (little endian, encapsulation 00 01 00 00) of one message.
-std::vector<uint8_t> encode_cdr(const SpecMessage& m);
+// CDR of one message: little endian (encapsulation 00 01 00 00), or big endian (00 00 00 00).
+std::vector<uint8_t> encode_cdr(const SpecMessage& m, bool big_endian = false);
 
 // rosbag2's sqlite3 storage: topics(id, name, type, serialization_format, offered_qos_profiles),
 // messages(id, topic_id, timestamp, data).
