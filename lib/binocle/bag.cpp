@@ -287,46 +287,70 @@ struct McapState {
   bool footer = false;
 };
 
+// The output grows with what the codec actually produces (up to the declared size), so a
+// corrupt size costs no more than the data behind it (a 1 KiB chunk cannot make us zero 1 GiB).
 std::vector<uint8_t> decompress_chunk(const std::string& compression, const uint8_t* p, size_t n, uint64_t size,
                                       const std::string& name, uint64_t at) {
   if (size > kMaxChunkBytes) fail_at(name, at, "a chunk of at most 1 GiB uncompressed, it declares " + std::to_string(size));
-  if (compression.empty() && n != size)
-    fail_at(name, at, "an uncompressed chunk of " + std::to_string(size) + " bytes, it holds " + std::to_string(n));
+  std::vector<uint8_t> out;
+  if (compression.empty()) {
+    if (n != size) fail_at(name, at, "an uncompressed chunk of " + std::to_string(size) + " bytes, it holds " + std::to_string(n));
+    out.assign(p, p + n);
+    return out;
+  }
+  if (compression != "zstd" && compression != "lz4")
+    fail_at(name, at, "chunk compression '', zstd or lz4, found '" + compression + "'");
   if (compression == "zstd") {
     const unsigned long long declared = ZSTD_getFrameContentSize(p, n);
     if (declared == ZSTD_CONTENTSIZE_ERROR) fail_at(name, at, "a zstd frame");
     if (declared != ZSTD_CONTENTSIZE_UNKNOWN && declared != size)
       fail_at(name, at, "a zstd frame of " + std::to_string(size) + " bytes, it declares " + std::to_string(declared));
   }
-  std::vector<uint8_t> out(static_cast<size_t>(size));
+  auto grow = [&](size_t used) {  // room for more output, false when the declared size is reached
+    if (used < out.size()) return true;
+    if (out.size() >= size) return false;
+    out.resize(size_t(std::min<uint64_t>(size, std::max<uint64_t>(uint64_t(out.size()) * 2, uint64_t(1) << 20))));
+    return true;
+  };
+  size_t in_pos = 0, out_pos = 0;
+  bool complete = false;
   if (compression == "zstd") {
-    const size_t r = ZSTD_decompress(out.data(), out.size(), p, n);
-    if (ZSTD_isError(r)) fail_at(name, at, std::string("zstd chunk data (") + ZSTD_getErrorName(r) + ")");
-    if (r != size) fail_at(name, at, std::to_string(size) + " bytes from the zstd chunk, got " + std::to_string(r));
-  } else if (compression == "lz4") {
-    LZ4F_dctx* ctx = nullptr;
-    if (LZ4F_isError(LZ4F_createDecompressionContext(&ctx, LZ4F_VERSION))) throw std::bad_alloc();
-    size_t in_pos = 0, out_pos = 0, r = 1;
+    std::unique_ptr<ZSTD_DCtx, size_t (*)(ZSTD_DCtx*)> ctx(ZSTD_createDCtx(), ZSTD_freeDCtx);
+    if (!ctx) throw std::bad_alloc();
+    size_t r = 1;
+    while (in_pos < n || r != 0) {
+      if (!grow(out_pos)) break;
+      ZSTD_inBuffer in{p, n, in_pos};
+      ZSTD_outBuffer o{out.data(), out.size(), out_pos};
+      r = ZSTD_decompressStream(ctx.get(), &o, &in);
+      if (ZSTD_isError(r)) fail_at(name, at, std::string("zstd chunk data (") + ZSTD_getErrorName(r) + ")");
+      const bool stalled = in.pos == in_pos && o.pos == out_pos;
+      in_pos = in.pos;
+      out_pos = o.pos;
+      if (stalled && out_pos < out.size()) break;  // the input ends inside a frame
+    }
+    complete = r == 0 && in_pos == n;
+  } else {
+    std::unique_ptr<LZ4F_dctx, LZ4F_errorCode_t (*)(LZ4F_dctx*)> ctx(nullptr, LZ4F_freeDecompressionContext);
+    LZ4F_dctx* raw = nullptr;
+    if (LZ4F_isError(LZ4F_createDecompressionContext(&raw, LZ4F_VERSION))) throw std::bad_alloc();
+    ctx.reset(raw);
+    size_t r = 1;
     while (r != 0 && in_pos < n) {
+      if (!grow(out_pos)) break;
       size_t in_n = n - in_pos, out_n = out.size() - out_pos;
-      r = LZ4F_decompress(ctx, out.data() + out_pos, &out_n, p + in_pos, &in_n, nullptr);
-      if (LZ4F_isError(r)) {
-        const std::string e = LZ4F_getErrorName(r);
-        LZ4F_freeDecompressionContext(ctx);
-        fail_at(name, at, "lz4 frame chunk data (" + e + ")");
-      }
+      r = LZ4F_decompress(ctx.get(), out.data() + out_pos, &out_n, p + in_pos, &in_n, nullptr);
+      if (LZ4F_isError(r)) fail_at(name, at, std::string("lz4 frame chunk data (") + LZ4F_getErrorName(r) + ")");
       in_pos += in_n;
       out_pos += out_n;
       if (in_n == 0 && out_n == 0) break;
     }
-    LZ4F_freeDecompressionContext(ctx);
-    if (r != 0 || out_pos != size)
-      fail_at(name, at, std::to_string(size) + " bytes from a complete lz4 frame, got " + std::to_string(out_pos));
-  } else if (compression.empty()) {
-    if (n > 0) std::memcpy(out.data(), p, n);
-  } else {
-    fail_at(name, at, "chunk compression '', zstd or lz4, found '" + compression + "'");
+    complete = r == 0;
   }
+  if (!complete || out_pos != size)
+    fail_at(name, at, std::to_string(size) + " bytes from a complete " + compression + " chunk, got " + std::to_string(out_pos) +
+                          (complete ? "" : " before its data ended or stopped decoding"));
+  out.resize(out_pos);
   return out;
 }
 
