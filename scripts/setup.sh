@@ -7,6 +7,9 @@ packages=(
   libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev zlib1g-dev libturbojpeg0-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libclang-rt-14-dev python3
+  libsqlite3-dev libzstd-dev liblz4-dev                         # binocle-import: ROS 2 bags (sqlite3, MCAP)
+  librosbag-dev libsensor-msgs-dev                              # binocle-import: ROS 1 bags
+  python3-rosbag python3-sensor-msgs                            # test_import: ROS 1 bags written by rosbag
 )
 missing=()
 for p in "${packages[@]}"; do
