@@ -6,6 +6,7 @@
 # Usage: scripts/fuzz.sh [SECONDS] [HARNESS...]
 set -eu
 cd "$(dirname "$0")/.."
+export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
 seconds=${1:-60}
 [ $# -gt 0 ] && shift
 harnesses=${*:-"fuzz_json_lines fuzz_rig fuzz_scene fuzz_pfm fuzz_png16 fuzz_ply fuzz_depth_model fuzz_depth_samples fuzz_mcap fuzz_cdr"}

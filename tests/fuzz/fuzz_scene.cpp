@@ -5,11 +5,11 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   return binocle::fuzz::run_on_file(data, size, ".yaml", [](const std::string& path) {
-    if (binocle::is_family(path)) {
-      const binocle::DrawnScene drawn = binocle::draw_scene(path, 0);
-      (void)drawn.yaml.size();
+    if (binocle::synth::is_family(path)) {
+      const binocle::synth::DrawnScene drawn = binocle::synth::draw_scene(path, 0);
+      (void)drawn.values.dump();
     } else {
-      const binocle::Scene scene = binocle::parse_scene(path);
+      const binocle::synth::Scene scene = binocle::synth::parse_scene(path);
       (void)scene;
     }
   });
