@@ -43,6 +43,15 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
+# Google Highway (libhwy-dev): the portable SIMD layer of the vector kernels.
+find_package(hwy CONFIG QUIET)
+if(TARGET hwy::hwy)
+  set(BINOCLE_HWY hwy::hwy)
+else()
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(HWY REQUIRED IMPORTED_TARGET libhwy)
+  set(BINOCLE_HWY PkgConfig::HWY)
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -58,10 +67,17 @@ if(BINOCLE_HAS_AVX512)
   set_source_files_properties(${CMAKE_SOURCE_DIR}/lib/binocle/disparity_census_avx512.cpp PROPERTIES
                               COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512vpopcntdq")
 endif()
+# The Highway kernels (foreach_target): compiled from the x86-64 baseline, each target adding its
+# own instructions, so the SSE4 and EMU128 targets hold no AVX2 code (the rest of the library is
+# built with -mavx2 above).
+file(GLOB BINOCLE_HWY_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/lib/binocle/*_hwy.cpp)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|i.86")
+  set_source_files_properties(${BINOCLE_HWY_SOURCES} PROPERTIES COMPILE_OPTIONS "-mno-avx;-mno-bmi2")
+endif()
 target_include_directories(binocle PUBLIC ${CMAKE_SOURCE_DIR}/lib ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(binocle PUBLIC BINOCLE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(binocle PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json
-                      spdlog::spdlog Threads::Threads)
+                      spdlog::spdlog Threads::Threads ${BINOCLE_HWY})
 
 # The tools: each tools/<name>/ becomes binocle-<name>.
 file(GLOB BINOCLE_TOOL_DIRS LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/*)

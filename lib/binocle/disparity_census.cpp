@@ -11,20 +11,24 @@
 // last path, then disparity and confidence). So each volume is written once and read once, both
 // cores are busy, and the result does not depend on timing.
 //
-// The row stages (disparity_census_rows.hpp) are compiled here over AVX2 primitives (portable C++
-// without -mavx2) and in disparity_census_avx512.cpp over AVX-512 ones; both give identical
-// results, and the AVX-512 set is used when the CPU has it (BINOCLE_SIMD=avx2 forces AVX2).
+// The row stages (disparity_census_rows.hpp) are compiled in disparity_census_hwy.cpp over Google
+// Highway primitives, once per SIMD target and dispatched at run time (the default), and, kept for
+// comparison, here over hand-written AVX2 primitives (portable C++ without -mavx2) and in
+// disparity_census_avx512.cpp over AVX-512 ones (BINOCLE_SIMD=avx2 / avx512); all give identical
+// results.
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <mutex>
 #include <string_view>
 #include <thread>
 #include <vector>
 
 #include <opencv2/core.hpp>
+#include <spdlog/spdlog.h>
 #include <opencv2/imgproc.hpp>
 #include <sys/mman.h>
 
@@ -452,16 +456,21 @@ const Kernels& kernels_avx2() { return kAvx2; }
 
 const Kernels& active_kernels() {
   const char* force = std::getenv("BINOCLE_SIMD");
-  if (force && std::string_view(force) == "avx2") return kAvx2;
+  const std::string_view want = force ? force : "";
+  const Kernels* k = &kernels_hwy();
+  if (want == "avx2") k = &kAvx2;
 #if defined(__x86_64__) || defined(__i386__)
   // The check is here, in code built for AVX2 at most: the AVX-512 unit may use its
   // instructions anywhere.
-  if (const Kernels* k = kernels_avx512(); k && __builtin_cpu_supports("avx512f") &&
-                                          __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
-                                          __builtin_cpu_supports("avx512vpopcntdq"))
-    return *k;
+  if (want == "avx512")
+    if (const Kernels* a = kernels_avx512(); a && __builtin_cpu_supports("avx512f") &&
+                                             __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
+                                             __builtin_cpu_supports("avx512vpopcntdq"))
+      k = a;
 #endif
-  return kAvx2;
+  static std::once_flag logged;
+  std::call_once(logged, [k] { spdlog::debug("census-sgm: {} SIMD kernels", k->name); });
+  return *k;
 }
 
 }  // namespace census

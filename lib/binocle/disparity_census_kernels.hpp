@@ -81,11 +81,17 @@ struct Kernels {
   void (*finalize_row)(const Ctx&, const Finish&, int y, uint16_t* total, const uint16_t* bmin, const uint16_t* rmin);
 };
 
+// The portable kernels (disparity_census_hwy.cpp, Google Highway): the best target the CPU supports
+// among those compiled (HWY_DYNAMIC_DISPATCH, so hwy::SetSupportedTargetsForTest applies); name is
+// the target's (hwy::TargetName: "AVX3_DL", "AVX2", "SSE4", "NEON", "EMU128", ...).
+const Kernels& kernels_hwy();
+// The hand-written x86 kernels, kept beside for comparison:
 const Kernels& kernels_avx2();    // AVX2, or portable C++ when built without -mavx2
 const Kernels* kernels_avx512();  // nullptr when the compiler lacks AVX-512; the caller checks the CPU
 
-// The kernels census_sgm uses now: AVX-512 when the CPU has avx512f/bw/vl/vpopcntdq, unless the
-// environment variable BINOCLE_SIMD is "avx2" (for tests and benchmarks comparing both).
+// The kernels census_sgm uses now: kernels_hwy(), unless the environment variable BINOCLE_SIMD is
+// "avx2" or "avx512" (the hand-written ones; "avx512" only where the CPU has avx512f/bw/vl/vpopcntdq)
+// for tests and benchmarks comparing them.
 const Kernels& active_kernels();
 
 }  // namespace binocle::detail::census

@@ -15,13 +15,18 @@
 //   winner(t, D, bmin)                         first d with t[d] == bmin
 //   second(t, D, best)                         min of t outside best ± 1
 //   confidences(bmin, second, n, out)          out[i] = float(1 - bmin[i] / second[i]) in double, 0 if second 0
-#pragma once
-
+//
+// No include guard: disparity_census_hwy.cpp includes this once per Highway target, inside that
+// target's #pragma region, with BINOCLE_CENSUS_ROWS_NS naming the target's namespace (templates
+// take the target options of their definition, so each target needs its own copy of Rows).
 #include <cstdlib>
 
 #include "binocle/disparity_census_kernels.hpp"
 
 namespace binocle::detail::census {
+#ifdef BINOCLE_CENSUS_ROWS_NS
+namespace BINOCLE_CENSUS_ROWS_NS {
+#endif
 
 constexpr int kPrefetchAhead = 8;  // pixels
 
@@ -230,4 +235,7 @@ struct Rows {
   }
 };
 
+#ifdef BINOCLE_CENSUS_ROWS_NS
+}  // namespace BINOCLE_CENSUS_ROWS_NS
+#endif
 }  // namespace binocle::detail::census
