@@ -175,7 +175,7 @@ struct Neighbours {
   void start(Path& p, V pad, V first) const {
     p.cur = first;
     p.prev_x = pad;
-    if constexpr (kBlocks > 2) p.cur_down = rot_down(first);
+    if constexpr (kBlocks > 2) p.cur_down = rot_down(first);  // unused by the AVX-512 permute
   }
   // lo and hi of p.cur given the next vector; then advances p to next.
   HWY_INLINE void step(Path& p, V next, V& lo, V& hi) const {
@@ -188,6 +188,18 @@ struct Neighbours {
       lo = hn::CombineShiftRightBytes<14>(d, p.cur, hn::ConcatLowerUpper(d, p.cur, p.prev_x));
       hi = hn::CombineShiftRightBytes<2>(d, hn::ConcatLowerUpper(d, next, p.cur), p.cur);
       p.prev_x = p.cur;
+#if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
+    } else if constexpr (kBlocks == 4 && sizeof(hn::TFromD<D>) == 2) {
+      // AVX-512BW has the two-source word permute Highway 1.0.3 does not expose: one instruction
+      // per direction instead of three.
+      const __m512i idx_lo = _mm512_set_epi16(30, 29, 28, 27, 26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 16, 15, 14, 13,
+                                              12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0, 63);
+      const __m512i idx_hi = _mm512_set_epi16(32, 31, 30, 29, 28, 27, 26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 16, 15,
+                                              14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1);
+      lo = V{_mm512_permutex2var_epi16(p.cur.raw, idx_lo, p.prev_x.raw)};
+      hi = V{_mm512_permutex2var_epi16(p.cur.raw, idx_hi, next.raw)};
+      p.prev_x = p.cur;
+#endif
     } else {
       const V cur_up = rot_up(p.cur), next_down = rot_down(next);
       const V before = hn::BitCast(d, hn::IfThenElse(first_block, hn::BitCast(d64, p.prev_x), hn::BitCast(d64, cur_up)));
@@ -426,8 +438,8 @@ struct Hwy {
         hn::StoreU(s, d, acc + i);
       } else if constexpr (!Final) {
         // The W×H×D volume is read back only by the other pass, much later: stream it past the
-        // caches where aligned (run_pass fences before publishing the row).
-        if ((reinterpret_cast<uintptr_t>(sum + i) & (sizeof(V) - 1)) == 0) hn::Stream(s, d, sum + i);
+        // caches where a vector is a whole aligned cache line (run_pass fences before publishing the row).
+        if (sizeof(V) == 64 && (reinterpret_cast<uintptr_t>(sum + i) & 63) == 0) hn::Stream(s, d, sum + i);
         else hn::StoreU(s, d, sum + i);
       } else {
         hn::StoreU(s, d, sum + i);
@@ -443,32 +455,47 @@ struct Hwy {
   // The first d with t[d] == bmin (bmin is the row's minimum, so there is one).
   static int winner(const uint16_t* t, int D, uint16_t bmin) {
     const hn::ScalableTag<uint16_t> du;
-    int found = -1;
-    for_vectors(du, size_t(D), [&](auto d, size_t i) {
-      if (found >= 0) return;
-      const auto eq = hn::Eq(hn::LoadU(d, t + i), hn::Set(d, bmin));
-      if (!hn::AllFalse(d, eq)) found = int(i + hn::FindKnownFirstTrue(d, eq));
-    });
-    return found < 0 ? 0 : found;
+    if (D % int(hn::Lanes(du)) == 0) return winner_d(du, t, D, bmin);
+    return winner_d(hn::CappedTag<uint16_t, 16>(), t, D, bmin);
+  }
+  template <class DU>
+  static HWY_INLINE int winner_d(DU d, const uint16_t* t, int D, uint16_t bmin) {
+    const auto target = hn::Set(d, bmin);
+    for (int i = 0; i < D; i += int(hn::Lanes(d))) {
+      const auto eq = hn::Eq(hn::LoadU(d, t + i), target);
+      if (!hn::AllFalse(d, eq)) return i + int(hn::FindKnownFirstTrue(d, eq));
+    }
+    return 0;
   }
 
   static void confidences(const uint16_t* bmin, const uint16_t* second, int n, float* out) {
     for (int i = 0; i < n; ++i) out[i] = second[i] > 0 ? float(1.0 - double(bmin[i]) / double(second[i])) : 0.f;
   }
 
-  // min of t[d] over d outside best ± 1 (lanes with |d - best| <= 1 masked; t is not written).
+  // min of t[d] over d outside best ± 1 (those lanes masked in the one or two vectors holding
+  // them; t is not written).
   static uint16_t second(uint16_t* t, int D, int best) {
     const hn::ScalableTag<uint16_t> du;
-    uint16_t m = 0xFFFF;
-    for_vectors(du, size_t(D), [&](auto d, size_t i) {
-      const hn::RebindToSigned<decltype(d)> di;
-      const auto rel = hn::Add(hn::Iota(di, 0), hn::Set(di, int16_t(int(i) - best)));
-      const auto near = hn::RebindMask(d, hn::Lt(hn::Abs(rel), hn::Set(di, int16_t(2))));
-      const auto v = hn::IfThenElse(near, hn::Set(d, uint16_t(0xFFFF)), hn::LoadU(d, t + i));
-      const uint16_t b = min_lanes(d, v);
-      m = b < m ? b : m;
-    });
-    return m;
+    if (D % int(hn::Lanes(du)) == 0) return second_d(du, t, D, best);
+    return second_d(hn::CappedTag<uint16_t, 16>(), t, D, best);
+  }
+  template <class DU>
+  static HWY_INLINE uint16_t second_d(DU d, const uint16_t* t, int D, int best) {
+    const hn::RebindToSigned<DU> di;
+    const int N = int(hn::Lanes(d));
+    const auto ones = hn::Set(d, uint16_t(0xFFFF));
+    auto m = ones;
+    for (int i = 0; i < D; i += N) {
+      const auto v = hn::LoadU(d, t + i);
+      if (i + N <= best - 1 || i > best + 1) {
+        m = hn::Min(m, v);
+      } else {
+        const auto rel = hn::Add(hn::Iota(di, 0), hn::Set(di, int16_t(i - best)));
+        const auto near = hn::RebindMask(d, hn::Lt(hn::Abs(rel), hn::Set(di, int16_t(2))));
+        m = hn::Min(m, hn::IfThenElse(near, ones, v));
+      }
+    }
+    return min_lanes(d, m);
   }
 };
 #endif  // HWY_TARGET == HWY_SCALAR

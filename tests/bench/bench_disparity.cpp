@@ -6,9 +6,12 @@
 //
 // Aloe (Middlebury, opencv-doc): error counters bad2 / filled / valid_only (shares of GT-valid
 // pixels, threshold 2 px) and the time ratio ours / peer printed at the end. 640×480 and 1280×720
-// (crops of aloe, 128 disparities): frames per second per method. Ours runs its AVX-512 kernels
-// where the CPU has them ("default", "census-sgm") and, for comparison, forced to AVX2 ("avx2",
-// "census-sgm-avx2": BINOCLE_SIMD=avx2); "accurate" is accurate_preset() (AD term, hole-border median).
+// (crops of aloe, 128 disparities): frames per second per method. Ours runs its portable Highway
+// kernels at the best target of the CPU ("default", "census-sgm"), and for comparison in the same
+// run: Highway forced to its AVX2 target ("hwy-avx2", "census-sgm-hwy-avx2") and the hand-written
+// kernels ("avx512", "avx2", "census-sgm-avx512", "census-sgm-avx2": BINOCLE_SIMD); "accurate" is
+// accurate_preset() (AD term, hole-border median). Kernel/<stage>/<kernels> times each row stage
+// alone (one thread, 640×240, 128 disparities); the ratios new / old are printed at the end.
 // Aloe_HoleMedian times the hole-border median alone (one thread) on the accurate disparity before it.
 #include <benchmark/benchmark.h>
 
@@ -21,7 +24,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <hwy/targets.h>
+
 #include "binocle/disparity.hpp"
+#include "binocle/disparity_census_kernels.hpp"
+#include "binocle/simd.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -98,19 +105,23 @@ void Aloe_TunedSGBM(benchmark::State& state) {
   cv::setNumThreads(-1);
 }
 
-// BINOCLE_SIMD=avx2 for the duration of one benchmark: our matcher's AVX2 kernels on an AVX-512 CPU.
-struct ForceAvx2 {
-  bool on;
-  explicit ForceAvx2(bool force) : on(force) {
-    if (on) setenv("BINOCLE_SIMD", "avx2", 1);
+// The census-sgm kernels of one benchmark: "" the default (Highway, best target), "hwy-avx2"
+// Highway at its AVX2 target, "avx512" / "avx2" the hand-written ones (BINOCLE_SIMD).
+struct UseKernels {
+  std::string which;
+  explicit UseKernels(std::string k) : which(std::move(k)) {
+    if (which == "hwy-avx2") hwy::SetSupportedTargetsForTest(HWY_AVX2);
+    else if (!which.empty()) setenv("BINOCLE_SIMD", which.c_str(), 1);
   }
-  ~ForceAvx2() {
-    if (on) unsetenv("BINOCLE_SIMD");
+  ~UseKernels() {
+    hwy::SetSupportedTargetsForTest(0);
+    unsetenv("BINOCLE_SIMD");
   }
 };
 
-void Aloe_Ours(benchmark::State& state, bool avx2, bool accurate) {
-  const ForceAvx2 force(avx2);
+void Aloe_Ours(benchmark::State& state, std::string kernels, bool accurate) {
+  const UseKernels use(kernels);
+  state.SetLabel(simd_target_name());
   const Pair& a = aloe();
   DisparityOptions o = accurate ? accurate_preset() : DisparityOptions{};
   o.max_disp = kAloeDisp;
@@ -143,10 +154,11 @@ void Aloe_HoleMedian(benchmark::State& state) {
 void Fps(benchmark::State& state, const std::string& method, int w, int h) {
   const Pair p = crop(w, h);
   DisparityOptions o;
-  const bool avx2 = method == "census-sgm-avx2";  // ours, forced to the AVX2 kernels
-  const ForceAvx2 force(avx2);
+  const std::string census = "census-sgm-";
+  const bool kernels = method.rfind(census, 0) == 0;  // ours with the kernels named after census-sgm-
+  const UseKernels use(kernels ? method.substr(census.size()) : "");
   if (method == "realtime") o = realtime_preset();
-  else if (avx2) o.method = DisparityMethod::census_sgm;
+  else if (kernels) o.method = DisparityMethod::census_sgm;
   else if (method != "tuned-sgbm") o.method = disparity_method_from_string(method);
   o.max_disp = 128;
   compute_disparity(p.left, p.right, o);  // warm-up
@@ -155,6 +167,72 @@ void Fps(benchmark::State& state, const std::string& method, int w, int h) {
     else benchmark::DoNotOptimize(compute_disparity(p.left, p.right, o));
   }
   state.counters["fps"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+
+// One row stage of census-sgm alone, on Aloe's centre 640×240 (128 disparities, 8 paths), with the
+// kernels named as for UseKernels: the census rows of one image, the matching costs of every row
+// (census Hamming distance; "ad-box": plus the AD term, 3×3 box), the forward pass's aggregation
+// (store) or the backward pass's (add to the stored sums, then finalize the row).
+void Kernel(benchmark::State& state, const std::string& stage, const std::string& which) {
+  namespace cs = detail::census;
+  const UseKernels use(which);
+  const cs::Kernels& k = cs::active_kernels();
+  state.SetLabel(k.name);
+  const Pair p = crop(640, 240);
+  const int W = p.left.cols, H = p.left.rows, D = 128;
+  cv::Mat lp, rp;
+  cv::copyMakeBorder(p.left, lp, 3, 3, 4, 4, cv::BORDER_REPLICATE);
+  cv::copyMakeBorder(p.right, rp, 3, 3, 4, 4, cv::BORDER_REPLICATE);
+  std::vector<uint64_t> cl(size_t(W) * H), cr(size_t(W) * H);
+  for (int y = 0; y < H; ++y) {
+    k.census_row(lp.ptr<uint8_t>(y + 3) + 4, lp.step[0], W, cl.data() + size_t(y) * W);
+    k.census_row(rp.ptr<uint8_t>(y + 3) + 4, rp.step[0], W, cr.data() + size_t(y) * W);
+  }
+  const size_t row = size_t(W) * D;
+  std::vector<uint8_t> costs(row * H + 64), ham(row), grev(size_t(W) + D + 64);
+  std::vector<uint64_t> rrev(size_t(W) + D + 16);
+  std::vector<uint16_t> volume(row * H), local(row), buf[3], mins[3], hsum[3], h(D), zero(D), acc(D);
+  std::vector<uint16_t> rmin(size_t(W) + D + 16, 0xFFFF), bmin(W);
+  for (int i = 0; i < 3; ++i) buf[i].assign(row, 0), mins[i].assign(W, 0), hsum[i].assign(row, 0);
+  int hsum_row[3] = {-1, -1, -1};
+  cs::Ctx c;
+  c.W = W, c.H = H, c.D = D, c.P1 = 8, c.P2 = 96;
+  for (int i = 0; i < 256; ++i) c.p2_lut[i] = c.P2;
+  c.census_l = cl.data(), c.census_r = cr.data();
+  c.grey = p.left.data, c.grey_r = p.right.data, c.grey_step = p.left.step[0], c.grey_r_step = p.right.step[0];
+  c.costs = costs.data();
+  if (stage == "costs-ad-box") c.cost_window = 3, c.ad_cap = 40;
+  cs::PassView v{};
+  for (int i = 0; i < 3; ++i) v.buf[i] = buf[i].data(), v.mins[i] = mins[i].data(), v.hsum[i] = hsum[i].data();
+  v.h = h.data(), v.acc = acc.data(), v.zero = zero.data(), v.ham = ham.data(), v.rrev = rrev.data();
+  v.grev = grev.data(), v.hsum_row = hsum_row, v.rmin = rmin.data(), v.bmin = bmin.data();
+  std::vector<float> disp(size_t(W) * H), conf(size_t(W) * H);
+  cs::Finish f;
+  f.disparity = disp.data(), f.confidence = conf.data(), f.disparity_step = W, f.confidence_step = W;
+  for (int y = 0; y < H; ++y) k.row_costs(c, v, y, costs.data() + row * y);
+  for (int i = 0; i < H; ++i) k.aggregate_row[1][0](c, v, i, i, volume.data() + row * i, nullptr);
+  std::vector<uint64_t> out(static_cast<size_t>(W));
+  for (auto _ : state) {
+    if (stage == "census") {
+      for (int y = 0; y < H; ++y) k.census_row(lp.ptr<uint8_t>(y + 3) + 4, lp.step[0], W, out.data());
+    } else if (stage == "costs" || stage == "costs-ad-box") {
+      for (int& r : hsum_row) r = -1;
+      for (int y = 0; y < H; ++y) k.row_costs(c, v, y, costs.data() + row * y);
+    } else if (stage == "aggregate") {
+      for (int i = 0; i < H; ++i) k.aggregate_row[1][0](c, v, i, i, volume.data() + row * i, nullptr);
+    } else {  // aggregate-finalize
+      for (int i = 0; i < H; ++i) {
+        const int y = H - 1 - i;
+        std::fill(rmin.begin(), rmin.end(), uint16_t(0xFFFF));
+        k.aggregate_row[0][1](c, v, i, y, local.data(), volume.data() + row * y);
+        k.finalize_row(c, f, y, local.data(), v.bmin, v.rmin);
+      }
+    }
+    benchmark::ClobberMemory();
+  }
+  state.counters["Mpix/s"] =
+      benchmark::Counter(double(W) * H * double(state.iterations()) / 1e6, benchmark::Counter::kIsRate);
 }
 
 // Collects real times so the ratios can be printed after the table: with --benchmark_repetitions the
@@ -180,13 +258,25 @@ class RatioReporter : public benchmark::ConsoleReporter {
 }  // namespace
 
 BENCHMARK(Aloe_TunedSGBM)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK_CAPTURE(Aloe_Ours, default, false, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK_CAPTURE(Aloe_Ours, avx2, true, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, default, "", false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, avx512, "avx512", false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, hwy-avx2, "hwy-avx2", false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, avx2, "avx2", false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK(Aloe_HoleMedian)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK_CAPTURE(Aloe_Ours, accurate, false, true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, accurate, "", true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_Ours, accurate-avx512, "avx512", true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 
 int main(int argc, char** argv) {
-  for (const char* m : {"tuned-sgbm", "bm", "sgbm", "census-sgm", "census-sgm-avx2", "realtime"})
+  for (const char* stage : {"census", "costs", "costs-ad-box", "aggregate", "aggregate-finalize"})
+    for (const char* k : {"", "avx512", "hwy-avx2", "avx2"})
+      benchmark::RegisterBenchmark(("Kernel/" + std::string(stage) + "/" + (*k ? k : "hwy")).c_str(),
+                                   [stage = std::string(stage), k = std::string(k)](benchmark::State& s) {
+                                     Kernel(s, stage, k);
+                                   })
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime();
+  for (const char* m : {"tuned-sgbm", "bm", "sgbm", "census-sgm", "census-sgm-avx512", "census-sgm-hwy-avx2",
+                        "census-sgm-avx2", "realtime"})
     for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}})
       benchmark::RegisterBenchmark(("Fps/" + std::string(m) + "/" + std::to_string(w) + "x" + std::to_string(h)).c_str(),
                                    [m = std::string(m), w = w, h = h](benchmark::State& s) { Fps(s, m, w, h); })
@@ -195,7 +285,7 @@ int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   RatioReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  for (const char* v : {"default", "avx2", "accurate"})
+  for (const char* v : {"default", "avx512", "hwy-avx2", "avx2", "accurate", "accurate-avx512"})
     for (const char* t : {"1", "2"}) {
       const auto a = reporter.ms.find(std::string("Aloe_Ours/") + v + "/" + t + "/min_time:1.000/real_time");
       const auto b = reporter.ms.find(std::string("Aloe_TunedSGBM/") + t + "/min_time:1.000/real_time");
@@ -203,13 +293,37 @@ int main(int argc, char** argv) {
         std::printf("aloe time ratio ours (%s) / tuned SGBM with %s thread(s): %.3f (%.1f ms / %.1f ms)\n", v, t,
                     a->second / b->second, a->second, b->second);
     }
-  for (const char* m : {"census-sgm", "census-sgm-avx2"})
+  for (const char* m : {"census-sgm", "census-sgm-avx512", "census-sgm-hwy-avx2", "census-sgm-avx2"})
     for (auto [w, h] : {std::pair{640, 480}, std::pair{1280, 720}}) {
       const std::string s = std::to_string(w) + "x" + std::to_string(h) + "/real_time";
       const auto a = reporter.ms.find(std::string("Fps/") + m + "/" + s), b = reporter.ms.find("Fps/tuned-sgbm/" + s);
       if (a != reporter.ms.end() && b != reporter.ms.end())
         std::printf("%dx%d time ratio %s / tuned SGBM: %.3f\n", w, h, m, a->second / b->second);
     }
+  // Speed of the portable kernels against the hand-written ones (time old / time new: > 1 is faster).
+  auto speed = [&](const std::string& what, const std::string& hwy, const std::string& old) {
+    const auto a = reporter.ms.find(hwy), b = reporter.ms.find(old);
+    if (a != reporter.ms.end() && b != reporter.ms.end())
+      std::printf("speed portable / hand-written, %s: %.3f (%.2f ms / %.2f ms)\n", what.c_str(), b->second / a->second,
+                  a->second, b->second);
+  };
+  for (const char* stage : {"census", "costs", "costs-ad-box", "aggregate", "aggregate-finalize"}) {
+    const std::string k = std::string("Kernel/") + stage + "/";
+    speed(std::string(stage) + " (best target vs avx512)", k + "hwy/real_time", k + "avx512/real_time");
+    speed(std::string(stage) + " (AVX2 vs avx2)", k + "hwy-avx2/real_time", k + "avx2/real_time");
+  }
+  for (const char* t : {"1", "2"}) {
+    const std::string a = std::string("/") + t + "/min_time:1.000/real_time";
+    speed(std::string("aloe ") + t + " thread(s) (best target vs avx512)", "Aloe_Ours/default" + a, "Aloe_Ours/avx512" + a);
+    speed(std::string("aloe ") + t + " thread(s) (AVX2 vs avx2)", "Aloe_Ours/hwy-avx2" + a, "Aloe_Ours/avx2" + a);
+    speed(std::string("aloe accurate ") + t + " thread(s) (best target vs avx512)", "Aloe_Ours/accurate" + a,
+          "Aloe_Ours/accurate-avx512" + a);
+  }
+  for (const char* size : {"640x480", "1280x720"}) {
+    const std::string f = std::string("/") + size + "/real_time";
+    speed(std::string(size) + " (best target vs avx512)", "Fps/census-sgm" + f, "Fps/census-sgm-avx512" + f);
+    speed(std::string(size) + " (AVX2 vs avx2)", "Fps/census-sgm-hwy-avx2" + f, "Fps/census-sgm-avx2" + f);
+  }
   benchmark::Shutdown();
   return 0;
 }
