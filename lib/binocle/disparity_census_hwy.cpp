@@ -225,7 +225,12 @@ HWY_INLINE void store_bytes(D d, const hn::Vec<D> (&v)[K], uint8_t* out) {
   if constexpr (N * sizeof(T) > 32) {
     static_assert(sizeof(T) == 8);
     const hn::Rebind<uint8_t, D> d8;
-    for (size_t i = 0; i < K; ++i) hn::StoreU(hn::TruncateTo(d8, v[i]), d8, out + i * N);
+    if constexpr (K == 2) {
+      const hn::Twice<decltype(d8)> d16;
+      hn::StoreU(hn::Combine(d16, hn::TruncateTo(d8, v[1]), hn::TruncateTo(d8, v[0])), d16, out);
+    } else {
+      for (size_t i = 0; i < K; ++i) hn::StoreU(hn::TruncateTo(d8, v[i]), d8, out + i * N);
+    }
   } else if constexpr (K == 1) {
     if constexpr (sizeof(T) == 1) {
       hn::StoreU(v[0], d, out);
