@@ -16,6 +16,7 @@
 #include "binocle/disparity_census_kernels.hpp"
 #include "binocle/rectify.hpp"
 #include "binocle/simd.hpp"
+#include "binocle/stripes.hpp"
 #include "binocle/synth.hpp"
 #include "testing.hpp"
 
@@ -132,7 +133,66 @@ void expect_all_targets_identical(const Pair& p) {
   }
 }
 
+// A bright horizontal and a slanted vertical line on a noisy background, w × h (8-bit BGR).
+cv::Mat stripe_image(int w, int h, uint64_t seed) {
+  cv::Mat img(h, w, CV_32F, cv::Scalar(20));
+  for (int u = 0; u < w; ++u) {
+    const double c = 0.5 * h + 0.08 * (u - w / 2) + 9 * std::sin(u / 47.0);
+    for (int v = std::max(0, int(c) - 8); v <= std::min(h - 1, int(c) + 8); ++v)
+      img.at<float>(v, u) += float(160 * std::exp(-0.5 * std::pow((v - c) / 1.5, 2)));
+  }
+  for (int v = 0; v < h; ++v) {
+    const double c = 0.45 * w + 0.1 * (v - h / 2);
+    for (int u = std::max(0, int(c) - 8); u <= std::min(w - 1, int(c) + 8); ++u)
+      img.at<float>(v, u) += float(160 * std::exp(-0.5 * std::pow((u - c) / 1.5, 2)));
+  }
+  cv::Mat n(img.size(), CV_32F), grey, bgr;
+  cv::RNG rng(seed);
+  rng.fill(n, cv::RNG::NORMAL, 0, 3);
+  img += n;
+  img.convertTo(grey, CV_8U);
+  cv::cvtColor(grey, bgr, cv::COLOR_GRAY2BGR);
+  return bgr;
+}
+
+// extract_stripes' whole output (its JSON record) with every target, the SCALAR one and the
+// hand-written AVX2 kernel: identical.
+void expect_same_stripes(const cv::Mat& img, const StripeOptions& o, const std::string& what) {
+  const TargetScope scope;
+  const std::vector<int64_t> targets = simd_targets();
+  hwy::SetSupportedTargetsForTest(HWY_SCALAR);
+  const StripeSet ref_set = extract_stripes(img, {}, o);
+  const std::string ref = to_json(ref_set, "left").dump();
+  size_t points = 0;
+  for (const Stripe& st : ref_set.stripes) points += st.points.size();
+  EXPECT_GT(points, 0u) << what << ": no stripe found";
+  for (const int64_t t : targets) {
+    hwy::SetSupportedTargetsForTest(t);
+    EXPECT_EQ(to_json(extract_stripes(img, {}, o), "left").dump(), ref) << what << ": " << hwy::TargetName(t);
+  }
+  hwy::SetSupportedTargetsForTest(0);
+  setenv("BINOCLE_SIMD", "avx2", 1);
+  EXPECT_EQ(to_json(extract_stripes(img, {}, o), "left").dump(), ref) << what << ": the hand-written avx2";
+}
+
 }  // namespace
+
+TEST(Simd, EveryTargetGivesTheSameStripes) {
+  StripeOptions o;
+  o.threshold = 80;
+  for (const auto& [w, h] : {std::pair{640, 480}, std::pair{333, 201}, std::pair{75, 60}})
+    expect_same_stripes(stripe_image(w, h, uint64_t(w)), o, "drawn lines " + std::to_string(w) + "x" + std::to_string(h));
+  const auto sim = synth::Simulator::from_file(binocle::testing::source_dir() / "data/scenes/laser_board.yaml", 5);
+  const synth::RenderedFrame f = sim.render(sim.default_state(0));
+  expect_same_stripes(f.left, StripeOptions{}, "laser_board frame 0");
+  const fs::path real = binocle::testing::realdata_dir() / "laser/redline_floor/images";
+  if (!fs::exists(real)) GTEST_SKIP() << "real laser frames missing: " << real;
+  for (const char* name : {"img0002.jpg", "img0003.jpg"}) {
+    const cv::Mat img = cv::imread((real / name).string(), cv::IMREAD_COLOR);
+    ASSERT_FALSE(img.empty()) << name;
+    expect_same_stripes(img, StripeOptions{}, std::string("redline_floor ") + name);
+  }
+}
 
 TEST(Simd, DispatchesTheBestSupportedTarget) {
   const std::vector<int64_t> targets = simd_targets();

@@ -4,7 +4,9 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <numeric>
+#include <string_view>
 
 #include <opencv2/imgproc.hpp>
 
@@ -14,6 +16,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/stripes_kernels.hpp"
 
 namespace binocle {
 namespace {
@@ -189,10 +192,17 @@ bool stripe_like(const Pts& pts, const StripeOptions& o) {
   return !d2.empty() && upper_median(d2) <= o.max_roughness_px;
 }
 
-// Row-major positions (y << 16 | x) of the pixels >= thr.
+// Row-major positions (y << 16 | x) of the pixels >= thr: the portable kernel (stripes_hwy.cpp),
+// or with BINOCLE_SIMD=avx2 the hand-written AVX2 loop below, kept for comparison.
 void find_hits(const cv::Mat& r, int thr, std::vector<uint32_t>& hits) {
   hits.clear();
   const int w = r.cols;
+  const char* simd = std::getenv("BINOCLE_SIMD");
+  if (!simd || std::string_view(simd) != "avx2") {
+    for (int y = 0; y < r.rows; ++y)
+      detail::stripes::find_hits_row(r.ptr<uint8_t>(y), w, thr, uint32_t(y) << 16, hits);
+    return;
+  }
   for (int y = 0; y < r.rows; ++y) {
     const uint8_t* row = r.ptr<uint8_t>(y);
     const uint32_t yy = uint32_t(y) << 16;
