@@ -4,7 +4,7 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build ccache pkg-config
   libopencv-dev libopencv-contrib-dev opencv-doc
-  libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev
+  libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libhwy-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 missing=()

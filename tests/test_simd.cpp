@@ -58,7 +58,8 @@ Pair synthetic_pair(int w, int h, uint64_t seed) {
 }
 
 // The option paths the kernels specialise: 8 / 4 paths, cost box 3 / 1, the AD term, ranges that
-// are and are not multiples of 32, one / two threads, each sub-pixel mode.
+// are and are not multiples of 32, one / two threads, each sub-pixel mode; the accurate preset for
+// the hole-border median.
 std::vector<DisparityOptions> variants() {
   struct V {
     int max_disp, paths, cost_window, threads, ad_cap;
@@ -77,11 +78,14 @@ std::vector<DisparityOptions> variants() {
     o.subpixel = v.subpixel;
     out.push_back(o);
   }
+  DisparityOptions a = accurate_preset();  // adds the hole-border median (its own kernel)
+  a.max_disp = 64;
+  out.push_back(a);
   return out;
 }
 
 std::string describe(const DisparityOptions& o) {
-  return "max_disp " + std::to_string(o.max_disp) + " paths " + std::to_string(o.paths) + " cost_window " +
+  return "hole_median " + std::to_string(o.hole_median) + " max_disp " + std::to_string(o.max_disp) + " paths " + std::to_string(o.paths) + " cost_window " +
          std::to_string(o.cost_window) + " ad_cap " + std::to_string(o.ad_cap) + " threads " +
          std::to_string(o.threads) + " subpixel " + to_string(o.subpixel);
 }
@@ -124,7 +128,7 @@ void expect_all_targets_identical(const Pair& p) {
     hwy::SetSupportedTargetsForTest(0);
     for (const char* old : {"avx2", "avx512"}) {
       setenv("BINOCLE_SIMD", old, 1);
-      if (simd_target_name() != old) continue;  // not built or not this CPU
+      if (std::string(detail::census::active_kernels().name) != old) continue;  // not built or not this CPU
       const DisparityResult r = run(p, o);
       EXPECT_TRUE(same_bits(r.disparity, ref.disparity)) << what << ": disparity of the hand-written " << old;
       EXPECT_TRUE(same_bits(r.confidence, ref.confidence)) << what << ": confidence of the hand-written " << old;

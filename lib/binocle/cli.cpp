@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 #include "binocle/error.hpp"
+#include "binocle/simd.hpp"
 
 namespace binocle {
 namespace {
@@ -50,7 +51,7 @@ std::string one_line(std::string_view message, size_t max_bytes) {
 }
 
 json Provenance::to_json() const {
-  return json{{"tool", tool}, {"version", version}, {"argv", argv}, {"time", time_utc}};
+  return json{{"tool", tool}, {"version", version}, {"argv", argv}, {"time", time_utc}, {"simd", simd}};
 }
 
 std::string Provenance::to_line() const {
@@ -64,6 +65,7 @@ const Provenance& provenance() {
     g_provenance.tool = "binocle";
     g_provenance.version = BINOCLE_VERSION;
     g_provenance.time_utc = now_utc();
+    g_provenance.simd = simd_target_name();
   }
   return g_provenance;
 }
@@ -93,6 +95,7 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
   g_provenance.tool = tool;
   g_provenance.version = BINOCLE_VERSION;
   g_provenance.time_utc = now_utc();
+  g_provenance.simd = simd_target_name();
   g_provenance.argv.assign(argv, argv + argc);
 
   auto logger = spdlog::stderr_color_mt("binocle");
@@ -116,6 +119,7 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
   }
   if (g_verbosity > 0) spdlog::set_level(g_verbosity > 1 ? spdlog::level::trace : spdlog::level::debug);
   if (g_verbosity < 0) spdlog::set_level(spdlog::level::err);
+  spdlog::debug("SIMD target {} (Highway run-time dispatch)", g_provenance.simd);
 
   install_interrupt_handlers();
   std::signal(SIGPIPE, SIG_IGN);  // a closed stdout is EPIPE, reported as ExitCode::broken_pipe

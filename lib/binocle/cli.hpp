@@ -21,6 +21,7 @@ struct Provenance {
   std::string version;
   std::vector<std::string> argv;
   std::string time_utc;  // ISO 8601
+  std::string simd;      // the SIMD target the vector kernels dispatched to (simd_target_name())
   json to_json() const;
   std::string to_line() const;  // one line, for YAML comments / meta strings
 };

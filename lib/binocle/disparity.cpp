@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
+#include <string_view>
 
 #if defined(__AVX2__)
 #include <immintrin.h>
@@ -15,6 +17,7 @@
 #include <opencv2/ximgproc.hpp>
 
 #include "binocle/cli.hpp"
+#include "binocle/disparity_post_kernels.hpp"
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
 
@@ -688,6 +691,7 @@ struct LeftPackTable {
 const LeftPackTable kLeftPack;
 #endif
 
+// The hand-written AVX2 kernel the portable one replaced (disparity_post_hwy.cpp has its twin).
 // The k-th smallest of v[0, n) (v has room for 16 values). Up to 16 values: the one whose count of
 // smaller values is <= k < its count of smaller-or-equal values, by 16-lane compares; else
 // nth_element.
@@ -748,6 +752,10 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_di
   const cv::Mat& binm = binw;
   cv::Mat& out = disp_io;
   const int span = 2 * radius + 1;
+  // The portable kernel (disparity_post_hwy.cpp), or with BINOCLE_SIMD=avx2 the hand-written AVX2
+  // gather and select below, kept for comparison.
+  const char* simd = std::getenv("BINOCLE_SIMD");
+  const post::BinKth portable = simd && std::string_view(simd) == "avx2" ? nullptr : post::bin_kth();
   cv::parallel_for_(cv::Range(0, disp.rows), [&](const cv::Range& r) {
     // Counts <= (2·radius + 1)², in 16 bits: the histograms' footprint and their resets halve.
     std::vector<int16_t> h0(size_t(bins) + 1), h1(size_t(px_bins) + 1), h2(size_t(groups) + 1);
@@ -793,6 +801,11 @@ void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_di
         b *= 16;
         while (k >= h0[size_t(b)]) k -= h0[size_t(b++)];
         const int x0 = std::max(0, x - radius), x1 = std::min(disp.cols - 1, x + radius);
+        if (portable) {
+          o[x] = portable(disp.ptr<float>(y0), disp.step1(), bins_of(y0), binm.step1(), y1 - y0 + 1, x0, x1,
+                          uint16_t(b), k, v.data());
+          continue;
+        }
         size_t cnt = 0;
         for (int yy = y0; yy <= y1; ++yy) {
           const float* row = disp.ptr<float>(yy);

@@ -14,7 +14,6 @@
 #include <hwy/highway.h>
 
 #include "binocle/disparity_census_kernels.hpp"
-#include "binocle/simd.hpp"
 
 HWY_BEFORE_NAMESPACE();
 namespace binocle::detail::census {
@@ -525,13 +524,8 @@ const Kernels* hwy_kernels() {
 HWY_AFTER_NAMESPACE();
 
 #if HWY_ONCE
-namespace binocle {
-namespace detail::census {
+namespace binocle::detail::census {
 HWY_EXPORT(hwy_kernels);
 const Kernels& kernels_hwy() { return *HWY_DYNAMIC_DISPATCH(hwy_kernels)(); }
-}  // namespace detail::census
-
-std::string simd_target_name() { return detail::census::active_kernels().name; }
-std::vector<int64_t> simd_targets() { return hwy::SupportedAndGeneratedTargets(); }
-}  // namespace binocle
+}  // namespace binocle::detail::census
 #endif

@@ -9,9 +9,11 @@
 
 namespace binocle {
 
-// The instruction set census-sgm's kernels use on this CPU: a Highway target name ("AVX3_DL",
-// "AVX3", "AVX2", "SSE4", "NEON", "SCALAR"), or "avx2" / "avx512" when the environment variable
-// BINOCLE_SIMD selects the hand-written x86 kernels. Logged once at debug level when first used.
+// The instruction set the portable kernels dispatch to on this CPU, a Highway target name: "AVX3_DL",
+// "AVX3", "AVX2", "SSE4", "NEON", "SCALAR" (hwy::SetSupportedTargetsForTest applies). The census
+// matcher logs the kernels it uses once, at debug level; tools record this in their provenance.
+// (The environment variable BINOCLE_SIMD=avx2 / avx512 selects the hand-written x86 kernels kept
+// for comparison instead; this name does not change then.)
 std::string simd_target_name();
 
 // The Highway targets compiled into the library that this CPU supports, best first (for tests,

@@ -121,7 +121,7 @@ struct UseKernels {
 
 void Aloe_Ours(benchmark::State& state, std::string kernels, bool accurate) {
   const UseKernels use(kernels);
-  state.SetLabel(simd_target_name());
+  state.SetLabel(detail::census::active_kernels().name);
   const Pair& a = aloe();
   DisparityOptions o = accurate ? accurate_preset() : DisparityOptions{};
   o.max_disp = kAloeDisp;
@@ -239,13 +239,17 @@ void Kernel(benchmark::State& state, const std::string& stage, const std::string
 // median of the repetitions (the machine is shared: one slow repetition must not decide the ratio).
 class RatioReporter : public benchmark::ConsoleReporter {
  public:
-  std::map<std::string, double> ms;
+  std::map<std::string, double> ms, cpu_ms;  // real time; CPU time of the benchmark's thread
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs) {
-      if (r.run_type == Run::RT_Iteration && !medians_.count(r.run_name.str())) ms[r.run_name.str()] = r.GetAdjustedRealTime();
+      if (r.run_type == Run::RT_Iteration && !medians_.count(r.run_name.str())) {
+        ms[r.run_name.str()] = r.GetAdjustedRealTime();
+        cpu_ms[r.run_name.str()] = r.GetAdjustedCPUTime();
+      }
       if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median") {
         medians_.insert(r.run_name.str());
         ms[r.run_name.str()] = r.GetAdjustedRealTime();
+        cpu_ms[r.run_name.str()] = r.GetAdjustedCPUTime();
       }
     }
     ConsoleReporter::ReportRuns(runs);
@@ -300,12 +304,15 @@ int main(int argc, char** argv) {
       if (a != reporter.ms.end() && b != reporter.ms.end())
         std::printf("%dx%d time ratio %s / tuned SGBM: %.3f\n", w, h, m, a->second / b->second);
     }
-  // Speed of the portable kernels against the hand-written ones (time old / time new: > 1 is faster).
+  // Speed of the portable kernels against the hand-written ones (time old / time new: > 1 is faster),
+  // by real time and by the CPU time of the benchmark's thread (on a loaded machine the latter; with
+  // two threads it counts the calling thread's pass only).
   auto speed = [&](const std::string& what, const std::string& hwy, const std::string& old) {
     const auto a = reporter.ms.find(hwy), b = reporter.ms.find(old);
-    if (a != reporter.ms.end() && b != reporter.ms.end())
-      std::printf("speed portable / hand-written, %s: %.3f (%.2f ms / %.2f ms)\n", what.c_str(), b->second / a->second,
-                  a->second, b->second);
+    if (a == reporter.ms.end() || b == reporter.ms.end()) return;
+    const double ca = reporter.cpu_ms[hwy], cb = reporter.cpu_ms[old];
+    std::printf("speed portable / hand-written, %s: real %.3f (%.2f ms / %.2f ms), cpu %.3f (%.2f ms / %.2f ms)\n",
+                what.c_str(), b->second / a->second, a->second, b->second, cb / ca, ca, cb);
   };
   for (const char* stage : {"census", "costs", "costs-ad-box", "aggregate", "aggregate-finalize"}) {
     const std::string k = std::string("Kernel/") + stage + "/";

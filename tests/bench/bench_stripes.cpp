@@ -1,19 +1,35 @@
 // Centre-line extraction speed: ours beside a straightforward OpenCV implementation (threshold
 // + per-column moments, seed 000's centroid) on the same 8-bit 640x480 image, one thread.
 // Compare the Mpixel/s counters; the stereo path (both images + matching + triangulation) per pair.
+// The "_avx2" cases run the hand-written AVX2 hit scan (BINOCLE_SIMD=avx2) instead of the portable
+// Highway kernel the others dispatch to (its target is the label), for comparison in one run.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <cstdlib>
 
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "binocle/simd.hpp"
 #include "binocle/stripes.hpp"
 #include "binocle/triangulation.hpp"
 
 using namespace binocle;
 
 namespace {
+
+// BINOCLE_SIMD=avx2 for the duration of one benchmark when old is set.
+struct HandWritten {
+  bool on;
+  HandWritten(benchmark::State& state, bool old) : on(old) {
+    if (on) setenv("BINOCLE_SIMD", "avx2", 1);
+    state.SetLabel(on ? "avx2" : simd_target_name());
+  }
+  ~HandWritten() {
+    if (on) unsetenv("BINOCLE_SIMD");
+  }
+};
 
 cv::Mat stripe_image(double shift, uint64_t seed) {
   cv::Mat img(480, 640, CV_32F, cv::Scalar(20));
@@ -34,7 +50,8 @@ cv::Mat stripe_image(double shift, uint64_t seed) {
   return out;
 }
 
-void BM_Ours(benchmark::State& state, CentreMethod m, int k) {
+void BM_Ours(benchmark::State& state, CentreMethod m, int k, bool old = false) {
+  const HandWritten hw(state, old);
   cv::setNumThreads(1);
   const cv::Mat img = stripe_image(0, 1);
   StripeOptions o;
@@ -91,7 +108,8 @@ cv::Mat colour_stripe_image() {
   return out;
 }
 
-void BM_OursColourAuto(benchmark::State& state) {
+void BM_OursColourAuto(benchmark::State& state, bool old) {
+  const HandWritten hw(state, old);
   cv::setNumThreads(1);
   const cv::Mat img = colour_stripe_image();
   const StripeOptions o;
@@ -100,7 +118,8 @@ void BM_OursColourAuto(benchmark::State& state) {
                                                 benchmark::Counter::kIsRate);
 }
 
-void BM_StereoPair640x480(benchmark::State& state) {
+void BM_StereoPair640x480(benchmark::State& state, bool old) {
+  const HandWritten hw(state, old);
   cv::setNumThreads(1);
   Rig rig;
   rig.image_size = {640, 480};
@@ -120,10 +139,13 @@ void BM_StereoPair640x480(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK_CAPTURE(BM_Ours, gaussian, CentreMethod::gaussian, 1)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_Ours, gaussian_avx2, CentreMethod::gaussian, 1, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Ours, centroid, CentreMethod::centroid, 1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Ours, steger, CentreMethod::steger, 1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Ours, gaussian_grid9, CentreMethod::gaussian, 9)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_OursColourAuto)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_OursColourAuto, default, false)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_OursColourAuto, avx2, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_OpenCvThresholdMoments)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_StereoPair640x480)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_StereoPair640x480, default, false)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_StereoPair640x480, avx2, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK_MAIN();
