@@ -407,7 +407,8 @@ TEST(Disparity, SingleAndTwoThreadsGiveTheSameResult) {
   EXPECT_EQ(cv::norm(fa, fb, cv::NORM_INF), 0.0);
 }
 
-// census-sgm's AVX-512 and AVX2 kernels (BINOCLE_SIMD=avx2 forces the latter): disparity and
+// census-sgm's default (portable, Highway) kernels and the hand-written AVX2 ones (BINOCLE_SIMD=avx2
+// forces them; tests/test_simd.cpp compares every target and the AVX-512 ones too): disparity and
 // confidence identical to the bit, over the option paths the kernels specialise (8 / 4 paths,
 // cost box 3 / 1, one / two threads, a range that is not a multiple of 32, each sub-pixel mode),
 // on a synthetic pair and on a band of Aloe rows at its full 224-disparity range.
@@ -433,9 +434,12 @@ void expect_identical_kernels(const cv::Mat& left, const cv::Mat& right, const D
   EXPECT_GT(cv::countNonZero(fast.disparity != kInf), int(fast.disparity.total() / 2)) << what;  // not all invalid
 }
 
-TEST(Disparity, Avx512KernelsMatchAvx2BitForBit) {
-  if (std::string(detail::census::active_kernels().name) != "avx512")
-    GTEST_SKIP() << "this CPU or compiler has no AVX-512 (kernels: " << detail::census::active_kernels().name << ")";
+TEST(Disparity, DefaultKernelsMatchAvx2BitForBit) {
+  {
+    const ForceAvx2Kernels force;
+    if (std::string(detail::census::active_kernels().name) != "avx2")
+      GTEST_SKIP() << "built without the hand-written AVX2 kernels (" << detail::census::active_kernels().name << ")";
+  }
   const SynthPair p = make_pair({256, 160}, 7);
   struct Variant {
     int max_disp, paths, cost_window, threads;
