@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
-#include <cstring>
 #include <fstream>
 
 #include <opencv2/calib3d.hpp>
@@ -14,7 +13,6 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/disparity.hpp"
-#include "binocle/disparity_census_kernels.hpp"
 #include "binocle/disparity_eval.hpp"
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
@@ -407,71 +405,7 @@ TEST(Disparity, SingleAndTwoThreadsGiveTheSameResult) {
   EXPECT_EQ(cv::norm(fa, fb, cv::NORM_INF), 0.0);
 }
 
-// census-sgm's default (portable, Highway) kernels and the hand-written AVX2 ones (BINOCLE_SIMD=avx2
-// forces them; tests/test_simd.cpp compares every target and the AVX-512 ones too): disparity and
-// confidence identical to the bit, over the option paths the kernels specialise (8 / 4 paths,
-// cost box 3 / 1, one / two threads, a range that is not a multiple of 32, each sub-pixel mode),
-// on a synthetic pair and on a band of Aloe rows at its full 224-disparity range.
-struct ForceAvx2Kernels {
-  ForceAvx2Kernels() { setenv("BINOCLE_SIMD", "avx2", 1); }
-  ~ForceAvx2Kernels() { unsetenv("BINOCLE_SIMD"); }
-};
-
-void expect_identical_kernels(const cv::Mat& left, const cv::Mat& right, const DisparityOptions& o,
-                              const std::string& what) {
-  const DisparityResult fast = compute_disparity(left, right, o);
-  DisparityResult ref;
-  {
-    const ForceAvx2Kernels force;
-    ASSERT_STREQ(detail::census::active_kernels().name, "avx2");
-    ref = compute_disparity(left, right, o);
-  }
-  ASSERT_EQ(fast.disparity.size(), ref.disparity.size()) << what;
-  for (const auto& [a, b] : {std::pair{fast.disparity, ref.disparity}, std::pair{fast.confidence, ref.confidence}}) {
-    ASSERT_TRUE(a.isContinuous() && b.isContinuous() && a.type() == b.type());
-    EXPECT_EQ(std::memcmp(a.data, b.data, a.total() * a.elemSize()), 0) << what;
-  }
-  EXPECT_GT(cv::countNonZero(fast.disparity != kInf), int(fast.disparity.total() / 2)) << what;  // not all invalid
-}
-
-TEST(Disparity, DefaultKernelsMatchAvx2BitForBit) {
-  {
-    const ForceAvx2Kernels force;
-    if (std::string(detail::census::active_kernels().name) != "avx2")
-      GTEST_SKIP() << "built without the hand-written AVX2 kernels (" << detail::census::active_kernels().name << ")";
-  }
-  const SynthPair p = make_pair({256, 160}, 7);
-  struct Variant {
-    int max_disp, paths, cost_window, threads;
-    Subpixel subpixel;
-    int ad_cap;
-  };
-  for (const Variant v : {Variant{64, 8, 3, 1, Subpixel::equiangular, 0}, Variant{64, 8, 3, 2, Subpixel::equiangular, 40},
-                          Variant{48, 8, 3, 2, Subpixel::parabola, 0}, Variant{80, 4, 1, 1, Subpixel::none, 40},
-                          Variant{16, 4, 3, 2, Subpixel::equiangular, 40}, Variant{80, 8, 3, 1, Subpixel::equiangular, 192}}) {
-    DisparityOptions o;
-    o.max_disp = v.max_disp;
-    o.paths = v.paths;
-    o.cost_window = v.cost_window;
-    o.threads = v.threads;
-    o.subpixel = v.subpixel;
-    o.ad_cap = v.ad_cap;
-    std::string what = "synthetic, max_disp ";
-    what.append(std::to_string(v.max_disp)).append(" paths ").append(std::to_string(v.paths));
-    what.append(" cost_window ").append(std::to_string(v.cost_window)).append(" threads ");
-    what.append(std::to_string(v.threads)).append(" subpixel ").append(to_string(v.subpixel));
-    what.append(" ad_cap ").append(std::to_string(v.ad_cap));
-    expect_identical_kernels(p.left, p.right, o, what);
-  }
-  if (!binocle::testing::have_opencv_data()) GTEST_SKIP() << "opencv-doc data missing";
-  const Aloe a = load_aloe();
-  const cv::Rect band(0, 420, a.left.cols, 96);
-  DisparityOptions o;
-  o.max_disp = 224;
-  expect_identical_kernels(a.left(band).clone(), a.right(band).clone(), o, "aloe rows 420-515, 224 disparities");
-  o.ad_cap = 40;
-  expect_identical_kernels(a.left(band).clone(), a.right(band).clone(), o, "aloe rows 420-515, 224 disparities, ad_cap 40");
-}
+// The kernels of every SIMD target against each other and the hand-written ones: tests/test_simd.cpp.
 
 TEST(Disparity, DownscaleReportsFullResolutionDisparity) {
   cv::setNumThreads(1);

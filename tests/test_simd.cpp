@@ -68,7 +68,7 @@ std::vector<DisparityOptions> variants() {
   std::vector<DisparityOptions> out;
   for (const V v : {V{64, 8, 3, 2, 0, Subpixel::equiangular}, V{48, 8, 3, 1, 40, Subpixel::parabola},
                     V{80, 4, 1, 2, 40, Subpixel::none}, V{16, 8, 1, 1, 0, Subpixel::equiangular},
-                    V{128, 8, 3, 2, 40, Subpixel::equiangular}}) {
+                    V{128, 8, 3, 2, 40, Subpixel::equiangular}, V{224, 8, 3, 2, 40, Subpixel::equiangular}}) {
     DisparityOptions o;
     o.max_disp = v.max_disp;
     o.paths = v.paths;
