@@ -166,27 +166,26 @@ struct Neighbours {
   }
   V rot_up(V v) const { return hn::BitCast(D(), hn::TableLookupLanes(hn::BitCast(d64, v), up)); }
   V rot_down(V v) const { return hn::BitCast(D(), hn::TableLookupLanes(hn::BitCast(d64, v), down)); }
-  // State of one path along d: the current vector and what its neighbours' shifts need of it.
-  struct Path {
-    V cur, prev_x;  // prev_x: prev (kBlocks <= 2) or rot_up(prev)
-    V cur_down;     // rot_down(cur) (kBlocks > 2)
-  };
-  void start(Path& p, V pad, V first) const {
-    p.cur = first;
-    p.prev_x = pad;
-    if constexpr (kBlocks > 2) p.cur_down = rot_down(first);  // unused by the AVX-512 permute
+  // The state of one path along d is three vectors, kept by the caller (arrays of vectors in its
+  // own body: a struct of vectors would get an implicit constructor without the target's options):
+  // cur, prev_x = prev (or rot_up(prev) with kBlocks > 2), cur_down = rot_down(cur) (kBlocks > 2).
+  void start(V& cur, V& prev_x, V& cur_down, V pad, V first) const {
+    cur = first;
+    prev_x = pad;
+    cur_down = first;
+    if constexpr (kBlocks > 2) cur_down = rot_down(first);  // unused by the AVX-512 permute
   }
-  // lo and hi of p.cur given the next vector; then advances p to next.
-  HWY_INLINE void step(Path& p, V next, V& lo, V& hi) const {
+  // lo and hi of cur given the next vector; then advances the state to next.
+  HWY_INLINE void step(V& cur, V& prev_x, V& cur_down, V next, V& lo, V& hi) const {
     const D d;
     if constexpr (kBlocks == 1) {
-      lo = hn::CombineShiftRightBytes<14>(d, p.cur, p.prev_x);
-      hi = hn::CombineShiftRightBytes<2>(d, next, p.cur);
-      p.prev_x = p.cur;
+      lo = hn::CombineShiftRightBytes<14>(d, cur, prev_x);
+      hi = hn::CombineShiftRightBytes<2>(d, next, cur);
+      prev_x = cur;
     } else if constexpr (kBlocks == 2) {
-      lo = hn::CombineShiftRightBytes<14>(d, p.cur, hn::ConcatLowerUpper(d, p.cur, p.prev_x));
-      hi = hn::CombineShiftRightBytes<2>(d, hn::ConcatLowerUpper(d, next, p.cur), p.cur);
-      p.prev_x = p.cur;
+      lo = hn::CombineShiftRightBytes<14>(d, cur, hn::ConcatLowerUpper(d, cur, prev_x));
+      hi = hn::CombineShiftRightBytes<2>(d, hn::ConcatLowerUpper(d, next, cur), cur);
+      prev_x = cur;
 #if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
     } else if constexpr (kBlocks == 4 && sizeof(hn::TFromD<D>) == 2) {
       // AVX-512BW has the two-source word permute Highway 1.0.3 does not expose: one instruction
@@ -195,21 +194,21 @@ struct Neighbours {
                                               12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0, 63);
       const __m512i idx_hi = _mm512_set_epi16(32, 31, 30, 29, 28, 27, 26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 16, 15,
                                               14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1);
-      lo = V{_mm512_permutex2var_epi16(p.cur.raw, idx_lo, p.prev_x.raw)};
-      hi = V{_mm512_permutex2var_epi16(p.cur.raw, idx_hi, next.raw)};
-      p.prev_x = p.cur;
+      lo = V{_mm512_permutex2var_epi16(cur.raw, idx_lo, prev_x.raw)};
+      hi = V{_mm512_permutex2var_epi16(cur.raw, idx_hi, next.raw)};
+      prev_x = cur;
 #endif
     } else {
-      const V cur_up = rot_up(p.cur), next_down = rot_down(next);
-      const V before = hn::BitCast(d, hn::IfThenElse(first_block, hn::BitCast(d64, p.prev_x), hn::BitCast(d64, cur_up)));
+      const V cur_up = rot_up(cur), next_down = rot_down(next);
+      const V before = hn::BitCast(d, hn::IfThenElse(first_block, hn::BitCast(d64, prev_x), hn::BitCast(d64, cur_up)));
       const V after =
-          hn::BitCast(d, hn::IfThenElse(not_last_block, hn::BitCast(d64, p.cur_down), hn::BitCast(d64, next_down)));
-      lo = hn::CombineShiftRightBytes<14>(d, p.cur, before);
-      hi = hn::CombineShiftRightBytes<2>(d, after, p.cur);
-      p.prev_x = cur_up;
-      p.cur_down = next_down;
+          hn::BitCast(d, hn::IfThenElse(not_last_block, hn::BitCast(d64, cur_down), hn::BitCast(d64, next_down)));
+      lo = hn::CombineShiftRightBytes<14>(d, cur, before);
+      hi = hn::CombineShiftRightBytes<2>(d, after, cur);
+      prev_x = cur_up;
+      cur_down = next_down;
     }
-    p.cur = next;
+    cur = next;
   }
 };
 
@@ -408,12 +407,11 @@ struct Hwy {
     const hn::Rebind<uint8_t, DU> d8;
     const Neighbours<DU> nb;
     const V pad = hn::Set(d, kPadValue), vP1 = hn::Set(d, uint16_t(P1)), ones = hn::Set(d, uint16_t(0xFFFF));
-    typename Neighbours<DU>::Path path[G];
-    V vmin[G], vmin_p2[G], run[G];
+    V cur[G], prev_x[G], cur_down[G], vmin[G], vmin_p2[G], run[G];
 #pragma GCC unroll 4
     for (int g = 0; g < G; ++g) {
       const int k = k0 + g;
-      nb.start(path[g], pad, hn::LoadU(d, pred[k]));
+      nb.start(cur[g], prev_x[g], cur_down[g], pad, hn::LoadU(d, pred[k]));
       vmin[g] = hn::Set(d, pmin[k]);
       const int mp2 = int(pmin[k]) + p2[k];
       vmin_p2[g] = hn::Set(d, uint16_t(mp2 < 0x7FFF ? mp2 : 0x7FFF));
@@ -428,10 +426,10 @@ struct Hwy {
       for (int g = 0; g < G; ++g) {
         const int k = k0 + g;
         const V next = more ? hn::LoadU(d, pred[k] + i + L) : pad;
-        const V cur = path[g].cur;
+        const V now = cur[g];
         V lo, hi;
-        nb.step(path[g], next, lo, hi);
-        V t = hn::Min(cur, hn::SaturatedAdd(hn::Min(lo, hi), vP1));
+        nb.step(cur[g], prev_x[g], cur_down[g], next, lo, hi);
+        V t = hn::Min(now, hn::SaturatedAdd(hn::Min(lo, hi), vP1));
         t = hn::Min(t, vmin_p2[g]);
         const V l = hn::Sub(hn::Add(c, t), vmin[g]);
         hn::StoreU(l, d, out[k] + i);

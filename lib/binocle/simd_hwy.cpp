@@ -20,9 +20,10 @@ HWY_AFTER_NAMESPACE();
 namespace binocle {
 namespace detail::simd {
 HWY_EXPORT(dispatched_target);
+int64_t dispatched() { return HWY_DYNAMIC_DISPATCH(dispatched_target)(); }  // unqualified, as Highway needs
 }  // namespace detail::simd
 
-std::string simd_target_name() { return hwy::TargetName(HWY_DYNAMIC_DISPATCH(detail::simd::dispatched_target)()); }
+std::string simd_target_name() { return hwy::TargetName(detail::simd::dispatched()); }
 std::vector<int64_t> simd_targets() { return hwy::SupportedAndGeneratedTargets(); }
 }  // namespace binocle
 #endif
