@@ -12,7 +12,8 @@
 // kernels ("avx512", "avx2", "census-sgm-avx512", "census-sgm-avx2": BINOCLE_SIMD); "accurate" is
 // accurate_preset() (AD term, hole-border median). Kernel/<stage>/<kernels> times each row stage
 // alone (one thread, 640×240, 128 disparities); the ratios new / old are printed at the end.
-// Aloe_HoleMedian times the hole-border median alone (one thread) on the accurate disparity before it.
+// Aloe_HoleMedian times the hole-border median alone (one thread) on the accurate disparity before it
+// (portable kernel; "avx2": the hand-written one).
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
@@ -135,7 +136,8 @@ void Aloe_Ours(benchmark::State& state, std::string kernels, bool accurate) {
 
 // The hole-border median alone (accurate_preset()'s post-filter), one thread, on Aloe's accurate
 // disparity before it.
-void Aloe_HoleMedian(benchmark::State& state) {
+void Aloe_HoleMedian(benchmark::State& state, std::string kernels) {
+  const UseKernels use(kernels);
   const Pair& a = aloe();
   DisparityOptions o = accurate_preset();
   o.max_disp = kAloeDisp;
@@ -266,7 +268,8 @@ BENCHMARK_CAPTURE(Aloe_Ours, default, "", false)->Arg(1)->Arg(2)->Unit(benchmark
 BENCHMARK_CAPTURE(Aloe_Ours, avx512, "avx512", false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK_CAPTURE(Aloe_Ours, hwy-avx2, "hwy-avx2", false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK_CAPTURE(Aloe_Ours, avx2, "avx2", false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK(Aloe_HoleMedian)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_HoleMedian, default, "")->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK_CAPTURE(Aloe_HoleMedian, avx2, "avx2")->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK_CAPTURE(Aloe_Ours, accurate, "", true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 BENCHMARK_CAPTURE(Aloe_Ours, accurate-avx512, "avx512", true)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
 
@@ -326,6 +329,8 @@ int main(int argc, char** argv) {
     speed(std::string("aloe accurate ") + t + " thread(s) (best target vs avx512)", "Aloe_Ours/accurate" + a,
           "Aloe_Ours/accurate-avx512" + a);
   }
+  speed("hole-border median (best target vs avx2)", "Aloe_HoleMedian/default/min_time:1.000/real_time",
+        "Aloe_HoleMedian/avx2/min_time:1.000/real_time");
   for (const char* size : {"640x480", "1280x720"}) {
     const std::string f = std::string("/") + size + "/real_time";
     speed(std::string(size) + " (best target vs avx512)", "Fps/census-sgm" + f, "Fps/census-sgm-avx512" + f);
