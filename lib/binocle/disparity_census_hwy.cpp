@@ -115,9 +115,10 @@ struct Hwy {
   }
 };
 #else
-// Targets with 16 vector registers aggregate the paths of a pixel one after the other (the partial
-// sum in memory); those with 32 fuse all four (the matching cost loaded once, the sum in a register).
-constexpr int kFusedPaths = (HWY_TARGET & (HWY_AVX2 | HWY_SSE4 | HWY_SSSE3 | HWY_EMU128)) ? 1 : 4;
+// Paths of a pixel aggregated together (the matching cost loaded once, the partial sum in a register;
+// between groups it goes through memory): all four with 32 vector registers, two with AVX2's 16
+// (measured faster than one, bench_disparity Kernel/aggregate), one on the 128-bit x86 targets.
+constexpr int kFusedPaths = (HWY_TARGET & (HWY_SSE4 | HWY_SSSE3 | HWY_EMU128)) ? 1 : (HWY_TARGET & HWY_AVX2) ? 2 : 4;
 
 // Runs f(tag, i) over [0, n) (a multiple of 16) in vectors of tag D, then a tail of 16-lane vectors.
 template <class D, class F>
