@@ -230,6 +230,20 @@ HWY_INLINE void store_bytes(D d, const hn::Vec<D> (&v)[K], uint8_t* out) {
     } else {
       for (size_t i = 0; i < K; ++i) hn::StoreU(hn::TruncateTo(d8, v[i]), d8, out + i * N);
     }
+#if HWY_TARGET == HWY_AVX2
+  } else if constexpr (N * sizeof(T) == 32 && sizeof(T) == 8 && K == 4) {
+    // Two rounds of AVX2's ReorderDemote2To (vpackssdw, block-interleaved; the counts fill the low
+    // 32 bits) and one DemoteTo leave d in the order 0 1 4 5 8 9 12 13 2 3 6 7 10 11 14 15: one
+    // byte shuffle puts it right (5 instructions instead of 10).
+    const hn::Repartition<int32_t, D> d32;
+    const hn::Repartition<int16_t, D> d16;
+    const auto p01 = hn::ReorderDemote2To(d16, hn::BitCast(d32, v[0]), hn::BitCast(d32, v[1]));
+    const auto p23 = hn::ReorderDemote2To(d16, hn::BitCast(d32, v[2]), hn::BitCast(d32, v[3]));
+    const auto q = hn::ReorderDemote2To(d16, hn::BitCast(d32, p01), hn::BitCast(d32, p23));
+    const hn::Full128<uint8_t> d8;
+    alignas(16) static constexpr uint8_t kOrder[16] = {0, 1, 8, 9, 2, 3, 10, 11, 4, 5, 12, 13, 6, 7, 14, 15};
+    hn::StoreU(hn::TableLookupBytes(hn::DemoteTo(d8, q), hn::Load(d8, kOrder)), d8, out);
+#endif
   } else if constexpr (K == 1) {
     if constexpr (sizeof(T) == 1) {
       hn::StoreU(v[0], d, out);
