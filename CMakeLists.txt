@@ -68,7 +68,7 @@ if(BINOCLE_HAS_AVX512)
                               COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512vpopcntdq")
 endif()
 # The Highway kernels (foreach_target): compiled from the x86-64 baseline, each target adding its
-# own instructions, so the SSE4 and EMU128 targets hold no AVX2 code (the rest of the library is
+# own instructions, so the SSE4 and SCALAR targets hold no AVX2 code (the rest of the library is
 # built with -mavx2 above).
 file(GLOB BINOCLE_HWY_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/lib/binocle/*_hwy.cpp)
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|i.86")

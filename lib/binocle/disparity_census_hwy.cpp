@@ -1,5 +1,5 @@
 // Portable SIMD primitives of census_sgm's row stages (disparity_census_rows.hpp) over Google
-// Highway: this file is compiled once per Highway target (foreach_target: EMU128, SSE4, AVX2,
+// Highway: this file is compiled once per Highway target (foreach_target: SCALAR, SSE4, AVX2,
 // AVX3, AVX3_DL on x86; NEON on arm64) and the best one the CPU supports is chosen at run time
 // (HWY_DYNAMIC_DISPATCH). The arithmetic is the hand-written kernels' (disparity_census.cpp,
 // disparity_census_avx512.cpp): the same saturating uint16 SGM recurrence, sums mod 2^16, so every

@@ -83,7 +83,7 @@ struct Kernels {
 
 // The portable kernels (disparity_census_hwy.cpp, Google Highway): the best target the CPU supports
 // among those compiled (HWY_DYNAMIC_DISPATCH, so hwy::SetSupportedTargetsForTest applies); name is
-// the target's (hwy::TargetName: "AVX3_DL", "AVX2", "SSE4", "NEON", "EMU128", ...).
+// the target's (hwy::TargetName: "AVX3_DL", "AVX2", "SSE4", "NEON", "SCALAR").
 const Kernels& kernels_hwy();
 // The hand-written x86 kernels, kept beside for comparison:
 const Kernels& kernels_avx2();    // AVX2, or portable C++ when built without -mavx2

@@ -1,6 +1,6 @@
 // Internal: the Highway targets Binocle's portable kernels are compiled for. Included by each
 // foreach_target translation unit before any Highway header.
-//   x86: EMU128 (no SIMD), SSE4, AVX2, AVX3 (AVX-512 F/BW/DQ/VL), AVX3_DL (+ VPOPCNTDQ, VBMI2, ...)
+//   x86: SCALAR (no SIMD; EMU128 is off on GCC < 12.3), SSE4, AVX2, AVX3 (AVX-512 F/BW/DQ/VL), AVX3_DL (+ VPOPCNTDQ, VBMI2, ...)
 //   arm64: NEON (SVE targets are left out: not built or tested yet)
 #pragma once
 
