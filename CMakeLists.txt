@@ -50,6 +50,15 @@ find_library(TURBOJPEG_LIBRARY turbojpeg REQUIRED)
 # Bag storage (lib/binocle/bag.cpp): ROS 2's sqlite3 and MCAP with zstd/lz4 chunks.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(BAGLIBS REQUIRED IMPORTED_TARGET sqlite3 libzstd liblz4 zlib)
+# Google Highway (libhwy-dev): the portable SIMD layer of the vector kernels.
+find_package(hwy CONFIG QUIET)
+if(TARGET hwy::hwy)
+  set(BINOCLE_HWY hwy::hwy)
+else()
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(HWY REQUIRED IMPORTED_TARGET libhwy)
+  set(BINOCLE_HWY PkgConfig::HWY)
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -65,12 +74,19 @@ if(BINOCLE_HAS_AVX512)
   set_source_files_properties(${CMAKE_SOURCE_DIR}/lib/binocle/disparity_census_avx512.cpp PROPERTIES
                               COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512vpopcntdq")
 endif()
+# The Highway kernels (foreach_target): compiled from the x86-64 baseline, each target adding its
+# own instructions, so the SSE4 and SCALAR targets hold no AVX2 code (the rest of the library is
+# built with -mavx2 above).
+file(GLOB BINOCLE_HWY_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/lib/binocle/*_hwy.cpp)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|i.86")
+  set_source_files_properties(${BINOCLE_HWY_SOURCES} PROPERTIES COMPILE_OPTIONS "-mno-avx;-mno-bmi2")
+endif()
 target_include_directories(binocle PUBLIC ${CMAKE_SOURCE_DIR}/lib ${OpenCV_INCLUDE_DIRS})
 target_include_directories(binocle PRIVATE ${TURBOJPEG_INCLUDE_DIR})
 target_compile_definitions(binocle PUBLIC BINOCLE_VERSION="${PROJECT_VERSION}")
 target_link_libraries(binocle PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json
                       spdlog::spdlog Threads::Threads ZLIB::ZLIB ${TURBOJPEG_LIBRARY}
-                      PkgConfig::BAGLIBS)
+                      PkgConfig::BAGLIBS ${BINOCLE_HWY})
 
 # ROS 1 bags through Debian's rosbag_storage (librosbag-dev, libsensor-msgs-dev). Its CMake
 # config drags in pluginlib/ament (which needs the system python's ament_package) and its .pc
