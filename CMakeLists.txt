@@ -36,7 +36,8 @@ if(BINOCLE_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d features2d video videoio ximgproc aruco)
+set(BINOCLE_OPENCV_COMPONENTS core imgproc imgcodecs calib3d features2d video videoio ximgproc aruco)
+find_package(OpenCV 4 REQUIRED COMPONENTS ${BINOCLE_OPENCV_COMPONENTS})
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(Ceres REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
@@ -44,6 +45,7 @@ find_package(nlohmann_json REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
 
+include(GNUInstallDirs)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
@@ -58,8 +60,10 @@ if(BINOCLE_HAS_AVX512)
   set_source_files_properties(${CMAKE_SOURCE_DIR}/lib/binocle/disparity_census_avx512.cpp PROPERTIES
                               COMPILE_OPTIONS "-mavx512f;-mavx512bw;-mavx512vl;-mavx512vpopcntdq")
 endif()
-target_include_directories(binocle PUBLIC ${CMAKE_SOURCE_DIR}/lib ${OpenCV_INCLUDE_DIRS})
-target_compile_definitions(binocle PUBLIC BINOCLE_VERSION="${PROJECT_VERSION}")
+# OpenCV's imported targets carry its include directory for consumers of the installed library.
+target_include_directories(binocle PUBLIC "$<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/lib;${OpenCV_INCLUDE_DIRS}>"
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_definitions(binocle PUBLIC $<BUILD_INTERFACE:BINOCLE_VERSION="${PROJECT_VERSION}">)
 target_link_libraries(binocle PUBLIC ${OpenCV_LIBS} Eigen3::Eigen Ceres::ceres nlohmann_json::nlohmann_json
                       spdlog::spdlog Threads::Threads)
 
@@ -72,11 +76,13 @@ foreach(dir ${BINOCLE_TOOL_DIRS})
     if(tool_sources)
       add_executable(binocle-${name} ${tool_sources})
       target_link_libraries(binocle-${name} PRIVATE binocle CLI11::CLI11)
-      install(TARGETS binocle-${name} RUNTIME DESTINATION bin)
+      install(TARGETS binocle-${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tools)
       list(APPEND BINOCLE_TOOLS binocle-${name})
     endif()
   endif()
 endforeach()
+
+include(cmake/BinocleInstall.cmake)
 
 if(BINOCLE_TESTS)
   enable_testing()

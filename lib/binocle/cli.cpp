@@ -84,6 +84,8 @@ Error bad_option(const CLI::App& app, const std::string& why) {
 }
 
 void add_common_flags(CLI::App& app) {
+  // "<tool> <version>", the form help2man reads for the man pages.
+  app.set_version_flag("--version", app.get_name() + " " + BINOCLE_VERSION, "Print the version and exit");
   app.add_flag_function("-v,--verbose", [](int64_t n) { g_verbosity += int(n); }, "More log output on stderr");
   app.add_flag_function("-q,--quiet", [](int64_t n) { g_verbosity -= int(n); }, "Only errors on stderr");
 }

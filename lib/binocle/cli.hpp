@@ -40,7 +40,7 @@ std::string one_line(std::string_view message, size_t max_bytes = 400);
 // a field whose flag exists in `app` (max_disp -> --max-disp) the flag is named first.
 Error bad_option(const CLI::App& app, const std::string& why);
 
-// Adds -v/--verbose and -q/--quiet to an app (tool_main reads them).
+// Adds -v/--verbose and -q/--quiet (tool_main reads them) and --version to an app.
 void add_common_flags(CLI::App& app);
 
 // "prefix: [#####.....] 12/40" on stderr, redrawn only when stderr is a terminal.
