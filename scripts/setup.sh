@@ -1,12 +1,11 @@
 #!/usr/bin/env bash
-# Installs every Debian package Binocle needs. Idempotent: quick when all is present.
+# Installs every Debian package Binocle needs (scripts/packages.sh); --arm64 adds the host tools
+# of scripts/test-arm64.sh. Idempotent: quick when all is present.
 set -euo pipefail
-packages=(
-  build-essential cmake ninja-build ccache pkg-config
-  libopencv-dev libopencv-contrib-dev opencv-doc
-  libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
-)
+# shellcheck source=packages.sh
+source "$(dirname "$0")/packages.sh"
+packages=("${binocle_host_packages[@]}" "${binocle_lib_packages[@]}")
+[ "${1:-}" = --arm64 ] && packages+=("${binocle_arm64_host_packages[@]}")
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -12,6 +12,8 @@ target_compile_definitions(binocle_testing PUBLIC
   BINOCLE_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
   BINOCLE_OPENCV_DATA="/usr/share/doc/opencv-doc/examples/data")
 
+# Per-test limit, s; an emulated (qemu) run needs several times the native one.
+set(BINOCLE_TEST_TIMEOUT 600 CACHE STRING "ctest timeout of each test, s")
 foreach(src ${BINOCLE_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
@@ -21,7 +23,7 @@ foreach(src ${BINOCLE_TEST_SOURCES})
     add_dependencies(${name} ${BINOCLE_TOOLS})
   endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)
+                       WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT})
 endforeach()
 
 if(BINOCLE_BENCH)
