@@ -29,3 +29,12 @@ endforeach()
 if(BINOCLE_BENCH)
   add_subdirectory(bench)
 endif()
+
+# The installed tree as a user gets it (cmake --install into a temporary prefix, a consumer built
+# with find_package and pkg-config, the man pages); tests/install/test_install.sh.
+set(install_test_args ${CMAKE_BINARY_DIR} ${CMAKE_CXX_COMPILER} $<IF:$<BOOL:${BINOCLE_MANPAGES}>,ON,OFF>)
+if(CMAKE_CROSSCOMPILING)
+  list(APPEND install_test_args ${CMAKE_TOOLCHAIN_FILE} ${CMAKE_SYSROOT} ${CMAKE_CROSSCOMPILING_EMULATOR})
+endif()
+add_test(NAME install.consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${install_test_args})
+set_tests_properties(install.consumer PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT} LABELS install)
