@@ -3,9 +3,12 @@
 # every tool on them, chained as shell pipelines; ends with a short summary. Outputs in out/demo/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/setup.sh
-./scripts/build.sh build >/dev/null
-bin=$PWD/build/bin
+# BINOCLE_DEMO_BIN: run installed tools (e.g. /usr/bin from the .deb) instead of building.
+if [ -z "${BINOCLE_DEMO_BIN:-}" ]; then
+  ./scripts/setup.sh
+  ./scripts/build.sh build >/dev/null
+fi
+bin=${BINOCLE_DEMO_BIN:-$PWD/build/bin}
 out=${BINOCLE_DEMO_OUT:-$PWD/out/demo}
 rm -rf "$out"
 mkdir -p "$out"
