@@ -5,12 +5,17 @@
 #   scripts/test-packages.sh --install [BUILD_DIR]  also dpkg -i both, run the demo pipeline from
 #                                                   /usr/bin, man binocle-disparity, build the
 #                                                   consumer against /usr, then dpkg -r (root)
+#   scripts/test-packages.sh --chroot DIR [BUILD_DIR]  the same in a fresh Debian 12 minbase root
+#                                                   made by debootstrap in DIR (reused when there;
+#                                                   removed with rm -rf DIR), dependencies from
+#                                                   Debian's archive: what a robot's install does
 # The packages are written to BUILD_DIR (binocle_<version>-1_<arch>.deb, binocle-dev_...).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
-install=0
+install=0 chroot_dir=""
 [ "${1:-}" = --install ] && { install=1; shift; }
+[ "${1:-}" = --chroot ] && { chroot_dir=$(realpath -m "$2"); shift 2; }
 build=$(realpath "${1:-build}")
 say() { printf 'test-packages: %s\n' "$*" >&2; }
 fail() { say "FAIL: $*"; exit 1; }
@@ -52,6 +57,43 @@ say "binocle-dev Depends: $(dpkg-deb -f "$dev_deb" Depends)"
 sim=$(apt-get install -s --no-install-recommends "$tools_deb" "$dev_deb" 2>&1) || { echo "$sim" >&2; fail "apt cannot install the packages"; }
 ! grep -q '^Remv' <<<"$sim" || { grep '^Remv' <<<"$sim" >&2; fail "installing the packages would remove packages"; }
 say "apt-get install -s: resolves; would install $(grep -c '^Inst' <<<"$sim") packages: $(grep '^Inst' <<<"$sim" | awk '{print $2}' | tr '\n' ' ')"
+
+if [ -n "$chroot_dir" ]; then
+  [ "$(id -u)" -eq 0 ] || fail "--chroot needs root"
+  if [ ! -e "$chroot_dir/.binocle-base" ]; then
+    rm -rf "$chroot_dir"
+    debootstrap --variant=minbase bookworm "$chroot_dir" "${BINOCLE_MIRROR:-http://deb.debian.org/debian}" >/dev/null
+    touch "$chroot_dir/.binocle-base"
+  fi
+  cp /etc/resolv.conf "$chroot_dir/etc/resolv.conf"
+  mkdir -p "$chroot_dir/src" "$chroot_dir/debs"
+  rm -f "$chroot_dir"/debs/*.deb
+  cp "$tools_deb" "$dev_deb" "$chroot_dir/debs/"
+  mount -t proc proc "$chroot_dir/proc"
+  mount --bind "$root" "$chroot_dir/src"
+  mount -o remount,bind,ro "$chroot_dir/src" || true
+  trap 'umount "$chroot_dir/src" "$chroot_dir/proc" 2>/dev/null || true' EXIT
+  # The packages, their Depends from the archive, and what the checks themselves use (python3 for
+  # the demo's summary, man-db, a compiler and cmake for the consumer).
+  chroot "$chroot_dir" /usr/bin/env DEBIAN_FRONTEND=noninteractive sh -c '
+    apt-get update -qq && apt-get install -y -qq --no-install-recommends python3 man-db g++ cmake make pkg-config >/dev/null &&
+    apt-get install -y -qq --no-install-recommends /debs/binocle_*.deb /debs/binocle-dev_*.deb >/dev/null' ||
+    fail "apt-get install of the packages in the fresh root"
+  say "fresh root $chroot_dir: installed $(chroot "$chroot_dir" dpkg-query -W -f='${Package} ${Version}, ' binocle binocle-dev)"
+  chroot "$chroot_dir" /usr/bin/env -i PATH=/usr/bin:/bin HOME=/root sh -ec '
+    export BINOCLE_DEMO_BIN=/usr/bin BINOCLE_DEMO_OUT=/tmp/demo
+    /src/scripts/demo.sh 2>/tmp/demo.log || { tail -20 /tmp/demo.log; exit 1; }
+    MANPAGER=cat MANWIDTH=100 man binocle-disparity | grep -q "binocle-disparity - dense disparity"
+    echo "man binocle-disparity: renders"
+    rm -rf /tmp/consumer && cp -r /src/tests/install/consumer /tmp/consumer
+    cmake -S /tmp/consumer -B /tmp/consumer/build >/dev/null && cmake --build /tmp/consumer/build >/dev/null
+    echo "consumer (find_package): $(/tmp/consumer/build/consumer)"
+    c++ -std=c++20 /tmp/consumer/main.cpp -o /tmp/consumer/pc $(pkg-config --cflags --libs binocle) 2>/dev/null
+    echo "consumer (pkg-config): $(/tmp/consumer/pc)"' | sed 's/^/  /' >&2 ||
+    fail "the checks in the fresh root"
+  say "fresh root: demo from /usr/bin, man page and consumer passed"
+  exit 0
+fi
 
 [ $install = 1 ] || exit 0
 [ "$(id -u)" -eq 0 ] || fail "--install needs root"

@@ -6,6 +6,7 @@ cd "$(dirname "$0")/.."
 jobs=$(nproc)
 ./scripts/build.sh build
 (cd build && ctest --output-on-failure -j "$jobs")
+./scripts/test-packages.sh build  # the .deb packages: contents, Depends, apt resolution
 if [ "${BINOCLE_SKIP_SANITIZE:-0}" != 1 ]; then
   ./scripts/build.sh build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBINOCLE_SANITIZE=ON -DBINOCLE_BENCH=OFF
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
