@@ -47,8 +47,9 @@ fi
 
 # 1. CMake: find_package(Binocle) -> Binocle::binocle
 cmake_args=(-DCMAKE_PREFIX_PATH="$prefix" -DCMAKE_BUILD_TYPE=Release)
+# (cross: Binocle_DIR, since the prefix lies outside the sysroot that find_package searches)
 [ -n "$toolchain" ] && cmake_args+=(-DCMAKE_TOOLCHAIN_FILE="$toolchain" -DBINOCLE_ARM64_SYSROOT="$sysroot"
-                                    -DCMAKE_FIND_ROOT_PATH="$prefix")
+                                    -DBinocle_DIR="$prefix/$libdir/cmake/Binocle")
 cmake -S "$here/consumer" -B "$tmp/consumer-cmake" -DCMAKE_CXX_COMPILER="$cxx" "${cmake_args[@]}" \
   >"$tmp/configure.log" 2>&1 || { cat "$tmp/configure.log" >&2; fail "consumer: cmake configure"; }
 cmake --build "$tmp/consumer-cmake" >"$tmp/build.log" 2>&1 || { cat "$tmp/build.log" >&2; fail "consumer: cmake build"; }
