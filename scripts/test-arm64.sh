@@ -74,6 +74,10 @@ if [ "$(cat "$sysroot/.binocle-packages" 2>/dev/null)" != "${packages[*]}" ]; th
     done
   echo "${packages[*]}" >"$sysroot/.binocle-packages"
 fi
+# Debian's CeresTargets.cmake names BLAS/LAPACK by absolute path (/usr/lib/<arch>/liblapack.so),
+# which a cross build takes as the host's file: name them as libraries (-llapack), found in the sysroot.
+{ grep -rlE '/usr/lib/aarch64-linux-gnu/lib[A-Za-z0-9_]+\.so' "$sysroot/usr/lib/aarch64-linux-gnu/cmake" || true; } |
+  xargs -r sed -i -E 's#/usr/lib/aarch64-linux-gnu/lib([A-Za-z0-9_]+)\.so([";])#\1\2#g'
 step_done
 
 step "4/5 cross build in $build"
