@@ -93,6 +93,13 @@ step "5/5 ctest under qemu-aarch64"
 # Programs the tests start themselves (the tools) run through binfmt; this tells that qemu where
 # the arm64 libraries are.
 export QEMU_LD_PREFIX=$sysroot
+# qemu -L looks a path up in the sysroot first: its /dev (debootstrap's few nodes, /dev/ptmx a
+# dangling link to pts/ptmx) would hide the host's, and the pseudo-terminal tests need /dev/ptmx.
+if ! mountpoint -q "$sysroot/dev"; then
+  mount --rbind /dev "$sysroot/dev"
+  mount --make-rslave "$sysroot/dev"
+  trap 'umount -R "$sysroot/dev" 2>/dev/null || true' EXIT
+fi
 qemu-aarch64-static -L "$sysroot" "$build/bin/binocle-disparity" --version >&2
 rc=0
 (cd "$build" && ctest --output-on-failure "$@") || rc=$?
