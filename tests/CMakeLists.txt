@@ -13,6 +13,8 @@ target_compile_definitions(binocle_testing PUBLIC
   BINOCLE_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
   BINOCLE_OPENCV_DATA="/usr/share/doc/opencv-doc/examples/data")
 
+# Per-test limit, s; an emulated (qemu) run needs several times the native one.
+set(BINOCLE_TEST_TIMEOUT 600 CACHE STRING "ctest timeout of each test, s")
 foreach(src ${BINOCLE_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
@@ -22,7 +24,7 @@ foreach(src ${BINOCLE_TEST_SOURCES})
     add_dependencies(${name} ${BINOCLE_TOOLS})
   endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT 600)
+                       WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT})
 endforeach()
 
 # The live loop's soak, one minute (docs/reliability.md has the 10-minute run): RSS growth after the
@@ -37,4 +39,16 @@ endif()
 
 if(BINOCLE_BENCH)
   add_subdirectory(bench)
+endif()
+
+# The installed tree as a user gets it (cmake --install into a temporary prefix, a consumer built
+# with find_package and pkg-config, the man pages); tests/install/test_install.sh.
+set(install_test_args ${CMAKE_BINARY_DIR} ${CMAKE_CXX_COMPILER} $<IF:$<BOOL:${BINOCLE_MANPAGES}>,ON,OFF>)
+if(CMAKE_CROSSCOMPILING)
+  list(APPEND install_test_args ${CMAKE_TOOLCHAIN_FILE} ${CMAKE_SYSROOT} ${CMAKE_CROSSCOMPILING_EMULATOR})
+endif()
+# (Not in the sanitizer tree: a consumer would need the sanitizer's link flags.)
+if(NOT BINOCLE_SANITIZE)
+  add_test(NAME install.consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${install_test_args})
+  set_tests_properties(install.consumer PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT} LABELS install)
 endif()
