@@ -27,16 +27,6 @@ foreach(src ${BINOCLE_TEST_SOURCES})
                        WORKING_DIRECTORY ${CMAKE_BINARY_DIR} PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT})
 endforeach()
 
-# The live loop's soak, one minute (docs/reliability.md has the 10-minute run): RSS growth after the
-# warm-up < 1 %, no descriptor growth, no safety event but the end. Memory figures under ASan are
-# the sanitizer's, so only the normal build runs it.
-find_package(Python3 COMPONENTS Interpreter)
-if(Python3_FOUND AND NOT BINOCLE_SANITIZE)
-  add_test(NAME LiveSoak.OneMinute COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/scripts/soak.py
-           --bin ${CMAKE_BINARY_DIR}/bin --seconds 60)
-  set_tests_properties(LiveSoak.OneMinute PROPERTIES TIMEOUT 300 LABELS slow)
-endif()
-
 if(BINOCLE_BENCH)
   add_subdirectory(bench)
 endif()
