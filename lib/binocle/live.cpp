@@ -17,10 +17,13 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-class VideoCaptureSource : public CameraSource {
+class VideoCaptureSource : public CameraSource, public ControlDevice {
  public:
   VideoCaptureSource(std::string spec, bool live) : spec_(std::move(spec)), live_(live) {}
-  bool open(int index, int api) { return index >= 0 ? cap_.open(index, api) : cap_.open(spec_, api); }
+  bool open(int index, int api) {
+    device_ = api == cv::CAP_V4L2;
+    return index >= 0 ? cap_.open(index, api) : cap_.open(spec_, api);
+  }
   std::optional<StampedImage> read() override {
     StampedImage s;
     if (!cap_.read(s.image) || s.image.empty()) return std::nullopt;
@@ -30,10 +33,17 @@ class VideoCaptureSource : public CameraSource {
   }
   std::string name() const override { return spec_; }
   bool is_live() const override { return live_; }
+  cv::Size frame_size() const override {
+    return {int(cap_.get(cv::CAP_PROP_FRAME_WIDTH)), int(cap_.get(cv::CAP_PROP_FRAME_HEIGHT))};
+  }
+  ControlDevice* controls() override { return device_ ? this : nullptr; }
+  bool set(int property, double value) override { return cap_.set(property, value); }
+  double get(int property) const override { return cap_.get(property); }
 
  private:
   std::string spec_;
   bool live_;
+  bool device_ = false;
   cv::VideoCapture cap_;
   int64_t seq_ = 0;
 };
@@ -51,6 +61,9 @@ class ImageFolderSource : public CameraSource {
   }
   std::string name() const override { return dir_; }
   bool is_live() const override { return false; }
+  cv::Size frame_size() const override {
+    return files_.empty() ? cv::Size() : read_image(files_.front(), cv::IMREAD_UNCHANGED).size();
+  }
 
  private:
   std::string dir_;
@@ -96,22 +109,92 @@ std::unique_ptr<CameraSource> open_camera_source(const std::string& spec) {
                      "an image pattern with %d, a directory, or sim:SCENE.yaml)");
 }
 
+StereoPair split_side_by_side(const StampedImage& frame) {
+  const int half = frame.image.cols / 2;
+  StereoPair p;
+  p.left = StampedImage{frame.image.colRange(0, half).clone(), frame.stamp, frame.seq};
+  p.right = StampedImage{frame.image.colRange(half, frame.image.cols).clone(), frame.stamp, frame.seq};
+  return p;
+}
+
+namespace {
+std::string size_text(cv::Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); }
+json size_json(cv::Size s) { return json::array({s.width, s.height}); }
+}  // namespace
+
+StereoCameras open_stereo_cameras(const std::string& stereo, const std::string& left, const std::string& right,
+                                  const CameraSettings& settings, const std::function<cv::Size()>& eye_size,
+                                  double max_skew_ms) {
+  std::string why;
+  if (!settings.validate(&why)) throw Error(ExitCode::usage, why);
+  const bool sbs = !stereo.empty();
+  if (sbs && stereo.rfind("sbs:", 0) != 0)
+    throw Error(ExitCode::usage, "--stereo '" + stereo + "': expected sbs:SOURCE (both eyes side by side in one frame)");
+  std::vector<std::unique_ptr<CameraSource>> sources;
+  if (sbs) {
+    sources.push_back(open_camera_source(stereo.substr(4)));
+  } else {
+    sources.push_back(open_camera_source(left));
+    sources.push_back(open_camera_source(right));
+  }
+  const cv::Size eye = eye_size();
+  StereoCameras out;
+  out.camera = json{{"layout", sbs ? "side_by_side" : "two_sources"}, {"eye_size", size_json(eye)}};
+  json& cams = out.camera["sources"] = json::array();
+  for (auto& src : sources) {
+    json c{{"source", src->name()}, {"device", src->controls() != nullptr}};
+    if (ControlDevice* dev = src->controls()) {
+      c["controls"] = apply_camera_settings(*dev, settings);
+    } else if (settings.any()) {
+      throw Error(ExitCode::usage, src->name() + ": camera controls (--camera-size, --camera-fps, --camera-fourcc, "
+                                                 "--exposure, --gain, --white-balance) apply to V4L2 devices only");
+    }
+    const cv::Size f = src->frame_size();
+    c["frame_size"] = size_json(f);
+    cams.push_back(c);
+    if (f.area() <= 0) continue;  // unknown before the first frame: the pipeline checks every pair
+    auto refuse = [&](const std::string& problem) {
+      if (src->controls()) throw_device(src->name(), problem);
+      throw_bad_input(src->name(), problem);
+    };
+    const cv::Size want = sbs ? cv::Size(2 * eye.width, eye.height) : eye;
+    if (sbs && f.width % 2)
+      refuse("side-by-side frame is " + size_text(f) + ": an odd width does not split into two eyes");
+    if (f != want)
+      refuse((sbs ? "side-by-side frame is " : "frame is ") + size_text(f) + " but the rig's " +
+             (sbs ? "two eyes make " : "image is ") + size_text(want) +
+             (src->controls() ? " (set --camera-size " + size_text(want) + ")" : ""));
+  }
+  if (sbs) {
+    out.capture = std::make_unique<StereoCapture>(std::move(sources[0]), max_skew_ms);
+  } else {
+    out.capture = std::make_unique<StereoCapture>(std::move(sources[0]), std::move(sources[1]), max_skew_ms);
+  }
+  return out;
+}
+
 double StereoPair::skew_ms() const { return std::abs(ms_between(left.stamp, right.stamp)); }
 
 StereoCapture::StereoCapture(std::unique_ptr<CameraSource> left, std::unique_ptr<CameraSource> right,
                              double max_skew_ms)
     : left_(std::move(left)), right_(std::move(right)), max_skew_ms_(max_skew_ms) {
   lockstep_ = !left_->is_live() && !right_->is_live();
-  if (!lockstep_) {
-    threads_[0] = std::thread([this] {
-      run(left_.get(), &slots_[0]);
-      finished_[0] = true;
+  start_threads();
+}
+
+StereoCapture::StereoCapture(std::unique_ptr<CameraSource> side_by_side, double max_skew_ms)
+    : left_(std::move(side_by_side)), side_by_side_(true), max_skew_ms_(max_skew_ms) {
+  lockstep_ = !left_->is_live();
+  start_threads();
+}
+
+void StereoCapture::start_threads() {
+  if (lockstep_) return;
+  for (int i = 0; i < (side_by_side_ ? 1 : 2); ++i)
+    threads_[i] = std::thread([this, i] {
+      run((i == 0 ? left_ : right_).get(), &slots_[i]);
+      finished_[i] = true;
     });
-    threads_[1] = std::thread([this] {
-      run(right_.get(), &slots_[1]);
-      finished_[1] = true;
-    });
-  }
 }
 
 StereoCapture::~StereoCapture() {
@@ -155,6 +238,14 @@ void StereoCapture::run(CameraSource* src, Slot* slot) {
 }
 
 std::optional<StereoPair> StereoCapture::next(std::chrono::milliseconds timeout) {
+  if (lockstep_ && side_by_side_) {
+    auto f = left_->read();
+    if (!f) {
+      ended_ = true;
+      return std::nullopt;
+    }
+    return split_side_by_side(*f);
+  }
   if (lockstep_) {
     auto l = left_->read();
     auto r = right_->read();
@@ -170,6 +261,19 @@ std::optional<StereoPair> StereoCapture::next(std::chrono::milliseconds timeout)
   std::unique_lock lock(cv_m_);
   for (;;) {
     StereoPair pair;
+    if (side_by_side_) {
+      std::optional<StampedImage> f;
+      {
+        std::lock_guard g(slots_[0].m);
+        if (slots_[0].ended) ended_ = true;
+        if (slots_[0].newest && slots_[0].newest->seq != last_seq_[0]) f = *slots_[0].newest;
+        if (f) slots_[0].taken_seq = last_seq_[0] = f->seq;
+      }
+      if (ended_) return std::nullopt;
+      if (f) return split_side_by_side(*f);
+      if (cv_.wait_until(lock, deadline) == std::cv_status::timeout) return std::nullopt;
+      continue;
+    }
     bool have[2] = {false, false};
     for (int i = 0; i < 2; ++i) {
       std::lock_guard g(slots_[i].m);

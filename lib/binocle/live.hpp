@@ -15,6 +15,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "binocle/camera_controls.hpp"
 #include "binocle/io.hpp"
 
 namespace binocle {
@@ -36,6 +37,10 @@ class CameraSource {
   // Live sources (devices, network streams) are read in their own threads; finite ones (files,
   // sequences, the simulator) are read in lockstep so a replay is deterministic.
   virtual bool is_live() const = 0;
+  // The frame size the source reports before its first frame (0x0: unknown).
+  virtual cv::Size frame_size() const { return {}; }
+  // The device's controls (V4L2 devices); nullptr for files, sequences and the simulator.
+  virtual ControlDevice* controls() { return nullptr; }
 };
 
 // Source strings: "/dev/videoN" or "N" (V4L2), "gst:<pipeline>" (GStreamer), a video file,
@@ -48,15 +53,25 @@ struct StereoPair {
   double skew_ms() const;
 };
 
+// A side-by-side frame (left eye in the left half) as a pair with the frame's stamp and seq for
+// both eyes (copies). An odd width gives a right eye one column wider, which the pipeline's size
+// check refuses (a stage error): a camera that changes its format mid-run is answered with STOP.
+StereoPair split_side_by_side(const StampedImage& frame);
+
 // Captures both eyes; live sources each in a thread keeping only the newest frame.
 class StereoCapture {
  public:
   StereoCapture(std::unique_ptr<CameraSource> left, std::unique_ptr<CameraSource> right, double max_skew_ms);
+  // One source delivering both eyes side by side in each frame (split_side_by_side): one clock,
+  // so every pair is synchronised (skew 0).
+  StereoCapture(std::unique_ptr<CameraSource> side_by_side, double max_skew_ms);
   ~StereoCapture();
   // The newest synchronised pair not yet returned, waiting at most `timeout`. nullopt on timeout,
   // on an unsynchronised pair (counted in rejected()), or when a source has ended (ended()).
   std::optional<StereoPair> next(std::chrono::milliseconds timeout);
   bool ended() const { return ended_; }
+  // Finite sources only (files, sequences, directories, the simulator): read in lockstep.
+  bool lockstep() const { return lockstep_; }
   int64_t rejected() const { return rejected_; }
   int64_t dropped() const { return dropped_; }
 
@@ -68,7 +83,9 @@ class StereoCapture {
     bool ended = false;
   };
   void run(CameraSource* src, Slot* slot);
-  std::unique_ptr<CameraSource> left_, right_;
+  void start_threads();
+  std::unique_ptr<CameraSource> left_, right_;  // side by side: left_ only
+  bool side_by_side_ = false;
   double max_skew_ms_;
   bool lockstep_;
   Slot slots_[2];
@@ -81,6 +98,21 @@ class StereoCapture {
   bool ended_ = false;
   std::atomic<int64_t> rejected_{0}, dropped_{0};
 };
+
+// The cameras of a live run, checked against the rig's image size (px; `eye_size` is called once
+// the sources are open, so a missing camera is reported before a missing rig): `stereo` =
+// "sbs:SOURCE" (one source, both eyes side by side) or, when empty, `left` and `right` (source
+// strings as open_camera_source). `settings` go to every V4L2 device (apply_camera_settings, read
+// back); given for a source that is no device they are a usage error (exit 2). A reported frame size
+// that does not fit (an odd side-by-side width, eyes other than `eye`) throws before any frame is
+// taken: bad input (exit 3) for files, sequences and directories, a device error (exit 5) for devices.
+struct StereoCameras {
+  std::unique_ptr<StereoCapture> capture;
+  json camera;  // layout, sources, frame and eye size, controls: kept in a recording's camera.json
+};
+StereoCameras open_stereo_cameras(const std::string& stereo, const std::string& left, const std::string& right,
+                                  const CameraSettings& settings, const std::function<cv::Size()>& eye_size,
+                                  double max_skew_ms);
 
 // Servo angles of one steerable laser, deg (pan > 0 turns the fan right, tilt > 0 down; the
 // simulator's convention, docs/formats.md#binocle-avoid-live).

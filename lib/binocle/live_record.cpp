@@ -83,6 +83,15 @@ void LiveRecorder::add_event(const json& event) {
   events_.flush();
 }
 
+void LiveRecorder::set_camera(const json& camera) {
+  json j = camera;
+  j["format"] = "binocle.camera/1";
+  j["meta"] = meta_json({});
+  std::lock_guard l(m_);
+  if (closed_) return;
+  write_text_atomically(partial_ / "camera.json", j.dump(2) + "\n");
+}
+
 void LiveRecorder::run() {
   const std::vector<int> params{cv::IMWRITE_PNG_COMPRESSION, options_.png_compression};
   for (;;) {

@@ -4,6 +4,7 @@
 //   rig.yaml       the rig the run used
 //   frames.jsonl   one record per frame: frame, t (s since the first frame), skew_ms, servo_deg, decision
 //   events.jsonl   safety events (stale, stage_error, device_error, interrupted, ended)
+//   camera.json    the cameras the run used: layout, sources, frame size, controls read back
 // Images are encoded and written by a background thread so the loop never waits on the disk; the
 // directory is built under DIR.partial and renamed onto DIR by close(), so an aborted run leaves no
 // half dataset under the final name.
@@ -37,6 +38,8 @@ class LiveRecorder {
   // Queues one processed frame (images are copied) and its decision record.
   void add_frame(int64_t index, const StereoPair& pair, const json& decision);
   void add_event(const json& event);
+  // Writes camera.json (StereoCameras::camera, with provenance).
+  void set_camera(const json& camera);
   // Writes what is queued, then renames DIR.partial onto DIR. Returns the frames written.
   int64_t close();
   int64_t dropped() const;

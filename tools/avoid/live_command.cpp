@@ -17,6 +17,9 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
   live.footer(
       "Sources: /dev/videoN or N (V4L2), gst:PIPELINE, a video file, an image pattern (%06d), a directory,\n"
       "or sim:SCENE.yaml for both eyes (the simulator in closed loop with the commanded motion).\n"
+      "--stereo sbs:SOURCE: one source with both eyes side by side in each frame (left eye left).\n"
+      "Camera controls (--camera-size, --camera-fps, --camera-fourcc, --exposure, --gain, --white-balance)\n"
+      "are set on V4L2 devices and read back; a device that refuses or ignores one is exit 5.\n"
       "Safety: STOP and parked lasers when no fresh synchronised pair is processed within --stale-ms,\n"
       "when a stage throws, when a serial write fails, and on SIGINT/SIGTERM.\n\n"
       "Lasers (--lasers): stripes -> 3D -> the PATROL/HALT/FOCUSED scanner steers the servos; the robot\n"
@@ -26,11 +29,20 @@ void add_live_options(CLI::App& live, LiveCommand& c) {
       "  binocle-avoid live --left sim:data/scenes/corridor_door_approach.yaml --lasers --max-frames 24\n"
       "  binocle-avoid live --left /dev/video0 --right /dev/video1 --rig rig.yaml \\\n"
       "      --motor /dev/ttyUSB0 --servos maestro:/dev/ttyACM0 --record run1 > decisions.jsonl\n"
+      "  binocle-avoid live --stereo sbs:/dev/video0 --rig rig.yaml --camera-size 2560x720 --camera-fps 30 \\\n"
+      "      --exposure 100 --gain 16 --white-balance 4600 --record run2 > decisions.jsonl\n"
       "  binocle-avoid live --replay run1 > replayed.jsonl");
   live.add_option("--left", c.left, "Left camera source (or sim:SCENE.yaml for both)");
   live.add_option("--replay", c.replay, "Replay a --record directory (lockstep, drives nothing)");
   live.add_option("--record", c.record, "Save the run as a dataset directory (must not exist or be empty)");
   live.add_option("--right", c.right, "Right camera source (not with sim:)");
+  live.add_option("--stereo", c.stereo, "sbs:SOURCE: both eyes side by side in one frame (instead of --left/--right)");
+  live.add_option("--camera-size", c.camera_size, "V4L2: frame size WxH, px (side by side: both eyes)");
+  live.add_option("--camera-fps", c.camera.fps, "V4L2: frame rate, frames/s");
+  live.add_option("--camera-fourcc", c.camera.fourcc, "V4L2: pixel format (MJPG, YUYV, ...)");
+  live.add_option("--exposure", c.camera.exposure, "V4L2: fixed exposure (auto off), units of 100 us");
+  live.add_option("--gain", c.camera.gain, "V4L2: fixed gain, device units");
+  live.add_option("--white-balance", c.camera.white_balance_k, "V4L2: fixed white balance (auto off), K");
   live.add_option("--rig", c.rig, "Rig YAML with rectification (not with sim:)");
   live.add_option("--motor", c.motor, "Motor driver serial port (line protocol, docs/formats.md#devices)");
   live.add_option("--servos", c.servos, "Laser servo controller: maestro:PORT[@baud] | ssc32:PORT[@baud]");
@@ -78,7 +90,14 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   Rig rig;
   const bool sim = c.left.rfind("sim:", 0) == 0;
   const bool replay = !c.replay.empty();
-  if (replay == !c.left.empty()) throw Error(ExitCode::usage, "give either --left (with --right) or --replay");
+  const bool sbs = !c.stereo.empty();
+  if (int(replay) + int(!c.left.empty()) + int(sbs) != 1)
+    throw Error(ExitCode::usage, "give one of --left (with --right), --stereo sbs:SOURCE or --replay");
+  CameraSettings camera = c.camera;
+  if (!c.camera_size.empty()) camera.size = parse_frame_size(c.camera_size, "--camera-size");
+  if (camera.any() && (replay || sim))
+    throw Error(ExitCode::usage, "camera controls are not used with --replay or a sim: source");
+  json camera_record;
   if (replay) {
     if (!c.right.empty() || !c.rig.empty()) throw Error(ExitCode::usage, "--right and --rig are not used with --replay");
     Replay r = open_replay(c.replay);
@@ -94,12 +113,18 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
     rig = robot->rig();
     capture = std::make_unique<StereoCapture>(robot->left_source(), robot->right_source(), c.max_skew_ms);
   } else {
-    if (c.right.empty()) throw Error(ExitCode::usage, "--right is required for a camera source");
+    if (sbs && !c.right.empty()) throw Error(ExitCode::usage, "--right is not used with --stereo");
+    if (!sbs && c.right.empty()) throw Error(ExitCode::usage, "--right is required for a camera source");
     if (c.rig.empty()) throw Error(ExitCode::usage, "--rig is required for a camera source");
-    auto left = open_camera_source(c.left);
-    auto right = open_camera_source(c.right);
-    rig = load_rig(c.rig);
-    capture = std::make_unique<StereoCapture>(std::move(left), std::move(right), c.max_skew_ms);
+    StereoCameras cams = open_stereo_cameras(
+        c.stereo, c.left, c.right, camera,
+        [&] {
+          rig = load_rig(c.rig);
+          return rig.image_size;
+        },
+        c.max_skew_ms);
+    capture = std::move(cams.capture);
+    camera_record = std::move(cams.camera);
   }
   // Actuators: serial devices are opened before anything runs, so a missing port fails early (exit 5).
   std::unique_ptr<Actuators> serial;
@@ -135,15 +160,18 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   LiveOptions lopt;
   lopt.max_skew_ms = c.max_skew_ms;
   // The renderer and the disk are no cameras: their pace is not a fault.
-  lopt.stale_timeout_ms = sim || replay ? std::max(c.stale_ms, 60000.0) : c.stale_ms;
+  lopt.stale_timeout_ms = sim || replay || capture->lockstep() ? std::max(c.stale_ms, 60000.0) : c.stale_ms;
   lopt.max_frames = c.max_frames;
   lopt.max_seconds = c.max_seconds;
   std::string why;
   if (!lopt.validate(&why)) throw Error(ExitCode::usage, why);
 
-  const json meta = meta_json({replay ? c.replay : c.left, c.right, c.rig});
+  const json meta = meta_json({replay ? c.replay : sbs ? c.stereo : c.left, c.right, c.rig});
   std::unique_ptr<LiveRecorder> recorder;
-  if (!c.record.empty()) recorder = std::make_unique<LiveRecorder>(c.record, rig);
+  if (!c.record.empty()) {
+    recorder = std::make_unique<LiveRecorder>(c.record, rig);
+    if (!camera_record.is_null()) recorder->set_camera(camera_record);
+  }
   JsonLinesWriter out(c.output);
   out.keep_when_interrupted();  // a live run ends at the interrupt: its log up to there is complete
   bool first = true;
@@ -164,6 +192,7 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
       [&](const json& r) {
         json rec = r;
         if (first) rec["meta"] = meta;
+        if (first && !camera_record.is_null()) rec["camera"] = camera_record;
         first = false;
         if (recorder && rec.contains("event")) recorder->add_event(rec);
         out.write(rec);

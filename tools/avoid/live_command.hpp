@@ -5,10 +5,14 @@
 
 #include <CLI/CLI.hpp>
 
+#include "binocle/camera_controls.hpp"
 #include "binocle/maneuver.hpp"
 
 struct LiveCommand {
   std::string left, right, rig, motor, servos, record, replay, output = "-";
+  std::string stereo;                            // sbs:SOURCE
+  std::string camera_size;                       // WxH, the device's frame
+  binocle::CameraSettings camera;                // V4L2 controls (size from camera_size)
   std::vector<int> laser_channels{0, 1, 2, 3};  // pan, tilt of laser 0, then of laser 1, ...
   std::vector<std::string> laser_mounts;         // "x,y,z,roll" (mm, deg) per steerable laser
   bool lasers = false;
