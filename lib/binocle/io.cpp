@@ -466,6 +466,15 @@ void write_ply(const fs::path& path, const PointCloud& cloud, const std::string&
   });
 }
 
+std::string read_text_file(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw_bad_input(path.string(), fs::exists(path, ec) ? "not a file" : "no such file");
+  std::ifstream in(path, std::ios::binary);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad() || !in.is_open()) throw_bad_input(path.string(), "cannot read file");
+  return text;
+}
+
 PointCloud read_ply(const fs::path& path) {
   if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
   std::ifstream in(path, std::ios::binary);

@@ -26,6 +26,8 @@ namespace fs = std::filesystem;
 // renamed over. An unwritable directory is bad input naming it.
 void write_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write);
 void write_text_atomically(const fs::path& path, const std::string& text);
+// A whole file as text; throws bad_input naming it when missing or unreadable.
+std::string read_text_file(const fs::path& path);
 
 // Reads an image (8-bit, as cv::imread flags). Throws bad_input naming the file when it is
 // missing or cannot be decoded.

@@ -2,6 +2,7 @@
 #include <iostream>
 
 #include <CLI/CLI.hpp>
+#include <opencv2/calib3d.hpp>
 #include <spdlog/spdlog.h>
 
 #include "binocle/calibration.hpp"
@@ -47,6 +48,13 @@ void add_board_flags(CLI::App* sub, Args& a, calib::CalibrateOptions& o) {
   sub->add_option("--report", a.report, "Report JSON file ('-' = stdout, the default)");
   sub->add_option("--coverage", a.coverage, "Coverage picture (PNG) of the corners over the image");
   sub->add_flag("--dump-config", a.dump_config, "Print the effective options as JSON and exit");
+}
+
+void export_ros(const fs::path& dir, const Rig& rig) {
+  if (!rig.is_stereo()) throw_bad_input("", "ROS camera_info export needs a stereo rig");
+  fs::create_directories(dir);
+  write_text_atomically(dir / "left.yaml", calib::ros_camera_info(rig, false, "left"));
+  write_text_atomically(dir / "right.yaml", calib::ros_camera_info(rig, true, "right"));
 }
 
 std::vector<std::string> split(const std::string& s) {
@@ -97,7 +105,9 @@ int main(int argc, char** argv) {
       "  binocle-calibrate stereo --left \"$D/left??.jpg\" --right \"$D/right??.jpg\" \\\n"
       "      --cols 9 --rows 6 --square 1 --hold-out 03,08,13 -o rig.yaml --report report.json\n"
       "  binocle-calibrate mono --images \"$D/left??.jpg\" --cols 9 --rows 6 --square 1 -o cam.yaml\n"
-      "  binocle-calibrate laser --rig rig.yaml --images laser/ --cols 9 --rows 6 --square 25 -o rig.yaml",
+      "  binocle-calibrate laser --rig rig.yaml --images laser/ --cols 9 --rows 6 --square 25 -o rig.yaml\n"
+      "  binocle-calibrate import-ros left.yaml right.yaml -o rig.yaml   # ROS camera_info pair -> rig\n"
+      "  binocle-calibrate export-ros rig.yaml -o ros/                  # rig -> ros/left.yaml, ros/right.yaml",
       "binocle-calibrate"};
   add_common_flags(app);
   app.require_subcommand(1);
@@ -130,7 +140,47 @@ int main(int argc, char** argv) {
   laser->add_option("--report", a.report, "Report JSON file ('-' = stdout, the default)");
   laser->add_flag("--dump-config", a.dump_config, "Print the effective options as JSON and exit");
 
+  std::string ros_left, ros_right, rig_path;
+  CLI::App* import_ros = app.add_subcommand(
+      "import-ros", "A rectified ROS camera_info pair (left.yaml right.yaml) -> rig.yaml, extrinsics from R and P");
+  import_ros->add_option("left", ros_left, "Left camera_info YAML")->required();
+  import_ros->add_option("right", ros_right, "Right camera_info YAML")->required();
+  import_ros->add_option("-o,--output", a.output, "Output rig YAML")->required();
+  CLI::App* export_ros_cmd =
+      app.add_subcommand("export-ros", "rig.yaml -> DIR/left.yaml, DIR/right.yaml (ROS camera_info)");
+  export_ros_cmd->add_option("rig", rig_path, "Stereo rig YAML with rectification")->required();
+  export_ros_cmd->add_option("-o,--output", a.output, "Output directory")->required();
+
   return tool_main(app, argc, argv, [&] {
+    if (import_ros->parsed()) {
+      const Rig rig = calib::rig_from_ros_camera_info(calib::load_ros_camera_info(ros_left),
+                                                      calib::load_ros_camera_info(ros_right));
+      save_rig(a.output, rig, provenance().to_line());
+      const cv::Vec3d rv = [&] {
+        cv::Vec3d v;
+        cv::Rodrigues(cv::Mat(rig.R), v);
+        return v;
+      }();
+      json rep{{"format", "binocle.import_ros/1"},
+               {"rig", a.output},
+               {"image_size", {rig.image_size.width, rig.image_size.height}},
+               {"distortion_model", to_string(rig.model)},
+               {"baseline_mm", rig.baseline_mm()},
+               {"rotation_deg", cv::norm(rv) * 180 / M_PI},
+               {"T_mm", {rig.T[0], rig.T[1], rig.T[2]}},
+               {"meta", meta_json({ros_left, ros_right})}};
+      std::cout << rep.dump() << "\n";
+      spdlog::info("wrote {}: baseline {:.3f} mm, rotation {:.4f} deg", a.output, rig.baseline_mm(),
+                   rep["rotation_deg"].get<double>());
+      return 0;
+    }
+    if (export_ros_cmd->parsed()) {
+      const Rig rig = load_rig(rig_path);
+      if (!rig.is_stereo() || !rig.has_rectification())
+        throw_bad_input(rig_path, "export-ros needs a stereo rig with rectification (R1, R2, P1, P2, Q)");
+      export_ros(a.output, rig);
+      return 0;
+    }
     if (laser->parsed()) {
       std::string why;
       if (!lo.validate(&why)) throw Error(ExitCode::usage, "invalid option: " + why);
@@ -187,11 +237,7 @@ int main(int argc, char** argv) {
     log_summary(res.report);
     save_rig(a.output, res.rig, provenance().to_line());
     if (!a.coverage.empty()) write_image(a.coverage, res.coverage);
-    if (!a.export_ros.empty()) {
-      fs::create_directories(a.export_ros);
-      write_text_atomically(fs::path(a.export_ros) / "left.yaml", calib::ros_camera_info(res.rig, false, "left"));
-      write_text_atomically(fs::path(a.export_ros) / "right.yaml", calib::ros_camera_info(res.rig, true, "right"));
-    }
+    if (!a.export_ros.empty()) export_ros(a.export_ros, res.rig);
     write_json(a.report, res.report);
     spdlog::info("wrote {}", a.output);
     return 0;
