@@ -27,3 +27,10 @@ endforeach()
 if(BINOCLE_BENCH)
   add_subdirectory(bench)
 endif()
+
+# scripts/batch.sh with GNU parallel on 20 small simulator datasets (about a minute on 2 idle cores).
+find_program(BINOCLE_PARALLEL parallel)
+if(BINOCLE_PARALLEL)
+  add_test(NAME batch_sh COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_batch.sh ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
+  set_tests_properties(batch_sh PROPERTIES TIMEOUT 900)
+endif()
