@@ -35,7 +35,9 @@ Options:
   --joblog FILE        parallel's job log (default: OUTDIR/joblog)
   --resume             skip the datasets the job log lists as run (parallel's --resume)
   --datasets FILE      dataset directories, one per line ('-' = stdin)
+  --table              run nothing: only the table of the datasets' last results (e.g. of a Slurm array)
   -h, --help           this help
+  --worker OUTDIR BIN PIPELINE DATASET   one dataset, as parallel (or a Slurm array task) runs it
 
 stdout: one JSON line per dataset run (dataset, name, status, exit_code, frames, seconds, output,
 error, host). stderr: a table over all the datasets given (also those a resumed run skipped).
@@ -99,7 +101,7 @@ if [[ ${1:-} == --worker ]]; then
 fi
 
 # --- main ---------------------------------------------------------------------------------------------
-out="" pipeline=$default_pipeline bin="" jobs="" joblog="" resume=0 list=""
+out="" pipeline=$default_pipeline bin="" jobs="" joblog="" resume=0 list="" table=0
 ssh=()
 datasets=()
 die() { echo "batch.sh: error: $*" >&2; exit 2; }
@@ -113,6 +115,7 @@ while [[ $# -gt 0 ]]; do
     --slf) ssh+=(--sshloginfile "${2:?}"); shift 2 ;;
     --joblog) joblog=${2:?}; shift 2 ;;
     --resume) resume=1; shift ;;
+    --table) table=1; shift ;;
     --datasets) list=${2:?}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     --) shift; datasets+=("$@"); break ;;
@@ -126,8 +129,10 @@ if [[ -n $list ]]; then
 fi
 [[ ${#datasets[@]} -gt 0 ]] || die "no dataset directories given"
 [[ -z $jobs || $jobs =~ ^[0-9]+%?$ ]] || die "--jobs '$jobs': expected a number"
-command -v parallel >/dev/null || die "GNU parallel is not installed (apt-get install parallel)"
-if [[ -z $bin ]]; then
+[[ $table -eq 1 ]] || command -v parallel >/dev/null || die "GNU parallel is not installed (apt-get install parallel)"
+if [[ $table -eq 1 ]]; then
+  bin=/nonexistent
+elif [[ -z $bin ]]; then
   if [[ -x $repo/build/bin/binocle-rectify ]]; then bin=$repo/build/bin
   elif command -v binocle-rectify >/dev/null; then bin=$(dirname "$(command -v binocle-rectify)")
   else die "no binocle tools in $repo/build/bin or on PATH (give --bin DIR)"; fi
@@ -145,7 +150,9 @@ args=(--joblog "$joblog" -q --will-cite)
 [[ $resume -eq 0 ]] || args+=(--resume)
 args+=("${ssh[@]}")
 code=0
-printf '%s\n' "${datasets[@]}" | parallel "${args[@]}" "$self" --worker "$out" "$bin" "$pipeline" {} || code=$?
+if [[ $table -eq 0 ]]; then
+  printf '%s\n' "${datasets[@]}" | parallel "${args[@]}" "$self" --worker "$out" "$bin" "$pipeline" {} || code=$?
+fi
 
 # The table: every dataset given, from its newest summary (ok under OUTDIR/NAME, failed under .failed).
 "$py" - "$out" "${datasets[@]}" <<'EOF' >&2 || code=$((code ? code : 4))

@@ -6,6 +6,7 @@ packages=(
   libopencv-dev libopencv-contrib-dev opencv-doc
   libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  parallel python3
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -92,6 +92,11 @@ code=0
 "$repo/scripts/batch.sh" -o "$out" --jobs 2 --bin "$bin" --resume "${datasets[@]}" > "$tmp/run3.jsonl" 2> "$tmp/run3.err" || code=$?
 [[ $code -eq 4 && ! -s $tmp/run3.jsonl ]] || fail "second resume ran something or exit $code"
 grep -q '^20 datasets: 19 ok, 1 failed' "$tmp/run3.err" || fail "second resume table"
+# --table: runs nothing, the same table.
+code=0
+"$repo/scripts/batch.sh" -o "$out" --table "${datasets[@]}" > "$tmp/run4.jsonl" 2> "$tmp/run4.err" || code=$?
+[[ $code -eq 4 && ! -s $tmp/run4.jsonl ]] || fail "--table ran something or exit $code"
+grep -q '^20 datasets: 19 ok, 1 failed' "$tmp/run4.err" || fail "--table table"
 # Usage errors: exit 2.
 code=0; "$repo/scripts/batch.sh" "${datasets[0]}" 2>/dev/null || code=$?
 [[ $code -eq 2 ]] || fail "missing -o: exit $code"

@@ -313,6 +313,17 @@ TEST(CalibrateCli, StereoWritesRigReportCoverageAndRos) {
   EXPECT_TRUE(fs::exists(tmp / "ros" / "left.yaml"));
   EXPECT_TRUE(fs::exists(tmp / "ros" / "right.yaml"));
   EXPECT_NE(r.err.find("RMS reprojection error"), std::string::npos);  // summary on stderr
+  // The exported camera_info pair of a real calibration imports to the same rig (12-digit files).
+  const auto im = run_tool("binocle-calibrate", {"import-ros", (tmp / "ros/left.yaml").string(),
+                                                 (tmp / "ros/right.yaml").string(), "-o", (tmp / "back.yaml").string()});
+  ASSERT_EQ(im.exit_code, 0) << im.err;
+  const Rig back = load_rig(tmp / "back.yaml");
+  EXPECT_LT(binocle::testing::rotation_angle_deg(back.R, rig.R), 1e-8);
+  EXPECT_LT(cv::norm(back.T - rig.T), 1e-9 * cv::norm(rig.T) + 1e-12);
+  EXPECT_LT(cv::norm(back.left.K - rig.left.K, cv::NORM_INF), 1e-8);
+  EXPECT_LT(cv::norm(back.right->K - rig.right->K, cv::NORM_INF), 1e-8);
+  EXPECT_LT(cv::norm(back.left.D, rig.left.D, cv::NORM_INF), 1e-11);
+  EXPECT_LT(cv::norm(back.Q, rig.Q, cv::NORM_INF), 1e-8);
 }
 
 TEST(CalibrateCli, MonoWritesCameraYaml) {

@@ -98,6 +98,13 @@ void expect_same_decisions(const std::vector<json>& a, const std::vector<json>& 
       EXPECT_EQ(a[i][k], b[i][k]) << what << ": frame " << i << " field " << k;
 }
 
+// The simulator's avoid_right_obstacle pair, `frames` frames, into `ds`.
+void render_scene(const fs::path& ds, int frames) {
+  const auto synth = run_tool("binocle-synth", {(binocle::testing::source_dir() / "data/scenes/avoid_right_obstacle.yaml").string(),
+                                                "-o", ds.string(), "--frames", std::to_string(frames), "--supersample", "1"});
+  ASSERT_EQ(synth.exit_code, 0) << synth.err;
+}
+
 }  // namespace
 
 TEST(SideBySide, SplitGivesBothHalvesWithTheFramesStamp) {
@@ -212,9 +219,7 @@ TEST(CameraControls, RefusedOrIgnoredControlIsOneDeviceErrorNamingDeviceAndContr
 TEST(SideBySideCli, FileOfTheSimulatorsPairDecidesAsTheTwoSourceRunAndRecordsAndReplays) {
   binocle::testing::TempDir tmp;
   const fs::path ds = tmp / "ds";
-  const auto synth = run_tool("binocle-synth", {(binocle::testing::source_dir() / "data/scenes/avoid_right_obstacle.yaml").string(),
-                                                "-o", ds.string(), "--frames", "3", "--supersample", "1"});
-  ASSERT_EQ(synth.exit_code, 0) << synth.err;
+  ASSERT_NO_FATAL_FAILURE(render_scene(ds, 3));
   const std::string rig = (ds / "rig.yaml").string();
   // FFV1 in Matroska through Debian's OpenCV/FFmpeg: lossless, read back bit-exactly (checked).
   const fs::path video = tmp / "sbs.mkv";
@@ -276,9 +281,7 @@ TEST(SideBySideCli, FileOfTheSimulatorsPairDecidesAsTheTwoSourceRunAndRecordsAnd
 TEST(SideBySideCli, FramesThatDoNotSplitIntoTheRigsEyesAreExit3AndControlsOnAFileExit2) {
   binocle::testing::TempDir tmp;
   const fs::path ds = tmp / "ds";
-  const auto synth = run_tool("binocle-synth", {(binocle::testing::source_dir() / "data/scenes/avoid_right_obstacle.yaml").string(),
-                                                "-o", ds.string(), "--frames", "1", "--supersample", "1"});
-  ASSERT_EQ(synth.exit_code, 0) << synth.err;
+  ASSERT_NO_FATAL_FAILURE(render_scene(ds, 1));
   const std::string rig = (ds / "rig.yaml").string();
   const cv::Mat l = cv::imread((ds / "left/000000.png").string()), r = cv::imread((ds / "right/000000.png").string());
   struct Case {
