@@ -154,7 +154,7 @@ StereoCameras open_stereo_cameras(const std::string& stereo, const std::string& 
     cams.push_back(c);
     if (f.area() <= 0) continue;  // unknown before the first frame: the pipeline checks every pair
     auto refuse = [&](const std::string& problem) {
-      if (src->controls()) throw_device(src->name(), problem);
+      if (src->is_live()) throw_device(src->name(), problem);
       throw_bad_input(src->name(), problem);
     };
     const cv::Size want = sbs ? cv::Size(2 * eye.width, eye.height) : eye;

@@ -105,7 +105,8 @@ class StereoCapture {
 // strings as open_camera_source). `settings` go to every V4L2 device (apply_camera_settings, read
 // back); given for a source that is no device they are a usage error (exit 2). A reported frame size
 // that does not fit (an odd side-by-side width, eyes other than `eye`) throws before any frame is
-// taken: bad input (exit 3) for files, sequences and directories, a device error (exit 5) for devices.
+// taken: bad input (exit 3) for files, sequences and directories, a device error (exit 5) for live
+// sources (devices, gst: pipelines).
 struct StereoCameras {
   std::unique_ptr<StereoCapture> capture;
   json camera;  // layout, sources, frame and eye size, controls: kept in a recording's camera.json
