@@ -12,6 +12,7 @@
 #include "binocle/calibration.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
+#include "schema.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -198,6 +199,8 @@ TEST(ImportRosCli, ExportThenImportRoundTripAndMissingExtrinsicsExit3) {
   const auto rep = binocle::testing::parse_records(im.out);
   ASSERT_EQ(rep.size(), 1u);
   EXPECT_EQ(rep[0]["format"], "binocle.import_ros/1");
+  const auto problems = binocle::testing::schema_problems(binocle::testing::load_schema("import_ros"), rep[0]);
+  EXPECT_TRUE(problems.empty()) << problems.front();
   EXPECT_NEAR(rep[0]["baseline_mm"].get<double>(), rig.baseline_mm(), 1e-7);
   cv::Vec3d rv;
   cv::Rodrigues(cv::Mat(rig.R), rv);

@@ -12,6 +12,7 @@
 #include "binocle/camera_controls.hpp"
 #include "binocle/error.hpp"
 #include "binocle/live.hpp"
+#include "schema.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -267,6 +268,8 @@ TEST(SideBySideCli, FileOfTheSimulatorsPairDecidesAsTheTwoSourceRunAndRecordsAnd
   }
   const json camera = json::parse(read_text(rec / "camera.json"));
   EXPECT_EQ(camera["format"], "binocle.camera/1");
+  const auto problems = binocle::testing::schema_problems(binocle::testing::load_schema("camera"), camera);
+  EXPECT_TRUE(problems.empty()) << problems.front();
   EXPECT_EQ(camera["layout"], "side_by_side");
   EXPECT_EQ(camera["eye_size"], json::array({640, 480}));
   ASSERT_EQ(camera["sources"].size(), 1u);
