@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/calibration.hpp"
+#include "binocle/camera_info.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
 #include "testing.hpp"
@@ -277,7 +278,7 @@ TEST_F(OpenCvPairs, CalibratesOnTenPairsAndReportsUncertainty) {
 }
 
 TEST_F(OpenCvPairs, RosExportHasCameraInfoFields) {
-  const std::string y = calib::ros_camera_info(result_->rig, true, "right");
+  const std::string y = ros_camera_info(result_->rig, true, "right");
   for (const char* k : {"image_width: 640", "image_height: 480", "camera_name: right", "camera_matrix:",
                         "distortion_model: plumb_bob", "distortion_coefficients:", "rectification_matrix:",
                         "projection_matrix:"})

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/calibration.hpp"
+#include "binocle/camera_info.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
 #include "schema.hpp"
@@ -107,12 +108,12 @@ TEST(ImportRos, ExportedPairImportsToTheSameRig) {
     for (const bool vertical : {false, true}) {
       SCOPED_TRACE(to_string(model) + (vertical ? " vertical" : " horizontal"));
       const Rig rig = drawn_rig(model, vertical);
-      write(tmp / "l.yaml", calib::ros_camera_info(rig, false, "left"));
-      write(tmp / "r.yaml", calib::ros_camera_info(rig, true, "right"));
-      const auto l = calib::load_ros_camera_info(tmp / "l.yaml");
+      write(tmp / "l.yaml", ros_camera_info(rig, false, "left"));
+      write(tmp / "r.yaml", ros_camera_info(rig, true, "right"));
+      const auto l = load_ros_camera_info(tmp / "l.yaml");
       EXPECT_EQ(l.camera_name, "left");
       EXPECT_EQ(l.distortion_model, model == DistortionModel::rational ? "rational_polynomial" : "plumb_bob");
-      expect_same_rig(rig, calib::rig_from_ros_camera_info(l, calib::load_ros_camera_info(tmp / "r.yaml")));
+      expect_same_rig(rig, rig_from_ros_camera_info(l, load_ros_camera_info(tmp / "r.yaml")));
     }
 }
 
@@ -130,8 +131,8 @@ TEST(ImportRos, PlainRosFilesAndTheirAnalyticExtrinsics) {
   };
   write(tmp / "l.yaml", info("narrow_stereo/left", 0));
   write(tmp / "r.yaml", info("narrow_stereo/right", -70));
-  const Rig rig = calib::rig_from_ros_camera_info(calib::load_ros_camera_info(tmp / "l.yaml"),
-                                                  calib::load_ros_camera_info(tmp / "r.yaml"));
+  const Rig rig = rig_from_ros_camera_info(load_ros_camera_info(tmp / "l.yaml"),
+                                                  load_ros_camera_info(tmp / "r.yaml"));
   EXPECT_EQ(rig.left.D.total(), 5u);  // k3 = 0 added
   EXPECT_EQ(rig.left.D.at<double>(4), 0);
   EXPECT_LT(rotation_deg(rig.R, cv::Matx33d::eye()), 1e-12);
@@ -143,7 +144,7 @@ TEST(ImportRos, PlainRosFilesAndTheirAnalyticExtrinsics) {
 TEST(ImportRos, PairsWithoutExtrinsicsOrNotOfOnePairAreBadInput) {
   binocle::testing::TempDir tmp;
   const Rig rig = drawn_rig(DistortionModel::plumb_bob, false);
-  const std::string l = calib::ros_camera_info(rig, false, "left"), r = calib::ros_camera_info(rig, true, "right");
+  const std::string l = ros_camera_info(rig, false, "left"), r = ros_camera_info(rig, true, "right");
   write(tmp / "l.yaml", l);
   write(tmp / "r.yaml", r);
   // An unrectified pair (what a mono calibration exports): R = I and P = [K | 0] in both files.
@@ -151,11 +152,11 @@ TEST(ImportRos, PairsWithoutExtrinsicsOrNotOfOnePairAreBadInput) {
   mono_left.right.reset();
   mono_right.right.reset();
   mono_right.left = *rig.right;
-  write(tmp / "ul.yaml", calib::ros_camera_info(mono_left, false, "left"));
-  write(tmp / "ur.yaml", calib::ros_camera_info(mono_right, false, "right"));
+  write(tmp / "ul.yaml", ros_camera_info(mono_left, false, "left"));
+  write(tmp / "ur.yaml", ros_camera_info(mono_right, false, "right"));
   auto message = [&](const std::string& a, const std::string& b) -> std::string {
     try {
-      calib::rig_from_ros_camera_info(calib::load_ros_camera_info(tmp / a), calib::load_ros_camera_info(tmp / b));
+      rig_from_ros_camera_info(load_ros_camera_info(tmp / a), load_ros_camera_info(tmp / b));
     } catch (const Error& e) {
       EXPECT_EQ(e.code(), ExitCode::bad_input);
       return e.what();
@@ -167,7 +168,7 @@ TEST(ImportRos, PairsWithoutExtrinsicsOrNotOfOnePairAreBadInput) {
   EXPECT_NE(message("l.yaml", "l.yaml").find("extrinsics are missing"), std::string::npos);
   // A right file of another pair (other rectified intrinsics).
   const Rig other = drawn_rig(DistortionModel::plumb_bob, true);
-  write(tmp / "o.yaml", calib::ros_camera_info(other, true, "right"));
+  write(tmp / "o.yaml", ros_camera_info(other, true, "right"));
   EXPECT_NE(message("l.yaml", "o.yaml").find("not one rectified pair"), std::string::npos);
   // Malformed files name the file and the key.
   auto broken = [&](const std::string& name, const std::string& from, const std::string& to) {

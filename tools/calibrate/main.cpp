@@ -6,6 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include "binocle/calibration.hpp"
+#include "binocle/camera_info.hpp"
 #include "binocle/cli.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
@@ -53,8 +54,8 @@ void add_board_flags(CLI::App* sub, Args& a, calib::CalibrateOptions& o) {
 void export_ros(const fs::path& dir, const Rig& rig) {
   if (!rig.is_stereo()) throw_bad_input("", "ROS camera_info export needs a stereo rig");
   fs::create_directories(dir);
-  write_text_atomically(dir / "left.yaml", calib::ros_camera_info(rig, false, "left"));
-  write_text_atomically(dir / "right.yaml", calib::ros_camera_info(rig, true, "right"));
+  write_text_atomically(dir / "left.yaml", ros_camera_info(rig, false, "left"));
+  write_text_atomically(dir / "right.yaml", ros_camera_info(rig, true, "right"));
 }
 
 std::vector<std::string> split(const std::string& s) {
@@ -153,8 +154,8 @@ int main(int argc, char** argv) {
 
   return tool_main(app, argc, argv, [&] {
     if (import_ros->parsed()) {
-      const Rig rig = calib::rig_from_ros_camera_info(calib::load_ros_camera_info(ros_left),
-                                                      calib::load_ros_camera_info(ros_right));
+      const Rig rig = rig_from_ros_camera_info(load_ros_camera_info(ros_left),
+                                                      load_ros_camera_info(ros_right));
       save_rig(a.output, rig, provenance().to_line());
       const cv::Vec3d rv = [&] {
         cv::Vec3d v;
