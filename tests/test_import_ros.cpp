@@ -185,6 +185,22 @@ TEST(ImportRos, PairsWithoutExtrinsicsOrNotOfOnePairAreBadInput) {
   broken("b3.yaml", "image_width: 640", "image_width: 320");
   EXPECT_NE(message("b3.yaml", "r.yaml").find("image sizes differ"), std::string::npos);
   EXPECT_NE(message("none.yaml", "r.yaml").find("none.yaml: no such file"), std::string::npos);
+  // What fuzz_camera_info found: a root that is no mapping (OpenCV asserted), block sequences (some
+  // kept OpenCV's parser busy for minutes), garbage its parser throws std:: errors on.
+  for (const auto& [text, expect] : std::vector<std::pair<std::string, std::string>>{
+           {"-E", "x.yaml: line 1: a block sequence"},
+           {"image_width: 640\ndata:\n  - 1\n  - 2\n", "x.yaml: line 3: a block sequence"},
+           {"---\n42\n", "x.yaml: not camera_info YAML"},
+           {"[1, 2]\n", "x.yaml: not camera_info YAML (no key: value mapping)"},
+           {"", "x.yaml: not camera_info YAML"}}) {
+    try {
+      parse_ros_camera_info(text, "x.yaml");
+      ADD_FAILURE() << text;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ExitCode::bad_input);
+      EXPECT_NE(std::string(e.what()).find(expect), std::string::npos) << e.what();
+    }
+  }
 }
 
 // The tools: export-ros of a rig file, import-ros of the pair, the same rig; errors are exit 3.

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <sstream>
+#include <string_view>
 
 #include "binocle/cli.hpp"
 #include "binocle/error.hpp"
@@ -69,26 +70,14 @@ cv::Mat ros_matrix(const cv::FileStorage& fs, const std::string& key, int rows, 
 bool is_rotation(const cv::Matx33d& R) {
   return cv::norm(R.t() * R - cv::Matx33d::eye(), cv::NORM_INF) < 1e-6 && cv::determinant(R) > 0;
 }
-}  // namespace
 
-RosCameraInfo load_ros_camera_info(const fs::path& path) {
-  const std::string file = path.string();
-  std::string text = read_text_file(path);
-  // ROS writes plain YAML; OpenCV's reader wants its directive first.
-  if (text.rfind("%YAML", 0) == 0) text = text.substr(std::min(text.size(), text.find('\n')));
-  text = "%YAML:1.0\n" + text;
-  cv::FileStorage fs;
-  try {
-    fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
-  } catch (const cv::Exception& e) {
-    throw_bad_input(file, "not camera_info YAML (" + std::string(e.err) + ")");
-  }
-  if (!fs.isOpened()) throw_bad_input(file, "not camera_info YAML");
+RosCameraInfo ros_camera_info_fields(const cv::FileStorage& fs, const std::string& file) {
   RosCameraInfo c;
   c.path = file;
   for (const char* k : {"image_width", "image_height"})
     if (!fs[k].isInt() || int(fs[k]) <= 0) throw_bad_input(file, std::string("missing or bad key '") + k + "'");
   c.image_size = {int(fs["image_width"]), int(fs["image_height"])};
+  check_image_size(c.image_size.width, c.image_size.height, file, "camera_info");
   if (fs["camera_name"].isString()) c.camera_name = std::string(fs["camera_name"]);
   c.distortion_model = fs["distortion_model"].isString() ? std::string(fs["distortion_model"]) : "";
   if (c.distortion_model != "plumb_bob" && c.distortion_model != "rational_polynomial" &&
@@ -109,6 +98,49 @@ RosCameraInfo load_ros_camera_info(const fs::path& path) {
   if (!(c.P(0, 0) > 0 && c.P(1, 1) > 0)) throw_bad_input(file, "projection_matrix: focal lengths must be > 0");
   if (!is_rotation(c.R)) throw_bad_input(file, "rectification_matrix is not a rotation");
   return c;
+}
+}  // namespace
+
+RosCameraInfo load_ros_camera_info(const fs::path& path) {
+  return parse_ros_camera_info(read_text_file(path), path.string());
+}
+
+RosCameraInfo parse_ros_camera_info(const std::string& file_text, const std::string& file) {
+  std::string text = file_text;
+  // camera_info is a mapping whose lists are flow lists ([a, b, ...]; ROS writes them so). Block
+  // sequences are refused before OpenCV's YAML parser sees them: some malformed ones keep it busy
+  // for minutes (found by fuzz_camera_info).
+  for (size_t at = 0, line = 1; at < text.size(); ++line) {
+    const size_t nl = std::min(text.find('\n', at), text.size());
+    const size_t first = text.find_first_not_of(" \t", at);
+    const std::string_view rest(text.data() + std::min(first, nl), nl - std::min(first, nl));
+    const bool document_start = rest == "---" || rest.rfind("--- ", 0) == 0;
+    if (first < nl && text[first] == '-' && !document_start)
+      throw_bad_input(file, "line " + std::to_string(line) +
+                                ": a block sequence ('- '): camera_info lists are flow lists [a, b, ...]");
+    at = nl + 1;
+  }
+  // ROS writes plain YAML; OpenCV's reader wants its directive first.
+  if (text.rfind("%YAML", 0) == 0) text = text.substr(std::min(text.size(), text.find('\n')));
+  text = "%YAML:1.0\n" + text;
+  cv::FileStorage fs;
+  try {
+    fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
+  } catch (const cv::Exception& e) {
+    throw_bad_input(file, "not camera_info YAML (" + std::string(e.err) + ")");
+  } catch (const std::exception& e) {  // OpenCV's YAML parser also throws std:: errors on some garbage
+    throw_bad_input(file, std::string("not camera_info YAML (") + e.what() + ")");
+  }
+  if (!fs.isOpened() || !fs.root().isMap()) throw_bad_input(file, "not camera_info YAML (no key: value mapping)");
+  try {
+    return ros_camera_info_fields(fs, file);
+  } catch (const Error&) {
+    throw;
+  } catch (const cv::Exception& e) {
+    throw_bad_input(file, "malformed camera_info YAML (" + std::string(e.err) + ")");
+  } catch (const std::exception& e) {
+    throw_bad_input(file, std::string("malformed camera_info YAML (") + e.what() + ")");
+  }
 }
 
 Rig rig_from_ros_camera_info(const RosCameraInfo& l, const RosCameraInfo& r) {

@@ -26,6 +26,8 @@ struct RosCameraInfo {
 };
 // Throws bad_input naming the file and the missing or malformed key.
 RosCameraInfo load_ros_camera_info(const fs::path& path);
+// The same from the file's text (`name` for messages).
+RosCameraInfo parse_ros_camera_info(const std::string& text, const std::string& name);
 
 // The stereo rig of a rectified camera_info pair (`binocle-calibrate import-ros`): intrinsics and
 // distortion from K and D; the extrinsics from the rectification rotations and the projection
