@@ -4,9 +4,12 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build ccache pkg-config
   libopencv-dev libopencv-contrib-dev opencv-doc
-  libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev
+  libeigen3-dev libceres-dev libcli11-dev nlohmann-json3-dev libspdlog-dev zlib1g-dev libturbojpeg0-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  parallel python3
+  clang-14 libclang-rt-14-dev python3 parallel                 # parallel: scripts/batch.sh
+  libsqlite3-dev libzstd-dev liblz4-dev                         # binocle-import: ROS 2 bags (sqlite3, MCAP)
+  librosbag-dev libsensor-msgs-dev                              # binocle-import: ROS 1 bags
+  python3-rosbag python3-sensor-msgs                            # test_import: ROS 1 bags written by rosbag
 )
 missing=()
 for p in "${packages[@]}"; do
