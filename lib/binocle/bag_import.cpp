@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
+#include "binocle/camera_info.hpp"
 #include "binocle/cli.hpp"
 #include "binocle/error.hpp"
 #include "binocle/interrupt.hpp"
@@ -145,78 +146,23 @@ cv::Mat image_to_mat(const ros::Image& m, const std::string& where) {
 }
 
 Rig rig_from_camera_info(const ros::CameraInfo& l, const ros::CameraInfo& r, const std::string& where) {
-  if (l.width != r.width || l.height != r.height)
-    throw_bad_input(where, "camera_info sizes differ: left " + std::to_string(l.width) + "x" + std::to_string(l.height) +
-                               ", right " + std::to_string(r.width) + "x" + std::to_string(r.height));
-  if (l.distortion_model != r.distortion_model)
-    throw_bad_input(where, "camera_info distortion models differ: " + l.distortion_model + ", " + r.distortion_model);
-  check_image_size(l.width, l.height, where, "camera_info");
-  Rig rig;
-  rig.image_size = cv::Size(int(l.width), int(l.height));
-  const std::string& dm = l.distortion_model;
-  if (dm == "plumb_bob" || dm.empty())
-    rig.model = DistortionModel::plumb_bob;
-  else if (dm == "rational_polynomial")
-    rig.model = DistortionModel::rational;
-  else if (dm == "equidistant")
-    rig.model = DistortionModel::fisheye;
-  else
-    throw_bad_input(where, "camera_info distortion_model '" + dm + "', expected plumb_bob, rational_polynomial or equidistant");
-  auto camera = [&](const ros::CameraInfo& c, const char* side) {
-    Camera cam;
-    for (int i = 0; i < 9; ++i) cam.K(i / 3, i % 3) = c.k[size_t(i)];
+  // The messages as camera_info files, one conversion for both (camera_info.hpp). ROS leaves an
+  // uncalibrated camera's model and D empty: plumb_bob without distortion.
+  auto info = [&](const ros::CameraInfo& c, const char* side) {
+    RosCameraInfo out;
+    out.path = where + " (" + side + ")";
+    out.camera_name = side;
+    out.distortion_model = c.distortion_model.empty() ? "plumb_bob" : c.distortion_model;
+    out.image_size = cv::Size(int(std::min<uint32_t>(c.width, INT32_MAX)), int(std::min<uint32_t>(c.height, INT32_MAX)));
+    for (int i = 0; i < 9; ++i) out.K(i / 3, i % 3) = c.k[size_t(i)], out.R(i / 3, i % 3) = c.r[size_t(i)];
+    for (int i = 0; i < 12; ++i) out.P(i / 4, i % 4) = c.p[size_t(i)];
     std::vector<double> d = c.d;
-    const size_t want = rig.model == DistortionModel::fisheye ? 4 : rig.model == DistortionModel::rational ? 8 : 5;
-    if (d.empty()) d.assign(want, 0.0);
-    if (d.size() != 4 && d.size() != 5 && d.size() != 8 && d.size() != 12 && d.size() != 14)
-      throw_bad_input(where, std::string(side) + " camera_info has " + std::to_string(d.size()) +
-                                 " distortion coefficients, expected 4, 5, 8, 12 or 14");
-    cam.D = cv::Mat(d, true).reshape(1, 1);
-    if (!(cam.fx() > 0 && cam.fy() > 0))
-      throw_bad_input(where, std::string(side) + " camera_info K has no positive focal length");
-    return cam;
+    if (d.empty()) d.assign(out.distortion_model == "plumb_bob" ? 5 : out.distortion_model == "equidistant" ? 4 : 8, 0.0);
+    out.D = cv::Mat(d, true).reshape(1, 1);
+    check_ros_camera_info(out);
+    return out;
   };
-  rig.left = camera(l, "left");
-  rig.right = camera(r, "right");
-  cv::Mat R1(3, 3, CV_64F), R2(3, 3, CV_64F), P1(3, 4, CV_64F), P2(3, 4, CV_64F);
-  for (int i = 0; i < 9; ++i) {
-    R1.at<double>(i / 3, i % 3) = l.r[size_t(i)];
-    R2.at<double>(i / 3, i % 3) = r.r[size_t(i)];
-  }
-  for (int i = 0; i < 12; ++i) {
-    const double scale = i % 4 == 3 ? 1000.0 : 1.0;  // ROS translations are metres
-    P1.at<double>(i / 4, i % 4) = l.p[size_t(i)] * scale;
-    P2.at<double>(i / 4, i % 4) = r.p[size_t(i)] * scale;
-  }
-  if (!(P2.at<double>(0, 0) > 0 && P2.at<double>(1, 1) > 0))
-    throw_bad_input(where, "right camera_info P has no positive focal length");
-  const cv::Vec3d t_rect((P2.at<double>(0, 3) - P1.at<double>(0, 3)) / P2.at<double>(0, 0),
-                         (P2.at<double>(1, 3) - P1.at<double>(1, 3)) / P2.at<double>(1, 1), 0.0);
-  if (cv::norm(t_rect) == 0) throw_bad_input(where, "right camera_info P has no baseline (P[0,3] = P[1,3] = 0)");
-  const cv::Matx33d r1(R1), r2(R2);
-  rig.R = r2.t() * r1;
-  rig.T = r2.t() * t_rect;
-  rig.update_essential();
-  rig.R1 = R1;
-  rig.R2 = R2;
-  rig.P1 = P1;
-  rig.P2 = P2;
-  // Q as cv::stereoRectify: horizontal pairs use x, vertical pairs y.
-  const bool vertical = std::abs(t_rect[1]) > std::abs(t_rect[0]);
-  const int idx = vertical ? 1 : 0;
-  const double tx = t_rect[idx];
-  const double c1 = P1.at<double>(idx, 2), c2 = P2.at<double>(idx, 2);
-  cv::Mat Q = cv::Mat::zeros(4, 4, CV_64F);
-  Q.at<double>(0, 0) = Q.at<double>(1, 1) = 1.0;
-  Q.at<double>(0, 3) = -P1.at<double>(0, 2);
-  Q.at<double>(1, 3) = -P1.at<double>(1, 2);
-  Q.at<double>(2, 3) = P1.at<double>(vertical ? 1 : 0, vertical ? 1 : 0);
-  Q.at<double>(3, 2) = -1.0 / tx;
-  Q.at<double>(3, 3) = (c1 - c2) / tx;
-  rig.Q = Q;
-  std::string why;
-  if (!rig.validate(&why)) throw_bad_input(where, "camera_info gives an invalid rig: " + why);
-  return rig;
+  return rig_from_ros_camera_info(info(l, "left"), info(r, "right"));
 }
 
 namespace {

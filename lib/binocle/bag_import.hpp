@@ -39,9 +39,8 @@ std::vector<std::pair<size_t, size_t>> pair_stamps(const std::vector<int64_t>& l
 // encodings are bad_input naming `where`.
 cv::Mat image_to_mat(const ros::Image& image, const std::string& where);
 
-// A stereo rig from the two cameras' CameraInfo: K, D as given; R1, R2 = their R; P1, P2 = their
-// P with the translation column metres -> mm; R = R2ᵀ·R1 and T = R2ᵀ·(P2[0,3]/P2[0,0], P2[1,3]/P2[1,1], 0)
-// (left -> right, mm); Q as cv::stereoRectify builds it. Inconsistent sizes or models are bad_input.
+// A stereo rig from the two cameras' CameraInfo: rig_from_ros_camera_info (camera_info.hpp) on the
+// messages (an empty distortion model and D: plumb_bob without distortion). Bad input names `where`.
 Rig rig_from_camera_info(const ros::CameraInfo& left, const ros::CameraInfo& right, const std::string& where);
 
 struct ImportSummary {

@@ -77,29 +77,38 @@ RosCameraInfo ros_camera_info_fields(const cv::FileStorage& fs, const std::strin
   for (const char* k : {"image_width", "image_height"})
     if (!fs[k].isInt() || int(fs[k]) <= 0) throw_bad_input(file, std::string("missing or bad key '") + k + "'");
   c.image_size = {int(fs["image_width"]), int(fs["image_height"])};
-  check_image_size(c.image_size.width, c.image_size.height, file, "camera_info");
   if (fs["camera_name"].isString()) c.camera_name = std::string(fs["camera_name"]);
   c.distortion_model = fs["distortion_model"].isString() ? std::string(fs["distortion_model"]) : "";
-  if (c.distortion_model != "plumb_bob" && c.distortion_model != "rational_polynomial" &&
-      c.distortion_model != "equidistant")
-    throw_bad_input(file, "distortion_model '" + c.distortion_model +
-                              "' is not one of plumb_bob, rational_polynomial, equidistant");
   c.K = cv::Matx33d(ros_matrix(fs, "camera_matrix", 3, 3, file));
   c.D = ros_matrix(fs, "distortion_coefficients", 1, 0, file);
   c.R = cv::Matx33d(ros_matrix(fs, "rectification_matrix", 3, 3, file));
   c.P = cv::Matx34d(ros_matrix(fs, "projection_matrix", 3, 4, file));
+  check_ros_camera_info(c);
+  return c;
+}
+}  // namespace
+
+void check_ros_camera_info(RosCameraInfo& c) {
+  const std::string& file = c.path;
+  check_image_size(c.image_size.width, c.image_size.height, file, "camera_info");
+  if (c.distortion_model != "plumb_bob" && c.distortion_model != "rational_polynomial" &&
+      c.distortion_model != "equidistant")
+    throw_bad_input(file, "distortion_model '" + c.distortion_model +
+                              "' is not one of plumb_bob, rational_polynomial, equidistant");
   const size_t n = c.D.total();
   const bool ok = c.distortion_model == "plumb_bob"             ? (n == 4 || n == 5)
                   : c.distortion_model == "rational_polynomial" ? (n == 8 || n == 12 || n == 14)
                                                                 : n == 4;
   if (!ok) throw_bad_input(file, "distortion_coefficients: " + std::to_string(n) + " for " + c.distortion_model);
   if (c.distortion_model == "plumb_bob" && n == 4) cv::hconcat(c.D, cv::Mat::zeros(1, 1, CV_64F), c.D);  // k3 = 0
+  for (const double v : c.K.val) if (!std::isfinite(v)) throw_bad_input(file, "camera_matrix: not finite");
+  for (const double v : c.R.val) if (!std::isfinite(v)) throw_bad_input(file, "rectification_matrix: not finite");
+  for (const double v : c.P.val) if (!std::isfinite(v)) throw_bad_input(file, "projection_matrix: not finite");
+  if (!cv::checkRange(c.D)) throw_bad_input(file, "distortion_coefficients: not finite");
   if (!(c.K(0, 0) > 0 && c.K(1, 1) > 0)) throw_bad_input(file, "camera_matrix: focal lengths must be > 0");
   if (!(c.P(0, 0) > 0 && c.P(1, 1) > 0)) throw_bad_input(file, "projection_matrix: focal lengths must be > 0");
   if (!is_rotation(c.R)) throw_bad_input(file, "rectification_matrix is not a rotation");
-  return c;
 }
-}  // namespace
 
 RosCameraInfo load_ros_camera_info(const fs::path& path) {
   return parse_ros_camera_info(read_text_file(path), path.string());

@@ -28,6 +28,10 @@ struct RosCameraInfo {
 RosCameraInfo load_ros_camera_info(const fs::path& path);
 // The same from the file's text (`name` for messages).
 RosCameraInfo parse_ros_camera_info(const std::string& text, const std::string& name);
+// The checks of one camera (the file's, or a message's converted to a RosCameraInfo; `path` names it
+// in errors): a known model with its number of coefficients (plumb_bob's 4 get k3 = 0), finite
+// values, positive focal lengths, R a rotation, the image size within the limits.
+void check_ros_camera_info(RosCameraInfo& camera);
 
 // The stereo rig of a rectified camera_info pair (`binocle-calibrate import-ros`): intrinsics and
 // distortion from K and D; the extrinsics from the rectification rotations and the projection
