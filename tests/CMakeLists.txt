@@ -39,7 +39,7 @@ if(BINOCLE_BENCH)
   add_subdirectory(bench)
 endif()
 
-# scripts/batch.sh with GNU parallel on 20 small simulator datasets (about 50 s of CPU; 140-190 s on a loaded 2-core machine).
+# scripts/batch.sh with GNU parallel on 20 small simulator datasets (about 50 s of CPU; 54-190 s on a shared 2-core machine).
 find_program(BINOCLE_PARALLEL parallel)
 if(BINOCLE_PARALLEL)
   add_test(NAME batch_sh COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_batch.sh ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
