@@ -3,6 +3,7 @@
 binocle_host_packages=(
   build-essential cmake ninja-build ccache pkg-config help2man man-db opencv-doc
   clang-14 libclang-rt-14-dev python3                           # scripts/fuzz.sh (libFuzzer), soak.py
+  parallel                                                      # scripts/batch.sh
   python3-rosbag python3-sensor-msgs                            # test_import: ROS 1 bags written by rosbag
 )
 # Libraries (-dev): the host's, and the arm64 sysroot's of test-arm64.sh.

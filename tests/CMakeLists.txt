@@ -42,3 +42,10 @@ if(NOT BINOCLE_SANITIZE)
   add_test(NAME install.consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${install_test_args})
   set_tests_properties(install.consumer PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT} LABELS install)
 endif()
+
+# scripts/batch.sh with GNU parallel on 20 small simulator datasets (about 50 s of CPU; 54-190 s on a shared 2-core machine).
+find_program(BINOCLE_PARALLEL parallel)
+if(BINOCLE_PARALLEL)
+  add_test(NAME batch_sh COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_batch.sh ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
+  set_tests_properties(batch_sh PROPERTIES TIMEOUT 900)
+endif()

@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/calibration.hpp"
+#include "binocle/camera_info.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
 #include "testing.hpp"
@@ -277,7 +278,7 @@ TEST_F(OpenCvPairs, CalibratesOnTenPairsAndReportsUncertainty) {
 }
 
 TEST_F(OpenCvPairs, RosExportHasCameraInfoFields) {
-  const std::string y = calib::ros_camera_info(result_->rig, true, "right");
+  const std::string y = ros_camera_info(result_->rig, true, "right");
   for (const char* k : {"image_width: 640", "image_height: 480", "camera_name: right", "camera_matrix:",
                         "distortion_model: plumb_bob", "distortion_coefficients:", "rectification_matrix:",
                         "projection_matrix:"})
@@ -313,6 +314,17 @@ TEST(CalibrateCli, StereoWritesRigReportCoverageAndRos) {
   EXPECT_TRUE(fs::exists(tmp / "ros" / "left.yaml"));
   EXPECT_TRUE(fs::exists(tmp / "ros" / "right.yaml"));
   EXPECT_NE(r.err.find("RMS reprojection error"), std::string::npos);  // summary on stderr
+  // The exported camera_info pair of a real calibration imports to the same rig (12-digit files).
+  const auto im = run_tool("binocle-calibrate", {"import-ros", (tmp / "ros/left.yaml").string(),
+                                                 (tmp / "ros/right.yaml").string(), "-o", (tmp / "back.yaml").string()});
+  ASSERT_EQ(im.exit_code, 0) << im.err;
+  const Rig back = load_rig(tmp / "back.yaml");
+  EXPECT_LT(binocle::testing::rotation_angle_deg(back.R, rig.R), 1e-8);
+  EXPECT_LT(cv::norm(back.T - rig.T), 1e-9 * cv::norm(rig.T) + 1e-12);
+  EXPECT_LT(cv::norm(back.left.K - rig.left.K, cv::NORM_INF), 1e-8);
+  EXPECT_LT(cv::norm(back.right->K - rig.right->K, cv::NORM_INF), 1e-8);
+  EXPECT_LT(cv::norm(back.left.D, rig.left.D, cv::NORM_INF), 1e-11);
+  EXPECT_LT(cv::norm(back.Q, rig.Q, cv::NORM_INF), 1e-8);
 }
 
 TEST(CalibrateCli, MonoWritesCameraYaml) {

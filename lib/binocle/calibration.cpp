@@ -1167,44 +1167,6 @@ Result run_mono(const std::vector<fs::path>& images, const CalibrateOptions& o, 
   return res;
 }
 
-std::string ros_camera_info(const Rig& rig, bool right, const std::string& camera_name) {
-  const Camera& cam = right ? *rig.right : rig.left;
-  auto row = [](const cv::Mat& m, double scale_last_col = 1.0) {
-    std::ostringstream s;
-    s.precision(12);
-    s << "[";
-    for (int i = 0; i < m.rows; ++i)
-      for (int j = 0; j < m.cols; ++j) {
-        double v = m.at<double>(i, j);
-        if (j == 3) v *= scale_last_col;
-        s << (i || j ? ", " : "") << v;
-      }
-    s << "]";
-    return s.str();
-  };
-  const std::string model = rig.model == DistortionModel::plumb_bob ? "plumb_bob"
-                            : rig.model == DistortionModel::rational ? "rational_polynomial"
-                                                                     : "equidistant";
-  cv::Mat Rm = rig.is_stereo() && rig.has_rectification() ? (right ? rig.R2 : rig.R1) : cv::Mat::eye(3, 3, CV_64F);
-  cv::Mat P;
-  if (rig.is_stereo() && rig.has_rectification()) {
-    P = right ? rig.P2 : rig.P1;
-  } else {
-    P = cv::Mat::zeros(3, 4, CV_64F);
-    cv::Mat(cam.K).copyTo(P(cv::Rect(0, 0, 3, 3)));
-  }
-  std::ostringstream y;
-  y << "# " << provenance().to_line() << "\n";
-  y << "image_width: " << rig.image_size.width << "\nimage_height: " << rig.image_size.height << "\n";
-  y << "camera_name: " << camera_name << "\n";
-  y << "camera_matrix:\n  rows: 3\n  cols: 3\n  data: " << row(cv::Mat(cam.K)) << "\n";
-  y << "distortion_model: " << model << "\n";
-  y << "distortion_coefficients:\n  rows: 1\n  cols: " << cam.D.total() << "\n  data: " << row(cam.D) << "\n";
-  y << "rectification_matrix:\n  rows: 3\n  cols: 3\n  data: " << row(Rm) << "\n";
-  y << "projection_matrix:\n  rows: 3\n  cols: 4\n  data: " << row(P, 1e-3) << "\n";
-  return y.str();
-}
-
 // --- Laser planes ------------------------------------------------------------------------------
 
 bool LaserOptions::validate(std::string* why) const {

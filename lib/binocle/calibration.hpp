@@ -154,9 +154,6 @@ Result run_stereo(const std::vector<fs::path>& left, const std::vector<fs::path>
 Result run_mono(const std::vector<fs::path>& images, const CalibrateOptions& options,
                 Progress* progress = nullptr);
 
-// ROS camera_info YAML of one camera of a rig (right = false: left). Lengths in P are divided
-// by 1000 (mm -> m), as ROS expects metres.
-std::string ros_camera_info(const Rig& rig, bool right, const std::string& camera_name);
 
 // --- Laser planes (seed 004's mono scanner, stereo cross-checks) -------------------------------
 // Images of one laser line falling on the board at several poses: the board pose comes from its
