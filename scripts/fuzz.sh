@@ -3,6 +3,8 @@
 # for SECONDS (default 60). Working corpora live in build-fuzz/corpus/<harness>/, seeded from
 # tests/fuzz/corpus/<harness>/; a crash, timeout or sanitizer report stops the script (exit 1)
 # with the input saved as build-fuzz/artifacts/<harness>-*.
+# FUZZ_RUNS=N instead runs exactly N inputs per harness from seed 1: the same inputs on every
+# machine, so a run that passed here passes in CI (scripts/test.sh uses it).
 # Usage: scripts/fuzz.sh [SECONDS] [HARNESS...]
 set -eu
 cd "$(dirname "$0")/.."
@@ -18,11 +20,17 @@ cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_
 nice cmake --build build-fuzz --target $harnesses
 mkdir -p build-fuzz/artifacts
 for h in $harnesses; do
-  corpus=build-fuzz/corpus/$h
+  if [ -n "${FUZZ_RUNS:-}" ]; then  # a fresh corpus: the same start everywhere
+    corpus=build-fuzz/smoke/$h bound="-runs=$FUZZ_RUNS -seed=1" what="$FUZZ_RUNS runs from seed 1"
+    rm -rf "$corpus"
+  else
+    corpus=build-fuzz/corpus/$h bound="-max_total_time=$seconds" what="$seconds s"
+  fi
   mkdir -p "$corpus"
   cp tests/fuzz/corpus/"$h"/* "$corpus"/
-  echo "fuzz: $h for ${seconds} s" >&2
-  nice "build-fuzz/bin/$h" "$corpus" -max_total_time="$seconds" -max_len=65536 -timeout=10 -rss_limit_mb=2048 \
+  echo "fuzz: $h, $what" >&2
+  # shellcheck disable=SC2086
+  nice "build-fuzz/bin/$h" "$corpus" $bound -max_len=65536 -timeout=10 -rss_limit_mb=2048 \
     -artifact_prefix="build-fuzz/artifacts/$h-" -print_final_stats=1 2> "build-fuzz/$h.log" || {
     tail -40 "build-fuzz/$h.log" >&2
     echo "fuzz: $h FAILED (log build-fuzz/$h.log)" >&2

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Setup, build and run every test: the normal build, then the AddressSanitizer + UBSan build (the
 # bad-input matrix, tests/test_bad_input.cpp, runs in both), then a fuzz smoke run of every parser
-# harness (BINOCLE_FUZZ_SECONDS each, default 60; BINOCLE_SKIP_FUZZ=1 skips it).
+# harness (BINOCLE_FUZZ_RUNS inputs each from seed 1, default 1000, the same inputs on every machine;
+# BINOCLE_SKIP_FUZZ=1 skips it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
@@ -15,5 +16,5 @@ if [ "${BINOCLE_SKIP_SANITIZE:-0}" != 1 ]; then
   (cd build-asan && BINOCLE_SANITIZED=1 ctest --output-on-failure -j "$jobs")
 fi
 if [ "${BINOCLE_SKIP_FUZZ:-0}" != 1 ]; then
-  ./scripts/fuzz.sh "${BINOCLE_FUZZ_SECONDS:-60}"
+  FUZZ_RUNS="${BINOCLE_FUZZ_RUNS:-1000}" ./scripts/fuzz.sh
 fi

@@ -20,6 +20,7 @@
 #include "binocle/cli.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
+#include "binocle/yaml_file.hpp"
 
 namespace binocle {
 namespace {
@@ -177,16 +178,11 @@ bool DepthModel::validate(std::string* why) const {
   return true;
 }
 
-DepthModel load_depth_model(const fs::path& path) {
+namespace {
+
+DepthModel read_depth_model(const fs::path& path) {
   const std::string name = path.string();
-  if (!fs::exists(path)) throw_bad_input(name, "no such file");
-  cv::FileStorage fsr;
-  try {
-    fsr.open(name, cv::FileStorage::READ);
-  } catch (const cv::Exception& e) {
-    throw_bad_input(name, "not a readable YAML file (" + std::string(e.err) + ")");
-  }
-  if (!fsr.isOpened()) throw_bad_input(name, "not a readable YAML file");
+  const cv::FileStorage fsr = open_yaml_file(path, "a depth model YAML");
   std::string format, model;
   fsr["format"] >> format;
   if (format != "binocle.depth_model/1")
@@ -214,6 +210,18 @@ DepthModel load_depth_model(const fs::path& path) {
   std::string why;
   if (!m.validate(&why)) throw_bad_input(name, why);
   return m;
+}
+
+}  // namespace
+
+DepthModel load_depth_model(const fs::path& path) {
+  try {
+    return read_depth_model(path);
+  } catch (const cv::Exception& e) {
+    std::string err = e.err;
+    std::replace(err.begin(), err.end(), '\n', ' ');
+    throw_bad_input(path.string(), "malformed depth model: " + err);
+  }
 }
 
 void save_depth_model(const fs::path& path, const DepthModel& model, const json& scores,

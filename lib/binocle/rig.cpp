@@ -1,5 +1,6 @@
 #include "binocle/rig.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include <opencv2/calib3d.hpp>
@@ -7,6 +8,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
+#include "binocle/yaml_file.hpp"
 
 namespace binocle {
 
@@ -144,17 +146,11 @@ double read_real(const cv::FileStorage& fs, const std::string& key, const std::s
 
 }  // namespace
 
-Rig load_rig(const fs::path& path) {
+namespace {
+
+Rig read_rig(const fs::path& path) {
   const std::string file = path.string();
-  if (!fs::exists(path)) throw_bad_input(file, "no such file");
-  if (fs::is_directory(path)) throw_bad_input(file, "is a directory, not a rig YAML");
-  if (fs::is_regular_file(path) && fs::file_size(path) == 0) throw_bad_input(file, "empty file (expected a rig YAML)");
-  cv::FileStorage fs;
-  try {
-    if (!fs.open(file, cv::FileStorage::READ)) throw_bad_input(file, "cannot open as YAML/XML");
-  } catch (const cv::Exception& e) {
-    throw_bad_input(file, "malformed YAML: " + std::string(e.err));
-  }
+  const cv::FileStorage fs = open_yaml_file(path, "a rig YAML");
   Rig rig;
   rig.image_size = {read_int(fs, "image_width", file), read_int(fs, "image_height", file)};
   check_image_size(rig.image_size.width, rig.image_size.height, file, "image_width x image_height");
@@ -189,6 +185,18 @@ Rig load_rig(const fs::path& path) {
   std::string why;
   if (!rig.validate(&why)) throw_bad_input(file, why);
   return rig;
+}
+
+}  // namespace
+
+Rig load_rig(const fs::path& path) {
+  try {
+    return read_rig(path);
+  } catch (const cv::Exception& e) {  // a node of the wrong kind deep in the file
+    std::string err = e.err;
+    std::replace(err.begin(), err.end(), '\n', ' ');
+    throw_bad_input(path.string(), "malformed rig: " + err);
+  }
 }
 
 void save_rig(const fs::path& path, const Rig& rig, const std::string& provenance) {

@@ -9,6 +9,7 @@
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 
+#include "binocle/yaml_file.hpp"
 #include "binocle/calibration.hpp"
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
@@ -270,21 +271,7 @@ LaserGeometry laser_geometry(const LaserSpec& l, double pan_deg, double tilt_deg
   return g;
 }
 
-cv::FileStorage open_scene_yaml(const fs::path& path) {
-  const std::string file = path.string();
-  if (!fs::exists(path)) throw_bad_input(file, "no such file");
-  if (fs::is_directory(path)) throw_bad_input(file, "is a directory, expected a scene YAML file");
-  cv::FileStorage storage;
-  try {
-    if (!storage.open(file, cv::FileStorage::READ | cv::FileStorage::FORMAT_YAML))
-      throw_bad_input(file, "cannot open as YAML");
-  } catch (const cv::Exception& e) {
-    std::string msg = e.err;
-    std::replace(msg.begin(), msg.end(), '\n', ' ');
-    throw_bad_input(file, "malformed YAML: " + msg);
-  }
-  return storage;
-}
+cv::FileStorage open_scene_yaml(const fs::path& path) { return open_yaml_file(path, "a scene YAML"); }
 
 Scene parse_scene(const fs::path& path) {
   const std::string file = path.string();
