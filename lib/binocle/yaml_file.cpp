@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <exception>
 
+#include <opencv2/core.hpp>
+
 #include "binocle/error.hpp"
 
 namespace binocle {
