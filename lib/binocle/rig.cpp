@@ -110,6 +110,14 @@ cv::Mat read_mat(const cv::FileStorage& fs, const std::string& key, const std::s
     if (required) throw_bad_input(file, "missing key '" + key + "'");
     return {};
   }
+  // OpenCV allocates what a matrix declares before reading its data: the declared size is checked
+  // against the data it holds (rig matrices are a few dozen numbers; laser planes N x 4).
+  if (node.isMap()) {
+    const cv::FileNode r = node["rows"], c = node["cols"], data = node["data"];
+    const double declared = r.isInt() && c.isInt() ? double(int(r)) * double(int(c)) : -1;
+    if (declared < 0 || declared > 1e6 || !data.isSeq() || double(data.size()) < declared)
+      throw_bad_input(file, "key '" + key + "' is not a matrix (rows x cols must match its data)");
+  }
   cv::Mat m;
   try {
     node >> m;
