@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include <algorithm>
+#include <charconv>
 #include <cerrno>
 
 #include <fcntl.h>
@@ -599,13 +600,24 @@ PointCloud read_ply(const fs::path& path) {
   int float_props = 0;
   while (std::getline(in, line)) {
     if (line.rfind("format binary_little_endian", 0) == 0) binary = true;
-    else if (line.rfind("element vertex ", 0) == 0) count = std::stoull(line.substr(15));
+    else if (line.rfind("element vertex ", 0) == 0) {
+      const std::string n = line.substr(15);
+      const auto [end, ec] = std::from_chars(n.data(), n.data() + n.size(), count);
+      if (ec != std::errc() || end != n.data() + n.size())
+        throw_bad_input(path.string(), "PLY header: vertex count '" + printable(n.substr(0, 40)) + "' is not a number");
+    }
     else if (line.rfind("property float ", 0) == 0) ++float_props;
     else if (line.rfind("property uchar ", 0) == 0) colored = true;
     else if (line == "end_header") { header_done = true; break; }
   }
   if (!header_done || !binary || float_props != 3)
     throw_bad_input(path.string(), "unsupported PLY (expected binary_little_endian xyz[rgb] as written by binocle)");
+  const auto header_end = in.tellg();
+  const uintmax_t data_bytes = header_end < 0 ? 0 : fs::file_size(path) - uintmax_t(header_end);
+  const uintmax_t record_bytes = sizeof(float) * 3 + (colored ? 3 : 0);
+  if (count > data_bytes / record_bytes)
+    throw_bad_input(path.string(), "truncated PLY data (the header declares " + std::to_string(count) +
+                                       " vertices, the file holds " + std::to_string(data_bytes / record_bytes) + ")");
   PointCloud cloud;
   cloud.points.resize(count);
   if (colored) cloud.colors_bgr.resize(count);

@@ -3,6 +3,8 @@
 // adding a key to a family leaves the other draws of the same index unchanged.
 #include "binocle/scene_family.hpp"
 
+#include <functional>
+
 #include <algorithm>
 #include <array>
 #include <charconv>
@@ -17,6 +19,7 @@
 #include <opencv2/core.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 #include "binocle/synth_scene.hpp"
 
 namespace binocle::synth {
@@ -48,6 +51,19 @@ tree read_tree(const fs::path& path) {
   cv::FileStorage storage = open_scene_yaml(path);
   tree t = from_node(storage.root());
   if (!t.is_object()) throw_bad_input(path.string(), "the document must be a map");
+  // Drawn values and names go into JSON, which must be UTF-8.
+  std::function<void(const tree&, const std::string&)> check = [&](const tree& n, const std::string& at) {
+    if (n.is_string() && !is_valid_utf8(n.get<std::string>()))
+      throw_bad_input(path.string(), "key '" + at + "' is not valid UTF-8");
+    if (n.is_object())
+      for (const auto& [k, v] : n.items()) {
+        if (!is_valid_utf8(k)) throw_bad_input(path.string(), "a key under '" + at + "' is not valid UTF-8");
+        check(v, at.empty() ? k : at + "." + k);
+      }
+    if (n.is_array())
+      for (size_t i = 0; i < n.size(); ++i) check(n[i], at + "[" + std::to_string(i) + "]");
+  };
+  check(t, "");
   return t;
 }
 
