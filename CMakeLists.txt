@@ -141,15 +141,21 @@ if(BINOCLE_ROS1)
   endif()
 endif()
 
-# The tools: each tools/<name>/ becomes binocle-<name>.
+# The tool boundary (tools/common: CLI11 parsing, logger, exit codes), shared by the tools and
+# not part of the installed library.
+add_library(binocle_tool STATIC ${CMAKE_SOURCE_DIR}/tools/common/tool.cpp)
+target_include_directories(binocle_tool PUBLIC ${CMAKE_SOURCE_DIR}/tools)
+target_link_libraries(binocle_tool PUBLIC binocle CLI11::CLI11)
+
+# The tools: each tools/<name>/ (but common/) becomes binocle-<name>.
 file(GLOB BINOCLE_TOOL_DIRS LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tools/*)
 foreach(dir ${BINOCLE_TOOL_DIRS})
-  if(IS_DIRECTORY ${dir})
+  if(IS_DIRECTORY ${dir} AND NOT dir MATCHES "/common$")
     get_filename_component(name ${dir} NAME)
     file(GLOB tool_sources CONFIGURE_DEPENDS ${dir}/*.cpp)
     if(tool_sources)
       add_executable(binocle-${name} ${tool_sources})
-      target_link_libraries(binocle-${name} PRIVATE binocle CLI11::CLI11)
+      target_link_libraries(binocle-${name} PRIVATE binocle_tool)
       install(TARGETS binocle-${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tools)
       list(APPEND BINOCLE_TOOLS binocle-${name})
     endif()

@@ -28,10 +28,10 @@ and corridor heading; one man page per tool.")
 set(CPACK_DEBIAN_DEV_PACKAGE_NAME binocle-dev)
 set(CPACK_DEBIAN_DEV_PACKAGE_SECTION libdevel)
 # What a consumer of the static library needs: the headers include OpenCV and nlohmann-json,
-# cli.hpp's API takes a CLI11 app, and linking needs Ceres (with Eigen, its headers' dependency)
-# and spdlog (with fmt).
+# and linking needs Ceres (with Eigen, its headers' dependency) and spdlog (with fmt). CLI11 is
+# the tools' (tools/common), not the library's.
 set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS
-    "libopencv-dev (>= 4.5), libopencv-contrib-dev (>= 4.5), libeigen3-dev, libceres-dev, libspdlog-dev, nlohmann-json3-dev, libcli11-dev, zlib1g-dev, libturbojpeg0-dev, libhwy-dev, libsqlite3-dev, libzstd-dev, liblz4-dev, librosbag-dev, libsensor-msgs-dev")
+    "libopencv-dev (>= 4.5), libopencv-contrib-dev (>= 4.5), libeigen3-dev, libceres-dev, libspdlog-dev, nlohmann-json3-dev, zlib1g-dev, libturbojpeg0-dev, libhwy-dev, libsqlite3-dev, libzstd-dev, liblz4-dev, librosbag-dev, libsensor-msgs-dev")
 set(CPACK_COMPONENT_DEV_DESCRIPTION
     "The static library libbinocle.a, its headers (binocle/*.hpp), a CMake package\n\
 (find_package(Binocle) -> Binocle::binocle) and a pkg-config file (binocle.pc).")

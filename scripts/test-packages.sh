@@ -35,7 +35,7 @@ for t in "$build"/bin/binocle-*; do
   grep -qx "./usr/bin/$name" <<<"$tools_files" || fail "binocle lacks /usr/bin/$name"
   grep -qx "./usr/share/man/man1/$name.1" <<<"$tools_files" || fail "binocle lacks the man page of $name"
 done
-for f in include/binocle/cli.hpp lib/libbinocle.a lib/cmake/Binocle/BinocleConfig.cmake \
+for f in include/binocle/run_context.hpp lib/libbinocle.a lib/cmake/Binocle/BinocleConfig.cmake \
          lib/cmake/Binocle/BinocleTargets.cmake lib/pkgconfig/binocle.pc; do
   grep -qx "./usr/$f" <<<"$dev_files" || fail "binocle-dev lacks /usr/$f"
 done

@@ -49,3 +49,9 @@ if(BINOCLE_PARALLEL)
   add_test(NAME batch_sh COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_batch.sh ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
   set_tests_properties(batch_sh PROPERTIES TIMEOUT 900)
 endif()
+
+# The floors of lib/binocle (docs/architecture.md) against the includes.
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME layers COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.py ${CMAKE_SOURCE_DIR})
+endif()

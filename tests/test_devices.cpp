@@ -10,6 +10,7 @@
 
 #include "binocle/devices.hpp"
 #include "binocle/error.hpp"
+#include "binocle/actuators.hpp"
 #include "binocle/live_pipeline.hpp"
 #include "testing.hpp"
 

@@ -3,7 +3,7 @@
 #include <mutex>
 #include <thread>
 
-#include "binocle/cli.hpp"
+#include "binocle/run_context.hpp"
 #include "binocle/error.hpp"
 #include "binocle/live.hpp"
 

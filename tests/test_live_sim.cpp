@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "binocle/live_pipeline.hpp"
+#include "binocle/sim_robot.hpp"
 #include "testing.hpp"
 
 using namespace binocle;

@@ -189,12 +189,8 @@ class Db3Reader : public BagReader {
       uint64_t size = h.size() == 18 ? (uint64_t(uint8_t(h[16])) << 8 | uint8_t(h[17])) : 0;
       if (size == 1) size = 65536;
       if (page > 0 && size > 0)
-        fail_at(name, (page - 1) * size, "an intact SQLite page " + std::to_string(page) + " (" + one_line_text(report) + ")");
-      fail_at(name, 0, "an intact SQLite database (" + one_line_text(report) + ")");
-    }
-    static std::string one_line_text(std::string s) {
-      std::replace(s.begin(), s.end(), '\n', ' ');
-      return s.size() > 200 ? s.substr(0, 200) + "..." : s;
+        fail_at(name, (page - 1) * size, "an intact SQLite page " + std::to_string(page) + " (" + one_line(report, 200) + ")");
+      fail_at(name, 0, "an intact SQLite database (" + one_line(report, 200) + ")");
     }
     sqlite3* db = nullptr;
     std::string name;

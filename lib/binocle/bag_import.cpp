@@ -12,7 +12,7 @@
 #include <spdlog/spdlog.h>
 
 #include "binocle/camera_info.hpp"
-#include "binocle/cli.hpp"
+#include "binocle/run_context.hpp"
 #include "binocle/error.hpp"
 #include "binocle/interrupt.hpp"
 

@@ -4,7 +4,7 @@
 #include <sstream>
 #include <string_view>
 
-#include "binocle/cli.hpp"
+#include "binocle/run_context.hpp"
 #include "binocle/error.hpp"
 
 namespace binocle {

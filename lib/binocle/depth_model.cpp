@@ -17,7 +17,8 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "binocle/interrupt.hpp"
+#include "binocle/run_context.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/yaml_file.hpp"

@@ -16,7 +16,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/ximgproc.hpp>
 
-#include "binocle/cli.hpp"
+#include "binocle/run_context.hpp"
 #include "binocle/disparity_post_kernels.hpp"
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"

@@ -2,6 +2,7 @@
 #pragma once
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 namespace binocle {
 
@@ -31,5 +32,9 @@ class Error : public std::runtime_error {
 [[noreturn]] void throw_bad_input(const std::string& file, const std::string& problem);
 [[noreturn]] void throw_job_failed(const std::string& problem);
 [[noreturn]] void throw_device(const std::string& device, const std::string& problem);
+
+// A message made safe for one stderr line: control bytes escaped (\xNN), newlines and tabs as
+// spaces, cut after max_bytes with "...".
+std::string one_line(std::string_view message, size_t max_bytes = 400);
 
 }  // namespace binocle

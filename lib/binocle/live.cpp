@@ -6,7 +6,8 @@
 #include <opencv2/videoio.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "binocle/interrupt.hpp"
+#include "binocle/run_context.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 

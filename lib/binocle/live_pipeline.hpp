@@ -1,6 +1,6 @@
 // What `binocle-avoid live` runs on each synchronised pair: rectify -> disparity -> obstacles ->
-// maneuver, and the simulator standing in for cameras and motors (closed loop: commanded speed
-// and turn move the simulated rig).
+// maneuver, and the laser path (stripes -> scanner -> jamb / step measurement). The actuators are
+// actuators.hpp; the simulated robot is sim_robot.hpp.
 #pragma once
 #include <memory>
 #include <mutex>
@@ -15,6 +15,7 @@
 #include "binocle/devices.hpp"
 #include "binocle/disparity.hpp"
 #include "binocle/jamb_edges.hpp"
+#include "binocle/laser_geometry.hpp"
 #include "binocle/laser_measure.hpp"
 #include "binocle/live.hpp"
 #include "binocle/maneuver.hpp"
@@ -25,13 +26,7 @@
 
 namespace binocle {
 
-namespace synth { class Simulator; }
 
-// A servo-steered line laser on the robot: where it sits and how its fan is turned.
-struct LaserMount {
-  cv::Vec3d origin_mm{0, 0, 0};  // left camera frame
-  double roll_deg = 0;           // 0 = horizontal line, 90 = vertical
-};
 
 struct LivePipelineOptions {
   DisparityOptions disparity = realtime_preset();
@@ -160,70 +155,6 @@ class LivePipeline {
   double odo_forward_mm_ = 0, odo_lateral_mm_ = 0, odo_heading_rad_ = 0;
   double last_speed_ = 0, last_turn_ = 0;  // the previous frame's command (turn: + right)
   std::optional<Clock::time_point> last_stamp_;
-};
-
-// Actuators over serial ports: motors (line protocol) and optional laser servos (parked at 0 deg).
-// Channel map: laser k's pan servo is laser_channels[2k], its tilt servo laser_channels[2k+1];
-// with no channels given, pan = 2k and tilt = 2k+1.
-class SerialActuators : public Actuators {
- public:
-  SerialActuators(std::unique_ptr<MotorDriver> motors, std::unique_ptr<ServoController> servos,
-                  std::vector<int> laser_channels);
-  void stop() override;
-  void drive(double speed, double turn_percent) override;
-  void park_lasers() override;
-  void aim_lasers(const std::vector<LaserAim>& aims) override;  // pan then tilt per laser
-
- private:
-  std::unique_ptr<MotorDriver> motors_;
-  std::unique_ptr<ServoController> servos_;
-  std::vector<int> channels_;
-  int aimed_lasers_ = 0;  // with default channels: how many lasers to park
-};
-
-// Drives nothing; remembers the last command (for --dry-run and records).
-class DryRunActuators : public Actuators {
- public:
-  void stop() override { speed_ = 0, turn_ = 0; }
-  void drive(double speed, double turn_percent) override { speed_ = speed, turn_ = turn_percent; }
-  void park_lasers() override {
-    for (auto& a : aims_) a = LaserAim{};
-  }
-  void aim_lasers(const std::vector<LaserAim>& aims) override { aims_ = aims; }
-  double speed() const { return speed_; }
-  double turn_percent() const { return turn_; }
-  const std::vector<LaserAim>& aims() const { return aims_; }
-
- private:
-  double speed_ = 0, turn_ = 0;
-  std::vector<LaserAim> aims_;
-};
-
-// The simulator as both cameras and the robot: each pair is rendered at the current rig pose;
-// drive() integrates the pose (unicycle model) over the frame interval; aim_lasers() sets the
-// servo-steered lasers of the next rendered frame (parked: 0 deg; before any aim: the scene's script).
-class SimulatedRobot {
- public:
-  // supersample 0 = the scene's render.supersample.
-  SimulatedRobot(const fs::path& scene, uint64_t seed, double max_speed_mm_s = 300, double max_turn_deg_s = 45,
-                 int supersample = 0);
-  ~SimulatedRobot();
-  const Rig& rig() const;
-  std::unique_ptr<CameraSource> left_source();
-  std::unique_ptr<CameraSource> right_source();
-  Actuators& actuators();
-  cv::Affine3d pose() const;  // world_from_left_camera
-  double render_ms_total() const;
-  double frame_interval_s() const;  // 1 / the scene's fps (what drive() integrates over)
-  std::vector<LaserMount> laser_mounts() const;  // the scene's servo-steered lasers
-  // True laser planes (left camera frame) of the last rendered frame, lasers that are on.
-  std::vector<cv::Vec4d> laser_planes() const;
-  json last_record() const;  // frames.jsonl record of the last rendered frame
-
-  struct Impl;
-
- private:
-  std::shared_ptr<Impl> impl_;
 };
 
 }  // namespace binocle

@@ -3,7 +3,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "binocle/run_context.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 

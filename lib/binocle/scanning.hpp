@@ -2,10 +2,9 @@
 // -> a depth discontinuity along a stripe -> HALT (robot stops) -> FOCUSED (dense raster over the
 // region of interest) -> MEASURED (points collected for jamb / step measurement) -> PATROL.
 //
-// Laser servo geometry: a laser at `origin_mm` (left camera frame); pan turns its fan plane about
-// the camera's y axis (> 0 right), tilt about the x axis (> 0 down; the simulator's servo
-// convention, synth::laser_geometry). angles_toward(P) gives the pan/tilt that put the
-// centre of the fan on point P.
+// Laser servo geometry: laser_geometry.hpp's convention (pan about the camera's y axis, > 0 right;
+// tilt about its x axis, > 0 down). angles_toward(P) gives the pan/tilt that put the centre of the
+// fan on point P.
 #pragma once
 #include <string>
 #include <vector>

@@ -23,7 +23,7 @@
 
 namespace binocle::synth {
 
-struct Scene;  // defined in synth.cpp's private part; opaque to users
+struct Scene;  // defined in synth_scene.hpp, the simulator's private part; opaque to users
 
 // Per-laser state of one frame (servo-steered lasers of seed 000; fixed lasers ignore pan/tilt).
 struct LaserState {

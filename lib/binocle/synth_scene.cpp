@@ -10,7 +10,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "binocle/yaml_file.hpp"
-#include "binocle/calibration.hpp"
+#include "binocle/board.hpp"
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/synth_scene.hpp"
@@ -251,24 +251,7 @@ cv::Matx33d object_rotation(const cv::Vec3d& ypr_deg) {
 }
 
 LaserGeometry laser_geometry(const LaserSpec& l, double pan_deg, double tilt_deg) {
-  const double p = pan_deg * kDeg, t = tilt_deg * kDeg, r = l.roll_deg * kDeg;
-  // Camera frame rotations: tilt turns z toward +y (down), pan turns z toward +x (right),
-  // roll turns the fan's spread direction from x toward y.
-  const cv::Matx33d Ry(std::cos(p), 0, std::sin(p), 0, 1, 0, -std::sin(p), 0, std::cos(p));
-  const cv::Matx33d Rx(1, 0, 0, 0, std::cos(t), std::sin(t), 0, -std::sin(t), std::cos(t));
-  const cv::Matx33d Rz(std::cos(r), -std::sin(r), 0, std::sin(r), std::cos(r), 0, 0, 0, 1);
-  const cv::Matx33d R = Ry * Rx * Rz;
-  LaserGeometry g;
-  g.origin = l.origin;
-  g.center_dir = R * cv::Vec3d(0, 0, 1);
-  g.spread_dir = R * cv::Vec3d(1, 0, 0);
-  g.normal = cv::normalize(g.center_dir.cross(g.spread_dir));
-  g.d = g.normal.dot(g.origin);
-  if (g.d < -1e-9 || (std::abs(g.d) <= 1e-9 && g.normal[1] < 0)) {
-    g.normal = -g.normal;
-    g.d = -g.d;
-  }
-  return g;
+  return binocle::laser_geometry(LaserMount{l.origin, l.roll_deg}, pan_deg, tilt_deg);
 }
 
 cv::FileStorage open_scene_yaml(const fs::path& path) { return open_yaml_file(path, "a scene YAML"); }

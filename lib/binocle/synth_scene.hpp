@@ -1,5 +1,5 @@
 // Private part of the simulator: the parsed scene description (docs/formats.md#simulator).
-// Not for use outside lib/binocle/synth*.cpp; the public interface is synth.hpp.
+// For the simulator floor only (synth*, scene_family, sim_robot); the public interface is synth.hpp.
 #pragma once
 #include <cstdint>
 #include <string>
@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/core/persistence.hpp>
 
+#include "binocle/laser_geometry.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/synth.hpp"
 
@@ -194,12 +195,8 @@ Scene parse_scene(const fs::path& path);
 // Opens a scene (or family) YAML file for reading; bad_input naming the file when it cannot.
 cv::FileStorage open_scene_yaml(const fs::path& path);
 
-// Laser plane n.X = d (left camera frame) of a laser at given servo angles; also returns the
-// central direction and the spread direction of the fan.
-struct LaserGeometry {
-  cv::Vec3d origin, normal, center_dir, spread_dir;
-  double d = 0;
-};
+// The light plane of a scene laser at given servo angles (binocle::laser_geometry's convention).
+using binocle::LaserGeometry;
 LaserGeometry laser_geometry(const LaserSpec& l, double pan_deg, double tilt_deg);
 
 // world_from_camera linear part for yaw/pitch/roll (camera x right, y down, z forward; world X

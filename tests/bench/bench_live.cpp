@@ -16,6 +16,7 @@
 #include <spdlog/spdlog.h>
 
 #include "binocle/live.hpp"
+#include "binocle/actuators.hpp"
 #include "binocle/live_pipeline.hpp"
 #include "binocle/synth.hpp"
 #include "testing.hpp"

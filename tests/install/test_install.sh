@@ -21,7 +21,7 @@ for d in "$prefix"/lib "$prefix"/lib/*-linux-gnu "$prefix"/lib64; do
   [ -e "$d/libbinocle.a" ] && { libdir=${d#"$prefix"/}; break; }
 done
 [ -n "$libdir" ] || fail "no libbinocle.a under $prefix/lib*"
-for f in bin/binocle-disparity bin/binocle-avoid include/binocle/cli.hpp include/binocle/depth_model.hpp \
+for f in bin/binocle-disparity bin/binocle-avoid include/binocle/run_context.hpp include/binocle/depth_model.hpp \
          "$libdir/cmake/Binocle/BinocleConfig.cmake" "$libdir/cmake/Binocle/BinocleConfigVersion.cmake" \
          "$libdir/pkgconfig/binocle.pc"; do
   [ -e "$prefix/$f" ] || fail "$f not installed"

@@ -5,11 +5,13 @@
 
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
+#include "binocle/actuators.hpp"
 #include "binocle/error.hpp"
 #include "binocle/live.hpp"
 #include "binocle/live_pipeline.hpp"
 #include "binocle/live_record.hpp"
+#include "binocle/sim_robot.hpp"
 
 using namespace binocle;
 
@@ -87,6 +89,7 @@ LaserMount parse_mount(const std::string& s) {
 int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   std::unique_ptr<SimulatedRobot> robot;
   std::unique_ptr<StereoCapture> capture;
+  LivePipelineOptions popt;  // its full speed and full turn are the simulated robot's too
   Rig rig;
   const bool sim = c.left.rfind("sim:", 0) == 0;
   const bool replay = !c.replay.empty();
@@ -106,7 +109,8 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   } else if (sim) {
     if (!c.right.empty()) throw Error(ExitCode::usage, "--right is not used with a sim: source");
     try {
-      robot = std::make_unique<SimulatedRobot>(c.left.substr(4), c.seed, 300, 45, c.supersample);
+      robot = std::make_unique<SimulatedRobot>(c.left.substr(4), c.seed, popt.full_speed_mm_s, popt.full_turn_deg_s,
+                                               c.supersample);
     } catch (const Error& e) {
       throw_device(c.left, e.what());
     }
@@ -139,7 +143,6 @@ int run_live_command(const LiveCommand& c, const ManeuverOptions& maneuver) {
   DryRunActuators dry;
   Actuators& act = serial ? *serial : (robot && !c.dry_run ? robot->actuators() : static_cast<Actuators&>(dry));
 
-  LivePipelineOptions popt;
   popt.disparity.max_disp = c.max_disp;
   popt.maneuver = maneuver;
   popt.lasers = c.lasers;

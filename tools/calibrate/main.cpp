@@ -7,7 +7,7 @@
 
 #include "binocle/calibration.hpp"
 #include "binocle/camera_info.hpp"
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 

@@ -6,7 +6,7 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/disparity.hpp"
 #include "binocle/error.hpp"

@@ -5,7 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/depth_model.hpp"
 #include "binocle/error.hpp"

@@ -7,7 +7,7 @@
 
 #include "binocle/bag.hpp"
 #include "binocle/bag_import.hpp"
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 #include "binocle/error.hpp"
 
 int main(int argc, char** argv) {

@@ -4,7 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/stripes_job.hpp"

@@ -4,7 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/scene_family.hpp"

@@ -6,7 +6,7 @@
 #include <opencv2/videoio.hpp>
 #include <spdlog/spdlog.h>
 
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/rig.hpp"

@@ -1,80 +1,19 @@
-#include "binocle/cli.hpp"
+#include "common/tool.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <csignal>
-#include <cstdio>
-#include <ctime>
 #include <iostream>
-#include <mutex>
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/utils/logger.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
-#include <unistd.h>
-
-#include "binocle/error.hpp"
-#include "binocle/simd.hpp"
 
 namespace binocle {
 namespace {
-
-Provenance g_provenance;
 int g_verbosity = 0;
-
-std::string now_utc() {
-  const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 }  // namespace
-
-std::string one_line(std::string_view message, size_t max_bytes) {
-  std::string out;
-  for (const char ch : message) {
-    const auto c = static_cast<unsigned char>(ch);
-    if (out.size() >= max_bytes) {
-      out += "...";
-      break;
-    }
-    if (c == '\n' || c == '\r' || c == '\t') out += ' ';
-    else if (c < 0x20 || c == 0x7f) out += fmt::format("\\x{:02x}", c);
-    else out += ch;
-  }
-  return out;
-}
-
-json Provenance::to_json() const {
-  return json{{"tool", tool}, {"version", version}, {"argv", argv}, {"time", time_utc}, {"simd", simd}};
-}
-
-std::string Provenance::to_line() const {
-  std::string cmd;
-  for (const auto& a : argv) cmd += (cmd.empty() ? "" : " ") + a;
-  return tool + " " + version + " at " + time_utc + ": " + cmd;
-}
-
-const Provenance& provenance() {
-  if (g_provenance.tool.empty()) {
-    g_provenance.tool = "binocle";
-    g_provenance.version = BINOCLE_VERSION;
-    g_provenance.time_utc = now_utc();
-    g_provenance.simd = simd_target_name();
-  }
-  return g_provenance;
-}
-
-json meta_json(const std::vector<std::string>& inputs) {
-  json m = provenance().to_json();
-  if (!inputs.empty()) m["inputs"] = inputs;
-  return m;
-}
 
 Error bad_option(const CLI::App& app, const std::string& why) {
   const size_t end = why.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_");
@@ -94,11 +33,7 @@ void add_common_flags(CLI::App& app) {
 
 int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
   const std::string tool = app.get_name();
-  g_provenance.tool = tool;
-  g_provenance.version = BINOCLE_VERSION;
-  g_provenance.time_utc = now_utc();
-  g_provenance.simd = simd_target_name();
-  g_provenance.argv.assign(argv, argv + argc);
+  set_provenance(tool, std::vector<std::string>(argv, argv + argc));
 
   auto logger = spdlog::stderr_color_mt("binocle");
   logger->set_pattern(tool + ": %^%l%$: %v");
@@ -121,7 +56,7 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
   }
   if (g_verbosity > 0) spdlog::set_level(g_verbosity > 1 ? spdlog::level::trace : spdlog::level::debug);
   if (g_verbosity < 0) spdlog::set_level(spdlog::level::err);
-  spdlog::debug("SIMD target {} (Highway run-time dispatch)", g_provenance.simd);
+  spdlog::debug("SIMD target {} (Highway run-time dispatch)", provenance().simd);
 
   install_interrupt_handlers();
   std::signal(SIGPIPE, SIG_IGN);  // a closed stdout is EPIPE, reported as ExitCode::broken_pipe
@@ -154,31 +89,6 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
   } catch (const std::exception& e) {
     return fail(ExitCode::internal, std::string("internal error: ") + e.what());
   }
-}
-
-Progress::Progress(std::string label, size_t total)
-    : label_(std::move(label)), total_(total), tty_(::isatty(STDERR_FILENO) == 1) {
-  if (tty_) draw();
-}
-
-Progress::~Progress() {
-  if (tty_) std::fputc('\n', stderr);
-}
-
-void Progress::tick(size_t n) {
-  done_ += n;
-  if (tty_) draw();
-}
-
-void Progress::draw() {
-  static std::mutex mutex;
-  std::lock_guard lock(mutex);
-  const size_t width = 30, done = std::min(done_.load(), total_);
-  const size_t fill = total_ ? done * width / total_ : width;
-  std::string bar(fill, '#');
-  bar.resize(width, '.');
-  std::fprintf(stderr, "\r%s: [%s] %zu/%zu", label_.c_str(), bar.c_str(), done, total_);
-  std::fflush(stderr);
 }
 
 }  // namespace binocle

@@ -1,0 +1,30 @@
+// The tool boundary, for tools/<name>/main.cpp only (not part of the library): argument parsing
+// with CLI11, the stderr logger, the signal handlers and the single try/catch that maps
+// exceptions to the documented exit codes. Tools call tool_main() from main().
+#pragma once
+#include <functional>
+#include <string>
+
+#include "binocle/error.hpp"
+#include "binocle/interrupt.hpp"
+#include "binocle/io.hpp"
+#include "binocle/run_context.hpp"
+
+namespace CLI { class App; }
+
+namespace binocle {
+
+// Parses argv with `app` (exit 2 on a usage error, 0 for --help), records the provenance,
+// installs the stderr logger ("<tool>: <level>: message") and SIGINT/SIGTERM handlers, runs
+// `body` and maps exceptions: binocle::Error -> its code, anything else -> 1. The message is one
+// line on stderr.
+int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
+
+// A usage error (exit 2) for an options struct's validate() message; when the message starts with
+// a field whose flag exists in `app` (max_disp -> --max-disp) the flag is named first.
+Error bad_option(const CLI::App& app, const std::string& why);
+
+// Adds -v/--verbose and -q/--quiet (tool_main reads them) and --version to an app.
+void add_common_flags(CLI::App& app);
+
+}  // namespace binocle
