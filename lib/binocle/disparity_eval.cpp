@@ -204,4 +204,45 @@ CauseSplit split_errors_by_cause(const cv::Mat& est, const cv::Mat& truth, const
   return s;
 }
 
+RuleEffect& RuleEffect::operator+=(const RuleEffect& o) {
+  pixels += o.pixels;
+  removed_correct += o.removed_correct;
+  removed_wrong += o.removed_wrong;
+  added_correct += o.added_correct;
+  added_wrong += o.added_wrong;
+  fixed += o.fixed;
+  broken += o.broken;
+  return *this;
+}
+
+json RuleEffect::to_json() const {
+  return json{{"pixels", pixels},           {"removed_correct", removed_correct}, {"removed_wrong", removed_wrong},
+              {"added_correct", added_correct}, {"added_wrong", added_wrong},     {"fixed", fixed},
+              {"broken", broken}};
+}
+
+RuleEffect compare_rule(const cv::Mat& with_rule, const cv::Mat& without_rule, const cv::Mat& truth, double thr,
+                        const cv::Mat& mask) {
+  CV_Assert(with_rule.type() == CV_32F && without_rule.type() == CV_32F && truth.type() == CV_32F);
+  CV_Assert(with_rule.size() == truth.size() && without_rule.size() == truth.size());
+  CV_Assert(mask.empty() || (mask.type() == CV_8U && mask.size() == truth.size()));
+  RuleEffect e;
+  for (int y = 0; y < truth.rows; ++y) {
+    const float* w = with_rule.ptr<float>(y);
+    const float* wo = without_rule.ptr<float>(y);
+    const float* g = truth.ptr<float>(y);
+    const uint8_t* m = mask.empty() ? nullptr : mask.ptr<uint8_t>(y);
+    for (int x = 0; x < truth.cols; ++x) {
+      if (!known(g[x]) || (m && !m[x])) continue;
+      ++e.pixels;
+      const bool a = std::isfinite(w[x]), b = std::isfinite(wo[x]);
+      const bool ra = a && std::abs(w[x] - g[x]) <= thr, rb = b && std::abs(wo[x] - g[x]) <= thr;
+      if (b && !a) ++(rb ? e.removed_correct : e.removed_wrong);
+      else if (a && !b) ++(ra ? e.added_correct : e.added_wrong);
+      else if (a && b && ra != rb) ++(ra ? e.fixed : e.broken);
+    }
+  }
+  return e;
+}
+
 }  // namespace binocle

@@ -65,4 +65,20 @@ struct CauseSplit {
 CauseSplit split_errors_by_cause(const cv::Mat& estimate, const cv::Mat& truth, const cv::Mat& causes,
                                  double threshold_px);
 
+// What one rule of a matcher does to the known truth pixels inside mask (empty = all): `with_rule` is the
+// output with the rule, `without_rule` the same run with only that rule off. removed_*: answered (right /
+// wrong by threshold_px) without the rule and invalid with it; added: invalid without, answered with;
+// fixed / broken: answered in both, wrong -> right / right -> wrong (rules that move values). The rule's
+// net bad-N change on these pixels is (removed_correct + broken) - (removed_wrong + fixed) - added_correct.
+struct RuleEffect {
+  long long pixels = 0;  // known pixels inside mask
+  long long removed_correct = 0, removed_wrong = 0;
+  long long added_correct = 0, added_wrong = 0;
+  long long fixed = 0, broken = 0;
+  RuleEffect& operator+=(const RuleEffect& o);
+  json to_json() const;
+};
+RuleEffect compare_rule(const cv::Mat& with_rule, const cv::Mat& without_rule, const cv::Mat& truth,
+                        double threshold_px, const cv::Mat& mask = cv::Mat());
+
 }  // namespace binocle

@@ -4,6 +4,7 @@
 //
 //   build/bin/bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] [--methods a,b]
 //                            [--variant 'NAME={"ad_cap": 40}' ...]
+//   build/bin/bench_realdata --ablate [--base JSON] [--drawn WORK/boxes] [--pairs a,b] [--json FILE]
 //
 // A --variant is ours with the JSON's options (DisparityOptions::from_json keys) over the defaults, measured
 // beside the others (to try a change on all pairs before keeping it).
@@ -12,6 +13,10 @@
 // truth's match is visible in the right view, from the truth itself), density, the median wall time of
 // the matching call over --repeat runs after a warm-up, the bad-2 split by cause, and the ratios to tuned
 // SGBM with their means over the pairs. docs/notes/stereo-realdata.md has the figures and how they were run.
+// --ablate: for each rule of our default pipeline (over --base's options), the same run with only that rule
+// off, and what the rule removes / moves on the pixels whose truth is visible in the right view (compare_rule),
+// on the real pairs and on the drawn scenes kept by `bench_robustness --stages boxes --keep --work WORK`
+// (--drawn WORK/boxes: each draw's rectified pair, its truth and its visible / material maps).
 #include <unistd.h>
 
 #include <algorithm>
@@ -21,10 +26,12 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "binocle/disparity.hpp"
 #include "binocle/disparity_eval.hpp"
@@ -105,6 +112,116 @@ std::string machine() {
   return std::string(host) + ", " + model + ", " + std::to_string(cv::getNumberOfCPUs()) + " CPUs";
 }
 
+
+// The rules of our pipeline, each switched off alone (uniqueness has no "off": 1 % is the smallest margin).
+const std::vector<std::pair<std::string, json>>& ablation_rules() {
+  static const std::vector<std::pair<std::string, json>> rules = {
+      {"uniqueness 5->1%", {{"uniqueness", 1}}},
+      {"left-right check", {{"lr_check", false}}},
+      {"texture rules (both)", {{"min_texture", 0}}},
+      {"flat-confidence rule", {{"flat_min_confidence", 0}}},
+      {"speckle filter", {{"speckle_window", 0}}},
+      {"3x3 median", {{"median", false}}},
+      {"sub-pixel (-> none)", {{"subpixel", "none"}}},
+      {"all of the above", {{"uniqueness", 1}, {"lr_check", false}, {"min_texture", 0}, {"speckle_window", 0},
+                            {"median", false}, {"subpixel", "none"}}},
+  };
+  return rules;
+}
+
+// A pair to ablate on: the masks say which known pixels count (visible in the right view), and for the
+// drawn scenes which of them are textureless (material 2).
+struct AblationPair {
+  GroundTruthPair pair;
+  cv::Mat visible, textureless;  // CV_8U 255; textureless empty = none marked
+  bool drawn = false;
+};
+
+// A draw kept by bench_robustness (WORK/boxes/K): the rectified pair the pipeline matched, the truth maps
+// and the search range it used (the largest true disparity rounded up to 16, at least 64).
+std::optional<AblationPair> read_drawn(const fs::path& dir) {
+  const fs::path truth = dir / "truth" / "000000_disp.pfm";
+  const fs::path left = dir / "rect" / "left" / "000000.png", right = dir / "rect" / "right" / "000000.png";
+  if (!fs::exists(truth) || !fs::exists(left) || !fs::exists(right)) return std::nullopt;
+  AblationPair a;
+  a.drawn = true;
+  a.pair.name = "draw " + dir.filename().string();
+  a.pair.left = read_image(left, cv::IMREAD_GRAYSCALE);
+  a.pair.right = read_image(right, cv::IMREAD_GRAYSCALE);
+  a.pair.truth = read_pfm(truth);
+  double hi = 0;
+  cv::minMaxLoc(a.pair.truth, nullptr, &hi, nullptr, nullptr, a.pair.truth < 1e30f);
+  a.pair.max_disp = std::max(64, int(std::ceil((hi + 1) / 16)) * 16);
+  a.visible = read_image(dir / "truth" / "000000_visible.png", cv::IMREAD_GRAYSCALE) > 0;
+  a.textureless = read_image(dir / "truth" / "000000_material.png", cv::IMREAD_GRAYSCALE) == 2;
+  return a;
+}
+
+int run_ablation(const std::vector<GroundTruthPair>& real, const fs::path& drawn_dir, const DisparityOptions& base,
+                 int threads, const std::string& json_path) {
+  std::vector<AblationPair> pairs;
+  for (const auto& p : real) pairs.push_back({p, visible_in_right(p.truth), {}, false});
+  if (!drawn_dir.empty()) {
+    std::vector<fs::path> dirs;
+    for (const auto& e : fs::directory_iterator(drawn_dir))
+      if (e.is_directory()) dirs.push_back(e.path());
+    std::sort(dirs.begin(), dirs.end());
+    for (const auto& d : dirs)
+      if (auto a = read_drawn(d)) pairs.push_back(std::move(*a));
+  }
+  const auto& rules = ablation_rules();
+  // group (real / drawn / drawn textureless) -> rule -> summed effect
+  std::map<std::string, std::vector<RuleEffect>> sums;
+  json jpairs = json::array();
+  for (const auto& a : pairs) {
+    DisparityOptions o = with_range(base, a.pair, threads);
+    const cv::Mat with_all = compute_disparity(a.pair.left, a.pair.right, o).disparity;
+    json jp{{"name", a.pair.name}, {"max_disp", o.max_disp}};
+    const std::string group = a.drawn ? "drawn, visible" : "real, non-occluded";
+    sums[group].resize(rules.size());
+    if (a.drawn) sums["drawn, visible textureless"].resize(rules.size());
+    for (size_t k = 0; k < rules.size(); ++k) {
+      json j = base.to_json();
+      for (const auto& [key, v] : rules[k].second.items()) j[key] = v;
+      const DisparityOptions off = with_range(DisparityOptions::from_json(j, rules[k].first), a.pair, threads);
+      const cv::Mat without = compute_disparity(a.pair.left, a.pair.right, off).disparity;
+      const RuleEffect e = compare_rule(with_all, without, a.pair.truth, 2.0, a.visible);
+      sums[group][k] += e;
+      jp["rules"][rules[k].first] = e.to_json();
+      if (a.drawn) {
+        const RuleEffect t = compare_rule(with_all, without, a.pair.truth, 2.0, a.visible & a.textureless);
+        sums["drawn, visible textureless"][k] += t;
+        jp["rules_textureless"][rules[k].first] = t.to_json();
+      }
+    }
+    jpairs.push_back(jp);
+    std::fprintf(stderr, "bench_realdata: ablation %s done\n", a.pair.name.c_str());
+  }
+  std::printf("rule ablation, bad-2 threshold: what each rule of the pipeline does (the rest on), summed over the pairs\n");
+  std::printf("%-28s %-20s | %9s %9s %7s | %9s %9s | %8s %8s | %9s\n", "group", "rule", "pixels", "rm-right",
+              "rm-wrong", "add-right", "add-wrong", "fixed", "broken", "net bad2");
+  json jsum = json::object();
+  for (const auto& [group, effects] : sums)
+    for (size_t k = 0; k < rules.size(); ++k) {
+      const RuleEffect& e = effects[k];
+      // the rule's net change of bad-2 on these pixels, percentage points (negative = the rule helps)
+      const double net = 100.0 * double(e.removed_correct + e.broken + e.added_wrong - e.removed_wrong - e.fixed -
+                                        e.added_correct) / double(std::max(1LL, e.pixels));
+      std::printf("%-28s %-20s | %9lld %9lld %7lld | %9lld %9lld | %8lld %8lld | %+8.2f\n", group.c_str(),
+                  rules[k].first.c_str(), e.pixels, e.removed_correct, e.removed_wrong, e.added_correct, e.added_wrong,
+                  e.fixed, e.broken, net);
+      jsum[group][rules[k].first] = e.to_json();
+      jsum[group][rules[k].first]["net_bad2_points"] = net;
+    }
+  if (!json_path.empty())
+    std::ofstream(json_path) << json{{"meta", {{"tool", "bench_realdata --ablate"}, {"base", base.to_json()}}},
+                                     {"pairs", jpairs},
+                                     {"sums", jsum}}
+                                    .dump(2)
+                             << "\n";
+  return 0;
+}
+
 }  // namespace
 
 int run(int argc, char** argv) {
@@ -112,6 +229,9 @@ int run(int argc, char** argv) {
   std::string json_path, only_pairs, only_methods;
   int repeat = 3, threads = 2;
   std::vector<Method> variants;
+  bool ablate = false;
+  fs::path drawn;
+  DisparityOptions base;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -127,6 +247,9 @@ int run(int argc, char** argv) {
     else if (a == "--threads") threads = std::max(1, std::stoi(value()));
     else if (a == "--pairs") only_pairs = value();
     else if (a == "--methods") only_methods = value();
+    else if (a == "--ablate") ablate = true;
+    else if (a == "--drawn") drawn = value();
+    else if (a == "--base") base = DisparityOptions::from_json(json::parse(value()), "--base");
     else if (a == "--variant") {
       const std::string v = value();
       const auto eq = v.find('=');
@@ -145,7 +268,7 @@ int run(int argc, char** argv) {
     else {
       std::fprintf(stderr,
                    "usage: bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] "
-                   "[--methods a,b] [--variant NAME=JSON ...]\n");
+                   "[--methods a,b] [--variant NAME=JSON ...] | --ablate [--base JSON] [--drawn WORK/boxes]\n");
       return a == "--help" || a == "-h" ? 0 : 2;
     }
   }
@@ -177,6 +300,10 @@ int run(int argc, char** argv) {
   if (!only_pairs.empty()) {
     const auto keep = split_list(only_pairs);
     std::erase_if(pairs, [&](const GroundTruthPair& p) { return std::find(keep.begin(), keep.end(), p.name) == keep.end(); });
+  }
+  if (ablate) {
+    cv::setNumThreads(threads);
+    return run_ablation(pairs, drawn, base, threads, json_path);
   }
   if (pairs.empty()) {
     std::fprintf(stderr, "bench_realdata: no pairs (data absent): nothing measured\n");
