@@ -198,8 +198,12 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     cv::boxFilter(lg, sum, CV_32S, {9, 7}, {-1, -1}, false);
     cv::boxFilter(g2, sum2, CV_32S, {9, 7}, {-1, -1}, false);
     const double n2 = 63.0 * 63.0;
-    const int flat_below = int(std::ceil(n2 * o.min_texture * o.min_texture));
-    const int veryflat_below = int(std::ceil(n2 * o.flat_confidence_texture * o.flat_confidence_texture));
+    double scale = 1.0;
+    if (o.texture_noise_factor > 0)
+      scale = std::min(1.0, o.texture_noise_factor * detail::noise_sigma(lg) / o.min_texture);
+    const double min_texture = o.min_texture * scale, very_flat = o.flat_confidence_texture * scale;
+    const int flat_below = int(std::ceil(n2 * min_texture * min_texture));
+    const int veryflat_below = int(std::ceil(n2 * very_flat * very_flat));
     flat.create(lg.size(), CV_8U);
     veryflat.create(lg.size(), CV_8U);
     for (int y = 0; y < lg.rows; ++y) {
@@ -244,6 +248,14 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
     // (SGM carries it there reliably; on real images isolated low-variance pixels are common).
     if (o.texture_radius > 0)
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
+    if (o.flat_keep_confidence > 0) {
+      const float keep = float(o.flat_keep_confidence);
+      for (int y = 0; y < lg.rows; ++y) {
+        uint8_t* fl = flat.ptr<uint8_t>(y);
+        const float* c = r.confidence.ptr<float>(y);
+        for (int x = 0; x < lg.cols; ++x) fl[x] = fl[x] && c[x] < keep ? 255 : 0;
+      }
+    }
     invalidate(flat);
   }
   if (o.fill) {
@@ -332,6 +344,8 @@ bool DisparityOptions::validate(std::string* why) const {
   if (texture_radius < 0 || texture_radius > 100) return fail("texture_radius must be 0..100");
   if (flat_confidence_texture < 0) return fail("flat_confidence_texture must be >= 0");
   if (flat_min_confidence < 0 || flat_min_confidence > 1) return fail("flat_min_confidence must be 0..1");
+  if (flat_keep_confidence < 0 || flat_keep_confidence > 1) return fail("flat_keep_confidence must be 0..1");
+  if (texture_noise_factor < 0 || texture_noise_factor > 100) return fail("texture_noise_factor must be 0..100");
   if (flat_max_cost < 0 || flat_max_cost > 85) return fail("flat_max_cost must be 0..85 (matching cost units)");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
   if (hole_median < 0 || hole_median > 15) return fail("hole_median must be 0..15 px");
@@ -367,6 +381,8 @@ json DisparityOptions::to_json() const {
               {"texture_radius", texture_radius},
               {"flat_confidence_texture", flat_confidence_texture},
               {"flat_min_confidence", flat_min_confidence},
+              {"flat_keep_confidence", flat_keep_confidence},
+              {"texture_noise_factor", texture_noise_factor},
               {"flat_max_cost", flat_max_cost},
               {"downscale", downscale},
               {"roi", {roi.x, roi.y, roi.width, roi.height}},
@@ -406,6 +422,8 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "texture_radius") o.texture_radius = v.get<int>();
       else if (key == "flat_confidence_texture") o.flat_confidence_texture = v.get<double>();
       else if (key == "flat_min_confidence") o.flat_min_confidence = v.get<double>();
+      else if (key == "flat_keep_confidence") o.flat_keep_confidence = v.get<double>();
+      else if (key == "texture_noise_factor") o.texture_noise_factor = v.get<double>();
       else if (key == "flat_max_cost") o.flat_max_cost = v.get<int>();
       else if (key == "downscale") o.downscale = v.get<int>();
       else if (key == "roi") {
@@ -720,6 +738,28 @@ float select_kth(float* v, size_t n, int k) {
 // 1/16 px, 1 px, 16 px; invalid pixels in a bin of their own, values clamped to [0, max_disp + 16))
 // slides from one such pixel to the next (rebuilt when a jump is cheaper) and finds the median's
 // 1/16 px bin and its rank there; only that bin's few values are gathered and selected.
+double noise_sigma(const cv::Mat& grey) {
+  // Immerkær's mask N = [1 -2 1; -2 4 -2; 1 -2 1] cancels planes and ramps; on noise of std sigma its response
+  // has std 6 sigma. The median of |N * I| (0.6745 std for a Gaussian) ignores the edges and texture a mean
+  // would count, as long as most pixels are smooth; on a fully textured image it overestimates (safe here).
+  if (grey.rows < 3 || grey.cols < 3) return 0;
+  static const cv::Mat N = (cv::Mat_<float>(3, 3) << 1, -2, 1, -2, 4, -2, 1, -2, 1);
+  cv::Mat r;
+  cv::filter2D(grey, r, CV_16S, N, {-1, -1}, 0, cv::BORDER_REPLICATE);
+  r = cv::abs(r);
+  // histogram median over the inner pixels (|response| <= 16 * 255)
+  std::vector<int> hist(16 * 255 + 1, 0);
+  long n = 0;
+  for (int y = 1; y + 1 < r.rows; ++y) {
+    const int16_t* p = r.ptr<int16_t>(y);
+    for (int x = 1; x + 1 < r.cols; ++x, ++n) ++hist[p[x]];
+  }
+  long acc = 0;
+  for (size_t v = 0; v < hist.size(); ++v)
+    if ((acc += hist[v]) * 2 >= n) return double(v) / (0.6745 * 6.0);
+  return 0;
+}
+
 void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_disp) {
   if (radius <= 0 || border <= 0) return;
   // Columns of no_bin either side of each row: the window slides without range checks (counts in

@@ -76,6 +76,15 @@ struct DisparityOptions {
   // flat_min_confidence (0 = off).
   double flat_confidence_texture = 1.5;
   double flat_min_confidence = 0.3;
+  // census-sgm: a pixel inside a low-texture region (the min_texture rule) keeps SGM's value when its
+  // confidence reaches this, as flat_min_confidence near texture: its cost curve has one clear minimum
+  // (0..1; 0 = off: always invalid).
+  double flat_keep_confidence = 0.0;
+  // census-sgm: both texture thresholds (min_texture, flat_confidence_texture) are lowered to this multiple
+  // of the left image's noise when that is smaller: sigma from the median absolute response of the 3×3
+  // Laplacian-difference mask (Immerkær), so a quiet image's weak texture counts as texture while a
+  // noise-only patch (std ~ sigma) stays flat. Never raises them. 0 = off (fixed thresholds).
+  double texture_noise_factor = 0.0;
   // census-sgm: a low-texture pixel (either rule above) whose matching cost at the winner (the 3×3 mean of
   // census Hamming + AD, 0..85) is at most this keeps its value: its weak texture matched (sensor noise
   // alone matches at ~16-32). Not when its census has < 4 bits set (a uniform patch). 0 = off.
@@ -172,6 +181,8 @@ namespace detail {
 // Options must be resolved and valid.
 void census_sgm(const cv::Mat& left_grey, const cv::Mat& right_grey, const DisparityOptions& o,
                 cv::Mat& disparity, cv::Mat& confidence, cv::Mat* match_cost = nullptr);
+// Noise standard deviation of an 8-bit grey image, grey levels (DisparityOptions::texture_noise_factor).
+double noise_sigma(const cv::Mat& grey);
 // The hole-border median (DisparityOptions::hole_median, hole_border) on a disparity map in place.
 void median_at_hole_borders(cv::Mat& disparity, int radius, int border, int max_disp);
 }  // namespace detail

@@ -4,7 +4,7 @@
 //
 //   build/bin/bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] [--methods a,b]
 //                            [--variant 'NAME={"ad_cap": 40}' ...]
-//   build/bin/bench_realdata --ablate [--base JSON] [--drawn WORK/boxes] [--pairs a,b] [--json FILE]
+//   build/bin/bench_realdata --ablate [--base JSON] [--drawn WORK/boxes] [--skip-rules] [--variant ...] [--pairs a,b]
 //
 // A --variant is ours with the JSON's options (DisparityOptions::from_json keys) over the defaults, measured
 // beside the others (to try a change on all pairs before keeping it).
@@ -114,7 +114,10 @@ std::string machine() {
 
 
 // The rules of our pipeline, each switched off alone (uniqueness has no "off": 1 % is the smallest margin).
+bool g_skip_rules = false;  // --skip-rules: the drawn figures of the defaults and --variants only
 const std::vector<std::pair<std::string, json>>& ablation_rules() {
+  static const std::vector<std::pair<std::string, json>> none;
+  if (g_skip_rules) return none;
   static const std::vector<std::pair<std::string, json>> rules = {
       {"uniqueness 5->1%", {{"uniqueness", 1}}},
       {"left-right check", {{"lr_check", false}}},
@@ -133,7 +136,7 @@ const std::vector<std::pair<std::string, json>>& ablation_rules() {
 // drawn scenes which of them are textureless (material 2).
 struct AblationPair {
   GroundTruthPair pair;
-  cv::Mat visible, textureless;  // CV_8U 255; textureless empty = none marked
+  cv::Mat visible, textureless, material1;  // CV_8U 255; textureless / material1 (textured) drawn only
   bool drawn = false;
 };
 
@@ -153,14 +156,55 @@ std::optional<AblationPair> read_drawn(const fs::path& dir) {
   cv::minMaxLoc(a.pair.truth, nullptr, &hi, nullptr, nullptr, a.pair.truth < 1e30f);
   a.pair.max_disp = std::max(64, int(std::ceil((hi + 1) / 16)) * 16);
   a.visible = read_image(dir / "truth" / "000000_visible.png", cv::IMREAD_GRAYSCALE) > 0;
-  a.textureless = read_image(dir / "truth" / "000000_material.png", cv::IMREAD_GRAYSCALE) == 2;
+  const cv::Mat material = read_image(dir / "truth" / "000000_material.png", cv::IMREAD_GRAYSCALE);
+  a.textureless = material == 2;
+  a.material1 = material == 1;
   return a;
 }
 
+// A drawn scene scored as bench_robustness scores the disparity stage: textured bad-1 (visible pixels of
+// material 1 invalid or > 1 px off), textureless confident-wrong (material 2 answered > 1 px off), density
+// of the visible pixels.
+struct DrawnScore {
+  long tex = 0, tex_bad = 0, flat = 0, flat_wrong = 0, visible = 0, valid = 0;
+};
+DrawnScore score_drawn(const cv::Mat& est, const AblationPair& a) {
+  DrawnScore s;
+  for (int y = 0; y < est.rows; ++y)
+    for (int x = 0; x < est.cols; ++x) {
+      const float g = a.pair.truth.at<float>(y, x), e = est.at<float>(y, x);
+      if (!std::isfinite(g) || !a.visible.at<uint8_t>(y, x)) continue;
+      const bool ok = std::isfinite(e) && e > 0, good = ok && std::abs(e - g) <= 1;
+      ++s.visible;
+      s.valid += ok;
+      if (a.textureless.at<uint8_t>(y, x)) {
+        ++s.flat;
+        s.flat_wrong += ok && !good;
+      } else if (a.material1.at<uint8_t>(y, x)) {
+        ++s.tex;
+        s.tex_bad += !good;
+      }
+    }
+  return s;
+}
+
+// median / p95 / worst of per-draw figures (nearest rank), worst = the largest; `rate`: a figure whose low
+// tail matters (density): median / p5 / smallest.
+std::string spread(std::vector<double> v, bool rate = false) {
+  if (v.empty()) return "-";
+  std::sort(v.begin(), v.end());
+  if (rate) std::reverse(v.begin(), v.end());
+  const auto at = [&](double q) { return v[std::min(v.size() - 1, size_t(std::ceil(q * double(v.size()))) - (q > 0))]; };
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%6.2f %6.2f %6.2f", at(0.5), at(0.95), v.back());
+  return buf;
+}
+
 int run_ablation(const std::vector<GroundTruthPair>& real, const fs::path& drawn_dir, const DisparityOptions& base,
-                 int threads, const std::string& json_path) {
+                 const std::vector<std::pair<std::string, DisparityOptions>>& variants, int threads,
+                 const std::string& json_path) {
   std::vector<AblationPair> pairs;
-  for (const auto& p : real) pairs.push_back({p, visible_in_right(p.truth), {}, false});
+  for (const auto& p : real) pairs.push_back({p, visible_in_right(p.truth), {}, {}, false});
   if (!drawn_dir.empty()) {
     std::vector<fs::path> dirs;
     for (const auto& e : fs::directory_iterator(drawn_dir))
@@ -170,6 +214,18 @@ int run_ablation(const std::vector<GroundTruthPair>& real, const fs::path& drawn
       if (auto a = read_drawn(d)) pairs.push_back(std::move(*a));
   }
   const auto& rules = ablation_rules();
+  // drawn: per configuration (defaults, each rule off, each --variant) the per-draw figures
+  std::vector<std::string> configs{"defaults"};
+  for (const auto& r : rules) configs.push_back("no " + r.first);
+  for (const auto& v : variants) configs.push_back(v.first);
+  std::map<std::string, std::vector<double>> bad1, ratio_sgbm, wrong, density;
+  auto add_drawn = [&](const std::string& config, const cv::Mat& est, const AblationPair& a, const DrawnScore& peer) {
+    const DrawnScore d = score_drawn(est, a);
+    if (d.tex > 1000) bad1[config].push_back(100.0 * double(d.tex_bad) / double(d.tex));
+    if (d.tex > 1000 && peer.tex_bad > 0) ratio_sgbm[config].push_back(double(d.tex_bad) / double(peer.tex_bad));
+    if (d.flat > 1000) wrong[config].push_back(100.0 * double(d.flat_wrong) / double(d.flat));
+    density[config].push_back(d.visible ? 100.0 * double(d.valid) / double(d.visible) : 0.0);
+  };
   // group (real / drawn / drawn textureless) -> rule -> summed effect
   std::map<std::string, std::vector<RuleEffect>> sums;
   json jpairs = json::array();
@@ -179,7 +235,18 @@ int run_ablation(const std::vector<GroundTruthPair>& real, const fs::path& drawn
     json jp{{"name", a.pair.name}, {"max_disp", o.max_disp}};
     const std::string group = a.drawn ? "drawn, visible" : "real, non-occluded";
     sums[group].resize(rules.size());
-    if (a.drawn) sums["drawn, visible textureless"].resize(rules.size());
+    DrawnScore peer;
+    if (a.drawn) {
+      sums["drawn, visible textureless"].resize(rules.size());
+      DisparityOptions sgbm;
+      sgbm.method = DisparityMethod::sgbm;
+      peer = score_drawn(compute_disparity(a.pair.left, a.pair.right, with_range(sgbm, a.pair, threads)).disparity, a);
+      add_drawn("tuned-sgbm", compute_disparity(a.pair.left, a.pair.right, with_range(sgbm, a.pair, threads)).disparity,
+                a, peer);
+      add_drawn("defaults", with_all, a, peer);
+      for (const auto& [name, vo] : variants)
+        add_drawn(name, compute_disparity(a.pair.left, a.pair.right, with_range(vo, a.pair, threads)).disparity, a, peer);
+    }
     for (size_t k = 0; k < rules.size(); ++k) {
       json j = base.to_json();
       for (const auto& [key, v] : rules[k].second.items()) j[key] = v;
@@ -189,6 +256,7 @@ int run_ablation(const std::vector<GroundTruthPair>& real, const fs::path& drawn
       sums[group][k] += e;
       jp["rules"][rules[k].first] = e.to_json();
       if (a.drawn) {
+        add_drawn("no " + rules[k].first, without, a, peer);
         const RuleEffect t = compare_rule(with_all, without, a.pair.truth, 2.0, a.visible & a.textureless);
         sums["drawn, visible textureless"][k] += t;
         jp["rules_textureless"][rules[k].first] = t.to_json();
@@ -213,6 +281,16 @@ int run_ablation(const std::vector<GroundTruthPair>& real, const fs::path& drawn
       jsum[group][rules[k].first] = e.to_json();
       jsum[group][rules[k].first]["net_bad2_points"] = net;
     }
+  if (!density.empty()) {
+    configs.insert(configs.begin(), "tuned-sgbm");
+    std::printf("\ndrawn scenes (%zu): median / p95 / worst over the draws\n", density["defaults"].size());
+    std::printf("%-28s | %-20s | %-20s | %-20s | %-20s\n", "configuration", "textured bad-1 %", "bad-1 / SGBM x",
+                "textureless wrong %", "density % (med/p5/min)");
+    for (const auto& c : configs) {
+      std::printf("%-28s | %-20s | %-20s | %-20s | %-20s\n", c.c_str(), spread(bad1[c]).c_str(),
+                  spread(ratio_sgbm[c]).c_str(), spread(wrong[c]).c_str(), spread(density[c], true).c_str());
+    }
+  }
   if (!json_path.empty())
     std::ofstream(json_path) << json{{"meta", {{"tool", "bench_realdata --ablate"}, {"base", base.to_json()}}},
                                      {"pairs", jpairs},
@@ -232,6 +310,7 @@ int run(int argc, char** argv) {
   bool ablate = false;
   fs::path drawn;
   DisparityOptions base;
+  std::vector<std::pair<std::string, DisparityOptions>> variant_options;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -248,6 +327,7 @@ int run(int argc, char** argv) {
     else if (a == "--pairs") only_pairs = value();
     else if (a == "--methods") only_methods = value();
     else if (a == "--ablate") ablate = true;
+    else if (a == "--skip-rules") g_skip_rules = true;
     else if (a == "--drawn") drawn = value();
     else if (a == "--base") base = DisparityOptions::from_json(json::parse(value()), "--base");
     else if (a == "--variant") {
@@ -260,6 +340,7 @@ int run(int argc, char** argv) {
       try {
         const DisparityOptions o = DisparityOptions::from_json(json::parse(v.substr(eq + 1)), "--variant");
         variants.push_back({v.substr(0, eq), ours(o)});
+        variant_options.push_back({v.substr(0, eq), o});
       } catch (const std::exception& e) {
         std::fprintf(stderr, "bench_realdata: error: --variant %s: %s\n", v.c_str(), e.what());
         return 2;
@@ -268,7 +349,7 @@ int run(int argc, char** argv) {
     else {
       std::fprintf(stderr,
                    "usage: bench_realdata [--data DIR] [--json FILE] [--repeat N] [--threads N] [--pairs a,b] "
-                   "[--methods a,b] [--variant NAME=JSON ...] | --ablate [--base JSON] [--drawn WORK/boxes]\n");
+                   "[--methods a,b] [--variant NAME=JSON ...] | --ablate [--base JSON] [--drawn WORK/boxes] [--skip-rules]\n");
       return a == "--help" || a == "-h" ? 0 : 2;
     }
   }
@@ -303,7 +384,7 @@ int run(int argc, char** argv) {
   }
   if (ablate) {
     cv::setNumThreads(threads);
-    return run_ablation(pairs, drawn, base, threads, json_path);
+    return run_ablation(pairs, drawn, base, variant_options, threads, json_path);
   }
   if (pairs.empty()) {
     std::fprintf(stderr, "bench_realdata: no pairs (data absent): nothing measured\n");
