@@ -814,6 +814,80 @@ TEST(DisparityEval, ScoresCountThresholdsKittiD1AndInvalidPixels) {
   EXPECT_DOUBLE_EQ(m.d1_valid, 2.0 / 4);
 }
 
+// compare_rule sorts each changed pixel into one class: removed right / wrong, added, fixed, broken; unknown
+// truth and pixels outside the mask are not counted.
+TEST(DisparityEval, CompareRuleCountsWhatARuleRemovesAndMoves) {
+  // Truth 20 px; columns: without the rule -> with it.
+  //   0: 20.5 -> inf (removed right)   1: 25 -> inf (removed wrong)   2: inf -> 21 (added right)
+  //   3: inf -> 30 (added wrong)        4: 25 -> 21 (fixed)            5: 21 -> 25 (broken)
+  //   6: 21 -> 21.5 (unchanged class)   7: truth unknown               8: outside the mask
+  cv::Mat truth(1, 9, CV_32F, cv::Scalar(20)), with(1, 9, CV_32F), without(1, 9, CV_32F);
+  truth.at<float>(0, 7) = kInf;
+  const float wo[9] = {20.5f, 25, kInf, kInf, 25, 21, 21, 25, 25};
+  const float w[9] = {kInf, kInf, 21, 30, 21, 25, 21.5f, kInf, kInf};
+  for (int x = 0; x < 9; ++x) {
+    without.at<float>(0, x) = wo[x];
+    with.at<float>(0, x) = w[x];
+  }
+  cv::Mat mask(1, 9, CV_8U, cv::Scalar(255));
+  mask.at<uint8_t>(0, 8) = 0;
+  const RuleEffect e = compare_rule(with, without, truth, 2.0, mask);
+  EXPECT_EQ(e.pixels, 8);
+  EXPECT_EQ(e.removed_correct, 1);
+  EXPECT_EQ(e.removed_wrong, 1);
+  EXPECT_EQ(e.added_correct, 1);
+  EXPECT_EQ(e.added_wrong, 1);
+  EXPECT_EQ(e.fixed, 1);
+  EXPECT_EQ(e.broken, 1);
+  RuleEffect sum = e;
+  sum += e;
+  EXPECT_EQ(sum.pixels, 16);
+  EXPECT_EQ(sum.broken, 2);
+  EXPECT_EQ(compare_rule(with, without, truth, 2.0).pixels, 9);  // no mask: column 8 counts
+}
+
+// The noise estimate behind texture_noise_factor: Gaussian noise of known std over a smooth image (a ramp
+// and a step edge, which the median must ignore).
+TEST(Disparity, NoiseSigmaRecoversTheAddedNoise) {
+  for (const double sigma : {1.0, 2.0, 4.0}) {
+    cv::Mat img(240, 320, CV_32F);
+    for (int y = 0; y < img.rows; ++y)
+      for (int x = 0; x < img.cols; ++x) img.at<float>(y, x) = float(60 + 0.2 * x + (x > 160 ? 60 : 0));
+    cv::Mat noise(img.size(), CV_32F);
+    cv::RNG rng(5);
+    rng.fill(noise, cv::RNG::NORMAL, 0, sigma);
+    cv::Mat grey;
+    cv::Mat(img + noise).convertTo(grey, CV_8U);
+    EXPECT_NEAR(detail::noise_sigma(grey), sigma, 0.2 * sigma + 0.15) << sigma;
+  }
+  EXPECT_EQ(detail::noise_sigma(cv::Mat(16, 16, CV_8U, cv::Scalar(7))), 0.0);
+}
+
+// The keep-by-confidence rule (flat_keep_confidence, with flat_keep_max_cost) never keeps a uniform patch:
+// its census has < 4 bits set, so its matching cost is marked 255 whatever SGM carried in.
+TEST(Disparity, FlatKeepByConfidenceLeavesAUniformPatchInvalid) {
+  cv::setNumThreads(1);
+  SynthPair p = make_pair({320, 240}, 2, true);
+  const cv::Rect flat_u(40, 30, 80, 60);
+  p.left.setTo(128, p.flat);
+  for (int y = 0; y < p.right.rows; ++y)
+    for (int x = 0; x < p.right.cols; ++x)
+      if (flat_u.contains(cv::Point(int((x + 12) / 0.96), y))) p.right.at<uint8_t>(y, x) = 128;
+  DisparityOptions o;
+  o.max_disp = 64;
+  o.flat_keep_confidence = 0.3;
+  o.flat_keep_max_cost = 24;
+  const DisparityResult r = compute_disparity(p.left, p.right, o);
+  cv::Mat inner;
+  const int k = 2 * (o.texture_radius + 5) + 1;
+  cv::erode(p.flat, inner, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
+  ASSERT_GT(cv::countNonZero(inner), 1000);
+  long valid = 0;
+  for (int y = 0; y < inner.rows; ++y)
+    for (int x = 0; x < inner.cols; ++x) valid += inner.at<uint8_t>(y, x) && std::isfinite(r.disparity.at<float>(y, x));
+  EXPECT_EQ(valid, 0) << "of " << cv::countNonZero(inner);
+}
+
 TEST(DisparityEval, GroundTruthPairReadsEachEncoding) {
   TempDir tmp;
   cv::Mat img(4, 5, CV_8UC3, cv::Scalar(10, 20, 30));

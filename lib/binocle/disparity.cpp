@@ -178,8 +178,10 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
   const cv::Mat lg = to_grey(left), rg = to_grey(right);
   thread_local cv::Mat match_cost;
   const bool exempt_matched = o.method == DisparityMethod::census_sgm && o.min_texture > 0 && o.flat_max_cost > 0;
+  const bool keep_matched = o.method == DisparityMethod::census_sgm && o.min_texture > 0 && o.flat_keep_confidence > 0 &&
+                            o.flat_keep_max_cost > 0;
   if (o.method == DisparityMethod::census_sgm) {
-    detail::census_sgm(lg, rg, o, r.disparity, r.confidence, exempt_matched ? &match_cost : nullptr);
+    detail::census_sgm(lg, rg, o, r.disparity, r.confidence, exempt_matched || keep_matched ? &match_cost : nullptr);
     if (o.median) median_valid(r.disparity);
     remove_speckles(r.disparity, o.speckle_window, o.speckle_range);
     detail::median_at_hole_borders(r.disparity, o.hole_median, o.hole_border, o.max_disp);
@@ -250,10 +252,13 @@ DisparityResult match_full(const cv::Mat& left, const cv::Mat& right, const Disp
       cv::erode(flat, flat, cv::getStructuringElement(cv::MORPH_RECT, {2 * o.texture_radius + 1, 2 * o.texture_radius + 1}));
     if (o.flat_keep_confidence > 0) {
       const float keep = float(o.flat_keep_confidence);
+      const int keep_cost = keep_matched ? o.flat_keep_max_cost : 255;
       for (int y = 0; y < lg.rows; ++y) {
         uint8_t* fl = flat.ptr<uint8_t>(y);
         const float* c = r.confidence.ptr<float>(y);
-        for (int x = 0; x < lg.cols; ++x) fl[x] = fl[x] && c[x] < keep ? 255 : 0;
+        const uint8_t* mc = keep_matched ? match_cost.ptr<uint8_t>(y) : nullptr;
+        for (int x = 0; x < lg.cols; ++x)
+          fl[x] = fl[x] && (c[x] < keep || (mc && mc[x] > keep_cost)) ? 255 : 0;
       }
     }
     invalidate(flat);
@@ -345,6 +350,7 @@ bool DisparityOptions::validate(std::string* why) const {
   if (flat_confidence_texture < 0) return fail("flat_confidence_texture must be >= 0");
   if (flat_min_confidence < 0 || flat_min_confidence > 1) return fail("flat_min_confidence must be 0..1");
   if (flat_keep_confidence < 0 || flat_keep_confidence > 1) return fail("flat_keep_confidence must be 0..1");
+  if (flat_keep_max_cost < 0 || flat_keep_max_cost > 85) return fail("flat_keep_max_cost must be 0..85 (matching cost units)");
   if (texture_noise_factor < 0 || texture_noise_factor > 100) return fail("texture_noise_factor must be 0..100");
   if (flat_max_cost < 0 || flat_max_cost > 85) return fail("flat_max_cost must be 0..85 (matching cost units)");
   if (p2_gradient < 0) return fail("p2_gradient must be >= 0");
@@ -382,6 +388,7 @@ json DisparityOptions::to_json() const {
               {"flat_confidence_texture", flat_confidence_texture},
               {"flat_min_confidence", flat_min_confidence},
               {"flat_keep_confidence", flat_keep_confidence},
+              {"flat_keep_max_cost", flat_keep_max_cost},
               {"texture_noise_factor", texture_noise_factor},
               {"flat_max_cost", flat_max_cost},
               {"downscale", downscale},
@@ -423,6 +430,7 @@ DisparityOptions DisparityOptions::from_json(const json& j, const std::string& n
       else if (key == "flat_confidence_texture") o.flat_confidence_texture = v.get<double>();
       else if (key == "flat_min_confidence") o.flat_min_confidence = v.get<double>();
       else if (key == "flat_keep_confidence") o.flat_keep_confidence = v.get<double>();
+      else if (key == "flat_keep_max_cost") o.flat_keep_max_cost = v.get<int>();
       else if (key == "texture_noise_factor") o.texture_noise_factor = v.get<double>();
       else if (key == "flat_max_cost") o.flat_max_cost = v.get<int>();
       else if (key == "downscale") o.downscale = v.get<int>();

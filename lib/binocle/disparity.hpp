@@ -80,6 +80,9 @@ struct DisparityOptions {
   // confidence reaches this, as flat_min_confidence near texture: its cost curve has one clear minimum
   // (0..1; 0 = off: always invalid).
   double flat_keep_confidence = 0.0;
+  // ... and, when > 0, only when its matching cost at the winner (as flat_max_cost, 0..85) is at most this
+  // too: a clear minimum of the aggregated curve can be carried in by SGM, a low cost of its own cannot.
+  int flat_keep_max_cost = 0;
   // census-sgm: both texture thresholds (min_texture, flat_confidence_texture) are lowered to this multiple
   // of the left image's noise when that is smaller: sigma from the median absolute response of the 3×3
   // Laplacian-difference mask (Immerkær), so a quiet image's weak texture counts as texture while a
