@@ -270,29 +270,52 @@ TEST(Disparity, InsideOfATexturelessPatchIsInvalid) {
       }
 }
 
-// flat_max_cost keeps weakly textured pixels whose texture matched; a uniform patch (no noise, as a
-// saturated highlight) matches at every disparity with cost 0 and must stay invalid.
-TEST(Disparity, AccuratePresetLeavesAUniformPatchInvalid) {
-  cv::setNumThreads(1);
+namespace {
+// make_pair's flat patch without noise in both views (as a saturated highlight): u = (x + 12) / 0.96 is
+// its texture coordinate in the right one.
+SynthPair uniform_patch_pair() {
   SynthPair p = make_pair({320, 240}, 2, true);
-  // The patch without noise in both views: u = (x + 12) / 0.96 is its texture coordinate in the right one.
   const cv::Rect flat_u(40, 30, 80, 60);
   p.left.setTo(128, p.flat);
   for (int y = 0; y < p.right.rows; ++y)
     for (int x = 0; x < p.right.cols; ++x)
       if (flat_u.contains(cv::Point(int((x + 12) / 0.96), y))) p.right.at<uint8_t>(y, x) = 128;
-  DisparityOptions o = accurate_preset();
-  o.max_disp = 64;
-  ASSERT_GT(o.flat_max_cost, 0);
+  return p;
+}
+// Valid disparities of o's run on a uniform patch's inside (beyond the census window and texture_radius).
+long valid_inside_uniform_patch(const DisparityOptions& o) {
+  const SynthPair p = uniform_patch_pair();
   const DisparityResult r = compute_disparity(p.left, p.right, o);
   cv::Mat inner;
   const int k = 2 * (o.texture_radius + 5) + 1;
   cv::erode(p.flat, inner, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
-  ASSERT_GT(cv::countNonZero(inner), 1000);
+  EXPECT_GT(cv::countNonZero(inner), 1000);
   long valid = 0;
   for (int y = 0; y < inner.rows; ++y)
     for (int x = 0; x < inner.cols; ++x) valid += inner.at<uint8_t>(y, x) && std::isfinite(r.disparity.at<float>(y, x));
-  EXPECT_EQ(valid, 0) << "of " << cv::countNonZero(inner);
+  return valid;
+}
+}  // namespace
+
+// flat_max_cost keeps weakly textured pixels whose texture matched; a uniform patch (no noise, as a
+// saturated highlight) matches at every disparity with cost 0 and must stay invalid.
+TEST(Disparity, AccuratePresetLeavesAUniformPatchInvalid) {
+  cv::setNumThreads(1);
+  DisparityOptions o = accurate_preset();
+  o.max_disp = 64;
+  ASSERT_GT(o.flat_max_cost, 0);
+  EXPECT_EQ(valid_inside_uniform_patch(o), 0);
+}
+
+// The keep-by-confidence rule (flat_keep_confidence, with flat_keep_max_cost) never keeps a uniform patch:
+// its census has < 4 bits set, so its matching cost is marked 255 whatever SGM carried in.
+TEST(Disparity, FlatKeepByConfidenceLeavesAUniformPatchInvalid) {
+  cv::setNumThreads(1);
+  DisparityOptions o;
+  o.max_disp = 64;
+  o.flat_keep_confidence = 0.3;
+  o.flat_keep_max_cost = 24;
+  EXPECT_EQ(valid_inside_uniform_patch(o), 0);
 }
 
 // The hole-border median changes only valid pixels within hole_border of an invalid one, and those
@@ -832,7 +855,7 @@ TEST(DisparityEval, CompareRuleCountsWhatARuleRemovesAndMoves) {
   cv::Mat mask(1, 9, CV_8U, cv::Scalar(255));
   mask.at<uint8_t>(0, 8) = 0;
   const RuleEffect e = compare_rule(with, without, truth, 2.0, mask);
-  EXPECT_EQ(e.pixels, 8);
+  EXPECT_EQ(e.pixels, 7);  // columns 0-6
   EXPECT_EQ(e.removed_correct, 1);
   EXPECT_EQ(e.removed_wrong, 1);
   EXPECT_EQ(e.added_correct, 1);
@@ -841,9 +864,9 @@ TEST(DisparityEval, CompareRuleCountsWhatARuleRemovesAndMoves) {
   EXPECT_EQ(e.broken, 1);
   RuleEffect sum = e;
   sum += e;
-  EXPECT_EQ(sum.pixels, 16);
+  EXPECT_EQ(sum.pixels, 14);
   EXPECT_EQ(sum.broken, 2);
-  EXPECT_EQ(compare_rule(with, without, truth, 2.0).pixels, 9);  // no mask: column 8 counts
+  EXPECT_EQ(compare_rule(with, without, truth, 2.0).pixels, 8);  // no mask: column 8 counts, 7 (unknown) not
 }
 
 // The noise estimate behind texture_noise_factor: Gaussian noise of known std over a smooth image (a ramp
@@ -861,31 +884,6 @@ TEST(Disparity, NoiseSigmaRecoversTheAddedNoise) {
     EXPECT_NEAR(detail::noise_sigma(grey), sigma, 0.2 * sigma + 0.15) << sigma;
   }
   EXPECT_EQ(detail::noise_sigma(cv::Mat(16, 16, CV_8U, cv::Scalar(7))), 0.0);
-}
-
-// The keep-by-confidence rule (flat_keep_confidence, with flat_keep_max_cost) never keeps a uniform patch:
-// its census has < 4 bits set, so its matching cost is marked 255 whatever SGM carried in.
-TEST(Disparity, FlatKeepByConfidenceLeavesAUniformPatchInvalid) {
-  cv::setNumThreads(1);
-  SynthPair p = make_pair({320, 240}, 2, true);
-  const cv::Rect flat_u(40, 30, 80, 60);
-  p.left.setTo(128, p.flat);
-  for (int y = 0; y < p.right.rows; ++y)
-    for (int x = 0; x < p.right.cols; ++x)
-      if (flat_u.contains(cv::Point(int((x + 12) / 0.96), y))) p.right.at<uint8_t>(y, x) = 128;
-  DisparityOptions o;
-  o.max_disp = 64;
-  o.flat_keep_confidence = 0.3;
-  o.flat_keep_max_cost = 24;
-  const DisparityResult r = compute_disparity(p.left, p.right, o);
-  cv::Mat inner;
-  const int k = 2 * (o.texture_radius + 5) + 1;
-  cv::erode(p.flat, inner, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
-  ASSERT_GT(cv::countNonZero(inner), 1000);
-  long valid = 0;
-  for (int y = 0; y < inner.rows; ++y)
-    for (int x = 0; x < inner.cols; ++x) valid += inner.at<uint8_t>(y, x) && std::isfinite(r.disparity.at<float>(y, x));
-  EXPECT_EQ(valid, 0) << "of " << cv::countNonZero(inner);
 }
 
 TEST(DisparityEval, GroundTruthPairReadsEachEncoding) {
