@@ -740,12 +740,6 @@ float select_kth(float* v, size_t n, int k) {
   return v[k];
 }
 
-// Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
-// disparities in the (2·radius + 1)² window around them; the others keep their value. Only rows
-// with such pixels are visited. A histogram of the window's values in 1/16 px bins (three levels:
-// 1/16 px, 1 px, 16 px; invalid pixels in a bin of their own, values clamped to [0, max_disp + 16))
-// slides from one such pixel to the next (rebuilt when a jump is cheaper) and finds the median's
-// 1/16 px bin and its rank there; only that bin's few values are gathered and selected.
 double noise_sigma(const cv::Mat& grey) {
   // Immerkær's mask N = [1 -2 1; -2 4 -2; 1 -2 1] cancels planes and ramps; on noise of std sigma its response
   // has std 6 sigma. The median of |N * I| (0.6745 std for a Gaussian) ignores the edges and texture a mean
@@ -768,6 +762,12 @@ double noise_sigma(const cv::Mat& grey) {
   return 0;
 }
 
+// Valid pixels within `border` px of an invalid one take the median (element n / 2) of the n valid
+// disparities in the (2·radius + 1)² window around them; the others keep their value. Only rows
+// with such pixels are visited. A histogram of the window's values in 1/16 px bins (three levels:
+// 1/16 px, 1 px, 16 px; invalid pixels in a bin of their own, values clamped to [0, max_disp + 16))
+// slides from one such pixel to the next (rebuilt when a jump is cheaper) and finds the median's
+// 1/16 px bin and its rank there; only that bin's few values are gathered and selected.
 void median_at_hole_borders(cv::Mat& disp_io, int radius, int border, int max_disp) {
   if (radius <= 0 || border <= 0) return;
   // Columns of no_bin either side of each row: the window slides without range checks (counts in
