@@ -6,6 +6,7 @@
 #include <map>
 #include <numeric>
 
+#include "binocle/door_profile.hpp"
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
 
@@ -44,7 +45,7 @@ std::optional<obstacles::Plane> fit_floor(const std::vector<LaserPoint>& pts, co
   *inliers = 0;
   if (pts.size() < 3) return std::nullopt;
   const cv::Vec3d pn = prior ? prior->n : cv::Vec3d(0, 1, 0);
-  const double cos_tilt = std::cos(o.floor_max_tilt_deg / kDeg);
+  const double cos_tilt = std::cos((prior ? std::min(o.floor_max_tilt_deg, o.floor_max_mount_tilt_deg) : o.floor_max_tilt_deg) / kDeg);
   cv::RNG rng(o.seed ? o.seed : 0x51ed270b27a3ULL);
   auto count = [&](const obstacles::Plane& p) {
     int c = 0;
@@ -69,7 +70,7 @@ std::optional<obstacles::Plane> fit_floor(const std::vector<LaserPoint>& pts, co
     if (nn.dot(pn) < 0) nn = -nn;
     if (nn.dot(pn) < cos_tilt) continue;
     const obstacles::Plane p{nn, nn.dot(a)};
-    if (p.d <= 0) continue;
+    if (p.d <= 0 || (prior && std::abs(p.d - prior->d) > o.floor_max_offset_mm)) continue;
     const int s = count(p);
     if (s > best_n) {
       best_n = s;
@@ -108,8 +109,19 @@ std::optional<obstacles::Plane> fit_floor(const std::vector<LaserPoint>& pts, co
     best = obstacles::Plane{nn, nn.dot(c)};
     best_n = int(in.size());
   }
+  // The refit may not leave the mount's height either (a line's points on a wall can pull it).
+  if (prior && std::abs(best->d - prior->d) > o.floor_max_offset_mm) return std::nullopt;
   *inliers = best_n;
   return best;
+}
+
+// The standard error of the median of v from its scatter: √(π/2) × robust sigma / √n; NaN below 2 values.
+double median_sigma(const std::vector<double>& v) {
+  if (v.size() < 2) return std::numeric_limits<double>::quiet_NaN();
+  const double m = upper_median(v);
+  std::vector<double> r;
+  for (double x : v) r.push_back(x - m);
+  return std::sqrt(0.5 * M_PI / double(v.size())) * robust_sigma(r);
 }
 
 struct Run {
@@ -166,6 +178,12 @@ bool Options::validate(std::string* why) const {
     return fail("door_max_width_mm must exceed door_min_width_mm > 0");
   if (!(clear_mm > 0)) return fail("clear_mm must be > 0");
   if (min_door_bands < 1) return fail("min_door_bands must be >= 1");
+  if (!(profile_max_yaw_deg > 0 && profile_max_yaw_deg < 80)) return fail("profile_max_yaw_deg must be in (0, 80)");
+  if (profile_min_side_points < 1) return fail("profile_min_side_points must be >= 1");
+  if (!(profile_inlier_sigmas > 0)) return fail("profile_inlier_sigmas must be > 0");
+  if (!(profile_max_jamb_mm > 0)) return fail("profile_max_jamb_mm must be > 0");
+  if (!(floor_max_offset_mm > 0)) return fail("floor_max_offset_mm must be > 0");
+  if (!(floor_max_mount_tilt_deg > 0 && floor_max_mount_tilt_deg < 90)) return fail("floor_max_mount_tilt_deg must be in (0, 90)");
   if (!(min_step_mm > 0 && max_step_height_mm >= 0)) return fail("min_step_mm > 0 and max_step_height_mm >= 0");
   if (min_plateau_points < 1) return fail("min_plateau_points must be >= 1");
   return true;
@@ -180,21 +198,35 @@ json Options::to_json() const {
               {"min_cluster_points", min_cluster_points}, {"band_mm", band_mm},
               {"jamb_max_width_mm", jamb_max_width_mm}, {"door_min_width_mm", door_min_width_mm},
               {"door_max_width_mm", door_max_width_mm}, {"clear_mm", clear_mm},
-              {"min_door_bands", min_door_bands}, {"min_step_mm", min_step_mm},
+              {"min_door_bands", min_door_bands}, {"profile_max_yaw_deg", profile_max_yaw_deg},
+              {"profile_min_side_points", profile_min_side_points}, {"profile_inlier_sigmas", profile_inlier_sigmas},
+              {"profile_max_jamb_mm", profile_max_jamb_mm}, {"floor_max_offset_mm", floor_max_offset_mm},
+              {"floor_max_mount_tilt_deg", floor_max_mount_tilt_deg},
+              {"min_step_mm", min_step_mm},
               {"max_step_height_mm", max_step_height_mm}, {"min_plateau_points", min_plateau_points}};
 }
 
 json Door::to_json() const {
   auto mm = [](double v) { return std::isfinite(v) ? json(v) : json(); };
-  return json{{"jamb_thickness_mm", {mm(jamb_thickness_mm[0]), mm(jamb_thickness_mm[1])}},
-              {"jamb_bands", {jamb_bands[0], jamb_bands[1]}},
-              {"gap_mm", gap_mm}, {"open", open}, {"distance_mm", distance_mm},
-              {"lateral_mm", lateral_mm}, {"bands", bands}, {"jamb_method", jamb_method},
-              {"jamb_edges", jamb_edges.is_null() ? json::array() : jamb_edges}};
+  auto reason = [](const std::string& r) { return r.empty() ? json() : json(r); };
+  json j{{"jamb_thickness_mm", {mm(jamb_thickness_mm[0]), mm(jamb_thickness_mm[1])}},
+         {"jamb_thickness_sigma_mm", {mm(jamb_thickness_sigma_mm[0]), mm(jamb_thickness_sigma_mm[1])}},
+         {"jamb_thickness_reason", {reason(jamb_reason[0]), reason(jamb_reason[1])}},
+         {"jamb_bands", {jamb_bands[0], jamb_bands[1]}},
+         {"gap_mm", gap_mm}, {"gap_sigma_mm", mm(gap_sigma_mm)}, {"open", open}, {"distance_mm", distance_mm},
+         {"lateral_mm", lateral_mm}, {"bands", bands}, {"detection", detection}, {"noise_mm", mm(noise_mm)},
+         {"jamb_method", jamb_method}, {"jamb_edges", jamb_edges.is_null() ? json::array() : jamb_edges}};
+  if (detection == "profile") {
+    j["wall_points"] = wall_points;
+    j["open_evidence"] = open_evidence;
+  }
+  return j;
 }
 
 json Step::to_json() const {
-  return json{{"height_mm", height_mm}, {"distance_mm", distance_mm}, {"up", up},
+  return json{{"height_mm", height_mm},
+              {"height_sigma_mm", std::isfinite(height_sigma_mm) ? json(height_sigma_mm) : json()},
+              {"distance_mm", distance_mm}, {"up", up},
               {"traversable", traversable}, {"stripe", stripe}};
 }
 
@@ -221,6 +253,7 @@ json Result::to_json() const {
   }
   j["obstacles"] = obs;
   j["door"] = door ? door->to_json() : json(nullptr);
+  if (!door) j["door_reason"] = floor ? (door_reason.empty() ? "no door" : door_reason) : "no floor";
   j["step"] = step ? step->to_json() : json(nullptr);
   return j;
 }
@@ -312,6 +345,9 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     // there. A fitted floor plane tilted by a few tenths of a degree (far stereo points) would
     // otherwise bias the height by tilt x (distance from the floor points' middle).
     double level = base;
+    // ±1σ of the height: the tread's median (its scatter, √(π/2) σ/√n) and the floor's level
+    // there (the residuals about the floor points' line, propagated to the plateau).
+    double level_var = 0;
     {
       double n = 0, sf = 0, sh = 0, sff = 0, sfh = 0;
       for (size_t j = 0; j < k; ++j) {
@@ -319,15 +355,31 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
         n += 1, sf += f, sh += hh, sff += f * f, sfh += f * hh;
       }
       const double var = sff / n - (sf / n) * (sf / n);
+      const double fp = upper_median(plateau_f);
+      double slope = 0, mean = base;
       if (k >= 5 && var > 50.0 * 50.0) {
-        const double slope = (sfh / n - (sf / n) * (sh / n)) / var;
-        level = sh / n + slope * (upper_median(plateau_f) - sf / n);
+        slope = (sfh / n - (sf / n) * (sh / n)) / var;
+        mean = sh / n;
+        level = mean + slope * (fp - sf / n);
       }
+      std::vector<double> res;
+      for (size_t j = 0; j < k; ++j) res.push_back(floor_h[j] - (mean + slope * (fr.fw(pts[ord[j]].X) - sf / n)));
+      const double sg = robust_sigma(res);
+      level_var = sg * sg * (1 / n + (slope != 0 ? (fp - sf / n) * (fp - sf / n) / (n * var) : 0));
     }
     const double h = upper_median(plateau) - level;
+    double plateau_var = 0;
+    {
+      const double m = upper_median(plateau);
+      std::vector<double> res;
+      for (double v : plateau) res.push_back(v - m);
+      const double sg = robust_sigma(res);
+      plateau_var = 0.5 * M_PI * sg * sg / double(plateau.size());
+    }
     if (std::abs(h) < o.min_step_mm || std::abs(h) > 600) continue;
     Step st;
     st.height_mm = std::abs(h);
+    st.height_sigma_mm = std::sqrt(level_var + plateau_var);
     st.up = h > 0;
     st.distance_mm = pts[ord[k]].X[2];
     st.traversable = st.height_mm <= o.max_step_height_mm;
@@ -513,6 +565,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
       d.lateral_mm = upper_median(center);
       d.open = 2 * open_n > int(gap.size());
       d.bands = int(gap.size());
+      d.gap_sigma_mm = median_sigma(gap);
       for (size_t side = 0; side < 2; ++side) {
         // A band that saw a jamb's front face alone spans that face's noise: its thickness counts
         // only when its deepest point lies behind its deepest front point by more than the front
@@ -531,11 +584,37 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
         }
         d.jamb_thickness_mm[side] = upper_median(thickness);  // NaN for a jamb no band measured
         d.jamb_bands[side] = int(thickness.size());
+        d.jamb_thickness_sigma_mm[side] = median_sigma(thickness);
+        if (thickness.empty()) d.jamb_reason[side] = "no band saw the inner face beyond the front faces' noise";
+        else if (thickness.size() < 2) d.jamb_reason[side] = "one band: no scatter to take its sigma from";
         d.edge_lateral_mm[side] = upper_median(edge);
         d.front_mm[side] = upper_median(front_face);
       }
       res.door = d;
     }
+  }
+  // One line's profile (door_profile.hpp), when no bands agree: the pieces of the frame's lines that
+  // run across the heading (a line broken at the jambs arrives as several stripes), together.
+  if (!res.door && res.floor) {
+    std::vector<ProfilePoint> prof;
+    for (const auto& [id, idx] : stripes) {
+      std::vector<ProfilePoint> piece;
+      double lo = 1e18, hi = -1e18, hlo = 1e18, hhi = -1e18;
+      for (size_t i : idx) {
+        const cv::Vec3d& x = pts[i].X;
+        if (fr.height(x) <= o.min_obstacle_height_mm) continue;  // the floor, and the floor line's noise
+        piece.push_back({fr.lat(x), fr.fw(x), fr.height(x)});
+        lo = std::min(lo, piece.back().lat), hi = std::max(hi, piece.back().lat);
+        hlo = std::min(hlo, piece.back().height), hhi = std::max(hhi, piece.back().height);
+      }
+      if (!piece.empty() && hi - lo > 2 * (hhi - hlo)) prof.insert(prof.end(), piece.begin(), piece.end());
+    }
+    std::sort(prof.begin(), prof.end(), [](const ProfilePoint& a, const ProfilePoint& b) {
+      return a.lat / std::max(1e-6, a.fw) < b.lat / std::max(1e-6, b.fw);
+    });
+    std::string why;
+    if (auto d = door_from_profile(prof, o, &why)) res.door = d;
+    else res.door_reason = prof.empty() ? "no line across the heading off the floor" : why;
   }
   return res;
 }

@@ -4,6 +4,7 @@
 // Points are in the left rectified camera frame (x right, y down, z forward), mm.
 #pragma once
 #include <array>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -37,6 +38,8 @@ struct Options {
   double floor_min_spread_mm = 100; // floor inliers whose sd across their main axis is below this
                                     // (stripes along the floor): keep the prior's normal, refit d
   uint64_t seed = 0;
+  double floor_max_offset_mm = 30;  // with a mount prior: a floor whose camera height differs more is not the floor
+  double floor_max_mount_tilt_deg = 5;  // with a mount prior: the floor normal within this of the mount's
   double min_obstacle_height_mm = 20;  // points higher above the floor are obstacle points
   double cluster_radius_mm = 30;       // Euclidean clustering radius
   int min_cluster_points = 5;
@@ -46,6 +49,11 @@ struct Options {
   double door_min_width_mm = 500, door_max_width_mm = 1600;
   double clear_mm = 200;            // the opening is clear when nothing is nearer than front + clear_mm
   int min_door_bands = 3;           // bands that must agree on the opening
+  // Doors from one line's profile (door_profile.hpp), when the bands find none.
+  double profile_max_yaw_deg = 35;  // the wall line within this of across the floor frame, deg
+  int profile_min_side_points = 5;  // wall points within jamb_max_width_mm on each side of the gap
+  double profile_inlier_sigmas = 3; // the wall line's inlier band, in sigmas of its residuals
+  double profile_max_jamb_mm = 60;  // an inner-face point lies at most this behind the front line
   // Steps.
   double min_step_mm = 5;           // smaller height changes along a floor stripe are not a step
   double max_step_height_mm = 40;   // traversable up to this height (the gait decision)
@@ -75,12 +83,22 @@ struct Door {
   std::array<double, 2> front_mm{0, 0};
   std::string jamb_method = "laser";               // laser (stripe extent per band) | image (edge fit)
   json jamb_edges;                                 // image: per-jamb fit summaries (JambFit::to_json)
+  // Uncertainty (±1σ, mm) from the stripe noise; NaN (JSON null) with a reason when not measured.
+  double gap_sigma_mm = std::numeric_limits<double>::quiet_NaN();
+  std::array<double, 2> jamb_thickness_sigma_mm{std::numeric_limits<double>::quiet_NaN(),
+                                                std::numeric_limits<double>::quiet_NaN()};
+  std::array<std::string, 2> jamb_reason;          // why a jamb has no thickness ("" when it has one)
+  std::string detection = "bands";                 // bands (height bands of many lines) | profile (one line)
+  double noise_mm = std::numeric_limits<double>::quiet_NaN();  // the stripe noise the sigmas come from
+  int wall_points = 0;                             // profile: points on the wall line
+  std::string open_evidence;                       // profile: through | leaf | no return
   json to_json() const;
 };
 
 struct Step {
   double height_mm = 0;    // |Y_floor - Y_step| (above/below the floor plane)
   double distance_mm = 0;  // Z of the riser
+  double height_sigma_mm = std::numeric_limits<double>::quiet_NaN();  // ±1σ from the tread's and floor's scatter
   bool up = true;          // up-step (true) or down-step
   bool traversable = true; // height <= max_step_height_mm
   int stripe = 0;
@@ -93,6 +111,7 @@ struct Result {
   std::vector<Discontinuity> discontinuities;
   std::vector<obstacles::Obstacle> obstacles;  // bbox is empty (no image); distance = nearest Z
   std::optional<Door> door;
+  std::string door_reason;  // why door is null
   std::optional<Step> step;
   json to_json() const;
 };
