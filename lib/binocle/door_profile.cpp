@@ -106,8 +106,10 @@ std::optional<Door> opening(const std::vector<ProfilePoint>& pts, const Wall& wa
   // Zones beside wall ends p < q: (p, lz] and [rz, q).
   auto zones = [&](size_t p, size_t q, size_t* lz, size_t* rz) {
     *lz = p, *rz = q;
-    while (*lz + 1 < q && in_zone(*lz + 1)) ++*lz;
-    while (*rz - 1 > *lz && in_zone(*rz - 1)) --*rz;
+    // contiguous along the wall too: a step over gap_mm between neighbours ends a zone
+    auto near = [&](size_t i, size_t j) { return std::abs(line.along(pts[i]) - line.along(pts[j])) <= o.gap_mm; };
+    while (*lz + 1 < q && in_zone(*lz + 1) && near(*lz, *lz + 1)) ++*lz;
+    while (*rz - 1 > *lz && in_zone(*rz - 1) && near(*rz, *rz - 1)) --*rz;
   };
   // Openings: consecutive wall points (in viewing order) whose spacing along the wall is a door's,
   // with wall or jamb on both sides (wall points within jamb_max_width_mm, and the jambs' zones).
@@ -211,6 +213,8 @@ std::optional<Door> opening(const std::vector<ProfilePoint>& pts, const Wall& wa
     d.jamb_bands[size_t(side)] = 1;
   }
   d.gap_mm = corner_t[1] - corner_t[0];
+  if (d.gap_mm < o.door_min_width_mm || d.gap_mm > o.door_max_width_mm)
+    return fail("the jambs' zones leave no opening of a door's width (a recessed surface)");
   d.gap_sigma_mm = std::hypot(corner_sigma[0], corner_sigma[1]);
   // On the line, along = lateral × √(1 + b²).
   const double k = 1 / std::sqrt(1 + line.b * line.b);

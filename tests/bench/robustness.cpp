@@ -3,6 +3,7 @@
 // ../shared/realdata. Prints one table (per stage and figure: n, median, p95, worst, target,
 // pass) and writes the same as JSON. docs/robustness.md explains each figure.
 #include <algorithm>
+#include <numeric>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -539,20 +540,45 @@ void stage_door(const Context& c, Table& t, int k) {
   for (const auto& o : truth["objects"])
     if (o["kind"] == "door") door = o;
   std::vector<double> gap, jamb, step;
+  // Per frame value with a sigma: 100 when the truth lies within 2 sigma of it, else 0.
+  std::vector<double> gap_cov, jamb_cov, step_cov;
+  auto within = [](double err, const json& sigma) {
+    return sigma.is_number() && std::abs(err) <= 2 * sigma.get<double>() ? 100.0 : 0.0;
+  };
   int with_door = 0, open_votes = 0;
   for (const auto& r : recs) {
-    if (!r.contains("door") || r["door"].is_null()) continue;
+    if (r.contains("step") && r["step"].is_object() && r["step"]["height_mm"].is_number()) {
+      const double e = r["step"]["height_mm"].get<double>() - door["step_height_mm"].get<double>();
+      step.push_back(std::abs(e));
+      if (door["step_height_mm"].get<double>() > 0) step_cov.push_back(within(e, r["step"].value("height_sigma_mm", json())));
+    }
+    if (!r.contains("door") || r["door"].is_null()) {
+      if (c.verbose) std::fprintf(stderr, "door draw %d frame %s: no door: %s\n", k, r.value("frame", "?").c_str(), r.value("door_reason", "?").c_str());
+      continue;
+    }
     const json& dr = r["door"];
     ++with_door;
     open_votes += dr.value("open", false) ? 1 : 0;
-    if (dr.contains("gap_mm") && dr["gap_mm"].is_number()) gap.push_back(std::abs(dr["gap_mm"].get<double>() - door["gap_mm"].get<double>()));
+    if (dr.contains("gap_mm") && dr["gap_mm"].is_number()) {
+      const double e = dr["gap_mm"].get<double>() - door["gap_mm"].get<double>();
+      gap.push_back(std::abs(e));
+      gap_cov.push_back(within(e, dr.value("gap_sigma_mm", json())));
+    }
     if (dr.contains("jamb_thickness_mm"))
       for (int s = 0; s < 2; ++s)
-        if (dr["jamb_thickness_mm"][s].is_number())
-          jamb.push_back(std::abs(dr["jamb_thickness_mm"][s].get<double>() - door["jamb_thickness_mm"][s].get<double>()));
-    if (r.contains("step") && r["step"].is_object() && r["step"]["height_mm"].is_number())
-      step.push_back(std::abs(r["step"]["height_mm"].get<double>() - door["step_height_mm"].get<double>()));
+        if (dr["jamb_thickness_mm"][s].is_number()) {
+          const double e = dr["jamb_thickness_mm"][s].get<double>() - door["jamb_thickness_mm"][s].get<double>();
+          jamb.push_back(std::abs(e));
+          if (dr.contains("jamb_thickness_sigma_mm")) jamb_cov.push_back(within(e, dr["jamb_thickness_sigma_mm"][s]));
+        }
   }
+  // Coverage per draw: the share of its measured values whose truth lies within 2 sigma.
+  auto share = [](const std::vector<double>& v) {
+    return v.empty() ? std::nullopt : std::optional<double>(std::accumulate(v.begin(), v.end(), 0.0) / double(v.size()));
+  };
+  if (!gap_cov.empty()) t.add("door", "gap truth within 2 sigma", "%", 90, false, "draw", share(gap_cov));
+  if (!jamb_cov.empty()) t.add("door", "jamb thickness truth within 2 sigma", "%", 90, false, "draw", share(jamb_cov));
+  if (!step_cov.empty()) t.add("door", "step height truth within 2 sigma", "%", 90, false, "draw", share(step_cov));
   const bool truth_open = door.value("open", true);
   t.add("door", "found", "%", 95, false, "draw", with_door > 0 ? 100.0 : 0.0);
   if (with_door > 0) t.add("door", "state right", "%", 95, false, "draw", ((2 * open_votes > with_door) == truth_open) ? 100.0 : 0.0);
