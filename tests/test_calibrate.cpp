@@ -352,6 +352,16 @@ TEST(CalibrateCli, DumpConfigPrintsOptions) {
   EXPECT_EQ(j["model"], "plumb_bob");
 }
 
+// The common flags work after the subcommand's name as before it (-q once refused there).
+TEST(CalibrateCli, CommonFlagsAfterTheSubcommand) {
+  for (const char* flag : {"-q", "-v", "--quiet"}) {
+    const auto r = run_tool("binocle-calibrate", {"stereo", "--left", "x", "--right", "y", "--cols", "7", "--rows",
+                                                  "5", "--square", "30", "-o", "r.yaml", flag, "--dump-config"});
+    ASSERT_EQ(r.exit_code, 0) << flag << ": " << r.err;
+    EXPECT_EQ(json::parse(r.out)["board"]["cols"], 7) << flag;
+  }
+}
+
 // --- Bad input: one clear line, documented exit code, no rig.yaml -----------------------------
 
 class CalibrateBadInput : public ::testing::Test {

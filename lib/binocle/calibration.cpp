@@ -1,6 +1,7 @@
 #include "binocle/calibration.hpp"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <map>
@@ -68,15 +69,20 @@ bool refine_saddle(const cv::Mat& gray, cv::Point2f& q_inout, int w) {
   const cv::Point2d q0(q_inout);
   const int cx = int(std::lround(q0.x)), cy = int(std::lround(q0.y));
   if (w < 2 || cx - w < 1 || cy - w < 1 || cx + w >= gray.cols - 1 || cy + w >= gray.rows - 1) return false;
-  // Line directions: sign changes around a circle of radius 0.7 w.
+  // Line directions: sign changes around a circle of radius 0.7 w (bilinear samples).
+  const auto bilinear = [&](double x, double y) {
+    const int x0 = int(std::floor(x)), y0 = int(std::floor(y));
+    const double fx = x - x0, fy = y - y0;
+    const float* r0 = gray.ptr<float>(y0) + x0;
+    const float* r1 = gray.ptr<float>(y0 + 1) + x0;
+    return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+  };
   constexpr int kRing = 72;
-  std::vector<double> ring(kRing);
+  std::array<double, kRing> ring{};
   double mean = 0;
   for (int k = 0; k < kRing; ++k) {
     const double t = 2 * kPi * k / kRing, r = 0.7 * w;
-    cv::Mat v;
-    cv::getRectSubPix(gray, {1, 1}, cv::Point2f(float(q0.x + r * std::cos(t)), float(q0.y + r * std::sin(t))), v, CV_32F);
-    ring[size_t(k)] = v.at<float>(0);
+    ring[size_t(k)] = bilinear(q0.x + r * std::cos(t), q0.y + r * std::sin(t));
     mean += ring[size_t(k)] / kRing;
   }
   std::vector<double> cross;
@@ -86,83 +92,101 @@ bool refine_saddle(const cv::Mat& gray, cv::Point2f& q_inout, int w) {
   }
   if (cross.size() != 4) return false;
   // Each line runs through opposite crossings; its normal is 90 deg on.
-  double p[7] = {q0.x, q0.y, 0.5 * (cross[0] + cross[2] - kPi) + kPi / 2, 0.5 * (cross[1] + cross[3] - kPi) + kPi / 2,
-                 0, 0, 0.7};
-  std::vector<cv::Point2d> px;
-  std::vector<double> val;
-  for (int y = cy - w; y <= cy + w; ++y)
-    for (int x = cx - w; x <= cx + w; ++x) {
-      px.emplace_back(x, y);
-      val.push_back(gray.at<float>(y, x));
-    }
-  const int n = int(px.size());
+  using Vec7 = Eigen::Matrix<double, 7, 1>;
+  using Mat7 = Eigen::Matrix<double, 7, 7>;
+  Vec7 p;
+  p << q0.x, q0.y, 0.5 * (cross[0] + cross[2] - kPi) + kPi / 2, 0.5 * (cross[1] + cross[3] - kPi) + kPi / 2, 0, 1,
+      0.7;
   constexpr double kSub[2] = {-0.25, 0.25};
-  // Model and Jacobian rows at the current parameters.
-  auto evaluate = [&](const double* pp, Eigen::VectorXd& r, Eigen::MatrixXd* J) {
-    const double c1 = std::cos(pp[2]), s1 = std::sin(pp[2]), c2 = std::cos(pp[3]), s2 = std::sin(pp[3]);
-    for (int i = 0; i < n; ++i) {
-      double m = 0, g[7] = {0, 0, 0, 0, 0, 0, 0};
-      for (double oy : kSub)
-        for (double ox : kSub) {
-          const double dx = px[size_t(i)].x + ox - pp[0], dy = px[size_t(i)].y + oy - pp[1];
-          const double l1 = c1 * dx + s1 * dy, l2 = c2 * dx + s2 * dy;
-          const double t1 = std::tanh(l1 / pp[6]), t2 = std::tanh(l2 / pp[6]);
-          const double d1 = (1 - t1 * t1) / pp[6], d2 = (1 - t2 * t2) / pp[6];
-          m += pp[4] + pp[5] * t1 * t2;
-          if (J) {
-            const double b = pp[5];
-            g[0] += b * (d1 * -c1 * t2 + t1 * d2 * -c2);
-            g[1] += b * (d1 * -s1 * t2 + t1 * d2 * -s2);
-            g[2] += b * d1 * (-s1 * dx + c1 * dy) * t2;
-            g[3] += b * t1 * d2 * (-s2 * dx + c2 * dy);
-            g[4] += 1;
-            g[5] += t1 * t2;
-            g[6] += b * (-d1 * l1 / pp[6] * t2 - t1 * d2 * l2 / pp[6]);
-          }
-        }
-      r[i] = m / 4 - val[size_t(i)];
-      if (J)
-        for (int j = 0; j < 7; ++j) (*J)(i, j) = g[j] / 4;
-    }
+  // Sum of squared residuals, and the normal equations J^T J, J^T r, at pp (each pixel's model is
+  // the mean over its 2 x 2 sub-samples).
+  struct Normal {
+    double cost = 0;
+    Mat7 H = Mat7::Zero();
+    Vec7 g = Vec7::Zero();
   };
-  // a, b by linear least squares for the initial lines.
+  const auto evaluate = [&](const Vec7& pp) {
+    Normal out;
+    const double c1 = std::cos(pp[2]), s1 = std::sin(pp[2]), c2 = std::cos(pp[3]), s2 = std::sin(pp[3]);
+    const double inv_s = 1 / pp[6], b = pp[5];
+    // tanh(u) = 1 - 2 / (exp(2u) + 1): one exp per pixel and line, the sub-samples' factors fixed.
+    std::array<double, 4> k1{}, k2{};
+    for (int k = 0; k < 4; ++k) {
+      const double ox = kSub[k % 2], oy = kSub[k / 2];
+      k1[size_t(k)] = std::exp(2 * (c1 * ox + s1 * oy) * inv_s);
+      k2[size_t(k)] = std::exp(2 * (c2 * ox + s2 * oy) * inv_s);
+    }
+    constexpr double kClamp = 40;  // tanh is +-1 in double well before; keeps exp finite
+    for (int y = cy - w; y <= cy + w; ++y) {
+      const float* row = gray.ptr<float>(y);
+      for (int x = cx - w; x <= cx + w; ++x) {
+        const double dx0 = x - pp[0], dy0 = y - pp[1];
+        const double e1 = std::exp(2 * std::clamp((c1 * dx0 + s1 * dy0) * inv_s, -kClamp, kClamp));
+        const double e2 = std::exp(2 * std::clamp((c2 * dx0 + s2 * dy0) * inv_s, -kClamp, kClamp));
+        double m = 0;
+        Vec7 gr = Vec7::Zero();
+        for (int k = 0; k < 4; ++k) {
+          const double dx = dx0 + kSub[k % 2], dy = dy0 + kSub[k / 2];
+          const double l1 = c1 * dx + s1 * dy, l2 = c2 * dx + s2 * dy;
+          const double t1 = 1 - 2 / (e1 * k1[size_t(k)] + 1), t2 = 1 - 2 / (e2 * k2[size_t(k)] + 1);
+          m += pp[4] + b * t1 * t2;
+          const double d1 = (1 - t1 * t1) * inv_s, d2 = (1 - t2 * t2) * inv_s;
+          gr[0] += b * (d1 * -c1 * t2 + t1 * d2 * -c2);
+          gr[1] += b * (d1 * -s1 * t2 + t1 * d2 * -s2);
+          gr[2] += b * d1 * (-s1 * dx + c1 * dy) * t2;
+          gr[3] += b * t1 * d2 * (-s2 * dx + c2 * dy);
+          gr[4] += 1;
+          gr[5] += t1 * t2;
+          gr[6] += b * (-d1 * l1 * inv_s * t2 - t1 * d2 * l2 * inv_s);
+        }
+        const double r = m / 4 - row[x];
+        out.cost += r * r;
+        gr /= 4;
+        out.H.selfadjointView<Eigen::Lower>().rankUpdate(gr);
+        out.g += gr * r;
+      }
+    }
+    out.H = out.H.selfadjointView<Eigen::Lower>();
+    return out;
+  };
+  // a, b by linear least squares for the initial lines (the model is linear in them).
   {
-    Eigen::VectorXd r(n);
-    Eigen::MatrixXd J(n, 7);
-    p[4] = 0;
-    p[5] = 1;
-    evaluate(p, r, &J);
-    Eigen::MatrixXd A(n, 2);
-    A.col(0) = J.col(4);
-    A.col(1) = J.col(5);
-    const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(val.data(), n);
-    const Eigen::Vector2d ab = A.colPivHouseholderQr().solve(v);
+    Eigen::Matrix2d AtA = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d Atv = Eigen::Vector2d::Zero();
+    const double c1 = std::cos(p[2]), s1 = std::sin(p[2]), c2 = std::cos(p[3]), s2 = std::sin(p[3]);
+    for (int y = cy - w; y <= cy + w; ++y)
+      for (int x = cx - w; x <= cx + w; ++x) {
+        double tt = 0;
+        for (double oy : kSub)
+          for (double ox : kSub) {
+            const double dx = x + ox - p[0], dy = y + oy - p[1];
+            tt += std::tanh((c1 * dx + s1 * dy) / p[6]) * std::tanh((c2 * dx + s2 * dy) / p[6]);
+          }
+        const Eigen::Vector2d row(1, tt / 4);
+        AtA += row * row.transpose();
+        Atv += row * double(gray.at<float>(y, x));
+      }
+    const Eigen::Vector2d ab = AtA.ldlt().solve(Atv);
     p[4] = ab[0];
     p[5] = ab[1];
   }
-  if (std::abs(p[5]) < 5) return false;  // too little contrast (8-bit levels)
-  Eigen::VectorXd r(n), r2(n);
-  Eigen::MatrixXd J(n, 7);
-  evaluate(p, r, &J);
-  double cost = r.squaredNorm(), lambda = 1e-3;
+  if (!std::isfinite(p[5]) || std::abs(p[5]) < 5) return false;  // too little contrast (8-bit levels)
+  // Levenberg-Marquardt; a trial's normal equations are kept for the next step when it is taken.
+  Normal cur = evaluate(p);
+  double lambda = 1e-3;
   for (int it = 0; it < 30; ++it) {
-    const Eigen::MatrixXd H = J.transpose() * J;
-    const Eigen::VectorXd g = J.transpose() * r;
-    Eigen::MatrixXd A = H;
-    A.diagonal() += lambda * H.diagonal();
-    const Eigen::VectorXd step = A.ldlt().solve(-g);
-    double p2[7];
-    for (int j = 0; j < 7; ++j) p2[j] = p[j] + step[j];
+    Mat7 A = cur.H;
+    A.diagonal() += lambda * cur.H.diagonal();
+    const Vec7 step = A.ldlt().solve(-cur.g);
+    Vec7 p2 = p + step;
     if (!(p2[6] > 0.05)) p2[6] = 0.05;
-    evaluate(p2, r2, nullptr);
-    const double c2 = r2.squaredNorm();
-    if (c2 < cost) {
-      std::copy(p2, p2 + 7, p);
-      const bool done = cost - c2 < 1e-10 * cost || std::hypot(step[0], step[1]) < 1e-5;
-      cost = c2;
+    Normal trial = evaluate(p2);
+    if (trial.cost < cur.cost) {
+      const bool done = cur.cost - trial.cost < 1e-10 * cur.cost || std::hypot(step[0], step[1]) < 1e-5;
+      p = p2;
+      cur = trial;
       lambda = std::max(1e-7, lambda * 0.3);
       if (done) break;
-      evaluate(p, r, &J);
     } else {
       lambda *= 10;
       if (lambda > 1e6) break;

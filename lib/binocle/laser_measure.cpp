@@ -467,7 +467,6 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
   };
   std::vector<BandDoor> found;
   for (auto& band : bands) {  // not a structured binding: lambdas below capture idx (clang < 16)
-    const auto& b = band.first;
     auto& idx = band.second;
     if (idx.size() < 6) continue;
     // In viewing-angle order (image column order): surfaces along the line of sight, like a

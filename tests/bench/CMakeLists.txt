@@ -13,3 +13,11 @@ target_link_libraries(bench_robustness PRIVATE binocle_testing CLI11::CLI11)
 if(BINOCLE_TOOLS)
   add_dependencies(bench_robustness ${BINOCLE_TOOLS})
 endif()
+# OpenCV's own stereo_calib.cpp sample (opencv-doc), built as it ships, so calibrate_processes.sh can
+# time it beside binocle-calibrate as whole processes.
+set(BINOCLE_STEREO_CALIB_SAMPLE /usr/share/doc/opencv-doc/examples/cpp/stereo_calib.cpp)
+if(EXISTS ${BINOCLE_STEREO_CALIB_SAMPLE})
+  add_executable(opencv_stereo_calib_sample ${BINOCLE_STEREO_CALIB_SAMPLE})
+  target_link_libraries(opencv_stereo_calib_sample PRIVATE ${OpenCV_LIBS} opencv_highgui)
+  target_compile_options(opencv_stereo_calib_sample PRIVATE -w)
+endif()

@@ -48,7 +48,6 @@ int main(int argc, char** argv) {
       "binocle-avoid"};
   add_common_flags(app);
   app.require_subcommand(1);
-  app.fallthrough();  // -v/-q also after the subcommand
 
   CLI::App* decide = app.add_subcommand("decide", "Offline: obstacle records (JSON Lines) -> decisions");
   ManeuverOptions o;

@@ -29,6 +29,7 @@ void add_common_flags(CLI::App& app) {
   app.set_version_flag("--version", app.get_name() + " " + BINOCLE_VERSION, "Print the version and exit");
   app.add_flag_function("-v,--verbose", [](int64_t n) { g_verbosity += int(n); }, "More log output on stderr");
   app.add_flag_function("-q,--quiet", [](int64_t n) { g_verbosity -= int(n); }, "Only errors on stderr");
+  app.fallthrough();  // subcommands made after this take -v/-q/--version too
 }
 
 int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {

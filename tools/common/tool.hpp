@@ -24,7 +24,8 @@ int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& 
 // a field whose flag exists in `app` (max_disp -> --max-disp) the flag is named first.
 Error bad_option(const CLI::App& app, const std::string& why);
 
-// Adds -v/--verbose and -q/--quiet (tool_main reads them) and --version to an app.
+// Adds -v/--verbose and -q/--quiet (tool_main reads them) and --version to an app; subcommands
+// added afterwards accept them too (after the subcommand name).
 void add_common_flags(CLI::App& app);
 
 }  // namespace binocle
