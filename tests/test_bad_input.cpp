@@ -61,6 +61,16 @@ std::string rig_with(const std::string& key, const std::string& value) {
   return t.replace(b, e - b, " " + value);
 }
 
+// The fixture's rig with one matrix declaring rows x cols beyond its data (OpenCV would allocate them).
+std::string rig_declaring(const std::string& key, int rows, int cols) {
+  std::string t = read_text(fixture().rig);
+  const size_t k = t.find("\n" + key + ":");
+  const size_t r = t.find("rows:", k), c = t.find("cols:", k);
+  if (k == std::string::npos || r == std::string::npos || c == std::string::npos) return t;
+  t.replace(c + 5, t.find('\n', c) - c - 5, " " + std::to_string(cols));
+  return t.replace(r + 5, t.find('\n', r) - r - 5, " " + std::to_string(rows));
+}
+
 std::string png_bytes(int w, int h) {
   std::vector<uchar> buf;
   cv::imencode(".png", cv::Mat(h, w, CV_8UC3, cv::Scalar(90, 120, 200)), buf);
@@ -213,6 +223,12 @@ TEST(BadInput, FileInputs) {
        {{"rig.yaml", rig_with("T", ".Inf")}}},
       {{"rig Q NaN", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3, "rig.yaml: key 'Q' has a NaN"},
        {{"rig.yaml", rig_with("Q", ".Nan")}}},
+      {{"rig matrix declaring 100000x100000", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3,
+        "rig.yaml: key 'K1' is not a matrix (rows x cols must match its data)"},
+       {{"rig.yaml", rig_declaring("K1", 100000, 100000)}}},
+      {{"rig matrix declaring more than its data", "binocle-measure", {disp, "--rig", "@/rig.yaml"}, "", 3,
+        "rig.yaml: key 'K1' is not a matrix (rows x cols must match its data)"},
+       {{"rig.yaml", rig_declaring("K1", 4, 4)}}},
       {{"--points overflow", "binocle-measure", {"--points", "@/p.json"}, "", 3, "p.json: field 'points3d[][]': number 1e400 is out of range"},
        {{"p.json", "{\"points3d\":[[1,2,1e400,0]]}"}}},
       {{"--points deep", "binocle-measure", {"--points", "@/p.json"}, "", 3, "p.json: JSON nested deeper"},

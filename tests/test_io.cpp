@@ -94,6 +94,39 @@ TEST(Ply, RoundTrip) {
   EXPECT_EQ(back.colors_bgr[1], c.colors_bgr[1]);
 }
 
+// A PLY header whose vertex count is not a number, or more than the file holds, is bad input
+// (named file, before anything is allocated).
+TEST(Ply, BrokenVertexCountsAreBadInput) {
+  TempDir tmp;
+  PointCloud c;
+  c.points = {{1, 2, 3}, {4, 5, 6}};
+  write_ply(tmp / "c.ply", c, "test");
+  const std::string good = read_text_file(tmp / "c.ply");
+  const size_t at = good.find("element vertex 2");
+  ASSERT_NE(at, std::string::npos);
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"element vertex 2x", "vertex count '2x' is not a number"},
+      {"element vertex -1", "vertex count '-1' is not a number"},
+      {"element vertex 99999999999999999999999", "is not a number"},
+      {"element vertex 1000000000000", "truncated PLY data (the header declares 1000000000000 vertices, the file holds 2)"},
+  };
+  for (const auto& [header, message] : cases) {
+    SCOPED_TRACE(header);
+    std::string broken = good;
+    broken.replace(at, std::string("element vertex 2").size(), header);
+    std::ofstream(tmp / "b.ply", std::ios::binary) << broken;
+    try {
+      (void)read_ply(tmp / "b.ply");
+      ADD_FAILURE() << "no error";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ExitCode::bad_input);
+      const std::string what = e.what();
+      EXPECT_NE(what.find((tmp / "b.ply").string()), std::string::npos) << what;
+      EXPECT_NE(what.find(message), std::string::npos) << what;
+    }
+  }
+}
+
 TEST(AtomicWrite, FailedWriteLeavesNoFile) {
   TempDir tmp;
   EXPECT_THROW(write_atomically(tmp / "out.txt",
