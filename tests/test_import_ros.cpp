@@ -190,9 +190,9 @@ TEST(ImportRos, PairsWithoutExtrinsicsOrNotOfOnePairAreBadInput) {
   for (const auto& [text, expect] : std::vector<std::pair<std::string, std::string>>{
            {"-E", "x.yaml: line 1: a block sequence"},
            {"image_width: 640\ndata:\n  - 1\n  - 2\n", "x.yaml: line 3: a block sequence"},
-           {"---\n42\n", "x.yaml: not camera_info YAML"},
-           {"[1, 2]\n", "x.yaml: not camera_info YAML (no key: value mapping)"},
-           {"", "x.yaml: not camera_info YAML"}}) {
+           {"---\n42\n", "x.yaml: malformed YAML: parse"},
+           {"[1, 2]\n", "x.yaml: the document is not a map of keys (expected camera_info YAML)"},
+           {"", "x.yaml: the document is not a map of keys (expected camera_info YAML)"}}) {
     try {
       parse_ros_camera_info(text, "x.yaml");
       ADD_FAILURE() << text;

@@ -6,6 +6,7 @@
 
 #include "binocle/run_context.hpp"
 #include "binocle/error.hpp"
+#include "binocle/yaml_file.hpp"
 
 namespace binocle {
 
@@ -132,15 +133,7 @@ RosCameraInfo parse_ros_camera_info(const std::string& file_text, const std::str
   // ROS writes plain YAML; OpenCV's reader wants its directive first.
   if (text.rfind("%YAML", 0) == 0) text = text.substr(std::min(text.size(), text.find('\n')));
   text = "%YAML:1.0\n" + text;
-  cv::FileStorage fs;
-  try {
-    fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
-  } catch (const cv::Exception& e) {
-    throw_bad_input(file, "not camera_info YAML (" + std::string(e.err) + ")");
-  } catch (const std::exception& e) {  // OpenCV's YAML parser also throws std:: errors on some garbage
-    throw_bad_input(file, std::string("not camera_info YAML (") + e.what() + ")");
-  }
-  if (!fs.isOpened() || !fs.root().isMap()) throw_bad_input(file, "not camera_info YAML (no key: value mapping)");
+  const cv::FileStorage fs = open_yaml_text(text, file, "camera_info YAML");
   try {
     return ros_camera_info_fields(fs, file);
   } catch (const Error&) {

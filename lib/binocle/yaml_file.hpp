@@ -13,4 +13,7 @@ namespace binocle {
 // a map are bad_input naming `path` and `what` ("a rig YAML").
 cv::FileStorage open_yaml_file(const std::filesystem::path& path, const std::string& what);
 
+// The same for YAML text already in memory (`name` is the file it came from, for messages).
+cv::FileStorage open_yaml_text(const std::string& text, const std::string& name, const std::string& what);
+
 }  // namespace binocle
