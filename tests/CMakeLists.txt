@@ -40,14 +40,14 @@ endif()
 # (Not in the sanitizer tree: a consumer would need the sanitizer's link flags.)
 if(NOT BINOCLE_SANITIZE)
   add_test(NAME install.consumer COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${install_test_args})
-  set_tests_properties(install.consumer PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT} LABELS install)
+  set_tests_properties(install.consumer PROPERTIES TIMEOUT ${BINOCLE_TEST_TIMEOUT} LABELS "install;slow")
 endif()
 
 # scripts/batch.sh with GNU parallel on 20 small simulator datasets (about 50 s of CPU; 54-190 s on a shared 2-core machine).
 find_program(BINOCLE_PARALLEL parallel)
 if(BINOCLE_PARALLEL)
   add_test(NAME batch_sh COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_batch.sh ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/bin)
-  set_tests_properties(batch_sh PROPERTIES TIMEOUT 900)
+  set_tests_properties(batch_sh PROPERTIES TIMEOUT 900 LABELS slow)
 endif()
 
 # The floors of lib/binocle (docs/architecture.md) against the includes.
@@ -55,3 +55,7 @@ find_package(Python3 COMPONENTS Interpreter)
 if(Python3_Interpreter_FOUND)
   add_test(NAME layers COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.py ${CMAKE_SOURCE_DIR})
 endif()
+
+# "slow" labels (tests/slow_tests.txt) once the discovered tests exist: ctest -LE slow skips them.
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/slow_labels.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/slow_labels.cmake @ONLY)
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/slow_labels.cmake)
