@@ -941,6 +941,8 @@ bool StripeOptions::validate(std::string* why) const {
   if (tophat_px < 0 || tophat_px > 255) return fail("tophat_px must be in [0, 255]");
   if (threshold < 0 || threshold > 255) return fail("threshold must be in [0, 255] (0 = automatic)");
   if (min_contrast < 0 || min_contrast > 255) return fail("min_contrast must be in [0, 255]");
+  if (!(noise_contrast == -1 || (noise_contrast >= 0 && noise_contrast <= 100)))
+    return fail("noise_contrast must be -1 (auto) or in [0, 100] (0 = off)");
   if (saturation_level < 1 || saturation_level > 256) return fail("saturation_level must be in [1, 256]");
   if (!(steger_sigma_px >= 0.5 && steger_sigma_px <= 10)) return fail("steger_sigma_px must be in [0.5, 10]");
   if (max_width_px < 1 || max_width_px > 60) return fail("max_width_px must be in [1, 60]");
@@ -978,6 +980,7 @@ json to_json(const StripeOptions& o) {
               {"tophat_px", o.tophat_px},
               {"threshold", o.threshold},
               {"min_contrast", o.min_contrast},
+              {"noise_contrast", o.noise_contrast},
               {"hysteresis", o.hysteresis < 0 ? json("auto") : json(o.hysteresis == 1)},
               {"weak_contrast", o.weak_contrast},
               {"weak_min_points", o.weak_min_points},
@@ -1037,6 +1040,7 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   get("tophat_px", o.tophat_px);
   get("threshold", o.threshold);
   get("min_contrast", o.min_contrast);
+  get("noise_contrast", o.noise_contrast);
   if (j.contains("hysteresis")) {
     const json& h = j["hysteresis"];
     if (h.is_boolean())
@@ -1510,16 +1514,23 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   int background = 0;
   double sigma = 0;
   set.threshold_used = o.threshold > 0 ? o.threshold : auto_threshold(det, o.min_contrast, &background, &sigma);
+  // A response of the laser light alone: the contrast a stripe needs from its noise, not a fixed level.
+  StripeOptions strong = o;
+  if (o.noise_contrast > 0 && o.threshold == 0 && o.grid_k == 1 &&
+      (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio)) {
+    strong.min_contrast = std::clamp(int(std::ceil(o.noise_contrast * sigma)), 4, std::max(4, o.min_contrast));
+    set.threshold_used = auto_threshold(det, strong.min_contrast);
+  }
   // Hysteresis (automatic threshold only): runs down to weak_contrast over the background join a
   // stripe that reaches the threshold elsewhere (dim parts: grazing incidence, far surfaces).
-  StripeOptions weak = o;
-  weak.min_contrast = o.weak_contrast > 0 ? std::min(o.weak_contrast, o.min_contrast)
-                                          : std::clamp(int(std::ceil(6.0 * sigma)), 4, std::max(4, o.min_contrast));
+  StripeOptions weak = strong;
+  weak.min_contrast = o.weak_contrast > 0 ? std::min(o.weak_contrast, strong.min_contrast)
+                                          : std::clamp(int(std::ceil(6.0 * sigma)), 4, std::max(4, strong.min_contrast));
   const int low = o.hysteresis == 1 && o.threshold == 0 ? std::clamp(background + std::max(1, weak.min_contrast), 1, 255) : 0;
   StripeOptions guided = weak;  // fill_gaps: at a known position, 4 sigma of the noise
   guided.min_contrast = std::min(weak.min_contrast, std::max(3, int(std::ceil(4.0 * sigma))));
   if (o.grid_k == 1) {
-    set.stripes = extract_at(det, r, sat, set.threshold_used, low, o, weak, guided);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, strong, weak, guided);
     if (o.end_edge_px > 0 && !off.empty()) end_edge::refine(off, set.stripes, o.end_edge_px);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.

@@ -68,6 +68,12 @@ struct StripeOptions {
   int tophat_px = 0;            // background subtraction: white top-hat with a square of this size (0 = off)
   int threshold = 0;            // grey level of the response a stripe pixel reaches (0 = automatic)
   int min_contrast = 20;        // a centre's peak must exceed its local background by this (grey levels)
+  double noise_contrast = -1;   // automatic threshold on a difference/ratio response (the laser light
+                                // alone): min_contrast becomes this many sigmas of the response's noise
+                                // (the hysteresis estimate) when that is lower, at least 4 grey levels
+                                // (a dim laser far below 20 levels over a clean background is still a
+                                // stripe). 0 = off; -1 = auto: binocle-stripes uses 8 for stereo pairs with
+                                // laser-off frames, else off; extract_stripes takes auto as off
   int hysteresis = -1;          // automatic threshold: runs down to background + weak_contrast extend a
                                 // stripe that reaches the threshold (>= 3 such points) elsewhere (dim
                                 // grazing parts). 1 = on, 0 = off, -1 = auto: binocle-stripes turns it on

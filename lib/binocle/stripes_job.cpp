@@ -29,6 +29,7 @@ StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o
   if (stereo) eff.end_edge_px = 0;  // stripe ends serve mono triangulation only: no off-image edge search
   // Auto hysteresis: stereo pairs with laser-off frames (whose response is the laser light alone).
   if (eff.hysteresis < 0) eff.hysteresis = stereo && !off.empty() ? 1 : 0;
+  if (eff.noise_contrast < 0) eff.noise_contrast = stereo && !off.empty() ? 8.0 : 0.0;
   // With a laser-off frame: stereo measures the centres on the ratio (the albedo of a textured
   // surface cancels; corridor_door_near 0.27 mm against 0.56 mm with difference), mono keeps the
   // difference its obstacle widths were measured with.

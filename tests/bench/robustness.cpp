@@ -436,6 +436,23 @@ void stage_hole(const Context& c, Table& t, int k) {
 // frame) is taken to the raw left image and matched to the nearest truth point; an outlier is more
 // than 1 px from it or more than 1 px off its disparity; recall is the share of truth points seen in both cameras with an inlier within
 // 1 px; the 3D error is scaled to 0.5 m by (500 / Z)^2.
+// Distance from X to the truth curve near its sample j: the truth is sampled once per pixel
+// column (or row), so the nearest sample alone lies up to half a sample (0.7 px on a diagonal)
+// along the stripe from a perfect point; the segments to j's neighbours in the same stripe
+// (consecutive samples, closer than 1 % of the depth) are the curve there.
+double curve_distance(const std::vector<cv::Point3d>& tX, size_t j, const cv::Point3d& X) {
+  double best = cv::norm(X - tX[j]);
+  for (const size_t k : {j - 1, j + 1}) {
+    if (k >= tX.size()) continue;  // j - 1 wraps for j == 0
+    const cv::Point3d ab = tX[k] - tX[j];
+    const double L2 = ab.dot(ab);
+    if (L2 <= 0 || L2 > std::pow(0.01 * tX[j].z, 2)) continue;
+    const double a = std::clamp((X - tX[j]).dot(ab) / L2, 0.0, 1.0);
+    best = std::min(best, cv::norm(X - (tX[j] + a * ab)));
+  }
+  return best;
+}
+
 void stage_walls(const Context& c, Table& t, int k) {
   const auto d = render(c, "walls_lasers", k);
   if (!d) return t.add("stripes", "rendered", "", kInfo, false, "draw", std::nullopt);
@@ -511,7 +528,7 @@ void stage_walls(const Context& c, Table& t, int k) {
       }
       recovered[j] = true;
       const double s = 500.0 / tX[j].z;
-      acc += std::pow(cv::norm(cam[i] - tX[j]) * s * s, 2);
+      acc += std::pow(curve_distance(tX, j, cam[i]) * s * s, 2);
       ++inl;
     }
   }
