@@ -58,6 +58,7 @@ json to_json(const StripesJobOptions& o) {
                 {"min_row_slope", o.stereo.min_row_slope},
                 {"max_jump_px", o.stereo.max_jump_px},
                 {"smooth_half_px", o.stereo.smooth_half_px},
+                {"smooth_rows", o.stereo.smooth_rows},
                 {"plane_check_px", o.stereo.plane_check_px},
                 {"plane_only", o.stereo.plane_only},
                 {"plane_agree_px", o.stereo.plane_agree_px},
@@ -84,6 +85,7 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
     get(s, "min_row_slope", o.stereo.min_row_slope);
     get(s, "max_jump_px", o.stereo.max_jump_px);
     get(s, "smooth_half_px", o.stereo.smooth_half_px);
+    get(s, "smooth_rows", o.stereo.smooth_rows);
     get(s, "plane_check_px", o.stereo.plane_check_px);
     get(s, "plane_only", o.stereo.plane_only);
     get(s, "plane_agree_px", o.stereo.plane_agree_px);

@@ -103,6 +103,19 @@ Stripe smooth_along(const Stripe& st, int half) {
   return out;
 }
 
+// smooth_along for a stripe of either scan class: one scanned per row is the per-column case with
+// u and v swapped (its noise across the stripe, along the row, is the disparity's noise directly).
+Stripe smooth_any(const Stripe& st, int half) {
+  if (st.horizontal) return smooth_along(st, half);
+  Stripe t = st;
+  for (auto& p : t.points) std::swap(p.u, p.v);
+  t.horizontal = true;
+  Stripe out = smooth_along(t, half);
+  for (auto& p : out.points) std::swap(p.u, p.v);
+  out.horizontal = false;
+  return out;
+}
+
 std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::optional<double> hint,
                                    const StereoMatchOptions& o) {
   std::vector<StripePair> out;
@@ -438,6 +451,7 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
     std::vector<StripePair> pairs;
   };
   std::vector<Cand> cands;
+  auto smoothed = [&](const Stripe& st) { return o.smooth_half_px > 0 && (st.horizontal || o.smooth_rows); };
   for (size_t i = 0; i < l.stripes.size(); ++i)
     for (size_t j = 0; j < r.stripes.size(); ++j) {
       // Stripes are matched within their scan class, and across it when both run within
@@ -453,10 +467,9 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
       std::optional<double> hint;
       const auto it = anchor.find({l.stripes[i].id, r.stripes[j].id});
       if (it != anchor.end()) hint = it->second;
-      auto pairs = l.stripes[i].horizontal && o.smooth_half_px > 0
-                       ? match_pair(smooth_along(l.stripes[i], o.smooth_half_px),
-                                    smooth_along(r.stripes[j], o.smooth_half_px), hint, o)
-                       : match_pair(l.stripes[i], r.stripes[j], hint, o);
+      auto pairs = smoothed(l.stripes[i]) ? match_pair(smooth_any(l.stripes[i], o.smooth_half_px),
+                                                        smooth_any(r.stripes[j], o.smooth_half_px), hint, o)
+                                          : match_pair(l.stripes[i], r.stripes[j], hint, o);
       if (pairs.empty()) continue;
       // Identity by the laser planes when they are known: a pair of stripes is the same laser line
       // when its matches lie on one plane (disparity within plane_check_px of the plane's); two
@@ -497,7 +510,7 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   }
   if (o.plane_only == 1 && !planes.empty()) {
     for (const auto& st : l.stripes)
-      plane_only(st.horizontal && o.smooth_half_px > 0 ? smooth_along(st, o.smooth_half_px) : st, geom, planes, o, res);
+      plane_only(smoothed(st) ? smooth_any(st, o.smooth_half_px) : st, geom, planes, o, res);
     // Left points of horizontal stripes that still have no pair.
     res.flat_unmatched = 0;
     for (const auto& st : l.stripes)

@@ -41,6 +41,8 @@ struct StereoMatchOptions {
   double max_jump_px = 3.0;          // disparity change between neighbouring matches of a stripe, px
   int smooth_half_px = 5;            // horizontal stripes: local line fit over +-this many columns before
                                      // row matching (0 = off); trades detail along the stripe for precision
+  bool smooth_rows = true;            // ... stripes scanned per row (steeper than 45 deg) too: their centre
+                                     // noise across the stripe is the disparity's noise
   double plane_check_px = 1.0;       // laser-plane assist: the predicted right point must lie this close
                                      // (across the stripe) to a right stripe, px
   int plane_only = -1;               // 1: left points no right stripe confirms (too dim or too oblique in the
