@@ -648,3 +648,63 @@ TEST_F(Stripes, HysteresisKeepsALongDimStripeWithoutABrightPart) {
     EXPECT_EQ(off_by_1px, 0);
   }
 }
+
+// A dim laser beside a brighter one, both frames noisy (drawn walls_lasers draws 102, 106, 117: a
+// line under the fixed min_contrast of 20 over the laser-off difference): noise_contrast (8 sigma
+// of the difference's noise, 14 levels here) keeps most of it; off, it is lost. Noise alone gives
+// no stripe. (Draw 101's dim line, 5-6 sigma, stays lost: see docs/robustness.md.)
+TEST_F(Stripes, NoiseContrastKeepsADimLaserAndNoNoise) {
+  Scene sc;
+  sc.ambient = 40;
+  const double noise = 1.2;  // each frame's; the renders are noiseless
+  const Curve bright{[](double v) { return 420.3 + 0.09 * v; }, false, 0, 1e9};
+  const Curve dim{[](double v) { return 440.7 - 0.58 * v; }, false, 10, 470};
+  const Rendered rb = render(sc, {bright}), rd = render(sc, {dim});
+  cv::Mat on, a, b;
+  rb.image.convertTo(a, CV_64F);
+  rd.image.convertTo(b, CV_64F);
+  // peaks about 27 and 20 levels (the render's 180 x 0.15 and x 0.11), 8 sigma of the difference 14
+  on = (a - sc.ambient) * 0.15 + (b - sc.ambient) * 0.11 + sc.ambient;
+  cv::RNG rng(11);
+  cv::Mat n(sc.size, CV_64F), off(sc.size, CV_64F, cv::Scalar(sc.ambient));
+  for (cv::Mat* m : {&on, &off}) {
+    rng.fill(n, cv::RNG::NORMAL, 0, noise);
+    *m += n;
+    m->convertTo(*m, CV_8U);
+  }
+  Score s[2];
+  for (const int k : {0, 1}) {
+    StripeOptions o;
+    o.segmentation = Segmentation::difference;
+    o.hysteresis = 1;
+    o.noise_contrast = k ? 8.0 : 0.0;
+    const StripeSet set = extract_stripes(on, off, o);
+    // the dim line's rows found by any stripe (the bright one crosses it near the top)
+    double acc = 0;
+    for (const auto& st : set.stripes) {
+      if (st.horizontal) continue;
+      const Score si = score(st, rd.truth[0]);
+      if (si.rms > 1.0) continue;  // the bright line
+      s[k].matched += si.matched;
+      acc += si.rms * si.rms * si.matched;
+    }
+    s[k].expected = score(set.stripes.empty() ? Stripe{} : set.stripes[0], rd.truth[0]).expected;
+    s[k].rms = s[k].matched ? std::sqrt(acc / s[k].matched) : 1e9;
+    std::printf("  dim laser, noise_contrast %d (threshold %d): %d/%d rows, RMS %.4f px\n", k ? 8 : 0,
+                set.threshold_used, s[k].matched, s[k].expected, s[k].rms);
+  }
+  EXPECT_LE(s[0].matched, 0.1 * s[0].expected);
+  EXPECT_GE(s[1].matched, 0.5 * s[1].expected);  // 59 % here: the rest dips under the threshold
+  EXPECT_LE(s[1].rms, 0.3);
+  StripeOptions o;
+  o.segmentation = Segmentation::difference;
+  o.hysteresis = 1;
+  o.noise_contrast = 8;
+  cv::Mat on2(sc.size, CV_64F, cv::Scalar(sc.ambient)), off2 = on2.clone();
+  for (cv::Mat* m : {&on2, &off2}) {
+    rng.fill(n, cv::RNG::NORMAL, 0, noise);
+    *m += n;
+    m->convertTo(*m, CV_8U);
+  }
+  EXPECT_TRUE(extract_stripes(on2, off2, o).stripes.empty());
+}

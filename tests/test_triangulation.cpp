@@ -249,3 +249,49 @@ TEST(Triangulation, PointsNoRightStripeConfirmsComeFromTheirLaserPlaneAlone) {
   EXPECT_EQ(count(match_stereo(L, R, rig.Q, on, {other}), 2), 0);
   EXPECT_EQ(count(match_stereo(L, R, rig.Q, {}, {other, vl}), 2), 0);  // auto is off in match_stereo
 }
+
+// A laser 11 deg off the rows (drawn walls_lasers scenes): its row match amplifies the centre noise
+// by 1/sin(11 deg) = 5; the laser plane, known, measures the same disparity from the left point.
+// Their inverse-variance mean (plane_fuse) is exact on exact centres and beats the row match alone
+// on noisy ones.
+TEST(Triangulation, FlatStripeFusesTheRowMatchWithItsLaserPlane) {
+  const Rig rig = stereo_rig();
+  const cv::Vec3d wn = unit({-0.3, 0, 1});
+  const cv::Vec4d wall(wn[0], wn[1], wn[2], 600 * wn[2]);
+  const cv::Vec3d hn = unit({0.19, 1, 0.05});
+  const cv::Vec4d hl(hn[0], hn[1], hn[2], 40);
+  cv::Vec3d hp, hd;
+  plane_line(hl, wall, &hp, &hd);
+  const Stripe l0 = line_stripe(rig.P1, hp, hd, true, 0, 80, 560), r0 = line_stripe(rig.P2, hp, hd, true, 0, 40, 520);
+  const cv::Matx33d Kr(cv::Mat(rig.P1.colRange(0, 3)));
+  // RMS of the 3D points against the wall along the left rays (mm), and how many.
+  auto score = [&](const StereoResult& res, size_t* n) {
+    double acc = 0;
+    *n = res.pairs.size();
+    for (size_t i = 0; i < res.pairs.size(); ++i) {
+      const cv::Vec3d ray = Kr.inv() * cv::Vec3d(res.pairs[i].left.x, res.pairs[i].left.y, 1);
+      const auto X = intersect_ray_plane({ray[0] / ray[2], ray[1] / ray[2]}, wall);
+      const cv::Vec4d& Y = res.points3d[i];
+      acc += std::pow(cv::norm(cv::Vec3d(Y[0], Y[1], Y[2]) - cv::Vec3d(X->x, X->y, X->z)), 2);
+    }
+    return std::sqrt(acc / std::max<size_t>(1, *n));
+  };
+  StereoMatchOptions row, fuse;
+  row.plane_fuse = false;
+  size_t n_exact = 0;
+  StripeSet L, R;
+  L.stripes = {l0};
+  R.stripes = {r0};
+  EXPECT_LT(score(match_stereo(L, R, rig.Q, fuse, {hl}), &n_exact), 1e-3);
+  EXPECT_GE(n_exact, 400u);
+  // 0.15 px of noise across the stripe in both images (the drawn scenes' centre-line RMS).
+  cv::RNG rng(7);
+  for (auto* st : {&L.stripes[0], &R.stripes[0]})
+    for (auto& p : st->points) p.v += rng.gaussian(0.15);
+  size_t n_row = 0, n_fuse = 0;
+  const double e_row = score(match_stereo(L, R, rig.Q, row, {hl}), &n_row);
+  const double e_fuse = score(match_stereo(L, R, rig.Q, fuse, {hl}), &n_fuse);
+  EXPECT_EQ(n_fuse, n_row);
+  EXPECT_GE(n_fuse, 400u);
+  EXPECT_LT(e_fuse, 0.5 * e_row) << e_fuse << " vs " << e_row;
+}

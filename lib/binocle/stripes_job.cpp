@@ -59,7 +59,10 @@ json to_json(const StripesJobOptions& o) {
                 {"max_jump_px", o.stereo.max_jump_px},
                 {"smooth_half_px", o.stereo.smooth_half_px},
                 {"smooth_rows", o.stereo.smooth_rows},
+                {"max_turn_deg", o.stereo.max_turn_deg},
                 {"plane_check_px", o.stereo.plane_check_px},
+                {"plane_filter", o.stereo.plane_filter},
+                {"plane_fuse", o.stereo.plane_fuse},
                 {"plane_only", o.stereo.plane_only},
                 {"plane_agree_px", o.stereo.plane_agree_px},
                 {"diagonal_deg", o.stereo.diagonal_deg}}},
@@ -86,7 +89,10 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
     get(s, "max_jump_px", o.stereo.max_jump_px);
     get(s, "smooth_half_px", o.stereo.smooth_half_px);
     get(s, "smooth_rows", o.stereo.smooth_rows);
+    get(s, "max_turn_deg", o.stereo.max_turn_deg);
     get(s, "plane_check_px", o.stereo.plane_check_px);
+    get(s, "plane_filter", o.stereo.plane_filter);
+    get(s, "plane_fuse", o.stereo.plane_fuse);
     get(s, "plane_only", o.stereo.plane_only);
     get(s, "plane_agree_px", o.stereo.plane_agree_px);
     get(s, "diagonal_deg", o.stereo.diagonal_deg);

@@ -116,6 +116,65 @@ Stripe smooth_any(const Stripe& st, int half) {
   return out;
 }
 
+// A stripe's pieces between sharp turns of its direction (more than max_turn_deg between the
+// lines through the kink_half points either side): where two lasers cross at a small angle their
+// light merges and the linking may carry one stripe on along the other laser's line; a turn at a
+// depth edge is another surface. Each piece keeps the stripe's id. max_turn_deg <= 0: no split.
+std::vector<Stripe> split_at_turns(const Stripe& st, double max_turn_deg) {
+  constexpr int kink_half = 8;
+  const auto& p = st.points;
+  const int n = int(p.size());
+  if (max_turn_deg <= 0 || n < 4 * kink_half) return {st};
+  // Unit direction of the points [a, b] (a principal axis by the end points, enough for a line).
+  auto dir = [&](int a, int b, cv::Point2d* d) {
+    const double du = p[size_t(b)].u - p[size_t(a)].u, dv = p[size_t(b)].v - p[size_t(a)].v, len = std::hypot(du, dv);
+    if (len < 0.5 * (b - a) || len > 2.5 * (b - a)) return false;  // a gap in between
+    *d = {du / len, dv / len};
+    return true;
+  };
+  const double cos_max = std::cos(max_turn_deg * CV_PI / 180.0);
+  std::vector<double> turn(size_t(n), 1.0);  // cosine of the turn at i
+  for (int i = kink_half; i + kink_half < n; ++i) {
+    cv::Point2d a, b;
+    if (dir(i - kink_half, i, &a) && dir(i, i + kink_half, &b)) turn[size_t(i)] = a.dot(b);
+  }
+  std::vector<Stripe> out;
+  int start = 0;
+  for (int i = kink_half; i + kink_half < n; ++i) {
+    if (turn[size_t(i)] >= cos_max) continue;
+    // the sharpest point of this turn
+    int j = i;
+    while (j + 1 + kink_half < n && turn[size_t(j + 1)] < cos_max) ++j;
+    const int k = int(std::min_element(turn.begin() + i, turn.begin() + j + 1) - turn.begin());
+    if (k - start >= kink_half) {
+      Stripe piece = st;
+      piece.points.assign(p.begin() + start, p.begin() + k);
+      out.push_back(std::move(piece));
+    }
+    start = k;
+    i = j;
+  }
+  Stripe last = st;
+  last.points.assign(p.begin() + start, p.end());
+  if (out.empty() || int(last.points.size()) >= kink_half) out.push_back(std::move(last));
+  return out;
+}
+
+// The pieces of every stripe, numbered 0, 1, ... (their own identity in the matching); orig[k] is
+// piece k's stripe id.
+StripeSet split_set_at_turns(const StripeSet& set, double max_turn_deg, std::vector<int>* orig) {
+  StripeSet out = set;
+  out.stripes.clear();
+  orig->clear();
+  for (const auto& st : set.stripes)
+    for (auto& piece : split_at_turns(st, max_turn_deg)) {
+      orig->push_back(piece.id);
+      piece.id = int(out.stripes.size());
+      out.stripes.push_back(std::move(piece));
+    }
+  return out;
+}
+
 std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::optional<double> hint,
                                    const StereoMatchOptions& o) {
   std::vector<StripePair> out;
@@ -216,6 +275,32 @@ struct RectGeom {
     return std::isfinite(*disp);
   }
 };
+
+// The row match and the laser plane are two measurements of one disparity, both from centre
+// points with the same noise sigma across the stripe: a shift across the stripe moves the row
+// crossing by 1/sin(angle to the rows) in each image, and the plane's disparity by its gradient
+// across the stripe. Their inverse-variance mean (sigma cancels) replaces the row match; the plane
+// is one that holds for these pairs (plane_filter), sorted along the stripe.
+void fuse_plane(std::vector<StripePair>& pairs, const RectGeom& g, const cv::Vec4d& pl) {
+  const std::vector<StripePair> in = pairs;
+  for (size_t i = 0; i < in.size(); ++i) {
+    const size_t a = i >= 3 ? i - 3 : 0, b = std::min(in.size() - 1, i + 3);
+    cv::Point2d t = in[b].left - in[a].left;
+    const double len = std::hypot(t.x, t.y);
+    if (b == a || len < 2.0 || len > 12.0) continue;  // no local direction (a gap in the stripe)
+    t /= len;
+    const double u = in[i].left.x, v = in[i].left.y;
+    double dp, du0, du1, dv0, dv1;
+    if (!g.plane_disparity(u, v, pl, &dp) || !g.plane_disparity(u - 1, v, pl, &du0) ||
+        !g.plane_disparity(u + 1, v, pl, &du1) || !g.plane_disparity(u, v - 1, pl, &dv0) ||
+        !g.plane_disparity(u, v + 1, pl, &dv1))
+      continue;
+    const double across = 0.5 * ((du1 - du0) * -t.y + (dv1 - dv0) * t.x);  // d(plane disparity)/d(across), px/px
+    const double w_row = t.y * t.y / 2.0, w_plane = 1.0 / std::max(1e-12, across * across);
+    const double d = ((u - in[i].right.x) * w_row + dp * w_plane) / (w_row + w_plane);
+    pairs[i].right.x = u - d;
+  }
+}
 
 // Points of a left horizontal stripe that the row match left out, resolved with a laser plane.
 // Sorted left columns of the pairs stripe `id` already has.
@@ -408,6 +493,7 @@ bool StereoMatchOptions::validate(std::string* why) const {
   if (!(min_row_slope >= 0)) return fail("min_row_slope must be >= 0");
   if (!(max_jump_px > 0)) return fail("max_jump_px must be > 0");
   if (smooth_half_px < 0 || smooth_half_px > 50) return fail("smooth_half_px must be in [0, 50]");
+  if (!(max_turn_deg >= 0 && max_turn_deg <= 180)) return fail("max_turn_deg must be in [0, 180] (0 = off)");
   if (!(plane_check_px > 0)) return fail("plane_check_px must be > 0");
   if (plane_only < -1 || plane_only > 1) return fail("plane_only must be -1 (auto), 0 or 1");
   if (!(plane_agree_px > 0)) return fail("plane_agree_px must be > 0");
@@ -423,10 +509,12 @@ bool MonoOptions::validate(std::string* why) const {
   return true;
 }
 
-StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat& Q, const StereoMatchOptions& o,
+StereoResult match_stereo(const StripeSet& l_in, const StripeSet& r_in, const cv::Mat& Q, const StereoMatchOptions& o,
                           const std::vector<cv::Vec4d>& planes) {
   std::string why;
   if (!o.validate(&why)) throw_bad_input("", "stereo match options: " + why);
+  std::vector<int> lorig, rorig;
+  const StripeSet l = split_set_at_turns(l_in, o.max_turn_deg, &lorig), r = split_set_at_turns(r_in, o.max_turn_deg, &rorig);
   const RectGeom geom(Q);
   // Anchors: a crossing seen on the same rectified row in both images ties its two stripes.
   std::map<std::pair<int, int>, double> anchor;  // (left id, right id) -> disparity
@@ -449,8 +537,13 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
     double score;
     size_t li, ri;
     std::vector<StripePair> pairs;
+    int plane = -1;  // the laser plane that holds for this pair of stripes (plane_filter), else -1
   };
   std::vector<Cand> cands;
+  auto on_plane = [&](const StripePair& pr, const cv::Vec4d& pl) {
+    double dp;
+    return geom.plane_disparity(pr.left.x, pr.left.y, pl, &dp) && std::abs(pr.left.x - pr.right.x - dp) <= o.plane_check_px;
+  };
   auto smoothed = [&](const Stripe& st) { return o.smooth_half_px > 0 && (st.horizontal || o.smooth_rows); };
   for (size_t i = 0; i < l.stripes.size(); ++i)
     for (size_t j = 0; j < r.stripes.size(); ++j) {
@@ -465,7 +558,7 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
       // surfaces; it is taken through the laser planes below.
       if (l.stripes[i].weak || r.stripes[j].weak) continue;
       std::optional<double> hint;
-      const auto it = anchor.find({l.stripes[i].id, r.stripes[j].id});
+      const auto it = anchor.find({lorig[i], rorig[j]});
       if (it != anchor.end()) hint = it->second;
       auto pairs = smoothed(l.stripes[i]) ? match_pair(smooth_any(l.stripes[i], o.smooth_half_px),
                                                         smooth_any(r.stripes[j], o.smooth_half_px), hint, o)
@@ -477,18 +570,23 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
       // that plane's support first, then by the matches (planes known only roughly -- servo-steered
       // lasers -- may support no pair: then the matches alone decide, as without planes).
       double support = 0;
+      int plane = -1;
       if (!planes.empty()) {
-        for (const auto& pl : planes) {
+        for (size_t k = 0; k < planes.size(); ++k) {
           int n = 0;
-          for (const auto& pr : pairs) {
-            double dp;
-            n += geom.plane_disparity(pr.left.x, pr.left.y, pl, &dp) &&
-                 std::abs(pr.left.x - pr.right.x - dp) <= o.plane_check_px;
-          }
-          support = std::max(support, double(n));
+          for (const auto& pr : pairs) n += on_plane(pr, planes[k]);
+          if (n > support) support = n, plane = int(k);
         }
       }
-      cands.push_back({(hint ? 1e12 : 0.0) + 1e6 * support + double(pairs.size()), i, j, std::move(pairs)});
+      // A pair the plane holds for (most of its matches on it: the plane is right for this line)
+      // keeps only the matches on it; the others are another laser's light on the same rows (a
+      // stripe linked across a crossing onto another line).
+      const bool holds = plane >= 0 && support >= 0.5 * double(pairs.size());
+      if (holds && o.plane_filter)
+        pairs.erase(std::remove_if(pairs.begin(), pairs.end(),
+                                   [&](const StripePair& pr) { return !on_plane(pr, planes[size_t(plane)]); }),
+                    pairs.end());
+      cands.push_back({(hint ? 1e12 : 0.0) + 1e6 * support + double(pairs.size()), i, j, std::move(pairs), holds ? plane : -1});
     }
   std::sort(cands.begin(), cands.end(), [](const Cand& a, const Cand& b) { return a.score > b.score; });
   std::vector<char> lused(l.stripes.size(), 0), rused(r.stripes.size(), 0);
@@ -496,6 +594,7 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
   for (auto& c : cands) {
     if (lused[c.li] || rused[c.ri]) continue;
     lused[c.li] = rused[c.ri] = 1;
+    if (o.plane_fuse && c.plane >= 0) fuse_plane(c.pairs, geom, planes[size_t(c.plane)]);
     for (const auto& p : c.pairs) res.pairs.push_back(p), res.from_plane.push_back(0);
   }
   // Horizontal stripes: the points the row match could not resolve.
@@ -516,7 +615,9 @@ StereoResult match_stereo(const StripeSet& l, const StripeSet& r, const cv::Mat&
     for (const auto& st : l.stripes)
       if (st.horizontal) res.flat_unmatched += unmatched_points(st, matched_columns(res, st.id));
   }
-  for (const auto& p : res.pairs) {
+  for (auto& p : res.pairs) {
+    p.left_id = lorig[size_t(p.left_id)];
+    if (p.right_id >= 0) p.right_id = rorig[size_t(p.right_id)];
     const cv::Point3d X = triangulate_rectified(Q, p.left.x, p.left.y, p.left.x - p.right.x);
     res.points3d.emplace_back(X.x, X.y, X.z, double(p.left_id));
   }

@@ -41,10 +41,17 @@ struct StereoMatchOptions {
   double max_jump_px = 3.0;          // disparity change between neighbouring matches of a stripe, px
   int smooth_half_px = 5;            // horizontal stripes: local line fit over +-this many columns before
                                      // row matching (0 = off); trades detail along the stripe for precision
+  double max_turn_deg = 10.0;        // a stripe is matched as pieces between turns sharper than this (over 8
+                                     // points either side): two lasers crossing at a small angle, a depth
+                                     // edge (0 = off), deg
   bool smooth_rows = true;            // ... stripes scanned per row (steeper than 45 deg) too: their centre
                                      // noise across the stripe is the disparity's noise
   double plane_check_px = 1.0;       // laser-plane assist: the predicted right point must lie this close
                                      // (across the stripe) to a right stripe, px
+  bool plane_filter = false;         // a stripe pair with most of its row matches on one laser plane (within
+                                     // plane_check_px of its disparity) keeps only the matches on it
+  bool plane_fuse = true;            // such a pair's disparities become the inverse-variance mean of the row
+                                     // match and the plane's (for a flat stripe the plane is the better one)
   int plane_only = -1;               // 1: left points no right stripe confirms (too dim or too oblique in the
                                      // right view, cut by its border) are triangulated on their stripe's
                                      // laser plane alone (ray-plane, the mono path; from_plane 2). 0: off.
