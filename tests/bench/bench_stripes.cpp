@@ -118,8 +118,12 @@ void BM_OursColourAuto(benchmark::State& state, bool old) {
                                                 benchmark::Counter::kIsRate);
 }
 
-void BM_StereoPair640x480(benchmark::State& state, bool old) {
+// `plain`: the matching without the steps of issue 21's second pass (smoothing along per-row
+// stripes, pieces between turns), for their cost in one run.
+void BM_StereoPair640x480(benchmark::State& state, bool old, bool plain = false) {
   const HandWritten hw(state, old);
+  StereoMatchOptions so;
+  if (plain) so.smooth_rows = false, so.max_turn_deg = 0;
   cv::setNumThreads(1);
   Rig rig;
   rig.image_size = {640, 480};
@@ -132,7 +136,7 @@ void BM_StereoPair640x480(benchmark::State& state, bool old) {
   o.threshold = 80;
   for (auto _ : state) {
     const StripeSet a = extract_stripes(l, {}, o), b = extract_stripes(r, {}, o);
-    benchmark::DoNotOptimize(match_stereo(a, b, rig.Q));
+    benchmark::DoNotOptimize(match_stereo(a, b, rig.Q, so));
   }
 }
 
@@ -148,4 +152,5 @@ BENCHMARK_CAPTURE(BM_OursColourAuto, avx2, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_OpenCvThresholdMoments)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_StereoPair640x480, default, false)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_StereoPair640x480, avx2, true)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_StereoPair640x480, plain, false, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK_MAIN();
