@@ -380,8 +380,18 @@ TEST(StripeOptionsTest, ValidateNamesTheFieldAndJsonRoundTrips) {
   o.ratio_floor = 0;
   EXPECT_FALSE(o.validate(&why));
   EXPECT_NE(why.find("ratio_floor"), std::string::npos);
+  o = StripeOptions{};
+  o.noise_contrast = -2;
+  EXPECT_FALSE(o.validate(&why));
+  EXPECT_NE(why.find("noise_contrast"), std::string::npos);
+  StereoMatchOptions so;
+  EXPECT_TRUE(so.validate(&why));
+  so.max_turn_deg = -1;
+  EXPECT_FALSE(so.validate(&why));
+  EXPECT_NE(why.find("max_turn_deg"), std::string::npos);
 
   StripeOptions a;
+  a.noise_contrast = 6.5;
   a.method = CentreMethod::steger;
   a.segmentation = Segmentation::ratio;
   a.ratio_floor = 9;
