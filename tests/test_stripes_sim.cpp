@@ -206,6 +206,9 @@ StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::Rendered
   o.stripes.segmentation = seg;
   o.stripes.hysteresis = hysteresis;
   o.stripes.min_contrast = min_contrast;
+  // options over these, e.g. issue 21's second-pass steps off for a before/after:
+  // '{"stripes":{"noise_contrast":0},"stereo":{"smooth_rows":false,"max_turn_deg":0,"plane_fuse":false}}'
+  if (const char* j = getenv("BINOCLE_STEREO_OPTIONS")) from_json(json::parse(j), o, "BINOCLE_STEREO_OPTIONS");
   return run_stripes_frame(&sim.rig(), in, o);
 }
 

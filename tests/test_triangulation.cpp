@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include <opencv2/calib3d.hpp>
 
@@ -294,4 +295,54 @@ TEST(Triangulation, FlatStripeFusesTheRowMatchWithItsLaserPlane) {
   EXPECT_EQ(n_fuse, n_row);
   EXPECT_GE(n_fuse, 400u);
   EXPECT_LT(e_fuse, 0.5 * e_row) << e_fuse << " vs " << e_row;
+}
+
+// Two lasers 14 deg apart crossing on the wall: the left image's linking carried each stripe on
+// along the other line at the crossing (drawn walls_lasers draws 108, 111), the right one did not.
+// Matched whole, the second half of a left stripe is row-matched to the wrong right stripe; matched
+// as pieces between turns (max_turn_deg) it is not. (The right stripes are used once each, so two
+// of the four left pieces stay unmatched here.)
+TEST(Triangulation, StripeLinkedOntoAnotherLaserIsMatchedAsPieces) {
+  const Rig rig = stereo_rig();
+  const cv::Vec3d wn = unit({-0.3, 0, 1});
+  const cv::Vec4d wall(wn[0], wn[1], wn[2], 600 * wn[2]);
+  const cv::Vec3d Xc(15, 0, 600 + 0.3 * 15);  // on the wall: both lines pass here
+  const cv::Vec3d an = unit({1, -0.12, -0.05}), bn = unit({1, 0.12, -0.05});
+  const cv::Vec4d al(an[0], an[1], an[2], an.dot(Xc)), bl(bn[0], bn[1], bn[2], bn.dot(Xc));
+  cv::Vec3d ap, ad, bp, bd;
+  plane_line(al, wall, &ap, &ad);
+  plane_line(bl, wall, &bp, &bd);
+  const double vc = project_rect(rig.P1, Xc).y;
+  auto chimera = [&](const cv::Vec3d& p0, const cv::Vec3d& d0, const cv::Vec3d& p1, const cv::Vec3d& d1, int id) {
+    Stripe s = line_stripe(rig.P1, p0, d0, false, id, 40, std::floor(vc));
+    const Stripe t = line_stripe(rig.P1, p1, d1, false, id, std::floor(vc) + 1, 440);
+    s.points.insert(s.points.end(), t.points.begin(), t.points.end());
+    return s;
+  };
+  StripeSet L, R;
+  L.stripes = {chimera(ap, ad, bp, bd, 0), chimera(bp, bd, ap, ad, 1)};
+  R.stripes = {line_stripe(rig.P2, ap, ad, false, 0, 40, 440), line_stripe(rig.P2, bp, bd, false, 1, 40, 440)};
+  const cv::Matx33d Kr(cv::Mat(rig.P1.colRange(0, 3)));
+  auto off_by = [&](const StereoResult& res, size_t* n) {  // pairs more than 1 mm off the wall
+    size_t bad = 0;
+    *n = res.pairs.size();
+    for (size_t i = 0; i < res.pairs.size(); ++i) {
+      const cv::Vec3d ray = Kr.inv() * cv::Vec3d(res.pairs[i].left.x, res.pairs[i].left.y, 1);
+      const auto X = intersect_ray_plane({ray[0] / ray[2], ray[1] / ray[2]}, wall);
+      const cv::Vec4d& Y = res.points3d[i];
+      bad += cv::norm(cv::Vec3d(Y[0], Y[1], Y[2]) - cv::Vec3d(X->x, X->y, X->z)) > 1.0;
+    }
+    return bad;
+  };
+  StereoMatchOptions whole;
+  whole.max_turn_deg = 0;
+  size_t n_whole = 0, n_pieces = 0;
+  const size_t bad_whole = off_by(match_stereo(L, R, rig.Q, whole), &n_whole);
+  const StereoResult pieces = match_stereo(L, R, rig.Q);
+  const size_t bad_pieces = off_by(pieces, &n_pieces);
+  std::printf("  whole: %zu pairs, %zu off; pieces: %zu pairs, %zu off\n", n_whole, bad_whole, n_pieces, bad_pieces);
+  EXPECT_GE(bad_whole, 100u);
+  EXPECT_EQ(bad_pieces, 0u);
+  EXPECT_GE(n_pieces, 390u);  // two pieces of about 200 rows
+  for (const auto& p : pieces.pairs) EXPECT_TRUE(p.left_id == 0 || p.left_id == 1);  // the stripes' own ids
 }

@@ -116,11 +116,24 @@ Stripe smooth_any(const Stripe& st, int half) {
   return out;
 }
 
+// Another stripe of `set` within two FWHM of point q of `st`: two lines' light merging there.
+bool other_light_near(const StripeSet& set, const Stripe& st, const StripePoint& q) {
+  const double r = 2.0 * std::max(1.0, q.width);
+  for (const auto& o : set.stripes) {
+    if (&o == &st) continue;
+    for (const auto& p : o.points)
+      if (std::abs(p.u - q.u) <= r && std::abs(p.v - q.v) <= r) return true;
+  }
+  return false;
+}
+
 // A stripe's pieces between sharp turns of its direction (more than max_turn_deg between the
 // lines through the kink_half points either side): where two lasers cross at a small angle their
-// light merges and the linking may carry one stripe on along the other laser's line; a turn at a
-// depth edge is another surface. Each piece keeps the stripe's id. max_turn_deg <= 0: no split.
-std::vector<Stripe> split_at_turns(const Stripe& st, double max_turn_deg) {
+// light merges and the linking may carry one stripe on along the other laser's line; a turn
+// elsewhere (a depth edge: one surface onto another, the same laser) is kept whole: only a
+// turn with another stripe's light near it splits. Each piece keeps the stripe's id. max_turn_deg
+// <= 0: no split.
+std::vector<Stripe> split_at_turns(const Stripe& st, double max_turn_deg, const StripeSet& set) {
   constexpr int kink_half = 8;
   const auto& p = st.points;
   const int n = int(p.size());
@@ -146,13 +159,14 @@ std::vector<Stripe> split_at_turns(const Stripe& st, double max_turn_deg) {
     int j = i;
     while (j + 1 + kink_half < n && turn[size_t(j + 1)] < cos_max) ++j;
     const int k = int(std::min_element(turn.begin() + i, turn.begin() + j + 1) - turn.begin());
+    i = j;
+    if (!other_light_near(set, st, p[size_t(k)])) continue;
     if (k - start >= kink_half) {
       Stripe piece = st;
       piece.points.assign(p.begin() + start, p.begin() + k);
       out.push_back(std::move(piece));
     }
     start = k;
-    i = j;
   }
   Stripe last = st;
   last.points.assign(p.begin() + start, p.end());
@@ -167,7 +181,7 @@ StripeSet split_set_at_turns(const StripeSet& set, double max_turn_deg, std::vec
   out.stripes.clear();
   orig->clear();
   for (const auto& st : set.stripes)
-    for (auto& piece : split_at_turns(st, max_turn_deg)) {
+    for (auto& piece : split_at_turns(st, max_turn_deg, set)) {
       orig->push_back(piece.id);
       piece.id = int(out.stripes.size());
       out.stripes.push_back(std::move(piece));
