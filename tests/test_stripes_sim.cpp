@@ -330,8 +330,8 @@ TEST(StripesSim, StereoDualLineDefaultsOnTheTexturelessWall) {
 TEST(StripesSim, StereoDualLineDefaultsOnTheDoorAtHalfAMetre) {
   expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::brightness, -1, true, true, 50});
 }
-// Measured: 1120 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.149 mm (954
-// estimates and 0.143 mm before the plane-only points).
+// Measured: 1120 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.120 mm (0.149
+// before smooth_rows and plane_fuse; 954 estimates and 0.143 mm before the plane-only points).
 TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) {
   expect_stereo_acceptance("textureless_near", 0, {Segmentation::difference, false, true, true, 300});
 }
