@@ -172,6 +172,10 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     const auto planes_cam = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
     StereoMatchOptions so = o.stereo;
     if (so.plane_only < 0) so.plane_only = !f.left_off.empty() && !f.right_off.empty() ? 1 : 0;
+    // Issue 21's second-pass steps were measured on pairs with laser-off frames (planes as
+    // calibrated); the live door loop (colour segmentation, servo-steered planes known roughly)
+    // lost its step and jamb figures with them (test_live_sim): off without laser-off frames.
+    if (f.left_off.empty() || f.right_off.empty()) so.smooth_rows = false, so.plane_fuse = false, so.max_turn_deg = 0;
     res.stereo = match_stereo(lr, rr, rig->Q, so, planes_to_rectified(*rig, planes_cam));
     json pairs = json::array();
     for (const auto& p : res.stereo.pairs)
