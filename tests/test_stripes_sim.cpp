@@ -206,6 +206,9 @@ StripesFrameResult run_stereo(const synth::Simulator& sim, const synth::Rendered
   o.stripes.segmentation = seg;
   o.stripes.hysteresis = hysteresis;
   o.stripes.min_contrast = min_contrast;
+  // options over these, e.g. issue 21's second-pass steps off for a before/after:
+  // '{"stripes":{"noise_contrast":0},"stereo":{"smooth_rows":false,"max_turn_deg":0,"plane_fuse":false}}'
+  if (const char* j = getenv("BINOCLE_STEREO_OPTIONS")) from_json(json::parse(j), o, "BINOCLE_STEREO_OPTIONS");
   return run_stripes_frame(&sim.rig(), in, o);
 }
 
@@ -327,8 +330,8 @@ TEST(StripesSim, StereoDualLineDefaultsOnTheTexturelessWall) {
 TEST(StripesSim, StereoDualLineDefaultsOnTheDoorAtHalfAMetre) {
   expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::brightness, -1, true, true, 50});
 }
-// Measured: 1120 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.149 mm (954
-// estimates and 0.143 mm before the plane-only points).
+// Measured: 1120 estimates, 0 outliers, 953/953 visible points recovered, 3D RMS 0.120 mm (0.149
+// before smooth_rows and plane_fuse; 954 estimates and 0.143 mm before the plane-only points).
 TEST(StripesSim, StereoDualLineOnTheTexturelessWallAtHalfAMetre) {
   expect_stereo_acceptance("textureless_near", 0, {Segmentation::difference, false, true, true, 300});
 }

@@ -29,6 +29,7 @@ StripeSet extract(const cv::Mat& img, const cv::Mat& off, const StripeOptions& o
   if (stereo) eff.end_edge_px = 0;  // stripe ends serve mono triangulation only: no off-image edge search
   // Auto hysteresis: stereo pairs with laser-off frames (whose response is the laser light alone).
   if (eff.hysteresis < 0) eff.hysteresis = stereo && !off.empty() ? 1 : 0;
+  if (eff.noise_contrast < 0) eff.noise_contrast = stereo && !off.empty() ? 8.0 : 0.0;
   // With a laser-off frame: stereo measures the centres on the ratio (the albedo of a textured
   // surface cancels; corridor_door_near 0.27 mm against 0.56 mm with difference), mono keeps the
   // difference its obstacle widths were measured with.
@@ -57,7 +58,11 @@ json to_json(const StripesJobOptions& o) {
                 {"min_row_slope", o.stereo.min_row_slope},
                 {"max_jump_px", o.stereo.max_jump_px},
                 {"smooth_half_px", o.stereo.smooth_half_px},
+                {"smooth_rows", o.stereo.smooth_rows},
+                {"max_turn_deg", o.stereo.max_turn_deg},
                 {"plane_check_px", o.stereo.plane_check_px},
+                {"plane_filter", o.stereo.plane_filter},
+                {"plane_fuse", o.stereo.plane_fuse},
                 {"plane_only", o.stereo.plane_only},
                 {"plane_agree_px", o.stereo.plane_agree_px},
                 {"diagonal_deg", o.stereo.diagonal_deg}}},
@@ -83,7 +88,11 @@ void from_json(const json& j, StripesJobOptions& o, const std::string& name) {
     get(s, "min_row_slope", o.stereo.min_row_slope);
     get(s, "max_jump_px", o.stereo.max_jump_px);
     get(s, "smooth_half_px", o.stereo.smooth_half_px);
+    get(s, "smooth_rows", o.stereo.smooth_rows);
+    get(s, "max_turn_deg", o.stereo.max_turn_deg);
     get(s, "plane_check_px", o.stereo.plane_check_px);
+    get(s, "plane_filter", o.stereo.plane_filter);
+    get(s, "plane_fuse", o.stereo.plane_fuse);
     get(s, "plane_only", o.stereo.plane_only);
     get(s, "plane_agree_px", o.stereo.plane_agree_px);
     get(s, "diagonal_deg", o.stereo.diagonal_deg);
@@ -163,6 +172,10 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
     const auto planes_cam = f.planes.empty() ? planes_from_mat(rig->laser_planes) : f.planes;
     StereoMatchOptions so = o.stereo;
     if (so.plane_only < 0) so.plane_only = !f.left_off.empty() && !f.right_off.empty() ? 1 : 0;
+    // Issue 21's second-pass steps were measured on pairs with laser-off frames (planes as
+    // calibrated); the live door loop (colour segmentation, servo-steered planes known roughly)
+    // lost its step and jamb figures with them (test_live_sim): off without laser-off frames.
+    if (f.left_off.empty() || f.right_off.empty()) so.smooth_rows = false, so.plane_fuse = false, so.max_turn_deg = 0;
     res.stereo = match_stereo(lr, rr, rig->Q, so, planes_to_rectified(*rig, planes_cam));
     json pairs = json::array();
     for (const auto& p : res.stereo.pairs)
