@@ -159,8 +159,11 @@ struct SeenBox {
   double focal = 1;
 };
 
-std::vector<SeenBox> seen_boxes(const json& truth, const Rig& rig, const cv::Mat& disp, const cv::Mat& visible) {
+// labels (optional): per pixel the index of the box it shows, -1 none, -2 floor (< 5 mm over it).
+std::vector<SeenBox> seen_boxes(const json& truth, const Rig& rig, const cv::Mat& disp, const cv::Mat& visible,
+                                cv::Mat* labels = nullptr) {
   std::vector<SeenBox> out;
+  if (labels) *labels = cv::Mat(disp.size(), CV_32S, cv::Scalar(-1));
   const auto floor = truth_floor(truth, rig);
   if (!floor) return out;
   const cv::Matx33d R1 = matx<3, 3>(rig.R1);
@@ -191,7 +194,10 @@ std::vector<SeenBox> seen_boxes(const json& truth, const Rig& rig, const cv::Mat
       const cv::Vec4d h = Q * cv::Vec4d(u, v, d, 1);
       const cv::Vec3d p(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
       const double ht = floor->height(p);
-      if (ht < 5) continue;
+      if (ht < 5) {
+        if (labels) labels->at<int>(v, u) = -2;
+        continue;
+      }
       for (size_t b = 0; b < boxes.size(); ++b) {
         const Box& B = boxes[b];
         if (ht > B.h + 3 || std::abs((p - B.c).dot(right)) > B.w / 2 + 3 || std::abs((p - B.c).dot(fwd)) > B.d / 2 + 3)
@@ -204,6 +210,7 @@ std::vector<SeenBox> seen_boxes(const json& truth, const Rig& rig, const cv::Mat
         s.hi = std::max(s.hi, lat);
         tl[b] = {std::min(tl[b].x, u), std::min(tl[b].y, v)};
         br[b] = {std::max(br[b].x, u), std::max(br[b].y, v)};
+        if (labels) labels->at<int>(v, u) = int(b);
         break;
       }
     }
@@ -320,6 +327,99 @@ void score_sim_disparity(const Context& c, Table& t, const std::string& stage, c
   }
 }
 
+struct BoxCause {
+  double good_share = 0, width_err = 0, dist_err = 0;
+};
+struct BoxCauses {
+  std::vector<BoxCause> box;
+  std::vector<int> best;  // per box the index of its best-overlapping positive obstacle, -1 none
+};
+
+// Per truth box: the share of its pixels where our disparity is within 1 px of the truth, and the
+// width / nearest distance computed as the truth does but from our disparity on those pixels
+// (invalid ones skipped): what a perfect segmentation would give with our disparity.
+BoxCauses box_causes(const std::vector<SeenBox>& seen, const cv::Mat& labels, const cv::Mat& ours, const cv::Mat& gt,
+                     const Rig& rig, const json& truth, const std::vector<const json*>& positives) {
+  BoxCauses out;
+  out.box.resize(seen.size());
+  out.best.assign(seen.size(), -1);
+  for (size_t b = 0; b < seen.size(); ++b) {
+    double best_iou = 0.1;
+    for (size_t k = 0; k < positives.size(); ++k) {
+      const double v = iou(rect_of((*positives[k])["bbox"]), seen[b].bbox);
+      if (v > best_iou) best_iou = v, out.best[b] = int(k);
+    }
+    if (out.best[b] < 0) out.best[b] = -1 - int(b);  // unique: no detection
+  }
+  const auto floor = truth_floor(truth, rig);
+  if (ours.empty() || !floor) return out;
+  const cv::Matx44d Q = matx<4, 4>(rig.Q);
+  const cv::Vec3d up = -floor->n;
+  cv::Vec3d fwd = cv::Vec3d(0, 0, 1) - up * up[2];
+  fwd *= 1.0 / cv::norm(fwd);
+  const cv::Vec3d right = fwd.cross(up);
+  std::vector<double> lo(seen.size(), 1e18), hi(seen.size(), -1e18), zn(seen.size(), 1e18), zlo(seen.size(), 0);
+  std::vector<int> good(seen.size(), 0);
+  for (int v = 0; v < gt.rows; ++v)
+    for (int u = 0; u < gt.cols; ++u) {
+      const int b = labels.at<int>(v, u);
+      if (b < 0) continue;
+      const float d = ours.at<float>(v, u);
+      if (!std::isfinite(d) || d <= 0) continue;
+      good[size_t(b)] += std::abs(d - gt.at<float>(v, u)) <= 1;
+      const cv::Vec4d h = Q * cv::Vec4d(u, v, d, 1);
+      const cv::Vec3d p(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
+      const double lat = p.dot(right);
+      if (lat < lo[size_t(b)]) lo[size_t(b)] = lat, zlo[size_t(b)] = p[2];
+      hi[size_t(b)] = std::max(hi[size_t(b)], lat);
+      zn[size_t(b)] = std::min(zn[size_t(b)], p[2]);
+    }
+  for (size_t b = 0; b < seen.size(); ++b) {
+    if (seen[b].pixels == 0) continue;
+    out.box[b].good_share = 100.0 * good[b] / seen[b].pixels;
+    if (hi[b] < lo[b]) continue;
+    out.box[b].width_err = 100 * std::abs(hi[b] - lo[b] + zlo[b] / seen[b].focal - seen[b].width()) / seen[b].width();
+    out.box[b].dist_err = 100 * std::abs(zn[b] - seen[b].near_z) / seen[b].near_z;
+  }
+  return out;
+}
+
+struct FalseCause {
+  std::string cause;
+  double floor = 0, wall = 0, other = 0, good = 0;
+};
+
+// What a false obstacle's image box shows in the truth: floor, the back wall (true depth beyond 0.9 x
+// its distance), anything else; and how much of our disparity there is within 1 px of the truth.
+FalseCause false_cause(const cv::Rect& r0, const cv::Mat& labels, const cv::Mat& ours, const cv::Mat& gt, double wall_z,
+                       const Rig& rig) {
+  FalseCause fc;
+  const cv::Rect r = r0 & cv::Rect(0, 0, gt.cols, gt.rows);
+  const cv::Matx44d Q = matx<4, 4>(rig.Q);
+  int n = 0, fl = 0, wa = 0, valid = 0, good = 0;
+  for (int v = r.y; v < r.br().y; ++v)
+    for (int u = r.x; u < r.br().x; ++u) {
+      const float g = gt.at<float>(v, u);
+      if (!std::isfinite(g) || g <= 0) continue;
+      ++n;
+      const cv::Vec4d h = Q * cv::Vec4d(u, v, g, 1);
+      const double z = h[2] / h[3];
+      if (labels.at<int>(v, u) == -2) ++fl;
+      else if (z > 0.9 * wall_z) ++wa;
+      if (ours.empty()) continue;
+      const float d = ours.at<float>(v, u);
+      if (!std::isfinite(d) || d <= 0) continue;
+      ++valid;
+      good += std::abs(d - g) <= 1;
+    }
+  if (n == 0) return fc;
+  fc.floor = 100.0 * fl / n, fc.wall = 100.0 * wa / n, fc.other = 100.0 - fc.floor - fc.wall;
+  fc.good = valid ? 100.0 * good / valid : 0;
+  fc.cause = fc.floor >= fc.wall && fc.floor >= fc.other ? "floor" : fc.wall >= fc.other ? "wall" : "other";
+  if (fc.good < 50) fc.cause += "+disparity";
+  return fc;
+}
+
 void stage_boxes(const Context& c, Table& t, int k) {
   const auto d = render(c, "boxes", k);
   if (!d) return t.add("boxes", "rendered", "", kInfo, false, "draw", std::nullopt);
@@ -342,13 +442,24 @@ void stage_boxes(const Context& c, Table& t, int k) {
   const json truth = read_json(d->dir / "truth" / "000000.json");
   const cv::Mat gt = read_pfm(d->dir / "truth" / "000000_disp.pfm");
   const cv::Mat vis = cv::imread((d->dir / "truth" / "000000_visible.png").string(), cv::IMREAD_GRAYSCALE);
-  const auto seen = seen_boxes(truth, rig, gt, vis);
+  cv::Mat labels;
+  const auto seen = seen_boxes(truth, rig, gt, vis, &labels);
   std::vector<const json*> positives;
   for (const auto& o : rec["obstacles"])
     if (o["kind"] == "positive") positives.push_back(&o);
+  cv::Mat ours;
+  try {
+    ours = read_disparity(resolve(d->dir, rec.at("disparity").get<std::string>()));
+  } catch (const std::exception&) {
+  }
+  if (ours.size() != gt.size()) ours.release();
+  // The error split by cause: a box's figures against the same figures from our disparity on the
+  // truth's pixels of that box (a perfect segmentation); a false obstacle by what its box shows.
+  const BoxCauses causes = box_causes(seen, labels, ours, gt, rig, truth, positives);
   std::set<const json*> used;
   int counted = 0, found = 0, fragments = 0;
-  for (const auto& s : seen) {
+  for (size_t b = 0; b < seen.size(); ++b) {
+    const auto& s = seen[b];
     if (s.height_mm < 100 || s.pixels < 200 || s.near_z < 300 || s.near_z > 4000) continue;
     ++counted;
     const json* best = nullptr;
@@ -375,6 +486,18 @@ void stage_boxes(const Context& c, Table& t, int k) {
                    (*best)["distance_mm"].get<double>(), (*best)["width_mm"].get<double>(), (*best)["bbox"].dump().c_str());
     t.add("obstacles", "distance error", "%", 1.5, true, "box", dz);
     t.add("obstacles", "width error", "%", 3, true, "box", dw);
+    if (c.verbose && b < causes.box.size()) {
+      const auto& bc = causes.box[b];
+      const int shared = int(std::count(causes.best.begin(), causes.best.end(), causes.best[b]));
+      const cv::Rect r = rect_of((*best)["bbox"]);
+      const char* cause = shared > 1                                       ? "merged with a box"
+                          : r.area() > 2 * s.bbox.area()                   ? "merged with background"
+                          : (bc.width_err > 3 || bc.dist_err > 1.5)        ? "disparity"
+                          : (dw > 3 || dz > 1.5)                           ? "segmentation/rule"
+                                                                           : "ok";
+      std::fprintf(stderr, "  cause %s: %s (disparity within 1 px %.0f %%, width from our disparity on its pixels %.1f %%, distance %.2f %%; ours %.1f / %.2f %%)\n",
+                   s.name.c_str(), cause, bc.good_share, bc.width_err, bc.dist_err, dw, dz);
+    }
   }
   if (counted > 0) t.add("obstacles", "boxes found", "%", 100, false, "draw", 100.0 * found / counted);
   t.add("obstacles", "fragments", "per draw", 0, true, "draw", double(fragments));
@@ -388,6 +511,11 @@ void stage_boxes(const Context& c, Table& t, int k) {
     bool on_box = false;
     for (const auto& s : seen) on_box |= s.pixels > 0 && (rect_of((*o)["bbox"]) & s.bbox).area() > 0;
     false_obstacles += !on_box;
+    if (c.verbose && !on_box) {
+      const auto fc = false_cause(rect_of((*o)["bbox"]), labels, ours, gt, wall_z, rig);
+      std::fprintf(stderr, "  false cause %s: bbox %s Z %.0f: floor %.0f %%, wall %.0f %%, other %.0f %%, disparity within 1 px %.0f %%\n",
+                   fc.cause.c_str(), (*o)["bbox"].dump().c_str(), (*o)["distance_mm"].get<double>(), fc.floor, fc.wall, fc.other, fc.good);
+    }
   }
   t.add("obstacles", "false obstacles", "per draw", 0, true, "draw", double(false_obstacles));
 
