@@ -193,6 +193,7 @@ struct Context {
   const std::vector<int>* label = nullptr;  // cell -> positive cluster index (after merging)
   cv::Mat image;                            // the rectified left image, CV_8UC3 (empty: none given)
   cv::Mat right;                            // the rectified right image, CV_8UC3 (empty: none given)
+  double sd = 0;                            // the measured disparity noise (Result::disparity_sigma_px)
   // d: the raw disparity (px), as binocle-fitdepth's models take it.
   double to_depth(double d) const {
     if (depth) return depth(d);
@@ -734,6 +735,37 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   }
   ob.distance_mm = z;
   ob.width_mm = silhouette_width(c, cells, label, v0, v1);
+  {
+    // Uncertainties from the measured disparity noise. A point's depth noise sigma_Z(Z); a lateral
+    // position lat = (u - cx) Z / f carries it scaled by |u - cx| / f, and an edge placed to a whole
+    // pixel adds a uniform +-0.5 px (1 / sqrt(12) px) scaled by Z / f. Edges and top take the median
+    // depth of the cluster's cells in their two outermost columns / rows.
+    std::vector<double> zl, zr, zt;
+    Grid::RowTracker rt2{g};
+    for (int i : cells) {
+      rt2.at(i);
+      const int col = i - rt2.start;
+      const double zi = double(X[size_t(i)][2]);
+      if (col <= col0 + 1) zl.push_back(zi);
+      if (col >= col1 - 1) zr.push_back(zi);
+      if (rt2.r <= row0 + 1) zt.push_back(zi);
+    }
+    constexpr double kPixel = 0.28867513459481287;  // 1 / sqrt(12)
+    const double sz = g.sigma_z(z, c.sd);
+    ob.distance_sigma_mm = sz;
+    auto edge_var = [&](double u, double ze) {
+      const double a = (u - g.cx) / g.f * g.sigma_z(ze, c.sd), b = ze / g.f * kPixel;
+      return a * a + b * b;
+    };
+    const double ze_l = upper_median(zl), ze_r = upper_median(zr);
+    ob.width_sigma_mm = std::sqrt(edge_var(double(u0), ze_l) + edge_var(double(u1 + g.step), ze_r));
+    if (c.floor) {
+      const double zt_m = upper_median(zt);
+      const cv::Vec3d ray(((u0 + u1) * 0.5 - g.cx) / g.f, (v0 - g.cy) / g.f, 1.0);
+      const double a = std::abs(c.floor->n.dot(ray)) * g.sigma_z(zt_m, c.sd), b = zt_m / g.f * kPixel;
+      ob.height_sigma_mm = std::sqrt(a * a + b * b);
+    }
+  }
   if (c.floor) {
     const FloorFrame ff(c.floor->n);
     ob.height_mm = percentile_inplace(hs, 0.99);
@@ -749,6 +781,44 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   ob.confidence = std::clamp(double(cells.size()) / std::max(1.0, cells_in_box), 0.0, 1.0);
   ob.points = int(cells.size()) * g.step * g.step;
   return ob;
+}
+
+// Whether a positive cluster rests on what lies below it in the image (Options::require_support):
+// per column of the cluster, the first valid cell below its lowest cell (within kLookPx) is farther
+// than the clustering's join bound from it (the cluster hovers in front of that surface: a mismatch
+// on the floor or a wall) or not (the floor at an object's foot, a nearer object in front of it).
+// Supported unless most of the columns with a cell below see it farther; columns without one (the
+// image border, invalid cells) give no evidence.
+bool supported(const Context& c, const std::vector<int>& cells) {
+  constexpr int kLookPx = 16;
+  const Grid& g = c.g;
+  const int label = (*c.label)[size_t(cells.front())];
+  int c0 = INT32_MAX, c1 = -1;
+  std::vector<int> bottom(size_t(g.cols), -1);
+  Grid::RowTracker rt{g};
+  for (int i : cells) {
+    rt.at(i);
+    const int col = i - rt.start;
+    bottom[size_t(col)] = std::max(bottom[size_t(col)], i);  // same column: the larger index is lower
+    c0 = std::min(c0, col), c1 = std::max(c1, col);
+  }
+  const int look = std::max(1, kLookPx / g.step);
+  int farther = 0, nearer = 0;
+  for (int col = c0; col <= c1; ++col) {
+    const int i = bottom[size_t(col)];
+    if (i < 0) continue;
+    const int r = g.row(i);
+    const double zb = double(g.X[size_t(i)][2]);
+    const double bound = c.o.cluster_step_mm + c.o.cluster_step_sigmas * g.sigma_z(zb, c.sd);
+    for (int rr = r + 1; rr < std::min(g.rows, r + 1 + look); ++rr) {
+      const size_t j = size_t(rr) * size_t(g.cols) + size_t(col);
+      if (g.cls[j] == kInvalid || (*c.label)[j] == label) continue;
+      if (double(g.X[j][2]) - zb > bound) ++farther;
+      else ++nearer;
+      break;
+    }
+  }
+  return farther <= nearer;
 }
 
 // Where the ray of cell i meets the floor (or nullopt when it looks above the horizon).
@@ -793,6 +863,7 @@ Obstacle negative_stats(const Context& c, const std::vector<int>& cells) {
   ob.range_mm = percentile(rng, 0.01);
   ob.width_mm = percentile(lat, 0.995) - percentile(lat, 0.005);
   ob.height_mm = depth.empty() ? 0.0 : percentile(depth, 0.95);
+  ob.distance_sigma_mm = g.sigma_z(ob.distance_mm, c.sd);
   ob.bearing_deg = std::atan2(ob.centroid_mm.dot(ff.right), ob.centroid_mm.dot(ff.fwd)) * kDeg;
   const double cells_in_box = double(ob.bbox.area()) / double(g.step * g.step);
   ob.confidence = std::clamp(double(cells.size()) / std::max(1.0, cells_in_box), 0.0, 1.0) *
@@ -816,7 +887,10 @@ json Obstacle::to_json() const {
               {"width_mm", width_mm},
               {"height_mm", height_mm},
               {"points", points},
-              {"confidence", confidence}};
+              {"confidence", confidence},
+              {"distance_sigma_mm", num_or_null(distance_sigma_mm)},
+              {"width_sigma_mm", num_or_null(width_sigma_mm)},
+              {"height_sigma_mm", num_or_null(height_sigma_mm)}};
 }
 
 json RangeProfile::to_json() const {
@@ -837,6 +911,7 @@ bool Options::validate(std::string* why) const {
   if (!(disparity_noise_px >= 0)) return fail("disparity_noise_px must be >= 0");
   if (!(floor_tolerance_mm > 0)) return fail("floor_tolerance_mm must be > 0");
   if (!(floor_max_tilt_deg > 0 && floor_max_tilt_deg < 90)) return fail("floor_max_tilt_deg must be in (0, 90)");
+  if (!(floor_max_height_ratio >= 1)) return fail("floor_max_height_ratio must be >= 1");
   if (ransac_iterations < 1 || ransac_samples < 3) return fail("ransac_iterations >= 1 and ransac_samples >= 3");
   if (!(min_floor_fraction >= 0 && min_floor_fraction <= 1)) return fail("min_floor_fraction must be in [0, 1]");
   if (!(min_obstacle_height_mm >= 0 && max_obstacle_height_mm > min_obstacle_height_mm))
@@ -869,6 +944,7 @@ json Options::to_json() const {
               {"remove_floor", remove_floor},
               {"floor_tolerance_mm", floor_tolerance_mm},
               {"floor_max_tilt_deg", floor_max_tilt_deg},
+              {"floor_max_height_ratio", floor_max_height_ratio},
               {"ransac_iterations", ransac_iterations},
               {"ransac_samples", ransac_samples},
               {"min_floor_fraction", min_floor_fraction},
@@ -879,6 +955,7 @@ json Options::to_json() const {
               {"cluster_step_sigmas", cluster_step_sigmas},
               {"min_points", min_points},
               {"min_height_mm", min_height_mm},
+              {"require_support", require_support},
               {"near_quantile", near_quantile},
               {"merge_gap_mm", merge_gap_mm},
               {"width_edge_rows", width_edge_rows},
@@ -910,6 +987,8 @@ json Result::to_json() const {
   }
   return json{{"floor", fl},
               {"valid_points", valid_points},
+              {"disparity_sigma_px", disparity_sigma_px},
+              {"disparity_sigma_source", disparity_sigma_source},
               {"obstacles", obs},
               {"profile", profile.to_json()}};
 }
@@ -1083,13 +1162,27 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       sy[k] = float(sample[k][1]);
       sz[k] = float(std::max(1.0, sample[k][2]));
     }
-    const float tol = float(o.floor_tolerance_mm), kbf = float(kb);
+    // Hypotheses are scored in disparity, where the matcher's noise is the same at every depth (a
+    // band in mm lets far points, whose depth noise grows as Z^2, outvote the near floor): a point
+    // at height h over the plane p is off the plane's disparity by f h / (B Z p.d), an inlier within
+    // 3 disparity_noise_px.
+    const double kd = 3.0 * o.disparity_noise_px * g.q32 / g.f;  // |h| <= kd Z p.d
+    auto in_disparity = [&](const Plane& p, const cv::Vec3d& x) {
+      return std::abs(p.height_above(x)) <= kd * std::max(1.0, x[2]) * p.d;
+    };
+    const float kdf = float(kd);
+    // Far points (small disparities) fit any plane far below the camera: with the mount prior, the
+    // camera height stays within a factor floor_max_height_ratio of the mount's.
+    auto height_ok = [&](const Plane& p) {
+      return !prior || (p.d <= prior->d * o.floor_max_height_ratio && p.d * o.floor_max_height_ratio >= prior->d);
+    };
     auto score = [&](const Plane& p) {
       const float nx = float(p.n[0]), ny = float(p.n[1]), nz = float(p.n[2]), d = float(p.d);
+      const float lim = kdf * d;
       int c = 0;
       for (size_t k = 0; k < ns; ++k) {
         const float nd = nx * sx[k] + ny * sy[k] + nz * sz[k];
-        c += std::fabs(d - nd) <= tol + kbf * sz[k] * std::fabs(nd) ? 1 : 0;
+        c += std::fabs(d - nd) <= lim * sz[k] ? 1 : 0;
       }
       return c;
     };
@@ -1111,6 +1204,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       if (nn.dot(prior_n) < cos_tilt) continue;
       const Plane p{nn, nn.dot(a)};
       if (p.d <= 0) continue;  // the camera must be above the floor
+      if (!height_ok(p)) continue;
       const int s = score(p);
       if (s > best_score) {
         best_score = s;
@@ -1121,9 +1215,9 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       for (int round = 0; round < 3; ++round) {
         std::vector<cv::Vec3d> in;
         for (const auto& x : sample)
-          if (std::abs(best->height_above(x)) <= band(*best, x)) in.push_back(x);
+          if (in_disparity(*best, x)) in.push_back(x);
         auto refined = fit_plane(in, prior_n);
-        if (!refined || refined->d <= 0 || refined->n.dot(prior_n) < cos_tilt) break;
+        if (!refined || refined->d <= 0 || refined->n.dot(prior_n) < cos_tilt || !height_ok(*refined)) break;
         best = refined;
         best_score = int(in.size());
       }
@@ -1131,6 +1225,21 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     if (best && best_score >= std::max(3.0, o.min_floor_fraction * double(ns))) {
       ctx.floor = best;
       res.floor_source = "ransac";
+      // The disparity noise, measured: the floor inliers' disparity residuals from the plane
+      // (linearized, dd/dZ = -f / (B Z^2) by the rig's Q), their robust scale (1.4826 MAD).
+      std::vector<double> r;
+      for (const auto& x : sample) {
+        if (std::abs(best->height_above(x)) > band(*best, x) || x[2] <= 0) continue;
+        const double nr = best->n.dot(x) / x[2];  // n . ray
+        if (nr <= 1e-9) continue;
+        r.push_back((x[2] - best->d / nr) * g.f / (g.q32 * x[2] * x[2]));
+      }
+      if (r.size() >= 30) {
+        const double med = upper_median(r);
+        for (double& v : r) v = std::abs(v - med);
+        res.disparity_sigma_px = 1.4826 * upper_median(r);
+        res.disparity_sigma_source = "floor";
+      }
     } else if (prior) {
       ctx.floor = prior;
       res.floor_source = "mount";
@@ -1140,6 +1249,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     res.floor_source = "mount";
   }
   res.floor = ctx.floor;
+  if (res.disparity_sigma_source != "floor") res.disparity_sigma_px = o.disparity_noise_px;
+  ctx.sd = res.disparity_sigma_px;
 
   // --- classify ---
   int floor_count = 0;
@@ -1395,6 +1506,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
   std::vector<const std::vector<int>*> kept_pos, kept_neg;
   for (const auto& cl : pos_clusters) {
     if (int(cl.size()) < (o.method == "clusters" ? min_cells : 1)) continue;
+    if (o.method == "clusters" && o.require_support && ctx.floor && !supported(ctx, cl)) continue;
     Obstacle ob = positive_stats(ctx, cl);
     if (ctx.floor && ob.height_mm < o.min_height_mm) continue;
     res.obstacles.push_back(ob);

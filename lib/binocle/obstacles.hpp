@@ -8,6 +8,7 @@
 // floor, right = forward x up. Bearing > 0 is to the right.
 #pragma once
 #include <functional>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -53,6 +54,11 @@ struct Obstacle {
   double height_mm = 0;            // top above the floor (negative: depth below the floor)
   int points = 0;                  // pixels in the cluster
   double confidence = 0;           // 0..1: valid fill of the bbox x support
+  // +-1 sigma of distance_mm, width_mm, height_mm from the measured disparity noise (Result::
+  // disparity_sigma_px) propagated through the geometry (docs/formats.md); NaN (JSON null) unknown.
+  double distance_sigma_mm = std::numeric_limits<double>::quiet_NaN();
+  double width_sigma_mm = std::numeric_limits<double>::quiet_NaN();
+  double height_sigma_mm = std::numeric_limits<double>::quiet_NaN();
   json to_json() const;
 };
 
@@ -75,6 +81,8 @@ struct Options {
   bool remove_floor = true;
   double floor_tolerance_mm = 25;   // inlier band around the plane: tol_mm + 3 sigma_Z * tan(grazing)
   double floor_max_tilt_deg = 25;   // floor normal within this of the prior (mount, else camera y)
+  double floor_max_height_ratio = 1.5;  // with a mount prior: camera height over the floor within
+                                        // [mount / ratio, mount * ratio]
   int ransac_iterations = 150;
   int ransac_samples = 3000;        // points sampled for RANSAC
   double min_floor_fraction = 0.05; // of valid points, for the floor to be accepted
@@ -87,6 +95,10 @@ struct Options {
   double cluster_step_sigmas = 4;
   int min_points = 80;                  // smaller clusters are noise (pixels at step 1)
   double min_height_mm = 50;            // obstacles lower than this are dropped
+  // An obstacle rests on what lies below it in the image: a cluster whose bottom columns mostly see,
+  // just below them, a surface farther than the clustering's join bound (it hovers in front of it: a
+  // mismatch on the floor or a wall) is dropped. Off: overhangs (table tops) stay obstacles.
+  bool require_support = true;
   double merge_gap_mm = 30;             // clusters touching in the image and this close on the floor merge
   double near_quantile = 0.9;           // distance_mm: quantile of the local disparity medians of the
                                         // nearest 2 % of the cluster (obstacles.cpp, positive_stats)
@@ -130,6 +142,11 @@ struct Result {
   std::string floor_source = "none";  // ransac | mount | none
   int floor_points = 0;
   int valid_points = 0;
+  // The disparity noise (1 sigma, px) the uncertainties use: measured as the robust scale (1.4826
+  // MAD) of the floor inliers' disparity residuals from the fitted plane ("floor"), else the option
+  // disparity_noise_px ("option": no RANSAC floor).
+  double disparity_sigma_px = 0;
+  std::string disparity_sigma_source = "option";
   std::vector<Obstacle> obstacles;
   RangeProfile profile;
   cv::Mat grid;  // CV_8U top-down: 0 occupied, 255 free, 128 unknown; row 0 = far, col 0 = left
