@@ -219,6 +219,56 @@ TEST(Obstacles, TwoObstaclesAtEqualDistanceStaySeparate) {
   EXPECT_LT(merged.obstacles.size(), 2u);
 }
 
+// The disparity noise is measured from the floor's residuals: the rendered noise is the truth.
+TEST(Obstacles, DisparityNoiseIsMeasuredFromTheFloorAndPropagatedToTheDistance) {
+  const Scene s = boxes_scene();
+  const Rig rig = make_rig(s.h, s.pitch_deg);
+  for (double noise : {0.15, 0.3, 0.6}) {
+    const auto r = obstacles::detect(render(s, noise, 0.02, 3), rig, {});
+    EXPECT_EQ(r.disparity_sigma_source, "floor");
+    EXPECT_NEAR(r.disparity_sigma_px, noise, 0.15 * noise) << "noise " << noise;
+    for (const auto& b : s.boxes) {
+      const auto* m = match(r, s, b);
+      ASSERT_NE(m, nullptr) << "noise " << noise;
+      // sigma_Z = Z^2 sigma_d / (f B) at the reported distance.
+      EXPECT_NEAR(m->distance_sigma_mm, m->distance_mm * m->distance_mm * r.disparity_sigma_px / (kF * kB), 1e-6);
+      EXPECT_GT(m->width_sigma_mm, 0);
+      EXPECT_GT(m->height_sigma_mm, 0);
+    }
+  }
+  // No RANSAC floor: the option's noise.
+  obstacles::Options no_floor;
+  no_floor.remove_floor = false;
+  const auto r = obstacles::detect(render(s, 0.3), rig, no_floor);
+  EXPECT_EQ(r.disparity_sigma_source, "option");
+  EXPECT_DOUBLE_EQ(r.disparity_sigma_px, no_floor.disparity_noise_px);
+}
+
+// A patch of the floor matched 8 px too near hovers in front of the floor below it: with
+// require_support not an obstacle (a matcher's mistake) while a box standing on the floor stays one;
+// without it (the default) the patch is an obstacle.
+TEST(Obstacles, PatchHoveringInFrontOfTheFloorIsNotAnObstacle) {
+  Scene s;
+  s.boxes = {{300, 600, 0, 250, 1800, 2000}};
+  const Rig rig = make_rig(s.h, s.pitch_deg);
+  cv::Mat d = render(s, 0.3, 0.0, 5);
+  d(cv::Rect(150, 300, 80, 30)) += 8.0;
+  obstacles::Options support;
+  support.require_support = true;
+  const auto r = obstacles::detect(d, rig, support);
+  int positives = 0;
+  for (const auto& o : r.obstacles) positives += o.kind == "positive";
+  EXPECT_EQ(positives, 1) << r.to_json()["obstacles"].dump();
+  ASSERT_NE(match(r, s, s.boxes[0]), nullptr);
+  obstacles::Options keep;
+  keep.require_support = false;
+  const auto r2 = obstacles::detect(d, rig, keep);
+  int positives2 = 0;
+  for (const auto& o : r2.obstacles)
+    positives2 += o.kind == "positive" && (o.bbox & cv::Rect(150, 300, 80, 30)).area() > 0;
+  EXPECT_EQ(positives2, 1) << r2.to_json()["obstacles"].dump();
+}
+
 TEST(Obstacles, SeedLayersMethodSeparatesEqualDistanceObstacles) {
   Scene s;
   s.boxes = {{-500, -200, 0, 250, 2000, 2300}, {200, 500, 0, 250, 2000, 2300}};

@@ -787,8 +787,9 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
 // per column of the cluster, the first valid cell below its lowest cell (within kLookPx) is farther
 // than the clustering's join bound from it (the cluster hovers in front of that surface: a mismatch
 // on the floor or a wall) or not (the floor at an object's foot, a nearer object in front of it).
-// Supported unless most of the columns with a cell below see it farther; columns without one (the
-// image border, invalid cells) give no evidence.
+// Supported unless more of its columns see it farther than nearer, and those are more than half of
+// its columns (a column without a valid cell below, at the image border or over invalid cells, gives
+// no evidence: an object cut by the image's bottom edge stays).
 bool supported(const Context& c, const std::vector<int>& cells) {
   constexpr int kLookPx = 16;
   const Grid& g = c.g;
@@ -818,7 +819,7 @@ bool supported(const Context& c, const std::vector<int>& cells) {
       break;
     }
   }
-  return farther <= nearer;
+  return !(farther > nearer && 2 * farther > c1 - c0 + 1);
 }
 
 // Where the ray of cell i meets the floor (or nullopt when it looks above the horizon).

@@ -95,10 +95,12 @@ struct Options {
   double cluster_step_sigmas = 4;
   int min_points = 80;                  // smaller clusters are noise (pixels at step 1)
   double min_height_mm = 50;            // obstacles lower than this are dropped
-  // An obstacle rests on what lies below it in the image: a cluster whose bottom columns mostly see,
-  // just below them, a surface farther than the clustering's join bound (it hovers in front of it: a
-  // mismatch on the floor or a wall) is dropped. Off: overhangs (table tops) stay obstacles.
-  bool require_support = true;
+  // An obstacle rests on what lies below it in the image: with this on, a cluster whose bottom
+  // columns mostly see, just below them, a surface farther than the clustering's join bound (it
+  // hovers in front of it: a mismatch on the floor or a wall) is dropped (obstacles.cpp, supported).
+  // Off by default: it changed nothing on the drawn boxes scenes (docs/robustness.md), and overhangs
+  // (table tops) would go with it.
+  bool require_support = false;
   double merge_gap_mm = 30;             // clusters touching in the image and this close on the floor merge
   double near_quantile = 0.9;           // distance_mm: quantile of the local disparity medians of the
                                         // nearest 2 % of the cluster (obstacles.cpp, positive_stats)

@@ -486,6 +486,17 @@ void stage_boxes(const Context& c, Table& t, int k) {
                    (*best)["distance_mm"].get<double>(), (*best)["width_mm"].get<double>(), (*best)["bbox"].dump().c_str());
     t.add("obstacles", "distance error", "%", 1.5, true, "box", dz);
     t.add("obstacles", "width error", "%", 3, true, "box", dw);
+    // Uncertainty: the error in units of the reported sigma (coverage: the share of boxes <= 2,
+    // target >= 90 %, printed with -v and in docs/robustness.md).
+    auto in_sigmas = [&](const char* value, const char* sigma, double truth_value) -> std::optional<double> {
+      if (!best->contains(sigma) || !(*best)[sigma].is_number() || (*best)[sigma].get<double>() <= 0) return std::nullopt;
+      return std::abs((*best)[value].get<double>() - truth_value) / (*best)[sigma].get<double>();
+    };
+    const auto kz = in_sigmas("distance_mm", "distance_sigma_mm", s.near_z), kw = in_sigmas("width_mm", "width_sigma_mm", s.width());
+    t.add("obstacles", "distance |error| / distance_sigma_mm", "sigma", kInfo, true, "box", kz);
+    t.add("obstacles", "width |error| / width_sigma_mm", "sigma", kInfo, true, "box", kw);
+    if (c.verbose)
+      std::fprintf(stderr, "  sigmas %s: distance %.2f width %.2f\n", s.name.c_str(), kz ? *kz : -1.0, kw ? *kw : -1.0);
     if (c.verbose && b < causes.box.size()) {
       const auto& bc = causes.box[b];
       const int shared = int(std::count(causes.best.begin(), causes.best.end(), causes.best[b]));

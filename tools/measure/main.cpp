@@ -167,6 +167,8 @@ int main(int argc, char** argv) {
   app.add_flag("--missing-floor-negative", a.opt.missing_floor_is_negative,
                "Invalid pixels where the floor should be seen are negative obstacles");
   app.add_option("--seed", a.opt.seed, "RANSAC seed")->capture_default_str();
+  app.add_flag("--require-support", a.opt.require_support,
+               "Drop obstacles that hover in front of what lies below them (mismatches; overhangs go too)");
   app.add_option("--max-step", a.lopt.max_step_height_mm, "Largest traversable step, mm")->capture_default_str();
   app.add_option("--jump", a.lopt.jump_mm, "Laser depth discontinuity, mm")->capture_default_str();
   app.add_option("--protrusion", a.sopt.min_protrusion_mm,
