@@ -336,8 +336,8 @@ struct BoxCauses {
 };
 
 // Per truth box: the share of its pixels where our disparity is within 1 px of the truth, and the
-// width / nearest distance computed as the truth does but from our disparity on those pixels
-// (invalid ones skipped): what a perfect segmentation would give with our disparity.
+// width / nearest distance computed as the truth does but from our disparity on those pixels: what
+// a perfect segmentation that also knew which answers to trust would give.
 BoxCauses box_causes(const std::vector<SeenBox>& seen, const cv::Mat& labels, const cv::Mat& ours, const cv::Mat& gt,
                      const Rig& rig, const json& truth, const std::vector<const json*>& positives) {
   BoxCauses out;
@@ -365,8 +365,8 @@ BoxCauses box_causes(const std::vector<SeenBox>& seen, const cv::Mat& labels, co
       const int b = labels.at<int>(v, u);
       if (b < 0) continue;
       const float d = ours.at<float>(v, u);
-      if (!std::isfinite(d) || d <= 0) continue;
-      good[size_t(b)] += std::abs(d - gt.at<float>(v, u)) <= 1;
+      if (!std::isfinite(d) || d <= 0 || std::abs(d - gt.at<float>(v, u)) > 1) continue;
+      ++good[size_t(b)];
       const cv::Vec4d h = Q * cv::Vec4d(u, v, d, 1);
       const cv::Vec3d p(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
       const double lat = p.dot(right);
@@ -503,10 +503,11 @@ void stage_boxes(const Context& c, Table& t, int k) {
       const cv::Rect r = rect_of((*best)["bbox"]);
       const char* cause = shared > 1                                       ? "merged with a box"
                           : r.area() > 2 * s.bbox.area()                   ? "merged with background"
-                          : (bc.width_err > 3 || bc.dist_err > 1.5)        ? "disparity"
+                          : bc.good_share < 90                             ? "disparity wrong on > 10 % of it"
+                          : (bc.width_err > 3 || bc.dist_err > 1.5)        ? "disparity off at its extremes"
                           : (dw > 3 || dz > 1.5)                           ? "segmentation/rule"
                                                                            : "ok";
-      std::fprintf(stderr, "  cause %s: %s (disparity within 1 px %.0f %%, width from our disparity on its pixels %.1f %%, distance %.2f %%; ours %.1f / %.2f %%)\n",
+      std::fprintf(stderr, "  cause %s: %s (disparity within 1 px %.0f %%, width from our disparity on its pixels within 1 px %.1f %%, distance %.2f %%; ours %.1f / %.2f %%)\n",
                    s.name.c_str(), cause, bc.good_share, bc.width_err, bc.dist_err, dw, dz);
     }
   }
