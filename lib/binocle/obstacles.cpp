@@ -913,6 +913,7 @@ bool Options::validate(std::string* why) const {
   if (!(floor_tolerance_mm > 0)) return fail("floor_tolerance_mm must be > 0");
   if (!(floor_max_tilt_deg > 0 && floor_max_tilt_deg < 90)) return fail("floor_max_tilt_deg must be in (0, 90)");
   if (!(floor_max_height_ratio >= 1)) return fail("floor_max_height_ratio must be >= 1");
+  if (floor_score != "band" && floor_score != "disparity") return fail("floor_score must be band or disparity");
   if (ransac_iterations < 1 || ransac_samples < 3) return fail("ransac_iterations >= 1 and ransac_samples >= 3");
   if (!(min_floor_fraction >= 0 && min_floor_fraction <= 1)) return fail("min_floor_fraction must be in [0, 1]");
   if (!(min_obstacle_height_mm >= 0 && max_obstacle_height_mm > min_obstacle_height_mm))
@@ -945,6 +946,7 @@ json Options::to_json() const {
               {"remove_floor", remove_floor},
               {"floor_tolerance_mm", floor_tolerance_mm},
               {"floor_max_tilt_deg", floor_max_tilt_deg},
+              {"floor_score", floor_score},
               {"floor_max_height_ratio", floor_max_height_ratio},
               {"ransac_iterations", ransac_iterations},
               {"ransac_samples", ransac_samples},
@@ -1174,18 +1176,31 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     const float kdf = float(kd);
     // Far points (small disparities) fit any plane far below the camera: with the mount prior, the
     // camera height stays within a factor floor_max_height_ratio of the mount's.
+    const bool by_disparity = o.floor_score == "disparity";
     auto height_ok = [&](const Plane& p) {
-      return !prior || (p.d <= prior->d * o.floor_max_height_ratio && p.d * o.floor_max_height_ratio >= prior->d);
+      return !by_disparity || !prior ||
+             (p.d <= prior->d * o.floor_max_height_ratio && p.d * o.floor_max_height_ratio >= prior->d);
     };
+    const float tol = float(o.floor_tolerance_mm), kbf = float(kb);
     auto score = [&](const Plane& p) {
       const float nx = float(p.n[0]), ny = float(p.n[1]), nz = float(p.n[2]), d = float(p.d);
       const float lim = kdf * d;
       int c = 0;
-      for (size_t k = 0; k < ns; ++k) {
-        const float nd = nx * sx[k] + ny * sy[k] + nz * sz[k];
-        c += std::fabs(d - nd) <= lim * sz[k] ? 1 : 0;
+      if (by_disparity) {
+        for (size_t k = 0; k < ns; ++k) {
+          const float nd = nx * sx[k] + ny * sy[k] + nz * sz[k];
+          c += std::fabs(d - nd) <= lim * sz[k] ? 1 : 0;
+        }
+      } else {
+        for (size_t k = 0; k < ns; ++k) {
+          const float nd = nx * sx[k] + ny * sy[k] + nz * sz[k];
+          c += std::fabs(d - nd) <= tol + kbf * sz[k] * std::fabs(nd) ? 1 : 0;
+        }
       }
       return c;
+    };
+    auto inlier = [&](const Plane& p, const cv::Vec3d& x) {
+      return by_disparity ? in_disparity(p, x) : std::abs(p.height_above(x)) <= band(p, x);
     };
     std::optional<Plane> best;
     int best_score = -1;
@@ -1216,7 +1231,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
       for (int round = 0; round < 3; ++round) {
         std::vector<cv::Vec3d> in;
         for (const auto& x : sample)
-          if (in_disparity(*best, x)) in.push_back(x);
+          if (inlier(*best, x)) in.push_back(x);
         auto refined = fit_plane(in, prior_n);
         if (!refined || refined->d <= 0 || refined->n.dot(prior_n) < cos_tilt || !height_ok(*refined)) break;
         best = refined;

@@ -81,8 +81,14 @@ struct Options {
   bool remove_floor = true;
   double floor_tolerance_mm = 25;   // inlier band around the plane: tol_mm + 3 sigma_Z * tan(grazing)
   double floor_max_tilt_deg = 25;   // floor normal within this of the prior (mount, else camera y)
-  double floor_max_height_ratio = 1.5;  // with a mount prior: camera height over the floor within
-                                        // [mount / ratio, mount * ratio]
+  // How RANSAC scores a floor hypothesis: "band" (a point within floor_tolerance_mm + 3 sigma_Z
+  // tan(grazing) of the plane, the default) or "disparity" (within 3 disparity_noise_px of the
+  // plane's disparity, with the camera height within floor_max_height_ratio of the mount's: fewer
+  // false obstacles and better widths on the drawn families, but it loses a hole whose visible
+  // drop is at negative_depth_mm; docs/robustness.md).
+  std::string floor_score = "band";
+  double floor_max_height_ratio = 1.5;  // floor_score disparity, with a mount prior: camera height over
+                                        // the floor within [mount / ratio, mount * ratio]
   int ransac_iterations = 150;
   int ransac_samples = 3000;        // points sampled for RANSAC
   double min_floor_fraction = 0.05; // of valid points, for the floor to be accepted

@@ -167,6 +167,10 @@ int main(int argc, char** argv) {
   app.add_flag("--missing-floor-negative", a.opt.missing_floor_is_negative,
                "Invalid pixels where the floor should be seen are negative obstacles");
   app.add_option("--seed", a.opt.seed, "RANSAC seed")->capture_default_str();
+  app.add_option("--floor-score", a.opt.floor_score,
+                 "Floor RANSAC score: band (mm band around the plane) | disparity (within 3 noise of its disparity)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"band", "disparity"}));
   app.add_flag("--require-support", a.opt.require_support,
                "Drop obstacles that hover in front of what lies below them (mismatches; overhangs go too)");
   app.add_option("--max-step", a.lopt.max_step_height_mm, "Largest traversable step, mm")->capture_default_str();
