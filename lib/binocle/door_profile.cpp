@@ -35,13 +35,6 @@ std::optional<WallLine> least_squares(const std::vector<ProfilePoint>& pts, cons
 
 }  // namespace
 
-double robust_sigma(const std::vector<double>& residuals) {
-  std::vector<double> a;
-  a.reserve(residuals.size());
-  for (double r : residuals) a.push_back(std::abs(r));
-  return 1.4826 * upper_median(a);
-}
-
 namespace {
 struct Wall {
   WallLine line;

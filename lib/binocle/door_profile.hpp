@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "binocle/laser_measure.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle::laser {
 
@@ -18,8 +19,7 @@ struct ProfilePoint {
   double lat = 0, fw = 0, height = 0;
 };
 
-// 1.4826 × the median absolute value of `residuals` (a robust sigma); NaN when empty.
-double robust_sigma(const std::vector<double>& residuals);
+using binocle::robust_sigma;  // stats.hpp
 
 // The door an ordered stripe shows (points in viewing-angle order, as along the image line), or
 // nullopt; `why` says what was missing when none. Uses Options' door_min/max_width_mm, clear_mm,

@@ -1251,9 +1251,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         r.push_back((x[2] - best->d / nr) * g.f / (g.q32 * x[2] * x[2]));
       }
       if (r.size() >= 30) {
-        const double med = upper_median(r);
-        for (double& v : r) v = std::abs(v - med);
-        res.disparity_sigma_px = 1.4826 * upper_median(r);
+        res.disparity_sigma_px = mad_sigma(std::move(r));
         res.disparity_sigma_source = "floor";
       }
     } else if (prior) {

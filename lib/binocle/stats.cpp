@@ -1,5 +1,7 @@
 #include "binocle/stats.hpp"
 
+#include <cmath>
+
 #include <algorithm>
 #include <limits>
 
@@ -19,6 +21,19 @@ double upper_median(std::vector<double> v) {
   const auto mid = v.begin() + long(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
   return *mid;
+}
+
+double robust_sigma(const std::vector<double>& residuals) {
+  std::vector<double> a;
+  a.reserve(residuals.size());
+  for (double r : residuals) a.push_back(std::abs(r));
+  return kMadToSigma * upper_median(std::move(a));
+}
+
+double mad_sigma(std::vector<double> v) {
+  const double med = upper_median(v);
+  for (double& x : v) x = std::abs(x - med);
+  return kMadToSigma * upper_median(std::move(v));
 }
 
 float median_of_25(const float* v) {
