@@ -11,9 +11,7 @@ cd "$(dirname "$0")/.."
 export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
 seconds=${1:-60}
 [ $# -gt 0 ] && shift
-# fuzz_scene and fuzz_camera_info are built but not in the default list: OpenCV 4.6's YAML parser
-# hangs on some malformed text they reach within 1,000 inputs (docs/reliability.md).
-harnesses=${*:-"fuzz_json_lines fuzz_rig fuzz_pfm fuzz_png16 fuzz_ply fuzz_depth_model fuzz_depth_samples fuzz_mcap fuzz_cdr"}
+harnesses=${*:-"fuzz_json_lines fuzz_rig fuzz_scene fuzz_pfm fuzz_png16 fuzz_ply fuzz_depth_model fuzz_depth_samples fuzz_mcap fuzz_cdr fuzz_camera_info"}
 # -O1 with line tables only: a third quicker to build than -O2 -g, and still symbolized reports.
 cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only" -DBINOCLE_FUZZ=ON -DBINOCLE_TESTS=OFF \

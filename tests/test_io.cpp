@@ -8,6 +8,7 @@
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
+#include "binocle/yaml_file.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -213,4 +214,61 @@ TEST(Rig, MissingKeyIsNamed) {
   { std::ofstream(tmp / "bad.yaml") << "%YAML:1.0\n{[[[\n"; }
   EXPECT_THROW(load_rig(tmp / "bad.yaml"), Error);
   EXPECT_THROW(load_rig(tmp / "none.yaml"), Error);
+}
+
+// OpenCV 4.6's YAML parser never returns on these (found by fuzz_scene and fuzz_camera_info; the
+// first is the fuzzer's input reduced by line and character deletion): each must be bad input at
+// once, naming the file and the line.
+TEST(YamlFile, TextsThatHangOpenCVAreRefusedFirst) {
+  TempDir tmp;
+  for (const auto& [text, line] : std::vector<std::pair<std::string, std::string>>{
+           {"%YAML:1.\n h:0\n--\n-", "line 3: indented less"},
+           {"%YAML:1.0\n h: 0\n---\n-", "line 3: a second YAML document ('---')"},
+           {"%YAML:1.0\n  h: 0\n k: 1\n", "line 3: indented less than the document's first line (line 2)"},
+           {"%YAML:1.0\nK: [1, 2,\n---\n-\n", "line 3: a second YAML document ('---')"},
+           {"%YAML:1.0\n---\nh: 0\n...\n-", "line 4: a second YAML document ('...')"}}) {
+    { std::ofstream(tmp / "hang.yaml") << text; }
+    try {
+      load_rig(tmp / "hang.yaml");
+      ADD_FAILURE() << text;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ExitCode::bad_input);
+      EXPECT_NE(std::string(e.what()).find("hang.yaml: " + line), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(open_yaml_text(text, "mem.yaml", "a rig YAML"), Error) << text;
+  }
+}
+
+// The rule refuses nothing the project reads: OpenCV's own output, every YAML file in the source
+// tree, and the real data's when present.
+TEST(YamlFile, StructureRuleAcceptsEveryFileWeRead) {
+  TempDir tmp;
+  Rig rig;
+  rig.image_size = {640, 480};
+  rig.left.K = cv::Matx33d(500, 0, 320, 0, 501, 240, 0, 0, 1);
+  rig.left.D = (cv::Mat_<double>(1, 5) << -0.1, 0.01, 0.001, -0.002, 0.0);
+  rig.right = rig.left;
+  rig.T = {-60, 0.5, 0.2};
+  rig.update_essential();
+  rig.compute_rectification(0);
+  rig.laser_planes = (cv::Mat_<double>(2, 4) << 0, 0.6, 0.8, 300, 0.6, 0, 0.8, -40);
+  rig.mount_height_mm = 250;
+  save_rig(tmp / "rig.yaml", rig, "test");
+  EXPECT_EQ(yaml_structure_problem(read_text_file(tmp / "rig.yaml")), "");
+  size_t seen = 0;
+  for (const fs::path root : {fs::path(BINOCLE_SOURCE_DIR), fs::path(BINOCLE_SOURCE_DIR) / "../shared/realdata"}) {
+    if (!fs::is_directory(root)) continue;
+    for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it) {
+      const std::string name = it->path().filename().string();
+      if (it->is_directory() && (name.rfind("build", 0) == 0 || name == ".git")) {
+        it.disable_recursion_pending();
+        continue;
+      }
+      const auto ext = it->path().extension();
+      if (!it->is_regular_file() || (ext != ".yaml" && ext != ".yml")) continue;
+      ++seen;
+      EXPECT_EQ(yaml_structure_problem(read_text_file(it->path())), "") << it->path();
+    }
+  }
+  EXPECT_GT(seen, 20u);
 }

@@ -2,14 +2,62 @@
 
 #include <algorithm>
 #include <exception>
+#include <string_view>
 
 #include <opencv2/core.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle {
 
 namespace fs = std::filesystem;
+
+namespace {
+
+bool is_separator(std::string_view line) {  // "---" or "..." alone or before a space
+  return (line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0) && (line.size() == 3 || line[3] == ' ');
+}
+
+// OpenCV also reads gzipped, XML and JSON storage by path; the structure rule is YAML's.
+bool looks_compressed_or_markup(const fs::path& path) { return path.extension() == ".gz"; }
+
+void check_yaml_structure(std::string_view text, const std::string& name) {
+  const size_t first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string_view::npos && (text[first] == '<' || text[first] == '{')) return;  // XML, JSON
+  const std::string problem = yaml_structure_problem(text);
+  if (!problem.empty()) throw_bad_input(name, problem);
+}
+
+}  // namespace
+
+std::string yaml_structure_problem(std::string_view text) {
+  size_t root_indent = std::string_view::npos, root_line = 0;
+  size_t line_no = 0;
+  for (size_t at = 0; at < text.size();) {
+    ++line_no;
+    size_t end = text.find('\n', at);
+    if (end == std::string_view::npos) end = text.size();
+    std::string_view line = text.substr(at, end - at);
+    at = end + 1;
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    const size_t indent = line.find_first_not_of(' ');
+    if (indent == std::string_view::npos || line[indent] == '#') continue;  // blank or comment
+    const std::string_view content = line.substr(indent);
+    if (root_indent == std::string_view::npos) {  // before the document's first node
+      if (indent == 0 && (content[0] == '%' || is_separator(content))) continue;
+      root_indent = indent;
+      root_line = line_no;
+      continue;
+    }
+    const std::string where = "line " + std::to_string(line_no) + ": ";
+    if (indent == 0 && is_separator(content))
+      return where + "a second YAML document ('" + std::string(content.substr(0, 3)) + "'); one document per file";
+    if (indent < root_indent)
+      return where + "indented less than the document's first line (line " + std::to_string(root_line) + ")";
+  }
+  return {};
+}
 
 namespace {
 
@@ -40,10 +88,12 @@ cv::FileStorage open_yaml_file(const fs::path& path, const std::string& what) {
   if (!fs::exists(path)) throw_bad_input(file, "no such file");
   if (fs::is_directory(path)) throw_bad_input(file, "is a directory, expected " + what);
   if (fs::is_regular_file(path) && fs::file_size(path) == 0) throw_bad_input(file, "empty file (expected " + what + ")");
+  if (!looks_compressed_or_markup(path)) check_yaml_structure(read_text_file(path), file);
   return open_checked(file, what, [&](cv::FileStorage& s) { return s.open(file, cv::FileStorage::READ); });
 }
 
 cv::FileStorage open_yaml_text(const std::string& text, const std::string& name, const std::string& what) {
+  check_yaml_structure(text, name);
   return open_checked(name, what, [&](cv::FileStorage& s) {
     return s.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
   });

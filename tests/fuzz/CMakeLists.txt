@@ -1,6 +1,5 @@
 # libFuzzer harnesses (BINOCLE_FUZZ=ON, clang only): one per parser, each linking the whole library
-# instrumented (fuzzer coverage, ASan, UBSan). scripts/fuzz.sh builds and runs them (fuzz_camera_info only
-# when named: OpenCV 4.6's YAML parser still spins on some inputs, docs/formats.md#binocle-calibrate).
+# instrumented (fuzzer coverage, ASan, UBSan). scripts/fuzz.sh builds and runs them.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "BINOCLE_FUZZ needs clang (configure with -DCMAKE_CXX_COMPILER=clang++-14)")
 endif()
