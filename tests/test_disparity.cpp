@@ -226,14 +226,9 @@ TEST(Disparity, CensusSgmRecoversSlantedPlaneAndBox) {
       }
 }
 
-// Issue target (simulated scenes): <= 1 % of textureless pixels get a confident wrong value.
-// Measured on this analytic pair (an 80×60 flat patch on a slanted plane, noise 1.5 grey levels):
-// 7.6 % with the defaults (10.7 % before flat_min_confidence, whose noise-flat test catches only
-// about half of this patch's pixels at noise 1.5) — the interior is invalidated (next
-// test), but SGM carries the neighbours' disparity up to texture_radius = 7 px into the patch,
-// and across a slanted plane that is off by > 1 px. Smaller radii cost Aloe bad-2 (see
-// DisparitySim.TexturelessPixelsAreNotConfidentlyWrong).
-TEST(Disparity, DISABLED_TexturelessPatchIsNotConfidentlyWrong) {
+// Issue #4 target, not met yet: measured figures and why in docs/results.md (Disparity.TexturelessPatchIsNotConfidentlyWrong).
+TEST(Disparity, TexturelessPatchIsNotConfidentlyWrong) {
+  BINOCLE_TARGET_NOT_MET("7.6 % of a textureless patch's pixels confidently wrong, target <= 1 %");
   cv::setNumThreads(1);
   const SynthPair p = make_pair({320, 240}, 2, true);
   DisparityOptions o;
@@ -546,36 +541,9 @@ TEST(DisparityAloe, CensusSgmBeatsTheIssueValidOnlyTarget) {
   std::cerr << "aloe census-sgm: " << e.to_json().dump() << "\n";
 }
 
-// Issue 4 acceptance on Aloe: bad-2 <= 13 %, filled <= 5.5 %, with our most accurate options
-// (accurate_preset: AD-census cost in a 3×3 box, P2 adaptive to intensity edges, the 11×11 median at
-// hole borders, low-texture pixels kept where their matching cost is <= 16, no 3×3 median).
-// Measured here (full size, 224 disparities): bad-2 15.87 %, filled 5.607 %, valid-only 2.42 %, density
-// 86.2 % (before flat_max_cost: 16.31 / 5.71 / 2.43 / 85.8; the defaults, census only, no hole median:
-// 16.78 / 7.02 / 2.80 / 85.6; AD-census without the hole median: 16.41 / 6.30 / 2.55 / 85.8; tuned SGBM:
-// 16.3 / 6.8 / 2.8 / 86.1). Tried and not taken (filled, % with flat_max_cost): uniqueness 3 / 4 / 8,
-// lr_max_diff 0 / 2 / 3, speckle_window 50 / 200, p1 8 / 14, ad_cap 25 / 60, outside cost 30-45,
-// left_margin off, a lower quantile at hole borders, eroding fattened occlusion edges, segment-mean
-// confidence, a cost cap on every pixel, a runner-up outside best ± 2 instead of ± 1 (bad-2 14.82 / filled
-// 5.64 % at uniqueness 5, 15.26 / 5.58 at 8): all worse or within ±0.05 and not monotone (speckle_window 150
-// with speckle_range 3 gives 5.497, 140 and 160 give 5.53 / 5.58: noise, not a calibration).
-// Where the 5.61 % filled-bad pixels are (percent of GT-valid): answered but wrong 2.09 (off by > 10 px
-// 0.86: regions of the periodic wallpaper matched about one period off, left-right consistent, as at
-// row 400 x ~1080, 160 px for a truth of 51; off by 2-10 px 1.23, mostly at occluding edges); invalid
-// and filled wrong 3.52, of which 1.58 take a wrong value from their row neighbour (0.99 too high) and
-// 1.94 a right value of another surface (occluded pixels whose
-// row neighbours are another surface, e.g. a leaf's self-occluded side takes the wall behind it);
-// filling is fixed and occluded pixels stay invalid, so that part stays.
-// The ground truth is integer: rounding our output would give 15.79 / 4.78 / 1.82 (like a 2.5 px
-// threshold); not done, it throws sub-pixel precision away. Answered pixels within 5 px are +0.29 px
-// above the truth on average (census only; tuned SGBM +0.23): not corrected, it would be fitted to
-// this ground truth.
-// The gap is occlusion: 9.4 % of the GT-valid pixels are occluded in the right view (GT-derived:
-// some pixel to the right lands at or left of the same right-image column) and 4.4 % lie in the
-// left margin (x < d), 13.8 % together, more than the whole 13 % budget; a matcher that
-// invalidates what it cannot see counts them as bad (census only: 87 % of the occluded ones bad;
-// non-occluded 9.6 % bad at 92.2 % density). Kept at the issue's figures, disabled: bad-2 and filled
-// are out of reach (valid-only passes).
-TEST(DisparityAloe, DISABLED_CensusSgmMeetsTheIssueBad2AndFilledTargets) {
+// Issue #4 target, not met yet: measured figures and why in docs/results.md (DisparityAloe.CensusSgmMeetsTheIssueBad2AndFilledTargets).
+TEST(DisparityAloe, CensusSgmMeetsTheIssueBad2AndFilledTargets) {
+  BINOCLE_TARGET_NOT_MET("Aloe bad-2 15.87 % and filled 5.61 %, targets <= 13 % and <= 5.5 %");
   Aloe a = load_aloe();
   DisparityOptions o = accurate_preset();
   o.max_disp = 224;

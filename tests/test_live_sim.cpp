@@ -175,7 +175,7 @@ TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
 // (vertical fan panned across both jambs and the floor / riser, horizontal fan tilted over the
 // jambs' lower 250 mm) measures the door and the step; door open and step traversable -> the robot
 // drives toward the middle of the opening. Figures: gap within 5 % of 800 mm, step within 1 mm
-// of 15 mm (the jamb thickness figure is in DISABLED_CorridorDoorJambAndStepFigures).
+// of 15 mm (the jamb thickness figure: CorridorDoorJambAndStepFigures, docs/results.md).
 namespace {
 // Truth for corridor_door_centred: the inner face's front corner (edge 0, world z 1090) or back
 // edge (1, z 1110) of jamb 0 (x -400) or 1 (x 400) in the rectified left image at row v, seen from
@@ -419,25 +419,9 @@ TEST(LiveSim, AdvanceMovesAndTurnsTheDoor) {
   EXPECT_NEAR(r.door->distance_mm, 900, 1e-9);
 }
 
-// The issue's figures for the door scenario: the corridor_door frame has 20 mm jambs, an 800 mm
-// opening and a 15 mm doorstep. Measured on this closed-loop run (corridor_door_approach, 20 frames,
-// supersample 1, raster in 3 deg steps from ~1.43 m; the same run as the patrol test above): door
-// found (8 bands, open, gap 798.8 mm, 1425 mm ahead), jamb thicknesses 11.18 / 16.02 mm from 5 / 3
-// bands, no step (from ~1.43 m the 60 mm tread gives too few stripe points; the step is measured
-// nearer, CorridorDoorStepInClosedLoop). At 1.4 m a 20 mm reveal 400 mm off-axis spans ~2.5 px
-// (~8 mm of depth per pixel of stripe end): 0.3 mm needs the back edge to ~0.04 px. Jamb thickness
-// accuracy is laser::analyze's (issue #6, ObstaclesSim.DISABLED_CorridorDoorJambThicknessFromLasers).
-// With the image edges (laser::measure_jambs on the mean left image of the standing raster):
-// jamb_method image+laser, 11.18 (laser: the left jamb's row fits ended at their search limits in
-// all but 38 / 26 rows, fewer than min_rows 30) / 19.55 mm (image, 200 / 90 rows). This run renders
-// 1 x 1 samples per pixel, so each row's edge is quantised to a pixel boundary and only the edge's
-// slow tilt (~0.04 px/row) dithers it; the 3 x 3 offline raster gives 21.05 / 20.19 mm.
-// With the right images of the standing raster too (inverse-variance combination of both cameras'
-// fits): jamb_method image, 20.85 / 19.04 mm (left 22.67 / 18.72, right 19.97 / 20.05 mm per camera;
-// back-edge rows 70 / 99 left, 84 / 67 right). Re-measured with the kept-door changes (this run
-// sets no jamb_nearer, so none of them applies): 20.85 / 19.04 mm, no step. The figure in closed
-// loop, from nearer and several views: CorridorDoorJambsInClosedLoop.
-TEST(LiveSimLasers, DISABLED_CorridorDoorJambAndStepFigures) {
+// Issue #8 target, not met yet: measured figures and why in docs/results.md (LiveSimLasers.CorridorDoorJambAndStepFigures).
+TEST(LiveSimLasers, CorridorDoorJambAndStepFigures) {
+  BINOCLE_TARGET_NOT_MET("closed-loop jambs 20.85 / 19.04 mm for 20 / 20 and no step from 1.43 m, targets 0.3 mm and 1 mm");
   const LaserRun r = run_corridor_door(20, 3.0);
   const json* m = nullptr;
   for (const auto& rec : r.records)

@@ -485,52 +485,9 @@ TEST(ObstaclesSim, CorridorDoorJambEdgesFromImage) {
   }
 }
 
-// Issue #6 with lasers: jamb thickness within 0.3 mm (truth 20 mm each) and the door state, from
-// binocle-stripes' stereo points on a focused raster of corridor_door, the jambs' thickness from
-// their inner faces' edges in the raster's laser-off left images (laser::measure_jambs).
-// Why the scene's own frames found no door: at the scene's 1.1 m the left jamb (x = -400 mm) lies
-// outside the right camera's view (stereo overlap x in [-382, 622] mm at that depth), so only the
-// right jamb had stereo points; and the floor RANSAC, fed one floor stripe plus the lowest jamb
-// stripe, rolled the plane by 2.2 deg, putting the two jambs' points of one laser line 35 mm apart
-// in height (different bands). Hence the rig 400 mm back and centred, and laser::analyze now keeps
-// the mount prior's floor normal when the floor inliers have no lateral spread (floor_min_spread_mm;
-// before, only exactly collinear inliers kept it).
-// From the stripes alone (jamb_method laser) the thickness was 12.88 / 12.40 mm: the horizontal
-// stripe's depth comes from the laser plane (origin 30 mm off the camera), and its last point on
-// the 2-3 px inner face is up to a pixel short of the back edge (~9.6 mm per px at 1.5 m).
-// DISABLED: measured from the image (8 frames, 2695 points; door open, correct): one laser-off
-// frame 21.30 / 20.70 mm, the mean of the 8 laser-off frames 21.05 / 20.19 mm (truth 20 / 20).
-// The front corners are within 0.01 px of the truth, the two front faces' depths 0.25 mm apart
-// (yaw ~0.02 deg); the error is the back edge, 0.12 px (left) / 0.03 px (right) toward the opening.
-// Why: from 1.5 m the inner face is 2.3 px wide with at most one pure pixel, so the row fit takes
-// the face as one level; its texture (30 mm scale, 4 octaves) changes it across the face by a few
-// DN against a face-to-background step of 20-35 DN (behind the left jamb the corridor's left wall,
-// seen at the same grazing angle as the face, is as bright as it: only the ~110 rows with floor
-// behind them measure the back edge); the back-edge residuals' means over 20-row bins wander by up
-// to +-0.17 px (the texture's scale is ~14 px at 1.5 m, so the rows are far from independent), and
-// ~100 rows do not average that below ~0.1 px. Averaging frames removes the sensor noise only.
-// Follow-up, the right image too (measure_jambs' right_image, each camera's back-edge ray against
-// the inner face through its own front corner; the assertion below is on the combination), mean of
-// the 8 laser-off frames, thickness left / right jamb (truth 20 / 20 mm):
-//   variant (window: max_thickness_mm, margin_px)  left image     right image    combined       stereo
-//   default (60, 4)                                 21.05 / 20.19  20.73 / 20.41  20.86 / 20.29  19.81 / 19.57
-//   (40, 4)                                         21.06 / 19.92  20.90 / 20.82  20.97 / 20.26  20.45 / 17.36
-//   (40, 2)                                         21.09 / 18.66  21.22 / 19.72  21.17 / 19.15  21.58 / 15.67
-//   (30, 4)                                         20.96 / 22.82  21.18 / 19.33  21.09 / 20.92  21.78 / 32.80
-//   (30, 2)                                         21.26 / 18.83  21.34 / 19.69  21.31 / 19.30  21.56 / 16.39
-//   face level linear in u too (60, 4) / (30, 4)    44.1 / 68.4,   19.74 / 21.10 (left image; dropped)
-// The outer (background) levels were already linear in u per row; a linear face level is
-// ill-conditioned on a 2.5-3.2 px face. Stereo: the corner and back edge triangulated from their
-// two image lines; at ~56 px of disparity one px is ~27 mm of depth, so this checks only to ~1 mm
-// (it differs from the combined figure by 0.25 to 12 mm across these windows).
-// The right camera's front corners are within 0.005 px of the truth, its back edges +0.098 /
-// -0.047 px (left image: +0.118 / -0.033): in all four the face is fitted wider than it is. The
-// errors are correlated between the cameras (they see the same textured face and nearly the same
-// background just past the edge), so combining them does not average them away, and changing the
-// window moves a jamb by up to 2.6 mm: the texture, not the noise, decides the back edge.
-// Within reach from a nearer or more oblique pose (the face's width grows as X / Z^2): from 1.09 m,
-// CorridorDoorJambThicknessFromNearer (20.25 / 20.15 mm).
-TEST(ObstaclesSim, DISABLED_CorridorDoorJambThicknessFromLasers) {
+// Issue #6 target, not met yet: measured figures and why in docs/results.md (ObstaclesSim.CorridorDoorJambThicknessFromLasers).
+TEST(ObstaclesSim, CorridorDoorJambThicknessFromLasers) {
+  BINOCLE_TARGET_NOT_MET("jambs 20.86 / 20.29 mm for 20 / 20 mm from 1.5 m, target within 0.3 mm");
   const DoorRaster& d = jamb_raster();
   ASSERT_FALSE(d.pts.empty());
   ASSERT_TRUE(d.door.is_object());
@@ -572,7 +529,7 @@ laser::Result door_at(const DoorRaster& far, const DoorRaster& near) {
 // Measured (thickness left / right jamb, truth 20 / 20 mm; face width in the left image; the test
 // asserts the 1.09 m left-image figures):
 //   Z (m)  face px     left image     right image    combined       stereo corners as front plane
-//   1.49   2.3 / 3.4   21.05 / 20.19  20.73 / 20.41  20.86 / 20.29  (DISABLED_...FromLasers)
+//   1.49   2.3 / 3.4   21.05 / 20.19  20.73 / 20.41  20.86 / 20.29  (CorridorDoorJambThicknessFromLasers)
 //   1.19   3.4 / 4.6   19.81 / 19.88  19.87 / 19.27  19.84 / 19.62  left 19.62 / 19.79, comb. 19.71 / 19.65
 //   1.09   4.0 / 5.4   20.25 / 20.15  21.36 / 20.09  20.88 / 20.12  left 20.34 / 20.28, comb. 20.92 / 20.16
 // From 1.09 m the left image's back edges are +0.049 / -0.102 px off the truth (from 1.5 m +0.118 /

@@ -297,25 +297,17 @@ TEST(TrackSim, Auto70) {
   expect_acceptance(e);
 }
 
-// DISABLED: out of reach for --auto. Measured (seed 11, 60 frames): the target is first found in
-// frame 36; over the 16 frames scored after the warm-up, position drift 0.49 % RMS, heading 1.7 deg
-// RMS, but speed 10.7 % RMS (28.6 % max): the filter has not converged yet. Physical reason: the
-// box's approach pushes its image outward against its leftward crossing, so its image moves only
-// 0.26 px/frame at 2.5 m (f 700 px: (vX Z - X vZ) f / Z^2), below the 0.3 px/frame "moving"
-// threshold (moving_px 6 over the 20-frame memory); only the features on its far side pass.
-// Using the disparity change in the motion test (3D motion against the static scene) would find it.
-TEST(TrackSim, DISABLED_AutoDiagonalFar) {
+// Issue #9 target, not met yet: measured figures and why in docs/results.md (TrackSim.AutoDiagonalFar).
+TEST(TrackSim, AutoDiagonalFar) {
+  BINOCLE_TARGET_NOT_MET("--auto speed 10.7 % RMS on the far diagonal approach, target <= 5 %");
   const auto e = track_segment_auto("moving_target_diagonal", 0, 60);
   print_row(e);
   expect_acceptance(e);
 }
 
-// DISABLED: out of reach for --auto. Measured (seed 11, frames 260-299): a target appears in frame
-// 273 but splits into clusters that come and go (2-6 "targets" a frame), so no single id lasts
-// long enough to score a velocity. Physical reason: a target coming straight at the camera expands
-// about its own centre, so features near the centre hardly move in the image (only their disparity
-// changes, ~0.5 px/frame at 1 m) and the moving features sit in separate bands along its edges.
-TEST(TrackSim, DISABLED_AutoStraightNear) {
+// Issue #9 target, not met yet: measured figures and why in docs/results.md (TrackSim.AutoStraightNear).
+TEST(TrackSim, AutoStraightNear) {
+  BINOCLE_TARGET_NOT_MET("--auto splits a target coming straight at the camera into 2-6 short-lived targets");
   const auto e = track_segment_auto("moving_target", 260, 40);
   print_row(e);
   expect_acceptance(e);

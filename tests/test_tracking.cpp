@@ -681,12 +681,11 @@ void two_patches(bool check_velocity) {
 
 TEST(MovingObjects, TwoPatchesAreTwoTargets) { two_patches(false); }
 
-// Out of reach for now: the automatic targets' image velocity is 7.8 % (patch A, 47 px/s) and
-// 8.7 % (patch B, 38 px/s) off after 60 frames (measured). The position is the median of anchored
-// features whose set changes every frame (edge features join and leave as the patch covers the
-// background), and this 2D filter has no shape model; the ROI-seeded TargetTracker meets 5 % (see
-// MonoTracking.FollowsTranslatingAndScalingPatch). Kept at 5 %, disabled.
-TEST(MovingObjects, DISABLED_TwoPatchesVelocityWithin5Percent) { two_patches(true); }
+// Issue #9 target, not met yet: measured figures and why in docs/results.md (MovingObjects.TwoPatchesVelocityWithin5Percent).
+TEST(MovingObjects, TwoPatchesVelocityWithin5Percent) {
+  BINOCLE_TARGET_NOT_MET("automatic targets' velocity 7.8 / 8.7 % off after 60 frames, target <= 5 %");
+  two_patches(true);
+}
 
 TEST(MovingObjects, VtestPeopleAreTargetsThatPersist) {
   const fs::path video = binocle::testing::opencv_data_dir() / "vtest.avi";

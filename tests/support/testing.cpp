@@ -22,6 +22,10 @@ double rotation_angle_deg(const cv::Matx33d& a, const cv::Matx33d& b) {
 fs::path source_dir() { return BINOCLE_SOURCE_DIR; }
 fs::path bin_dir() { return BINOCLE_BIN_DIR; }
 fs::path opencv_data_dir() { return BINOCLE_OPENCV_DATA; }
+bool run_target_tests() {
+  const char* v = std::getenv("BINOCLE_TARGET_TESTS");
+  return v != nullptr && std::string(v) == "1";
+}
 bool have_opencv_data() { return fs::exists(opencv_data_dir() / "left01.jpg"); }
 fs::path realdata_dir() { return source_dir().parent_path() / "shared" / "realdata"; }
 

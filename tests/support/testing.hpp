@@ -55,4 +55,16 @@ std::string read_text(const fs::path& path);
 RunResult run_tool(const std::string& tool, const std::vector<std::string>& args,
                    const std::string& stdin_text = "");
 
+// True when BINOCLE_TARGET_TESTS=1: the tests of targets not met yet run instead of skipping.
+bool run_target_tests();
+
 }  // namespace binocle::testing
+
+// First line of a test whose issue target the code does not meet yet: the test is skipped with
+// `why` (one line: what is measured against what) unless BINOCLE_TARGET_TESTS=1, so ctest lists
+// it and `BINOCLE_TARGET_TESTS=1 ctest -R NAME` shows how far off it is. Figures: docs/results.md.
+#define BINOCLE_TARGET_NOT_MET(why)                                              \
+  do {                                                                           \
+    if (!binocle::testing::run_target_tests())                                   \
+      GTEST_SKIP() << "target not met yet: " << why << " (docs/results.md)";     \
+  } while (0)
