@@ -226,7 +226,10 @@ TEST(YamlFile, TextsThatHangOpenCVAreRefusedFirst) {
            {"%YAML:1.0\n h: 0\n---\n-", "line 3: a second YAML document ('---')"},
            {"%YAML:1.0\n  h: 0\n k: 1\n", "line 3: indented less than the document's first line (line 2)"},
            {"%YAML:1.0\nK: [1, 2,\n---\n-\n", "line 3: a second YAML document ('---')"},
-           {"%YAML:1.0\n---\nh: 0\n...\n-", "line 4: a second YAML document ('...')"}}) {
+           {"%YAML:1.0\n---\nh: 0\n...\n-", "line 4: a second YAML document ('...')"},
+           // the second fuzz_scene finding (after 25,000 runs), reduced
+           {"%YAML:1.\n---...-}, { un_0, box_1 ] }\n", "line 2: text after '---'"},
+           {"%YAML:1.0\nh: 0\n---x\n-", "line 3: a second YAML document ('---')"}}) {
     { std::ofstream(tmp / "hang.yaml") << text; }
     try {
       load_rig(tmp / "hang.yaml");
@@ -271,4 +274,47 @@ TEST(YamlFile, StructureRuleAcceptsEveryFileWeRead) {
     }
   }
   EXPECT_GT(seen, 20u);
+}
+
+// Several outputs appear together or not at all (issue #27: a full disk left the first ones).
+TEST(OutputBatch, CommitsAllOrLeavesNothing) {
+  TempDir tmp;
+  {
+    OutputBatch batch;
+    write_text_atomically(tmp / "a.txt", "a");
+    write_text_atomically(tmp / "new" / "deeper" / "b.txt", "b");
+    EXPECT_FALSE(fs::exists(tmp / "a.txt"));  // staged, not yet in place
+    OutputBatch inner;                        // joins: its commit is the outer one's
+    write_text_atomically(tmp / "c.txt", "c");
+    inner.commit();
+    EXPECT_FALSE(fs::exists(tmp / "c.txt"));
+    batch.commit();
+  }
+  EXPECT_EQ(read_text_file(tmp / "a.txt"), "a");
+  EXPECT_EQ(read_text_file(tmp / "new" / "deeper" / "b.txt"), "b");
+  EXPECT_EQ(read_text_file(tmp / "c.txt"), "c");
+
+  TempDir tmp2;
+  try {
+    OutputBatch batch;
+    write_text_atomically(tmp2 / "a.txt", "a");
+    write_image(tmp2 / "out" / "grid.png", cv::Mat(4, 4, CV_8UC1, cv::Scalar(7)));
+    write_atomically(tmp2 / "c.ply", [](const fs::path&) { throw_bad_input("c.ply", "disk full"); });
+    batch.commit();
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ExitCode::bad_input);
+  }
+  EXPECT_TRUE(fs::is_empty(tmp2.path())) << "temporaries, outputs or created directories left behind";
+
+  TempDir tmp3;  // an exception other than ours (an encoder's, a bug) cleans up as well
+  try {
+    OutputBatch batch;
+    write_text_atomically(tmp3 / "a.txt", "a");
+    write_atomically(tmp3 / "b.txt", [](const fs::path&) { throw std::runtime_error("x"); });
+  } catch (const std::runtime_error&) {
+  }
+  EXPECT_TRUE(fs::is_empty(tmp3.path()));
+  write_text_atomically(tmp3 / "d.txt", "d");  // no batch any more: written at once
+  EXPECT_EQ(read_text_file(tmp3 / "d.txt"), "d");
 }

@@ -920,7 +920,8 @@ json process_pair(const PairInput& in, const DisparityOptions& options, const Di
   DisparityOptions o = options;
   o.fill = o.fill || !out.filled.empty();
   const DisparityResult r = compute_disparity(left, right, o);
-  // Everything computed: now write.
+  // Everything computed: now write, every file or none (a failed later write removes the earlier).
+  OutputBatch outputs;
   json rec;
   write_pfm(out.disparity, r.disparity);
   rec["disparity"] = out.disparity.string();
@@ -960,6 +961,7 @@ json process_pair(const PairInput& in, const DisparityOptions& options, const Di
   rec["width"] = left.cols;
   rec["height"] = left.rows;
   rec["method"] = to_string(options.method);
+  outputs.commit();
   return rec;
 }
 

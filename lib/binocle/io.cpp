@@ -34,12 +34,57 @@ fs::path temporary_beside(const fs::path& path) {
   return parent.empty() ? fs::path(name) : parent / name;
 }
 
+thread_local OutputBatch::State* active_batch = nullptr;
+
+}  // namespace
+
+struct OutputBatch::State {
+  struct Staged {
+    fs::path tmp, target, shown;  // shown: the name the user gave, for messages
+  };
+  std::vector<Staged> staged;
+  std::vector<fs::path> created_dirs;  // outermost first
+  bool committed = false;
+};
+
+OutputBatch::OutputBatch() {
+  if (active_batch != nullptr) return;  // joins the outer batch
+  state_ = std::make_unique<State>();
+  active_batch = state_.get();
+}
+
+OutputBatch::~OutputBatch() {
+  if (!state_) return;
+  active_batch = nullptr;
+  if (state_->committed) return;
+  std::error_code ignored;
+  for (const auto& s : state_->staged) fs::remove(s.tmp, ignored);
+  for (auto it = state_->created_dirs.rbegin(); it != state_->created_dirs.rend(); ++it)
+    fs::remove(*it, ignored);  // only if empty
+}
+
+void OutputBatch::commit() {
+  if (!state_ || state_->committed) return;
+  for (const auto& s : state_->staged) {
+    std::error_code ec;
+    fs::rename(s.tmp, s.target, ec);
+    if (ec) throw_bad_input(s.shown.string(), "cannot write: " + ec.message());
+  }
+  state_->committed = true;
+}
+
+namespace {
+
 void ensure_parent(const fs::path& path) {
   const auto parent = path.parent_path();
   if (!parent.empty() && !fs::exists(parent)) {
+    std::vector<fs::path> missing;  // the directories this call creates, outermost first
+    for (fs::path p = parent; !p.empty() && !fs::exists(p); p = p.parent_path()) missing.insert(missing.begin(), p);
     std::error_code ec;
     fs::create_directories(parent, ec);
     if (ec) throw_bad_input(parent.string(), "cannot create directory: " + ec.message());
+    if (active_batch != nullptr)
+      active_batch->created_dirs.insert(active_batch->created_dirs.end(), missing.begin(), missing.end());
   }
 }
 
@@ -303,6 +348,15 @@ void write_atomically(const fs::path& path, const std::function<void(const fs::p
       throw_bad_input(path.string(), "cannot write in " + dir.string() + ": " + std::strerror(errno));
     }
     ::close(fd);
+  }
+  if (active_batch != nullptr) {  // renamed at the batch's commit, removed by the batch otherwise
+    active_batch->staged.push_back({tmp, target, path});
+    try {
+      write(tmp);
+    } catch (const cv::Exception& e) {
+      throw_bad_input(path.string(), std::string("cannot write: ") + e.err);
+    }
+    return;
   }
   using_temporary(tmp, path, [&] {
     write(tmp);

@@ -26,6 +26,25 @@ namespace fs = std::filesystem;
 // renamed over. An unwritable directory is bad input naming it.
 void write_atomically(const fs::path& path, const std::function<void(const fs::path& tmp)>& write);
 void write_text_atomically(const fs::path& path, const std::string& text);
+
+// Outputs that appear together or not at all. While a batch lives on this thread, write_atomically
+// writes each file to its temporary but leaves the rename to commit(), which renames them all in
+// the order written; a batch destroyed before commit() (an error, an interrupt) removes its
+// temporaries and the directories its writes created. A batch opened inside another joins it
+// (the outer one commits). Device and FIFO targets are written at once, as without a batch.
+class OutputBatch {
+ public:
+  OutputBatch();
+  ~OutputBatch();
+  OutputBatch(const OutputBatch&) = delete;
+  OutputBatch& operator=(const OutputBatch&) = delete;
+  void commit();
+
+  struct State;
+
+ private:
+  std::unique_ptr<State> state_;  // null when joined to an outer batch
+};
 // A whole file as text; throws bad_input naming it when missing or unreadable.
 std::string read_text_file(const fs::path& path);
 

@@ -15,8 +15,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
-bool is_separator(std::string_view line) {  // "---" or "..." alone or before a space
-  return (line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0) && (line.size() == 3 || line[3] == ' ');
+// OpenCV's parser takes any line starting "---" or "..." as a document's start or end, whatever
+// follows on the line.
+bool is_document_marker(std::string_view content) { return content.rfind("---", 0) == 0 || content.rfind("...", 0) == 0; }
+
+bool blank_or_comment(std::string_view rest) {
+  const size_t first = rest.find_first_not_of(" \t");
+  return first == std::string_view::npos || rest[first] == '#';
 }
 
 // OpenCV also reads gzipped, XML and JSON storage by path; the structure rule is YAML's.
@@ -45,13 +50,17 @@ std::string yaml_structure_problem(std::string_view text) {
     if (indent == std::string_view::npos || line[indent] == '#') continue;  // blank or comment
     const std::string_view content = line.substr(indent);
     if (root_indent == std::string_view::npos) {  // before the document's first node
-      if (indent == 0 && (content[0] == '%' || is_separator(content))) continue;
+      if (indent == 0 && content[0] == '%') continue;
+      if (indent == 0 && content.rfind("---", 0) == 0) {
+        if (blank_or_comment(content.substr(3))) continue;
+        return "line " + std::to_string(line_no) + ": text after '---' (start the document on the next line)";
+      }
       root_indent = indent;
       root_line = line_no;
       continue;
     }
     const std::string where = "line " + std::to_string(line_no) + ": ";
-    if (indent == 0 && is_separator(content))
+    if (is_document_marker(content))
       return where + "a second YAML document ('" + std::string(content.substr(0, 3)) + "'); one document per file";
     if (indent < root_indent)
       return where + "indented less than the document's first line (line " + std::to_string(root_line) + ")";

@@ -16,10 +16,11 @@ namespace binocle {
 cv::FileStorage open_yaml_file(const std::filesystem::path& path, const std::string& what);
 
 // The line-level rule checked before OpenCV 4.6's YAML parser sees the text, "" when it holds:
-// one document (no "---" or "..." line after the first node) and no line indented less than the
-// first node's. The parser loops forever when a second document starts with "-", which the
-// first rule excludes, and ends the first document early at a less-indented line, which the second
-// excludes. Blank and comment lines and the leading "%YAML" and "---" lines are not counted.
+// one document (no line starting "---" or "..." after the first node, nothing but a comment after
+// the leading "---") and no line indented less than the first node's. The parser loops forever
+// when a second document starts with "-", which the first rule excludes, and ends the first
+// document early at a less-indented line, which the second excludes. Blank and comment lines and
+// the leading "%YAML" and "---" lines are not counted.
 std::string yaml_structure_problem(std::string_view text);
 
 // The same for YAML text already in memory (`name` is the file it came from, for messages).

@@ -236,10 +236,12 @@ int main(int argc, char** argv) {
     res.report["meta"] = meta_json(inputs);
     res.report["rig"] = a.output;
     log_summary(res.report);
+    OutputBatch outputs;  // the rig, coverage, camera_info and report: all or none
     save_rig(a.output, res.rig, provenance().to_line());
     if (!a.coverage.empty()) write_image(a.coverage, res.coverage);
     if (!a.export_ros.empty()) export_ros(a.export_ros, res.rig);
     write_json(a.report, res.report);
+    outputs.commit();
     spdlog::info("wrote {}", a.output);
     return 0;
   });
