@@ -17,6 +17,7 @@
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
 #include "binocle/stripes_kernels.hpp"
+#include "binocle/stripes_ridge.hpp"
 
 namespace binocle {
 namespace {
@@ -648,8 +649,11 @@ void fill_gaps(Chain& c, bool horizontal, const cv::Mat& r, const cv::Mat& sat_s
 // thr_low > 0: hysteresis, a second pass at thr_low adds the weaker runs (not reaching thr) of a
 // stripe; chains with fewer than 3 strong candidates are dropped unless, their gaps filled (`guided`,
 // see fill_gaps), they have weak_min_points.
+// ridge_mask (may be empty): a last pass over its pixels (ridge_support) adds the runs that reach
+// neither threshold, measured with `dim`'s contrast, counted as strong (their line was detected).
 std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr, int thr_low,
-                               const StripeOptions& o, const StripeOptions& weak, const StripeOptions& guided) {
+                               const StripeOptions& o, const StripeOptions& weak, const StripeOptions& guided,
+                               const cv::Mat& ridge_mask = cv::Mat(), const StripeOptions* dim = nullptr) {
   std::vector<uint32_t> hits;
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
@@ -660,10 +664,17 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
   const bool want_v = o.orientation != StripeOrientation::horizontal;
   const bool hysteresis = thr_low > 0 && thr_low < thr;
 
-  for (int pass = 0; pass < (hysteresis ? 2 : 1); ++pass) {
-    find_hits(det, pass == 0 ? thr : thr_low, hits);
-    const int strong_thr = pass == 0 ? 0 : thr;
-    const StripeOptions& po = pass == 0 ? o : weak;  // continuations: the lower contrast
+  const int passes = hysteresis ? 2 : 1;
+  const bool ridge_pass = !ridge_mask.empty() && dim;
+  for (int pass = 0; pass < passes + (ridge_pass ? 1 : 0); ++pass) {
+    const bool rp = pass == passes;
+    if (rp) find_hits(ridge_mask, 1, hits);
+    else find_hits(det, pass == 0 ? thr : thr_low, hits);
+    // The ridge pass measures every run of its own (a run an earlier pass could not measure at its
+    // contrast is measured again at dim's); those duplicating an earlier centre are dropped below.
+    const int strong_thr = rp ? 0 : pass == 0 ? 0 : thr;
+    const StripeOptions& po = rp ? *dim : pass == 0 ? o : weak;  // continuations: the lower contrast
+    const size_t h0 = hcands.size(), v0 = vcands.size();
     if (want_v) {  // row scan: runs along x in each row
       size_t i = 0;
       while (i < hits.size()) {
@@ -696,6 +707,22 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
             [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf, strong_thr,
             det.data + size_t(x), det.step[0]);
       }
+    }
+    if (rp) {
+      auto keep_new = [](std::vector<Candidate>& cands, size_t first, int lines) {
+        std::vector<std::vector<double>> seen(size_t(std::max(lines, 0)));
+        for (size_t k = 0; k < first; ++k) seen[size_t(cands[k].s)].push_back(cands[k].t);
+        size_t w = first;
+        for (size_t k = first; k < cands.size(); ++k) {
+          const auto& ts = seen[size_t(cands[k].s)];
+          if (std::any_of(ts.begin(), ts.end(), [&](double t) { return std::abs(t - cands[k].t) < 1.5; })) continue;
+          cands[k].strong = true;
+          cands[w++] = cands[k];
+        }
+        cands.resize(w);
+      };
+      keep_new(hcands, h0, r.cols);
+      keep_new(vcands, v0, r.rows);
     }
   }
 
@@ -943,6 +970,9 @@ bool StripeOptions::validate(std::string* why) const {
   if (min_contrast < 0 || min_contrast > 255) return fail("min_contrast must be in [0, 255]");
   if (!(noise_contrast == -1 || (noise_contrast >= 0 && noise_contrast <= 100)))
     return fail("noise_contrast must be -1 (auto) or in [0, 100] (0 = off)");
+  if (ridge < -1 || ridge > 1) return fail("ridge must be -1 (auto), 0 or 1");
+  if (ridge_length_px < 3 || ridge_length_px > 101) return fail("ridge_length_px must be in [3, 101]");
+  if (!(ridge_z >= 2 && ridge_z <= 50)) return fail("ridge_z must be in [2, 50]");
   if (saturation_level < 1 || saturation_level > 256) return fail("saturation_level must be in [1, 256]");
   if (!(steger_sigma_px >= 0.5 && steger_sigma_px <= 10)) return fail("steger_sigma_px must be in [0.5, 10]");
   if (max_width_px < 1 || max_width_px > 60) return fail("max_width_px must be in [1, 60]");
@@ -984,6 +1014,9 @@ json to_json(const StripeOptions& o) {
               {"hysteresis", o.hysteresis < 0 ? json("auto") : json(o.hysteresis == 1)},
               {"weak_contrast", o.weak_contrast},
               {"weak_min_points", o.weak_min_points},
+              {"ridge", o.ridge},
+              {"ridge_length_px", o.ridge_length_px},
+              {"ridge_z", o.ridge_z},
               {"saturation_level", o.saturation_level},
               {"method", to_string(o.method)},
               {"steger_sigma_px", o.steger_sigma_px},
@@ -1054,6 +1087,9 @@ void from_json(const json& j, StripeOptions& o, const std::string& name) {
   }
   get("weak_contrast", o.weak_contrast);
   get("weak_min_points", o.weak_min_points);
+  get("ridge", o.ridge);
+  get("ridge_length_px", o.ridge_length_px);
+  get("ridge_z", o.ridge_z);
   get("saturation_level", o.saturation_level);
   get("steger_sigma_px", o.steger_sigma_px);
   get("max_width_px", o.max_width_px);
@@ -1529,8 +1565,20 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   const int low = o.hysteresis == 1 && o.threshold == 0 ? std::clamp(background + std::max(1, weak.min_contrast), 1, 255) : 0;
   StripeOptions guided = weak;  // fill_gaps: at a known position, 4 sigma of the noise
   guided.min_contrast = std::min(weak.min_contrast, std::max(3, int(std::ceil(4.0 * sigma))));
+  // Dim stripes by their direction (a response of the laser light alone, full resolution).
+  const bool ridge = (o.ridge == 1 || (o.ridge < 0 && o.noise_contrast > 0)) && o.threshold == 0 && o.grid_k == 1 &&
+                     (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio);
+  cv::Mat ridge_mask;
+  StripeOptions dim = weak;
+  if (ridge) {
+    RidgeSupportOptions ro;
+    ro.half_length_px = o.ridge_length_px / 2;
+    ro.z = o.ridge_z;
+    ridge_mask = ridge_support(det, ro).mask;
+    dim.min_contrast = std::min(weak.min_contrast, std::max(2, int(std::ceil(2.0 * sigma))));
+  }
   if (o.grid_k == 1) {
-    set.stripes = extract_at(det, r, sat, set.threshold_used, low, strong, weak, guided);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, strong, weak, guided, ridge_mask, &dim);
     if (o.end_edge_px > 0 && !off.empty()) end_edge::refine(off, set.stripes, o.end_edge_px);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.

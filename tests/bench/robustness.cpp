@@ -675,6 +675,10 @@ void stage_walls(const Context& c, Table& t, int k) {
   }
   int rec_n = 0;
   for (size_t i = 0; i < tl.size(); ++i) rec_n += both[i] && recovered[i];
+  if (c.verbose)
+    std::fprintf(stderr, "stripes draw %d: recall %.1f %% (%d of %d), outliers %.2f %% (%d of %zu), 3D RMS %.3f mm\n", k,
+                 100.0 * rec_n / visible, rec_n, visible, proj.empty() ? 0.0 : 100.0 * outliers / double(proj.size()),
+                 outliers, proj.size(), inl ? std::sqrt(acc / inl) : 0.0);
   t.add("stripes", "stereo recall", "%", 98, false, "draw", 100.0 * rec_n / visible);
   t.add("stripes", "stereo outliers (> 1 px)", "%", 0.5, true, "draw", proj.empty() ? 0.0 : 100.0 * outliers / double(proj.size()));
   t.add("stripes", "3D RMS at 0.5 m", "mm", 0.3, true, "draw", inl ? std::optional<double>(std::sqrt(acc / inl)) : std::nullopt);
