@@ -14,6 +14,7 @@
 #include "binocle/rig.hpp"
 #include "binocle/triangulation.hpp"
 #include "binocle/stripes.hpp"
+#include "binocle/stripes_ridge.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -717,4 +718,90 @@ TEST_F(Stripes, NoiseContrastKeepsADimLaserAndNoNoise) {
     m->convertTo(*m, CV_8U);
   }
   EXPECT_TRUE(extract_stripes(on2, off2, o).stripes.empty());
+}
+
+// The ridge pass (stripes_ridge.hpp) against a per-pixel gate: a laser about 4 sigma of the
+// laser-off difference's noise per pixel, at four angles to the rows, beside a bright one. Its
+// centres within 1 px of the truth, with and without the pass; noise alone (white and blurred, at
+// three levels) gives no stripe and next to no ridge pixels.
+TEST_F(Stripes, RidgePassKeepsAFourSigmaLaserAtAnyAngleAndNoNoise) {
+  Scene sc;
+  sc.ambient = 40;
+  const double noise = 2.0;  // each frame's: 2.8 in their difference
+  for (const double deg : {10.0, 35.0, 60.0, 80.0}) {
+    const double a = deg * CV_PI / 180;
+    // steeper than 45 deg: u = f(v) (one truth per row), else v = f(u)
+    const Curve dim = deg > 45 ? Curve{[a](double v) { return 300.2 + (v - 240) / std::tan(a); }, false, 20, 460}
+                               : Curve{[a](double u) { return 250.4 + (u - 320) * std::tan(a); }, true, 20, 620};
+    const Curve bright{[](double v) { return 100.3 + 0.05 * v; }, false, 0, 1e9};
+    const Rendered rb = render(sc, {bright}), rd = render(sc, {dim});
+    cv::Mat fa, fb;
+    rb.image.convertTo(fa, CV_64F);
+    rd.image.convertTo(fb, CV_64F);
+    // peak 11.2 grey levels (the render's 180 x 0.062): 4 sigma of the difference's noise
+    cv::Mat on = (fa - sc.ambient) * 0.2 + (fb - sc.ambient) * 0.062 + sc.ambient, off(sc.size, CV_64F, cv::Scalar(sc.ambient));
+    cv::RNG rng(uint64_t(100 + deg));
+    cv::Mat n(sc.size, CV_64F);
+    for (cv::Mat* m : {&on, &off}) {
+      rng.fill(n, cv::RNG::NORMAL, 0, noise);
+      *m += n;
+      m->convertTo(*m, CV_8U);
+    }
+    Score s[2];
+    for (const int ridge : {0, 1}) {
+      StripeOptions o;
+      o.segmentation = Segmentation::difference;
+      o.hysteresis = 1;
+      o.noise_contrast = 8;
+      o.ridge = ridge;
+      const StripeSet set = extract_stripes(on, off, o);
+      double acc = 0;
+      int wrong = 0;
+      for (const auto& st : set.stripes) {
+        if (st.horizontal != dim.horizontal) continue;
+        for (const auto& p : st.points) {
+          const double key = st.horizontal ? p.u : p.v, val = st.horizontal ? p.v : p.u;
+          const double e = val - dim.f(key);
+          if (std::abs(e) > 1.0) {
+            wrong += std::abs(e) < 20;  // near the dim line but off it (the bright line is far)
+            continue;
+          }
+          acc += e * e;
+          ++s[ridge].matched;
+        }
+      }
+      s[ridge].expected = int(dim.s1 - dim.s0) + 1;
+      s[ridge].rms = s[ridge].matched ? std::sqrt(acc / s[ridge].matched) : 1e9;
+      std::printf("  4-sigma laser at %2.0f deg, ridge %d: %d/%d centres within 1 px, RMS %.3f px, %d off by 1-20 px\n",
+                  deg, ridge, s[ridge].matched, s[ridge].expected, s[ridge].rms, wrong);
+      if (ridge) {
+        EXPECT_GE(s[1].matched, 0.9 * s[1].expected) << deg << " deg";
+        EXPECT_LE(s[1].rms, 0.35) << deg << " deg";
+        EXPECT_LE(wrong, 0.02 * s[1].expected) << deg << " deg";
+      }
+    }
+    EXPECT_LE(s[0].matched, 0.5 * s[0].expected) << deg << " deg: the per-pixel gate alone";
+  }
+  for (const double sigma : {0.7, 2.0, 4.0})
+    for (const double blur : {0.0, 1.0}) {
+      cv::RNG rng(uint64_t(7 + 10 * sigma + blur));
+      cv::Mat on(sc.size, CV_64F, cv::Scalar(sc.ambient)), off = on.clone(), n(sc.size, CV_64F);
+      for (cv::Mat* m : {&on, &off}) {
+        rng.fill(n, cv::RNG::NORMAL, 0, sigma);
+        if (blur > 0) cv::GaussianBlur(n, n, {0, 0}, blur), n *= 2.5;  // blurred noise of about sigma's spread
+        *m += n;
+        m->convertTo(*m, CV_8U);
+      }
+      StripeOptions o;
+      o.segmentation = Segmentation::difference;
+      o.hysteresis = 1;
+      o.noise_contrast = 8;
+      o.ridge = 1;
+      const cv::Mat r = stripe_response(on, off, o);
+      const RidgeSupport rs = ridge_support(r, RidgeSupportOptions{});
+      const double fa = cv::countNonZero(rs.mask) / double(r.total());
+      std::printf("  noise %.1f blur %.0f: %d ridge centres, ridge pixels %.2e of the image\n", sigma, blur, rs.centres, fa);
+      EXPECT_LE(fa, 1e-3) << "noise " << sigma << " blur " << blur;
+      EXPECT_TRUE(extract_stripes(on, off, o).stripes.empty()) << "noise " << sigma << " blur " << blur;
+    }
 }

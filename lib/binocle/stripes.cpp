@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <numeric>
 #include <string_view>
@@ -650,10 +651,13 @@ void fill_gaps(Chain& c, bool horizontal, const cv::Mat& r, const cv::Mat& sat_s
 // stripe; chains with fewer than 3 strong candidates are dropped unless, their gaps filled (`guided`,
 // see fill_gaps), they have weak_min_points.
 // ridge_mask (may be empty): a last pass over its pixels (ridge_support) adds the runs that reach
-// neither threshold, measured with `dim`'s contrast, counted as strong (their line was detected).
+// neither threshold, measured with `dim`'s contrast on ridge_r (r smoothed, CV_32F: a centre of a
+// few sigmas per pixel is measured on the light of its neighbours along the stripe too), counted
+// as strong (their line was detected).
 std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::Mat& sat_src, int thr, int thr_low,
                                const StripeOptions& o, const StripeOptions& weak, const StripeOptions& guided,
-                               const cv::Mat& ridge_mask = cv::Mat(), const StripeOptions* dim = nullptr) {
+                               const cv::Mat& ridge_mask = cv::Mat(), const cv::Mat& ridge_r = cv::Mat(),
+                               const StripeOptions* dim = nullptr) {
   std::vector<uint32_t> hits;
   const bool have_sat = !sat_src.empty();
   std::vector<Candidate> hcands, vcands;
@@ -665,7 +669,7 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
   const bool hysteresis = thr_low > 0 && thr_low < thr;
 
   const int passes = hysteresis ? 2 : 1;
-  const bool ridge_pass = !ridge_mask.empty() && dim;
+  const bool ridge_pass = !ridge_mask.empty() && !ridge_r.empty() && dim;
   for (int pass = 0; pass < passes + (ridge_pass ? 1 : 0); ++pass) {
     const bool rp = pass == passes;
     if (rp) find_hits(ridge_mask, 1, hits);
@@ -683,6 +687,13 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
         while (i < hits.size() && int(hits[i] >> 16) == y) pos.push_back(int(hits[i++] & 0xffff));
         const uint8_t* row = r.ptr<uint8_t>(y);
         const uint8_t* srow = have_sat ? sat_src.ptr<uint8_t>(y) : nullptr;
+        if (rp) {
+          const float* frow = ridge_r.ptr<float>(y);
+          measure_line(
+              y, pos.data(), int(pos.size()), r.cols, po, [&](int x) { return frow[x]; },
+              [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf, strong_thr, det.ptr<uint8_t>(y), 1);
+          continue;
+        }
         measure_line(
             y, pos.data(), int(pos.size()), r.cols, po, [&](int x) { return row[x]; },
             [&](int x) { return srow[x]; }, have_sat, vcands, buf, sbuf, strong_thr, det.ptr<uint8_t>(y), 1);
@@ -702,6 +713,15 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
       for (int x = 0; x < r.cols; ++x) {
         const int n = start[size_t(x) + 1] - start[size_t(x)];
         if (n == 0) continue;
+        if (rp) {
+          const size_t fstep = ridge_r.step[0] / sizeof(float);
+          const float* fbase = ridge_r.ptr<float>(0) + x;
+          measure_line(
+              x, ys.data() + start[size_t(x)], n, r.rows, po, [&](int y) { return fbase[size_t(y) * fstep]; },
+              [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf, strong_thr,
+              det.data + size_t(x), det.step[0]);
+          continue;
+        }
         measure_line(
             x, ys.data() + start[size_t(x)], n, r.rows, po, [&](int y) { return base[size_t(y) * step + size_t(x)]; },
             [&](int y) { return sbase[size_t(y) * sstep + size_t(x)]; }, have_sat, hcands, buf, sbuf, strong_thr,
@@ -1568,17 +1588,24 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   // Dim stripes by their direction (a response of the laser light alone, full resolution).
   const bool ridge = (o.ridge == 1 || (o.ridge < 0 && o.noise_contrast > 0)) && o.threshold == 0 && o.grid_k == 1 &&
                      (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio);
-  cv::Mat ridge_mask;
+  cv::Mat ridge_mask, ridge_r;
   StripeOptions dim = weak;
   if (ridge) {
     RidgeSupportOptions ro;
     ro.half_length_px = o.ridge_length_px / 2;
     ro.z = o.ridge_z;
     ridge_mask = ridge_support(det, ro).mask;
-    dim.min_contrast = std::min(weak.min_contrast, std::max(2, int(std::ceil(2.0 * sigma))));
+    r.convertTo(ridge_r, CV_32F);
+    cv::GaussianBlur(ridge_r, ridge_r, {0, 0}, ro.sigma_px);
+    // The centre's contrast gate on the smoothed response: 3 sigma of its own noise (MAD over every
+    // 4th pixel and row; the stripes are a few % of them).
+    std::vector<double> smp;
+    for (int y = 0; y < ridge_r.rows; y += 4)
+      for (int x = 0; x < ridge_r.cols; x += 4) smp.push_back(ridge_r.at<float>(y, x));
+    dim.min_contrast = std::min(weak.min_contrast, std::max(1, int(std::ceil(3.0 * mad_sigma(std::move(smp))))));
   }
   if (o.grid_k == 1) {
-    set.stripes = extract_at(det, r, sat, set.threshold_used, low, strong, weak, guided, ridge_mask, &dim);
+    set.stripes = extract_at(det, r, sat, set.threshold_used, low, strong, weak, guided, ridge_mask, ridge_r, &dim);
     if (o.end_edge_px > 0 && !off.empty()) end_edge::refine(off, set.stripes, o.end_edge_px);
   } else {
     // Seed 004's k x k segmentation: block means, then the same centre line at block scale.

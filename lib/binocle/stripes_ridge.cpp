@@ -86,10 +86,11 @@ RidgeSupport ridge_support(const cv::Mat& response, const RidgeSupportOptions& o
     const float side = 0.5f * (sample(g, float(q.x) + w * q.nx, float(q.y) + w * q.ny) +
                                sample(g, float(q.x) - w * q.nx, float(q.y) - w * q.ny));
     const float half = side + 0.5f * (top - side);
+    // Half-pixel steps: the band has no holes along the scan lines (a hole would split its run).
     for (int dir = -1; dir <= 1; dir += 2)
-      for (int j = 1; j <= int(w); ++j) {
-        const int x = int(std::lround(float(q.x) + float(dir * j) * q.nx));
-        const int y = int(std::lround(float(q.y) + float(dir * j) * q.ny));
+      for (int j = 1; j <= int(2 * w); ++j) {
+        const int x = int(std::lround(float(q.x) + 0.5f * float(dir * j) * q.nx));
+        const int y = int(std::lround(float(q.y) + 0.5f * float(dir * j) * q.ny));
         if (x < 0 || y < 0 || x >= g.cols || y >= g.rows || g.at<float>(y, x) < half) break;
         out.mask.at<uint8_t>(y, x) = 255;
       }
