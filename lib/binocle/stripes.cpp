@@ -675,7 +675,8 @@ std::vector<Stripe> extract_at(const cv::Mat& det, const cv::Mat& r, const cv::M
     if (rp) find_hits(ridge_mask, 1, hits);
     else find_hits(det, pass == 0 ? thr : thr_low, hits);
     // The ridge pass measures every run of its own (a run an earlier pass could not measure at its
-    // contrast is measured again at dim's); those duplicating an earlier centre are dropped below.
+    // contrast is measured again at dim's; skipping the runs that reach the threshold lost dim
+    // lasers' brighter pieces, docs/robustness.md); those duplicating an earlier centre are dropped below.
     const int strong_thr = rp ? 0 : pass == 0 ? 0 : thr;
     const StripeOptions& po = rp ? *dim : pass == 0 ? o : weak;  // continuations: the lower contrast
     const size_t h0 = hcands.size(), v0 = vcands.size();
