@@ -991,7 +991,7 @@ bool StripeOptions::validate(std::string* why) const {
   if (min_contrast < 0 || min_contrast > 255) return fail("min_contrast must be in [0, 255]");
   if (!(noise_contrast == -1 || (noise_contrast >= 0 && noise_contrast <= 100)))
     return fail("noise_contrast must be -1 (auto) or in [0, 100] (0 = off)");
-  if (ridge < -1 || ridge > 1) return fail("ridge must be -1 (auto), 0 or 1");
+  if (ridge < 0 || ridge > 1) return fail("ridge must be 0 or 1");
   if (ridge_length_px < 3 || ridge_length_px > 101) return fail("ridge_length_px must be in [3, 101]");
   if (!(ridge_z >= 2 && ridge_z <= 50)) return fail("ridge_z must be in [2, 50]");
   if (saturation_level < 1 || saturation_level > 256) return fail("saturation_level must be in [1, 256]");
@@ -1587,7 +1587,7 @@ StripeSet extract_stripes(const cv::Mat& image, const cv::Mat& off, const Stripe
   StripeOptions guided = weak;  // fill_gaps: at a known position, 4 sigma of the noise
   guided.min_contrast = std::min(weak.min_contrast, std::max(3, int(std::ceil(4.0 * sigma))));
   // Dim stripes by their direction (a response of the laser light alone, full resolution).
-  const bool ridge = (o.ridge == 1 || (o.ridge < 0 && o.noise_contrast > 0)) && o.threshold == 0 && o.grid_k == 1 &&
+  const bool ridge = o.ridge == 1 && o.threshold == 0 && o.grid_k == 1 &&
                      (o.segmentation == Segmentation::difference || o.segmentation == Segmentation::ratio);
   cv::Mat ridge_mask, ridge_r;
   StripeOptions dim = weak;

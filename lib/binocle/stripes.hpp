@@ -89,11 +89,13 @@ struct StripeOptions {
                                 // measured again at the position interpolated along it (down to 4 sigma
                                 // of the noise). Vertical ones are not kept: mostly light along an
                                 // occluding edge that the vertical laser grazes (door jambs)
-  int ridge = -1;               // dim stripes by their direction (stripes_ridge.hpp): ridge centres whose
+  int ridge = 0;                // dim stripes by their direction (stripes_ridge.hpp): ridge centres whose
                                 // strength integrated along the ridge over ridge_length_px reaches ridge_z
                                 // robust sigmas of that strength over the image add their runs, measured
-                                // as any other, down to 2 sigma of the per-pixel noise. 1 on, 0 off, -1 =
-                                // auto: on with noise_contrast (stereo pairs with laser-off frames), else off
+                                // on the response smoothed like the detection, down to 3 sigma of its
+                                // noise. 1 on, 0 off (the default: on corridor_door_near it also finds the
+                                // far, faint stripes, mostly matched wrong; docs/robustness.md); needs a
+                                // difference/ratio response and the automatic threshold
   int ridge_length_px = 15;     // ridge: samples along the ridge the strength is integrated over, px
   double ridge_z = 6.0;         // ridge: threshold in robust sigmas of the integrated strength (a false-alarm rate)
   int saturation_level = 250;   // input pixels at or above this are saturated (excluded from fits)

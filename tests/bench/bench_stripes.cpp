@@ -118,6 +118,25 @@ void BM_OursColourAuto(benchmark::State& state, bool old) {
                                                 benchmark::Counter::kIsRate);
 }
 
+// A laser-off frame: the difference response with noise_contrast and hysteresis (binocle-stripes'
+// stereo setting), without and with the ridge pass, for its cost in one run.
+void BM_OursDifference(benchmark::State& state, bool ridge) {
+  cv::setNumThreads(1);
+  const cv::Mat img = stripe_image(0, 1);
+  cv::Mat off_bg(img.size(), CV_8U);
+  cv::RNG rng(3);
+  rng.fill(off_bg, cv::RNG::NORMAL, 20, 3);
+  StripeOptions o;
+  o.segmentation = Segmentation::difference;
+  o.noise_contrast = 8;
+  o.hysteresis = 1;
+  o.ridge = ridge ? 1 : 0;
+  state.SetLabel(ridge ? "ridge" : "no ridge");
+  for (auto _ : state) benchmark::DoNotOptimize(extract_stripes(img, off_bg, o));
+  state.counters["Mpix/s"] = benchmark::Counter(double(img.total()) * double(state.iterations()) / 1e6,
+                                                benchmark::Counter::kIsRate);
+}
+
 // `plain`: the matching without the steps of issue 21's second pass (smoothing along per-row
 // stripes, pieces between turns), for their cost in one run.
 void BM_StereoPair640x480(benchmark::State& state, bool old, bool plain = false) {
@@ -150,6 +169,8 @@ BENCHMARK_CAPTURE(BM_Ours, gaussian_grid9, CentreMethod::gaussian, 9)->Unit(benc
 BENCHMARK_CAPTURE(BM_OursColourAuto, default, false)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_OursColourAuto, avx2, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_OpenCvThresholdMoments)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_OursDifference, no_ridge, false)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_OursDifference, ridge, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_StereoPair640x480, default, false)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_StereoPair640x480, avx2, true)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_StereoPair640x480, plain, false, true)->Unit(benchmark::kMicrosecond);
