@@ -63,6 +63,7 @@ Inputs::Inputs(const std::vector<std::string>& args, const InputOptions& options
     }
     return;
   }
+  if (args.size() == 1 && options.need_right) throw_bad_input(args[0], "not a dataset directory");
   kind_ = Kind::images;
   InputFrame in{0, fs::path(args[0]).stem().string(), args[0], args.size() == 2 ? args[1] : "",
                 options.left_off, options.right_off, options.rig, json::object(), args[0]};

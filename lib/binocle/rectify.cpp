@@ -6,6 +6,8 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
+#include <spdlog/spdlog.h>
+
 #include "binocle/error.hpp"
 
 namespace binocle::rectify {
@@ -179,6 +181,67 @@ Rig prepare_rig(const Rig& rig, const Options& o) {
   if (o.alpha != -2) r.compute_rectification(o.alpha);
   else if (!r.has_rectification()) r.compute_rectification(0.0);
   return r;
+}
+
+FrameResult rectify_frame(const RectifyMaps& maps, const Rig& rig, const InputFrame& f, const fs::path& out,
+                          const Options& o, const std::string& rig_name, const std::function<void()>& before_write) {
+  const cv::Mat l = read_image(f.left), r = read_image(f.right);
+  for (const auto& [img, file] : {std::pair{l, f.left}, std::pair{r, f.right}})
+    check_size(img.size(), rig.image_size, file.string(), rig_name + " says", "wrong rig for these images?");
+  before_write();
+  cv::Mat lr, rr;
+  rectify_pair(maps, l, r, lr, rr);
+  const std::string name = f.left.stem().string() + ".png", rname = f.right.stem().string() + ".png";
+  write_image(out / "left" / name, lr);
+  write_image(out / "right" / rname, rr);
+  FrameResult res;
+  json& rec = res.record;
+  rec = f.record;
+  for (const auto& [key, path] : {std::pair{"left_off", f.left_off}, std::pair{"right_off", f.right_off}})
+    if (rec.contains(key) && !path.empty()) rec[key] = path.string();
+  // The laser-off pair is rectified with the laser-on pair: downstream stages see one geometry.
+  if (!f.left_off.empty() && !f.right_off.empty()) {
+    const cv::Mat lo = read_image(f.left_off), ro = read_image(f.right_off);
+    for (const auto& [img, file] : {std::pair{lo, f.left_off}, std::pair{ro, f.right_off}})
+      check_size(img.size(), rig.image_size, file.string(), "its laser-on image is");
+    cv::Mat lor, ror;
+    rectify_pair(maps, lo, ro, lor, ror);
+    fs::create_directories(out / "left_off");
+    fs::create_directories(out / "right_off");
+    write_image(out / "left_off" / name, lor);
+    write_image(out / "right_off" / rname, ror);
+    rec["left_off_raw"] = f.left_off.string();
+    rec["right_off_raw"] = f.right_off.string();
+    rec["left_off"] = (out / "left_off" / name).string();
+    rec["right_off"] = (out / "right_off" / rname).string();
+  }
+  rec["format"] = "binocle.rectify/1";
+  rec["frame"] = f.name;
+  rec["left_raw"] = f.left.string();
+  rec["right_raw"] = f.right.string();
+  rec["left"] = (out / "left" / name).string();
+  rec["right"] = (out / "right" / rname).string();
+  rec["rig"] = (out / "rig.yaml").string();
+  if (o.check) {
+    const auto c = check_vertical_disparity(lr, rr, o.check_options);
+    rec["check"] = c.to_json();
+    if (!c.conclusive) {
+      spdlog::warn("{}: check inconclusive: only {} matches", f.name, c.matches);
+    } else if (c.drifted) {
+      res.drifted = true;
+      spdlog::warn("{}: median |dy| {:.2f} px > {:.2f} px: the rig has moved, recalibrate it", f.name,
+                   c.median_abs_dy_px, o.check_options.threshold_px);
+    } else {
+      spdlog::info("{}: median |dy| {:.2f} px over {} matches: rectification holds", f.name, c.median_abs_dy_px,
+                   c.matches);
+    }
+  }
+  if (o.epilines) {
+    const fs::path e = out / "epilines" / name;
+    write_image(e, draw_epilines(lr, rr));
+    rec["epilines"] = e.string();
+  }
+  return res;
 }
 
 }  // namespace binocle::rectify

@@ -6,6 +6,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "binocle/inputs.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
 
@@ -53,5 +54,16 @@ struct Options {
 // Rectifies the rig as asked by the options (recomputes when alpha is given or the rig has
 // no rectification); the maps are made once per run.
 Rig prepare_rig(const Rig& rig, const Options& o);
+
+struct FrameResult {
+  json record;    // the frame's binocle.rectify/1 record (the input record's fields kept), without meta
+  bool drifted = false;  // --check found drift
+};
+
+// Rectifies one frame (and its laser-off pair, with the same maps) into `out`/left, right,
+// left_off, right_off, epilines (<stem>.png). The images are read and checked against the rig's
+// size (`rig_name` in the message) before `before_write` is called and anything is written.
+FrameResult rectify_frame(const RectifyMaps& maps, const Rig& rig, const InputFrame& frame, const fs::path& out,
+                          const Options& o, const std::string& rig_name, const std::function<void()>& before_write);
 
 }  // namespace binocle::rectify
