@@ -1,15 +1,14 @@
 // binocle-disparity: dense disparity (and depth, point clouds) of rectified stereo pairs.
 #include <iostream>
-#include <map>
 #include <sstream>
 
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
-#include "binocle/dataset.hpp"
 #include "binocle/disparity.hpp"
 #include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
 
 using namespace binocle;
 
@@ -41,12 +40,6 @@ directories; files are <frame>_disp.pfm, <frame>_disp.png, <frame>_color.png,
 stdout: one JSON record per pair (format binocle.disparity/1, docs/formats.md).
 Exit codes: 0 ok, 2 usage, 3 bad input (unreadable image, size mismatch, option a method
 does not allow), 1 internal.)";
-
-std::string frame_name(const json& rec, const fs::path& left, int index) {
-  if (rec.contains("frame") && rec["frame"].is_string()) return rec["frame"].get<std::string>();
-  if (!left.empty()) return left.stem().string();
-  return std::to_string(index);
-}
 
 }  // namespace
 
@@ -157,81 +150,41 @@ int main(int argc, char** argv) {
       check_image_output(fill_mask, "--fill-mask");
     }
 
-    std::map<std::string, Rig> rigs;
-    auto get_rig = [&](const std::string& path) -> const Rig& {
-      auto it = rigs.find(path);
-      if (it == rigs.end()) it = rigs.emplace(path, load_rig(path)).first;
-      return it->second;
-    };
-    auto emit = [&](json rec, const std::vector<std::string>& in_files) {
-      rec["format"] = "binocle.disparity/1";
-      rec["meta"] = meta_json(in_files);
-      write_stdout(rec.dump() + "\n");
-    };
-
-    // One pair.
-    if (inputs.size() == 2) {
-      PairInput in{inputs[0], inputs[1], std::nullopt, rig_path, rectify};
-      if (!rig_path.empty()) in.rig = get_rig(rig_path);
-      json rec = process_pair(in, o, {out_path, png16, color, conf, depth, ply, fill, fill_mask});
-      rec["left"] = inputs[0];
-      rec["right"] = inputs[1];
-      if (!rig_path.empty()) rec["rig"] = rig_path;
-      rec["frame"] = fs::path(inputs[0]).stem().string();
-      std::vector<std::string> files = {inputs[0], inputs[1]};
-      if (!rig_path.empty()) files.push_back(rig_path);
-      emit(rec, files);
-      return 0;
-    }
-
-    // A sequence: a dataset directory or records on stdin.
+    InputOptions io;
+    io.rig = rig_path;
+    io.need_right = true;
+    Inputs frames = open_inputs(inputs, io);
+    RigCache rigs;
+    Progress progress("disparity", frames.size());
+    // One pair: the outputs are files; a sequence: directories of <frame>_... files.
     auto out_in = [&](const std::string& dir, const std::string& name, const std::string& suffix) -> fs::path {
+      if (!frames.sequence()) return dir;
       return dir.empty() ? fs::path() : file_in_dir(dir, name, suffix, "frame " + name);
     };
-    auto run_one = [&](json rec, const fs::path& left, const fs::path& right, const std::string& rig_file, int index) {
-      if (interrupted()) return;
-      const std::string name = frame_name(rec, left, index);
-      PairInput in{left, right, std::nullopt, rig_file, rectify};
-      if (!rig_file.empty()) in.rig = get_rig(rig_file);
-      const DisparityOutputs out{out_in(out_path, name, "_disp.pfm"), out_in(png16, name, "_disp.png"),
-                                 out_in(color, name, "_color.png"),   out_in(conf, name, "_conf.pfm"),
-                                 out_in(depth, name, "_depth.pfm"),   out_in(ply, name, ".ply"),
-                                 out_in(fill, name, "_filled.pfm"),   out_in(fill_mask, name, "_filled_mask.png")};
-      const json r = process_pair(in, o, out);
-      for (const auto& [k, v] : r.items()) rec[k] = v;
-      rec["frame"] = name;
-      rec["left"] = left.string();
-      rec["right"] = right.string();
-      if (!rig_file.empty()) rec["rig"] = rig_file;
-      std::vector<std::string> files = {left.string(), right.string()};
-      if (!rig_file.empty()) files.push_back(rig_file);
-      emit(rec, files);
-      spdlog::debug("{}: valid {:.1f} % in {:.0f} ms", name, 100 * r["valid_fraction"].get<double>(),
-                    r["time_ms"].get<double>());
-    };
-    if (inputs[0] == "-") {
-      JsonLinesReader reader("-");
-      int index = 0;
-      while (auto rec = reader.next()) {
-        const PipelineRecord pr{*rec};
-        if (!pr.has("left") || !pr.has("right"))
-          throw_bad_input(reader.name() + ":" + std::to_string(reader.line_number()), "record needs left and right");
-        const std::string rig_file = pr.has("rig") ? pr.str("rig") : rig_path;
-        run_one(*rec, pr.str("left"), pr.str("right"), rig_file, index++);
-        if (interrupted()) break;
-      }
-      return 0;
-    }
-    const Dataset ds = open_dataset(inputs[0]);
-    if (!ds.stereo) throw_bad_input(inputs[0], "dataset has no right/ images");
-    const std::string rig_file = !rig_path.empty() ? rig_path : (ds.rig_path ? ds.rig_path->string() : "");
-    Progress progress("disparity", ds.frames.size());
-    for (const Frame& f : ds.frames) {
-      json rec = f.record;
-      rec["frame"] = f.name;
-      run_one(rec, f.left, f.right, rig_file, f.index);
-      progress.tick();
+    while (auto f = frames.next()) {
       if (interrupted()) break;
+      PairInput in{f->left, f->right, std::nullopt, f->rig.string(), rectify};
+      if (!f->rig.empty()) in.rig = rigs.get(f->rig);
+      const DisparityOutputs out{out_in(out_path, f->name, "_disp.pfm"), out_in(png16, f->name, "_disp.png"),
+                                 out_in(color, f->name, "_color.png"),   out_in(conf, f->name, "_conf.pfm"),
+                                 out_in(depth, f->name, "_depth.pfm"),   out_in(ply, f->name, ".ply"),
+                                 out_in(fill, f->name, "_filled.pfm"),   out_in(fill_mask, f->name, "_filled_mask.png")};
+      const json r = process_pair(in, o, out);
+      json rec = f->record;
+      for (const auto& [k, v] : r.items()) rec[k] = v;
+      if (!frames.sequence()) rec = r;
+      rec["left"] = f->left.string();
+      rec["right"] = f->right.string();
+      if (!f->rig.empty()) rec["rig"] = f->rig.string();
+      rec["frame"] = f->name;
+      std::vector<std::string> files = {f->left.string(), f->right.string()};
+      if (!f->rig.empty()) files.push_back(f->rig.string());
+      rec["format"] = "binocle.disparity/1";
+      rec["meta"] = meta_json(files);
+      write_stdout(rec.dump() + "\n");
+      spdlog::debug("{}: valid {:.1f} % in {:.0f} ms", f->name, 100 * r["valid_fraction"].get<double>(),
+                    r["time_ms"].get<double>());
+      if (frames.kind() == Inputs::Kind::dataset) progress.tick();
     }
     return 0;
   });
