@@ -6,9 +6,9 @@
 #include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
-#include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/heading.hpp"
+#include "binocle/inputs.hpp"
 #include "binocle/rig.hpp"
 
 using namespace binocle;
@@ -44,31 +44,20 @@ int main(int argc, char** argv) {
                        {"min_confidence", opt.min_confidence}, {"fov_deg", fov_deg}});
       return 0;
     }
-    // (frame name, image path) items.
-    std::vector<std::pair<std::string, fs::path>> items;
-    std::optional<JsonLinesReader> reader;
-    if (input == "-") {
-      reader.emplace("-");
-    } else if (fs::is_directory(input)) {
-      const Dataset ds = open_dataset(input);
-      if (rig_path.empty() && ds.rig_path) rig_path = ds.rig_path->string();
-      for (const auto& f : ds.frames) items.emplace_back(f.name, f.left);
-    } else {
-      items.emplace_back(fs::path(input).stem().string(), input);
-    }
+    InputOptions io;
+    io.rig = rig_path;
+    Inputs frames = open_inputs({input}, io);
     std::optional<Rig> rig;
-    if (!rig_path.empty()) rig = load_rig(rig_path);
     std::unique_ptr<HeadingEstimator> est;
     cv::Size size;
-    auto estimator_for = [&](const cv::Mat& img, const std::string& name) -> HeadingEstimator& {
+    auto estimator_for = [&](const cv::Mat& img, const std::string& name, const fs::path& rig_file) -> HeadingEstimator& {
       if (!est) {
         size = img.size();
+        if (!rig_file.empty()) rig = load_rig(rig_file);
         Camera cam;
         double pitch = 0;
         if (rig) {
-          if (rig->image_size != size)
-            throw_bad_input(name, cv::format("is %dx%d but the rig says %dx%d", size.width, size.height,
-                                             rig->image_size.width, rig->image_size.height));
+          check_size(size, rig->image_size, name, "the rig says");
           cam = rig->left;
           pitch = rig->mount_pitch_deg.value_or(0);
         } else {
@@ -81,14 +70,14 @@ int main(int argc, char** argv) {
           if (e.code() != ExitCode::bad_input) throw;
           throw_bad_input(name, e.what());
         }
-      } else if (img.size() != size) {
-        throw_bad_input(name, cv::format("is %dx%d, other frames are %dx%d", img.cols, img.rows, size.width, size.height));
+      } else {
+        check_size(img.size(), size, name, "earlier frames are");
       }
       return *est;
     };
-    auto process = [&](json record, const std::string& frame, const fs::path& path) {
+    auto process = [&](json record, const std::string& frame, const fs::path& path, const fs::path& rig_file) {
       const cv::Mat img = read_image(path, cv::IMREAD_GRAYSCALE);
-      HeadingEstimator& e = estimator_for(img, path.string());
+      HeadingEstimator& e = estimator_for(img, path.string(), rig_file);
       const HeadingResult r = e.estimate(img);
       record["format"] = "binocle.heading/1";
       record["frame"] = frame;
@@ -101,16 +90,8 @@ int main(int argc, char** argv) {
       record["meta"] = meta_json({path.string()});
       write_stdout(record.dump() + "\n");
     };
-    if (reader) {
-      while (auto rec = reader->next()) {
-        if (!rec->contains("left") || !(*rec)["left"].is_string())
-          throw_bad_input(reader->name(), "line " + std::to_string(reader->line_number()) + ": record has no 'left' image");
-        process(*rec, rec->value("frame", fs::path((*rec)["left"].get<std::string>()).stem().string()),
-                (*rec)["left"].get<std::string>());
-      }
-    } else {
-      for (const auto& [frame, path] : items) process(json::object(), frame, path);
-    }
+    while (auto f = frames.next())
+      process(frames.kind() == Inputs::Kind::records ? f->record : json::object(), f->name, f->left, f->rig);
     return 0;
   });
 }

@@ -5,8 +5,8 @@
 #include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
-#include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
 #include "binocle/stripes_job.hpp"
 
 using namespace binocle;
@@ -30,19 +30,6 @@ Examples:
   binocle-rectify --rig rig.yaml data/door -o rect | binocle-stripes - | binocle-measure -
 Exit codes: 0 ok, 2 usage, 3 bad input (unreadable image, size mismatch, rig without
 rectification for raw stereo, mono without a laser plane).)";
-
-struct Job {
-  std::string name;
-  fs::path left, right, left_off, right_off, rig;
-  json record = json::object();
-  bool rectified = false;  // a binocle-rectify record (it has `left_raw`): the pair is rectified already
-};
-
-fs::path beside(const fs::path& img, const std::string& dir) {
-  // dataset/left/x.png -> dataset/<dir>/x.png when it exists
-  const fs::path p = img.parent_path().parent_path() / dir / img.filename();
-  return fs::exists(p) ? p : fs::path();
-}
 
 }  // namespace
 
@@ -107,106 +94,59 @@ int main(int argc, char** argv) {
     if (inputs.empty()) throw Error(ExitCode::usage, "no input (an image, a pair, a dataset directory or -)");
     if (inputs.size() > 2) throw Error(ExitCode::usage, "at most two images (LEFT RIGHT)");
 
-    // The jobs.
-    std::vector<Job> jobs;
-    bool stdin_records = false;
-    std::unique_ptr<JsonLinesReader> reader;
-    if (inputs[0] == "-") {
-      stdin_records = true;
-      reader = std::make_unique<JsonLinesReader>("-");
-    } else if (inputs.size() == 1 && fs::is_directory(inputs[0])) {
-      const Dataset ds = open_dataset(inputs[0]);
-      for (const auto& f : ds.frames) {
-        Job j{f.name, f.left, f.right, beside(f.left, "left_off"), f.right.empty() ? fs::path() : beside(f.right, "right_off"),
-              rig_path.empty() ? ds.rig_path.value_or(fs::path()) : fs::path(rig_path), f.record};
-        jobs.push_back(std::move(j));
-      }
-    } else {
-      Job j;
-      j.left = inputs[0];
-      j.name = j.left.stem().string();
-      if (inputs.size() == 2) j.right = inputs[1];
-      j.left_off = left_off;
-      j.right_off = right_off;
-      j.rig = rig_path;
-      jobs.push_back(std::move(j));
-    }
-    const bool sequence = stdin_records || jobs.size() != 1;
+    InputOptions io;
+    io.rig = rig_path;
+    io.left_off = left_off;
+    io.right_off = right_off;
+    Inputs frames = open_inputs(inputs, io);
+    const bool sequence = frames.sequence() || frames.size() != 1;
     if (sequence) {
       if (!ply.empty()) fs::create_directories(ply);
       if (!overlay.empty()) fs::create_directories(overlay);
     }
-
-    std::map<std::string, Rig> rigs;
-    auto get_rig = [&](const fs::path& p) -> const Rig* {
-      if (p.empty()) return nullptr;
-      auto it = rigs.find(p.string());
-      if (it == rigs.end()) it = rigs.emplace(p.string(), load_rig(p)).first;
-      return &it->second;
-    };
-
+    RigCache rigs;
     JsonLinesWriter out(output);
     size_t done = 0;
-    auto process = [&](Job& j) {
+    Progress progress("stripes", frames.size());
+    while (auto j = frames.next()) {
+      if (interrupted()) break;
       StripesFrame f;
-      f.name = j.name;
-      f.left_path = j.left.string();
-      f.right_path = j.right.string();
-      f.left = read_image(j.left, 1 /* colour */);
-      if (!j.right.empty()) f.right = read_image(j.right, 1);
-      if (!j.left_off.empty()) f.left_off = read_image(j.left_off, 1);
-      if (!j.right_off.empty()) f.right_off = read_image(j.right_off, 1);
-      f.planes = planes_from_record(j.record, "record of frame " + j.name);
+      f.name = j->name;
+      f.left_path = j->left.string();
+      f.right_path = j->right.string();
+      f.left = read_image(j->left, 1 /* colour */);
+      if (!j->right.empty()) f.right = read_image(j->right, 1);
+      if (!j->left_off.empty()) f.left_off = read_image(j->left_off, 1);
+      if (!j->right_off.empty()) f.right_off = read_image(j->right_off, 1);
+      f.planes = planes_from_record(j->record, "record of frame " + j->name);
       auto jo = o;
-      jo.rectified = o.rectified || j.rectified;
-      StripesFrameResult r = run_stripes_frame(get_rig(j.rig), f, jo);
-      json rec = j.record.is_object() ? j.record : json::object();
+      // a binocle-rectify record (it has `left_raw`): the pair is rectified already
+      const PipelineRecord pr{j->record};
+      jo.rectified = o.rectified || (frames.kind() == Inputs::Kind::records && pr.has("left_raw") && !j->right.empty());
+      StripesFrameResult r = run_stripes_frame(rigs.find(j->rig), f, jo);
+      json rec = j->record.is_object() ? j->record : json::object();
       for (auto& [k, v] : r.record.items()) rec[k] = v;
-      rec["left"] = j.left.string();
-      if (!j.right.empty()) rec["right"] = j.right.string();
-      if (!j.rig.empty()) rec["rig"] = j.rig.string();
-      std::vector<std::string> ins{j.left.string()};
-      if (!j.right.empty()) ins.push_back(j.right.string());
-      if (!j.rig.empty()) ins.push_back(j.rig.string());
+      rec["left"] = j->left.string();
+      if (!j->right.empty()) rec["right"] = j->right.string();
+      if (!j->rig.empty()) rec["rig"] = j->rig.string();
+      std::vector<std::string> ins{j->left.string()};
+      if (!j->right.empty()) ins.push_back(j->right.string());
+      if (!j->rig.empty()) ins.push_back(j->rig.string());
       if (!ply.empty()) {
-        const fs::path p = sequence ? file_in_dir(ply, j.name, ".ply", "frame " + j.name) : fs::path(ply);
+        const fs::path p = sequence ? file_in_dir(ply, j->name, ".ply", "frame " + j->name) : fs::path(ply);
         write_ply(p, r.cloud, provenance().to_line());
         rec["ply"] = p.string();
       }
       if (!overlay.empty()) {
-        const fs::path p = sequence ? file_in_dir(overlay, j.name, ".png", "frame " + j.name) : fs::path(overlay);
+        const fs::path p = sequence ? file_in_dir(overlay, j->name, ".png", "frame " + j->name) : fs::path(overlay);
         write_image(p, r.overlay);
         rec["overlay"] = p.string();
       }
       rec["meta"] = meta_json(ins);
-      spdlog::debug("{}: {} stripes, {} points", j.name, rec["stripes"].size(), rec["points3d"].size());
+      spdlog::debug("{}: {} stripes, {} points", j->name, rec["stripes"].size(), rec["points3d"].size());
       out.write(rec);
       ++done;
-    };
-    if (stdin_records) {
-      while (auto rec = reader->next()) {
-        if (interrupted()) break;
-        Job j;
-        j.record = *rec;
-        const PipelineRecord pr{*rec};
-        if (pr.str("left").empty())
-          throw_bad_input("-", "line " + std::to_string(reader->line_number()) + ": record has no \"left\" image");
-        j.left = pr.str("left");
-        j.right = pr.str("right");
-        j.left_off = pr.str("left_off");
-        j.right_off = pr.str("right_off");
-        j.rig = rig_path.empty() ? fs::path(pr.str("rig")) : fs::path(rig_path);
-        j.rectified = pr.has("left_raw") && !pr.str("right").empty();
-        j.name = pr.str("frame").empty() ? j.left.stem().string() : pr.str("frame");
-        process(j);
-      }
-    } else {
-      Progress progress("stripes", jobs.size());
-      for (auto& j : jobs) {
-        if (interrupted()) break;
-        process(j);
-        progress.tick();
-      }
+      if (frames.kind() != Inputs::Kind::records) progress.tick();
     }
     out.close();
     spdlog::debug("{} frame(s)", done);
