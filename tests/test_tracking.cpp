@@ -562,7 +562,7 @@ TEST(TrackCli, FramesOfChangingSizeAreBadInput) {
   cv::imwrite((tmp / "ds" / "left" / "000002.png").string(), make_texture({320, 240}, 3));
   const auto r = run_tool("binocle-track", {(tmp / "ds").string(), "-o", (tmp / "t.jsonl").string()});
   EXPECT_EQ(r.exit_code, 3);
-  EXPECT_NE(r.err.find("000002.png: 320x240 but earlier frames are 640x480"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("000002.png: is 320x240 but earlier frames are 640x480"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(tmp / "t.jsonl"));  // no partial output
 }
 

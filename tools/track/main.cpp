@@ -7,8 +7,8 @@
 #include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
-#include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/tracking.hpp"
 
@@ -46,9 +46,7 @@ struct Rectifier {
   std::optional<RectifyMaps> maps;
   void operator()(const Rig& rig, const cv::Mat& l, const cv::Mat& r, const std::string& name, cv::Mat& lr,
                   cv::Mat& rr) {
-    if (l.size() != rig.image_size)
-      throw_bad_input(name, std::to_string(l.cols) + "x" + std::to_string(l.rows) + " but the rig says " +
-                                std::to_string(rig.image_size.width) + "x" + std::to_string(rig.image_size.height));
+    check_size(l.size(), rig.image_size, name, "the rig says");
     if (!maps) maps = make_rectify_maps(rig);
     rectify_pair(*maps, l, r, lr, rr);
   }
@@ -154,86 +152,68 @@ int main(int argc, char** argv) {
         progress.tick();
       }
       if (i == 0) throw_bad_input(video, "no frames could be read");
-    } else if (input == "-") {
-      JsonLinesReader reader("-");
+    } else {
+      InputOptions io;
+      io.rig = rig_path;
+      Inputs frames = open_inputs({input}, io);
+      const bool dataset = frames.kind() == Inputs::Kind::dataset;
       std::optional<Rig> rig;
       std::string rig_loaded;
+      if (dataset && frames.dataset()->stereo) {
+        const std::string rp = rig_for(rig_path, frames.dataset()->rig_path.value_or(fs::path()).string());
+        if (rp.empty()) throw_bad_input(input, "stereo dataset without rig.yaml: give --rig");
+        rig = load_stereo_rig(rp);
+        rig_loaded = rp;
+        if (inputs.size() == 1) inputs.push_back(rp);
+      }
+      if (dataset) tracker = make_tracker(rig ? std::optional(StereoGeometry::from_rig(*rig)) : std::nullopt);
       Rectifier rectify;
-      int index = 0;
-      while (!interrupted()) {
-        auto rec = reader.next();
-        if (!rec) break;
-        PipelineRecord pr{*rec};
-        const std::string where = "stdin line " + std::to_string(reader.line_number());
-        if (pr.str("left").empty()) throw_bad_input(where, "record has no \"left\" image path");
-        const std::string rp = !rig_path.empty() ? rig_path : pr.str("rig");
+      Progress progress("track", frames.size());
+      long last_number = -1;
+      cv::Size first_size;
+      while (auto f = frames.next()) {
+        if (interrupted()) break;
         FrameInput in;
-        in.name = pr.has("frame") ? pr.str("frame") : cv::format("%06d", index);
-        if (pr.has("t") && pr.j["t"].is_number()) in.t_s = pr.j["t"].get<double>();
-        const cv::Mat left = read_image(pr.str("left"), 1);
-        const bool have_right = !pr.str("right").empty();
-        if (!rp.empty() && (have_right || !pr.str("disparity").empty())) {
-          if (rp != rig_loaded) {
-            rig = load_stereo_rig(rp);
-            rig_loaded = rp;
+        in.name = f->name;
+        if (f->record.contains("t") && f->record["t"].is_number()) in.t_s = f->record["t"].get<double>();
+        const cv::Mat left = read_image(f->left, 1);
+        const PipelineRecord pr{f->record};
+        if (dataset) {
+          if (numeric_name(f->name)) {
+            const long n = std::stol(f->name);
+            if (last_number >= 0 && n > last_number + 1) {
+              in.gap = true;
+              spdlog::warn("{}: {} frame(s) missing before this one", f->name, n - last_number - 1);
+            }
+            last_number = n;
+            if (in.t_s < 0) in.t_s = double(n) / opt.fps;
+          }
+          if (first_size.empty()) first_size = left.size();
+          check_size(left.size(), first_size, f->left.string(), "earlier frames are",
+                     "frames of one sequence must not change size");
+        }
+        const bool have_right = !f->right.empty();
+        const bool stereo = dataset ? bool(rig) : !f->rig.empty() && (have_right || !pr.str("disparity").empty());
+        if (stereo) {
+          if (!dataset && f->rig.string() != rig_loaded) {
+            rig = load_stereo_rig(f->rig);
+            rig_loaded = f->rig.string();
             rectify.maps.reset();
           }
           if (!tracker) tracker = make_tracker(StereoGeometry::from_rig(*rig));
-          rectify(*rig, left, have_right ? read_image(pr.str("right"), 1) : left, in.name, in.left, in.right);
+          rectify(*rig, left, have_right ? read_image(f->right, 1) : left, dataset ? f->left.string() : in.name,
+                  in.left, in.right);
           if (!have_right) in.right.release();
-          if (!pr.str("disparity").empty()) in.disparity = read_disparity(pr.str("disparity"));
+          if (dataset) in.disparity = load_disparity(f->name);
+          else if (!pr.str("disparity").empty()) in.disparity = read_disparity(pr.str("disparity"));
         } else {
           if (!tracker) tracker = make_tracker(std::nullopt);
           in.left = left;
         }
-        emit(in, *rec);
-        ++index;
+        emit(in, dataset ? json::object() : f->record);
+        if (dataset) progress.tick();
       }
       if (!tracker) throw_bad_input("stdin", "no records");
-    } else {
-      const Dataset ds = open_dataset(input);
-      fs::path rp = rig_path.empty() ? (ds.rig_path ? *ds.rig_path : fs::path()) : fs::path(rig_path);
-      std::optional<Rig> rig;
-      if (ds.stereo) {
-        if (rp.empty()) throw_bad_input(input, "stereo dataset without rig.yaml: give --rig");
-        rig = load_stereo_rig(rp);
-        if (inputs.size() == 1) inputs.push_back(rp.string());
-      }
-      tracker = make_tracker(rig ? std::optional(StereoGeometry::from_rig(*rig)) : std::nullopt);
-      Rectifier rectify;
-      Progress progress("track", ds.frames.size());
-      long last_number = -1;
-      cv::Size first_size;
-      for (const auto& f : ds.frames) {
-        if (interrupted()) break;
-        FrameInput in;
-        in.name = f.name;
-        if (f.record.contains("t") && f.record["t"].is_number()) in.t_s = f.record["t"].get<double>();
-        if (numeric_name(f.name)) {
-          const long n = std::stol(f.name);
-          if (last_number >= 0 && n > last_number + 1) {
-            in.gap = true;
-            spdlog::warn("{}: {} frame(s) missing before this one", f.name, n - last_number - 1);
-          }
-          last_number = n;
-          if (in.t_s < 0) in.t_s = double(n) / opt.fps;
-        }
-        const cv::Mat left = read_image(f.left, 1);
-        if (first_size.empty()) first_size = left.size();
-        if (left.size() != first_size)
-          throw_bad_input(f.left.string(), std::to_string(left.cols) + "x" + std::to_string(left.rows) +
-                                               " but earlier frames are " + std::to_string(first_size.width) + "x" +
-                                               std::to_string(first_size.height) +
-                                               " (frames of one sequence must not change size)");
-        if (rig) {
-          rectify(*rig, left, read_image(f.right, 1), f.left.string(), in.left, in.right);
-          in.disparity = load_disparity(f.name);
-        } else {
-          in.left = left;
-        }
-        emit(in, json::object());
-        progress.tick();
-      }
     }
     if (interrupted()) return int(ExitCode::interrupted);  // the output file is discarded
     out.close();
