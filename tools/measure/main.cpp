@@ -5,8 +5,8 @@
 #include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
-#include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
 #include "binocle/jamb_edges.hpp"
 #include "binocle/laser_measure.hpp"
 #include "binocle/laser_scanner.hpp"
@@ -44,18 +44,16 @@ json run_disparity(const Args& a, const std::string& disp_path, const std::strin
   // --left (rectified) places the widths' silhouette edges; so does a record's `left` when the record
   // came through binocle-rectify (`left_raw` set), else it is only drawn on (it may be the raw image).
   cv::Mat left;
-  const auto check_size = [&](const cv::Mat& img, const std::string& path, const std::string& which) {
-    if (img.size() != disp.size())
-      throw_bad_input(path, which + " image is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
-                                " but the disparity is " + std::to_string(disp.cols) + "x" + std::to_string(disp.rows) +
-                                " (give the " + which + " image rectified with this rig)");
+  const auto check_image = [&](const cv::Mat& img, const std::string& path, const std::string& which) {
+    check_size(img.size(), disp.size(), path, "the disparity is", "give the " + which + " image rectified with this rig",
+               which + " image");
   };
   if (!left_path.empty() && (left_for_widths || !overlay.empty())) left = read_image(left_path);
-  if (left_for_widths && !left.empty()) check_size(left, left_path, "left");
+  if (left_for_widths && !left.empty()) check_image(left, left_path, "left");
   cv::Mat right;
   if (left_for_widths && !right_path.empty()) {
     right = read_image(right_path);
-    check_size(right, right_path, "right");
+    check_image(right, right_path, "right");
   }
   const obstacles::Result res =
       obstacles::detect(disp, rig, a.opt, depth, left_for_widths ? left : cv::Mat(), right);
@@ -205,30 +203,32 @@ int main(int argc, char** argv) {
 
     if (a.input == "-") {
       // Pipeline mode: records in, the same records with our fields added out.
-      JsonLinesReader in("-");
+      InputOptions io;
+      io.rig = a.rig;
+      io.need_left = false;
+      Inputs in = open_inputs({"-"}, io);
       JsonLinesWriter out(a.output);
-      while (auto rec = in.next()) {
+      while (auto f = in.next()) {
         if (interrupted()) break;
-        PipelineRecord r{*rec};
-        const std::string rig = r.has("rig") ? r.str("rig") : a.rig;
+        PipelineRecord r{f->record};
+        const std::string rig = f->rig.string();
         json res;
         if (r.has("points3d")) {
-          res = run_points(a, r.j, "stdin line " + std::to_string(in.line_number()), rig, a.image, true);
+          res = run_points(a, r.j, f->where, rig, a.image, true);
           res["format"] = "binocle.laser_obstacles/1";
         } else if (r.has("disparity")) {
           // binocle-rectify's records (`left_raw` set) carry the rectified pair: widths from both.
           const bool rectified = r.has("left") && r.has("left_raw");
           // --overlay / --grid are directories here: one PNG per record, named by its frame.
-          const std::string frame = r.has("frame") ? r.str("frame") : fmt::format("{:06d}", in.line_number() - 1);
           const auto png_in = [&](const std::string& dir) {
-            return dir.empty() ? std::string() : file_in_dir(dir, frame, ".png", in.name() + ": line " + std::to_string(in.line_number())).string();
+            return dir.empty() ? std::string() : file_in_dir(dir, f->name, ".png", f->where).string();
           };
           res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left,
                               rectified && r.has("right") ? r.str("right") : "", png_in(a.overlay), png_in(a.grid),
                               rectified);
           res["format"] = "binocle.obstacles/1";
         } else {
-          throw_bad_input("stdin line " + std::to_string(in.line_number()), "record has no `disparity` or `points3d`");
+          throw_bad_input(f->where, "record has no `disparity` or `points3d`");
         }
         // Our fields (and our format) replace the producer's; the rest passes through.
         for (auto& [k, v] : res.items()) r.j[k] = v;
