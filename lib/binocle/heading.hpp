@@ -27,6 +27,8 @@ struct HeadingOptions {
   double min_confidence = 0.3;       // below this, `found` is false (heading not to be used)
   bool validate(std::string* why) const;
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(HeadingOptions, min_segment_px, reject_vertical_deg, reject_horizontal_deg,
+                                                inlier_angle_deg, ransac_iterations, seed, min_confidence)
 
 struct Segment {
   cv::Point2d a, b;  // pixels of the undistorted image (same K as the camera)

@@ -54,11 +54,7 @@ bool CheckOptions::validate(std::string* why) const {
   return true;
 }
 
-json CheckOptions::to_json() const {
-  return {{"threshold_px", threshold_px}, {"max_features", max_features},     {"max_dy_px", max_dy_px},
-          {"max_disparity_px", max_disparity_px}, {"half_window_px", half_window_px}, {"min_ncc", min_ncc},
-          {"max_second_ratio", max_second_ratio}, {"min_matches", min_matches}};
-}
+json CheckOptions::to_json() const { return json(*this); }
 
 json CheckResult::to_json() const {
   return {{"features", features},
@@ -173,6 +169,15 @@ json Options::to_json() const {
           {"check", check},
           {"epilines", epilines},
           {"check_options", check_options.to_json()}};
+}
+
+Options Options::from_json(const json& j) {
+  Options o;
+  if (j.contains("alpha")) o.alpha = j["alpha"].is_null() ? -2 : j["alpha"].get<double>();
+  o.check = j.value("check", o.check);
+  o.epilines = j.value("epilines", o.epilines);
+  if (j.contains("check_options")) o.check_options = j["check_options"].get<CheckOptions>();
+  return o;
 }
 
 Rig prepare_rig(const Rig& rig, const Options& o) {

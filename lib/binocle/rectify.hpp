@@ -27,6 +27,7 @@ struct CheckOptions {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(CheckOptions, threshold_px, max_features, max_dy_px, max_disparity_px, half_window_px, min_ncc, max_second_ratio, min_matches)
 
 struct CheckResult {
   int features = 0, matches = 0;
@@ -49,6 +50,7 @@ struct Options {
   CheckOptions check_options;
   bool validate(std::string* why) const;
   json to_json() const;
+  static Options from_json(const json& j);  // the keys of to_json; absent keys keep the defaults
 };
 
 // Rectifies the rig as asked by the options (recomputes when alpha is given or the rig has

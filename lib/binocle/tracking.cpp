@@ -104,39 +104,7 @@ bool TrackOptions::validate(std::string* why) const {
   return true;
 }
 
-json TrackOptions::to_json() const {
-  return json{{"max_points", max_points},
-              {"window_px", window_px},
-              {"pyramid_levels", pyramid_levels},
-              {"max_iterations", max_iterations},
-              {"epsilon", epsilon},
-              {"fb_max_px", fb_max_px},
-              {"motion_gate_px", motion_gate_px},
-              {"quality_level", quality_level},
-              {"min_distance_px", min_distance_px},
-              {"reacquire_every", reacquire_every},
-              {"reacquire_below", reacquire_below},
-              {"roi_margin", roi_margin},
-              {"stereo_pyramid_levels", stereo_pyramid_levels},
-              {"stereo_fb_max_px", stereo_fb_max_px},
-              {"stereo_row_max_px", stereo_row_max_px},
-              {"min_disparity_px", min_disparity_px},
-              {"depth_gate", depth_gate},
-              {"process_accel_mm_s2", process_accel_mm_s2},
-              {"process_accel_px_s2", process_accel_px_s2},
-              {"measurement_floor_mm", measurement_floor_mm},
-              {"initial_speed_sigma_mm_s", initial_speed_sigma_mm_s},
-              {"gap_factor", gap_factor},
-              {"fps", fps},
-              {"collision_range_mm", collision_range_mm},
-              {"moving_px", moving_px},
-              {"moving_memory", moving_memory},
-              {"scene_inlier_px", scene_inlier_px},
-              {"cluster_px", cluster_px},
-              {"cluster_depth", cluster_depth},
-              {"min_cluster_points", min_cluster_points},
-              {"forget_after", forget_after}};
-}
+json TrackOptions::to_json() const { return json(*this); }
 
 // ---------------------------------------------------------------------------------------------
 ConstantVelocityKalman::ConstantVelocityKalman(int dims, double accel_sigma, double initial_speed_sigma)

@@ -77,6 +77,8 @@ struct TrackOptions {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+// The one field list of TrackOptions: to_json/from_json (--dump-config, --config) cannot drift.
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrackOptions, max_points, window_px, pyramid_levels, max_iterations, epsilon, fb_max_px, motion_gate_px, quality_level, min_distance_px, reacquire_every, reacquire_below, roi_margin, stereo_pyramid_levels, stereo_fb_max_px, stereo_row_max_px, min_disparity_px, depth_gate, process_accel_mm_s2, process_accel_px_s2, measurement_floor_mm, initial_speed_sigma_mm_s, gap_factor, fps, collision_range_mm, moving_px, moving_memory, scene_inlier_px, cluster_px, cluster_depth, min_cluster_points, forget_after)
 
 // A constant-velocity Kalman filter on an N-dimensional position (N = 1..4), variable time step.
 class ConstantVelocityKalman {

@@ -13,7 +13,38 @@
 namespace binocle {
 namespace {
 int g_verbosity = 0;
+std::vector<std::string> g_args;  // argv[1..], parsed again after a --config file
+
+// `into` updated with `file` (objects key by key); a key `into` does not have is bad input.
+void update_known(json& into, const json& file, const std::string& path, const std::string& prefix) {
+  if (!file.is_object()) throw_bad_input(path, prefix.empty() ? "options must be a JSON object" : "'" + prefix + "' must be an object");
+  for (const auto& [k, v] : file.items()) {
+    const std::string key = prefix.empty() ? k : prefix + "." + k;
+    if (!into.contains(k)) throw_bad_input(path, "unknown key '" + key + "'");
+    if (into[k].is_object()) update_known(into[k], v, path, key);
+    else into[k] = v;
+  }
+}
 }  // namespace
+
+void add_config_flags(CLI::App& app, ConfigFlags& flags) {
+  app.add_option("--config", flags.path, "Options JSON (as --dump-config prints); flags given beside it win");
+  app.add_flag("--dump-config", flags.dump, "Print the effective options as JSON and exit");
+}
+
+void apply_config(CLI::App& app, const ConfigFlags& flags, const json& current,
+                  const std::function<void(const json&)>& set) {
+  if (flags.path.empty()) return;
+  json merged = current;
+  update_known(merged, read_json(flags.path), flags.path, "");
+  try {
+    set(merged);
+  } catch (const json::exception& e) {
+    throw_bad_input(flags.path, std::string("bad value: ") + e.what());
+  }
+  std::vector<std::string> args(g_args.rbegin(), g_args.rend());  // CLI11 takes them reversed
+  app.parse(args);
+}
 
 Error bad_option(const CLI::App& app, const std::string& why) {
   const size_t end = why.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_");
@@ -35,6 +66,7 @@ void add_common_flags(CLI::App& app) {
 int tool_main(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
   const std::string tool = app.get_name();
   set_provenance(tool, std::vector<std::string>(argv, argv + argc));
+  g_args.assign(argv + std::min(argc, 1), argv + argc);
 
   auto logger = spdlog::stderr_color_mt("binocle");
   logger->set_pattern(tool + ": %^%l%$: %v");

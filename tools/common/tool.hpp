@@ -28,4 +28,17 @@ Error bad_option(const CLI::App& app, const std::string& why);
 // added afterwards accept them too (after the subcommand name).
 void add_common_flags(CLI::App& app);
 
+// Options replay (docs/formats.md "Options files"): --config FILE and --dump-config.
+struct ConfigFlags {
+  std::string path;   // --config
+  bool dump = false;  // --dump-config
+};
+void add_config_flags(CLI::App& app, ConfigFlags& flags);
+
+// With --config FILE: every key of FILE must be one of `current`'s (an unknown key is bad input,
+// exit 3, naming the file and the key); `current` updated with FILE is handed to `set`, then the
+// command line is parsed again so that the flags given explicitly win over the file.
+void apply_config(CLI::App& app, const ConfigFlags& flags, const json& current,
+                  const std::function<void(const json&)>& set);
+
 }  // namespace binocle

@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
   std::string input, rig_path, overlay_dir;
   double fov_deg = 60;
   HeadingOptions opt;
-  bool dump = false;
+  ConfigFlags cfg;
   app.add_option("input", input, "IMAGE, DATASET directory, or - for records on stdin")->required();
   app.add_option("--rig", rig_path, "Rig YAML (left camera intrinsics, distortion, mount pitch)");
   app.add_option("--fov", fov_deg, "Without a rig: horizontal field of view, deg")->check(CLI::Range(10.0, 170.0));
@@ -32,16 +32,22 @@ int main(int argc, char** argv) {
   app.add_option("--min-confidence", opt.min_confidence, "Below this the heading is not to be used (found=false)");
   app.add_option("--inlier-angle", opt.inlier_angle_deg, "RANSAC inlier angle, deg");
   app.add_option("--seed", opt.seed, "RANSAC seed");
-  app.add_flag("--dump-config", dump, "Print the effective options as JSON and exit");
+  add_config_flags(app, cfg);
 
   return tool_main(app, argc, argv, [&]() -> int {
+    const auto options_json = [&] {
+      json j = opt;
+      j["fov_deg"] = fov_deg;
+      return j;
+    };
+    apply_config(app, cfg, options_json(), [&](const json& j) {
+      opt = j.get<HeadingOptions>();
+      fov_deg = j["fov_deg"].get<double>();
+    });
     std::string why;
     if (!opt.validate(&why)) throw Error(ExitCode::usage, why);
-    if (dump) {
-      write_json("-", {{"min_segment_px", opt.min_segment_px}, {"reject_vertical_deg", opt.reject_vertical_deg},
-                       {"reject_horizontal_deg", opt.reject_horizontal_deg}, {"inlier_angle_deg", opt.inlier_angle_deg},
-                       {"ransac_iterations", opt.ransac_iterations}, {"seed", opt.seed},
-                       {"min_confidence", opt.min_confidence}, {"fov_deg", fov_deg}});
+    if (cfg.dump) {
+      write_json("-", options_json());
       return 0;
     }
     InputOptions io;

@@ -25,7 +25,8 @@ int main(int argc, char** argv) {
   std::string rig_path, outdir;
   std::vector<std::string> inputs;
   rectify::Options o;
-  bool fail_on_drift = false, dump_config = false;
+  bool fail_on_drift = false;
+  ConfigFlags cfg;
   app.add_option("--rig", rig_path, "Rig YAML (binocle-calibrate stereo)")->required();
   app.add_option("inputs", inputs, "DATASET directory, LEFT RIGHT images (or directories/globs), or - for records")
       ->expected(1, 2);
@@ -36,12 +37,13 @@ int main(int argc, char** argv) {
   app.add_option("--max-dy", o.check_options.max_dy_px, "--check: vertical search band, +- px");
   app.add_flag("--fail-on-drift", fail_on_drift, "Exit 4 when --check finds drift in any pair");
   app.add_flag("--epilines", o.epilines, "Write side-by-side pictures with horizontal lines to epilines/");
-  app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
+  add_config_flags(app, cfg);
 
   return tool_main(app, argc, argv, [&] {
+    apply_config(app, cfg, o.to_json(), [&](const json& j) { o = rectify::Options::from_json(j); });
     std::string why;
     if (!o.validate(&why)) throw Error(ExitCode::usage, "invalid option: " + why);
-    if (dump_config) {
+    if (cfg.dump) {
       std::cout << o.to_json().dump(2) << "\n";
       return 0;
     }

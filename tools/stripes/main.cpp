@@ -37,9 +37,9 @@ int main(int argc, char** argv) {
   CLI::App app{kDescription, "binocle-stripes"};
   add_common_flags(app);
   std::vector<std::string> inputs;
-  std::string rig_path, left_off, right_off, output = "-", ply, overlay, config, method, segmentation, orientation,
+  std::string rig_path, left_off, right_off, output = "-", ply, overlay, method, segmentation, orientation,
                                                           channel;
-  bool dump_config = false;
+  ConfigFlags cfg;
   StripesJobOptions o;
   app.add_option("inputs", inputs, "LEFT [RIGHT] images, a dataset directory, or - (records on stdin)");
   app.add_option("--rig", rig_path, "Rig YAML (rectification for stereo, laser_planes for mono)");
@@ -49,8 +49,7 @@ int main(int argc, char** argv) {
   app.add_option("-o,--output", output, "JSON Lines output file (- = stdout)")->capture_default_str();
   app.add_option("--ply", ply, "PLY of the 3D points (a directory for sequences)");
   app.add_option("--overlay", overlay, "PNG with the centre lines drawn (a directory for sequences)");
-  app.add_option("--config", config, "JSON options file (as printed by --dump-config)");
-  app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
+  add_config_flags(app, cfg);
   app.add_option("--method", method, "Centre line: centroid, gaussian (default) or steger");
   app.add_option("--segmentation", segmentation, "auto (default: the laser-off difference/ratio, else the laser colour estimated from a colour image, else brightness), brightness, red, green (HSV), chroma, difference or ratio (on-off over off: albedo-free)");
   app.add_option("--orientation", orientation, "horizontal, vertical or both (default)");
@@ -67,27 +66,14 @@ int main(int argc, char** argv) {
   app.add_option("--max-range", o.mono.max_range_mm, "Mono: farthest depth, mm");
 
   return tool_main(app, argc, argv, [&]() -> int {
-    if (!config.empty()) {
-      const StripesJobOptions cli = o;
-      from_json(read_json(config), o, config);
-      // Explicit command-line values win over the file.
-      for (const char* k : {"--threshold", "--grid", "--median", "--tophat", "--max-width"})
-        if (app.count(k)) {
-          if (std::string(k) == "--threshold") o.stripes.threshold = cli.stripes.threshold;
-          if (std::string(k) == "--grid") o.stripes.grid_k = cli.stripes.grid_k;
-          if (std::string(k) == "--median") o.stripes.median_ksize = cli.stripes.median_ksize;
-          if (std::string(k) == "--tophat") o.stripes.tophat_px = cli.stripes.tophat_px;
-          if (std::string(k) == "--max-width") o.stripes.max_width_px = cli.stripes.max_width_px;
-        }
-      if (app.count("--rectified")) o.rectified = true;
-    }
+    apply_config(app, cfg, to_json(o), [&](const json& j) { from_json(j, o, cfg.path); });
     if (!method.empty()) o.stripes.method = centre_method_from_string(method);
     if (!segmentation.empty()) o.stripes.segmentation = segmentation_from_string(segmentation);
     if (!orientation.empty()) o.stripes.orientation = stripe_orientation_from_string(orientation);
     if (!channel.empty()) o.stripes.channel = channel;
     std::string why;
     if (!o.validate(&why)) throw Error(ExitCode::usage, "bad option: " + why);
-    if (dump_config) {
+    if (cfg.dump) {
       std::cout << to_json(o).dump(2) << "\n";
       return 0;
     }

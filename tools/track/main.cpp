@@ -66,7 +66,8 @@ int main(int argc, char** argv) {
   add_common_flags(app);
   TrackOptions opt;
   std::string input, video, rig_path, roi_text, output = "-", overlay_dir, disparity_dir;
-  bool with_points = false, dump_config = false, auto_targets = false;
+  bool with_points = false, auto_targets = false;
+  ConfigFlags cfg;
   app.add_option("input", input, "Dataset directory, or - for pipeline records on stdin");
   app.add_option("--video", video, "Mono video file (2D tracks only)");
   app.add_option("--rig", rig_path, "Stereo rig YAML (default: DATASET/rig.yaml)");
@@ -86,12 +87,13 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--accel", opt.process_accel_mm_s2, "Kalman white-acceleration noise, mm/s^2")
       ->capture_default_str();
-  app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
+  add_config_flags(app, cfg);
 
   return tool_main(app, argc, argv, [&]() -> int {
+    apply_config(app, cfg, opt.to_json(), [&](const json& j) { opt = j.get<TrackOptions>(); });
     std::string why;
     if (!opt.validate(&why)) throw Error(ExitCode::usage, why);
-    if (dump_config) {
+    if (cfg.dump) {
       std::cout << opt.to_json().dump(2) << "\n";
       return 0;
     }
