@@ -1,0 +1,265 @@
+// The tools' one input reader (lib/binocle/inputs) and options replay (--config / --dump-config).
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
+#include "testing.hpp"
+
+using namespace binocle;
+using binocle::testing::run_tool;
+using binocle::testing::TempDir;
+
+namespace {
+
+void write_png(const fs::path& p, int w = 32, int h = 24) {
+  fs::create_directories(p.parent_path());
+  cv::imwrite(p.string(), cv::Mat(h, w, CV_8UC1, cv::Scalar(100)));
+}
+
+void write_text(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+json without_meta(json j) {
+  j.erase("meta");
+  return j;
+}
+
+}  // namespace
+
+TEST(Inputs, DatasetFramesCarryLaserOffFramesAndTheRigByOneRule) {
+  TempDir tmp;
+  const fs::path ds = tmp / "ds";
+  for (const char* d : {"left", "right"})
+    for (const char* f : {"000000.png", "000001.png"}) write_png(ds / d / f);
+  write_png(ds / "left_off" / "000001.png");
+  write_png(ds / "right_off" / "000001.png");
+  write_text(ds / "rig.yaml", "%YAML:1.0\n");
+  write_text(ds / "frames.jsonl", R"({"frame": "000000", "t": 0.5, "left_off": "left_off/000001.png"})" "\n");
+
+  Inputs in = open_inputs({ds.string()});
+  EXPECT_EQ(in.kind(), Inputs::Kind::dataset);
+  EXPECT_TRUE(in.sequence());
+  EXPECT_EQ(in.size(), 2u);
+  auto a = in.next(), b = in.next();
+  ASSERT_TRUE(a && b);
+  EXPECT_FALSE(in.next());
+  EXPECT_EQ(a->name, "000000");
+  EXPECT_EQ(a->record["t"], 0.5);
+  EXPECT_EQ(a->left_off, ds / "left_off/000001.png");  // frames.jsonl's path, relative to the dataset
+  EXPECT_TRUE(a->right_off.empty());                    // no right_off/000000.png
+  EXPECT_EQ(b->left_off, ds / "left_off" / "000001.png");  // found beside left/
+  EXPECT_EQ(b->right_off, ds / "right_off" / "000001.png");
+  EXPECT_EQ(a->rig, ds / "rig.yaml");  // the dataset's rig without --rig
+
+  InputOptions o;
+  o.rig = (tmp / "flag.yaml").string();
+  Inputs with_flag = open_inputs({ds.string()}, o);
+  EXPECT_EQ(with_flag.next()->rig, tmp / "flag.yaml");  // --rig wins over the dataset's
+
+  // A mono dataset where a pair is needed is bad input naming the directory.
+  fs::remove_all(ds / "right");
+  o.need_right = true;
+  EXPECT_NE(error_of([&] { open_inputs({ds.string()}, o); }).find("dataset has no right/ directory"), std::string::npos);
+}
+
+TEST(Inputs, RecordsOnAFileExplicitRigWinsAndNamesFallBack) {
+  TempDir tmp;
+  const fs::path recs = tmp / "records.jsonl";
+  write_text(recs, R"({"frame": "f0", "left": "a/l.png", "right": "a/r.png", "rig": "record.yaml"})" "\n"
+                   "\n"
+                   R"({"left": "b/0007.png"})" "\n"
+                   R"({"right": "c.png"})" "\n");
+  {
+    Inputs in = open_inputs({recs.string()});
+    EXPECT_EQ(in.kind(), Inputs::Kind::records);
+    const auto a = in.next();
+    EXPECT_EQ(a->name, "f0");
+    EXPECT_EQ(a->rig, "record.yaml");  // the record's rig without --rig
+    EXPECT_EQ(a->right, "a/r.png");
+    const auto b = in.next();
+    EXPECT_EQ(b->name, "0007");  // no frame: the left image's stem
+    EXPECT_EQ(b->index, 1);
+    EXPECT_TRUE(b->rig.empty());
+    EXPECT_EQ(error_of([&] { in.next(); }),
+              recs.string() + " line 4: record has no \"left\" image path");
+  }
+  InputOptions o;
+  o.rig = "flag.yaml";
+  o.need_left = false;
+  Inputs in = open_inputs({recs.string()}, o);
+  EXPECT_EQ(in.next()->rig, "flag.yaml");  // --rig wins over the record's rig
+  in.next();
+  const auto c = in.next();
+  EXPECT_EQ(c->name, "000002");  // neither frame nor left: the index
+}
+
+TEST(Inputs, ImagesAndImageDirectories) {
+  TempDir tmp;
+  write_png(tmp / "L" / "x.png");
+  write_png(tmp / "R" / "x.png");
+  InputOptions o;
+  o.left_off = "off.png";
+  Inputs one = open_inputs({(tmp / "L" / "x.png").string()}, o);
+  EXPECT_FALSE(one.sequence());
+  const auto f = one.next();
+  EXPECT_EQ(f->name, "x");
+  EXPECT_TRUE(f->right.empty());
+  EXPECT_EQ(f->left_off, "off.png");
+  Inputs dirs = open_inputs({(tmp / "L").string(), (tmp / "R").string()});
+  EXPECT_EQ(dirs.kind(), Inputs::Kind::image_dirs);
+  EXPECT_EQ(dirs.next()->right, tmp / "R" / "x.png");
+  EXPECT_EQ(error_of([&] { open_inputs({"a", "b", "c"}); }).substr(0, 4), "give");
+}
+
+TEST(Inputs, OneSizeMessage) {
+  EXPECT_NO_THROW(check_size({640, 480}, {640, 480}, "l.png", "the rig says"));
+  EXPECT_EQ(error_of([] { check_size({320, 240}, {640, 480}, "l.png", "the rig says"); }),
+            "l.png: is 320x240 but the rig says 640x480");
+  EXPECT_EQ(error_of([] { check_size({2, 2}, {4, 3}, "s.png", "the disparity is", "rectify it", "left image"); }),
+            "s.png: left image is 2x2 but the disparity is 4x3 (rectify it)");
+}
+
+// Every tool that reads records follows the one rule: --rig wins over the record's rig, which
+// applies without --rig. Shown by which missing rig file the error names.
+TEST(InputsCli, ExplicitRigWinsOverTheRecordsInEveryTool) {
+  TempDir tmp;
+  write_png(tmp / "l.png");
+  write_png(tmp / "r.png");
+  cv::Mat disp(24, 32, CV_32F, cv::Scalar(4));
+  write_pfm(tmp / "d.pfm", disp);
+  const std::string flag_rig = (tmp / "flag_rig.yaml").string(), record_rig = (tmp / "record_rig.yaml").string();
+  const json rec{{"frame", "f"}, {"left", (tmp / "l.png").string()}, {"right", (tmp / "r.png").string()},
+                 {"disparity", (tmp / "d.pfm").string()}, {"rig", record_rig}};
+  const std::vector<std::pair<std::string, std::vector<std::string>>> tools = {
+      {"binocle-disparity", {"-", "-o", (tmp / "out").string()}},
+      {"binocle-stripes", {"-"}},
+      {"binocle-heading", {"-"}},
+      {"binocle-track", {"-"}},
+      {"binocle-measure", {"-"}},
+  };
+  for (const auto& [tool, args] : tools) {
+    auto with_flag = args;
+    with_flag.insert(with_flag.end(), {"--rig", flag_rig});
+    const auto a = run_tool(tool, with_flag, rec.dump() + "\n");
+    EXPECT_EQ(a.exit_code, 3) << tool << ": " << a.err;
+    EXPECT_NE(a.err.find("flag_rig.yaml"), std::string::npos) << tool << ": " << a.err;
+    EXPECT_EQ(a.err.find("record_rig.yaml"), std::string::npos) << tool << ": " << a.err;
+    const auto b = run_tool(tool, args, rec.dump() + "\n");
+    EXPECT_EQ(b.exit_code, 3) << tool << ": " << b.err;
+    EXPECT_NE(b.err.find("record_rig.yaml"), std::string::npos) << tool << ": " << b.err;
+  }
+}
+
+// --dump-config fed back with --config gives the same options; a flag beside --config wins; an
+// unknown key is bad input naming the file and the key.
+TEST(ConfigCli, DumpedConfigReplaysFlagsWinUnknownKeysAreBadInput) {
+  TempDir tmp;
+  write_png(tmp / "x.png");
+  struct Case {
+    std::string tool;
+    std::vector<std::string> args;  // what the tool needs besides the options
+    std::string flag, value;        // a flag and the value it sets
+    std::vector<std::string> key;   // where the value lands in the dump
+  };
+  const std::vector<Case> cases = {
+      {"binocle-rectify", {"--rig", "r.yaml", "-o", (tmp / "o").string()}, "--threshold", "0.75", {"check_options", "threshold_px"}},
+      {"binocle-track", {}, "--fps", "12.5", {"fps"}},
+      {"binocle-heading", {(tmp / "x.png").string()}, "--seed", "7", {"seed"}},
+      {"binocle-stripes", {}, "--max-range", "999", {"mono", "max_range_mm"}},
+  };
+  for (const auto& c : cases) {
+    auto args = c.args;
+    args.push_back("--dump-config");
+    const auto dump = run_tool(c.tool, args);
+    ASSERT_EQ(dump.exit_code, 0) << c.tool << ": " << dump.err;
+    const fs::path cfg = tmp / (c.tool + ".json");
+    write_text(cfg, dump.out);
+    auto replay = args;
+    replay.insert(replay.end(), {"--config", cfg.string()});
+    const auto again = run_tool(c.tool, replay);
+    ASSERT_EQ(again.exit_code, 0) << c.tool << ": " << again.err;
+    EXPECT_EQ(again.out, dump.out) << c.tool;
+
+    // The file sets the value to something else; the flag given beside it wins.
+    json file = json::parse(dump.out);
+    json* field = &file;
+    for (const auto& k : c.key) field = &(*field)[k];
+    const double in_file = 2 * std::stod(c.value);
+    *field = in_file;
+    write_text(cfg, file.dump());
+    const auto from_file = run_tool(c.tool, replay);
+    ASSERT_EQ(from_file.exit_code, 0) << c.tool << ": " << from_file.err;
+    json got = json::parse(from_file.out);
+    for (const auto& k : c.key) got = got[k];
+    EXPECT_EQ(got.get<double>(), in_file) << c.tool;
+    auto flagged = replay;
+    flagged.insert(flagged.end(), {c.flag, c.value});
+    const auto with_flag = run_tool(c.tool, flagged);
+    ASSERT_EQ(with_flag.exit_code, 0) << c.tool << ": " << with_flag.err;
+    got = json::parse(with_flag.out);
+    for (const auto& k : c.key) got = got[k];
+    EXPECT_EQ(got.get<double>(), std::stod(c.value)) << c.tool;
+
+    write_text(cfg, R"({"no_such_option": 1})");
+    const auto bad = run_tool(c.tool, replay);
+    EXPECT_EQ(bad.exit_code, 3) << c.tool;
+    EXPECT_NE(bad.err.find(cfg.string() + ": unknown key 'no_such_option'"), std::string::npos) << c.tool << ": " << bad.err;
+  }
+}
+
+// A dumped config replays to the same output on a small input (heading, stripes).
+TEST(ConfigCli, DumpedConfigGivesTheSameOutput) {
+  TempDir tmp;
+  // Heading: a corridor-like picture, lines converging on (200, 110).
+  cv::Mat img(240, 320, CV_8UC1, cv::Scalar(40));
+  for (int i = 0; i < 12; ++i) {
+    const double a = (i + 0.5) * CV_PI / 12;
+    cv::line(img, {200, 110}, {int(200 + 400 * std::cos(a)), int(110 + 400 * std::sin(a))}, 220, 2);
+    cv::line(img, {200, 110}, {int(200 - 400 * std::cos(a)), int(110 - 400 * std::sin(a))}, 220, 2);
+  }
+  cv::imwrite((tmp / "h.png").string(), img);
+  // Stripes: a mono camera and a floor laser plane y = 30 mm drawing row 240 + 600 * 30 / 120.
+  Rig rig;
+  rig.image_size = {640, 480};
+  rig.left.K = cv::Matx33d(600, 0, 320, 0, 600, 240, 0, 0, 1);
+  rig.laser_planes = (cv::Mat_<double>(1, 4) << 0, 1, 0, 30);
+  save_rig(tmp / "mono.yaml", rig);
+  cv::Mat laser(480, 640, CV_8UC3, cv::Scalar(10, 10, 10));
+  cv::line(laser, {40, 390}, {600, 390}, cv::Scalar(30, 30, 250), 3);
+  cv::GaussianBlur(laser, laser, {0, 0}, 1.2);
+  cv::imwrite((tmp / "s.png").string(), laser);
+
+  const std::vector<std::pair<std::string, std::vector<std::string>>> runs = {
+      {"binocle-heading", {(tmp / "h.png").string()}},
+      {"binocle-stripes", {"--rig", (tmp / "mono.yaml").string(), (tmp / "s.png").string()}},
+  };
+  for (const auto& [tool, args] : runs) {
+    auto dump_args = args;
+    dump_args.push_back("--dump-config");
+    const auto dump = run_tool(tool, dump_args);
+    ASSERT_EQ(dump.exit_code, 0) << tool << ": " << dump.err;
+    write_text(tmp / "cfg.json", dump.out);
+    const auto plain = run_tool(tool, args);
+    auto with_cfg = args;
+    with_cfg.insert(with_cfg.end(), {"--config", (tmp / "cfg.json").string()});
+    const auto replayed = run_tool(tool, with_cfg);
+    ASSERT_EQ(plain.exit_code, 0) << tool << ": " << plain.err;
+    ASSERT_EQ(replayed.exit_code, 0) << tool << ": " << replayed.err;
+    const json a = json::parse(plain.out), b = json::parse(replayed.out);
+    EXPECT_EQ(without_meta(a).dump(), without_meta(b).dump()) << tool;
+    if (tool == "binocle-stripes") EXPECT_GT(a["points3d"].size(), 100u) << plain.out.substr(0, 300);
+    if (tool == "binocle-heading") EXPECT_TRUE(a["heading"]["found"].get<bool>()) << plain.out;
+  }
+}
