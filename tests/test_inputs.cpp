@@ -259,7 +259,10 @@ TEST(ConfigCli, DumpedConfigGivesTheSameOutput) {
     ASSERT_EQ(replayed.exit_code, 0) << tool << ": " << replayed.err;
     const json a = json::parse(plain.out), b = json::parse(replayed.out);
     EXPECT_EQ(without_meta(a).dump(), without_meta(b).dump()) << tool;
-    if (tool == "binocle-stripes") EXPECT_GT(a["points3d"].size(), 100u) << plain.out.substr(0, 300);
-    if (tool == "binocle-heading") EXPECT_TRUE(a["heading"]["found"].get<bool>()) << plain.out;
+    if (tool == "binocle-stripes") {
+      EXPECT_GT(a["points3d"].size(), 100u) << plain.out.substr(0, 300);
+    } else {
+      EXPECT_TRUE(a["heading"]["found"].get<bool>()) << plain.out;
+    }
   }
 }

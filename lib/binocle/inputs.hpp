@@ -51,6 +51,7 @@ class Inputs {
   // Frames known in advance (0 for records).
   size_t size() const { return frames_.size(); }
   const std::optional<Dataset>& dataset() const { return dataset_; }
+  const InputOptions& options() const { return options_; }
 
  private:
   Kind kind_ = Kind::images;

@@ -1,6 +1,7 @@
 #include "binocle/tracking.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <map>
 #include <unordered_map>
@@ -9,9 +10,13 @@
 
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
+#include <opencv2/videoio.hpp>
 #include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
+#include "binocle/run_context.hpp"
+#include "binocle/interrupt.hpp"
 #include "binocle/stats.hpp"
 
 namespace binocle::tracking {
@@ -822,6 +827,129 @@ cv::Mat draw_overlay(const cv::Mat& image, const FrameResult& r, const std::vect
                 cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
   }
   return out;
+}
+
+Rig load_stereo_rig(const fs::path& path) {
+  Rig rig = load_rig(path);
+  if (!rig.is_stereo()) throw_bad_input(path.string(), "is a mono rig; stereo tracking needs K2, D2, R, T");
+  if (!rig.has_rectification()) rig.compute_rectification(0.0);
+  return rig;
+}
+
+void Rectifier::operator()(const Rig& rig, const cv::Mat& l, const cv::Mat& r, const std::string& name, cv::Mat& lr,
+                           cv::Mat& rr) {
+  check_size(l.size(), rig.image_size, name, "the rig says");
+  if (!maps_) maps_ = make_rectify_maps(rig);
+  rectify_pair(*maps_, l, r, lr, rr);
+}
+
+namespace {
+
+bool numeric_name(const std::string& s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
+}
+
+std::unique_ptr<Tracker> make_tracker(const RunOptions& o, std::optional<StereoGeometry> g) {
+  if (o.auto_targets) return std::make_unique<MovingObjectTracker>(o.track, g);
+  return std::make_unique<TargetTracker>(o.track, g, o.roi);
+}
+
+cv::Mat dataset_disparity(const std::string& dir, const std::string& name) {
+  if (dir.empty()) return {};
+  for (const char* ext : {".pfm", ".png"}) {
+    const fs::path p = fs::path(dir) / (name + ext);
+    if (fs::exists(p)) return read_disparity(p);
+  }
+  throw_bad_input(dir, "has no disparity map " + name + ".pfm or .png");
+}
+
+}  // namespace
+
+void track_frames(Inputs& frames, const RunOptions& o, const FrameSink& sink) {
+  const bool dataset = frames.kind() == Inputs::Kind::dataset;
+  std::unique_ptr<Tracker> tracker;
+  std::optional<Rig> rig;
+  std::string rig_loaded;
+  if (dataset && frames.dataset()->stereo) {
+    const Dataset& ds = *frames.dataset();
+    const std::string rp = rig_for(frames.options().rig, ds.rig_path.value_or(fs::path()).string());
+    if (rp.empty()) throw_bad_input(ds.root.string(), "stereo dataset without rig.yaml: give --rig");
+    rig = load_stereo_rig(rp);
+    rig_loaded = rp;
+  }
+  if (dataset) tracker = make_tracker(o, rig ? std::optional(StereoGeometry::from_rig(*rig)) : std::nullopt);
+  Rectifier rectify;
+  Progress progress("track", frames.size());
+  long last_number = -1;
+  cv::Size first_size;
+  while (auto f = frames.next()) {
+    if (interrupted()) break;
+    FrameInput in;
+    in.name = f->name;
+    if (f->record.contains("t") && f->record["t"].is_number()) in.t_s = f->record["t"].get<double>();
+    const cv::Mat left = read_image(f->left, 1);
+    const PipelineRecord pr{f->record};
+    if (dataset) {
+      if (numeric_name(f->name)) {
+        const long n = std::stol(f->name);
+        if (last_number >= 0 && n > last_number + 1) {
+          in.gap = true;
+          spdlog::warn("{}: {} frame(s) missing before this one", f->name, n - last_number - 1);
+        }
+        last_number = n;
+        if (in.t_s < 0) in.t_s = double(n) / o.track.fps;
+      }
+      if (first_size.empty()) first_size = left.size();
+      check_size(left.size(), first_size, f->left.string(), "earlier frames are",
+                 "frames of one sequence must not change size");
+    }
+    const bool have_right = !f->right.empty();
+    const bool stereo = dataset ? bool(rig) : !f->rig.empty() && (have_right || !pr.str("disparity").empty());
+    if (stereo) {
+      if (!dataset && f->rig.string() != rig_loaded) {
+        rig = load_stereo_rig(f->rig);
+        rig_loaded = f->rig.string();
+        rectify.reset();
+      }
+      if (!tracker) tracker = make_tracker(o, StereoGeometry::from_rig(*rig));
+      rectify(*rig, left, have_right ? read_image(f->right, 1) : left, dataset ? f->left.string() : in.name, in.left,
+              in.right);
+      if (!have_right) in.right.release();
+      if (dataset) in.disparity = dataset_disparity(o.disparity_dir, f->name);
+      else if (!pr.str("disparity").empty()) in.disparity = read_disparity(pr.str("disparity"));
+    } else {
+      if (!tracker) tracker = make_tracker(o, std::nullopt);
+      in.left = left;
+    }
+    const FrameResult r = tracker->process(in);
+    sink(*tracker, in, r, dataset ? json::object() : f->record);
+    if (dataset) progress.tick();
+  }
+  if (!tracker) throw_bad_input("stdin", "no records");
+}
+
+void track_video(const std::string& path, RunOptions o, bool fps_given, const FrameSink& sink) {
+  if (!fs::is_regular_file(path)) throw_bad_input(path, "no such video file");
+  cv::VideoCapture cap(path);
+  if (!cap.isOpened()) throw_bad_input(path, "cannot open the video");
+  double fps = cap.get(cv::CAP_PROP_FPS);
+  if (fps_given || !(fps > 0)) fps = o.track.fps;
+  o.track.fps = fps;
+  const std::unique_ptr<Tracker> tracker = make_tracker(o, std::nullopt);
+  const int count = int(cap.get(cv::CAP_PROP_FRAME_COUNT));
+  Progress progress("track", size_t(std::max(count, 0)));
+  cv::Mat frame;
+  int i = 0;
+  for (; !interrupted() && cap.read(frame); ++i) {
+    FrameInput in;
+    in.name = cv::format("%06d", i);
+    in.t_s = i / fps;
+    in.left = frame;
+    const FrameResult r = tracker->process(in);
+    sink(*tracker, in, r, json::object());
+    progress.tick();
+  }
+  if (i == 0) throw_bad_input(path, "no frames could be read");
 }
 
 }  // namespace binocle::tracking

@@ -14,6 +14,7 @@
 // reference of a frame is the robust mean of (point - offset) over the features, so a rigid
 // translating target is followed exactly however features come and go.
 #pragma once
+#include <functional>
 #include <optional>
 #include <string>
 #include <unordered_map>
@@ -21,6 +22,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "binocle/inputs.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
 
@@ -246,5 +248,40 @@ json frame_record(const FrameResult& r, const std::vector<Feature>& features, bo
 // Draws the ROI, features (green: with depth, yellow: 2D only) and their recent motion.
 cv::Mat draw_overlay(const cv::Mat& image, const FrameResult& r, const std::vector<Feature>& features,
                      const std::vector<Feature>& previous);
+
+// A stereo rig for tracking: K2, D2, R, T required (else bad input naming `path`), rectified with
+// alpha 0 when it has no rectification.
+Rig load_stereo_rig(const fs::path& path);
+
+// Rectifies raw pairs with a rig's maps, built on first use (reset() when the rig changes).
+class Rectifier {
+ public:
+  // The left image must be the rig's size (bad input naming `name`).
+  void operator()(const Rig& rig, const cv::Mat& left, const cv::Mat& right, const std::string& name, cv::Mat& left_rect,
+                  cv::Mat& right_rect);
+  void reset() { maps_.reset(); }
+
+ private:
+  std::optional<RectifyMaps> maps_;
+};
+
+// What binocle-track runs (docs/formats.md#binocle-track).
+struct RunOptions {
+  TrackOptions track;
+  std::optional<cv::Rect2f> roi;  // the target of a TargetTracker; none: the whole image as a scene
+  bool auto_targets = false;      // a MovingObjectTracker instead (no roi)
+  std::string disparity_dir;      // a dataset's <frame>.pfm|png disparity maps instead of a KLT match
+};
+// Gets every tracked frame: the tracker (its features), the frame, its result and the record to
+// extend (a records line; {} for a dataset or a video).
+using FrameSink = std::function<void(const Tracker&, const FrameInput&, const FrameResult&, json)>;
+
+// Tracks a dataset's frames or records (Inputs): stereo pairs rectified with the frame's rig (a
+// stereo dataset needs one), a dataset's missing numbered frames flagged as gaps and its frames of
+// one size, a record's `t` and `disparity` used. Stops at an interrupt.
+void track_frames(Inputs& frames, const RunOptions& o, const FrameSink& sink);
+// Tracks a mono video (2D only) at its own frame rate, or o.track.fps when `fps_given` or the
+// video has none.
+void track_video(const std::string& path, RunOptions o, bool fps_given, const FrameSink& sink);
 
 }  // namespace binocle::tracking

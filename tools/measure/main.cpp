@@ -7,11 +7,7 @@
 #include "common/tool.hpp"
 #include "binocle/error.hpp"
 #include "binocle/inputs.hpp"
-#include "binocle/jamb_edges.hpp"
-#include "binocle/laser_measure.hpp"
-#include "binocle/laser_scanner.hpp"
-#include "binocle/obstacles.hpp"
-#include "binocle/rig.hpp"
+#include "binocle/measure_job.hpp"
 
 using namespace binocle;
 
@@ -20,97 +16,12 @@ namespace {
 struct Args {
   std::string input;        // DISP.pfm | DISP.png | "-"
   std::string points;       // laser mode
-  std::string rig, left, depth_model, output = "-", overlay, grid;
+  std::string rig, left, output = "-", overlay, grid;
   std::string right;        // disparity mode: the rectified right image (with --left)
   std::string image;        // laser mode: the left image the stripes came from (jamb edges)
-  std::string right_image;  // and optionally the right one (both cameras' edges)
-  laser::JambImageOptions jopt;
   bool dump_config = false;
-  obstacles::Options opt;
-  laser::Options lopt;
-  laser::ScannerOptions sopt;
-  bool no_scanner = false;
+  measure::Options m;
 };
-
-json run_disparity(const Args& a, const std::string& disp_path, const std::string& rig_path,
-                   const std::string& left_path, const std::string& right_path, const std::string& overlay,
-                   const std::string& grid, bool left_for_widths) {
-  if (rig_path.empty()) throw Error(ExitCode::usage, "a disparity map needs --rig (or a `rig` field in the record)");
-  const Rig rig = load_rig(rig_path);
-  const cv::Mat disp = read_disparity(disp_path);
-  obstacles::check_inputs(disp, rig, disp_path, rig_path);
-  obstacles::DepthFunction depth;
-  if (!a.depth_model.empty()) depth = obstacles::load_depth_function(a.depth_model);
-  // --left (rectified) places the widths' silhouette edges; so does a record's `left` when the record
-  // came through binocle-rectify (`left_raw` set), else it is only drawn on (it may be the raw image).
-  cv::Mat left;
-  const auto check_image = [&](const cv::Mat& img, const std::string& path, const std::string& which) {
-    check_size(img.size(), disp.size(), path, "the disparity is", "give the " + which + " image rectified with this rig",
-               which + " image");
-  };
-  if (!left_path.empty() && (left_for_widths || !overlay.empty())) left = read_image(left_path);
-  if (left_for_widths && !left.empty()) check_image(left, left_path, "left");
-  cv::Mat right;
-  if (left_for_widths && !right_path.empty()) {
-    right = read_image(right_path);
-    check_image(right, right_path, "right");
-  }
-  const obstacles::Result res =
-      obstacles::detect(disp, rig, a.opt, depth, left_for_widths ? left : cv::Mat(), right);
-  spdlog::info("{}: {} obstacles, floor {}", disp_path, res.obstacles.size(), res.floor_source);
-  json out = res.to_json();
-  out["depth_source"] = a.depth_model.empty() ? "rig_q" : "depth_model";
-  out["grid"] = {{"cell_mm", a.opt.grid_cell_mm}, {"width_mm", a.opt.grid_width_mm}, {"depth_mm", a.opt.grid_depth_mm}};
-  if (!grid.empty()) {
-    write_image(grid, res.grid);
-    out["grid"]["path"] = grid;
-  }
-  if (!overlay.empty()) {
-    write_image(overlay, obstacles::draw_overlay(left, disp, res));
-    out["overlay"] = overlay;
-  }
-  return out;
-}
-
-json run_points(const Args& a, const json& record, const std::string& name, const std::string& rig_path,
-               const std::string& image_path, bool allow_empty = false) {
-  // A mono binocle-stripes record (seed 004's fixed lasers): obstacles are displacements of each
-  // laser line from its face.
-  if (record.is_object() && record.value("mode", "") == "mono" && !a.no_scanner) {
-    std::optional<obstacles::Plane> floor;
-    if (!rig_path.empty()) floor = obstacles::floor_from_mount(load_rig(rig_path));
-    const laser::ScanResult s =
-        laser::analyze_scanner(laser::scan_stripes_from_json(record, name), laser::planes_from_json(record, name), floor, a.sopt);
-    spdlog::info("{}: mono scanner, {} faces, {} obstacles", name, s.faces.size(), s.obstacles.size());
-    json out = s.to_json();
-    json scanner{{"faces", std::move(out["faces"])}, {"options", a.sopt.to_json()}};
-    return {{"analysis", "scanner"}, {"scanner", std::move(scanner)}, {"obstacles", std::move(out["obstacles"])},
-            {"door", nullptr}, {"step", nullptr}};
-  }
-  std::optional<obstacles::Plane> prior;
-  if (!rig_path.empty()) prior = obstacles::floor_from_mount(load_rig(rig_path));
-  // In a stream, a frame without laser points is an empty result (binocle-stripes: no stripe is
-  // valid); a points file without points is bad input.
-  const bool empty = allow_empty && record.contains("points3d") && record["points3d"].is_array() && record["points3d"].empty();
-  const auto pts = empty ? std::vector<laser::LaserPoint>{} : laser::points_from_json(record, name);
-  laser::Result res = laser::analyze(pts, a.lopt, prior);
-  if (empty) return res.to_json();
-  if (!image_path.empty()) {
-    if (rig_path.empty()) throw Error(ExitCode::usage, "--image needs --rig (to rectify the image and place the floor)");
-    const Rig rig = load_rig(rig_path);
-    const cv::Mat img = read_image(image_path);
-    const cv::Mat right = a.right_image.empty() ? cv::Mat() : read_image(a.right_image);
-    try {
-      laser::measure_jambs(res, img, rig, a.jopt, false, right);
-    } catch (const Error& e) {
-      if (e.code() != ExitCode::bad_input) throw;
-      throw_bad_input(a.right_image.empty() ? image_path : image_path + " / " + a.right_image, e.what());
-    }
-  }
-  json out = res.to_json();
-  out["analysis"] = "stripes";
-  return out;
-}
 
 }  // namespace
 
@@ -140,60 +51,60 @@ int main(int argc, char** argv) {
   app.add_option("--image", a.image,
                  "Laser mode: the raw left image of the stripes' pose (laser-off best; of BGR only blue + green "
                  "are used); measures the door jambs' thickness from their inner faces' edges (needs --rig)");
-  app.add_option("--right-image", a.right_image,
+  app.add_option("--right-image", a.m.right_image,
                  "With --image: the right image of the same pose; the jamb edges are fitted in both and the "
                  "two cameras' thicknesses combined (jamb_edges gain thickness_left/right_mm, thickness_stereo_mm)");
-  app.add_flag("--image-rectified", a.jopt.rectified, "--image (and --right-image) already rectified with the rig");
-  app.add_option("--jamb-max-thickness", a.jopt.max_thickness_mm, "Jamb edges: back edge searched up to this, mm")
+  app.add_flag("--image-rectified", a.m.jamb.rectified, "--image (and --right-image) already rectified with the rig");
+  app.add_option("--jamb-max-thickness", a.m.jamb.max_thickness_mm, "Jamb edges: back edge searched up to this, mm")
       ->capture_default_str();
-  app.add_option("--jamb-min-rows", a.jopt.min_rows, "Jamb edges: image rows needed per jamb")->capture_default_str();
-  app.add_flag("--jamb-front-stereo", a.jopt.front_from_stereo,
+  app.add_option("--jamb-min-rows", a.m.jamb.min_rows, "Jamb edges: image rows needed per jamb")->capture_default_str();
+  app.add_flag("--jamb-front-stereo", a.m.jamb.front_from_stereo,
                "Jamb edges (with --right-image): the front plane through the corners triangulated from both images");
-  app.add_flag("!--jamb-left-only", a.jopt.combine_right,
+  app.add_flag("!--jamb-left-only", a.m.jamb.combine_right,
                "Jamb edges (with --right-image): the thickness from the left image's back edges alone");
-  app.add_option("--depth-model", a.depth_model,
+  app.add_option("--depth-model", a.m.depth_model,
                  "Depth model Z(d) instead of the rig's Q (binocle-fitdepth's model.yaml, binocle.depth_model/1)");
   app.add_option("-o,--output", a.output, "Output JSON (- = stdout)");
   app.add_option("--overlay", a.overlay, "Overlay PNG: boxes and distances on --left");
   app.add_option("--grid", a.grid, "Top-down occupancy grid PNG (0 occupied, 255 free, 128 unknown)");
-  app.add_option("--method", a.opt.method, "clusters (3D) | layers (seed 001 depth layers)")->capture_default_str();
-  app.add_option("--step", a.opt.step_px, "Process every n-th pixel")->capture_default_str();
-  app.add_option("--max-range", a.opt.max_range_mm, "Ignore points farther than this, mm")->capture_default_str();
-  app.add_option("--min-height", a.opt.min_height_mm, "Drop obstacles lower than this, mm")->capture_default_str();
-  app.add_option("--noise", a.opt.disparity_noise_px, "Disparity noise, px (1 sigma)")->capture_default_str();
-  app.add_option("--cell", a.opt.grid_cell_mm, "Occupancy grid cell, mm")->capture_default_str();
-  app.add_flag("--missing-floor-negative", a.opt.missing_floor_is_negative,
+  app.add_option("--method", a.m.obstacles.method, "clusters (3D) | layers (seed 001 depth layers)")->capture_default_str();
+  app.add_option("--step", a.m.obstacles.step_px, "Process every n-th pixel")->capture_default_str();
+  app.add_option("--max-range", a.m.obstacles.max_range_mm, "Ignore points farther than this, mm")->capture_default_str();
+  app.add_option("--min-height", a.m.obstacles.min_height_mm, "Drop obstacles lower than this, mm")->capture_default_str();
+  app.add_option("--noise", a.m.obstacles.disparity_noise_px, "Disparity noise, px (1 sigma)")->capture_default_str();
+  app.add_option("--cell", a.m.obstacles.grid_cell_mm, "Occupancy grid cell, mm")->capture_default_str();
+  app.add_flag("--missing-floor-negative", a.m.obstacles.missing_floor_is_negative,
                "Invalid pixels where the floor should be seen are negative obstacles");
-  app.add_option("--seed", a.opt.seed, "RANSAC seed")->capture_default_str();
-  app.add_option("--floor-score", a.opt.floor_score,
+  app.add_option("--seed", a.m.obstacles.seed, "RANSAC seed")->capture_default_str();
+  app.add_option("--floor-score", a.m.obstacles.floor_score,
                  "Floor RANSAC score: band (mm band around the plane) | disparity (within 3 noise of its disparity)")
       ->capture_default_str()
       ->check(CLI::IsMember({"band", "disparity"}));
-  app.add_flag("--require-support", a.opt.require_support,
+  app.add_flag("--require-support", a.m.obstacles.require_support,
                "Drop obstacles that hover in front of what lies below them (mismatches; overhangs go too)");
-  app.add_option("--max-step", a.lopt.max_step_height_mm, "Largest traversable step, mm")->capture_default_str();
-  app.add_option("--jump", a.lopt.jump_mm, "Laser depth discontinuity, mm")->capture_default_str();
-  app.add_option("--protrusion", a.sopt.min_protrusion_mm,
+  app.add_option("--max-step", a.m.laser.max_step_height_mm, "Largest traversable step, mm")->capture_default_str();
+  app.add_option("--jump", a.m.laser.jump_mm, "Laser depth discontinuity, mm")->capture_default_str();
+  app.add_option("--protrusion", a.m.scanner.min_protrusion_mm,
                  "Mono scanner: a laser line displaced from its face by more than this is an obstacle, mm")
       ->capture_default_str();
-  app.add_flag("--no-scanner", a.no_scanner,
+  app.add_flag("--no-scanner", a.m.no_scanner,
                "Treat mono records like stereo ones (floor, clusters, door, step) instead of seed 004's scanner");
   app.add_flag("--dump-config", a.dump_config, "Print the effective options as JSON and exit");
   add_common_flags(app);
 
   return tool_main(app, argc, argv, [&]() -> int {
-    a.lopt.seed = a.opt.seed;
+    a.m.laser.seed = a.m.obstacles.seed;
     std::string why;
-    if (!a.opt.validate(&why) || !a.lopt.validate(&why) || !a.sopt.validate(&why) ||
-        !a.jopt.validate(&why))
+    if (!a.m.obstacles.validate(&why) || !a.m.laser.validate(&why) || !a.m.scanner.validate(&why) ||
+        !a.m.jamb.validate(&why))
       throw Error(ExitCode::usage, "bad option: " + why);
     if (!a.right.empty() && a.left.empty())
       throw Error(ExitCode::usage, "--right needs --left (the rectified left image the disparity came from)");
-    if (!a.right_image.empty() && a.image.empty())
+    if (!a.m.right_image.empty() && a.image.empty())
       throw Error(ExitCode::usage, "--right-image needs --image (the left image of the same pose)");
     if (a.dump_config) {
-      std::cout << json{{"obstacles", a.opt.to_json()}, {"laser", a.lopt.to_json()}, {"scanner", a.sopt.to_json()},
-                        {"jamb_image", a.jopt.to_json()}}
+      std::cout << json{{"obstacles", a.m.obstacles.to_json()}, {"laser", a.m.laser.to_json()}, {"scanner", a.m.scanner.to_json()},
+                        {"jamb_image", a.m.jamb.to_json()}}
                        .dump(2)
                 << "\n";
       return 0;
@@ -214,7 +125,7 @@ int main(int argc, char** argv) {
         const std::string rig = f->rig.string();
         json res;
         if (r.has("points3d")) {
-          res = run_points(a, r.j, f->where, rig, a.image, true);
+          res = measure::run_points(a.m, r.j, f->where, rig, a.image, true);
           res["format"] = "binocle.laser_obstacles/1";
         } else if (r.has("disparity")) {
           // binocle-rectify's records (`left_raw` set) carry the rectified pair: widths from both.
@@ -223,7 +134,7 @@ int main(int argc, char** argv) {
           const auto png_in = [&](const std::string& dir) {
             return dir.empty() ? std::string() : file_in_dir(dir, f->name, ".png", f->where).string();
           };
-          res = run_disparity(a, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left,
+          res = measure::run_disparity(a.m, r.str("disparity"), rig, r.has("left") ? r.str("left") : a.left,
                               rectified && r.has("right") ? r.str("right") : "", png_in(a.overlay), png_in(a.grid),
                               rectified);
           res["format"] = "binocle.obstacles/1";
@@ -244,20 +155,20 @@ int main(int argc, char** argv) {
     if (!a.points.empty()) {
       const json rec = read_json(a.points);
       json head{{"format", "binocle.laser_obstacles/1"}, {"points", a.points}};
-      head.update(run_points(a, rec, a.points, a.rig, a.image));
+      head.update(measure::run_points(a.m, rec, a.points, a.rig, a.image));
       res = head;
       inputs = {a.points};
       if (!a.image.empty()) inputs.push_back(a.image);
-      if (!a.right_image.empty()) inputs.push_back(a.right_image);
+      if (!a.m.right_image.empty()) inputs.push_back(a.m.right_image);
     } else {
-      res = run_disparity(a, a.input, a.rig, a.left, a.right, a.overlay, a.grid, true);
+      res = measure::run_disparity(a.m, a.input, a.rig, a.left, a.right, a.overlay, a.grid, true);
       json head{{"format", "binocle.obstacles/1"}, {"disparity", a.input}};
       head.update(res);
       res = head;
       inputs = {a.input};
     }
     if (!a.rig.empty()) inputs.push_back(a.rig);
-    if (!a.depth_model.empty()) inputs.push_back(a.depth_model);
+    if (!a.m.depth_model.empty()) inputs.push_back(a.m.depth_model);
     res["meta"] = meta_json(inputs);
     write_json(a.output, res);
     return 0;

@@ -1,9 +1,7 @@
 // binocle-track: KLT tracking of a moving obstacle fused with stereo depth (docs/formats.md#binocle-track).
-#include <cctype>
 #include <iostream>
 
 #include <CLI/CLI.hpp>
-#include <opencv2/videoio.hpp>
 #include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
@@ -36,28 +34,6 @@ Without --roi the whole image is tracked as a scene (point tracks, no target mot
 the targets are the clusters of features that move against the scene (several, with ids).
 Exit codes: 0 ok, 2 usage (also an ROI outside the image), 3 bad input (unreadable image, frames
 of changing size, stereo without a rig), 130 interrupted.)";
-
-bool numeric_name(const std::string& s) {
-  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
-}
-
-// Rectifies a raw pair with the rig's maps (built on first use).
-struct Rectifier {
-  std::optional<RectifyMaps> maps;
-  void operator()(const Rig& rig, const cv::Mat& l, const cv::Mat& r, const std::string& name, cv::Mat& lr,
-                  cv::Mat& rr) {
-    check_size(l.size(), rig.image_size, name, "the rig says");
-    if (!maps) maps = make_rectify_maps(rig);
-    rectify_pair(*maps, l, r, lr, rr);
-  }
-};
-
-Rig load_stereo_rig(const fs::path& path) {
-  Rig rig = load_rig(path);
-  if (!rig.is_stereo()) throw_bad_input(path.string(), "is a mono rig; stereo tracking needs K2, D2, R, T");
-  if (!rig.has_rectification()) rig.compute_rectification(0.0);
-  return rig;
-}
 
 }  // namespace
 
@@ -109,113 +85,27 @@ int main(int argc, char** argv) {
     JsonLinesWriter out(output);
     if (!overlay_dir.empty()) fs::create_directories(overlay_dir);
 
-    std::unique_ptr<Tracker> tracker;
-    auto make_tracker = [&](std::optional<StereoGeometry> g) -> std::unique_ptr<Tracker> {
-      if (auto_targets) return std::make_unique<MovingObjectTracker>(opt, g);
-      return std::make_unique<TargetTracker>(opt, g, roi);
-    };
+    RunOptions ro;
+    ro.track = opt;
+    ro.roi = roi;
+    ro.auto_targets = auto_targets;
+    ro.disparity_dir = disparity_dir;
     std::vector<Feature> previous;
-    auto emit = [&](const FrameInput& in, json base) {
-      const FrameResult r = tracker->process(in);
-      json rec = frame_record(r, tracker->features(), with_points, meta);
+    const FrameSink emit = [&](const Tracker& tracker, const FrameInput& in, const FrameResult& r, json base) {
+      json rec = frame_record(r, tracker.features(), with_points, meta);
       for (auto& [k, v] : rec.items()) base[k] = v;
       out.write(base);
       if (!overlay_dir.empty())
-        write_image(fs::path(overlay_dir) / (in.name + ".png"), draw_overlay(in.left, r, tracker->features(), previous));
-      previous = tracker->features();
+        write_image(fs::path(overlay_dir) / (in.name + ".png"), draw_overlay(in.left, r, tracker.features(), previous));
+      previous = tracker.features();
     };
-    auto load_disparity = [&](const std::string& name) -> cv::Mat {
-      if (disparity_dir.empty()) return {};
-      for (const char* ext : {".pfm", ".png"}) {
-        const fs::path p = fs::path(disparity_dir) / (name + ext);
-        if (fs::exists(p)) return read_disparity(p);
-      }
-      throw_bad_input(disparity_dir, "has no disparity map " + name + ".pfm or .png");
-    };
-
     if (!video.empty()) {
-      if (!fs::is_regular_file(video)) throw_bad_input(video, "no such video file");
-      cv::VideoCapture cap(video);
-      if (!cap.isOpened()) throw_bad_input(video, "cannot open the video");
-      double fps = cap.get(cv::CAP_PROP_FPS);
-      if (app.count("--fps") || !(fps > 0)) fps = opt.fps;
-      opt.fps = fps;
-      tracker = make_tracker(std::nullopt);
-      const int count = int(cap.get(cv::CAP_PROP_FRAME_COUNT));
-      Progress progress("track", size_t(std::max(count, 0)));
-      cv::Mat frame;
-      int i = 0;
-      for (; !interrupted() && cap.read(frame); ++i) {
-        FrameInput in;
-        in.name = cv::format("%06d", i);
-        in.t_s = i / fps;
-        in.left = frame;
-        emit(in, json::object());
-        progress.tick();
-      }
-      if (i == 0) throw_bad_input(video, "no frames could be read");
+      track_video(video, ro, app.count("--fps") > 0, emit);
     } else {
       InputOptions io;
       io.rig = rig_path;
       Inputs frames = open_inputs({input}, io);
-      const bool dataset = frames.kind() == Inputs::Kind::dataset;
-      std::optional<Rig> rig;
-      std::string rig_loaded;
-      if (dataset && frames.dataset()->stereo) {
-        const std::string rp = rig_for(rig_path, frames.dataset()->rig_path.value_or(fs::path()).string());
-        if (rp.empty()) throw_bad_input(input, "stereo dataset without rig.yaml: give --rig");
-        rig = load_stereo_rig(rp);
-        rig_loaded = rp;
-        if (inputs.size() == 1) inputs.push_back(rp);
-      }
-      if (dataset) tracker = make_tracker(rig ? std::optional(StereoGeometry::from_rig(*rig)) : std::nullopt);
-      Rectifier rectify;
-      Progress progress("track", frames.size());
-      long last_number = -1;
-      cv::Size first_size;
-      while (auto f = frames.next()) {
-        if (interrupted()) break;
-        FrameInput in;
-        in.name = f->name;
-        if (f->record.contains("t") && f->record["t"].is_number()) in.t_s = f->record["t"].get<double>();
-        const cv::Mat left = read_image(f->left, 1);
-        const PipelineRecord pr{f->record};
-        if (dataset) {
-          if (numeric_name(f->name)) {
-            const long n = std::stol(f->name);
-            if (last_number >= 0 && n > last_number + 1) {
-              in.gap = true;
-              spdlog::warn("{}: {} frame(s) missing before this one", f->name, n - last_number - 1);
-            }
-            last_number = n;
-            if (in.t_s < 0) in.t_s = double(n) / opt.fps;
-          }
-          if (first_size.empty()) first_size = left.size();
-          check_size(left.size(), first_size, f->left.string(), "earlier frames are",
-                     "frames of one sequence must not change size");
-        }
-        const bool have_right = !f->right.empty();
-        const bool stereo = dataset ? bool(rig) : !f->rig.empty() && (have_right || !pr.str("disparity").empty());
-        if (stereo) {
-          if (!dataset && f->rig.string() != rig_loaded) {
-            rig = load_stereo_rig(f->rig);
-            rig_loaded = f->rig.string();
-            rectify.maps.reset();
-          }
-          if (!tracker) tracker = make_tracker(StereoGeometry::from_rig(*rig));
-          rectify(*rig, left, have_right ? read_image(f->right, 1) : left, dataset ? f->left.string() : in.name,
-                  in.left, in.right);
-          if (!have_right) in.right.release();
-          if (dataset) in.disparity = load_disparity(f->name);
-          else if (!pr.str("disparity").empty()) in.disparity = read_disparity(pr.str("disparity"));
-        } else {
-          if (!tracker) tracker = make_tracker(std::nullopt);
-          in.left = left;
-        }
-        emit(in, dataset ? json::object() : f->record);
-        if (dataset) progress.tick();
-      }
-      if (!tracker) throw_bad_input("stdin", "no records");
+      track_frames(frames, ro, emit);
     }
     if (interrupted()) return int(ExitCode::interrupted);  // the output file is discarded
     out.close();

@@ -1,0 +1,91 @@
+#include "binocle/measure_job.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
+#include "binocle/rig.hpp"
+
+namespace binocle::measure {
+
+json run_disparity(const Options& a, const std::string& disp_path, const std::string& rig_path,
+                   const std::string& left_path, const std::string& right_path, const std::string& overlay,
+                   const std::string& grid, bool left_for_widths) {
+  if (rig_path.empty()) throw Error(ExitCode::usage, "a disparity map needs --rig (or a `rig` field in the record)");
+  const Rig rig = load_rig(rig_path);
+  const cv::Mat disp = read_disparity(disp_path);
+  obstacles::check_inputs(disp, rig, disp_path, rig_path);
+  obstacles::DepthFunction depth;
+  if (!a.depth_model.empty()) depth = obstacles::load_depth_function(a.depth_model);
+  // --left (rectified) places the widths' silhouette edges; so does a record's `left` when the record
+  // came through binocle-rectify (`left_raw` set), else it is only drawn on (it may be the raw image).
+  cv::Mat left;
+  const auto check_image = [&](const cv::Mat& img, const std::string& path, const std::string& which) {
+    check_size(img.size(), disp.size(), path, "the disparity is", "give the " + which + " image rectified with this rig",
+               which + " image");
+  };
+  if (!left_path.empty() && (left_for_widths || !overlay.empty())) left = read_image(left_path);
+  if (left_for_widths && !left.empty()) check_image(left, left_path, "left");
+  cv::Mat right;
+  if (left_for_widths && !right_path.empty()) {
+    right = read_image(right_path);
+    check_image(right, right_path, "right");
+  }
+  const obstacles::Result res =
+      obstacles::detect(disp, rig, a.obstacles, depth, left_for_widths ? left : cv::Mat(), right);
+  spdlog::info("{}: {} obstacles, floor {}", disp_path, res.obstacles.size(), res.floor_source);
+  json out = res.to_json();
+  out["depth_source"] = a.depth_model.empty() ? "rig_q" : "depth_model";
+  out["grid"] = {{"cell_mm", a.obstacles.grid_cell_mm}, {"width_mm", a.obstacles.grid_width_mm}, {"depth_mm", a.obstacles.grid_depth_mm}};
+  if (!grid.empty()) {
+    write_image(grid, res.grid);
+    out["grid"]["path"] = grid;
+  }
+  if (!overlay.empty()) {
+    write_image(overlay, obstacles::draw_overlay(left, disp, res));
+    out["overlay"] = overlay;
+  }
+  return out;
+}
+
+json run_points(const Options& a, const json& record, const std::string& name, const std::string& rig_path,
+               const std::string& image_path, bool allow_empty) {
+  // A mono binocle-stripes record (seed 004's fixed lasers): obstacles are displacements of each
+  // laser line from its face.
+  if (record.is_object() && record.value("mode", "") == "mono" && !a.no_scanner) {
+    std::optional<obstacles::Plane> floor;
+    if (!rig_path.empty()) floor = obstacles::floor_from_mount(load_rig(rig_path));
+    const laser::ScanResult s =
+        laser::analyze_scanner(laser::scan_stripes_from_json(record, name), laser::planes_from_json(record, name), floor, a.scanner);
+    spdlog::info("{}: mono scanner, {} faces, {} obstacles", name, s.faces.size(), s.obstacles.size());
+    json out = s.to_json();
+    json scanner{{"faces", std::move(out["faces"])}, {"options", a.scanner.to_json()}};
+    return {{"analysis", "scanner"}, {"scanner", std::move(scanner)}, {"obstacles", std::move(out["obstacles"])},
+            {"door", nullptr}, {"step", nullptr}};
+  }
+  std::optional<obstacles::Plane> prior;
+  if (!rig_path.empty()) prior = obstacles::floor_from_mount(load_rig(rig_path));
+  // In a stream, a frame without laser points is an empty result (binocle-stripes: no stripe is
+  // valid); a points file without points is bad input.
+  const bool empty = allow_empty && record.contains("points3d") && record["points3d"].is_array() && record["points3d"].empty();
+  const auto pts = empty ? std::vector<laser::LaserPoint>{} : laser::points_from_json(record, name);
+  laser::Result res = laser::analyze(pts, a.laser, prior);
+  if (empty) return res.to_json();
+  if (!image_path.empty()) {
+    if (rig_path.empty()) throw Error(ExitCode::usage, "--image needs --rig (to rectify the image and place the floor)");
+    const Rig rig = load_rig(rig_path);
+    const cv::Mat img = read_image(image_path);
+    const cv::Mat right = a.right_image.empty() ? cv::Mat() : read_image(a.right_image);
+    try {
+      laser::measure_jambs(res, img, rig, a.jamb, false, right);
+    } catch (const Error& e) {
+      if (e.code() != ExitCode::bad_input) throw;
+      throw_bad_input(a.right_image.empty() ? image_path : image_path + " / " + a.right_image, e.what());
+    }
+  }
+  json out = res.to_json();
+  out["analysis"] = "stripes";
+  return out;
+}
+
+}  // namespace binocle::measure
