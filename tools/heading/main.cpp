@@ -6,9 +6,9 @@
 #include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
-#include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/heading.hpp"
+#include "binocle/inputs.hpp"
 #include "binocle/rig.hpp"
 
 using namespace binocle;
@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
   std::string input, rig_path, overlay_dir;
   double fov_deg = 60;
   HeadingOptions opt;
-  bool dump = false;
+  ConfigFlags cfg;
   app.add_option("input", input, "IMAGE, DATASET directory, or - for records on stdin")->required();
   app.add_option("--rig", rig_path, "Rig YAML (left camera intrinsics, distortion, mount pitch)");
   app.add_option("--fov", fov_deg, "Without a rig: horizontal field of view, deg")->check(CLI::Range(10.0, 170.0));
@@ -32,43 +32,38 @@ int main(int argc, char** argv) {
   app.add_option("--min-confidence", opt.min_confidence, "Below this the heading is not to be used (found=false)");
   app.add_option("--inlier-angle", opt.inlier_angle_deg, "RANSAC inlier angle, deg");
   app.add_option("--seed", opt.seed, "RANSAC seed");
-  app.add_flag("--dump-config", dump, "Print the effective options as JSON and exit");
+  add_config_flags(app, cfg);
 
   return tool_main(app, argc, argv, [&]() -> int {
+    const auto options_json = [&] {
+      json j = opt;
+      j["fov_deg"] = fov_deg;
+      return j;
+    };
+    apply_config(app, cfg, options_json(), [&](const json& j) {
+      opt = j.get<HeadingOptions>();
+      fov_deg = j["fov_deg"].get<double>();
+    });
     std::string why;
     if (!opt.validate(&why)) throw Error(ExitCode::usage, why);
-    if (dump) {
-      write_json("-", {{"min_segment_px", opt.min_segment_px}, {"reject_vertical_deg", opt.reject_vertical_deg},
-                       {"reject_horizontal_deg", opt.reject_horizontal_deg}, {"inlier_angle_deg", opt.inlier_angle_deg},
-                       {"ransac_iterations", opt.ransac_iterations}, {"seed", opt.seed},
-                       {"min_confidence", opt.min_confidence}, {"fov_deg", fov_deg}});
+    if (cfg.dump) {
+      write_json("-", options_json());
       return 0;
     }
-    // (frame name, image path) items.
-    std::vector<std::pair<std::string, fs::path>> items;
-    std::optional<JsonLinesReader> reader;
-    if (input == "-") {
-      reader.emplace("-");
-    } else if (fs::is_directory(input)) {
-      const Dataset ds = open_dataset(input);
-      if (rig_path.empty() && ds.rig_path) rig_path = ds.rig_path->string();
-      for (const auto& f : ds.frames) items.emplace_back(f.name, f.left);
-    } else {
-      items.emplace_back(fs::path(input).stem().string(), input);
-    }
+    InputOptions io;
+    io.rig = rig_path;
+    Inputs frames = open_inputs({input}, io);
     std::optional<Rig> rig;
-    if (!rig_path.empty()) rig = load_rig(rig_path);
     std::unique_ptr<HeadingEstimator> est;
     cv::Size size;
-    auto estimator_for = [&](const cv::Mat& img, const std::string& name) -> HeadingEstimator& {
+    auto estimator_for = [&](const cv::Mat& img, const std::string& name, const fs::path& rig_file) -> HeadingEstimator& {
       if (!est) {
         size = img.size();
+        if (!rig_file.empty()) rig = load_rig(rig_file);
         Camera cam;
         double pitch = 0;
         if (rig) {
-          if (rig->image_size != size)
-            throw_bad_input(name, cv::format("is %dx%d but the rig says %dx%d", size.width, size.height,
-                                             rig->image_size.width, rig->image_size.height));
+          check_size(size, rig->image_size, name, "the rig says");
           cam = rig->left;
           pitch = rig->mount_pitch_deg.value_or(0);
         } else {
@@ -81,14 +76,14 @@ int main(int argc, char** argv) {
           if (e.code() != ExitCode::bad_input) throw;
           throw_bad_input(name, e.what());
         }
-      } else if (img.size() != size) {
-        throw_bad_input(name, cv::format("is %dx%d, other frames are %dx%d", img.cols, img.rows, size.width, size.height));
+      } else {
+        check_size(img.size(), size, name, "earlier frames are");
       }
       return *est;
     };
-    auto process = [&](json record, const std::string& frame, const fs::path& path) {
+    auto process = [&](json record, const std::string& frame, const fs::path& path, const fs::path& rig_file) {
       const cv::Mat img = read_image(path, cv::IMREAD_GRAYSCALE);
-      HeadingEstimator& e = estimator_for(img, path.string());
+      HeadingEstimator& e = estimator_for(img, path.string(), rig_file);
       const HeadingResult r = e.estimate(img);
       record["format"] = "binocle.heading/1";
       record["frame"] = frame;
@@ -101,16 +96,8 @@ int main(int argc, char** argv) {
       record["meta"] = meta_json({path.string()});
       write_stdout(record.dump() + "\n");
     };
-    if (reader) {
-      while (auto rec = reader->next()) {
-        if (!rec->contains("left") || !(*rec)["left"].is_string())
-          throw_bad_input(reader->name(), "line " + std::to_string(reader->line_number()) + ": record has no 'left' image");
-        process(*rec, rec->value("frame", fs::path((*rec)["left"].get<std::string>()).stem().string()),
-                (*rec)["left"].get<std::string>());
-      }
-    } else {
-      for (const auto& [frame, path] : items) process(json::object(), frame, path);
-    }
+    while (auto f = frames.next())
+      process(frames.kind() == Inputs::Kind::records ? f->record : json::object(), f->name, f->left, f->rig);
     return 0;
   });
 }
