@@ -142,7 +142,7 @@ TEST(ScannerReal, FloorLineDepthOverFrames) {
                                            [](const auto& a, const auto& b) { return a.inliers < b.inliers; });
     z.push_back(dominant->distance_mm);
   }
-  const double m = median(z, 0);
+  const double m = median_or(z, 0);
   std::vector<double> dev;
   for (double v : z) dev.push_back(std::abs(v - m));
   std::sort(dev.begin(), dev.end());

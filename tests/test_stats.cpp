@@ -1,4 +1,5 @@
-// The shared medians: which element, even counts, empty input.
+// The shared statistics: which element, even counts, quantile ranks, the k-th smallest by every
+// path, and the one rule for empty input (NaN).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -13,11 +14,98 @@
 using binocle::median;
 using binocle::upper_median;
 
-TEST(Stats, MedianAveragesTheMiddlePairAndNamesTheEmptyValue) {
-  EXPECT_DOUBLE_EQ(median({3, 1, 2}, 0), 2);
-  EXPECT_DOUBLE_EQ(median({4, 1, 3, 2}, 0), 2.5);
-  EXPECT_DOUBLE_EQ(median({}, 0), 0);
-  EXPECT_TRUE(std::isnan(median({}, NAN)));
+TEST(Stats, MedianAveragesTheMiddlePairOfAnEvenCount) {
+  EXPECT_DOUBLE_EQ(median({3, 1, 2}), 2);
+  EXPECT_DOUBLE_EQ(median({4, 1, 3, 2}), 2.5);
+  EXPECT_DOUBLE_EQ(median({7}), 7);
+  std::vector<float> f{4.5f, 1, 3, 2};
+  EXPECT_DOUBLE_EQ(binocle::median_inplace(f), 2.5);
+  EXPECT_DOUBLE_EQ(binocle::median_or({4, 1, 3, 2}, -1), 2.5);
+  EXPECT_DOUBLE_EQ(binocle::median_or({}, -1), -1);
+}
+
+// One rule: an empty sample has no statistic, NaN from every function.
+TEST(Stats, EveryStatisticOfAnEmptySampleIsNan) {
+  std::vector<double> e;
+  std::vector<float> ef;
+  EXPECT_TRUE(std::isnan(median({})));
+  EXPECT_TRUE(std::isnan(binocle::median_inplace(e)));
+  EXPECT_TRUE(std::isnan(binocle::median_inplace(ef)));
+  EXPECT_TRUE(std::isnan(upper_median({})));
+  EXPECT_TRUE(std::isnan(binocle::upper_median_inplace(e)));
+  EXPECT_TRUE(std::isnan(binocle::select_kth_inplace(e, 0)));
+  EXPECT_TRUE(std::isnan(binocle::select_kth_inplace(ef, 0)));
+  EXPECT_TRUE(std::isnan(binocle::quantile({}, 0.5)));
+  EXPECT_TRUE(std::isnan(binocle::quantile_inplace(e, 0)));
+  EXPECT_TRUE(std::isnan(binocle::robust_sigma({})));
+  EXPECT_TRUE(std::isnan(binocle::mad_sigma({})));
+  EXPECT_TRUE(std::isnan(binocle::median_abs_deviation({}, 0)));
+}
+
+TEST(Stats, QuantileIsTheNearestRankWithTheEndpointsTheExtremes) {
+  const std::vector<double> v{5, 1, 4, 2, 3, 9, 0, 7, 8, 6};  // 0 .. 9
+  EXPECT_EQ(binocle::quantile(v, 0), 0);
+  EXPECT_EQ(binocle::quantile(v, 1), 9);
+  EXPECT_EQ(binocle::quantile(v, -0.5), 0);  // p clamped to [0, 1]
+  EXPECT_EQ(binocle::quantile(v, 2), 9);
+  EXPECT_EQ(binocle::quantile(v, 0.5), 5);  // rank round(4.5) = 5: the upper median
+  EXPECT_EQ(binocle::quantile(v, 0.9), 8);  // rank round(8.1)
+  EXPECT_EQ(binocle::quantile(v, 0.95), 9);  // rank round(8.55)
+  EXPECT_EQ(binocle::quantile(v, 0.5), upper_median(v));
+}
+
+// Every path of select_kth_inplace (rank counting <= 64, nth_element, the sampled bracket >= 8192)
+// against a full sort, with ties and with skewed values that put k near the bracket's edges.
+TEST(Stats, SelectKthEqualsSortingAtEverySize) {
+  std::mt19937 rng(7);
+  for (const size_t n : {1, 2, 3, 17, 64, 65, 500, 8191, 8192, 20000, 100000}) {
+    for (const int kind : {0, 1, 2}) {
+      std::vector<double> v(n);
+      std::uniform_real_distribution<double> u(-5, 5);
+      std::uniform_int_distribution<int> lv(0, 6);
+      for (double& x : v) x = kind == 0 ? u(rng) : kind == 1 ? double(lv(rng)) : std::exp(3 * u(rng));
+      std::vector<double> s = v;
+      std::sort(s.begin(), s.end());
+      std::vector<float> vf(v.begin(), v.end()), sf(vf);
+      std::sort(sf.begin(), sf.end());
+      for (const size_t k : {size_t(0), n / 100, n / 4, n / 2, n - 1 - n / 100, n - 1}) {
+        std::vector<double> w = v;
+        ASSERT_EQ(binocle::select_kth_inplace(w, k), s[k]) << "n " << n << " kind " << kind << " k " << k;
+        std::vector<float> wf = vf;
+        ASSERT_EQ(binocle::select_kth_inplace(wf, k), double(sf[k])) << "n " << n << " kind " << kind << " k " << k;
+      }
+      std::vector<double> w = v;
+      EXPECT_EQ(binocle::select_kth_inplace(w, n + 5), s[n - 1]);  // past the end: the maximum
+      EXPECT_EQ(upper_median(v), s[n / 2]);
+    }
+  }
+}
+
+TEST(Stats, UpperMedianThroughTheNetworksIsRankHalf) {
+  std::mt19937 rng(2141);
+  std::normal_distribution<double> g(0, 1);
+  for (const size_t n : {21, 41}) {
+    std::vector<double> v(n);
+    for (double& x : v) x = g(rng);
+    std::vector<double> s = v, w = v;
+    std::sort(s.begin(), s.end());
+    EXPECT_EQ(binocle::upper_median_inplace(w), s[n / 2]);
+  }
+}
+
+TEST(Stats, MadScalesOfKnownSamples) {
+  // |r| = 1, 2, 3, 4, 5: upper median 3.
+  EXPECT_DOUBLE_EQ(binocle::robust_sigma({-1, 2, -3, 4, 5}), 3 * binocle::kMadToSigma);
+  // About the median 3: deviations 2, 1, 0, 1, 7 -> upper median 1.
+  EXPECT_DOUBLE_EQ(binocle::mad_sigma({1, 2, 3, 4, 10}), binocle::kMadToSigma);
+  // About 0: 1, 2, 3, 4 -> the mean of the middle pair.
+  EXPECT_DOUBLE_EQ(binocle::median_abs_deviation({1, -2, 3, -4}, 0), 2.5);
+  // On a large Gaussian sample the scale is its sigma.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(10, 2);
+  std::vector<double> v(200000);
+  for (double& x : v) x = g(rng);
+  EXPECT_NEAR(binocle::mad_sigma(v), 2.0, 0.02);
 }
 
 TEST(Stats, UpperMedianIsAnElementAndNanWhenEmpty) {

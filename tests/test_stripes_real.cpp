@@ -220,9 +220,9 @@ Summary run_redline(const StripesJobOptions& o, const char* label) {
 
 void report(const char* label, const Summary& s) {
   std::printf("%s over %zu frames: found median %.3f worst %.3f; off the line median %.4f worst %.4f\n", label,
-              s.found.size(), median(s.found, 0.0), *std::min_element(s.found.begin(), s.found.end()),
-              median(s.off, 0.0), *std::max_element(s.off.begin(), s.off.end()));
-  std::printf("%s line columns with a point within 1.5 px: median %.3f worst %.3f\n", label, median(s.detected, 0.0),
+              s.found.size(), median_or(s.found, 0.0), *std::min_element(s.found.begin(), s.found.end()),
+              median_or(s.off, 0.0), *std::max_element(s.off.begin(), s.off.end()));
+  std::printf("%s line columns with a point within 1.5 px: median %.3f worst %.3f\n", label, median_or(s.detected, 0.0),
               *std::min_element(s.detected.begin(), s.detected.end()));
   std::vector<double> d = s.abs_diff;
   std::sort(d.begin(), d.end());
@@ -230,7 +230,7 @@ void report(const char* label, const Summary& s) {
     std::printf("%s centre |ours - reference| over %zu columns: median %.3f p95 %.3f px\n", label, d.size(),
                 d[d.size() / 2], d[size_t(0.95 * double(d.size() - 1))]);
   std::printf("%s column-to-column |second difference|: reference median %.3f px, ours %.3f px\n", label,
-              median(s.ref_d2, 0.0), median(s.our_d2, 0.0));
+              median_or(s.ref_d2, 0.0), median_or(s.our_d2, 0.0));
 }
 
 Summary run_defaults() {
@@ -256,9 +256,9 @@ TEST(StripesReal, RedLineOnCarpetWithTheDefaults) {
   const Summary s = run_defaults();
   ASSERT_EQ(s.found.size(), 42u);
   for (size_t i = 0; i < s.methods.size(); ++i) EXPECT_EQ(s.methods[i], "chroma") << "frame " << i + 2;
-  EXPECT_LE(median(s.off, 1.0), 0.03);
+  EXPECT_LE(median_or(s.off, 1.0), 0.03);
   EXPECT_LE(*std::max_element(s.off.begin(), s.off.end()), 0.10);
-  EXPECT_GE(median(s.detected, 0.0), 0.95);
+  EXPECT_GE(median_or(s.detected, 0.0), 0.95);
   EXPECT_GE(*std::min_element(s.detected.begin(), s.detected.end()), 0.85);
 }
 
@@ -286,7 +286,7 @@ TEST(StripesReal, RedSegmentationWithTheStructureFilter) {
   const Summary s = run_redline(o, "red");
   report("red", s);
   ASSERT_EQ(s.found.size(), 42u);
-  EXPECT_LE(median(s.off, 1.0), 0.03);
+  EXPECT_LE(median_or(s.off, 1.0), 0.03);
 }
 
 // The green-laser stereo pairs (1280x720 JPEG): three lines over the rocks, one over the foam

@@ -21,6 +21,8 @@
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/fit.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle::calib {
 namespace {
@@ -35,10 +37,7 @@ cv::Ptr<cv::aruco::CharucoBoard> make_charuco(const Board& b) {
 }
 
 cv::Mat to_gray(const cv::Mat& image) {
-  cv::Mat gray;
-  if (image.channels() == 3) cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
-  else if (image.channels() == 4) cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
-  else gray = image;
+  cv::Mat gray = to_grey(image);
   if (gray.depth() != CV_8U) {
     double lo, hi;
     cv::minMaxLoc(gray, &lo, &hi);
@@ -348,11 +347,11 @@ StereoFit fit_stereo(const std::vector<View>& views, cv::Size size, DistortionMo
 
 // Views whose error exceeds the robust threshold; returns the threshold.
 double outlier_threshold(const std::vector<double>& errors, const CalibrateOptions& o) {
-  const double m = median(errors, 0);
+  const double m = median_or(errors, 0);
   std::vector<double> dev;
   for (double e : errors) dev.push_back(std::abs(e - m));
-  const double mad = median(dev, 0);
-  return std::max(m + o.outlier_k * 1.4826 * mad, o.outlier_floor_ratio * m);
+  const double mad = median_or(dev, 0);
+  return std::max(m + o.outlier_k * kMadToSigma * mad, o.outlier_floor_ratio * m);
 }
 
 struct Rejection {
@@ -1225,18 +1224,9 @@ LaserView laser_view(const cv::Mat& image, const Rig& rig, const LaserOptions& o
 namespace {
 
 cv::Vec4d plane_lsq(const std::vector<cv::Point3d>& pts) {
-  cv::Point3d c(0, 0, 0);
-  for (const auto& p : pts) c += p;
-  c *= 1.0 / double(pts.size());
-  cv::Matx33d S = cv::Matx33d::zeros();
-  for (const auto& p : pts) {
-    const cv::Vec3d q = p - c;
-    S += q * q.t();
-  }
-  cv::Mat w, u, vt;
-  cv::SVD::compute(cv::Mat(S), w, u, vt);
-  cv::Vec3d n(vt.at<double>(2, 0), vt.at<double>(2, 1), vt.at<double>(2, 2));
-  double d = n.dot(cv::Vec3d(c));
+  const PlanePca f = *fit_plane_pca(pts);  // callers pass 3 points or more
+  cv::Vec3d n = f.normal;
+  double d = n.dot(f.centroid);
   if (d < 0) {
     n = -n;
     d = -d;

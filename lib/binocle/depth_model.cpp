@@ -20,6 +20,7 @@
 #include "binocle/interrupt.hpp"
 #include "binocle/run_context.hpp"
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/yaml_file.hpp"
 
@@ -645,18 +646,11 @@ std::optional<double> robust_region_disparity(const cv::Mat& disparity, const cv
       if (std::isfinite(row[x]) && row[x] > 0) v.push_back(row[x]);
   }
   if (v.empty() || double(v.size()) < min_valid_fraction * roi.area()) return std::nullopt;
-  auto median = [](std::vector<float>& a) {
-    const size_t h = a.size() / 2;
-    std::nth_element(a.begin(), a.begin() + long(h), a.end());
-    double m = a[h];
-    if (a.size() % 2 == 0) m = 0.5 * (m + *std::max_element(a.begin(), a.begin() + long(h)));
-    return m;
-  };
-  const double m0 = median(v);
+  const double m0 = median_inplace(v);
   std::vector<float> dev(v.size());
   for (size_t i = 0; i < v.size(); ++i) dev[i] = std::abs(v[i] - float(m0));
-  const double mad = median(dev);
-  const double lim = std::max(3.0 * 1.4826 * mad, 0.25);
+  const double mad = median_inplace(dev);
+  const double lim = std::max(3.0 * kMadToSigma * mad, 0.25);
   std::vector<float> kept;
   for (float x : v)
     if (std::abs(x - m0) <= lim) kept.push_back(x);

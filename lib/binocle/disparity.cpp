@@ -19,19 +19,13 @@
 #include "binocle/run_context.hpp"
 #include "binocle/disparity_post_kernels.hpp"
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 #include "binocle/stats.hpp"
 
 namespace binocle {
 namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
-
-cv::Mat to_grey(const cv::Mat& image) {
-  if (image.channels() == 1) return image;
-  cv::Mat g;
-  cv::cvtColor(image, g, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
-  return g;
-}
 
 // OpenCV's ×16 fixed point (CV_16S, < 0 = invalid) -> px with +inf invalid.
 cv::Mat from_fixed16(const cv::Mat& fixed) {

@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle {
 namespace {
@@ -139,8 +140,7 @@ std::string to_string(ErrorCause c) {
 
 cv::Mat error_causes(const cv::Mat& truth, const cv::Mat& left, int max_disp) {
   CV_Assert(truth.type() == CV_32FC1 && truth.size() == left.size());
-  cv::Mat grey = left;
-  if (left.channels() != 1) cv::cvtColor(left, grey, left.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  const cv::Mat grey = to_grey(left);
   cv::Mat g32, mean, mean2;
   grey.convertTo(g32, CV_32F);
   cv::boxFilter(g32, mean, CV_32F, {9, 7});

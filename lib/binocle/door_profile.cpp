@@ -172,13 +172,13 @@ std::optional<Door> opening(const std::vector<ProfilePoint>& pts, const Wall& wa
       const double t = line.along(pts[i]);
       if (sign * (tc - t) > tol) front_r.push_back(line.behind(pts[i]));
     }
-    const double e = front_r.size() >= 3 ? median(front_r, 0) : 0;  // the jamb front's level
+    const double e = front_r.size() >= 3 ? median(front_r) : 0;  // the jamb front's level
     for (size_t i : zone) {
       const double t = line.along(pts[i]), r = line.behind(pts[i]);
       if (sign * (tc - t) <= tol && r > e + band) inner_t.push_back(t), inner_r.push_back(r);
     }
     if (!inner_t.empty()) {
-      corner_t[size_t(side)] = median(inner_t, tc);
+      corner_t[size_t(side)] = median_or(inner_t, tc);
       corner_sigma[size_t(side)] = sigma / std::sqrt(double(inner_t.size()));
     } else {
       // The corner lies between the last front point and the next sample: the middle, ±spacing/√12.
@@ -199,7 +199,7 @@ std::optional<Door> opening(const std::vector<ProfilePoint>& pts, const Wall& wa
     std::sort(inner_r.begin(), inner_r.end());
     std::vector<double> steps;
     for (size_t k = 1; k < inner_r.size(); ++k) steps.push_back(inner_r[k] - inner_r[k - 1]);
-    const double step = median(steps, 0);
+    const double step = median_or(steps, 0);
     const double nfront = front_r.size() >= 3 ? double(front_r.size()) : nline;
     d.jamb_thickness_mm[size_t(side)] = inner_r.back() - e + 0.5 * step;
     d.jamb_thickness_sigma_mm[size_t(side)] = std::sqrt(sigma * sigma * (1 + 1 / nfront) + step * step / 12.0);

@@ -9,6 +9,7 @@
 #include <opencv2/ximgproc/fast_line_detector.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle {
 namespace {
@@ -84,10 +85,7 @@ HeadingResult HeadingEstimator::estimate(const cv::Mat& image) const {
   if (image.size() != size_)
     throw_bad_input("", "image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
                             " but the camera is " + std::to_string(size_.width) + "x" + std::to_string(size_.height));
-  cv::Mat gray;
-  if (image.channels() == 3) cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
-  else gray = image;
-  return estimate_from_segments(detect_segments(undistort(gray)));
+  return estimate_from_segments(detect_segments(undistort(to_grey(image))));
 }
 
 HeadingResult HeadingEstimator::estimate_from_segments(const std::vector<Segment>& segments) const {

@@ -15,6 +15,7 @@
 
 #include <fcntl.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <poll.h>
 #include <unistd.h>
 #include <turbojpeg.h>
@@ -786,6 +787,13 @@ cv::Mat mat_from_json(const json& j, const std::string& what) {
     }
   }
   return m;
+}
+
+cv::Mat to_grey(const cv::Mat& image) {
+  if (image.channels() != 3 && image.channels() != 4) return image;
+  cv::Mat g;
+  cv::cvtColor(image, g, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  return g;
 }
 
 }  // namespace binocle

@@ -38,6 +38,9 @@ void check_image_output(const std::string& path, const std::string& option);
 
 cv::Mat read_image(const fs::path& path, int imread_flags = -1 /* cv::IMREAD_UNCHANGED */);
 void write_image(const fs::path& path, const cv::Mat& image);
+// The image in grey: 3 channels are taken as BGR, 4 as BGRA (OpenCV's weights); any other image is
+// returned as it is (shared, depth unchanged).
+cv::Mat to_grey(const cv::Mat& image);
 
 // PFM (Portable Float Map), Middlebury convention: bottom-to-top rows, little endian,
 // invalid disparity = +inf. Reads 1-channel ("Pf") and 3-channel ("PF") maps as CV_32F.

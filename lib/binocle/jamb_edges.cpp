@@ -6,6 +6,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/fit.hpp"
 
 namespace binocle::laser {
 namespace {
@@ -76,25 +77,11 @@ double row_cost(const std::vector<double>& p, const RowSums& S, double e0, doubl
   for (long k = l_end; k < std::min(m_begin, r_begin); ++k) cut_pixel(k);
   for (long k = std::max(m_end, std::min(m_begin, r_begin)); k < r_begin; ++k) cut_pixel(k);
   for (int i = 0; i < 5; ++i) N(i, i) += 1e-9;  // a level with no support stays at 0
-  // Cholesky N = L L^T on the upper triangle (N is positive definite by the ridge above).
-  double L[5][5] = {}, y[5], x[5];
-  for (int i = 0; i < 5; ++i) {
-    for (int j = 0; j <= i; ++j) {
-      double v = N(j, i);
-      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
-      L[i][j] = i == j ? std::sqrt(std::max(v, 1e-300)) : v / L[j][j];
-    }
-  }
-  for (int i = 0; i < 5; ++i) {
-    double v = r[i];
-    for (int k = 0; k < i; ++k) v -= L[i][k] * y[k];
-    y[i] = v / L[i][i];
-  }
-  for (int i = 4; i >= 0; --i) {
-    double v = y[i];
-    for (int k = i + 1; k < 5; ++k) v -= L[k][i] * x[k];
-    x[i] = v / L[i][i];
-  }
+  // N is positive definite by the ridge above; were it not to working precision, all levels 0.
+  const Eigen::Matrix<double, 5, 5> Ne = Eigen::Map<const Eigen::Matrix<double, 5, 5, Eigen::RowMajor>>(N.val);
+  const Eigen::Matrix<double, 5, 1> x =
+      solve_spd(Ne, Eigen::Matrix<double, 5, 1>(Eigen::Map<const Eigen::Matrix<double, 5, 1>>(r.val)), 0.0)
+          .value_or(Eigen::Matrix<double, 5, 1>::Zero());
   double fit = 0;
   for (int i = 0; i < 5; ++i) lv[i] = x[i], fit += x[i] * r[i];
   return std::max(0.0, S.pp - fit);
@@ -237,7 +224,7 @@ EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ran
       res.push_back(std::abs(pts[i].x - L.at(pts[i].y)));
       if (in[i]) in_res.push_back(res.back());
     }
-    const double thr = std::min(ransac_px, std::max(1e-6, k * 1.4826 * upper_median(in_res)));
+    const double thr = std::min(ransac_px, std::max(1e-6, k * kMadToSigma * upper_median(in_res)));
     bool changed = false;
     double ss = 0;
     int m = 0;

@@ -9,6 +9,7 @@
 #include "binocle/door_profile.hpp"
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/union_find.hpp"
 
 namespace binocle::laser {
 namespace {
@@ -393,23 +394,16 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
     if (!res.floor || fr.height(pts[i].X) > o.min_obstacle_height_mm) obst.push_back(i);
   {
     std::sort(obst.begin(), obst.end(), [&](size_t a, size_t b) { return pts[a].X[0] < pts[b].X[0]; });
-    std::vector<int> parent(obst.size());
-    std::iota(parent.begin(), parent.end(), 0);
-    auto find = [&](int x) {
-      while (parent[size_t(x)] != x) x = parent[size_t(x)] = parent[size_t(parent[size_t(x)])];
-      return x;
-    };
+    std::vector<int> parent;
+    UnionFind uf(parent, obst.size());
     const double r2 = o.cluster_radius_mm * o.cluster_radius_mm;
     for (size_t a = 0; a < obst.size(); ++a)
       for (size_t b = a + 1; b < obst.size() && pts[obst[b]].X[0] - pts[obst[a]].X[0] <= o.cluster_radius_mm; ++b) {
         const cv::Vec3d dlt = pts[obst[a]].X - pts[obst[b]].X;
-        if (dlt.dot(dlt) <= r2) {
-          const int ra = find(int(a)), rb = find(int(b));
-          if (ra != rb) parent[size_t(std::max(ra, rb))] = std::min(ra, rb);
-        }
+        if (dlt.dot(dlt) <= r2) uf.unite(int(a), int(b));
       }
     std::map<int, std::vector<size_t>> groups;
-    for (size_t a = 0; a < obst.size(); ++a) groups[find(int(a))].push_back(obst[a]);
+    for (size_t a = 0; a < obst.size(); ++a) groups[uf.find(int(a))].push_back(obst[a]);
     for (const auto& [root, g] : groups) {
       if (int(g.size()) < o.min_cluster_points) continue;
       obstacles::Obstacle ob;
@@ -574,7 +568,7 @@ Result analyze(const std::vector<LaserPoint>& pts, const Options& o,
         for (const BandDoor* f : agree)
           for (double v : f->jambs[side].offsets) scatter.push_back(std::abs(v));
         const double sigma =
-            scatter.size() >= kMinFrontPoints ? 1.4826 * upper_median(scatter) : std::numeric_limits<double>::quiet_NaN();
+            scatter.size() >= kMinFrontPoints ? kMadToSigma * upper_median(scatter) : std::numeric_limits<double>::quiet_NaN();
         for (const BandDoor* f : agree) {
           const BandJamb& j = f->jambs[side];
           edge.push_back(f->edge[side]);

@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle {
 
@@ -442,13 +443,8 @@ json LivePipeline::process(const StereoPair& pair, int64_t frame) {
   if (pair.left.image.size() != rig_.image_size || pair.right.image.size() != rig_.image_size)
     throw_bad_input("", cv::format("frame is %dx%d but the rig says %dx%d", pair.left.image.cols,
                                    pair.left.image.rows, rig_.image_size.width, rig_.image_size.height));
-  cv::Mat lg, rg, l, r;
-  auto grey = [](const cv::Mat& in, cv::Mat& out) {
-    if (in.channels() == 3) cv::cvtColor(in, out, cv::COLOR_BGR2GRAY);
-    else out = in;
-  };
-  grey(pair.left.image, lg);
-  grey(pair.right.image, rg);
+  const cv::Mat lg = to_grey(pair.left.image), rg = to_grey(pair.right.image);
+  cv::Mat l, r;
   if (maps_) rectify_pair(*maps_, lg, rg, l, r);
   else l = lg, r = rg;
   const DisparityResult disp = compute_disparity(l, r, options_.disparity);

@@ -1,5 +1,7 @@
 #include "binocle/obstacles.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/fit.hpp"
+#include "binocle/union_find.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -22,105 +24,12 @@ enum Cls : uint8_t { kInvalid = 0, kFloor = 1, kObstacle = 2, kNegative = 3, kMi
 
 json num_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
-// The k-th smallest of a large v without a selection over all of it: a sample of v brackets the
-// k-th value; one pass counts the values below the bracket and gathers those inside, and the
-// selection runs on those alone. nullopt when the k-th value is outside the bracket (rare).
-std::optional<double> kth_in_bracket(const std::vector<double>& v, size_t k) {
-  constexpr size_t kSample = 256, kSpread = 16;  // bracket: +-kSpread sample ranks around k's
-  const size_t n = v.size();
-  static thread_local std::vector<double> sample, inside;
-  sample.resize(kSample);
-  for (size_t s = 0; s < kSample; ++s) sample[s] = v[s * n / kSample];
-  const size_t r = k * kSample / n;
-  double lo = -kInf, hi = kInf;
-  if (r >= kSpread) {
-    std::nth_element(sample.begin(), sample.begin() + long(r - kSpread), sample.end());
-    lo = sample[r - kSpread];
-  }
-  if (r + kSpread < kSample) {
-    const auto from = r >= kSpread ? sample.begin() + long(r - kSpread) : sample.begin();
-    std::nth_element(from, sample.begin() + long(r + kSpread), sample.end());
-    hi = sample[r + kSpread];
-  }
-  inside.resize(n);
-  size_t below = 0, m = 0;
-  for (const double x : v) {  // no branches: every value written, kept when inside
-    below += x < lo;
-    inside[m] = x;
-    m += (x >= lo) & (x <= hi);
-  }
-  inside.resize(m);
-  if (k < below || k >= below + m) return std::nullopt;
-  std::nth_element(inside.begin(), inside.begin() + long(k - below), inside.end());
-  return inside[k - below];
-}
-
-// The k-th smallest of a short v by counting each value's rank (no branches in the inner loop,
-// which vectorizes; a selection's data-dependent branches cost more at these sizes).
-std::optional<double> kth_by_rank(const std::vector<double>& v, size_t k) {
-  const size_t n = v.size();
-  const double* x = v.data();
-  for (size_t j = 0; j < n; ++j) {
-    size_t less = 0, not_more = 0;
-    for (size_t i = 0; i < n; ++i) {
-      less += x[i] < x[j];
-      not_more += x[i] <= x[j];
-    }
-    if (less <= k && k < not_more) return x[j];
-  }
-  return std::nullopt;  // unordered values (NaN)
-}
-
-// The p-quantile (nearest rank) of v, reordering v.
-double percentile_inplace(std::vector<double>& v, double p) {
-  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const size_t k = std::min(v.size() - 1, size_t(std::max(0.0, p) * double(v.size() - 1) + 0.5));
-  if (v.size() <= 64)
-    if (const auto x = kth_by_rank(v, k)) return *x;
-  if (v.size() >= 8192)
-    if (const auto x = kth_in_bracket(v, k)) return *x;
-  std::nth_element(v.begin(), v.begin() + long(k), v.end());
-  return v[k];
-}
-
-double percentile(std::vector<double> v, double p) { return percentile_inplace(v, p); }
-
-struct UnionFind {
-  std::vector<int>& parent;
-  UnionFind(std::vector<int>& storage, size_t n) : parent(storage) {
-    parent.resize(n);
-    std::iota(parent.begin(), parent.end(), 0);
-  }
-  int find(int x) {
-    while (parent[size_t(x)] != x) {
-      parent[size_t(x)] = parent[size_t(parent[size_t(x)])];
-      x = parent[size_t(x)];
-    }
-    return x;
-  }
-  void unite(int a, int b) {
-    a = find(a);
-    b = find(b);
-    if (a != b) parent[size_t(std::max(a, b))] = std::min(a, b);
-  }
-};
-
 // Least-squares plane through points (PCA), oriented like `toward`.
 std::optional<Plane> fit_plane(const std::vector<cv::Vec3d>& pts, const cv::Vec3d& toward) {
-  if (pts.size() < 3) return std::nullopt;
-  cv::Vec3d c(0, 0, 0);
-  for (const auto& p : pts) c += p;
-  c *= 1.0 / double(pts.size());
-  cv::Matx33d cov = cv::Matx33d::zeros();
-  for (const auto& p : pts) {
-    const cv::Vec3d q = p - c;
-    cov += q * q.t();
-  }
-  cv::Mat evals, evecs;
-  cv::eigen(cv::Mat(cov), evals, evecs);  // descending
-  cv::Vec3d n(evecs.at<double>(2, 0), evecs.at<double>(2, 1), evecs.at<double>(2, 2));
-  if (n.dot(toward) < 0) n = -n;
-  return Plane{n, n.dot(c)};
+  const auto f = fit_plane_pca(pts);
+  if (!f) return std::nullopt;
+  const cv::Vec3d n = f->normal.dot(toward) < 0 ? -f->normal : f->normal;
+  return Plane{n, n.dot(f->centroid)};
 }
 
 // Everything per processed cell of the (possibly subsampled) grid.
@@ -265,13 +174,6 @@ int snap_edge(const cv::Mat& img, int v, int xlo, int xhi, int x0, int h, double
   return best;
 }
 
-// percentile_inplace(v, 0.5), by a median network at the running lines' usual window sizes.
-double median_of(std::vector<double>& v) {
-  if (v.size() == 41) return median_of_41(v.data());
-  if (v.size() == 21) return median_of_21(v.data());
-  return percentile_inplace(v, 0.5);
-}
-
 // The outermost point of a silhouette edge: e[k] its lateral position (mm) in row v[k] (px).
 // Around each row a line e = a + b v is fitted over `window` rows (shifted to stay inside the
 // rows; one fit per kStride rows) robustly: the median of the slopes of row pairs half a window
@@ -302,28 +204,26 @@ void running_lines(const std::vector<double>& v, const std::vector<double>& e, i
       tmp.clear();
       for (int i = s0; i + h < s0 + w; ++i)
         if (v[size_t(i + h)] != v[size_t(i)]) tmp.push_back((e[size_t(i + h)] - e[size_t(i)]) / (v[size_t(i + h)] - v[size_t(i)]));
-      b = tmp.empty() ? 0.0 : median_of(tmp);
+      b = tmp.empty() ? 0.0 : upper_median_inplace(tmp);
       tmp.clear();
       for (int i = s0; i < s0 + w; ++i) tmp.push_back(e[size_t(i)] - b * v[size_t(i)]);
-      a = median_of(tmp);
+      a = upper_median_inplace(tmp);
       for (int it = 0; it < 3; ++it) {
         tmp.clear();
         for (int i = s0; i < s0 + w; ++i) tmp.push_back(std::abs(e[size_t(i)] - a - b * v[size_t(i)]));
-        scale = std::max(min_scale, 1.4826 * median_of(tmp));
-        double S = 0, Sv = 0, Svv = 0, Se = 0, Sve = 0;
+        scale = std::max(min_scale, kMadToSigma * upper_median_inplace(tmp));
+        LineSums ls;
         for (int i = s0; i < s0 + w; ++i) {
           const double r = (e[size_t(i)] - a - b * v[size_t(i)]) / (kTukey * scale);
           const double wi = std::abs(r) < 1 ? (1 - r * r) * (1 - r * r) : 0.0;
-          const double vi = v[size_t(i)] - v[size_t(s0)];
-          S += wi, Sv += wi * vi, Svv += wi * vi * vi, Se += wi * e[size_t(i)], Sve += wi * vi * e[size_t(i)];
+          ls.add(v[size_t(i)] - v[size_t(s0)], e[size_t(i)], wi);
         }
-        const double det = S * Svv - Sv * Sv;
-        if (S <= 0) break;
-        if (det > 1e-9 * S * S) {
-          b = (S * Sve - Sv * Se) / det;
-          a = (Se - b * Sv) / S - b * v[size_t(s0)];
+        if (ls.n <= 0) break;
+        if (ls.det() > 1e-9 * ls.n * ls.n) {
+          b = ls.slope();
+          a = ls.intercept(b) - b * v[size_t(s0)];
         } else {
-          b = 0, a = Se / S;
+          b = 0, a = ls.sy / ls.n;
         }
       }
     }
@@ -340,32 +240,22 @@ double edge_extreme(const std::vector<double>& v, const std::vector<double>& e, 
   double best = -kInf;
   for (size_t k = 0; k < e.size(); ++k)
     if (inliers[k]) best = std::max(best, sign * fits[k]);
-  return std::isfinite(best) ? best : sign * percentile(e, 0.5);
+  return std::isfinite(best) ? best : sign * quantile(e, 0.5);
 }
 
 // Solves the symmetric positive definite A x = b1 and A y = b2 (A's upper triangle) by Cholesky;
 // false when A is singular to working precision.
 bool solve_sym3(const double (&A)[3][3], const double (&b1)[3], const double (&b2)[3], double (&x)[3],
                 double (&y)[3]) {
-  constexpr double kTiny = 1e-12;
-  if (!(A[0][0] > 0)) return false;
-  const double s00 = std::sqrt(A[0][0]);
-  const double l10 = A[0][1] / s00, l20 = A[0][2] / s00;
-  const double p11 = A[1][1] - l10 * l10;
-  if (!(p11 > kTiny * std::abs(A[1][1]))) return false;
-  const double s11 = std::sqrt(p11);
-  const double l21 = (A[1][2] - l20 * l10) / s11;
-  const double p22 = A[2][2] - l20 * l20 - l21 * l21;
-  if (!(p22 > kTiny * std::abs(A[2][2]))) return false;
-  const double s22 = std::sqrt(p22);
-  auto solve = [&](const double (&b)[3], double (&out)[3]) {
-    const double z0 = b[0] / s00, z1 = (b[1] - l10 * z0) / s11, z2 = (b[2] - l20 * z0 - l21 * z1) / s22;
-    out[2] = z2 / s22;
-    out[1] = (z1 - l21 * out[2]) / s11;
-    out[0] = (z0 - l10 * out[1] - l20 * out[2]) / s00;
-  };
-  solve(b1, x);
-  solve(b2, y);
+  Eigen::Matrix3d M;
+  Eigen::Matrix<double, 3, 2> b;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) M(r, c) = A[std::min(r, c)][std::max(r, c)];
+    b(r, 0) = b1[r], b(r, 1) = b2[r];
+  }
+  const auto s = solve_spd(M, b);
+  if (!s) return false;
+  for (int r = 0; r < 3; ++r) x[r] = (*s)(r, 0), y[r] = (*s)(r, 1);
   return true;
 }
 
@@ -690,7 +580,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   // each gets the median disparity of its 5x5 neighbourhood inside the cluster (noise / 4); the
   // nearest part is the 90 % quantile of those medians. On a fronto-parallel face that is its
   // nearest row, on a yawed box its nearest corner, within ~2 px; stray matches cannot pull it.
-  const double cand = percentile_inplace(ds, 0.98);  // reorders ds: its quantiles below stay the same
+  const double cand = quantile_inplace(ds, 0.98);  // reorders ds: its quantiles below stay the same
   std::vector<double> meds;
   const int label = c.label ? (*c.label)[size_t(cells.front())] : -1;
   const int* const labels = c.label ? c.label->data() : nullptr;
@@ -711,12 +601,12 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
     }
     if (nb.size() >= 5) meds.push_back(nb.median());
   }
-  double z = c.to_depth(meds.empty() ? percentile_inplace(ds, 0.9) : percentile_inplace(meds, o.near_quantile));
+  double z = c.to_depth(meds.empty() ? quantile_inplace(ds, 0.9) : quantile_inplace(meds, o.near_quantile));
   if (!std::isfinite(z)) {
     std::vector<double> zs;
     zs.reserve(cells.size());
     for (int i : cells) zs.push_back(g.X[size_t(i)][2]);
-    z = percentile_inplace(zs, 0.1);
+    z = quantile_inplace(zs, 0.1);
   }
   cv::Vec3d near_sum(0, 0, 0);
   {
@@ -768,7 +658,7 @@ Obstacle positive_stats(const Context& c, const std::vector<int>& cells) {
   }
   if (c.floor) {
     const FloorFrame ff(c.floor->n);
-    ob.height_mm = percentile_inplace(hs, 0.99);
+    ob.height_mm = quantile_inplace(hs, 0.99);
     const cv::Vec3d near = near_sum * (z / std::max(1e-9, near_sum[2]));
     ob.range_mm = std::hypot(near.dot(ff.fwd), near.dot(ff.right));
     ob.bearing_deg = std::atan2(ob.centroid_mm.dot(ff.right), ob.centroid_mm.dot(ff.fwd)) * kDeg;
@@ -860,10 +750,10 @@ Obstacle negative_stats(const Context& c, const std::vector<int>& cells) {
   ob.bbox = cv::Rect(u0, v0, u1 - u0 + g.step, v1 - v0 + g.step);
   if (zs.empty()) return ob;
   ob.centroid_mm = sum * (1.0 / double(zs.size()));
-  ob.distance_mm = percentile(zs, 0.01);
-  ob.range_mm = percentile(rng, 0.01);
-  ob.width_mm = percentile(lat, 0.995) - percentile(lat, 0.005);
-  ob.height_mm = depth.empty() ? 0.0 : percentile(depth, 0.95);
+  ob.distance_mm = quantile(zs, 0.01);
+  ob.range_mm = quantile(rng, 0.01);
+  ob.width_mm = quantile(lat, 0.995) - quantile(lat, 0.005);
+  ob.height_mm = depth.empty() ? 0.0 : quantile(depth, 0.95);
   ob.distance_sigma_mm = g.sigma_z(ob.distance_mm, c.sd);
   ob.bearing_deg = std::atan2(ob.centroid_mm.dot(ff.right), ob.centroid_mm.dot(ff.fwd)) * kDeg;
   const double cells_in_box = double(ob.bbox.area()) / double(g.step * g.step);
@@ -1310,13 +1200,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     // union hangs the larger root under the smaller), so parent[i] <= i.
     ws.parent.resize(n);
     int* parent = ws.parent.data();
-    auto find = [parent](int x) {
-      while (parent[x] != x) {
-        parent[x] = parent[parent[x]];
-        x = parent[x];
-      }
-      return x;
-    };
+    auto find = [parent](int x) { return find_root(parent, x); };
     // Locals, not the thread-local grid's fields: they would be reloaded at every cell.
     const cv::Vec3f* X = g.X.data();
     const uint8_t* cls = g.cls.data();

@@ -7,25 +7,20 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/stats.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle::rectify {
 namespace {
 
 cv::Mat gray8(const cv::Mat& m) {
-  cv::Mat g;
-  if (m.channels() == 3) cv::cvtColor(m, g, cv::COLOR_BGR2GRAY);
-  else if (m.channels() == 4) cv::cvtColor(m, g, cv::COLOR_BGRA2GRAY);
-  else g = m;
+  cv::Mat g = to_grey(m);
   if (g.depth() != CV_8U) g.convertTo(g, CV_8U);
   return g;
 }
 
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, size_t(q * double(v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + long(k), v.end());
-  return v[k];
-}
+// The nearest-rank quantile, 0 for no values.
+double quantile_or_0(std::vector<double> v, double q) { return v.empty() ? 0 : binocle::quantile(std::move(v), q); }
 
 // Vertex offset of a parabola through (-1, a), (0, b), (1, c), in [-0.5, 0.5].
 double parabola(double a, double b, double c) {
@@ -138,9 +133,9 @@ CheckResult check_vertical_disparity(const cv::Mat& left_rect, const cv::Mat& ri
     ad.push_back(std::abs(d));
     sum += d;
   }
-  res.median_dy_px = quantile(dys, 0.5);
-  res.median_abs_dy_px = quantile(ad, 0.5);
-  res.p90_abs_dy_px = quantile(ad, 0.9);
+  res.median_dy_px = quantile_or_0(dys, 0.5);
+  res.median_abs_dy_px = quantile_or_0(ad, 0.5);
+  res.p90_abs_dy_px = quantile_or_0(ad, 0.9);
   res.mean_dy_px = sum / double(dys.size());
   res.conclusive = res.matches >= o.min_matches;
   res.drifted = res.conclusive && res.median_abs_dy_px > o.threshold_px;

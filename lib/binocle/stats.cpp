@@ -4,11 +4,67 @@
 
 #include <algorithm>
 #include <limits>
+#include <optional>
 
 namespace binocle {
+namespace {
 
-double median(std::vector<double> v, double if_empty) {
-  if (v.empty()) return if_empty;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The k-th smallest of a large v without a selection over all of it: a sample of v brackets the
+// k-th value; one pass counts the values below the bracket and gathers those inside, and the
+// selection runs on those alone. nullopt when the k-th value is outside the bracket (rare).
+template <class T>
+std::optional<T> kth_in_bracket(const std::vector<T>& v, size_t k) {
+  constexpr size_t kSample = 256, kSpread = 16;  // bracket: +-kSpread sample ranks around k's
+  const size_t n = v.size();
+  static thread_local std::vector<T> sample, inside;
+  sample.resize(kSample);
+  for (size_t s = 0; s < kSample; ++s) sample[s] = v[s * n / kSample];
+  const size_t r = k * kSample / n;
+  T lo = -std::numeric_limits<T>::infinity(), hi = std::numeric_limits<T>::infinity();
+  if (r >= kSpread) {
+    std::nth_element(sample.begin(), sample.begin() + long(r - kSpread), sample.end());
+    lo = sample[r - kSpread];
+  }
+  if (r + kSpread < kSample) {
+    const auto from = r >= kSpread ? sample.begin() + long(r - kSpread) : sample.begin();
+    std::nth_element(from, sample.begin() + long(r + kSpread), sample.end());
+    hi = sample[r + kSpread];
+  }
+  inside.resize(n);
+  size_t below = 0, m = 0;
+  for (const T x : v) {  // no branches: every value written, kept when inside
+    below += x < lo;
+    inside[m] = x;
+    m += (x >= lo) & (x <= hi);
+  }
+  inside.resize(m);
+  if (k < below || k >= below + m) return std::nullopt;
+  std::nth_element(inside.begin(), inside.begin() + long(k - below), inside.end());
+  return inside[k - below];
+}
+
+// The k-th smallest of a short v by counting each value's rank (no branches in the inner loop,
+// which vectorizes; a selection's data-dependent branches cost more at these sizes).
+template <class T>
+std::optional<T> kth_by_rank(const std::vector<T>& v, size_t k) {
+  const size_t n = v.size();
+  const T* x = v.data();
+  for (size_t j = 0; j < n; ++j) {
+    size_t less = 0, not_more = 0;
+    for (size_t i = 0; i < n; ++i) {
+      less += x[i] < x[j];
+      not_more += x[i] <= x[j];
+    }
+    if (less <= k && k < not_more) return x[j];
+  }
+  return std::nullopt;  // unordered values (NaN)
+}
+
+template <class T>
+double median_of_inplace(std::vector<T>& v) {
+  if (v.empty()) return kNaN;
   const auto mid = v.begin() + long(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
   double m = *mid;
@@ -16,24 +72,61 @@ double median(std::vector<double> v, double if_empty) {
   return m;
 }
 
-double upper_median(std::vector<double> v) {
-  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const auto mid = v.begin() + long(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
+template <class T>
+double select_kth(std::vector<T>& v, size_t k) {
+  if (v.empty()) return kNaN;
+  k = std::min(k, v.size() - 1);
+  if (v.size() <= 64)
+    if (const auto x = kth_by_rank(v, k)) return *x;
+  if (v.size() >= 8192)
+    if (const auto x = kth_in_bracket(v, k)) return *x;
+  std::nth_element(v.begin(), v.begin() + long(k), v.end());
+  return v[k];
+}
+
+}  // namespace
+
+double select_kth_inplace(std::vector<double>& v, size_t k) { return select_kth(v, k); }
+double select_kth_inplace(std::vector<float>& v, size_t k) { return select_kth(v, k); }
+
+double quantile_inplace(std::vector<double>& v, double p) {
+  if (v.empty()) return kNaN;
+  return select_kth_inplace(v, std::min(v.size() - 1, size_t(std::max(0.0, p) * double(v.size() - 1) + 0.5)));
+}
+
+double quantile(std::vector<double> v, double p) { return quantile_inplace(v, p); }
+
+double median(std::vector<double> v) { return median_of_inplace(v); }
+double median_inplace(std::vector<double>& v) { return median_of_inplace(v); }
+double median_inplace(std::vector<float>& v) { return median_of_inplace(v); }
+
+double median_or(std::vector<double> v, double if_empty) { return v.empty() ? if_empty : median_of_inplace(v); }
+
+double upper_median(std::vector<double> v) { return upper_median_inplace(v); }
+
+double upper_median_inplace(std::vector<double>& v) {
+  if (v.size() == 41) return median_of_41(v.data());
+  if (v.size() == 21) return median_of_21(v.data());
+  return select_kth_inplace(v, v.size() / 2);
 }
 
 double robust_sigma(const std::vector<double>& residuals) {
   std::vector<double> a;
   a.reserve(residuals.size());
   for (double r : residuals) a.push_back(std::abs(r));
-  return kMadToSigma * upper_median(std::move(a));
+  return kMadToSigma * upper_median_inplace(a);
 }
 
 double mad_sigma(std::vector<double> v) {
-  const double med = upper_median(v);
+  const double med = upper_median_inplace(v);
   for (double& x : v) x = std::abs(x - med);
-  return kMadToSigma * upper_median(std::move(v));
+  return kMadToSigma * upper_median_inplace(v);
+}
+
+double median_abs_deviation(const std::vector<double>& v, double center) {
+  std::vector<double> d(v.size());
+  for (size_t i = 0; i < v.size(); ++i) d[i] = std::abs(v[i] - center);
+  return median_of_inplace(d);
 }
 
 float median_of_25(const float* v) {

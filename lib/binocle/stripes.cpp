@@ -15,6 +15,8 @@
 #endif
 
 #include "binocle/error.hpp"
+#include "binocle/fit.hpp"
+#include "binocle/io.hpp"
 #include "binocle/stats.hpp"
 #include "binocle/stripes_kernels.hpp"
 
@@ -300,22 +302,14 @@ void measure_line(int s, const int* pos, int n, int line_len, const StripeOption
 // Least-squares line t = a + b s over candidates with |s - s0| <= half.
 bool fit_line(const std::vector<StripePoint>& pts, bool horizontal, double s0, double half, double* a,
               double* b) {
-  double n = 0, ss = 0, st = 0, sss = 0, sst = 0;
+  LineSums ls;
   for (const auto& p : pts) {
     const double s = horizontal ? p.u : p.v, t = horizontal ? p.v : p.u;
-    if (std::abs(s - s0) > half) continue;
-    const double ds = s - s0;
-    n += 1;
-    ss += ds;
-    st += t;
-    sss += ds * ds;
-    sst += ds * t;
+    if (std::abs(s - s0) <= half) ls.add(s - s0, t);
   }
-  if (n < 4) return false;
-  const double det = n * sss - ss * ss;
-  if (std::abs(det) < 1e-9) return false;
-  *b = (n * sst - ss * st) / det;
-  *a = (st - *b * ss) / n - *b * s0;  // t = a + b s in absolute s
+  if (ls.n < 4 || std::abs(ls.det()) < 1e-9) return false;
+  *b = ls.slope();
+  *a = ls.intercept(*b) - *b * s0;  // t = a + b s in absolute s
   return true;
 }
 
@@ -437,17 +431,15 @@ void locate_ends(const cv::Mat& r, Stripe& st) {
   for (const int dir : {-1, 1}) {
     // Inner points (from the third to the seventh from the end): plateau and centre-line line fit.
     std::vector<double> I;
-    double n = 0, ss = 0, st2 = 0, sss = 0, sst = 0;
+    LineSums ls;
     for (int k = 2; k < 7; ++k) {
       const auto& p = dir < 0 ? P[size_t(k)] : P[P.size() - 1 - size_t(k)];
       I.push_back(cross_section(r, st.horizontal, int(std::lround(key(p))), val(p), h));
-      n += 1, ss += key(p), st2 += val(p), sss += key(p) * key(p), sst += key(p) * val(p);
+      ls.add(key(p), val(p));
     }
-    std::nth_element(I.begin(), I.begin() + 2, I.end());
-    const double plateau = I[2];
-    const double det = n * sss - ss * ss;
-    if (!(plateau > 0) || std::abs(det) < 1e-9) continue;
-    const double b = (n * sst - ss * st2) / det, a = (st2 - b * ss) / n;
+    const double plateau = select_kth_inplace(I, 2);
+    if (!(plateau > 0) || std::abs(ls.det()) < 1e-9) continue;
+    const double b = ls.slope(), a = ls.intercept(b);
     const auto& inner = dir < 0 ? P[2] : P[P.size() - 3];
     const int s0 = int(std::lround(key(inner)));
     // Light beyond s0 in plateau units. Past the edge the window may still catch light of the
@@ -557,7 +549,7 @@ double locate_end(const cv::Mat& r, const Stripe& st, int dir, double H) {
   {
     std::vector<double> res;
     for (size_t k = 0; k < ps.size(); ++k) res.push_back(std::abs(pi[k] - pl[0] - pl[1] * (ps[k] - s_end)));
-    const double lim = 3 * 1.4826 * upper_median(res) + 1e-9;
+    const double lim = 3 * kMadToSigma * upper_median(res) + 1e-9;
     std::vector<double> s2, i2;
     for (size_t k = 0; k < ps.size(); ++k)
       if (res[k] <= lim) s2.push_back(ps[k]), i2.push_back(pi[k]);
@@ -574,8 +566,7 @@ double locate_end(const cv::Mat& r, const Stripe& st, int dir, double H) {
   std::vector<double> far;
   for (int k = kFarLo; k <= kFarHi; ++k) far.push_back(q(e0 + dir * k));
   if (std::any_of(far.begin(), far.end(), [](double v) { return !std::isfinite(v); })) return nan();
-  std::nth_element(far.begin(), far.begin() + 2, far.end());
-  if (far[2] > 0.6) return nan();
+  if (select_kth_inplace(far, 2) > 0.6) return nan();
   // The first line below half walking out from a full one, the tail level past it, the end.
   int s1 = e0 - dir * kInner;
   for (int k = 0; k < kInner + kFarLo && q(s1) >= 0.5; ++k) s1 += dir;
@@ -767,8 +758,7 @@ std::vector<StripeCrossing> find_crossings(const std::vector<Stripe>& stripes) {
       // Start in the middle of the vertical stripe's columns, then alternate.
       std::vector<double> us;
       for (const auto& p : v.points) us.push_back(p.u);
-      std::nth_element(us.begin(), us.begin() + long(us.size() / 2), us.end());
-      double u0 = us[us.size() / 2], v0 = 0;
+      double u0 = upper_median_inplace(us), v0 = 0;
       bool ok = false;
       for (int it = 0; it < 4; ++it) {
         double a1, b1, a2, b2;
@@ -1172,14 +1162,10 @@ bool profile_centre(const float* p, const unsigned char* sat, int n, int a, int 
       left += x < 0, right += x > 0, ++cnt;
     }
     if (cnt >= 3 && left >= 1 && right >= 1) {
-      // Closed-form 3x3 solve (Cramer): cv::solve's overhead dominated the per-centre cost.
-      auto det3 = [](double a, double b, double c, double d, double e, double f, double g, double h, double i) {
-        return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
-      };
-      const double D = det3(A[0][0], A[0][1], A[0][2], A[1][0], A[1][1], A[1][2], A[2][0], A[2][1], A[2][2]);
-      if (std::abs(D) > 1e-12) {
-        const double c1 = det3(A[0][0], B[0], A[0][2], A[1][0], B[1], A[1][2], A[2][0], B[2], A[2][2]) / D;
-        const double c2 = det3(A[0][0], A[0][1], B[0], A[1][0], A[1][1], B[1], A[2][0], A[2][1], B[2]) / D;
+      // A fixed-size Cholesky: cv::solve's overhead dominated the per-centre cost.
+      const Eigen::Matrix3d Ae = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(&A[0][0]);
+      if (const auto sol = solve_spd(Ae, Eigen::Vector3d(B[0], B[1], B[2]))) {
+        const double c1 = (*sol)[1], c2 = (*sol)[2];
         if (c2 < 0) {
           const double g = pkpos - c1 / (2 * c2);
           if (g >= lo && g <= hi) {
@@ -1241,8 +1227,7 @@ LaserColour estimate_laser_colour(const cv::Mat& image, const cv::Mat& off, cons
   if (x.size() < 100) return out;
   const size_t k = std::max<size_t>(20, x.size() / 500);
   sorted.assign(mag.begin(), mag.end());
-  std::nth_element(sorted.begin(), sorted.end() - long(k), sorted.end());
-  const float cut = sorted[sorted.size() - k];
+  const float cut = float(select_kth_inplace(sorted, sorted.size() - k));
   cv::Vec3d sum(0, 0, 0);
   int n = 0;
   for (size_t i = 0; i < x.size(); ++i)
@@ -1420,17 +1405,14 @@ double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
   if (int(xs.size()) < kMinLines) return none;
   // Line fit across the lines, once more without those beyond 3 robust sigmas.
   auto fit = [&](const std::vector<double>& x, const std::vector<double>& y, double* a0, double* b0) {
-    double n = double(x.size()), sx = 0, sy = 0, sxx = 0, sxy = 0;
-    for (size_t i = 0; i < x.size(); ++i) sx += x[i], sy += y[i], sxx += x[i] * x[i], sxy += x[i] * y[i];
-    const double det = n * sxx - sx * sx;
-    *b0 = std::abs(det) > 1e-9 ? (n * sxy - sx * sy) / det : 0.0;
-    *a0 = (sy - *b0 * sx) / n;
+    const Line2 l = fit_line(x, y);
+    *a0 = l.a, *b0 = l.b;
   };
   double a0, b0;
   fit(xs, ys, &a0, &b0);
   std::vector<double> res;
   for (size_t i = 0; i < xs.size(); ++i) res.push_back(std::abs(ys[i] - a0 - b0 * xs[i]));
-  const double lim_r = std::max(0.1, 3 * 1.4826 * upper_median(res));
+  const double lim_r = std::max(0.1, 3 * kMadToSigma * upper_median(res));
   std::vector<double> x2, y2;
   for (size_t i = 0; i < xs.size(); ++i)
     if (res[i] <= lim_r) x2.push_back(xs[i]), y2.push_back(ys[i]);
@@ -1446,23 +1428,17 @@ double locate(const cv::Mat& g, bool horizontal, double e, double t, int dir) {
 double across_at_end(const Stripe& st, int dir, double e) {
   const auto& P = st.points;
   const size_t m = std::min<size_t>(10, P.size());
-  double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  LineSums ls;
   for (size_t k = 0; k < m; ++k) {
     const auto& p = dir < 0 ? P[k] : P[P.size() - 1 - k];
-    const double x = st.horizontal ? p.u : p.v, y = st.horizontal ? p.v : p.u;
-    n += 1, sx += x, sy += y, sxx += x * x, sxy += x * y;
+    ls.add(st.horizontal ? p.u : p.v, st.horizontal ? p.v : p.u);
   }
-  const double det = n * sxx - sx * sx;
-  const double b = std::abs(det) > 1e-9 ? (n * sxy - sx * sy) / det : 0.0;
-  return (sy - b * sx) / n + b * e;
+  const double b = std::abs(ls.det()) > 1e-9 ? ls.slope() : 0.0;
+  return ls.intercept(b) + b * e;
 }
 
 void refine(const cv::Mat& off, std::vector<Stripe>& stripes, double max_shift_px) {
-  cv::Mat g;
-  if (off.channels() == 3)
-    cv::cvtColor(off, g, cv::COLOR_BGR2GRAY);
-  else
-    g = off;
+  cv::Mat g = to_grey(off);
   g.convertTo(g, CV_32F);
   for (auto& st : stripes)
     for (const int dir : {-1, 1}) {

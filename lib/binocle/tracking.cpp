@@ -13,25 +13,13 @@
 
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/union_find.hpp"
+#include "binocle/io.hpp"
 
 namespace binocle::tracking {
 namespace {
 
-constexpr double kMadToSigma = 1.4826;
-
-
-double mad(const std::vector<double>& v, double m) {
-  std::vector<double> d(v.size());
-  for (size_t i = 0; i < v.size(); ++i) d[i] = std::abs(v[i] - m);
-  return median(std::move(d), 0);
-}
-
-cv::Mat to_grey(const cv::Mat& image) {
-  if (image.channels() == 1) return image;
-  cv::Mat g;
-  cv::cvtColor(image, g, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
-  return g;
-}
+double mad(const std::vector<double>& v, double m) { return v.empty() ? 0 : median_abs_deviation(v, m); }
 
 json opt_num(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
 json opt_vec(const std::optional<cv::Vec3d>& v) {
@@ -366,13 +354,13 @@ void TargetTracker::measure_3d(TargetState& st) {
   for (const auto& f : features_)
     if (f.point) z.push_back(f.point->z);
   if (z.empty()) return;
-  const double zm = median(z, 0), zmad = mad(z, zm);
+  const double zm = median_or(z, 0), zmad = mad(z, zm);
   const double zgate = opt_.depth_gate * zm + 3 * kMadToSigma * zmad;
   std::erase_if(features_, [&](const Feature& f) { return f.point && std::abs(f.point->z - zm) > zgate; });
   std::vector<double> disp;
   for (const auto& f : features_)
     if (f.point) disp.push_back(f.disparity);
-  target_disparity_ = median(disp, 0);
+  target_disparity_ = median_or(disp, 0);
 
   if (!reference_) {
     // The reference: the ROI centre at the target's depth.
@@ -396,7 +384,7 @@ void TargetTracker::measure_3d(TargetState& st) {
     measure_3d(st);
     return;
   }
-  const double mx = median(ex, 0), my = median(ey, 0), mz = median(ez, 0);
+  const double mx = median_or(ex, 0), my = median_or(ey, 0), mz = median_or(ez, 0);
   const double fl = opt_.measurement_floor_mm;
   const double gx = 3 * kMadToSigma * mad(ex, mx) + fl, gy = 3 * kMadToSigma * mad(ey, my) + fl,
                gz = 3 * kMadToSigma * mad(ez, mz) + fl;
@@ -507,17 +495,17 @@ FrameResult TargetTracker::process(const FrameInput& frame) {
           const double d0 = cv::norm(p0[keep[a]] - p0[keep[b]]);
           if (d0 > 5) ratios.push_back(cv::norm(p1[keep[a]] - p1[keep[b]]) / d0);
         }
-      const double s = ratios.empty() ? 1.0 : median(ratios, 0);
+      const double s = ratios.empty() ? 1.0 : median(ratios);
       std::vector<double> tx(n), ty(n);
       for (size_t k = 0; k < n; ++k) {
         const cv::Point2f q = p1[keep[k]] - c - float(s) * (p0[keep[k]] - c);
         tx[k] = q.x;
         ty[k] = q.y;
       }
-      const double mtx = median(tx, 0), mty = median(ty, 0);
+      const double mtx = median_or(tx, 0), mty = median_or(ty, 0);
       std::vector<double> res(n);
       for (size_t k = 0; k < n; ++k) res[k] = std::hypot(tx[k] - mtx, ty[k] - mty);
-      const double gate = std::max(opt_.motion_gate_px, 3 * kMadToSigma * median(res, 0));
+      const double gate = std::max(opt_.motion_gate_px, 3 * kMadToSigma * median_or(res, 0));
       std::vector<size_t> inl;
       for (size_t k = 0; k < n; ++k)
         if (res[k] <= gate) inl.push_back(keep[k]);
@@ -641,12 +629,8 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
       const double average = cv::norm(it->second) * (1 - opt_.moving_memory);
       if (cv::norm(step[f.id]) >= 0.5 * average) moving.push_back(&f);
     }
-  std::vector<int> parent(moving.size());
-  for (size_t i = 0; i < parent.size(); ++i) parent[i] = int(i);
-  auto find = [&](int i) {
-    while (parent[size_t(i)] != i) i = parent[size_t(i)] = parent[size_t(parent[size_t(i)])];
-    return i;
-  };
+  std::vector<int> parent;
+  UnionFind uf(parent, moving.size());
   const double link2 = opt_.cluster_px * opt_.cluster_px;
   for (size_t i = 0; i < moving.size(); ++i)
     for (size_t j = i + 1; j < moving.size(); ++j) {
@@ -656,10 +640,10 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
           std::abs(moving[i]->point->z - moving[j]->point->z) >
               opt_.cluster_depth * std::min(moving[i]->point->z, moving[j]->point->z))
         continue;
-      parent[size_t(find(int(i)))] = find(int(j));
+      uf.unite(int(i), int(j));
     }
   std::map<int, std::vector<const Feature*>> clusters;
-  for (size_t i = 0; i < moving.size(); ++i) clusters[find(int(i))].push_back(moving[i]);
+  for (size_t i = 0; i < moving.size(); ++i) clusters[uf.find(int(i))].push_back(moving[i]);
   std::vector<std::vector<const Feature*>> found;
   for (auto& [root, members] : clusters)
     if (int(members.size()) >= opt_.min_cluster_points) found.push_back(std::move(members));
@@ -721,7 +705,7 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
         ys.push_back(f->xy.y);
       }
     }
-    ref2 = {median(xs, 0), median(ys, 0)};
+    ref2 = {median_or(xs, 0), median_or(ys, 0)};
     const double n = double(xs.size());
     const double sx = std::max(0.1, kMadToSigma * mad(xs, ref2.x) / std::sqrt(n));
     const double sy = std::max(0.1, kMadToSigma * mad(ys, ref2.y) / std::sqrt(n));
@@ -752,7 +736,7 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
           Z.push_back(P[2]);
         }
       if (!Z.empty()) {
-        const cv::Vec3d ref3(median(X, 0), median(Y, 0), median(Z, 0));
+        const cv::Vec3d ref3(median_or(X, 0), median_or(Y, 0), median_or(Z, 0));
         std::unordered_map<int, cv::Vec3d> off3;
         for (const auto& [f, P] : pts) {
           auto it = t.offset_mm.find(f->id);
@@ -769,7 +753,7 @@ FrameResult MovingObjectTracker::process(const FrameInput& frame) {
     st.scale = std::sqrt(std::max(1.0f, box.area())) / t.size0;
     if (!Z.empty()) {
       const double m = double(Z.size()), fl = opt_.measurement_floor_mm;
-      const cv::Vec3d med(median(X, 0), median(Y, 0), median(Z, 0));
+      const cv::Vec3d med(median_or(X, 0), median_or(Y, 0), median_or(Z, 0));
       st.points_3d = int(Z.size());
       st.measured_mm = med;
       t.kf3.update({med[0], med[1], med[2]},

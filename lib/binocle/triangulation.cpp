@@ -9,6 +9,8 @@
 #include <opencv2/core.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/fit.hpp"
+#include "binocle/stats.hpp"
 
 namespace binocle {
 namespace {
@@ -40,15 +42,12 @@ Stripe smooth_along(const Stripe& st, int half) {
   const auto& p = st.points;
   // Line fit over p[j0..j1] (same run as p[i]); intercept at p[i].u and residual RMS.
   auto fit = [&](size_t i, size_t j0, size_t j1, double* v, double* rms) {
-    double n = 0, su = 0, sv = 0, suu = 0, suv = 0;
-    for (size_t j = j0; j <= j1; ++j) {
-      if (std::abs(p[j].u - p[i].u) > half + 1.5) continue;
-      const double du = p[j].u - p[i].u;
-      n += 1, su += du, sv += p[j].v, suu += du * du, suv += du * p[j].v;
-    }
-    const double det = n * suu - su * su;
-    if (n < 3 || det <= 1e-9) return false;
-    const double a = (sv * suu - su * suv) / det, b = (n * suv - su * sv) / det;
+    LineSums ls;
+    for (size_t j = j0; j <= j1; ++j)
+      if (std::abs(p[j].u - p[i].u) <= half + 1.5) ls.add(p[j].u - p[i].u, p[j].v);
+    const double det = ls.det();
+    if (ls.n < 3 || det <= 1e-9) return false;
+    const double a = (ls.sy * ls.sxx - ls.sx * ls.sxy) / det, b = ls.slope();
     double r2 = 0;
     for (size_t j = j0; j <= j1; ++j) {
       if (std::abs(p[j].u - p[i].u) > half + 1.5) continue;
@@ -56,7 +55,7 @@ Stripe smooth_along(const Stripe& st, int half) {
       r2 += e * e;
     }
     *v = a;
-    *rms = std::sqrt(r2 / std::max(1.0, n - 2));
+    *rms = std::sqrt(r2 / std::max(1.0, ls.n - 2));
     return true;
   };
   std::vector<char> mixed(p.size(), 0);
@@ -72,8 +71,7 @@ Stripe smooth_along(const Stripe& st, int half) {
       pk.push_back(p[j].peak);
     }
     if (pk.size() < 3) continue;
-    std::nth_element(pk.begin(), pk.begin() + long(pk.size() / 2), pk.end());
-    if (p[i].peak < 0.5 * pk[pk.size() / 2]) mixed[i] = 1;
+    if (p[i].peak < 0.5 * upper_median_inplace(pk)) mixed[i] = 1;
   }
   for (size_t i = 0; i < p.size(); ++i) {
     if (mixed[i]) continue;
@@ -237,8 +235,7 @@ std::vector<StripePair> match_pair(const Stripe& l, const Stripe& r, std::option
       win.clear();
       for (size_t j = i >= 7 ? i - 7 : 0; j < std::min(out.size(), i + 8); ++j)
         win.push_back(out[j].left.x - out[j].right.x);
-      std::nth_element(win.begin(), win.begin() + long(win.size() / 2), win.end());
-      const double med = win[win.size() / 2];
+      const double med = upper_median_inplace(win);
       if (std::abs(out[i].left.x - out[i].right.x - med) > o.max_jump_px) keep[i] = 0;
     }
     std::vector<StripePair> kept;
@@ -258,17 +255,14 @@ cv::Point2d stripe_end_pixel(const Stripe& st, bool lo, double s) {
     const auto& p = lo ? P[k] : P[P.size() - 1 - k];
     return st.horizontal ? cv::Point2d(p.u, p.v) : cv::Point2d(p.v, p.u);  // (along, across)
   };
-  double n = 0, a = 0, b = 0, ss = 0, st2 = 0, sss = 0, sst = 0;
-  auto fit = [&] {
-    const double det = n * sss - ss * ss;
-    b = std::abs(det) > 1e-9 ? (n * sst - ss * st2) / det : 0.0;
-    a = (st2 - b * ss) / n;
-  };
+  LineSums ls;
+  double a = 0, b = 0;
   for (size_t k = 0; k < std::min<size_t>(15, P.size()); ++k) {
     const cv::Point2d q = at(k);
     if (k >= 5 && std::abs(q.y - (a + b * q.x)) > 0.35) break;
-    n += 1, ss += q.x, st2 += q.y, sss += q.x * q.x, sst += q.x * q.y;
-    fit();
+    ls.add(q.x, q.y);
+    b = std::abs(ls.det()) > 1e-9 ? ls.slope() : 0.0;
+    a = ls.intercept(b);
   }
   const double t = a + b * s;
   return st.horizontal ? cv::Point2d(s, t) : cv::Point2d(t, s);
@@ -416,8 +410,7 @@ void plane_only(const Stripe& l, const RectGeom& g, const std::vector<cv::Vec4d>
       double d;
       res_k.push_back(g.plane_disparity(q.x, q.y, planes[k], &d) ? std::abs(d - q.z) : 1e9);
     }
-    std::nth_element(res_k.begin(), res_k.begin() + long(res_k.size() / 2), res_k.end());
-    if (res_k[res_k.size() / 2] <= best_med) best_med = res_k[res_k.size() / 2], best = int(k);
+    if (const double m = upper_median_inplace(res_k); m <= best_med) best_med = m, best = int(k);
   }
   if (best < 0) return;
   std::sort(matched.begin(), matched.end());
@@ -668,8 +661,7 @@ MonoResult triangulate_mono(const Camera& cam, DistortionModel model, const Stri
       if (cand[k].size() < 0.8 * double(most)) continue;
       std::vector<double> z;
       for (const auto& X : cand[k]) z.push_back(X.z);
-      std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
-      if (z[z.size() / 2] > best_z) best_z = z[z.size() / 2], best = int(k);
+      if (const double m = upper_median_inplace(z); m > best_z) best_z = m, best = int(k);
     }
     std::vector<cv::Point3d> best_pts = best >= 0 ? std::move(cand[size_t(best)]) : std::vector<cv::Point3d>{};
     res.plane_of_stripe.push_back(best);
