@@ -9,7 +9,9 @@
 #include <random>
 #include <vector>
 
+#include "binocle/fit.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/union_find.hpp"
 
 using binocle::median;
 using binocle::upper_median;
@@ -172,4 +174,143 @@ TEST(Stats, MedianOf21And41MatchNthElementOnRandomValues) {
     std::nth_element(s.begin(), s.begin() + 10, s.end());
     ASSERT_EQ(binocle::median_of_21(v.data()), s[10]) << "trial " << t;
   }
+}
+
+// --- fit.hpp: lines, planes, small SPD solves ---
+
+TEST(Fit, LineThroughExactPointsIsTheLine) {
+  std::vector<double> x, y;
+  for (int i = -3; i <= 7; ++i) x.push_back(0.5 * i), y.push_back(2.0 - 0.75 * (0.5 * i));
+  const binocle::Line2 l = binocle::fit_line(x, y);
+  EXPECT_NEAR(l.a, 2.0, 1e-12);
+  EXPECT_NEAR(l.b, -0.75, 1e-12);
+  EXPECT_NEAR(l.at(10), 2.0 - 7.5, 1e-11);
+}
+
+// Noisy points: the fit equals the closed-form least squares b = cov(x, y) / var(x) computed about
+// the means (a different arithmetic), and recovers the true line within the noise's standard error.
+TEST(Fit, LineThroughNoisyPointsIsTheLeastSquaresLine) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> noise(0, 0.1);
+  std::vector<double> x, y;
+  for (int i = 0; i < 400; ++i) x.push_back(0.05 * i), y.push_back(-1.0 + 0.3 * x.back() + noise(rng));
+  double mx = 0, my = 0;
+  for (size_t i = 0; i < x.size(); ++i) mx += x[i], my += y[i];
+  mx /= double(x.size()), my /= double(y.size());
+  double cxy = 0, cxx = 0;
+  for (size_t i = 0; i < x.size(); ++i) cxy += (x[i] - mx) * (y[i] - my), cxx += (x[i] - mx) * (x[i] - mx);
+  const binocle::Line2 l = binocle::fit_line(x, y);
+  EXPECT_NEAR(l.b, cxy / cxx, 1e-12);
+  EXPECT_NEAR(l.a, my - cxy / cxx * mx, 1e-12);
+  const double se_b = 0.1 / std::sqrt(cxx);  // standard error of the slope
+  EXPECT_NEAR(l.b, 0.3, 4 * se_b);
+}
+
+TEST(Fit, WeightedLineSumsEqualRepeatedPoints) {
+  binocle::LineSums w, r;
+  const double xs[] = {0, 1, 2, 3}, ys[] = {1, 2.5, 2.9, 4.2};
+  const int mult[] = {1, 3, 2, 1};
+  for (int i = 0; i < 4; ++i) {
+    w.add(xs[i], ys[i], mult[i]);
+    for (int k = 0; k < mult[i]; ++k) r.add(xs[i], ys[i]);
+  }
+  EXPECT_NEAR(w.slope(), r.slope(), 1e-12);
+  EXPECT_NEAR(w.intercept(w.slope()), r.intercept(r.slope()), 1e-12);
+}
+
+TEST(Fit, DegenerateLineIsFlatThroughTheMeanAndEmptyIsNan) {
+  const binocle::Line2 l = binocle::fit_line({2, 2, 2}, {1, 2, 6});
+  EXPECT_EQ(l.b, 0);
+  EXPECT_DOUBLE_EQ(l.a, 3);
+  EXPECT_TRUE(std::isnan(binocle::fit_line({}, {}).a));
+}
+
+TEST(Fit, PlaneThroughExactPointsIsThePlane) {
+  const cv::Vec3d n = cv::normalize(cv::Vec3d(0.2, -0.9, 0.4));
+  const double d = 1500;  // n . X = d
+  cv::Vec3d e1 = cv::normalize(n.cross(cv::Vec3d(1, 0, 0))), e2 = n.cross(e1);
+  std::vector<cv::Vec3d> pts;
+  for (int i = 0; i < 7; ++i)
+    for (int j = 0; j < 5; ++j) pts.push_back(d * n + (100.0 * i - 300) * e1 + (80.0 * j * j - 50) * e2);
+  const auto f = binocle::fit_plane_pca(pts);
+  ASSERT_TRUE(f);
+  EXPECT_NEAR(std::abs(f->normal.dot(n)), 1.0, 1e-12);
+  for (const auto& p : pts) EXPECT_NEAR(f->normal.dot(p - f->centroid), 0.0, 1e-9);
+  EXPECT_NEAR(std::abs(f->normal.dot(f->centroid)), d, 1e-9);
+  EXPECT_NEAR(f->spread[2], 0.0, 1e-6);
+  EXPECT_GT(f->spread[1], 1e3);
+  std::vector<cv::Point3d> p3(pts.begin(), pts.end());
+  EXPECT_NEAR(std::abs(binocle::fit_plane_pca(p3)->normal.dot(n)), 1.0, 1e-12);
+  EXPECT_FALSE(binocle::fit_plane_pca(std::vector<cv::Vec3d>(pts.begin(), pts.begin() + 2)));
+}
+
+TEST(Fit, SpdSolveRecoversAKnownSolution) {
+  Eigen::Matrix<double, 5, 5> M;
+  M << 4, 1, 0, 0.5, 0, 1, 5, 1, 0, 0.2, 0, 1, 6, 1, 0, 0.5, 0, 1, 3, 1, 0, 0.2, 0, 1, 7;  // SPD (diagonally dominant)
+  Eigen::Matrix<double, 5, 1> x;
+  x << 1, -2, 0.5, 3, -1;
+  const auto s = binocle::solve_spd(M, Eigen::Matrix<double, 5, 1>(M * x));
+  ASSERT_TRUE(s);
+  EXPECT_LT((*s - x).norm(), 1e-12);
+  Eigen::Matrix3d A;
+  A << 2, 1, 0, 1, 3, 1, 0, 1, 4;
+  Eigen::Matrix<double, 3, 2> X;
+  X << 1, 0, 2, 1, -1, 5;
+  const auto S = binocle::solve_spd(A, Eigen::Matrix<double, 3, 2>(A * X));
+  ASSERT_TRUE(S);
+  EXPECT_LT((*S - X).norm(), 1e-12);
+  Eigen::Matrix3d singular;
+  singular << 1, 1, 0, 1, 1, 0, 0, 0, 1;  // rank 2
+  EXPECT_FALSE(binocle::solve_spd(singular, Eigen::Vector3d(1, 2, 3)));
+  Eigen::Matrix3d indefinite;
+  indefinite << 1, 2, 0, 2, 1, 0, 0, 0, 1;
+  EXPECT_FALSE(binocle::solve_spd(indefinite, Eigen::Vector3d(1, 2, 3)));
+}
+
+// --- union_find.hpp ---
+
+TEST(UnionFind, ComponentsAndTheirSmallestRoots) {
+  std::vector<int> storage;
+  binocle::UnionFind uf(storage, 10);
+  uf.unite(7, 3);
+  uf.unite(3, 9);
+  uf.unite(1, 4);
+  uf.unite(8, 4);
+  uf.unite(9, 9);
+  // {3, 7, 9} {1, 4, 8} and singletons 0, 2, 5, 6
+  for (int i : {3, 7, 9}) EXPECT_EQ(uf.find(i), 3);
+  for (int i : {1, 4, 8}) EXPECT_EQ(uf.find(i), 1);
+  for (int i : {0, 2, 5, 6}) EXPECT_EQ(uf.find(i), i);
+  uf.unite(9, 8);
+  for (int i : {1, 3, 4, 7, 8, 9}) EXPECT_EQ(uf.find(i), 1);
+  // A storage reused for a second forest starts fresh.
+  binocle::UnionFind again(storage, 4);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(again.find(i), i);
+}
+
+// A chain of 2000 unions against components counted by a flood over the same edges.
+TEST(UnionFind, MatchesAFloodFillOnRandomEdges) {
+  std::mt19937 rng(5);
+  const int n = 2000;
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  std::vector<std::pair<int, int>> edges;
+  for (int e = 0; e < 1500; ++e) edges.emplace_back(pick(rng), pick(rng));
+  std::vector<int> storage;
+  binocle::UnionFind uf(storage, n);
+  for (auto [a, b] : edges) uf.unite(a, b);
+  std::vector<std::vector<int>> adj(n);
+  for (auto [a, b] : edges) adj[size_t(a)].push_back(b), adj[size_t(b)].push_back(a);
+  std::vector<int> comp(n, -1);
+  for (int s = 0; s < n; ++s) {
+    if (comp[size_t(s)] >= 0) continue;
+    std::vector<int> stack{s};
+    comp[size_t(s)] = s;  // s is the smallest unvisited member: the component's smallest
+    while (!stack.empty()) {
+      const int x = stack.back();
+      stack.pop_back();
+      for (int y : adj[size_t(x)])
+        if (comp[size_t(y)] < 0) comp[size_t(y)] = s, stack.push_back(y);
+    }
+  }
+  for (int i = 0; i < n; ++i) ASSERT_EQ(uf.find(i), comp[size_t(i)]) << i;
 }

@@ -42,11 +42,7 @@ struct Chain {
 cv::Mat pick_channel(const cv::Mat& image, const std::string& channel) {
   if (image.channels() == 1) return image;
   CV_Assert(image.channels() == 3);
-  if (channel == "gray") {
-    cv::Mat g;
-    cv::cvtColor(image, g, cv::COLOR_BGR2GRAY);
-    return g;
-  }
+  if (channel == "gray") return to_grey(image);
   std::vector<cv::Mat> ch;
   cv::split(image, ch);
   if (channel == "blue") return ch[0];
@@ -359,16 +355,9 @@ std::vector<Chain> link(const std::vector<Candidate>& cands, const StripeOptions
 }
 
 double chain_slope(const Chain& c) {
-  double n = 0, ss = 0, st = 0, sss = 0, sst = 0;
-  for (const auto& p : c.pts) {
-    n += 1;
-    ss += p.s;
-    st += p.t;
-    sss += double(p.s) * p.s;
-    sst += p.s * p.t;
-  }
-  const double det = n * sss - ss * ss;
-  return det > 0 ? (n * sst - ss * st) / det : 0.0;
+  LineSums ls;
+  for (const auto& p : c.pts) ls.add(p.s, p.t);
+  return ls.det() > 0 ? ls.slope() : 0.0;
 }
 
 // Joins chains interrupted by a crossing stripe or a short occlusion: the end of one lines up
