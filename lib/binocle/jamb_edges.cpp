@@ -237,7 +237,7 @@ EdgeLine fit_edge_line(const std::vector<cv::Point2d>& pts, double k, double ran
       res.push_back(std::abs(pts[i].x - L.at(pts[i].y)));
       if (in[i]) in_res.push_back(res.back());
     }
-    const double thr = std::min(ransac_px, std::max(1e-6, k * 1.4826 * upper_median(in_res)));
+    const double thr = std::min(ransac_px, std::max(1e-6, k * kMadToSigma * upper_median(in_res)));
     bool changed = false;
     double ss = 0;
     int m = 0;
