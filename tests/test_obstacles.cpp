@@ -305,6 +305,65 @@ TEST(Obstacles, HoleIsANegativeObstacleWithItsNearEdge) {
   EXPECT_GT(hole->height_mm, 50);
 }
 
+// A short hole: rays past its near lip (2 m, camera 400 mm high) drop at most ~47 mm before
+// the far wall, under negative_depth_mm (50): the fixed rule misses it. Points deeper than the floor
+// band and negative_sigmas x their own height noise find it, and the near edge, from the columns'
+// nearest hole cells, lies within 50 mm (#22's target).
+TEST(Obstacles, FarShortHoleFoundByItsHeightNoise) {
+  Scene s;
+  s.pits = {{-400, 400, 2000, 2235, 300}};
+  const Rig rig = make_rig(s.h, s.pitch_deg);
+  const cv::Mat d = render(s, 0.1, 0.0, 3);
+  obstacles::Options fixed;
+  fixed.floor_score = "disparity";
+  fixed.disparity_noise_px = 0.1;  // the rendered noise: the floor band 25 mm + 3 sigma_Z tan(grazing)
+  fixed.negative_sigmas = 0;
+  fixed.hole_median_rows = 0;
+  fixed.hole_edge_quantile = 0;
+  const auto r0 = obstacles::detect(d, rig, fixed);
+  for (const auto& o : r0.obstacles) EXPECT_NE(o.kind, "negative") << r0.to_json()["obstacles"].dump();
+  obstacles::Options noise = fixed;
+  noise.negative_sigmas = 3;
+  noise.hole_median_rows = 2;
+  noise.hole_edge_quantile = 0.25;
+  const auto r = obstacles::detect(d, rig, noise);
+  const obstacles::Obstacle* hole = nullptr;
+  int positives = 0;
+  for (const auto& o : r.obstacles) {
+    if (o.kind == "negative") hole = &o;
+    positives += o.kind == "positive";
+  }
+  EXPECT_EQ(positives, 0) << r.to_json()["obstacles"].dump();
+  ASSERT_NE(hole, nullptr) << r.to_json()["obstacles"].dump();
+  EXPECT_NEAR(hole->distance_mm, s.to_cam({0, 0, 2000})[2], 50) << r.to_json()["obstacles"].dump();
+}
+
+// A one-row streak of the flat floor matched far too far (a scanline mismatch, 160 px wide): each
+// of its points alone is hole evidence and they make a cluster; with hole_median_rows the median
+// along each column is floor, so no hole. A real hole (the pit) is found either way.
+TEST(Obstacles, OneRowMismatchStreakIsNotAHole) {
+  Scene s;
+  const Rig rig = make_rig(s.h, s.pitch_deg);
+  cv::Mat d = render(s, 0.2, 0.0, 4);
+  d(cv::Rect(200, 400, 160, 1)) *= 0.7f;
+  obstacles::Options alone;
+  alone.negative_sigmas = 3;
+  alone.hole_median_rows = 0;
+  int holes = 0;
+  for (const auto& o : obstacles::detect(d, rig, alone).obstacles) holes += o.kind == "negative";
+  EXPECT_EQ(holes, 1);
+  obstacles::Options median = alone;
+  median.hole_median_rows = 2;
+  const auto r = obstacles::detect(d, rig, median);
+  for (const auto& o : r.obstacles) EXPECT_NE(o.kind, "negative") << r.to_json()["obstacles"].dump();
+  s.pits = {{-400, 400, 1800, 2400, 300}};
+  cv::Mat dp = render(s, 0.2, 0.0, 4);
+  dp(cv::Rect(200, 400, 160, 1)) *= 0.7f;
+  holes = 0;
+  for (const auto& o : obstacles::detect(dp, rig, median).obstacles) holes += o.kind == "negative";
+  EXPECT_EQ(holes, 1);
+}
+
 TEST(Obstacles, ProfileAndGridSeeTheObstacles) {
   Scene s;
   s.boxes = {{-150, 150, 0, 300, 2000, 2300}};

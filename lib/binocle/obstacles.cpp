@@ -830,6 +830,63 @@ std::optional<cv::Vec3d> floor_hit(const Grid& g, const Plane& p, int i) {
   return r * (p.d / nr);
 }
 
+// Hole evidence (replaces the fixed rule's marks): a point deeper below the floor than its band
+// and min(negative_depth_mm, negative_sigmas x its own height noise sigma_h = Z |n . X| q32 sd / f),
+// and, with hole_median_rows, so is the median of that margin over the +-rows cells of its column:
+// an isolated noisy floor point is not evidence, the step at a hole's lip is kept where it is.
+template <class Band>
+void mark_holes(Grid& g, const std::vector<int>& valid, const Plane& floor, const Options& o, double sd,
+                const Band& band) {
+  const size_t n = g.cls.size();
+  std::vector<float> margin(n, std::numeric_limits<float>::quiet_NaN());
+  const double ks = o.negative_sigmas * std::abs(g.q32) * sd / g.f;
+  for (int i : valid) {
+    const cv::Vec3d x(g.X[size_t(i)]);
+    const double h = floor.height_above(x);
+    double thr = o.negative_depth_mm;
+    if (o.negative_sigmas > 0) thr = std::min(thr, ks * std::max(1.0, x[2]) * std::abs(floor.n.dot(x)));
+    margin[size_t(i)] = float(-h - std::max(band(floor, x), thr));
+    if (g.cls[size_t(i)] == kNegative) g.cls[size_t(i)] = kOther;
+  }
+  const int r = o.hole_median_rows;
+  float win[64];
+  for (int i : valid) {
+    const float m = margin[size_t(i)];
+    if (!(m > 0) || g.cls[size_t(i)] != kOther) continue;
+    if (r > 0) {
+      const int row = g.row(i), col = i - row * g.cols;
+      int k = 0;
+      for (int rr = std::max(0, row - r); rr <= std::min(g.rows - 1, row + r); ++rr) {
+        const float e = margin[size_t(rr * g.cols + col)];
+        if (std::isfinite(e)) win[k++] = e;
+      }
+      if (k < r + 1) continue;
+      std::nth_element(win, win + k / 2, win + k);
+      if (!(win[k / 2] > 0)) continue;
+    }
+    g.cls[size_t(i)] = kNegative;
+  }
+}
+
+// A hole's near lip along each image column it covers: the Z where the ray through the column's
+// nearest hole cell meets the floor. A quantile over the columns, not over the cells, so a few
+// columns where the matcher carried the hole's far surface onto the floor in front of it (several
+// rows, at one end of the lip) do not move the edge.
+std::vector<double> hole_lips(const Context& c, const std::vector<int>& cells) {
+  const Grid& g = c.g;
+  std::vector<int> nearest(size_t(g.cols), -1);
+  for (int i : cells) {
+    int& r = nearest[size_t(g.col(i))];
+    r = std::max(r, g.row(i));
+  }
+  std::vector<double> lips;
+  for (int col = 0; col < g.cols; ++col) {
+    if (nearest[size_t(col)] < 0) continue;
+    if (const auto hit = floor_hit(g, *c.floor, nearest[size_t(col)] * g.cols + col)) lips.push_back((*hit)[2]);
+  }
+  return lips;
+}
+
 Obstacle negative_stats(const Context& c, const std::vector<int>& cells) {
   const Grid& g = c.g;
   const Plane& p = *c.floor;
@@ -861,6 +918,10 @@ Obstacle negative_stats(const Context& c, const std::vector<int>& cells) {
   if (zs.empty()) return ob;
   ob.centroid_mm = sum * (1.0 / double(zs.size()));
   ob.distance_mm = percentile(zs, 0.01);
+  if (c.o.hole_edge_quantile > 0) {
+    const std::vector<double> lips = hole_lips(c, cells);
+    if (lips.size() >= 5) ob.distance_mm = percentile(lips, c.o.hole_edge_quantile);
+  }
   ob.range_mm = percentile(rng, 0.01);
   ob.width_mm = percentile(lat, 0.995) - percentile(lat, 0.005);
   ob.height_mm = depth.empty() ? 0.0 : percentile(depth, 0.95);
@@ -929,6 +990,9 @@ bool Options::validate(std::string* why) const {
   if (erode_px < 0) return fail("erode_px must be >= 0");
   if (!(min_area_px >= 0 && max_area_px > min_area_px)) return fail("max_area_px must exceed min_area_px >= 0");
   if (!(negative_depth_mm > 0)) return fail("negative_depth_mm must be > 0");
+  if (!(negative_sigmas >= 0)) return fail("negative_sigmas must be >= 0");
+  if (hole_median_rows < 0 || hole_median_rows > 31) return fail("hole_median_rows must be in 0..31");
+  if (!(hole_edge_quantile >= 0 && hole_edge_quantile <= 1)) return fail("hole_edge_quantile must be in [0, 1]");
   if (!(profile_bin_deg > 0 && profile_bin_deg <= 45)) return fail("profile_bin_deg must be in (0, 45]");
   if (!(grid_cell_mm > 0 && grid_width_mm >= grid_cell_mm && grid_depth_mm >= grid_cell_mm))
     return fail("grid_cell_mm must be > 0 and not exceed grid_width_mm, grid_depth_mm");
@@ -971,6 +1035,9 @@ json Options::to_json() const {
               {"max_area_px", max_area_px},
               {"detect_negative", detect_negative},
               {"negative_depth_mm", negative_depth_mm},
+              {"negative_sigmas", negative_sigmas},
+              {"hole_median_rows", hole_median_rows},
+              {"hole_edge_quantile", hole_edge_quantile},
               {"missing_floor_is_negative", missing_floor_is_negative},
               {"skip_unmatchable_margin", skip_unmatchable_margin},
               {"profile_bin_deg", profile_bin_deg},
@@ -1289,6 +1356,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         cls[size_t(i)] = kNegative;
       }
     }
+    if (negative && (o.negative_sigmas > 0 || o.hole_median_rows > 0)) mark_holes(g, valid, floor, o, ctx.sd, band);
   } else {
     for (int i : valid) g.cls[size_t(i)] = kObstacle;
   }

@@ -81,12 +81,11 @@ struct Options {
   bool remove_floor = true;
   double floor_tolerance_mm = 25;   // inlier band around the plane: tol_mm + 3 sigma_Z * tan(grazing)
   double floor_max_tilt_deg = 25;   // floor normal within this of the prior (mount, else camera y)
-  // How RANSAC scores a floor hypothesis: "band" (a point within floor_tolerance_mm + 3 sigma_Z
-  // tan(grazing) of the plane, the default) or "disparity" (within 3 disparity_noise_px of the
-  // plane's disparity, with the camera height within floor_max_height_ratio of the mount's: fewer
-  // false obstacles and better widths on the drawn families, but it loses a hole whose visible
-  // drop is at negative_depth_mm; docs/robustness.md).
-  std::string floor_score = "band";
+  // How RANSAC scores a floor hypothesis: "disparity" (the default: within 3 disparity_noise_px of
+  // the plane's disparity, with the camera height within floor_max_height_ratio of the mount's) or
+  // "band" (within floor_tolerance_mm + 3 sigma_Z tan(grazing) of the plane, the rule before #22's
+  // hole rule; docs/robustness.md has both on the drawn families).
+  std::string floor_score = "disparity";
   double floor_max_height_ratio = 1.5;  // floor_score disparity, with a mount prior: camera height over
                                         // the floor within [mount / ratio, mount * ratio]
   int ransac_iterations = 150;
@@ -130,6 +129,14 @@ struct Options {
   // Negative obstacles.
   bool detect_negative = true;
   double negative_depth_mm = 50;            // points this far below the floor are a hole
+  // A point is also hole evidence when deeper than negative_sigmas x its own height noise (from the
+  // measured disparity noise; 0 = off), and only when the median of that margin over the
+  // +-hole_median_rows cells of its image column is too (0 = each point alone). obstacles.cpp, mark_holes.
+  double negative_sigmas = 3;
+  int hole_median_rows = 2;
+  // A hole's distance_mm: this quantile over the image columns of each column's nearest hole cell's
+  // floor hit (obstacles.cpp, hole_lips); 0 = the 1st percentile over the cells' floor hits.
+  double hole_edge_quantile = 0.25;
   bool missing_floor_is_negative = false;   // invalid pixels where floor should be seen count too
   // Ignore the left margin where, by the mount's floor prior, no true match can lie inside the right
   // image (column x < floor disparity at that pixel); needs mount_height_mm in the rig.

@@ -171,6 +171,15 @@ int main(int argc, char** argv) {
                  "Floor RANSAC score: band (mm band around the plane) | disparity (within 3 noise of its disparity)")
       ->capture_default_str()
       ->check(CLI::IsMember({"band", "disparity"}));
+  app.add_option("--negative-sigmas", a.opt.negative_sigmas,
+                 "Hole evidence also below the floor by this many of a point's own height sigmas (0 = off)")
+      ->capture_default_str();
+  app.add_option("--hole-median-rows", a.opt.hole_median_rows,
+                 "Hole evidence only where the median over +-rows of its column is evidence too (0 = off)")
+      ->capture_default_str();
+  app.add_option("--hole-edge-quantile", a.opt.hole_edge_quantile,
+                 "Hole near edge: this quantile over columns of each column's lip (0 = the cells' 1st percentile)")
+      ->capture_default_str();
   app.add_flag("--require-support", a.opt.require_support,
                "Drop obstacles that hover in front of what lies below them (mismatches; overhangs go too)");
   app.add_option("--max-step", a.lopt.max_step_height_mm, "Largest traversable step, mm")->capture_default_str();
