@@ -162,6 +162,7 @@ struct Workspace {
   std::vector<double> z_bound;  // the clustering's two rows of Z and of join bounds
   std::vector<uint8_t> links;
   std::vector<double> zrow, lats, fws, ds, hs;
+  std::vector<float> margin;  // mark_holes' depth below the floor past the threshold, per cell
   struct Run {  // a row's run of linked cells: its first cell, its length, its kind
     int head, length;
     bool positive;
@@ -836,9 +837,8 @@ std::optional<cv::Vec3d> floor_hit(const Grid& g, const Plane& p, int i) {
 // an isolated noisy floor point is not evidence, the step at a hole's lip is kept where it is.
 template <class Band>
 void mark_holes(Grid& g, const std::vector<int>& valid, const Plane& floor, const Options& o, double sd,
-                const Band& band) {
-  const size_t n = g.cls.size();
-  std::vector<float> margin(n, std::numeric_limits<float>::quiet_NaN());
+                const Band& band, std::vector<float>& margin) {
+  margin.assign(g.cls.size(), std::numeric_limits<float>::quiet_NaN());
   const double ks = o.negative_sigmas * std::abs(g.q32) * sd / g.f;
   for (int i : valid) {
     const cv::Vec3d x(g.X[size_t(i)]);
@@ -1356,7 +1356,7 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         cls[size_t(i)] = kNegative;
       }
     }
-    if (negative && (o.negative_sigmas > 0 || o.hole_median_rows > 0)) mark_holes(g, valid, floor, o, ctx.sd, band);
+    if (negative && (o.negative_sigmas > 0 || o.hole_median_rows > 0)) mark_holes(g, valid, floor, o, ctx.sd, band, ws.margin);
   } else {
     for (int i : valid) g.cls[size_t(i)] = kObstacle;
   }
