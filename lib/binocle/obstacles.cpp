@@ -162,7 +162,7 @@ struct Workspace {
   std::vector<double> z_bound;  // the clustering's two rows of Z and of join bounds
   std::vector<uint8_t> links;
   std::vector<double> zrow, lats, fws, ds, hs;
-  std::vector<float> margin;  // mark_holes' depth below the floor past the threshold, per cell
+  std::vector<int> cleared;  // confirm_holes_by_column's cleared marks
   struct Run {  // a row's run of linked cells: its first cell, its length, its kind
     int head, length;
     bool positive;
@@ -831,41 +831,27 @@ std::optional<cv::Vec3d> floor_hit(const Grid& g, const Plane& p, int i) {
   return r * (p.d / nr);
 }
 
-// Hole evidence (replaces the fixed rule's marks): a point deeper below the floor than its band
-// and min(negative_depth_mm, negative_sigmas x its own height noise sigma_h = Z |n . X| q32 sd / f),
-// and, with hole_median_rows, so is the median of that margin over the +-rows cells of its column:
-// an isolated noisy floor point is not evidence, the step at a hole's lip is kept where it is.
-template <class Band>
-void mark_holes(Grid& g, const std::vector<int>& valid, const Plane& floor, const Options& o, double sd,
-                const Band& band, std::vector<float>& margin) {
-  margin.assign(g.cls.size(), std::numeric_limits<float>::quiet_NaN());
-  const double ks = o.negative_sigmas * std::abs(g.q32) * sd / g.f;
-  for (int i : valid) {
-    const cv::Vec3d x(g.X[size_t(i)]);
-    const double h = floor.height_above(x);
-    double thr = o.negative_depth_mm;
-    if (o.negative_sigmas > 0) thr = std::min(thr, ks * std::max(1.0, x[2]) * std::abs(floor.n.dot(x)));
-    margin[size_t(i)] = float(-h - std::max(band(floor, x), thr));
-    if (g.cls[size_t(i)] == kNegative) g.cls[size_t(i)] = kOther;
-  }
-  const int r = o.hole_median_rows;
-  float win[64];
-  for (int i : valid) {
-    const float m = margin[size_t(i)];
-    if (!(m > 0) || g.cls[size_t(i)] != kOther) continue;
-    if (r > 0) {
-      const int row = g.row(i), col = i - row * g.cols;
-      int k = 0;
-      for (int rr = std::max(0, row - r); rr <= std::min(g.rows - 1, row + r); ++rr) {
-        const float e = margin[size_t(rr * g.cols + col)];
-        if (std::isfinite(e)) win[k++] = e;
-      }
-      if (k < r + 1) continue;
-      std::nth_element(win, win + k / 2, win + k);
-      if (!(win[k / 2] > 0)) continue;
+// Hole evidence (classify marks kNegative): a point deeper below the floor than its band and
+// min(negative_depth_mm, negative_sigmas x its own height noise). With hole_median_rows, a mark stays
+// only where the median of that margin over the +-rows valid cells of its column is positive too,
+// i.e. where more than half of them are marked: an isolated noisy floor point or a one-row mismatch
+// streak is not evidence, the step at a hole's lip stays where it is. Decided on the marks as
+// classified, then cleared together.
+void confirm_holes_by_column(Grid& g, int rows_half, std::vector<int>& cleared) {
+  cleared.clear();
+  const size_t n = g.cls.size();
+  for (size_t i = 0; i < n; ++i) {
+    if (g.cls[i] != kNegative) continue;
+    const int row = g.row(int(i)), col = int(i) - row * g.cols;
+    int valid = 0, marked = 0;
+    for (int rr = std::max(0, row - rows_half); rr <= std::min(g.rows - 1, row + rows_half); ++rr) {
+      const uint8_t c = g.cls[size_t(rr * g.cols + col)];
+      valid += c != kInvalid;
+      marked += c == kNegative;
     }
-    g.cls[size_t(i)] = kNegative;
+    if (valid < rows_half + 1 || 2 * marked <= valid) cleared.push_back(int(i));
   }
+  for (int i : cleared) g.cls[size_t(i)] = kOther;
 }
 
 // A hole's near lip along each image column it covers: the Z where the ray through the column's
@@ -1341,6 +1327,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     const double tol = o.floor_tolerance_mm, min_h = o.min_obstacle_height_mm, max_h = o.max_obstacle_height_mm,
                  neg_h = o.negative_depth_mm;
     const bool negative = o.detect_negative;
+    // negative_sigmas x a point's height sigma = ks * Z * |n . X| (sigma_h = Z |n . X| q32 sd / f).
+    const double ks = o.negative_sigmas * std::abs(g.q32) * ctx.sd / g.f;
     const cv::Vec3f* X = g.X.data();
     uint8_t* cls = g.cls.data();
     for (int i : valid) {
@@ -1352,11 +1340,12 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         ++floor_count;
       } else if (h > std::max(b, min_h) && h < max_h) {
         cls[size_t(i)] = kObstacle;
-      } else if (negative && h < -std::max(b, neg_h)) {
+      } else if (negative && h < -std::max(b, ks > 0 ? std::min(neg_h, ks * std::max(1.0, x[2]) * std::abs(floor.n.dot(x)))
+                                                     : neg_h)) {
         cls[size_t(i)] = kNegative;
       }
     }
-    if (negative && (o.negative_sigmas > 0 || o.hole_median_rows > 0)) mark_holes(g, valid, floor, o, ctx.sd, band, ws.margin);
+    if (negative && o.hole_median_rows > 0) confirm_holes_by_column(g, o.hole_median_rows, ws.cleared);
   } else {
     for (int i : valid) g.cls[size_t(i)] = kObstacle;
   }

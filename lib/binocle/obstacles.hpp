@@ -131,7 +131,8 @@ struct Options {
   double negative_depth_mm = 50;            // points this far below the floor are a hole
   // A point is also hole evidence when deeper than negative_sigmas x its own height noise (from the
   // measured disparity noise; 0 = off), and only when the median of that margin over the
-  // +-hole_median_rows cells of its image column is too (0 = each point alone). obstacles.cpp, mark_holes.
+  // +-hole_median_rows cells of its image column is too (0 = each point alone). obstacles.cpp,
+  // confirm_holes_by_column.
   double negative_sigmas = 3;
   int hole_median_rows = 2;
   // A hole's distance_mm: this quantile over the image columns of each column's nearest hole cell's
