@@ -71,6 +71,7 @@ struct Workspace {
   std::vector<double> z_bound;  // the clustering's two rows of Z and of join bounds
   std::vector<uint8_t> links;
   std::vector<double> zrow, lats, fws, ds, hs;
+  std::vector<int> cleared;  // confirm_holes_by_column's cleared marks
   struct Run {  // a row's run of linked cells: its first cell, its length, its kind
     int head, length;
     bool positive;
@@ -720,6 +721,48 @@ std::optional<cv::Vec3d> floor_hit(const Grid& g, const Plane& p, int i) {
   return r * (p.d / nr);
 }
 
+// Hole evidence (classify marks kNegative): a point deeper below the floor than its band and
+// min(negative_depth_mm, negative_sigmas x its own height noise). With hole_median_rows, a mark stays
+// only where the median of that margin over the +-rows valid cells of its column is positive too,
+// i.e. where more than half of them are marked: an isolated noisy floor point or a one-row mismatch
+// streak is not evidence, the step at a hole's lip stays where it is. Decided on the marks as
+// classified, then cleared together.
+void confirm_holes_by_column(Grid& g, int rows_half, std::vector<int>& cleared) {
+  cleared.clear();
+  const size_t n = g.cls.size();
+  for (size_t i = 0; i < n; ++i) {
+    if (g.cls[i] != kNegative) continue;
+    const int row = g.row(int(i)), col = int(i) - row * g.cols;
+    int valid = 0, marked = 0;
+    for (int rr = std::max(0, row - rows_half); rr <= std::min(g.rows - 1, row + rows_half); ++rr) {
+      const uint8_t c = g.cls[size_t(rr * g.cols + col)];
+      valid += c != kInvalid;
+      marked += c == kNegative;
+    }
+    if (valid < rows_half + 1 || 2 * marked <= valid) cleared.push_back(int(i));
+  }
+  for (int i : cleared) g.cls[size_t(i)] = kOther;
+}
+
+// A hole's near lip along each image column it covers: the Z where the ray through the column's
+// nearest hole cell meets the floor. A quantile over the columns, not over the cells, so a few
+// columns where the matcher carried the hole's far surface onto the floor in front of it (several
+// rows, at one end of the lip) do not move the edge.
+std::vector<double> hole_lips(const Context& c, const std::vector<int>& cells) {
+  const Grid& g = c.g;
+  std::vector<int> nearest(size_t(g.cols), -1);
+  for (int i : cells) {
+    int& r = nearest[size_t(g.col(i))];
+    r = std::max(r, g.row(i));
+  }
+  std::vector<double> lips;
+  for (int col = 0; col < g.cols; ++col) {
+    if (nearest[size_t(col)] < 0) continue;
+    if (const auto hit = floor_hit(g, *c.floor, nearest[size_t(col)] * g.cols + col)) lips.push_back((*hit)[2]);
+  }
+  return lips;
+}
+
 Obstacle negative_stats(const Context& c, const std::vector<int>& cells) {
   const Grid& g = c.g;
   const Plane& p = *c.floor;
@@ -751,6 +794,10 @@ Obstacle negative_stats(const Context& c, const std::vector<int>& cells) {
   if (zs.empty()) return ob;
   ob.centroid_mm = sum * (1.0 / double(zs.size()));
   ob.distance_mm = quantile(zs, 0.01);
+  if (c.o.hole_edge_quantile > 0) {
+    const std::vector<double> lips = hole_lips(c, cells);
+    if (lips.size() >= 5) ob.distance_mm = quantile(lips, c.o.hole_edge_quantile);
+  }
   ob.range_mm = quantile(rng, 0.01);
   ob.width_mm = quantile(lat, 0.995) - quantile(lat, 0.005);
   ob.height_mm = depth.empty() ? 0.0 : quantile(depth, 0.95);
@@ -819,6 +866,9 @@ bool Options::validate(std::string* why) const {
   if (erode_px < 0) return fail("erode_px must be >= 0");
   if (!(min_area_px >= 0 && max_area_px > min_area_px)) return fail("max_area_px must exceed min_area_px >= 0");
   if (!(negative_depth_mm > 0)) return fail("negative_depth_mm must be > 0");
+  if (!(negative_sigmas >= 0)) return fail("negative_sigmas must be >= 0");
+  if (hole_median_rows < 0 || hole_median_rows > 31) return fail("hole_median_rows must be in 0..31");
+  if (!(hole_edge_quantile >= 0 && hole_edge_quantile <= 1)) return fail("hole_edge_quantile must be in [0, 1]");
   if (!(profile_bin_deg > 0 && profile_bin_deg <= 45)) return fail("profile_bin_deg must be in (0, 45]");
   if (!(grid_cell_mm > 0 && grid_width_mm >= grid_cell_mm && grid_depth_mm >= grid_cell_mm))
     return fail("grid_cell_mm must be > 0 and not exceed grid_width_mm, grid_depth_mm");
@@ -861,6 +911,9 @@ json Options::to_json() const {
               {"max_area_px", max_area_px},
               {"detect_negative", detect_negative},
               {"negative_depth_mm", negative_depth_mm},
+              {"negative_sigmas", negative_sigmas},
+              {"hole_median_rows", hole_median_rows},
+              {"hole_edge_quantile", hole_edge_quantile},
               {"missing_floor_is_negative", missing_floor_is_negative},
               {"skip_unmatchable_margin", skip_unmatchable_margin},
               {"profile_bin_deg", profile_bin_deg},
@@ -1164,6 +1217,8 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
     const double tol = o.floor_tolerance_mm, min_h = o.min_obstacle_height_mm, max_h = o.max_obstacle_height_mm,
                  neg_h = o.negative_depth_mm;
     const bool negative = o.detect_negative;
+    // negative_sigmas x a point's height sigma = ks * Z * |n . X| (sigma_h = Z |n . X| q32 sd / f).
+    const double ks = o.negative_sigmas * std::abs(g.q32) * ctx.sd / g.f;
     const cv::Vec3f* X = g.X.data();
     uint8_t* cls = g.cls.data();
     for (int i : valid) {
@@ -1175,10 +1230,12 @@ Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, con
         ++floor_count;
       } else if (h > std::max(b, min_h) && h < max_h) {
         cls[size_t(i)] = kObstacle;
-      } else if (negative && h < -std::max(b, neg_h)) {
+      } else if (negative && h < -std::max(b, ks > 0 ? std::min(neg_h, ks * std::max(1.0, x[2]) * std::abs(floor.n.dot(x)))
+                                                     : neg_h)) {
         cls[size_t(i)] = kNegative;
       }
     }
+    if (negative && o.hole_median_rows > 0) confirm_holes_by_column(g, o.hole_median_rows, ws.cleared);
   } else {
     for (int i : valid) g.cls[size_t(i)] = kObstacle;
   }
