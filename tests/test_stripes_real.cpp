@@ -248,7 +248,7 @@ Summary run_defaults() {
 // frame and keeps the line and (nearly) nothing else. Measured (docs/formats.md): centre within
 // 0.5 px of the reference on 0.836 / 0.757 of the line's columns (median / worst frame), within
 // 1.5 px on 0.984 / 0.890; points off the line 0.000 / 0.051; |ours - reference| median 0.20 px, p95
-// 0.74 px. The issue's targets (>= 95 % within 0.5 px, <= 3 % off) are the DISABLED test below;
+// 0.74 px. The issue's targets (>= 95 % within 0.5 px, <= 3 % off) are the skipped target test below;
 // these bounds guard what is reached: the median frame meets the 3 % target, and no frame falls
 // back to the 95 % carpet noise of before.
 TEST(StripesReal, RedLineOnCarpetWithTheDefaults) {
@@ -262,11 +262,9 @@ TEST(StripesReal, RedLineOnCarpetWithTheDefaults) {
   EXPECT_GE(*std::min_element(s.detected.begin(), s.detected.end()), 0.85);
 }
 
-// The issue's acceptance on these frames. DISABLED: not met (figures above). The reference's own
-// column-to-column noise is 0.28 px against ours 0.19 px and the two differ in blocks of a few
-// columns (JPEG blocks, the carpet under the line), so the 0.5 px criterion mostly measures the
-// reference; the worst frames lose the dim line over dark blocks (below the global threshold).
-TEST(StripesReal, DISABLED_RedLineOnCarpetMeetsTheIssueTargets) {
+// Issue #21 target, not met yet: measured figures and why in docs/results.md (StripesReal.RedLineOnCarpetMeetsTheIssueTargets).
+TEST(StripesReal, RedLineOnCarpetMeetsTheIssueTargets) {
+  BINOCLE_TARGET_NOT_MET("redline_floor frames: the dim line lost over dark blocks; the reference itself scatters 0.28 px");
   if (!fs::exists(redline_frame(2))) GTEST_SKIP() << "no real data at " << laser_dir();
   const Summary s = run_defaults();
   ASSERT_EQ(s.found.size(), 42u);

@@ -283,26 +283,9 @@ TEST(StripesSim, StereoDualLineOnTheDoorAtHalfAMetre) {
   expect_stereo_acceptance("corridor_door_near", 0, {Segmentation::ratio, true, true, true, 50});
 }
 
-// The issue's own corridor_door scene (door 1.1 m ahead): recovery and outliers at its geometry, with
-// the defaults (ratio, hysteresis, refit_narrow, plane-only points, weak_min_points).
-// DISABLED: measured 95 estimates, 0 outliers, 81/87 visible points recovered (93.1 %), 441 too faint.
-// Before: defaults 70 estimates, 66/87 (75.9 %); difference without hysteresis 66, 62/87 (71.3 %).
-// The gain is the corridor wall beyond the door (raw u 70-94, v 204-205, Z 1.95-2.16 m): a stripe
-// piece with no pixel near the threshold (peaks 12-22 grey levels, noise sigma 1.9), now kept as a
-// chain of continuations alone with its gaps measured at the interpolated row (StripeOptions::
-// weak_min_points). The misses: u 83, v 204.6 (the left centre exists, no stereo estimate), and the
-// vertical stripe on the left wall at u 62, v 6-10 (Z 1.88 m, peaks 12-18, no point near the
-// threshold). That stripe is the same dim line from v 0 to v 29, but from v 11 on its left half is
-// hidden behind the jamb's edge (raw u 61 sees the jamb at 1.07 m, u 62 the wall): the truth has no
-// point there (the crossing lies between pixels on two surfaces), so keeping the vertical chain
-// (tried: weak chains of both orientations) gives 86/87 but 30 outliers of 136 (22 %): u 62, v 11-29
-// (row-matched, disparity within 0.13 px of the wall's, yet "off the truth stripe"), and the right
-// image's weak floor piece matched to the left jamb-edge light at u 74, v 295-306. On
-// corridor_door_near the same rule added 50 outliers (light along the right jamb's edge, u 115,
-// v 197-253, matched 64 px off). With 87 visible points 99 % needs all 87 and 0.5 % of ~100
-// estimates means no outlier, so the figure is out of reach on this frame while the truth drops
-// stripe points at occluding edges that the images show.
-TEST(StripesSim, DISABLED_StereoDualLineOnCorridorDoorRecoversTheStripes) {
+// Issue #21 target, not met yet: measured figures and why in docs/results.md (StripesSim.StereoDualLineOnCorridorDoorRecoversTheStripes).
+TEST(StripesSim, StereoDualLineOnCorridorDoorRecoversTheStripes) {
+  BINOCLE_TARGET_NOT_MET("corridor_door: 81 of 87 visible stripe points recovered (93.1 %), target 99 % with <= 0.5 % outliers");
   expect_stereo_acceptance("corridor_door", 0, {Segmentation::brightness, -1, true, false, 50});
 }
 
@@ -442,21 +425,9 @@ TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleWidth) { mono_obstacles(0, 
 TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleDistanceAsTheRobotAdvances) {
   for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, true, false);
 }
-// DISABLED: measured width errors (10, 30, 50 mm; 5 mm in range on frame 0 only), frame 1:
-// +0.067 +0.015 +0.491; frame 2: -0.016 -0.151 -0.110; frame 3 (10 mm at 80 mm): -0.038 +0.084
-// -0.195; frame 5 (30, 50 mm): -0.252 +0.229. The 50 mm box's stripe (peak 35-45 grey levels)
-// ends in free space at both edges, so its width is the difference of two sub-pixel stripe ends
-// (Stripe::end_lo/hi, about 0.7 mm per px at 120 mm): single ends are off by up to 0.3 mm, about
-// 0.4 px (frame 1, 50 mm: -0.30 and +0.19 mm; frame 5, 30 mm: +0.04 and -0.21 mm), the noise of
-// the end's light fraction over a plateau taken from five noisy cross-sections. Before the 80-130 mm range was
-// applied, the 5 mm box at 70-55 mm (lit on its top face) gave +0.87 to +1.42 mm. (The scanner,
-// binocle-measure, takes each end where its ray meets the line of the whole front instead of the
-// end's own 3D point, and is within 0.2 mm on frames 0-5: test_scanner_mono.) With the ends on the
-// laser-off image's step edges (StripeOptions::end_edge_px), frame 1: +0.015 +0.001 +0.507; frame 2:
-// -0.062 -0.180 -0.078; frame 3: +0.066 +0.032 -0.286; frame 5: -0.206 +0.229: the pixel ends are
-// within 0.13 px of the projected truth edges there (test_scanner_mono's dump), the error left is
-// the depth of the end's own 3D point, from the last 8 points (x/z ~ 0.9 at the 50 mm box).
-TEST(StripesSim, DISABLED_MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances) {
+// Issue #21 target, not met yet: measured figures and why in docs/results.md (StripesSim.MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances).
+TEST(StripesSim, MonoFourLaserScannerMeasuresObstacleWidthAsTheRobotAdvances) {
+  BINOCLE_TARGET_NOT_MET("mono box widths off by up to 0.51 mm from the stripe ends' own 3D points, target 0.2 mm");
   for (int frame : {1, 2, 3, 5}) mono_obstacles(frame, false, true);
 }
 
@@ -519,16 +490,9 @@ static EndErrors mono_end_errors(const std::vector<uint64_t>& seeds, const std::
   return out;
 }
 
-// DISABLED: measured (seeds 7, 8, frames 0-5): 66 ends, RMS 0.151 mm (0.156 px against the
-// projected truth edge), max 0.631 mm; all ends beyond 0.2 mm are the 50 mm box's (0.7 mm/px at
-// 100-125 mm), where light past the end (its left side face seen past the corner, the right
-// laser's line, the floor line behind) mixes into the last scan lines, and where the end's 3D
-// point inherits the z noise of the last 8 points (x/z ~ 0.9 there): with the line of 48 points
-// from the fourth one in, RMS 0.104 mm (but a 5 mm box's end then takes its side face's points).
-// With the ends on the laser-off image's step edges: 66 ends, RMS 0.151 mm (0.278 px), max 0.612 mm,
-// although the pixel ends are within 0.13 px of the projected edges on these frames (seed 7 frame 5,
-// 50 mm box: -0.002 px, +0.383 mm): these figures are dominated by the end's 3D depth, not its pixel.
-TEST(StripesSim, DISABLED_MonoStripeEndsAgainstTheBoxEdges) {
+// Issue #21 target, not met yet: measured figures and why in docs/results.md (StripesSim.MonoStripeEndsAgainstTheBoxEdges).
+TEST(StripesSim, MonoStripeEndsAgainstTheBoxEdges) {
+  BINOCLE_TARGET_NOT_MET("mono stripe ends 0.151 mm RMS, max 0.63 mm against the box edges, target 0.2 mm max");
   const auto e = mono_end_errors({7, 8}, {0, 1, 2, 3, 4, 5});
   double ss = 0, sp = 0, mx = 0;
   for (size_t k = 0; k < e.mm.size(); ++k) ss += e.mm[k] * e.mm[k], sp += e.px[k] * e.px[k], mx = std::max(mx, std::abs(e.mm[k]));
@@ -677,7 +641,7 @@ DiagonalFigures run_diagonal() {
 // Measured (docs/formats.md): recall min 0.918 median 0.995 max 1.000; outliers 0.06 % / 0.63 % /
 // 1.31 %; 3D RMS at 0.5 m 0.186 / 0.318 / 0.342 mm (flat wall 0.19-0.23, yawed 0.32-0.34). Before
 // (stripes matched within their scan class only): recall median 0.69, one scene 40 % outliers. The
-// issue's targets are the DISABLED test below; these bounds guard the median scene's recall target
+// issue's targets are the skipped target test below; these bounds guard the median scene's recall target
 // and what the worst scenes reach.
 TEST(StripesSim, StereoDiagonalLaserOnAWall) {
   const DiagonalFigures d = run_diagonal();
@@ -688,9 +652,9 @@ TEST(StripesSim, StereoDiagonalLaserOnAWall) {
   EXPECT_LE(d.rms05.back(), 0.35);
 }
 
-// DISABLED: not met in the worst scenes (above): outliers at the crossings' edges and stripe ends,
-// one scene (flat wall, seed 9, frame 0) missing 8 % of the points, the yawed wall's RMS.
-TEST(StripesSim, DISABLED_StereoDiagonalLaserOnAWallMeetsTheIssueTargets) {
+// Issue #21 target, not met yet: measured figures and why in docs/results.md (StripesSim.StereoDiagonalLaserOnAWallMeetsTheIssueTargets).
+TEST(StripesSim, StereoDiagonalLaserOnAWallMeetsTheIssueTargets) {
+  BINOCLE_TARGET_NOT_MET("diagonal-wall worst scenes: recall 0.918, outliers 0.76 %, RMS 0.328 mm, targets 0.98 / 0.5 % / 0.3 mm");
   const DiagonalFigures d = run_diagonal();
   ASSERT_EQ(d.recall.size(), 12u);
   EXPECT_GE(d.recall.front(), 0.98);

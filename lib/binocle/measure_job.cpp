@@ -37,6 +37,7 @@ json run_disparity(const Options& a, const std::string& disp_path, const std::st
   json out = res.to_json();
   out["depth_source"] = a.depth_model.empty() ? "rig_q" : "depth_model";
   out["grid"] = {{"cell_mm", a.obstacles.grid_cell_mm}, {"width_mm", a.obstacles.grid_width_mm}, {"depth_mm", a.obstacles.grid_depth_mm}};
+  OutputBatch outputs;  // the grid and the overlay: both or neither
   if (!grid.empty()) {
     write_image(grid, res.grid);
     out["grid"]["path"] = grid;
@@ -45,6 +46,7 @@ json run_disparity(const Options& a, const std::string& disp_path, const std::st
     write_image(overlay, obstacles::draw_overlay(left, disp, res));
     out["overlay"] = overlay;
   }
+  outputs.commit();
   return out;
 }
 

@@ -188,6 +188,7 @@ FrameResult rectify_frame(const RectifyMaps& maps, const Rig& rig, const InputFr
   const cv::Mat l = read_image(f.left), r = read_image(f.right);
   for (const auto& [img, file] : {std::pair{l, f.left}, std::pair{r, f.right}})
     check_size(img.size(), rig.image_size, file.string(), rig_name + " says", "wrong rig for these images?");
+  OutputBatch outputs;  // this frame's images (and, with the first, the rig): all or none
   before_write();
   cv::Mat lr, rr;
   rectify_pair(maps, l, r, lr, rr);
@@ -241,6 +242,7 @@ FrameResult rectify_frame(const RectifyMaps& maps, const Rig& rig, const InputFr
     write_image(e, draw_epilines(lr, rr));
     rec["epilines"] = e.string();
   }
+  outputs.commit();
   return res;
 }
 

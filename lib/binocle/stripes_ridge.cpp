@@ -75,7 +75,7 @@ RidgeSupport ridge_support(const cv::Mat& response, const RidgeSupportOptions& o
   if (centres.size() < 16) return out;
   std::vector<double> sv(centres.size());
   for (size_t i = 0; i < centres.size(); ++i) sv[i] = centres[i].s;
-  const double med = median(sv, 0.0);
+  const double med = median_or(sv, 0.0);
   out.noise_sigma = mad_sigma(std::move(sv));
   out.threshold = med + o.z * out.noise_sigma;
   for (const auto& q : centres) {

@@ -118,6 +118,7 @@ int main(int argc, char** argv) {
       std::vector<std::string> ins{j->left.string()};
       if (!j->right.empty()) ins.push_back(j->right.string());
       if (!j->rig.empty()) ins.push_back(j->rig.string());
+      OutputBatch outputs;  // this frame's PLY and overlay: both or neither
       if (!ply.empty()) {
         const fs::path p = sequence ? file_in_dir(ply, j->name, ".ply", "frame " + j->name) : fs::path(ply);
         write_ply(p, r.cloud, provenance().to_line());
@@ -128,6 +129,7 @@ int main(int argc, char** argv) {
         write_image(p, r.overlay);
         rec["overlay"] = p.string();
       }
+      outputs.commit();
       rec["meta"] = meta_json(ins);
       spdlog::debug("{}: {} stripes, {} points", j->name, rec["stripes"].size(), rec["points3d"].size());
       out.write(rec);
