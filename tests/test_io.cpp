@@ -168,8 +168,9 @@ TEST(JsonLines, WriterIsAtomic) {
   EXPECT_EQ((*r.next())["x"], 1);
 }
 
-TEST(Rig, YamlRoundTripReadableByFileStorage) {
-  TempDir tmp;
+namespace {
+// A rectified stereo rig with one laser plane and a mount height.
+Rig sample_rig() {
   Rig rig;
   rig.image_size = {640, 480};
   rig.left.K = cv::Matx33d(500, 0, 320, 0, 501, 240, 0, 0, 1);
@@ -181,6 +182,13 @@ TEST(Rig, YamlRoundTripReadableByFileStorage) {
   rig.compute_rectification(0);
   rig.laser_planes = (cv::Mat_<double>(1, 4) << 0, 0.6, 0.8, 300);
   rig.mount_height_mm = 250;
+  return rig;
+}
+}  // namespace
+
+TEST(Rig, YamlRoundTripReadableByFileStorage) {
+  TempDir tmp;
+  const Rig rig = sample_rig();
   save_rig(tmp / "rig.yaml", rig, "test");
 
   cv::FileStorage fs((tmp / "rig.yaml").string(), cv::FileStorage::READ);
@@ -246,16 +254,8 @@ TEST(YamlFile, TextsThatHangOpenCVAreRefusedFirst) {
 // tree, and the real data's when present.
 TEST(YamlFile, StructureRuleAcceptsEveryFileWeRead) {
   TempDir tmp;
-  Rig rig;
-  rig.image_size = {640, 480};
-  rig.left.K = cv::Matx33d(500, 0, 320, 0, 501, 240, 0, 0, 1);
-  rig.left.D = (cv::Mat_<double>(1, 5) << -0.1, 0.01, 0.001, -0.002, 0.0);
-  rig.right = rig.left;
-  rig.T = {-60, 0.5, 0.2};
-  rig.update_essential();
-  rig.compute_rectification(0);
+  Rig rig = sample_rig();
   rig.laser_planes = (cv::Mat_<double>(2, 4) << 0, 0.6, 0.8, 300, 0.6, 0, 0.8, -40);
-  rig.mount_height_mm = 250;
   save_rig(tmp / "rig.yaml", rig, "test");
   EXPECT_EQ(yaml_structure_problem(read_text_file(tmp / "rig.yaml")), "");
   size_t seen = 0;
