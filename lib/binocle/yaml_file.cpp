@@ -24,8 +24,9 @@ bool blank_or_comment(std::string_view rest) {
   return first == std::string_view::npos || rest[first] == '#';
 }
 
-// OpenCV also reads gzipped, XML and JSON storage by path; the structure rule is YAML's.
-bool looks_compressed_or_markup(const fs::path& path) { return path.extension() == ".gz"; }
+// OpenCV also reads gzipped storage by path; its text is not checked here (XML and JSON text is
+// recognised by check_yaml_structure itself).
+bool is_gzip_name(const fs::path& path) { return path.extension() == ".gz"; }
 
 void check_yaml_structure(std::string_view text, const std::string& name) {
   const size_t first = text.find_first_not_of(" \t\r\n");
@@ -97,7 +98,7 @@ cv::FileStorage open_yaml_file(const fs::path& path, const std::string& what) {
   if (!fs::exists(path)) throw_bad_input(file, "no such file");
   if (fs::is_directory(path)) throw_bad_input(file, "is a directory, expected " + what);
   if (fs::is_regular_file(path) && fs::file_size(path) == 0) throw_bad_input(file, "empty file (expected " + what + ")");
-  if (!looks_compressed_or_markup(path)) check_yaml_structure(read_text_file(path), file);
+  if (!is_gzip_name(path)) check_yaml_structure(read_text_file(path), file);
   return open_checked(file, what, [&](cv::FileStorage& s) { return s.open(file, cv::FileStorage::READ); });
 }
 
