@@ -108,6 +108,27 @@ LaserRun run_corridor_door(int frames, double raster_step_deg, const std::string
 }
 }  // namespace
 
+TEST(LiveSimLasers, DecisionRecordsSplitTheirTimeByStage) {
+  const LaserRun r = run_corridor_door(3, 3.0);
+  int decisions = 0;
+  for (const auto& rec : r.records) {
+    if (!rec.contains("process_ms")) continue;
+    ++decisions;
+    ASSERT_TRUE(rec.contains("stage_ms")) << rec.dump();
+    double sum = 0;
+    for (const char* stage : {"rectify", "disparity", "obstacles", "decide", "laser"}) {
+      ASSERT_TRUE(rec["stage_ms"].contains(stage)) << stage << ": " << rec.dump();
+      const double ms = rec["stage_ms"][stage].get<double>();
+      EXPECT_GE(ms, 0.0) << stage;
+      sum += ms;
+    }
+    // The stages are consecutive laps of one clock inside process_ms.
+    EXPECT_LE(sum, rec["process_ms"].get<double>() + 1e-6);
+    EXPECT_GT(sum, 0.5 * rec["process_ms"].get<double>());
+  }
+  EXPECT_EQ(decisions, 3);
+}
+
 TEST(LiveSimLasers, CorridorDoorPatrolHaltFocusedMeasured) {
   // Patrol while driving (a few frames), halt 2, a raster over the region (jamb edge to heading,
   // ±6 deg) in 3 deg steps, measured: 20 frames leave margin.

@@ -440,6 +440,13 @@ void LivePipeline::approach_decision(json& out) {
 
 json LivePipeline::process(const StereoPair& pair, int64_t frame) {
   const auto t0 = Clock::now();
+  auto lap = [t = t0]() mutable {
+    const auto now = Clock::now();
+    const double ms = std::chrono::duration<double, std::milli>(now - t).count();
+    t = now;
+    return ms;
+  };
+  json stage_ms;
   if (pair.left.image.size() != rig_.image_size || pair.right.image.size() != rig_.image_size)
     throw_bad_input("", cv::format("frame is %dx%d but the rig says %dx%d", pair.left.image.cols,
                                    pair.left.image.rows, rig_.image_size.width, rig_.image_size.height));
@@ -447,9 +454,12 @@ json LivePipeline::process(const StereoPair& pair, int64_t frame) {
   cv::Mat l, r;
   if (maps_) rectify_pair(*maps_, lg, rg, l, r);
   else l = lg, r = rg;
+  stage_ms["rectify"] = lap();
   const DisparityResult disp = compute_disparity(l, r, options_.disparity);
+  stage_ms["disparity"] = lap();
   // The rectified pair places the widths' silhouettes and occluding contours.
   const obstacles::Result obs = obstacles::detect(disp.disparity, rig_, options_.obstacles, {}, l, r);
+  stage_ms["obstacles"] = lap();
   json rec = obs.to_json();
   rec["frame"] = std::to_string(frame);
   rec["image_width"] = rig_.image_size.width;
@@ -458,8 +468,13 @@ json LivePipeline::process(const StereoPair& pair, int64_t frame) {
   json out = d.to_json(std::to_string(frame));
   out["obstacles"] = rec["obstacles"].size();
   out["valid_fraction"] = disp.valid_fraction;
-  if (scanner_) laser_stage(pair, frame, out);
+  stage_ms["decide"] = lap();
+  if (scanner_) {
+    laser_stage(pair, frame, out);
+    stage_ms["laser"] = lap();
+  }
   out["process_ms"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  out["stage_ms"] = std::move(stage_ms);
   return out;
 }
 

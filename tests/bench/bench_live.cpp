@@ -10,6 +10,8 @@
 // StereoSGBM (tuned settings of issue #4) and seed 002's block matcher, in the same loop.
 #include <benchmark/benchmark.h>
 
+#include <map>
+#include <string>
 #include <thread>
 
 #include <opencv2/core.hpp>
@@ -89,6 +91,9 @@ void run(benchmark::State& state, std::chrono::microseconds period, int pairs) {
   int64_t dropped = 0;
   double fps = 0, mean_lat = 0, max_lat = 0;
   int runs = 0;
+  std::map<std::string, double> stage_sum;  // per-stage time of the processed frames, ms
+  double process_sum = 0;
+  int64_t records = 0;
   for (auto _ : state) {
     LivePipeline pipeline(f.rig, options_for(method));
     StereoCapture capture(std::make_unique<ReplaySource>(true, pairs, period),
@@ -96,8 +101,13 @@ void run(benchmark::State& state, std::chrono::microseconds period, int pairs) {
     DryRunActuators act;
     LiveOptions lo;
     lo.stale_timeout_ms = 1000;
+    auto sink = [&](const json& rec) {
+      if (!rec.contains("stage_ms")) return;
+      for (const auto& [stage, ms] : rec["stage_ms"].items()) stage_sum[stage] += ms.get<double>();
+      process_sum += rec.value("process_ms", 0.0), ++records;
+    };
     last = run_live_loop(
-        capture, [&](const StereoPair& p, int64_t i) { return pipeline.process(p, i); }, act, [](const json&) {}, lo);
+        capture, [&](const StereoPair& p, int64_t i) { return pipeline.process(p, i); }, act, sink, lo);
     fps += last.fps, mean_lat += last.mean_latency_ms, max_lat = std::max(max_lat, last.max_latency_ms);
     dropped += capture.dropped();
     ++runs;
@@ -108,6 +118,11 @@ void run(benchmark::State& state, std::chrono::microseconds period, int pairs) {
   state.counters["frames"] = double(last.frames);
   state.counters["stops"] = double(last.stops);
   if (period.count() > 0) state.counters["dropped"] = double(dropped) / runs;
+  // Where a frame's time goes: the stages of LivePipeline::process, and the rest of the loop.
+  if (records > 0) {
+    for (const auto& [stage, ms] : stage_sum) state.counters[stage + "_ms"] = ms / double(records);
+    state.counters["process_ms"] = process_sum / double(records);
+  }
 }
 
 void BM_LiveLoopThroughput(benchmark::State& state) { run(state, std::chrono::microseconds(0), 60); }
