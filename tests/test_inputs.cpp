@@ -178,6 +178,9 @@ TEST(ConfigCli, DumpedConfigReplaysFlagsWinUnknownKeysAreBadInput) {
       {"binocle-track", {}, "--fps", "12.5", {"fps"}},
       {"binocle-heading", {(tmp / "x.png").string()}, "--seed", "7", {"seed"}},
       {"binocle-stripes", {}, "--max-range", "999", {"mono", "max_range_mm"}},
+      {"binocle-measure", {}, "--max-step", "35", {"laser", "max_step_height_mm"}},
+      {"binocle-disparity", {}, "--speckle-range", "3", {"speckle_range"}},
+      {"binocle-fitdepth", {}, "--loss-scale", "30", {"fit", "loss_scale_mm"}},
   };
   for (const auto& c : cases) {
     auto args = c.args;
@@ -219,7 +222,30 @@ TEST(ConfigCli, DumpedConfigReplaysFlagsWinUnknownKeysAreBadInput) {
   }
 }
 
-// A dumped config replays to the same output on a small input (heading, stripes).
+// What a run wrote that a replay must reproduce: stdout and the named files, with the fields that
+// legitimately differ between two runs removed from JSON (Lines): `meta` and `measure_meta`
+// (provenance: argv, time) and `time_ms` (timing). Other files compare byte for byte.
+std::string outputs_of(const binocle::testing::RunResult& r, const std::vector<fs::path>& files) {
+  const auto normal = [](const std::string& text) {
+    std::string out;
+    try {
+      for (json j : binocle::testing::parse_records(text)) {
+        for (const char* k : {"meta", "measure_meta", "time_ms"}) j.erase(k);
+        out += j.dump() + "\n";
+      }
+      return out;
+    } catch (const std::exception&) {
+      return text;
+    }
+  };
+  std::string all = "exit " + std::to_string(r.exit_code) + "\nstdout\n" + normal(r.out);
+  for (const auto& f : files) all += f.filename().string() + "\n" + normal(binocle::testing::read_text(f));
+  return all;
+}
+
+// Per tool, on a small input with some non-default flags: --dump-config replayed with --config
+// gives the same output as the flags, and a flag given beside --config wins (the same output as
+// the flags with it; a different one from the flags without it).
 TEST(ConfigCli, DumpedConfigGivesTheSameOutput) {
   TempDir tmp;
   // Heading: a corridor-like picture, lines converging on (200, 110).
@@ -240,29 +266,51 @@ TEST(ConfigCli, DumpedConfigGivesTheSameOutput) {
   cv::line(laser, {40, 390}, {600, 390}, cv::Scalar(30, 30, 250), 3);
   cv::GaussianBlur(laser, laser, {0, 0}, 1.2);
   cv::imwrite((tmp / "s.png").string(), laser);
+  // Disparity and measure: the simulator's boxes scene (its truth disparity for measure).
+  const fs::path ds = tmp / "boxes";
+  ASSERT_EQ(run_tool("binocle-synth", {(binocle::testing::source_dir() / "data/scenes/boxes.yaml").string(), "-o",
+                                       ds.string(), "--frames", "1"}).exit_code, 0);
+  const std::string csv = (binocle::testing::source_dir() / "data/seed002_table3.csv").string();
 
-  const std::vector<std::pair<std::string, std::vector<std::string>>> runs = {
-      {"binocle-heading", {(tmp / "h.png").string()}},
-      {"binocle-stripes", {"--rig", (tmp / "mono.yaml").string(), (tmp / "s.png").string()}},
+  struct Run {
+    std::string tool;
+    std::vector<std::string> args, flags, override_flag;  // inputs/outputs; non-default options; the winner
+    std::vector<fs::path> files;                          // outputs compared besides stdout
   };
-  for (const auto& [tool, args] : runs) {
-    auto dump_args = args;
-    dump_args.push_back("--dump-config");
-    const auto dump = run_tool(tool, dump_args);
-    ASSERT_EQ(dump.exit_code, 0) << tool << ": " << dump.err;
-    write_text(tmp / "cfg.json", dump.out);
-    const auto plain = run_tool(tool, args);
-    auto with_cfg = args;
-    with_cfg.insert(with_cfg.end(), {"--config", (tmp / "cfg.json").string()});
-    const auto replayed = run_tool(tool, with_cfg);
-    ASSERT_EQ(plain.exit_code, 0) << tool << ": " << plain.err;
-    ASSERT_EQ(replayed.exit_code, 0) << tool << ": " << replayed.err;
-    const json a = json::parse(plain.out), b = json::parse(replayed.out);
-    EXPECT_EQ(without_meta(a).dump(), without_meta(b).dump()) << tool;
-    if (tool == "binocle-stripes") {
-      EXPECT_GT(a["points3d"].size(), 100u) << plain.out.substr(0, 300);
-    } else {
-      EXPECT_TRUE(a["heading"]["found"].get<bool>()) << plain.out;
-    }
+  const std::vector<Run> runs = {
+      {"binocle-heading", {(tmp / "h.png").string()}, {}, {}, {}},
+      {"binocle-stripes", {"--rig", (tmp / "mono.yaml").string(), (tmp / "s.png").string(), "--ply", (tmp / "s.ply").string()},
+       {"--method", "centroid", "--max-width", "15"}, {"--min-range", "200"}, {tmp / "s.ply"}},
+      {"binocle-disparity", {(ds / "left/000000.png").string(), (ds / "right/000000.png").string(), "-o", (tmp / "d.pfm").string()},
+       {"--max-disp", "64", "--downscale", "1", "--paths", "4", "--no-median"}, {"--p2", "200"}, {tmp / "d.pfm"}},
+      {"binocle-measure", {(ds / "truth/000000_disp.pfm").string(), "--rig", (ds / "rig.yaml").string(), "-o", (tmp / "m.json").string()},
+       {"--step", "2", "--min-height", "60", "--floor-score", "band"}, {"--cell", "40"}, {tmp / "m.json"}},
+      {"binocle-fitdepth", {csv}, {"--degree", "2", "--loss", "huber", "--folds", "3", "--no-inverse"}, {"--seed", "9"}, {}},
+  };
+  const fs::path cfg = tmp / "cfg.json";
+  for (const auto& r : runs) {
+    const auto with = [&](std::vector<std::string> a, const std::vector<std::string>& more) {
+      a.insert(a.end(), more.begin(), more.end());
+      return a;
+    };
+    const auto dump = run_tool(r.tool, with(with(r.args, r.flags), {"--dump-config"}));
+    ASSERT_EQ(dump.exit_code, 0) << r.tool << ": " << dump.err;
+    write_text(cfg, dump.out);
+    const auto plain = run_tool(r.tool, with(r.args, r.flags));
+    ASSERT_EQ(plain.exit_code, 0) << r.tool << ": " << plain.err;
+    const std::string expected = outputs_of(plain, r.files);
+    const auto replayed = run_tool(r.tool, with(r.args, {"--config", cfg.string()}));
+    EXPECT_EQ(outputs_of(replayed, r.files), expected) << r.tool << ": " << replayed.err;
+    if (r.tool == "binocle-stripes") EXPECT_GT(json::parse(plain.out)["points3d"].size(), 100u) << plain.out.substr(0, 300);
+    if (r.tool == "binocle-heading") EXPECT_TRUE(json::parse(plain.out)["heading"]["found"].get<bool>()) << plain.out;
+    if (r.tool == "binocle-measure") EXPECT_FALSE(read_json(tmp / "m.json")["obstacles"].empty());
+    if (r.tool == "binocle-fitdepth") EXPECT_EQ(json::parse(plain.out)["models"].size(), 1u) << plain.out;
+    if (r.override_flag.empty()) continue;
+    const auto flagged = run_tool(r.tool, with(with(r.args, r.flags), r.override_flag));
+    ASSERT_EQ(flagged.exit_code, 0) << r.tool << ": " << flagged.err;
+    const std::string expected_flagged = outputs_of(flagged, r.files);
+    EXPECT_NE(expected_flagged, expected) << r.tool << ": " << r.override_flag[0] << " changes nothing here";
+    const auto beside = run_tool(r.tool, with(with(r.args, {"--config", cfg.string()}), r.override_flag));
+    EXPECT_EQ(outputs_of(beside, r.files), expected_flagged) << r.tool << ": " << beside.err;
   }
 }

@@ -303,11 +303,7 @@ bool DepthFitOptions::validate(std::string* why) const {
   return true;
 }
 
-json DepthFitOptions::to_json() const {
-  return json{{"polynomial_degrees", polynomial_degrees}, {"inverse", inverse}, {"inverse_offset", inverse_offset},
-              {"loss", to_string(loss)}, {"loss_scale_mm", loss_scale_mm}, {"folds", folds},
-              {"seed", seed}, {"max_iterations", max_iterations}};
-}
+json DepthFitOptions::to_json() const { return json(*this); }
 
 // --- Fitting ----------------------------------------------------------------------------
 
@@ -623,15 +619,7 @@ bool DepthCollectOptions::validate(std::string* why) const {
   return true;
 }
 
-json DepthCollectOptions::to_json() const {
-  return json{{"roi", roi.area() > 0 ? json{roi.x, roi.y, roi.width, roi.height} : json(nullptr)},
-              {"roi_fraction", roi_fraction},
-              {"disparity_dir", disparity_dir},
-              {"num_disparities", num_disparities},
-              {"block_size", block_size},
-              {"min_valid_fraction", min_valid_fraction},
-              {"subpixel_refine", subpixel_refine}};
-}
+json DepthCollectOptions::to_json() const { return json(*this); }
 
 std::optional<double> robust_region_disparity(const cv::Mat& disparity, const cv::Rect& roi_in,
                                               double min_valid_fraction) {

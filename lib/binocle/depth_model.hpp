@@ -17,6 +17,18 @@
 #include "binocle/dataset.hpp"
 #include "binocle/io.hpp"
 
+// A region in options files: [x, y, width, height], null when empty (binocle-fitdepth's --roi).
+template <>
+struct nlohmann::adl_serializer<cv::Rect> {
+  static void to_json(json& j, const cv::Rect& r) { j = r.area() > 0 ? json{r.x, r.y, r.width, r.height} : json(nullptr); }
+  static void from_json(const json& j, cv::Rect& r) {
+    if (j.is_null()) return void(r = cv::Rect());
+    const auto v = j.get<std::vector<int>>();
+    if (v.size() != 4) throw json::type_error::create(302, "a region is [x, y, width, height] or null", &j);
+    r = cv::Rect(v[0], v[1], v[2], v[3]);
+  }
+};
+
 namespace binocle {
 
 // One measured pair. `source` names where it came from ("file.csv:12", a frame name).
@@ -57,6 +69,8 @@ void save_depth_model(const fs::path& path, const DepthModel& model, const json&
 enum class RobustLoss { none, huber, cauchy };
 std::string to_string(RobustLoss loss);
 RobustLoss robust_loss_from_string(const std::string& s);  // throws Error(usage)
+inline void to_json(json& j, RobustLoss loss) { j = to_string(loss); }
+inline void from_json(const json& j, RobustLoss& loss) { loss = robust_loss_from_string(j.get<std::string>()); }
 
 struct DepthFitOptions {
   std::vector<int> polynomial_degrees = {3};  // polynomial models to fit (1..6); may be empty
@@ -71,6 +85,8 @@ struct DepthFitOptions {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+// The one field list of DepthFitOptions: to_json (--dump-config, the metrics) and from_json (--config).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(DepthFitOptions, polynomial_degrees, inverse, inverse_offset, loss, loss_scale_mm, folds, seed, max_iterations)
 
 struct DepthFitScores {
   double r2 = 0;              // coefficient of determination on the fit data
@@ -145,6 +161,8 @@ struct DepthCollectOptions {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+// The one field list of DepthCollectOptions (roi as [x, y, width, height], null when empty).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(DepthCollectOptions, roi, roi_fraction, disparity_dir, num_disparities, block_size, min_valid_fraction, subpixel_refine)
 struct DepthCollectResult {
   std::vector<DepthSample> samples;
   std::vector<std::string> skipped;  // "frame: reason"

@@ -119,13 +119,7 @@ bool JambImageOptions::validate(std::string* why) const {
   return true;
 }
 
-json JambImageOptions::to_json() const {
-  return json{{"min_height_mm", min_height_mm}, {"max_height_mm", max_height_mm},
-              {"max_thickness_mm", max_thickness_mm}, {"search_px", search_px}, {"margin_px", margin_px},
-              {"min_step", min_step}, {"min_rows", min_rows}, {"outlier_sigmas", outlier_sigmas}, {"ransac_px", ransac_px},
-              {"rectified", rectified}, {"front_from_stereo", front_from_stereo},
-              {"combine_right", combine_right}};
-}
+json JambImageOptions::to_json() const { return json(*this); }
 
 json JambFit::to_json() const {
   if (!ok) return json{{"ok", false}, {"why", why}};

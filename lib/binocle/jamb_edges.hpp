@@ -48,6 +48,8 @@ struct JambImageOptions {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+// The one field list of JambImageOptions: to_json (--dump-config, records) and from_json (--config).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(JambImageOptions, min_height_mm, max_height_mm, max_thickness_mm, search_px, margin_px, min_step, min_rows, outlier_sigmas, ransac_px, rectified, front_from_stereo, combine_right)
 
 // One image row's profile fitted with three levels and two edges e0 < e1 (px, in the profile's
 // coordinates: sample k covers [k - 0.5, k + 0.5]); each pixel integrates the profile over its

@@ -190,22 +190,7 @@ bool Options::validate(std::string* why) const {
   return true;
 }
 
-json Options::to_json() const {
-  return json{{"jump_mm", jump_mm}, {"gap_mm", gap_mm}, {"floor_tolerance_mm", floor_tolerance_mm},
-              {"floor_max_tilt_deg", floor_max_tilt_deg}, {"min_floor_fraction", min_floor_fraction},
-              {"ransac_iterations", ransac_iterations}, {"seed", seed},
-              {"floor_min_spread_mm", floor_min_spread_mm},
-              {"min_obstacle_height_mm", min_obstacle_height_mm}, {"cluster_radius_mm", cluster_radius_mm},
-              {"min_cluster_points", min_cluster_points}, {"band_mm", band_mm},
-              {"jamb_max_width_mm", jamb_max_width_mm}, {"door_min_width_mm", door_min_width_mm},
-              {"door_max_width_mm", door_max_width_mm}, {"clear_mm", clear_mm},
-              {"min_door_bands", min_door_bands}, {"profile_max_yaw_deg", profile_max_yaw_deg},
-              {"profile_min_side_points", profile_min_side_points}, {"profile_inlier_sigmas", profile_inlier_sigmas},
-              {"profile_max_jamb_mm", profile_max_jamb_mm}, {"floor_max_offset_mm", floor_max_offset_mm},
-              {"floor_max_mount_tilt_deg", floor_max_mount_tilt_deg},
-              {"min_step_mm", min_step_mm},
-              {"max_step_height_mm", max_step_height_mm}, {"min_plateau_points", min_plateau_points}};
-}
+json Options::to_json() const { return json(*this); }
 
 json Door::to_json() const {
   auto mm = [](double v) { return std::isfinite(v) ? json(v) : json(); };

@@ -62,6 +62,8 @@ struct Options {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+// The one field list of Options: to_json (--dump-config, records) and from_json (--config).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Options, jump_mm, gap_mm, floor_tolerance_mm, floor_max_tilt_deg, min_floor_fraction, ransac_iterations, seed, floor_min_spread_mm, min_obstacle_height_mm, cluster_radius_mm, min_cluster_points, band_mm, jamb_max_width_mm, door_min_width_mm, door_max_width_mm, clear_mm, min_door_bands, profile_max_yaw_deg, profile_min_side_points, profile_inlier_sigmas, profile_max_jamb_mm, floor_max_offset_mm, floor_max_mount_tilt_deg, min_step_mm, max_step_height_mm, min_plateau_points)
 
 struct Discontinuity {
   int stripe = 0;

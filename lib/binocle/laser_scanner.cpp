@@ -188,12 +188,7 @@ bool ScannerOptions::validate(std::string* why) const {
   return true;
 }
 
-json ScannerOptions::to_json() const {
-  return {{"face_tolerance_mm", face_tolerance_mm}, {"ransac_iterations", ransac_iterations}, {"seed", seed},
-          {"min_protrusion_mm", min_protrusion_mm}, {"link_mm", link_mm},
-          {"min_points", min_points}, {"front_band_mm", front_band_mm},
-          {"min_width_mm", min_width_mm}, {"max_front_angle_deg", max_front_angle_deg}};
-}
+json ScannerOptions::to_json() const { return json(*this); }
 
 json ScanFace::to_json() const {
   return {{"laser", laser}, {"kind", kind}, {"point_mm", {point[0], point[1], point[2]}}, {"direction", {direction[0], direction[1], direction[2]}},

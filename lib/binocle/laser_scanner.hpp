@@ -44,6 +44,8 @@ struct ScannerOptions {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+// The one field list of ScannerOptions: to_json (--dump-config, records) and from_json (--config).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ScannerOptions, face_tolerance_mm, ransac_iterations, seed, min_protrusion_mm, link_mm, min_points, front_band_mm, min_width_mm, max_front_angle_deg)
 
 struct ScanFace {
   int laser = 0;

@@ -4,9 +4,15 @@
 
 #include "binocle/error.hpp"
 #include "binocle/inputs.hpp"
+#include "binocle/interrupt.hpp"
 #include "binocle/rig.hpp"
+#include "binocle/run_context.hpp"
 
 namespace binocle::measure {
+
+bool Options::validate(std::string* why) const {
+  return obstacles.validate(why) && laser.validate(why) && scanner.validate(why) && jamb_image.validate(why);
+}
 
 json run_disparity(const Options& a, const std::string& disp_path, const std::string& rig_path,
                    const std::string& left_path, const std::string& right_path, const std::string& overlay,
@@ -79,7 +85,7 @@ json run_points(const Options& a, const json& record, const std::string& name, c
     const cv::Mat img = read_image(image_path);
     const cv::Mat right = a.right_image.empty() ? cv::Mat() : read_image(a.right_image);
     try {
-      laser::measure_jambs(res, img, rig, a.jamb, false, right);
+      laser::measure_jambs(res, img, rig, a.jamb_image, false, right);
     } catch (const Error& e) {
       if (e.code() != ExitCode::bad_input) throw;
       throw_bad_input(a.right_image.empty() ? image_path : image_path + " / " + a.right_image, e.what());
@@ -88,6 +94,70 @@ json run_points(const Options& a, const json& record, const std::string& name, c
   json out = res.to_json();
   out["analysis"] = "stripes";
   return out;
+}
+
+namespace {
+
+// Pipeline mode: records in, the same records with our fields added out.
+void run_records(const Options& o, const Paths& p) {
+  InputOptions io;
+  io.rig = p.rig;
+  io.need_left = false;
+  Inputs in = open_inputs({"-"}, io);
+  JsonLinesWriter out(p.output);
+  while (auto f = in.next()) {
+    if (interrupted()) break;
+    PipelineRecord r{f->record};
+    const std::string rig = f->rig.string();
+    json res;
+    if (r.has("points3d")) {
+      res = run_points(o, r.j, f->where, rig, p.image, true);
+      res["format"] = "binocle.laser_obstacles/1";
+    } else if (r.has("disparity")) {
+      // binocle-rectify's records (`left_raw` set) carry the rectified pair: widths from both.
+      const bool rectified = r.has("left") && r.has("left_raw");
+      // --overlay / --grid are directories here: one PNG per record, named by its frame.
+      const auto png_in = [&](const std::string& dir) {
+        return dir.empty() ? std::string() : file_in_dir(dir, f->name, ".png", f->where).string();
+      };
+      res = run_disparity(o, r.str("disparity"), rig, r.has("left") ? r.str("left") : p.left,
+                          rectified && r.has("right") ? r.str("right") : "", png_in(p.overlay), png_in(p.grid),
+                          rectified);
+      res["format"] = "binocle.obstacles/1";
+    } else {
+      throw_bad_input(f->where, "record has no `disparity` or `points3d`");
+    }
+    // Our fields (and our format) replace the producer's; the rest passes through.
+    for (auto& [k, v] : res.items()) r.j[k] = v;
+    r.j["measure_meta"] = meta_json();
+    out.write(r.j);
+  }
+  out.close();
+}
+
+}  // namespace
+
+void run(const Options& o, const Paths& p) {
+  if (p.input == "-") return run_records(o, p);
+  json res;
+  std::vector<std::string> inputs;
+  if (!p.points.empty()) {
+    const json rec = read_json(p.points);
+    res = json{{"format", "binocle.laser_obstacles/1"}, {"points", p.points}};
+    res.update(run_points(o, rec, p.points, p.rig, p.image));
+    inputs = {p.points};
+    if (!p.image.empty()) inputs.push_back(p.image);
+    if (!o.right_image.empty()) inputs.push_back(o.right_image);
+  } else {
+    const json r = run_disparity(o, p.input, p.rig, p.left, p.right, p.overlay, p.grid, true);
+    res = json{{"format", "binocle.obstacles/1"}, {"disparity", p.input}};
+    res.update(r);
+    inputs = {p.input};
+  }
+  if (!p.rig.empty()) inputs.push_back(p.rig);
+  if (!o.depth_model.empty()) inputs.push_back(o.depth_model);
+  res["meta"] = meta_json(inputs);
+  write_json(p.output, res);
 }
 
 }  // namespace binocle::measure

@@ -15,11 +15,27 @@ struct Options {
   obstacles::Options obstacles;  // disparity path
   laser::Options laser;          // laser points path
   laser::ScannerOptions scanner; // mono records (seed 004's fixed lasers)
-  laser::JambImageOptions jamb;  // jamb thickness from an image (--image)
+  laser::JambImageOptions jamb_image;  // jamb thickness from an image (--image)
   std::string depth_model;       // a binocle.depth_model/1 file instead of the rig's Q; "" = Q
   std::string right_image;       // laser path: the right image of the --image pose ("" = none)
   bool no_scanner = false;       // mono records like stereo ones
+  bool validate(std::string* why) const;
 };
+// The one field list of --dump-config / --config (the files named above are inputs, not options).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Options, obstacles, laser, scanner, jamb_image, no_scanner)
+
+// What one binocle-measure run reads and writes (docs/formats.md#binocle-measure).
+struct Paths {
+  std::string input;          // DISP.pfm | DISP.png | "-" (JSON Lines records on stdin)
+  std::string points;         // laser mode: a points JSON
+  std::string rig, left, right;  // right: the rectified right image (with left, disparity mode)
+  std::string image;          // laser mode: the left image the stripes came from (jamb edges)
+  std::string output = "-", overlay, grid;  // with input "-": overlay and grid name directories
+};
+
+// The whole run: with input "-" every record gains our fields and is written to `output` as it
+// comes; else one binocle.obstacles/1 or binocle.laser_obstacles/1 record (with meta) is written.
+void run(const Options& o, const Paths& p);
 
 // Obstacles of one disparity map with its rig; `left`/`right` (rectified) place the widths' edges
 // when `left_for_widths`, else `left` is only drawn on; `overlay`/`grid` PNGs written when named.

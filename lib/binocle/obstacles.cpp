@@ -876,51 +876,7 @@ bool Options::validate(std::string* why) const {
   return true;
 }
 
-json Options::to_json() const {
-  return json{{"method", method},
-              {"step_px", step_px},
-              {"min_disparity_px", min_disparity_px},
-              {"min_range_mm", min_range_mm},
-              {"max_range_mm", max_range_mm},
-              {"disparity_noise_px", disparity_noise_px},
-              {"remove_floor", remove_floor},
-              {"floor_tolerance_mm", floor_tolerance_mm},
-              {"floor_max_tilt_deg", floor_max_tilt_deg},
-              {"floor_score", floor_score},
-              {"floor_max_height_ratio", floor_max_height_ratio},
-              {"ransac_iterations", ransac_iterations},
-              {"ransac_samples", ransac_samples},
-              {"min_floor_fraction", min_floor_fraction},
-              {"seed", seed},
-              {"min_obstacle_height_mm", min_obstacle_height_mm},
-              {"max_obstacle_height_mm", max_obstacle_height_mm},
-              {"cluster_step_mm", cluster_step_mm},
-              {"cluster_step_sigmas", cluster_step_sigmas},
-              {"min_points", min_points},
-              {"min_height_mm", min_height_mm},
-              {"require_support", require_support},
-              {"near_quantile", near_quantile},
-              {"merge_gap_mm", merge_gap_mm},
-              {"width_edge_rows", width_edge_rows},
-              {"width_snap_px", width_snap_px},
-              {"width_snap_occluded_px", width_snap_occluded_px},
-              {"width_occlusion", width_occlusion},
-              {"layer_width_px", layer_width_px},
-              {"erode_px", erode_px},
-              {"min_area_px", min_area_px},
-              {"max_area_px", max_area_px},
-              {"detect_negative", detect_negative},
-              {"negative_depth_mm", negative_depth_mm},
-              {"negative_sigmas", negative_sigmas},
-              {"hole_median_rows", hole_median_rows},
-              {"hole_edge_quantile", hole_edge_quantile},
-              {"missing_floor_is_negative", missing_floor_is_negative},
-              {"skip_unmatchable_margin", skip_unmatchable_margin},
-              {"profile_bin_deg", profile_bin_deg},
-              {"grid_cell_mm", grid_cell_mm},
-              {"grid_width_mm", grid_width_mm},
-              {"grid_depth_mm", grid_depth_mm}};
-}
+json Options::to_json() const { return json(*this); }
 
 json Result::to_json() const {
   json obs = json::array();

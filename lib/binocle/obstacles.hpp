@@ -152,6 +152,8 @@ struct Options {
   bool validate(std::string* why) const;
   json to_json() const;
 };
+// The one field list of Options: to_json (--dump-config, records) and from_json (--config).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Options, method, step_px, min_disparity_px, min_range_mm, max_range_mm, disparity_noise_px, remove_floor, floor_tolerance_mm, floor_max_tilt_deg, floor_score, floor_max_height_ratio, ransac_iterations, ransac_samples, min_floor_fraction, seed, min_obstacle_height_mm, max_obstacle_height_mm, cluster_step_mm, cluster_step_sigmas, min_points, min_height_mm, require_support, near_quantile, merge_gap_mm, width_edge_rows, width_snap_px, width_snap_occluded_px, width_occlusion, layer_width_px, erode_px, min_area_px, max_area_px, detect_negative, negative_depth_mm, negative_sigmas, hole_median_rows, hole_edge_quantile, missing_floor_is_negative, skip_unmatchable_margin, profile_bin_deg, grid_cell_mm, grid_width_mm, grid_depth_mm)
 
 struct Result {
   std::optional<Plane> floor;

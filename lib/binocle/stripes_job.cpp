@@ -4,8 +4,12 @@
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
+#include "binocle/inputs.hpp"
+#include "binocle/interrupt.hpp"
+#include "binocle/run_context.hpp"
 
 namespace binocle {
 namespace {
@@ -224,6 +228,67 @@ StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& f, cons
   res.record = std::move(rec);
   res.overlay = side_by_side(draw_stripes(f.left, res.left), res.is_stereo ? draw_stripes(f.right, res.right) : cv::Mat());
   return res;
+}
+
+void run_stripes(const StripesJobOptions& o, const StripesPaths& p) {
+  InputOptions io;
+  io.rig = p.rig;
+  io.left_off = p.left_off;
+  io.right_off = p.right_off;
+  Inputs frames = open_inputs(p.inputs, io);
+  const bool sequence = frames.sequence() || frames.size() != 1;
+  if (sequence) {
+    if (!p.ply.empty()) fs::create_directories(p.ply);
+    if (!p.overlay.empty()) fs::create_directories(p.overlay);
+  }
+  RigCache rigs;
+  JsonLinesWriter out(p.output);
+  size_t done = 0;
+  Progress progress("stripes", frames.size());
+  while (auto j = frames.next()) {
+    if (interrupted()) break;
+    StripesFrame f;
+    f.name = j->name;
+    f.left_path = j->left.string();
+    f.right_path = j->right.string();
+    f.left = read_image(j->left, 1 /* colour */);
+    if (!j->right.empty()) f.right = read_image(j->right, 1);
+    if (!j->left_off.empty()) f.left_off = read_image(j->left_off, 1);
+    if (!j->right_off.empty()) f.right_off = read_image(j->right_off, 1);
+    f.planes = planes_from_record(j->record, "record of frame " + j->name);
+    auto jo = o;
+    // a binocle-rectify record (it has `left_raw`): the pair is rectified already
+    const PipelineRecord pr{j->record};
+    jo.rectified = o.rectified || (frames.kind() == Inputs::Kind::records && pr.has("left_raw") && !j->right.empty());
+    StripesFrameResult r = run_stripes_frame(rigs.find(j->rig), f, jo);
+    json rec = j->record.is_object() ? j->record : json::object();
+    for (auto& [k, v] : r.record.items()) rec[k] = v;
+    rec["left"] = j->left.string();
+    if (!j->right.empty()) rec["right"] = j->right.string();
+    if (!j->rig.empty()) rec["rig"] = j->rig.string();
+    std::vector<std::string> ins{j->left.string()};
+    if (!j->right.empty()) ins.push_back(j->right.string());
+    if (!j->rig.empty()) ins.push_back(j->rig.string());
+    OutputBatch outputs;  // this frame's PLY and overlay: both or neither
+    if (!p.ply.empty()) {
+      const fs::path path = sequence ? file_in_dir(p.ply, j->name, ".ply", "frame " + j->name) : fs::path(p.ply);
+      write_ply(path, r.cloud, provenance().to_line());
+      rec["ply"] = path.string();
+    }
+    if (!p.overlay.empty()) {
+      const fs::path path = sequence ? file_in_dir(p.overlay, j->name, ".png", "frame " + j->name) : fs::path(p.overlay);
+      write_image(path, r.overlay);
+      rec["overlay"] = path.string();
+    }
+    outputs.commit();
+    rec["meta"] = meta_json(ins);
+    spdlog::debug("{}: {} stripes, {} points", j->name, rec["stripes"].size(), rec["points3d"].size());
+    out.write(rec);
+    ++done;
+    if (frames.kind() != Inputs::Kind::records) progress.tick();
+  }
+  out.close();
+  spdlog::debug("{} frame(s)", done);
 }
 
 }  // namespace binocle

@@ -45,6 +45,19 @@ struct StripesFrameResult {
 // rectification, a mono frame without a laser plane, or a missing rig.
 StripesFrameResult run_stripes_frame(const Rig* rig, const StripesFrame& frame, const StripesJobOptions& o);
 
+// What one binocle-stripes run reads and writes.
+struct StripesPaths {
+  std::vector<std::string> inputs;  // LEFT [RIGHT] | DATASET_DIR | - (docs/formats.md "Inputs")
+  std::string rig;                  // --rig: wins over the records' and the dataset's
+  std::string left_off, right_off;  // laser-off images of a single LEFT [RIGHT] frame
+  std::string output = "-";         // JSON Lines
+  std::string ply, overlay;         // files for one frame, directories for sequences; "" = none
+};
+
+// Every frame of the input through run_stripes_frame: one record per frame (with meta) written to
+// `output` as it comes, its PLY and overlay beside it; stops between frames when interrupted.
+void run_stripes(const StripesJobOptions& o, const StripesPaths& p);
+
 // Laser planes of the lasers that are on in a frames.jsonl record ({"lasers": [{"on", "plane"}]}).
 // A plane that is not four finite numbers or has a zero normal is bad_input naming `where`.
 std::vector<cv::Vec4d> planes_from_record(const json& record, const std::string& where = "record");

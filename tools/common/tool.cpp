@@ -41,9 +41,21 @@ void apply_config(CLI::App& app, const ConfigFlags& flags, const json& current,
     set(merged);
   } catch (const json::exception& e) {
     throw_bad_input(flags.path, std::string("bad value: ") + e.what());
+  } catch (const Error& e) {
+    if (e.code() != ExitCode::usage) throw;  // a bad value (bad input names the file already)
+    throw_bad_input(flags.path, e.what());
   }
+  parse_again(app);
+}
+
+void parse_again(CLI::App& app) {
   std::vector<std::string> args(g_args.rbegin(), g_args.rend());  // CLI11 takes them reversed
   app.parse(args);
+}
+
+Error option_error(const CLI::App& app, const ConfigFlags& flags, const std::string& why) {
+  if (flags.path.empty()) return bad_option(app, why);
+  return Error(ExitCode::bad_input, flags.path + ": " + why);
 }
 
 Error bad_option(const CLI::App& app, const std::string& why) {

@@ -38,7 +38,16 @@ void add_config_flags(CLI::App& app, ConfigFlags& flags);
 // With --config FILE: every key of FILE must be one of `current`'s (an unknown key is bad input,
 // exit 3, naming the file and the key); `current` updated with FILE is handed to `set`, then the
 // command line is parsed again so that the flags given explicitly win over the file.
+// A value of the wrong type (or a usage Error thrown by `set`) is bad input naming the file.
 void apply_config(CLI::App& app, const ConfigFlags& flags, const json& current,
                   const std::function<void(const json&)>& set);
+
+// Parses the command line again, so that the flags given explicitly win over whatever the bound
+// options were set to since (a preset, a --config file).
+void parse_again(CLI::App& app);
+
+// An options struct's validate() message as the error it is: without --config a usage error
+// (bad_option), with --config bad input naming the file.
+Error option_error(const CLI::App& app, const ConfigFlags& flags, const std::string& why);
 
 }  // namespace binocle

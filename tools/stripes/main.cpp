@@ -2,11 +2,9 @@
 #include <iostream>
 
 #include <CLI/CLI.hpp>
-#include <spdlog/spdlog.h>
 
 #include "common/tool.hpp"
 #include "binocle/error.hpp"
-#include "binocle/inputs.hpp"
 #include "binocle/stripes_job.hpp"
 
 using namespace binocle;
@@ -36,19 +34,18 @@ rectification for raw stereo, mono without a laser plane).)";
 int main(int argc, char** argv) {
   CLI::App app{kDescription, "binocle-stripes"};
   add_common_flags(app);
-  std::vector<std::string> inputs;
-  std::string rig_path, left_off, right_off, output = "-", ply, overlay, method, segmentation, orientation,
-                                                          channel;
+  StripesPaths p;
+  std::string method, segmentation, orientation, channel;
   ConfigFlags cfg;
   StripesJobOptions o;
-  app.add_option("inputs", inputs, "LEFT [RIGHT] images, a dataset directory, or - (records on stdin)");
-  app.add_option("--rig", rig_path, "Rig YAML (rectification for stereo, laser_planes for mono)");
-  app.add_option("--left-off", left_off, "Left (or mono) image with the lasers off (difference segmentation)");
-  app.add_option("--right-off", right_off, "Right image with the lasers off");
+  app.add_option("inputs", p.inputs, "LEFT [RIGHT] images, a dataset directory, or - (records on stdin)");
+  app.add_option("--rig", p.rig, "Rig YAML (rectification for stereo, laser_planes for mono)");
+  app.add_option("--left-off", p.left_off, "Left (or mono) image with the lasers off (difference segmentation)");
+  app.add_option("--right-off", p.right_off, "Right image with the lasers off");
   app.add_flag("--rectified", o.rectified, "The stereo images are already rectified with the rig");
-  app.add_option("-o,--output", output, "JSON Lines output file (- = stdout)")->capture_default_str();
-  app.add_option("--ply", ply, "PLY of the 3D points (a directory for sequences)");
-  app.add_option("--overlay", overlay, "PNG with the centre lines drawn (a directory for sequences)");
+  app.add_option("-o,--output", p.output, "JSON Lines output file (- = stdout)")->capture_default_str();
+  app.add_option("--ply", p.ply, "PLY of the 3D points (a directory for sequences)");
+  app.add_option("--overlay", p.overlay, "PNG with the centre lines drawn (a directory for sequences)");
   add_config_flags(app, cfg);
   app.add_option("--method", method, "Centre line: centroid, gaussian (default) or steger");
   app.add_option("--segmentation", segmentation, "auto (default: the laser-off difference/ratio, else the laser colour estimated from a colour image, else brightness), brightness, red, green (HSV), chroma, difference or ratio (on-off over off: albedo-free)");
@@ -72,72 +69,15 @@ int main(int argc, char** argv) {
     if (!orientation.empty()) o.stripes.orientation = stripe_orientation_from_string(orientation);
     if (!channel.empty()) o.stripes.channel = channel;
     std::string why;
-    if (!o.validate(&why)) throw Error(ExitCode::usage, "bad option: " + why);
+    if (!o.validate(&why)) throw option_error(app, cfg, why);
     if (cfg.dump) {
       std::cout << to_json(o).dump(2) << "\n";
       return 0;
     }
-    if (inputs.empty()) throw Error(ExitCode::usage, "no input (an image, a pair, a dataset directory or -)");
-    if (inputs.size() > 2) throw Error(ExitCode::usage, "at most two images (LEFT RIGHT)");
+    if (p.inputs.empty()) throw Error(ExitCode::usage, "no input (an image, a pair, a dataset directory or -)");
+    if (p.inputs.size() > 2) throw Error(ExitCode::usage, "at most two images (LEFT RIGHT)");
 
-    InputOptions io;
-    io.rig = rig_path;
-    io.left_off = left_off;
-    io.right_off = right_off;
-    Inputs frames = open_inputs(inputs, io);
-    const bool sequence = frames.sequence() || frames.size() != 1;
-    if (sequence) {
-      if (!ply.empty()) fs::create_directories(ply);
-      if (!overlay.empty()) fs::create_directories(overlay);
-    }
-    RigCache rigs;
-    JsonLinesWriter out(output);
-    size_t done = 0;
-    Progress progress("stripes", frames.size());
-    while (auto j = frames.next()) {
-      if (interrupted()) break;
-      StripesFrame f;
-      f.name = j->name;
-      f.left_path = j->left.string();
-      f.right_path = j->right.string();
-      f.left = read_image(j->left, 1 /* colour */);
-      if (!j->right.empty()) f.right = read_image(j->right, 1);
-      if (!j->left_off.empty()) f.left_off = read_image(j->left_off, 1);
-      if (!j->right_off.empty()) f.right_off = read_image(j->right_off, 1);
-      f.planes = planes_from_record(j->record, "record of frame " + j->name);
-      auto jo = o;
-      // a binocle-rectify record (it has `left_raw`): the pair is rectified already
-      const PipelineRecord pr{j->record};
-      jo.rectified = o.rectified || (frames.kind() == Inputs::Kind::records && pr.has("left_raw") && !j->right.empty());
-      StripesFrameResult r = run_stripes_frame(rigs.find(j->rig), f, jo);
-      json rec = j->record.is_object() ? j->record : json::object();
-      for (auto& [k, v] : r.record.items()) rec[k] = v;
-      rec["left"] = j->left.string();
-      if (!j->right.empty()) rec["right"] = j->right.string();
-      if (!j->rig.empty()) rec["rig"] = j->rig.string();
-      std::vector<std::string> ins{j->left.string()};
-      if (!j->right.empty()) ins.push_back(j->right.string());
-      if (!j->rig.empty()) ins.push_back(j->rig.string());
-      OutputBatch outputs;  // this frame's PLY and overlay: both or neither
-      if (!ply.empty()) {
-        const fs::path p = sequence ? file_in_dir(ply, j->name, ".ply", "frame " + j->name) : fs::path(ply);
-        write_ply(p, r.cloud, provenance().to_line());
-        rec["ply"] = p.string();
-      }
-      if (!overlay.empty()) {
-        const fs::path p = sequence ? file_in_dir(overlay, j->name, ".png", "frame " + j->name) : fs::path(overlay);
-        write_image(p, r.overlay);
-        rec["overlay"] = p.string();
-      }
-      outputs.commit();
-      rec["meta"] = meta_json(ins);
-      spdlog::debug("{}: {} stripes, {} points", j->name, rec["stripes"].size(), rec["points3d"].size());
-      out.write(rec);
-      ++done;
-      if (frames.kind() != Inputs::Kind::records) progress.tick();
-    }
-    out.close();
-    spdlog::debug("{} frame(s)", done);
+    run_stripes(o, p);
     return 0;
   });
 }
