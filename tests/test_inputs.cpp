@@ -31,11 +31,6 @@ std::string error_of(const std::function<void()>& f) {
   return "";
 }
 
-json without_meta(json j) {
-  j.erase("meta");
-  return j;
-}
-
 }  // namespace
 
 TEST(Inputs, DatasetFramesCarryLaserOffFramesAndTheRigByOneRule) {
@@ -222,20 +217,27 @@ TEST(ConfigCli, DumpedConfigReplaysFlagsWinUnknownKeysAreBadInput) {
   }
 }
 
-// What a run wrote that a replay must reproduce: stdout and the named files, with the fields that
-// legitimately differ between two runs removed from JSON (Lines): `meta` and `measure_meta`
-// (provenance: argv, time) and `time_ms` (timing). Other files compare byte for byte.
+// What a run wrote that a replay must reproduce: stdout and the named files, with what legitimately
+// differs between two runs removed: in JSON (Lines) `meta` and `measure_meta` (provenance: argv,
+// time) and `time_ms` (timing), in a PLY its header's provenance comment. The rest byte for byte.
 std::string outputs_of(const binocle::testing::RunResult& r, const std::vector<fs::path>& files) {
-  const auto normal = [](const std::string& text) {
+  const auto strip = [](json j) {
+    for (const char* k : {"meta", "measure_meta", "time_ms"}) j.erase(k);
+    return j.dump() + "\n";
+  };
+  const auto normal = [&](const std::string& text) {
+    const json whole = json::parse(text, nullptr, false);  // one JSON document (-o FILE) ...
+    if (!whole.is_discarded() && whole.is_object()) return strip(whole);
     std::string out;
     try {
-      for (json j : binocle::testing::parse_records(text)) {
-        for (const char* k : {"meta", "measure_meta", "time_ms"}) j.erase(k);
-        out += j.dump() + "\n";
-      }
+      for (const json& j : binocle::testing::parse_records(text)) out += strip(j);  // ... or JSON Lines
       return out;
     } catch (const std::exception&) {
-      return text;
+      // PFM, PLY: byte for byte, but for the PLY header's provenance comment (argv, time).
+      std::string t = text;
+      if (t.rfind("ply\n", 0) == 0)
+        if (const size_t c = t.find("\ncomment "); c != std::string::npos) t.erase(c, t.find('\n', c + 1) - c);
+      return t;
     }
   };
   std::string all = "exit " + std::to_string(r.exit_code) + "\nstdout\n" + normal(r.out);
@@ -301,10 +303,16 @@ TEST(ConfigCli, DumpedConfigGivesTheSameOutput) {
     const std::string expected = outputs_of(plain, r.files);
     const auto replayed = run_tool(r.tool, with(r.args, {"--config", cfg.string()}));
     EXPECT_EQ(outputs_of(replayed, r.files), expected) << r.tool << ": " << replayed.err;
-    if (r.tool == "binocle-stripes") EXPECT_GT(json::parse(plain.out)["points3d"].size(), 100u) << plain.out.substr(0, 300);
-    if (r.tool == "binocle-heading") EXPECT_TRUE(json::parse(plain.out)["heading"]["found"].get<bool>()) << plain.out;
-    if (r.tool == "binocle-measure") EXPECT_FALSE(read_json(tmp / "m.json")["obstacles"].empty());
-    if (r.tool == "binocle-fitdepth") EXPECT_EQ(json::parse(plain.out)["models"].size(), 1u) << plain.out;
+    // The small inputs give real results (not an empty output replayed as empty).
+    if (r.tool == "binocle-stripes") {
+      EXPECT_GT(json::parse(plain.out)["points3d"].size(), 100u) << plain.out.substr(0, 300);
+    } else if (r.tool == "binocle-heading") {
+      EXPECT_TRUE(json::parse(plain.out)["heading"]["found"].get<bool>()) << plain.out;
+    } else if (r.tool == "binocle-measure") {
+      EXPECT_FALSE(read_json(tmp / "m.json")["obstacles"].empty());
+    } else if (r.tool == "binocle-fitdepth") {
+      EXPECT_EQ(json::parse(plain.out)["models"].size(), 1u) << plain.out;
+    }
     if (r.override_flag.empty()) continue;
     const auto flagged = run_tool(r.tool, with(with(r.args, r.flags), r.override_flag));
     ASSERT_EQ(flagged.exit_code, 0) << r.tool << ": " << flagged.err;

@@ -5,7 +5,6 @@
 
 #include "common/tool.hpp"
 #include "binocle/error.hpp"
-#include "binocle/inputs.hpp"
 #include "binocle/measure_job.hpp"
 
 using namespace binocle;
