@@ -322,3 +322,32 @@ TEST(ConfigCli, DumpedConfigGivesTheSameOutput) {
     EXPECT_EQ(outputs_of(beside, r.files), expected_flagged) << r.tool << ": " << beside.err;
   }
 }
+
+// An out-of-range value is a usage error naming the flag when it comes from a flag, bad input naming
+// the file when it comes from --config; a value the options' own parser rejects is the file's too.
+TEST(ConfigCli, OutOfRangeValuesNameTheFileOrTheFlag) {
+  TempDir tmp;
+  const fs::path cfg = tmp / "c.json";
+  struct Case {
+    std::string tool, file;
+    std::vector<std::string> flag;
+    std::string flag_error;
+  };
+  const std::vector<Case> cases = {
+      {"binocle-measure", R"({"obstacles": {"step_px": 99}})", {"--step", "99"}, "step_px must be in 1..16"},
+      {"binocle-fitdepth", R"({"fit": {"folds": 1}})", {"--folds", "1"}, "--folds: folds: 0 (leave-one-out) or >= 2"},
+      {"binocle-fitdepth", R"({"fit": {"loss": "bogus"}})", {"--loss", "bogus"}, "expected none, huber or cauchy"},
+      {"binocle-disparity", R"({"max_disp": 17})", {"--max-disp", "17"}, "--max-disp: max_disp"},
+      {"binocle-stripes", R"({"stripes": {"max_width_px": -1}})", {"--max-width", "-1"}, "max_width_px"},
+  };
+  for (const auto& c : cases) {
+    write_text(cfg, c.file);
+    // No input: the options are checked first.
+    const auto from_file = run_tool(c.tool, {"--config", cfg.string()});
+    EXPECT_EQ(from_file.exit_code, 3) << c.tool << " " << c.file << ": " << from_file.err;
+    EXPECT_NE(from_file.err.find(cfg.string() + ": "), std::string::npos) << c.tool << ": " << from_file.err;
+    const auto from_flag = run_tool(c.tool, c.flag);
+    EXPECT_EQ(from_flag.exit_code, 2) << c.tool << " " << c.flag[0] << ": " << from_flag.err;
+    EXPECT_NE(from_flag.err.find(c.flag_error), std::string::npos) << c.tool << ": " << from_flag.err;
+  }
+}
