@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
 seconds=${1:-60}
 [ $# -gt 0 ] && shift
-harnesses=${*:-"fuzz_json_lines fuzz_rig fuzz_scene fuzz_pfm fuzz_png16 fuzz_ply fuzz_depth_model fuzz_depth_samples fuzz_mcap fuzz_cdr fuzz_camera_info"}
+harnesses=${*:-"fuzz_json_lines fuzz_rig fuzz_scene fuzz_pfm fuzz_png16 fuzz_ply fuzz_depth_model fuzz_depth_samples fuzz_mcap fuzz_cdr fuzz_camera_info fuzz_records_frames fuzz_records_measure fuzz_records_avoid fuzz_records_track"}
 # -O1 with line tables only: a third quicker to build than -O2 -g, and still symbolized reports.
 cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only" -DBINOCLE_FUZZ=ON -DBINOCLE_TESTS=OFF \
