@@ -5,6 +5,7 @@
 #include <chrono>
 #include <csignal>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -20,6 +21,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
+#include "binocle/json_fields.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -195,6 +197,27 @@ TEST(BadInput, HostileStdinRecordsExit3InEveryReader) {
                                                                        : "<stdin>";
       run_case({tool + ": " + what, tool, args, text, 3, want});
     }
+}
+
+// fuzz_records_measure / fuzz_records_avoid: a record number a tool casts to int (a stripe id, an
+// image width) outside int's range, or a point so far that a height band's index overflowed, was
+// undefined behaviour (UBSan: float-cast-overflow); now exit 3.
+TEST(BadInput, RecordNumbersBeyondIntAreBadInput) {
+  run_case({"measure: stripe id 1e300", "binocle-measure", {"-", "-o", "@/out.jsonl"},
+            "{\"points3d\":[[1,2,300,1e300],[1,2,301,1],[1,2,302,1]]}\n", 3,
+            "points3d[0][3] (stripe id) must be a number in int's range"});
+  run_case({"measure: mono stripe id 1e300", "binocle-measure", {"-", "-o", "@/out.jsonl"},
+            "{\"mode\":\"mono\",\"stripes\":[{\"id\":1,\"laser\":0}],\"points3d\":[[1,2,3,-1e300]]}\n", 3,
+            "points3d[0][3] (stripe id) must be a number in int's range"});
+  run_case({"measure: a point 1e308 mm away", "binocle-measure", {"-", "-o", "@/out.jsonl"},
+            "{\"points3d\":[[1,2,300],[-5e306,2,301],[1,2,302]]}\n", 3, "points3d[1] is not finite or beyond 1e9 mm"});
+  run_case({"avoid: image_width 1e300", "binocle-avoid", {"decide", "-", "-o", "@/out.jsonl"},
+            "{\"image_width\":1e300,\"obstacles\":[]}\n", 3, "image_width must be a number in int's range"});
+  EXPECT_EQ(json_int(json(-2147483648.0), "r", "f"), std::numeric_limits<int>::min());
+  EXPECT_EQ(json_int(json(2147483647.9), "r", "f"), std::numeric_limits<int>::max());
+  EXPECT_EQ(json_int(json(-3.7), "r", "f"), -3);
+  for (const json& bad : {json(2147483648.0), json(-2147483649.0), json(1e300), json("7"), json(nullptr)})
+    EXPECT_THROW(json_int(bad, "r", "f"), Error) << bad.dump();
 }
 
 TEST(BadInput, RectifyReadsNothingBeforeItsInputAndLeavesNoOutdir) {

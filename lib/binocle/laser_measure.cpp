@@ -8,6 +8,7 @@
 
 #include "binocle/door_profile.hpp"
 #include "binocle/error.hpp"
+#include "binocle/json_fields.hpp"
 #include "binocle/stats.hpp"
 #include "binocle/union_find.hpp"
 
@@ -148,9 +149,9 @@ std::vector<LaserPoint> points_from_json(const json& record, const std::string& 
       if (!p[size_t(c)].is_number())
         throw_bad_input(name, "points3d[" + std::to_string(k) + "] has a non-number");
     lp.X = {p[0].get<double>(), p[1].get<double>(), p[2].get<double>()};
-    if (!std::isfinite(lp.X[0]) || !std::isfinite(lp.X[1]) || !std::isfinite(lp.X[2]))
-      throw_bad_input(name, "points3d[" + std::to_string(k) + "] is not finite");
-    if (p.size() == 4) lp.stripe = int(p[3].get<double>());
+    if (!plausible_mm(lp.X[0]) || !plausible_mm(lp.X[1]) || !plausible_mm(lp.X[2]))
+      throw_bad_input(name, "points3d[" + std::to_string(k) + "] is not finite or beyond 1e9 mm");
+    if (p.size() == 4) lp.stripe = json_int(p[3], name, "points3d[" + std::to_string(k) + "][3] (stripe id)");
     pts.push_back(lp);
   }
   if (pts.empty()) throw_bad_input(name, "empty point set (`points3d` has no points)");

@@ -5,6 +5,7 @@
 #include <map>
 
 #include "binocle/error.hpp"
+#include "binocle/json_fields.hpp"
 #include "binocle/stats.hpp"
 
 namespace binocle::laser {
@@ -132,12 +133,13 @@ std::vector<ScanStripe> scan_stripes_from_json(const json& record, const std::st
       throw_bad_input(name, "a stripe without an integer `id`");
     if (!s.contains("laser") || !s["laser"].is_number_integer()) continue;
     ScanStripe st;
-    st.id = s["id"].get<int>();
-    st.laser = s["laser"].get<int>();
+    st.id = json_int(s["id"], name, "stripes[].id");
+    st.laser = json_int(s["laser"], name, "stripes[].laser");
     if (s.contains("ends3d") && s["ends3d"].is_array() && s["ends3d"].size() == 2)
       for (size_t e = 0; e < 2; ++e) {
         const json& p = s["ends3d"][e];
-        if (p.is_array() && p.size() == 3 && p[0].is_number() && p[1].is_number() && p[2].is_number())
+        if (p.is_array() && p.size() == 3 && p[0].is_number() && p[1].is_number() && p[2].is_number() &&
+            plausible_mm(p[0].get<double>()) && plausible_mm(p[1].get<double>()) && plausible_mm(p[2].get<double>()))
           st.ends[e] = cv::Vec3d(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
       }
     by_id[st.id] = out.size();
@@ -148,11 +150,11 @@ std::vector<ScanStripe> scan_stripes_from_json(const json& record, const std::st
     const json& p = arr[k];
     if (!p.is_array() || p.size() != 4 || !p[0].is_number() || !p[1].is_number() || !p[2].is_number() || !p[3].is_number())
       throw_bad_input(name, "points3d[" + std::to_string(k) + "] must be [X, Y, Z, stripe_id]");
-    const auto it = by_id.find(int(p[3].get<double>()));
+    const auto it = by_id.find(json_int(p[3], name, "points3d[" + std::to_string(k) + "][3] (stripe id)"));
     if (it == by_id.end()) continue;
     const cv::Vec3d X(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
-    if (!std::isfinite(X[0]) || !std::isfinite(X[1]) || !std::isfinite(X[2]))
-      throw_bad_input(name, "points3d[" + std::to_string(k) + "] is not finite");
+    if (!plausible_mm(X[0]) || !plausible_mm(X[1]) || !plausible_mm(X[2]))
+      throw_bad_input(name, "points3d[" + std::to_string(k) + "] is not finite or beyond 1e9 mm");
     out[it->second].points.push_back(X);
   }
   return out;

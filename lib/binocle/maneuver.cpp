@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "binocle/error.hpp"
+#include "binocle/json_fields.hpp"
 
 namespace binocle {
 namespace {
@@ -56,7 +57,7 @@ ObstacleFrame parse_obstacle_frame(const json& rec, const std::string& where) {
   ObstacleFrame fr;
   fr.frame = f.string("frame").value_or("");
   fr.t_s = f.number("t");
-  fr.image_width = int(f.number("image_width").value_or(0));
+  fr.image_width = f.has("image_width") ? json_int(rec["image_width"], where, "image_width") : 0;
   if (fr.image_width < 0) f.fail("image_width", "must be > 0");
   if (f.has("obstacles")) {
     if (!rec["obstacles"].is_array()) f.fail("obstacles", "expected an array");

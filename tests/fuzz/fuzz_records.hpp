@@ -8,6 +8,7 @@
 #include <string>
 
 #include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
@@ -57,7 +58,7 @@ inline void write_record_fixture() {
 
 // The records file of this input (one per process, rewritten for every input); the fixture first.
 inline std::string records_file(const uint8_t* data, size_t size) {
-  static const bool fixture = (write_record_fixture(), true);
+  static const bool fixture = (spdlog::set_level(spdlog::level::off), write_record_fixture(), true);
   (void)fixture;
   return input_file(data, size, "-records.jsonl");
 }

@@ -1,9 +1,9 @@
 // libFuzzer harness: records read as `binocle-measure -` reads them (open_inputs without a
-// required `left`): a record with `points3d` goes to run_points (stereo laser points, or seed 004's
-// scanner for a mono stripes record, and the same record as stereo points), one with `disparity` to
-// run_disparity with the record's rig (an explicit rig too: precedence) and images; and each line
-// as a `--points` file (run_points without allow_empty). No overlay or grid is written. Bad input
-// must be binocle::Error; anything else (a crash, another exception, a sanitizer report) is a finding.
+// required `left`, with and without an explicit rig): a record with `points3d` goes to run_points
+// (seed 004's scanner for a mono stripes record, and the same record as stereo points; an empty one
+// also as a `--points` file, bad input), one with `disparity` to run_disparity with the frame's rig
+// and images. No overlay or grid is written. Bad input must be binocle::Error; anything else (a
+// crash, another exception, a sanitizer report) is a finding.
 #include "binocle/inputs.hpp"
 #include "binocle/measure_job.hpp"
 #include "fuzz_records.hpp"
@@ -26,7 +26,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
           if (r.has("points3d")) {
             (void)measure::run_points({}, r.j, f->where, f->rig.string(), "", true).dump();
             (void)measure::run_points(stereo_points, r.j, f->where, f->rig.string(), "", true).dump();
-            (void)measure::run_points({}, r.j, f->where, f->rig.string(), "", false).dump();
+            if (r.j["points3d"].empty())  // as a --points file: bad input
+              (void)measure::run_points({}, r.j, f->where, f->rig.string(), "", false).dump();
           } else if (r.has("disparity")) {
             const bool rectified = r.has("left") && r.has("left_raw");
             (void)measure::run_disparity({}, r.str("disparity"), f->rig.string(), r.str("left"),

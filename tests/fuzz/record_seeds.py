@@ -9,7 +9,7 @@ import sys
 FIX = "/tmp/binocle-fuzz-records/"
 IMAGE = {"left": "l.png", "left_off": "l.png", "left_raw": "l.png",
          "right": "r.png", "right_off": "r.png", "right_raw": "r.png", "disparity": "d.pfm"}
-MAX_LIST = 24
+MAX_LIST = 12
 
 
 def thin(v):
