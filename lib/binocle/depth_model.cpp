@@ -20,6 +20,7 @@
 #include "binocle/interrupt.hpp"
 #include "binocle/run_context.hpp"
 #include "binocle/error.hpp"
+#include "binocle/input_path.hpp"
 #include "binocle/stats.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/yaml_file.hpp"
@@ -719,7 +720,7 @@ DepthCollectResult collect_depth_samples(const Dataset& ds, const DepthCollectOp
       if (!distance && f.record.contains(key) && f.record[key].is_number()) distance = f.record[key].get<double>();
     if (!distance) {
       const fs::path tp = ds.truth_dir() / (f.name + ".json");
-      if (fs::exists(tp)) {
+      if (input_path_kind(tp) != PathKind::missing) {
         const json t = read_json(tp);
         if (t.contains("objects") && t["objects"].is_array() && !t["objects"].empty() &&
             t["objects"][0].contains("distance_mm") && t["objects"][0]["distance_mm"].is_number())
@@ -736,7 +737,7 @@ DepthCollectResult collect_depth_samples(const Dataset& ds, const DepthCollectOp
     if (!o.disparity_dir.empty()) {
       for (const char* ext : {".pfm", ".png"}) {
         const fs::path p = fs::path(o.disparity_dir) / (f.name + ext);
-        if (map.empty() && fs::exists(p)) map = read_disparity(p);
+        if (map.empty() && input_path_kind(p) != PathKind::missing) map = read_disparity(p);
       }
     }
     if (map.empty() && f.record.contains("disparity")) {

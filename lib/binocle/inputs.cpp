@@ -1,6 +1,7 @@
 #include "binocle/inputs.hpp"
 
 #include "binocle/error.hpp"
+#include "binocle/input_path.hpp"
 
 namespace binocle {
 namespace {
@@ -24,7 +25,7 @@ fs::path laser_off(const Dataset& ds, const json& record, const char* key, const
   }
   if (image.empty()) return {};
   const fs::path p = image.parent_path().parent_path() / key / image.filename();
-  return fs::exists(p) ? p : fs::path();
+  return input_path_kind(p) != PathKind::missing ? p : fs::path();
 }
 
 }  // namespace

@@ -22,6 +22,7 @@
 #include <zlib.h>
 
 #include "binocle/error.hpp"
+#include "binocle/input_path.hpp"
 #include "binocle/interrupt.hpp"
 
 namespace binocle {
@@ -172,8 +173,7 @@ size_t read_interruptible(int fd, char* buf, size_t n, const std::string& name) 
 }
 
 int open_for_reading(const fs::path& path, const std::string& what) {
-  if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
-  if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not " + what);
+  require_input_file(path, what);
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throw_bad_input(path.string(), std::string("cannot open: ") + std::strerror(errno));
   return fd;
@@ -472,8 +472,7 @@ void check_image_output(const std::string& path, const std::string& option) {
 }
 
 cv::Mat read_image(const fs::path& path, int imread_flags) {
-  if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
-  if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not an image");
+  require_input_file(path, "an image");
   const std::string file = path.string();
   const std::string bytes = read_file_bytes(path);
   if (bytes.size() >= 3 && bytes.compare(0, 3, "\xFF\xD8\xFF") == 0) {
@@ -561,8 +560,7 @@ cv::Mat read_pfm(std::istream& in, const std::string& name) {
 }
 
 cv::Mat read_pfm(const fs::path& path) {
-  if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
-  if (fs::is_directory(path)) throw_bad_input(path.string(), "is a directory, not a PFM file");
+  require_input_file(path, "a PFM file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw_bad_input(path.string(), "cannot open file");
   return read_pfm(in, path.string());
@@ -637,7 +635,8 @@ void write_ply(const fs::path& path, const PointCloud& cloud, const std::string&
 
 std::string read_text_file(const fs::path& path) {
   std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) throw_bad_input(path.string(), fs::exists(path, ec) ? "not a file" : "no such file");
+  const PathKind kind = input_path_kind(path);
+  if (!fs::is_regular_file(path, ec)) throw_bad_input(path.string(), kind != PathKind::missing ? "not a file" : "no such file");
   std::ifstream in(path, std::ios::binary);
   std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (in.bad() || !in.is_open()) throw_bad_input(path.string(), "cannot read file");
@@ -645,7 +644,7 @@ std::string read_text_file(const fs::path& path) {
 }
 
 PointCloud read_ply(const fs::path& path) {
-  if (!fs::exists(path)) throw_bad_input(path.string(), "no such file");
+  if (input_path_kind(path) == PathKind::missing) throw_bad_input(path.string(), "no such file");
   std::ifstream in(path, std::ios::binary);
   std::string line;
   std::getline(in, line);

@@ -14,6 +14,7 @@
 #include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
+#include "binocle/input_path.hpp"
 #include "binocle/inputs.hpp"
 #include "binocle/run_context.hpp"
 #include "binocle/interrupt.hpp"
@@ -842,7 +843,7 @@ cv::Mat dataset_disparity(const std::string& dir, const std::string& name) {
   if (dir.empty()) return {};
   for (const char* ext : {".pfm", ".png"}) {
     const fs::path p = fs::path(dir) / (name + ext);
-    if (fs::exists(p)) return read_disparity(p);
+    if (input_path_kind(p) != PathKind::missing) return read_disparity(p);
   }
   throw_bad_input(dir, "has no disparity map " + name + ".pfm or .png");
 }

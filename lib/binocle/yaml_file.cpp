@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include "binocle/error.hpp"
+#include "binocle/input_path.hpp"
 #include "binocle/io.hpp"
 
 namespace binocle {
@@ -95,8 +96,9 @@ cv::FileStorage open_checked(const std::string& file, const std::string& what, O
 
 cv::FileStorage open_yaml_file(const fs::path& path, const std::string& what) {
   const std::string file = path.string();
-  if (!fs::exists(path)) throw_bad_input(file, "no such file");
-  if (fs::is_directory(path)) throw_bad_input(file, "is a directory, expected " + what);
+  const PathKind kind = input_path_kind(path);
+  if (kind == PathKind::missing) throw_bad_input(file, "no such file");
+  if (kind == PathKind::directory) throw_bad_input(file, "is a directory, expected " + what);
   if (fs::is_regular_file(path) && fs::file_size(path) == 0) throw_bad_input(file, "empty file (expected " + what + ")");
   if (!is_gzip_name(path)) check_yaml_structure(read_text_file(path), file);
   return open_checked(file, what, [&](cv::FileStorage& s) { return s.open(file, cv::FileStorage::READ); });
