@@ -5,6 +5,7 @@
 #include <chrono>
 #include <csignal>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
 #include <set>
@@ -22,6 +23,7 @@
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/json_fields.hpp"
+#include "binocle/rig.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -218,6 +220,27 @@ TEST(BadInput, RecordNumbersBeyondIntAreBadInput) {
   EXPECT_EQ(json_int(json(-3.7), "r", "f"), -3);
   for (const json& bad : {json(2147483648.0), json(-2147483649.0), json(1e300), json("7"), json(nullptr)})
     EXPECT_THROW(json_int(bad, "r", "f"), Error) << bad.dump();
+}
+
+// fuzz_records_frames: a record naming a file whose name is longer than NAME_MAX made
+// std::filesystem throw (exit 1); now it is bad input naming the path, in every reader.
+TEST(BadInput, NamesTooLongToLookUpAreBadInput) {
+  const std::string name = std::string(300, 'a');
+  run_case({"heading: left too long", "binocle-heading", {"-"}, "{\"left\":\"" + name + ".png\"}\n", 3,
+            "cannot be looked up: File name too long"});
+  run_case({"measure: rig too long", "binocle-measure", {"-", "-o", "@/out.jsonl"},
+            "{\"disparity\":\"d.pfm\",\"rig\":\"" + name + ".yaml\"}\n", 3, "cannot be looked up: File name too long"});
+  for (const auto& read : std::vector<std::function<void(const fs::path&)>>{
+           [](const fs::path& p) { read_image(p); }, [](const fs::path& p) { read_pfm(p); },
+           [](const fs::path& p) { read_ply(p); }, [](const fs::path& p) { load_rig(p); },
+           [](const fs::path& p) { read_disparity(p); }})
+    try {
+      read(fs::path("/tmp") / (name + ".pfm"));
+      FAIL() << "no throw";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ExitCode::bad_input);
+      EXPECT_NE(std::string(e.what()).find("File name too long"), std::string::npos) << e.what();
+    }
 }
 
 TEST(BadInput, RectifyReadsNothingBeforeItsInputAndLeavesNoOutdir) {
