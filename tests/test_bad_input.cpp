@@ -325,6 +325,16 @@ TEST(BadInput, FileInputs) {
         "{\"left\":\"" + fixture().left.string() + "\",\"lasers\":[{\"plane\":[0,0,0,100]}]}\n", 3,
         "field 'lasers[0].plane' has a zero normal"},
        {}},
+      // fuzz_png16: a 144-byte file OpenCV handed to GDCM, whose DICOM reader allocated gigabytes.
+      {{"DICOM file as an image", "binocle-heading", {"@/scan.png"}, "", 3,
+        "scan.png: not an image Binocle reads (PNG, JPEG, BMP, TIFF, PNM, WebP)"},
+       {{"scan.png", std::string(128, '\0') + "DICM" + std::string(16, '\xFF')}}},
+      {{"BMP declaring 100000x100000", "binocle-heading", {"@/huge.bmp"}, "", 3, "huge.bmp: BMP header declares 100000x100000"},
+       {{"huge.bmp", std::string("BM") + std::string(16, '\0') + std::string("\xA0\x86\x01\x00\xA0\x86\x01\x00", 8) +
+                         std::string(32, '\0')}}},
+      {{"PGM declaring 100000x100000", "binocle-heading", {"@/huge.pgm"}, "", 3, "huge.pgm: PNM header declares 100000x100000"},
+       {{"huge.pgm", "P5\n# made by hand\n100000 100000\n255\n" + std::string(64, '\0')}}},
+      {{"an endless device as an image", "binocle-heading", {"/dev/zero"}, "", 3, "/dev/zero: more than 1024 MiB: not an image file"}, {}},
       {{"scene name that is not UTF-8", "binocle-synth", {"@/s.yaml", "-o", "@/out"}, "", 3,
         "s.yaml: key 'name' is not valid UTF-8"},
        {{"s.yaml", scene_with_bad_name()}}},
@@ -352,6 +362,23 @@ TEST(BadInput, FileInputs) {
     }
     run_case(c, files);
   }
+}
+
+// A frame named by more digits than a long long holds numbers no sequence: tracked, not exit 1.
+TEST(BadInput, TrackFrameNamesBeyondLongLong) {
+  if (!fixture().ok) GTEST_SKIP() << "binocle-synth fixture not rendered";
+  TempDir work;
+  const std::string name = "123456789012345678901234567890";
+  fs::create_directories(work / "ds/left");
+  fs::create_directories(work / "ds/right");
+  fs::copy_file(fixture().left, work / "ds/left" / (name + ".png"));
+  fs::copy_file(fixture().right, work / "ds/right" / (name + ".png"));
+  fs::copy_file(fixture().rig, work / "ds/rig.yaml");
+  const auto r = run_tool("binocle-track", {(work / "ds").string()});
+  EXPECT_EQ(r.exit_code, 0) << r.err.substr(0, 600);
+  const auto recs = parse_records(r.out);
+  ASSERT_EQ(recs.size(), 1u);
+  EXPECT_EQ(recs[0].value("frame", ""), name);
 }
 
 TEST(BadInput, MeasurePointsDirectory) {

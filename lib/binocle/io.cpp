@@ -1,6 +1,7 @@
 #include "binocle/io.hpp"
 
 #include <bit>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -392,12 +393,67 @@ std::string printable(std::string s) {
   return s;
 }
 
-std::string read_file_bytes(const fs::path& path) {
+// Image files are read whole before they are decoded; a device or a pipe that never ends
+// (`/dev/zero`) is refused here instead of filling the memory.
+constexpr size_t kMaxImageFileBytes = size_t(1) << 30;
+
+std::string read_file_bytes(const fs::path& path, size_t max_bytes) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw_bad_input(path.string(), std::string("cannot open: ") + std::strerror(errno));
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::string bytes;
+  char chunk[1 << 16];
+  while (in.read(chunk, sizeof chunk) || in.gcount() > 0) {
+    bytes.append(chunk, size_t(in.gcount()));
+    if (bytes.size() > max_bytes)
+      throw_bad_input(path.string(), "more than " + std::to_string(max_bytes >> 20) + " MiB: not an image file");
+  }
   if (in.bad()) throw_bad_input(path.string(), "read error");
   return bytes;
+}
+
+// The image formats read_image decodes, by their first bytes. OpenCV's imdecode would also hand
+// anything else to every decoder it was built with (GDCM's DICOM reader allocated gigabytes for a
+// 144-byte file), so other bytes are refused before it sees them.
+const char* image_format(std::string_view b) {
+  auto starts = [&](std::string_view magic) { return b.substr(0, magic.size()) == magic; };
+  if (starts("\x89PNG\r\n\x1A\n")) return "PNG";
+  if (starts("\xFF\xD8\xFF")) return "JPEG";
+  if (starts("BM")) return "BMP";
+  if (starts(std::string_view("II*\0", 4)) || starts(std::string_view("MM\0*", 4))) return "TIFF";
+  if (b.size() >= 3 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6' && std::isspace(static_cast<unsigned char>(b[2])))
+    return "PNM";
+  if (b.size() >= 12 && starts("RIFF") && b.substr(8, 4) == "WEBP") return "WebP";
+  return nullptr;
+}
+
+// BMP and PNM declare their size in a header OpenCV trusts before it reads the pixels.
+void check_declared_image_size(std::string_view b, std::string_view format, const std::string& file) {
+  if (format == "BMP" && b.size() >= 26) {
+    auto le32 = [&](size_t at) {
+      return int32_t(uint32_t(uint8_t(b[at])) | uint32_t(uint8_t(b[at + 1])) << 8 | uint32_t(uint8_t(b[at + 2])) << 16 |
+                     uint32_t(uint8_t(b[at + 3])) << 24);
+    };
+    const long long w = le32(18), h = le32(22);
+    check_image_size(w, h < 0 ? -h : h, file, "BMP header declares");
+  } else if (format == "PNM") {
+    // "P5 <w> <h> ...": whitespace and '#' comment lines between the fields.
+    long long dims[2] = {0, 0};
+    size_t i = 2;
+    for (long long& d : dims) {
+      for (;;) {
+        while (i < b.size() && std::isspace(static_cast<unsigned char>(b[i]))) ++i;
+        if (i < b.size() && b[i] == '#') {
+          while (i < b.size() && b[i] != '\n') ++i;
+          continue;
+        }
+        break;
+      }
+      if (i >= b.size() || !std::isdigit(static_cast<unsigned char>(b[i]))) throw_bad_input(file, "malformed PNM header");
+      while (i < b.size() && std::isdigit(static_cast<unsigned char>(b[i])) && d <= kMaxImageSide)
+        d = d * 10 + (b[i++] - '0');
+    }
+    check_image_size(dims[0], dims[1], file, "PNM header declares");
+  }
 }
 
 // libjpeg decodes damaged entropy-coded data with a "Corrupt JPEG data: ..." line of its own on
@@ -474,7 +530,12 @@ void check_image_output(const std::string& path, const std::string& option) {
 cv::Mat read_image(const fs::path& path, int imread_flags) {
   require_input_file(path, "an image");
   const std::string file = path.string();
-  const std::string bytes = read_file_bytes(path);
+  const std::string bytes = read_file_bytes(path, kMaxImageFileBytes);
+  const char* format = image_format(bytes);
+  if (!format)
+    throw_bad_input(file, bytes.empty() ? "empty file (expected an image)"
+                                        : "not an image Binocle reads (PNG, JPEG, BMP, TIFF, PNM, WebP)");
+  check_declared_image_size(bytes, format, file);
   if (bytes.size() >= 3 && bytes.compare(0, 3, "\xFF\xD8\xFF") == 0) {
     if (is_truncated_jpeg(bytes)) throw_bad_input(file, "truncated JPEG (no end-of-image marker after its data)");
     check_jpeg_data(bytes, file);

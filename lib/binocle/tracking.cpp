@@ -1,6 +1,7 @@
 #include "binocle/tracking.hpp"
 
 #include <algorithm>
+#include <charconv>
 #include <cctype>
 #include <cmath>
 #include <map>
@@ -830,8 +831,14 @@ void Rectifier::operator()(const Rig& rig, const cv::Mat& l, const cv::Mat& r, c
 
 namespace {
 
-bool numeric_name(const std::string& s) {
-  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
+// The frame number of a name made of digits only ("000042" -> 42); none for other names and for
+// numbers too long for a long long (they number no sequence a camera writes).
+std::optional<long long> frame_number(const std::string& s) {
+  if (s.empty() || !std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); })) return std::nullopt;
+  long long n = 0;
+  const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), n);
+  if (ec != std::errc() || end != s.data() + s.size()) return std::nullopt;
+  return n;
 }
 
 std::unique_ptr<Tracker> make_tracker(const RunOptions& o, std::optional<StereoGeometry> g) {
@@ -865,7 +872,7 @@ void track_frames(Inputs& frames, const RunOptions& o, const FrameSink& sink) {
   if (dataset) tracker = make_tracker(o, rig ? std::optional(StereoGeometry::from_rig(*rig)) : std::nullopt);
   Rectifier rectify;
   Progress progress("track", frames.size());
-  long last_number = -1;
+  long long last_number = -1;
   cv::Size first_size;
   while (auto f = frames.next()) {
     if (interrupted()) break;
@@ -875,8 +882,8 @@ void track_frames(Inputs& frames, const RunOptions& o, const FrameSink& sink) {
     const cv::Mat left = read_image(f->left, 1);
     const PipelineRecord pr{f->record};
     if (dataset) {
-      if (numeric_name(f->name)) {
-        const long n = std::stol(f->name);
+      if (const auto number = frame_number(f->name)) {
+        const long long n = *number;
         if (last_number >= 0 && n > last_number + 1) {
           in.gap = true;
           spdlog::warn("{}: {} frame(s) missing before this one", f->name, n - last_number - 1);
