@@ -6,8 +6,10 @@
 #include <algorithm>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <random>
 #include <regex>
+#include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -939,6 +941,83 @@ TEST(RigFromCameraInfo, RecoversTheSimulatorRig) {
   EXPECT_NEAR(b.baseline_mm(), a.baseline_mm(), 1e-9);
   EXPECT_LT(cv::norm(a.Q, b.Q, cv::NORM_INF), 1e-9);
   EXPECT_NEAR(b.depth_from_disparity(10.0), a.depth_from_disparity(10.0), 1e-6);
+}
+
+
+// Every file of a dataset directory, by relative path: images byte for byte, text without what
+// names the run (YAML comments, JSON "meta": argv and time).
+std::map<std::string, std::string> dataset_files(const fs::path& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (!e.is_regular_file()) continue;
+    const auto b = file_bytes(e.path());
+    std::string text(b.begin(), b.end()), kept;
+    const auto ext = e.path().extension();
+    if (ext == ".yaml" || ext == ".jsonl" || ext == ".json") {
+      std::istringstream in(text);
+      for (std::string line; std::getline(in, line);) {
+        if (line.rfind("#", 0) == 0) continue;
+        if (ext != ".yaml" && !line.empty()) {
+          json j = json::parse(line);
+          j.erase("meta");
+          line = j.dump();
+        }
+        kept += line + "\n";
+      }
+      text = kept;
+    }
+    files[fs::relative(e.path(), dir).string()] = text;
+  }
+  return files;
+}
+
+// --dump-config with non-default flags, fed back with --config, imports the same dataset as the
+// flags did; a flag given beside --config wins; an unknown key is bad input naming file and key.
+TEST(ImportCli, DumpedConfigReplaysToTheSameDataset) {
+  TempDir tmp;
+  Expected ex;
+  SpecOptions so;
+  so.jitter_ns = 2'000'000;
+  std::string why;
+  const fs::path bag = write_bag(tmp / "bag", Storage::mcap_plain, spec_from_dataset(sim_dataset(), so, &ex), &why);
+  ASSERT_FALSE(bag.empty()) << why;
+  auto args = import_args(bag, tmp / "a");
+  args.insert(args.end(), {"--sync-tolerance-ms", "7.5"});
+  auto dump_args = args;
+  dump_args.push_back("--dump-config");
+  const auto dump = run_tool("binocle-import", dump_args);
+  ASSERT_EQ(dump.exit_code, 0) << dump.err;
+  EXPECT_EQ(json::parse(dump.out)["sync_tolerance_ms"], 7.5);
+  const fs::path cfg = tmp / "import.json";
+  {
+    json j = json::parse(dump.out);
+    j["output"] = (tmp / "b").string();  // the same options into another directory
+    std::ofstream(cfg) << j.dump(2);
+  }
+  const auto flags = run_tool("binocle-import", args);
+  const auto replayed = run_tool("binocle-import", {bag.string(), "--config", cfg.string()});
+  ASSERT_EQ(flags.exit_code, 0) << flags.err;
+  ASSERT_EQ(replayed.exit_code, 0) << replayed.err;
+  json a = json::parse(flags.out), b = json::parse(replayed.out);
+  EXPECT_GT(a["pairs"].get<int>(), 0) << flags.out;
+  a.erase("meta");
+  b.erase("meta");
+  a.erase("output");
+  b.erase("output");
+  EXPECT_EQ(a.dump(), b.dump());
+  const auto fa = dataset_files(tmp / "a"), fb = dataset_files(tmp / "b");
+  EXPECT_GT(fa.size(), 3u);
+  EXPECT_TRUE(fa == fb) << fa.size() << " vs " << fb.size() << " files";
+
+  // A flag beside --config wins over the file's value.
+  const auto wins = run_tool("binocle-import", {bag.string(), "--config", cfg.string(), "--sync-tolerance-ms", "3", "--dump-config"});
+  ASSERT_EQ(wins.exit_code, 0) << wins.err;
+  EXPECT_EQ(json::parse(wins.out)["sync_tolerance_ms"], 3.0);
+  EXPECT_EQ(json::parse(wins.out)["output"], (tmp / "b").string());
+  std::ofstream(cfg) << R"({"sync_tolerance": 1})";
+  const auto bad = run_tool("binocle-import", {bag.string(), "--config", cfg.string()});
+  EXPECT_EQ(bad.exit_code, 3);
+  EXPECT_NE(bad.err.find(cfg.string() + ": unknown key 'sync_tolerance'"), std::string::npos) << bad.err;
 }
 
 }  // namespace

@@ -34,14 +34,7 @@ bool ImportOptions::validate(std::string* why) const {
   return true;
 }
 
-json ImportOptions::to_json() const {
-  return {{"left_topic", left_topic},
-          {"right_topic", right_topic},
-          {"camera_info_left", camera_info_left},
-          {"camera_info_right", camera_info_right},
-          {"sync_tolerance_ms", sync_tolerance_ms},
-          {"sync_on", sync_on}};
-}
+json ImportOptions::to_json() const { return *this; }
 
 json ImportSummary::to_json() const {
   return {{"format", "binocle.import/1"},

@@ -24,8 +24,11 @@ struct ImportOptions {
   double sync_tolerance_ms = 10.0;      // ms: a left and a right stamp closer than this may pair
   std::string sync_on = "header";       // "header": the images' header stamps; "log": the recorder's receive times
   bool validate(std::string* why) const;
-  json to_json() const;
+  json to_json() const;  // the field list below
 };
+// The one field list of ImportOptions (--dump-config, --config).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ImportOptions, left_topic, right_topic, camera_info_left,
+                                                camera_info_right, sync_tolerance_ms, sync_on)
 
 // Approximate time sync: pairs left and right stamps (ns) whose difference is at most
 // tolerance_ns, each stamp used at most once, closest differences first (ties: earlier stamps

@@ -183,26 +183,7 @@ bool ManeuverOptions::validate(std::string* why) const {
   return true;
 }
 
-json ManeuverOptions::to_json() const {
-  return json{{"near_mm", near_mm},
-              {"far_mm", far_mm},
-              {"robot_width_mm", robot_width_mm},
-              {"clearance_mm", clearance_mm},
-              {"overshoot_percent", overshoot_percent},
-              {"windows", windows},
-              {"hysteresis", hysteresis},
-              {"hysteresis_deg", hysteresis_deg},
-              {"max_step_mm", max_step_mm},
-              {"ttc_stop_s", ttc_stop_s},
-              {"ttc_slow_s", ttc_slow_s},
-              {"min_confidence", min_confidence},
-              {"half_fov_deg", half_fov_deg},
-              {"straight_deg", straight_deg},
-              {"heading_min_confidence", heading_min_confidence},
-              {"use_profile", use_profile},
-              {"forward_speed", forward_speed},
-              {"turn_speed", turn_speed}};
-}
+json ManeuverOptions::to_json() const { return *this; }
 
 json ManeuverDecision::to_json(const std::string& frame) const {
   json j{{"format", "binocle.maneuver/1"}, {"frame", frame},   {"action", action},

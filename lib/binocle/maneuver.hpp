@@ -90,8 +90,13 @@ struct ManeuverOptions {
   double turn_speed = 0.5;
 
   bool validate(std::string* why) const;
-  json to_json() const;
+  json to_json() const;  // the field list below (--dump-config, --config)
 };
+// The one field list of ManeuverOptions: to_json/from_json cannot drift.
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ManeuverOptions, near_mm, far_mm, robot_width_mm, clearance_mm,
+                                                overshoot_percent, windows, hysteresis, hysteresis_deg, max_step_mm,
+                                                ttc_stop_s, ttc_slow_s, min_confidence, half_fov_deg, straight_deg,
+                                                heading_min_confidence, use_profile, forward_speed, turn_speed)
 
 struct ManeuverDecision {
   std::string action;  // stop | forward | left | right

@@ -542,9 +542,7 @@ bool SimOptions::validate(std::string* why) const {
   return true;
 }
 
-json SimOptions::to_json() const {
-  return json{{"seed", seed}, {"supersample", supersample}, {"noise_free", noise_free}};
-}
+json SimOptions::to_json() const { return *this; }
 
 Simulator Simulator::from_file(const fs::path& scene_yaml, uint64_t seed) {
   SimOptions o;

@@ -58,8 +58,10 @@ struct SimOptions {
   int supersample = 0;      // samples per pixel side (K x K); 0 = the scene's render.supersample
   bool noise_free = false;  // true: no shot or read noise (exact 8-bit rounding of the radiance)
   bool validate(std::string* why) const;
-  json to_json() const;
+  json to_json() const;  // the field list below
 };
+// The one field list of SimOptions (--dump-config, --config).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SimOptions, seed, supersample, noise_free)
 
 class Simulator {
  public:

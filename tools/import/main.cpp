@@ -26,7 +26,8 @@ int main(int argc, char** argv) {
       "  {\"bag\":\"run1/\",\"format\":\"binocle.import/1\",\"pairs\":300,\"unpaired_left\":0,\"unpaired_right\":1,\"rig\":true,...}\n",
       "binocle-import"};
   std::string bag_path, output;
-  bool list = false, dump_config = false;
+  bool list = false;
+  binocle::ConfigFlags cfg;
   binocle::bag_import::ImportOptions opt;
   app.add_option("bag", bag_path, "ROS 2 bag directory, .db3, .mcap or ROS 1 .bag file")->required();
   app.add_flag("--list", list, "Print the topics, their types and message counts as JSON and exit");
@@ -41,15 +42,23 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"header", "log"}))
       ->capture_default_str();
   app.add_option("-o,--output", output, "Output dataset directory (must not exist, or be empty)");
-  app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
+  binocle::add_config_flags(app, cfg);
   binocle::add_common_flags(app);
 
   return binocle::tool_main(app, argc, argv, [&]() -> int {
-    if (dump_config) {
+    const auto options_json = [&] {
       binocle::json j = opt.to_json();
       j["bag"] = bag_path;
       j["output"] = output;
-      std::cout << j.dump(2) << std::endl;
+      return j;
+    };
+    binocle::apply_config(app, cfg, options_json(), [&](const binocle::json& j) {
+      opt = j.get<binocle::bag_import::ImportOptions>();
+      bag_path = j.at("bag").get<std::string>();
+      output = j.at("output").get<std::string>();
+    });
+    if (cfg.dump) {
+      std::cout << options_json().dump(2) << std::endl;
       return 0;
     }
     if (!list) {

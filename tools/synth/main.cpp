@@ -1,5 +1,6 @@
 // binocle-synth: renders a scene file into a dataset directory with ground truth.
 #include <iostream>
+#include <optional>
 
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
@@ -24,8 +25,8 @@ int main(int argc, char** argv) {
   std::string scene, outdir;
   int frames = -1;
   binocle::synth::SimOptions opt;
-  bool dump_config = false;
-  uint64_t draw = 0;
+  binocle::ConfigFlags cfg;
+  std::optional<uint64_t> draw;
   app.add_option("scene", scene, "Scene YAML file (data/scenes/*.yaml) or scene family (data/families/*.yaml)")
       ->required();
   app.add_option("-o,--output", outdir, "Output dataset directory (created)")->required();
@@ -37,30 +38,40 @@ int main(int argc, char** argv) {
   app.add_option("--supersample", opt.supersample, "Samples per pixel side, K x K (default: the scene's)")
       ->check(CLI::Range(1, 16));
   app.add_flag("--noise-free", opt.noise_free, "No sensor noise (exact rounding of the rendered radiance)");
-  app.add_flag("--dump-config", dump_config, "Print the effective options as JSON and exit");
+  binocle::add_config_flags(app, cfg);
   binocle::add_common_flags(app);
 
   return binocle::tool_main(app, argc, argv, [&]() -> int {
-    std::string why;
-    if (!opt.validate(&why)) throw binocle::Error(binocle::ExitCode::usage, why);
-    if (*o_draw && !*o_seed) opt.seed = draw;
-    if (dump_config) {
+    const auto options_json = [&] {
       binocle::json j = opt.to_json();
       j["scene"] = scene;
       j["output"] = outdir;
       j["frames"] = frames;
-      if (*o_draw) j["draw"] = draw;
-      std::cout << j.dump(2) << std::endl;
+      j["draw"] = draw ? binocle::json(*draw) : binocle::json();  // null: not a family draw
+      return j;
+    };
+    binocle::apply_config(app, cfg, options_json(), [&](const binocle::json& j) {
+      opt = j.get<binocle::synth::SimOptions>();
+      scene = j.at("scene").get<std::string>();
+      outdir = j.at("output").get<std::string>();
+      frames = j.at("frames").get<int>();
+      draw = j.at("draw").is_null() ? std::nullopt : std::optional<uint64_t>(j.at("draw").get<uint64_t>());
+    });
+    std::string why;
+    if (!opt.validate(&why)) throw binocle::Error(binocle::ExitCode::usage, why);
+    if (*o_draw && !*o_seed && cfg.path.empty()) opt.seed = *draw;  // a config file carries its seed
+    if (cfg.dump) {
+      std::cout << options_json().dump(2) << std::endl;
       return 0;
     }
     const binocle::fs::path root(outdir);
     std::string scene_file = scene;
-    if (*o_draw) {
-      const auto drawn = binocle::synth::draw_scene(scene, draw);
+    if (draw) {
+      const auto drawn = binocle::synth::draw_scene(scene, *draw);
       binocle::fs::create_directories(root);
       scene_file = (root / "scene_drawn.yaml").string();
       binocle::write_text_atomically(scene_file, drawn.yaml + "# rendered with --seed " + std::to_string(opt.seed) + "\n");
-      spdlog::info("drew scene {} of {} ({} value(s), {} attempt(s)) into {}", draw, scene, drawn.values.size(),
+      spdlog::info("drew scene {} of {} ({} value(s), {} attempt(s)) into {}", *draw, scene, drawn.values.size(),
                    drawn.attempts, scene_file);
     } else if (binocle::synth::is_family(scene)) {
       throw binocle::Error(binocle::ExitCode::usage, scene + " is a scene family: give --draw N to draw one scene");
