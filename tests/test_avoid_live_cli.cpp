@@ -224,3 +224,50 @@ TEST(AvoidLiveCli, LasersPatrolThenHaltAndRecordServoAngles) {
   EXPECT_EQ(replay.exit_code, 2) << replay.err;
   EXPECT_NE(replay.err.find("--laser-mount"), std::string::npos) << replay.err;
 }
+
+// --dump-config with non-default flags, fed back with --config, drives the same closed-loop run as
+// the flags did: the same decisions frame by frame (the fields the record/replay test compares;
+// latencies and stamps are wall time); a flag beside --config wins; an unknown key is bad input.
+TEST(AvoidLiveCli, DumpedConfigReplaysToTheSameDecisions) {
+  binocle::testing::TempDir tmp;
+  const std::string scene =
+      "sim:" + (binocle::testing::source_dir() / "data/scenes/avoid_right_obstacle.yaml").string();
+  const std::vector<std::string> flags = {"live", "--left", scene, "--max-frames", "3", "--max-disp", "256",
+                                          "--near", "350", "--seed", "4", "--dry-run"};
+  auto dump_args = flags;
+  dump_args.push_back("--dump-config");
+  const auto dump = run_tool("binocle-avoid", dump_args);
+  ASSERT_EQ(dump.exit_code, 0) << dump.err;
+  const nlohmann::json cfg = nlohmann::json::parse(dump.out);
+  EXPECT_EQ(cfg["maneuver"]["near_mm"], 350.0);
+  EXPECT_EQ(cfg["max_disp"], 256);
+  EXPECT_EQ(cfg["left"], scene);
+  const fs::path cfg_file = tmp / "live.json";
+  std::ofstream(cfg_file) << dump.out;
+
+  const auto a = run_tool("binocle-avoid", flags);
+  const auto b = run_tool("binocle-avoid", {"live", "--config", cfg_file.string()});
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  std::vector<nlohmann::json> da, db;
+  for (const auto& r : binocle::testing::parse_records(a.out))
+    if (r.contains("frame_index")) da.push_back(r);
+  for (const auto& r : binocle::testing::parse_records(b.out))
+    if (r.contains("frame_index")) db.push_back(r);
+  ASSERT_EQ(da.size(), 3u);
+  ASSERT_EQ(db.size(), da.size());
+  for (size_t i = 0; i < da.size(); ++i)
+    for (const char* k : {"action", "turn_percent", "speed", "reason", "obstacles", "valid_fraction"})
+      EXPECT_EQ(da[i][k], db[i][k]) << "frame " << i << " field " << k;
+
+  const auto wins = run_tool("binocle-avoid", {"live", "--config", cfg_file.string(), "--near", "300", "--max-frames",
+                                               "1", "--dump-config"});
+  ASSERT_EQ(wins.exit_code, 0) << wins.err;
+  EXPECT_EQ(nlohmann::json::parse(wins.out)["maneuver"]["near_mm"], 300.0);
+  EXPECT_EQ(nlohmann::json::parse(wins.out)["max_frames"], 1);
+  EXPECT_EQ(nlohmann::json::parse(wins.out)["seed"], 4);
+  std::ofstream(cfg_file) << R"({"maneuver": {"near": 1}})";
+  const auto bad = run_tool("binocle-avoid", {"live", "--config", cfg_file.string()});
+  EXPECT_EQ(bad.exit_code, 3);
+  EXPECT_NE(bad.err.find(cfg_file.string() + ": unknown key 'maneuver.near'"), std::string::npos) << bad.err;
+}

@@ -602,3 +602,61 @@ TEST(CalibrateLaser, CliWritesPlaneIntoRigAndFailsWithoutLine) {
   EXPECT_NE(r.err.find("the laser line was found on 0 board poses"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(tmp / "bad.yaml"));
 }
+
+// --dump-config with non-default flags, fed back with --config, calibrates to the same rig and
+// report as the flags did (but for the rig's provenance comment and the report's meta); a flag
+// beside --config wins; an unknown key is bad input naming the file and the key.
+TEST(CalibrateCli, DumpedConfigReplaysToTheSameRigAndReport) {
+  if (!binocle::testing::have_opencv_data()) GTEST_SKIP() << "opencv-doc images not installed";
+  TempDir tmp;
+  copy_opencv_pairs(tmp / "in", {"01", "02", "03", "04", "05", "06"});
+  const std::vector<std::string> io = {"stereo", "--left", (tmp / "in" / "left").string(), "--right",
+                                       (tmp / "in" / "right").string(), "--cols", "9", "--rows", "6", "--square", "1"};
+  const std::vector<std::string> options = {"--no-saddle-fit", "--outlier-k", "2.5", "--hold-out", "03",
+                                            "--model", "rational", "--alpha", "0.5", "--min-views", "4"};
+  auto flags = io;
+  flags.insert(flags.end(), options.begin(), options.end());
+  auto dump_args = flags;
+  dump_args.insert(dump_args.end(), {"-o", "x.yaml", "--dump-config"});
+  const auto dump = run_tool("binocle-calibrate", dump_args);
+  ASSERT_EQ(dump.exit_code, 0) << dump.err;
+  const json cfg = json::parse(dump.out);
+  EXPECT_EQ(cfg["model"], "rational");
+  EXPECT_EQ(cfg["hold_out"], json::array({"03"}));
+  EXPECT_EQ(cfg["detect"]["saddle_fit"], false);
+  const fs::path cfg_file = tmp / "calib.json";
+  std::ofstream(cfg_file) << dump.out;
+
+  auto run_a = flags;
+  run_a.insert(run_a.end(), {"-o", (tmp / "a" / "rig.yaml").string(), "--report", (tmp / "a" / "report.json").string()});
+  auto run_b = io;
+  run_b.insert(run_b.end(), {"--config", cfg_file.string(), "-o", (tmp / "b" / "rig.yaml").string(), "--report",
+                             (tmp / "b" / "report.json").string()});
+  const auto a = run_tool("binocle-calibrate", run_a);
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  const auto b = run_tool("binocle-calibrate", run_b);
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  auto fa = binocle::testing::files_without_run_names(tmp / "a");
+  auto fb = binocle::testing::files_without_run_names(tmp / "b");
+  ASSERT_EQ(fa.size(), 2u);
+  EXPECT_EQ(fa["rig.yaml"], fb["rig.yaml"]);
+  json ra = json::parse(fa["report.json"]), rb = json::parse(fb["report.json"]);
+  EXPECT_TRUE(ra.contains("held_out")) << fa["report.json"].substr(0, 300);
+  ra.erase("rig");  // the output's name
+  rb.erase("rig");
+  EXPECT_EQ(ra.dump(), rb.dump());
+
+  auto wins = io;
+  wins.insert(wins.end(), {"--config", cfg_file.string(), "--outlier-k", "4", "-o", "x.yaml", "--dump-config"});
+  const auto w = run_tool("binocle-calibrate", wins);
+  ASSERT_EQ(w.exit_code, 0) << w.err;
+  EXPECT_EQ(json::parse(w.out)["outlier_k"], 4.0);
+  EXPECT_EQ(json::parse(w.out)["model"], "rational");
+  std::ofstream(cfg_file) << R"({"board": {"colz": 9}})";
+  auto bad = io;
+  bad.insert(bad.end(), {"--config", cfg_file.string(), "-o", (tmp / "c.yaml").string()});
+  const auto r = run_tool("binocle-calibrate", bad);
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find(cfg_file.string() + ": unknown key 'board.colz'"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(tmp / "c.yaml"));
+}

@@ -944,33 +944,6 @@ TEST(RigFromCameraInfo, RecoversTheSimulatorRig) {
 }
 
 
-// Every file of a dataset directory, by relative path: images byte for byte, text without what
-// names the run (YAML comments, JSON "meta": argv and time).
-std::map<std::string, std::string> dataset_files(const fs::path& dir) {
-  std::map<std::string, std::string> files;
-  for (const auto& e : fs::recursive_directory_iterator(dir)) {
-    if (!e.is_regular_file()) continue;
-    const auto b = file_bytes(e.path());
-    std::string text(b.begin(), b.end()), kept;
-    const auto ext = e.path().extension();
-    if (ext == ".yaml" || ext == ".jsonl" || ext == ".json") {
-      std::istringstream in(text);
-      for (std::string line; std::getline(in, line);) {
-        if (line.rfind("#", 0) == 0) continue;
-        if (ext != ".yaml" && !line.empty()) {
-          json j = json::parse(line);
-          j.erase("meta");
-          line = j.dump();
-        }
-        kept += line + "\n";
-      }
-      text = kept;
-    }
-    files[fs::relative(e.path(), dir).string()] = text;
-  }
-  return files;
-}
-
 // --dump-config with non-default flags, fed back with --config, imports the same dataset as the
 // flags did; a flag given beside --config wins; an unknown key is bad input naming file and key.
 TEST(ImportCli, DumpedConfigReplaysToTheSameDataset) {
@@ -1005,7 +978,7 @@ TEST(ImportCli, DumpedConfigReplaysToTheSameDataset) {
   a.erase("output");
   b.erase("output");
   EXPECT_EQ(a.dump(), b.dump());
-  const auto fa = dataset_files(tmp / "a"), fb = dataset_files(tmp / "b");
+  const auto fa = testing::files_without_run_names(tmp / "a"), fb = testing::files_without_run_names(tmp / "b");
   EXPECT_GT(fa.size(), 3u);
   EXPECT_TRUE(fa == fb) << fa.size() << " vs " << fb.size() << " files";
 

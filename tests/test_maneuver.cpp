@@ -297,6 +297,49 @@ TEST(AvoidCli, DecideWritesOneRecordPerFrame) {
   EXPECT_EQ(recs[0]["meta"]["tool"], "binocle-avoid");
 }
 
+// --dump-config with non-default flags, fed back with --config, decides the same as the flags did
+// (byte for byte but for the first record's meta); a flag beside --config wins; an unknown key is
+// bad input naming the file and the key.
+TEST(AvoidCli, DecideDumpedConfigReplaysToTheSameDecisions) {
+  TempDir tmp;
+  const std::string in = box_record("000001", 384, 120, 800).dump() + "\n" + box_record("000002", 150, 122, 900).dump() +
+                         "\n" + box_record("000003", 352, 120, 300).dump() + "\n";
+  const std::vector<std::string> flags = {"decide", "-", "--near", "850", "--far", "2000", "--no-profile",
+                                          "--overshoot", "15"};
+  auto dump_args = flags;
+  dump_args.push_back("--dump-config");
+  const auto dump = run_tool("binocle-avoid", dump_args);
+  ASSERT_EQ(dump.exit_code, 0) << dump.err;
+  EXPECT_EQ(json::parse(dump.out)["use_profile"], false);
+  const fs::path cfg = tmp / "decide.json";
+  std::ofstream(cfg) << dump.out;
+  const auto a = run_tool("binocle-avoid", flags, in);
+  const auto b = run_tool("binocle-avoid", {"decide", "-", "--config", cfg.string()}, in);
+  const auto plain = run_tool("binocle-avoid", {"decide", "-"}, in);
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  const auto strip = [](const std::string& out) {
+    std::string s;
+    for (json r : binocle::testing::parse_records(out)) {
+      r.erase("meta");
+      s += r.dump() + "\n";
+    }
+    return s;
+  };
+  EXPECT_EQ(strip(a.out), strip(b.out));
+  EXPECT_NE(strip(a.out), strip(plain.out));  // the options change the decisions: 800 mm is near now
+  EXPECT_EQ(binocle::testing::parse_records(a.out).at(0)["action"], "stop");
+
+  const auto wins = run_tool("binocle-avoid", {"decide", "--config", cfg.string(), "--near", "400", "--dump-config"});
+  ASSERT_EQ(wins.exit_code, 0) << wins.err;
+  EXPECT_EQ(json::parse(wins.out)["near_mm"], 400.0);
+  EXPECT_EQ(json::parse(wins.out)["overshoot_percent"], 15.0);
+  std::ofstream(cfg) << R"({"near": 1})";
+  const auto bad = run_tool("binocle-avoid", {"decide", "-", "--config", cfg.string()}, in);
+  EXPECT_EQ(bad.exit_code, 3);
+  EXPECT_NE(bad.err.find(cfg.string() + ": unknown key 'near'"), std::string::npos) << bad.err;
+}
+
 TEST(AvoidCli, MalformedLineIsExit3WithItsLineNumberAndNoOutputFile) {
   TempDir tmp;
   const std::string in = box_record("1", 352, 120, 800).dump() + "\n{\"frame\": \n";

@@ -1394,3 +1394,46 @@ TEST(SynthMaterials, LaserHighlightOnAGlossySurfaceFollowsTheMirrorGeometry) {
               << ")\n";
   }
 }
+
+// --dump-config with non-default flags (a family draw, seed, frames, supersample), fed back with
+// --config, renders the same dataset as the flags did (bytes, but for the provenance comments and
+// records' meta); a flag beside --config wins; an unknown key is bad input naming file and key.
+TEST(SynthCli, DumpedConfigReplaysToTheSameDataset) {
+  TempDir tmp;
+  const std::string family = (binocle::testing::source_dir() / "data/families/boxes.yaml").string();
+  const std::vector<std::string> flags = {family, "-o", (tmp / "a").string(), "--draw", "3", "--frames", "1",
+                                          "--supersample", "1"};
+  auto dump_args = flags;
+  dump_args.push_back("--dump-config");
+  const auto dump = run_tool("binocle-synth", dump_args);
+  ASSERT_EQ(dump.exit_code, 0) << dump.err;
+  json cfg = json::parse(dump.out);
+  EXPECT_EQ(cfg["draw"], 3);
+  EXPECT_EQ(cfg["seed"], 3);  // --draw N without --seed renders with seed N
+  cfg["output"] = (tmp / "b").string();
+  const fs::path cfg_file = tmp / "synth.json";
+  std::ofstream(cfg_file) << cfg.dump(2);
+
+  const auto a = run_tool("binocle-synth", flags);
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  const auto b = run_tool("binocle-synth", {family, "--config", cfg_file.string()});
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  std::string out_a = a.out;
+  for (size_t p; (p = out_a.find((tmp / "a").string())) != std::string::npos;)
+    out_a.replace(p, (tmp / "a").string().size(), (tmp / "b").string());
+  EXPECT_EQ(out_a, b.out);
+  const auto fa = binocle::testing::files_without_run_names(tmp / "a");
+  const auto fb = binocle::testing::files_without_run_names(tmp / "b");
+  EXPECT_TRUE(fa.count("left/000000.png") && fa.count("scene_drawn.yaml")) << fa.size();
+  EXPECT_TRUE(fa == fb) << fa.size() << " vs " << fb.size() << " files";
+
+  const auto wins = run_tool("binocle-synth", {family, "--config", cfg_file.string(), "--seed", "9", "--dump-config"});
+  ASSERT_EQ(wins.exit_code, 0) << wins.err;
+  EXPECT_EQ(json::parse(wins.out)["seed"], 9);
+  EXPECT_EQ(json::parse(wins.out)["draw"], 3);
+  std::ofstream(cfg_file) << R"({"seeds": 1})";
+  const auto bad = run_tool("binocle-synth", {family, "--config", cfg_file.string(), "-o", (tmp / "c").string()});
+  EXPECT_EQ(bad.exit_code, 3);
+  EXPECT_NE(bad.err.find(cfg_file.string() + ": unknown key 'seeds'"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(tmp / "c"));
+}

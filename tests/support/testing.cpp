@@ -75,6 +75,35 @@ std::string read_text(const fs::path& path) {
   return s.str();
 }
 
+std::map<std::string, std::string> files_without_run_names(const fs::path& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (!e.is_regular_file()) continue;
+    std::string text = read_text(e.path());
+    const auto ext = e.path().extension();
+    if (ext == ".json") {
+      json j = json::parse(text);
+      if (j.is_object()) j.erase("meta");
+      text = j.dump();
+    } else if (ext == ".yaml" || ext == ".jsonl") {
+      std::istringstream in(text);
+      std::string kept;
+      for (std::string line; std::getline(in, line);) {
+        if (ext == ".yaml" && line.rfind("#", 0) == 0) continue;
+        if (ext == ".jsonl" && !line.empty()) {
+          json j = json::parse(line);
+          j.erase("meta");
+          line = j.dump();
+        }
+        kept += line + "\n";
+      }
+      text = kept;
+    }
+    files[fs::relative(e.path(), dir).string()] = text;
+  }
+  return files;
+}
+
 void exec_tool(const std::string& tool, const std::vector<std::string>& args) {
   const std::string exe = (bin_dir() / tool).string();
   std::vector<std::string> argv_s{exe};

@@ -1,5 +1,6 @@
 // Shared test helpers: paths, temp dirs, running the real binaries.
 #pragma once
+#include <map>
 #include <string>
 #include <vector>
 
@@ -45,6 +46,10 @@ struct RunResult {
 std::vector<json> parse_records(const std::string& out);
 // A whole file as text ("" when it cannot be read).
 std::string read_text(const fs::path& path);
+// Every file under `dir` by relative path, for comparing two runs' outputs: bytes as they are,
+// except what names the run: YAML comment lines (provenance) and JSON / JSON Lines records'
+// "meta" (argv, time).
+std::map<std::string, std::string> files_without_run_names(const fs::path& dir);
 
 // Runs build/bin/<tool> with arguments (no shell), capturing stdout and stderr; `stdin_text`
 // is fed on standard input.

@@ -29,7 +29,7 @@ int main(int argc, char** argv) {
   std::optional<uint64_t> draw;
   app.add_option("scene", scene, "Scene YAML file (data/scenes/*.yaml) or scene family (data/families/*.yaml)")
       ->required();
-  app.add_option("-o,--output", outdir, "Output dataset directory (created)")->required();
+  app.add_option("-o,--output", outdir, "Output dataset directory (created; required unless --config gives it)");
   app.add_option("--frames", frames, "Number of frames (default: the scene's)")->check(CLI::PositiveNumber);
   auto* o_seed = app.add_option("--seed", opt.seed, "Noise seed (same seed -> identical images; with --draw: N)");
   auto* o_draw = app.add_option("--draw", draw,
@@ -64,6 +64,7 @@ int main(int argc, char** argv) {
       std::cout << options_json().dump(2) << std::endl;
       return 0;
     }
+    if (outdir.empty()) throw binocle::Error(binocle::ExitCode::usage, "--output is required");
     const binocle::fs::path root(outdir);
     std::string scene_file = scene;
     if (draw) {
