@@ -3,8 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+
+#include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
+#include "binocle/interrupt.hpp"
+#include "binocle/run_context.hpp"
 
 namespace binocle {
 namespace {
@@ -419,6 +424,28 @@ ManeuverDecision ManeuverPlanner::decide(const ObstacleFrame& fr) {
              ttc_note;
   last_side_ = side;
   return d;
+}
+
+int decide_records(const ManeuverOptions& options, const std::string& input, const std::string& output) {
+  ManeuverPlanner planner(options);
+  JsonLinesReader in(input);
+  JsonLinesWriter out(output);
+  int n = 0;
+  std::map<std::string, int> counts;
+  while (auto rec = in.next()) {
+    if (interrupted()) break;
+    const ObstacleFrame fr = parse_obstacle_frame(*rec, in.name() + ": line " + std::to_string(in.line_number()));
+    const ManeuverDecision d = planner.decide(fr);
+    json j = d.to_json(fr.frame.empty() ? std::to_string(n) : fr.frame);
+    if (n == 0) j["meta"] = meta_json({input});
+    out.write(j);
+    ++counts[d.action];
+    ++n;
+  }
+  out.close();
+  spdlog::info("{} frames: {} forward, {} left, {} right, {} stop", n, counts["forward"], counts["left"],
+               counts["right"], counts["stop"]);
+  return n;
 }
 
 }  // namespace binocle

@@ -130,4 +130,9 @@ class ManeuverPlanner {
   int last_side_ = 0;  // -1 left, +1 right, 0 none (after forward/stop the memory is kept)
 };
 
+// binocle-avoid decide: obstacle records (JSON Lines; '-' = stdin) -> one decision record per frame
+// (JSON Lines; '-' = stdout; the first with meta), a summary line on the log. Stops at an interrupt.
+// Returns the frames decided.
+int decide_records(const ManeuverOptions& options, const std::string& input, const std::string& output);
+
 }  // namespace binocle

@@ -1,10 +1,6 @@
 // binocle-avoid: maneuver decisions from obstacle records. `decide` works offline on records;
 // `live` drives cameras, servos and motors (binocle::run_live).
-#include <iostream>
-#include <map>
-
 #include <CLI/CLI.hpp>
-#include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
@@ -62,25 +58,7 @@ int main(int argc, char** argv) {
       write_stdout(o.to_json().dump(2) + "\n");
       return 0;
     }
-    ManeuverPlanner planner(o);
-    JsonLinesReader in(input);
-    JsonLinesWriter out(output);
-    int n = 0;
-    std::map<std::string, int> counts;
-    while (auto rec = in.next()) {
-      if (interrupted()) break;
-      const ObstacleFrame fr =
-          parse_obstacle_frame(*rec, in.name() + ": line " + std::to_string(in.line_number()));
-      const ManeuverDecision d = planner.decide(fr);
-      json j = d.to_json(fr.frame.empty() ? std::to_string(n) : fr.frame);
-      if (n == 0) j["meta"] = meta_json({input});
-      out.write(j);
-      ++counts[d.action];
-      ++n;
-    }
-    out.close();
-    spdlog::info("{} frames: {} forward, {} left, {} right, {} stop", n, counts["forward"], counts["left"],
-                 counts["right"], counts["stop"]);
+    decide_records(o, input, output);
     return 0;
   });
 }

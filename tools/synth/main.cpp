@@ -26,13 +26,14 @@ int main(int argc, char** argv) {
   int frames = -1;
   binocle::synth::SimOptions opt;
   binocle::ConfigFlags cfg;
-  std::optional<uint64_t> draw;
+  uint64_t draw_flag = 0;
+  std::optional<uint64_t> draw;  // --draw N, or a config file's "draw"
   app.add_option("scene", scene, "Scene YAML file (data/scenes/*.yaml) or scene family (data/families/*.yaml)")
       ->required();
   app.add_option("-o,--output", outdir, "Output dataset directory (created; required unless --config gives it)");
   app.add_option("--frames", frames, "Number of frames (default: the scene's)")->check(CLI::PositiveNumber);
   auto* o_seed = app.add_option("--seed", opt.seed, "Noise seed (same seed -> identical images; with --draw: N)");
-  auto* o_draw = app.add_option("--draw", draw,
+  auto* o_draw = app.add_option("--draw", draw_flag,
                                 "Draw scene number N of a scene family; the drawn scene is written to "
                                 "OUTDIR/scene_drawn.yaml");
   app.add_option("--supersample", opt.supersample, "Samples per pixel side, K x K (default: the scene's)")
@@ -42,6 +43,7 @@ int main(int argc, char** argv) {
   binocle::add_common_flags(app);
 
   return binocle::tool_main(app, argc, argv, [&]() -> int {
+    if (*o_draw) draw = draw_flag;
     const auto options_json = [&] {
       binocle::json j = opt.to_json();
       j["scene"] = scene;
@@ -57,6 +59,7 @@ int main(int argc, char** argv) {
       frames = j.at("frames").get<int>();
       draw = j.at("draw").is_null() ? std::nullopt : std::optional<uint64_t>(j.at("draw").get<uint64_t>());
     });
+    if (*o_draw) draw = draw_flag;  // the flag wins
     std::string why;
     if (!opt.validate(&why)) throw binocle::Error(binocle::ExitCode::usage, why);
     if (*o_draw && !*o_seed && cfg.path.empty()) opt.seed = *draw;  // a config file carries its seed
