@@ -125,6 +125,16 @@ TEST(AvoidLiveCli, SigtermSendsStopBeforeExit) {
   EXPECT_EQ(seen.substr(seen.size() - 5), "STOP\n") << seen;
 }
 
+namespace {
+// The per-frame decision records of a live run's stdout (not the safety events or the summary).
+std::vector<nlohmann::json> decision_records(const std::string& out) {
+  std::vector<nlohmann::json> d;
+  for (const auto& r : binocle::testing::parse_records(out))
+    if (r.contains("frame_index")) d.push_back(r);
+  return d;
+}
+}  // namespace
+
 // --record saves a dataset directory; --replay of it gives the same decisions, frame by frame.
 TEST(AvoidLiveCli, RecordedRunReplaysToTheSameDecisions) {
   binocle::testing::TempDir tmp;
@@ -148,11 +158,7 @@ TEST(AvoidLiveCli, RecordedRunReplaysToTheSameDecisions) {
 
   auto replay = run_tool("binocle-avoid", {"live", "--replay", rec.string(), "--max-disp", "256"});
   ASSERT_EQ(replay.exit_code, 0) << replay.err;
-  std::vector<nlohmann::json> a, b;
-  for (const auto& r : binocle::testing::parse_records(live.out))
-    if (r.contains("frame_index")) a.push_back(r);
-  for (const auto& r : binocle::testing::parse_records(replay.out))
-    if (r.contains("frame_index")) b.push_back(r);
+  const auto a = decision_records(live.out), b = decision_records(replay.out);
   ASSERT_EQ(a.size(), 4u);
   ASSERT_EQ(b.size(), a.size());
   for (size_t i = 0; i < a.size(); ++i) {
@@ -249,11 +255,7 @@ TEST(AvoidLiveCli, DumpedConfigReplaysToTheSameDecisions) {
   const auto b = run_tool("binocle-avoid", {"live", "--config", cfg_file.string()});
   ASSERT_EQ(a.exit_code, 0) << a.err;
   ASSERT_EQ(b.exit_code, 0) << b.err;
-  std::vector<nlohmann::json> da, db;
-  for (const auto& r : binocle::testing::parse_records(a.out))
-    if (r.contains("frame_index")) da.push_back(r);
-  for (const auto& r : binocle::testing::parse_records(b.out))
-    if (r.contains("frame_index")) db.push_back(r);
+  const auto da = decision_records(a.out), db = decision_records(b.out);
   ASSERT_EQ(da.size(), 3u);
   ASSERT_EQ(db.size(), da.size());
   for (size_t i = 0; i < da.size(); ++i)

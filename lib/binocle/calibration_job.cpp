@@ -11,31 +11,32 @@
 #include "binocle/run_context.hpp"
 
 namespace binocle {
+namespace {
+// The value among `values` whose to_string is j's text; else a json::type_error with `message`.
+template <class E, size_t N>
+E enum_from_json(const json& j, const E (&values)[N], const char* message) {
+  using binocle::to_string;
+  using binocle::calib::to_string;
+  for (E c : values)
+    if (j.is_string() && j.get<std::string>() == to_string(c)) return c;
+  throw json::type_error::create(302, message, &j);
+}
+}  // namespace
 
 void to_json(json& j, const DistortionModel& m) { j = to_string(m); }
 
 void from_json(const json& j, DistortionModel& m) {
-  for (DistortionModel c : {DistortionModel::plumb_bob, DistortionModel::rational, DistortionModel::fisheye})
-    if (j.is_string() && j.get<std::string>() == to_string(c)) {
-      m = c;
-      return;
-    }
-  throw json::type_error::create(302, "model must be plumb_bob, rational or fisheye", &j);
+  const DistortionModel all[] = {DistortionModel::plumb_bob, DistortionModel::rational, DistortionModel::fisheye};
+  m = enum_from_json(j, all, "model must be plumb_bob, rational or fisheye");
 }
 
-}  // namespace binocle
-
-namespace binocle::calib {
+namespace calib {
 
 void to_json(json& j, const Pattern& p) { j = to_string(p); }
 
 void from_json(const json& j, Pattern& p) {
-  for (Pattern c : {Pattern::chessboard, Pattern::charuco, Pattern::circles})
-    if (j.is_string() && j.get<std::string>() == to_string(c)) {
-      p = c;
-      return;
-    }
-  throw json::type_error::create(302, "pattern must be chessboard, charuco or circles", &j);
+  const Pattern all[] = {Pattern::chessboard, Pattern::charuco, Pattern::circles};
+  p = enum_from_json(j, all, "pattern must be chessboard, charuco or circles");
 }
 
 std::vector<std::string> split_names(const std::string& s) {
@@ -160,4 +161,5 @@ void export_ros_pair(const std::string& rig_yaml, const std::string& dir) {
   write_ros_pair(dir, rig);
 }
 
-}  // namespace binocle::calib
+}  // namespace calib
+}  // namespace binocle

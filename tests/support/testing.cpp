@@ -89,7 +89,7 @@ std::map<std::string, std::string> files_without_run_names(const fs::path& dir) 
       std::istringstream in(text);
       std::string kept;
       for (std::string line; std::getline(in, line);) {
-        if (ext == ".yaml" && line.rfind("#", 0) == 0) continue;
+        if (ext == ".yaml" && (line.rfind("#", 0) == 0 || line.rfind("meta:", 0) == 0)) continue;
         if (ext == ".jsonl" && !line.empty()) {
           json j = json::parse(line);
           j.erase("meta");

@@ -47,8 +47,8 @@ std::vector<json> parse_records(const std::string& out);
 // A whole file as text ("" when it cannot be read).
 std::string read_text(const fs::path& path);
 // Every file under `dir` by relative path, for comparing two runs' outputs: bytes as they are,
-// except what names the run: YAML comment lines (provenance) and JSON / JSON Lines records'
-// "meta" (argv, time).
+// except what names the run: YAML comment lines and top-level `meta:` lines (provenance), and
+// JSON / JSON Lines records' "meta" (argv, time).
 std::map<std::string, std::string> files_without_run_names(const fs::path& dir);
 
 // Runs build/bin/<tool> with arguments (no shell), capturing stdout and stderr; `stdin_text`

@@ -1,6 +1,4 @@
 // binocle-calibrate: mono and stereo calibration from folders of board images.
-#include <iostream>
-
 #include <CLI/CLI.hpp>
 
 #include "binocle/calibration_job.hpp"
