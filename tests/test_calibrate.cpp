@@ -604,8 +604,9 @@ TEST(CalibrateLaser, CliWritesPlaneIntoRigAndFailsWithoutLine) {
 }
 
 // --dump-config with non-default flags, fed back with --config, calibrates to the same rig and
-// report as the flags did (but for the rig's provenance comment and the report's meta); a flag
-// beside --config wins; an unknown key is bad input naming the file and the key.
+// report as the flags did (but for the rig's provenance and the report's meta); a flag beside
+// --config wins; an unknown key is bad input naming the file and the key. (plumb_bob: with
+// --model rational two runs of the same command differ in the 9th digit, OpenCV's doing.)
 TEST(CalibrateCli, DumpedConfigReplaysToTheSameRigAndReport) {
   if (!binocle::testing::have_opencv_data()) GTEST_SKIP() << "opencv-doc images not installed";
   TempDir tmp;
@@ -613,7 +614,7 @@ TEST(CalibrateCli, DumpedConfigReplaysToTheSameRigAndReport) {
   const std::vector<std::string> io = {"stereo", "--left", (tmp / "in" / "left").string(), "--right",
                                        (tmp / "in" / "right").string(), "--cols", "9", "--rows", "6", "--square", "1"};
   const std::vector<std::string> options = {"--no-saddle-fit", "--outlier-k", "2.5", "--hold-out", "03",
-                                            "--model", "rational", "--alpha", "0.5", "--min-views", "4"};
+                                            "--subpix-blur", "1.0", "--alpha", "0.5", "--min-views", "4"};
   auto flags = io;
   flags.insert(flags.end(), options.begin(), options.end());
   auto dump_args = flags;
@@ -621,7 +622,7 @@ TEST(CalibrateCli, DumpedConfigReplaysToTheSameRigAndReport) {
   const auto dump = run_tool("binocle-calibrate", dump_args);
   ASSERT_EQ(dump.exit_code, 0) << dump.err;
   const json cfg = json::parse(dump.out);
-  EXPECT_EQ(cfg["model"], "rational");
+  EXPECT_EQ(cfg["detect"]["subpix_blur_sigma"], 1.0);
   EXPECT_EQ(cfg["hold_out"], json::array({"03"}));
   EXPECT_EQ(cfg["detect"]["saddle_fit"], false);
   const fs::path cfg_file = tmp / "calib.json";
@@ -651,7 +652,7 @@ TEST(CalibrateCli, DumpedConfigReplaysToTheSameRigAndReport) {
   const auto w = run_tool("binocle-calibrate", wins);
   ASSERT_EQ(w.exit_code, 0) << w.err;
   EXPECT_EQ(json::parse(w.out)["outlier_k"], 4.0);
-  EXPECT_EQ(json::parse(w.out)["model"], "rational");
+  EXPECT_EQ(json::parse(w.out)["detect"]["subpix_blur_sigma"], 1.0);
   std::ofstream(cfg_file) << R"({"board": {"colz": 9}})";
   auto bad = io;
   bad.insert(bad.end(), {"--config", cfg_file.string(), "-o", (tmp / "c.yaml").string()});
