@@ -1,4 +1,6 @@
 // binocle-calibrate: mono and stereo calibration from folders of board images.
+#include <map>
+
 #include <CLI/CLI.hpp>
 
 #include "binocle/calibration_job.hpp"
@@ -9,26 +11,24 @@ using namespace binocle;
 
 namespace {
 
-// Flags that are not options fields as they stand (names, a list, a negation).
-struct Args {
-  std::string pattern = "chessboard", model = "plumb_bob", hold_out;
-  bool symmetric = false;
-};
-
-void add_board_flags(CLI::App* sub, Args& a, calib::BoardJob& job, calib::CalibrateOptions& o, ConfigFlags& cfg) {
-  sub->add_option("--pattern", a.pattern, "Board: chessboard, charuco or circles (asymmetric grid unless --symmetric)")
-      ->check(CLI::IsMember({"chessboard", "charuco", "circles"}));
+void add_board_flags(CLI::App* sub, calib::BoardJob& job, calib::CalibrateOptions& o, ConfigFlags& cfg) {
+  const std::map<std::string, calib::Pattern> patterns{
+      {"chessboard", calib::Pattern::chessboard}, {"charuco", calib::Pattern::charuco}, {"circles", calib::Pattern::circles}};
+  sub->add_option("--pattern", o.board.pattern, "Board: chessboard, charuco or circles (asymmetric grid unless --symmetric)")
+      ->transform(CLI::CheckedTransformer(patterns));
   sub->add_option("--cols", o.board.cols, "Inner corners per row (charuco: squares per row; circles: per row)")->required();
   sub->add_option("--rows", o.board.rows, "Inner corners per column (charuco: squares per column)")->required();
   sub->add_option("--square", o.board.square,
                   "Square side (circles: row pitch, half the spacing within a row of an asymmetric grid), mm; "
                   "1 = square units")
       ->required();
-  sub->add_flag("--symmetric", a.symmetric, "Circles: a symmetric grid (default asymmetric)");
+  sub->add_flag_callback("--symmetric", [&o] { o.board.asymmetric = false; }, "Circles: a symmetric grid (default asymmetric)");
   sub->add_option("--marker", o.board.marker, "ChArUco marker side, mm (default 0.7 * square)");
   sub->add_option("--dict", o.board.dict, "ChArUco ArUco dictionary, e.g. DICT_4X4_50");
-  sub->add_option("--model", a.model, "Distortion model: plumb_bob (5 coefficients), rational, fisheye")
-      ->check(CLI::IsMember({"plumb_bob", "rational", "fisheye"}));
+  const std::map<std::string, DistortionModel> models{
+      {"plumb_bob", DistortionModel::plumb_bob}, {"rational", DistortionModel::rational}, {"fisheye", DistortionModel::fisheye}};
+  sub->add_option("--model", o.model, "Distortion model: plumb_bob (5 coefficients), rational, fisheye")
+      ->transform(CLI::CheckedTransformer(models));
   sub->add_flag("--sector-based", o.detect.sector_based, "Chessboard: use the sector-based detector (slower)");
   sub->add_option("--subpix-blur", o.detect.subpix_blur_sigma,
                   "Chessboard: Gaussian sigma (px) of the image the sub-pixel refinement sees (0 = none)");
@@ -37,20 +37,13 @@ void add_board_flags(CLI::App* sub, Args& a, calib::BoardJob& job, calib::Calibr
   sub->add_option("--threads", o.detect.threads, "Detection threads (0 = all cores)");
   sub->add_option("--outlier-k", o.outlier_k, "Reject views with RMS > median + k*1.4826*MAD (0 = keep all)");
   sub->add_option("--min-views", o.min_views, "Fewest usable views (exit 4 below)");
-  sub->add_option("--hold-out", a.hold_out, "Comma-separated pair names held out and evaluated (e.g. 03,08,13)");
+  sub->add_option_function<std::string>(
+      "--hold-out", [&o](const std::string& names) { o.hold_out = calib::split_names(names); },
+      "Comma-separated pair names held out and evaluated (e.g. 03,08,13)");
   sub->add_option("-o,--output", job.output, "Output rig YAML")->required();
   sub->add_option("--report", job.report, "Report JSON file ('-' = stdout, the default)");
   sub->add_option("--coverage", job.coverage, "Coverage picture (PNG) of the corners over the image");
   add_config_flags(*sub, cfg);
-}
-
-// The flags of Args given on the command line, into the options (a --config file's values stay
-// where a flag is not given).
-void apply_args(const CLI::App& sub, const Args& a, calib::CalibrateOptions& o) {
-  if (sub.count("--pattern")) o.board.pattern = calib::pattern_from_string(a.pattern);
-  if (sub.count("--symmetric")) o.board.asymmetric = false;
-  if (sub.count("--model")) o.model = distortion_model_from_string(a.model);
-  if (sub.count("--hold-out")) o.hold_out = calib::split_names(a.hold_out);
 }
 
 }  // namespace
@@ -70,7 +63,6 @@ int main(int argc, char** argv) {
       "binocle-calibrate"};
   add_common_flags(app);
   app.require_subcommand(1);
-  Args a;
   ConfigFlags cfg;
   calib::BoardJob job;
   calib::CalibrateOptions o;
@@ -79,10 +71,10 @@ int main(int argc, char** argv) {
   stereo->add_option("--right", job.right, "Right images: a directory or a glob")->required();
   stereo->add_option("--alpha", o.alpha, "Rectification: 0 = only valid pixels, 1 = all pixels");
   stereo->add_option("--export-ros", job.export_ros, "Also write left.yaml/right.yaml (ROS camera_info) here");
-  add_board_flags(stereo, a, job, o, cfg);
+  add_board_flags(stereo, job, o, cfg);
   CLI::App* mono = app.add_subcommand("mono", "Calibrate one camera");
   mono->add_option("--images", job.images, "Images: a directory or a glob")->required();
-  add_board_flags(mono, a, job, o, cfg);
+  add_board_flags(mono, job, o, cfg);
 
   calib::LaserOptions lo;
   calib::LaserJob lj;
@@ -128,11 +120,7 @@ int main(int argc, char** argv) {
       else calib::run_laser_job(lj, lo);
       return 0;
     }
-    const CLI::App& sub = stereo->parsed() ? *stereo : *mono;
-    if (!stereo->parsed()) job.left.clear();
-    apply_args(sub, a, o);
     apply_config(app, cfg, json(o), [&](const json& j) { o = j.get<calib::CalibrateOptions>(); });
-    apply_args(sub, a, o);  // flags given beside --config win
     if (!o.validate(&why)) throw Error(ExitCode::usage, "invalid option: " + why);
     if (cfg.dump) write_stdout(json(o).dump(2) + "\n");
     else calib::run_board_job(job, o);
