@@ -46,14 +46,14 @@ int main(int argc, char** argv) {
     if (live->parsed()) {
       apply_config(app, cfg, lo, [&](const json& j) { lo = j.get<LiveRunOptions>(); });
       if (!camera_size.empty()) lo.camera.size = parse_frame_size(camera_size, "--camera-size");
-      if (!lo.maneuver.validate(&why)) throw bad_option(*live, why);
+      if (!lo.maneuver.validate(&why)) throw option_error(*live, cfg, why);
       if (!cfg.dump) return run_live(lo);
       write_stdout(json(lo).dump(2) + "\n");
       return 0;
     }
     apply_config(app, cfg, o.to_json(), [&](const json& j) { o = j.get<ManeuverOptions>(); });
     if (no_profile) o.use_profile = false;
-    if (!o.validate(&why)) throw bad_option(*decide, why);
+    if (!o.validate(&why)) throw option_error(*decide, cfg, why);
     if (cfg.dump) {
       write_stdout(o.to_json().dump(2) + "\n");
       return 0;

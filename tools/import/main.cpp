@@ -63,7 +63,7 @@ int main(int argc, char** argv) {
     }
     if (!list) {
       std::string why;
-      if (!opt.validate(&why)) throw binocle::bad_option(app, why);
+      if (!opt.validate(&why)) throw binocle::option_error(app, cfg, why);
       if (output.empty()) throw binocle::Error(binocle::ExitCode::usage, "--output is required (or give --list)");
     }
     const auto bag = binocle::open_bag(bag_path);
