@@ -3,9 +3,14 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+
+#include <spdlog/spdlog.h>
 
 #include "binocle/error.hpp"
+#include "binocle/interrupt.hpp"
 #include "binocle/json_fields.hpp"
+#include "binocle/run_context.hpp"
 
 namespace binocle {
 namespace {
@@ -184,26 +189,7 @@ bool ManeuverOptions::validate(std::string* why) const {
   return true;
 }
 
-json ManeuverOptions::to_json() const {
-  return json{{"near_mm", near_mm},
-              {"far_mm", far_mm},
-              {"robot_width_mm", robot_width_mm},
-              {"clearance_mm", clearance_mm},
-              {"overshoot_percent", overshoot_percent},
-              {"windows", windows},
-              {"hysteresis", hysteresis},
-              {"hysteresis_deg", hysteresis_deg},
-              {"max_step_mm", max_step_mm},
-              {"ttc_stop_s", ttc_stop_s},
-              {"ttc_slow_s", ttc_slow_s},
-              {"min_confidence", min_confidence},
-              {"half_fov_deg", half_fov_deg},
-              {"straight_deg", straight_deg},
-              {"heading_min_confidence", heading_min_confidence},
-              {"use_profile", use_profile},
-              {"forward_speed", forward_speed},
-              {"turn_speed", turn_speed}};
-}
+json ManeuverOptions::to_json() const { return *this; }
 
 json ManeuverDecision::to_json(const std::string& frame) const {
   json j{{"format", "binocle.maneuver/1"}, {"frame", frame},   {"action", action},
@@ -439,6 +425,28 @@ ManeuverDecision ManeuverPlanner::decide(const ObstacleFrame& fr) {
              ttc_note;
   last_side_ = side;
   return d;
+}
+
+int decide_records(const ManeuverOptions& options, const std::string& input, const std::string& output) {
+  ManeuverPlanner planner(options);
+  JsonLinesReader in(input);
+  JsonLinesWriter out(output);
+  int n = 0;
+  std::map<std::string, int> counts;
+  while (auto rec = in.next()) {
+    if (interrupted()) break;
+    const ObstacleFrame fr = parse_obstacle_frame(*rec, in.name() + ": line " + std::to_string(in.line_number()));
+    const ManeuverDecision d = planner.decide(fr);
+    json j = d.to_json(fr.frame.empty() ? std::to_string(n) : fr.frame);
+    if (n == 0) j["meta"] = meta_json({input});
+    out.write(j);
+    ++counts[d.action];
+    ++n;
+  }
+  out.close();
+  spdlog::info("{} frames: {} forward, {} left, {} right, {} stop", n, counts["forward"], counts["left"],
+               counts["right"], counts["stop"]);
+  return n;
 }
 
 }  // namespace binocle
