@@ -5,8 +5,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "binocle/disparity.hpp"
 #include "binocle/error.hpp"
 #include "binocle/inputs.hpp"
+#include "binocle/obstacles.hpp"
+#include "binocle/stripes.hpp"
 #include "testing.hpp"
 
 using namespace binocle;
@@ -129,6 +132,23 @@ TEST(Inputs, OneSizeMessage) {
             "l.png: is 320x240 but the rig says 640x480");
   EXPECT_EQ(error_of([] { check_size({2, 2}, {4, 3}, "s.png", "the disparity is", "rectify it", "left image"); }),
             "s.png: left image is 2x2 but the disparity is 4x3 (rectify it)");
+}
+
+// The stages' own size checks give the same form (no "<file>: " where the stage has no file name).
+TEST(Inputs, StagesUseTheOneSizeMessage) {
+  EXPECT_EQ(error_of([] { check_size({4, 3}, {8, 6}, "", "the image is", "", "the laser-off frame"); }),
+            "the laser-off frame is 4x3 but the image is 8x6");
+  StripeOptions so;
+  so.segmentation = Segmentation::difference;
+  EXPECT_EQ(error_of([&] { stripe_response(cv::Mat(6, 8, CV_8UC3), cv::Mat(3, 4, CV_8UC3), so); }),
+            "the laser-off frame is 4x3 but the image is 8x6");
+  EXPECT_EQ(error_of([] { compute_disparity(cv::Mat(6, 8, CV_8UC1), cv::Mat(3, 4, CV_8UC1), {}); }),
+            "left is 8x6 but right is 4x3");
+  Rig rig;
+  rig.image_size = {8, 6};
+  rig.Q = cv::Mat::eye(4, 4, CV_64F);
+  EXPECT_EQ(error_of([&] { obstacles::check_inputs(cv::Mat(3, 4, CV_32F), rig, "d.pfm", "rig.yaml"); }),
+            "d.pfm: disparity is 4x3 but rig.yaml says 8x6 (compute disparity on images rectified with this rig)");
 }
 
 // Every tool that reads records follows the one rule: --rig wins over the record's rig, which

@@ -25,6 +25,7 @@
 #include "binocle/stats.hpp"
 #include "binocle/fit.hpp"
 #include "binocle/io.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle::calib {
 namespace {
@@ -707,11 +708,9 @@ cv::Size common_size(const std::vector<Detection>& ds) {
     if (size.area() == 0) {
       size = d.image_size;
       first = d.file;
-    } else if (d.image_size != size) {
-      throw_bad_input(d.file.string(), "is " + std::to_string(d.image_size.width) + "x" +
-                                           std::to_string(d.image_size.height) + " but " + first.filename().string() +
-                                           " is " + std::to_string(size.width) + "x" + std::to_string(size.height) +
-                                           " (all calibration images must have one size)");
+    } else {
+      check_size(d.image_size, size, d.file.string(), first.filename().string() + " is",
+                 "all calibration images must have one size");
     }
   }
   return size;

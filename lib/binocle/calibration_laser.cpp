@@ -13,6 +13,7 @@
 #include "binocle/stats.hpp"
 #include "binocle/fit.hpp"
 #include "binocle/io.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle::calib {
 
@@ -195,10 +196,7 @@ LaserResult calibrate_laser(const std::vector<fs::path>& images, const Rig& rig,
     } catch (const Error& e) {
       spdlog::warn("{}: skipped: unreadable", file.string());
     }
-    if (!img.empty() && img.size() != rig.image_size)
-      throw_bad_input(file.string(), "is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
-                                         " but the rig says " + std::to_string(rig.image_size.width) + "x" +
-                                         std::to_string(rig.image_size.height));
+    if (!img.empty()) check_size(img.size(), rig.image_size, file.string(), "the rig says");
     if (!img.empty()) lv = laser_view(img, rig, o);
     if (progress) progress->tick();
     boards += lv.board_found;

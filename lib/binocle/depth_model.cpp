@@ -23,6 +23,7 @@
 #include "binocle/stats.hpp"
 #include "binocle/rig.hpp"
 #include "binocle/yaml_file.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle {
 namespace {
@@ -762,10 +763,8 @@ DepthCollectResult collect_depth_samples(const Dataset& ds, const DepthCollectOp
                                       cv::StereoSGBM::MODE_SGBM);
       }
       cv::Mat l = read_image(f.left, cv::IMREAD_GRAYSCALE), r = read_image(f.right, cv::IMREAD_GRAYSCALE);
-      if (l.size() != rig->image_size || r.size() != rig->image_size)
-        throw_bad_input(f.left.string(), std::to_string(l.cols) + "x" + std::to_string(l.rows) + " but " +
-                                             ds.rig_path->string() + " says " + std::to_string(rig->image_size.width) +
-                                             "x" + std::to_string(rig->image_size.height));
+      check_size(l.size(), rig->image_size, f.left.string(), ds.rig_path->string() + " says");
+      check_size(r.size(), rig->image_size, f.right.string(), ds.rig_path->string() + " says");
       cv::Mat d16;
       rectify_pair(*maps, l, r, lr, rr);
       sgbm->compute(lr, rr, d16);

@@ -21,6 +21,7 @@
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle {
 namespace {
@@ -469,9 +470,7 @@ DisparityResult compute_disparity(const cv::Mat& left, const cv::Mat& right, con
   std::string why;
   if (!options.validate(&why)) throw_bad_input("", why);
   if (left.empty() || right.empty()) throw_bad_input("", "empty image");
-  if (left.size() != right.size())
-    throw_bad_input("", "left is " + std::to_string(left.cols) + "x" + std::to_string(left.rows) + " but right is " +
-                            std::to_string(right.cols) + "x" + std::to_string(right.rows));
+  check_size(left.size(), right.size(), "", "right is", "", "left");
   if (left.depth() != CV_8U || right.depth() != CV_8U) throw_bad_input("", "images must be 8-bit");
   const DisparityOptions o = options.resolved();
   const auto t0 = std::chrono::steady_clock::now();
@@ -888,16 +887,11 @@ json process_pair(const PairInput& in, const DisparityOptions& options, const Di
   if ((!out.depth.empty() || !out.ply.empty()) && !in.rig)
     throw_bad_input("", "--depth and --ply need a rig (--rig rig.yaml)");
   cv::Mat left = read_image(in.left, cv::IMREAD_COLOR), right = read_image(in.right, cv::IMREAD_COLOR);
-  auto size_str = [](cv::Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); };
-  if (left.size() != right.size())
-    throw_bad_input(in.left.string(), "is " + size_str(left.size()) + " but " + in.right.string() + " is " +
-                                          size_str(right.size()) + " (a stereo pair must have one size)");
+  check_size(left.size(), right.size(), in.left.string(), in.right.string() + " is", "a stereo pair must have one size");
   if (in.rig) {
     if (!in.rig->is_stereo()) throw_bad_input(in.rig_name, "is not a stereo rig");
-    if (in.rig->image_size != left.size())
-      throw_bad_input(in.left.string(), "is " + size_str(left.size()) + " but " + in.rig_name + " says " +
-                                            size_str(in.rig->image_size) +
-                                            (in.rectify ? " (use the rig of this camera)" : " (rectify with this rig first)"));
+    check_size(left.size(), in.rig->image_size, in.left.string(), in.rig_name + " says",
+               in.rectify ? "use the rig of this camera" : "rectify with this rig first");
     if ((in.rectify || !out.depth.empty() || !out.ply.empty()) && !in.rig->has_rectification())
       throw_bad_input(in.rig_name, "has no rectification (P1, P2, Q); run binocle-rectify first");
   } else if (in.rectify) {

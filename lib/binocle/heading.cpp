@@ -10,6 +10,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle {
 namespace {
@@ -82,9 +83,7 @@ std::vector<Segment> HeadingEstimator::detect_segments(const cv::Mat& gray) cons
 }
 
 HeadingResult HeadingEstimator::estimate(const cv::Mat& image) const {
-  if (image.size() != size_)
-    throw_bad_input("", "image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
-                            " but the camera is " + std::to_string(size_.width) + "x" + std::to_string(size_.height));
+  check_size(image.size(), size_, "", "the camera is", "", "image");
   return estimate_from_segments(detect_segments(undistort(to_grey(image))));
 }
 

@@ -101,15 +101,6 @@ std::optional<InputFrame> Inputs::next() {
 
 Inputs open_inputs(const std::vector<std::string>& args, const InputOptions& options) { return Inputs(args, options); }
 
-void check_size(cv::Size size, cv::Size expected, const std::string& file, const std::string& against,
-                const std::string& hint, const std::string& what) {
-  if (size == expected) return;
-  std::string msg = (what.empty() ? "" : what + " ") + cv::format("is %dx%d but ", size.width, size.height) + against +
-                    cv::format(" %dx%d", expected.width, expected.height);
-  if (!hint.empty()) msg += " (" + hint + ")";
-  throw_bad_input(file, msg);
-}
-
 const Rig& RigCache::get(const fs::path& path) {
   auto it = rigs_.find(path.string());
   if (it == rigs_.end()) it = rigs_.emplace(path.string(), load_rig(path)).first;

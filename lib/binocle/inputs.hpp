@@ -14,6 +14,7 @@
 #include "binocle/dataset.hpp"
 #include "binocle/io.hpp"
 #include "binocle/rig.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle {
 
@@ -67,11 +68,7 @@ class Inputs {
 // {"-"} or {RECORDS.jsonl}. Bad input (a missing dataset, unpaired names) throws before any frame.
 Inputs open_inputs(const std::vector<std::string>& args, const InputOptions& options = {});
 
-// Throws bad_input "<file>: [<what> ]is WxH but <against> WxH[ (<hint>)]" unless size == expected;
-// e.g. check_size(img.size(), rig.image_size, "l.png", "the rig says") ->
-// "l.png: is 320x240 but the rig says 640x480". The one form of every size-mismatch message.
-void check_size(cv::Size size, cv::Size expected, const std::string& file, const std::string& against,
-                const std::string& hint = "", const std::string& what = "");
+// check_size, the one form of every size-mismatch message: binocle/image_size.hpp (included above).
 
 // Rigs loaded once per path.
 class RigCache {

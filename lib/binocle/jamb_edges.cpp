@@ -6,6 +6,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/stats.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle::laser {
 namespace {
@@ -277,9 +278,7 @@ std::array<JambFit, 2> fit_jambs(Result& res, const cv::Mat& image, const Rig& r
   std::string why;
   if (!o.validate(&why)) throw Error(ExitCode::usage, "bad options: " + why);
   if (!rig.has_rectification()) throw_bad_input("", "rig has no rectification (P1, P2, Q)");
-  if (image.size() != rig.image_size)
-    throw_bad_input("", cv::format("image is %dx%d but the rig says %dx%d", image.cols, image.rows,
-                                   rig.image_size.width, rig.image_size.height));
+  check_size(image.size(), rig.image_size, "", "the rig says", "", "image");
   if (!right_image.empty() && !rig.right) throw_bad_input("", "a right image needs the rig's right camera");
   if (!right_image.empty() && (right_image.size() != image.size() || right_image.type() != image.type()))
     throw_bad_input("", "the right image must have the left one's size and type");

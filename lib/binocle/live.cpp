@@ -10,6 +10,7 @@
 #include "binocle/run_context.hpp"
 #include "binocle/dataset.hpp"
 #include "binocle/error.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle {
 namespace {
@@ -119,7 +120,6 @@ StereoPair split_side_by_side(const StampedImage& frame) {
 }
 
 namespace {
-std::string size_text(cv::Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); }
 json size_json(cv::Size s) { return json::array({s.width, s.height}); }
 }  // namespace
 

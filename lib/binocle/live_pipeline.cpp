@@ -6,6 +6,7 @@
 
 #include "binocle/error.hpp"
 #include "binocle/io.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle {
 
@@ -440,9 +441,8 @@ void LivePipeline::approach_decision(json& out) {
 
 json LivePipeline::process(const StereoPair& pair, int64_t frame) {
   const auto t0 = Clock::now();
-  if (pair.left.image.size() != rig_.image_size || pair.right.image.size() != rig_.image_size)
-    throw_bad_input("", cv::format("frame is %dx%d but the rig says %dx%d", pair.left.image.cols,
-                                   pair.left.image.rows, rig_.image_size.width, rig_.image_size.height));
+  check_size(pair.left.image.size(), rig_.image_size, "", "the rig says", "", "frame");
+  check_size(pair.right.image.size(), rig_.image_size, "", "the rig says", "", "right frame");
   const cv::Mat lg = to_grey(pair.left.image), rg = to_grey(pair.right.image);
   cv::Mat l, r;
   if (maps_) rectify_pair(*maps_, lg, rg, l, r);

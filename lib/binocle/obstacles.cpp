@@ -11,6 +11,7 @@
 #include "binocle/depth_model.hpp"
 #include "binocle/error.hpp"
 #include "binocle/obstacles_internal.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle::obstacles {
 namespace detail {
@@ -339,12 +340,8 @@ void check_inputs(const cv::Mat& disparity, const Rig& rig, const std::string& d
     throw_bad_input(rig_name, "rig has no rectification Q (calibrate it with binocle-calibrate stereo, or rectify the pair with binocle-rectify first)");
   if (disparity.empty()) throw_bad_input(disparity_name, "empty disparity map");
   if (disparity.channels() != 1) throw_bad_input(disparity_name, "disparity must have one channel");
-  if (disparity.size() != rig.image_size)
-    throw_bad_input(disparity_name, "disparity is " + std::to_string(disparity.cols) + "x" +
-                                        std::to_string(disparity.rows) + " but " + rig_name + " says " +
-                                        std::to_string(rig.image_size.width) + "x" +
-                                        std::to_string(rig.image_size.height) +
-                                        " (compute disparity on images rectified with this rig)");
+  check_size(disparity.size(), rig.image_size, disparity_name, rig_name + " says",
+             "compute disparity on images rectified with this rig", "disparity");
 }
 
 Result detect(const cv::Mat& disparity_in, const Rig& rig, const Options& o, const DepthFunction& depth,

@@ -21,6 +21,7 @@
 #include "binocle/stats.hpp"
 #include "binocle/stripes_kernels.hpp"
 #include "binocle/stripes_ridge.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle {
 namespace {
@@ -1324,13 +1325,8 @@ cv::Mat stripe_response(const cv::Mat& image, const cv::Mat& off, const StripeOp
     case Segmentation::difference:
     case Segmentation::ratio: {
       if (off.empty()) throw_bad_input("", to_string(o.segmentation) + " segmentation needs the laser-off frame");
-      if (off.size() != image.size() || off.type() != image.type()) {
-        std::string msg = "the laser-off frame is ";
-        msg.append(std::to_string(off.cols)).append("x").append(std::to_string(off.rows));
-        msg.append(" but the image is ").append(std::to_string(image.cols)).append("x");
-        msg.append(std::to_string(image.rows)).append(" (or of another type)");
-        throw_bad_input("", msg);
-      }
+      check_size(off.size(), image.size(), "", "the image is", "", "the laser-off frame");
+      if (off.type() != image.type()) throw_bad_input("", "the laser-off frame is of another type than the image");
       const cv::Mat on1 = pick_channel(image, o.channel), off1 = pick_channel(off, o.channel);
       if (o.segmentation == Segmentation::difference) {
         cv::subtract(on1, off1, r);

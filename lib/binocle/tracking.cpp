@@ -20,6 +20,7 @@
 #include "binocle/stats.hpp"
 #include "binocle/union_find.hpp"
 #include "binocle/io.hpp"
+#include "binocle/image_size.hpp"
 
 namespace binocle::tracking {
 namespace {
@@ -266,10 +267,7 @@ void TargetTracker::stereo_depth(const FrameInput& frame) {
     }
   } else {
     const cv::Mat right = to_grey(frame.right);
-    if (right.size() != size_)
-      throw_bad_input(frame.name, "right image is " + std::to_string(right.cols) + "x" + std::to_string(right.rows) +
-                                      " but the left one is " + std::to_string(size_.width) + "x" +
-                                      std::to_string(size_.height));
+    check_size(right.size(), size_, frame.name, "the left one is", "", "right image");
     const cv::Size win(opt_.window_px, opt_.window_px);
     // A first disparity guess for the target: its central patch slid along the same rows.
     if (target_disparity_ <= 0 && !scene_) {
@@ -411,10 +409,8 @@ FrameResult TargetTracker::process(const FrameInput& frame) {
     }
     kf2_ = ConstantVelocityKalman(2, opt_.process_accel_px_s2, opt_.initial_speed_sigma_mm_s);
     kfs_ = ConstantVelocityKalman(1, 0.1 /* 1/s^2 */, 1.0 /* 1/s */);
-  } else if (grey.size() != size_) {
-    throw_bad_input(frame.name, "is " + std::to_string(grey.cols) + "x" + std::to_string(grey.rows) +
-                                    " but earlier frames are " + std::to_string(size_.width) + "x" +
-                                    std::to_string(size_.height) + " (frames of one sequence must not change size)");
+  } else {
+    check_size(grey.size(), size_, frame.name, "earlier frames are", "frames of one sequence must not change size");
   }
   if (geo_ && frame.right.empty() && frame.disparity.empty())
     throw_bad_input(frame.name, "stereo tracking needs a right image or a disparity map");
