@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "binocle/error.hpp"
+#include "binocle/fit.hpp"
 #include "binocle/stats.hpp"
 #include "binocle/image_size.hpp"
 
@@ -77,25 +78,16 @@ double row_cost(const std::vector<double>& p, const RowSums& S, double e0, doubl
   for (long k = l_end; k < std::min(m_begin, r_begin); ++k) cut_pixel(k);
   for (long k = std::max(m_end, std::min(m_begin, r_begin)); k < r_begin; ++k) cut_pixel(k);
   for (int i = 0; i < 5; ++i) N(i, i) += 1e-9;  // a level with no support stays at 0
-  // Cholesky N = L L^T on the upper triangle (N is positive definite by the ridge above).
-  double L[5][5] = {}, y[5], x[5];
+  // N's upper triangle is set (positive definite by the ridge above); a zero pivot leaves x at 0.
+  Eigen::Matrix<double, 5, 5> A;
+  Eigen::Matrix<double, 5, 1> b;
   for (int i = 0; i < 5; ++i) {
-    for (int j = 0; j <= i; ++j) {
-      double v = N(j, i);
-      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
-      L[i][j] = i == j ? std::sqrt(std::max(v, 1e-300)) : v / L[j][j];
-    }
+    for (int j = 0; j < 5; ++j) A(i, j) = N(std::min(i, j), std::max(i, j));
+    b(i) = r[i];
   }
-  for (int i = 0; i < 5; ++i) {
-    double v = r[i];
-    for (int k = 0; k < i; ++k) v -= L[i][k] * y[k];
-    y[i] = v / L[i][i];
-  }
-  for (int i = 4; i >= 0; --i) {
-    double v = y[i];
-    for (int k = i + 1; k < 5; ++k) v -= L[k][i] * x[k];
-    x[i] = v / L[i][i];
-  }
+  double x[5] = {};
+  if (const auto sol = solve_spd(A, b, 0.0))
+    for (int i = 0; i < 5; ++i) x[i] = (*sol)(i);
   double fit = 0;
   for (int i = 0; i < 5; ++i) lv[i] = x[i], fit += x[i] * r[i];
   return std::max(0.0, S.pp - fit);
