@@ -237,7 +237,11 @@ TEST(YamlFile, TextsThatHangOpenCVAreRefusedFirst) {
            {"%YAML:1.0\n---\nh: 0\n...\n-", "line 4: a second YAML document ('...')"},
            // the second fuzz_scene finding (after 25,000 runs), reduced
            {"%YAML:1.\n---...-}, { un_0, box_1 ] }\n", "line 2: text after '---'"},
-           {"%YAML:1.0\nh: 0\n---x\n-", "line 3: a second YAML document ('---')"}}) {
+           {"%YAML:1.0\nh: 0\n---x\n-", "line 3: a second YAML document ('---')"},
+           // a 10-minute fuzz_camera_info run (camera_info text gets "%YAML:1.0\n" put first), and reduced
+           {"%YAML:1.0\n --- ow!s: 1\n $\xd8:-\n ~--- d", "line 2: an indented '---'"},
+           {"%YAML:1.0\n --- a: 1\n $b:-\n x", "line 2: an indented '---'"},
+           {"%YAML:1.0\n...\nh: 0\n", "line 2: '...' before the document's first node"}}) {
     { std::ofstream(tmp / "hang.yaml") << text; }
     try {
       load_rig(tmp / "hang.yaml");

@@ -53,8 +53,10 @@ std::string yaml_structure_problem(std::string_view text) {
     const std::string_view content = line.substr(indent);
     if (root_indent == std::string_view::npos) {  // before the document's first node
       if (indent == 0 && content[0] == '%') continue;
-      if (indent == 0 && content.rfind("---", 0) == 0) {
-        if (blank_or_comment(content.substr(3))) continue;
+      if (is_document_marker(content)) {  // OpenCV skips the indentation of a marker line too
+        if (indent == 0 && content[0] == '-' && blank_or_comment(content.substr(3))) continue;
+        if (indent > 0) return "line " + std::to_string(line_no) + ": an indented '" + std::string(content.substr(0, 3)) + "'";
+        if (content[0] == '.') return "line " + std::to_string(line_no) + ": '...' before the document's first node";
         return "line " + std::to_string(line_no) + ": text after '---' (start the document on the next line)";
       }
       root_indent = indent;
