@@ -535,12 +535,13 @@ cv::Mat read_image(const fs::path& path, int imread_flags) {
   if (!format)
     throw_bad_input(file, bytes.empty() ? "empty file (expected an image)"
                                         : "not an image Binocle reads (PNG, JPEG, BMP, TIFF, PNM, WebP)");
-  check_declared_image_size(bytes, format, file);
-  if (bytes.size() >= 3 && bytes.compare(0, 3, "\xFF\xD8\xFF") == 0) {
+  const std::string_view kind = format;
+  check_declared_image_size(bytes, kind, file);
+  if (kind == "JPEG") {
     if (is_truncated_jpeg(bytes)) throw_bad_input(file, "truncated JPEG (no end-of-image marker after its data)");
     check_jpeg_data(bytes, file);
   }
-  if (bytes.size() >= 8 && bytes.compare(0, 8, "\x89PNG\r\n\x1A\n") == 0) check_png_chunks(bytes, file);
+  if (kind == "PNG") check_png_chunks(bytes, file);
   cv::Mat image;
   try {
     const cv::Mat buffer(1, int(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
